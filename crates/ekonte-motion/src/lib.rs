@@ -1,0 +1,7 @@
+//! Pure motion math for ekonte: the canonical body, motion-capture files, retargeting, the
+//! eigenspace, segmentation by minimum description length, the segment library, in-betweening and
+//! variation. No I/O beyond parsing and writing file formats held in memory.
+
+pub mod body;
+
+pub use body::{Joint, JointPositions, Part, Pose, Skeleton, JOINT_COUNT, PART_COUNT};

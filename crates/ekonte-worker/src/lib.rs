@@ -1,0 +1,1 @@
+//! Job runner for ekonte: pose estimation, motion generation, import, rendering, mail.
