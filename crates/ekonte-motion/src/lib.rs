@@ -3,6 +3,7 @@
 //! variation. No I/O beyond parsing and writing file formats held in memory.
 
 pub mod body;
+pub mod bvh;
 pub mod testdata;
 
 pub use body::{Joint, JointPositions, Part, Pose, Skeleton, JOINT_COUNT, PART_COUNT};
