@@ -1,0 +1,758 @@
+//! Storyboards and what hangs from them: panels (in fractional-key order), figures (one per
+//! character per panel), timeline clips and each panel's status with its history. Every change to a
+//! storyboard's content raises its revision in the same transaction.
+
+use crate::domain::{Amount, Camera, DurationFrames, Frame, LongText, Speed, Title};
+use crate::error::on_unique;
+use crate::fractional;
+use crate::models::{from_json, to_json, Figure, Panel, StatusChange, Storyboard, TimelineClip};
+use crate::{new_id, now, Page, Result, Store, StoreError};
+use sqlx::any::AnyRow;
+use sqlx::Row;
+
+/// The fields of a panel a client may set; absent ones keep their value (or the default on create).
+#[derive(Clone, Debug, Default)]
+pub struct PanelFields {
+    pub duration_frames: Option<DurationFrames>,
+    pub dialogue: Option<LongText>,
+    pub action: Option<LongText>,
+    pub notes: Option<LongText>,
+    pub camera: Option<Camera>,
+}
+
+/// Where to put a panel: after one panel, before another, or at the end when neither is given.
+#[derive(Clone, Debug, Default)]
+pub struct Placement {
+    pub after: Option<String>,
+    pub before: Option<String>,
+}
+
+/// A timeline clip as a client writes it.
+#[derive(Clone, Debug)]
+pub struct ClipFields {
+    pub character_id: String,
+    pub start_frame: Frame,
+    pub end_frame: Frame,
+    pub speed: Speed,
+    pub motion_ref: Option<String>,
+    pub variation_seed: Option<i64>,
+    pub variation_amount: Amount,
+}
+
+/// What a row belongs to, for authorisation: every row resolves to its project.
+#[derive(Clone, Copy, Debug)]
+pub enum Owned<'a> {
+    Storyboard(&'a str),
+    Panel(&'a str),
+    Character(&'a str),
+    Clip(&'a str),
+    Status(&'a str),
+}
+
+const PANEL_COLUMNS: &str = "id, storyboard_id, project_id, position, duration_frames, dialogue, action, notes, camera, status_id, created_at, updated_at";
+const FIGURE_COLUMNS: &str =
+    "id, panel_id, character_id, strokes, pose, alternatives, chosen, created_at, updated_at";
+const CLIP_COLUMNS: &str = "id, panel_id, character_id, start_frame, end_frame, speed, motion_ref, variation_seed, variation_amount, created_at, updated_at";
+
+/// Default panel length: two seconds at the default 24 fps.
+pub const DEFAULT_DURATION_FRAMES: i64 = 48;
+
+fn panel_from_row(row: &AnyRow) -> Result<Panel> {
+    let camera: String = row.try_get("camera")?;
+    Ok(Panel {
+        id: row.try_get("id")?,
+        storyboard_id: row.try_get("storyboard_id")?,
+        project_id: row.try_get("project_id")?,
+        position: row.try_get("position")?,
+        duration_frames: row.try_get("duration_frames")?,
+        dialogue: row.try_get("dialogue")?,
+        action: row.try_get("action")?,
+        notes: row.try_get("notes")?,
+        camera: from_json(&camera)?,
+        status_id: row.try_get("status_id")?,
+        created_at: row.try_get("created_at")?,
+        updated_at: row.try_get("updated_at")?,
+    })
+}
+
+fn figure_from_row(row: &AnyRow) -> Result<Figure> {
+    let strokes: String = row.try_get("strokes")?;
+    let pose: Option<String> = row.try_get("pose")?;
+    let alternatives: String = row.try_get("alternatives")?;
+    Ok(Figure {
+        id: row.try_get("id")?,
+        panel_id: row.try_get("panel_id")?,
+        character_id: row.try_get("character_id")?,
+        strokes: from_json(&strokes)?,
+        pose: pose.as_deref().map(from_json).transpose()?,
+        alternatives: from_json(&alternatives)?,
+        chosen: row.try_get("chosen")?,
+        created_at: row.try_get("created_at")?,
+        updated_at: row.try_get("updated_at")?,
+    })
+}
+
+fn clip_from_row(row: &AnyRow) -> Result<TimelineClip> {
+    Ok(TimelineClip {
+        id: row.try_get("id")?,
+        panel_id: row.try_get("panel_id")?,
+        character_id: row.try_get("character_id")?,
+        start_frame: row.try_get("start_frame")?,
+        end_frame: row.try_get("end_frame")?,
+        speed: row.try_get("speed")?,
+        motion_ref: row.try_get("motion_ref")?,
+        variation_seed: row.try_get("variation_seed")?,
+        variation_amount: row.try_get("variation_amount")?,
+        created_at: row.try_get("created_at")?,
+        updated_at: row.try_get("updated_at")?,
+    })
+}
+
+type Tx<'a> = sqlx::Transaction<'a, sqlx::Any>;
+
+/// Raises a storyboard's revision; returns the new one.
+async fn bump(tx: &mut Tx<'_>, storyboard_id: &str) -> Result<i64> {
+    let rev: Option<i64> = sqlx::query_scalar(
+        "UPDATE storyboards SET revision = revision + 1, updated_at = $1 WHERE id = $2 RETURNING revision",
+    )
+    .bind(now())
+    .bind(storyboard_id)
+    .fetch_optional(&mut **tx)
+    .await?;
+    rev.ok_or(StoreError::NotFound("storyboard"))
+}
+
+async fn panel_storyboard(tx: &mut Tx<'_>, panel_id: &str) -> Result<String> {
+    let sb: Option<String> = sqlx::query_scalar("SELECT storyboard_id FROM panels WHERE id = $1")
+        .bind(panel_id)
+        .fetch_optional(&mut **tx)
+        .await?;
+    sb.ok_or(StoreError::NotFound("panel"))
+}
+
+/// The order key of a panel that must be in `storyboard_id`.
+async fn panel_key(tx: &mut Tx<'_>, panel_id: &str, storyboard_id: &str) -> Result<String> {
+    let row: Option<(String, String)> =
+        sqlx::query_as("SELECT position, storyboard_id FROM panels WHERE id = $1")
+            .bind(panel_id)
+            .fetch_optional(&mut **tx)
+            .await?;
+    match row {
+        Some((pos, sb)) if sb == storyboard_id => Ok(pos),
+        _ => Err(StoreError::Invalid(format!(
+            "panel {panel_id} is not in this storyboard"
+        ))),
+    }
+}
+
+impl Store {
+    /// The project a row belongs to, or not-found.
+    pub async fn project_of(&self, owned: Owned<'_>) -> Result<String> {
+        let (sql, id, what) = match owned {
+            Owned::Storyboard(id) => ("SELECT project_id FROM storyboards WHERE id = $1", id, "storyboard"),
+            Owned::Panel(id) => ("SELECT project_id FROM panels WHERE id = $1", id, "panel"),
+            Owned::Character(id) => ("SELECT project_id FROM characters WHERE id = $1", id, "character"),
+            Owned::Clip(id) => (
+                "SELECT p.project_id FROM timeline_clips c JOIN panels p ON p.id = c.panel_id WHERE c.id = $1",
+                id,
+                "timeline clip",
+            ),
+            Owned::Status(id) => ("SELECT project_id FROM statuses WHERE id = $1", id, "status"),
+        };
+        let project: Option<String> = sqlx::query_scalar(sql)
+            .bind(id)
+            .fetch_optional(self.pool())
+            .await?;
+        project.ok_or(StoreError::NotFound(what))
+    }
+
+    // --- storyboards ---
+
+    pub async fn create_storyboard(&self, project_id: &str, title: &Title) -> Result<Storyboard> {
+        let id = new_id();
+        let at = now();
+        sqlx::query(
+            "INSERT INTO storyboards (id, project_id, title, revision, created_at, updated_at) VALUES ($1, $2, $3, 0, $4, $4)",
+        )
+        .bind(&id)
+        .bind(project_id)
+        .bind(title.as_str())
+        .bind(&at)
+        .execute(self.pool())
+        .await?;
+        self.storyboard(&id).await
+    }
+
+    pub async fn storyboard(&self, id: &str) -> Result<Storyboard> {
+        sqlx::query_as::<_, Storyboard>(
+            "SELECT id, project_id, title, revision, created_at, updated_at FROM storyboards WHERE id = $1",
+        )
+        .bind(id)
+        .fetch_optional(self.pool())
+        .await?
+        .ok_or(StoreError::NotFound("storyboard"))
+    }
+
+    pub async fn list_storyboards(
+        &self,
+        project_id: &str,
+        limit: i64,
+        after: Option<&str>,
+    ) -> Result<Page<Storyboard>> {
+        let rows = sqlx::query_as::<_, Storyboard>(
+            "SELECT id, project_id, title, revision, created_at, updated_at FROM storyboards \
+             WHERE project_id = $1 AND id > $2 ORDER BY id LIMIT $3",
+        )
+        .bind(project_id)
+        .bind(after.unwrap_or(""))
+        .bind(limit + 1)
+        .fetch_all(self.pool())
+        .await?;
+        Ok(Page::from_rows(rows, limit, |s| s.id.clone()))
+    }
+
+    pub async fn rename_storyboard(&self, id: &str, title: &Title) -> Result<Storyboard> {
+        let mut tx = self.begin_write().await?;
+        sqlx::query("UPDATE storyboards SET title = $1 WHERE id = $2")
+            .bind(title.as_str())
+            .bind(id)
+            .execute(&mut *tx)
+            .await?;
+        bump(&mut tx, id).await?;
+        tx.commit().await?;
+        self.storyboard(id).await
+    }
+
+    pub async fn delete_storyboard(&self, id: &str) -> Result<()> {
+        sqlx::query("DELETE FROM storyboards WHERE id = $1")
+            .bind(id)
+            .execute(self.pool())
+            .await?;
+        Ok(())
+    }
+
+    // --- panels ---
+
+    /// The order key for a placement in a storyboard.
+    async fn place(
+        tx: &mut Tx<'_>,
+        storyboard_id: &str,
+        at: &Placement,
+        moving: Option<&str>,
+    ) -> Result<String> {
+        let exclude = moving.unwrap_or("");
+        let (lo, hi) = match (&at.after, &at.before) {
+            (Some(a), _) => {
+                let lo = panel_key(tx, a, storyboard_id).await?;
+                let hi: Option<String> = sqlx::query_scalar(
+                    "SELECT position FROM panels WHERE storyboard_id = $1 AND position > $2 AND id <> $3 ORDER BY position LIMIT 1",
+                )
+                .bind(storyboard_id)
+                .bind(&lo)
+                .bind(exclude)
+                .fetch_optional(&mut **tx)
+                .await?;
+                (Some(lo), hi)
+            }
+            (None, Some(b)) => {
+                let hi = panel_key(tx, b, storyboard_id).await?;
+                let lo: Option<String> = sqlx::query_scalar(
+                    "SELECT position FROM panels WHERE storyboard_id = $1 AND position < $2 AND id <> $3 ORDER BY position DESC LIMIT 1",
+                )
+                .bind(storyboard_id)
+                .bind(&hi)
+                .bind(exclude)
+                .fetch_optional(&mut **tx)
+                .await?;
+                (lo, Some(hi))
+            }
+            (None, None) => {
+                let lo: Option<String> = sqlx::query_scalar(
+                    "SELECT position FROM panels WHERE storyboard_id = $1 AND id <> $2 ORDER BY position DESC LIMIT 1",
+                )
+                .bind(storyboard_id)
+                .bind(exclude)
+                .fetch_optional(&mut **tx)
+                .await?;
+                (lo, None)
+            }
+        };
+        fractional::between(lo.as_deref(), hi.as_deref())
+            .ok_or_else(|| StoreError::Invalid("cannot place a panel there".into()))
+    }
+
+    pub async fn create_panel(
+        &self,
+        storyboard_id: &str,
+        at: &Placement,
+        fields: &PanelFields,
+    ) -> Result<Panel> {
+        let sb = self.storyboard(storyboard_id).await?;
+        let status = self.default_status(&sb.project_id).await?;
+        let id = new_id();
+        // Two clients inserting between the same neighbours get different random tails; retry in
+        // the rare case they still collide.
+        for attempt in 0..5 {
+            let mut tx = self.begin_write().await?;
+            let position = Self::place(&mut tx, storyboard_id, at, None).await?;
+            let at_time = now();
+            let inserted = sqlx::query(&format!(
+                "INSERT INTO panels ({PANEL_COLUMNS}) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $11)"
+            ))
+            .bind(&id)
+            .bind(storyboard_id)
+            .bind(&sb.project_id)
+            .bind(&position)
+            .bind(fields.duration_frames.map_or(DEFAULT_DURATION_FRAMES, DurationFrames::get))
+            .bind(fields.dialogue.as_ref().map_or("", |t| t.as_str()))
+            .bind(fields.action.as_ref().map_or("", |t| t.as_str()))
+            .bind(fields.notes.as_ref().map_or("", |t| t.as_str()))
+            .bind(to_json(&fields.camera.unwrap_or_default()))
+            .bind(&status)
+            .bind(&at_time)
+            .execute(&mut *tx)
+            .await
+            .map_err(on_unique("panel position taken"));
+            match inserted {
+                Ok(_) => {
+                    bump(&mut tx, storyboard_id).await?;
+                    tx.commit().await?;
+                    return self.panel(&id).await;
+                }
+                Err(StoreError::Conflict(_)) if attempt < 4 => continue,
+                Err(e) => return Err(e),
+            }
+        }
+        Err(StoreError::Conflict(
+            "could not find a free panel position; try again".into(),
+        ))
+    }
+
+    pub async fn panel(&self, id: &str) -> Result<Panel> {
+        let row = sqlx::query(&format!("SELECT {PANEL_COLUMNS} FROM panels WHERE id = $1"))
+            .bind(id)
+            .fetch_optional(self.pool())
+            .await?
+            .ok_or(StoreError::NotFound("panel"))?;
+        panel_from_row(&row)
+    }
+
+    /// A storyboard's panels in order.
+    pub async fn list_panels(
+        &self,
+        storyboard_id: &str,
+        limit: i64,
+        after: Option<&str>,
+    ) -> Result<Page<Panel>> {
+        let rows = sqlx::query(&format!(
+            "SELECT {PANEL_COLUMNS} FROM panels WHERE storyboard_id = $1 AND position > $2 ORDER BY position LIMIT $3"
+        ))
+        .bind(storyboard_id)
+        .bind(after.unwrap_or(""))
+        .bind(limit + 1)
+        .fetch_all(self.pool())
+        .await?;
+        let items = rows
+            .iter()
+            .map(panel_from_row)
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Page::from_rows(items, limit, |p| p.position.clone()))
+    }
+
+    pub async fn update_panel(&self, id: &str, fields: &PanelFields) -> Result<Panel> {
+        let mut p = self.panel(id).await?;
+        if let Some(d) = fields.duration_frames {
+            p.duration_frames = d.get();
+        }
+        if let Some(t) = &fields.dialogue {
+            p.dialogue = t.to_string();
+        }
+        if let Some(t) = &fields.action {
+            p.action = t.to_string();
+        }
+        if let Some(t) = &fields.notes {
+            p.notes = t.to_string();
+        }
+        if let Some(c) = fields.camera {
+            p.camera = c;
+        }
+        let mut tx = self.begin_write().await?;
+        let done = sqlx::query(
+            "UPDATE panels SET duration_frames = $1, dialogue = $2, action = $3, notes = $4, camera = $5, updated_at = $6 WHERE id = $7",
+        )
+        .bind(p.duration_frames)
+        .bind(&p.dialogue)
+        .bind(&p.action)
+        .bind(&p.notes)
+        .bind(to_json(&p.camera))
+        .bind(now())
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+        if done.rows_affected() == 0 {
+            return Err(StoreError::NotFound("panel"));
+        }
+        bump(&mut tx, &p.storyboard_id).await?;
+        tx.commit().await?;
+        self.panel(id).await
+    }
+
+    /// Moves a panel to a new place in its storyboard.
+    pub async fn move_panel(&self, id: &str, to: &Placement) -> Result<Panel> {
+        let p = self.panel(id).await?;
+        if to.after.as_deref() == Some(id) || to.before.as_deref() == Some(id) {
+            return Err(StoreError::Invalid(
+                "a panel cannot be placed next to itself".into(),
+            ));
+        }
+        for attempt in 0..5 {
+            let mut tx = self.begin_write().await?;
+            let position = Self::place(&mut tx, &p.storyboard_id, to, Some(id)).await?;
+            let moved =
+                sqlx::query("UPDATE panels SET position = $1, updated_at = $2 WHERE id = $3")
+                    .bind(&position)
+                    .bind(now())
+                    .bind(id)
+                    .execute(&mut *tx)
+                    .await
+                    .map_err(on_unique("panel position taken"));
+            match moved {
+                Ok(_) => {
+                    bump(&mut tx, &p.storyboard_id).await?;
+                    tx.commit().await?;
+                    return self.panel(id).await;
+                }
+                Err(StoreError::Conflict(_)) if attempt < 4 => continue,
+                Err(e) => return Err(e),
+            }
+        }
+        Err(StoreError::Conflict(
+            "could not find a free panel position; try again".into(),
+        ))
+    }
+
+    pub async fn delete_panel(&self, id: &str) -> Result<()> {
+        let mut tx = self.begin_write().await?;
+        let sb = panel_storyboard(&mut tx, id).await?;
+        sqlx::query("DELETE FROM panels WHERE id = $1")
+            .bind(id)
+            .execute(&mut *tx)
+            .await?;
+        bump(&mut tx, &sb).await?;
+        tx.commit().await?;
+        Ok(())
+    }
+
+    // --- panel status ---
+
+    /// Moves a panel to a status of its project and records the change.
+    pub async fn set_panel_status(
+        &self,
+        panel_id: &str,
+        status_id: &str,
+        user_id: Option<&str>,
+        comment: &LongText,
+    ) -> Result<StatusChange> {
+        let p = self.panel(panel_id).await?;
+        let status_project = self.project_of(Owned::Status(status_id)).await;
+        if status_project.ok().as_deref() != Some(p.project_id.as_str()) {
+            return Err(StoreError::Invalid(format!(
+                "status {status_id} is not one of this project's statuses"
+            )));
+        }
+        let change = StatusChange {
+            id: new_id(),
+            panel_id: panel_id.to_string(),
+            from_status_id: p.status_id.clone(),
+            to_status_id: Some(status_id.to_string()),
+            user_id: user_id.map(str::to_string),
+            comment: comment.to_string(),
+            created_at: now(),
+        };
+        let mut tx = self.begin_write().await?;
+        sqlx::query("UPDATE panels SET status_id = $1, updated_at = $2 WHERE id = $3")
+            .bind(status_id)
+            .bind(&change.created_at)
+            .bind(panel_id)
+            .execute(&mut *tx)
+            .await?;
+        sqlx::query(
+            "INSERT INTO status_history (id, panel_id, from_status_id, to_status_id, user_id, comment, created_at) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7)",
+        )
+        .bind(&change.id)
+        .bind(panel_id)
+        .bind(&change.from_status_id)
+        .bind(&change.to_status_id)
+        .bind(&change.user_id)
+        .bind(&change.comment)
+        .bind(&change.created_at)
+        .execute(&mut *tx)
+        .await?;
+        bump(&mut tx, &p.storyboard_id).await?;
+        tx.commit().await?;
+        Ok(change)
+    }
+
+    pub async fn status_history(
+        &self,
+        panel_id: &str,
+        limit: i64,
+        after: Option<&str>,
+    ) -> Result<Page<StatusChange>> {
+        let rows = sqlx::query_as::<_, StatusChange>(
+            "SELECT id, panel_id, from_status_id, to_status_id, user_id, comment, created_at \
+             FROM status_history WHERE panel_id = $1 AND id > $2 ORDER BY id LIMIT $3",
+        )
+        .bind(panel_id)
+        .bind(after.unwrap_or(""))
+        .bind(limit + 1)
+        .fetch_all(self.pool())
+        .await?;
+        Ok(Page::from_rows(rows, limit, |c| c.id.clone()))
+    }
+
+    // --- figures ---
+
+    /// Sets a character's strokes on a panel, creating the figure if needed. The estimated pose is
+    /// kept until a new estimate replaces it.
+    pub async fn put_figure(
+        &self,
+        panel_id: &str,
+        character_id: &str,
+        strokes: &serde_json::Value,
+    ) -> Result<Figure> {
+        let p = self.panel(panel_id).await?;
+        let c_project = self.project_of(Owned::Character(character_id)).await;
+        if c_project.ok().as_deref() != Some(p.project_id.as_str()) {
+            return Err(StoreError::Invalid(format!(
+                "character {character_id} is not in this project"
+            )));
+        }
+        let at = now();
+        let mut tx = self.begin_write().await?;
+        sqlx::query(
+            "INSERT INTO figures (id, panel_id, character_id, strokes, alternatives, chosen, created_at, updated_at) \
+             VALUES ($1, $2, $3, $4, '[]', 0, $5, $5) \
+             ON CONFLICT (panel_id, character_id) DO UPDATE SET strokes = excluded.strokes, updated_at = excluded.updated_at",
+        )
+        .bind(new_id())
+        .bind(panel_id)
+        .bind(character_id)
+        .bind(to_json(strokes))
+        .bind(&at)
+        .execute(&mut *tx)
+        .await?;
+        bump(&mut tx, &p.storyboard_id).await?;
+        tx.commit().await?;
+        self.figure(panel_id, character_id).await
+    }
+
+    pub async fn figure(&self, panel_id: &str, character_id: &str) -> Result<Figure> {
+        let row = sqlx::query(&format!(
+            "SELECT {FIGURE_COLUMNS} FROM figures WHERE panel_id = $1 AND character_id = $2"
+        ))
+        .bind(panel_id)
+        .bind(character_id)
+        .fetch_optional(self.pool())
+        .await?
+        .ok_or(StoreError::NotFound("figure"))?;
+        figure_from_row(&row)
+    }
+
+    pub async fn list_figures(&self, panel_id: &str) -> Result<Vec<Figure>> {
+        let rows = sqlx::query(&format!(
+            "SELECT {FIGURE_COLUMNS} FROM figures WHERE panel_id = $1 ORDER BY id"
+        ))
+        .bind(panel_id)
+        .fetch_all(self.pool())
+        .await?;
+        rows.iter().map(figure_from_row).collect()
+    }
+
+    /// Stores an estimate (the best pose and its alternatives) on a figure.
+    pub async fn set_figure_pose(
+        &self,
+        panel_id: &str,
+        character_id: &str,
+        pose: &serde_json::Value,
+        alternatives: &serde_json::Value,
+    ) -> Result<Figure> {
+        let mut tx = self.begin_write().await?;
+        let sb = panel_storyboard(&mut tx, panel_id).await?;
+        let done = sqlx::query(
+            "UPDATE figures SET pose = $1, alternatives = $2, chosen = 0, updated_at = $3 WHERE panel_id = $4 AND character_id = $5",
+        )
+        .bind(to_json(pose))
+        .bind(to_json(alternatives))
+        .bind(now())
+        .bind(panel_id)
+        .bind(character_id)
+        .execute(&mut *tx)
+        .await?;
+        if done.rows_affected() == 0 {
+            return Err(StoreError::NotFound("figure"));
+        }
+        bump(&mut tx, &sb).await?;
+        tx.commit().await?;
+        self.figure(panel_id, character_id).await
+    }
+
+    /// Picks one of a figure's alternatives as its pose.
+    pub async fn choose_alternative(
+        &self,
+        panel_id: &str,
+        character_id: &str,
+        index: i64,
+    ) -> Result<Figure> {
+        let f = self.figure(panel_id, character_id).await?;
+        let alts = f.alternatives.as_array().cloned().unwrap_or_default();
+        let Some(alt) = usize::try_from(index).ok().and_then(|i| alts.get(i)) else {
+            return Err(StoreError::Invalid(format!(
+                "alternative {index} does not exist (the figure has {})",
+                alts.len()
+            )));
+        };
+        let pose = alt.clone();
+        let mut tx = self.begin_write().await?;
+        let sb = panel_storyboard(&mut tx, panel_id).await?;
+        sqlx::query("UPDATE figures SET pose = $1, chosen = $2, updated_at = $3 WHERE id = $4")
+            .bind(to_json(&pose))
+            .bind(index)
+            .bind(now())
+            .bind(&f.id)
+            .execute(&mut *tx)
+            .await?;
+        bump(&mut tx, &sb).await?;
+        tx.commit().await?;
+        self.figure(panel_id, character_id).await
+    }
+
+    pub async fn delete_figure(&self, panel_id: &str, character_id: &str) -> Result<()> {
+        let mut tx = self.begin_write().await?;
+        let sb = panel_storyboard(&mut tx, panel_id).await?;
+        let done = sqlx::query("DELETE FROM figures WHERE panel_id = $1 AND character_id = $2")
+            .bind(panel_id)
+            .bind(character_id)
+            .execute(&mut *tx)
+            .await?;
+        if done.rows_affected() == 0 {
+            return Err(StoreError::NotFound("figure"));
+        }
+        bump(&mut tx, &sb).await?;
+        tx.commit().await?;
+        Ok(())
+    }
+
+    // --- timeline clips ---
+
+    async fn check_clip(&self, panel: &Panel, fields: &ClipFields) -> Result<()> {
+        let c_project = self
+            .project_of(Owned::Character(&fields.character_id))
+            .await;
+        if c_project.ok().as_deref() != Some(panel.project_id.as_str()) {
+            return Err(StoreError::Invalid(format!(
+                "character {} is not in this project",
+                fields.character_id
+            )));
+        }
+        if fields.end_frame <= fields.start_frame {
+            return Err(StoreError::Invalid(
+                "end_frame must be after start_frame".into(),
+            ));
+        }
+        if fields.end_frame.get() > panel.duration_frames {
+            return Err(StoreError::Invalid(format!(
+                "end_frame {} is past the panel's end ({} frames)",
+                fields.end_frame.get(),
+                panel.duration_frames
+            )));
+        }
+        Ok(())
+    }
+
+    pub async fn create_clip(&self, panel_id: &str, fields: &ClipFields) -> Result<TimelineClip> {
+        let p = self.panel(panel_id).await?;
+        self.check_clip(&p, fields).await?;
+        let id = new_id();
+        let at = now();
+        let mut tx = self.begin_write().await?;
+        sqlx::query(&format!(
+            "INSERT INTO timeline_clips ({CLIP_COLUMNS}) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $10)"
+        ))
+        .bind(&id)
+        .bind(panel_id)
+        .bind(&fields.character_id)
+        .bind(fields.start_frame.get())
+        .bind(fields.end_frame.get())
+        .bind(fields.speed.get())
+        .bind(&fields.motion_ref)
+        .bind(fields.variation_seed)
+        .bind(fields.variation_amount.get())
+        .bind(&at)
+        .execute(&mut *tx)
+        .await?;
+        bump(&mut tx, &p.storyboard_id).await?;
+        tx.commit().await?;
+        self.clip(&id).await
+    }
+
+    pub async fn clip(&self, id: &str) -> Result<TimelineClip> {
+        let row = sqlx::query(&format!(
+            "SELECT {CLIP_COLUMNS} FROM timeline_clips WHERE id = $1"
+        ))
+        .bind(id)
+        .fetch_optional(self.pool())
+        .await?
+        .ok_or(StoreError::NotFound("timeline clip"))?;
+        clip_from_row(&row)
+    }
+
+    pub async fn list_clips(&self, panel_id: &str) -> Result<Vec<TimelineClip>> {
+        let rows = sqlx::query(&format!(
+            "SELECT {CLIP_COLUMNS} FROM timeline_clips WHERE panel_id = $1 ORDER BY start_frame, id"
+        ))
+        .bind(panel_id)
+        .fetch_all(self.pool())
+        .await?;
+        rows.iter().map(clip_from_row).collect()
+    }
+
+    pub async fn update_clip(&self, id: &str, fields: &ClipFields) -> Result<TimelineClip> {
+        let c = self.clip(id).await?;
+        let p = self.panel(&c.panel_id).await?;
+        self.check_clip(&p, fields).await?;
+        let mut tx = self.begin_write().await?;
+        sqlx::query(
+            "UPDATE timeline_clips SET character_id = $1, start_frame = $2, end_frame = $3, speed = $4, motion_ref = $5, \
+             variation_seed = $6, variation_amount = $7, updated_at = $8 WHERE id = $9",
+        )
+        .bind(&fields.character_id)
+        .bind(fields.start_frame.get())
+        .bind(fields.end_frame.get())
+        .bind(fields.speed.get())
+        .bind(&fields.motion_ref)
+        .bind(fields.variation_seed)
+        .bind(fields.variation_amount.get())
+        .bind(now())
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+        bump(&mut tx, &p.storyboard_id).await?;
+        tx.commit().await?;
+        self.clip(id).await
+    }
+
+    pub async fn delete_clip(&self, id: &str) -> Result<()> {
+        let c = self.clip(id).await?;
+        let mut tx = self.begin_write().await?;
+        let sb = panel_storyboard(&mut tx, &c.panel_id).await?;
+        sqlx::query("DELETE FROM timeline_clips WHERE id = $1")
+            .bind(id)
+            .execute(&mut *tx)
+            .await?;
+        bump(&mut tx, &sb).await?;
+        tx.commit().await?;
+        Ok(())
+    }
+}

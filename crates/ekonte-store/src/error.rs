@@ -1,0 +1,34 @@
+//! The storage layer's errors: what the caller can act on (not found, conflict, invalid) kept apart
+//! from what it cannot (the database failed), whose text is never shown to a client.
+
+use thiserror::Error;
+
+#[derive(Debug, Error)]
+pub enum StoreError {
+    /// The row does not exist (or is not visible to the caller).
+    #[error("{0} not found")]
+    NotFound(&'static str),
+    /// The write would break a uniqueness rule; the message says which.
+    #[error("{0}")]
+    Conflict(String),
+    /// The write is well-formed but not allowed by the data's rules (e.g. removing the last owner).
+    #[error("{0}")]
+    Invalid(String),
+    #[error("database error: {0}")]
+    Database(#[from] sqlx::Error),
+    #[error("migration failed: {0}")]
+    Migrate(#[from] sqlx::migrate::MigrateError),
+    #[error("stored JSON is corrupt: {0}")]
+    Corrupt(String),
+}
+
+pub type Result<T, E = StoreError> = std::result::Result<T, E>;
+
+/// Turns a unique-constraint violation into a conflict with a message the client can use.
+pub(crate) fn on_unique(message: impl Into<String>) -> impl FnOnce(sqlx::Error) -> StoreError {
+    let message = message.into();
+    move |err| match &err {
+        sqlx::Error::Database(db) if db.is_unique_violation() => StoreError::Conflict(message),
+        _ => StoreError::Database(err),
+    }
+}

@@ -1,0 +1,75 @@
+//! Fresh databases for tests: a SQLite file always, and a new PostgreSQL database when
+//! `EKONTE_TEST_POSTGRES_URL` names a server (an admin URL such as
+//! `postgres://postgres:postgres@127.0.0.1:5432/postgres`). Under `CI=true` the PostgreSQL URL is
+//! required, so both backends always run the same tests there.
+
+use crate::Store;
+
+/// A database made for one test.
+pub struct TestDb {
+    /// `sqlite` or `postgres`, for messages.
+    pub backend: &'static str,
+    pub url: String,
+}
+
+/// URLs of fresh, empty databases on every backend available to this test run.
+pub async fn fresh_databases() -> Vec<TestDb> {
+    let mut dbs = vec![fresh_sqlite()];
+    match std::env::var("EKONTE_TEST_POSTGRES_URL") {
+        Ok(admin) if !admin.is_empty() => dbs.push(fresh_postgres(&admin).await),
+        _ => {
+            if std::env::var("CI").as_deref() == Ok("true") {
+                panic!(
+                    "CI=true but EKONTE_TEST_POSTGRES_URL is not set: PostgreSQL tests cannot run"
+                );
+            }
+            eprintln!("note: EKONTE_TEST_POSTGRES_URL is not set; testing on SQLite only");
+        }
+    }
+    dbs
+}
+
+/// A fresh SQLite database file in the temporary folder.
+pub fn fresh_sqlite() -> TestDb {
+    let path =
+        std::env::temp_dir().join(format!("ekonte-test-{}.db", uuid::Uuid::new_v4().simple()));
+    TestDb {
+        backend: "sqlite",
+        url: format!("sqlite://{}", path.display()),
+    }
+}
+
+/// A fresh PostgreSQL database on the server of `admin_url`.
+pub async fn fresh_postgres(admin_url: &str) -> TestDb {
+    use sqlx::Connection;
+    let name = format!("ekonte_test_{}", uuid::Uuid::new_v4().simple());
+    let mut conn = sqlx::PgConnection::connect(admin_url)
+        .await
+        .unwrap_or_else(|e| {
+            panic!(
+                "cannot reach PostgreSQL at {}: {e}",
+                crate::redact(admin_url)
+            )
+        });
+    sqlx::query(&format!("CREATE DATABASE {name}"))
+        .execute(&mut conn)
+        .await
+        .unwrap_or_else(|e| panic!("cannot create test database {name}: {e}"));
+    let base = admin_url.rsplit_once('/').map_or(admin_url, |(b, _)| b);
+    TestDb {
+        backend: "postgres",
+        url: format!("{base}/{name}"),
+    }
+}
+
+/// Connects a store to every fresh test database.
+pub async fn fresh_stores() -> Vec<(&'static str, Store)> {
+    let mut out = Vec::new();
+    for db in fresh_databases().await {
+        let store = Store::connect(&db.url)
+            .await
+            .unwrap_or_else(|e| panic!("{}: cannot open test database: {e}", db.backend));
+        out.push((db.backend, store));
+    }
+    out
+}
