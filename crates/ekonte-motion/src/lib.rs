@@ -4,6 +4,9 @@
 
 pub mod body;
 pub mod bvh;
+pub mod clip;
+pub mod retarget;
 pub mod testdata;
 
 pub use body::{Joint, JointPositions, Part, Pose, Skeleton, JOINT_COUNT, PART_COUNT};
+pub use clip::{Clip, Label};
