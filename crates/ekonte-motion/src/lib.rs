@@ -8,5 +8,11 @@ pub mod clip;
 pub mod retarget;
 pub mod testdata;
 
+// In-betweening, export and variation (issue 5).
+pub mod baselines;
+pub mod export;
+pub mod ik;
+pub mod inbetween;
+
 pub use body::{Joint, JointPositions, Part, Pose, Skeleton, JOINT_COUNT, PART_COUNT};
 pub use clip::{Clip, Label};
