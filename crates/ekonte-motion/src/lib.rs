@@ -5,6 +5,8 @@
 pub mod body;
 pub mod bvh;
 pub mod clip;
+pub mod eigenspace;
+pub mod features;
 pub mod retarget;
 pub mod testdata;
 
