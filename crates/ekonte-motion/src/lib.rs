@@ -13,6 +13,7 @@ pub mod testdata;
 // In-betweening, export and variation (issue 5).
 pub mod baselines;
 pub mod export;
+pub mod gltf;
 pub mod ik;
 pub mod inbetween;
 
