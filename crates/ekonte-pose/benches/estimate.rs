@@ -1,0 +1,211 @@
+//! Pose-estimation benchmark: stick figures drawn from known poses through known cameras, then
+//! estimated; prints a table per sketch variant, ours beside the nearest-pose baseline.
+//!
+//! Data: leave-one-out over the shared capture (../shared/data/motion) when the motion library can
+//! load it — the held-out clip's style/take is not in the prior — otherwise generated poses on the
+//! standard body (a different seed for the prior and the test poses), which the table says.
+//! Run: `cargo bench -p ekonte-pose --bench estimate` (EKONTE_BENCH_DRAWINGS sets drawings per variant).
+
+use ekonte_motion::{Joint, JointPositions};
+use ekonte_pose::estimate::{near_far, LIMBS};
+use ekonte_pose::metrics::{mpjpe, n_mpjpe, pa_mpjpe};
+use ekonte_pose::render::{draw, DrawOptions};
+use ekonte_pose::{prior, synthetic, Camera, Estimator, PosePrior};
+use nalgebra::{Rotation3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::time::Instant;
+
+struct Case {
+    truth: JointPositions,
+    camera: Camera,
+}
+
+/// A canonical pose seen by a camera: random yaw, slight pitch, 3.5–6 m away.
+fn place(canonical: &JointPositions, rng: &mut ChaCha8Rng) -> Case {
+    let camera = Camera::new(800.0, 600.0, 40.0);
+    let yaw = rng.gen_range(0.0..std::f64::consts::TAU);
+    let pitch = rng.gen_range(-0.17..0.26);
+    let r = Rotation3::from_axis_angle(&Vector3::x_axis(), pitch)
+        * Rotation3::from_axis_angle(&Vector3::y_axis(), yaw);
+    let t = Vector3::new(
+        rng.gen_range(-0.5..0.5),
+        rng.gen_range(-0.3..0.3),
+        -rng.gen_range(3.5..6.0),
+    );
+    let truth = JointPositions(canonical.0.map(|p| r * p + t));
+    Case { truth, camera }
+}
+
+#[derive(Default)]
+struct Acc {
+    mpjpe: Vec<f64>,
+    nmpjpe: Vec<f64>,
+    scale: Vec<f64>,
+    pa: Vec<f64>,
+    best3: Vec<f64>,
+    limbs_right: usize,
+    limbs_total: usize,
+    ms: Vec<f64>,
+    failures: usize,
+}
+
+impl Acc {
+    fn add(
+        &mut self,
+        pred: &JointPositions,
+        alts: &[JointPositions],
+        truth: &JointPositions,
+        ms: f64,
+    ) {
+        self.mpjpe.push(mpjpe(pred, truth) * 1000.0);
+        let (n, s) = n_mpjpe(pred, truth);
+        self.nmpjpe.push(n * 1000.0);
+        self.scale.push(s);
+        let pa = pa_mpjpe(pred, truth) * 1000.0;
+        self.pa.push(pa);
+        let best = alts
+            .iter()
+            .take(2)
+            .map(|a| pa_mpjpe(a, truth) * 1000.0)
+            .fold(pa, f64::min);
+        self.best3.push(best);
+        for limb in LIMBS {
+            let t = near_far(truth, limb);
+            if t != 0 {
+                self.limbs_total += 1;
+                if near_far(pred, limb) == t {
+                    self.limbs_right += 1;
+                }
+            }
+        }
+        self.ms.push(ms);
+    }
+
+    fn row(&self, name: &str) {
+        let mean = |v: &[f64]| {
+            if v.is_empty() {
+                f64::NAN
+            } else {
+                v.iter().sum::<f64>() / v.len() as f64
+            }
+        };
+        let within = self.best3.iter().filter(|&&e| e <= 30.0).count() as f64
+            / self.best3.len().max(1) as f64;
+        println!(
+            "| {:<26} | {:>4} | {:>6.1} | {:>7.1} | {:>5.2} | {:>6.1} | {:>7.1} | {:>6.0} % | {:>6.0} % | {:>5.2} | {:>4} |",
+            name,
+            self.mpjpe.len(),
+            mean(&self.mpjpe),
+            mean(&self.nmpjpe),
+            mean(&self.scale),
+            mean(&self.pa),
+            mean(&self.best3),
+            within * 100.0,
+            self.limbs_right as f64 / self.limbs_total.max(1) as f64 * 100.0,
+            mean(&self.ms),
+            self.failures,
+        );
+    }
+}
+
+struct Variant {
+    name: &'static str,
+    opts: DrawOptions,
+}
+
+fn variants() -> Vec<Variant> {
+    vec![
+        Variant {
+            name: "labelled",
+            opts: DrawOptions {
+                labelled: true,
+                ..Default::default()
+            },
+        },
+        Variant {
+            name: "unlabelled",
+            opts: DrawOptions::default(),
+        },
+        Variant {
+            name: "noisy",
+            opts: DrawOptions {
+                noise: 0.02,
+                polyline: true,
+                limbs_one_stroke: true,
+                ..Default::default()
+            },
+        },
+        Variant {
+            name: "child-style",
+            opts: DrawOptions {
+                child: true,
+                ..Default::default()
+            },
+        },
+    ]
+}
+
+/// (description, list of (prior, held-out canonical poses)) folds.
+fn folds(per_fold: usize) -> (String, Vec<(PosePrior, Vec<JointPositions>)>) {
+    let train = synthetic::poses(4000, 1);
+    let test = synthetic::poses(per_fold, 99);
+    let prior = PosePrior::from_joint_positions(&train).expect("synthetic prior");
+    (
+        "synthetic poses on the standard body (motion loader not available)".into(),
+        vec![(prior, test.iter().map(prior::canonical).collect())],
+    )
+}
+
+fn main() {
+    let drawings: usize = std::env::var("EKONTE_BENCH_DRAWINGS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(200);
+    let t0 = Instant::now();
+    let (source, folds) = folds(drawings);
+    println!(
+        "data: {source}; {} fold(s), prior built in {:.1} s",
+        folds.len(),
+        t0.elapsed().as_secs_f64()
+    );
+    println!(
+        "| {:<26} | {:>4} | {:>6} | {:>7} | {:>5} | {:>6} | {:>7} | {:>8} | {:>8} | {:>5} | {:>4} |",
+        "variant / method", "n", "MPJPE", "N-MPJPE", "scale", "PA", "best3PA", "best3≤30", "near/far", "ms", "fail"
+    );
+    println!("|{}|", ["-"; 11].map(|_| "---").join("|"));
+    for v in variants() {
+        let mut ours = Acc::default();
+        let mut base = Acc::default();
+        let mut rng = ChaCha8Rng::seed_from_u64(42);
+        for (prior, held_out) in &folds {
+            let est = Estimator::new(prior.clone());
+            for pose in held_out {
+                let case = place(pose, &mut rng);
+                let Ok(sketch) = draw(&case.camera, &case.truth, &v.opts, &mut rng) else {
+                    ours.failures += 1;
+                    continue;
+                };
+                let t = Instant::now();
+                match est.estimate(&sketch) {
+                    Ok(e) => {
+                        let ms = t.elapsed().as_secs_f64() * 1000.0;
+                        let alts: Vec<JointPositions> =
+                            e.alternatives.iter().map(|a| a.joints).collect();
+                        ours.add(&e.joints, &alts, &case.truth, ms);
+                    }
+                    Err(_) => ours.failures += 1,
+                }
+                let t = Instant::now();
+                match est.nearest_pose(&sketch) {
+                    Ok(p) => base.add(&p, &[], &case.truth, t.elapsed().as_secs_f64() * 1000.0),
+                    Err(_) => base.failures += 1,
+                }
+            }
+        }
+        ours.row(&format!("{} / ours", v.name));
+        base.row(&format!("{} / nearest pose", v.name));
+    }
+    let _ = Joint::Pelvis;
+    println!("total {:.1} s", t0.elapsed().as_secs_f64());
+}

@@ -1,0 +1,912 @@
+//! A 3D key pose from a stick-figure sketch, with ranked alternatives (ARCHITECTURE.md, "Pose
+//! estimation from a line drawing"; JP4812063).
+//!
+//! 1. The strokes become line segments and head circles ([`crate::segments`]).
+//! 2. Hypotheses: the library views whose normalised projection best fits the drawing, over yaw and
+//!    scale ([`PosePrior::nearest_views`]); each is placed in camera space from the drawing's size and
+//!    position.
+//! 3. Each hypothesis is refined part by part — torso, head, upper arms and thighs, forearms and
+//!    shins, children attached to their parent's end — by the EKF of [`crate::filter`]. The drawn
+//!    segment of a part is found by the overlap test on the image line ((c − q₁′)·(c − q₂′) < 0) and χ²
+//!    gating on k = hᵀZ⁻¹h with Z = HΣHᵀ + (∂h/∂l) L (∂h/∂l)ᵀ (plus the position covariance carried
+//!    from the parent's update), k < 9.21; the smallest k wins. A labelled stroke is trusted. Besides
+//!    the design's rows (both end points in the segment's plane), each matched segment adds an
+//!    end-point row: the distal joint in the plane through its drawn end point perpendicular to the
+//!    segment's plane, so the drawn length (foreshortening) counts. After a first pass the body's
+//!    translation is refitted to all matched planes by linear least squares and the pass repeated.
+//! 4. Ranking: fit to the drawing (joint reprojection error), likelihood under the library (mean
+//!    joint distance to the nearest library pose), joint limits (knees do not bend forwards), and
+//!    parts left unexplained. Alternatives are the other hypotheses and single-limb flips (a limb
+//!    toward or away from the camera, [`flip_limb`]) of the best ones, kept only when they are a
+//!    genuinely different reading.
+
+use crate::camera::Camera;
+use crate::filter::{self, Row};
+use crate::prior::{self, PosePrior, Seg2};
+use crate::segments::{self, Drawing, HeadCircle, LineSegment};
+use crate::sketch::{Sketch, SketchError};
+use ekonte_motion::{Joint, JointPositions, Part, JOINT_COUNT, PART_COUNT};
+use nalgebra::{DMatrix, Matrix2, Matrix3, Vector2, Vector3};
+use serde::{Serialize, Serializer};
+
+/// χ² gate for a rank-2 innovation at 99 %.
+pub const CHI2_GATE: f64 = 9.21;
+
+/// Tunable settings of the estimator.
+#[derive(Clone, Debug)]
+pub struct EstimatorConfig {
+    /// Library hypotheses refined per figure.
+    pub hypotheses: usize,
+    /// Noise of a drawn line's position, as a share of the figure's extent.
+    pub line_sigma: f64,
+    /// Noise of a drawn end point along its line, as a share of the figure's extent.
+    pub end_sigma: f64,
+    /// Prior spread of a limb's rotation, radians.
+    pub limb_rotation_sd: f64,
+    /// Prior spread of the torso's rotation, radians.
+    pub torso_rotation_sd: f64,
+    /// Iterations of each iterated-EKF update.
+    pub iterations: usize,
+    /// Scale (metres) of the library distance in the ranking cost.
+    pub library_scale: f64,
+    /// Alternatives returned at most.
+    pub max_alternatives: usize,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        EstimatorConfig {
+            hypotheses: 8,
+            line_sigma: 0.015,
+            end_sigma: 0.03,
+            limb_rotation_sd: 0.6,
+            torso_rotation_sd: 0.3,
+            iterations: 4,
+            library_scale: 0.07,
+            max_alternatives: 5,
+        }
+    }
+}
+
+/// One ranked reading of the drawing.
+#[derive(Clone, Debug, Serialize)]
+pub struct Alternative {
+    pub joints: JointPositions,
+    /// Share of belief among the returned readings (best plus alternatives sum to 1).
+    pub score: f64,
+}
+
+/// The estimator's answer for one figure; serialises as the contract's pose JSON plus `inferred`,
+/// `low_confidence` and the best reading's `score`.
+#[derive(Clone, Debug, Serialize)]
+pub struct Estimate {
+    /// Best reading, camera space (metres, Y up, camera looking down −Z).
+    pub joints: JointPositions,
+    /// Other readings, best first (the best one is not repeated here).
+    pub alternatives: Vec<Alternative>,
+    /// RMS distance, pixels, between the best reading's projected joints and the drawn ones.
+    pub reprojection_error_px: f64,
+    /// Parts not found in the drawing, taken from the prior.
+    #[serde(serialize_with = "part_names")]
+    pub inferred: Vec<Part>,
+    /// The drawing was read poorly (large error, most parts missing, or no torso).
+    pub low_confidence: bool,
+    pub score: f64,
+}
+
+fn part_names<S: Serializer>(parts: &[Part], s: S) -> Result<S::Ok, S::Error> {
+    s.collect_seq(parts.iter().map(|p| p.name()))
+}
+
+/// A drawn item a part can be matched to.
+#[derive(Clone, Copy, Debug)]
+enum Item {
+    Line(LineSegment),
+    Circle(HeadCircle),
+}
+
+/// A matched observation, oriented proximal → distal in the image.
+#[derive(Clone, Copy, Debug)]
+struct Obs {
+    item: usize,
+    prox: Vector2<f64>,
+    dist: Vector2<f64>,
+    normal: Vector3<f64>,
+    /// The proximal end is a real observation of the proximal joint (torso only).
+    prox_observed: bool,
+}
+
+/// One refined hypothesis.
+#[derive(Clone, Debug)]
+struct Reading {
+    joints: JointPositions,
+    matched: [Option<Obs>; PART_COUNT],
+    unused_items: usize,
+    reproj_px: f64,
+    cost: f64,
+}
+
+/// Pose estimation from sketches against one prior. Cheap to share between threads.
+#[derive(Clone, Debug)]
+pub struct Estimator {
+    prior: PosePrior,
+    config: EstimatorConfig,
+}
+
+fn part_index(p: Part) -> usize {
+    Part::ALL.iter().position(|&q| q == p).unwrap_or(0)
+}
+
+/// The joints moved by a part's update: the distal joint and its descendants (all for the torso).
+fn moving_joints(part: Part) -> Vec<Joint> {
+    if part == Part::Torso {
+        return Joint::ALL.to_vec();
+    }
+    let (_, distal) = part.joints();
+    Joint::ALL
+        .into_iter()
+        .filter(|&j| {
+            let mut k = Some(j);
+            while let Some(x) = k {
+                if x == distal {
+                    return true;
+                }
+                k = x.parent();
+            }
+            false
+        })
+        .collect()
+}
+
+/// The limbs whose near/far reading can flip.
+pub const LIMBS: [Part; 8] = [
+    Part::UpperArmL,
+    Part::ForearmL,
+    Part::UpperArmR,
+    Part::ForearmR,
+    Part::ThighL,
+    Part::ShinL,
+    Part::ThighR,
+    Part::ShinR,
+];
+
+/// The other end of a limb along the same viewing ray: the limb's distal joint moves to the second
+/// intersection of its ray with the sphere of the bone's length about the proximal joint (a limb
+/// toward the camera now points away, or the reverse); the joints below it keep their image
+/// positions and their own near/far sense. The torso is returned unchanged.
+pub fn flip_limb(joints: &JointPositions, part: Part) -> JointPositions {
+    if part == Part::Torso {
+        return *joints;
+    }
+    let mut out = *joints;
+    let (prox, distal) = part.joints();
+    let p = joints.get(prox);
+    let d = joints.get(distal);
+    let len = (d - p).norm();
+    let dn = d.norm();
+    if dn < 1e-9 {
+        return out;
+    }
+    let ray = d / dn;
+    let other = 2.0 * ray.dot(&p) - dn;
+    let new_d = if other > 1e-6 { ray * other } else { d };
+    let new_d = p + (new_d - p).normalize() * len;
+    out.set(distal, new_d);
+    // Descendants, parents first, keep image positions and their near/far sense.
+    for j in Joint::ALL {
+        let Some(parent) = j.parent() else { continue };
+        if !moving_joints(part).contains(&j) || j == distal {
+            continue;
+        }
+        let old_parent = joints.get(parent);
+        let new_parent = out.get(parent);
+        let c = joints.get(j);
+        let l = (c - old_parent).norm();
+        let cn = c.norm();
+        if cn < 1e-9 {
+            continue;
+        }
+        let r = c / cn;
+        let side = (cn - r.dot(&old_parent)).signum();
+        let disc = r.dot(&new_parent).powi(2) - new_parent.norm_squared() + l * l;
+        let s = r.dot(&new_parent) + side * disc.max(0.0).sqrt();
+        let v = r * s - new_parent;
+        let v = if v.norm() > 1e-9 {
+            v.normalize()
+        } else {
+            (c - old_parent) / l.max(1e-9)
+        };
+        out.set(j, new_parent + v * l);
+    }
+    out
+}
+
+fn overlap(c: &Vector2<f64>, q1: &Vector2<f64>, q2: &Vector2<f64>) -> bool {
+    // Project c onto the line q1q2; it overlaps when it falls strictly between the ends.
+    let d = q2 - q1;
+    let len2 = d.norm_squared();
+    if len2 <= 0.0 {
+        return false;
+    }
+    let t = (c - q1).dot(&d) / len2;
+    let cp = q1 + d * t;
+    (cp - q1).dot(&(cp - q2)) < 0.0
+}
+
+impl Estimator {
+    pub fn new(prior: PosePrior) -> Self {
+        Estimator {
+            prior,
+            config: EstimatorConfig::default(),
+        }
+    }
+
+    pub fn with_config(prior: PosePrior, config: EstimatorConfig) -> Self {
+        Estimator { prior, config }
+    }
+
+    pub fn prior(&self) -> &PosePrior {
+        &self.prior
+    }
+
+    /// The baseline: the single nearest library view, placed in camera space, no refinement.
+    pub fn nearest_pose(&self, sketch: &Sketch) -> Result<JointPositions, SketchError> {
+        let cam = sketch.camera();
+        let drawing = segments::extract(sketch);
+        let (centre, radius, field) = Self::describe(&drawing)?;
+        let best = self.prior.nearest_views(&field, 1);
+        let (vi, _) = best
+            .first()
+            .copied()
+            .ok_or_else(|| SketchError::Unreadable("the prior is empty".into()))?;
+        Ok(self.place(&cam, vi, &centre, radius))
+    }
+
+    /// Centroid, RMS radius (pixels, y up) and distance field of a drawing.
+    fn describe(
+        drawing: &Drawing,
+    ) -> Result<(Vector2<f64>, f64, [f32; prior::GRID * prior::GRID]), SketchError> {
+        let up = |p: &Vector2<f64>| Vector2::new(p.x, -p.y);
+        let mut segs: Vec<Seg2> = drawing
+            .segments
+            .iter()
+            .map(|s| (up(&s.a), up(&s.b)))
+            .collect();
+        for c in &drawing.circles {
+            segs.push((up(&c.centre), up(&(c.centre + Vector2::new(0.0, c.radius)))));
+        }
+        let (centre, radius) = prior::centroid_and_radius(&segs).ok_or_else(|| {
+            SketchError::Unreadable("the strokes contain no line long enough to read".into())
+        })?;
+        Ok((
+            centre,
+            radius,
+            prior::distance_field(&segs, &centre, radius),
+        ))
+    }
+
+    /// A library view in camera space: scaled by the drawing's size, centred on its centroid.
+    fn place(
+        &self,
+        cam: &Camera,
+        view: usize,
+        centre_up: &Vector2<f64>,
+        radius_px: f64,
+    ) -> JointPositions {
+        let v = &self.prior.views[view];
+        let pose = prior::turned(&self.prior.poses[v.pose], v.yaw);
+        let depth = (cam.focal_px * v.radius / radius_px.max(1e-6)).clamp(0.3, 1e4);
+        let img = Vector2::new(centre_up.x, -centre_up.y);
+        let target = cam.back_project(&img, depth);
+        let t = Vector3::new(target.x - v.centre.x, target.y - v.centre.y, -depth);
+        JointPositions(pose.0.map(|p| p + t))
+    }
+
+    /// Estimates the figure's 3D pose with ranked alternatives.
+    pub fn estimate(&self, sketch: &Sketch) -> Result<Estimate, SketchError> {
+        let cam = sketch.camera();
+        let drawing = segments::extract(sketch);
+        let (centre, radius, field) = Self::describe(&drawing)?;
+        let mut items: Vec<Item> = drawing.segments.iter().copied().map(Item::Line).collect();
+        items.extend(drawing.circles.iter().copied().map(Item::Circle));
+        let extent = drawing.extent_px;
+        let views = self.prior.nearest_views(&field, self.config.hypotheses);
+        if views.is_empty() {
+            return Err(SketchError::Unreadable("the prior is empty".into()));
+        }
+        let mut readings: Vec<Reading> = Vec::new();
+        for &(vi, _) in &views {
+            let start = self.place(&cam, vi, &centre, radius);
+            let first = self.filter_pass(&cam, &items, extent, &start);
+            let shifted = self.refit_translation(&cam, &start, &first);
+            let second = self.filter_pass(&cam, &items, extent, &shifted);
+            readings.push(second);
+        }
+        readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+        // Single-limb flips of the two best readings.
+        let mut flips = Vec::new();
+        for r in readings.iter().take(2) {
+            for limb in LIMBS {
+                if r.matched[part_index(limb)].is_none() {
+                    continue;
+                }
+                let joints = flip_limb(&r.joints, limb);
+                let mut f = r.clone();
+                f.joints = joints;
+                self.score(&cam, &items, extent, &mut f);
+                flips.push(f);
+            }
+        }
+        readings.extend(flips);
+        readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+        let mut kept: Vec<Reading> = Vec::new();
+        for r in readings {
+            if kept.len() > self.config.max_alternatives {
+                break;
+            }
+            if kept.iter().all(|k| distinct_readings(&k.joints, &r.joints)) {
+                kept.push(r);
+            }
+        }
+        let best = kept
+            .first()
+            .cloned()
+            .ok_or_else(|| SketchError::Unreadable("no hypothesis survived".into()))?;
+        let min_cost = best.cost;
+        let weights: Vec<f64> = kept
+            .iter()
+            .map(|r| (-(r.cost - min_cost) / 2.0).exp())
+            .collect();
+        let total: f64 = weights.iter().sum();
+        let inferred: Vec<Part> = Part::ALL
+            .into_iter()
+            .filter(|&p| best.matched[part_index(p)].is_none())
+            .collect();
+        let low_confidence = best.matched[part_index(Part::Torso)].is_none()
+            || inferred.len() > 5
+            || best.reproj_px > 0.08 * extent
+            || !best.joints.is_finite();
+        if !best.joints.is_finite() {
+            return Err(SketchError::Unreadable("the fit diverged".into()));
+        }
+        Ok(Estimate {
+            joints: best.joints,
+            alternatives: kept
+                .iter()
+                .zip(&weights)
+                .skip(1)
+                .map(|(r, w)| Alternative {
+                    joints: r.joints,
+                    score: w / total,
+                })
+                .collect(),
+            reprojection_error_px: best.reproj_px,
+            inferred,
+            low_confidence,
+            score: weights[0] / total,
+        })
+    }
+
+    /// Rows of a matched observation for the update and for translation refitting.
+    fn rows(
+        &self,
+        cam: &Camera,
+        part: Part,
+        obs: &Obs,
+        joints: &JointPositions,
+        extent: f64,
+    ) -> Vec<Row> {
+        let (prox, distal) = part.joints();
+        let var = |j: Joint, sigma: f64| {
+            let depth = -joints.get(j).z;
+            (sigma * extent * cam.metres_per_px(depth)).powi(2)
+        };
+        let end_normal = |q: &Vector2<f64>| {
+            let m = obs.normal.cross(&cam.ray(q));
+            let n = m.norm();
+            (n > 1e-9).then(|| m / n)
+        };
+        let mut rows = vec![Row {
+            joint: distal,
+            normal: obs.normal,
+            var: var(distal, self.config.line_sigma),
+        }];
+        if let Some(m) = end_normal(&obs.dist) {
+            rows.push(Row {
+                joint: distal,
+                normal: m,
+                var: var(distal, self.config.end_sigma),
+            });
+        }
+        if obs.prox_observed {
+            rows.push(Row {
+                joint: prox,
+                normal: obs.normal,
+                var: var(prox, self.config.line_sigma),
+            });
+            if let Some(m) = end_normal(&obs.prox) {
+                rows.push(Row {
+                    joint: prox,
+                    normal: m,
+                    var: var(prox, self.config.end_sigma),
+                });
+            }
+        }
+        rows
+    }
+
+    /// Finds the drawn item for `part` (a trusted label, or the overlap test and χ² gating).
+    #[allow(clippy::too_many_arguments)]
+    fn correspond(
+        &self,
+        cam: &Camera,
+        items: &[Item],
+        used: &[bool],
+        part: Part,
+        joints: &JointPositions,
+        carried: &[Matrix3<f64>; JOINT_COUNT],
+        cov: &DMatrix<f64>,
+        extent: f64,
+    ) -> Option<Obs> {
+        let (prox, distal) = part.joints();
+        let p1 = cam.project(&joints.get(prox));
+        let p2 = cam.project(&joints.get(distal));
+        let is_torso = part == Part::Torso;
+        let orient = |a: Vector2<f64>, b: Vector2<f64>| {
+            if (a - p1).norm() + (b - p2).norm() <= (b - p1).norm() + (a - p2).norm() {
+                (a, b)
+            } else {
+                (b, a)
+            }
+        };
+        // A trusted label wins outright.
+        for (i, it) in items.iter().enumerate() {
+            if let Item::Line(s) = it {
+                if s.part == Some(part) && !used[i] {
+                    let (a, b) = orient(s.a, s.b);
+                    let normal = cam.plane_normal(&a, &b)?;
+                    return Some(Obs {
+                        item: i,
+                        prox: a,
+                        dist: b,
+                        normal,
+                        prox_observed: is_torso,
+                    });
+                }
+            }
+        }
+        if part == Part::Head {
+            let best = items
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| !used[*i])
+                .filter_map(|(i, it)| match it {
+                    Item::Circle(c) => Some((i, *c)),
+                    Item::Line(_) => None,
+                })
+                .min_by(|a, b| {
+                    (a.1.centre - p2)
+                        .norm()
+                        .total_cmp(&(b.1.centre - p2).norm())
+                });
+            if let Some((i, c)) = best {
+                if (c.centre - p2).norm() < 0.35 * extent {
+                    let dir = c.centre - p1;
+                    if dir.norm() > 1e-6 {
+                        let dir = dir.normalize();
+                        let dist = c.centre - dir * c.radius;
+                        let normal = cam.plane_normal(&p1, &c.centre)?;
+                        return Some(Obs {
+                            item: i,
+                            prox: p1,
+                            dist,
+                            normal,
+                            prox_observed: false,
+                        });
+                    }
+                }
+            }
+        }
+        let pivot = joints.get(prox);
+        let moving: &[Joint] = if is_torso { &Joint::ALL } else { &[distal] };
+        let mut best: Option<(f64, Obs)> = None;
+        let sigma_l = self.config.line_sigma * extent;
+        for (i, it) in items.iter().enumerate() {
+            let Item::Line(s) = it else { continue };
+            if used[i] || s.part.is_some() {
+                continue;
+            }
+            let (a, b) = orient(s.a, s.b);
+            // Overlap on the image line, either way round.
+            let mid = (p1 + p2) / 2.0;
+            let overlaps = overlap(&p1, &a, &b)
+                || overlap(&p2, &a, &b)
+                || overlap(&mid, &a, &b)
+                || overlap(&a, &p1, &p2)
+                || overlap(&b, &p1, &p2);
+            if !overlaps {
+                continue;
+            }
+            let Some(normal) = cam.plane_normal(&a, &b) else {
+                continue;
+            };
+            let design_rows = [
+                Row {
+                    joint: prox,
+                    normal,
+                    var: 0.0,
+                },
+                Row {
+                    joint: distal,
+                    normal,
+                    var: 0.0,
+                },
+            ];
+            let (h, jac) = filter::linearise(joints, moving, &pivot, cov.nrows(), &design_rows);
+            let mut z = &jac * cov * jac.transpose();
+            // Carried position covariance of each end point from earlier updates.
+            for (r, row) in design_rows.iter().enumerate() {
+                z[(r, r)] += row.normal.dot(&(carried[row.joint.index()] * row.normal));
+            }
+            // Drawing noise: (∂h/∂l) L (∂h/∂l)ᵀ by finite differences over the four end coordinates.
+            let mut g = DMatrix::<f64>::zeros(2, 4);
+            let step = 0.5;
+            for k in 0..4 {
+                let (mut qa, mut qb) = (a, b);
+                match k {
+                    0 => qa.x += step,
+                    1 => qa.y += step,
+                    2 => qb.x += step,
+                    _ => qb.y += step,
+                }
+                let Some(n2) = cam.plane_normal(&qa, &qb) else {
+                    continue;
+                };
+                for (r, row) in design_rows.iter().enumerate() {
+                    g[(r, k)] = (joints.get(row.joint).dot(&n2) - h[r]) / step;
+                }
+            }
+            z += &g * g.transpose() * (sigma_l * sigma_l);
+            let z2 = Matrix2::new(z[(0, 0)], z[(0, 1)], z[(1, 0)], z[(1, 1)]);
+            let Some(zi) = z2.try_inverse() else { continue };
+            let hv = Vector2::new(h[0], h[1]);
+            let k = hv.dot(&(zi * hv));
+            if k < CHI2_GATE && best.as_ref().is_none_or(|(bk, _)| k < *bk) {
+                best = Some((
+                    k,
+                    Obs {
+                        item: i,
+                        prox: a,
+                        dist: b,
+                        normal,
+                        prox_observed: is_torso,
+                    },
+                ));
+            }
+        }
+        best.map(|(_, o)| o)
+    }
+
+    /// One pass of correspondence and EKF updates over the parts in the design's order.
+    fn filter_pass(
+        &self,
+        cam: &Camera,
+        items: &[Item],
+        extent: f64,
+        start: &JointPositions,
+    ) -> Reading {
+        let mut items = items.to_vec();
+        let mut used = vec![false; items.len()];
+        let mut joints = *start;
+        let mut carried = [Matrix3::<f64>::zeros(); JOINT_COUNT];
+        let mut matched: [Option<Obs>; PART_COUNT] = [None; PART_COUNT];
+        let depth = (-start.get(Joint::Pelvis).z).max(0.1);
+        for part in Part::ALL {
+            let (prox, distal) = part.joints();
+            let cov = if part == Part::Torso {
+                let r = self.config.torso_rotation_sd.powi(2);
+                let lateral = (0.1f64).powi(2);
+                let along = (0.15 * depth).powi(2);
+                DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
+                    r, r, r, lateral, lateral, along,
+                ]))
+            } else {
+                DMatrix::identity(3, 3) * self.config.limb_rotation_sd.powi(2)
+            };
+            let Some(mut obs) =
+                self.correspond(cam, &items, &used, part, &joints, &carried, &cov, extent)
+            else {
+                continue;
+            };
+            used[obs.item] = true;
+            // A stroke running on past this part (a straight limb drawn in one line) is split at
+            // the bone-length ratio; the rest is left for the child part.
+            if let (Item::Line(seg), Some(child)) = (items[obs.item], child_of(part)) {
+                let (_, child_end) = child.joints();
+                let l1 = self.prior.bone_lengths[distal.index()];
+                let l2 = self.prior.bone_lengths[child_end.index()];
+                let mid_depth = -(joints.get(prox).z + joints.get(distal).z) / 2.0;
+                let max_len = cam.focal_px * l1 / mid_depth.max(0.1);
+                let child_img = cam.project(&joints.get(child_end));
+                let elbow_img = cam.project(&joints.get(distal));
+                let reaches_child = (obs.dist - child_img).norm() < (obs.dist - elbow_img).norm();
+                if seg.part.is_none() && (seg.length() > 1.3 * max_len || reaches_child) {
+                    let split = obs.prox + (obs.dist - obs.prox) * (l1 / (l1 + l2));
+                    items.push(Item::Line(LineSegment {
+                        a: split,
+                        b: obs.dist,
+                        part: None,
+                    }));
+                    used.push(false);
+                    obs.dist = split;
+                }
+            }
+            let mut rows = self.rows(cam, part, &obs, &joints, extent);
+            if part == Part::Torso {
+                // The torso's twist is seen in where the arms and legs start: tentative matches of
+                // the upper arms and thighs add their drawn start points as shoulder and hip rows,
+                // unless they start at the neck or pelvis (a child's drawing).
+                for limb in [Part::UpperArmL, Part::UpperArmR, Part::ThighL, Part::ThighR] {
+                    let Some(o) =
+                        self.correspond(cam, &items, &used, limb, &joints, &carried, &cov, extent)
+                    else {
+                        continue;
+                    };
+                    let (root_joint, _) = limb.joints();
+                    let centre = if matches!(limb, Part::UpperArmL | Part::UpperArmR) {
+                        Joint::Neck
+                    } else {
+                        Joint::Pelvis
+                    };
+                    let at_root = (cam.project(&joints.get(root_joint)) - o.prox).norm();
+                    let at_centre = (cam.project(&joints.get(centre)) - o.prox).norm();
+                    if at_root < at_centre {
+                        let var = (self.config.end_sigma
+                            * extent
+                            * cam.metres_per_px(-joints.get(root_joint).z))
+                        .powi(2);
+                        rows.push(Row {
+                            joint: root_joint,
+                            normal: o.normal,
+                            var,
+                        });
+                        let m = o.normal.cross(&cam.ray(&o.prox));
+                        if m.norm() > 1e-9 {
+                            rows.push(Row {
+                                joint: root_joint,
+                                normal: m.normalize(),
+                                var,
+                            });
+                        }
+                    }
+                }
+            }
+            let moving = moving_joints(part);
+            let pivot = joints.get(prox);
+            if part != Part::Torso {
+                // Re-linearise at the reading the hypothesis suggests: the distal joint on its
+                // drawn ray, on the hypothesis's side (toward or away from the camera).
+                snap_to_ray(&mut joints, &moving, prox, distal, &cam.ray(&obs.dist));
+            }
+            let Some(up) = filter::update_part(
+                &mut joints,
+                &moving,
+                pivot,
+                &rows,
+                &cov,
+                self.config.iterations,
+            ) else {
+                continue;
+            };
+            // Carry each moved joint's position covariance to the parts that hang from it.
+            let pivot_now = joints.get(prox);
+            for &j in &moving {
+                let v = joints.get(j) - pivot_now;
+                let jr = -filter::skew(&v);
+                let mut jac = DMatrix::<f64>::zeros(3, up.cov.nrows());
+                for r in 0..3 {
+                    for c in 0..3 {
+                        jac[(r, c)] = jr[(r, c)];
+                    }
+                    if up.cov.nrows() == 6 {
+                        jac[(r, 3 + r)] = 1.0;
+                    }
+                }
+                let p = &jac * &up.cov * jac.transpose();
+                let p3 = Matrix3::from_fn(|r, c| p[(r, c)]);
+                carried[j.index()] = if part == Part::Torso {
+                    p3
+                } else {
+                    carried[prox.index()] + p3
+                };
+            }
+            matched[part_index(part)] = Some(obs);
+        }
+        let unused_items = items
+            .iter()
+            .zip(&used)
+            .filter(|(it, u)| {
+                !**u && match it {
+                    Item::Line(s) => s.length() > 0.05 * extent,
+                    Item::Circle(_) => true,
+                }
+            })
+            .count();
+        let mut r = Reading {
+            joints,
+            matched,
+            unused_items,
+            reproj_px: 0.0,
+            cost: 0.0,
+        };
+        self.score(cam, &items, extent, &mut r);
+        r
+    }
+
+    /// Least-squares translation of the whole start pose onto every matched plane.
+    fn refit_translation(
+        &self,
+        cam: &Camera,
+        start: &JointPositions,
+        pass: &Reading,
+    ) -> JointPositions {
+        let mut a = Matrix3::<f64>::identity() * 1e-9;
+        let mut b = Vector3::<f64>::zeros();
+        for part in Part::ALL {
+            let Some(obs) = pass.matched[part_index(part)] else {
+                continue;
+            };
+            let (prox, distal) = part.joints();
+            // Rows are built on the refined joints, evaluated on the start pose.
+            let mut normals = vec![(distal, obs.normal, 1.0)];
+            let m = obs.normal.cross(&cam.ray(&obs.dist));
+            if m.norm() > 1e-9 {
+                normals.push((distal, m.normalize(), 0.25));
+            }
+            if obs.prox_observed {
+                normals.push((prox, obs.normal, 1.0));
+            }
+            for (j, n, w) in normals {
+                a += n * n.transpose() * w;
+                b -= n * (start.get(j).dot(&n)) * w;
+            }
+        }
+        let Some(t) = a.try_inverse().map(|ai| ai * b) else {
+            return *start;
+        };
+        if !t.iter().all(|v| v.is_finite()) || start.get(Joint::Pelvis).z + t.z > -0.2 {
+            return *start;
+        }
+        JointPositions(start.0.map(|p| p + t))
+    }
+
+    /// Reprojection error and ranking cost of a reading.
+    fn score(&self, cam: &Camera, items: &[Item], extent: f64, r: &mut Reading) {
+        let mut sq = 0.0;
+        let mut n = 0usize;
+        for part in Part::ALL {
+            let Some(obs) = r.matched[part_index(part)] else {
+                continue;
+            };
+            let (prox, distal) = part.joints();
+            let d = (cam.project(&r.joints.get(distal)) - obs.dist).norm();
+            sq += d * d;
+            n += 1;
+            if obs.prox_observed {
+                let d = (cam.project(&r.joints.get(prox)) - obs.prox).norm();
+                sq += d * d;
+                n += 1;
+            }
+        }
+        let _ = items;
+        r.reproj_px = if n > 0 {
+            (sq / n as f64).sqrt()
+        } else {
+            f64::INFINITY
+        };
+        let sigma = 0.03 * extent;
+        let fit = if n > 0 {
+            sq / n as f64 / (sigma * sigma)
+        } else {
+            100.0
+        };
+        let lib = self.prior.distance_to_library(&r.joints) / self.config.library_scale;
+        let missing = r.matched.iter().filter(|m| m.is_none()).count() as f64;
+        r.cost =
+            fit + lib * lib + knee_penalty(&r.joints) + 1.5 * missing + 1.5 * r.unused_items as f64;
+        if !r.cost.is_finite() {
+            r.cost = f64::MAX;
+        }
+    }
+}
+
+/// Turns a part (its `moving` joints, about `prox`) so that `distal` lies on `ray` at the bone's
+/// length, keeping its near/far sense; the nearest point of the ray when the bone cannot reach it.
+fn snap_to_ray(
+    joints: &mut JointPositions,
+    moving: &[Joint],
+    prox: Joint,
+    distal: Joint,
+    ray: &Vector3<f64>,
+) {
+    let p = joints.get(prox);
+    let d = joints.get(distal);
+    let v = d - p;
+    let len = v.norm();
+    if len < 1e-9 {
+        return;
+    }
+    let rp = ray.dot(&p);
+    let side = if ray.dot(&d) >= rp { 1.0 } else { -1.0 };
+    let disc = rp * rp - p.norm_squared() + len * len;
+    let s = rp + side * disc.max(0.0).sqrt();
+    let target = ray * s - p;
+    if target.norm() < 1e-9 {
+        return;
+    }
+    let Some(rot) = nalgebra::Rotation3::rotation_between(&v, &target) else {
+        return;
+    };
+    for &j in moving {
+        joints.set(j, p + rot * (joints.get(j) - p));
+    }
+}
+
+fn child_of(part: Part) -> Option<Part> {
+    match part {
+        Part::UpperArmL => Some(Part::ForearmL),
+        Part::UpperArmR => Some(Part::ForearmR),
+        Part::ThighL => Some(Part::ShinL),
+        Part::ThighR => Some(Part::ShinR),
+        _ => None,
+    }
+}
+
+/// Penalty for knees bent forwards (hyperextension), in the body's own frame.
+fn knee_penalty(j: &JointPositions) -> f64 {
+    let c = prior::canonical(j);
+    let mut pen = 0.0;
+    for (h, k, a) in [
+        (Joint::HipL, Joint::KneeL, Joint::AnkleL),
+        (Joint::HipR, Joint::KneeR, Joint::AnkleR),
+    ] {
+        let thigh = c.get(k) - c.get(h);
+        let shin = c.get(a) - c.get(k);
+        let s = thigh.cross(&shin).x / (thigh.norm() * shin.norm()).max(1e-9);
+        if s < -0.15 {
+            pen += 40.0 * (s + 0.15).powi(2);
+        }
+    }
+    pen
+}
+
+/// Two readings differ when some limb points toward the camera in one and away in the other, or
+/// when their joints are far apart on average.
+pub fn distinct_readings(a: &JointPositions, b: &JointPositions) -> bool {
+    let ra = a.root_relative();
+    let rb = b.root_relative();
+    if ra.mean_distance(&rb) > 0.12 {
+        return true;
+    }
+    LIMBS.iter().any(|&limb| {
+        let sa = near_far(a, limb);
+        let sb = near_far(b, limb);
+        sa != 0 && sb != 0 && sa != sb
+    })
+}
+
+/// +1 when the limb's distal end is nearer the camera than its proximal end, −1 when farther, 0
+/// when the limb is nearly parallel to the image plane.
+pub fn near_far(j: &JointPositions, limb: Part) -> i8 {
+    let (p, d) = limb.joints();
+    let v = j.get(d) - j.get(p);
+    let len = v.norm();
+    if len < 1e-9 || v.z.abs() < 0.2 * len {
+        return 0;
+    }
+    if v.z > 0.0 {
+        1
+    } else {
+        -1
+    }
+}

@@ -1,0 +1,353 @@
+//! The pose prior: library poses in a common frame, the body's bone lengths, and a fast
+//! nearest-neighbour index over their 2D projections at several yaws.
+//!
+//! Every library frame is made root-relative and turned about the vertical so the body faces +Z
+//! (its lateral axis, hips plus shoulders, along +X), and its bones are re-lengthened to the prior's
+//! mean bone lengths: the prior is a set of bone directions on one body. A greedy farthest-point
+//! subset of these poses, each seen from [`YAW_STEPS`] directions under orthographic projection, is
+//! indexed by a coarse distance field of its normalised drawing (centroid at 0, RMS radius 1): the
+//! drawing's own distance field finds the poses whose projection best fits it, over yaw and scale,
+//! without knowing which stroke is which part (the "rough pose from stored examples" of JP4812063).
+//! The same subset scores a pose's likelihood: the mean joint distance to its nearest library pose.
+
+use ekonte_motion::{Joint, JointPositions, JOINT_COUNT};
+use nalgebra::{Rotation3, Vector2, Vector3};
+
+/// Yaws at which every indexed pose is projected.
+pub const YAW_STEPS: usize = 12;
+/// Side of the distance-field grid of a normalised drawing.
+pub const GRID: usize = 12;
+/// The grid spans ±this many RMS radii about the drawing's centroid.
+const GRID_HALF: f64 = 2.4;
+/// At most this many library poses are indexed.
+pub const MAX_INDEXED_POSES: usize = 800;
+
+/// Why a prior could not be built.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PriorError {
+    #[error("the pose prior needs at least one pose")]
+    Empty,
+    #[error("pose {0} of the prior has non-finite or degenerate joint positions")]
+    BadPose(usize),
+}
+
+/// A 2D segment in "up" coordinates (x right, y up) for descriptors.
+pub type Seg2 = (Vector2<f64>, Vector2<f64>);
+
+/// The body segments drawn for a retrieval descriptor: the ten parts plus the clavicles and the
+/// pelvis-to-hip pieces (so drawings with arms from the neck and legs from the pelvis look alike).
+const DESCRIPTOR_BONES: [(Joint, Joint); 14] = [
+    (Joint::Pelvis, Joint::Neck),
+    (Joint::Neck, Joint::Head),
+    (Joint::Neck, Joint::ShoulderL),
+    (Joint::Neck, Joint::ShoulderR),
+    (Joint::ShoulderL, Joint::ElbowL),
+    (Joint::ElbowL, Joint::WristL),
+    (Joint::ShoulderR, Joint::ElbowR),
+    (Joint::ElbowR, Joint::WristR),
+    (Joint::Pelvis, Joint::HipL),
+    (Joint::Pelvis, Joint::HipR),
+    (Joint::HipL, Joint::KneeL),
+    (Joint::KneeL, Joint::AnkleL),
+    (Joint::HipR, Joint::KneeR),
+    (Joint::KneeR, Joint::AnkleR),
+];
+
+/// Length-weighted centroid and RMS radius of a set of 2D segments.
+pub fn centroid_and_radius(segs: &[Seg2]) -> Option<(Vector2<f64>, f64)> {
+    let total: f64 = segs.iter().map(|(a, b)| (b - a).norm()).sum();
+    if total <= 1e-12 {
+        return None;
+    }
+    let c = segs
+        .iter()
+        .map(|(a, b)| (a + b) / 2.0 * (b - a).norm())
+        .sum::<Vector2<f64>>()
+        / total;
+    let m2: f64 = segs
+        .iter()
+        .map(|(a, b)| {
+            let l = (b - a).norm();
+            l * (((a + b) / 2.0 - c).norm_squared() + l * l / 12.0)
+        })
+        .sum();
+    let r = (m2 / total).sqrt();
+    (r > 1e-12).then_some((c, r))
+}
+
+/// The distance field of normalised segments on a GRID × GRID lattice.
+pub fn distance_field(segs: &[Seg2], centre: &Vector2<f64>, radius: f64) -> [f32; GRID * GRID] {
+    let mut out = [0f32; GRID * GRID];
+    let norm: Vec<Seg2> = segs
+        .iter()
+        .map(|(a, b)| ((a - centre) / radius, (b - centre) / radius))
+        .collect();
+    for gy in 0..GRID {
+        for gx in 0..GRID {
+            let p = Vector2::new(
+                -GRID_HALF + (gx as f64 + 0.5) * 2.0 * GRID_HALF / GRID as f64,
+                -GRID_HALF + (gy as f64 + 0.5) * 2.0 * GRID_HALF / GRID as f64,
+            );
+            let d = norm
+                .iter()
+                .map(|(a, b)| crate::segments::point_segment_distance(&p, a, b))
+                .fold(f64::INFINITY, f64::min);
+            out[gy * GRID + gx] = d.min(1.5) as f32;
+        }
+    }
+    out
+}
+
+/// One indexed view: a library pose turned by a yaw, projected orthographically.
+#[derive(Clone, Debug)]
+pub struct View {
+    pub pose: usize,
+    pub yaw: f64,
+    /// Centroid and RMS radius of the view's descriptor segments, metres (x right, y up).
+    pub centre: Vector2<f64>,
+    pub radius: f64,
+    pub field: [f32; GRID * GRID],
+}
+
+/// Library poses as bone directions on one body, with a retrieval index.
+#[derive(Clone, Debug)]
+pub struct PosePrior {
+    /// Length of the bone from each joint's parent (0 for the pelvis), metres.
+    pub bone_lengths: [f64; JOINT_COUNT],
+    /// Indexed poses, canonical frame (pelvis at 0, facing +Z), on the prior's bone lengths.
+    pub poses: Vec<JointPositions>,
+    pub views: Vec<View>,
+}
+
+/// The yaw that turns a pose so its lateral axis (own left) points along +X.
+pub fn facing_yaw(p: &JointPositions) -> f64 {
+    let lat = (p.get(Joint::HipL) - p.get(Joint::HipR))
+        + (p.get(Joint::ShoulderL) - p.get(Joint::ShoulderR));
+    lat.z.atan2(lat.x)
+}
+
+/// Root-relative, turned to face +Z.
+pub fn canonical(p: &JointPositions) -> JointPositions {
+    let r = Rotation3::from_axis_angle(&Vector3::y_axis(), facing_yaw(p));
+    let root = p.get(Joint::Pelvis);
+    JointPositions(p.0.map(|x| r * (x - root)))
+}
+
+/// The same bone directions with new bone lengths, pelvis kept.
+pub fn relength(p: &JointPositions, lengths: &[f64; JOINT_COUNT]) -> JointPositions {
+    let mut out = JointPositions::zeros();
+    out.set(Joint::Pelvis, p.get(Joint::Pelvis));
+    for j in Joint::ALL.into_iter().skip(1) {
+        let parent = j.parent().unwrap_or(Joint::Pelvis);
+        let d = p.get(j) - p.get(parent);
+        let n = d.norm();
+        let dir = if n > 1e-9 { d / n } else { Vector3::y() };
+        out.set(j, out.get(parent) + dir * lengths[j.index()]);
+    }
+    out
+}
+
+/// A pose turned about the vertical axis through the origin.
+pub fn turned(p: &JointPositions, yaw: f64) -> JointPositions {
+    let r = Rotation3::from_axis_angle(&Vector3::y_axis(), yaw);
+    JointPositions(p.0.map(|x| r * x))
+}
+
+/// Descriptor segments of a pose under orthographic projection (x, y), the head drawn out to where
+/// a drawn head circle's centre would be.
+pub fn view_segments(p: &JointPositions) -> Vec<Seg2> {
+    DESCRIPTOR_BONES
+        .iter()
+        .map(|&(a, b)| {
+            let pa = p.get(a);
+            let mut pb = p.get(b);
+            if b == Joint::Head {
+                pb = pa + (pb - pa) * 2.0;
+            }
+            (pa.xy(), pb.xy())
+        })
+        .collect()
+}
+
+impl PosePrior {
+    /// Builds the prior from joint positions of library frames (any skeleton, any facing).
+    pub fn from_joint_positions(frames: &[JointPositions]) -> Result<PosePrior, PriorError> {
+        if frames.is_empty() {
+            return Err(PriorError::Empty);
+        }
+        for (i, f) in frames.iter().enumerate() {
+            let lat = (f.get(Joint::HipL) - f.get(Joint::HipR))
+                + (f.get(Joint::ShoulderL) - f.get(Joint::ShoulderR));
+            if !f.is_finite() || lat.xz().norm() < 1e-6 {
+                return Err(PriorError::BadPose(i));
+            }
+        }
+        let mut bone_lengths = [0.0; JOINT_COUNT];
+        for j in Joint::ALL.into_iter().skip(1) {
+            let parent = j.parent().unwrap_or(Joint::Pelvis);
+            bone_lengths[j.index()] = frames
+                .iter()
+                .map(|f| (f.get(j) - f.get(parent)).norm())
+                .sum::<f64>()
+                / frames.len() as f64;
+        }
+        // Symmetric body: average left and right.
+        for j in Joint::ALL {
+            let m = j.mirror();
+            if m != j {
+                let avg = (bone_lengths[j.index()] + bone_lengths[m.index()]) / 2.0;
+                bone_lengths[j.index()] = avg;
+                bone_lengths[m.index()] = avg;
+            }
+        }
+        // Thin long captures first, then keep a spread-out subset.
+        let stride = frames.len().div_ceil(20_000).max(1);
+        let all: Vec<JointPositions> = frames
+            .iter()
+            .step_by(stride)
+            .map(|f| relength(&canonical(f), &bone_lengths))
+            .collect();
+        let poses = farthest_point_subset(&all, MAX_INDEXED_POSES);
+        let mut views = Vec::with_capacity(poses.len() * YAW_STEPS);
+        for (pi, p) in poses.iter().enumerate() {
+            for k in 0..YAW_STEPS {
+                let yaw = k as f64 * std::f64::consts::TAU / YAW_STEPS as f64;
+                let segs = view_segments(&turned(p, yaw));
+                let Some((centre, radius)) = centroid_and_radius(&segs) else {
+                    continue;
+                };
+                views.push(View {
+                    pose: pi,
+                    yaw,
+                    centre,
+                    radius,
+                    field: distance_field(&segs, &centre, radius),
+                });
+            }
+        }
+        Ok(PosePrior {
+            bone_lengths,
+            poses,
+            views,
+        })
+    }
+
+    /// The views whose descriptor is nearest a drawing's, best first.
+    pub fn nearest_views(&self, field: &[f32; GRID * GRID], k: usize) -> Vec<(usize, f32)> {
+        let mut scored: Vec<(usize, f32)> = self
+            .views
+            .iter()
+            .enumerate()
+            .map(|(i, v)| {
+                let d: f32 = v
+                    .field
+                    .iter()
+                    .zip(field.iter())
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum();
+                (i, d)
+            })
+            .collect();
+        let k = k.min(scored.len());
+        if k == 0 {
+            return Vec::new();
+        }
+        scored.select_nth_unstable_by(k - 1, |a, b| a.1.total_cmp(&b.1));
+        scored.truncate(k);
+        scored.sort_by(|a, b| a.1.total_cmp(&b.1));
+        scored
+    }
+
+    /// Mean joint distance (metres) from a pose, in any frame, to its nearest library pose.
+    pub fn distance_to_library(&self, p: &JointPositions) -> f64 {
+        let c = relength(&canonical(p), &self.bone_lengths);
+        self.poses
+            .iter()
+            .map(|q| c.mean_distance(q))
+            .fold(f64::INFINITY, f64::min)
+    }
+}
+
+/// Greedy farthest-point sampling by mean joint distance, starting from the first pose.
+fn farthest_point_subset(all: &[JointPositions], max: usize) -> Vec<JointPositions> {
+    if all.len() <= max {
+        return all.to_vec();
+    }
+    let mut chosen = vec![all[0]];
+    let mut dist: Vec<f64> = all.iter().map(|p| p.mean_distance(&all[0])).collect();
+    while chosen.len() < max {
+        let (best, _) =
+            dist.iter().enumerate().fold(
+                (0, -1.0),
+                |acc, (i, &d)| if d > acc.1 { (i, d) } else { acc },
+            );
+        let pick = all[best];
+        chosen.push(pick);
+        for (d, p) in dist.iter_mut().zip(all) {
+            *d = d.min(p.mean_distance(&pick));
+        }
+    }
+    chosen
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synthetic;
+    use ekonte_motion::Skeleton;
+
+    #[test]
+    fn canonical_frame_faces_plus_z_with_left_on_plus_x() {
+        let rest = Skeleton::standard().rest_positions();
+        let turned_rest = turned(&rest, 1.1);
+        assert!((facing_yaw(&turned_rest) + 1.1).abs() < 1e-9);
+        let back = canonical(&turned_rest);
+        assert!(
+            back.mean_distance(&rest) < 1e-9,
+            "{}",
+            back.mean_distance(&rest)
+        );
+        assert!(back.get(Joint::WristL).x > 0.5);
+    }
+
+    #[test]
+    fn a_library_pose_is_retrieved_from_its_own_drawing_at_its_own_yaw() {
+        let poses = synthetic::poses(300, 7);
+        let prior = PosePrior::from_joint_positions(&poses).expect("prior");
+        assert!(prior.poses.len() <= MAX_INDEXED_POSES);
+        let target = &prior.views[37];
+        let p = turned(&prior.poses[target.pose], target.yaw);
+        // Scale and shift do not matter: draw it 300× larger, flipped into image-like numbers.
+        let segs: Vec<Seg2> = view_segments(&p)
+            .into_iter()
+            .map(|(a, b)| {
+                (
+                    a * 300.0 + Vector2::new(50.0, 9.0),
+                    b * 300.0 + Vector2::new(50.0, 9.0),
+                )
+            })
+            .collect();
+        let (c, r) = centroid_and_radius(&segs).expect("non-degenerate");
+        let best = prior.nearest_views(&distance_field(&segs, &c, r), 3);
+        assert_eq!(best[0].0, 37);
+        assert!(best[0].1 < 1e-6);
+        // A pose's distance to the library is 0 when it is in it, at any yaw and offset.
+        let mut moved = turned(&prior.poses[5], 2.0);
+        for x in moved.0.iter_mut() {
+            *x += Vector3::new(1.0, 2.0, -3.0);
+        }
+        assert!(prior.distance_to_library(&moved) < 1e-9);
+    }
+
+    #[test]
+    fn empty_or_degenerate_priors_are_errors() {
+        assert_eq!(
+            PosePrior::from_joint_positions(&[]).unwrap_err(),
+            PriorError::Empty
+        );
+        assert_eq!(
+            PosePrior::from_joint_positions(&[JointPositions::zeros()]).unwrap_err(),
+            PriorError::BadPose(0)
+        );
+    }
+}

@@ -1,0 +1,529 @@
+//! Strokes to line segments: what a free-hand stick figure says, as straight pieces and head circles.
+//!
+//! Each stroke is thinned (duplicate points dropped, very long strokes resampled), recognised as a
+//! closed head circle when it returns to its start and keeps a steady distance from its centroid,
+//! and otherwise simplified with Ramer–Douglas–Peucker (Ramer 1972; Douglas & Peucker 1973) at a
+//! tolerance relative to the figure's size. The simplified polyline is split at its corners
+//! (turning angle above [`CORNER_DEG`]); pieces that continue one line, within a stroke or across
+//! strokes, are merged, and short hooks at stroke ends (over-shoot, a pen flick) are dropped. A
+//! stroke that carries a `part` label is trusted: it becomes exactly one segment (or circle) of that
+//! part, whatever its shape. Drawing order and direction do not matter.
+
+use crate::sketch::Sketch;
+use ekonte_motion::Part;
+use nalgebra::Vector2;
+
+/// A turn sharper than this (degrees) between two simplified pieces is a corner (a joint).
+pub const CORNER_DEG: f64 = 28.0;
+/// Two pieces whose directions differ by less than this (degrees) may continue one line.
+pub const COLLINEAR_DEG: f64 = 14.0;
+
+/// A straight drawn piece, in image pixels. `part` is set when the stroke was labelled.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LineSegment {
+    pub a: Vector2<f64>,
+    pub b: Vector2<f64>,
+    pub part: Option<Part>,
+}
+
+impl LineSegment {
+    pub fn length(&self) -> f64 {
+        (self.b - self.a).norm()
+    }
+
+    pub fn midpoint(&self) -> Vector2<f64> {
+        (self.a + self.b) / 2.0
+    }
+
+    /// Unit direction a → b (zero for a degenerate segment).
+    pub fn direction(&self) -> Vector2<f64> {
+        let d = self.b - self.a;
+        let n = d.norm();
+        if n > 0.0 {
+            d / n
+        } else {
+            Vector2::zeros()
+        }
+    }
+
+    /// Distance from a point to the segment.
+    pub fn distance_to(&self, p: &Vector2<f64>) -> f64 {
+        point_segment_distance(p, &self.a, &self.b)
+    }
+}
+
+/// A closed stroke read as a head.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HeadCircle {
+    pub centre: Vector2<f64>,
+    pub radius: f64,
+}
+
+/// The drawing of one figure as straight pieces and head circles.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Drawing {
+    pub segments: Vec<LineSegment>,
+    pub circles: Vec<HeadCircle>,
+    /// The larger side of the figure's bounding box, pixels (sets every tolerance).
+    pub extent_px: f64,
+}
+
+/// Distance from `p` to the segment (a, b).
+pub fn point_segment_distance(p: &Vector2<f64>, a: &Vector2<f64>, b: &Vector2<f64>) -> f64 {
+    let d = b - a;
+    let len2 = d.norm_squared();
+    if len2 <= 0.0 {
+        return (p - a).norm();
+    }
+    let t = ((p - a).dot(&d) / len2).clamp(0.0, 1.0);
+    (p - (a + d * t)).norm()
+}
+
+/// Distance from `p` to the infinite line through a and b.
+fn point_line_distance(p: &Vector2<f64>, a: &Vector2<f64>, b: &Vector2<f64>) -> f64 {
+    let d = b - a;
+    let len = d.norm();
+    if len <= 0.0 {
+        return (p - a).norm();
+    }
+    (d.x * (p.y - a.y) - d.y * (p.x - a.x)).abs() / len
+}
+
+/// Ramer–Douglas–Peucker simplification: the subset of `points` (always keeping both ends) such
+/// that every dropped point lies within `epsilon` of the simplified polyline. Iterative, so a
+/// pathological stroke cannot overflow the stack.
+pub fn rdp(points: &[Vector2<f64>], epsilon: f64) -> Vec<Vector2<f64>> {
+    if points.len() < 3 {
+        return points.to_vec();
+    }
+    let mut keep = vec![false; points.len()];
+    keep[0] = true;
+    keep[points.len() - 1] = true;
+    let mut stack = vec![(0usize, points.len() - 1)];
+    while let Some((s, e)) = stack.pop() {
+        if e <= s + 1 {
+            continue;
+        }
+        let (mut best, mut best_d) = (s, -1.0);
+        for i in s + 1..e {
+            let d = point_segment_distance(&points[i], &points[s], &points[e]);
+            if d > best_d {
+                best = i;
+                best_d = d;
+            }
+        }
+        if best_d > epsilon {
+            keep[best] = true;
+            stack.push((s, best));
+            stack.push((best, e));
+        }
+    }
+    points
+        .iter()
+        .zip(keep)
+        .filter_map(|(p, k)| k.then_some(*p))
+        .collect()
+}
+
+/// Drops repeated points and resamples very long strokes to at most `max` points.
+fn thin(points: &[Vector2<f64>], min_step: f64, max: usize) -> Vec<Vector2<f64>> {
+    let mut out: Vec<Vector2<f64>> = Vec::with_capacity(points.len().min(max));
+    for p in points {
+        if out.last().is_none_or(|q| (p - q).norm() >= min_step) {
+            out.push(*p);
+        }
+    }
+    if let (Some(last), Some(kept)) = (points.last(), out.last()) {
+        if last != kept {
+            out.push(*last);
+        }
+    }
+    if out.len() > max {
+        let step = out.len() as f64 / max as f64;
+        let n = out.len();
+        let mut s: Vec<_> = (0..max).map(|i| out[(i as f64 * step) as usize]).collect();
+        s.push(out[n - 1]);
+        out = s;
+    }
+    out
+}
+
+fn path_length(points: &[Vector2<f64>]) -> f64 {
+    points.windows(2).map(|w| (w[1] - w[0]).norm()).sum()
+}
+
+/// A closed stroke whose points keep a steady distance from their centroid is a head circle.
+fn as_circle(points: &[Vector2<f64>], extent: f64) -> Option<HeadCircle> {
+    if points.len() < 6 {
+        return None;
+    }
+    let len = path_length(points);
+    let gap = (points[0] - points[points.len() - 1]).norm();
+    if len < 0.04 * extent || gap > 0.25 * len {
+        return None;
+    }
+    let centre = points.iter().sum::<Vector2<f64>>() / points.len() as f64;
+    let radii: Vec<f64> = points.iter().map(|p| (p - centre).norm()).collect();
+    let mean = radii.iter().sum::<f64>() / radii.len() as f64;
+    if mean <= 0.0 {
+        return None;
+    }
+    let sd = (radii.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / radii.len() as f64).sqrt();
+    // A circle's path is about 2πr; a back-and-forth line is not steady in radius.
+    (sd < 0.3 * mean && len > 4.0 * mean).then_some(HeadCircle {
+        centre,
+        radius: mean,
+    })
+}
+
+/// The two extreme points of a point set along its principal axis.
+fn principal_extremes(points: &[Vector2<f64>]) -> (Vector2<f64>, Vector2<f64>) {
+    let n = points.len() as f64;
+    let c = points.iter().sum::<Vector2<f64>>() / n;
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in points {
+        let d = p - c;
+        sxx += d.x * d.x;
+        sxy += d.x * d.y;
+        syy += d.y * d.y;
+    }
+    let angle = 0.5 * (2.0 * sxy).atan2(sxx - syy);
+    let axis = Vector2::new(angle.cos(), angle.sin());
+    let (mut lo, mut hi) = (points[0], points[0]);
+    let (mut tlo, mut thi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for p in points {
+        let t = (p - c).dot(&axis);
+        if t < tlo {
+            tlo = t;
+            lo = *p;
+        }
+        if t > thi {
+            thi = t;
+            hi = *p;
+        }
+    }
+    // Keep the drawing direction (first point's end first).
+    if (points[0] - hi).norm() < (points[0] - lo).norm() {
+        (hi, lo)
+    } else {
+        (lo, hi)
+    }
+}
+
+fn angle_between(u: &Vector2<f64>, v: &Vector2<f64>) -> f64 {
+    u.dot(v).clamp(-1.0, 1.0).acos().to_degrees()
+}
+
+/// Splits a simplified polyline at its corners and merges pieces that go on in one direction.
+fn polyline_pieces(verts: &[Vector2<f64>], extent: f64) -> Vec<(Vector2<f64>, Vector2<f64>)> {
+    let mut pieces: Vec<(Vector2<f64>, Vector2<f64>)> = verts
+        .windows(2)
+        .filter(|w| (w[1] - w[0]).norm() > 1e-9)
+        .map(|w| (w[0], w[1]))
+        .collect();
+    // Merge consecutive pieces that turn less than a corner.
+    let mut merged: Vec<(Vector2<f64>, Vector2<f64>)> = Vec::new();
+    for p in pieces.drain(..) {
+        if let Some(last) = merged.last_mut() {
+            let u = (last.1 - last.0).normalize();
+            let v = (p.1 - p.0).normalize();
+            if angle_between(&u, &v) < CORNER_DEG {
+                last.1 = p.1;
+                continue;
+            }
+        }
+        merged.push(p);
+    }
+    // Hooks at the ends (a flick of the pen, over-shoot back along the line) are dropped.
+    let hook = 0.05 * extent;
+    while merged.len() > 1 && (merged[0].1 - merged[0].0).norm() < hook {
+        merged.remove(0);
+    }
+    while merged.len() > 1
+        && (merged[merged.len() - 1].1 - merged[merged.len() - 1].0).norm() < hook
+    {
+        merged.pop();
+    }
+    // A tiny interior piece between two corners: join its neighbours at its midpoint.
+    let mut i = 1;
+    while i + 1 < merged.len() {
+        if (merged[i].1 - merged[i].0).norm() < hook {
+            let mid = (merged[i].0 + merged[i].1) / 2.0;
+            merged[i - 1].1 = mid;
+            merged[i + 1].0 = mid;
+            merged.remove(i);
+        } else {
+            i += 1;
+        }
+    }
+    merged
+}
+
+/// Merges pairs of unlabelled segments that continue one line (nearly collinear, ends close, not
+/// overlapping much), until none is left.
+fn merge_continuations(segments: &mut Vec<LineSegment>, extent: f64) {
+    let gap_tol = 0.06 * extent;
+    let off_tol = 0.03 * extent;
+    loop {
+        let mut found = None;
+        'outer: for i in 0..segments.len() {
+            for j in i + 1..segments.len() {
+                let (s, t) = (&segments[i], &segments[j]);
+                if s.part.is_some() || t.part.is_some() {
+                    continue;
+                }
+                if angle_between(&s.direction(), &t.direction()) > COLLINEAR_DEG
+                    && angle_between(&s.direction(), &(-t.direction())) > COLLINEAR_DEG
+                {
+                    continue;
+                }
+                let ends = [(s.a, t.a), (s.a, t.b), (s.b, t.a), (s.b, t.b)];
+                let gap = ends
+                    .iter()
+                    .map(|(p, q)| (p - q).norm())
+                    .fold(f64::INFINITY, f64::min);
+                if gap > gap_tol {
+                    continue;
+                }
+                if point_line_distance(&t.a, &s.a, &s.b) > off_tol
+                    || point_line_distance(&t.b, &s.a, &s.b) > off_tol
+                {
+                    continue;
+                }
+                // The merged line must be longer than either piece (they continue, not overlap).
+                let pts = [s.a, s.b, t.a, t.b];
+                let (a, b) = principal_extremes(&pts);
+                let merged = (b - a).norm();
+                if merged < 0.9 * (s.length() + t.length()) {
+                    continue;
+                }
+                found = Some((i, j, a, b));
+                break 'outer;
+            }
+        }
+        match found {
+            Some((i, j, a, b)) => {
+                segments[i] = LineSegment { a, b, part: None };
+                segments.remove(j);
+            }
+            None => return,
+        }
+    }
+}
+
+/// Reads the sketch's strokes as straight segments and head circles.
+pub fn extract(sketch: &Sketch) -> Drawing {
+    let extent = sketch.extent_px().max(1.0);
+    let eps = (0.03 * extent).max(1.5);
+    let mut segments = Vec::new();
+    let mut circles = Vec::new();
+    let mut labelled: Vec<(Part, Vec<Vector2<f64>>)> = Vec::new();
+    for stroke in &sketch.strokes {
+        let pts = thin(&stroke.points, 0.25, 4000);
+        if let Some(part) = stroke.part {
+            match labelled.iter_mut().find(|(p, _)| *p == part) {
+                Some((_, all)) => all.extend(pts),
+                None => labelled.push((part, pts)),
+            }
+            continue;
+        }
+        if pts.len() < 2 || path_length(&pts) < 0.04 * extent {
+            continue; // a dot or a speck
+        }
+        if let Some(c) = as_circle(&pts, extent) {
+            circles.push(c);
+            continue;
+        }
+        let verts = rdp(&pts, eps);
+        for (a, b) in polyline_pieces(&verts, extent) {
+            segments.push(LineSegment { a, b, part: None });
+        }
+    }
+    merge_continuations(&mut segments, extent);
+    for (part, pts) in labelled {
+        if pts.len() < 2 {
+            continue;
+        }
+        if part == Part::Head {
+            if let Some(c) = as_circle(&pts, extent) {
+                circles.push(c);
+                continue;
+            }
+        }
+        let (a, b) = principal_extremes(&pts);
+        if (b - a).norm() > 1e-6 {
+            segments.push(LineSegment {
+                a,
+                b,
+                part: Some(part),
+            });
+        }
+    }
+    Drawing {
+        segments,
+        circles,
+        extent_px: extent,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sketch::Stroke;
+
+    fn v(x: f64, y: f64) -> Vector2<f64> {
+        Vector2::new(x, y)
+    }
+
+    fn sketch(strokes: Vec<Vec<Vector2<f64>>>) -> Sketch {
+        Sketch::new(
+            800.0,
+            600.0,
+            40.0,
+            strokes
+                .into_iter()
+                .map(|points| Stroke { points, part: None })
+                .collect(),
+        )
+        .expect("valid sketch")
+    }
+
+    /// Points along a polyline every `step` px, with a deterministic sideways wobble.
+    fn dense(verts: &[Vector2<f64>], step: f64, wobble: f64) -> Vec<Vector2<f64>> {
+        let mut out = Vec::new();
+        let mut k = 0usize;
+        for w in verts.windows(2) {
+            let d = w[1] - w[0];
+            let n = (d.norm() / step).ceil().max(1.0) as usize;
+            let perp = v(-d.y, d.x).normalize();
+            for i in 0..n {
+                k += 1;
+                let off = wobble * ((k as f64) * 1.7).sin();
+                out.push(w[0] + d * (i as f64 / n as f64) + perp * off);
+            }
+        }
+        out.push(*verts.last().expect("non-empty"));
+        out
+    }
+
+    fn near(p: Vector2<f64>, q: Vector2<f64>, tol: f64) -> bool {
+        (p - q).norm() < tol
+    }
+
+    fn has_segment(d: &Drawing, a: Vector2<f64>, b: Vector2<f64>, tol: f64) -> bool {
+        d.segments.iter().any(|s| {
+            (near(s.a, a, tol) && near(s.b, b, tol)) || (near(s.a, b, tol) && near(s.b, a, tol))
+        })
+    }
+
+    #[test]
+    fn rdp_keeps_corners_and_drops_collinear_points() {
+        let pts = vec![
+            v(0.0, 0.0),
+            v(1.0, 0.01),
+            v(2.0, 0.0),
+            v(2.0, 1.0),
+            v(2.0, 2.0),
+        ];
+        let s = rdp(&pts, 0.1);
+        assert_eq!(s, vec![v(0.0, 0.0), v(2.0, 0.0), v(2.0, 2.0)]);
+    }
+
+    #[test]
+    fn an_arm_drawn_as_one_bent_stroke_is_two_segments() {
+        // shoulder → elbow → wrist, wobbly, drawn in one go, plus a torso so the figure is big enough.
+        let (sh, el, wr) = (v(300.0, 200.0), v(380.0, 260.0), v(460.0, 200.0));
+        let d = extract(&sketch(vec![
+            dense(&[sh, el, wr], 3.0, 1.5),
+            dense(&[v(300.0, 150.0), v(300.0, 400.0)], 3.0, 0.0),
+        ]));
+        assert_eq!(d.segments.len(), 3, "{:?}", d.segments);
+        assert!(has_segment(&d, sh, el, 8.0), "{:?}", d.segments);
+        assert!(has_segment(&d, el, wr, 8.0), "{:?}", d.segments);
+        // Drawn backwards, the same pieces come out.
+        let d2 = extract(&sketch(vec![
+            dense(&[wr, el, sh], 3.0, 1.5),
+            dense(&[v(300.0, 400.0), v(300.0, 150.0)], 3.0, 0.0),
+        ]));
+        assert!(has_segment(&d2, sh, el, 8.0) && has_segment(&d2, el, wr, 8.0));
+    }
+
+    #[test]
+    fn a_line_drawn_in_two_strokes_is_merged_and_a_hook_is_dropped() {
+        let d = extract(&sketch(vec![
+            dense(&[v(100.0, 100.0), v(100.0, 240.0)], 4.0, 0.5),
+            // continues the line after a small gap, drawn the other way, with a flick at its end
+            dense(
+                &[v(101.0, 400.0), v(100.0, 250.0), v(108.0, 246.0)],
+                4.0,
+                0.5,
+            ),
+        ]));
+        assert_eq!(d.segments.len(), 1, "{:?}", d.segments);
+        assert!(
+            has_segment(&d, v(100.0, 100.0), v(101.0, 400.0), 6.0),
+            "{:?}",
+            d.segments
+        );
+    }
+
+    #[test]
+    fn a_closed_stroke_is_a_head_circle() {
+        let circle: Vec<_> = (0..=40)
+            .map(|i| {
+                let t = i as f64 / 40.0 * std::f64::consts::TAU;
+                v(
+                    400.0 + 30.0 * t.cos(),
+                    100.0 + 30.0 * t.sin() + 1.5 * (5.0 * t).sin(),
+                )
+            })
+            .collect();
+        let d = extract(&sketch(vec![
+            circle,
+            dense(&[v(400.0, 130.0), v(400.0, 330.0)], 4.0, 0.0),
+        ]));
+        assert_eq!(d.circles.len(), 1);
+        assert!(near(d.circles[0].centre, v(400.0, 100.0), 2.0));
+        assert!((d.circles[0].radius - 30.0).abs() < 3.0);
+        assert_eq!(d.segments.len(), 1);
+    }
+
+    #[test]
+    fn a_labelled_stroke_is_one_segment_of_that_part() {
+        let s = Sketch::new(
+            800.0,
+            600.0,
+            40.0,
+            vec![
+                Stroke {
+                    points: dense(
+                        &[v(300.0, 200.0), v(380.0, 260.0), v(460.0, 200.0)],
+                        3.0,
+                        0.0,
+                    ),
+                    part: Some(Part::UpperArmL),
+                },
+                Stroke {
+                    points: vec![v(300.0, 150.0), v(300.0, 400.0)],
+                    part: None,
+                },
+            ],
+        )
+        .expect("valid");
+        let d = extract(&s);
+        let labelled: Vec<_> = d.segments.iter().filter(|s| s.part.is_some()).collect();
+        assert_eq!(labelled.len(), 1);
+        assert_eq!(labelled[0].part, Some(Part::UpperArmL));
+        assert!((labelled[0].length() - 160.0).abs() < 1.0);
+    }
+
+    #[test]
+    fn crossing_lines_are_not_merged() {
+        let d = extract(&sketch(vec![
+            vec![v(100.0, 100.0), v(300.0, 300.0)],
+            vec![v(100.0, 300.0), v(300.0, 100.0)],
+            vec![v(100.0, 310.0), v(300.0, 330.0)],
+        ]));
+        assert_eq!(d.segments.len(), 3);
+    }
+}

@@ -1,0 +1,354 @@
+//! The sketch contract (ARCHITECTURE.md, "JSON shapes"): one figure's free-hand strokes on a panel,
+//! and its validation.
+//!
+//! `{"width": W, "height": H, "camera": {"fov_y_deg": 40}, "strokes": [{"points": [[x, y, …], …],
+//! "part": "forearm_l"?}, …]}` — a point may carry more numbers after x and y (pressure, time); they
+//! are ignored. Validation turns the raw JSON into a [`Sketch`] whose every number is finite and whose
+//! size is bounded, or into a [`SketchError`] that says what was wrong; estimation never sees
+//! unvalidated input.
+
+use crate::camera::{Camera, DEFAULT_FOV_Y_DEG};
+use ekonte_motion::Part;
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+
+/// At most this many points over all strokes of one figure (a hand-drawn figure has hundreds).
+pub const MAX_POINTS: usize = 100_000;
+/// At most this many strokes in one figure.
+pub const MAX_STROKES: usize = 500;
+/// The smallest figure (largest side of the strokes' bounding box, pixels) that can be read.
+pub const MIN_FIGURE_PX: f64 = 16.0;
+/// The largest image side accepted, pixels.
+pub const MAX_IMAGE_PX: f64 = 100_000.0;
+
+/// Everything that can be wrong with a sketch.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SketchError {
+    #[error("invalid sketch JSON at line {line}, column {column}: {message}")]
+    Json {
+        line: usize,
+        column: usize,
+        message: String,
+    },
+    #[error("image size must be positive and at most {MAX_IMAGE_PX} px, got {width} × {height}")]
+    ImageSize { width: f64, height: f64 },
+    #[error("camera.fov_y_deg must be between 1 and 170 degrees, got {0}")]
+    FieldOfView(f64),
+    #[error("the sketch has no strokes")]
+    NoStrokes,
+    #[error("the sketch has {count} strokes; at most {MAX_STROKES} are accepted")]
+    TooManyStrokes { count: usize },
+    #[error("stroke {stroke} has no points")]
+    EmptyStroke { stroke: usize },
+    #[error("stroke {stroke}, point {point}: a point needs at least two numbers [x, y]")]
+    ShortPoint { stroke: usize, point: usize },
+    #[error("stroke {stroke}, point {point}: coordinates must be finite numbers")]
+    NonFinite { stroke: usize, point: usize },
+    #[error("the sketch has {count} points; at most {MAX_POINTS} are accepted")]
+    TooManyPoints { count: usize },
+    #[error("stroke {stroke}: unknown part `{name}` (expected one of torso, head, upper_arm_l, forearm_l, upper_arm_r, forearm_r, thigh_l, shin_l, thigh_r, shin_r)")]
+    UnknownPart { stroke: usize, name: String },
+    #[error("the figure is {extent_px:.1} px across; at least {MIN_FIGURE_PX} px is needed to read it (a single dot or a scribble is not a figure)")]
+    TooSmall { extent_px: f64 },
+    #[error("no body could be read from the strokes: {0}")]
+    Unreadable(String),
+}
+
+impl SketchError {
+    fn from_json(err: &serde_json::Error) -> Self {
+        SketchError::Json {
+            line: err.line(),
+            column: err.column(),
+            message: err.to_string(),
+        }
+    }
+}
+
+/// The sketch JSON as it arrives, before validation.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct SketchJson {
+    pub width: f64,
+    pub height: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub camera: Option<CameraJson>,
+    pub strokes: Vec<StrokeJson>,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct CameraJson {
+    #[serde(default = "default_fov")]
+    pub fov_y_deg: f64,
+}
+
+fn default_fov() -> f64 {
+    DEFAULT_FOV_Y_DEG
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct StrokeJson {
+    pub points: Vec<Vec<f64>>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub part: Option<String>,
+}
+
+/// One validated free-hand stroke: image points in drawing order, and the part it was labelled with.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Stroke {
+    pub points: Vec<Vector2<f64>>,
+    pub part: Option<Part>,
+}
+
+/// A validated sketch of one figure.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Sketch {
+    pub width: f64,
+    pub height: f64,
+    pub fov_y_deg: f64,
+    pub strokes: Vec<Stroke>,
+}
+
+impl Sketch {
+    /// Parses and validates the contract's JSON. JSON errors carry the line and column.
+    pub fn from_json_str(text: &str) -> Result<Sketch, SketchError> {
+        let raw: SketchJson = serde_json::from_str(text).map_err(|e| SketchError::from_json(&e))?;
+        Sketch::validate(raw)
+    }
+
+    /// Validates a sketch that arrived as JSON (for instance through a REST body).
+    pub fn validate(raw: SketchJson) -> Result<Sketch, SketchError> {
+        let fov = raw.camera.map_or(DEFAULT_FOV_Y_DEG, |c| c.fov_y_deg);
+        if raw.strokes.len() > MAX_STROKES {
+            return Err(SketchError::TooManyStrokes {
+                count: raw.strokes.len(),
+            });
+        }
+        let count: usize = raw.strokes.iter().map(|s| s.points.len()).sum();
+        if count > MAX_POINTS {
+            return Err(SketchError::TooManyPoints { count });
+        }
+        let mut strokes = Vec::with_capacity(raw.strokes.len());
+        for (si, s) in raw.strokes.into_iter().enumerate() {
+            let part = match s.part {
+                None => None,
+                Some(name) => Some(
+                    Part::from_name(&name).ok_or(SketchError::UnknownPart { stroke: si, name })?,
+                ),
+            };
+            let mut points = Vec::with_capacity(s.points.len());
+            for (pi, p) in s.points.iter().enumerate() {
+                if p.len() < 2 {
+                    return Err(SketchError::ShortPoint {
+                        stroke: si,
+                        point: pi,
+                    });
+                }
+                points.push(Vector2::new(p[0], p[1]));
+            }
+            strokes.push(Stroke { points, part });
+        }
+        Sketch::new(raw.width, raw.height, fov, strokes)
+    }
+
+    /// Builds a sketch from strokes in memory, with the same checks as [`Sketch::validate`].
+    pub fn new(
+        width: f64,
+        height: f64,
+        fov_y_deg: f64,
+        strokes: Vec<Stroke>,
+    ) -> Result<Sketch, SketchError> {
+        let size_ok = |v: f64| v.is_finite() && v > 0.0 && v <= MAX_IMAGE_PX;
+        if !size_ok(width) || !size_ok(height) {
+            return Err(SketchError::ImageSize { width, height });
+        }
+        if !(fov_y_deg.is_finite() && (1.0..=170.0).contains(&fov_y_deg)) {
+            return Err(SketchError::FieldOfView(fov_y_deg));
+        }
+        if strokes.is_empty() {
+            return Err(SketchError::NoStrokes);
+        }
+        if strokes.len() > MAX_STROKES {
+            return Err(SketchError::TooManyStrokes {
+                count: strokes.len(),
+            });
+        }
+        let count: usize = strokes.iter().map(|s| s.points.len()).sum();
+        if count > MAX_POINTS {
+            return Err(SketchError::TooManyPoints { count });
+        }
+        // Points may lie a little outside the image (a limb drawn over the edge), not arbitrarily far.
+        let limit = 10.0 * width.max(height);
+        for (si, s) in strokes.iter().enumerate() {
+            if s.points.is_empty() {
+                return Err(SketchError::EmptyStroke { stroke: si });
+            }
+            for (pi, p) in s.points.iter().enumerate() {
+                if !(p.x.is_finite() && p.y.is_finite()) || p.x.abs() > limit || p.y.abs() > limit {
+                    return Err(SketchError::NonFinite {
+                        stroke: si,
+                        point: pi,
+                    });
+                }
+            }
+        }
+        let sketch = Sketch {
+            width,
+            height,
+            fov_y_deg,
+            strokes,
+        };
+        let extent = sketch.extent_px();
+        if extent < MIN_FIGURE_PX {
+            return Err(SketchError::TooSmall { extent_px: extent });
+        }
+        Ok(sketch)
+    }
+
+    /// The sketch's camera.
+    pub fn camera(&self) -> Camera {
+        Camera::new(self.width, self.height, self.fov_y_deg)
+    }
+
+    /// The larger side of the bounding box of all points, pixels.
+    pub fn extent_px(&self) -> f64 {
+        let (lo, hi) = self.bounds();
+        (hi - lo).max()
+    }
+
+    /// Bounding box (min, max) of all points.
+    pub fn bounds(&self) -> (Vector2<f64>, Vector2<f64>) {
+        let mut lo = Vector2::repeat(f64::INFINITY);
+        let mut hi = Vector2::repeat(f64::NEG_INFINITY);
+        for p in self.strokes.iter().flat_map(|s| s.points.iter()) {
+            lo = lo.inf(p);
+            hi = hi.sup(p);
+        }
+        if lo.x > hi.x {
+            return (Vector2::zeros(), Vector2::zeros());
+        }
+        (lo, hi)
+    }
+
+    /// The contract's JSON form.
+    pub fn to_json(&self) -> SketchJson {
+        SketchJson {
+            width: self.width,
+            height: self.height,
+            camera: Some(CameraJson {
+                fov_y_deg: self.fov_y_deg,
+            }),
+            strokes: self
+                .strokes
+                .iter()
+                .map(|s| StrokeJson {
+                    points: s.points.iter().map(|p| vec![p.x, p.y]).collect(),
+                    part: s.part.map(|p| p.name().to_string()),
+                })
+                .collect(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn ok_json() -> String {
+        r#"{"width": 800, "height": 600, "camera": {"fov_y_deg": 40},
+            "strokes": [{"points": [[400, 100, 0.5, 12], [400, 300]], "part": "torso"},
+                        {"points": [[400, 300], [380, 450]]}]}"#
+            .to_string()
+    }
+
+    #[test]
+    fn parses_the_contract_and_ignores_extra_point_numbers() {
+        let s = Sketch::from_json_str(&ok_json()).expect("valid");
+        assert_eq!(s.strokes.len(), 2);
+        assert_eq!(s.strokes[0].part, Some(Part::Torso));
+        assert_eq!(s.strokes[1].part, None);
+        assert_eq!(s.strokes[0].points[0], Vector2::new(400.0, 100.0));
+        assert!((s.extent_px() - 350.0).abs() < 1e-9);
+        // The camera is optional and defaults to 40°.
+        let no_cam = ok_json().replace(r#""camera": {"fov_y_deg": 40},"#, "");
+        assert_eq!(
+            Sketch::from_json_str(&no_cam).expect("valid").fov_y_deg,
+            40.0
+        );
+    }
+
+    #[test]
+    fn json_errors_carry_line_and_column() {
+        let err = Sketch::from_json_str("{\n  \"width\": 800,\n  \"height\": oops}").unwrap_err();
+        match err {
+            SketchError::Json { line, column, .. } => {
+                assert_eq!(line, 3);
+                assert!(column > 10, "{column}");
+            }
+            other => panic!("expected a JSON error, got {other:?}"),
+        }
+    }
+
+    #[test]
+    fn bad_sketches_get_clear_errors() {
+        let stroke = |pts: Vec<(f64, f64)>| Stroke {
+            points: pts.into_iter().map(|(x, y)| Vector2::new(x, y)).collect(),
+            part: None,
+        };
+        assert_eq!(
+            Sketch::new(800.0, 600.0, 40.0, vec![]),
+            Err(SketchError::NoStrokes)
+        );
+        let dot = Sketch::new(800.0, 600.0, 40.0, vec![stroke(vec![(5.0, 5.0)])]);
+        assert!(matches!(dot, Err(SketchError::TooSmall { .. })), "{dot:?}");
+        let tiny = Sketch::new(
+            800.0,
+            600.0,
+            40.0,
+            vec![stroke(vec![(5.0, 5.0), (9.0, 12.0)])],
+        );
+        assert!(matches!(tiny, Err(SketchError::TooSmall { .. })));
+        let nan = Sketch::new(
+            800.0,
+            600.0,
+            40.0,
+            vec![stroke(vec![(5.0, 5.0), (f64::NAN, 100.0)])],
+        );
+        assert_eq!(
+            nan,
+            Err(SketchError::NonFinite {
+                stroke: 0,
+                point: 1
+            })
+        );
+        let huge = Sketch::new(
+            800.0,
+            600.0,
+            40.0,
+            vec![stroke(vec![(0.0, 0.0); MAX_POINTS + 1])],
+        );
+        assert_eq!(
+            huge,
+            Err(SketchError::TooManyPoints {
+                count: MAX_POINTS + 1
+            })
+        );
+        assert!(matches!(
+            Sketch::new(0.0, 600.0, 40.0, vec![stroke(vec![(0.0, 0.0)])]),
+            Err(SketchError::ImageSize { .. })
+        ));
+        assert!(matches!(
+            Sketch::new(800.0, 600.0, 0.0, vec![stroke(vec![(0.0, 0.0)])]),
+            Err(SketchError::FieldOfView(_))
+        ));
+        let unknown = ok_json().replace("torso", "tail");
+        let err = Sketch::from_json_str(&unknown).unwrap_err();
+        assert!(err.to_string().contains("unknown part `tail`"), "{err}");
+        let short = ok_json().replace("[400, 300]]", "[400]]");
+        assert!(matches!(
+            Sketch::from_json_str(&short),
+            Err(SketchError::ShortPoint {
+                stroke: 0,
+                point: 1
+            })
+        ));
+    }
+}
