@@ -4,16 +4,22 @@ use clap::{Parser, Subcommand};
 
 mod motion_cmd;
 mod pose_cmd;
+mod serve_cmd;
 
 #[derive(Parser)]
 #[command(name = "ekonte", version, about = "Storyboards whose stick figures come alive")]
 struct Cli {
+    /// Log format: `text` or `json`.
+    #[arg(long, env = "EKONTE_LOG_FORMAT", default_value = "text", global = true)]
+    log_format: String,
     #[command(subcommand)]
     command: Command,
 }
 
 #[derive(Subcommand)]
 enum Command {
+    /// Serve the API and the web client.
+    Serve(ekonte_server::ServeSettings),
     /// Motion library tools: import, segment, export, in-between.
     #[command(subcommand)]
     Motion(motion_cmd::MotionCommand),
@@ -22,9 +28,24 @@ enum Command {
     Pose(pose_cmd::PoseCommand),
 }
 
+fn init_logging(format: &str) {
+    use tracing_subscriber::EnvFilter;
+    let filter = EnvFilter::try_from_env("EKONTE_LOG").unwrap_or_else(|_| EnvFilter::new("info,sqlx=warn"));
+    let builder = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    if format == "json" {
+        builder.json().init();
+    } else {
+        builder.init();
+    }
+}
+
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Serve(settings) => {
+            init_logging(&cli.log_format);
+            serve_cmd::run(settings)
+        }
         Command::Motion(cmd) => motion_cmd::run(cmd),
         Command::Pose(cmd) => pose_cmd::run(cmd),
     };

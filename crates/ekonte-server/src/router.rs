@@ -1,0 +1,116 @@
+//! Every route on one screen. Routes are declared through utoipa-axum, so the OpenAPI document at
+//! `/api/v1/openapi.json` is generated from the same declarations the router serves.
+
+use crate::error::ApiError;
+use crate::extract::JSON_LIMIT;
+use crate::handlers::{accounts, boards, projects};
+use crate::AppState;
+use axum::extract::{DefaultBodyLimit, State};
+use axum::http::{HeaderName, Request};
+use axum::response::IntoResponse;
+use axum::routing::get;
+use axum::{Json, Router};
+use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetRequestIdLayer};
+use tower_http::trace::TraceLayer;
+use utoipa::OpenApi;
+use utoipa_axum::router::OpenApiRouter;
+use utoipa_axum::routes;
+
+#[derive(OpenApi)]
+#[openapi(
+    info(title = "ekonte", description = "Storyboards whose stick figures come alive: the REST API."),
+    tags(
+        (name = "accounts"), (name = "projects"), (name = "characters"), (name = "statuses"),
+        (name = "storyboards"), (name = "panels"), (name = "figures"), (name = "timeline")
+    )
+)]
+struct ApiDoc;
+
+/// The API's routes, relative to `/api/v1`, with their OpenAPI description.
+fn api() -> OpenApiRouter<AppState> {
+    OpenApiRouter::new()
+        .routes(routes!(accounts::register))
+        .routes(routes!(accounts::login))
+        .routes(routes!(accounts::logout))
+        .routes(routes!(accounts::change_password))
+        .routes(routes!(accounts::me, accounts::update_me))
+        .routes(routes!(accounts::list_tokens, accounts::create_token))
+        .routes(routes!(accounts::revoke_token))
+        .routes(routes!(projects::list_projects, projects::create_project))
+        .routes(routes!(projects::get_project, projects::update_project, projects::delete_project))
+        .routes(routes!(projects::list_members, projects::add_member))
+        .routes(routes!(projects::set_role, projects::remove_member))
+        .routes(routes!(projects::list_characters, projects::create_character))
+        .routes(routes!(projects::get_character, projects::update_character, projects::delete_character))
+        .routes(routes!(projects::list_statuses, projects::create_status))
+        .routes(routes!(projects::update_status, projects::delete_status))
+        .routes(routes!(boards::list_storyboards, boards::create_storyboard))
+        .routes(routes!(boards::get_storyboard, boards::rename_storyboard, boards::delete_storyboard))
+        .routes(routes!(boards::list_panels, boards::create_panel))
+        .routes(routes!(boards::get_panel, boards::update_panel, boards::delete_panel))
+        .routes(routes!(boards::move_panel))
+        .routes(routes!(boards::set_panel_status))
+        .routes(routes!(boards::status_history))
+        .routes(routes!(boards::list_figures))
+        .routes(routes!(boards::get_figure, boards::put_figure, boards::delete_figure))
+        .routes(routes!(boards::choose_alternative))
+        .routes(routes!(boards::list_clips, boards::create_clip))
+        .routes(routes!(boards::get_clip, boards::update_clip, boards::delete_clip))
+}
+
+/// The OpenAPI document, with paths as served (under `/api/v1`).
+pub fn api_doc() -> utoipa::openapi::OpenApi {
+    let (_, doc) = with_doc().split_for_parts();
+    doc
+}
+
+fn with_doc() -> OpenApiRouter<AppState> {
+    let mut doc = ApiDoc::openapi();
+    doc.info.version = env!("CARGO_PKG_VERSION").to_string();
+    OpenApiRouter::with_openapi(doc).nest("/api/v1", api())
+}
+
+async fn openapi_json(State(doc): State<std::sync::Arc<utoipa::openapi::OpenApi>>) -> impl IntoResponse {
+    Json(doc.as_ref().clone())
+}
+
+async fn healthz(State(state): State<AppState>) -> impl IntoResponse {
+    match state.store.ping().await {
+        Ok(()) => (axum::http::StatusCode::OK, Json(serde_json::json!({"status": "ok"}))).into_response(),
+        Err(e) => {
+            tracing::error!(error = %e, "health check: database unreachable");
+            (axum::http::StatusCode::SERVICE_UNAVAILABLE, Json(serde_json::json!({"status": "database unreachable"})))
+                .into_response()
+        }
+    }
+}
+
+async fn api_not_found() -> ApiError {
+    ApiError::not_found("route")
+}
+
+/// The whole application: API, health check, OpenAPI document and the web client.
+pub fn router(state: AppState) -> Router {
+    let (api_router, doc) = with_doc().split_for_parts();
+    let doc = std::sync::Arc::new(doc);
+    let request_id = HeaderName::from_static("x-request-id");
+    let web_dir = state.settings.web_dir.clone();
+    let index = web_dir.join("index.html");
+    Router::new()
+        .merge(api_router)
+        .route("/api/v1/openapi.json", get(openapi_json).with_state(doc))
+        .route("/api/v1/{*rest}", axum::routing::any(api_not_found))
+        .route("/healthz", get(healthz))
+        .fallback_service(tower_http::services::ServeDir::new(web_dir).fallback(tower_http::services::ServeFile::new(index)))
+        .layer(DefaultBodyLimit::max(JSON_LIMIT))
+        .layer(
+            TraceLayer::new_for_http().make_span_with(|req: &Request<_>| {
+                let id = req.headers().get("x-request-id").and_then(|v| v.to_str().ok()).unwrap_or("-");
+                tracing::info_span!("request", method = %req.method(), path = %req.uri().path(), request_id = %id)
+            })
+            .on_response(tower_http::trace::DefaultOnResponse::new().level(tracing::Level::INFO)),
+        )
+        .layer(PropagateRequestIdLayer::new(request_id.clone()))
+        .layer(SetRequestIdLayer::new(request_id, MakeRequestUuid))
+        .with_state(state)
+}
