@@ -26,8 +26,9 @@
 
 use crate::baselines::{interp, lerp_pose};
 use crate::body::{Joint, JointPositions, Pose, Skeleton, JOINT_COUNT};
+use crate::eigenspace::{Eigenspace, KChoice};
 use crate::ik::{self, place_foot, solve, Leg};
-use nalgebra::{DMatrix, UnitQuaternion, Vector3};
+use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// The rate every library clip is resampled to in the search index.
@@ -107,7 +108,10 @@ pub struct GapReport {
     /// Mean per-joint distance between the keys and the best window's end poses, in metres
     /// (after scaling to the keys' body), or `null` when the library had no window at all.
     pub distance_m: Option<f64>,
+    /// The best window (the one the blend starts from and whose twist the end key takes).
     pub source: Option<SourceWindow>,
+    /// How many near windows were averaged (0 for a fallback).
+    pub windows_blended: usize,
 }
 
 /// Output format of [`inbetween_json`].
@@ -332,8 +336,7 @@ pub struct MotionIndex {
     /// Eigenspace coordinates of `desc` and of `vel`, `dims` per frame.
     coords: Vec<f32>,
     vcoords: Vec<f32>,
-    mean: [f64; DESC],
-    basis: DMatrix<f64>,
+    eigenspace: Option<Eigenspace>,
     dims: usize,
 }
 
@@ -353,8 +356,7 @@ impl MotionIndex {
             root_vel: Vec::new(),
             coords: Vec::new(),
             vcoords: Vec::new(),
-            mean: [0.0; DESC],
-            basis: DMatrix::zeros(0, DESC),
+            eigenspace: None,
             dims: 0,
         };
         for clip in clips {
@@ -407,65 +409,44 @@ impl MotionIndex {
     }
 
     fn fit_eigenspace(&mut self) {
-        let n = self.desc.len();
-        if n == 0 {
+        // Descriptors are finite (forward kinematics of finite poses), so fitting fails only on
+        // an empty index, which then searches nothing.
+        let Ok(es) = Eigenspace::fit(&self.desc, KChoice::Fixed(SEARCH_DIMS)) else {
             return;
-        }
-        let mut mean = [0.0; DESC];
-        for d in &self.desc {
-            for k in 0..DESC {
-                mean[k] += d[k];
-            }
-        }
-        for m in mean.iter_mut() {
-            *m /= n as f64;
-        }
-        let mut cov = DMatrix::<f64>::zeros(DESC, DESC);
-        let mut c = [0.0; DESC];
-        for d in &self.desc {
-            for k in 0..DESC {
-                c[k] = d[k] - mean[k];
-            }
-            for a in 0..DESC {
-                for b in a..DESC {
-                    cov[(a, b)] += c[a] * c[b];
-                }
-            }
-        }
-        for a in 0..DESC {
-            for b in 0..a {
-                cov[(a, b)] = cov[(b, a)];
-            }
-        }
-        cov /= n as f64;
-        let eig = nalgebra::SymmetricEigen::new(cov);
-        let mut order: Vec<usize> = (0..DESC).collect();
-        order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-        let dims = SEARCH_DIMS.min(DESC);
-        let mut basis = DMatrix::zeros(dims, DESC);
-        for (r, &o) in order.iter().take(dims).enumerate() {
-            for k in 0..DESC {
-                basis[(r, k)] = eig.eigenvectors[(k, o)];
-            }
-        }
-        self.mean = mean;
-        self.basis = basis;
-        self.dims = dims;
-        self.coords = Vec::with_capacity(n * dims);
-        self.vcoords = Vec::with_capacity(n * dims);
-        for f in 0..n {
-            let g = self.project(&self.desc[f], true);
-            let v = self.project(&self.vel[f], false);
+        };
+        self.dims = es.k();
+        self.coords = Vec::with_capacity(self.desc.len() * self.dims);
+        self.vcoords = Vec::with_capacity(self.desc.len() * self.dims);
+        for f in 0..self.desc.len() {
+            let g = es.project(&self.desc[f]);
             self.coords.extend(g.iter().map(|&x| x as f32));
+            // Velocities are differences: project them without the mean.
+            let v: Vec<f64> = (0..self.dims)
+                .map(|c| {
+                    es.basis
+                        .column(c)
+                        .iter()
+                        .zip(&self.vel[f])
+                        .map(|(e, v)| e * v)
+                        .sum()
+                })
+                .collect();
             self.vcoords.extend(v.iter().map(|&x| x as f32));
         }
+        self.eigenspace = Some(es);
     }
 
     fn project(&self, d: &[f64; DESC], centre: bool) -> Vec<f64> {
+        let Some(es) = &self.eigenspace else {
+            return Vec::new();
+        };
         (0..self.dims)
-            .map(|r| {
-                (0..DESC)
-                    .map(|k| self.basis[(r, k)] * (d[k] - if centre { self.mean[k] } else { 0.0 }))
+            .map(|c| {
+                es.basis
+                    .column(c)
+                    .iter()
+                    .zip(d.iter().zip(es.mean.iter()))
+                    .map(|(e, (x, m))| e * (x - if centre { *m } else { 0.0 }))
                     .sum()
             })
             .collect()
@@ -534,6 +515,8 @@ pub struct Settings {
     pub weight_displacement: f64,
     pub weight_turn: f64,
     pub weight_warp: f64,
+    /// How many of the best windows are blended (k-nearest-neighbour average; 1 = the best alone).
+    pub blend_windows: usize,
     /// Pin feet during detected contacts.
     pub foot_cleanup: bool,
     /// Contact: ankle within this many body sizes of its clip's floor…
@@ -552,6 +535,7 @@ impl Default for Settings {
             weight_displacement: 2.0,
             weight_turn: 0.5,
             weight_warp: 0.3,
+            blend_windows: 6,
             foot_cleanup: true,
             contact_height: 0.04,
             contact_speed: 0.35,
@@ -656,7 +640,7 @@ pub fn generate(
     for w in 0..keys.len().saturating_sub(1) {
         let (k0, k1) = (&keys[w], &keys[w + 1]);
         let n = (k1.frame - k0.frame) as usize;
-        let choice = search(
+        let choices = search(
             index,
             &k0.joints,
             &k1.joints,
@@ -667,12 +651,11 @@ pub fn generate(
             request.exclude_clips,
             settings,
         );
-        let fits = choice
-            .as_ref()
-            .is_some_and(|c| c.end_distance <= settings.fallback_distance);
-        let (gap_poses, gap_contacts, report) = match (&choice, fits) {
+        let choice = choices.first();
+        let fits = choice.is_some_and(|c| c.end_distance <= settings.fallback_distance);
+        let (gap_poses, gap_contacts, report) = match (choice, fits) {
             (Some(c), true) => {
-                let (p, contact) = blend_window(
+                let (first, first_contact) = blend_window(
                     index,
                     c,
                     k0,
@@ -680,9 +663,34 @@ pub fn generate(
                     n,
                     &skeleton,
                     start_pose.as_ref(),
+                    None,
                     history.as_ref(),
                     settings,
                 );
+                // Blend the other near windows, all made to end on the same end-key pose.
+                let end_pose = first[n];
+                let mut runs = vec![(first, first_contact)];
+                for other in choices.iter().skip(1) {
+                    if other.end_distance > settings.fallback_distance
+                        || other.cost > 4.0 * c.cost + 1e-6
+                    {
+                        continue;
+                    }
+                    runs.push(blend_window(
+                        index,
+                        other,
+                        k0,
+                        k1,
+                        n,
+                        &skeleton,
+                        start_pose.as_ref(),
+                        Some(&end_pose),
+                        history.as_ref(),
+                        settings,
+                    ));
+                }
+                let (p, contact) = average_runs(&runs);
+                let runs_blended = runs.len();
                 let clip = &index.clips[c.clip];
                 (
                     p,
@@ -692,6 +700,7 @@ pub fn generate(
                         to_frame: k1.frame,
                         method: Method::Library,
                         distance_m: Some(c.end_distance * size),
+                        windows_blended: runs_blended,
                         source: Some(SourceWindow {
                             clip: clip.name.clone(),
                             start: c.start,
@@ -711,7 +720,8 @@ pub fn generate(
                         from_frame: k0.frame,
                         to_frame: k1.frame,
                         method: Method::InterpFallback,
-                        distance_m: choice.as_ref().map(|c| c.end_distance * size),
+                        distance_m: choice.map(|c| c.end_distance * size),
+                        windows_blended: 0,
                         source: None,
                     },
                 )
@@ -765,9 +775,9 @@ fn search(
     history: Option<&History>,
     exclude: &[usize],
     settings: &Settings,
-) -> Option<Choice> {
+) -> Vec<Choice> {
     if index.frames() == 0 || n == 0 {
-        return None;
+        return Vec::new();
     }
     let d0 = describe(key0, size);
     let d1 = describe(key1, size);
@@ -841,7 +851,7 @@ fn search(
     };
     keep(&mut starts);
     keep(&mut ends);
-    let mut best: Option<Choice> = None;
+    let mut all: Vec<Choice> = Vec::new();
     let mut consider = |s: usize, len: usize| {
         let c = index.clip_of[s] as usize;
         let clip = &index.clips[c];
@@ -868,15 +878,13 @@ fn search(
             cost += wv * (dv + dr);
         }
         let end_distance = ((e0 + e1) / (2.0 * (JOINT_COUNT - 1) as f64)).sqrt();
-        if best.as_ref().is_none_or(|b| cost < b.cost) {
-            best = Some(Choice {
-                clip: c,
-                start: s - clip.offset,
-                len,
-                cost,
-                end_distance,
-            });
-        }
+        all.push(Choice {
+            clip: c,
+            start: s - clip.offset,
+            len,
+            cost,
+            end_distance,
+        });
     };
     let lens: Vec<usize> = settings
         .warp_factors
@@ -895,7 +903,61 @@ fn search(
             }
         }
     }
-    best
+    // The best few distinct windows (near-copies of a kept window, a couple of frames off in the
+    // same clip, add nothing to the blend).
+    all.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+    let mut kept: Vec<Choice> = Vec::new();
+    for c in all {
+        if kept.len() >= settings.blend_windows.max(1) {
+            break;
+        }
+        let near = kept.iter().any(|k| {
+            k.clip == c.clip && k.start.abs_diff(c.start) <= 2 && k.len.abs_diff(c.len) <= 2
+        });
+        if !near {
+            kept.push(c);
+        }
+    }
+    kept
+}
+
+/// The frame-by-frame average of several runs of equal length: mean root, normalised mean of the
+/// rotations (each made to agree in sign with the first run's), and a contact where most runs have
+/// one. Runs that agree at a frame (the keys) average to that frame exactly.
+fn average_runs(runs: &[(Vec<Pose>, Vec<[bool; 2]>)]) -> (Vec<Pose>, Vec<[bool; 2]>) {
+    let (first, first_contacts) = &runs[0];
+    if runs.len() == 1 {
+        return (first.clone(), first_contacts.clone());
+    }
+    let k = runs.len() as f64;
+    let mut poses = first.clone();
+    let mut contacts = first_contacts.clone();
+    for i in 0..first.len() {
+        let mut root = Vector3::zeros();
+        for (r, _) in runs {
+            root += r[i].root;
+        }
+        poses[i].root = root / k;
+        for j in 0..JOINT_COUNT {
+            let reference = first[i].rotations[j].into_inner().coords;
+            let mut sum = nalgebra::Vector4::zeros();
+            let mut same = true;
+            for (r, _) in runs {
+                let c = r[i].rotations[j].into_inner().coords;
+                same &= r[i].rotations[j] == first[i].rotations[j];
+                sum += if c.dot(&reference) < 0.0 { -c } else { c };
+            }
+            if !same && sum.norm() > 1e-9 {
+                poses[i].rotations[j] =
+                    UnitQuaternion::from_quaternion(nalgebra::Quaternion::from(sum));
+            }
+        }
+        for side in 0..2 {
+            let votes = runs.iter().filter(|(_, c)| c[i][side]).count();
+            contacts[i][side] = 2 * votes > runs.len();
+        }
+    }
+    (poses, contacts)
 }
 
 /// Cubic Hermite basis at `t` in [0, 1]: (h00, h10, h01, h11).
@@ -929,6 +991,7 @@ fn blend_window(
     n: usize,
     skeleton: &Skeleton,
     start_pose: Option<&Pose>,
+    end_pose: Option<&Pose>,
     history: Option<&History>,
     settings: &Settings,
 ) -> (Vec<Pose>, Vec<[bool; 2]>) {
@@ -980,7 +1043,9 @@ fn blend_window(
     let key0 = start_pose
         .copied()
         .unwrap_or_else(|| solve(skeleton, &k0.joints, Some(&window[0])));
-    let key1 = solve(skeleton, &k1.joints, Some(&window[n]));
+    let key1 = end_pose
+        .copied()
+        .unwrap_or_else(|| solve(skeleton, &k1.joints, Some(&window[n])));
     // The frame before the start key, in the same twist as the start key.
     let previous = history.map(|h| solve(skeleton, &h.positions, Some(&key0)));
     // Offsets at both keys, and the start slope that makes the output's step into the start key
