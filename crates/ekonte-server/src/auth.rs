@@ -26,12 +26,16 @@ pub fn new_secret(prefix: &str) -> String {
     use base64::Engine;
     let mut bytes = [0u8; 32];
     rand::thread_rng().fill_bytes(&mut bytes);
-    format!("{prefix}{}", base64::engine::general_purpose::URL_SAFE_NO_PAD.encode(bytes))
+    format!(
+        "{prefix}{}",
+        base64::engine::general_purpose::URL_SAFE_NO_PAD.encode(bytes)
+    )
 }
 
 pub async fn hash_password(password: String) -> Result<String, ApiError> {
     tokio::task::spawn_blocking(move || {
-        hash_blocking(password.as_bytes()).map_err(|e| ApiError::Internal(anyhow::anyhow!("hashing failed: {e}")))
+        hash_blocking(password.as_bytes())
+            .map_err(|e| ApiError::Internal(anyhow::anyhow!("hashing failed: {e}")))
     })
     .await
     .map_err(|e| ApiError::Internal(e.into()))?
@@ -40,7 +44,9 @@ pub async fn hash_password(password: String) -> Result<String, ApiError> {
 fn hash_blocking(password: &[u8]) -> Result<String, argon2::password_hash::Error> {
     use argon2::password_hash::{rand_core::OsRng, PasswordHasher, SaltString};
     let salt = SaltString::generate(&mut OsRng);
-    argon2::Argon2::default().hash_password(password, &salt).map(|h| h.to_string())
+    argon2::Argon2::default()
+        .hash_password(password, &salt)
+        .map(|h| h.to_string())
 }
 
 /// An argon2 hash of a random password nobody knows, made once.
@@ -57,7 +63,11 @@ pub async fn verify_password(password: String, hash: Option<String>) -> Result<b
         let known = hash.is_some();
         let stored = hash.unwrap_or_else(|| dummy_hash().to_string());
         let ok = PasswordHash::new(&stored)
-            .map(|h| argon2::Argon2::default().verify_password(password.as_bytes(), &h).is_ok())
+            .map(|h| {
+                argon2::Argon2::default()
+                    .verify_password(password.as_bytes(), &h)
+                    .is_ok()
+            })
             .unwrap_or(false);
         ok && known
     })
@@ -68,8 +78,14 @@ pub async fn verify_password(password: String, hash: Option<String>) -> Result<b
 /// How the caller proved who they are.
 #[derive(Clone, Debug)]
 pub enum Credential {
-    Session { token_hash: String },
-    Token { token_id: String, scope: TokenScope, projects: Vec<String> },
+    Session {
+        token_hash: String,
+    },
+    Token {
+        token_id: String,
+        scope: TokenScope,
+        projects: Vec<String>,
+    },
 }
 
 /// The signed-in caller of a request.
@@ -90,8 +106,16 @@ pub enum Need {
 impl Caller {
     /// The caller's role in `project_id` if it satisfies `need`. A project the caller cannot see
     /// (not a member, or outside the token's projects) is "not found", whether or not it exists.
-    pub async fn access(&self, state: &AppState, project_id: &str, need: Need) -> Result<Role, ApiError> {
-        if let Credential::Token { projects, scope, .. } = &self.credential {
+    pub async fn access(
+        &self,
+        state: &AppState,
+        project_id: &str,
+        need: Need,
+    ) -> Result<Role, ApiError> {
+        if let Credential::Token {
+            projects, scope, ..
+        } = &self.credential
+        {
             if !projects.iter().any(|p| p == project_id) {
                 return Err(ApiError::not_found("project"));
             }
@@ -99,7 +123,11 @@ impl Caller {
                 return Err(ApiError::forbidden("this API token is read-only"));
             }
         }
-        let role = state.store.role(project_id, &self.user_id).await?.ok_or_else(|| ApiError::not_found("project"))?;
+        let role = state
+            .store
+            .role(project_id, &self.user_id)
+            .await?
+            .ok_or_else(|| ApiError::not_found("project"))?;
         let enough = match need {
             Need::Read => true,
             Need::Write => role >= Role::Editor,
@@ -118,34 +146,56 @@ impl Caller {
     pub fn require_session(&self) -> Result<(), ApiError> {
         match self.credential {
             Credential::Session { .. } => Ok(()),
-            Credential::Token { .. } => Err(ApiError::forbidden("API tokens cannot do this; sign in with a password")),
+            Credential::Token { .. } => Err(ApiError::forbidden(
+                "API tokens cannot do this; sign in with a password",
+            )),
         }
     }
 }
 
 pub fn cookie_value(parts: &Parts, name: &str) -> Option<String> {
-    parts.headers.get_all(header::COOKIE).iter().filter_map(|v| v.to_str().ok()).find_map(|s| {
-        s.split(';').find_map(|kv| {
-            let (k, v) = kv.trim().split_once('=')?;
-            (k == name).then(|| v.to_string())
+    parts
+        .headers
+        .get_all(header::COOKIE)
+        .iter()
+        .filter_map(|v| v.to_str().ok())
+        .find_map(|s| {
+            s.split(';').find_map(|kv| {
+                let (k, v) = kv.trim().split_once('=')?;
+                (k == name).then(|| v.to_string())
+            })
         })
-    })
 }
 
 /// The caller if there is one; handlers that need no sign-in use `Option<Caller>`.
 pub async fn caller_of(parts: &Parts, state: &AppState) -> Result<Option<Caller>, ApiError> {
     if let Some(auth) = parts.headers.get(header::AUTHORIZATION) {
         let auth = auth.to_str().map_err(|_| ApiError::Unauthorized)?;
-        let token = auth.strip_prefix("Bearer ").ok_or(ApiError::Unauthorized)?.trim();
-        let grant = state.store.token_grant(&hash_token(token)).await?.ok_or(ApiError::Unauthorized)?;
+        let token = auth
+            .strip_prefix("Bearer ")
+            .ok_or(ApiError::Unauthorized)?
+            .trim();
+        let grant = state
+            .store
+            .token_grant(&hash_token(token))
+            .await?
+            .ok_or(ApiError::Unauthorized)?;
         return Ok(Some(Caller {
             user_id: grant.user_id,
-            credential: Credential::Token { token_id: grant.token_id, scope: grant.scope, projects: grant.projects },
+            credential: Credential::Token {
+                token_id: grant.token_id,
+                scope: grant.scope,
+                projects: grant.projects,
+            },
         }));
     }
-    let Some(token) = cookie_value(parts, SESSION_COOKIE) else { return Ok(None) };
+    let Some(token) = cookie_value(parts, SESSION_COOKIE) else {
+        return Ok(None);
+    };
     let token_hash = hash_token(&token);
-    let Some(session) = state.store.session(&token_hash).await? else { return Ok(None) };
+    let Some(session) = state.store.session(&token_hash).await? else {
+        return Ok(None);
+    };
     let unsafe_method = !matches!(parts.method, Method::GET | Method::HEAD | Method::OPTIONS);
     if unsafe_method {
         let sent = parts.headers.get(CSRF_HEADER).and_then(|v| v.to_str().ok());
@@ -155,13 +205,19 @@ pub async fn caller_of(parts: &Parts, state: &AppState) -> Result<Option<Caller>
             ));
         }
     }
-    Ok(Some(Caller { user_id: session.user_id, credential: Credential::Session { token_hash } }))
+    Ok(Some(Caller {
+        user_id: session.user_id,
+        credential: Credential::Session { token_hash },
+    }))
 }
 
 impl FromRequestParts<AppState> for Caller {
     type Rejection = ApiError;
 
-    async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, Self::Rejection> {
+    async fn from_request_parts(
+        parts: &mut Parts,
+        state: &AppState,
+    ) -> Result<Self, Self::Rejection> {
         caller_of(parts, state).await?.ok_or(ApiError::Unauthorized)
     }
 }
@@ -199,7 +255,10 @@ impl LoginThrottle {
     }
 
     pub fn succeeded(&self, key: &str) {
-        self.failures.lock().unwrap_or_else(|e| e.into_inner()).remove(key);
+        self.failures
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .remove(key);
     }
 }
 
@@ -224,7 +283,9 @@ mod tests {
     async fn passwords_hash_and_verify() {
         let h = hash_password("correct horse".into()).await.unwrap();
         assert!(h.starts_with("$argon2id$"));
-        assert!(verify_password("correct horse".into(), Some(h.clone())).await.unwrap());
+        assert!(verify_password("correct horse".into(), Some(h.clone()))
+            .await
+            .unwrap());
         assert!(!verify_password("wrong".into(), Some(h)).await.unwrap());
         assert!(!verify_password("anything".into(), None).await.unwrap());
     }

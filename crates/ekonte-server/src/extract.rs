@@ -33,7 +33,9 @@ where
 /// Parses JSON, turning serde's error into a field-level API error.
 pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
     if bytes.iter().all(u8::is_ascii_whitespace) {
-        return Err(ApiError::BadRequest("the request body is empty; send a JSON object".into()));
+        return Err(ApiError::BadRequest(
+            "the request body is empty; send a JSON object".into(),
+        ));
     }
     let de = &mut serde_json::Deserializer::from_slice(bytes);
     match serde_path_to_error::deserialize::<_, T>(de) {
@@ -43,16 +45,28 @@ pub fn parse_json<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, ApiError> {
             let inner = err.into_inner();
             use serde_json::error::Category;
             match inner.classify() {
-                Category::Syntax | Category::Eof if path == "." => Err(ApiError::BadRequest(format!(
+                // A syntax error inside a named field's value (NaN, a bare word) is that field's
+                // fault; anywhere else, or a body cut short, the body is simply not JSON.
+                Category::Eof => Err(ApiError::BadRequest(format!(
                     "the request body is not valid JSON: {inner}"
                 ))),
+                Category::Syntax if path == "." || path.contains('?') => Err(ApiError::BadRequest(
+                    format!("the request body is not valid JSON: {inner}"),
+                )),
                 _ => {
                     // serde appends " at line L column C"; the field path says more.
                     let msg = inner.to_string();
                     let msg = msg.split(" at line ").next().unwrap_or(&msg).to_string();
-                    let field = if path == "." { missing_field(&msg).unwrap_or("body".into()) } else { path };
-                    let msg = if matches!(inner.classify(), Category::Syntax) && msg.contains("expected value") {
-                        "is not a valid JSON value (NaN and Infinity are not numbers in JSON)".to_string()
+                    let field = if path == "." {
+                        missing_field(&msg).unwrap_or("body".into())
+                    } else {
+                        path
+                    };
+                    let msg = if matches!(inner.classify(), Category::Syntax)
+                        && msg.contains("expected value")
+                    {
+                        "is not a valid JSON value (NaN and Infinity are not numbers in JSON)"
+                            .to_string()
                     } else {
                         msg
                     };
@@ -85,9 +99,13 @@ where
 }
 
 fn serde_urlencoded_path<T: DeserializeOwned>(q: &str) -> Result<T, ApiError> {
-    axum::extract::Query::<T>::try_from_uri(&format!("/?{q}").parse().map_err(|_| ApiError::BadRequest("malformed query string".into()))?)
-        .map(|axum::extract::Query(v)| v)
-        .map_err(|e| ApiError::BadRequest(format!("bad query string: {}", e.body_text())))
+    axum::extract::Query::<T>::try_from_uri(
+        &format!("/?{q}")
+            .parse()
+            .map_err(|_| ApiError::BadRequest("malformed query string".into()))?,
+    )
+    .map(|axum::extract::Query(v)| v)
+    .map_err(|e| ApiError::BadRequest(format!("bad query string: {}", e.body_text())))
 }
 
 #[cfg(test)]
@@ -118,8 +136,14 @@ mod tests {
 
     #[test]
     fn errors_name_the_field() {
-        assert!(matches!(parse_json::<Body>(b"{not json"), Err(ApiError::BadRequest(_))));
-        assert!(matches!(parse_json::<Body>(b""), Err(ApiError::BadRequest(_))));
+        assert!(matches!(
+            parse_json::<Body>(b"{not json"),
+            Err(ApiError::BadRequest(_))
+        ));
+        assert!(matches!(
+            parse_json::<Body>(b""),
+            Err(ApiError::BadRequest(_))
+        ));
         assert_eq!(field_of("{}").0, "title");
         assert_eq!(field_of(r#"{"title": 5}"#).0, "title");
         let (f, m) = field_of(r#"{"title": "ok", "inner": {"speed": NaN}}"#);
@@ -128,6 +152,9 @@ mod tests {
         let (f, m) = field_of(&format!(r#"{{"title": "{}"}}"#, "x".repeat(300)));
         assert_eq!(f, "title");
         assert!(m.contains("at most 200"), "{m}");
-        assert_eq!(field_of(r#"{"title": "ok", "inner": {"speed": "fast"}}"#).0, "inner.speed");
+        assert_eq!(
+            field_of(r#"{"title": "ok", "inner": {"speed": "fast"}}"#).0,
+            "inner.speed"
+        );
     }
 }

@@ -23,7 +23,11 @@ pub struct AppState {
 
 impl AppState {
     pub fn new(store: Store, settings: ServeSettings) -> Self {
-        AppState { store, settings: Arc::new(settings), login_throttle: Default::default() }
+        AppState {
+            store,
+            settings: Arc::new(settings),
+            login_throttle: Default::default(),
+        }
     }
 }
 
@@ -34,7 +38,10 @@ pub async fn serve(
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> std::io::Result<()> {
     let app = router(state);
-    axum::serve(listener, app.into_make_service_with_connect_info::<std::net::SocketAddr>())
-        .with_graceful_shutdown(shutdown)
-        .await
+    axum::serve(
+        listener,
+        app.into_make_service_with_connect_info::<std::net::SocketAddr>(),
+    )
+    .with_graceful_shutdown(shutdown)
+    .await
 }

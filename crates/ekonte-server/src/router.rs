@@ -37,25 +37,52 @@ fn api() -> OpenApiRouter<AppState> {
         .routes(routes!(accounts::list_tokens, accounts::create_token))
         .routes(routes!(accounts::revoke_token))
         .routes(routes!(projects::list_projects, projects::create_project))
-        .routes(routes!(projects::get_project, projects::update_project, projects::delete_project))
+        .routes(routes!(
+            projects::get_project,
+            projects::update_project,
+            projects::delete_project
+        ))
         .routes(routes!(projects::list_members, projects::add_member))
         .routes(routes!(projects::set_role, projects::remove_member))
-        .routes(routes!(projects::list_characters, projects::create_character))
-        .routes(routes!(projects::get_character, projects::update_character, projects::delete_character))
+        .routes(routes!(
+            projects::list_characters,
+            projects::create_character
+        ))
+        .routes(routes!(
+            projects::get_character,
+            projects::update_character,
+            projects::delete_character
+        ))
         .routes(routes!(projects::list_statuses, projects::create_status))
         .routes(routes!(projects::update_status, projects::delete_status))
         .routes(routes!(boards::list_storyboards, boards::create_storyboard))
-        .routes(routes!(boards::get_storyboard, boards::rename_storyboard, boards::delete_storyboard))
+        .routes(routes!(
+            boards::get_storyboard,
+            boards::rename_storyboard,
+            boards::delete_storyboard
+        ))
         .routes(routes!(boards::list_panels, boards::create_panel))
-        .routes(routes!(boards::get_panel, boards::update_panel, boards::delete_panel))
+        .routes(routes!(
+            boards::get_panel,
+            boards::update_panel,
+            boards::delete_panel
+        ))
         .routes(routes!(boards::move_panel))
         .routes(routes!(boards::set_panel_status))
         .routes(routes!(boards::status_history))
         .routes(routes!(boards::list_figures))
-        .routes(routes!(boards::get_figure, boards::put_figure, boards::delete_figure))
+        .routes(routes!(
+            boards::get_figure,
+            boards::put_figure,
+            boards::delete_figure
+        ))
         .routes(routes!(boards::choose_alternative))
         .routes(routes!(boards::list_clips, boards::create_clip))
-        .routes(routes!(boards::get_clip, boards::update_clip, boards::delete_clip))
+        .routes(routes!(
+            boards::get_clip,
+            boards::update_clip,
+            boards::delete_clip
+        ))
 }
 
 /// The OpenAPI document, with paths as served (under `/api/v1`).
@@ -70,16 +97,25 @@ fn with_doc() -> OpenApiRouter<AppState> {
     OpenApiRouter::with_openapi(doc).nest("/api/v1", api())
 }
 
-async fn openapi_json(State(doc): State<std::sync::Arc<utoipa::openapi::OpenApi>>) -> impl IntoResponse {
+async fn openapi_json(
+    State(doc): State<std::sync::Arc<utoipa::openapi::OpenApi>>,
+) -> impl IntoResponse {
     Json(doc.as_ref().clone())
 }
 
 async fn healthz(State(state): State<AppState>) -> impl IntoResponse {
     match state.store.ping().await {
-        Ok(()) => (axum::http::StatusCode::OK, Json(serde_json::json!({"status": "ok"}))).into_response(),
+        Ok(()) => (
+            axum::http::StatusCode::OK,
+            Json(serde_json::json!({"status": "ok"})),
+        )
+            .into_response(),
         Err(e) => {
             tracing::error!(error = %e, "health check: database unreachable");
-            (axum::http::StatusCode::SERVICE_UNAVAILABLE, Json(serde_json::json!({"status": "database unreachable"})))
+            (
+                axum::http::StatusCode::SERVICE_UNAVAILABLE,
+                Json(serde_json::json!({"status": "database unreachable"})),
+            )
                 .into_response()
         }
     }

@@ -6,7 +6,11 @@ use std::net::SocketAddr;
 #[derive(Clone, Debug, clap::Args)]
 pub struct ServeSettings {
     /// Database URL: `sqlite://FILE` (created on first start) or `postgres://user:pass@host/db`.
-    #[arg(long = "db", env = "EKONTE_DATABASE_URL", default_value = "sqlite://ekonte.db")]
+    #[arg(
+        long = "db",
+        env = "EKONTE_DATABASE_URL",
+        default_value = "sqlite://ekonte.db"
+    )]
     pub database_url: String,
     /// Address to listen on.
     #[arg(long, env = "EKONTE_BIND", default_value = "127.0.0.1:8080")]
@@ -17,7 +21,11 @@ pub struct ServeSettings {
     pub smtp: Option<String>,
     /// The address people reach the server at, for links in mail. `https://…` also marks
     /// cookies Secure.
-    #[arg(long, env = "EKONTE_PUBLIC_URL", default_value = "http://127.0.0.1:8080")]
+    #[arg(
+        long,
+        env = "EKONTE_PUBLIC_URL",
+        default_value = "http://127.0.0.1:8080"
+    )]
     pub public_url: String,
     /// Folder of the built web client to serve at `/`.
     #[arg(long, env = "EKONTE_WEB_DIR", default_value = "web/dist")]

@@ -7,7 +7,11 @@ mod pose_cmd;
 mod serve_cmd;
 
 #[derive(Parser)]
-#[command(name = "ekonte", version, about = "Storyboards whose stick figures come alive")]
+#[command(
+    name = "ekonte",
+    version,
+    about = "Storyboards whose stick figures come alive"
+)]
 struct Cli {
     /// Log format: `text` or `json`.
     #[arg(long, env = "EKONTE_LOG_FORMAT", default_value = "text", global = true)]
@@ -30,8 +34,11 @@ enum Command {
 
 fn init_logging(format: &str) {
     use tracing_subscriber::EnvFilter;
-    let filter = EnvFilter::try_from_env("EKONTE_LOG").unwrap_or_else(|_| EnvFilter::new("info,sqlx=warn"));
-    let builder = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr);
+    let filter =
+        EnvFilter::try_from_env("EKONTE_LOG").unwrap_or_else(|_| EnvFilter::new("info,sqlx=warn"));
+    let builder = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr);
     if format == "json" {
         builder.json().init();
     } else {

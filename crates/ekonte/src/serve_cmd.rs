@@ -12,7 +12,12 @@ pub fn run(settings: ServeSettings) -> anyhow::Result<()> {
 async fn serve(settings: ServeSettings) -> anyhow::Result<()> {
     let store = Store::connect(&settings.database_url)
         .await
-        .with_context(|| format!("cannot open the database {}", ekonte_store::redact(&settings.database_url)))?;
+        .with_context(|| {
+            format!(
+                "cannot open the database {}",
+                ekonte_store::redact(&settings.database_url)
+            )
+        })?;
     let listener = tokio::net::TcpListener::bind(settings.bind)
         .await
         .with_context(|| format!("cannot listen on {}", settings.bind))?;

@@ -23,19 +23,47 @@ pub struct StoryboardRequest {
 }
 
 #[utoipa::path(get, path = "/projects/{project_id}/storyboards", tag = "storyboards", params(("project_id" = String, Path), PageRequest), responses((status = 200, body = Page<Storyboard>), (status = 404, body = ErrorBody)))]
-pub async fn list_storyboards(State(state): State<AppState>, caller: Caller, Path(project_id): Path<String>, ApiQuery(q): ApiQuery<PageRequest>) -> ApiResult<Json<Page<Storyboard>>> {
+pub async fn list_storyboards(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(project_id): Path<String>,
+    ApiQuery(q): ApiQuery<PageRequest>,
+) -> ApiResult<Json<Page<Storyboard>>> {
     caller.access(&state, &project_id, Need::Read).await?;
     let (limit, after) = page_of(&q)?;
-    Ok(Json(state.store.list_storyboards(&project_id, limit, after.as_deref()).await?))
+    Ok(Json(
+        state
+            .store
+            .list_storyboards(&project_id, limit, after.as_deref())
+            .await?,
+    ))
 }
 
 #[utoipa::path(post, path = "/projects/{project_id}/storyboards", tag = "storyboards", params(("project_id" = String, Path)), request_body = StoryboardRequest, responses((status = 201, body = Storyboard), (status = 403, body = ErrorBody), (status = 422, body = ErrorBody)))]
-pub async fn create_storyboard(State(state): State<AppState>, caller: Caller, Path(project_id): Path<String>, ApiJson(req): ApiJson<StoryboardRequest>) -> ApiResult<(StatusCode, Json<Storyboard>)> {
+pub async fn create_storyboard(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(project_id): Path<String>,
+    ApiJson(req): ApiJson<StoryboardRequest>,
+) -> ApiResult<(StatusCode, Json<Storyboard>)> {
     caller.access(&state, &project_id, Need::Write).await?;
-    Ok((StatusCode::CREATED, Json(state.store.create_storyboard(&project_id, &req.title).await?)))
+    Ok((
+        StatusCode::CREATED,
+        Json(
+            state
+                .store
+                .create_storyboard(&project_id, &req.title)
+                .await?,
+        ),
+    ))
 }
 
-async fn storyboard_access(state: &AppState, caller: &Caller, id: &str, need: Need) -> ApiResult<()> {
+async fn storyboard_access(
+    state: &AppState,
+    caller: &Caller,
+    id: &str,
+    need: Need,
+) -> ApiResult<()> {
     let project = state.store.project_of(Owned::Storyboard(id)).await?;
     caller.access(state, &project, need).await?;
     Ok(())
@@ -48,19 +76,32 @@ async fn panel_access(state: &AppState, caller: &Caller, id: &str, need: Need) -
 }
 
 #[utoipa::path(get, path = "/storyboards/{storyboard_id}", tag = "storyboards", params(("storyboard_id" = String, Path)), responses((status = 200, body = Storyboard), (status = 404, body = ErrorBody)))]
-pub async fn get_storyboard(State(state): State<AppState>, caller: Caller, Path(id): Path<String>) -> ApiResult<Json<Storyboard>> {
+pub async fn get_storyboard(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> ApiResult<Json<Storyboard>> {
     storyboard_access(&state, &caller, &id, Need::Read).await?;
     Ok(Json(state.store.storyboard(&id).await?))
 }
 
 #[utoipa::path(patch, path = "/storyboards/{storyboard_id}", tag = "storyboards", params(("storyboard_id" = String, Path)), request_body = StoryboardRequest, responses((status = 200, body = Storyboard), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody)))]
-pub async fn rename_storyboard(State(state): State<AppState>, caller: Caller, Path(id): Path<String>, ApiJson(req): ApiJson<StoryboardRequest>) -> ApiResult<Json<Storyboard>> {
+pub async fn rename_storyboard(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+    ApiJson(req): ApiJson<StoryboardRequest>,
+) -> ApiResult<Json<Storyboard>> {
     storyboard_access(&state, &caller, &id, Need::Write).await?;
     Ok(Json(state.store.rename_storyboard(&id, &req.title).await?))
 }
 
 #[utoipa::path(delete, path = "/storyboards/{storyboard_id}", tag = "storyboards", params(("storyboard_id" = String, Path)), responses((status = 204), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody)))]
-pub async fn delete_storyboard(State(state): State<AppState>, caller: Caller, Path(id): Path<String>) -> ApiResult<StatusCode> {
+pub async fn delete_storyboard(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> ApiResult<StatusCode> {
     storyboard_access(&state, &caller, &id, Need::Write).await?;
     state.store.delete_storyboard(&id).await?;
     Ok(no_content())
@@ -112,49 +153,100 @@ pub struct PanelMove {
 
 fn placement(after: Option<String>, before: Option<String>) -> ApiResult<Placement> {
     if after.is_some() && before.is_some() {
-        return Err(ApiError::invalid("before", "give either `after` or `before`, not both"));
+        return Err(ApiError::invalid(
+            "before",
+            "give either `after` or `before`, not both",
+        ));
     }
     Ok(Placement { after, before })
 }
 
 #[utoipa::path(get, path = "/storyboards/{storyboard_id}/panels", tag = "panels", params(("storyboard_id" = String, Path), PageRequest), responses((status = 200, body = Page<Panel>), (status = 404, body = ErrorBody)))]
-pub async fn list_panels(State(state): State<AppState>, caller: Caller, Path(id): Path<String>, ApiQuery(q): ApiQuery<PageRequest>) -> ApiResult<Json<Page<Panel>>> {
+pub async fn list_panels(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+    ApiQuery(q): ApiQuery<PageRequest>,
+) -> ApiResult<Json<Page<Panel>>> {
     storyboard_access(&state, &caller, &id, Need::Read).await?;
     let (limit, after) = page_of(&q)?;
-    Ok(Json(state.store.list_panels(&id, limit, after.as_deref()).await?))
+    Ok(Json(
+        state
+            .store
+            .list_panels(&id, limit, after.as_deref())
+            .await?,
+    ))
 }
 
 #[utoipa::path(post, path = "/storyboards/{storyboard_id}/panels", tag = "panels", params(("storyboard_id" = String, Path)), request_body = PanelRequest, responses((status = 201, body = Panel), (status = 403, body = ErrorBody), (status = 422, body = ErrorBody)))]
-pub async fn create_panel(State(state): State<AppState>, caller: Caller, Path(id): Path<String>, ApiJson(req): ApiJson<PanelRequest>) -> ApiResult<(StatusCode, Json<Panel>)> {
+pub async fn create_panel(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+    ApiJson(req): ApiJson<PanelRequest>,
+) -> ApiResult<(StatusCode, Json<Panel>)> {
     storyboard_access(&state, &caller, &id, Need::Write).await?;
     let at = placement(req.after, req.before)?;
-    let fields = PanelFields { duration_frames: req.duration_frames, dialogue: req.dialogue, action: req.action, notes: req.notes, camera: req.camera };
-    Ok((StatusCode::CREATED, Json(state.store.create_panel(&id, &at, &fields).await?)))
+    let fields = PanelFields {
+        duration_frames: req.duration_frames,
+        dialogue: req.dialogue,
+        action: req.action,
+        notes: req.notes,
+        camera: req.camera,
+    };
+    Ok((
+        StatusCode::CREATED,
+        Json(state.store.create_panel(&id, &at, &fields).await?),
+    ))
 }
 
 #[utoipa::path(get, path = "/panels/{panel_id}", tag = "panels", params(("panel_id" = String, Path)), responses((status = 200, body = Panel), (status = 404, body = ErrorBody)))]
-pub async fn get_panel(State(state): State<AppState>, caller: Caller, Path(id): Path<String>) -> ApiResult<Json<Panel>> {
+pub async fn get_panel(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> ApiResult<Json<Panel>> {
     panel_access(&state, &caller, &id, Need::Read).await?;
     Ok(Json(state.store.panel(&id).await?))
 }
 
 #[utoipa::path(patch, path = "/panels/{panel_id}", tag = "panels", params(("panel_id" = String, Path)), request_body = PanelUpdate, responses((status = 200, body = Panel), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody), (status = 422, body = ErrorBody)))]
-pub async fn update_panel(State(state): State<AppState>, caller: Caller, Path(id): Path<String>, ApiJson(req): ApiJson<PanelUpdate>) -> ApiResult<Json<Panel>> {
+pub async fn update_panel(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+    ApiJson(req): ApiJson<PanelUpdate>,
+) -> ApiResult<Json<Panel>> {
     panel_access(&state, &caller, &id, Need::Write).await?;
-    let fields = PanelFields { duration_frames: req.duration_frames, dialogue: req.dialogue, action: req.action, notes: req.notes, camera: req.camera };
+    let fields = PanelFields {
+        duration_frames: req.duration_frames,
+        dialogue: req.dialogue,
+        action: req.action,
+        notes: req.notes,
+        camera: req.camera,
+    };
     Ok(Json(state.store.update_panel(&id, &fields).await?))
 }
 
 /// Move a panel to another place in its storyboard.
 #[utoipa::path(post, path = "/panels/{panel_id}/move", tag = "panels", params(("panel_id" = String, Path)), request_body = PanelMove, responses((status = 200, body = Panel), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody), (status = 422, body = ErrorBody)))]
-pub async fn move_panel(State(state): State<AppState>, caller: Caller, Path(id): Path<String>, ApiJson(req): ApiJson<PanelMove>) -> ApiResult<Json<Panel>> {
+pub async fn move_panel(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+    ApiJson(req): ApiJson<PanelMove>,
+) -> ApiResult<Json<Panel>> {
     panel_access(&state, &caller, &id, Need::Write).await?;
     let to = placement(req.after, req.before)?;
     Ok(Json(state.store.move_panel(&id, &to).await?))
 }
 
 #[utoipa::path(delete, path = "/panels/{panel_id}", tag = "panels", params(("panel_id" = String, Path)), responses((status = 204), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody)))]
-pub async fn delete_panel(State(state): State<AppState>, caller: Caller, Path(id): Path<String>) -> ApiResult<StatusCode> {
+pub async fn delete_panel(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> ApiResult<StatusCode> {
     panel_access(&state, &caller, &id, Need::Write).await?;
     state.store.delete_panel(&id).await?;
     Ok(no_content())
@@ -172,17 +264,39 @@ pub struct PanelStatusRequest {
 
 /// Move a panel to one of the project's statuses; the change is kept in its history.
 #[utoipa::path(put, path = "/panels/{panel_id}/status", tag = "panels", params(("panel_id" = String, Path)), request_body = PanelStatusRequest, responses((status = 200, body = StatusChange), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody), (status = 422, body = ErrorBody)))]
-pub async fn set_panel_status(State(state): State<AppState>, caller: Caller, Path(id): Path<String>, ApiJson(req): ApiJson<PanelStatusRequest>) -> ApiResult<Json<StatusChange>> {
+pub async fn set_panel_status(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+    ApiJson(req): ApiJson<PanelStatusRequest>,
+) -> ApiResult<Json<StatusChange>> {
     panel_access(&state, &caller, &id, Need::Write).await?;
-    let comment = req.comment.unwrap_or(LongText::try_from("").map_err(ApiError::Unprocessable)?);
-    Ok(Json(state.store.set_panel_status(&id, &req.status_id, Some(&caller.user_id), &comment).await?))
+    let comment = req
+        .comment
+        .unwrap_or(LongText::try_from("").map_err(ApiError::Unprocessable)?);
+    Ok(Json(
+        state
+            .store
+            .set_panel_status(&id, &req.status_id, Some(&caller.user_id), &comment)
+            .await?,
+    ))
 }
 
 #[utoipa::path(get, path = "/panels/{panel_id}/status-history", tag = "panels", params(("panel_id" = String, Path), PageRequest), responses((status = 200, body = Page<StatusChange>), (status = 404, body = ErrorBody)))]
-pub async fn status_history(State(state): State<AppState>, caller: Caller, Path(id): Path<String>, ApiQuery(q): ApiQuery<PageRequest>) -> ApiResult<Json<Page<StatusChange>>> {
+pub async fn status_history(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+    ApiQuery(q): ApiQuery<PageRequest>,
+) -> ApiResult<Json<Page<StatusChange>>> {
     panel_access(&state, &caller, &id, Need::Read).await?;
     let (limit, after) = page_of(&q)?;
-    Ok(Json(state.store.status_history(&id, limit, after.as_deref()).await?))
+    Ok(Json(
+        state
+            .store
+            .status_history(&id, limit, after.as_deref())
+            .await?,
+    ))
 }
 
 // --- figures ---
@@ -211,28 +325,46 @@ pub struct FigureRequest {
 /// Checks strokes: finite coordinates of a sensible size, known part names, bounded counts.
 fn check_strokes(strokes: &[Stroke]) -> ApiResult<()> {
     if strokes.len() > MAX_STROKES {
-        return Err(ApiError::invalid("strokes", format!("at most {MAX_STROKES} strokes per figure")));
+        return Err(ApiError::invalid(
+            "strokes",
+            format!("at most {MAX_STROKES} strokes per figure"),
+        ));
     }
     let total: usize = strokes.iter().map(|s| s.points.len()).sum();
     if total > MAX_POINTS {
-        return Err(ApiError::invalid("strokes", format!("at most {MAX_POINTS} points per figure (got {total})")));
+        return Err(ApiError::invalid(
+            "strokes",
+            format!("at most {MAX_POINTS} points per figure (got {total})"),
+        ));
     }
     for (i, s) in strokes.iter().enumerate() {
         if s.points.is_empty() {
-            return Err(ApiError::invalid(format!("strokes[{i}].points"), "a stroke needs at least one point"));
+            return Err(ApiError::invalid(
+                format!("strokes[{i}].points"),
+                "a stroke needs at least one point",
+            ));
         }
         for (j, p) in s.points.iter().enumerate() {
             if p.len() < 2 || p.len() > 8 {
-                return Err(ApiError::invalid(format!("strokes[{i}].points[{j}]"), "a point is [x, y] with up to 6 more numbers"));
+                return Err(ApiError::invalid(
+                    format!("strokes[{i}].points[{j}]"),
+                    "a point is [x, y] with up to 6 more numbers",
+                ));
             }
             if p.iter().any(|v| !v.is_finite() || v.abs() > 1.0e6) {
-                return Err(ApiError::invalid(format!("strokes[{i}].points[{j}]"), "coordinates must be finite numbers within ±1e6"));
+                return Err(ApiError::invalid(
+                    format!("strokes[{i}].points[{j}]"),
+                    "coordinates must be finite numbers within ±1e6",
+                ));
             }
         }
         if let Some(part) = &s.part {
             if ekonte_motion::Part::from_name(part).is_none() {
                 let known: Vec<_> = ekonte_motion::Part::ALL.iter().map(|p| p.name()).collect();
-                return Err(ApiError::invalid(format!("strokes[{i}].part"), format!("unknown body part {part:?}; one of {}", known.join(", "))));
+                return Err(ApiError::invalid(
+                    format!("strokes[{i}].part"),
+                    format!("unknown body part {part:?}; one of {}", known.join(", ")),
+                ));
             }
         }
     }
@@ -253,35 +385,66 @@ pub struct ChooseRequest {
 
 /// The figures on a panel (one per character).
 #[utoipa::path(get, path = "/panels/{panel_id}/figures", tag = "figures", params(("panel_id" = String, Path)), responses((status = 200, body = FigureList), (status = 404, body = ErrorBody)))]
-pub async fn list_figures(State(state): State<AppState>, caller: Caller, Path(id): Path<String>) -> ApiResult<Json<FigureList>> {
+pub async fn list_figures(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> ApiResult<Json<FigureList>> {
     panel_access(&state, &caller, &id, Need::Read).await?;
-    Ok(Json(FigureList { items: state.store.list_figures(&id).await? }))
+    Ok(Json(FigureList {
+        items: state.store.list_figures(&id).await?,
+    }))
 }
 
 #[utoipa::path(get, path = "/panels/{panel_id}/figures/{character_id}", tag = "figures", params(("panel_id" = String, Path), ("character_id" = String, Path)), responses((status = 200, body = Figure), (status = 404, body = ErrorBody)))]
-pub async fn get_figure(State(state): State<AppState>, caller: Caller, Path((id, character)): Path<(String, String)>) -> ApiResult<Json<Figure>> {
+pub async fn get_figure(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path((id, character)): Path<(String, String)>,
+) -> ApiResult<Json<Figure>> {
     panel_access(&state, &caller, &id, Need::Read).await?;
     Ok(Json(state.store.figure(&id, &character).await?))
 }
 
 /// Set a character's strokes on a panel.
 #[utoipa::path(put, path = "/panels/{panel_id}/figures/{character_id}", tag = "figures", params(("panel_id" = String, Path), ("character_id" = String, Path)), request_body = FigureRequest, responses((status = 200, body = Figure), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody), (status = 422, body = ErrorBody)))]
-pub async fn put_figure(State(state): State<AppState>, caller: Caller, Path((id, character)): Path<(String, String)>, ApiJson(req): ApiJson<FigureRequest>) -> ApiResult<Json<Figure>> {
+pub async fn put_figure(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path((id, character)): Path<(String, String)>,
+    ApiJson(req): ApiJson<FigureRequest>,
+) -> ApiResult<Json<Figure>> {
     panel_access(&state, &caller, &id, Need::Write).await?;
     check_strokes(&req.strokes)?;
     let strokes = serde_json::to_value(&req.strokes).map_err(|e| ApiError::Internal(e.into()))?;
-    Ok(Json(state.store.put_figure(&id, &character, &strokes).await?))
+    Ok(Json(
+        state.store.put_figure(&id, &character, &strokes).await?,
+    ))
 }
 
 /// Pick one of the figure's estimated alternatives as its pose.
 #[utoipa::path(post, path = "/panels/{panel_id}/figures/{character_id}/choose", tag = "figures", params(("panel_id" = String, Path), ("character_id" = String, Path)), request_body = ChooseRequest, responses((status = 200, body = Figure), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody), (status = 422, body = ErrorBody)))]
-pub async fn choose_alternative(State(state): State<AppState>, caller: Caller, Path((id, character)): Path<(String, String)>, ApiJson(req): ApiJson<ChooseRequest>) -> ApiResult<Json<Figure>> {
+pub async fn choose_alternative(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path((id, character)): Path<(String, String)>,
+    ApiJson(req): ApiJson<ChooseRequest>,
+) -> ApiResult<Json<Figure>> {
     panel_access(&state, &caller, &id, Need::Write).await?;
-    Ok(Json(state.store.choose_alternative(&id, &character, req.index).await?))
+    Ok(Json(
+        state
+            .store
+            .choose_alternative(&id, &character, req.index)
+            .await?,
+    ))
 }
 
 #[utoipa::path(delete, path = "/panels/{panel_id}/figures/{character_id}", tag = "figures", params(("panel_id" = String, Path), ("character_id" = String, Path)), responses((status = 204), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody)))]
-pub async fn delete_figure(State(state): State<AppState>, caller: Caller, Path((id, character)): Path<(String, String)>) -> ApiResult<StatusCode> {
+pub async fn delete_figure(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path((id, character)): Path<(String, String)>,
+) -> ApiResult<StatusCode> {
     panel_access(&state, &caller, &id, Need::Write).await?;
     state.store.delete_figure(&id, &character).await?;
     Ok(no_content())
@@ -309,16 +472,23 @@ pub struct ClipRequest {
 impl ClipRequest {
     fn into_fields(self) -> ApiResult<ClipFields> {
         if self.motion_ref.as_ref().is_some_and(|m| m.len() > 200) {
-            return Err(ApiError::invalid("motion_ref", "must be at most 200 characters"));
+            return Err(ApiError::invalid(
+                "motion_ref",
+                "must be at most 200 characters",
+            ));
         }
         Ok(ClipFields {
             character_id: self.character_id,
             start_frame: self.start_frame,
             end_frame: self.end_frame,
-            speed: self.speed.unwrap_or(Speed::try_from(1.0).map_err(ApiError::Unprocessable)?),
+            speed: self
+                .speed
+                .unwrap_or(Speed::try_from(1.0).map_err(ApiError::Unprocessable)?),
             motion_ref: self.motion_ref,
             variation_seed: self.variation_seed,
-            variation_amount: self.variation_amount.unwrap_or(Amount::try_from(0.0).map_err(ApiError::Unprocessable)?),
+            variation_amount: self
+                .variation_amount
+                .unwrap_or(Amount::try_from(0.0).map_err(ApiError::Unprocessable)?),
         })
     }
 }
@@ -329,15 +499,29 @@ pub struct ClipList {
 }
 
 #[utoipa::path(get, path = "/panels/{panel_id}/clips", tag = "timeline", params(("panel_id" = String, Path)), responses((status = 200, body = ClipList), (status = 404, body = ErrorBody)))]
-pub async fn list_clips(State(state): State<AppState>, caller: Caller, Path(id): Path<String>) -> ApiResult<Json<ClipList>> {
+pub async fn list_clips(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> ApiResult<Json<ClipList>> {
     panel_access(&state, &caller, &id, Need::Read).await?;
-    Ok(Json(ClipList { items: state.store.list_clips(&id).await? }))
+    Ok(Json(ClipList {
+        items: state.store.list_clips(&id).await?,
+    }))
 }
 
 #[utoipa::path(post, path = "/panels/{panel_id}/clips", tag = "timeline", params(("panel_id" = String, Path)), request_body = ClipRequest, responses((status = 201, body = TimelineClip), (status = 403, body = ErrorBody), (status = 422, body = ErrorBody)))]
-pub async fn create_clip(State(state): State<AppState>, caller: Caller, Path(id): Path<String>, ApiJson(req): ApiJson<ClipRequest>) -> ApiResult<(StatusCode, Json<TimelineClip>)> {
+pub async fn create_clip(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+    ApiJson(req): ApiJson<ClipRequest>,
+) -> ApiResult<(StatusCode, Json<TimelineClip>)> {
     panel_access(&state, &caller, &id, Need::Write).await?;
-    Ok((StatusCode::CREATED, Json(state.store.create_clip(&id, &req.into_fields()?).await?)))
+    Ok((
+        StatusCode::CREATED,
+        Json(state.store.create_clip(&id, &req.into_fields()?).await?),
+    ))
 }
 
 async fn clip_access(state: &AppState, caller: &Caller, id: &str, need: Need) -> ApiResult<()> {
@@ -347,20 +531,35 @@ async fn clip_access(state: &AppState, caller: &Caller, id: &str, need: Need) ->
 }
 
 #[utoipa::path(get, path = "/clips/{clip_id}", tag = "timeline", params(("clip_id" = String, Path)), responses((status = 200, body = TimelineClip), (status = 404, body = ErrorBody)))]
-pub async fn get_clip(State(state): State<AppState>, caller: Caller, Path(id): Path<String>) -> ApiResult<Json<TimelineClip>> {
+pub async fn get_clip(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> ApiResult<Json<TimelineClip>> {
     clip_access(&state, &caller, &id, Need::Read).await?;
     Ok(Json(state.store.clip(&id).await?))
 }
 
 /// Replace a clip's timing and motion.
 #[utoipa::path(put, path = "/clips/{clip_id}", tag = "timeline", params(("clip_id" = String, Path)), request_body = ClipRequest, responses((status = 200, body = TimelineClip), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody), (status = 422, body = ErrorBody)))]
-pub async fn update_clip(State(state): State<AppState>, caller: Caller, Path(id): Path<String>, ApiJson(req): ApiJson<ClipRequest>) -> ApiResult<Json<TimelineClip>> {
+pub async fn update_clip(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+    ApiJson(req): ApiJson<ClipRequest>,
+) -> ApiResult<Json<TimelineClip>> {
     clip_access(&state, &caller, &id, Need::Write).await?;
-    Ok(Json(state.store.update_clip(&id, &req.into_fields()?).await?))
+    Ok(Json(
+        state.store.update_clip(&id, &req.into_fields()?).await?,
+    ))
 }
 
 #[utoipa::path(delete, path = "/clips/{clip_id}", tag = "timeline", params(("clip_id" = String, Path)), responses((status = 204), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody)))]
-pub async fn delete_clip(State(state): State<AppState>, caller: Caller, Path(id): Path<String>) -> ApiResult<StatusCode> {
+pub async fn delete_clip(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+) -> ApiResult<StatusCode> {
     clip_access(&state, &caller, &id, Need::Write).await?;
     state.store.delete_clip(&id).await?;
     Ok(no_content())

@@ -1,0 +1,241 @@
+//! Black-box test harness: a real server on 127.0.0.1:0 against a fresh database, and an HTTP
+//! client that acts as one signed-in person (session cookie + CSRF header) or one API token.
+
+#![allow(dead_code)]
+
+use ekonte_server::{AppState, ServeSettings};
+use ekonte_store::Store;
+use reqwest::{Method, StatusCode};
+use serde_json::{json, Value};
+
+pub struct TestApp {
+    pub base: String,
+    pub store: Store,
+    pub backend: &'static str,
+    shutdown: Option<tokio::sync::oneshot::Sender<()>>,
+}
+
+impl Drop for TestApp {
+    fn drop(&mut self) {
+        if let Some(tx) = self.shutdown.take() {
+            let _ = tx.send(());
+        }
+    }
+}
+
+/// Starts the real router on an ephemeral port against `url`.
+pub async fn spawn_app(backend: &'static str, url: &str) -> TestApp {
+    let store = Store::connect(url)
+        .await
+        .unwrap_or_else(|e| panic!("{backend}: {e}"));
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
+        .await
+        .expect("bind");
+    let addr = listener.local_addr().expect("addr");
+    let state = AppState::new(store.clone(), ServeSettings::for_database(url));
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    tokio::spawn(async move {
+        let _ = ekonte_server::serve(listener, state, async move {
+            let _ = rx.await;
+        })
+        .await;
+    });
+    TestApp {
+        base: format!("http://{addr}"),
+        store,
+        backend,
+        shutdown: Some(tx),
+    }
+}
+
+/// One app per available backend (SQLite always; PostgreSQL when configured, always in CI).
+pub async fn spawn_apps() -> Vec<TestApp> {
+    let mut apps = Vec::new();
+    for db in ekonte_store::testing::fresh_databases().await {
+        apps.push(spawn_app(db.backend, &db.url).await);
+    }
+    apps
+}
+
+/// How a client proves who it is.
+#[derive(Clone, Debug)]
+pub enum Auth {
+    Anonymous,
+    Session { cookie: String, csrf: String },
+    Bearer(String),
+}
+
+#[derive(Clone)]
+pub struct Client {
+    pub base: String,
+    pub auth: Auth,
+    pub user_id: Option<String>,
+    http: reqwest::Client,
+}
+
+pub struct Resp {
+    pub status: StatusCode,
+    pub body: Value,
+}
+
+impl Resp {
+    pub fn field(&self, f: &str) -> String {
+        self.body[f]
+            .as_str()
+            .unwrap_or_else(|| panic!("no string field {f} in {}", self.body))
+            .to_string()
+    }
+}
+
+impl Client {
+    pub fn anonymous(app: &TestApp) -> Client {
+        Client {
+            base: app.base.clone(),
+            auth: Auth::Anonymous,
+            user_id: None,
+            http: reqwest::Client::new(),
+        }
+    }
+
+    pub fn with_auth(&self, auth: Auth) -> Client {
+        Client {
+            auth,
+            user_id: self.user_id.clone(),
+            ..self.clone()
+        }
+    }
+
+    /// Registers an account and returns a client signed in as it.
+    pub async fn register(app: &TestApp, email: &str, name: &str) -> Client {
+        let anon = Client::anonymous(app);
+        let r = anon
+            .raw(
+                Method::POST,
+                "/api/v1/auth/register",
+                Some(json!({"email": email, "name": name, "password": "password123"}).to_string()),
+            )
+            .await;
+        assert_eq!(r.0, StatusCode::CREATED, "register {email}: {}", r.1);
+        anon.session_from(r.2, r.1)
+    }
+
+    pub async fn login(app: &TestApp, email: &str, password: &str) -> Result<Client, Resp> {
+        let anon = Client::anonymous(app);
+        let r = anon
+            .raw(
+                Method::POST,
+                "/api/v1/auth/login",
+                Some(json!({"email": email, "password": password}).to_string()),
+            )
+            .await;
+        if r.0 != StatusCode::OK {
+            return Err(Resp {
+                status: r.0,
+                body: r.1,
+            });
+        }
+        Ok(anon.session_from(r.2, r.1))
+    }
+
+    fn session_from(&self, headers: reqwest::header::HeaderMap, body: Value) -> Client {
+        let cookie = headers
+            .get_all(reqwest::header::SET_COOKIE)
+            .iter()
+            .filter_map(|v| v.to_str().ok())
+            .find(|c| c.starts_with("ekonte_session="))
+            .expect("session cookie")
+            .to_string();
+        assert!(
+            cookie.contains("HttpOnly") && cookie.contains("SameSite=Lax"),
+            "{cookie}"
+        );
+        let cookie = cookie.split(';').next().unwrap_or_default().to_string();
+        let csrf = body["csrf_token"].as_str().expect("csrf_token").to_string();
+        let user_id = body["user"]["id"].as_str().map(str::to_string);
+        Client {
+            auth: Auth::Session { cookie, csrf },
+            user_id,
+            ..self.clone()
+        }
+    }
+
+    async fn raw(
+        &self,
+        method: Method,
+        path: &str,
+        body: Option<String>,
+    ) -> (StatusCode, Value, reqwest::header::HeaderMap) {
+        let mut req = self.http.request(method, format!("{}{}", self.base, path));
+        match &self.auth {
+            Auth::Anonymous => {}
+            Auth::Session { cookie, csrf } => {
+                req = req.header("cookie", cookie).header("x-csrf-token", csrf);
+            }
+            Auth::Bearer(t) => req = req.bearer_auth(t),
+        }
+        if let Some(b) = body {
+            req = req.header("content-type", "application/json").body(b);
+        }
+        let resp = req
+            .send()
+            .await
+            .unwrap_or_else(|e| panic!("request to {path} failed: {e}"));
+        let status = resp.status();
+        let headers = resp.headers().clone();
+        let text = resp.text().await.unwrap_or_default();
+        let body = if text.is_empty() {
+            Value::Null
+        } else {
+            serde_json::from_str(&text).unwrap_or(Value::String(text))
+        };
+        (status, body, headers)
+    }
+
+    pub async fn send(&self, method: Method, path: &str, body: Option<Value>) -> Resp {
+        let (status, body, _) = self.raw(method, path, body.map(|b| b.to_string())).await;
+        Resp { status, body }
+    }
+
+    pub async fn send_text(&self, method: Method, path: &str, body: &str) -> Resp {
+        let (status, body, _) = self.raw(method, path, Some(body.to_string())).await;
+        Resp { status, body }
+    }
+
+    pub async fn get(&self, path: &str) -> Resp {
+        self.send(Method::GET, path, None).await
+    }
+
+    pub async fn post(&self, path: &str, body: Value) -> Resp {
+        self.send(Method::POST, path, Some(body)).await
+    }
+
+    pub async fn patch(&self, path: &str, body: Value) -> Resp {
+        self.send(Method::PATCH, path, Some(body)).await
+    }
+
+    pub async fn put(&self, path: &str, body: Value) -> Resp {
+        self.send(Method::PUT, path, Some(body)).await
+    }
+
+    pub async fn delete(&self, path: &str) -> Resp {
+        self.send(Method::DELETE, path, None).await
+    }
+}
+
+/// Asserts a response's status, showing the body when it differs.
+#[track_caller]
+pub fn expect(r: &Resp, status: u16, what: &str) {
+    assert_eq!(r.status.as_u16(), status, "{what}: {}", r.body);
+}
+
+impl Client {
+    /// A registration expected to fail.
+    pub async fn register_err(app: &TestApp, email: &str) -> Resp {
+        Client::anonymous(app)
+            .post(
+                "/api/v1/auth/register",
+                json!({"email": email, "name": "X", "password": "password123"}),
+            )
+            .await
+    }
+}
