@@ -66,6 +66,15 @@ impl ApiError {
         ApiError::NotFound(what.into())
     }
 
+    /// A "project not found" from an access check, reworded for the row that was asked for, so
+    /// an inaccessible row reads exactly like a missing one.
+    pub fn hiding_as(self, what: &str) -> ApiError {
+        match self {
+            ApiError::NotFound(_) => ApiError::NotFound(what.to_string()),
+            other => other,
+        }
+    }
+
     pub fn forbidden(why: impl Into<String>) -> ApiError {
         ApiError::Forbidden(why.into())
     }

@@ -65,13 +65,19 @@ async fn storyboard_access(
     need: Need,
 ) -> ApiResult<()> {
     let project = state.store.project_of(Owned::Storyboard(id)).await?;
-    caller.access(state, &project, need).await?;
+    caller
+        .access(state, &project, need)
+        .await
+        .map_err(|e| e.hiding_as("storyboard"))?;
     Ok(())
 }
 
 async fn panel_access(state: &AppState, caller: &Caller, id: &str, need: Need) -> ApiResult<()> {
     let project = state.store.project_of(Owned::Panel(id)).await?;
-    caller.access(state, &project, need).await?;
+    caller
+        .access(state, &project, need)
+        .await
+        .map_err(|e| e.hiding_as("panel"))?;
     Ok(())
 }
 
@@ -526,7 +532,10 @@ pub async fn create_clip(
 
 async fn clip_access(state: &AppState, caller: &Caller, id: &str, need: Need) -> ApiResult<()> {
     let project = state.store.project_of(Owned::Clip(id)).await?;
-    caller.access(state, &project, need).await?;
+    caller
+        .access(state, &project, need)
+        .await
+        .map_err(|e| e.hiding_as("timeline clip"))?;
     Ok(())
 }
 

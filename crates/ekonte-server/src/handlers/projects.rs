@@ -289,7 +289,10 @@ pub async fn get_character(
     Path(id): Path<String>,
 ) -> ApiResult<Json<Character>> {
     let project = state.store.project_of(Owned::Character(&id)).await?;
-    caller.access(&state, &project, Need::Read).await?;
+    caller
+        .access(&state, &project, Need::Read)
+        .await
+        .map_err(|e| e.hiding_as("character"))?;
     Ok(Json(state.store.character(&id).await?))
 }
 
@@ -301,7 +304,10 @@ pub async fn update_character(
     ApiJson(req): ApiJson<CharacterUpdate>,
 ) -> ApiResult<Json<Character>> {
     let project = state.store.project_of(Owned::Character(&id)).await?;
-    caller.access(&state, &project, Need::Write).await?;
+    caller
+        .access(&state, &project, Need::Write)
+        .await
+        .map_err(|e| e.hiding_as("character"))?;
     Ok(Json(
         state
             .store
@@ -322,7 +328,10 @@ pub async fn delete_character(
     Path(id): Path<String>,
 ) -> ApiResult<StatusCode> {
     let project = state.store.project_of(Owned::Character(&id)).await?;
-    caller.access(&state, &project, Need::Write).await?;
+    caller
+        .access(&state, &project, Need::Write)
+        .await
+        .map_err(|e| e.hiding_as("character"))?;
     state.store.delete_character(&id).await?;
     Ok(no_content())
 }
@@ -417,7 +426,10 @@ pub async fn update_status(
     ApiJson(req): ApiJson<StatusUpdate>,
 ) -> ApiResult<Json<Status>> {
     let project = state.store.project_of(Owned::Status(&id)).await?;
-    caller.access(&state, &project, Need::Own).await?;
+    caller
+        .access(&state, &project, Need::Own)
+        .await
+        .map_err(|e| e.hiding_as("status"))?;
     check_order(req.sort_order)?;
     let patch = StatusPatch {
         name: req.name,
@@ -436,7 +448,10 @@ pub async fn delete_status(
     Path(id): Path<String>,
 ) -> ApiResult<StatusCode> {
     let project = state.store.project_of(Owned::Status(&id)).await?;
-    caller.access(&state, &project, Need::Own).await?;
+    caller
+        .access(&state, &project, Need::Own)
+        .await
+        .map_err(|e| e.hiding_as("status"))?;
     state.store.delete_status(&id).await?;
     Ok(no_content())
 }

@@ -1,0 +1,621 @@
+//! Authorisation on every route, proven by one table: each route × {anonymous, signed-in
+//! non-member, viewer, editor, owner, API token without the project, read-only token} → the
+//! expected status. The table must list exactly the routes the OpenAPI document (generated from
+//! the router) has, so a new route without a row fails this test.
+//!
+//! Every cell runs against fresh rows (made through the storage API), so a DELETE in one cell
+//! cannot change the answer of the next.
+
+mod common;
+
+use common::{spawn_apps, Auth, Client, TestApp};
+use ekonte_store::boards::{ClipFields, PanelFields, Placement};
+use ekonte_store::domain::*;
+use ekonte_store::projects::StatusFlags;
+use ekonte_store::{hash_token, Store};
+use reqwest::Method;
+use serde_json::{json, Value};
+use std::collections::{BTreeSet, HashMap};
+
+const PRINCIPALS: [&str; 7] = [
+    "anonymous",
+    "non-member",
+    "viewer",
+    "editor",
+    "owner",
+    "token-elsewhere",
+    "token-read",
+];
+
+/// One row: method, path template, body template, expected status per principal (in PRINCIPALS
+/// order). Templates use {project}, {storyboard}, {panel}, {panel2}, {character}, {clip},
+/// {status}, {wip}, {member}, {outsider_email}, {token}, {unique}.
+const TABLE: &[(&str, &str, &str, [u16; 7])] = &[
+    (
+        "POST",
+        "/api/v1/auth/register",
+        r#"{"email":"new{unique}@example.com","name":"N","password":"password123"}"#,
+        [201, 201, 201, 201, 201, 201, 201],
+    ),
+    (
+        "POST",
+        "/api/v1/auth/login",
+        r#"{"email":"login@example.com","password":"password123"}"#,
+        [200, 200, 200, 200, 200, 200, 200],
+    ),
+    (
+        "POST",
+        "/api/v1/auth/logout",
+        "{}",
+        [401, 204, 204, 204, 204, 204, 204],
+    ),
+    (
+        "POST",
+        "/api/v1/auth/password",
+        r#"{"current_password":"password123","new_password":"password123"}"#,
+        [401, 204, 204, 204, 204, 403, 403],
+    ),
+    (
+        "GET",
+        "/api/v1/auth/me",
+        "",
+        [401, 200, 200, 200, 200, 200, 200],
+    ),
+    (
+        "PATCH",
+        "/api/v1/auth/me",
+        r#"{"name":"Renamed"}"#,
+        [401, 200, 200, 200, 200, 403, 403],
+    ),
+    (
+        "GET",
+        "/api/v1/tokens",
+        "",
+        [401, 200, 200, 200, 200, 403, 403],
+    ),
+    (
+        "POST",
+        "/api/v1/tokens",
+        r#"{"name":"t","scope":"read","projects":["{project}"]}"#,
+        [401, 422, 201, 201, 201, 403, 403],
+    ),
+    (
+        "DELETE",
+        "/api/v1/tokens/{token}",
+        "",
+        [401, 404, 404, 404, 204, 403, 403],
+    ),
+    (
+        "GET",
+        "/api/v1/projects",
+        "",
+        [401, 200, 200, 200, 200, 200, 200],
+    ),
+    (
+        "POST",
+        "/api/v1/projects",
+        r#"{"name":"Mine"}"#,
+        [401, 201, 201, 201, 201, 403, 403],
+    ),
+    (
+        "GET",
+        "/api/v1/projects/{project}",
+        "",
+        [401, 404, 200, 200, 200, 404, 200],
+    ),
+    (
+        "PATCH",
+        "/api/v1/projects/{project}",
+        r#"{"name":"Renamed"}"#,
+        [401, 404, 403, 403, 200, 404, 403],
+    ),
+    (
+        "DELETE",
+        "/api/v1/projects/{project}",
+        "",
+        [401, 404, 403, 403, 204, 404, 403],
+    ),
+    (
+        "GET",
+        "/api/v1/projects/{project}/members",
+        "",
+        [401, 404, 200, 200, 200, 404, 200],
+    ),
+    (
+        "POST",
+        "/api/v1/projects/{project}/members",
+        r#"{"email":"{outsider_email}","role":"viewer"}"#,
+        [401, 404, 403, 403, 201, 404, 403],
+    ),
+    (
+        "PATCH",
+        "/api/v1/projects/{project}/members/{member}",
+        r#"{"role":"editor"}"#,
+        [401, 404, 403, 403, 200, 404, 403],
+    ),
+    (
+        "DELETE",
+        "/api/v1/projects/{project}/members/{member}",
+        "",
+        [401, 404, 403, 403, 204, 404, 403],
+    ),
+    (
+        "GET",
+        "/api/v1/projects/{project}/characters",
+        "",
+        [401, 404, 200, 200, 200, 404, 200],
+    ),
+    (
+        "POST",
+        "/api/v1/projects/{project}/characters",
+        r##"{"name":"Sidekick","color":"#00aa00"}"##,
+        [401, 404, 403, 201, 201, 404, 403],
+    ),
+    (
+        "GET",
+        "/api/v1/characters/{character}",
+        "",
+        [401, 404, 200, 200, 200, 404, 200],
+    ),
+    (
+        "PATCH",
+        "/api/v1/characters/{character}",
+        r#"{"name":"Hero 2"}"#,
+        [401, 404, 403, 200, 200, 404, 403],
+    ),
+    (
+        "DELETE",
+        "/api/v1/characters/{character}",
+        "",
+        [401, 404, 403, 204, 204, 404, 403],
+    ),
+    (
+        "GET",
+        "/api/v1/projects/{project}/statuses",
+        "",
+        [401, 404, 200, 200, 200, 404, 200],
+    ),
+    (
+        "POST",
+        "/api/v1/projects/{project}/statuses",
+        r##"{"name":"Animation","color":"#ffaa00"}"##,
+        [401, 404, 403, 403, 201, 404, 403],
+    ),
+    (
+        "PATCH",
+        "/api/v1/statuses/{status}",
+        r##"{"color":"#000000"}"##,
+        [401, 404, 403, 403, 200, 404, 403],
+    ),
+    (
+        "DELETE",
+        "/api/v1/statuses/{status}",
+        "",
+        [401, 404, 403, 403, 204, 404, 403],
+    ),
+    (
+        "GET",
+        "/api/v1/projects/{project}/storyboards",
+        "",
+        [401, 404, 200, 200, 200, 404, 200],
+    ),
+    (
+        "POST",
+        "/api/v1/projects/{project}/storyboards",
+        r#"{"title":"New"}"#,
+        [401, 404, 403, 201, 201, 404, 403],
+    ),
+    (
+        "GET",
+        "/api/v1/storyboards/{storyboard}",
+        "",
+        [401, 404, 200, 200, 200, 404, 200],
+    ),
+    (
+        "PATCH",
+        "/api/v1/storyboards/{storyboard}",
+        r#"{"title":"Renamed"}"#,
+        [401, 404, 403, 200, 200, 404, 403],
+    ),
+    (
+        "DELETE",
+        "/api/v1/storyboards/{storyboard}",
+        "",
+        [401, 404, 403, 204, 204, 404, 403],
+    ),
+    (
+        "GET",
+        "/api/v1/storyboards/{storyboard}/panels",
+        "",
+        [401, 404, 200, 200, 200, 404, 200],
+    ),
+    (
+        "POST",
+        "/api/v1/storyboards/{storyboard}/panels",
+        r#"{"after":"{panel}"}"#,
+        [401, 404, 403, 201, 201, 404, 403],
+    ),
+    (
+        "GET",
+        "/api/v1/panels/{panel}",
+        "",
+        [401, 404, 200, 200, 200, 404, 200],
+    ),
+    (
+        "PATCH",
+        "/api/v1/panels/{panel}",
+        r#"{"dialogue":"Hi"}"#,
+        [401, 404, 403, 200, 200, 404, 403],
+    ),
+    (
+        "DELETE",
+        "/api/v1/panels/{panel}",
+        "",
+        [401, 404, 403, 204, 204, 404, 403],
+    ),
+    (
+        "POST",
+        "/api/v1/panels/{panel2}/move",
+        r#"{"before":"{panel}"}"#,
+        [401, 404, 403, 200, 200, 404, 403],
+    ),
+    (
+        "PUT",
+        "/api/v1/panels/{panel}/status",
+        r#"{"status_id":"{wip}"}"#,
+        [401, 404, 403, 200, 200, 404, 403],
+    ),
+    (
+        "GET",
+        "/api/v1/panels/{panel}/status-history",
+        "",
+        [401, 404, 200, 200, 200, 404, 200],
+    ),
+    (
+        "GET",
+        "/api/v1/panels/{panel}/figures",
+        "",
+        [401, 404, 200, 200, 200, 404, 200],
+    ),
+    (
+        "GET",
+        "/api/v1/panels/{panel}/figures/{character}",
+        "",
+        [401, 404, 200, 200, 200, 404, 200],
+    ),
+    (
+        "PUT",
+        "/api/v1/panels/{panel}/figures/{character}",
+        r#"{"strokes":[{"points":[[1,2],[3,4]]}]}"#,
+        [401, 404, 403, 200, 200, 404, 403],
+    ),
+    (
+        "DELETE",
+        "/api/v1/panels/{panel}/figures/{character}",
+        "",
+        [401, 404, 403, 204, 204, 404, 403],
+    ),
+    (
+        "POST",
+        "/api/v1/panels/{panel}/figures/{character}/choose",
+        r#"{"index":1}"#,
+        [401, 404, 403, 200, 200, 404, 403],
+    ),
+    (
+        "GET",
+        "/api/v1/panels/{panel}/clips",
+        "",
+        [401, 404, 200, 200, 200, 404, 200],
+    ),
+    (
+        "POST",
+        "/api/v1/panels/{panel}/clips",
+        r#"{"character_id":"{character}","start_frame":0,"end_frame":24}"#,
+        [401, 404, 403, 201, 201, 404, 403],
+    ),
+    (
+        "GET",
+        "/api/v1/clips/{clip}",
+        "",
+        [401, 404, 200, 200, 200, 404, 200],
+    ),
+    (
+        "PUT",
+        "/api/v1/clips/{clip}",
+        r#"{"character_id":"{character}","start_frame":4,"end_frame":20,"speed":0.5}"#,
+        [401, 404, 403, 200, 200, 404, 403],
+    ),
+    (
+        "DELETE",
+        "/api/v1/clips/{clip}",
+        "",
+        [401, 404, 403, 204, 204, 404, 403],
+    ),
+];
+
+struct People {
+    owner: Client,
+    editor: Client,
+    viewer: Client,
+    stranger: Client,
+    /// The owner's token for a project of its own, not the one under test.
+    elsewhere: Client,
+    /// Added to each fresh project as a viewer, to be promoted or removed.
+    member_id: String,
+    outsider_email: String,
+}
+
+fn name(s: &str) -> Name {
+    Name::try_from(s).unwrap()
+}
+
+/// Fresh rows for one cell: a project with the people in it, a storyboard with two panels, a
+/// character with a figure (with two alternatives) and a clip, an extra status, a token to revoke.
+async fn fixture(
+    store: &Store,
+    people: &People,
+    n: usize,
+) -> (HashMap<&'static str, String>, Client) {
+    let owner = people.owner.user_id.clone().unwrap();
+    let p = store
+        .create_project(&owner, &name("Film"), Fps::try_from(24).unwrap())
+        .await
+        .unwrap();
+    store
+        .add_member(&p.id, people.editor.user_id.as_ref().unwrap(), Role::Editor)
+        .await
+        .unwrap();
+    store
+        .add_member(&p.id, people.viewer.user_id.as_ref().unwrap(), Role::Viewer)
+        .await
+        .unwrap();
+    store
+        .add_member(&p.id, &people.member_id, Role::Viewer)
+        .await
+        .unwrap();
+    let sb = store
+        .create_storyboard(&p.id, &Title::try_from("S").unwrap())
+        .await
+        .unwrap();
+    let a = store
+        .create_panel(&sb.id, &Placement::default(), &PanelFields::default())
+        .await
+        .unwrap();
+    let b = store
+        .create_panel(&sb.id, &Placement::default(), &PanelFields::default())
+        .await
+        .unwrap();
+    let c = store
+        .create_character(
+            &p.id,
+            &name("Hero"),
+            &Color::try_from("#ff0000").unwrap(),
+            &Proportions::default(),
+        )
+        .await
+        .unwrap();
+    store
+        .put_figure(&a.id, &c.id, &json!([{"points": [[1.0, 2.0], [3.0, 4.0]]}]))
+        .await
+        .unwrap();
+    let alts = json!([{"joints": {}, "score": 1.0}, {"joints": {}, "score": 0.5}]);
+    store
+        .set_figure_pose(&a.id, &c.id, &alts[0], &alts)
+        .await
+        .unwrap();
+    let clip = store
+        .create_clip(
+            &a.id,
+            &ClipFields {
+                character_id: c.id.clone(),
+                start_frame: Frame::try_from(0).unwrap(),
+                end_frame: Frame::try_from(24).unwrap(),
+                speed: Speed::try_from(1.0).unwrap(),
+                motion_ref: None,
+                variation_seed: None,
+                variation_amount: Amount::try_from(0.0).unwrap(),
+            },
+        )
+        .await
+        .unwrap();
+    let statuses = store.list_statuses(&p.id).await.unwrap();
+    let extra = store
+        .create_status(
+            &p.id,
+            &name("Layout"),
+            &Color::try_from("#123456").unwrap(),
+            StatusFlags::default(),
+            None,
+        )
+        .await
+        .unwrap();
+    let doomed = store
+        .create_token(
+            &owner,
+            &name("doomed"),
+            &hash_token(&format!("doomed-{n}")),
+            TokenScope::Write,
+            std::slice::from_ref(&p.id),
+        )
+        .await
+        .unwrap();
+    let read_secret = format!("read-{n}-{}", p.id);
+    store
+        .create_token(
+            &owner,
+            &name("read"),
+            &hash_token(&read_secret),
+            TokenScope::Read,
+            std::slice::from_ref(&p.id),
+        )
+        .await
+        .unwrap();
+    let vars = HashMap::from([
+        ("project", p.id),
+        ("storyboard", sb.id),
+        ("panel", a.id),
+        ("panel2", b.id),
+        ("character", c.id),
+        ("clip", clip.id),
+        ("status", extra.id),
+        ("wip", statuses[1].id.clone()),
+        ("member", people.member_id.clone()),
+        ("outsider_email", people.outsider_email.clone()),
+        ("token", doomed.id),
+        ("unique", n.to_string()),
+    ]);
+    (vars, people.owner.with_auth(Auth::Bearer(read_secret)))
+}
+
+fn fill(template: &str, vars: &HashMap<&'static str, String>) -> String {
+    let mut s = template.to_string();
+    for (k, v) in vars {
+        s = s.replace(&format!("{{{k}}}"), v);
+    }
+    s
+}
+
+async fn people(app: &TestApp) -> People {
+    let owner = Client::register(app, "owner@example.com", "Owner").await;
+    let editor = Client::register(app, "editor@example.com", "Editor").await;
+    let viewer = Client::register(app, "viewer@example.com", "Viewer").await;
+    let stranger = Client::register(app, "stranger@example.com", "Stranger").await;
+    let member = Client::register(app, "member@example.com", "Member").await;
+    Client::register(app, "outsider@example.com", "Outsider").await;
+    Client::register(app, "login@example.com", "Login").await;
+    let own = owner
+        .post("/api/v1/projects", json!({"name": "Elsewhere"}))
+        .await
+        .field("id");
+    let t = owner
+        .post(
+            "/api/v1/tokens",
+            json!({"name": "elsewhere", "scope": "write", "projects": [own]}),
+        )
+        .await;
+    let elsewhere = owner.with_auth(Auth::Bearer(t.body["secret"].as_str().unwrap().to_string()));
+    People {
+        owner,
+        editor,
+        viewer,
+        stranger,
+        elsewhere,
+        member_id: member.user_id.unwrap(),
+        outsider_email: "outsider@example.com".into(),
+    }
+}
+
+#[tokio::test]
+async fn every_route_checks_who_is_asking() {
+    // The table covers exactly the documented routes.
+    let doc = serde_json::to_value(ekonte_server::api_doc()).unwrap();
+    let mut documented = BTreeSet::new();
+    for (path, item) in doc["paths"].as_object().unwrap() {
+        for method in item.as_object().unwrap().keys() {
+            if ["get", "post", "put", "patch", "delete"].contains(&method.as_str()) {
+                documented.insert((
+                    method.to_uppercase(),
+                    path.replace("{project_id}", "{project}"),
+                ));
+            }
+        }
+    }
+    let normalise = |p: &str| {
+        let mut out = String::new();
+        let mut depth = 0;
+        for ch in p.chars() {
+            match ch {
+                '{' => {
+                    depth += 1;
+                    out.push_str("{}");
+                }
+                '}' => depth -= 1,
+                c if depth == 0 => out.push(c),
+                _ => {}
+            }
+        }
+        out
+    };
+    let documented: BTreeSet<_> = documented
+        .into_iter()
+        .map(|(m, p)| (m, normalise(&p)))
+        .collect();
+    let tabled: BTreeSet<_> = TABLE
+        .iter()
+        .map(|(m, p, _, _)| (m.to_string(), normalise(p)))
+        .collect();
+    assert_eq!(
+        documented, tabled,
+        "the authorisation table and the routes differ"
+    );
+
+    for app in spawn_apps().await {
+        let people = people(&app).await;
+        let mut failures = Vec::new();
+        let mut n = 0;
+        for (method, path, body, expected) in TABLE {
+            for (i, who) in PRINCIPALS.iter().enumerate() {
+                n += 1;
+                let (vars, read_token) = fixture(&app.store, &people, n).await;
+                let mut client = match *who {
+                    "anonymous" => Client::anonymous(&app),
+                    "non-member" => people.stranger.clone(),
+                    "viewer" => people.viewer.clone(),
+                    "editor" => people.editor.clone(),
+                    "owner" => people.owner.clone(),
+                    "token-elsewhere" => people.elsewhere.clone(),
+                    _ => read_token,
+                };
+                // Signing out ends the session: do it on a session of its own.
+                if *path == "/api/v1/auth/logout" {
+                    if let Auth::Session { .. } = client.auth {
+                        let email = format!(
+                            "{}@example.com",
+                            if *who == "non-member" {
+                                "stranger"
+                            } else {
+                                who
+                            }
+                        );
+                        client = Client::login(&app, &email, "password123")
+                            .await
+                            .unwrap_or_else(|r| panic!("{}", r.body));
+                    }
+                }
+                let body: Option<Value> =
+                    (!body.is_empty()).then(|| serde_json::from_str(&fill(body, &vars)).unwrap());
+                let method = Method::from_bytes(method.as_bytes()).unwrap();
+                let r = client.send(method.clone(), &fill(path, &vars), body).await;
+                assert_ne!(
+                    r.status.as_u16(),
+                    500,
+                    "{} {method} {path} as {who}: {}",
+                    app.backend,
+                    r.body
+                );
+                if r.status.as_u16() != expected[i] {
+                    failures.push(format!(
+                        "{method} {path} as {who}: expected {}, got {} {}",
+                        expected[i],
+                        r.status.as_u16(),
+                        r.body
+                    ));
+                }
+                if r.status.is_client_error() {
+                    assert!(
+                        r.body["error"]["code"].is_string(),
+                        "{method} {path} as {who}: error shape: {}",
+                        r.body
+                    );
+                }
+            }
+        }
+        assert!(
+            failures.is_empty(),
+            "{}: {} cells differ:\n{}",
+            app.backend,
+            failures.len(),
+            failures.join("\n")
+        );
+    }
+}
