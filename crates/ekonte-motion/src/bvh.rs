@@ -152,7 +152,60 @@ fn strip_comment(s: &str) -> &str {
     &s[..end]
 }
 
+/// Exact fast path for plain decimals (`-12.345`, at most 15 significant digits, no exponent):
+/// the digits as an integer, divided once by a power of ten. Both are exact in f64, so the one
+/// correctly rounded division gives the same value as `str::parse` (Clinger, "How to read floating
+/// point numbers accurately", PLDI 1990). Anything else falls back to `str::parse`.
+fn fast_decimal(s: &str) -> Option<f64> {
+    const POW10: [f64; 16] = [
+        1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
+    ];
+    let b = s.as_bytes();
+    let (neg, digits) = match b.first()? {
+        b'-' => (true, &b[1..]),
+        b'+' => (false, &b[1..]),
+        _ => (false, b),
+    };
+    if digits.is_empty() {
+        return None;
+    }
+    let mut mant: u64 = 0;
+    let mut count = 0usize;
+    let mut frac = 0usize;
+    let mut dot = false;
+    let mut any = false;
+    for &c in digits {
+        match c {
+            b'0'..=b'9' => {
+                if mant == 0 && c == b'0' {
+                    // Leading zeros cost no precision.
+                } else {
+                    count += 1;
+                }
+                mant = mant * 10 + u64::from(c - b'0');
+                any = true;
+                if dot {
+                    frac += 1;
+                }
+                if count > 15 || frac > 15 {
+                    return None;
+                }
+            }
+            b'.' if !dot => dot = true,
+            _ => return None,
+        }
+    }
+    if !any {
+        return None;
+    }
+    let v = mant as f64 / POW10[frac];
+    Some(if neg { -v } else { v })
+}
+
 fn parse_number(s: &str, line: usize, what: &str) -> Result<f64, BvhError> {
+    if let Some(v) = fast_decimal(s) {
+        return Ok(v);
+    }
     match s.parse::<f64>() {
         Ok(v) if v.is_finite() => Ok(v),
         Ok(_) => err(line, format!("{what}: `{s}` is not a finite number")),
@@ -515,6 +568,55 @@ impl Bvh {
         }
     }
 
+    /// Which joints are needed to place `targets`: the targets and all their ancestors.
+    pub fn ancestors_mask(&self, targets: &[usize]) -> Vec<bool> {
+        let mut need = vec![false; self.joints.len()];
+        for &t in targets {
+            let mut j = Some(t);
+            while let Some(k) = j {
+                if k >= need.len() || need[k] {
+                    break;
+                }
+                need[k] = true;
+                j = self.joints[k].parent;
+            }
+        }
+        need
+    }
+
+    /// Like [`Bvh::global_pose`], but only for the joints `need` marks (see
+    /// [`Bvh::ancestors_mask`]); the others are left at the origin.
+    pub fn global_pose_masked(
+        &self,
+        i: usize,
+        need: &[bool],
+        positions: &mut Vec<Vector3<f64>>,
+        rotations: &mut Vec<UnitQuaternion<f64>>,
+    ) {
+        let frame = self.frame(i);
+        positions.clear();
+        rotations.clear();
+        positions.resize(self.joints.len(), Vector3::zeros());
+        rotations.resize(self.joints.len(), UnitQuaternion::identity());
+        for (k, j) in self.joints.iter().enumerate() {
+            if !need.get(k).copied().unwrap_or(true) {
+                continue;
+            }
+            let (t, r) = self.local_transform(k, frame);
+            match j.parent {
+                None => {
+                    positions[k] = t;
+                    rotations[k] = r;
+                }
+                Some(p) => {
+                    let (pp, pr) = (positions[p], rotations[p]);
+                    positions[k] = pp + pr * t;
+                    rotations[k] = pr * r;
+                }
+            }
+        }
+    }
+
     /// Writes the file as text. Numbers are written in Rust's shortest round-trip form, so the
     /// text reads back to exactly the same values.
     pub fn to_bvh_string(&self) -> String {
@@ -671,6 +773,32 @@ mod tests {
         assert!(e.message.contains("nested deeper"), "{e}");
         let e = Bvh::parse("").unwrap_err();
         assert_eq!(e.line, 1);
+    }
+
+    #[test]
+    fn fast_decimal_matches_std_parse() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for _ in 0..100_000 {
+            let v: f64 = rng.gen_range(-1e4..1e4);
+            for text in [
+                format!("{v}"),
+                format!("{v:.4}"),
+                format!("{v:.6}"),
+                format!("{:.0}", v),
+            ] {
+                let expect: f64 = text.parse().unwrap();
+                assert_eq!(
+                    fast_decimal(&text).unwrap_or(expect).to_bits(),
+                    expect.to_bits(),
+                    "{text}"
+                );
+            }
+        }
+        for bad in ["", "-", ".", "1.2.3", "1e5", "nan", "0x10", "--1"] {
+            assert!(fast_decimal(bad).is_none(), "{bad}");
+        }
+        assert_eq!(fast_decimal("-0.000"), Some(-0.0));
+        assert_eq!(fast_decimal("007.50"), Some(7.5));
     }
 
     #[test]

@@ -8,6 +8,7 @@ pub mod clip;
 pub mod eigenspace;
 pub mod features;
 pub mod retarget;
+pub mod segment;
 pub mod testdata;
 
 // In-betweening, export and variation (issue 5).

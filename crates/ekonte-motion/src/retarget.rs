@@ -490,8 +490,9 @@ fn gather(
     let mut limb_frames = Vec::with_capacity(n);
     let carriers: [usize; 4] =
         LIMBS.map(|(_, mid, _)| bvh.joints[m[mid.index()]].parent.unwrap_or(0));
+    let need = bvh.ancestors_mask(m);
     for f in 0..n {
-        bvh.global_pose(f, &mut p, &mut r);
+        bvh.global_pose_masked(f, &need, &mut p, &mut r);
         let mut jp = JointPositions::zeros();
         for j in Joint::ALL {
             jp.0[j.index()] = up * (p[m[j.index()]] * scale);
@@ -535,28 +536,40 @@ fn frame_xy(
     UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(m))
 }
 
-/// The rotation R minimising Σ wᵢ |R aᵢ − bᵢ|² (Kabsch, via the SVD of Σ wᵢ aᵢ bᵢᵀ).
+/// The rotation R minimising Σ wᵢ |R aᵢ − bᵢ|² (the rotational part of A = Σ wᵢ bᵢ aᵢᵀ), by the
+/// iteration of Müller et al., "A robust method to extract the rotational part of deformations"
+/// (MIG 2016), warm-started from `start` (the previous frame's answer converges in a few steps).
 fn fit_rotation(
     pairs: &[(Vector3<f64>, Vector3<f64>, f64)],
-    fallback: UnitQuaternion<f64>,
+    start: UnitQuaternion<f64>,
 ) -> UnitQuaternion<f64> {
-    let mut h = Matrix3::zeros();
-    for (a, b, w) in pairs {
-        h += a * b.transpose() * *w;
+    let mut a = Matrix3::zeros();
+    for (src, dst, w) in pairs {
+        a += dst * src.transpose() * *w;
     }
-    let svd = h.svd(true, true);
-    let (Some(u), Some(v_t)) = (svd.u, svd.v_t) else {
-        return fallback;
-    };
-    let v = v_t.transpose();
-    let d = (v * u.transpose()).determinant().signum();
-    let r = v * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * u.transpose();
-    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r));
-    if q.coords.iter().all(|c| c.is_finite()) {
-        q
-    } else {
-        fallback
+    let mut q = start;
+    for _ in 0..10 {
+        let r = q.to_rotation_matrix();
+        let r = r.matrix();
+        let mut num = Vector3::zeros();
+        let mut den = 0.0;
+        for c in 0..3 {
+            let rc = r.column(c);
+            let ac = a.column(c);
+            num += rc.cross(&ac);
+            den += rc.dot(&ac);
+        }
+        let omega = num / (den.abs() + 1e-12);
+        let angle = omega.norm();
+        if !angle.is_finite() {
+            return start;
+        }
+        q = UnitQuaternion::from_scaled_axis(omega) * q;
+        if angle < 1e-8 {
+            break;
+        }
     }
+    q
 }
 
 /// The rotation taking the orthonormal pair (a₀, b₀) onto (a, b) (b made orthogonal to a).
