@@ -51,6 +51,7 @@ struct Scored {
 #[derive(Default, Clone)]
 struct Tally {
     frames: usize,
+    root_err: f64,
     joint_err: f64,
     l2p_sum: f64,
     windows: usize,
@@ -86,6 +87,7 @@ fn score(t: &mut Tally, s: &Scored, stats: &([f64; 45], [f64; 45])) {
     let mut l2p = 0.0;
     for (i, (p, g)) in s.pred.iter().zip(&s.truth).enumerate() {
         t.joint_err += p.mean_distance(g);
+        t.root_err += (p.get(Joint::Pelvis) - g.get(Joint::Pelvis)).norm();
         let lp = local(p, &s.origin, s.heading);
         let lg = local(g, &s.origin, s.heading);
         let mut sq = 0.0;
@@ -344,6 +346,14 @@ fn main() {
             mm(&tallies[0]), mm(&tallies[1]), mm(&tallies[2]),
             sk(&tallies[0]), sk(&tallies[1]), sk(&tallies[2]), sk(&tallies[3]),
             fallbacks, windows.len()
+        );
+        let root = |t: &Tally| 1000.0 * t.root_err / t.frames.max(1) as f64;
+        println!(
+            "{:>12}   root (pelvis) error mm: ours {:.1}, interp {:.1}, zero-velocity {:.1}",
+            "",
+            root(&tallies[0]),
+            root(&tallies[1]),
+            root(&tallies[2])
         );
     }
     println!(

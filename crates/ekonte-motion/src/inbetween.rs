@@ -517,6 +517,16 @@ pub struct Settings {
     pub weight_warp: f64,
     /// How many of the best windows are blended (k-nearest-neighbour average; 1 = the best alone).
     pub blend_windows: usize,
+    /// …among those whose cost is at most this many times the best's.
+    pub blend_cost_ratio: f64,
+    /// Offsets of the joint rotations move linearly between the keys (else a cubic Hermite that
+    /// holds each key's offset near it); the start slope matches the motion so far either way.
+    pub linear_offsets: bool,
+    /// The same choice for the root offset.
+    pub linear_root: bool,
+    /// Share of Interp mixed into a library gap (0 = none): a shrinkage toward the straight
+    /// interpolation of the same two key poses.
+    pub interp_mix: f64,
     /// Pin feet during detected contacts.
     pub foot_cleanup: bool,
     /// Contact: ankle within this many body sizes of its clip's floor…
@@ -535,7 +545,11 @@ impl Default for Settings {
             weight_displacement: 2.0,
             weight_turn: 0.5,
             weight_warp: 0.3,
-            blend_windows: 6,
+            blend_windows: 16,
+            blend_cost_ratio: 4.0,
+            linear_offsets: true,
+            linear_root: true,
+            interp_mix: 0.0,
             foot_cleanup: true,
             contact_height: 0.04,
             contact_speed: 0.35,
@@ -672,7 +686,7 @@ pub fn generate(
                 let mut runs = vec![(first, first_contact)];
                 for other in choices.iter().skip(1) {
                     if other.end_distance > settings.fallback_distance
-                        || other.cost > 4.0 * c.cost + 1e-6
+                        || other.cost > settings.blend_cost_ratio * c.cost + 1e-6
                     {
                         continue;
                     }
@@ -689,7 +703,14 @@ pub fn generate(
                         settings,
                     ));
                 }
-                let (p, contact) = average_runs(&runs);
+                let (mut p, contact) = average_runs(&runs);
+                if settings.interp_mix > 0.0 {
+                    // Shrink toward Interp between the same two key poses (both pass the keys).
+                    let lin = interp(&p[0], &p[n], n);
+                    for (q, l) in p.iter_mut().zip(&lin) {
+                        *q = lerp_pose(q, l, settings.interp_mix);
+                    }
+                }
                 let runs_blended = runs.len();
                 let clip = &index.clips[c.clip];
                 (
@@ -1074,12 +1095,26 @@ fn blend_window(
     for (i, w) in window.iter().enumerate() {
         let t = i as f64 / n as f64;
         let (h00, h10, h01, _) = hermite(t);
+        // Linear profile: the offset moves along the chord, and the slope term corrects only
+        // the chord's own slope at the start.
+        let (a, b) = if settings.linear_offsets {
+            (1.0 - t, t)
+        } else {
+            (h00, h01)
+        };
+        let chord = if settings.linear_offsets { 1.0 } else { 0.0 };
         let mut p = *w;
         for j in 0..JOINT_COUNT {
-            let o = o0[j] * h00 + s0[j] * h10 + o1[j] * h01;
+            let o = o0[j] * a + (s0[j] - (o1[j] - o0[j]) * chord) * h10 + o1[j] * b;
             p.rotations[j] = exp_q(&o) * w.rotations[j];
         }
-        p.root = w.root + r0 * h00 + rs0 * h10 + r1 * h01;
+        let root_chord = if settings.linear_root { 1.0 } else { 0.0 };
+        let (ra, rb) = if settings.linear_root {
+            (1.0 - t, t)
+        } else {
+            (h00, h01)
+        };
+        p.root = w.root + r0 * ra + (rs0 - (r1 - r0) * root_chord) * h10 + r1 * rb;
         out.push(p);
     }
     // Exactly the keys at the ends (the Hermite ends are exact up to rounding).
