@@ -4,7 +4,7 @@
 //! Data: leave-one-out over the shared capture (../shared/data/motion) when the motion library can
 //! load it — the held-out clip's style/take is not in the prior — otherwise generated poses on the
 //! standard body (a different seed for the prior and the test poses), which the table says.
-//! Run: `cargo bench -p ekonte-pose --bench estimate` (EKONTE_BENCH_DRAWINGS sets drawings per variant).
+//! Run: `cargo bench -p ekonte-pose --bench estimate` (EKONTE_BENCH_DRAWINGS sets drawings per fold).
 
 use ekonte_motion::{Joint, JointPositions};
 use ekonte_pose::estimate::{near_far, LIMBS};
@@ -147,12 +147,59 @@ fn variants() -> Vec<Variant> {
 }
 
 /// (description, list of (prior, held-out canonical poses)) folds.
+///
+/// Real capture: the Bandai Namco clips of one style are held out per fold (every 30th frame of
+/// them drawn); the prior holds every other style plus the CMU clips, every 4th frame.
 fn folds(per_fold: usize) -> (String, Vec<(PosePrior, Vec<JointPositions>)>) {
+    if let Some(dir) = ekonte_motion::testdata::motion_dir() {
+        let files = ekonte_motion::testdata::list_bvh(&dir);
+        let mut clips = Vec::new();
+        for f in &files {
+            match ekonte_motion::retarget::read_bvh_file(f) {
+                Ok((clip, _)) => clips.push(clip),
+                Err(e) => eprintln!("skipping {}: {e}", f.display()),
+            }
+        }
+        let styles = ["normal", "happy", "old", "childish", "giant", "tired"];
+        let folds: Vec<_> = styles
+            .iter()
+            .filter_map(|style| {
+                let is_test = |c: &ekonte_motion::Clip| c.label.style.as_deref() == Some(*style);
+                let train: Vec<_> = clips.iter().filter(|c| !is_test(c)).cloned().collect();
+                let test: Vec<JointPositions> = clips
+                    .iter()
+                    .filter(|c| is_test(c))
+                    .flat_map(|c| {
+                        c.poses
+                            .iter()
+                            .step_by(30)
+                            .map(|p| prior::canonical(&c.skeleton.forward(p)))
+                    })
+                    .collect();
+                let prior = PosePrior::from_clips(&train, 4).ok()?;
+                let step = (test.len() / per_fold.max(1)).max(1);
+                Some((
+                    prior,
+                    test.into_iter().step_by(step).take(per_fold).collect(),
+                ))
+            })
+            .collect();
+        if !folds.is_empty() {
+            return (
+                format!(
+                    "shared capture, {} clips; leave-one-style-out over Bandai styles {:?} (prior: other styles + CMU, every 4th frame; test: every 30th frame)",
+                    clips.len(),
+                    styles
+                ),
+                folds,
+            );
+        }
+    }
     let train = synthetic::poses(4000, 1);
     let test = synthetic::poses(per_fold, 99);
     let prior = PosePrior::from_joint_positions(&train).expect("synthetic prior");
     (
-        "synthetic poses on the standard body (motion loader not available)".into(),
+        "synthetic poses on the standard body (shared capture not available)".into(),
         vec![(prior, test.iter().map(prior::canonical).collect())],
     )
 }
@@ -161,7 +208,7 @@ fn main() {
     let drawings: usize = std::env::var("EKONTE_BENCH_DRAWINGS")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(200);
+        .unwrap_or(50);
     let t0 = Instant::now();
     let (source, folds) = folds(drawings);
     println!(

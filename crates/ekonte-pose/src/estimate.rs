@@ -56,7 +56,7 @@ pub struct EstimatorConfig {
 impl Default for EstimatorConfig {
     fn default() -> Self {
         EstimatorConfig {
-            hypotheses: 8,
+            hypotheses: 6,
             line_sigma: 0.015,
             end_sigma: 0.03,
             limb_rotation_sd: 0.6,
@@ -316,12 +316,28 @@ impl Estimator {
         }
         let mut readings: Vec<Reading> = Vec::new();
         for &(vi, _) in &views {
-            let start = self.place(&cam, vi, &centre, radius);
-            let first = self.filter_pass(&cam, &items, extent, &start);
-            let shifted = self.refit_translation(&cam, &start, &first);
-            let second = self.filter_pass(&cam, &items, extent, &shifted);
-            readings.push(second);
+            let placed = self.place(&cam, vi, &centre, radius);
+            // A stick figure seen from the front and its mirror seen from the back draw alike:
+            // try both readings.
+            for start in [placed, reflected(&placed)] {
+                let first = self.filter_pass(&cam, &items, extent, &start);
+                let shifted = self.refit_translation(&cam, &start, &first);
+                let second = self.filter_pass(&cam, &items, extent, &shifted);
+                readings.push(second);
+            }
         }
+        readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+        // Depth is weakly seen (bone lengths differ between people): the two best readings are
+        // tried nearer and farther along the viewing rays, which keeps the drawing's image.
+        let mut rescaled = Vec::new();
+        for r in readings.iter().take(2) {
+            for s in [0.92, 0.96, 1.04, 1.08] {
+                let shift = r.joints.get(Joint::Pelvis) * (s - 1.0);
+                let start = JointPositions(r.joints.0.map(|p| p + shift));
+                rescaled.push(self.filter_pass(&cam, &items, extent, &start));
+            }
+        }
+        readings.extend(rescaled);
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         // Single-limb flips of the two best readings.
         let mut flips = Vec::new();
@@ -641,6 +657,25 @@ impl Estimator {
                     obs.dist = split;
                 }
             }
+            // A torso line that runs on below the pelvis (a straight leg drawn on from it) gives
+            // the part beyond the projected pelvis back to the pool.
+            if let (Part::Torso, Item::Line(seg)) = (part, items[obs.item]) {
+                let d = obs.dist - obs.prox;
+                let len2 = d.norm_squared();
+                if seg.part.is_none() && len2 > 0.0 {
+                    let u = (cam.project(&joints.get(prox)) - obs.prox).dot(&d) / len2;
+                    if u > 0.15 && u < 0.7 && u * len2.sqrt() > 0.06 * extent {
+                        let cut = obs.prox + d * u;
+                        items.push(Item::Line(LineSegment {
+                            a: obs.prox,
+                            b: cut,
+                            part: None,
+                        }));
+                        used.push(false);
+                        obs.prox = cut;
+                    }
+                }
+            }
             let mut rows = self.rows(cam, part, &obs, &joints, extent);
             if part == Part::Torso {
                 // The torso's twist is seen in where the arms and legs start: tentative matches of
@@ -852,8 +887,23 @@ fn snap_to_ray(
     }
 }
 
+/// The reading that draws the same under orthographic projection: depths reflected about the
+/// pelvis and left and right swapped (the mirror pose seen from behind).
+fn reflected(j: &JointPositions) -> JointPositions {
+    let z0 = j.get(Joint::Pelvis).z;
+    let mut out = JointPositions::zeros();
+    for k in Joint::ALL {
+        let p = j.get(k.mirror());
+        out.set(k, Vector3::new(p.x, p.y, 2.0 * z0 - p.z));
+    }
+    out
+}
+
+/// The part a drawn line may run on into (a straight limb, or the head line going on from the
+/// torso).
 fn child_of(part: Part) -> Option<Part> {
     match part {
+        Part::Torso => Some(Part::Head),
         Part::UpperArmL => Some(Part::ForearmL),
         Part::UpperArmR => Some(Part::ForearmR),
         Part::ThighL => Some(Part::ShinL),

@@ -232,6 +232,23 @@ impl PosePrior {
         })
     }
 
+    /// Builds the prior from motion clips on the canonical body (every `stride`-th frame).
+    pub fn from_clips(
+        clips: &[ekonte_motion::Clip],
+        stride: usize,
+    ) -> Result<PosePrior, PriorError> {
+        let frames: Vec<JointPositions> = clips
+            .iter()
+            .flat_map(|c| {
+                c.poses
+                    .iter()
+                    .step_by(stride.max(1))
+                    .map(|p| c.skeleton.forward(p))
+            })
+            .collect();
+        PosePrior::from_joint_positions(&frames)
+    }
+
     /// The views whose descriptor is nearest a drawing's, best first.
     pub fn nearest_views(&self, field: &[f32; GRID * GRID], k: usize) -> Vec<(usize, f32)> {
         let mut scored: Vec<(usize, f32)> = self

@@ -262,8 +262,8 @@ fn polyline_pieces(verts: &[Vector2<f64>], extent: f64) -> Vec<(Vector2<f64>, Ve
 /// Merges pairs of unlabelled segments that continue one line (nearly collinear, ends close, not
 /// overlapping much), until none is left.
 fn merge_continuations(segments: &mut Vec<LineSegment>, extent: f64) {
-    let gap_tol = 0.06 * extent;
-    let off_tol = 0.03 * extent;
+    let gap_tol = 0.025 * extent;
+    let off_tol = 0.02 * extent;
     loop {
         let mut found = None;
         'outer: for i in 0..segments.len() {
@@ -454,7 +454,7 @@ mod tests {
             dense(&[v(100.0, 100.0), v(100.0, 240.0)], 4.0, 0.5),
             // continues the line after a small gap, drawn the other way, with a flick at its end
             dense(
-                &[v(101.0, 400.0), v(100.0, 250.0), v(108.0, 246.0)],
+                &[v(101.0, 400.0), v(100.0, 245.0), v(110.0, 252.0)],
                 4.0,
                 0.5,
             ),
