@@ -87,6 +87,8 @@ pub enum Method {
     Library,
     /// Nothing in the library was near enough: Interp (LERP root, SLERP rotations).
     InterpFallback,
+    /// Held still (a timeline's frames before a character's first key).
+    Hold,
 }
 
 /// The library window a gap was made from.
@@ -527,6 +529,8 @@ pub struct Settings {
     /// Share of Interp mixed into a library gap (0 = none): a shrinkage toward the straight
     /// interpolation of the same two key poses.
     pub interp_mix: f64,
+    /// Keys closer than this (mean per-joint distance, metres) are the same pose: the gap holds it.
+    pub hold_distance: f64,
     /// Pin feet during detected contacts.
     pub foot_cleanup: bool,
     /// Contact: ankle within this many body sizes of its clip's floor…
@@ -550,6 +554,7 @@ impl Default for Settings {
             linear_offsets: true,
             linear_root: true,
             interp_mix: 0.0,
+            hold_distance: 1e-3,
             foot_cleanup: true,
             contact_height: 0.04,
             contact_speed: 0.35,
@@ -568,7 +573,7 @@ pub struct Request<'a> {
 
 /// Generated motion: one pose per frame from the first key to the last, on a skeleton measured from
 /// the keys.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Motion {
     pub fps: f64,
     pub first_frame: u64,
@@ -654,17 +659,23 @@ pub fn generate(
     for w in 0..keys.len().saturating_sub(1) {
         let (k0, k1) = (&keys[w], &keys[w + 1]);
         let n = (k1.frame - k0.frame) as usize;
-        let choices = search(
-            index,
-            &k0.joints,
-            &k1.joints,
-            n,
-            fps,
-            size,
-            history.as_ref(),
-            request.exclude_clips,
-            settings,
-        );
+        // The same pose at both keys: the character holds still (a timeline's wait).
+        let hold = k0.joints.mean_distance(&k1.joints) < settings.hold_distance;
+        let choices = if hold {
+            Vec::new()
+        } else {
+            search(
+                index,
+                &k0.joints,
+                &k1.joints,
+                n,
+                fps,
+                size,
+                history.as_ref(),
+                request.exclude_clips,
+                settings,
+            )
+        };
         let choice = choices.first();
         let fits = choice.is_some_and(|c| c.end_distance <= settings.fallback_distance);
         let (gap_poses, gap_contacts, report) = match (choice, fits) {
@@ -740,7 +751,11 @@ pub fn generate(
                     GapReport {
                         from_frame: k0.frame,
                         to_frame: k1.frame,
-                        method: Method::InterpFallback,
+                        method: if hold {
+                            Method::Hold
+                        } else {
+                            Method::InterpFallback
+                        },
                         distance_m: choice.map(|c| c.end_distance * size),
                         windows_blended: 0,
                         source: None,

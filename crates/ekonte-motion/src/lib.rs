@@ -17,6 +17,7 @@ pub mod export;
 pub mod gltf;
 pub mod ik;
 pub mod inbetween;
+pub mod timeline;
 pub mod variation;
 
 pub use body::{Joint, JointPositions, Part, Pose, Skeleton, JOINT_COUNT, PART_COUNT};
