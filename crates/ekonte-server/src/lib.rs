@@ -7,6 +7,7 @@ mod handlers;
 pub mod router;
 pub mod settings;
 
+use ekonte_store::jobs::{Job, NewJob};
 use ekonte_store::Store;
 use std::sync::Arc;
 
@@ -19,6 +20,8 @@ pub struct AppState {
     pub store: Store,
     pub settings: Arc<ServeSettings>,
     pub login_throttle: Arc<auth::LoginThrottle>,
+    /// Wakes this process's job workers after an enqueue, so they need not wait for a poll.
+    pub job_waker: Arc<tokio::sync::Notify>,
 }
 
 impl AppState {
@@ -27,7 +30,20 @@ impl AppState {
             store,
             settings: Arc::new(settings),
             login_throttle: Default::default(),
+            job_waker: Default::default(),
         }
+    }
+
+    pub fn with_job_waker(mut self, waker: Arc<tokio::sync::Notify>) -> Self {
+        self.job_waker = waker;
+        self
+    }
+
+    /// Enqueues a job and wakes the local workers.
+    pub async fn enqueue(&self, job: NewJob) -> Result<Job, ekonte_store::StoreError> {
+        let job = self.store.enqueue(job).await?;
+        self.job_waker.notify_one();
+        Ok(job)
     }
 }
 

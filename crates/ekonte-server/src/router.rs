@@ -3,7 +3,7 @@
 
 use crate::error::ApiError;
 use crate::extract::JSON_LIMIT;
-use crate::handlers::{accounts, boards, projects};
+use crate::handlers::{accounts, boards, jobs, projects};
 use crate::AppState;
 use axum::extract::{DefaultBodyLimit, State};
 use axum::http::{HeaderName, Request};
@@ -21,7 +21,7 @@ use utoipa_axum::routes;
     info(title = "ekonte", description = "Storyboards whose stick figures come alive: the REST API."),
     tags(
         (name = "accounts"), (name = "projects"), (name = "characters"), (name = "statuses"),
-        (name = "storyboards"), (name = "panels"), (name = "figures"), (name = "timeline")
+        (name = "storyboards"), (name = "panels"), (name = "figures"), (name = "timeline"), (name = "jobs")
     )
 )]
 struct ApiDoc;
@@ -83,6 +83,9 @@ fn api() -> OpenApiRouter<AppState> {
             boards::update_clip,
             boards::delete_clip
         ))
+        .routes(routes!(jobs::list_jobs, jobs::create_job))
+        .routes(routes!(jobs::get_job))
+        .routes(routes!(jobs::cancel_job))
 }
 
 /// The OpenAPI document, with paths as served (under `/api/v1`).

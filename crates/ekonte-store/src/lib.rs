@@ -10,6 +10,7 @@ pub mod boards;
 pub mod domain;
 mod error;
 pub mod fractional;
+pub mod jobs;
 pub mod models;
 pub mod page;
 pub mod projects;

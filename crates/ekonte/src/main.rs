@@ -22,8 +22,10 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Serve the API and the web client.
-    Serve(ekonte_server::ServeSettings),
+    /// Serve the API and the web client, with a job pool inside.
+    Serve(serve_cmd::ServeArgs),
+    /// Run jobs only, against the same database as the servers.
+    Worker(serve_cmd::WorkerArgs),
     /// Motion library tools: import, segment, export, in-between.
     #[command(subcommand)]
     Motion(motion_cmd::MotionCommand),
@@ -49,9 +51,13 @@ fn init_logging(format: &str) {
 fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Serve(settings) => {
+        Command::Serve(args) => {
             init_logging(&cli.log_format);
-            serve_cmd::run(settings)
+            serve_cmd::serve(args)
+        }
+        Command::Worker(args) => {
+            init_logging(&cli.log_format);
+            serve_cmd::worker(args)
         }
         Command::Motion(cmd) => motion_cmd::run(cmd),
         Command::Pose(cmd) => pose_cmd::run(cmd),

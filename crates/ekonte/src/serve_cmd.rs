@@ -1,35 +1,85 @@
-//! `ekonte serve`: open the database (applying migrations), then serve until SIGTERM or SIGINT.
+//! `ekonte serve` and `ekonte worker`: open the database (applying migrations), then serve (with a
+//! job pool inside) or only run jobs, until SIGTERM or SIGINT.
 
 use anyhow::Context;
 use ekonte_server::{AppState, ServeSettings};
 use ekonte_store::Store;
+use ekonte_worker::{Pool, WorkerSettings};
+use std::time::Duration;
 
-pub fn run(settings: ServeSettings) -> anyhow::Result<()> {
-    let runtime = tokio::runtime::Runtime::new().context("cannot start the async runtime")?;
-    runtime.block_on(serve(settings))
+/// How long running jobs get to finish on shutdown before their leases are left to lapse.
+const SHUTDOWN_GRACE: Duration = Duration::from_secs(10);
+
+#[derive(clap::Args)]
+pub struct ServeArgs {
+    #[command(flatten)]
+    pub server: ServeSettings,
+    #[command(flatten)]
+    pub jobs: WorkerSettings,
 }
 
-async fn serve(settings: ServeSettings) -> anyhow::Result<()> {
-    let store = Store::connect(&settings.database_url)
+#[derive(clap::Args)]
+pub struct WorkerArgs {
+    /// Database URL (the same one the servers use).
+    #[arg(
+        long = "db",
+        env = "EKONTE_DATABASE_URL",
+        default_value = "sqlite://ekonte.db"
+    )]
+    pub database_url: String,
+    #[command(flatten)]
+    pub jobs: WorkerSettings,
+}
+
+fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Runtime::new().context("cannot start the async runtime")
+}
+
+async fn open(url: &str) -> anyhow::Result<Store> {
+    Store::connect(url)
         .await
-        .with_context(|| {
-            format!(
-                "cannot open the database {}",
-                ekonte_store::redact(&settings.database_url)
-            )
-        })?;
-    let listener = tokio::net::TcpListener::bind(settings.bind)
-        .await
-        .with_context(|| format!("cannot listen on {}", settings.bind))?;
-    let addr = listener.local_addr()?;
-    tracing::info!(%addr, db = %ekonte_store::redact(&settings.database_url), "ekonte is serving");
-    // Said on stdout too, so scripts and tests that start the binary can find the port.
-    println!("listening on http://{addr}");
-    let state = AppState::new(store.clone(), settings);
-    ekonte_server::serve(listener, state, shutdown_signal()).await?;
-    store.close().await;
-    tracing::info!("stopped");
-    Ok(())
+        .with_context(|| format!("cannot open the database {}", ekonte_store::redact(url)))
+}
+
+pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
+    runtime()?.block_on(async move {
+        let settings = args.server;
+        let store = open(&settings.database_url).await?;
+        let listener = tokio::net::TcpListener::bind(settings.bind)
+            .await
+            .with_context(|| format!("cannot listen on {}", settings.bind))?;
+        let addr = listener.local_addr()?;
+        let pool = args.jobs.config().map(|c| Pool::start(store.clone(), ekonte_worker::kinds::registry(), c));
+        tracing::info!(%addr, db = %ekonte_store::redact(&settings.database_url), workers = ?args.jobs.workers, "ekonte is serving");
+        // Said on stdout too, so scripts and tests that start the binary can find the port.
+        println!("listening on http://{addr}");
+        let mut state = AppState::new(store.clone(), settings);
+        if let Some(p) = &pool {
+            state = state.with_job_waker(p.waker());
+        }
+        ekonte_server::serve(listener, state, shutdown_signal()).await?;
+        if let Some(p) = pool {
+            p.shutdown(SHUTDOWN_GRACE).await;
+        }
+        store.close().await;
+        tracing::info!("stopped");
+        Ok(())
+    })
+}
+
+pub fn worker(args: WorkerArgs) -> anyhow::Result<()> {
+    runtime()?.block_on(async move {
+        let store = open(&args.database_url).await?;
+        let mut config = args.jobs.config().context("--workers 0 leaves nothing to run")?;
+        config.concurrency = config.concurrency.max(1);
+        let pool = Pool::start(store.clone(), ekonte_worker::kinds::registry(), config);
+        tracing::info!(worker = %pool.worker_id, db = %ekonte_store::redact(&args.database_url), "worker running");
+        println!("worker {} running", pool.worker_id);
+        shutdown_signal().await;
+        pool.shutdown(SHUTDOWN_GRACE).await;
+        store.close().await;
+        Ok(())
+    })
 }
 
 async fn shutdown_signal() {
@@ -51,5 +101,5 @@ async fn shutdown_signal() {
         _ = ctrl_c => {},
         _ = term => {},
     }
-    tracing::info!("shutting down: finishing requests in flight");
+    tracing::info!("shutting down: finishing work in flight");
 }

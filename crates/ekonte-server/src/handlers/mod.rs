@@ -2,6 +2,7 @@
 
 pub mod accounts;
 pub mod boards;
+pub mod jobs;
 pub mod projects;
 
 use crate::error::ApiError;
