@@ -327,6 +327,18 @@ impl Store {
         )
     }
 
+    /// The workers that completed no-op jobs, with how many each.
+    pub async fn noop_workers(&self) -> Result<Vec<(String, i64)>> {
+        let rows = sqlx::query(
+            "SELECT worker, COUNT(*) AS n FROM noop_runs GROUP BY worker ORDER BY worker",
+        )
+        .fetch_all(self.pool())
+        .await?;
+        rows.iter()
+            .map(|r| Ok((r.try_get("worker")?, r.try_get("n")?)))
+            .collect()
+    }
+
     /// Records a failed attempt: back to the queue after `retry_in_ms`, or failed for good when
     /// no attempts are left (or `permanent`). Returns the job's new state, or none when the
     /// worker no longer held it.

@@ -1,0 +1,238 @@
+//! End-to-end tests that start the real `ekonte` binary: the server on each backend, job workers
+//! as separate processes (1,000 jobs across two workers, each run exactly once), and a worker killed
+//! with SIGKILL mid-job whose job another process finishes after the lease lapses.
+
+use ekonte_store::jobs::{JobState, NewJob};
+use ekonte_store::Store;
+use serde_json::json;
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn ekonte(args: &[&str]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_ekonte"));
+    c.args(args)
+        .env("EKONTE_LOG", "warn")
+        .stdin(Stdio::null())
+        .stderr(Stdio::null());
+    c
+}
+
+/// Starts `ekonte serve` on an ephemeral port and returns it with its base URL.
+fn start_server(db: &str, extra: &[&str]) -> (Proc, String) {
+    let mut args = vec!["serve", "--db", db, "--bind", "127.0.0.1:0"];
+    args.extend_from_slice(extra);
+    let mut child = ekonte(&args)
+        .stdout(Stdio::piped())
+        .spawn()
+        .expect("start ekonte serve");
+    let stdout = child.stdout.take().expect("stdout");
+    let mut line = String::new();
+    BufReader::new(stdout)
+        .read_line(&mut line)
+        .expect("read the listening line");
+    let base = line
+        .trim()
+        .strip_prefix("listening on ")
+        .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
+        .to_string();
+    (Proc(child), base)
+}
+
+fn start_worker(db: &str, extra: &[&str]) -> Proc {
+    let mut args = vec!["worker", "--db", db];
+    args.extend_from_slice(extra);
+    Proc(
+        ekonte(&args)
+            .stdout(Stdio::null())
+            .spawn()
+            .expect("start ekonte worker"),
+    )
+}
+
+fn sigterm(p: &Proc) {
+    let _ = Command::new("kill")
+        .args(["-TERM", &p.0.id().to_string()])
+        .status();
+}
+
+async fn wait_until<F, Fut>(what: &str, timeout: Duration, mut check: F)
+where
+    F: FnMut() -> Fut,
+    Fut: std::future::Future<Output = bool>,
+{
+    let start = Instant::now();
+    while start.elapsed() < timeout {
+        if check().await {
+            return;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    panic!("timed out waiting for {what}");
+}
+
+#[tokio::test]
+async fn the_binary_serves_and_stops_gracefully() {
+    for db in ekonte_store::testing::fresh_databases().await {
+        let (mut server, base) = start_server(&db.url, &["--workers", "1"]);
+        let http = reqwest::Client::new();
+        let health = http.get(format!("{base}/healthz")).send().await.unwrap();
+        assert_eq!(health.status(), 200, "{}", db.backend);
+        let r = http
+            .post(format!("{base}/api/v1/auth/register"))
+            .json(&json!({"email": "ann@example.com", "name": "Ann", "password": "password123"}))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 201);
+        let openapi: serde_json::Value = http
+            .get(format!("{base}/api/v1/openapi.json"))
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        assert!(openapi["openapi"].as_str().unwrap().starts_with("3."));
+        assert!(openapi["paths"]["/api/v1/projects"].is_object());
+        sigterm(&server);
+        let status = server.0.wait().unwrap();
+        assert!(status.success(), "{}: exit {status:?}", db.backend);
+        // Restarting on the same database keeps the account (migrations are not re-applied).
+        let (_server, base) = start_server(&db.url, &[]);
+        let r = http
+            .post(format!("{base}/api/v1/auth/login"))
+            .json(&json!({"email": "ann@example.com", "password": "password123"}))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 200, "{}", db.backend);
+    }
+}
+
+#[tokio::test]
+async fn a_bad_database_url_is_a_clear_error() {
+    let out = ekonte(&["serve", "--db", "mysql://nope"])
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("sqlite: or postgres://"), "{err}");
+}
+
+/// Two worker processes drain 1,000 jobs; every job runs to completion exactly once.
+#[tokio::test]
+async fn two_workers_run_a_thousand_jobs_exactly_once() {
+    for db in ekonte_store::testing::fresh_databases().await {
+        let store = Store::connect(&db.url).await.unwrap();
+        let mut ids = Vec::new();
+        for _ in 0..1000 {
+            ids.push(
+                store
+                    .enqueue(NewJob::new("noop", json!({})))
+                    .await
+                    .unwrap()
+                    .id,
+            );
+        }
+        let fast = ["--workers", "4", "--poll-ms", "20"];
+        let _a = start_worker(&db.url, &fast);
+        let _b = start_worker(&db.url, &fast);
+        let s = store.clone();
+        wait_until("1,000 jobs to succeed", Duration::from_secs(120), || {
+            let s = s.clone();
+            async move {
+                s.job_counts()
+                    .await
+                    .unwrap()
+                    .iter()
+                    .any(|(st, n)| st == "succeeded" && *n == 1000)
+            }
+        })
+        .await;
+        for id in &ids {
+            let job = store.job(id).await.unwrap();
+            assert_eq!(
+                (job.state, job.attempts),
+                (JobState::Succeeded, 1),
+                "{}: {id}",
+                db.backend
+            );
+            assert_eq!(
+                store.noop_effects(id).await.unwrap(),
+                1,
+                "{}: effects of {id}",
+                db.backend
+            );
+        }
+        // Both processes took part (leases are cleared on completion, so look at the effect rows).
+        let rows = store.noop_workers().await.unwrap();
+        assert_eq!(rows.len(), 2, "{}: jobs ran on {rows:?}", db.backend);
+    }
+}
+
+/// A worker killed mid-job: another process finishes the job after the lease lapses, once.
+#[tokio::test]
+async fn a_killed_worker_loses_its_job_to_another() {
+    for db in ekonte_store::testing::fresh_databases().await {
+        let store = Store::connect(&db.url).await.unwrap();
+        let id = store
+            .enqueue(NewJob::new("noop", json!({"sleep_ms": 3000})))
+            .await
+            .unwrap()
+            .id;
+        let lease = ["--workers", "1", "--lease-secs", "1.5", "--poll-ms", "20"];
+        // On SQLite the other process is a restarted server (one server process at a time).
+        let mut first = match db.backend {
+            "sqlite" => start_server(&db.url, &lease).0,
+            _ => start_worker(&db.url, &lease),
+        };
+        let s = store.clone();
+        let jid = id.clone();
+        wait_until("the job to start", Duration::from_secs(20), || {
+            let (s, jid) = (s.clone(), jid.clone());
+            async move { s.job(&jid).await.unwrap().progress > 0.0 }
+        })
+        .await;
+        first.0.kill().unwrap(); // SIGKILL
+        first.0.wait().unwrap();
+        let _second = match db.backend {
+            "sqlite" => start_server(&db.url, &lease).0,
+            _ => start_worker(&db.url, &lease),
+        };
+        let s = store.clone();
+        let jid = id.clone();
+        wait_until(
+            "the job to finish elsewhere",
+            Duration::from_secs(30),
+            || {
+                let (s, jid) = (s.clone(), jid.clone());
+                async move { s.job(&jid).await.unwrap().state.is_finished() }
+            },
+        )
+        .await;
+        let job = store.job(&id).await.unwrap();
+        assert_eq!(
+            (job.state, job.attempts),
+            (JobState::Succeeded, 2),
+            "{}: {job:?}",
+            db.backend
+        );
+        assert_eq!(
+            store.noop_effects(&id).await.unwrap(),
+            1,
+            "{}: no duplicated effect",
+            db.backend
+        );
+    }
+}
