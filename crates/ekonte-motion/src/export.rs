@@ -46,6 +46,7 @@ mod tests {
             skeleton: Skeleton::standard(),
             poses,
             gaps: Vec::new(),
+            contacts: Vec::new(),
         };
         let text = motion_to_bvh(&motion);
         let (clip, _) = crate::retarget::import_bvh_text(&text, "inbetween.bvh").unwrap();

@@ -233,15 +233,17 @@ pub fn place_foot(skeleton: &Skeleton, pose: &mut Pose, leg: Leg, ankle_target: 
         .clamp((l1 - l2).abs() + 1e-6, l1 + l2 - 1e-6);
     let a = (l1 * l1 - l2 * l2 + d * d) / (2.0 * d);
     let r = (l1 * l1 - a * a).max(0.0).sqrt();
-    let pole_raw = k - h;
-    let pole = (pole_raw - u * pole_raw.dot(&u))
-        .try_normalize(1e-9)
+    // The knee stays in its current bend plane. Near a straight leg that plane is ill-defined, so
+    // a little of the thigh's own forward axis is mixed in: it decides only when the bend is tiny
+    // (where the knee barely leaves the hip–ankle line anyway), so the knee cannot flip sides.
+    let thigh_forward = global[hip.index()] * Vector3::z();
+    let perp = |v: Vector3<f64>| v - u * v.dot(&u);
+    let pole = (perp(k - h) + perp(thigh_forward) * (0.02 * l1))
+        .try_normalize(1e-12)
         .unwrap_or_else(|| {
-            // A straight leg gives no bend plane: bend toward the body's front.
-            let fwd = global[Joint::Pelvis.index()] * Vector3::z();
-            (fwd - u * fwd.dot(&u))
-                .try_normalize(1e-9)
-                .unwrap_or_else(|| u.cross(&Vector3::x()))
+            u.cross(&Vector3::x())
+                .try_normalize(1e-12)
+                .unwrap_or(Vector3::z())
         });
     let k_new = h + u * a + pole * r;
     let a_new = h + u * d;

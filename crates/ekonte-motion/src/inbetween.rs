@@ -529,6 +529,10 @@ pub struct Settings {
     /// Share of Interp mixed into a library gap (0 = none): a shrinkage toward the straight
     /// interpolation of the same two key poses.
     pub interp_mix: f64,
+    /// Largest horizontal pin correction, in body sizes.
+    pub max_pin_correction: f64,
+    /// Length of the blend into and out of a pinned contact, seconds.
+    pub contact_blend_s: f64,
     /// Keys closer than this (mean per-joint distance, metres) are the same pose: the gap holds it.
     pub hold_distance: f64,
     /// Pin feet during detected contacts.
@@ -555,9 +559,11 @@ impl Default for Settings {
             linear_root: true,
             interp_mix: 0.0,
             hold_distance: 1e-3,
+            contact_blend_s: 0.2,
+            max_pin_correction: 0.04,
             foot_cleanup: true,
             contact_height: 0.04,
-            contact_speed: 0.35,
+            contact_speed: 0.2,
         }
     }
 }
@@ -580,6 +586,9 @@ pub struct Motion {
     pub skeleton: Skeleton,
     pub poses: Vec<Pose>,
     pub gaps: Vec<GapReport>,
+    /// Per frame, whether the left and right foot were found in contact (and pinned).
+    #[serde(default)]
+    pub contacts: Vec<[bool; 2]>,
 }
 
 impl Motion {
@@ -694,6 +703,7 @@ pub fn generate(
                 );
                 // Blend the other near windows, all made to end on the same end-key pose.
                 let end_pose = first[n];
+                let start_key = start_pose.unwrap_or(first[0]);
                 let mut runs = vec![(first, first_contact)];
                 for other in choices.iter().skip(1) {
                     if other.end_distance > settings.fallback_distance
@@ -708,7 +718,7 @@ pub fn generate(
                         k1,
                         n,
                         &skeleton,
-                        start_pose.as_ref(),
+                        Some(&start_key),
                         Some(&end_pose),
                         history.as_ref(),
                         settings,
@@ -797,6 +807,7 @@ pub fn generate(
         skeleton,
         poses,
         gaps,
+        contacts,
     })
 }
 
@@ -1163,11 +1174,12 @@ fn pin_feet(
     poses: &mut [Pose],
     contacts: &[[bool; 2]],
     key_frames: &[usize],
-    _size: f64,
+    size: f64,
     fps: f64,
-    _settings: &Settings,
+    settings: &Settings,
 ) {
-    let blend = ((fps / 10.0).round() as usize).max(1);
+    // Ramps of 0.2 s in and out of each contact keep the knee from snapping.
+    let blend = ((fps * settings.contact_blend_s).round() as usize).max(1);
     let positions: Vec<JointPositions> = poses.iter().map(|p| skeleton.forward(p)).collect();
     let n = poses.len();
     for (side, leg) in Leg::BOTH.into_iter().enumerate() {
@@ -1229,20 +1241,48 @@ fn pin_feet(
                 } else {
                     1.0
                 };
-                let pin = pin_at(i.clamp(a, b - 1));
+                // Inside the span the ankle goes to the pin; in a ramp, the correction found at the
+                // span's edge fades out (a fixed offset, so the free foot is never dragged).
+                let edge = i.clamp(a, b - 1);
+                let mut correction = pin_at(edge) - positions[edge].get(ankle);
+                correction.y = 0.0;
+                // A correction larger than this is not a slip but a different step: pin only part.
+                let cap = settings.max_pin_correction * size;
+                if correction.norm() > cap {
+                    correction *= cap / correction.norm();
+                }
                 let keep = targets[i].map_or(0.0, |t| t.1);
                 if w > keep {
-                    targets[i] = Some((pin, w));
+                    targets[i] = Some((correction, w));
                 }
             }
         }
         for (i, t) in targets.iter().enumerate() {
-            if let Some((pin, w)) = t {
+            if let Some((correction, w)) = t {
                 if key_frames.binary_search(&i).is_ok() && *w < 1.0 {
                     continue;
                 }
                 let free = positions[i].get(ankle);
-                let goal = free.lerp(pin, *w);
+                // Only the ground-plane position is pinned; the height stays the motion's own, so a
+                // pin never asks the leg to reach further down than it does.
+                let mut goal = free + correction * *w;
+                goal.y = free.y;
+                if (goal - free).norm() < 1e-9 {
+                    continue;
+                }
+                // Never ask the leg to stretch straight to hold a pin: past 97 % of its reach the
+                // correction is shortened (the foot may slide a little instead of the knee snapping).
+                let (hip, knee, _) = leg.joints();
+                let reach = 0.97 * (skeleton.bone_length(knee) + skeleton.bone_length(ankle));
+                let hip_at = positions[i].get(hip);
+                let mut scale = 1.0;
+                while (free + (goal - free) * scale - hip_at).norm() > reach
+                    && (free - hip_at).norm() < reach
+                    && scale > 0.01
+                {
+                    scale *= 0.8;
+                }
+                let goal = free + (goal - free) * scale;
                 place_foot(skeleton, &mut poses[i], leg, &goal);
             }
         }

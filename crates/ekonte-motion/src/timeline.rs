@@ -333,6 +333,10 @@ pub fn generate_storyboard(
             apply_deviation(&mut poses, *start, *end, &dev, &key_frames);
         }
         motion.poses = poses;
+        let mut contacts = vec![[false; 2]; first];
+        contacts.append(&mut motion.contacts);
+        contacts.resize(frames as usize, [false; 2]);
+        motion.contacts = contacts;
         motion.first_frame = 0;
         characters.push(CharacterMotion {
             character,
