@@ -665,11 +665,21 @@ pub fn generate(
         poses.push(solve(&skeleton, &keys[0].joints, None));
         contacts.push([false; 2]);
     }
+    // The coarse scan of the current start key, reused from the previous gap's end key.
+    let mut scan_from: Option<(u64, Vec<f32>)> = None;
     for w in 0..keys.len().saturating_sub(1) {
         let (k0, k1) = (&keys[w], &keys[w + 1]);
         let n = (k1.frame - k0.frame) as usize;
         // The same pose at both keys: the character holds still (a timeline's wait).
         let hold = k0.joints.mean_distance(&k1.joints) < settings.hold_distance;
+        if !hold && scan_from.as_ref().is_none_or(|(f, _)| *f != k0.frame) {
+            scan_from = Some((k0.frame, coarse_scan(index, &k0.joints, size)));
+        }
+        let scan_to = if hold {
+            Vec::new()
+        } else {
+            coarse_scan(index, &k1.joints, size)
+        };
         let choices = if hold {
             Vec::new()
         } else {
@@ -683,8 +693,13 @@ pub fn generate(
                 history.as_ref(),
                 request.exclude_clips,
                 settings,
+                scan_from.as_ref().map_or(&[][..], |(_, v)| v.as_slice()),
+                &scan_to,
             )
         };
+        if !hold {
+            scan_from = Some((k1.frame, scan_to));
+        }
         let choice = choices.first();
         let fits = choice.is_some_and(|c| c.end_distance <= settings.fallback_distance);
         let (gap_poses, gap_contacts, report) = match (choice, fits) {
@@ -822,14 +837,18 @@ fn search(
     history: Option<&History>,
     exclude: &[usize],
     settings: &Settings,
+    scan0: &[f32],
+    scan1: &[f32],
 ) -> Vec<Choice> {
-    if index.frames() == 0 || n == 0 {
+    if index.frames() == 0
+        || n == 0
+        || scan0.len() != index.frames()
+        || scan1.len() != index.frames()
+    {
         return Vec::new();
     }
     let d0 = describe(key0, size);
     let d1 = describe(key1, size);
-    let g0 = index.project(&d0, true);
-    let g1 = index.project(&d1, true);
     let disp = displacement(key0, key1, size);
     // Velocity so far, per second, in descriptor terms and root terms.
     let hist = history.map(|h| {
@@ -853,51 +872,48 @@ fn search(
     .max(1.0) as usize;
     let dims = index.dims;
     let wv = settings.weight_velocity;
-    // Coarse scan: distance of every frame to the start key (with the velocity so far) and to the
-    // end key.
-    let mut starts: Vec<(f32, u32)> = Vec::with_capacity(index.frames());
-    let mut ends: Vec<(f32, u32)> = Vec::with_capacity(index.frames());
-    let g0f: Vec<f32> = g0.iter().map(|&x| x as f32).collect();
-    let g1f: Vec<f32> = g1.iter().map(|&x| x as f32).collect();
+    // Coarse candidates from the eigenspace distances of every frame to the two keys (computed
+    // once per key: a gap's end key is the next gap's start key). Starts are preselected by pose,
+    // then ranked with the velocity so far; ends by pose.
     let hvf: Option<Vec<f32>> = hv.as_ref().map(|v| v.iter().map(|&x| x as f32).collect());
+    let mut starts: Vec<(f32, u32)> = Vec::new();
+    let mut ends: Vec<(f32, u32)> = Vec::new();
     for c in 0..index.clips.len() {
-        if exclude.contains(&c) {
-            continue;
-        }
         let clip = &index.clips[c];
-        if clip.len <= min_len {
+        if exclude.contains(&c) || clip.len <= min_len {
             continue;
         }
-        for f in clip.offset..clip.offset + clip.len {
-            let g = &index.coords[f * dims..(f + 1) * dims];
-            let local = f - clip.offset;
+        for local in 0..clip.len {
+            let f = clip.offset + local;
             if local + min_len < clip.len {
-                let mut s: f32 = g.iter().zip(&g0f).map(|(a, b)| (a - b) * (a - b)).sum();
-                if let Some(hvf) = &hvf {
-                    let v = &index.vcoords[f * dims..(f + 1) * dims];
-                    s += wv as f32
-                        * v.iter()
-                            .zip(hvf)
-                            .map(|(a, b)| (a - b) * (a - b))
-                            .sum::<f32>();
-                }
-                starts.push((s, f as u32));
+                starts.push((scan0[f], f as u32));
             }
             if local >= min_len {
-                let e: f32 = g.iter().zip(&g1f).map(|(a, b)| (a - b) * (a - b)).sum();
-                ends.push((e, f as u32));
+                ends.push((scan1[f], f as u32));
             }
         }
     }
-    let keep = |v: &mut Vec<(f32, u32)>| {
-        let k = settings.candidates.min(v.len());
+    let keep = |v: &mut Vec<(f32, u32)>, k: usize| {
+        let k = k.min(v.len());
         if k > 0 && k < v.len() {
             v.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0));
             v.truncate(k);
         }
     };
-    keep(&mut starts);
-    keep(&mut ends);
+    if let Some(hvf) = &hvf {
+        keep(&mut starts, 4 * settings.candidates);
+        for (s, f) in starts.iter_mut() {
+            let f = *f as usize;
+            let v = &index.vcoords[f * dims..(f + 1) * dims];
+            *s += wv as f32
+                * v.iter()
+                    .zip(hvf)
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum::<f32>();
+        }
+    }
+    keep(&mut starts, settings.candidates);
+    keep(&mut ends, settings.candidates);
     let mut all: Vec<Choice> = Vec::new();
     let mut consider = |s: usize, len: usize| {
         let c = index.clip_of[s] as usize;
@@ -1005,6 +1021,24 @@ fn average_runs(runs: &[(Vec<Pose>, Vec<[bool; 2]>)]) -> (Vec<Pose>, Vec<[bool; 
         }
     }
     (poses, contacts)
+}
+
+/// Squared eigenspace distance of every index frame to a key pose (the coarse search's scan).
+fn coarse_scan(index: &MotionIndex, key: &JointPositions, size: f64) -> Vec<f32> {
+    let g: Vec<f32> = index
+        .project(&describe(key, size), true)
+        .iter()
+        .map(|&x| x as f32)
+        .collect();
+    let dims = index.dims;
+    if dims == 0 {
+        return vec![f32::INFINITY; index.frames()];
+    }
+    index
+        .coords
+        .chunks_exact(dims)
+        .map(|c| c.iter().zip(&g).map(|(a, b)| (a - b) * (a - b)).sum())
+        .collect()
 }
 
 /// Cubic Hermite basis at `t` in [0, 1]: (h00, h10, h01, h11).
