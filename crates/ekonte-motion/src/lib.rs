@@ -3,10 +3,12 @@
 //! variation. No I/O beyond parsing and writing file formats held in memory.
 
 pub mod body;
+pub mod builtin;
 pub mod bvh;
 pub mod clip;
 pub mod eigenspace;
 pub mod features;
+pub mod library;
 pub mod retarget;
 pub mod segment;
 pub mod testdata;

@@ -115,15 +115,12 @@ pub enum RetargetError {
 /// A failure to read and retarget a file, naming the file and (for parse errors) the line.
 #[derive(Debug, thiserror::Error)]
 pub enum ImportError {
-    #[error("{file}: {source}")]
-    Io {
-        file: String,
-        source: std::io::Error,
-    },
-    #[error("{file}:{}: {}", source.line, source.message)]
-    Parse { file: String, source: BvhError },
-    #[error("{file}: {source}")]
-    Retarget { file: String, source: RetargetError },
+    #[error("{file}: {error}")]
+    Io { file: String, error: std::io::Error },
+    #[error("{file}:{}: {}", error.line, error.message)]
+    Parse { file: String, error: BvhError },
+    #[error("{file}: {error}")]
+    Retarget { file: String, error: RetargetError },
 }
 
 /// How the source skeleton maps onto the canonical body.
@@ -573,7 +570,7 @@ fn fit_rotation(
 }
 
 /// The rotation taking the orthonormal pair (a₀, b₀) onto (a, b) (b made orthogonal to a).
-fn frame_from_pairs(
+pub(crate) fn frame_from_pairs(
     a0: Vector3<f64>,
     b0: Vector3<f64>,
     a: Vector3<f64>,
@@ -589,7 +586,7 @@ fn frame_from_pairs(
 }
 
 /// The smallest rotation taking direction `from` onto `to` (identity when either is zero).
-fn swing(from: &Vector3<f64>, to: &Vector3<f64>) -> UnitQuaternion<f64> {
+pub(crate) fn swing(from: &Vector3<f64>, to: &Vector3<f64>) -> UnitQuaternion<f64> {
     UnitQuaternion::rotation_between(from, to).unwrap_or_else(|| {
         if from.dot(to) < 0.0 {
             // Opposite directions: half a turn about any perpendicular axis.
@@ -729,7 +726,7 @@ pub fn retarget(bvh: &Bvh, name: &str) -> Result<(Clip, RetargetReport), Retarge
     let mapping = detect(bvh)?;
     let scale = mapping.units.metres();
     let label = Label::from_file_name(name);
-    let fps = bvh.fps();
+    let fps = snap_fps(bvh.fps());
     if mapping.family == Family::Canonical {
         let clip = read_canonical(bvh, &mapping, name, label);
         let report = RetargetReport {
@@ -937,6 +934,16 @@ pub fn retarget(bvh: &Bvh, name: &str) -> Result<(Clip, RetargetReport), Retarge
     ))
 }
 
+/// Frame rates written as rounded frame times (0.0083333 s) snap to the whole rate they stand for.
+pub fn snap_fps(fps: f64) -> f64 {
+    let r = fps.round();
+    if r > 0.0 && ((fps - r) / r).abs() < 1e-4 {
+        r
+    } else {
+        fps
+    }
+}
+
 fn read_canonical(bvh: &Bvh, mapping: &Mapping, name: &str, label: Label) -> Clip {
     let scale = mapping.units.metres();
     let mut offsets = [Vector3::zeros(); JOINT_COUNT];
@@ -961,7 +968,7 @@ fn read_canonical(bvh: &Bvh, mapping: &Mapping, name: &str, label: Label) -> Cli
     Clip {
         name: name.to_string(),
         label,
-        fps: bvh.fps(),
+        fps: snap_fps(bvh.fps()),
         skeleton: Skeleton { offsets },
         poses,
     }
@@ -1053,26 +1060,26 @@ pub fn clip_to_bvh(clip: &Clip) -> Bvh {
 
 /// Parses BVH text and retargets it; errors name `file` (and the line, for parse errors).
 pub fn import_bvh_text(text: &str, file: &str) -> Result<(Clip, RetargetReport), ImportError> {
-    let bvh = Bvh::parse(text).map_err(|source| ImportError::Parse {
+    let bvh = Bvh::parse(text).map_err(|error| ImportError::Parse {
         file: file.to_string(),
-        source,
+        error,
     })?;
     let stem = std::path::Path::new(file)
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_else(|| file.to_string());
-    retarget(&bvh, &stem).map_err(|source| ImportError::Retarget {
+    retarget(&bvh, &stem).map_err(|error| ImportError::Retarget {
         file: file.to_string(),
-        source,
+        error,
     })
 }
 
 /// Reads a BVH file from disk and retargets it.
 pub fn read_bvh_file(path: &std::path::Path) -> Result<(Clip, RetargetReport), ImportError> {
     let file = path.display().to_string();
-    let text = std::fs::read_to_string(path).map_err(|source| ImportError::Io {
+    let text = std::fs::read_to_string(path).map_err(|error| ImportError::Io {
         file: file.clone(),
-        source,
+        error,
     })?;
     import_bvh_text(&text, &file)
 }

@@ -11,9 +11,10 @@
 //! - **model**: per coordinate its three coefficients and the segment's two end points, each a value
 //!   within the coordinate's range R_d at resolution ε: 5 · log₂(R_d / ε); plus log₂ N for where
 //!   the segment ends;
-//! - **outliers**: a value whose residual exceeds `outlier_threshold · σ` is coded as a free point
-//!   in the eigenspace's range: log₂(R_d / ε) each;
-//! - **residuals**: every other value under a Gaussian at resolution ε:
+//! - **outliers**: a frame whose residual in any coordinate exceeds `outlier_threshold · σ` is coded
+//!   as a free point in the eigenspace's range, Σ_d log₂(R_d / ε), plus which of the segment's m
+//!   frames it is, log₂ m;
+//! - **residuals**: every value of the other frames under a Gaussian at resolution ε:
 //!   (r/σ)² · log₂e / 2 + log₂(σ/ε) + log₂(2π) / 2.
 //!
 //! A segment is split at the point that most reduces the total length, recursively, while
@@ -45,8 +46,7 @@ pub struct SegmentParams {
     pub epsilon: f64,
     /// Residual noise σ, relative to the scale. Default 0.05.
     pub sigma: f64,
-    /// A residual beyond this many σ is an outlier. Default 6 (tuned on the Bandai Namco
-    /// concatenation benchmark: at 3 the robust length saturates and misses joins).
+    /// A frame whose residual in any coordinate passes this many σ is an outlier. Default 3.
     pub outlier_threshold: f64,
     /// Shortest segment, seconds. Default 0.3 s.
     pub min_length_s: f64,
@@ -63,7 +63,7 @@ impl Default for SegmentParams {
         SegmentParams {
             epsilon: 0.001,
             sigma: 0.05,
-            outlier_threshold: 6.0,
+            outlier_threshold: 3.0,
             min_length_s: 0.3,
             work_fps: 30.0,
             irls_iterations: 4,
@@ -152,12 +152,19 @@ impl Coder {
         5.0 * self.value_bits.iter().sum::<f64>() + self.boundary_bits
     }
 
-    fn residual_bits(&self, r: f64, d: usize) -> f64 {
-        if r.abs() > self.outlier_r {
-            self.value_bits[d]
+    /// Bits of one frame's residuals (one per coordinate) in a segment of `m` frames: a free
+    /// point in the eigenspace's range (plus which frame it is) when any residual passes the
+    /// outlier threshold, the Gaussian code of each residual otherwise.
+    fn frame_bits(&self, residuals: impl Iterator<Item = f64> + Clone, m: usize) -> f64 {
+        if residuals.clone().any(|r| r.abs() > self.outlier_r) {
+            self.value_bits.iter().sum::<f64>() + (m.max(2) as f64).log2()
         } else {
-            let z = r / self.sigma;
-            z * z * LOG2_E * 0.5 + self.inlier_const
+            residuals
+                .map(|r| {
+                    let z = r / self.sigma;
+                    z * z * LOG2_E * 0.5 + self.inlier_const
+                })
+                .sum()
         }
     }
 }
@@ -186,7 +193,7 @@ fn eval(c: &[f64; 3], t: f64) -> f64 {
 
 /// Robust (IRLS, Cauchy) quadratic fit of `ys` at times `ts`; returns coefficients and bits of
 /// the residuals (outliers included) for coordinate `d`.
-fn robust_fit(ts: &[f64], ys: &[f64], d: usize, coder: &Coder) -> ([f64; 3], f64) {
+fn robust_fit(ts: &[f64], ys: &[f64], coder: &Coder) -> [f64; 3] {
     let fit = |weights: Option<&[f64]>| {
         let mut s = [0.0; 5];
         let mut v = [0.0; 3];
@@ -219,27 +226,37 @@ fn robust_fit(ts: &[f64], ys: &[f64], d: usize, coder: &Coder) -> ([f64; 3], f64
             break;
         }
     }
-    let bits = ts
-        .iter()
-        .zip(ys)
-        .map(|(&t, &y)| coder.residual_bits(y - eval(&coef, t), d))
-        .sum();
-    (coef, bits)
+    coef
+}
+
+/// Robust description length of frames `a..b` of a curve, with the fitted coefficients.
+fn segment_bits(curve: &[Vec<f64>], a: usize, b: usize, coder: &Coder) -> (f64, Vec<[f64; 3]>) {
+    let m = b - a;
+    let dims = coder.value_bits.len();
+    let ts: Vec<f64> = (0..m).map(|i| i as f64 / m as f64).collect();
+    let mut ys = vec![0.0; m];
+    let mut residuals = vec![vec![0.0; m]; dims];
+    let mut coefficients = Vec::with_capacity(dims);
+    for (d, res) in residuals.iter_mut().enumerate() {
+        for (y, row) in ys.iter_mut().zip(&curve[a..b]) {
+            *y = row[d];
+        }
+        let c = robust_fit(&ts, &ys, coder);
+        for ((r, &t), &y) in res.iter_mut().zip(&ts).zip(&ys) {
+            *r = y - eval(&c, t);
+        }
+        coefficients.push(c);
+    }
+    let mut bits = coder.model_bits();
+    for i in 0..m {
+        bits += coder.frame_bits(residuals.iter().map(|r| r[i]), m);
+    }
+    (bits, coefficients)
 }
 
 /// Robust description length of frames `a..b` of the (work-rate) curve.
 fn robust_length(curve: &[Vec<f64>], a: usize, b: usize, coder: &Coder) -> f64 {
-    let m = b - a;
-    let ts: Vec<f64> = (0..m).map(|i| i as f64 / m as f64).collect();
-    let mut bits = coder.model_bits();
-    let mut ys = vec![0.0; m];
-    for d in 0..coder.value_bits.len() {
-        for (y, row) in ys.iter_mut().zip(&curve[a..b]) {
-            *y = row[d];
-        }
-        bits += robust_fit(&ts, &ys, d, coder).1;
-    }
-    bits
+    segment_bits(curve, a, b, coder).0
 }
 
 /// Prefix sums over one segment for O(1) least-squares fits of any sub-interval.
@@ -499,19 +516,7 @@ pub fn segment_curve(
         .windows(2)
         .map(|w| {
             let (start, end) = (w[0], w[1]);
-            let len = (end - start) as f64;
-            let ts: Vec<f64> = (0..end - start).map(|i| i as f64 / len).collect();
-            let mut bits = coder.model_bits();
-            let mut coefficients = Vec::with_capacity(dims);
-            let mut ys = vec![0.0; end - start];
-            for d in 0..dims {
-                for (y, row) in ys.iter_mut().zip(&curve[start..end]) {
-                    *y = row[d];
-                }
-                let (c, b) = robust_fit(&ts, &ys, d, &coder);
-                bits += b;
-                coefficients.push(c);
-            }
+            let (bits, coefficients) = segment_bits(curve, start, end, &coder);
             Segment {
                 start,
                 end,
