@@ -517,6 +517,9 @@ pub struct Settings {
     pub weight_displacement: f64,
     pub weight_turn: f64,
     pub weight_warp: f64,
+    /// Weight of the poses 5 and 10 frames before the start key (the motion so far) in the cost
+    /// (0 by default: on the shared capture it did not help beyond the one-step velocity).
+    pub weight_context: f64,
     /// How many of the best windows are blended (k-nearest-neighbour average; 1 = the best alone).
     pub blend_windows: usize,
     /// …among those whose cost is at most this many times the best's.
@@ -553,6 +556,7 @@ impl Default for Settings {
             weight_displacement: 2.0,
             weight_turn: 0.5,
             weight_warp: 0.3,
+            weight_context: 0.0,
             blend_windows: 16,
             blend_cost_ratio: 4.0,
             linear_offsets: true,
@@ -626,8 +630,15 @@ struct Choice {
 /// The frames just before a gap, as positions and poses of the output skeleton.
 struct History {
     positions: JointPositions,
+    /// Up to [`CONTEXT_FRAMES`] frames before the key, oldest first (the last is `positions`).
+    earlier: Vec<JointPositions>,
     fps: f64,
 }
+
+/// How many frames before a key the search compares (LaFAN1 gives ten of context).
+const CONTEXT_FRAMES: usize = 10;
+/// The lags (frames before the start key) at which the context pose is compared.
+const CONTEXT_LAGS: [usize; 2] = [5, 10];
 
 /// Fills the gaps between keys with motion from the index. See the module comment.
 pub fn generate(
@@ -657,10 +668,11 @@ pub fn generate(
     let mut contacts: Vec<[bool; 2]> = Vec::new();
     // Pose of the current start key (fixed by the previous gap once it is solved).
     let mut start_pose: Option<Pose> = None;
-    let mut history: Option<History> = request
-        .context
-        .last()
-        .map(|c| History { positions: *c, fps });
+    let mut history: Option<History> = request.context.last().map(|c| History {
+        positions: *c,
+        earlier: request.context[request.context.len().saturating_sub(CONTEXT_FRAMES)..].to_vec(),
+        fps,
+    });
     if keys.len() == 1 {
         poses.push(solve(&skeleton, &keys[0].joints, None));
         contacts.push([false; 2]);
@@ -790,14 +802,20 @@ pub fn generate(
         };
         let skip = usize::from(!poses.is_empty());
         start_pose = gap_poses.last().copied();
-        if gap_poses.len() >= 2 {
-            let prev = gap_poses[gap_poses.len() - 2];
-            history = Some(History {
-                positions: skeleton.forward(&prev),
+        poses.extend(gap_poses.into_iter().skip(skip));
+        if poses.len() >= 2 {
+            // The frames before the next start key (the one just made is its last frame).
+            let from = poses.len().saturating_sub(CONTEXT_FRAMES + 1);
+            let earlier: Vec<JointPositions> = poses[from..poses.len() - 1]
+                .iter()
+                .map(|p| skeleton.forward(p))
+                .collect();
+            history = earlier.last().map(|&positions| History {
+                positions,
+                earlier: earlier.clone(),
                 fps,
             });
         }
-        poses.extend(gap_poses.into_iter().skip(skip));
         contacts.extend(gap_contacts.into_iter().skip(skip));
         gaps.push(report);
     }
@@ -861,6 +879,19 @@ fn search(
         (v, [r[0] * h.fps, r[1] * h.fps, r[2] * h.fps])
     });
     let hv = hist.as_ref().map(|(v, _)| index.project(v, false));
+    // Poses a few frames before the start key, and the root motion from them to it.
+    let context: Vec<(usize, [f64; DESC], [f64; 3])> = history
+        .map(|h| {
+            CONTEXT_LAGS
+                .iter()
+                .filter(|&&lag| h.earlier.len() >= lag)
+                .map(|&lag| {
+                    let p = &h.earlier[h.earlier.len() - lag];
+                    (lag, describe(p, size), displacement(p, key0, size))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
     let nominal = n as f64 * INDEX_FPS / fps;
     let min_len = (nominal
         * settings
@@ -939,6 +970,20 @@ fn search(
             let dv: f64 = (0..DESC).map(|k| (lv[k] * warp - v[k]).powi(2)).sum();
             let dr: f64 = (0..3).map(|k| (lr[k] * warp - rv[k]).powi(2)).sum();
             cost += wv * (dv + dr);
+        }
+        for (lag, d, disp_lag) in &context {
+            let back = (*lag as f64 * warp * INDEX_FPS / fps).round() as usize;
+            if s >= clip.offset + back {
+                let p = s - back;
+                let ld = displacement(&index.positions[p], &index.positions[s], clip.size);
+                cost += settings.weight_context
+                    * (dist2(&index.desc[p], d)
+                        + settings.weight_displacement
+                            * ((ld[0] - disp_lag[0]).powi(2) + (ld[1] - disp_lag[1]).powi(2)));
+            } else {
+                // No recorded frames that far back: as bad as a poor match.
+                cost += settings.weight_context * 0.05;
+            }
         }
         let end_distance = ((e0 + e1) / (2.0 * (JOINT_COUNT - 1) as f64)).sqrt();
         all.push(Choice {
