@@ -28,6 +28,7 @@ use crate::baselines::{interp, lerp_pose};
 use crate::body::{Joint, JointPositions, Pose, Skeleton, JOINT_COUNT};
 use crate::eigenspace::{Eigenspace, KChoice};
 use crate::ik::{self, place_foot, solve, Leg};
+use crate::library::Library;
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -98,6 +99,10 @@ pub struct SourceWindow {
     /// Start and end, in frames of the clip resampled to [`INDEX_FPS`].
     pub start: usize,
     pub end: usize,
+    /// The library segments the window runs through, in order (one segment, or a chain of
+    /// consecutive ones); empty when the index was built without a segmented library.
+    #[serde(default)]
+    pub segments: Vec<usize>,
 }
 
 /// The report of one gap.
@@ -320,6 +325,8 @@ struct IndexedClip {
     len: usize,
     /// Ankle height of the clip's floor (5th percentile of the lower ankle), in metres.
     floor: f64,
+    /// The library's segments of this clip: (segment id, start, end) in index frames.
+    segments: Vec<(usize, usize, usize)>,
 }
 
 /// Library frames resampled to [`INDEX_FPS`], their descriptors, and the eigenspace of the
@@ -404,6 +411,7 @@ impl MotionIndex {
                 offset,
                 len: resampled.len(),
                 floor,
+                segments: Vec::new(),
             });
         }
         index.fit_eigenspace();
@@ -452,6 +460,34 @@ impl MotionIndex {
                     .sum()
             })
             .collect()
+    }
+
+    /// The index of a library's clips, which also knows the library's MDL segments, so a result
+    /// names the segment (or chain of consecutive segments) it was taken from.
+    pub fn from_library(library: &Library) -> MotionIndex {
+        let sources: Vec<SourceClip<'_>> = library
+            .clips
+            .iter()
+            .map(|c| SourceClip {
+                name: &c.name,
+                fps: c.fps,
+                skeleton: &c.skeleton,
+                poses: &c.poses,
+            })
+            .collect();
+        let mut index = MotionIndex::build(&sources);
+        // `build` skips unusable clips: match the rest by name.
+        for (id, seg) in library.segments.iter().enumerate() {
+            let Some(clip) = library.clips.get(seg.clip) else {
+                continue;
+            };
+            if let Some(ic) = index.clips.iter_mut().find(|c| c.name == clip.name) {
+                let to_index = |f: usize| (f as f64 * INDEX_FPS / clip.fps).round() as usize;
+                ic.segments
+                    .push((id, to_index(seg.start), to_index(seg.end)));
+            }
+        }
+        index
     }
 
     /// Number of frames in the index.
@@ -774,6 +810,12 @@ pub fn generate(
                             clip: clip.name.clone(),
                             start: c.start,
                             end: c.start + c.len,
+                            segments: clip
+                                .segments
+                                .iter()
+                                .filter(|(_, s0, s1)| *s0 <= c.start + c.len && *s1 > c.start)
+                                .map(|(id, _, _)| *id)
+                                .collect(),
                         }),
                     },
                 )
@@ -1373,8 +1415,19 @@ fn smooth(t: f64) -> f64 {
     t * t * (3.0 - 2.0 * t)
 }
 
-/// The whole CLI path: keys JSON in, in-between JSON (or BVH) out.
+/// The whole CLI path: keys JSON in, in-between JSON (or BVH) out, from a library (its search
+/// index is built on each call: a server keeps a [`MotionIndex`] and calls
+/// [`inbetween_json_with_index`]).
 pub fn inbetween_json(
+    keys_json: &str,
+    library: &Library,
+    format: OutputFormat,
+) -> Result<String, InbetweenError> {
+    inbetween_json_with_index(keys_json, &MotionIndex::from_library(library), format)
+}
+
+/// [`inbetween_json`] with a prebuilt index.
+pub fn inbetween_json_with_index(
     keys_json: &str,
     index: &MotionIndex,
     format: OutputFormat,
@@ -1459,6 +1512,40 @@ pub(crate) mod tests {
             poses: &walk,
         }]);
         (sk, walk, index)
+    }
+
+    #[test]
+    fn cli_path_from_the_builtin_library_gives_json_and_bvh() {
+        let library = Library::builtin(1).unwrap();
+        let clip = &library.clips[0];
+        let pos = clip.positions();
+        let frames = [0usize, 15, 30];
+        let keys: Vec<String> = frames
+            .iter()
+            .map(|&f| {
+                format!(
+                    "{{\"frame\":{f},\"joints\":{}}}",
+                    serde_json::to_string(&pos[f * clip.fps as usize / 30]).unwrap()
+                )
+            })
+            .collect();
+        let doc = format!("{{\"fps\":30,\"keys\":[{}]}}", keys.join(","));
+        let out = inbetween_json(&doc, &library, OutputFormat::Json).unwrap();
+        let parsed: InbetweenJson = serde_json::from_str(&out).unwrap();
+        assert_eq!(parsed.frames.len(), 31);
+        assert_eq!(parsed.gaps.len(), 2);
+        for g in &parsed.gaps {
+            assert_eq!(g.method, Method::Library, "{g:?}");
+            let src = g.source.as_ref().unwrap();
+            assert!(!src.segments.is_empty(), "no segment named: {src:?}");
+        }
+        let bvh = inbetween_json(&doc, &library, OutputFormat::Bvh).unwrap();
+        let back = crate::bvh::Bvh::parse(&bvh).unwrap();
+        assert_eq!(back.frame_count(), 31);
+        assert!(inbetween_json("{\"fps\":30}", &library, OutputFormat::Json)
+            .unwrap_err()
+            .to_string()
+            .contains("keys JSON"));
     }
 
     #[test]
