@@ -43,6 +43,40 @@ fn run_validator(glb: &[u8], name: &str) -> Option<(bool, String)> {
     Some((out.status.success(), format!("{summary}\n{report}")))
 }
 
+/// Loads the file with three.js's GLTFLoader (`load-three.mjs`); returns its summary JSON.
+fn load_in_three(glb: &[u8], name: &str) -> Option<String> {
+    let dir = tool_dir();
+    if !dir.join("node_modules/three").is_dir() {
+        let ci = std::env::var("CI").map(|v| v == "true").unwrap_or(false);
+        if ci {
+            panic!(
+                "{}/node_modules/three is missing under CI=true: run `npm ci` there",
+                dir.display()
+            );
+        }
+        eprintln!(
+            "skipping: {}/node_modules/three is missing (run `npm ci` there)",
+            dir.display()
+        );
+        return None;
+    }
+    let tmp = std::env::temp_dir().join(format!("ekonte-three-{}-{name}.glb", std::process::id()));
+    std::fs::write(&tmp, glb).expect("write temp .glb");
+    let out = Command::new("node")
+        .arg(dir.join("load-three.mjs"))
+        .arg(&tmp)
+        .output()
+        .expect("run node");
+    let _ = std::fs::remove_file(&tmp);
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(
+        out.status.success(),
+        "three.js did not load it: {}{stdout}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    Some(stdout)
+}
+
 fn validate(glb: &[u8], name: &str) -> Option<String> {
     let (ok, report) = run_validator(glb, name)?;
     assert!(ok, "validator reported errors: {report}");
@@ -87,6 +121,16 @@ fn exported_clip_passes_the_khronos_validator() {
     assert!(report.contains("\"animationCount\": 1"), "{report}");
     assert!(report.contains("\"hasSkins\": true"), "{report}");
     assert!(report.contains("\"numWarnings\": 0"), "{report}");
+    // three.js loads it as a skinned mesh with all fifteen bones and one clip of 3 s.
+    if let Some(summary) = load_in_three(&to_glb(&clip), "three") {
+        eprintln!("three.js: {summary}");
+        let v: serde_json::Value = serde_json::from_str(&summary).unwrap();
+        assert_eq!(v["skinned"], 1, "{summary}");
+        assert_eq!(v["bones"], 15, "{summary}");
+        assert_eq!(v["clips"][0]["tracks"], 16, "{summary}");
+        let d = v["clips"][0]["duration"].as_f64().unwrap();
+        assert!((d - 89.0 / 30.0).abs() < 1e-3, "{summary}");
+    }
     // And the tool does fail on a broken file: the same bytes with a wrong total length.
     let mut broken = to_glb(&clip);
     broken[8] ^= 0x40;
