@@ -94,6 +94,9 @@ fn main() {
     if k == KChoice::default() {
         ks.push(KChoice::Fixed(3));
     }
+    if std::env::var_os("SEG_SKIP_ACCURACY").is_some() {
+        ks.clear();
+    }
     for k in ks {
         // The same concatenations for every k.
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2024);

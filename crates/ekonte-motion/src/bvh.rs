@@ -152,34 +152,33 @@ fn strip_comment(s: &str) -> &str {
     &s[..end]
 }
 
-/// Exact fast path for plain decimals (`-12.345`, at most 15 significant digits, no exponent):
-/// the digits as an integer, divided once by a power of ten. Both are exact in f64, so the one
-/// correctly rounded division gives the same value as `str::parse` (Clinger, "How to read floating
-/// point numbers accurately", PLDI 1990). Anything else falls back to `str::parse`.
+/// Exact fast path for decimals (`-12.345`, `5.1e-06`; at most 15 significant digits): the digits
+/// as an integer, scaled once by a power of ten of at most 22. Both are exact in f64, so the one
+/// correctly rounded multiplication or division gives the same value as `str::parse` (Clinger,
+/// "How to read floating point numbers accurately", PLDI 1990). Anything else falls back to
+/// `str::parse`.
 fn fast_decimal(s: &str) -> Option<f64> {
-    const POW10: [f64; 16] = [
-        1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15,
+    const POW10: [f64; 23] = [
+        1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+        1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
     ];
     let b = s.as_bytes();
-    let (neg, digits) = match b.first()? {
+    let (neg, rest) = match b.first()? {
         b'-' => (true, &b[1..]),
         b'+' => (false, &b[1..]),
         _ => (false, b),
     };
-    if digits.is_empty() {
-        return None;
-    }
     let mut mant: u64 = 0;
     let mut count = 0usize;
-    let mut frac = 0usize;
+    let mut frac = 0i32;
     let mut dot = false;
     let mut any = false;
-    for &c in digits {
+    let mut i = 0;
+    while i < rest.len() {
+        let c = rest[i];
         match c {
             b'0'..=b'9' => {
-                if mant == 0 && c == b'0' {
-                    // Leading zeros cost no precision.
-                } else {
+                if mant != 0 || c != b'0' {
                     count += 1;
                 }
                 mant = mant * 10 + u64::from(c - b'0');
@@ -187,18 +186,53 @@ fn fast_decimal(s: &str) -> Option<f64> {
                 if dot {
                     frac += 1;
                 }
-                if count > 15 || frac > 15 {
+                if count > 15 || frac > 22 {
                     return None;
                 }
             }
             b'.' if !dot => dot = true,
+            b'e' | b'E' => break,
             _ => return None,
         }
+        i += 1;
     }
     if !any {
         return None;
     }
-    let v = mant as f64 / POW10[frac];
+    let mut exp: i32 = 0;
+    if i < rest.len() {
+        // Exponent: e[+-]digits, at most three digits.
+        let e = &rest[i + 1..];
+        let (eneg, digits) = match e.first()? {
+            b'-' => (true, &e[1..]),
+            b'+' => (false, &e[1..]),
+            _ => (false, e),
+        };
+        if digits.is_empty() || digits.len() > 3 {
+            return None;
+        }
+        for &c in digits {
+            if !c.is_ascii_digit() {
+                return None;
+            }
+            exp = exp * 10 + i32::from(c - b'0');
+        }
+        if eneg {
+            exp = -exp;
+        }
+    }
+    let e = exp - frac;
+    let m = mant as f64;
+    let v = if e >= 0 {
+        let p = *POW10.get(e as usize)?;
+        // Exact only while the product stays an exactly representable integer.
+        if mant > (1u64 << 53) / 10u64.saturating_pow(e as u32).max(1) {
+            return None;
+        }
+        m * p
+    } else {
+        m / *POW10.get((-e) as usize)?
+    };
     Some(if neg { -v } else { v })
 }
 
@@ -794,7 +828,17 @@ mod tests {
                 );
             }
         }
-        for bad in ["", "-", ".", "1.2.3", "1e5", "nan", "0x10", "--1"] {
+        for text in ["5.1072e-06", "-1.23785e-05", "1e5", "2.5E+3", "0.001e2"] {
+            let expect: f64 = text.parse().unwrap();
+            assert_eq!(
+                fast_decimal(text).map(f64::to_bits),
+                Some(expect.to_bits()),
+                "{text}"
+            );
+        }
+        for bad in [
+            "", "-", ".", "1.2.3", "nan", "0x10", "--1", "1e", "1e+", "1e9999", "e5",
+        ] {
             assert!(fast_decimal(bad).is_none(), "{bad}");
         }
         assert_eq!(fast_decimal("-0.000"), Some(-0.0));

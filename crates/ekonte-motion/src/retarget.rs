@@ -562,7 +562,7 @@ fn fit_rotation(
             return start;
         }
         q = UnitQuaternion::from_scaled_axis(omega) * q;
-        if angle < 1e-8 {
+        if angle < 1e-7 {
             break;
         }
     }
