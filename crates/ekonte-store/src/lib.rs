@@ -12,6 +12,7 @@ mod error;
 pub mod fractional;
 pub mod jobs;
 pub mod models;
+pub mod motion;
 pub mod page;
 pub mod projects;
 pub mod testing;

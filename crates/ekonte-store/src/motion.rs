@@ -1,0 +1,424 @@
+//! The persisted motion library: clips (canonical BVH text), their segments per library, and an
+//! in-memory cache of built [`Library`]s for estimation and generation.
+//!
+//! A project's library is the built-in clips plus the project's own uploads, in one eigenspace.
+//! Segments are stored per library (`'builtin'` or the project id) and rewritten whenever that
+//! library is rebuilt, so the eigen-coordinates served for plotting are the ones in use.
+
+use crate::{new_id, now, Page, Result, Store, StoreError};
+use ekonte_motion::clip::{Clip, Label};
+use ekonte_motion::library::Library;
+use serde::Serialize;
+use sqlx::any::AnyRow;
+use sqlx::Row;
+use std::collections::HashMap;
+use std::sync::{Arc, RwLock};
+use utoipa::ToSchema;
+
+/// The key under which the built-in library's segments are stored.
+pub const BUILTIN: &str = "builtin";
+
+/// The seed of the built-in library: fixed, so every server generates the same motions.
+pub const BUILTIN_SEED: u64 = 1;
+
+#[derive(Clone, Debug, Serialize, ToSchema)]
+pub struct MotionClip {
+    pub id: String,
+    /// None for the built-in library.
+    pub project_id: Option<String>,
+    pub name: String,
+    /// What the clip shows ("walk", "bow", …).
+    pub content: String,
+    pub style: Option<String>,
+    pub source_file: String,
+    pub fps: f64,
+    pub frames: i64,
+    pub created_at: String,
+}
+
+#[derive(Clone, Debug, Serialize, ToSchema)]
+pub struct MotionSegment {
+    pub id: String,
+    pub clip_id: String,
+    /// Which library's eigenspace the samples are in: `builtin` or a project id.
+    pub library: String,
+    pub start_frame: i64,
+    /// Exclusive.
+    pub end_frame: i64,
+    pub fps: f64,
+    pub content: String,
+    pub style: Option<String>,
+}
+
+/// A segment's eigen-curve, for plotting.
+#[derive(Clone, Debug, Serialize, ToSchema)]
+pub struct SegmentCurve {
+    #[serde(flatten)]
+    pub segment: MotionSegment,
+    /// g_t for each frame of the segment (k numbers each).
+    pub samples: Vec<Vec<f64>>,
+    /// Per eigen-coordinate, (a, b, c) of a + bτ + cτ² over τ ∈ [0, 1].
+    pub coefficients: Vec<[f64; 3]>,
+}
+
+const CLIP_COLUMNS: &str =
+    "id, project_id, name, content, style, source_file, fps, frames, created_at";
+const SEGMENT_COLUMNS: &str =
+    "id, clip_id, library_key, start_frame, end_frame, fps, content, style";
+
+fn clip_from_row(row: &AnyRow) -> Result<MotionClip> {
+    Ok(MotionClip {
+        id: row.try_get("id")?,
+        project_id: row.try_get("project_id")?,
+        name: row.try_get("name")?,
+        content: row.try_get("content")?,
+        style: row.try_get("style")?,
+        source_file: row.try_get("source_file")?,
+        fps: row.try_get("fps")?,
+        frames: row.try_get("frames")?,
+        created_at: row.try_get("created_at")?,
+    })
+}
+
+fn segment_from_row(row: &AnyRow) -> Result<MotionSegment> {
+    Ok(MotionSegment {
+        id: row.try_get("id")?,
+        clip_id: row.try_get("clip_id")?,
+        library: row.try_get("library_key")?,
+        start_frame: row.try_get("start_frame")?,
+        end_frame: row.try_get("end_frame")?,
+        fps: row.try_get("fps")?,
+        content: row.try_get("content")?,
+        style: row.try_get("style")?,
+    })
+}
+
+/// The canonical BVH text a clip is kept as.
+fn clip_text(clip: &Clip) -> String {
+    ekonte_motion::retarget::clip_to_bvh(clip).to_bvh_string()
+}
+
+/// A clip read back from its stored text, with its stored name and label.
+fn clip_from_text(text: &str, name: &str, label: Label) -> Result<Clip> {
+    let (mut clip, _) = ekonte_motion::retarget::import_bvh_text(text, &format!("{name}.bvh"))
+        .map_err(|e| StoreError::Corrupt(format!("stored clip {name}: {e}")))?;
+    clip.name = name.to_string();
+    clip.label = label;
+    Ok(clip)
+}
+
+impl Store {
+    /// Stores the clips one import job made, replacing any it stored before (so a job that runs
+    /// again after a crash does not duplicate them). `project_id` None stores built-in clips.
+    pub async fn replace_import(
+        &self,
+        project_id: Option<&str>,
+        job_id: &str,
+        clips: &[(String, Clip)],
+    ) -> Result<Vec<MotionClip>> {
+        let mut tx = self.begin_write().await?;
+        sqlx::query("DELETE FROM motion_clips WHERE import_job = $1")
+            .bind(job_id)
+            .execute(&mut *tx)
+            .await?;
+        let mut ids = Vec::new();
+        for (source, clip) in clips {
+            let id = new_id();
+            sqlx::query(
+                "INSERT INTO motion_clips (id, project_id, name, content, style, source_file, fps, frames, bvh, import_job, created_at) \
+                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11)",
+            )
+            .bind(&id)
+            .bind(project_id)
+            .bind(&clip.name)
+            .bind(&clip.label.content)
+            .bind(&clip.label.style)
+            .bind(source)
+            .bind(clip.fps)
+            .bind(clip.poses.len() as i64)
+            .bind(clip_text(clip))
+            .bind(job_id)
+            .bind(now())
+            .execute(&mut *tx)
+            .await?;
+            ids.push(id);
+        }
+        tx.commit().await?;
+        let mut out = Vec::new();
+        for id in ids {
+            out.push(self.motion_clip(&id).await?);
+        }
+        Ok(out)
+    }
+
+    pub async fn motion_clip(&self, id: &str) -> Result<MotionClip> {
+        let row = sqlx::query(&format!(
+            "SELECT {CLIP_COLUMNS} FROM motion_clips WHERE id = $1"
+        ))
+        .bind(id)
+        .fetch_optional(self.pool())
+        .await?
+        .ok_or(StoreError::NotFound("motion clip"))?;
+        clip_from_row(&row)
+    }
+
+    /// The clip's motion itself.
+    pub async fn motion_clip_data(&self, id: &str) -> Result<Clip> {
+        let row = sqlx::query(&format!(
+            "SELECT {CLIP_COLUMNS}, bvh FROM motion_clips WHERE id = $1"
+        ))
+        .bind(id)
+        .fetch_optional(self.pool())
+        .await?
+        .ok_or(StoreError::NotFound("motion clip"))?;
+        let meta = clip_from_row(&row)?;
+        let text: String = row.try_get("bvh")?;
+        clip_from_text(
+            &text,
+            &meta.name,
+            Label {
+                content: meta.content,
+                style: meta.style,
+            },
+        )
+    }
+
+    /// The clips a project sees: the built-in ones and its own.
+    pub async fn list_motion_clips(
+        &self,
+        project_id: &str,
+        limit: i64,
+        after: Option<&str>,
+    ) -> Result<Page<MotionClip>> {
+        let rows = sqlx::query(&format!(
+            "SELECT {CLIP_COLUMNS} FROM motion_clips WHERE (project_id IS NULL OR project_id = $1) AND id > $2 ORDER BY id LIMIT $3"
+        ))
+        .bind(project_id)
+        .bind(after.unwrap_or(""))
+        .bind(limit + 1)
+        .fetch_all(self.pool())
+        .await?;
+        let items = rows.iter().map(clip_from_row).collect::<Result<Vec<_>>>()?;
+        Ok(Page::from_rows(items, limit, |c| c.id.clone()))
+    }
+
+    pub async fn delete_motion_clip(&self, id: &str) -> Result<()> {
+        sqlx::query("DELETE FROM motion_clips WHERE id = $1")
+            .bind(id)
+            .execute(self.pool())
+            .await?;
+        Ok(())
+    }
+
+    /// How many built-in clips are stored.
+    pub async fn builtin_clip_count(&self) -> Result<i64> {
+        Ok(
+            sqlx::query_scalar("SELECT COUNT(*) FROM motion_clips WHERE project_id IS NULL")
+                .fetch_one(self.pool())
+                .await?,
+        )
+    }
+
+    /// The library key a project's motion uses: its own when it has uploads, else the built-in one.
+    pub async fn library_key(&self, project_id: &str) -> Result<String> {
+        let own: i64 =
+            sqlx::query_scalar("SELECT COUNT(*) FROM motion_clips WHERE project_id = $1")
+                .bind(project_id)
+                .fetch_one(self.pool())
+                .await?;
+        Ok(if own > 0 {
+            project_id.to_string()
+        } else {
+            BUILTIN.to_string()
+        })
+    }
+
+    /// A version stamp of a library's clips: changes whenever a clip is added or removed.
+    async fn library_stamp(&self, key: &str) -> Result<String> {
+        let project = if key == BUILTIN { "" } else { key };
+        let row = sqlx::query(
+            "SELECT COUNT(*) AS n, COALESCE(MAX(id), '') AS last FROM motion_clips WHERE project_id IS NULL OR project_id = $1",
+        )
+        .bind(project)
+        .fetch_one(self.pool())
+        .await?;
+        let n: i64 = row.try_get("n")?;
+        let last: String = row.try_get("last")?;
+        Ok(format!("{n}:{last}"))
+    }
+
+    /// Every clip of a library, with the database id of each, in a stable order.
+    async fn library_clips(&self, key: &str) -> Result<Vec<(String, Clip)>> {
+        let project = if key == BUILTIN { "" } else { key };
+        let rows = sqlx::query(&format!(
+            "SELECT {CLIP_COLUMNS}, bvh FROM motion_clips WHERE project_id IS NULL OR project_id = $1 ORDER BY id"
+        ))
+        .bind(project)
+        .fetch_all(self.pool())
+        .await?;
+        let mut out = Vec::new();
+        for row in &rows {
+            let meta = clip_from_row(row)?;
+            let text: String = row.try_get("bvh")?;
+            let clip = clip_from_text(
+                &text,
+                &meta.name,
+                Label {
+                    content: meta.content,
+                    style: meta.style,
+                },
+            )?;
+            out.push((meta.id, clip));
+        }
+        Ok(out)
+    }
+
+    /// Rewrites a library's segments from a freshly built library.
+    async fn store_segments(
+        &self,
+        key: &str,
+        clip_ids: &[String],
+        library: &Library,
+    ) -> Result<()> {
+        let mut tx = self.begin_write().await?;
+        sqlx::query("DELETE FROM motion_segments WHERE library_key = $1")
+            .bind(key)
+            .execute(&mut *tx)
+            .await?;
+        for (i, seg) in library.segments.iter().enumerate() {
+            let Some(clip_id) = clip_ids.get(seg.clip) else {
+                continue;
+            };
+            sqlx::query(
+                "INSERT INTO motion_segments (id, library_key, clip_id, ordinal, start_frame, end_frame, fps, content, style, samples, coefficients) \
+                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11)",
+            )
+            .bind(new_id())
+            .bind(key)
+            .bind(clip_id)
+            .bind(i as i64)
+            .bind(seg.start as i64)
+            .bind(seg.end as i64)
+            .bind(seg.fps)
+            .bind(&seg.label.content)
+            .bind(&seg.label.style)
+            .bind(crate::models::to_json(&seg.samples))
+            .bind(crate::models::to_json(&seg.coefficients))
+            .execute(&mut *tx)
+            .await?;
+        }
+        tx.commit().await?;
+        Ok(())
+    }
+
+    /// A library's segments, optionally of one clip.
+    pub async fn list_segments(
+        &self,
+        key: &str,
+        clip_id: Option<&str>,
+        limit: i64,
+        after: Option<&str>,
+    ) -> Result<Page<MotionSegment>> {
+        let rows = sqlx::query(&format!(
+            "SELECT {SEGMENT_COLUMNS} FROM motion_segments WHERE library_key = $1 AND ($2 = '' OR clip_id = $2) AND id > $3 \
+             ORDER BY id LIMIT $4"
+        ))
+        .bind(key)
+        .bind(clip_id.unwrap_or(""))
+        .bind(after.unwrap_or(""))
+        .bind(limit + 1)
+        .fetch_all(self.pool())
+        .await?;
+        let items = rows
+            .iter()
+            .map(segment_from_row)
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Page::from_rows(items, limit, |s| s.id.clone()))
+    }
+
+    pub async fn segment_curve(&self, id: &str) -> Result<SegmentCurve> {
+        let row = sqlx::query(&format!(
+            "SELECT {SEGMENT_COLUMNS}, samples, coefficients FROM motion_segments WHERE id = $1"
+        ))
+        .bind(id)
+        .fetch_optional(self.pool())
+        .await?
+        .ok_or(StoreError::NotFound("segment"))?;
+        let samples: String = row.try_get("samples")?;
+        let coefficients: String = row.try_get("coefficients")?;
+        Ok(SegmentCurve {
+            segment: segment_from_row(&row)?,
+            samples: crate::models::from_json(&samples)?,
+            coefficients: crate::models::from_json(&coefficients)?,
+        })
+    }
+}
+
+/// Built libraries by key, rebuilt when their clips change. Shared by the server and workers of
+/// one process; building is CPU work and runs off the async threads.
+#[derive(Clone, Default)]
+pub struct LibraryCache {
+    built: Arc<RwLock<HashMap<String, (String, Arc<Library>)>>>,
+    /// Serialises rebuilds so concurrent requests do not build the same library twice.
+    building: Arc<tokio::sync::Mutex<()>>,
+}
+
+impl LibraryCache {
+    /// The library a project's motion uses (built-in plus its own clips).
+    pub async fn for_project(&self, store: &Store, project_id: &str) -> Result<Arc<Library>> {
+        let key = store.library_key(project_id).await?;
+        self.get(store, &key).await
+    }
+
+    /// The library under `key`, building (and storing its segments) if its clips changed.
+    pub async fn get(&self, store: &Store, key: &str) -> Result<Arc<Library>> {
+        let stamp = store.library_stamp(key).await?;
+        if let Some(lib) = self.fresh(key, &stamp) {
+            return Ok(lib);
+        }
+        let _guard = self.building.lock().await;
+        if let Some(lib) = self.fresh(key, &stamp) {
+            return Ok(lib);
+        }
+        let clips = store.library_clips(key).await?;
+        let ids: Vec<String> = clips.iter().map(|(id, _)| id.clone()).collect();
+        let motions: Vec<Clip> = clips.into_iter().map(|(_, c)| c).collect();
+        let library = tokio::task::spawn_blocking(move || {
+            Library::from_clips(motions, Default::default(), &Default::default())
+        })
+        .await
+        .map_err(|e| StoreError::Invalid(format!("building the motion library stopped: {e}")))?
+        .map_err(|e| StoreError::Invalid(format!("cannot build the motion library: {e}")))?;
+        store.store_segments(key, &ids, &library).await?;
+        let library = Arc::new(library);
+        self.built
+            .write()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(key.to_string(), (stamp, library.clone()));
+        Ok(library)
+    }
+
+    fn fresh(&self, key: &str, stamp: &str) -> Option<Arc<Library>> {
+        let map = self.built.read().unwrap_or_else(|e| e.into_inner());
+        map.get(key)
+            .filter(|(s, _)| s == stamp)
+            .map(|(_, l)| l.clone())
+    }
+
+    /// Stores the built-in library on first start (generated by ekonte's own code), and builds it.
+    pub async fn ensure_builtin(&self, store: &Store) -> Result<Arc<Library>> {
+        if store.builtin_clip_count().await? == 0 {
+            let clips = tokio::task::spawn_blocking(|| ekonte_motion::builtin::clips(BUILTIN_SEED))
+                .await
+                .map_err(|e| {
+                    StoreError::Invalid(format!("generating the built-in library stopped: {e}"))
+                })?;
+            let named: Vec<(String, Clip)> = clips
+                .into_iter()
+                .map(|c| (format!("builtin/{}.bvh", c.name), c))
+                .collect();
+            store.replace_import(None, "builtin", &named).await?;
+        }
+        self.get(store, BUILTIN).await
+    }
+}

@@ -1,0 +1,91 @@
+//! The persisted motion library on every backend: the built-in library is stored once and
+//! segmented; clips read back to the same motion; a project's uploads join its own library.
+
+use ekonte_motion::clip::Clip;
+use ekonte_store::domain::{Email, Fps, Name};
+use ekonte_store::motion::{LibraryCache, BUILTIN};
+use ekonte_store::testing::fresh_stores;
+
+#[tokio::test]
+async fn builtin_library_is_stored_segmented_and_cached() {
+    for (backend, store) in fresh_stores().await {
+        let cache = LibraryCache::default();
+        let lib = cache.ensure_builtin(&store).await.unwrap();
+        let n = store.builtin_clip_count().await.unwrap();
+        assert!(n >= 14, "{backend}: {n} built-in clips");
+        assert_eq!(n as usize, lib.clips.len());
+        assert!(
+            lib.frame_count() >= 180 * 30,
+            "{backend}: at least 3 minutes"
+        );
+        // A second start stores nothing new and reuses the built library.
+        let again = cache.ensure_builtin(&store).await.unwrap();
+        assert!(std::sync::Arc::ptr_eq(&lib, &again));
+        assert_eq!(store.builtin_clip_count().await.unwrap(), n);
+        let segs = store.list_segments(BUILTIN, None, 200, None).await.unwrap();
+        assert!(!segs.items.is_empty(), "{backend}: segments stored");
+        let curve = store.segment_curve(&segs.items[0].id).await.unwrap();
+        assert_eq!(
+            curve.samples.len() as i64,
+            curve.segment.end_frame - curve.segment.start_frame
+        );
+        assert_eq!(curve.coefficients.len(), lib.eigenspace.k());
+
+        // Clips read back to the same motion (joint positions within 0.1 mm).
+        let user = store
+            .create_user(
+                &Email::try_from("a@example.com".to_string()).unwrap(),
+                &Name::try_from("A").unwrap(),
+                "h",
+            )
+            .await
+            .unwrap();
+        let p = store
+            .create_project(
+                &user.id,
+                &Name::try_from("P").unwrap(),
+                Fps::try_from(24).unwrap(),
+            )
+            .await
+            .unwrap();
+        let page = store.list_motion_clips(&p.id, 200, None).await.unwrap();
+        let first = &page.items[0];
+        let back = store.motion_clip_data(&first.id).await.unwrap();
+        let original = lib
+            .clips
+            .iter()
+            .find(|c| c.name == back.name)
+            .expect("same clip");
+        let worst = original
+            .positions()
+            .iter()
+            .zip(back.positions().iter())
+            .map(|(a, b)| {
+                a.0.iter()
+                    .zip(b.0.iter())
+                    .map(|(x, y)| (x - y).norm())
+                    .fold(0.0, f64::max)
+            })
+            .fold(0.0, f64::max);
+        assert!(
+            worst < 1e-4,
+            "{backend}: round trip moved a joint by {worst} m"
+        );
+
+        // An upload makes the project's own library: built-in clips plus the upload.
+        assert_eq!(store.library_key(&p.id).await.unwrap(), BUILTIN);
+        let upload: Clip = original.slice(0, 60);
+        store
+            .replace_import(Some(&p.id), "job-1", &[("walk.bvh".into(), upload.clone())])
+            .await
+            .unwrap();
+        // Running the same import again replaces rather than duplicates.
+        store
+            .replace_import(Some(&p.id), "job-1", &[("walk.bvh".into(), upload)])
+            .await
+            .unwrap();
+        assert_eq!(store.library_key(&p.id).await.unwrap(), p.id);
+        let own = cache.for_project(&store, &p.id).await.unwrap();
+        assert_eq!(own.clips.len(), lib.clips.len() + 1, "{backend}");
+    }
+}
