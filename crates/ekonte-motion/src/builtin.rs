@@ -306,7 +306,7 @@ fn locomotion(sk: &Skeleton, g: &Gait, duration: f64) -> (Vec<Pose>, Vec<[bool; 
                 side,
                 Arm {
                     abduct: 0.12 + 0.04 * g.speed.min(4.0) / 4.0,
-                    flex: swing_a - g.lean * 0.6,
+                    flex: swing_a + g.lean * 0.6,
                     twist: 0.0,
                     elbow: g.elbow + 0.25 * swing_a.max(0.0),
                 },
@@ -453,7 +453,7 @@ fn sit_down(sk: &Skeleton, style: &str, rng: &mut impl Rng) -> Vec<Pose> {
                     side,
                     Arm {
                         abduct: 0.15,
-                        flex: 0.7 * (PI * s).sin() - pitch * 0.8 + 0.3 * s,
+                        flex: 0.5 * (PI * s).sin() + pitch * 0.8 + 0.3 * s,
                         twist: 0.0,
                         elbow: 0.3 + 0.6 * s,
                     },
@@ -539,7 +539,7 @@ fn bow(sk: &Skeleton, style: &str, rng: &mut impl Rng) -> Vec<Pose> {
                     side,
                     Arm {
                         abduct: 0.08,
-                        flex: -pitch * 0.7,
+                        flex: pitch * 0.7,
                         twist: 0.0,
                         elbow: 0.15,
                     },
@@ -649,14 +649,14 @@ fn pick_up(sk: &Skeleton, style: &str, rng: &mut impl Rng) -> Vec<Pose> {
                 let arm = if reaching {
                     Arm {
                         abduct: 0.1,
-                        flex: (0.5 - pitch * 0.2) * down + holding * 0.6 * (1.0 - down),
+                        flex: pitch * 0.9 + 0.2 * down + holding * 0.6 * (1.0 - down),
                         twist: 0.0,
                         elbow: 0.1 + 1.4 * holding * (1.0 - down),
                     }
                 } else {
                     Arm {
                         abduct: 0.15,
-                        flex: -pitch * 0.5,
+                        flex: pitch * 0.6,
                         twist: 0.0,
                         elbow: 0.3,
                     }
