@@ -553,6 +553,10 @@ pub struct Settings {
     pub weight_displacement: f64,
     pub weight_turn: f64,
     pub weight_warp: f64,
+    /// Rank and blend windows for the upper body (spine, head, arms) apart from the lower body and
+    /// root, so a walk's legs and a gesture's arms may come from different recordings.
+    /// Off by default: on the shared capture it helped at 15 frames and 2 s keys, hurt at 30 frames.
+    pub split_body: bool,
     /// Weight of the poses 5 and 10 frames before the start key (the motion so far) in the cost
     /// (0 by default: on the shared capture it did not help beyond the one-step velocity).
     pub weight_context: f64,
@@ -592,6 +596,7 @@ impl Default for Settings {
             weight_displacement: 2.0,
             weight_turn: 0.5,
             weight_warp: 0.3,
+            split_body: false,
             weight_context: 0.0,
             blend_windows: 16,
             blend_cost_ratio: 4.0,
@@ -655,12 +660,52 @@ impl Motion {
     }
 }
 
+#[derive(Clone)]
 struct Choice {
     clip: usize,
     start: usize,
     len: usize,
     cost: f64,
+    /// The same cost for the upper body alone (spine, head, arms), to rank windows for it.
+    upper_cost: f64,
     end_distance: f64,
+}
+
+/// Whether a joint belongs to the upper body (ranked and blended apart when
+/// [`Settings::split_body`] is on).
+fn is_upper(j: Joint) -> bool {
+    !matches!(
+        j,
+        Joint::Pelvis
+            | Joint::HipL
+            | Joint::KneeL
+            | Joint::AnkleL
+            | Joint::HipR
+            | Joint::KneeR
+            | Joint::AnkleR
+    )
+}
+
+/// Descriptor coordinates of the upper body.
+fn upper_mask() -> [bool; DESC] {
+    let mut m = [false; DESC];
+    for (n, j) in Joint::ALL.into_iter().skip(1).enumerate() {
+        if is_upper(j) {
+            m[3 * n] = true;
+            m[3 * n + 1] = true;
+            m[3 * n + 2] = true;
+        }
+    }
+    m
+}
+
+fn masked_dist2(a: &[f64], b: &[f64], mask: &[bool; DESC], want: bool) -> f64 {
+    a.iter()
+        .zip(b)
+        .zip(mask)
+        .filter(|(_, &m)| m == want)
+        .map(|((x, y), _)| (x - y) * (x - y))
+        .sum()
 }
 
 /// The frames just before a gap, as positions and poses of the output skeleton.
@@ -728,8 +773,8 @@ pub fn generate(
         } else {
             coarse_scan(index, &k1.joints, size)
         };
-        let choices = if hold {
-            Vec::new()
+        let (choices, upper_choices) = if hold {
+            (Vec::new(), Vec::new())
         } else {
             search(
                 index,
@@ -788,6 +833,41 @@ pub fn generate(
                     ));
                 }
                 let (mut p, contact) = average_runs(&runs);
+                if settings.split_body && !upper_choices.is_empty() {
+                    // The upper body from the windows that best match it, blended the same way.
+                    let best_upper = upper_choices[0].upper_cost;
+                    let upper_runs: Vec<(Vec<Pose>, Vec<[bool; 2]>)> = upper_choices
+                        .iter()
+                        .filter(|u| {
+                            u.end_distance <= settings.fallback_distance
+                                && u.upper_cost <= settings.blend_cost_ratio * best_upper + 1e-6
+                        })
+                        .map(|u| {
+                            blend_window(
+                                index,
+                                u,
+                                k0,
+                                k1,
+                                n,
+                                &skeleton,
+                                Some(&start_key),
+                                Some(&end_pose),
+                                history.as_ref(),
+                                settings,
+                            )
+                        })
+                        .collect();
+                    if !upper_runs.is_empty() {
+                        let (up, _) = average_runs(&upper_runs);
+                        for (q, u) in p.iter_mut().zip(&up) {
+                            for j in Joint::ALL {
+                                if is_upper(j) {
+                                    q.rotations[j.index()] = u.rotations[j.index()];
+                                }
+                            }
+                        }
+                    }
+                }
                 if settings.interp_mix > 0.0 {
                     // Shrink toward Interp between the same two key poses (both pass the keys).
                     let lin = interp(&p[0], &p[n], n);
@@ -899,13 +979,13 @@ fn search(
     settings: &Settings,
     scan0: &[f32],
     scan1: &[f32],
-) -> Vec<Choice> {
+) -> (Vec<Choice>, Vec<Choice>) {
     if index.frames() == 0
         || n == 0
         || scan0.len() != index.frames()
         || scan1.len() != index.frames()
     {
-        return Vec::new();
+        return (Vec::new(), Vec::new());
     }
     let d0 = describe(key0, size);
     let d1 = describe(key1, size);
@@ -987,6 +1067,7 @@ fn search(
     }
     keep(&mut starts, settings.candidates);
     keep(&mut ends, settings.candidates);
+    let mask = upper_mask();
     let mut all: Vec<Choice> = Vec::new();
     let mut consider = |s: usize, len: usize| {
         let c = index.clip_of[s] as usize;
@@ -995,23 +1076,39 @@ fn search(
         if s < clip.offset || e >= clip.offset + clip.len {
             return;
         }
-        let e0 = dist2(&index.desc[s], &d0);
-        let e1 = dist2(&index.desc[e], &d1);
+        let u0 = masked_dist2(&index.desc[s], &d0, &mask, true);
+        let u1 = masked_dist2(&index.desc[e], &d1, &mask, true);
+        let l0 = masked_dist2(&index.desc[s], &d0, &mask, false);
+        let l1 = masked_dist2(&index.desc[e], &d1, &mask, false);
+        let (e0, e1) = (u0 + l0, u1 + l1); // whole body: ranks the root and legs
         let warp = len as f64 / nominal;
+        let mut upper_cost = u0 + u1 + settings.weight_warp * warp.ln().powi(2);
         let lib_disp = displacement(&index.positions[s], &index.positions[e], clip.size);
-        let mut cost = e0
-            + e1
-            + settings.weight_displacement
-                * ((lib_disp[0] - disp[0]).powi(2) + (lib_disp[1] - disp[1]).powi(2))
+        let mut cost = if settings.split_body {
+            l0 + l1
+        } else {
+            e0 + e1
+        } + settings.weight_displacement
+            * ((lib_disp[0] - disp[0]).powi(2) + (lib_disp[1] - disp[1]).powi(2))
             + settings.weight_turn * wrap_angle(lib_disp[2] - disp[2]).powi(2)
             + settings.weight_warp * warp.ln().powi(2);
         if let Some((v, rv)) = &hist {
             // The window plays `warp` times faster than recorded: its velocities scale with it.
             let lv = &index.vel[s];
             let lr = &index.root_vel[(s + 1).min(e)];
+            let dv_upper: f64 = (0..DESC)
+                .filter(|&k| mask[k])
+                .map(|k| (lv[k] * warp - v[k]).powi(2))
+                .sum();
             let dv: f64 = (0..DESC).map(|k| (lv[k] * warp - v[k]).powi(2)).sum();
             let dr: f64 = (0..3).map(|k| (lr[k] * warp - rv[k]).powi(2)).sum();
-            cost += wv * (dv + dr);
+            let dv_lower = if settings.split_body {
+                dv - dv_upper
+            } else {
+                dv
+            };
+            cost += wv * (dv_lower + dr);
+            upper_cost += wv * dv_upper;
         }
         for (lag, d, disp_lag) in &context {
             let back = (*lag as f64 * warp * INDEX_FPS / fps).round() as usize;
@@ -1033,6 +1130,7 @@ fn search(
             start: s - clip.offset,
             len,
             cost,
+            upper_cost,
             end_distance,
         });
     };
@@ -1055,20 +1153,28 @@ fn search(
     }
     // The best few distinct windows (near-copies of a kept window, a couple of frames off in the
     // same clip, add nothing to the blend).
-    all.sort_by(|a, b| a.cost.total_cmp(&b.cost));
-    let mut kept: Vec<Choice> = Vec::new();
-    for c in all {
-        if kept.len() >= settings.blend_windows.max(1) {
-            break;
+    let best_of = |all: &mut Vec<Choice>, key: fn(&Choice) -> f64| {
+        all.sort_by(|a, b| key(a).total_cmp(&key(b)));
+        let mut kept: Vec<Choice> = Vec::new();
+        for c in all.iter() {
+            if kept.len() >= settings.blend_windows.max(1) {
+                break;
+            }
+            let near = kept.iter().any(|k| {
+                k.clip == c.clip && k.start.abs_diff(c.start) <= 2 && k.len.abs_diff(c.len) <= 2
+            });
+            if !near {
+                kept.push(c.clone());
+            }
         }
-        let near = kept.iter().any(|k| {
-            k.clip == c.clip && k.start.abs_diff(c.start) <= 2 && k.len.abs_diff(c.len) <= 2
-        });
-        if !near {
-            kept.push(c);
-        }
-    }
-    kept
+        kept
+    };
+    let upper = if settings.split_body {
+        best_of(&mut all, |c| c.upper_cost)
+    } else {
+        Vec::new()
+    };
+    (best_of(&mut all, |c| c.cost), upper)
 }
 
 /// The frame-by-frame average of several runs of equal length: mean root, normalised mean of the
@@ -1584,26 +1690,29 @@ pub(crate) mod tests {
             context: &[],
             exclude_clips: &[],
         };
-        let settings = Settings {
-            foot_cleanup: false,
-            ..Settings::default()
-        };
-        let motion = generate(&index, &request, &settings).unwrap();
-        assert_eq!(motion.poses.len(), 115 - 40 + 1);
-        assert!(
-            motion.gaps.iter().all(|g| g.method == Method::Library),
-            "{:?}",
-            motion.gaps
-        );
-        let out = motion.positions();
-        for &f in &frames {
-            let d = out[f - 40].mean_distance(&sk.forward(&walk[f]));
-            assert!(d < 1e-6, "key {f} missed by {d} m");
+        for split_body in [false, true] {
+            let settings = Settings {
+                foot_cleanup: false,
+                split_body,
+                ..Settings::default()
+            };
+            let motion = generate(&index, &request, &settings).unwrap();
+            assert_eq!(motion.poses.len(), 115 - 40 + 1);
+            assert!(
+                motion.gaps.iter().all(|g| g.method == Method::Library),
+                "{:?}",
+                motion.gaps
+            );
+            let out = motion.positions();
+            for &f in &frames {
+                let d = out[f - 40].mean_distance(&sk.forward(&walk[f]));
+                assert!(d < 1e-6, "key {f} missed by {d} m");
+            }
+            let mut worst: f64 = 0.0;
+            for (i, p) in out.iter().enumerate() {
+                worst = worst.max(p.mean_distance(&sk.forward(&walk[40 + i])));
+            }
+            assert!(worst < 1e-3, "between keys the clip is off by {worst} m");
         }
-        let mut worst: f64 = 0.0;
-        for (i, p) in out.iter().enumerate() {
-            worst = worst.max(p.mean_distance(&sk.forward(&walk[40 + i])));
-        }
-        assert!(worst < 1e-3, "between keys the clip is off by {worst} m");
     }
 }
