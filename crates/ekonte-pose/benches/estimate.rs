@@ -6,7 +6,7 @@
 //! standard body (a different seed for the prior and the test poses), which the table says.
 //! Run: `cargo bench -p ekonte-pose --bench estimate` (EKONTE_BENCH_DRAWINGS sets drawings per fold).
 
-use ekonte_motion::{Joint, JointPositions};
+use ekonte_motion::JointPositions;
 use ekonte_pose::estimate::{near_far, LIMBS};
 use ekonte_pose::metrics::{mpjpe, n_mpjpe, pa_mpjpe};
 use ekonte_pose::render::{draw, DrawOptions};
@@ -41,6 +41,7 @@ fn place(canonical: &JointPositions, rng: &mut ChaCha8Rng) -> Case {
 struct Acc {
     mpjpe: Vec<f64>,
     nmpjpe: Vec<f64>,
+    nmpjpe_mirror: Vec<f64>,
     scale: Vec<f64>,
     pa: Vec<f64>,
     best3: Vec<f64>,
@@ -61,6 +62,10 @@ impl Acc {
         self.mpjpe.push(mpjpe(pred, truth) * 1000.0);
         let (n, s) = n_mpjpe(pred, truth);
         self.nmpjpe.push(n * 1000.0);
+        // The first alternative is the reading facing the other way (front/back of a stick
+        // figure cannot be told apart); this is the error once that one doubt is settled.
+        let m = alts.first().map_or(n, |a| n_mpjpe(a, truth).0.min(n));
+        self.nmpjpe_mirror.push(m * 1000.0);
         self.scale.push(s);
         let pa = pa_mpjpe(pred, truth) * 1000.0;
         self.pa.push(pa);
@@ -93,11 +98,12 @@ impl Acc {
         let within = self.best3.iter().filter(|&&e| e <= 30.0).count() as f64
             / self.best3.len().max(1) as f64;
         println!(
-            "| {:<26} | {:>4} | {:>6.1} | {:>7.1} | {:>5.2} | {:>6.1} | {:>7.1} | {:>6.0} % | {:>6.0} % | {:>5.2} | {:>4} |",
+            "| {:<26} | {:>4} | {:>6.1} | {:>7.1} | {:>8.1} | {:>5.2} | {:>6.1} | {:>7.1} | {:>6.0} % | {:>6.0} % | {:>5.2} | {:>4} |",
             name,
             self.mpjpe.len(),
             mean(&self.mpjpe),
             mean(&self.nmpjpe),
+            mean(&self.nmpjpe_mirror),
             mean(&self.scale),
             mean(&self.pa),
             mean(&self.best3),
@@ -217,10 +223,10 @@ fn main() {
         t0.elapsed().as_secs_f64()
     );
     println!(
-        "| {:<26} | {:>4} | {:>6} | {:>7} | {:>5} | {:>6} | {:>7} | {:>8} | {:>8} | {:>5} | {:>4} |",
-        "variant / method", "n", "MPJPE", "N-MPJPE", "scale", "PA", "best3PA", "best3≤30", "near/far", "ms", "fail"
+        "| {:<26} | {:>4} | {:>6} | {:>7} | {:>8} | {:>5} | {:>6} | {:>7} | {:>8} | {:>8} | {:>5} | {:>4} |",
+        "variant / method", "n", "MPJPE", "N-MPJPE", "N-MPJPE²", "scale", "PA", "best3PA", "best3≤30", "near/far", "ms", "fail"
     );
-    println!("|{}|", ["-"; 11].map(|_| "---").join("|"));
+    println!("|{}|", ["-"; 12].map(|_| "---").join("|"));
     for v in variants() {
         let mut ours = Acc::default();
         let mut base = Acc::default();
@@ -253,6 +259,6 @@ fn main() {
         ours.row(&format!("{} / ours", v.name));
         base.row(&format!("{} / nearest pose", v.name));
     }
-    let _ = Joint::Pelvis;
     println!("total {:.1} s", t0.elapsed().as_secs_f64());
+    println!("mm; MPJPE root-aligned; N-MPJPE with the best single scale (mean scale in `scale`); N-MPJPE² = better of the best reading and its other-facing alternative; PA = Procrustes; best3PA = best PA of the top three readings; best3≤30 = share of drawings with best3PA ≤ 30 mm; near/far = share of limbs (|Δz| ≥ 0.2 length in truth) whose distal end is on the right side; ms per figure (ours: all readings; baseline: the lookup)");
 }

@@ -12,13 +12,19 @@
 //!    from the parent's update), k < 9.21; the smallest k wins. A labelled stroke is trusted. Besides
 //!    the design's rows (both end points in the segment's plane), each matched segment adds an
 //!    end-point row: the distal joint in the plane through its drawn end point perpendicular to the
-//!    segment's plane, so the drawn length (foreshortening) counts. After a first pass the body's
-//!    translation is refitted to all matched planes by linear least squares and the pass repeated.
-//! 4. Ranking: fit to the drawing (joint reprojection error), likelihood under the library (mean
-//!    joint distance to the nearest library pose), joint limits (knees do not bend forwards), and
-//!    parts left unexplained. Alternatives are the other hypotheses and single-limb flips (a limb
-//!    toward or away from the camera, [`flip_limb`]) of the best ones, kept only when they are a
-//!    genuinely different reading.
+//!    segment's plane, so the drawn length (foreshortening) counts. Before each limb's update the
+//!    filter is re-linearised at the point of its drawn ray, at the bone's length, on the
+//!    hypothesis's side (toward or away from the camera).
+//! 4. With the parts found, the drawing is read again as a labelled one — as found and, when it
+//!    was unlabelled, with left and right swapped (a stick figure and its mirror seen from behind
+//!    draw alike) — from the library poses that best fit the drawn joints over every yaw
+//!    ([`PosePrior::nearest_by_joints`]); the best readings are also tried nearer and farther.
+//! 5. Ranking: fit to the drawing (joint reprojection error), likelihood under the library (mean
+//!    joint distance to the nearest library pose), joint limits (knees do not bend forwards, hanging
+//!    arms not backwards), and parts left unexplained. The first alternative is the best reading
+//!    facing the other way; the others are other hypotheses and single-limb flips (a limb toward or
+//!    away from the camera, [`flip_limb`]) of the best ones, kept only when they are a genuinely
+//!    different reading.
 
 use crate::camera::Camera;
 use crate::filter::{self, Row};
@@ -49,21 +55,38 @@ pub struct EstimatorConfig {
     pub iterations: usize,
     /// Scale (metres) of the library distance in the ranking cost.
     pub library_scale: f64,
+    /// Scale of the reprojection error in the ranking cost, as a share of the figure's extent.
+    pub fit_sigma: f64,
     /// Alternatives returned at most.
     pub max_alternatives: usize,
+    /// Coarse readings whose drawn joints are looked up again in the library.
+    pub refined_readings: usize,
+    /// Best readings tried nearer and farther along the viewing rays.
+    pub depth_searched: usize,
+    /// Library poses refined per looked-up reading.
+    pub per_reading: usize,
+    /// Yaw range (± radians) and steps of the joint look-up around a reading's yaw.
+    pub yaw_spread: f64,
+    pub yaw_steps: usize,
 }
 
 impl Default for EstimatorConfig {
     fn default() -> Self {
         EstimatorConfig {
-            hypotheses: 6,
+            hypotheses: 4,
             line_sigma: 0.015,
             end_sigma: 0.03,
             limb_rotation_sd: 0.6,
             torso_rotation_sd: 0.3,
             iterations: 4,
             library_scale: 0.07,
+            fit_sigma: 0.015,
             max_alternatives: 5,
+            refined_readings: 4,
+            depth_searched: 2,
+            per_reading: 3,
+            yaw_spread: 0.7,
+            yaw_steps: 24,
         }
     }
 }
@@ -124,6 +147,8 @@ struct Reading {
     unused_items: usize,
     reproj_px: f64,
     cost: f64,
+    /// Which reading of the drawing's items (as drawn, as found, swapped) it was fitted to.
+    set: usize,
 }
 
 /// Pose estimation from sketches against one prior. Cheap to share between threads.
@@ -302,6 +327,26 @@ impl Estimator {
         JointPositions(pose.0.map(|p| p + t))
     }
 
+    /// A library pose at a yaw placed so its orthographic image is `scale`·(x, y) + `shift` (up
+    /// coordinates): depth f / scale.
+    fn place_fit(
+        &self,
+        cam: &Camera,
+        pose: usize,
+        yaw: f64,
+        scale: f64,
+        shift: &Vector2<f64>,
+    ) -> JointPositions {
+        let p = prior::turned(&self.prior.poses[pose], yaw);
+        let depth = (cam.focal_px / scale.max(1e-6)).clamp(0.3, 1e4);
+        let t = Vector3::new(
+            (shift.x - cam.cx) / scale,
+            (shift.y + cam.cy) / scale,
+            -depth,
+        );
+        JointPositions(p.0.map(|x| x + t))
+    }
+
     /// Estimates the figure's 3D pose with ranked alternatives.
     pub fn estimate(&self, sketch: &Sketch) -> Result<Estimate, SketchError> {
         let cam = sketch.camera();
@@ -314,27 +359,78 @@ impl Estimator {
         if views.is_empty() {
             return Err(SketchError::Unreadable("the prior is empty".into()));
         }
-        let mut readings: Vec<Reading> = Vec::new();
+        let mut coarse: Vec<Reading> = Vec::new();
         for &(vi, _) in &views {
             let placed = self.place(&cam, vi, &centre, radius);
             // A stick figure seen from the front and its mirror seen from the back draw alike:
             // try both readings.
             for start in [placed, reflected(&placed)] {
-                let first = self.filter_pass(&cam, &items, extent, &start);
-                let shifted = self.refit_translation(&cam, &start, &first);
-                let second = self.filter_pass(&cam, &items, extent, &shifted);
-                readings.push(second);
+                coarse.push(self.filter_pass(&cam, &items, extent, &start));
             }
         }
+        coarse.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+        // With the parts found, the drawing is read again as a labelled one: once with the parts
+        // as found and, when nothing was labelled, once with left and right swapped (the mirror
+        // seen from behind draws alike, so both facings get an equally careful reading). The drawn
+        // joints are looked up in the library over every yaw, and the best fits are refined.
+        let mut sets: Vec<Vec<Item>> = vec![items.clone()];
+        let mut readings: Vec<Reading> = Vec::new();
+        let any_unlabelled = items
+            .iter()
+            .any(|it| matches!(it, Item::Line(s) if s.part.is_none()));
+        if let Some(best) = coarse.first() {
+            let found_set = labelled_items(best, &items);
+            if any_unlabelled {
+                sets.push(swap_sides(&found_set));
+            }
+            sets.insert(1, found_set);
+        }
+        for (si, set) in sets.iter().enumerate().skip(1).chain(
+            // A fully labelled drawing is its own labelled reading.
+            (sets.len() == 1).then_some((0, &sets[0])),
+        ) {
+            let observed: Vec<(Joint, Vector2<f64>)> = set
+                .iter()
+                .filter_map(|it| match it {
+                    Item::Line(s) => s.part.map(|p| (p, s)),
+                    Item::Circle(_) => None,
+                })
+                .flat_map(|(p, s)| {
+                    let (prox, distal) = p.joints();
+                    let up = |q: &Vector2<f64>| Vector2::new(q.x, -q.y);
+                    let mut v = vec![(distal, up(&s.b))];
+                    if p == Part::Torso {
+                        v.push((prox, up(&s.a)));
+                    }
+                    v
+                })
+                .collect();
+            let found = self.prior.nearest_by_joints(
+                &observed,
+                0.0,
+                std::f64::consts::PI,
+                self.config.yaw_steps,
+                self.config.per_reading,
+            );
+            for (pi, yaw, scale, shift, _) in found {
+                let start = self.place_fit(&cam, pi, yaw, scale, &shift);
+                let mut r = self.filter_pass(&cam, set, extent, &start);
+                r.set = si;
+                readings.push(r);
+            }
+        }
+        readings.extend(coarse.into_iter().take(self.config.refined_readings));
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
-        // Depth is weakly seen (bone lengths differ between people): the two best readings are
-        // tried nearer and farther along the viewing rays, which keeps the drawing's image.
+        // Depth is weakly seen (bone lengths differ between people): the best readings are tried
+        // nearer and farther along the viewing rays, which keeps the drawing's image.
         let mut rescaled = Vec::new();
-        for r in readings.iter().take(2) {
+        for r in readings.iter().take(self.config.depth_searched) {
             for s in [0.92, 0.96, 1.04, 1.08] {
                 let shift = r.joints.get(Joint::Pelvis) * (s - 1.0);
                 let start = JointPositions(r.joints.0.map(|p| p + shift));
-                rescaled.push(self.filter_pass(&cam, &items, extent, &start));
+                let mut again = self.filter_pass(&cam, &sets[r.set], extent, &start);
+                again.set = r.set;
+                rescaled.push(again);
             }
         }
         readings.extend(rescaled);
@@ -356,6 +452,19 @@ impl Estimator {
         readings.extend(flips);
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         let mut kept: Vec<Reading> = Vec::new();
+        // The first alternative is the best reading facing the other way, when there is one: a
+        // stick figure seen from the front and its mirror seen from behind draw alike, so this is
+        // the one doubt the drawing cannot settle.
+        if let Some(first) = readings.first() {
+            let yaw = prior::facing_yaw(&first.joints);
+            if let Some(other) = readings.iter().find(|r| {
+                let d = (prior::facing_yaw(&r.joints) - yaw).rem_euclid(std::f64::consts::TAU);
+                (d - std::f64::consts::PI).abs() < std::f64::consts::FRAC_PI_2
+            }) {
+                kept.push(first.clone());
+                kept.push(other.clone());
+            }
+        }
         for r in readings {
             if kept.len() > self.config.max_alternatives {
                 break;
@@ -617,7 +726,22 @@ impl Estimator {
         let mut carried = [Matrix3::<f64>::zeros(); JOINT_COUNT];
         let mut matched: [Option<Obs>; PART_COUNT] = [None; PART_COUNT];
         let depth = (-start.get(Joint::Pelvis).z).max(0.1);
-        for part in Part::ALL {
+        // Round 0: the design's correspondence. Round 1: a part still unmatched whose parent is
+        // matched takes the unused drawn line that starts at the parent's end (a stick figure is
+        // connected, even where the hypothesis pointed the limb elsewhere).
+        for (round, part) in [0, 1]
+            .into_iter()
+            .flat_map(|r| Part::ALL.into_iter().map(move |p| (r, p)))
+        {
+            if round == 1
+                && (part == Part::Torso
+                    || matched[part_index(part)].is_some()
+                    || part
+                        .parent()
+                        .is_some_and(|p| matched[part_index(p)].is_none()))
+            {
+                continue;
+            }
             let (prox, distal) = part.joints();
             let cov = if part == Part::Torso {
                 let r = self.config.torso_rotation_sd.powi(2);
@@ -629,9 +753,51 @@ impl Estimator {
             } else {
                 DMatrix::identity(3, 3) * self.config.limb_rotation_sd.powi(2)
             };
-            let Some(mut obs) =
+            let found = if round == 0 {
                 self.correspond(cam, &items, &used, part, &joints, &carried, &cov, extent)
-            else {
+            } else {
+                attached(cam, &items, &used, part, &joints, extent).or_else(|| {
+                    // Nothing starts at the parent's end: the parent's line was a straight limb
+                    // drawn in one (parent and child collinear). Split it at the bone ratio.
+                    let parent = part.parent()?;
+                    let pobs = matched[part_index(parent)]?;
+                    let Some(Item::Line(seg)) = items.get(pobs.item) else {
+                        return None;
+                    };
+                    if seg.part.is_some() || parent == Part::Torso {
+                        return None;
+                    }
+                    let (pprox, _) = parent.joints();
+                    let l1 = (joints.get(prox) - joints.get(pprox)).norm();
+                    let l2 = (joints.get(distal) - joints.get(prox)).norm();
+                    let split = pobs.prox + (pobs.dist - pobs.prox) * (l1 / (l1 + l2).max(1e-9));
+                    let rest = LineSegment {
+                        a: split,
+                        b: pobs.dist,
+                        part: None,
+                    };
+                    let mut shortened = pobs;
+                    shortened.dist = split;
+                    matched[part_index(parent)] = Some(shortened);
+                    snap_to_ray(
+                        &mut joints,
+                        &moving_joints(parent),
+                        pprox,
+                        prox,
+                        &cam.ray(&split),
+                    );
+                    items.push(Item::Line(rest));
+                    used.push(false);
+                    Some(Obs {
+                        item: items.len() - 1,
+                        prox: split,
+                        dist: rest.b,
+                        normal: cam.plane_normal(&rest.a, &rest.b)?,
+                        prox_observed: false,
+                    })
+                })
+            };
+            let Some(mut obs) = found else {
                 continue;
             };
             used[obs.item] = true;
@@ -639,14 +805,30 @@ impl Estimator {
             // the bone-length ratio; the rest is left for the child part.
             if let (Item::Line(seg), Some(child)) = (items[obs.item], child_of(part)) {
                 let (_, child_end) = child.joints();
-                let l1 = self.prior.bone_lengths[distal.index()];
-                let l2 = self.prior.bone_lengths[child_end.index()];
+                // The hypothesis's own proportions (it is a whole library body).
+                let l1 = (joints.get(distal) - joints.get(prox)).norm();
+                let l2 = (joints.get(child_end) - joints.get(distal)).norm();
                 let mid_depth = -(joints.get(prox).z + joints.get(distal).z) / 2.0;
                 let max_len = cam.focal_px * l1 / mid_depth.max(0.1);
                 let child_img = cam.project(&joints.get(child_end));
                 let elbow_img = cam.project(&joints.get(distal));
-                let reaches_child = (obs.dist - child_img).norm() < (obs.dist - elbow_img).norm();
-                if seg.part.is_none() && (seg.length() > 1.3 * max_len || reaches_child) {
+                let prox_img = cam.project(&joints.get(prox));
+                // The hypothesis says the line runs on into the child only when the child is long
+                // in the image and continues the drawn line.
+                let child_vec = child_img - elbow_img;
+                let drawn_dir = (obs.dist - obs.prox).normalize();
+                let reaches_child = part != Part::Torso
+                    && child_vec.norm() > 0.6 * (elbow_img - prox_img).norm()
+                    && child_vec.normalize().dot(&drawn_dir) > 0.9
+                    && (obs.dist - child_img).norm() < (obs.dist - elbow_img).norm();
+                // …and only when nothing drawn goes on from the drawn end already.
+                let continued = items.iter().zip(&used).any(|(it, &u)| {
+                    !u && matches!(it, Item::Line(o) if o.part.is_none()
+                        && ((o.a - obs.dist).norm().min((o.b - obs.dist).norm()) < 0.04 * extent))
+                });
+                let too_long = if part == Part::Torso { 1.12 } else { 1.3 } * max_len;
+                if seg.part.is_none() && (seg.length() > too_long || (reaches_child && !continued))
+                {
                     let split = obs.prox + (obs.dist - obs.prox) * (l1 / (l1 + l2));
                     items.push(Item::Line(LineSegment {
                         a: split,
@@ -773,46 +955,10 @@ impl Estimator {
             unused_items,
             reproj_px: 0.0,
             cost: 0.0,
+            set: 0,
         };
         self.score(cam, &items, extent, &mut r);
         r
-    }
-
-    /// Least-squares translation of the whole start pose onto every matched plane.
-    fn refit_translation(
-        &self,
-        cam: &Camera,
-        start: &JointPositions,
-        pass: &Reading,
-    ) -> JointPositions {
-        let mut a = Matrix3::<f64>::identity() * 1e-9;
-        let mut b = Vector3::<f64>::zeros();
-        for part in Part::ALL {
-            let Some(obs) = pass.matched[part_index(part)] else {
-                continue;
-            };
-            let (prox, distal) = part.joints();
-            // Rows are built on the refined joints, evaluated on the start pose.
-            let mut normals = vec![(distal, obs.normal, 1.0)];
-            let m = obs.normal.cross(&cam.ray(&obs.dist));
-            if m.norm() > 1e-9 {
-                normals.push((distal, m.normalize(), 0.25));
-            }
-            if obs.prox_observed {
-                normals.push((prox, obs.normal, 1.0));
-            }
-            for (j, n, w) in normals {
-                a += n * n.transpose() * w;
-                b -= n * (start.get(j).dot(&n)) * w;
-            }
-        }
-        let Some(t) = a.try_inverse().map(|ai| ai * b) else {
-            return *start;
-        };
-        if !t.iter().all(|v| v.is_finite()) || start.get(Joint::Pelvis).z + t.z > -0.2 {
-            return *start;
-        }
-        JointPositions(start.0.map(|p| p + t))
     }
 
     /// Reprojection error and ranking cost of a reading.
@@ -839,7 +985,7 @@ impl Estimator {
         } else {
             f64::INFINITY
         };
-        let sigma = 0.03 * extent;
+        let sigma = self.config.fit_sigma * extent;
         let fit = if n > 0 {
             sq / n as f64 / (sigma * sigma)
         } else {
@@ -847,8 +993,11 @@ impl Estimator {
         };
         let lib = self.prior.distance_to_library(&r.joints) / self.config.library_scale;
         let missing = r.matched.iter().filter(|m| m.is_none()).count() as f64;
-        r.cost =
-            fit + lib * lib + knee_penalty(&r.joints) + 1.5 * missing + 1.5 * r.unused_items as f64;
+        r.cost = fit
+            + lib * lib
+            + joint_limit_penalty(&r.joints)
+            + 1.5 * missing
+            + 1.5 * r.unused_items as f64;
         if !r.cost.is_finite() {
             r.cost = f64::MAX;
         }
@@ -887,6 +1036,99 @@ fn snap_to_ray(
     }
 }
 
+/// The unused unlabelled line that starts nearest the projected proximal joint of `part` (within
+/// 8 % of the figure's extent), oriented from there.
+fn attached(
+    cam: &Camera,
+    items: &[Item],
+    used: &[bool],
+    part: Part,
+    joints: &JointPositions,
+    extent: f64,
+) -> Option<Obs> {
+    let (prox, _) = part.joints();
+    let p1 = cam.project(&joints.get(prox));
+    let mut best: Option<(f64, usize, Vector2<f64>, Vector2<f64>)> = None;
+    for (i, it) in items.iter().enumerate() {
+        let Item::Line(s) = it else { continue };
+        if used[i] || s.part.is_some() {
+            continue;
+        }
+        for (a, b) in [(s.a, s.b), (s.b, s.a)] {
+            let d = (a - p1).norm();
+            if d < 0.08 * extent && best.as_ref().is_none_or(|x| d < x.0) {
+                best = Some((d, i, a, b));
+            }
+        }
+    }
+    let (_, item, a, b) = best?;
+    Some(Obs {
+        item,
+        prox: a,
+        dist: b,
+        normal: cam.plane_normal(&a, &b)?,
+        prox_observed: false,
+    })
+}
+
+/// The drawing's items with the parts a reading found as labels (proximal end first); items it
+/// left unmatched stay as they were.
+fn labelled_items(r: &Reading, items: &[Item]) -> Vec<Item> {
+    let mut used = vec![false; items.len()];
+    let mut out = Vec::new();
+    for part in Part::ALL {
+        let Some(obs) = r.matched[part_index(part)] else {
+            continue;
+        };
+        if obs.item < used.len() {
+            used[obs.item] = true;
+        }
+        match items.get(obs.item) {
+            Some(Item::Circle(c)) => out.push(Item::Circle(*c)),
+            _ => out.push(Item::Line(LineSegment {
+                a: obs.prox,
+                b: obs.dist,
+                part: Some(part),
+            })),
+        }
+    }
+    for (it, u) in items.iter().zip(used) {
+        if !u {
+            out.push(*it);
+        }
+    }
+    out
+}
+
+/// The part on the other side of the body (itself for torso and head).
+pub fn mirror_part(p: Part) -> Part {
+    match p {
+        Part::UpperArmL => Part::UpperArmR,
+        Part::UpperArmR => Part::UpperArmL,
+        Part::ForearmL => Part::ForearmR,
+        Part::ForearmR => Part::ForearmL,
+        Part::ThighL => Part::ThighR,
+        Part::ThighR => Part::ThighL,
+        Part::ShinL => Part::ShinR,
+        Part::ShinR => Part::ShinL,
+        p => p,
+    }
+}
+
+/// Labels swapped left for right.
+fn swap_sides(items: &[Item]) -> Vec<Item> {
+    items
+        .iter()
+        .map(|it| match it {
+            Item::Line(s) => Item::Line(LineSegment {
+                part: s.part.map(mirror_part),
+                ..*s
+            }),
+            c => *c,
+        })
+        .collect()
+}
+
 /// The reading that draws the same under orthographic projection: depths reflected about the
 /// pelvis and left and right swapped (the mirror pose seen from behind).
 fn reflected(j: &JointPositions) -> JointPositions {
@@ -912,8 +1154,8 @@ fn child_of(part: Part) -> Option<Part> {
     }
 }
 
-/// Penalty for knees bent forwards (hyperextension), in the body's own frame.
-fn knee_penalty(j: &JointPositions) -> f64 {
+/// Joint limits, in the body's own frame: knees bent forwards, hanging arms bent backwards.
+fn joint_limit_penalty(j: &JointPositions) -> f64 {
     let c = prior::canonical(j);
     let mut pen = 0.0;
     for (h, k, a) in [
@@ -925,6 +1167,21 @@ fn knee_penalty(j: &JointPositions) -> f64 {
         let s = thigh.cross(&shin).x / (thigh.norm() * shin.norm()).max(1e-9);
         if s < -0.15 {
             pen += 40.0 * (s + 0.15).powi(2);
+        }
+    }
+    // An arm hanging down bends at the elbow toward the front, not backwards.
+    for (sh, el, wr) in [
+        (Joint::ShoulderL, Joint::ElbowL, Joint::WristL),
+        (Joint::ShoulderR, Joint::ElbowR, Joint::WristR),
+    ] {
+        let upper = c.get(el) - c.get(sh);
+        let fore = c.get(wr) - c.get(el);
+        let norm = (upper.norm() * fore.norm()).max(1e-9);
+        if upper.y < -0.6 * upper.norm() {
+            let s = upper.cross(&fore).x / norm;
+            if s > 0.2 {
+                pen += 40.0 * (s - 0.2).powi(2);
+            }
         }
     }
     pen

@@ -2,8 +2,9 @@
 //! nearest-neighbour index over their 2D projections at several yaws.
 //!
 //! Every library frame is made root-relative and turned about the vertical so the body faces +Z
-//! (its lateral axis, hips plus shoulders, along +X), and its bones are re-lengthened to the prior's
-//! mean bone lengths: the prior is a set of bone directions on one body. A greedy farthest-point
+//! (its lateral axis, hips plus shoulders, along +X); each keeps its performer's proportions, so a
+//! hypothesis brings a whole plausible body (the mean bone lengths are kept for splitting strokes
+//! at joints). A greedy farthest-point
 //! subset of these poses, each seen from [`YAW_STEPS`] directions under orthographic projection, is
 //! indexed by a coarse distance field of its normalised drawing (centroid at 0, RMS radius 1): the
 //! drawing's own distance field finds the poses whose projection best fits it, over yaw and scale,
@@ -114,7 +115,7 @@ pub struct View {
 pub struct PosePrior {
     /// Length of the bone from each joint's parent (0 for the pelvis), metres.
     pub bone_lengths: [f64; JOINT_COUNT],
-    /// Indexed poses, canonical frame (pelvis at 0, facing +Z), on the prior's bone lengths.
+    /// Indexed poses, canonical frame (pelvis at 0, facing +Z), with their own bone lengths.
     pub poses: Vec<JointPositions>,
     pub views: Vec<View>,
 }
@@ -202,11 +203,7 @@ impl PosePrior {
         }
         // Thin long captures first, then keep a spread-out subset.
         let stride = frames.len().div_ceil(20_000).max(1);
-        let all: Vec<JointPositions> = frames
-            .iter()
-            .step_by(stride)
-            .map(|f| relength(&canonical(f), &bone_lengths))
-            .collect();
+        let all: Vec<JointPositions> = frames.iter().step_by(stride).map(canonical).collect();
         let poses = farthest_point_subset(&all, MAX_INDEXED_POSES);
         let mut views = Vec::with_capacity(poses.len() * YAW_STEPS);
         for (pi, p) in poses.iter().enumerate() {
@@ -275,9 +272,71 @@ impl PosePrior {
         scored
     }
 
+    /// The library poses and yaws whose orthographic projection best fits observed 2D joints
+    /// (image points in "up" coordinates, x right, y up) under a scale and a shift, for yaws within
+    /// ±`spread` of `yaw`: (pose, yaw, scale px/m, shift px, residual px²), best first.
+    pub fn nearest_by_joints(
+        &self,
+        observed: &[(Joint, Vector2<f64>)],
+        yaw: f64,
+        spread: f64,
+        steps: usize,
+        k: usize,
+    ) -> Vec<(usize, f64, f64, Vector2<f64>, f64)> {
+        if observed.len() < 3 {
+            return Vec::new();
+        }
+        let n = observed.len() as f64;
+        let qc = observed.iter().map(|(_, q)| q).sum::<Vector2<f64>>() / n;
+        let qq: f64 = observed.iter().map(|(_, q)| (q - qc).norm_squared()).sum();
+        let yaws: Vec<f64> = (0..steps.max(1))
+            .map(|i| {
+                if steps <= 1 {
+                    yaw
+                } else {
+                    yaw - spread + 2.0 * spread * i as f64 / (steps - 1) as f64
+                }
+            })
+            .collect();
+        let trig: Vec<(f64, f64)> = yaws.iter().map(|y| (y.cos(), y.sin())).collect();
+        let mut out: Vec<(usize, f64, f64, Vector2<f64>, f64)> = Vec::new();
+        let mut pts = Vec::with_capacity(observed.len());
+        for (pi, pose) in self.poses.iter().enumerate() {
+            for (yi, &(c, s)) in trig.iter().enumerate() {
+                pts.clear();
+                // Rotation about Y: x' = x cos + z sin.
+                for (j, _) in observed {
+                    let p = pose.get(*j);
+                    pts.push(Vector2::new(p.x * c + p.z * s, p.y));
+                }
+                let pc = pts.iter().sum::<Vector2<f64>>() / n;
+                let (mut pp, mut pq) = (0.0, 0.0);
+                for (p, (_, q)) in pts.iter().zip(observed) {
+                    let (a, b) = (p - pc, q - qc);
+                    pp += a.norm_squared();
+                    pq += a.dot(&b);
+                }
+                if pp <= 1e-12 || pq <= 0.0 {
+                    continue;
+                }
+                let scale = pq / pp;
+                let resid = (qq - pq * pq / pp).max(0.0);
+                out.push((pi, yaws[yi], scale, qc - pc * scale, resid));
+            }
+        }
+        let k = k.min(out.len());
+        if k == 0 {
+            return Vec::new();
+        }
+        out.select_nth_unstable_by(k - 1, |a, b| a.4.total_cmp(&b.4));
+        out.truncate(k);
+        out.sort_by(|a, b| a.4.total_cmp(&b.4));
+        out
+    }
+
     /// Mean joint distance (metres) from a pose, in any frame, to its nearest library pose.
     pub fn distance_to_library(&self, p: &JointPositions) -> f64 {
-        let c = relength(&canonical(p), &self.bone_lengths);
+        let c = canonical(p);
         self.poses
             .iter()
             .map(|q| c.mean_distance(q))

@@ -327,7 +327,7 @@ pub fn extract(sketch: &Sketch) -> Drawing {
             }
             continue;
         }
-        if pts.len() < 2 || path_length(&pts) < 0.04 * extent {
+        if pts.len() < 2 || path_length(&pts) < 0.02 * extent {
             continue; // a dot or a speck
         }
         if let Some(c) = as_circle(&pts, extent) {
