@@ -1241,3 +1241,449 @@ mod tests {
         assert!(mean < 0.01, "mean residual {mean}");
     }
 }
+
+#[cfg(test)]
+mod family_tests {
+    //! Synthetic skeletons in each naming family's layout (names, extra joints such as collars,
+    //! spine links and twist bones, a rest pose that is not a T-pose), driven by seeded rotations:
+    //! each must be recognised, mapped, and reproduced closely.
+    use super::*;
+    use crate::testdata;
+    use rand::{Rng, SeedableRng};
+
+    /// (name, parent, offset in cm, is a spine/torso link)
+    type Layout = Vec<(&'static str, Option<&'static str>, [f64; 3], u8)>;
+    const LIMB: u8 = 0;
+    const SPINE: u8 = 1;
+    const KNEE: u8 = 2;
+
+    fn build(layout: &Layout, frames: usize, seed: u64) -> Bvh {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let mut joints: Vec<BvhJoint> = Vec::new();
+        let mut channel_count = 0;
+        for (name, parent, off, _) in layout {
+            let parent_idx = parent.map(|p| {
+                joints
+                    .iter()
+                    .position(|j| j.name == p)
+                    .expect("parent listed first")
+            });
+            let channels = if parent_idx.is_none() {
+                vec![
+                    Channel::Xposition,
+                    Channel::Yposition,
+                    Channel::Zposition,
+                    Channel::Zrotation,
+                    Channel::Xrotation,
+                    Channel::Yrotation,
+                ]
+            } else {
+                vec![Channel::Zrotation, Channel::Xrotation, Channel::Yrotation]
+            };
+            let n = channels.len();
+            joints.push(BvhJoint {
+                name: name.to_string(),
+                parent: parent_idx,
+                offset: Vector3::from(*off),
+                channels,
+                channel_start: channel_count,
+                end_site: false,
+            });
+            channel_count += n;
+        }
+        let mut values = Vec::new();
+        let phases: Vec<[f64; 3]> = layout
+            .iter()
+            .map(|_| {
+                [
+                    rng.gen_range(0.0..6.3),
+                    rng.gen_range(0.0..6.3),
+                    rng.gen_range(0.0..6.3),
+                ]
+            })
+            .collect();
+        for f in 0..frames {
+            let t = f as f64 / 30.0;
+            for (k, (name, parent, _, role)) in layout.iter().enumerate() {
+                let amp = if parent.is_none() {
+                    15.0
+                } else if *role == SPINE {
+                    5.0
+                } else if name.to_ascii_lowercase().contains("twist") {
+                    0.0
+                } else {
+                    35.0
+                };
+                if parent.is_none() {
+                    values.extend([10.0 * t, 95.0 + 2.0 * (3.0 * t).sin(), 40.0 * t]);
+                }
+                if *role == KNEE {
+                    // Channels Z, X, Y: knees flex about X only, and only forward.
+                    values.extend([0.0, 35.0 + 30.0 * (2.0 * t + phases[k][0]).sin(), 0.0]);
+                    continue;
+                }
+                for ph in phases[k] {
+                    values.push(amp * (2.0 * t + ph).sin());
+                }
+            }
+        }
+        Bvh {
+            joints,
+            frame_time: 1.0 / 30.0,
+            channel_count,
+            values,
+        }
+    }
+
+    /// A generic humanoid in cm, Y up, facing +Z: spine links, collars, arms out along ±X.
+    fn humanoid(names: &[(&'static str, &'static str)]) -> Layout {
+        let n = |k: &str| {
+            names
+                .iter()
+                .find(|(a, _)| *a == k)
+                .map(|(_, b)| *b)
+                .unwrap_or_else(|| panic!("{k}"))
+        };
+        let mut l = vec![(n("hips"), None, [0.0, 0.0, 0.0], SPINE)];
+        let mut spine_parent = n("hips");
+        for s in ["spine1", "spine2", "spine3"] {
+            if let Some((_, name)) = names.iter().find(|(a, _)| *a == s) {
+                l.push((*name, Some(spine_parent), [0.0, 12.0, 0.0], SPINE));
+                spine_parent = name;
+            }
+        }
+        l.push((n("neck"), Some(spine_parent), [0.0, 14.0, 0.0], SPINE));
+        l.push((n("head"), Some(n("neck")), [0.0, 10.0, 0.0], SPINE));
+        for (side, sx) in [("l", 1.0), ("r", -1.0)] {
+            let k = |p: &str| n(&format!("{p}_{side}"));
+            let collar_parent = spine_parent;
+            l.push((
+                k("collar"),
+                Some(collar_parent),
+                [sx * 3.0, 12.0, 0.0],
+                SPINE,
+            ));
+            l.push((
+                k("shoulder"),
+                Some(k("collar")),
+                [sx * 15.0, 0.0, 0.0],
+                LIMB,
+            ));
+            let mut elbow_parent = k("shoulder");
+            if let Some((_, tw)) = names
+                .iter()
+                .find(|(a, _)| *a == format!("shoulder_twist_{side}"))
+            {
+                l.push((*tw, Some(elbow_parent), [sx * 14.0, 0.0, 0.0], LIMB));
+                elbow_parent = tw;
+            }
+            let upper = if elbow_parent == k("shoulder") {
+                28.0
+            } else {
+                14.0
+            };
+            l.push((k("elbow"), Some(elbow_parent), [sx * upper, 0.0, 0.0], LIMB));
+            l.push((k("wrist"), Some(k("elbow")), [sx * 25.0, 0.0, 0.0], LIMB));
+            let mut hip_parent = n("hips");
+            if let Some((_, hj)) = names.iter().find(|(a, _)| *a == format!("hipjoint_{side}")) {
+                // Pelvis-side links (CMU hip joints, Daz pelvis) barely move in capture.
+                l.push((*hj, Some(hip_parent), [0.0, 0.0, 0.0], SPINE));
+                hip_parent = hj;
+            }
+            l.push((k("hip"), Some(hip_parent), [sx * 9.0, -6.0, 0.0], LIMB));
+            l.push((k("knee"), Some(k("hip")), [0.0, -42.0, 0.0], KNEE));
+            l.push((k("ankle"), Some(k("knee")), [0.0, -40.0, 0.0], LIMB));
+            l.push((k("toe"), Some(k("ankle")), [0.0, -6.0, 12.0], LIMB));
+        }
+        l
+    }
+
+    fn check(family: Family, names: &[(&'static str, &'static str)]) {
+        let layout = humanoid(names);
+        let bvh = build(&layout, 90, 9);
+        // Through text, as a user's file would arrive.
+        let text = bvh.to_bvh_string();
+        let (clip, report) =
+            import_bvh_text(&text, "synthetic.bvh").unwrap_or_else(|e| panic!("{family:?}: {e}"));
+        assert_eq!(report.family, family, "{report}");
+        assert_eq!(report.units, Units::Centimetres);
+        assert!(!report.swapped_sides, "{family:?}: {report}");
+        assert!(report.residual_mean_m < 0.02, "{family:?}: {report}");
+        assert_eq!(clip.poses.len(), 90);
+    }
+
+    #[test]
+    fn every_naming_family_is_recognised_and_mapped() {
+        let mb = |p: &'static str| -> Vec<(&'static str, &'static str)> {
+            let pre =
+                |s: &'static str| -> &'static str { Box::leak(format!("{p}{s}").into_boxed_str()) };
+            vec![
+                ("hips", pre("Hips")),
+                ("spine1", pre("Spine")),
+                ("spine2", pre("Spine1")),
+                ("spine3", pre("Spine2")),
+                ("neck", pre("Neck")),
+                ("head", pre("Head")),
+                ("collar_l", pre("LeftShoulder")),
+                ("shoulder_l", pre("LeftArm")),
+                ("elbow_l", pre("LeftForeArm")),
+                ("wrist_l", pre("LeftHand")),
+                ("collar_r", pre("RightShoulder")),
+                ("shoulder_r", pre("RightArm")),
+                ("elbow_r", pre("RightForeArm")),
+                ("wrist_r", pre("RightHand")),
+                ("hip_l", pre("LeftUpLeg")),
+                ("knee_l", pre("LeftLeg")),
+                ("ankle_l", pre("LeftFoot")),
+                ("toe_l", pre("LeftToe")),
+                ("hip_r", pre("RightUpLeg")),
+                ("knee_r", pre("RightLeg")),
+                ("ankle_r", pre("RightFoot")),
+                ("toe_r", pre("RightToe")),
+            ]
+        };
+        check(Family::Mixamo, &mb("mixamorig:"));
+        check(Family::Lafan1, &mb(""));
+        check(
+            Family::Max3ds,
+            &[
+                ("hips", "Hips"),
+                ("spine1", "Chest"),
+                ("spine2", "Chest2"),
+                ("neck", "Neck"),
+                ("head", "Head"),
+                ("collar_l", "LeftCollar"),
+                ("shoulder_l", "LeftShoulder"),
+                ("elbow_l", "LeftElbow"),
+                ("wrist_l", "LeftWrist"),
+                ("collar_r", "RightCollar"),
+                ("shoulder_r", "RightShoulder"),
+                ("elbow_r", "RightElbow"),
+                ("wrist_r", "RightWrist"),
+                ("hip_l", "LeftHip"),
+                ("knee_l", "LeftKnee"),
+                ("ankle_l", "LeftAnkle"),
+                ("toe_l", "LeftToe"),
+                ("hip_r", "RightHip"),
+                ("knee_r", "RightKnee"),
+                ("ankle_r", "RightAnkle"),
+                ("toe_r", "RightToe"),
+            ],
+        );
+        check(
+            Family::Daz,
+            &[
+                ("hips", "hip"),
+                ("hipjoint_l", "pelvis"),
+                ("spine1", "abdomenLower"),
+                ("spine2", "abdomenUpper"),
+                ("spine3", "chestUpper"),
+                ("neck", "neckLower"),
+                ("head", "head"),
+                ("collar_l", "lCollar"),
+                ("shoulder_l", "lShldrBend"),
+                ("shoulder_twist_l", "lShldrTwist"),
+                ("elbow_l", "lForearmBend"),
+                ("wrist_l", "lHand"),
+                ("collar_r", "rCollar"),
+                ("shoulder_r", "rShldrBend"),
+                ("shoulder_twist_r", "rShldrTwist"),
+                ("elbow_r", "rForearmBend"),
+                ("wrist_r", "rHand"),
+                ("hip_l", "lThighBend"),
+                ("knee_l", "lShin"),
+                ("ankle_l", "lFoot"),
+                ("toe_l", "lToe"),
+                ("hip_r", "rThighBend"),
+                ("knee_r", "rShin"),
+                ("ankle_r", "rFoot"),
+                ("toe_r", "rToe"),
+            ],
+        );
+        check(
+            Family::CmuAsf,
+            &[
+                ("hips", "root"),
+                ("spine1", "lowerback"),
+                ("spine2", "upperback"),
+                ("spine3", "thorax"),
+                ("neck", "lowerneck"),
+                ("head", "head"),
+                ("collar_l", "lclavicle"),
+                ("shoulder_l", "lhumerus"),
+                ("elbow_l", "lradius"),
+                ("wrist_l", "lwrist"),
+                ("collar_r", "rclavicle"),
+                ("shoulder_r", "rhumerus"),
+                ("elbow_r", "rradius"),
+                ("wrist_r", "rwrist"),
+                ("hipjoint_l", "lhipjoint"),
+                ("hip_l", "lfemur"),
+                ("knee_l", "ltibia"),
+                ("ankle_l", "lfoot"),
+                ("toe_l", "ltoes"),
+                ("hipjoint_r", "rhipjoint"),
+                ("hip_r", "rfemur"),
+                ("knee_r", "rtibia"),
+                ("ankle_r", "rfoot"),
+                ("toe_r", "rtoes"),
+            ],
+        );
+        check(
+            Family::Unreal,
+            &[
+                ("hips", "pelvis"),
+                ("spine1", "spine_01"),
+                ("spine2", "spine_02"),
+                ("spine3", "spine_03"),
+                ("neck", "neck_01"),
+                ("head", "head"),
+                ("collar_l", "clavicle_l"),
+                ("shoulder_l", "upperarm_l"),
+                ("elbow_l", "lowerarm_l"),
+                ("wrist_l", "hand_l"),
+                ("collar_r", "clavicle_r"),
+                ("shoulder_r", "upperarm_r"),
+                ("elbow_r", "lowerarm_r"),
+                ("wrist_r", "hand_r"),
+                ("hip_l", "thigh_l"),
+                ("knee_l", "calf_l"),
+                ("ankle_l", "foot_l"),
+                ("toe_l", "ball_l"),
+                ("hip_r", "thigh_r"),
+                ("knee_r", "calf_r"),
+                ("ankle_r", "foot_r"),
+                ("toe_r", "ball_r"),
+            ],
+        );
+        check(
+            Family::Smpl,
+            &[
+                ("hips", "Pelvis"),
+                ("spine1", "Spine1"),
+                ("spine2", "Spine2"),
+                ("spine3", "Spine3"),
+                ("neck", "Neck"),
+                ("head", "Head"),
+                ("collar_l", "L_Collar"),
+                ("shoulder_l", "L_Shoulder"),
+                ("elbow_l", "L_Elbow"),
+                ("wrist_l", "L_Wrist"),
+                ("collar_r", "R_Collar"),
+                ("shoulder_r", "R_Shoulder"),
+                ("elbow_r", "R_Elbow"),
+                ("wrist_r", "R_Wrist"),
+                ("hip_l", "L_Hip"),
+                ("knee_l", "L_Knee"),
+                ("ankle_l", "L_Ankle"),
+                ("toe_l", "L_Foot"),
+                ("hip_r", "R_Hip"),
+                ("knee_r", "R_Knee"),
+                ("ankle_r", "R_Ankle"),
+                ("toe_r", "R_Foot"),
+            ],
+        );
+    }
+
+    fn transform(bvh: &Bvh, world: UnitQuaternion<f64>, scale: f64) -> Bvh {
+        // A new root joint that turns and scales the whole capture.
+        let mut out = bvh.clone();
+        for j in &mut out.joints {
+            j.offset *= scale;
+        }
+        let root = &out.joints[0];
+        let pos: Vec<usize> = root
+            .channels
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.axis().1)
+            .map(|(i, _)| i)
+            .collect();
+        let rots: Vec<(usize, Channel)> = root
+            .channels
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| !c.axis().1)
+            .map(|(i, c)| (i, *c))
+            .collect();
+        let start = root.channel_start;
+        for f in 0..out.frame_count() {
+            let frame: Vec<f64> = bvh.frame(f).to_vec();
+            let (t, r) = bvh.local_transform(0, &frame);
+            let t2 = world * (t * scale);
+            let r2 = world * r;
+            let base = f * out.channel_count + start;
+            for (k, &i) in pos.iter().enumerate() {
+                out.values[base + i] = t2[k];
+            }
+            // Re-express the rotation in the root's channel order (Z, Y, X for the CMU files).
+            assert_eq!(
+                rots.iter().map(|x| x.1).collect::<Vec<_>>(),
+                vec![Channel::Zrotation, Channel::Yrotation, Channel::Xrotation]
+            );
+            let (roll, pitch, yaw) = r2.euler_angles();
+            out.values[base + rots[0].0] = yaw.to_degrees();
+            out.values[base + rots[1].0] = pitch.to_degrees();
+            out.values[base + rots[2].0] = roll.to_degrees();
+            for j in out.joints.iter().skip(1) {
+                for (k, c) in j.channels.iter().enumerate() {
+                    if c.axis().1 {
+                        out.values[f * out.channel_count + j.channel_start + k] *= scale;
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// A Z-up capture in inches, and a capture whose left and right names are swapped, give the
+    /// same canonical motion as the original.
+    #[test]
+    fn z_up_inches_and_swapped_sides_give_the_same_motion() {
+        let Some(dir) = testdata::motion_dir() else {
+            return;
+        };
+        let text = std::fs::read_to_string(dir.join("cmu/02_01.bvh")).unwrap();
+        let bvh = Bvh::parse(&text).unwrap();
+        let (base, _) = retarget(&bvh, "02_01").unwrap();
+        let to_inches = Units::AsfUnits.metres() / Units::Inches.metres();
+        let z_up = transform(
+            &bvh,
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+            to_inches,
+        );
+        let (turned, report) = retarget(&z_up, "02_01").unwrap();
+        assert_eq!(report.units, Units::Inches);
+        let worst = base
+            .positions()
+            .iter()
+            .zip(turned.positions())
+            .map(|(a, b)| a.mean_distance(&b))
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-6, "{worst}");
+        let mut swapped = bvh.clone();
+        for j in &mut swapped.joints {
+            j.name = if j.name.contains("Left") {
+                j.name.replace("Left", "Right")
+            } else {
+                j.name.replace("Right", "Left")
+            };
+            j.name = if j.name.starts_with('L') && j.name.ends_with("HipJoint") {
+                j.name.replacen('L', "R", 1)
+            } else if j.name.starts_with('R') && j.name.ends_with("HipJoint") {
+                j.name.replacen('R', "L", 1)
+            } else {
+                j.name.clone()
+            };
+        }
+        let (back, report) = retarget(&swapped, "02_01").unwrap();
+        assert!(report.swapped_sides);
+        let worst = base
+            .positions()
+            .iter()
+            .zip(back.positions())
+            .map(|(a, b)| a.mean_distance(&b))
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-9, "{worst}");
+    }
+}
