@@ -56,10 +56,16 @@ pub enum SketchError {
 
 impl SketchError {
     fn from_json(err: &serde_json::Error) -> Self {
+        // serde_json's message ends with its own " at line L column C"; the variant carries both.
+        let text = err.to_string();
+        let message = match text.rsplit_once(" at line ") {
+            Some((m, _)) => m.to_string(),
+            None => text,
+        };
         SketchError::Json {
             line: err.line(),
             column: err.column(),
-            message: err.to_string(),
+            message,
         }
     }
 }
