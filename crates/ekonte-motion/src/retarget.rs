@@ -5,8 +5,10 @@
 //!    MotionBuilder-friendly names (also Mixamo and LaFAN1/Ubisoft, which share them), 3ds Max /
 //!    Character Studio names, Bandai Namco, Daz (Genesis 1–3/8/9 and cgspeed's Daz-friendly), Unreal,
 //!    3ds Max Biped and SMPL. A family matches when all 15 joints are found *and* they form the
-//!    body's chains in the source tree (hip above knee above ankle, …); otherwise the error lists the
-//!    joints the closest family could not map.
+//!    body's chains in the source tree (hip above knee above ankle, …). When no table matches,
+//!    joints are looked for by side (`Left…`, `l…`, `…_L`, `….R`) and part keywords (`thigh`,
+//!    `forearm`, …), accepted only if they too form the chains (family [`Family::Keywords`]);
+//!    otherwise the error lists the joints the closest family could not map.
 //! 2. **Up axis and units.** The up axis is the dominant axis of ankle→head over the clip; the unit
 //!    is the candidate (m, cm, mm, inch, CMU ASF unit = 1/0.45 in) that makes the body's chain
 //!    length (leg + torso + neck) closest to an adult's 1.5 m.
@@ -63,6 +65,9 @@ pub enum Family {
     Biped,
     /// SMPL (`Pelvis`, `L_Hip`, `L_Shoulder`, …).
     Smpl,
+    /// No known table matched; joints were found by side and part keywords in their names
+    /// (`Character1_LeftUpLeg`, `thigh.L`, …) and accepted because they form the body's chains.
+    Keywords,
 }
 
 /// The length unit of a source file.
@@ -417,6 +422,11 @@ pub fn map_names(bvh: &Bvh) -> Result<(Family, [usize; JOINT_COUNT]), RetargetEr
             best = Some((t.family, missing));
         }
     }
+    if let Some(m) = map_keywords(bvh) {
+        if chains_ok(bvh, &m) {
+            return Ok((Family::Keywords, m));
+        }
+    }
     let (family, missing) = best.unwrap_or((Family::MotionBuilder, Joint::ALL.to_vec()));
     let mut source_joints: Vec<&str> = bvh
         .joints
@@ -430,6 +440,146 @@ pub fn map_names(bvh: &Bvh) -> Result<(Family, [usize; JOINT_COUNT]), RetargetEr
         missing,
         source_joints: source_joints.join(", "),
     })
+}
+
+/// The side a joint name refers to, from `left`/`right` words or `l`/`r` markers at either end
+/// (`lThigh`, `L_Hip`, `thigh.L`, `Bip01 L Thigh`).
+fn name_side(name: &str) -> (Option<bool>, String) {
+    let base = name.rsplit([':', '|']).next().unwrap_or(name);
+    let lower = base.to_ascii_lowercase();
+    for (word, left) in [("left", true), ("right", false)] {
+        if let Some(p) = lower.find(word) {
+            let rest = format!("{}{}", &lower[..p], &lower[p + word.len()..]);
+            return (Some(left), rest);
+        }
+    }
+    let b = base.as_bytes();
+    let is_sep = |c: u8| matches!(c, b'_' | b'.' | b' ' | b'-');
+    // Leading marker: "L_", "l.", "L " or a lower-case l/r before an upper-case letter ("lThigh").
+    if b.len() > 2 {
+        let (c0, c1) = (b[0], b[1]);
+        let marker = (is_sep(c1) && matches!(c0, b'L' | b'l' | b'R' | b'r'))
+            || (matches!(c0, b'l' | b'r' | b'L' | b'R')
+                && c1.is_ascii_uppercase()
+                && b.get(2).is_some_and(|c| c.is_ascii_lowercase()));
+        if marker {
+            return (Some(matches!(c0, b'L' | b'l')), lower[1..].to_string());
+        }
+    }
+    // Trailing marker: "_L", ".l", " R".
+    if b.len() > 2 && is_sep(b[b.len() - 2]) && matches!(b[b.len() - 1], b'L' | b'l' | b'R' | b'r')
+    {
+        return (
+            Some(matches!(b[b.len() - 1], b'L' | b'l')),
+            lower[..lower.len() - 1].to_string(),
+        );
+    }
+    // Inner marker between separators: "Bip01 L Thigh".
+    for (pat, left) in [(" l ", true), (" r ", false), ("_l_", true), ("_r_", false)] {
+        if let Some(p) = lower.find(pat) {
+            return (
+                Some(left),
+                format!("{}{}", &lower[..p], &lower[p + pat.len()..]),
+            );
+        }
+    }
+    (None, lower)
+}
+
+/// Finds the canonical joints by part keywords and sides when no family table matches.
+fn map_keywords(bvh: &Bvh) -> Option<[usize; JOINT_COUNT]> {
+    let depth = |mut j: usize| {
+        let mut d = 0;
+        while let Some(p) = bvh.joints[j].parent {
+            d += 1;
+            j = p;
+        }
+        d
+    };
+    let words: Vec<(Option<bool>, String)> = bvh
+        .joints
+        .iter()
+        .map(|j| {
+            let (side, rest) = name_side(&j.name);
+            (
+                side,
+                rest.chars().filter(|c| c.is_ascii_alphanumeric()).collect(),
+            )
+        })
+        .collect();
+    let has = |w: &str, keys: &[&str], not: &[&str]| {
+        keys.iter().any(|k| w.contains(k)) && !not.iter().any(|k| w.contains(k))
+    };
+    // The candidate nearest the root wins (twist and roll helpers sit below the main joint).
+    let pick = |side: Option<bool>, keys: &[&str], not: &[&str]| -> Option<usize> {
+        (0..bvh.joints.len())
+            .filter(|&i| {
+                !bvh.joints[i].end_site && words[i].0 == side && has(&words[i].1, keys, not)
+            })
+            .min_by_key(|&i| (depth(i), i))
+    };
+    let twist = [
+        "twist", "roll", "end", "nub", "toe", "finger", "thumb", "index", "middle", "ring", "pinky",
+    ];
+    let mut m = [usize::MAX; JOINT_COUNT];
+    m[Joint::Pelvis.index()] = pick(None, &["hips", "pelvis", "hip"], &twist)?;
+    m[Joint::Neck.index()] = pick(None, &["neck"], &twist)?;
+    m[Joint::Head.index()] = pick(None, &["head"], &twist)?;
+    for left in [true, false] {
+        let j = |l: Joint, r: Joint| if left { l } else { r };
+        let not_leg: Vec<&str> = twist
+            .iter()
+            .copied()
+            .chain(["leg", "thigh", "knee", "foot", "shin", "calf"])
+            .collect();
+        m[j(Joint::ShoulderL, Joint::ShoulderR).index()] = pick(
+            Some(left),
+            &["upperarm", "uparm", "humerus", "shldr", "shoulder", "arm"],
+            &[
+                &not_leg[..],
+                &["fore", "lower", "low", "collar", "clavicle"],
+            ]
+            .concat(),
+        )?;
+        m[j(Joint::ElbowL, Joint::ElbowR).index()] = pick(
+            Some(left),
+            &["forearm", "lowerarm", "lowarm", "elbow", "radius"],
+            &not_leg,
+        )?;
+        m[j(Joint::WristL, Joint::WristR).index()] =
+            pick(Some(left), &["hand", "wrist"], &not_leg)?;
+        let not_arm: Vec<&str> = twist
+            .iter()
+            .copied()
+            .chain(["arm", "hand", "shoulder", "elbow"])
+            .collect();
+        m[j(Joint::HipL, Joint::HipR).index()] = pick(
+            Some(left),
+            &["upleg", "upperleg", "thigh", "femur", "hip"],
+            &[&not_arm[..], &["hipjoint"]].concat(),
+        )?;
+        m[j(Joint::KneeL, Joint::KneeR).index()] = pick(
+            Some(left),
+            &["knee", "shin", "calf", "lowerleg", "lowleg", "tibia", "leg"],
+            &[&not_arm[..], &["up", "upper", "thigh"]].concat(),
+        )?;
+        m[j(Joint::AnkleL, Joint::AnkleR).index()] =
+            pick(Some(left), &["ankle", "foot"], &not_arm)?;
+    }
+    // A "shoulder" that is a collar bone sits above a proper upper-arm joint: prefer the joint
+    // right above the elbow's chain when the pick is two links up.
+    for (s, e) in [
+        (Joint::ShoulderL, Joint::ElbowL),
+        (Joint::ShoulderR, Joint::ElbowR),
+    ] {
+        let (si, ei) = (m[s.index()], m[e.index()]);
+        if let Some(p) = bvh.joints[ei].parent {
+            if p != si && is_ancestor(bvh, si, p) && !words[p].1.contains("twist") {
+                m[s.index()] = p;
+            }
+        }
+    }
+    Some(m)
 }
 
 fn refine_family(f: Family, bvh: &Bvh, names: &[String]) -> Family {
@@ -1581,6 +1731,67 @@ mod family_tests {
                 ("knee_r", "R_Knee"),
                 ("ankle_r", "R_Ankle"),
                 ("toe_r", "R_Foot"),
+            ],
+        );
+    }
+
+    #[test]
+    fn unknown_prefixes_map_by_keywords() {
+        let pre = |s: &'static str| -> &'static str {
+            Box::leak(format!("Character1_{s}").into_boxed_str())
+        };
+        let names: Vec<(&'static str, &'static str)> = [
+            ("hips", "Hips"),
+            ("spine1", "Spine"),
+            ("spine2", "Spine1"),
+            ("neck", "Neck"),
+            ("head", "Head"),
+            ("collar_l", "LeftShoulder"),
+            ("shoulder_l", "LeftArm"),
+            ("elbow_l", "LeftForeArm"),
+            ("wrist_l", "LeftHand"),
+            ("collar_r", "RightShoulder"),
+            ("shoulder_r", "RightArm"),
+            ("elbow_r", "RightForeArm"),
+            ("wrist_r", "RightHand"),
+            ("hip_l", "LeftUpLeg"),
+            ("knee_l", "LeftLeg"),
+            ("ankle_l", "LeftFoot"),
+            ("toe_l", "LeftToeBase"),
+            ("hip_r", "RightUpLeg"),
+            ("knee_r", "RightLeg"),
+            ("ankle_r", "RightFoot"),
+            ("toe_r", "RightToeBase"),
+        ]
+        .iter()
+        .map(|(k, v)| (*k, pre(v)))
+        .collect();
+        check(Family::Keywords, &names);
+        // Blender-style side suffixes.
+        check(
+            Family::Keywords,
+            &[
+                ("hips", "pelvis.001"),
+                ("spine1", "spine"),
+                ("spine2", "chest"),
+                ("neck", "neck"),
+                ("head", "head"),
+                ("collar_l", "clavicle.L"),
+                ("shoulder_l", "upper_arm.L"),
+                ("elbow_l", "forearm.L"),
+                ("wrist_l", "hand.L"),
+                ("collar_r", "clavicle.R"),
+                ("shoulder_r", "upper_arm.R"),
+                ("elbow_r", "forearm.R"),
+                ("wrist_r", "hand.R"),
+                ("hip_l", "thigh.L"),
+                ("knee_l", "shin.L"),
+                ("ankle_l", "foot.L"),
+                ("toe_l", "toe.L"),
+                ("hip_r", "thigh.R"),
+                ("knee_r", "shin.R"),
+                ("ankle_r", "foot.R"),
+                ("toe_r", "toe.R"),
             ],
         );
     }
