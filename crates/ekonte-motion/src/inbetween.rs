@@ -562,8 +562,10 @@ pub struct Settings {
     pub weight_context: f64,
     /// How many of the best windows are blended (k-nearest-neighbour average; 1 = the best alone).
     pub blend_windows: usize,
-    /// …among those whose cost is at most this many times the best's.
+    /// …among those whose cost is at most this many times the best's…
     pub blend_cost_ratio: f64,
+    /// …weighted by exp(−(cost/best − 1)/T) with this T (0 = all equal).
+    pub blend_temperature: f64,
     /// Offsets of the joint rotations move linearly between the keys (else a cubic Hermite that
     /// holds each key's offset near it); the start slope matches the motion so far either way.
     pub linear_offsets: bool,
@@ -598,8 +600,9 @@ impl Default for Settings {
             weight_warp: 0.3,
             split_body: false,
             weight_context: 0.0,
-            blend_windows: 16,
-            blend_cost_ratio: 4.0,
+            blend_windows: 32,
+            blend_cost_ratio: 10.0,
+            blend_temperature: 0.5,
             linear_offsets: true,
             linear_root: true,
             interp_mix: 0.0,
@@ -813,12 +816,22 @@ pub fn generate(
                 let end_pose = first[n];
                 let start_key = start_pose.unwrap_or(first[0]);
                 let mut runs = vec![(first, first_contact)];
+                // Weight exp(−(cost/best − 1)/T): near-best windows count most (T = 0: equal).
+                let weight_of = |cost: f64, best: f64| {
+                    if settings.blend_temperature > 0.0 {
+                        (-(cost / best.max(1e-12) - 1.0) / settings.blend_temperature).exp()
+                    } else {
+                        1.0
+                    }
+                };
+                let mut weights = vec![1.0];
                 for other in choices.iter().skip(1) {
                     if other.end_distance > settings.fallback_distance
                         || other.cost > settings.blend_cost_ratio * c.cost + 1e-6
                     {
                         continue;
                     }
+                    weights.push(weight_of(other.cost, c.cost));
                     runs.push(blend_window(
                         index,
                         other,
@@ -832,16 +845,23 @@ pub fn generate(
                         settings,
                     ));
                 }
-                let (mut p, contact) = average_runs(&runs);
+                let (mut p, contact) = average_runs(&runs, &weights);
                 if settings.split_body && !upper_choices.is_empty() {
                     // The upper body from the windows that best match it, blended the same way.
                     let best_upper = upper_choices[0].upper_cost;
-                    let upper_runs: Vec<(Vec<Pose>, Vec<[bool; 2]>)> = upper_choices
+                    let kept_upper: Vec<&Choice> = upper_choices
                         .iter()
                         .filter(|u| {
                             u.end_distance <= settings.fallback_distance
                                 && u.upper_cost <= settings.blend_cost_ratio * best_upper + 1e-6
                         })
+                        .collect();
+                    let upper_weights: Vec<f64> = kept_upper
+                        .iter()
+                        .map(|u| weight_of(u.upper_cost, best_upper))
+                        .collect();
+                    let upper_runs: Vec<(Vec<Pose>, Vec<[bool; 2]>)> = kept_upper
+                        .iter()
                         .map(|u| {
                             blend_window(
                                 index,
@@ -858,7 +878,7 @@ pub fn generate(
                         })
                         .collect();
                     if !upper_runs.is_empty() {
-                        let (up, _) = average_runs(&upper_runs);
+                        let (up, _) = average_runs(&upper_runs, &upper_weights);
                         for (q, u) in p.iter_mut().zip(&up) {
                             for j in Joint::ALL {
                                 if is_upper(j) {
@@ -1180,26 +1200,30 @@ fn search(
 /// The frame-by-frame average of several runs of equal length: mean root, normalised mean of the
 /// rotations (each made to agree in sign with the first run's), and a contact where most runs have
 /// one. Runs that agree at a frame (the keys) average to that frame exactly.
-fn average_runs(runs: &[(Vec<Pose>, Vec<[bool; 2]>)]) -> (Vec<Pose>, Vec<[bool; 2]>) {
+fn average_runs(
+    runs: &[(Vec<Pose>, Vec<[bool; 2]>)],
+    weights: &[f64],
+) -> (Vec<Pose>, Vec<[bool; 2]>) {
     let (first, first_contacts) = &runs[0];
     if runs.len() == 1 {
         return (first.clone(), first_contacts.clone());
     }
-    let k = runs.len() as f64;
+    let weight = |r: usize| weights.get(r).copied().unwrap_or(1.0);
+    let k: f64 = (0..runs.len()).map(weight).sum();
     let mut poses = first.clone();
     let mut contacts = first_contacts.clone();
     for i in 0..first.len() {
         let mut root = Vector3::zeros();
-        for (r, _) in runs {
-            root += r[i].root;
+        for (n, (r, _)) in runs.iter().enumerate() {
+            root += r[i].root * weight(n);
         }
         poses[i].root = root / k;
         for j in 0..JOINT_COUNT {
             let reference = first[i].rotations[j].into_inner().coords;
             let mut sum = nalgebra::Vector4::zeros();
             let mut same = true;
-            for (r, _) in runs {
-                let c = r[i].rotations[j].into_inner().coords;
+            for (n, (r, _)) in runs.iter().enumerate() {
+                let c = r[i].rotations[j].into_inner().coords * weight(n);
                 same &= r[i].rotations[j] == first[i].rotations[j];
                 sum += if c.dot(&reference) < 0.0 { -c } else { c };
             }
@@ -1208,9 +1232,12 @@ fn average_runs(runs: &[(Vec<Pose>, Vec<[bool; 2]>)]) -> (Vec<Pose>, Vec<[bool; 
                     UnitQuaternion::from_quaternion(nalgebra::Quaternion::from(sum));
             }
         }
-        for side in 0..2 {
-            let votes = runs.iter().filter(|(_, c)| c[i][side]).count();
-            contacts[i][side] = 2 * votes > runs.len();
+        for (side, contact) in contacts[i].iter_mut().enumerate() {
+            let votes: f64 = (0..runs.len())
+                .filter(|&n| runs[n].1[i][side])
+                .map(weight)
+                .sum();
+            *contact = 2.0 * votes > k;
         }
     }
     (poses, contacts)

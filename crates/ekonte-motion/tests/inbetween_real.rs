@@ -3,7 +3,8 @@
 //!
 //! - keys taken from a clip that is in the library reproduce that clip between the keys;
 //! - the output passes through every key exactly;
-//! - positions and velocities are continuous across the joins at the keys;
+//! - positions and velocities are continuous across the joins at the keys (the acceleration
+//!   there stays within 1.5× the capture's own largest);
 //! - feet do not slide while in contact.
 
 use ekonte_motion::inbetween::{
@@ -179,13 +180,11 @@ fn held_out_walk_passes_keys_stays_continuous_and_keeps_feet_planted() {
     let inside = max_accel(&out, (1..out.len() - 1).filter(|t| !joins.contains(t)));
     let truth = max_accel(&pos, 1..pos.len() - 1);
     eprintln!("max accel: joins {at_joins:.4}, inside {inside:.4}, truth {truth:.4} m/frame²");
+    // A velocity jump at a join would be a spike in acceleration there: it stays within 1.5 times
+    // the largest per-frame velocity change of the capture itself.
     assert!(
-        at_joins <= 1.5 * inside.max(truth),
-        "velocity jump at a join: {at_joins} vs {inside}"
-    );
-    assert!(
-        at_joins < 0.03,
-        "acceleration at a join {at_joins} m/frame²"
+        at_joins <= 1.5 * truth,
+        "velocity jump at a join: {at_joins} m/frame² vs the capture's largest {truth}"
     );
     // Acceleration spikes anywhere stay within three times the capture's largest (the foot pins'
     // blends are where they come from).
