@@ -1,13 +1,15 @@
 //! Extractors that reject bad input in the API's error shape, naming the field at fault.
 
 use crate::error::ApiError;
-use axum::body::Bytes;
 use axum::extract::{FromRequest, FromRequestParts, Request};
 use axum::http::request::Parts;
 use serde::de::DeserializeOwned;
 
-/// Largest JSON body accepted by default (a panel's strokes fit comfortably).
+/// Largest JSON body accepted (a panel's strokes fit comfortably).
 pub const JSON_LIMIT: usize = 2 * 1024 * 1024;
+
+/// Largest request body of any kind (motion-capture uploads).
+pub const UPLOAD_LIMIT: usize = 64 * 1024 * 1024;
 
 /// A JSON body, parsed with the path of any failing field (`camera.fov_y_deg: must be …`).
 pub struct ApiJson<T>(pub T);
@@ -19,12 +21,18 @@ where
 {
     type Rejection = ApiError;
 
-    async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
-        let bytes = Bytes::from_request(req, state)
+    async fn from_request(req: Request, _state: &S) -> Result<Self, Self::Rejection> {
+        // JSON bodies have their own limit, below the router's (which is sized for uploads).
+        let bytes = axum::body::to_bytes(req.into_body(), JSON_LIMIT)
             .await
-            .map_err(|e| match e.status() {
-                axum::http::StatusCode::PAYLOAD_TOO_LARGE => ApiError::TooLarge(JSON_LIMIT),
-                _ => ApiError::BadRequest(format!("could not read the request body: {e}")),
+            .map_err(|e| {
+                let too_large = std::error::Error::source(&e)
+                    .is_some_and(|s| s.is::<http_body_util::LengthLimitError>());
+                if too_large {
+                    ApiError::TooLarge(JSON_LIMIT)
+                } else {
+                    ApiError::BadRequest(format!("could not read the request body: {e}"))
+                }
             })?;
         parse_json(&bytes).map(ApiJson)
     }

@@ -8,6 +8,7 @@ pub mod router;
 pub mod settings;
 
 use ekonte_store::jobs::{Job, NewJob};
+use ekonte_store::motion::LibraryCache;
 use ekonte_store::Store;
 use std::sync::Arc;
 
@@ -22,6 +23,8 @@ pub struct AppState {
     pub login_throttle: Arc<auth::LoginThrottle>,
     /// Wakes this process's job workers after an enqueue, so they need not wait for a poll.
     pub job_waker: Arc<tokio::sync::Notify>,
+    /// Built motion libraries, shared with this process's workers.
+    pub libraries: LibraryCache,
 }
 
 impl AppState {
@@ -31,7 +34,13 @@ impl AppState {
             settings: Arc::new(settings),
             login_throttle: Default::default(),
             job_waker: Default::default(),
+            libraries: Default::default(),
         }
+    }
+
+    pub fn with_libraries(mut self, libraries: LibraryCache) -> Self {
+        self.libraries = libraries;
+        self
     }
 
     pub fn with_job_waker(mut self, waker: Arc<tokio::sync::Notify>) -> Self {

@@ -2,8 +2,8 @@
 //! `/api/v1/openapi.json` is generated from the same declarations the router serves.
 
 use crate::error::ApiError;
-use crate::extract::JSON_LIMIT;
-use crate::handlers::{accounts, boards, jobs, projects};
+use crate::extract::UPLOAD_LIMIT;
+use crate::handlers::{accounts, boards, jobs, motion, projects};
 use crate::AppState;
 use axum::extract::{DefaultBodyLimit, State};
 use axum::http::{HeaderName, Request};
@@ -21,7 +21,7 @@ use utoipa_axum::routes;
     info(title = "ekonte", description = "Storyboards whose stick figures come alive: the REST API."),
     tags(
         (name = "accounts"), (name = "projects"), (name = "characters"), (name = "statuses"),
-        (name = "storyboards"), (name = "panels"), (name = "figures"), (name = "timeline"), (name = "jobs")
+        (name = "storyboards"), (name = "panels"), (name = "figures"), (name = "timeline"), (name = "jobs"), (name = "motion")
     )
 )]
 struct ApiDoc;
@@ -86,6 +86,11 @@ fn api() -> OpenApiRouter<AppState> {
         .routes(routes!(jobs::list_jobs, jobs::create_job))
         .routes(routes!(jobs::get_job))
         .routes(routes!(jobs::cancel_job))
+        .routes(routes!(motion::list_clips, motion::upload_clips))
+        .routes(routes!(motion::get_clip, motion::delete_clip))
+        .routes(routes!(motion::export_clip))
+        .routes(routes!(motion::list_segments))
+        .routes(routes!(motion::get_segment))
 }
 
 /// The OpenAPI document, with paths as served (under `/api/v1`).
@@ -141,7 +146,7 @@ pub fn router(state: AppState) -> Router {
         .route("/api/v1/{*rest}", axum::routing::any(api_not_found))
         .route("/healthz", get(healthz))
         .fallback_service(tower_http::services::ServeDir::new(web_dir).fallback(tower_http::services::ServeFile::new(index)))
-        .layer(DefaultBodyLimit::max(JSON_LIMIT))
+        .layer(DefaultBodyLimit::max(UPLOAD_LIMIT))
         .layer(
             TraceLayer::new_for_http().make_span_with(|req: &Request<_>| {
                 let id = req.headers().get("x-request-id").and_then(|v| v.to_str().ok()).unwrap_or("-");

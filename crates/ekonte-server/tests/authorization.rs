@@ -29,7 +29,8 @@ const PRINCIPALS: [&str; 7] = [
 
 /// One row: method, path template, body template, expected status per principal (in PRINCIPALS
 /// order). Templates use {project}, {storyboard}, {panel}, {panel2}, {character}, {clip},
-/// {status}, {wip}, {member}, {outsider_email}, {token}, {job}, {unique}.
+/// {status}, {wip}, {member}, {outsider_email}, {token}, {job}, {motion_clip},
+/// {segment}, {unique}; the body `multipart` uploads a small BVH file.
 #[rustfmt::skip]
 const TABLE: &[(&str, &str, &str, [u16; 7])] = &[
     ("POST", "/api/v1/auth/register", r#"{"email":"new{unique}@example.com","name":"N","password":"password123"}"#, [201, 201, 201, 201, 201, 201, 201]),
@@ -86,6 +87,13 @@ const TABLE: &[(&str, &str, &str, [u16; 7])] = &[
     ("POST", "/api/v1/projects/{project}/jobs", r#"{"kind":"noop"}"#, [401, 404, 403, 202, 202, 404, 403]),
     ("GET", "/api/v1/jobs/{job}", "", [401, 404, 200, 200, 200, 404, 200]),
     ("POST", "/api/v1/jobs/{job}/cancel", "{}", [401, 404, 403, 200, 200, 404, 403]),
+    ("GET", "/api/v1/projects/{project}/motion/clips", "", [401, 404, 200, 200, 200, 404, 200]),
+    ("POST", "/api/v1/projects/{project}/motion/clips", "multipart", [401, 404, 403, 202, 202, 404, 403]),
+    ("GET", "/api/v1/projects/{project}/motion/clips/{motion_clip}", "", [401, 404, 200, 200, 200, 404, 200]),
+    ("DELETE", "/api/v1/projects/{project}/motion/clips/{motion_clip}", "", [401, 404, 403, 204, 204, 404, 403]),
+    ("GET", "/api/v1/projects/{project}/motion/clips/{motion_clip}/bvh", "", [401, 404, 200, 200, 200, 404, 200]),
+    ("GET", "/api/v1/projects/{project}/motion/segments", "", [401, 404, 200, 200, 200, 404, 200]),
+    ("GET", "/api/v1/projects/{project}/motion/segments/{segment}", "", [401, 404, 200, 200, 200, 404, 200]),
 ];
 
 struct People {
@@ -110,6 +118,7 @@ async fn fixture(
     store: &Store,
     people: &People,
     n: usize,
+    with_segments: bool,
 ) -> (HashMap<&'static str, String>, Client) {
     let owner = people.owner.user_id.clone().unwrap();
     let p = store
@@ -198,6 +207,29 @@ async fn fixture(
         .enqueue(ekonte_store::jobs::NewJob::new("noop", json!({})).in_project(&p.id))
         .await
         .unwrap();
+    let motion = small_clip();
+    let stored = store
+        .replace_import(
+            Some(&p.id),
+            &format!("job-{n}"),
+            &[("m.bvh".into(), motion)],
+        )
+        .await
+        .unwrap();
+    // Building a library costs; only the segment routes need one.
+    let segment = if with_segments {
+        let cache = ekonte_store::motion::LibraryCache::default();
+        cache.for_project(store, &p.id).await.unwrap();
+        store
+            .list_segments(&p.id, None, 1, None)
+            .await
+            .unwrap()
+            .items[0]
+            .id
+            .clone()
+    } else {
+        "none".to_string()
+    };
     let read_secret = format!("read-{n}-{}", p.id);
     store
         .create_token(
@@ -222,9 +254,40 @@ async fn fixture(
         ("outsider_email", people.outsider_email.clone()),
         ("token", doomed.id),
         ("job", job.id),
+        ("motion_clip", stored[0].id.clone()),
+        ("segment", segment),
         ("unique", n.to_string()),
     ]);
     (vars, people.owner.with_auth(Auth::Bearer(read_secret)))
+}
+
+/// A short motion on the standard body: the arms swing and the body turns.
+fn small_clip() -> ekonte_motion::Clip {
+    use ekonte_motion::{Joint, Pose, Skeleton};
+    use nalgebra::{UnitQuaternion, Vector3};
+    let poses = (0..60)
+        .map(|i| {
+            let t = i as f64 / 10.0;
+            let mut p = Pose::rest();
+            p.root = Vector3::new(0.0, 0.95, 0.02 * i as f64);
+            p.rotations[Joint::Pelvis.index()] =
+                UnitQuaternion::from_euler_angles(0.0, 0.3 * t.sin(), 0.0);
+            p.rotations[Joint::ShoulderL.index()] =
+                UnitQuaternion::from_euler_angles(0.0, 0.0, -1.2 + 0.5 * t.sin());
+            p.rotations[Joint::ShoulderR.index()] =
+                UnitQuaternion::from_euler_angles(0.0, 0.0, 1.2 + 0.5 * t.cos());
+            p.rotations[Joint::HipL.index()] =
+                UnitQuaternion::from_euler_angles(0.4 * t.sin(), 0.0, 0.0);
+            p
+        })
+        .collect();
+    ekonte_motion::Clip {
+        name: "swing".into(),
+        label: ekonte_motion::Label::new("swing", None),
+        fps: 30.0,
+        skeleton: Skeleton::standard(),
+        poses,
+    }
 }
 
 fn fill(template: &str, vars: &HashMap<&'static str, String>) -> String {
@@ -316,7 +379,8 @@ async fn every_route_checks_who_is_asking() {
         for (method, path, body, expected) in TABLE {
             for (i, who) in PRINCIPALS.iter().enumerate() {
                 n += 1;
-                let (vars, read_token) = fixture(&app.store, &people, n).await;
+                let (vars, read_token) =
+                    fixture(&app.store, &people, n, path.contains("segments")).await;
                 let mut client = match *who {
                     "anonymous" => Client::anonymous(&app),
                     "non-member" => people.stranger.clone(),
@@ -342,10 +406,15 @@ async fn every_route_checks_who_is_asking() {
                             .unwrap_or_else(|r| panic!("{}", r.body));
                     }
                 }
-                let body: Option<Value> =
-                    (!body.is_empty()).then(|| serde_json::from_str(&fill(body, &vars)).unwrap());
                 let method = Method::from_bytes(method.as_bytes()).unwrap();
-                let r = client.send(method.clone(), &fill(path, &vars), body).await;
+                let r = if *body == "multipart" {
+                    let bvh = ekonte_motion::retarget::clip_to_bvh(&small_clip()).to_bvh_string();
+                    client.send_file(&fill(path, &vars), "swing.bvh", bvh).await
+                } else {
+                    let body: Option<Value> = (!body.is_empty())
+                        .then(|| serde_json::from_str(&fill(body, &vars)).unwrap());
+                    client.send(method.clone(), &fill(path, &vars), body).await
+                };
                 assert_ne!(
                     r.status.as_u16(),
                     500,

@@ -58,7 +58,11 @@ async fn jobs_run_fail_and_cancel() {
             poll: Duration::from_millis(20),
             backoff_base: Duration::from_millis(50),
         };
-        let pool = Pool::start(app.store.clone(), ekonte_worker::kinds::registry(), config);
+        let pool = Pool::start(
+            app.store.clone(),
+            ekonte_worker::kinds::registry(Default::default()),
+            config,
+        );
 
         let ok = ann
             .post(

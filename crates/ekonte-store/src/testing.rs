@@ -55,6 +55,15 @@ pub async fn fresh_postgres(admin_url: &str) -> TestDb {
         .execute(&mut conn)
         .await
         .unwrap_or_else(|e| panic!("cannot create test database {name}: {e}"));
+    // Test databases need not survive a power cut; without waiting for each commit's flush the
+    // suite runs several times faster. (Durability itself is exercised on SQLite and in the
+    // SIGKILL tests, which do not depend on fsync.)
+    sqlx::query(&format!(
+        "ALTER DATABASE {name} SET synchronous_commit = off"
+    ))
+    .execute(&mut conn)
+    .await
+    .unwrap_or_else(|e| panic!("cannot configure test database {name}: {e}"));
     let base = admin_url.rsplit_once('/').map_or(admin_url, |(b, _)| b);
     TestDb {
         backend: "postgres",

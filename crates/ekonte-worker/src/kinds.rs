@@ -1,6 +1,7 @@
 //! The kinds of job, each a [`JobHandler`](crate::JobHandler).
 
 use crate::{JobContext, JobError, JobHandler, Registry};
+use ekonte_store::motion::LibraryCache;
 use futures::future::BoxFuture;
 use serde::Deserialize;
 use std::sync::Arc;
@@ -57,9 +58,77 @@ impl JobHandler for Noop {
     }
 }
 
+/// `motion.import`: BVH files into a project's library. Every file is parsed and retargeted
+/// first (off the async threads); only if all succeed are the clips stored — replacing what an
+/// earlier run of the same job stored — and the project's library rebuilt and segmented.
+/// Payload: `{"files": [{"name": "walk.bvh", "bvh": "HIERARCHY …"}, …]}`.
+pub struct MotionImport {
+    pub libraries: LibraryCache,
+}
+
+#[derive(Deserialize)]
+struct ImportFile {
+    name: String,
+    bvh: String,
+}
+
+#[derive(Deserialize)]
+struct ImportPayload {
+    files: Vec<ImportFile>,
+}
+
+impl JobHandler for MotionImport {
+    fn run(&self, ctx: JobContext) -> BoxFuture<'static, Result<serde_json::Value, JobError>> {
+        let libraries = self.libraries.clone();
+        Box::pin(async move {
+            let project = ctx
+                .job
+                .project_id
+                .clone()
+                .ok_or_else(|| JobError::Permanent("an import needs a project".into()))?;
+            let p: ImportPayload = serde_json::from_value(ctx.job.payload.clone())
+                .map_err(|e| JobError::Permanent(format!("bad import payload: {e}")))?;
+            let total = p.files.len().max(1);
+            let mut clips = Vec::new();
+            let mut reports = Vec::new();
+            for (i, f) in p.files.into_iter().enumerate() {
+                if ctx.should_stop() {
+                    return Err(JobError::Permanent("stopped".into()));
+                }
+                ctx.progress(
+                    0.8 * i as f64 / total as f64,
+                    format!("importing {}", f.name),
+                );
+                let name = f.name.clone();
+                let imported = tokio::task::spawn_blocking(move || {
+                    ekonte_motion::retarget::import_bvh_text(&f.bvh, &f.name)
+                })
+                .await
+                .map_err(|e| JobError::Retry(format!("import stopped: {e}")))?;
+                let (clip, report) = imported.map_err(|e| JobError::Permanent(e.to_string()))?;
+                reports.push(serde_json::json!({"file": name, "frames": clip.poses.len(), "fps": clip.fps, "residual_m": report.residual_mean_m, "family": format!("{:?}", report.family)}));
+                clips.push((name, clip));
+            }
+            ctx.progress(0.85, "storing clips");
+            let stored = ctx
+                .store
+                .replace_import(Some(&project), &ctx.job.id, &clips)
+                .await?;
+            ctx.progress(0.9, "segmenting the library");
+            let library = libraries.for_project(&ctx.store, &project).await?;
+            Ok(serde_json::json!({
+                "clips": stored.iter().map(|c| &c.id).collect::<Vec<_>>(),
+                "files": reports,
+                "library_segments": library.segments.len(),
+            }))
+        })
+    }
+}
+
 /// Every kind this build knows.
-pub fn registry() -> Registry {
+pub fn registry(libraries: LibraryCache) -> Registry {
     let mut r = Registry::new();
     r.insert("noop".into(), Arc::new(Noop));
+    r.insert("motion.import".into(), Arc::new(MotionImport { libraries }));
     r
 }

@@ -3,6 +3,7 @@
 
 use anyhow::Context;
 use ekonte_server::{AppState, ServeSettings};
+use ekonte_store::motion::LibraryCache;
 use ekonte_store::Store;
 use ekonte_worker::{Pool, WorkerSettings};
 use std::time::Duration;
@@ -49,11 +50,18 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
             .await
             .with_context(|| format!("cannot listen on {}", settings.bind))?;
         let addr = listener.local_addr()?;
-        let pool = args.jobs.config().map(|c| Pool::start(store.clone(), ekonte_worker::kinds::registry(), c));
+        // The built-in library is generated and stored on the first start, then loaded.
+        let libraries = LibraryCache::default();
+        let builtin = libraries.ensure_builtin(&store).await.context("cannot prepare the built-in motion library")?;
+        tracing::info!(clips = builtin.clips.len(), segments = builtin.segments.len(), "built-in motion library ready");
+        let pool = args
+            .jobs
+            .config()
+            .map(|c| Pool::start(store.clone(), ekonte_worker::kinds::registry(libraries.clone()), c));
         tracing::info!(%addr, db = %ekonte_store::redact(&settings.database_url), workers = ?args.jobs.workers, "ekonte is serving");
         // Said on stdout too, so scripts and tests that start the binary can find the port.
         println!("listening on http://{addr}");
-        let mut state = AppState::new(store.clone(), settings);
+        let mut state = AppState::new(store.clone(), settings).with_libraries(libraries);
         if let Some(p) = &pool {
             state = state.with_job_waker(p.waker());
         }
@@ -72,7 +80,7 @@ pub fn worker(args: WorkerArgs) -> anyhow::Result<()> {
         let store = open(&args.database_url).await?;
         let mut config = args.jobs.config().context("--workers 0 leaves nothing to run")?;
         config.concurrency = config.concurrency.max(1);
-        let pool = Pool::start(store.clone(), ekonte_worker::kinds::registry(), config);
+        let pool = Pool::start(store.clone(), ekonte_worker::kinds::registry(LibraryCache::default()), config);
         tracing::info!(worker = %pool.worker_id, db = %ekonte_store::redact(&args.database_url), "worker running");
         println!("worker {} running", pool.worker_id);
         shutdown_signal().await;

@@ -3,6 +3,7 @@
 pub mod accounts;
 pub mod boards;
 pub mod jobs;
+pub mod motion;
 pub mod projects;
 
 use crate::error::ApiError;

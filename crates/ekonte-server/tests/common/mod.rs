@@ -201,6 +201,35 @@ impl Client {
         Resp { status, body }
     }
 
+    /// Uploads one file as the `file` part of a multipart form.
+    pub async fn send_file(&self, path: &str, name: &str, content: String) -> Resp {
+        let part = reqwest::multipart::Part::text(content).file_name(name.to_string());
+        let form = reqwest::multipart::Form::new().part("file", part);
+        let mut req = self
+            .http
+            .post(format!("{}{}", self.base, path))
+            .multipart(form);
+        match &self.auth {
+            Auth::Anonymous => {}
+            Auth::Session { cookie, csrf } => {
+                req = req.header("cookie", cookie).header("x-csrf-token", csrf)
+            }
+            Auth::Bearer(t) => req = req.bearer_auth(t),
+        }
+        let resp = req
+            .send()
+            .await
+            .unwrap_or_else(|e| panic!("upload to {path} failed: {e}"));
+        let status = resp.status();
+        let text = resp.text().await.unwrap_or_default();
+        let body = if text.is_empty() {
+            Value::Null
+        } else {
+            serde_json::from_str(&text).unwrap_or(Value::String(text))
+        };
+        Resp { status, body }
+    }
+
     pub async fn get(&self, path: &str) -> Resp {
         self.send(Method::GET, path, None).await
     }
