@@ -37,6 +37,14 @@ fn append(acc: &mut Vec<Pose>, next: &[Pose]) {
     }
 }
 
+/// CPU time this thread has run, from Linux's `/proc/thread-self/schedstat` (nanoseconds); `None`
+/// elsewhere. On a shared machine wall time includes waiting for a core; this does not.
+fn thread_cpu_s() -> Option<f64> {
+    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: f64 = text.split_whitespace().next()?.parse().ok()?;
+    Some(ns * 1e-9)
+}
+
 fn main() {
     let Some(dir) = testdata::motion_dir() else {
         return;
@@ -163,7 +171,9 @@ fn main() {
         .collect();
     // Best of three passes: the machine is shared, and the best pass is the least disturbed.
     let mut best: Option<(usize, usize, f64, f64, f64, f64)> = None;
+    let mut best_cpu: Option<f64> = None;
     for _pass in 0..3 {
+        let cpu0 = thread_cpu_s();
         let (mut frames, mut t_import, mut t_seg, mut nseg) = (0usize, 0.0f64, 0.0f64, 0usize);
         let (mut t_parse, mut t_retarget) = (0.0f64, 0.0f64);
         for (name, text) in &texts {
@@ -191,6 +201,9 @@ fn main() {
             t_import += (t1 - t0).as_secs_f64();
             t_seg += (t2 - t1).as_secs_f64();
         }
+        if let (Some(a), Some(b)) = (cpu0, thread_cpu_s()) {
+            best_cpu = Some(best_cpu.map_or(b - a, |c: f64| c.min(b - a)));
+        }
         if best.is_none_or(|b| t_import + t_seg < b.2 + b.3) {
             best = Some((frames, nseg, t_import, t_seg, t_parse, t_retarget));
         }
@@ -204,11 +217,12 @@ fn main() {
         "import + segmentation throughput (one thread, {} files in memory, best of 3 passes)",
         texts.len()
     );
-    println!("| frames | segments | parse s | retarget s | features s | eigenspace + segmentation s | frames/s | target |");
-    println!("|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("| frames | segments | parse s | retarget s | features s | eigenspace + segmentation s | frames/s (wall) | frames/s (thread CPU) | target |");
+    println!("|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     println!(
-        "| {frames} | {nseg} | {t_parse:.3} | {t_retarget:.3} | {:.3} | {t_seg:.3} | {:.0} | ≥ 50,000 |",
+        "| {frames} | {nseg} | {t_parse:.3} | {t_retarget:.3} | {:.3} | {t_seg:.3} | {:.0} | {} | ≥ 50,000 |",
         t_import - t_parse - t_retarget,
-        frames as f64 / (t_import + t_seg)
+        frames as f64 / (t_import + t_seg),
+        best_cpu.map_or("n/a".to_string(), |c| format!("{:.0}", frames as f64 / c))
     );
 }
