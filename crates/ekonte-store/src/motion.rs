@@ -356,9 +356,12 @@ impl Store {
 
 /// Built libraries by key, rebuilt when their clips change. Shared by the server and workers of
 /// one process; building is CPU work and runs off the async threads.
+/// Built libraries by key, each with the stamp of the clips it was built from.
+type Built = HashMap<String, (String, Arc<Library>)>;
+
 #[derive(Clone, Default)]
 pub struct LibraryCache {
-    built: Arc<RwLock<HashMap<String, (String, Arc<Library>)>>>,
+    built: Arc<RwLock<Built>>,
     /// Serialises rebuilds so concurrent requests do not build the same library twice.
     building: Arc<tokio::sync::Mutex<()>>,
 }
