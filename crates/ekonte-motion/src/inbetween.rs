@@ -1682,6 +1682,58 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn keys_unlike_anything_in_the_library_fall_back_on_interp_and_say_so() {
+        let (sk, walk, index) = walk_index();
+        // A deep crouch with both arms straight up: nothing like the walk.
+        let mut odd = walk[10];
+        let q = |axis: Vector3<f64>, a: f64| UnitQuaternion::from_scaled_axis(axis * a);
+        odd.rotations[Joint::ShoulderL.index()] = q(Vector3::z(), 1.5);
+        odd.rotations[Joint::ShoulderR.index()] = q(Vector3::z(), -1.5);
+        odd.rotations[Joint::HipL.index()] = q(Vector3::x(), -1.9);
+        odd.rotations[Joint::HipR.index()] = q(Vector3::x(), -1.9);
+        odd.rotations[Joint::KneeL.index()] = q(Vector3::x(), 2.2);
+        odd.rotations[Joint::KneeR.index()] = q(Vector3::x(), 2.2);
+        odd.root.y = 0.45;
+        let keys = Keys::new(
+            30.0,
+            vec![
+                Key {
+                    frame: 0,
+                    joints: sk.forward(&walk[10]),
+                },
+                Key {
+                    frame: 20,
+                    joints: sk.forward(&odd),
+                },
+            ],
+        )
+        .unwrap();
+        let motion = generate(
+            &index,
+            &Request {
+                keys: &keys,
+                context: &[],
+                exclude_clips: &[],
+            },
+            &Settings::default(),
+        )
+        .unwrap();
+        assert_eq!(
+            motion.gaps[0].method,
+            Method::InterpFallback,
+            "{:?}",
+            motion.gaps
+        );
+        assert!(motion.gaps[0]
+            .distance_m
+            .is_some_and(|d| d > 0.2 * body_size(&sk)));
+        let out = motion.positions();
+        assert!(out[20].mean_distance(&sk.forward(&odd)) < 1e-6);
+        let text = serde_json::to_string(&motion.to_json()).unwrap();
+        assert!(text.contains("\"method\":\"interp-fallback\""), "{text}");
+    }
+
+    #[test]
     fn keys_json_is_validated_with_clear_errors() {
         let sk = Skeleton::standard();
         let j = serde_json::to_string(&sk.rest_positions()).unwrap();
