@@ -247,6 +247,7 @@ fn main() {
     let mut gen_windows = 0usize;
     for &n in &GAPS {
         let mut windows: Vec<[Scored; 4]> = Vec::new();
+        let mut is_cmu: Vec<bool> = Vec::new();
         let mut fallbacks = 0;
         for &c in &test_clips {
             let clip = &clips[c];
@@ -309,6 +310,7 @@ fn main() {
                         .map(|p| clip.skeleton.forward(p))
                         .collect::<Vec<_>>()
                 };
+                is_cmu.push(clip.label.style.is_none());
                 windows.push([
                     mk(ours),
                     mk(fk(interp(&clip.poses[last], &clip.poses[target], n + 1))),
@@ -355,6 +357,21 @@ fn main() {
             root(&tallies[1]),
             root(&tallies[2])
         );
+        // The same L2P split by data set (Bandai: 15 styles per content; CMU: mostly one take each).
+        for (name, want) in [("Bandai", false), ("CMU", true)] {
+            let mut t = vec![Tally::default(); 2];
+            for (w, _) in windows.iter().zip(&is_cmu).filter(|(_, &c)| c == want) {
+                score(&mut t[0], &w[0], &stats);
+                score(&mut t[1], &w[1], &stats);
+            }
+            println!(
+                "{:>12}   {name:<6} {} windows: L2P ours {:.3}, interp {:.3}",
+                "",
+                t[0].windows,
+                l2p(&t[0]),
+                l2p(&t[1])
+            );
+        }
     }
     println!(
         "(a) took {:.1} s; generation {:.2} ms per window on average ({gen_windows} windows, {gen_frames} frames)",
