@@ -236,6 +236,7 @@ fn locomotion(sk: &Skeleton, g: &Gait, duration: f64) -> (Vec<Pose>, Vec<[bool; 
     let h0 = stand_height(sk) - g.crouch;
     let mut poses = Vec::with_capacity(n);
     let mut contacts = Vec::with_capacity(n);
+    let mut all_targets = Vec::with_capacity(n);
     for i in 0..n {
         let t = i as f64 / FPS;
         let (c, h) = path(t);
@@ -314,6 +315,27 @@ fn locomotion(sk: &Skeleton, g: &Gait, duration: f64) -> (Vec<Pose>, Vec<[bool; 
         }
         poses.push(p);
         contacts.push(planted);
+        all_targets.push((targets, fwd));
+    }
+    // The reach limit lowers the pelvis abruptly when a foot lands far ahead; take the lower
+    // envelope y(t) = min over t' of y(t') + a·(t − t')², so the pelvis starts down in time, then
+    // solve the legs again at the new height (still reachable: the height only went down).
+    let heights: Vec<f64> = poses.iter().map(|p| p.root.y).collect();
+    let (a, w) = (1.0, (0.45 * FPS) as usize);
+    for i in 0..n {
+        let lo = i.saturating_sub(w);
+        let hi = (i + w + 1).min(n);
+        let y = (lo..hi)
+            .map(|j| {
+                let dt = (i as f64 - j as f64) / FPS;
+                heights[j] + a * dt * dt
+            })
+            .fold(heights[i], f64::min);
+        let p = &mut poses[i];
+        p.root.y = y;
+        let (targets, fwd) = all_targets[i];
+        leg_ik(sk, p, Side::Left, targets[0], fwd);
+        leg_ik(sk, p, Side::Right, targets[1], fwd);
     }
     (poses, contacts)
 }
