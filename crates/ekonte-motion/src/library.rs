@@ -212,6 +212,11 @@ impl Library {
             .project(&features::pose_vector(pose, [0.0, 0.0], 0.0))
     }
 
+    /// The eigen-curve of any sequence of poses at `fps` (root motion included).
+    pub fn curve_of(&self, poses: &[Pose], fps: f64) -> Vec<Vec<f64>> {
+        self.eigenspace.curve(&features::pose_vectors(poses, fps))
+    }
+
     /// The `count` segments nearest to the points in order (best first); ties are broken by
     /// segment index, so the answer is deterministic.
     pub fn nearest(&self, points: &[Vec<f64>], count: usize) -> Vec<SegmentMatch> {

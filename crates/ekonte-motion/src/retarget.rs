@@ -1335,6 +1335,31 @@ mod tests {
         assert!(text.contains("pelvis") && text.contains("knee_l"), "{text}");
     }
 
+    /// A real capture, retargeted, exported and read back, is unchanged.
+    #[test]
+    fn real_clip_exported_and_reimported_is_unchanged() {
+        let Some(dir) = testdata::motion_dir() else {
+            return;
+        };
+        for f in [
+            "cmu/02_05.bvh",
+            "bandai-namco-1/dataset-1_kick_normal_001.bvh",
+        ] {
+            let (clip, _) = read_bvh_file(&dir.join(f)).unwrap();
+            let text = clip_to_bvh(&clip).to_bvh_string();
+            let (back, report) = import_bvh_text(&text, "x.bvh").unwrap();
+            assert_eq!(report.family, Family::Canonical);
+            assert_eq!(back.fps, clip.fps);
+            let worst = clip
+                .positions()
+                .iter()
+                .zip(back.positions())
+                .map(|(a, b)| a.mean_distance(&b))
+                .fold(0.0, f64::max);
+            assert!(worst < 1e-6, "{f}: {worst}");
+        }
+    }
+
     #[test]
     fn name_normalisation() {
         assert_eq!(normalise_name("mixamorig:LeftForeArm"), "leftforearm");
