@@ -154,6 +154,49 @@ pub enum TimelineError {
     },
 }
 
+impl Storyboard {
+    /// Global frames `start..end` of the panel called `id`.
+    pub fn panel_frames(&self, id: &str) -> Option<std::ops::Range<u64>> {
+        let mut start = 0u64;
+        for p in &self.panels {
+            let end = start + p.duration as u64;
+            if p.id == id {
+                return Some(start..end);
+            }
+            start = end;
+        }
+        None
+    }
+}
+
+impl Motion {
+    /// Frames `range` (absolute frame numbers, clamped to the motion) as a motion of their own,
+    /// e.g. one panel's part of a storyboard's motion.
+    pub fn slice(&self, range: std::ops::Range<u64>) -> Motion {
+        let first = self.first_frame;
+        let len = self.poses.len() as u64;
+        let a = range.start.saturating_sub(first).min(len) as usize;
+        let b = range.end.saturating_sub(first).min(len).max(a as u64) as usize;
+        Motion {
+            fps: self.fps,
+            first_frame: first + a as u64,
+            skeleton: self.skeleton.clone(),
+            poses: self.poses[a..b].to_vec(),
+            gaps: self
+                .gaps
+                .iter()
+                .filter(|g| g.to_frame > first + a as u64 && g.from_frame < first + b as u64)
+                .cloned()
+                .collect(),
+            contacts: self
+                .contacts
+                .get(a..b)
+                .map(<[_]>::to_vec)
+                .unwrap_or_default(),
+        }
+    }
+}
+
 struct Placed {
     keys: Vec<Key>,
     placements: Vec<Placement>,
@@ -435,6 +478,13 @@ mod tests {
             pos[99].mean_distance(&pos[90]) < 1e-6,
             "holds the last pose after it"
         );
+        // One panel's part, as the server serves it.
+        let p2 = board.panel_frames("p2").unwrap();
+        assert_eq!(p2, 40..100);
+        let part = ann.motion.slice(p2);
+        assert_eq!((part.first_frame, part.poses.len()), (40, 60));
+        assert_eq!(part.poses[10], ann.motion.poses[50]);
+        assert!(board.panel_frames("nope").is_none());
         let bob = &out.characters[1];
         let bpos = bob.motion.positions();
         assert!(bpos[39].mean_distance(&sk.forward(&walk[20])) < 1e-6);
