@@ -32,6 +32,9 @@ pub enum MotionCommand {
         /// Frame to stop before (exclusive).
         #[arg(long)]
         end: Option<usize>,
+        /// Export the N-th MDL segment of the clip (as `segment` lists them) instead of a range.
+        #[arg(long, conflicts_with_all = ["start", "end"])]
+        segment: Option<usize>,
     },
     /// Write the built-in motion library as BVH files, one per clip.
     Builtin {
@@ -52,7 +55,8 @@ pub fn run(cmd: MotionCommand) -> anyhow::Result<()> {
             out,
             start,
             end,
-        } => export(&file, &out, start, end),
+            segment,
+        } => export(&file, &out, start, end, segment),
         MotionCommand::Builtin { out, seed } => write_builtin(&out, seed),
     }
 }
@@ -99,10 +103,30 @@ fn segment(file: &Path, json: bool, dims: usize) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn export(file: &Path, out: &Path, start: Option<usize>, end: Option<usize>) -> anyhow::Result<()> {
+fn export(
+    file: &Path,
+    out: &Path,
+    start: Option<usize>,
+    end: Option<usize>,
+    segment: Option<usize>,
+) -> anyhow::Result<()> {
     let (clip, _) = import(file)?;
     let n = clip.poses.len();
-    let (s, e) = (start.unwrap_or(0), end.unwrap_or(n));
+    let (s, e) = match segment {
+        Some(i) => {
+            let (_, seg) = segment_clip(&clip, KChoice::default(), &SegmentParams::default())
+                .with_context(|| format!("{}: eigenspace", file.display()))?;
+            let count = seg.segments.len();
+            let s = seg.segments.get(i).with_context(|| {
+                format!(
+                    "{}: segment {i} does not exist ({count} segments)",
+                    file.display()
+                )
+            })?;
+            (s.start, s.end)
+        }
+        None => (start.unwrap_or(0), end.unwrap_or(n)),
+    };
     if s >= e || e > n {
         anyhow::bail!(
             "{}: frame range {s}..{e} is not within the clip's {n} frames",
