@@ -1923,3 +1923,38 @@ mod family_tests {
         assert!(worst < 1e-9, "{worst}");
     }
 }
+
+#[cfg(test)]
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(48))]
+        /// Random canonical poses survive the BVH export (Euler angles, centimetres) and re-import.
+        #[test]
+        fn canonical_bvh_round_trip(angles in prop::collection::vec(-3.1f64..3.1, 15 * 3 * 4), root in prop::collection::vec(-5.0f64..5.0, 3 * 4)) {
+            let poses: Vec<Pose> = (0..4)
+                .map(|f| {
+                    let mut p = Pose::rest();
+                    p.root = Vector3::new(root[f * 3], root[f * 3 + 1], root[f * 3 + 2]);
+                    for j in 0..JOINT_COUNT {
+                        let a = &angles[(f * JOINT_COUNT + j) * 3..(f * JOINT_COUNT + j) * 3 + 3];
+                        p.rotations[j] = UnitQuaternion::from_euler_angles(a[0], a[1], a[2]);
+                    }
+                    p
+                })
+                .collect();
+            let clip = Clip { name: "p".into(), label: Label::default(), fps: 30.0, skeleton: Skeleton::standard(), poses };
+            let text = clip_to_bvh(&clip).to_bvh_string();
+            let (back, report) = import_bvh_text(&text, "p.bvh").map_err(|e| TestCaseError::fail(e.to_string()))?;
+            prop_assert_eq!(report.family, Family::Canonical);
+            for (a, b) in clip.poses.iter().zip(&back.poses) {
+                prop_assert!((a.root - b.root).norm() < 1e-9);
+                for j in 0..JOINT_COUNT {
+                    prop_assert!(a.rotations[j].angle_to(&b.rotations[j]) < 1e-6);
+                }
+            }
+        }
+    }
+}

@@ -726,3 +726,43 @@ mod real_data_tests {
         }
     }
 }
+
+#[cfg(test)]
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        /// Any curve: segments start at 0, end at N, touch, are non-empty, and the same input
+        /// always gives the same output.
+        #[test]
+        fn segments_partition_the_frames(
+            dims in 1usize..4,
+            values in prop::collection::vec(-5.0f64..5.0, 1..900),
+            fps in prop::sample::select(vec![24.0, 30.0, 60.0, 120.0]),
+            sigma in 0.01f64..0.2,
+        ) {
+            let n = values.len() / dims;
+            prop_assume!(n >= 1);
+            let curve: Vec<Vec<f64>> = values.chunks(dims).take(n).map(<[f64]>::to_vec).collect();
+            let ranges = vec![(-5.0, 5.0); dims];
+            let params = SegmentParams { sigma, ..SegmentParams::default() };
+            let a = segment_curve(&curve, fps, &ranges, 1.0, &params);
+            let b = segment_curve(&curve, fps, &ranges, 1.0, &params);
+            prop_assert_eq!(&a, &b);
+            prop_assert_eq!(a.frames, n);
+            prop_assert_eq!(a.dims, dims);
+            prop_assert_eq!(a.segments[0].start, 0);
+            prop_assert_eq!(a.segments[a.segments.len() - 1].end, n);
+            for w in a.segments.windows(2) {
+                prop_assert_eq!(w[0].end, w[1].start);
+            }
+            for s in &a.segments {
+                prop_assert!(s.end > s.start);
+                prop_assert!(s.bits.is_finite());
+                prop_assert_eq!(s.coefficients.len(), dims);
+            }
+        }
+    }
+}
