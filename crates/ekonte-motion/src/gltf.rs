@@ -7,6 +7,8 @@
 //!   translation, since rest rotations are the identity);
 //! - a simple mesh so viewers show the body: one box per bone (parent → child) and one per leaf
 //!   (head, hands, feet), each weighted fully to the joint whose rotation moves it;
+//! - several characters ([`to_glb_scene`], [`storyboard_to_glb`]) each get their own nodes (names
+//!   prefixed by the character), skin and mesh in one scene;
 //! - one animation: the pelvis translation and every joint's rotation, sampled per frame with
 //!   LINEAR interpolation (quaternions kept on one hemisphere so the slerp takes the short way);
 //! - accessors carry exact float32 `min`/`max` where the specification requires them (positions,
@@ -204,161 +206,200 @@ fn bone_box(
 
 /// The motion as a .glb file.
 pub fn to_glb(motion: &impl Animated) -> Vec<u8> {
-    let skeleton = motion.skeleton();
-    let poses = motion.poses();
-    let fps = if motion.fps().is_finite() && motion.fps() > 0.0 {
-        motion.fps()
-    } else {
-        30.0
-    };
-    let rest = skeleton.rest_positions();
-    let mut b = Builder::default();
+    to_glb_scene(&[("", motion as &dyn Animated)])
+}
 
-    // Mesh: bones and leaves, each skinned to one joint.
-    let (mut pos, mut nrm, mut idx, mut owner) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let size = crate::inbetween::body_size(skeleton).max(0.1);
-    for j in Joint::ALL {
-        let width = match j {
-            Joint::Neck => 0.09,
-            Joint::HipL | Joint::HipR | Joint::ShoulderL | Joint::ShoulderR => 0.025,
-            _ => 0.035,
-        } * size
-            / 1.38;
-        if let Some(p) = j.parent() {
-            let before = pos.len();
-            bone_box(
-                rest.get(p),
-                rest.get(j),
-                width,
-                &mut pos,
-                &mut nrm,
-                &mut idx,
-            );
-            owner.extend(std::iter::repeat_n(p.index() as u8, pos.len() - before));
+/// A storyboard's motion, every character in one scene.
+pub fn storyboard_to_glb(board: &crate::timeline::StoryboardMotion) -> Vec<u8> {
+    let characters: Vec<(&str, &dyn Animated)> = board
+        .characters
+        .iter()
+        .map(|c| (c.character.as_str(), &c.motion as &dyn Animated))
+        .collect();
+    to_glb_scene(&characters)
+}
+
+/// Several characters in one .glb (a storyboard's animatic): each has its own joint nodes
+/// (named `<name>_<joint>`), skin and mesh, and one animation moves them all.
+pub fn to_glb_scene(characters: &[(&str, &dyn Animated)]) -> Vec<u8> {
+    let mut b = Builder::default();
+    let mut nodes: Vec<Value> = Vec::new();
+    let mut meshes: Vec<Value> = Vec::new();
+    let mut skins: Vec<Value> = Vec::new();
+    let mut scene_nodes: Vec<usize> = Vec::new();
+    let mut samplers = Vec::new();
+    let mut channels = Vec::new();
+    for (name, motion) in characters {
+        let skeleton = motion.skeleton();
+        let poses = motion.poses();
+        let fps = if motion.fps().is_finite() && motion.fps() > 0.0 {
+            motion.fps()
+        } else {
+            30.0
+        };
+        let rest = skeleton.rest_positions();
+
+        // Mesh: bones and leaves, each skinned to one joint.
+        let (mut pos, mut nrm, mut idx, mut owner) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let size = crate::inbetween::body_size(skeleton).max(0.1);
+        for j in Joint::ALL {
+            let width = match j {
+                Joint::Neck => 0.09,
+                Joint::HipL | Joint::HipR | Joint::ShoulderL | Joint::ShoulderR => 0.025,
+                _ => 0.035,
+            } * size
+                / 1.38;
+            if let Some(p) = j.parent() {
+                let before = pos.len();
+                bone_box(
+                    rest.get(p),
+                    rest.get(j),
+                    width,
+                    &mut pos,
+                    &mut nrm,
+                    &mut idx,
+                );
+                owner.extend(std::iter::repeat_n(p.index() as u8, pos.len() - before));
+            }
+            let has_child = Joint::ALL.iter().any(|c| c.parent() == Some(j));
+            if !has_child {
+                // A leaf's own part (skull, hand, foot) along its bone, or forward for the feet.
+                let dir = match j {
+                    Joint::AnkleL | Joint::AnkleR => Vector3::new(0.0, -0.3, 1.0).normalize(),
+                    _ => skeleton.offsets[j.index()]
+                        .try_normalize(1e-9)
+                        .unwrap_or(Vector3::y()),
+                };
+                let len = if j == Joint::Head { 0.2 } else { 0.12 } * size / 1.38;
+                let w = if j == Joint::Head { 0.08 } else { 0.035 } * size / 1.38;
+                let before = pos.len();
+                bone_box(
+                    rest.get(j),
+                    rest.get(j) + dir * len,
+                    w,
+                    &mut pos,
+                    &mut nrm,
+                    &mut idx,
+                );
+                owner.extend(std::iter::repeat_n(j.index() as u8, pos.len() - before));
+            }
         }
-        let has_child = Joint::ALL.iter().any(|c| c.parent() == Some(j));
-        if !has_child {
-            // A leaf's own part (skull, hand, foot) along its bone, or forward for the feet.
-            let dir = match j {
-                Joint::AnkleL | Joint::AnkleR => Vector3::new(0.0, -0.3, 1.0).normalize(),
-                _ => skeleton.offsets[j.index()]
-                    .try_normalize(1e-9)
-                    .unwrap_or(Vector3::y()),
-            };
-            let len = if j == Joint::Head { 0.2 } else { 0.12 } * size / 1.38;
-            let w = if j == Joint::Head { 0.08 } else { 0.035 } * size / 1.38;
-            let before = pos.len();
-            bone_box(
-                rest.get(j),
-                rest.get(j) + dir * len,
-                w,
-                &mut pos,
-                &mut nrm,
-                &mut idx,
-            );
-            owner.extend(std::iter::repeat_n(j.index() as u8, pos.len() - before));
-        }
-    }
-    let flat = |v: &[[f32; 3]]| v.iter().flatten().copied().collect::<Vec<f32>>();
-    let a_pos = b.floats(&flat(&pos), 3, Some(ARRAY_BUFFER), true);
-    let a_nrm = b.floats(&flat(&nrm), 3, Some(ARRAY_BUFFER), false);
-    let joints_bytes: Vec<u8> = owner.iter().flat_map(|&o| [o, 0, 0, 0]).collect();
-    let v_joints = b.view(&joints_bytes, Some(ARRAY_BUFFER));
-    b.accessors.push(json!({
+        let flat = |v: &[[f32; 3]]| v.iter().flatten().copied().collect::<Vec<f32>>();
+        let a_pos = b.floats(&flat(&pos), 3, Some(ARRAY_BUFFER), true);
+        let a_nrm = b.floats(&flat(&nrm), 3, Some(ARRAY_BUFFER), false);
+        let joints_bytes: Vec<u8> = owner.iter().flat_map(|&o| [o, 0, 0, 0]).collect();
+        let v_joints = b.view(&joints_bytes, Some(ARRAY_BUFFER));
+        b.accessors.push(json!({
         "bufferView": v_joints, "componentType": UNSIGNED_BYTE, "count": owner.len(), "type": "VEC4"
     }));
-    let a_joints = b.accessors.len() - 1;
-    let weights: Vec<f32> = owner.iter().flat_map(|_| [1.0, 0.0, 0.0, 0.0]).collect();
-    let a_weights = b.floats(&weights, 4, Some(ARRAY_BUFFER), false);
-    let idx_bytes: Vec<u8> = idx.iter().flat_map(|i| i.to_le_bytes()).collect();
-    let v_idx = b.view(&idx_bytes, Some(ELEMENT_ARRAY_BUFFER));
-    b.accessors.push(json!({
+        let a_joints = b.accessors.len() - 1;
+        let weights: Vec<f32> = owner.iter().flat_map(|_| [1.0, 0.0, 0.0, 0.0]).collect();
+        let a_weights = b.floats(&weights, 4, Some(ARRAY_BUFFER), false);
+        let idx_bytes: Vec<u8> = idx.iter().flat_map(|i| i.to_le_bytes()).collect();
+        let v_idx = b.view(&idx_bytes, Some(ELEMENT_ARRAY_BUFFER));
+        b.accessors.push(json!({
         "bufferView": v_idx, "componentType": UNSIGNED_SHORT, "count": idx.len(), "type": "SCALAR",
         "min": [idx.iter().min().copied().unwrap_or(0)], "max": [idx.iter().max().copied().unwrap_or(0)]
     }));
-    let a_idx = b.accessors.len() - 1;
+        let a_idx = b.accessors.len() - 1;
 
-    // Skin: inverse bind matrices (column-major) undo each joint's rest translation.
-    let mut ibm = Vec::with_capacity(16 * JOINT_COUNT);
-    for j in Joint::ALL {
-        let p = rest.get(j);
-        ibm.extend([1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
-        ibm.extend([-p.x as f32, -p.y as f32, -p.z as f32, 1.0]);
-    }
-    let a_ibm = b.floats(&ibm, 16, None, false);
-
-    // Animation.
-    let n = poses.len().max(1);
-    let times: Vec<f32> = (0..n).map(|i| (i as f64 / fps) as f32).collect();
-    let a_time = b.floats(&times, 1, None, true);
-    let mut samplers = Vec::new();
-    let mut channels = Vec::new();
-    let rest_pose = [Pose::rest()];
-    let frames: &[Pose] = if poses.is_empty() { &rest_pose } else { poses };
-    let root: Vec<f32> = frames
-        .iter()
-        .flat_map(|p| [p.root.x as f32, p.root.y as f32, p.root.z as f32])
-        .collect();
-    let a_root = b.floats(&root, 3, None, true);
-    samplers.push(json!({"input": a_time, "output": a_root, "interpolation": "LINEAR"}));
-    channels.push(json!({"sampler": 0, "target": {"node": 0, "path": "translation"}}));
-    for j in Joint::ALL {
-        let mut q: Vec<f32> = Vec::with_capacity(4 * n);
-        let mut prev: Option<nalgebra::Vector4<f64>> = None;
-        for p in frames {
-            let mut c = p.rotations[j.index()].into_inner().coords;
-            if prev.is_some_and(|pr| pr.dot(&c) < 0.0) {
-                c = -c;
-            }
-            prev = Some(c);
-            let c = c.normalize();
-            q.extend([c.x as f32, c.y as f32, c.z as f32, c.w as f32]);
+        // Skin: inverse bind matrices (column-major) undo each joint's rest translation.
+        let mut ibm = Vec::with_capacity(16 * JOINT_COUNT);
+        for j in Joint::ALL {
+            let p = rest.get(j);
+            ibm.extend([1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
+            ibm.extend([-p.x as f32, -p.y as f32, -p.z as f32, 1.0]);
         }
-        let a = b.floats(&q, 4, None, true);
-        samplers.push(json!({"input": a_time, "output": a, "interpolation": "LINEAR"}));
-        channels.push(json!({"sampler": samplers.len() - 1, "target": {"node": j.index(), "path": "rotation"}}));
-    }
+        let a_ibm = b.floats(&ibm, 16, None, false);
 
-    // Nodes: joints in canonical order, then the skinned mesh at the scene root.
-    let mut nodes: Vec<Value> = Vec::new();
-    for j in Joint::ALL {
-        let t = if j.parent().is_none() {
-            frames[0].root
-        } else {
-            skeleton.offsets[j.index()]
-        };
-        let children: Vec<usize> = Joint::ALL
+        // Animation.
+        let n = poses.len().max(1);
+        let times: Vec<f32> = (0..n).map(|i| (i as f64 / fps) as f32).collect();
+        let a_time = b.floats(&times, 1, None, true);
+        let rest_pose = [Pose::rest()];
+        let frames: &[Pose] = if poses.is_empty() { &rest_pose } else { poses };
+        let root: Vec<f32> = frames
             .iter()
-            .filter(|c| c.parent() == Some(j))
-            .map(|c| c.index())
+            .flat_map(|p| [p.root.x as f32, p.root.y as f32, p.root.z as f32])
             .collect();
-        let mut node =
-            json!({"name": j.name(), "translation": [t.x as f32, t.y as f32, t.z as f32]});
-        if !children.is_empty() {
-            node["children"] = json!(children);
+        let a_root = b.floats(&root, 3, None, true);
+        samplers.push(json!({"input": a_time, "output": a_root, "interpolation": "LINEAR"}));
+        let base = nodes.len();
+        channels.push(
+            json!({"sampler": samplers.len() - 1, "target": {"node": base, "path": "translation"}}),
+        );
+        for j in Joint::ALL {
+            let mut q: Vec<f32> = Vec::with_capacity(4 * n);
+            let mut prev: Option<nalgebra::Vector4<f64>> = None;
+            for p in frames {
+                let mut c = p.rotations[j.index()].into_inner().coords;
+                if prev.is_some_and(|pr| pr.dot(&c) < 0.0) {
+                    c = -c;
+                }
+                prev = Some(c);
+                let c = c.normalize();
+                q.extend([c.x as f32, c.y as f32, c.z as f32, c.w as f32]);
+            }
+            let a = b.floats(&q, 4, None, true);
+            samplers.push(json!({"input": a_time, "output": a, "interpolation": "LINEAR"}));
+            channels.push(json!({"sampler": samplers.len() - 1, "target": {"node": base + j.index(), "path": "rotation"}}));
         }
-        nodes.push(node);
-    }
-    nodes.push(json!({"name": "body", "mesh": 0, "skin": 0}));
-    let mesh_node = nodes.len() - 1;
 
+        // Nodes: joints in canonical order, then the skinned mesh at the scene root.
+        for j in Joint::ALL {
+            let t = if j.parent().is_none() {
+                frames[0].root
+            } else {
+                skeleton.offsets[j.index()]
+            };
+            let children: Vec<usize> = Joint::ALL
+                .iter()
+                .filter(|c| c.parent() == Some(j))
+                .map(|c| base + c.index())
+                .collect();
+            let node_name = if name.is_empty() {
+                j.name().to_string()
+            } else {
+                format!("{name}_{}", j.name())
+            };
+            let mut node =
+                json!({"name": node_name, "translation": [t.x as f32, t.y as f32, t.z as f32]});
+            if !children.is_empty() {
+                node["children"] = json!(children);
+            }
+            nodes.push(node);
+        }
+        let body_name = if name.is_empty() {
+            "body".to_string()
+        } else {
+            name.to_string()
+        };
+        nodes.push(json!({"name": body_name, "mesh": meshes.len(), "skin": skins.len()}));
+        scene_nodes.push(base + Joint::Pelvis.index());
+        scene_nodes.push(nodes.len() - 1);
+        meshes.push(json!({"name": body_name, "primitives": [{
+        "attributes": {"POSITION": a_pos, "NORMAL": a_nrm, "JOINTS_0": a_joints, "WEIGHTS_0": a_weights},
+        "indices": a_idx, "mode": 4, "material": 0
+    }]}));
+        skins.push(
+            json!({"name": body_name, "joints": (base..base + JOINT_COUNT).collect::<Vec<_>>(),
+                      "inverseBindMatrices": a_ibm, "skeleton": base + Joint::Pelvis.index()}),
+        );
+    }
     while !b.bin.len().is_multiple_of(4) {
         b.bin.push(0);
     }
     let doc = json!({
         "asset": {"version": "2.0", "generator": "ekonte"},
         "scene": 0,
-        "scenes": [{"name": "ekonte", "nodes": [Joint::Pelvis.index(), mesh_node]}],
+        "scenes": [{"name": "ekonte", "nodes": scene_nodes}],
         "nodes": nodes,
-        "meshes": [{"name": "body", "primitives": [{
-            "attributes": {"POSITION": a_pos, "NORMAL": a_nrm, "JOINTS_0": a_joints, "WEIGHTS_0": a_weights},
-            "indices": a_idx, "mode": 4, "material": 0
-        }]}],
+        "meshes": meshes,
         "materials": [{"name": "figure", "pbrMetallicRoughness": {
             "baseColorFactor": [0.8, 0.8, 0.85, 1.0], "metallicFactor": 0.0, "roughnessFactor": 0.8
         }}],
-        "skins": [{"name": "canonical", "joints": (0..JOINT_COUNT).collect::<Vec<_>>(),
-                   "inverseBindMatrices": a_ibm, "skeleton": Joint::Pelvis.index()}],
+        "skins": skins,
         "animations": [{"name": "motion", "samplers": samplers, "channels": channels}],
         "buffers": [{"byteLength": b.bin.len()}],
         "bufferViews": b.views,

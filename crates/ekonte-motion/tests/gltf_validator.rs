@@ -2,7 +2,7 @@
 //! `web/tools/gltf-check/validate.mjs`). Skips with a message when that tool's `node_modules` is
 //! missing, except under `CI=true`, where a missing validator is a failure.
 
-use ekonte_motion::gltf::to_glb;
+use ekonte_motion::gltf::{to_glb, to_glb_scene, Animated};
 use ekonte_motion::inbetween::{generate, Key, Keys, MotionIndex, Request, Settings, SourceClip};
 use ekonte_motion::{Clip, Joint, Label, Pose, Skeleton};
 use nalgebra::{UnitQuaternion, Vector3};
@@ -176,4 +176,27 @@ fn exported_inbetween_and_a_single_frame_pass_the_validator() {
         ..clip
     };
     validate(&to_glb(&one), "single");
+}
+
+#[test]
+fn two_characters_in_one_scene_pass_the_validator_and_load_in_three() {
+    let ann = walk_clip(60);
+    let mut bob = walk_clip(45);
+    for p in bob.poses.iter_mut() {
+        p.root.x += 1.5;
+    }
+    let glb = to_glb_scene(&[
+        ("ann", &ann as &dyn Animated),
+        ("bob", &bob as &dyn Animated),
+    ]);
+    let Some(report) = validate(&glb, "scene") else {
+        return;
+    };
+    assert!(report.contains("\"numWarnings\": 0"), "{report}");
+    if let Some(summary) = load_in_three(&glb, "scene-three") {
+        let v: serde_json::Value = serde_json::from_str(&summary).unwrap();
+        assert_eq!(v["skinned"], 2, "{summary}");
+        assert_eq!(v["bones"], 30, "{summary}");
+        assert_eq!(v["clips"][0]["tracks"], 32, "{summary}");
+    }
 }
