@@ -61,6 +61,8 @@ pub struct EstimatorConfig {
     pub max_alternatives: usize,
     /// Coarse readings whose drawn joints are looked up again in the library.
     pub refined_readings: usize,
+    /// Distinct correspondences (which line is which part) of the coarse readings re-read.
+    pub correspondences: usize,
     /// Best readings tried nearer and farther along the viewing rays.
     pub depth_searched: usize,
     /// Library poses refined per looked-up reading.
@@ -73,7 +75,7 @@ pub struct EstimatorConfig {
 impl Default for EstimatorConfig {
     fn default() -> Self {
         EstimatorConfig {
-            hypotheses: 4,
+            hypotheses: 12,
             line_sigma: 0.015,
             end_sigma: 0.03,
             limb_rotation_sd: 0.6,
@@ -84,9 +86,10 @@ impl Default for EstimatorConfig {
             max_alternatives: 5,
             refined_readings: 4,
             depth_searched: 2,
+            correspondences: 3,
             per_reading: 3,
             yaw_spread: 0.7,
-            yaw_steps: 24,
+            yaw_steps: 12,
         }
     }
 }
@@ -163,24 +166,20 @@ fn part_index(p: Part) -> usize {
 }
 
 /// The joints moved by a part's update: the distal joint and its descendants (all for the torso).
-fn moving_joints(part: Part) -> Vec<Joint> {
-    if part == Part::Torso {
-        return Joint::ALL.to_vec();
+fn moving_joints(part: Part) -> &'static [Joint] {
+    use Joint::*;
+    match part {
+        Part::Torso => &Joint::ALL,
+        Part::Head => &[Head],
+        Part::UpperArmL => &[ElbowL, WristL],
+        Part::ForearmL => &[WristL],
+        Part::UpperArmR => &[ElbowR, WristR],
+        Part::ForearmR => &[WristR],
+        Part::ThighL => &[KneeL, AnkleL],
+        Part::ShinL => &[AnkleL],
+        Part::ThighR => &[KneeR, AnkleR],
+        Part::ShinR => &[AnkleR],
     }
-    let (_, distal) = part.joints();
-    Joint::ALL
-        .into_iter()
-        .filter(|&j| {
-            let mut k = Some(j);
-            while let Some(x) = k {
-                if x == distal {
-                    return true;
-                }
-                k = x.parent();
-            }
-            false
-        })
-        .collect()
 }
 
 /// The limbs whose near/far reading can flip.
@@ -218,9 +217,10 @@ pub fn flip_limb(joints: &JointPositions, part: Part) -> JointPositions {
     let new_d = p + (new_d - p).normalize() * len;
     out.set(distal, new_d);
     // Descendants, parents first, keep image positions and their near/far sense.
+    let moving = moving_joints(part);
     for j in Joint::ALL {
         let Some(parent) = j.parent() else { continue };
-        if !moving_joints(part).contains(&j) || j == distal {
+        if !moving.contains(&j) || j == distal {
             continue;
         }
         let old_parent = joints.get(parent);
@@ -365,7 +365,7 @@ impl Estimator {
             // A stick figure seen from the front and its mirror seen from the back draw alike:
             // try both readings.
             for start in [placed, reflected(&placed)] {
-                coarse.push(self.filter_pass(&cam, &items, extent, &start));
+                coarse.push(self.filter_pass(&cam, &items, extent, &start, true));
             }
         }
         coarse.sort_by(|a, b| a.cost.total_cmp(&b.cost));
@@ -378,12 +378,28 @@ impl Estimator {
         let any_unlabelled = items
             .iter()
             .any(|it| matches!(it, Item::Line(s) if s.part.is_none()));
-        if let Some(best) = coarse.first() {
-            let found_set = labelled_items(best, &items);
+        // The best few coarse readings that disagree on which drawn line is which part.
+        let mut seen: Vec<Vec<Option<usize>>> = Vec::new();
+        for r in &coarse {
+            if seen.len()
+                >= if any_unlabelled {
+                    self.config.correspondences
+                } else {
+                    1
+                }
+            {
+                break;
+            }
+            let key: Vec<Option<usize>> = r.matched.iter().map(|m| m.map(|o| o.item)).collect();
+            if seen.contains(&key) {
+                continue;
+            }
+            seen.push(key);
+            let found_set = labelled_items(r, &items);
             if any_unlabelled {
                 sets.push(swap_sides(&found_set));
             }
-            sets.insert(1, found_set);
+            sets.push(found_set);
         }
         for (si, set) in sets.iter().enumerate().skip(1).chain(
             // A fully labelled drawing is its own labelled reading.
@@ -414,7 +430,7 @@ impl Estimator {
             );
             for (pi, yaw, scale, shift, _) in found {
                 let start = self.place_fit(&cam, pi, yaw, scale, &shift);
-                let mut r = self.filter_pass(&cam, set, extent, &start);
+                let mut r = self.filter_pass(&cam, set, extent, &start, false);
                 r.set = si;
                 readings.push(r);
             }
@@ -428,16 +444,16 @@ impl Estimator {
             for s in [0.92, 0.96, 1.04, 1.08] {
                 let shift = r.joints.get(Joint::Pelvis) * (s - 1.0);
                 let start = JointPositions(r.joints.0.map(|p| p + shift));
-                let mut again = self.filter_pass(&cam, &sets[r.set], extent, &start);
+                let mut again = self.filter_pass(&cam, &sets[r.set], extent, &start, false);
                 again.set = r.set;
                 rescaled.push(again);
             }
         }
         readings.extend(rescaled);
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
-        // Single-limb flips of the two best readings.
+        // Single-limb flips of the best reading.
         let mut flips = Vec::new();
-        for r in readings.iter().take(2) {
+        for r in readings.iter().take(1) {
             for limb in LIMBS {
                 if r.matched[part_index(limb)].is_none() {
                     continue;
@@ -445,7 +461,7 @@ impl Estimator {
                 let joints = flip_limb(&r.joints, limb);
                 let mut f = r.clone();
                 f.joints = joints;
-                self.score(&cam, &items, extent, &mut f);
+                self.score(&cam, extent, &mut f);
                 flips.push(f);
             }
         }
@@ -641,6 +657,13 @@ impl Estimator {
             if used[i] || s.part.is_some() {
                 continue;
             }
+            // Far from the projected part in the image: no need for the gating algebra.
+            let near = segments::point_segment_distance(&p1, &s.a, &s.b)
+                .min(segments::point_segment_distance(&p2, &s.a, &s.b))
+                .min(s.distance_to(&((p1 + p2) / 2.0)));
+            if near > 0.35 * extent {
+                continue;
+            }
             let (a, b) = orient(s.a, s.b);
             // Overlap on the image line, either way round.
             let mid = (p1 + p2) / 2.0;
@@ -712,13 +735,15 @@ impl Estimator {
         best.map(|(_, o)| o)
     }
 
-    /// One pass of correspondence and EKF updates over the parts in the design's order.
+    /// One pass of correspondence and EKF updates over the parts in the design's order; `coarse`
+    /// passes (there to find which line is which part) iterate each update less.
     fn filter_pass(
         &self,
         cam: &Camera,
         items: &[Item],
         extent: f64,
         start: &JointPositions,
+        coarse: bool,
     ) -> Reading {
         let mut items = items.to_vec();
         let mut used = vec![false; items.len()];
@@ -781,7 +806,7 @@ impl Estimator {
                     matched[part_index(parent)] = Some(shortened);
                     snap_to_ray(
                         &mut joints,
-                        &moving_joints(parent),
+                        moving_joints(parent),
                         pprox,
                         prox,
                         &cam.ray(&split),
@@ -903,21 +928,21 @@ impl Estimator {
             if part != Part::Torso {
                 // Re-linearise at the reading the hypothesis suggests: the distal joint on its
                 // drawn ray, on the hypothesis's side (toward or away from the camera).
-                snap_to_ray(&mut joints, &moving, prox, distal, &cam.ray(&obs.dist));
+                snap_to_ray(&mut joints, moving, prox, distal, &cam.ray(&obs.dist));
             }
             let Some(up) = filter::update_part(
                 &mut joints,
-                &moving,
+                moving,
                 pivot,
                 &rows,
                 &cov,
-                self.config.iterations,
+                if coarse { 2 } else { self.config.iterations },
             ) else {
                 continue;
             };
             // Carry each moved joint's position covariance to the parts that hang from it.
             let pivot_now = joints.get(prox);
-            for &j in &moving {
+            for &j in moving {
                 let v = joints.get(j) - pivot_now;
                 let jr = -filter::skew(&v);
                 let mut jac = DMatrix::<f64>::zeros(3, up.cov.nrows());
@@ -957,12 +982,12 @@ impl Estimator {
             cost: 0.0,
             set: 0,
         };
-        self.score(cam, &items, extent, &mut r);
+        self.score(cam, extent, &mut r);
         r
     }
 
     /// Reprojection error and ranking cost of a reading.
-    fn score(&self, cam: &Camera, items: &[Item], extent: f64, r: &mut Reading) {
+    fn score(&self, cam: &Camera, extent: f64, r: &mut Reading) {
         let mut sq = 0.0;
         let mut n = 0usize;
         for part in Part::ALL {
@@ -979,7 +1004,6 @@ impl Estimator {
                 n += 1;
             }
         }
-        let _ = items;
         r.reproj_px = if n > 0 {
             (sq / n as f64).sqrt()
         } else {

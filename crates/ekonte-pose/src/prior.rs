@@ -300,27 +300,40 @@ impl PosePrior {
             .collect();
         let trig: Vec<(f64, f64)> = yaws.iter().map(|y| (y.cos(), y.sin())).collect();
         let mut out: Vec<(usize, f64, f64, Vector2<f64>, f64)> = Vec::new();
-        let mut pts = Vec::with_capacity(observed.len());
         for (pi, pose) in self.poses.iter().enumerate() {
+            // Turned by a yaw, a joint's image is (x c + z s, y). The best scale and the residual
+            // need only these sums over the observed joints (centred), so each yaw costs O(1).
+            let (mut mx, mut my, mut mz) = (0.0, 0.0, 0.0);
+            for (j, _) in observed {
+                let p = pose.get(*j);
+                mx += p.x;
+                my += p.y;
+                mz += p.z;
+            }
+            let (mx, my, mz) = (mx / n, my / n, mz / n);
+            let (mut sxx, mut sxz, mut szz, mut syy, mut sxq, mut szq, mut syq) =
+                (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+            for (j, q) in observed {
+                let p = pose.get(*j);
+                let (x, y, z) = (p.x - mx, p.y - my, p.z - mz);
+                let qd = q - qc;
+                sxx += x * x;
+                sxz += x * z;
+                szz += z * z;
+                syy += y * y;
+                sxq += x * qd.x;
+                szq += z * qd.x;
+                syq += y * qd.y;
+            }
             for (yi, &(c, s)) in trig.iter().enumerate() {
-                pts.clear();
-                // Rotation about Y: x' = x cos + z sin.
-                for (j, _) in observed {
-                    let p = pose.get(*j);
-                    pts.push(Vector2::new(p.x * c + p.z * s, p.y));
-                }
-                let pc = pts.iter().sum::<Vector2<f64>>() / n;
-                let (mut pp, mut pq) = (0.0, 0.0);
-                for (p, (_, q)) in pts.iter().zip(observed) {
-                    let (a, b) = (p - pc, q - qc);
-                    pp += a.norm_squared();
-                    pq += a.dot(&b);
-                }
+                let pp = c * c * sxx + 2.0 * c * s * sxz + s * s * szz + syy;
+                let pq = c * sxq + s * szq + syq;
                 if pp <= 1e-12 || pq <= 0.0 {
                     continue;
                 }
                 let scale = pq / pp;
                 let resid = (qq - pq * pq / pp).max(0.0);
+                let pc = Vector2::new(c * mx + s * mz, my);
                 out.push((pi, yaws[yi], scale, qc - pc * scale, resid));
             }
         }
@@ -337,10 +350,19 @@ impl PosePrior {
     /// Mean joint distance (metres) from a pose, in any frame, to its nearest library pose.
     pub fn distance_to_library(&self, p: &JointPositions) -> f64 {
         let c = canonical(p);
-        self.poses
-            .iter()
-            .map(|q| c.mean_distance(q))
-            .fold(f64::INFINITY, f64::min)
+        let mut best = f64::INFINITY;
+        for q in &self.poses {
+            // Stop summing once this pose cannot beat the best so far.
+            let mut sum = 0.0;
+            for (a, b) in c.0.iter().zip(q.0.iter()) {
+                sum += (a - b).norm();
+                if sum >= best {
+                    break;
+                }
+            }
+            best = best.min(sum);
+        }
+        best / JOINT_COUNT as f64
     }
 }
 

@@ -285,6 +285,23 @@ fn merge_continuations(segments: &mut Vec<LineSegment>, extent: f64) {
                 if gap > gap_tol {
                     continue;
                 }
+                // Not through a junction: where other lines also end (a pelvis with legs, a neck
+                // with arms), two collinear pieces are two parts.
+                let (p, q) = ends
+                    .iter()
+                    .copied()
+                    .min_by(|x, y| (x.0 - x.1).norm().total_cmp(&(y.0 - y.1).norm()))
+                    .unwrap_or((s.a, t.a));
+                let joint = (p + q) / 2.0;
+                let junction = segments.iter().enumerate().any(|(k, o)| {
+                    k != i
+                        && k != j
+                        && ((o.a - joint).norm() < 2.0 * gap_tol
+                            || (o.b - joint).norm() < 2.0 * gap_tol)
+                });
+                if junction {
+                    continue;
+                }
                 if point_line_distance(&t.a, &s.a, &s.b) > off_tol
                     || point_line_distance(&t.b, &s.a, &s.b) > off_tol
                 {
