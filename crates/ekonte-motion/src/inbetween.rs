@@ -369,7 +369,9 @@ impl MotionIndex {
             dims: 0,
         };
         for clip in clips {
-            if clip.poses.is_empty() || !clip.fps.is_finite() || clip.fps <= 0.0 {
+            // Rates outside 1–1000 fps are not motion capture (and would resample to absurd sizes).
+            if clip.poses.is_empty() || !clip.fps.is_finite() || !(1.0..=1000.0).contains(&clip.fps)
+            {
                 continue;
             }
             let size = body_size(clip.skeleton);
@@ -516,9 +518,10 @@ impl MotionIndex {
 }
 
 /// Resamples poses from `from_fps` to `to_fps` (LERP root, SLERP rotations), keeping the first
-/// frame and the duration.
+/// frame and the duration. Rates outside 1–1000 fps leave the poses as they are.
 pub fn resample(poses: &[Pose], from_fps: f64, to_fps: f64) -> Vec<Pose> {
-    if poses.len() < 2 || (from_fps - to_fps).abs() < 1e-9 {
+    let sane = |f: f64| f.is_finite() && (1.0..=1000.0).contains(&f);
+    if poses.len() < 2 || (from_fps - to_fps).abs() < 1e-9 || !sane(from_fps) || !sane(to_fps) {
         return poses.to_vec();
     }
     let duration = (poses.len() - 1) as f64 / from_fps;
