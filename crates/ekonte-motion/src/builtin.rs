@@ -151,7 +151,7 @@ fn max_root_height(
 /// The pelvis height of a relaxed stand on `sk` (knees very slightly bent).
 fn stand_height(sk: &Skeleton) -> f64 {
     let l = sk.bone_length(Joint::KneeL) + sk.bone_length(Joint::AnkleL);
-    ANKLE_HEIGHT + 0.996 * l - sk.offsets[Joint::HipL.index()].y
+    ANKLE_HEIGHT + 0.998 * l - sk.offsets[Joint::HipL.index()].y
 }
 
 fn heading_forward(h: f64) -> Vector3<f64> {
@@ -357,7 +357,7 @@ fn stand_pose(
     let rp = ry(h + twist) * rx(pitch) * rz(roll);
     let mut y = y;
     for (foot, side) in [(0, Side::Left), (1, Side::Right)] {
-        y = y.min(max_root_height(sk, &rp, xz, side, feet[foot], 0.995));
+        y = y.min(max_root_height(sk, &rp, xz, side, feet[foot], 0.998));
     }
     p.root = Vector3::new(xz[0], y, xz[1]);
     p.rotations[0] = rp;
