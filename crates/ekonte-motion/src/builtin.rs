@@ -190,6 +190,10 @@ struct Gait {
     head: f64,
 }
 
+/// Where in its stance the body passes over a planted ankle (a share of the stance): the foot
+/// lands closer under the body than it leaves it, since it leaves rolling over the toes.
+const PLANT_AT: f64 = 0.4;
+
 /// Share of a stance spent rolling onto the foot from the heel, and off it over the toes; the
 /// ankle is planted (still) in between, when the foot is flat.
 const HEEL_ROCKER: f64 = 0.15;
@@ -227,7 +231,7 @@ fn locomotion(sk: &Skeleton, g: &Gait, duration: f64) -> (Vec<Pose>, Vec<[bool; 
     };
     let offsets = [0.0, 0.5];
     let plant = |k: f64, foot: usize| -> Vector3<f64> {
-        let tm = (k + g.duty / 2.0 - offsets[foot]) / g.cadence;
+        let tm = (k + g.duty * PLANT_AT - offsets[foot]) / g.cadence;
         let (c, h) = path(tm);
         let side = if foot == 0 { 1.0 } else { -1.0 };
         let lat = heading_left(h) * (side * g.step_width / 2.0);
@@ -250,15 +254,15 @@ fn locomotion(sk: &Skeleton, g: &Gait, duration: f64) -> (Vec<Pose>, Vec<[bool; 
             if u < g.duty {
                 targets[foot] = stance_ankle(
                     plant(k, foot),
-                    path((k + g.duty / 2.0 - offsets[foot]) / g.cadence).1,
+                    path((k + g.duty * PLANT_AT - offsets[foot]) / g.cadence).1,
                     u / g.duty,
                 );
                 planted[foot] = (HEEL_ROCKER..=1.0 - TOE_ROCKER).contains(&(u / g.duty));
                 on_ground[foot] = true;
             } else {
                 let s = (u - g.duty) / (1.0 - g.duty);
-                let h_a = path((k + g.duty / 2.0 - offsets[foot]) / g.cadence).1;
-                let h_b = path((k + 1.0 + g.duty / 2.0 - offsets[foot]) / g.cadence).1;
+                let h_a = path((k + g.duty * PLANT_AT - offsets[foot]) / g.cadence).1;
+                let h_b = path((k + 1.0 + g.duty * PLANT_AT - offsets[foot]) / g.cadence).1;
                 let (a, b) = (
                     stance_ankle(plant(k, foot), h_a, 1.0),
                     stance_ankle(plant(k + 1.0, foot), h_b, 0.0),
