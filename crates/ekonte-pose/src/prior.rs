@@ -347,22 +347,25 @@ impl PosePrior {
         out
     }
 
-    /// Mean joint distance (metres) from a pose, in any frame, to its nearest library pose.
+    /// Root-mean-square joint distance (metres) from a pose, in any frame, to its nearest library
+    /// pose.
     pub fn distance_to_library(&self, p: &JointPositions) -> f64 {
+        // Extremities first: they differ most, so the early exit comes sooner.
+        const ORDER: [usize; JOINT_COUNT] = [5, 8, 11, 14, 4, 7, 10, 13, 2, 1, 3, 6, 9, 12, 0];
         let c = canonical(p);
         let mut best = f64::INFINITY;
         for q in &self.poses {
             // Stop summing once this pose cannot beat the best so far.
             let mut sum = 0.0;
-            for (a, b) in c.0.iter().zip(q.0.iter()) {
-                sum += (a - b).norm();
+            for &k in &ORDER {
+                sum += (c.0[k] - q.0[k]).norm_squared();
                 if sum >= best {
                     break;
                 }
             }
             best = best.min(sum);
         }
-        best / JOINT_COUNT as f64
+        (best / JOINT_COUNT as f64).sqrt()
     }
 }
 
