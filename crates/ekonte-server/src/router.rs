@@ -3,7 +3,7 @@
 
 use crate::error::ApiError;
 use crate::extract::UPLOAD_LIMIT;
-use crate::handlers::{accounts, boards, jobs, motion, projects};
+use crate::handlers::{accounts, boards, jobs, motion, pose, projects};
 use crate::AppState;
 use axum::extract::{DefaultBodyLimit, State};
 use axum::http::{HeaderName, Request};
@@ -21,7 +21,7 @@ use utoipa_axum::routes;
     info(title = "ekonte", description = "Storyboards whose stick figures come alive: the REST API."),
     tags(
         (name = "accounts"), (name = "projects"), (name = "characters"), (name = "statuses"),
-        (name = "storyboards"), (name = "panels"), (name = "figures"), (name = "timeline"), (name = "jobs"), (name = "motion")
+        (name = "storyboards"), (name = "panels"), (name = "figures"), (name = "timeline"), (name = "jobs"), (name = "motion"), (name = "pose")
     )
 )]
 struct ApiDoc;
@@ -91,6 +91,9 @@ fn api() -> OpenApiRouter<AppState> {
         .routes(routes!(motion::export_clip))
         .routes(routes!(motion::list_segments))
         .routes(routes!(motion::get_segment))
+        .routes(routes!(pose::estimate))
+        .routes(routes!(pose::estimate_figure))
+        .routes(routes!(pose::flip_limb))
 }
 
 /// The OpenAPI document, with paths as served (under `/api/v1`).

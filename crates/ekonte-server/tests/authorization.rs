@@ -94,6 +94,9 @@ const TABLE: &[(&str, &str, &str, [u16; 7])] = &[
     ("GET", "/api/v1/projects/{project}/motion/clips/{motion_clip}/bvh", "", [401, 404, 200, 200, 200, 404, 200]),
     ("GET", "/api/v1/projects/{project}/motion/segments", "", [401, 404, 200, 200, 200, 404, 200]),
     ("GET", "/api/v1/projects/{project}/motion/segments/{segment}", "", [401, 404, 200, 200, 200, 404, 200]),
+    ("POST", "/api/v1/pose/estimate?project_id={project}", "sketch", [401, 404, 200, 200, 200, 404, 200]),
+    ("POST", "/api/v1/panels/{panel}/figures/{character}/estimate", "{}", [401, 404, 403, 202, 202, 404, 403]),
+    ("POST", "/api/v1/panels/{panel}/figures/{character}/flip", r#"{"part":"forearm_l"}"#, [401, 404, 403, 200, 200, 404, 403]),
 ];
 
 struct People {
@@ -159,10 +162,11 @@ async fn fixture(
         .await
         .unwrap();
     store
-        .put_figure(&a.id, &c.id, &json!([{"points": [[1.0, 2.0], [3.0, 4.0]]}]))
+        .put_figure(&a.id, &c.id, &stick_figure())
         .await
         .unwrap();
-    let alts = json!([{"joints": {}, "score": 1.0}, {"joints": {}, "score": 0.5}]);
+    let rest = ekonte_motion::Skeleton::standard().rest_positions();
+    let alts = json!([{"joints": rest, "score": 1.0}, {"joints": rest, "score": 0.5}]);
     store
         .set_figure_pose(&a.id, &c.id, &alts[0], &alts)
         .await
@@ -259,6 +263,23 @@ async fn fixture(
         ("unique", n.to_string()),
     ]);
     (vars, people.owner.with_auth(Auth::Bearer(read_secret)))
+}
+
+/// Unlabelled strokes of the standard body standing 4 m in front of the panel camera.
+fn stick_figure() -> Value {
+    use ekonte_motion::{Part, Skeleton};
+    let j = Skeleton::standard().rest_positions();
+    let f = 360.0 / (20.0f64).to_radians().tan();
+    let project =
+        |p: nalgebra::Vector3<f64>| [640.0 + f * p.x / 4.0, 360.0 - f * (p.y - 0.1) / 4.0];
+    let strokes: Vec<Value> = Part::ALL
+        .iter()
+        .map(|p| {
+            let (a, b) = p.joints();
+            json!({"points": [project(j.get(a)), project(j.get(b))]})
+        })
+        .collect();
+    Value::Array(strokes)
 }
 
 /// A short motion on the standard body: the arms swing and the body turns.
@@ -365,7 +386,7 @@ async fn every_route_checks_who_is_asking() {
         .collect();
     let tabled: BTreeSet<_> = TABLE
         .iter()
-        .map(|(m, p, _, _)| (m.to_string(), normalise(p)))
+        .map(|(m, p, _, _)| (m.to_string(), normalise(p.split('?').next().unwrap_or(p))))
         .collect();
     assert_eq!(
         documented, tabled,
@@ -379,8 +400,13 @@ async fn every_route_checks_who_is_asking() {
         for (method, path, body, expected) in TABLE {
             for (i, who) in PRINCIPALS.iter().enumerate() {
                 n += 1;
-                let (vars, read_token) =
-                    fixture(&app.store, &people, n, path.contains("segments")).await;
+                let (vars, read_token) = fixture(
+                    &app.store,
+                    &people,
+                    n,
+                    path.contains("segments") || path.contains("pose/"),
+                )
+                .await;
                 let mut client = match *who {
                     "anonymous" => Client::anonymous(&app),
                     "non-member" => people.stranger.clone(),
@@ -410,6 +436,11 @@ async fn every_route_checks_who_is_asking() {
                 let r = if *body == "multipart" {
                     let bvh = ekonte_motion::retarget::clip_to_bvh(&small_clip()).to_bvh_string();
                     client.send_file(&fill(path, &vars), "swing.bvh", bvh).await
+                } else if *body == "sketch" {
+                    let sketch = json!({"width": 1280, "height": 720, "strokes": stick_figure()});
+                    client
+                        .send(method.clone(), &fill(path, &vars), Some(sketch))
+                        .await
                 } else {
                     let body: Option<Value> = (!body.is_empty())
                         .then(|| serde_json::from_str(&fill(body, &vars)).unwrap());

@@ -54,6 +54,16 @@ const FIGURE_COLUMNS: &str =
     "id, panel_id, character_id, strokes, pose, alternatives, chosen, created_at, updated_at";
 const CLIP_COLUMNS: &str = "id, panel_id, character_id, start_frame, end_frame, speed, motion_ref, variation_seed, variation_amount, created_at, updated_at";
 
+/// The drawing space of every panel, in pixels: strokes are stored in it and pose estimation reads
+/// them in it, with the panel camera's vertical field of view.
+pub const CANVAS_WIDTH: f64 = 1280.0;
+pub const CANVAS_HEIGHT: f64 = 720.0;
+
+/// A short fingerprint of a figure's strokes, to tell whether they changed since a job started.
+pub fn strokes_fingerprint(strokes: &serde_json::Value) -> String {
+    crate::hash_token(&to_json(strokes))[..16].to_string()
+}
+
 /// Default panel length: two seconds at the default 24 fps.
 pub const DEFAULT_DURATION_FRAMES: i64 = 48;
 
@@ -590,6 +600,71 @@ impl Store {
         .bind(character_id)
         .execute(&mut *tx)
         .await?;
+        if done.rows_affected() == 0 {
+            return Err(StoreError::NotFound("figure"));
+        }
+        bump(&mut tx, &sb).await?;
+        tx.commit().await?;
+        self.figure(panel_id, character_id).await
+    }
+
+    /// Stores an estimate only if the figure's strokes are still those it was made from; returns
+    /// false (storing nothing) when they changed meanwhile (a newer estimate is on its way).
+    pub async fn set_figure_pose_if_current(
+        &self,
+        panel_id: &str,
+        character_id: &str,
+        fingerprint: &str,
+        pose: &serde_json::Value,
+        alternatives: &serde_json::Value,
+    ) -> Result<bool> {
+        let mut tx = self.begin_write().await?;
+        let strokes: Option<String> = sqlx::query_scalar(
+            "SELECT strokes FROM figures WHERE panel_id = $1 AND character_id = $2",
+        )
+        .bind(panel_id)
+        .bind(character_id)
+        .fetch_optional(&mut *tx)
+        .await?;
+        let Some(strokes) = strokes else {
+            return Err(StoreError::NotFound("figure"));
+        };
+        let current: serde_json::Value = from_json(&strokes)?;
+        if strokes_fingerprint(&current) != fingerprint {
+            return Ok(false);
+        }
+        let sb = panel_storyboard(&mut tx, panel_id).await?;
+        sqlx::query(
+            "UPDATE figures SET pose = $1, alternatives = $2, chosen = 0, updated_at = $3 WHERE panel_id = $4 AND character_id = $5",
+        )
+        .bind(to_json(pose))
+        .bind(to_json(alternatives))
+        .bind(now())
+        .bind(panel_id)
+        .bind(character_id)
+        .execute(&mut *tx)
+        .await?;
+        bump(&mut tx, &sb).await?;
+        tx.commit().await?;
+        Ok(true)
+    }
+
+    /// Replaces a figure's chosen pose (after a limb flip), keeping its alternatives.
+    pub async fn replace_figure_pose(
+        &self,
+        panel_id: &str,
+        character_id: &str,
+        pose: &serde_json::Value,
+    ) -> Result<Figure> {
+        let mut tx = self.begin_write().await?;
+        let sb = panel_storyboard(&mut tx, panel_id).await?;
+        let done = sqlx::query("UPDATE figures SET pose = $1, updated_at = $2 WHERE panel_id = $3 AND character_id = $4")
+            .bind(to_json(pose))
+            .bind(now())
+            .bind(panel_id)
+            .bind(character_id)
+            .execute(&mut *tx)
+            .await?;
         if done.rows_affected() == 0 {
             return Err(StoreError::NotFound("figure"));
         }

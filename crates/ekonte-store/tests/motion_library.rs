@@ -10,7 +10,8 @@ use ekonte_store::testing::fresh_stores;
 async fn builtin_library_is_stored_segmented_and_cached() {
     for (backend, store) in fresh_stores().await {
         let cache = LibraryCache::default();
-        let lib = cache.ensure_builtin(&store).await.unwrap();
+        let kit = cache.ensure_builtin(&store).await.unwrap();
+        let lib = &kit.library;
         let n = store.builtin_clip_count().await.unwrap();
         assert!(n >= 14, "{backend}: {n} built-in clips");
         assert_eq!(n as usize, lib.clips.len());
@@ -20,7 +21,7 @@ async fn builtin_library_is_stored_segmented_and_cached() {
         );
         // A second start stores nothing new and reuses the built library.
         let again = cache.ensure_builtin(&store).await.unwrap();
-        assert!(std::sync::Arc::ptr_eq(&lib, &again));
+        assert!(std::sync::Arc::ptr_eq(&kit, &again));
         assert_eq!(store.builtin_clip_count().await.unwrap(), n);
         let segs = store.list_segments(BUILTIN, None, 200, None).await.unwrap();
         assert!(!segs.items.is_empty(), "{backend}: segments stored");
@@ -86,6 +87,6 @@ async fn builtin_library_is_stored_segmented_and_cached() {
             .unwrap();
         assert_eq!(store.library_key(&p.id).await.unwrap(), p.id);
         let own = cache.for_project(&store, &p.id).await.unwrap();
-        assert_eq!(own.clips.len(), lib.clips.len() + 1, "{backend}");
+        assert_eq!(own.library.clips.len(), lib.clips.len() + 1, "{backend}");
     }
 }

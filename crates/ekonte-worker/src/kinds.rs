@@ -119,7 +119,86 @@ impl JobHandler for MotionImport {
             Ok(serde_json::json!({
                 "clips": stored.iter().map(|c| &c.id).collect::<Vec<_>>(),
                 "files": reports,
-                "library_segments": library.segments.len(),
+                "library_segments": library.library.segments.len(),
+            }))
+        })
+    }
+}
+
+/// `pose.estimate`: a figure's strokes become its 3D pose and ranked alternatives, stored on the
+/// figure — unless its strokes changed since the job was made, when a newer job will do it.
+/// Payload: `{"panel_id", "character_id", "fingerprint"}` (of the strokes to estimate).
+pub struct PoseEstimate {
+    pub libraries: LibraryCache,
+}
+
+#[derive(Deserialize)]
+struct PosePayload {
+    panel_id: String,
+    character_id: String,
+    fingerprint: String,
+}
+
+impl JobHandler for PoseEstimate {
+    fn run(&self, ctx: JobContext) -> BoxFuture<'static, Result<serde_json::Value, JobError>> {
+        let libraries = self.libraries.clone();
+        Box::pin(async move {
+            use ekonte_store::boards::{strokes_fingerprint, CANVAS_HEIGHT, CANVAS_WIDTH};
+            let p: PosePayload = serde_json::from_value(ctx.job.payload.clone())
+                .map_err(|e| JobError::Permanent(format!("bad pose.estimate payload: {e}")))?;
+            let figure = ctx.store.figure(&p.panel_id, &p.character_id).await?;
+            if strokes_fingerprint(&figure.strokes) != p.fingerprint {
+                return Ok(
+                    serde_json::json!({"skipped": "the strokes changed; a newer estimate follows"}),
+                );
+            }
+            let panel = ctx.store.panel(&p.panel_id).await?;
+            ctx.progress(0.1, "loading the motion library");
+            let kit = libraries.for_project(&ctx.store, &panel.project_id).await?;
+            let strokes = serde_json::from_value(figure.strokes.clone())
+                .map_err(|e| JobError::Permanent(format!("stored strokes are unreadable: {e}")))?;
+            let raw = ekonte_pose::SketchJson {
+                width: CANVAS_WIDTH,
+                height: CANVAS_HEIGHT,
+                camera: Some(ekonte_pose::sketch::CameraJson {
+                    fov_y_deg: panel.camera.fov_y_deg,
+                }),
+                strokes,
+            };
+            ctx.progress(0.3, "estimating");
+            let estimate = tokio::task::spawn_blocking(move || {
+                let sketch = ekonte_pose::Sketch::validate(raw)?;
+                kit.estimator.estimate(&sketch)
+            })
+            .await
+            .map_err(|e| JobError::Retry(format!("estimation stopped: {e}")))?
+            .map_err(|e| JobError::Permanent(e.to_string()))?;
+            let pose =
+                serde_json::to_value(&estimate).map_err(|e| JobError::Permanent(e.to_string()))?;
+            // The alternatives a person picks from: the best reading first, then the others.
+            let mut alternatives =
+                vec![serde_json::json!({"joints": estimate.joints, "score": estimate.score})];
+            alternatives.extend(
+                estimate
+                    .alternatives
+                    .iter()
+                    .map(|a| serde_json::json!({"joints": a.joints, "score": a.score})),
+            );
+            let stored = ctx
+                .store
+                .set_figure_pose_if_current(
+                    &p.panel_id,
+                    &p.character_id,
+                    &p.fingerprint,
+                    &pose,
+                    &serde_json::Value::Array(alternatives),
+                )
+                .await?;
+            Ok(serde_json::json!({
+                "stored": stored,
+                "reprojection_error_px": estimate.reprojection_error_px,
+                "alternatives": estimate.alternatives.len(),
+                "low_confidence": estimate.low_confidence,
             }))
         })
     }
@@ -129,6 +208,12 @@ impl JobHandler for MotionImport {
 pub fn registry(libraries: LibraryCache) -> Registry {
     let mut r = Registry::new();
     r.insert("noop".into(), Arc::new(Noop));
-    r.insert("motion.import".into(), Arc::new(MotionImport { libraries }));
+    r.insert(
+        "motion.import".into(),
+        Arc::new(MotionImport {
+            libraries: libraries.clone(),
+        }),
+    );
+    r.insert("pose.estimate".into(), Arc::new(PoseEstimate { libraries }));
     r
 }

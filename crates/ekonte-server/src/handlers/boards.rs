@@ -307,74 +307,22 @@ pub async fn status_history(
 
 // --- figures ---
 
-/// Most strokes and points one figure may hold.
-const MAX_STROKES: usize = 2_000;
-const MAX_POINTS: usize = 100_000;
-
-/// One stroke as in the sketch JSON: points `[x, y, …more numbers such as pressure and time]`.
-#[derive(Deserialize, Serialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct Stroke {
-    #[schema(value_type = Vec<Vec<f64>>)]
-    points: Vec<Vec<f64>>,
-    /// Optional body-part label such as `forearm_l`.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    part: Option<String>,
-}
-
 #[derive(Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct FigureRequest {
-    strokes: Vec<Stroke>,
+    /// Strokes as in the sketch JSON, in the panel's drawing space
+    /// (`ekonte_store::boards::CANVAS_WIDTH` × `CANVAS_HEIGHT` pixels).
+    #[schema(value_type = Vec<Object>)]
+    strokes: Vec<ekonte_pose::sketch::StrokeJson>,
 }
 
-/// Checks strokes: finite coordinates of a sensible size, known part names, bounded counts.
-fn check_strokes(strokes: &[Stroke]) -> ApiResult<()> {
-    if strokes.len() > MAX_STROKES {
-        return Err(ApiError::invalid(
-            "strokes",
-            format!("at most {MAX_STROKES} strokes per figure"),
-        ));
-    }
-    let total: usize = strokes.iter().map(|s| s.points.len()).sum();
-    if total > MAX_POINTS {
-        return Err(ApiError::invalid(
-            "strokes",
-            format!("at most {MAX_POINTS} points per figure (got {total})"),
-        ));
-    }
-    for (i, s) in strokes.iter().enumerate() {
-        if s.points.is_empty() {
-            return Err(ApiError::invalid(
-                format!("strokes[{i}].points"),
-                "a stroke needs at least one point",
-            ));
-        }
-        for (j, p) in s.points.iter().enumerate() {
-            if p.len() < 2 || p.len() > 8 {
-                return Err(ApiError::invalid(
-                    format!("strokes[{i}].points[{j}]"),
-                    "a point is [x, y] with up to 6 more numbers",
-                ));
-            }
-            if p.iter().any(|v| !v.is_finite() || v.abs() > 1.0e6) {
-                return Err(ApiError::invalid(
-                    format!("strokes[{i}].points[{j}]"),
-                    "coordinates must be finite numbers within ±1e6",
-                ));
-            }
-        }
-        if let Some(part) = &s.part {
-            if ekonte_motion::Part::from_name(part).is_none() {
-                let known: Vec<_> = ekonte_motion::Part::ALL.iter().map(|p| p.name()).collect();
-                return Err(ApiError::invalid(
-                    format!("strokes[{i}].part"),
-                    format!("unknown body part {part:?}; one of {}", known.join(", ")),
-                ));
-            }
-        }
-    }
-    Ok(())
+/// A figure after a write, with the estimation job its new strokes started (if any).
+#[derive(Serialize, ToSchema)]
+pub struct FigureWrite {
+    #[serde(flatten)]
+    figure: Figure,
+    /// The `pose.estimate` job that will store the figure's pose.
+    estimate_job_id: Option<String>,
 }
 
 #[derive(Serialize, ToSchema)]
@@ -412,20 +360,32 @@ pub async fn get_figure(
     Ok(Json(state.store.figure(&id, &character).await?))
 }
 
-/// Set a character's strokes on a panel.
-#[utoipa::path(put, path = "/panels/{panel_id}/figures/{character_id}", tag = "figures", params(("panel_id" = String, Path), ("character_id" = String, Path)), request_body = FigureRequest, responses((status = 200, body = Figure), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody), (status = 422, body = ErrorBody)))]
+/// Set a character's strokes on a panel; a `pose.estimate` job then stores the figure's pose
+/// and its alternatives.
+#[utoipa::path(put, path = "/panels/{panel_id}/figures/{character_id}", tag = "figures", params(("panel_id" = String, Path), ("character_id" = String, Path)), request_body = FigureRequest, responses((status = 200, body = FigureWrite), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody), (status = 422, body = ErrorBody)))]
 pub async fn put_figure(
     State(state): State<AppState>,
     caller: Caller,
     Path((id, character)): Path<(String, String)>,
     ApiJson(req): ApiJson<FigureRequest>,
-) -> ApiResult<Json<Figure>> {
+) -> ApiResult<Json<FigureWrite>> {
     panel_access(&state, &caller, &id, Need::Write).await?;
-    check_strokes(&req.strokes)?;
+    let readable = crate::handlers::pose::check_strokes(&req.strokes)?;
     let strokes = serde_json::to_value(&req.strokes).map_err(|e| ApiError::Internal(e.into()))?;
-    Ok(Json(
-        state.store.put_figure(&id, &character, &strokes).await?,
-    ))
+    let figure = state.store.put_figure(&id, &character, &strokes).await?;
+    let estimate_job_id = if readable {
+        Some(
+            crate::handlers::pose::enqueue_estimate(&state, &caller, &figure)
+                .await?
+                .id,
+        )
+    } else {
+        None
+    };
+    Ok(Json(FigureWrite {
+        figure,
+        estimate_job_id,
+    }))
 }
 
 /// Pick one of the figure's estimated alternatives as its pose.

@@ -4,6 +4,7 @@ pub mod accounts;
 pub mod boards;
 pub mod jobs;
 pub mod motion;
+pub mod pose;
 pub mod projects;
 
 use crate::error::ApiError;

@@ -11,6 +11,8 @@ use serde_json::{json, Value};
 pub struct TestApp {
     pub base: String,
     pub store: Store,
+    /// The app's motion libraries (empty until a test stores the built-in one).
+    pub libraries: ekonte_store::motion::LibraryCache,
     pub backend: &'static str,
     shutdown: Option<tokio::sync::oneshot::Sender<()>>,
 }
@@ -32,7 +34,9 @@ pub async fn spawn_app(backend: &'static str, url: &str) -> TestApp {
         .await
         .expect("bind");
     let addr = listener.local_addr().expect("addr");
-    let state = AppState::new(store.clone(), ServeSettings::for_database(url));
+    let libraries = ekonte_store::motion::LibraryCache::default();
+    let state = AppState::new(store.clone(), ServeSettings::for_database(url))
+        .with_libraries(libraries.clone());
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     tokio::spawn(async move {
         let _ = ekonte_server::serve(listener, state, async move {
@@ -43,6 +47,7 @@ pub async fn spawn_app(backend: &'static str, url: &str) -> TestApp {
     TestApp {
         base: format!("http://{addr}"),
         store,
+        libraries,
         backend,
         shutdown: Some(tx),
     }

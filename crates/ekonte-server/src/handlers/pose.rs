@@ -1,0 +1,188 @@
+//! Pose estimation over REST: a sketch in, a 3D pose with ranked alternatives out (for pipelines),
+//! and the estimation of a stored figure as a `pose.estimate` job; flipping one limb of a
+//! figure's pose toward or away from the camera.
+
+use crate::auth::{Caller, Need};
+use crate::error::{ApiError, ApiResult, ErrorBody};
+use crate::extract::{ApiJson, ApiQuery};
+use crate::AppState;
+use axum::extract::{Path, State};
+use axum::http::StatusCode;
+use axum::Json;
+use ekonte_motion::Part;
+use ekonte_pose::sketch::StrokeJson;
+use ekonte_pose::{Sketch, SketchError, SketchJson};
+use ekonte_store::boards::{strokes_fingerprint, Owned, CANVAS_HEIGHT, CANVAS_WIDTH};
+use ekonte_store::jobs::{Job, NewJob};
+use ekonte_store::models::Figure;
+use ekonte_store::motion::BUILTIN;
+use serde::Deserialize;
+use utoipa::{IntoParams, ToSchema};
+
+/// The request field a sketch error is about.
+fn sketch_field(err: &SketchError) -> String {
+    match err {
+        SketchError::Json { .. } => "body".into(),
+        SketchError::ImageSize { .. } => "width".into(),
+        SketchError::FieldOfView(_) => "camera.fov_y_deg".into(),
+        SketchError::EmptyStroke { stroke } => format!("strokes[{stroke}].points"),
+        SketchError::ShortPoint { stroke, point } | SketchError::NonFinite { stroke, point } => {
+            format!("strokes[{stroke}].points[{point}]")
+        }
+        SketchError::UnknownPart { stroke, .. } => format!("strokes[{stroke}].part"),
+        _ => "strokes".into(),
+    }
+}
+
+/// Checks a figure's strokes with the estimator's own rules. Strokes that are well-formed but
+/// not (yet) a readable figure — none, a dot, a scribble — are stored all the same; the result
+/// says whether estimation is worth starting.
+pub fn check_strokes(strokes: &[StrokeJson]) -> ApiResult<bool> {
+    let raw = SketchJson {
+        width: CANVAS_WIDTH,
+        height: CANVAS_HEIGHT,
+        camera: None,
+        strokes: strokes.to_vec(),
+    };
+    match Sketch::validate(raw) {
+        Ok(_) => Ok(true),
+        Err(SketchError::NoStrokes | SketchError::TooSmall { .. } | SketchError::Unreadable(_)) => {
+            Ok(false)
+        }
+        Err(e) => Err(ApiError::invalid(sketch_field(&e), e.to_string())),
+    }
+}
+
+/// Starts the estimation of a figure from its current strokes.
+pub async fn enqueue_estimate(
+    state: &AppState,
+    caller: &Caller,
+    figure: &Figure,
+) -> ApiResult<Job> {
+    let panel = state.store.panel(&figure.panel_id).await?;
+    let payload = serde_json::json!({
+        "panel_id": figure.panel_id,
+        "character_id": figure.character_id,
+        "fingerprint": strokes_fingerprint(&figure.strokes),
+    });
+    let job = NewJob::new("pose.estimate", payload)
+        .in_project(&panel.project_id)
+        .by(&caller.user_id);
+    Ok(state.enqueue(job).await?)
+}
+
+#[derive(Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct EstimateQuery {
+    /// Use this project's motion library as the prior (default: the built-in library).
+    project_id: Option<String>,
+}
+
+/// Estimate the 3D pose of a stick figure: the contract's sketch JSON in, its pose JSON out
+/// (best reading, ranked alternatives, reprojection error, inferred parts, confidence).
+#[utoipa::path(post, path = "/pose/estimate", tag = "pose", params(EstimateQuery), request_body(content = Object, description = "sketch JSON"),
+    responses((status = 200, body = Object), (status = 401, body = ErrorBody), (status = 422, body = ErrorBody)))]
+pub async fn estimate(
+    State(state): State<AppState>,
+    caller: Caller,
+    ApiQuery(q): ApiQuery<EstimateQuery>,
+    ApiJson(raw): ApiJson<SketchJson>,
+) -> ApiResult<Json<serde_json::Value>> {
+    let kit = match &q.project_id {
+        Some(p) => {
+            caller.access(&state, p, Need::Read).await?;
+            state.libraries.for_project(&state.store, p).await?
+        }
+        None => state.libraries.get(&state.store, BUILTIN).await?,
+    };
+    let sketch =
+        Sketch::validate(raw).map_err(|e| ApiError::invalid(sketch_field(&e), e.to_string()))?;
+    let estimate = tokio::task::spawn_blocking(move || kit.estimator.estimate(&sketch))
+        .await
+        .map_err(|e| ApiError::Internal(e.into()))?
+        .map_err(|e| ApiError::invalid(sketch_field(&e), e.to_string()))?;
+    Ok(Json(
+        serde_json::to_value(estimate).map_err(|e| ApiError::Internal(e.into()))?,
+    ))
+}
+
+async fn figure_access(
+    state: &AppState,
+    caller: &Caller,
+    panel: &str,
+    need: Need,
+) -> ApiResult<()> {
+    let project = state.store.project_of(Owned::Panel(panel)).await?;
+    caller
+        .access(state, &project, need)
+        .await
+        .map_err(|e| e.hiding_as("panel"))?;
+    Ok(())
+}
+
+/// Estimate a stored figure again (a `pose.estimate` job).
+#[utoipa::path(post, path = "/panels/{panel_id}/figures/{character_id}/estimate", tag = "figures", params(("panel_id" = String, Path), ("character_id" = String, Path)),
+    responses((status = 202, body = Job), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody), (status = 422, body = ErrorBody)))]
+pub async fn estimate_figure(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path((panel, character)): Path<(String, String)>,
+) -> ApiResult<(StatusCode, Json<Job>)> {
+    figure_access(&state, &caller, &panel, Need::Write).await?;
+    let figure = state.store.figure(&panel, &character).await?;
+    let strokes: Vec<StrokeJson> =
+        serde_json::from_value(figure.strokes.clone()).map_err(|e| ApiError::Internal(e.into()))?;
+    if !check_strokes(&strokes)? {
+        return Err(ApiError::Unprocessable(
+            "the figure's strokes are not yet a readable figure".into(),
+        ));
+    }
+    Ok((
+        StatusCode::ACCEPTED,
+        Json(enqueue_estimate(&state, &caller, &figure).await?),
+    ))
+}
+
+#[derive(Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct FlipRequest {
+    /// The limb to flip toward or away from the camera: an upper arm, forearm, thigh or shin
+    /// (`forearm_l`, …); an upper limb carries its lower limb with it.
+    part: String,
+}
+
+/// Flip one limb of the figure's pose toward or away from the camera (the one-click fix for the
+/// depth a single drawing cannot tell).
+#[utoipa::path(post, path = "/panels/{panel_id}/figures/{character_id}/flip", tag = "figures", params(("panel_id" = String, Path), ("character_id" = String, Path)), request_body = FlipRequest,
+    responses((status = 200, body = Figure), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody), (status = 422, body = ErrorBody)))]
+pub async fn flip_limb(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path((panel, character)): Path<(String, String)>,
+    ApiJson(req): ApiJson<FlipRequest>,
+) -> ApiResult<Json<Figure>> {
+    figure_access(&state, &caller, &panel, Need::Write).await?;
+    let part = Part::from_name(&req.part)
+        .filter(|p| !matches!(p, Part::Torso | Part::Head))
+        .ok_or_else(|| {
+            ApiError::invalid(
+                "part",
+                "must be a limb: upper_arm_l/r, forearm_l/r, thigh_l/r or shin_l/r",
+            )
+        })?;
+    let figure = state.store.figure(&panel, &character).await?;
+    let mut pose = figure
+        .pose
+        .clone()
+        .ok_or_else(|| ApiError::Unprocessable("the figure has no estimated pose yet".into()))?;
+    let joints: ekonte_motion::JointPositions = serde_json::from_value(pose["joints"].clone())
+        .map_err(|_| ApiError::Unprocessable("the figure's pose has no joints to flip".into()))?;
+    let flipped = ekonte_pose::flip_limb(&joints, part);
+    pose["joints"] = serde_json::to_value(flipped).map_err(|e| ApiError::Internal(e.into()))?;
+    Ok(Json(
+        state
+            .store
+            .replace_figure_pose(&panel, &character, &pose)
+            .await?,
+    ))
+}

@@ -1,0 +1,216 @@
+//! Pose estimation over REST against the built-in library: a sketch in, a pose out; a figure's
+//! strokes estimated by a job and stored with alternatives; a stale job skipped; a limb flipped.
+
+mod common;
+
+use common::{expect, spawn_apps, Client};
+use ekonte_motion::{Joint, JointPositions, Part, Pose, Skeleton};
+use ekonte_worker::{Pool, WorkerConfig};
+use nalgebra::{UnitQuaternion, Vector3};
+use serde_json::{json, Value};
+use std::time::Duration;
+
+/// A standing figure, arms half raised, 4 m in front of a 1280×720 camera with a 40° field of view.
+fn figure(arm_raise: f64) -> JointPositions {
+    let mut pose = Pose::rest();
+    pose.root = Vector3::new(0.0, -0.1, -4.0);
+    pose.rotations[Joint::ShoulderL.index()] =
+        UnitQuaternion::from_euler_angles(0.0, 0.0, -1.2 + arm_raise);
+    pose.rotations[Joint::ShoulderR.index()] =
+        UnitQuaternion::from_euler_angles(0.0, 0.0, 1.2 - arm_raise);
+    Skeleton::standard().forward(&pose)
+}
+
+fn project(p: Vector3<f64>) -> [f64; 2] {
+    let f = 360.0 / (20.0f64).to_radians().tan();
+    [640.0 + f * p.x / -p.z, 360.0 - f * p.y / -p.z]
+}
+
+/// One unlabelled stroke per part, drawn from its proximal to its distal joint.
+fn strokes(j: &JointPositions) -> Value {
+    let strokes: Vec<Value> = Part::ALL
+        .iter()
+        .map(|p| {
+            let (a, b) = p.joints();
+            json!({"points": [project(j.get(a)), project(j.get(b))]})
+        })
+        .collect();
+    Value::Array(strokes)
+}
+
+async fn wait_job(c: &Client, id: &str) -> Value {
+    for _ in 0..600 {
+        let r = c.get(&format!("/api/v1/jobs/{id}")).await;
+        if ["succeeded", "failed", "cancelled"].contains(&r.body["state"].as_str().unwrap_or("")) {
+            return r.body;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    panic!("job {id} did not end");
+}
+
+#[tokio::test]
+async fn sketches_become_poses() {
+    for app in spawn_apps().await {
+        let b = app.backend;
+        app.libraries.ensure_builtin(&app.store).await.unwrap();
+        let ann = Client::register(&app, "ann@example.com", "Ann").await;
+
+        let sketch = json!({"width": 1280, "height": 720, "camera": {"fov_y_deg": 40}, "strokes": strokes(&figure(0.6))});
+        let r = ann.post("/api/v1/pose/estimate", sketch).await;
+        expect(&r, 200, b);
+        assert_eq!(r.body["joints"].as_object().unwrap().len(), 15);
+        let err = r.body["reprojection_error_px"].as_f64().unwrap();
+        assert!(
+            err.is_finite() && err < 25.0,
+            "{b}: reprojection error {err}"
+        );
+        assert!(
+            r.body["joints"]["pelvis"][2].as_f64().unwrap() < 0.0,
+            "in front of the camera"
+        );
+        assert!(r.body["alternatives"].is_array());
+
+        // Bad sketches: a clear 422 naming the field.
+        let r = ann
+            .post(
+                "/api/v1/pose/estimate",
+                json!({"width": 1280, "height": 720, "strokes": []}),
+            )
+            .await;
+        expect(&r, 422, b);
+        assert_eq!(r.body["error"]["details"]["field"], "strokes");
+        let r = ann
+            .send_text(
+                reqwest::Method::POST,
+                "/api/v1/pose/estimate",
+                r#"{"width": 1280, "height": 720, "strokes": [{"points": [[1, NaN]]}]}"#,
+            )
+            .await;
+        expect(&r, 422, b);
+        let r = ann
+            .post(
+                "/api/v1/pose/estimate",
+                json!({"width": 1280, "height": 720, "strokes": [{"points": [[5, 5]]}]}),
+            )
+            .await;
+        expect(&r, 422, b);
+        expect(
+            &Client::anonymous(&app)
+                .post("/api/v1/pose/estimate", json!({}))
+                .await,
+            401,
+            b,
+        );
+
+        // A figure on a panel: strokes stored, a job estimates them.
+        let pid = ann
+            .post("/api/v1/projects", json!({"name": "P"}))
+            .await
+            .field("id");
+        let cid = ann
+            .post(
+                &format!("/api/v1/projects/{pid}/characters"),
+                json!({"name": "Hero", "color": "#ff0000"}),
+            )
+            .await
+            .field("id");
+        let sid = ann
+            .post(
+                &format!("/api/v1/projects/{pid}/storyboards"),
+                json!({"title": "S"}),
+            )
+            .await
+            .field("id");
+        let panel = ann
+            .post(&format!("/api/v1/storyboards/{sid}/panels"), json!({}))
+            .await
+            .field("id");
+        let fig = format!("/api/v1/panels/{panel}/figures/{cid}");
+        let first = ann
+            .put(&fig, json!({"strokes": strokes(&figure(0.2))}))
+            .await;
+        expect(&first, 200, b);
+        let stale_job = first.field("estimate_job_id");
+        let second = ann
+            .put(&fig, json!({"strokes": strokes(&figure(0.9))}))
+            .await;
+        let job = second.field("estimate_job_id");
+        // A dot is stored but starts no estimate; a character of no project is refused.
+        let other = ann
+            .post(&format!("/api/v1/storyboards/{sid}/panels"), json!({}))
+            .await
+            .field("id");
+        let dot = ann
+            .put(
+                &format!("/api/v1/panels/{other}/figures/{cid}"),
+                json!({"strokes": [{"points": [[3, 3]]}]}),
+            )
+            .await;
+        expect(&dot, 200, b);
+        assert!(dot.body["estimate_job_id"].is_null(), "{b}: {}", dot.body);
+        let r = ann
+            .put(
+                &format!("/api/v1/panels/{panel}/figures/{cid}x"),
+                json!({"strokes": [{"points": [[3, 3]]}]}),
+            )
+            .await;
+        expect(&r, 422, b);
+
+        let config = WorkerConfig {
+            concurrency: 1,
+            lease: Duration::from_secs(10),
+            poll: Duration::from_millis(20),
+            backoff_base: Duration::from_millis(50),
+        };
+        let pool = Pool::start(
+            app.store.clone(),
+            ekonte_worker::kinds::registry(app.libraries.clone()),
+            config,
+        );
+        let stale = wait_job(&ann, &stale_job).await;
+        assert_eq!(stale["state"], "succeeded", "{b}: {stale}");
+        assert!(
+            stale["result"]["skipped"].is_string(),
+            "{b}: the stale estimate is skipped: {stale}"
+        );
+        let done = wait_job(&ann, &job).await;
+        assert_eq!(done["state"], "succeeded", "{b}: {done}");
+        assert_eq!(done["result"]["stored"], true);
+        let f = ann.get(&fig).await;
+        let pose = &f.body["pose"];
+        assert_eq!(
+            pose["joints"].as_object().unwrap().len(),
+            15,
+            "{b}: {}",
+            f.body
+        );
+        let alts = f.body["alternatives"].as_array().unwrap();
+        assert!(!alts.is_empty());
+        assert_eq!(
+            alts[0]["joints"], pose["joints"],
+            "the best reading comes first"
+        );
+
+        // Flip the left forearm: the wrist moves in depth, the elbow stays.
+        let r = ann
+            .post(&format!("{fig}/flip"), json!({"part": "forearm_l"}))
+            .await;
+        expect(&r, 200, b);
+        let before = &pose["joints"];
+        let after = &r.body["pose"]["joints"];
+        assert_eq!(before["elbow_l"], after["elbow_l"]);
+        assert_ne!(before["wrist_l"], after["wrist_l"], "{b}");
+        let r = ann
+            .post(&format!("{fig}/flip"), json!({"part": "torso"}))
+            .await;
+        expect(&r, 422, b);
+        assert_eq!(r.body["error"]["details"]["field"], "part");
+
+        // Re-estimation on demand is a 202 job.
+        let r = ann.post(&format!("{fig}/estimate"), json!({})).await;
+        expect(&r, 202, b);
+        assert_eq!(wait_job(&ann, &r.field("id")).await["state"], "succeeded");
+        pool.shutdown(Duration::from_secs(5)).await;
+    }
+}
