@@ -33,7 +33,7 @@ use crate::segments::{self, Drawing, HeadCircle, LineSegment};
 use crate::sketch::{Sketch, SketchError};
 use ekonte_motion::{Joint, JointPositions, Part, JOINT_COUNT, PART_COUNT};
 use nalgebra::{DMatrix, Matrix2, Matrix3, Vector2, Vector3};
-use serde::{Serialize, Serializer};
+use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 /// χ² gate for a rank-2 innovation at 99 %.
 pub const CHI2_GATE: f64 = 9.21;
@@ -95,7 +95,7 @@ impl Default for EstimatorConfig {
 }
 
 /// One ranked reading of the drawing.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Alternative {
     pub joints: JointPositions,
     /// Share of belief among the returned readings (best plus alternatives sum to 1).
@@ -103,8 +103,8 @@ pub struct Alternative {
 }
 
 /// The estimator's answer for one figure; serialises as the contract's pose JSON plus `inferred`,
-/// `low_confidence` and the best reading's `score`.
-#[derive(Clone, Debug, Serialize)]
+/// `low_confidence` and the best reading's `score` (and reads back from it).
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct Estimate {
     /// Best reading, camera space (metres, Y up, camera looking down −Z).
     pub joints: JointPositions,
@@ -113,15 +113,31 @@ pub struct Estimate {
     /// RMS distance, pixels, between the best reading's projected joints and the drawn ones.
     pub reprojection_error_px: f64,
     /// Parts not found in the drawing, taken from the prior.
-    #[serde(serialize_with = "part_names")]
+    #[serde(
+        serialize_with = "part_names",
+        deserialize_with = "parts_from_names",
+        default
+    )]
     pub inferred: Vec<Part>,
     /// The drawing was read poorly (large error, most parts missing, or no torso).
+    #[serde(default)]
     pub low_confidence: bool,
+    #[serde(default)]
     pub score: f64,
 }
 
 fn part_names<S: Serializer>(parts: &[Part], s: S) -> Result<S::Ok, S::Error> {
     s.collect_seq(parts.iter().map(|p| p.name()))
+}
+
+fn parts_from_names<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Part>, D::Error> {
+    Vec::<String>::deserialize(d)?
+        .iter()
+        .map(|n| {
+            Part::from_name(n)
+                .ok_or_else(|| serde::de::Error::custom(format!("unknown part `{n}`")))
+        })
+        .collect()
 }
 
 /// A drawn item a part can be matched to.
