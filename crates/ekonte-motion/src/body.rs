@@ -287,7 +287,9 @@ impl<'de> Deserialize<'de> for JointPositions {
             out.set(j, Vector3::new(p[0], p[1], p[2]));
         }
         if let Some(unknown) = map.keys().find(|k| Joint::from_name(k).is_none()) {
-            return Err(serde::de::Error::custom(format!("unknown joint `{unknown}`")));
+            return Err(serde::de::Error::custom(format!(
+                "unknown joint `{unknown}`"
+            )));
         }
         Ok(out)
     }
@@ -418,7 +420,10 @@ mod tests {
             UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -std::f64::consts::FRAC_PI_2);
         let p = sk.forward(&pose);
         let arm = p.get(Joint::WristL) - p.get(Joint::ShoulderL);
-        assert!((arm - Vector3::new(0.0, -0.55, 0.0)).norm() < 1e-9, "{arm:?}");
+        assert!(
+            (arm - Vector3::new(0.0, -0.55, 0.0)).norm() < 1e-9,
+            "{arm:?}"
+        );
         // Bone lengths are preserved by any rotation of the root.
         pose.rotations[0] = UnitQuaternion::from_euler_angles(0.3, 1.1, -0.4);
         let q = sk.forward(&pose);

@@ -53,7 +53,7 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
         // The built-in library is generated and stored on the first start, then loaded.
         let libraries = LibraryCache::default();
         let builtin = libraries.ensure_builtin(&store).await.context("cannot prepare the built-in motion library")?;
-        tracing::info!(clips = builtin.clips.len(), segments = builtin.segments.len(), "built-in motion library ready");
+        tracing::info!(clips = builtin.library.clips.len(), segments = builtin.library.segments.len(), "built-in motion library ready");
         let pool = args
             .jobs
             .config()
