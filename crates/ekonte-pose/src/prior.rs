@@ -246,6 +246,19 @@ impl PosePrior {
         PosePrior::from_joint_positions(&frames)
     }
 
+    /// Builds the prior from a motion library (every other frame of its clips) — what the server
+    /// and the worker hold.
+    pub fn from_library(
+        library: &ekonte_motion::library::Library,
+    ) -> Result<PosePrior, PriorError> {
+        PosePrior::from_clips(&library.clips, 2)
+    }
+
+    /// The built-in prior: ekonte's own generated motions ([`ekonte_motion::builtin`]).
+    pub fn builtin() -> Result<PosePrior, PriorError> {
+        PosePrior::from_clips(&ekonte_motion::builtin::clips(1), 1)
+    }
+
     /// The views whose descriptor is nearest a drawing's, best first.
     pub fn nearest_views(&self, field: &[f32; GRID * GRID], k: usize) -> Vec<(usize, f32)> {
         let mut scored: Vec<(usize, f32)> = self

@@ -83,7 +83,8 @@ fn load_prior(library: &[String]) -> anyhow::Result<PosePrior> {
         }
         let p = Path::new(arg);
         let files = if p.is_dir() {
-            ekonte_motion::testdata::list_bvh(p)
+            ekonte_motion::library::bvh_files_under(p)
+                .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?
         } else {
             vec![p.to_path_buf()]
         };
@@ -98,8 +99,7 @@ fn load_prior(library: &[String]) -> anyhow::Result<PosePrior> {
     PosePrior::from_clips(&clips, 2).context("building the pose prior from the library")
 }
 
-/// The built-in prior: generated key poses on the standard body.
+/// The built-in prior: ekonte's generated motion library.
 fn builtin_prior() -> anyhow::Result<PosePrior> {
-    let poses = ekonte_pose::synthetic::poses(3000, 1);
-    PosePrior::from_joint_positions(&poses).context("building the built-in pose prior")
+    PosePrior::builtin().context("building the built-in pose prior")
 }
