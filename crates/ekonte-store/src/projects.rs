@@ -155,6 +155,15 @@ impl Store {
         })
     }
 
+    /// Whether a project exists (for the command line, which acts as the server's operator).
+    pub async fn project_exists(&self, project_id: &str) -> Result<bool> {
+        let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM projects WHERE id = $1")
+            .bind(project_id)
+            .fetch_one(self.pool())
+            .await?;
+        Ok(n > 0)
+    }
+
     /// The user's role in a project, or none when they are not a member (or it does not exist).
     pub async fn role(&self, project_id: &str, user_id: &str) -> Result<Option<Role>> {
         let role: Option<String> = sqlx::query_scalar(

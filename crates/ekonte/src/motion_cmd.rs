@@ -10,6 +10,22 @@ use std::path::{Path, PathBuf};
 
 #[derive(Subcommand)]
 pub enum MotionCommand {
+    /// Import BVH files (or folders of them) into the library in the database: a project's, or
+    /// with no --project the site-wide library every project sees. Nothing is stored unless every
+    /// file imports.
+    Import {
+        #[arg(required = true)]
+        files: Vec<PathBuf>,
+        #[arg(
+            long = "db",
+            env = "EKONTE_DATABASE_URL",
+            default_value = "sqlite://ekonte.db"
+        )]
+        database_url: String,
+        /// The project whose library receives the clips.
+        #[arg(long)]
+        project: Option<String>,
+    },
     /// Split a BVH file's motion into segments by minimum description length.
     Segment {
         file: PathBuf,
@@ -49,6 +65,11 @@ pub enum MotionCommand {
 
 pub fn run(cmd: MotionCommand) -> anyhow::Result<()> {
     match cmd {
+        MotionCommand::Import {
+            files,
+            database_url,
+            project,
+        } => crate::import_cmd::run(&files, &database_url, project.as_deref()),
         MotionCommand::Segment { file, json, dims } => segment(&file, json, dims),
         MotionCommand::Export {
             file,

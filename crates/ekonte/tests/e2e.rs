@@ -236,3 +236,85 @@ async fn a_killed_worker_loses_its_job_to_another() {
         );
     }
 }
+
+/// `ekonte motion import` stores clips in the database's library, and a broken file stops the
+/// import with its file and line, storing nothing.
+#[tokio::test]
+async fn the_command_line_imports_motion() {
+    let Some(dir) = ekonte_motion::testdata::motion_dir() else {
+        return;
+    };
+    let db = ekonte_store::testing::fresh_sqlite();
+    let walk = dir.join("bandai-namco-1/dataset-1_walk_normal_001.bvh");
+    let bow = dir.join("bandai-namco-1/dataset-1_bow_normal_001.bvh");
+    let out = ekonte(&[
+        "motion",
+        "import",
+        walk.to_str().unwrap(),
+        bow.to_str().unwrap(),
+        "--db",
+        &db.url,
+    ])
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .output()
+    .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let said = String::from_utf8_lossy(&out.stdout);
+    assert!(said.contains("imported 2 clips"), "{said}");
+
+    let tmp = tempfile::tempdir().unwrap();
+    let broken = tmp.path().join("broken.bvh");
+    let text = std::fs::read_to_string(&walk).unwrap();
+    std::fs::write(
+        &broken,
+        text.lines().take(30).collect::<Vec<_>>().join("\n"),
+    )
+    .unwrap();
+    let out = ekonte(&[
+        "motion",
+        "import",
+        walk.to_str().unwrap(),
+        broken.to_str().unwrap(),
+        "--db",
+        &db.url,
+    ])
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .output()
+    .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("broken.bvh:30"), "the file and line: {err}");
+    let store = Store::connect(&db.url).await.unwrap();
+    let user = store
+        .create_user(
+            &ekonte_store::domain::Email::try_from("a@example.com".to_string()).unwrap(),
+            &ekonte_store::domain::Name::try_from("A").unwrap(),
+            "h",
+        )
+        .await
+        .unwrap();
+    let p = store
+        .create_project(
+            &user.id,
+            &ekonte_store::domain::Name::try_from("P").unwrap(),
+            ekonte_store::domain::Fps::try_from(24).unwrap(),
+        )
+        .await
+        .unwrap();
+    assert_eq!(
+        store
+            .list_motion_clips(&p.id, 50, None)
+            .await
+            .unwrap()
+            .items
+            .len(),
+        2,
+        "the failed import stored nothing"
+    );
+}
