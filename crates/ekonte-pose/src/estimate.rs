@@ -37,6 +37,17 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 /// χ² gate for a rank-2 innovation at 99 %.
 pub const CHI2_GATE: f64 = 9.21;
+/// χ² gate for a rank-1 innovation at 99 %.
+pub const CHI2_GATE_1: f64 = 6.63;
+
+/// The torso end a child might draw an upper limb from: the neck for arms, the pelvis for legs.
+fn torso_end(part: Part) -> Option<Joint> {
+    match part {
+        Part::UpperArmL | Part::UpperArmR => Some(Joint::Neck),
+        Part::ThighL | Part::ThighR => Some(Joint::Pelvis),
+        _ => None,
+    }
+}
 
 /// Tunable settings of the estimator.
 #[derive(Clone, Debug)]
@@ -734,7 +745,18 @@ impl Estimator {
             let z2 = Matrix2::new(z[(0, 0)], z[(0, 1)], z[(1, 0)], z[(1, 1)]);
             let Some(zi) = z2.try_inverse() else { continue };
             let hv = Vector2::new(h[0], h[1]);
-            let k = hv.dot(&(zi * hv));
+            // A limb drawn from the neck or the pelvis (a child's drawing) does not pass through
+            // the shoulder or hip: gate on its distal end alone (rank 1, χ² 6.63 at 99 %), scaled
+            // to the rank-2 gate so the two compare.
+            let from_centre = torso_end(part).is_some_and(|centre| {
+                let c = cam.project(&joints.get(centre));
+                (a - c).norm() < 0.5 * (a - p1).norm()
+            });
+            let k = if from_centre {
+                h[1] * h[1] / z[(1, 1)].max(1e-12) * (CHI2_GATE / CHI2_GATE_1)
+            } else {
+                hv.dot(&(zi * hv))
+            };
             if k < CHI2_GATE && best.as_ref().is_none_or(|(bk, _)| k < *bk) {
                 best = Some((
                     k,
@@ -1076,8 +1098,8 @@ fn snap_to_ray(
     }
 }
 
-/// The unused unlabelled line that starts nearest the projected proximal joint of `part` (within
-/// 8 % of the figure's extent), oriented from there.
+/// The unused unlabelled line that starts nearest the projected proximal joint of `part` (or, for
+/// an upper limb, the neck or pelvis), within 8 % of the figure's extent, oriented from there.
 fn attached(
     cam: &Camera,
     items: &[Item],
@@ -1088,6 +1110,8 @@ fn attached(
 ) -> Option<Obs> {
     let (prox, _) = part.joints();
     let p1 = cam.project(&joints.get(prox));
+    // An upper limb may also start at the neck or the pelvis (a child's drawing).
+    let centre = torso_end(part).map(|j| cam.project(&joints.get(j)));
     let mut best: Option<(f64, usize, Vector2<f64>, Vector2<f64>)> = None;
     for (i, it) in items.iter().enumerate() {
         let Item::Line(s) = it else { continue };
@@ -1095,7 +1119,7 @@ fn attached(
             continue;
         }
         for (a, b) in [(s.a, s.b), (s.b, s.a)] {
-            let d = (a - p1).norm();
+            let d = centre.map_or((a - p1).norm(), |c| (a - p1).norm().min((a - c).norm()));
             if d < 0.08 * extent && best.as_ref().is_none_or(|x| d < x.0) {
                 best = Some((d, i, a, b));
             }
