@@ -3,7 +3,7 @@
 
 use crate::error::ApiError;
 use crate::extract::UPLOAD_LIMIT;
-use crate::handlers::{accounts, boards, jobs, motion, pose, projects};
+use crate::handlers::{accounts, boards, generate, jobs, motion, pose, projects};
 use crate::AppState;
 use axum::extract::{DefaultBodyLimit, State};
 use axum::http::{HeaderName, Request};
@@ -94,6 +94,10 @@ fn api() -> OpenApiRouter<AppState> {
         .routes(routes!(pose::estimate))
         .routes(routes!(pose::estimate_figure))
         .routes(routes!(pose::flip_limb))
+        .routes(routes!(generate::generate_storyboard, generate::get_motion))
+        .routes(routes!(generate::generate_panel))
+        .routes(routes!(generate::motion_bvh))
+        .routes(routes!(generate::motion_glb))
 }
 
 /// The OpenAPI document, with paths as served (under `/api/v1`).

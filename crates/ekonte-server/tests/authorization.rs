@@ -97,6 +97,11 @@ const TABLE: &[(&str, &str, &str, [u16; 7])] = &[
     ("POST", "/api/v1/pose/estimate?project_id={project}", "sketch", [401, 404, 200, 200, 200, 404, 200]),
     ("POST", "/api/v1/panels/{panel}/figures/{character}/estimate", "{}", [401, 404, 403, 202, 202, 404, 403]),
     ("POST", "/api/v1/panels/{panel}/figures/{character}/flip", r#"{"part":"forearm_l"}"#, [401, 404, 403, 200, 200, 404, 403]),
+    ("POST", "/api/v1/storyboards/{storyboard}/motion", "{}", [401, 404, 403, 202, 202, 404, 403]),
+    ("POST", "/api/v1/panels/{panel}/motion", "{}", [401, 404, 403, 202, 202, 404, 403]),
+    ("GET", "/api/v1/storyboards/{storyboard}/motion", "", [401, 404, 200, 200, 200, 404, 200]),
+    ("GET", "/api/v1/storyboards/{storyboard}/motion/bvh", "", [401, 404, 200, 200, 200, 404, 200]),
+    ("GET", "/api/v1/storyboards/{storyboard}/motion/glb", "", [401, 404, 200, 200, 200, 404, 200]),
 ];
 
 struct People {
@@ -223,7 +228,34 @@ async fn fixture(
     // Building a library costs; only the segment routes need one.
     let segment = if with_segments {
         let cache = ekonte_store::motion::LibraryCache::default();
-        cache.for_project(store, &p.id).await.unwrap();
+        let kit = cache.for_project(store, &p.id).await.unwrap();
+        // A generated motion to read back: the figure standing on the first panel.
+        let board = ekonte_motion::timeline::Storyboard {
+            fps: 24.0,
+            panels: vec![ekonte_motion::timeline::Panel {
+                id: a.id.clone(),
+                duration: 24,
+                tracks: vec![ekonte_motion::timeline::Track {
+                    character: c.id.clone(),
+                    keys: vec![ekonte_motion::timeline::TrackKey {
+                        frame: 0,
+                        joints: rest,
+                    }],
+                    clip: None,
+                }],
+            }],
+        };
+        let motion = ekonte_motion::timeline::generate_storyboard(
+            &board,
+            &kit.index,
+            &Default::default(),
+            &Default::default(),
+        )
+        .unwrap();
+        store
+            .put_generated_motion(&sb.id, None, "job", 1, &motion)
+            .await
+            .unwrap();
         store
             .list_segments(&p.id, None, 1, None)
             .await
@@ -404,7 +436,9 @@ async fn every_route_checks_who_is_asking() {
                     &app.store,
                     &people,
                     n,
-                    path.contains("segments") || path.contains("pose/"),
+                    ["segments", "pose/", "motion"]
+                        .iter()
+                        .any(|k| path.contains(k)),
                 )
                 .await;
                 let mut client = match *who {

@@ -453,3 +453,98 @@ impl LibraryCache {
         self.get(store, BUILTIN).await
     }
 }
+
+/// A stored result of motion generation.
+#[derive(Clone, Debug, Serialize, ToSchema)]
+pub struct GeneratedMotion {
+    pub storyboard_id: String,
+    /// The panel it covers, or none for the whole storyboard.
+    pub panel_id: Option<String>,
+    pub job_id: String,
+    /// The storyboard's revision when it was generated (older than the storyboard's own means
+    /// edits came since).
+    pub revision: i64,
+    pub frames: i64,
+    pub fps: f64,
+    pub created_at: String,
+    /// Every character's motion (`ekonte_motion::timeline::StoryboardMotion`).
+    #[schema(value_type = Object)]
+    pub motion: serde_json::Value,
+}
+
+impl Store {
+    /// Stores (or replaces) the generated motion of a storyboard or one of its panels.
+    pub async fn put_generated_motion(
+        &self,
+        storyboard_id: &str,
+        panel_id: Option<&str>,
+        job_id: &str,
+        revision: i64,
+        motion: &ekonte_motion::timeline::StoryboardMotion,
+    ) -> Result<()> {
+        sqlx::query(
+            "INSERT INTO generated_motions (id, storyboard_id, panel_id, job_id, revision, frames, fps, data, created_at) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9) \
+             ON CONFLICT (storyboard_id, panel_id) DO UPDATE SET job_id = excluded.job_id, revision = excluded.revision, \
+             frames = excluded.frames, fps = excluded.fps, data = excluded.data, created_at = excluded.created_at",
+        )
+        .bind(new_id())
+        .bind(storyboard_id)
+        .bind(panel_id.unwrap_or(""))
+        .bind(job_id)
+        .bind(revision)
+        .bind(motion.frames as i64)
+        .bind(motion.fps)
+        .bind(crate::models::to_json(motion))
+        .bind(now())
+        .execute(self.pool())
+        .await?;
+        Ok(())
+    }
+
+    /// The latest generated motion of a storyboard (or of one of its panels).
+    pub async fn generated_motion(
+        &self,
+        storyboard_id: &str,
+        panel_id: Option<&str>,
+    ) -> Result<GeneratedMotion> {
+        let row = sqlx::query(
+            "SELECT storyboard_id, panel_id, job_id, revision, frames, fps, data, created_at FROM generated_motions \
+             WHERE storyboard_id = $1 AND panel_id = $2",
+        )
+        .bind(storyboard_id)
+        .bind(panel_id.unwrap_or(""))
+        .fetch_optional(self.pool())
+        .await?
+        .ok_or(StoreError::NotFound("generated motion"))?;
+        let panel: String = row.try_get("panel_id")?;
+        let data: String = row.try_get("data")?;
+        Ok(GeneratedMotion {
+            storyboard_id: row.try_get("storyboard_id")?,
+            panel_id: (!panel.is_empty()).then_some(panel),
+            job_id: row.try_get("job_id")?,
+            revision: row.try_get("revision")?,
+            frames: row.try_get("frames")?,
+            fps: row.try_get("fps")?,
+            created_at: row.try_get("created_at")?,
+            motion: crate::models::from_json(&data)?,
+        })
+    }
+
+    /// Every panel of a storyboard in order (all pages).
+    pub async fn all_panels(&self, storyboard_id: &str) -> Result<Vec<crate::models::Panel>> {
+        let mut out = Vec::new();
+        let mut after: Option<String> = None;
+        loop {
+            let page = self
+                .list_panels(storyboard_id, crate::page::MAX_LIMIT, after.as_deref())
+                .await?;
+            after = page.items.last().map(|p| p.position.clone());
+            let more = page.next_cursor.is_some();
+            out.extend(page.items);
+            if !more {
+                return Ok(out);
+            }
+        }
+    }
+}

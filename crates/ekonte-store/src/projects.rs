@@ -164,6 +164,15 @@ impl Store {
         Ok(n > 0)
     }
 
+    /// A project's frame rate (for jobs, which act for the project rather than a member).
+    pub async fn project_fps(&self, project_id: &str) -> Result<i64> {
+        sqlx::query_scalar("SELECT fps FROM projects WHERE id = $1")
+            .bind(project_id)
+            .fetch_optional(self.pool())
+            .await?
+            .ok_or(StoreError::NotFound("project"))
+    }
+
     /// The user's role in a project, or none when they are not a member (or it does not exist).
     pub async fn role(&self, project_id: &str, user_id: &str) -> Result<Option<Role>> {
         let role: Option<String> = sqlx::query_scalar(

@@ -204,6 +204,147 @@ impl JobHandler for PoseEstimate {
     }
 }
 
+/// `motion.generate`: a storyboard's (or one panel's) motion. Each figure's estimated pose is a
+/// key, moved from its panel's camera space into the world; each character's timeline bar on a
+/// panel says when its move starts and ends; the gaps are filled from the project's library and
+/// the result stored (replacing the previous one). Payload: `{"storyboard_id", "panel_id"?}`.
+pub struct MotionGenerate {
+    pub libraries: LibraryCache,
+}
+
+#[derive(Deserialize)]
+struct GeneratePayload {
+    storyboard_id: String,
+    #[serde(default)]
+    panel_id: Option<String>,
+}
+
+/// A pose seen from a panel camera, in world space: p_world = R p_camera + position.
+fn camera_to_world(
+    joints: &ekonte_motion::JointPositions,
+    camera: &ekonte_store::domain::Camera,
+) -> ekonte_motion::JointPositions {
+    use nalgebra::{Quaternion, UnitQuaternion, Vector3};
+    let [x, y, z, w] = camera.orientation;
+    let r = UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z));
+    let t = Vector3::from(camera.position);
+    ekonte_motion::JointPositions(joints.0.map(|p| r * p + t))
+}
+
+impl JobHandler for MotionGenerate {
+    fn run(&self, ctx: JobContext) -> BoxFuture<'static, Result<serde_json::Value, JobError>> {
+        let libraries = self.libraries.clone();
+        Box::pin(async move {
+            use ekonte_motion::timeline;
+            let p: GeneratePayload = serde_json::from_value(ctx.job.payload.clone())
+                .map_err(|e| JobError::Permanent(format!("bad motion.generate payload: {e}")))?;
+            let sb = ctx.store.storyboard(&p.storyboard_id).await?;
+            let fps = ctx.store.project_fps(&sb.project_id).await?;
+            let mut panels = ctx.store.all_panels(&sb.id).await?;
+            if let Some(only) = &p.panel_id {
+                panels.retain(|x| &x.id == only);
+                if panels.is_empty() {
+                    return Err(JobError::Permanent(format!(
+                        "panel {only} is not in this storyboard"
+                    )));
+                }
+            }
+            ctx.progress(0.1, "collecting key poses and timelines");
+            let mut board = timeline::Storyboard {
+                fps: fps as f64,
+                panels: Vec::new(),
+            };
+            let mut keys = 0;
+            for panel in &panels {
+                let figures = ctx.store.list_figures(&panel.id).await?;
+                let clips = ctx.store.list_clips(&panel.id).await?;
+                let duration = panel.duration_frames.clamp(1, u32::MAX as i64) as u32;
+                let mut tracks = Vec::new();
+                for f in figures {
+                    let Some(joints) = f
+                        .pose
+                        .as_ref()
+                        .and_then(|pose| serde_json::from_value(pose["joints"].clone()).ok())
+                    else {
+                        continue;
+                    };
+                    let clip = clips
+                        .iter()
+                        .find(|c| c.character_id == f.character_id)
+                        .and_then(|c| {
+                            let start = c.start_frame.max(0) as u32;
+                            let end = (c.end_frame.max(0) as u32).min(duration.saturating_sub(1));
+                            (start < end).then_some(timeline::TimelineClip {
+                                start,
+                                end,
+                                variation: None,
+                            })
+                        });
+                    tracks.push(timeline::Track {
+                        character: f.character_id.clone(),
+                        keys: vec![timeline::TrackKey {
+                            frame: 0,
+                            joints: camera_to_world(&joints, &panel.camera),
+                        }],
+                        clip,
+                    });
+                    keys += 1;
+                }
+                board.panels.push(timeline::Panel {
+                    id: panel.id.clone(),
+                    duration,
+                    tracks,
+                });
+            }
+            if keys == 0 {
+                return Err(JobError::Permanent(
+                    "no panel has an estimated pose yet: draw the characters first".into(),
+                ));
+            }
+            ctx.progress(0.3, "loading the motion library");
+            let kit = libraries.for_project(&ctx.store, &sb.project_id).await?;
+            ctx.progress(0.5, "generating");
+            let motion = tokio::task::spawn_blocking(move || {
+                timeline::generate_storyboard(
+                    &board,
+                    &kit.index,
+                    &Default::default(),
+                    &Default::default(),
+                )
+            })
+            .await
+            .map_err(|e| JobError::Retry(format!("generation stopped: {e}")))?
+            .map_err(|e| JobError::Permanent(e.to_string()))?;
+            ctx.store
+                .put_generated_motion(
+                    &sb.id,
+                    p.panel_id.as_deref(),
+                    &ctx.job.id,
+                    sb.revision,
+                    &motion,
+                )
+                .await?;
+            let gaps: Vec<_> = motion
+                .characters
+                .iter()
+                .flat_map(|c| {
+                    c.motion
+                        .gaps
+                        .iter()
+                        .map(|g| serde_json::to_value(g).unwrap_or_default())
+                })
+                .collect();
+            Ok(serde_json::json!({
+                "frames": motion.frames,
+                "fps": motion.fps,
+                "characters": motion.characters.len(),
+                "keys": keys,
+                "gaps": gaps,
+            }))
+        })
+    }
+}
+
 /// Every kind this build knows.
 pub fn registry(libraries: LibraryCache) -> Registry {
     let mut r = Registry::new();
@@ -214,6 +355,15 @@ pub fn registry(libraries: LibraryCache) -> Registry {
             libraries: libraries.clone(),
         }),
     );
-    r.insert("pose.estimate".into(), Arc::new(PoseEstimate { libraries }));
+    r.insert(
+        "pose.estimate".into(),
+        Arc::new(PoseEstimate {
+            libraries: libraries.clone(),
+        }),
+    );
+    r.insert(
+        "motion.generate".into(),
+        Arc::new(MotionGenerate { libraries }),
+    );
     r
 }

@@ -2,6 +2,7 @@
 
 pub mod accounts;
 pub mod boards;
+pub mod generate;
 pub mod jobs;
 pub mod motion;
 pub mod pose;
