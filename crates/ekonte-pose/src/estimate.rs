@@ -93,7 +93,7 @@ impl Default for EstimatorConfig {
             torso_rotation_sd: 0.3,
             iterations: 4,
             library_scale: 0.07,
-            fit_sigma: 0.03,
+            fit_sigma: 0.015,
             max_alternatives: 5,
             refined_readings: 4,
             depth_searched: 2,
