@@ -3,7 +3,9 @@
 
 use crate::error::ApiError;
 use crate::extract::UPLOAD_LIMIT;
-use crate::handlers::{accounts, boards, generate, jobs, motion, pose, projects};
+use crate::handlers::{
+    accounts, boards, generate, jobs, messages, motion, pose, progress, projects,
+};
 use crate::AppState;
 use axum::extract::{DefaultBodyLimit, State};
 use axum::http::{HeaderName, Request};
@@ -21,7 +23,7 @@ use utoipa_axum::routes;
     info(title = "ekonte", description = "Storyboards whose stick figures come alive: the REST API."),
     tags(
         (name = "accounts"), (name = "projects"), (name = "characters"), (name = "statuses"),
-        (name = "storyboards"), (name = "panels"), (name = "figures"), (name = "timeline"), (name = "jobs"), (name = "motion"), (name = "pose")
+        (name = "storyboards"), (name = "panels"), (name = "figures"), (name = "timeline"), (name = "jobs"), (name = "motion"), (name = "pose"), (name = "progress"), (name = "messages")
     )
 )]
 struct ApiDoc;
@@ -98,6 +100,21 @@ fn api() -> OpenApiRouter<AppState> {
         .routes(routes!(generate::generate_panel))
         .routes(routes!(generate::motion_bvh))
         .routes(routes!(generate::motion_glb))
+        .routes(routes!(progress::panel_progress))
+        .routes(routes!(progress::storyboard_progress))
+        .routes(routes!(messages::list_messages, messages::create_message))
+        .routes(routes!(
+            messages::get_message,
+            messages::edit_message,
+            messages::delete_message
+        ))
+        .routes(routes!(messages::resolve_thread))
+        .routes(routes!(messages::reopen_thread))
+        .routes(routes!(messages::mail_message))
+        .routes(routes!(messages::list_outbox))
+        .routes(routes!(messages::list_notifications))
+        .routes(routes!(messages::unread_count))
+        .routes(routes!(messages::mark_read))
 }
 
 /// The OpenAPI document, with paths as served (under `/api/v1`).

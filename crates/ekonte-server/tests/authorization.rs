@@ -30,7 +30,7 @@ const PRINCIPALS: [&str; 7] = [
 /// One row: method, path template, body template, expected status per principal (in PRINCIPALS
 /// order). Templates use {project}, {storyboard}, {panel}, {panel2}, {character}, {clip},
 /// {status}, {wip}, {member}, {outsider_email}, {token}, {job}, {motion_clip},
-/// {segment}, {unique}; the body `multipart` uploads a small BVH file.
+/// {segment}, {unique}, {message}; the body `multipart` uploads a small BVH file.
 #[rustfmt::skip]
 const TABLE: &[(&str, &str, &str, [u16; 7])] = &[
     ("POST", "/api/v1/auth/register", r#"{"email":"new{unique}@example.com","name":"N","password":"password123"}"#, [201, 201, 201, 201, 201, 201, 201]),
@@ -102,6 +102,20 @@ const TABLE: &[(&str, &str, &str, [u16; 7])] = &[
     ("GET", "/api/v1/storyboards/{storyboard}/motion", "", [401, 404, 200, 200, 200, 404, 200]),
     ("GET", "/api/v1/storyboards/{storyboard}/motion/bvh", "", [401, 404, 200, 200, 200, 404, 200]),
     ("GET", "/api/v1/storyboards/{storyboard}/motion/glb", "", [401, 404, 200, 200, 200, 404, 200]),
+    ("GET", "/api/v1/panels/{panel}/progress", "", [401, 404, 200, 200, 200, 404, 200]),
+    ("GET", "/api/v1/storyboards/{storyboard}/progress", "", [401, 404, 200, 200, 200, 404, 200]),
+    ("GET", "/api/v1/storyboards/{storyboard}/messages", "", [401, 404, 200, 200, 200, 404, 200]),
+    ("POST", "/api/v1/storyboards/{storyboard}/messages", r#"{"body":"Hi @Editor","panel_id":"{panel}","annotation":[{"points":[[1,2],[3,4]]}]}"#, [401, 404, 403, 201, 201, 404, 403]),
+    ("GET", "/api/v1/messages/{message}", "", [401, 404, 200, 200, 200, 404, 200]),
+    ("PATCH", "/api/v1/messages/{message}", r#"{"body":"Edited"}"#, [401, 404, 403, 403, 200, 404, 403]),
+    ("DELETE", "/api/v1/messages/{message}", "", [401, 404, 403, 403, 204, 404, 403]),
+    ("POST", "/api/v1/messages/{message}/resolve", "{}", [401, 404, 403, 200, 200, 404, 403]),
+    ("POST", "/api/v1/messages/{message}/reopen", "{}", [401, 404, 403, 200, 200, 404, 403]),
+    ("POST", "/api/v1/messages/{message}/mail", r#"{"to":["{member}"]}"#, [401, 404, 403, 202, 202, 404, 403]),
+    ("GET", "/api/v1/projects/{project}/outbox", "", [401, 404, 200, 200, 200, 404, 200]),
+    ("GET", "/api/v1/notifications", "", [401, 200, 200, 200, 200, 403, 403]),
+    ("GET", "/api/v1/notifications/unread-count", "", [401, 200, 200, 200, 200, 403, 403]),
+    ("POST", "/api/v1/notifications/read", "{}", [401, 200, 200, 200, 200, 403, 403]),
 ];
 
 struct People {
@@ -266,6 +280,20 @@ async fn fixture(
     } else {
         "none".to_string()
     };
+    // A message by the owner on the first panel (only its author may edit or delete it).
+    let (message, _) = store
+        .create_message(
+            &sb.id,
+            &owner,
+            &ekonte_store::messages::NewMessage {
+                panel_id: Some(a.id.clone()),
+                body: "Look here".into(),
+                annotation: json!([]),
+                ..Default::default()
+            },
+        )
+        .await
+        .unwrap();
     let read_secret = format!("read-{n}-{}", p.id);
     store
         .create_token(
@@ -293,6 +321,7 @@ async fn fixture(
         ("motion_clip", stored[0].id.clone()),
         ("segment", segment),
         ("unique", n.to_string()),
+        ("message", message.id),
     ]);
     (vars, people.owner.with_auth(Auth::Bearer(read_secret)))
 }

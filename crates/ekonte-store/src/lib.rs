@@ -11,9 +11,11 @@ pub mod domain;
 mod error;
 pub mod fractional;
 pub mod jobs;
+pub mod messages;
 pub mod models;
 pub mod motion;
 pub mod page;
+pub mod progress;
 pub mod projects;
 pub mod testing;
 

@@ -345,9 +345,139 @@ impl JobHandler for MotionGenerate {
     }
 }
 
-/// Every kind this build knows.
+/// `mail.send`: sends one outbox mail over SMTP, with a PNG of the message's panel (its figures
+/// and the message's annotation) when the message is anchored to one. Payload: `{"outbox_id"}`.
+///
+/// Never twice: the row is sent only while it is `queued`, and marked `sent` right after the
+/// SMTP server accepted it, here, before anything else. What remains is the window between the
+/// server's acceptance and that update's commit: a crash (or a lost database) there leaves the
+/// row queued and the job's lease lapses, so the mail goes out again — with the same Message-ID
+/// (derived from the outbox id), which lets mail clients and the recipient's server drop it as a
+/// duplicate. While the SMTP server is unreachable the job fails with a retry and the worker's
+/// backoff spaces the attempts; after the last one the row is marked `failed`.
+pub struct MailSend {
+    /// Where to send; none leaves the mail in the outbox (the job fails saying so).
+    pub mail: Option<crate::mail::MailConfig>,
+}
+
+#[derive(Deserialize)]
+struct MailPayload {
+    outbox_id: String,
+}
+
+/// Size of the panel picture in mail: half the drawing space.
+const MAIL_PNG_SIZE: (u32, u32) = (640, 360);
+
+/// The PNG of a message's panel, or none when the message has no panel.
+async fn message_png(
+    store: &ekonte_store::Store,
+    message_id: &str,
+) -> Result<Option<Vec<u8>>, JobError> {
+    use ekonte_pose::sketch::StrokeJson;
+    use ekonte_store::boards::{CANVAS_HEIGHT, CANVAS_WIDTH};
+    let message = store.message(message_id).await?;
+    let Some(panel_id) = &message.panel_id else {
+        return Ok(None);
+    };
+    let mut figures = Vec::new();
+    for f in store.list_figures(panel_id).await? {
+        let strokes: Vec<StrokeJson> =
+            serde_json::from_value(f.strokes.clone()).unwrap_or_default();
+        let color = store
+            .character(&f.character_id)
+            .await
+            .map(|c| c.color)
+            .unwrap_or_default();
+        figures.push((strokes, color));
+    }
+    let annotation: Vec<StrokeJson> =
+        serde_json::from_value(message.annotation.clone()).unwrap_or_default();
+    let png = tokio::task::spawn_blocking(move || {
+        crate::raster::render_panel(
+            &figures,
+            &annotation,
+            (CANVAS_WIDTH, CANVAS_HEIGHT),
+            MAIL_PNG_SIZE,
+        )
+    })
+    .await
+    .map_err(|e| JobError::Retry(format!("rendering stopped: {e}")))?
+    .map_err(|e| JobError::Permanent(format!("cannot render the panel: {e}")))?;
+    Ok(Some(png))
+}
+
+impl JobHandler for MailSend {
+    fn run(&self, ctx: JobContext) -> BoxFuture<'static, Result<serde_json::Value, JobError>> {
+        let config = self.mail.clone();
+        Box::pin(async move {
+            use crate::mail::SendError;
+            let p: MailPayload = serde_json::from_value(ctx.job.payload.clone())
+                .map_err(|e| JobError::Permanent(format!("bad mail.send payload: {e}")))?;
+            let Some(config) = config else {
+                return Err(JobError::Permanent(
+                    "this worker has no SMTP server (--smtp); the mail stays in the outbox".into(),
+                ));
+            };
+            let Some(row) = ctx.store.begin_mail_attempt(&p.outbox_id).await? else {
+                let row = ctx.store.outbox_mail(&p.outbox_id).await?;
+                return Ok(
+                    serde_json::json!({"skipped": format!("the mail is already {}", row.state)}),
+                );
+            };
+            let png = match &row.message_id {
+                Some(m) => message_png(&ctx.store, m).await?,
+                None => None,
+            };
+            let last_try = ctx.job.attempts >= ctx.job.max_attempts;
+            let outcome = match crate::mail::build(&config, &row, png) {
+                Ok(message) => crate::mail::send(&config, message).await,
+                Err(e) => Err(e),
+            };
+            match outcome {
+                Ok(()) => {
+                    // Recorded at once: this is the only place that decides the mail went out.
+                    let mut recorded = ctx.store.mark_mail_sent(&row.id).await;
+                    for _ in 0..5 {
+                        if recorded.is_ok() {
+                            break;
+                        }
+                        tokio::time::sleep(std::time::Duration::from_millis(200)).await;
+                        recorded = ctx.store.mark_mail_sent(&row.id).await;
+                    }
+                    if let Err(e) = recorded {
+                        // Succeeding without the record keeps the job from sending it again;
+                        // the row stays `queued` for a person to look at.
+                        tracing::error!(error = %e, outbox = %row.id, "mail sent but not recorded as sent");
+                    }
+                    Ok(
+                        serde_json::json!({"sent": row.id, "to": row.to_email, "message_id": row.smtp_message_id}),
+                    )
+                }
+                Err(SendError::Transient(m)) if !last_try => {
+                    ctx.store.note_mail_error(&row.id, &m, false).await?;
+                    Err(JobError::Retry(m))
+                }
+                Err(SendError::Transient(m) | SendError::Permanent(m)) => {
+                    ctx.store.note_mail_error(&row.id, &m, true).await?;
+                    Err(JobError::Permanent(m))
+                }
+            }
+        })
+    }
+}
+
+/// Every kind this build knows, with no SMTP server (mail stays in the outbox).
 pub fn registry(libraries: LibraryCache) -> Registry {
+    registry_with_mail(libraries, None)
+}
+
+/// Every kind this build knows, sending mail through `mail` when given.
+pub fn registry_with_mail(
+    libraries: LibraryCache,
+    mail: Option<crate::mail::MailConfig>,
+) -> Registry {
     let mut r = Registry::new();
+    r.insert("mail.send".into(), Arc::new(MailSend { mail }));
     r.insert("noop".into(), Arc::new(Noop));
     r.insert(
         "motion.import".into(),

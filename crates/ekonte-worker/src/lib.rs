@@ -6,6 +6,8 @@
 //! lease renewals and HTTP.
 
 pub mod kinds;
+pub mod mail;
+pub mod raster;
 
 use ekonte_store::jobs::{Job, JobState};
 use ekonte_store::Store;
@@ -344,9 +346,28 @@ pub struct WorkerSettings {
     /// Milliseconds between polls of an empty queue.
     #[arg(long, env = "EKONTE_JOB_POLL_MS", default_value_t = 250)]
     pub poll_ms: u64,
+    /// The From address of ekonte's mail (the SMTP server itself is `--smtp`).
+    #[arg(
+        long,
+        env = "EKONTE_MAIL_FROM",
+        default_value = "ekonte <ekonte@localhost>"
+    )]
+    pub mail_from: String,
+    /// Seconds to wait for the SMTP server before an attempt counts as failed (and is retried).
+    #[arg(long, env = "EKONTE_SMTP_TIMEOUT_SECS", default_value_t = 20)]
+    pub smtp_timeout_secs: u64,
 }
 
 impl WorkerSettings {
+    /// How this worker sends mail through the SMTP server `smtp` (`--smtp`), if one is set.
+    pub fn mail(&self, smtp: Option<&str>) -> Option<mail::MailConfig> {
+        smtp.filter(|s| !s.is_empty()).map(|url| mail::MailConfig {
+            smtp_url: url.to_string(),
+            from: self.mail_from.clone(),
+            timeout: Duration::from_secs(self.smtp_timeout_secs.clamp(1, 600)),
+        })
+    }
+
     /// The pool configuration, or none when workers are disabled.
     pub fn config(&self) -> Option<WorkerConfig> {
         let default = WorkerConfig::default();

@@ -28,6 +28,9 @@ pub struct WorkerArgs {
         default_value = "sqlite://ekonte.db"
     )]
     pub database_url: String,
+    /// SMTP server for mail (as for `serve`); without it mail jobs leave mail in the outbox.
+    #[arg(long, env = "EKONTE_SMTP_URL")]
+    pub smtp: Option<String>,
     #[command(flatten)]
     pub jobs: WorkerSettings,
 }
@@ -57,7 +60,7 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
         let pool = args
             .jobs
             .config()
-            .map(|c| Pool::start(store.clone(), ekonte_worker::kinds::registry(libraries.clone()), c));
+            .map(|c| Pool::start(store.clone(), ekonte_worker::kinds::registry_with_mail(libraries.clone(), args.jobs.mail(settings.smtp.as_deref())), c));
         tracing::info!(%addr, db = %ekonte_store::redact(&settings.database_url), workers = ?args.jobs.workers, "ekonte is serving");
         // Said on stdout too, so scripts and tests that start the binary can find the port.
         println!("listening on http://{addr}");
@@ -80,7 +83,7 @@ pub fn worker(args: WorkerArgs) -> anyhow::Result<()> {
         let store = open(&args.database_url).await?;
         let mut config = args.jobs.config().context("--workers 0 leaves nothing to run")?;
         config.concurrency = config.concurrency.max(1);
-        let pool = Pool::start(store.clone(), ekonte_worker::kinds::registry(LibraryCache::default()), config);
+        let pool = Pool::start(store.clone(), ekonte_worker::kinds::registry_with_mail(LibraryCache::default(), args.jobs.mail(args.smtp.as_deref())), config);
         tracing::info!(worker = %pool.worker_id, db = %ekonte_store::redact(&args.database_url), "worker running");
         println!("worker {} running", pool.worker_id);
         shutdown_signal().await;

@@ -4,8 +4,10 @@ pub mod accounts;
 pub mod boards;
 pub mod generate;
 pub mod jobs;
+pub mod messages;
 pub mod motion;
 pub mod pose;
+pub mod progress;
 pub mod projects;
 
 use crate::error::ApiError;

@@ -27,6 +27,11 @@ impl Drop for TestApp {
 
 /// Starts the real router on an ephemeral port against `url`.
 pub async fn spawn_app(backend: &'static str, url: &str) -> TestApp {
+    spawn_app_with(backend, url, ServeSettings::for_database(url)).await
+}
+
+/// Starts the real router with the given settings (e.g. an SMTP server for mail).
+pub async fn spawn_app_with(backend: &'static str, url: &str, settings: ServeSettings) -> TestApp {
     let store = Store::connect(url)
         .await
         .unwrap_or_else(|e| panic!("{backend}: {e}"));
@@ -35,8 +40,7 @@ pub async fn spawn_app(backend: &'static str, url: &str) -> TestApp {
         .expect("bind");
     let addr = listener.local_addr().expect("addr");
     let libraries = ekonte_store::motion::LibraryCache::default();
-    let state = AppState::new(store.clone(), ServeSettings::for_database(url))
-        .with_libraries(libraries.clone());
+    let state = AppState::new(store.clone(), settings).with_libraries(libraries.clone());
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     tokio::spawn(async move {
         let _ = ekonte_server::serve(listener, state, async move {
