@@ -4,6 +4,7 @@ pub mod auth;
 pub mod error;
 pub mod extract;
 mod handlers;
+pub mod live;
 pub mod router;
 pub mod settings;
 
@@ -25,6 +26,8 @@ pub struct AppState {
     pub job_waker: Arc<tokio::sync::Notify>,
     /// Built motion libraries, shared with this process's workers.
     pub libraries: LibraryCache,
+    /// This process's open live storyboards.
+    pub hub: Arc<live::Hub>,
 }
 
 impl AppState {
@@ -35,6 +38,7 @@ impl AppState {
             login_throttle: Default::default(),
             job_waker: Default::default(),
             libraries: Default::default(),
+            hub: Default::default(),
         }
     }
 

@@ -100,6 +100,7 @@ fn api() -> OpenApiRouter<AppState> {
         .routes(routes!(generate::generate_panel))
         .routes(routes!(generate::motion_bvh))
         .routes(routes!(generate::motion_glb))
+        .routes(routes!(crate::live::live))
         .routes(routes!(progress::panel_progress))
         .routes(routes!(progress::storyboard_progress))
         .routes(routes!(messages::list_messages, messages::create_message))

@@ -102,6 +102,7 @@ const TABLE: &[(&str, &str, &str, [u16; 7])] = &[
     ("GET", "/api/v1/storyboards/{storyboard}/motion", "", [401, 404, 200, 200, 200, 404, 200]),
     ("GET", "/api/v1/storyboards/{storyboard}/motion/bvh", "", [401, 404, 200, 200, 200, 404, 200]),
     ("GET", "/api/v1/storyboards/{storyboard}/motion/glb", "", [401, 404, 200, 200, 200, 404, 200]),
+    ("GET", "/api/v1/storyboards/{storyboard}/live", "", [401, 404, 426, 426, 426, 404, 426]),
     ("GET", "/api/v1/panels/{panel}/progress", "", [401, 404, 200, 200, 200, 404, 200]),
     ("GET", "/api/v1/storyboards/{storyboard}/progress", "", [401, 404, 200, 200, 200, 404, 200]),
     ("GET", "/api/v1/storyboards/{storyboard}/messages", "", [401, 404, 200, 200, 200, 404, 200]),

@@ -6,6 +6,7 @@ use crate::domain::{Amount, Camera, DurationFrames, Frame, LongText, Speed, Titl
 use crate::error::on_unique;
 use crate::fractional;
 use crate::models::{from_json, to_json, Figure, Panel, StatusChange, Storyboard, TimelineClip};
+use crate::oplog::Event;
 use crate::{new_id, now, Page, Result, Store, StoreError};
 use sqlx::any::AnyRow;
 use sqlx::Row;
@@ -120,18 +121,6 @@ fn clip_from_row(row: &AnyRow) -> Result<TimelineClip> {
 
 type Tx<'a> = sqlx::Transaction<'a, sqlx::Any>;
 
-/// Raises a storyboard's revision; returns the new one.
-async fn bump(tx: &mut Tx<'_>, storyboard_id: &str) -> Result<i64> {
-    let rev: Option<i64> = sqlx::query_scalar(
-        "UPDATE storyboards SET revision = revision + 1, updated_at = $1 WHERE id = $2 RETURNING revision",
-    )
-    .bind(now())
-    .bind(storyboard_id)
-    .fetch_optional(&mut **tx)
-    .await?;
-    rev.ok_or(StoreError::NotFound("storyboard"))
-}
-
 async fn panel_storyboard(tx: &mut Tx<'_>, panel_id: &str) -> Result<String> {
     let sb: Option<String> = sqlx::query_scalar("SELECT storyboard_id FROM panels WHERE id = $1")
         .bind(panel_id)
@@ -228,7 +217,7 @@ impl Store {
             .bind(id)
             .execute(&mut *tx)
             .await?;
-        bump(&mut tx, id).await?;
+        self.bump(&mut tx, id, Event::storyboard()).await?;
         tx.commit().await?;
         self.storyboard(id).await
     }
@@ -325,7 +314,7 @@ impl Store {
             .map_err(on_unique("panel position taken"));
             match inserted {
                 Ok(_) => {
-                    bump(&mut tx, storyboard_id).await?;
+                    self.bump(&mut tx, storyboard_id, Event::panel(&id)).await?;
                     tx.commit().await?;
                     return self.panel(&id).await;
                 }
@@ -402,7 +391,8 @@ impl Store {
         if done.rows_affected() == 0 {
             return Err(StoreError::NotFound("panel"));
         }
-        bump(&mut tx, &p.storyboard_id).await?;
+        self.bump(&mut tx, &p.storyboard_id, Event::panel(id))
+            .await?;
         tx.commit().await?;
         self.panel(id).await
     }
@@ -428,7 +418,8 @@ impl Store {
                     .map_err(on_unique("panel position taken"));
             match moved {
                 Ok(_) => {
-                    bump(&mut tx, &p.storyboard_id).await?;
+                    self.bump(&mut tx, &p.storyboard_id, Event::panel(id))
+                        .await?;
                     tx.commit().await?;
                     return self.panel(id).await;
                 }
@@ -448,7 +439,7 @@ impl Store {
             .bind(id)
             .execute(&mut *tx)
             .await?;
-        bump(&mut tx, &sb).await?;
+        self.bump(&mut tx, &sb, Event::panel(id).deleted()).await?;
         tx.commit().await?;
         Ok(())
     }
@@ -499,7 +490,8 @@ impl Store {
         .bind(&change.created_at)
         .execute(&mut *tx)
         .await?;
-        bump(&mut tx, &p.storyboard_id).await?;
+        self.bump(&mut tx, &p.storyboard_id, Event::panel(panel_id))
+            .await?;
         tx.commit().await?;
         Ok(change)
     }
@@ -553,7 +545,12 @@ impl Store {
         .bind(&at)
         .execute(&mut *tx)
         .await?;
-        bump(&mut tx, &p.storyboard_id).await?;
+        self.bump(
+            &mut tx,
+            &p.storyboard_id,
+            Event::figure(panel_id, character_id),
+        )
+        .await?;
         tx.commit().await?;
         self.figure(panel_id, character_id).await
     }
@@ -603,7 +600,8 @@ impl Store {
         if done.rows_affected() == 0 {
             return Err(StoreError::NotFound("figure"));
         }
-        bump(&mut tx, &sb).await?;
+        self.bump(&mut tx, &sb, Event::figure(panel_id, character_id))
+            .await?;
         tx.commit().await?;
         self.figure(panel_id, character_id).await
     }
@@ -644,7 +642,8 @@ impl Store {
         .bind(character_id)
         .execute(&mut *tx)
         .await?;
-        bump(&mut tx, &sb).await?;
+        self.bump(&mut tx, &sb, Event::figure(panel_id, character_id))
+            .await?;
         tx.commit().await?;
         Ok(true)
     }
@@ -668,7 +667,8 @@ impl Store {
         if done.rows_affected() == 0 {
             return Err(StoreError::NotFound("figure"));
         }
-        bump(&mut tx, &sb).await?;
+        self.bump(&mut tx, &sb, Event::figure(panel_id, character_id))
+            .await?;
         tx.commit().await?;
         self.figure(panel_id, character_id).await
     }
@@ -698,7 +698,8 @@ impl Store {
             .bind(&f.id)
             .execute(&mut *tx)
             .await?;
-        bump(&mut tx, &sb).await?;
+        self.bump(&mut tx, &sb, Event::figure(panel_id, character_id))
+            .await?;
         tx.commit().await?;
         self.figure(panel_id, character_id).await
     }
@@ -714,7 +715,12 @@ impl Store {
         if done.rows_affected() == 0 {
             return Err(StoreError::NotFound("figure"));
         }
-        bump(&mut tx, &sb).await?;
+        self.bump(
+            &mut tx,
+            &sb,
+            Event::figure(panel_id, character_id).deleted(),
+        )
+        .await?;
         tx.commit().await?;
         Ok(())
     }
@@ -767,7 +773,8 @@ impl Store {
         .bind(&at)
         .execute(&mut *tx)
         .await?;
-        bump(&mut tx, &p.storyboard_id).await?;
+        self.bump(&mut tx, &p.storyboard_id, Event::clip(&id, panel_id))
+            .await?;
         tx.commit().await?;
         self.clip(&id).await
     }
@@ -813,7 +820,8 @@ impl Store {
         .bind(id)
         .execute(&mut *tx)
         .await?;
-        bump(&mut tx, &p.storyboard_id).await?;
+        self.bump(&mut tx, &p.storyboard_id, Event::clip(id, &c.panel_id))
+            .await?;
         tx.commit().await?;
         self.clip(id).await
     }
@@ -826,7 +834,8 @@ impl Store {
             .bind(id)
             .execute(&mut *tx)
             .await?;
-        bump(&mut tx, &sb).await?;
+        self.bump(&mut tx, &sb, Event::clip(id, &c.panel_id).deleted())
+            .await?;
         tx.commit().await?;
         Ok(())
     }

@@ -14,6 +14,7 @@ pub mod jobs;
 pub mod messages;
 pub mod models;
 pub mod motion;
+pub mod oplog;
 pub mod page;
 pub mod progress;
 pub mod projects;
@@ -42,6 +43,8 @@ pub enum Backend {
 pub struct Store {
     pool: AnyPool,
     backend: Backend,
+    /// Who the changes made through this handle come from (a live client), for the operation log.
+    origin: Option<std::sync::Arc<oplog::Origin>>,
 }
 
 impl Store {
@@ -103,7 +106,11 @@ impl Store {
             Backend::Sqlite => SQLITE_MIGRATIONS.run(&pool).await?,
             Backend::Postgres => POSTGRES_MIGRATIONS.run(&pool).await?,
         }
-        Ok(Store { pool, backend })
+        Ok(Store {
+            pool,
+            backend,
+            origin: None,
+        })
     }
 
     pub fn backend(&self) -> Backend {

@@ -52,6 +52,16 @@ pub enum MotionCommand {
         #[arg(long, conflicts_with_all = ["start", "end"])]
         segment: Option<usize>,
     },
+    /// Fill the frames between key poses (the contract's keys JSON) with motion from a library,
+    /// and print the in-between JSON or canonical BVH.
+    Inbetween {
+        keys: PathBuf,
+        /// BVH files or folders to build the library from, or `builtin` (the default).
+        #[arg(long, num_args = 1..)]
+        library: Vec<PathBuf>,
+        #[arg(long, value_enum, default_value_t = InbetweenFormat::Json)]
+        format: InbetweenFormat,
+    },
     /// Write the built-in motion library as BVH files, one per clip.
     Builtin {
         /// Folder to write into (created if missing).
@@ -63,8 +73,20 @@ pub enum MotionCommand {
     },
 }
 
+/// Output of `ekonte motion inbetween`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum InbetweenFormat {
+    Json,
+    Bvh,
+}
+
 pub fn run(cmd: MotionCommand) -> anyhow::Result<()> {
     match cmd {
+        MotionCommand::Inbetween {
+            keys,
+            library,
+            format,
+        } => inbetween(&keys, &library, format),
         MotionCommand::Import {
             files,
             database_url,
@@ -181,5 +203,26 @@ fn write_builtin(dir: &Path, seed: u64) -> anyhow::Result<()> {
         clips.len(),
         builtin::FPS
     );
+    Ok(())
+}
+
+fn inbetween(keys: &Path, library: &[PathBuf], format: InbetweenFormat) -> anyhow::Result<()> {
+    use ekonte_motion::inbetween::{inbetween_json, OutputFormat};
+    use ekonte_motion::library::Library;
+    let text = std::fs::read_to_string(keys)
+        .with_context(|| format!("{}: cannot read", keys.display()))?;
+    let builtin = library.is_empty() || (library.len() == 1 && library[0] == Path::new("builtin"));
+    let lib = if builtin {
+        Library::builtin(1)?
+    } else {
+        Library::from_paths(library, KChoice::default(), &SegmentParams::default())?
+    };
+    let format = match format {
+        InbetweenFormat::Json => OutputFormat::Json,
+        InbetweenFormat::Bvh => OutputFormat::Bvh,
+    };
+    let out = inbetween_json(&text, &lib, format)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", keys.display()))?;
+    println!("{out}");
     Ok(())
 }

@@ -1,0 +1,713 @@
+//! Live storyboards: one websocket per open storyboard (`/api/v1/storyboards/{id}/live`).
+//!
+//! A client's edits arrive as operations with ids it chose; each is validated, applied through
+//! the storage API (which orders it with the storyboard's next revision and logs it in the same
+//! transaction) and answered `ack` with that revision, or `reject` with the reason. Pushes come
+//! from the operation log, not from the request that made a change: one task per open storyboard
+//! in each process tails the log and sends every change — the changed row as it is now — to all of
+//! that storyboard's clients. So REST writes, other processes' writes and websocket writes reach
+//! everyone the same way, in revision order. A client that reconnects with `?since=R` receives
+//! every change after R, or a snapshot when the log cannot serve it. The protocol is documented in
+//! `docs/realtime.md`.
+
+use crate::auth::{Caller, Need};
+use crate::error::{ApiError, ApiResult, ErrorBody};
+use crate::extract::{parse_json, ApiQuery};
+use crate::AppState;
+use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
+use axum::extract::{Path, State};
+use axum::response::{IntoResponse, Response};
+use ekonte_store::boards::{ClipFields, Owned, PanelFields, Placement};
+use ekonte_store::domain::{Amount, Camera, DurationFrames, Frame, LongText, Speed, Title};
+use ekonte_store::oplog::{LoggedOp, Origin};
+use ekonte_store::{Store, StoreError};
+use serde::Deserialize;
+use serde_json::{json, Value};
+use std::collections::HashMap;
+use std::sync::atomic::{AtomicI64, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use tokio::sync::{broadcast, Notify};
+
+/// Clients one storyboard accepts in one process.
+pub const MAX_CLIENTS: usize = 200;
+/// Largest message a client may send.
+pub const MAX_MESSAGE_BYTES: usize = 2 * 1024 * 1024;
+/// Operations per second one client may send (a burst of twice that is allowed).
+pub const OPS_PER_SECOND: f64 = 50.0;
+/// How often a storyboard's task looks at the log when nothing woke it (other processes' writes
+/// and REST writes).
+const POLL: Duration = Duration::from_millis(50);
+/// How often a connection re-checks that its member still belongs to the project.
+const RECHECK: Duration = Duration::from_secs(5);
+/// Most changes replayed to a reconnecting client before it gets a snapshot instead.
+const MAX_REPLAY: i64 = 1000;
+
+/// The open storyboards of this process.
+#[derive(Default)]
+pub struct Hub {
+    rooms: Mutex<HashMap<String, Arc<Room>>>,
+}
+
+struct Room {
+    id: String,
+    tx: broadcast::Sender<Arc<String>>,
+    wake: Notify,
+    /// The last revision pushed.
+    pushed: AtomicI64,
+    clients: AtomicUsize,
+    presence: Mutex<HashMap<String, Value>>,
+}
+
+impl Hub {
+    /// The room of a storyboard, starting its log tail if it is not open yet.
+    fn join(
+        self: &Arc<Self>,
+        store: &Store,
+        storyboard_id: &str,
+        revision: i64,
+    ) -> Option<Arc<Room>> {
+        let mut rooms = self.rooms.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(room) = rooms.get(storyboard_id) {
+            if room.clients.load(Ordering::SeqCst) >= MAX_CLIENTS {
+                return None;
+            }
+            room.clients.fetch_add(1, Ordering::SeqCst);
+            return Some(room.clone());
+        }
+        let (tx, _) = broadcast::channel(4096);
+        let room = Arc::new(Room {
+            id: storyboard_id.to_string(),
+            tx,
+            wake: Notify::new(),
+            pushed: AtomicI64::new(revision),
+            clients: AtomicUsize::new(1),
+            presence: Mutex::new(HashMap::new()),
+        });
+        rooms.insert(storyboard_id.to_string(), room.clone());
+        tokio::spawn(tail(self.clone(), store.clone(), room.clone()));
+        Some(room)
+    }
+
+    fn leave(&self, room: &Room, client_id: &str) {
+        room.presence
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .remove(client_id);
+        room.clients.fetch_sub(1, Ordering::SeqCst);
+        broadcast_presence(room);
+    }
+
+    /// Wakes a storyboard's task after a local write, so its change goes out at once.
+    pub fn changed(&self, storyboard_id: &str) {
+        if let Some(room) = self
+            .rooms
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(storyboard_id)
+        {
+            room.wake.notify_one();
+        }
+    }
+}
+
+/// Tails a storyboard's log and pushes each change, until its last client leaves.
+async fn tail(hub: Arc<Hub>, store: Store, room: Arc<Room>) {
+    loop {
+        tokio::select! {
+            _ = room.wake.notified() => {},
+            _ = tokio::time::sleep(POLL) => {},
+        }
+        let after = room.pushed.load(Ordering::SeqCst);
+        match store.ops_after(&room.id, after, 500).await {
+            Ok(ops) => {
+                for op in ops {
+                    let msg = change_message(&store, &room.id, &op).await;
+                    let _ = room.tx.send(Arc::new(msg.to_string()));
+                    room.pushed.store(op.revision, Ordering::SeqCst);
+                }
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, storyboard = %room.id, "reading the operation log failed")
+            }
+        }
+        let mut rooms = hub.rooms.lock().unwrap_or_else(|e| e.into_inner());
+        if room.clients.load(Ordering::SeqCst) == 0 {
+            rooms.remove(&room.id);
+            return;
+        }
+    }
+}
+
+/// The push for one logged change: the event and the changed row as it is now (null if gone).
+async fn change_message(store: &Store, storyboard_id: &str, op: &LoggedOp) -> Value {
+    let e = &op.event;
+    let data = if e.deleted {
+        Value::Null
+    } else {
+        let found = match e.entity.as_str() {
+            "storyboard" => store.storyboard(storyboard_id).await.map(|x| json!(x)),
+            "panel" => store.panel(&e.id).await.map(|x| json!(x)),
+            "figure" => match (&e.panel_id, &e.character_id) {
+                (Some(p), Some(c)) => store.figure(p, c).await.map(|x| json!(x)),
+                _ => Ok(Value::Null),
+            },
+            "clip" => store.clip(&e.id).await.map(|x| json!(x)),
+            _ => Ok(Value::Null),
+        };
+        found.unwrap_or(Value::Null)
+    };
+    json!({
+        "type": "change",
+        "revision": op.revision,
+        "event": e,
+        "data": data,
+        "client_id": op.client_id,
+        "op_id": op.op_id,
+        "user_id": op.user_id,
+    })
+}
+
+fn broadcast_presence(room: &Room) {
+    let members: Vec<Value> = room
+        .presence
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .values()
+        .cloned()
+        .collect();
+    let _ = room.tx.send(Arc::new(
+        json!({"type": "presence", "members": members}).to_string(),
+    ));
+}
+
+#[derive(Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct LiveQuery {
+    /// The last revision this client saw: it receives every change after it (or a snapshot).
+    since: Option<i64>,
+}
+
+/// Open the storyboard's live channel (a websocket). See `docs/realtime.md` for the messages.
+#[utoipa::path(get, path = "/storyboards/{storyboard_id}/live", tag = "storyboards", params(("storyboard_id" = String, Path), LiveQuery),
+    responses((status = 101, description = "switching to the websocket protocol"), (status = 404, body = ErrorBody), (status = 426, body = ErrorBody)))]
+pub async fn live(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(id): Path<String>,
+    ApiQuery(q): ApiQuery<LiveQuery>,
+    upgrade: Result<WebSocketUpgrade, axum::extract::ws::rejection::WebSocketUpgradeRejection>,
+) -> ApiResult<Response> {
+    let project = state.store.project_of(Owned::Storyboard(&id)).await?;
+    caller
+        .access(&state, &project, Need::Read)
+        .await
+        .map_err(|e| e.hiding_as("storyboard"))?;
+    let upgrade = upgrade.map_err(|_| ApiError::UpgradeRequired)?;
+    let sb = state.store.storyboard(&id).await?;
+    let room = state
+        .hub
+        .join(&state.store, &id, sb.revision)
+        .ok_or_else(|| ApiError::TooManyRequests {
+            message: format!("this storyboard already has {MAX_CLIENTS} clients connected"),
+            retry_after_secs: 30,
+        })?;
+    Ok(upgrade
+        .max_message_size(MAX_MESSAGE_BYTES)
+        .on_upgrade(move |socket| connection(state, caller, project, room, q.since, socket))
+        .into_response())
+}
+
+/// A token bucket for a client's operations.
+struct Bucket {
+    tokens: f64,
+    last: Instant,
+}
+
+impl Bucket {
+    fn take(&mut self) -> bool {
+        let now = Instant::now();
+        self.tokens = (self.tokens + now.duration_since(self.last).as_secs_f64() * OPS_PER_SECOND)
+            .min(2.0 * OPS_PER_SECOND);
+        self.last = now;
+        if self.tokens >= 1.0 {
+            self.tokens -= 1.0;
+            true
+        } else {
+            false
+        }
+    }
+}
+
+async fn connection(
+    state: AppState,
+    caller: Caller,
+    project: String,
+    room: Arc<Room>,
+    since: Option<i64>,
+    mut socket: WebSocket,
+) {
+    let client_id = ekonte_store::new_id();
+    // Subscribe before reading the catch-up, so nothing falls between the two.
+    let mut rx = room.tx.subscribe();
+    let mut seen = match catch_up(&state.store, &room.id, since, &client_id, &mut socket).await {
+        Ok(rev) => rev,
+        Err(()) => {
+            state.hub.leave(&room, &client_id);
+            return;
+        }
+    };
+    let mut bucket = Bucket {
+        tokens: 2.0 * OPS_PER_SECOND,
+        last: Instant::now(),
+    };
+    let mut recheck = tokio::time::interval(RECHECK);
+    let mut ping = tokio::time::interval(Duration::from_secs(15));
+    loop {
+        tokio::select! {
+            incoming = socket.recv() => {
+                let Some(Ok(msg)) = incoming else { break };
+                let text = match msg {
+                    Message::Text(t) => t.to_string(),
+                    Message::Close(_) => break,
+                    _ => continue,
+                };
+                let reply = handle(&state, &caller, &project, &room, &client_id, &mut bucket, &text).await;
+                if let Some(reply) = reply {
+                    if socket.send(Message::Text(reply.to_string().into())).await.is_err() {
+                        break;
+                    }
+                }
+            }
+            pushed = rx.recv() => {
+                match pushed {
+                    Ok(msg) => {
+                        // Changes already sent in the catch-up are not sent again.
+                        if let Some(rev) = revision_of(&msg) {
+                            if rev <= seen { continue; }
+                            seen = rev;
+                        }
+                        if socket.send(Message::Text(msg.as_str().into())).await.is_err() { break; }
+                    }
+                    Err(broadcast::error::RecvError::Lagged(_)) => {
+                        // Too slow to follow: start again from what it has seen.
+                        match catch_up(&state.store, &room.id, Some(seen), &client_id, &mut socket).await {
+                            Ok(rev) => seen = rev,
+                            Err(()) => break,
+                        }
+                    }
+                    Err(broadcast::error::RecvError::Closed) => break,
+                }
+            }
+            _ = recheck.tick() => {
+                if caller.access(&state, &project, Need::Read).await.is_err() {
+                    let bye = json!({"type": "error", "code": "forbidden", "message": "you are no longer a member of this project"});
+                    let _ = socket.send(Message::Text(bye.to_string().into())).await;
+                    break;
+                }
+            }
+            _ = ping.tick() => {
+                if socket.send(Message::Ping(Vec::new().into())).await.is_err() { break; }
+            }
+        }
+    }
+    state.hub.leave(&room, &client_id);
+}
+
+fn revision_of(msg: &str) -> Option<i64> {
+    if !msg.starts_with("{\"type\":\"change\"") && !msg.contains("\"type\":\"change\"") {
+        return None;
+    }
+    serde_json::from_str::<Value>(msg)
+        .ok()?
+        .get("revision")?
+        .as_i64()
+}
+
+/// Sends `hello` and what the client missed since `since` (or a snapshot); returns the revision
+/// the client is now at.
+async fn catch_up(
+    store: &Store,
+    storyboard_id: &str,
+    since: Option<i64>,
+    client_id: &str,
+    socket: &mut WebSocket,
+) -> Result<i64, ()> {
+    let send = |v: Value| Message::Text(v.to_string().into());
+    let sb = store.storyboard(storyboard_id).await.map_err(|_| ())?;
+    socket
+        .send(send(
+            json!({"type": "hello", "client_id": client_id, "revision": sb.revision}),
+        ))
+        .await
+        .map_err(|_| ())?;
+    let oldest = store.oldest_logged(storyboard_id).await.map_err(|_| ())?;
+    let replayable = match (since, oldest) {
+        (Some(s), _) if s == sb.revision => true,
+        (Some(s), Some(o)) => s >= o - 1 && s < sb.revision && sb.revision - s <= MAX_REPLAY,
+        _ => false,
+    };
+    if replayable {
+        let since = since.unwrap_or(sb.revision);
+        let mut at = since;
+        loop {
+            let ops = store
+                .ops_after(storyboard_id, at, 500)
+                .await
+                .map_err(|_| ())?;
+            if ops.is_empty() {
+                break;
+            }
+            for op in &ops {
+                socket
+                    .send(send(change_message(store, storyboard_id, op).await))
+                    .await
+                    .map_err(|_| ())?;
+                at = op.revision;
+            }
+        }
+        return Ok(at);
+    }
+    let snap = snapshot(store, storyboard_id).await.map_err(|_| ())?;
+    let rev = snap["revision"].as_i64().unwrap_or(0);
+    socket.send(send(snap)).await.map_err(|_| ())?;
+    Ok(rev)
+}
+
+/// The whole storyboard as it is now.
+pub async fn snapshot(store: &Store, storyboard_id: &str) -> Result<Value, StoreError> {
+    // Read the revision first: anything after it arrives as changes, applied on top.
+    let sb = store.storyboard(storyboard_id).await?;
+    let panels = store.all_panels(storyboard_id).await?;
+    let mut figures = Vec::new();
+    let mut clips = Vec::new();
+    for p in &panels {
+        figures.extend(store.list_figures(&p.id).await?);
+        clips.extend(store.list_clips(&p.id).await?);
+    }
+    Ok(
+        json!({"type": "snapshot", "revision": sb.revision, "storyboard": sb, "panels": panels, "figures": figures, "clips": clips}),
+    )
+}
+
+/// A client message.
+#[derive(Deserialize)]
+#[serde(tag = "type", rename_all = "lowercase")]
+enum ClientMessage {
+    Op { op_id: String, op: Value },
+    Presence { panel_id: Option<String> },
+    Ping,
+}
+
+/// Answers one client message (none for presence, which is broadcast instead).
+async fn handle(
+    state: &AppState,
+    caller: &Caller,
+    project: &str,
+    room: &Room,
+    client_id: &str,
+    bucket: &mut Bucket,
+    text: &str,
+) -> Option<Value> {
+    let msg: ClientMessage = match parse_json(text.as_bytes()) {
+        Ok(m) => m,
+        Err(e) => {
+            return Some(json!({"type": "error", "code": "invalid", "message": e.to_string()}))
+        }
+    };
+    match msg {
+        ClientMessage::Ping => Some(json!({"type": "pong"})),
+        ClientMessage::Presence { panel_id } => {
+            let entry =
+                json!({"client_id": client_id, "user_id": caller.user_id, "panel_id": panel_id});
+            room.presence
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .insert(client_id.to_string(), entry);
+            broadcast_presence(room);
+            None
+        }
+        ClientMessage::Op { op_id, op } => {
+            if op_id.is_empty() || op_id.len() > 100 {
+                return Some(
+                    json!({"type": "reject", "op_id": op_id, "code": "invalid", "reason": "op_id must be 1–100 characters"}),
+                );
+            }
+            if !bucket.take() {
+                return Some(
+                    json!({"type": "reject", "op_id": op_id, "code": "rate_limited", "reason": format!("more than {OPS_PER_SECOND} operations per second")}),
+                );
+            }
+            match apply(state, caller, project, &room.id, client_id, &op_id, op).await {
+                Ok(revision) => {
+                    state.hub.changed(&room.id);
+                    Some(json!({"type": "ack", "op_id": op_id, "revision": revision}))
+                }
+                Err(e) => {
+                    let code = match &e {
+                        ApiError::Forbidden(_) => "forbidden",
+                        ApiError::NotFound(_) => "target_deleted",
+                        _ => "invalid",
+                    };
+                    Some(
+                        json!({"type": "reject", "op_id": op_id, "code": code, "reason": e.to_string()}),
+                    )
+                }
+            }
+        }
+    }
+}
+
+/// The operations a client can send (see `docs/realtime.md`).
+#[derive(Deserialize)]
+#[serde(tag = "kind", deny_unknown_fields)]
+enum Op {
+    #[serde(rename = "storyboard.rename")]
+    RenameStoryboard { title: Title },
+    #[serde(rename = "panel.create")]
+    CreatePanel {
+        after: Option<String>,
+        before: Option<String>,
+        duration_frames: Option<DurationFrames>,
+        dialogue: Option<LongText>,
+        action: Option<LongText>,
+        notes: Option<LongText>,
+        camera: Option<Camera>,
+    },
+    #[serde(rename = "panel.move")]
+    MovePanel {
+        id: String,
+        after: Option<String>,
+        before: Option<String>,
+    },
+    #[serde(rename = "panel.update")]
+    UpdatePanel {
+        id: String,
+        duration_frames: Option<DurationFrames>,
+        dialogue: Option<LongText>,
+        action: Option<LongText>,
+        notes: Option<LongText>,
+        camera: Option<Camera>,
+    },
+    #[serde(rename = "panel.delete")]
+    DeletePanel { id: String },
+    #[serde(rename = "panel.status")]
+    SetStatus {
+        panel_id: String,
+        status_id: String,
+        comment: Option<LongText>,
+    },
+    #[serde(rename = "figure.strokes")]
+    Strokes {
+        panel_id: String,
+        character_id: String,
+        strokes: Vec<ekonte_pose::sketch::StrokeJson>,
+    },
+    #[serde(rename = "figure.choose")]
+    Choose {
+        panel_id: String,
+        character_id: String,
+        index: i64,
+    },
+    #[serde(rename = "clip.create")]
+    CreateClip {
+        panel_id: String,
+        character_id: String,
+        start_frame: Frame,
+        end_frame: Frame,
+        speed: Option<Speed>,
+        motion_ref: Option<String>,
+    },
+    #[serde(rename = "clip.update")]
+    UpdateClip {
+        id: String,
+        character_id: String,
+        start_frame: Frame,
+        end_frame: Frame,
+        speed: Option<Speed>,
+        motion_ref: Option<String>,
+    },
+    #[serde(rename = "clip.delete")]
+    DeleteClip { id: String },
+}
+
+/// The row an operation targets must be in this storyboard.
+async fn in_storyboard(store: &Store, storyboard_id: &str, panel_id: &str) -> ApiResult<()> {
+    let p = store.panel(panel_id).await?;
+    if p.storyboard_id != storyboard_id {
+        return Err(ApiError::not_found("panel"));
+    }
+    Ok(())
+}
+
+/// Validates and applies an operation; returns the revision it was committed at. A re-sent
+/// operation (same client and op id) is answered with its first revision.
+async fn apply(
+    state: &AppState,
+    caller: &Caller,
+    project: &str,
+    storyboard_id: &str,
+    client_id: &str,
+    op_id: &str,
+    op: Value,
+) -> ApiResult<i64> {
+    caller.access(state, project, Need::Write).await?;
+    if let Some(rev) = state
+        .store
+        .op_revision(storyboard_id, client_id, op_id)
+        .await?
+    {
+        return Ok(rev);
+    }
+    let op: Op = crate::extract::parse_json(op.to_string().as_bytes())?;
+    let store = state.store.with_origin(Origin {
+        client_id: client_id.into(),
+        op_id: op_id.into(),
+        user_id: caller.user_id.clone(),
+    });
+    let one = |s: Option<Speed>| {
+        s.map_or_else(|| Speed::try_from(1.0).map_err(ApiError::Unprocessable), Ok)
+    };
+    match op {
+        Op::RenameStoryboard { title } => {
+            store.rename_storyboard(storyboard_id, &title).await?;
+        }
+        Op::CreatePanel {
+            after,
+            before,
+            duration_frames,
+            dialogue,
+            action,
+            notes,
+            camera,
+        } => {
+            let fields = PanelFields {
+                duration_frames,
+                dialogue,
+                action,
+                notes,
+                camera,
+            };
+            store
+                .create_panel(storyboard_id, &Placement { after, before }, &fields)
+                .await?;
+        }
+        Op::MovePanel { id, after, before } => {
+            in_storyboard(&store, storyboard_id, &id).await?;
+            store.move_panel(&id, &Placement { after, before }).await?;
+        }
+        Op::UpdatePanel {
+            id,
+            duration_frames,
+            dialogue,
+            action,
+            notes,
+            camera,
+        } => {
+            in_storyboard(&store, storyboard_id, &id).await?;
+            store
+                .update_panel(
+                    &id,
+                    &PanelFields {
+                        duration_frames,
+                        dialogue,
+                        action,
+                        notes,
+                        camera,
+                    },
+                )
+                .await?;
+        }
+        Op::DeletePanel { id } => {
+            in_storyboard(&store, storyboard_id, &id).await?;
+            store.delete_panel(&id).await?;
+        }
+        Op::SetStatus {
+            panel_id,
+            status_id,
+            comment,
+        } => {
+            in_storyboard(&store, storyboard_id, &panel_id).await?;
+            let comment =
+                comment.unwrap_or(LongText::try_from("").map_err(ApiError::Unprocessable)?);
+            store
+                .set_panel_status(&panel_id, &status_id, Some(&caller.user_id), &comment)
+                .await?;
+        }
+        Op::Strokes {
+            panel_id,
+            character_id,
+            strokes,
+        } => {
+            in_storyboard(&store, storyboard_id, &panel_id).await?;
+            let readable = crate::handlers::pose::check_strokes(&strokes)?;
+            let value = serde_json::to_value(&strokes).map_err(|e| ApiError::Internal(e.into()))?;
+            let figure = store.put_figure(&panel_id, &character_id, &value).await?;
+            if readable {
+                crate::handlers::pose::enqueue_estimate(state, caller, &figure).await?;
+            }
+        }
+        Op::Choose {
+            panel_id,
+            character_id,
+            index,
+        } => {
+            in_storyboard(&store, storyboard_id, &panel_id).await?;
+            store
+                .choose_alternative(&panel_id, &character_id, index)
+                .await?;
+        }
+        Op::CreateClip {
+            panel_id,
+            character_id,
+            start_frame,
+            end_frame,
+            speed,
+            motion_ref,
+        } => {
+            in_storyboard(&store, storyboard_id, &panel_id).await?;
+            let fields = ClipFields {
+                character_id,
+                start_frame,
+                end_frame,
+                speed: one(speed)?,
+                motion_ref,
+                variation_seed: None,
+                variation_amount: Amount::try_from(0.0).map_err(ApiError::Unprocessable)?,
+            };
+            store.create_clip(&panel_id, &fields).await?;
+        }
+        Op::UpdateClip {
+            id,
+            character_id,
+            start_frame,
+            end_frame,
+            speed,
+            motion_ref,
+        } => {
+            let clip = store.clip(&id).await?;
+            in_storyboard(&store, storyboard_id, &clip.panel_id).await?;
+            let fields = ClipFields {
+                character_id,
+                start_frame,
+                end_frame,
+                speed: one(speed)?,
+                motion_ref,
+                variation_seed: clip.variation_seed,
+                variation_amount: Amount::try_from(clip.variation_amount)
+                    .map_err(ApiError::Unprocessable)?,
+            };
+            store.update_clip(&id, &fields).await?;
+        }
+        Op::DeleteClip { id } => {
+            let clip = store.clip(&id).await?;
+            in_storyboard(&store, storyboard_id, &clip.panel_id).await?;
+            store.delete_clip(&id).await?;
+        }
+    }
+    state
+        .store
+        .op_revision(storyboard_id, client_id, op_id)
+        .await?
+        .ok_or_else(|| ApiError::Internal(anyhow::anyhow!("an applied operation was not logged")))
+}
