@@ -116,6 +116,7 @@ fn api() -> OpenApiRouter<AppState> {
         .routes(routes!(messages::list_notifications))
         .routes(routes!(messages::unread_count))
         .routes(routes!(messages::mark_read))
+        .routes(routes!(messages::mail_digest))
 }
 
 /// The OpenAPI document, with paths as served (under `/api/v1`).

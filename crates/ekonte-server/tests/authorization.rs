@@ -102,7 +102,6 @@ const TABLE: &[(&str, &str, &str, [u16; 7])] = &[
     ("GET", "/api/v1/storyboards/{storyboard}/motion", "", [401, 404, 200, 200, 200, 404, 200]),
     ("GET", "/api/v1/storyboards/{storyboard}/motion/bvh", "", [401, 404, 200, 200, 200, 404, 200]),
     ("GET", "/api/v1/storyboards/{storyboard}/motion/glb", "", [401, 404, 200, 200, 200, 404, 200]),
-    ("GET", "/api/v1/storyboards/{storyboard}/live", "", [401, 404, 426, 426, 426, 404, 426]),
     ("GET", "/api/v1/panels/{panel}/progress", "", [401, 404, 200, 200, 200, 404, 200]),
     ("GET", "/api/v1/storyboards/{storyboard}/progress", "", [401, 404, 200, 200, 200, 404, 200]),
     ("GET", "/api/v1/storyboards/{storyboard}/messages", "", [401, 404, 200, 200, 200, 404, 200]),
@@ -117,6 +116,8 @@ const TABLE: &[(&str, &str, &str, [u16; 7])] = &[
     ("GET", "/api/v1/notifications", "", [401, 200, 200, 200, 200, 403, 403]),
     ("GET", "/api/v1/notifications/unread-count", "", [401, 200, 200, 200, 200, 403, 403]),
     ("POST", "/api/v1/notifications/read", "{}", [401, 200, 200, 200, 200, 403, 403]),
+    ("POST", "/api/v1/projects/{project}/mail/digest", "{}", [401, 404, 403, 403, 202, 404, 403]),
+    ("GET", "/api/v1/storyboards/{storyboard}/live", "", [401, 404, 426, 426, 426, 404, 426]),
 ];
 
 struct People {

@@ -558,6 +558,18 @@ async fn wait_all_sent(
     );
 }
 
+/// Waits (bounded) until a job has finished; returns it.
+async fn wait_job(client: &Client, id: &str) -> Value {
+    for _ in 0..400 {
+        let j = client.get(&format!("/api/v1/jobs/{id}")).await;
+        if ["succeeded", "failed", "cancelled"].contains(&j.body["state"].as_str().unwrap_or("")) {
+            return j.body;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    panic!("job {id} did not finish");
+}
+
 /// The parts of a received mail a test looks at.
 struct Parsed {
     subject: String,
@@ -694,6 +706,52 @@ async fn mail_arrives_with_the_panel_and_mentions_mail_only_the_mentioned() {
             assert_eq!(p.subject, "Ann sent you a message on \u{201c}Chase\u{201d}");
             assert!(p.png.is_some());
         }
+
+        // Cat wants a daily digest: a mention queues no mail, the digest run gathers it.
+        let me = s
+            .cat
+            .patch("/api/v1/auth/me", json!({"mail_pref": "daily"}))
+            .await;
+        expect(&me, 200, b);
+        let m2 = s
+            .bob
+            .post(&board, json!({"body": "@cat please check the timing"}))
+            .await;
+        expect(&m2, 201, b);
+        assert_eq!(m2.body["mail"], json!([]), "{b}: {}", m2.body);
+        let digest = format!("/api/v1/projects/{}/mail/digest", s.project);
+        expect(&s.bob.post(&digest, json!({})).await, 403, b);
+        let d = s.ann.post(&digest, json!({})).await;
+        expect(&d, 202, b);
+        let dj = wait_job(&s.ann, &d.field("id")).await;
+        assert_eq!(dj["state"], "succeeded", "{b}: {dj}");
+        assert_eq!(
+            dj["result"]["digests"].as_array().map(Vec::len),
+            Some(1),
+            "{b}: {dj}"
+        );
+        wait_all_sent(&app, &s.project, 4).await;
+        let mails = got.lock().unwrap().clone();
+        assert_eq!(mails.len(), 4, "{b}");
+        assert_eq!(mails[3].to, vec!["cat@example.com".to_string()]);
+        let p = parse(&mails[3].raw);
+        assert_eq!(
+            p.subject, "Your ekonte digest: 1 on \u{201c}Film\u{201d}",
+            "{b}"
+        );
+        assert!(p.text.contains("Bob mentioned you"), "{b}: {}", p.text);
+        assert!(
+            p.text.contains("@cat please check the timing"),
+            "{b}: {}",
+            p.text
+        );
+        // A second run finds nothing new to send.
+        let again = s.ann.post(&digest, json!({})).await;
+        expect(&again, 202, b);
+        let job = wait_job(&s.ann, &again.field("id")).await;
+        assert_eq!(job["state"], "succeeded", "{b}: {job}");
+        assert_eq!(job["result"]["digests"], json!([]), "{b}: {job}");
+        assert_eq!(got.lock().unwrap().len(), 4);
         pool.shutdown(Duration::from_secs(2)).await;
     }
 }

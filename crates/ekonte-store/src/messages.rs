@@ -175,6 +175,27 @@ fn outbox_from_row(row: &AnyRow) -> Result<OutboxMail> {
     })
 }
 
+/// How often a `mail.send` job tries before the mail is marked failed: with the worker's
+/// doubling backoff (capped at five minutes) this rides out an SMTP server that is down for
+/// well over an hour.
+pub const MAIL_ATTEMPTS: i64 = 25;
+
+/// An outbox row that gathers a `daily` member's unread notifications.
+pub const REASON_DIGEST: &str = "digest";
+
+/// The link a mail gives to a message: its panel on the storyboard (or the storyboard), under
+/// the server's public address.
+pub fn message_link(public_url: &str, m: &Message) -> String {
+    let base = public_url.trim_end_matches('/');
+    match &m.panel_id {
+        Some(p) => format!(
+            "{base}/storyboards/{}/panels/{p}?message={}",
+            m.storyboard_id, m.id
+        ),
+        None => format!("{base}/storyboards/{}?message={}", m.storyboard_id, m.id),
+    }
+}
+
 /// The Message-ID of an outbox row: the same on every attempt, so a duplicate is recognisable.
 pub fn smtp_message_id(outbox_id: &str) -> String {
     format!("<{outbox_id}@outbox.ekonte>")
@@ -207,7 +228,7 @@ pub fn mention_tokens(text: &str) -> Vec<String> {
 
 impl Store {
     /// The project members a body's `@mentions` name: a mention matches a member's e-mail address,
-    /// or their name with spaces removed, case-insensitively. Unknown mentions match nobody (and
+    /// its part before the `@`, or their name with spaces removed, case-insensitively. Unknown mentions match nobody (and
     /// stay plain text in the body).
     pub async fn resolve_mentions(&self, project_id: &str, body: &str) -> Result<Vec<String>> {
         let tokens = mention_tokens(body);
@@ -223,7 +244,9 @@ impl Store {
         let mut ids = Vec::new();
         for t in &tokens {
             let found = members.iter().find(|(_, email, name)| {
-                email.to_lowercase() == *t
+                let email = email.to_lowercase();
+                email == *t
+                    || email.split('@').next() == Some(t.as_str())
                     || name
                         .chars()
                         .filter(|c| !c.is_whitespace())
@@ -599,6 +622,107 @@ impl Store {
             .map(outbox_from_row)
             .collect::<Result<Vec<_>>>()?;
         Ok(Page::from_rows(items, limit, |m| m.id.clone()))
+    }
+
+    /// Queues one digest mail for each member of the project whose `mail_pref` is `daily` and
+    /// who has unread notifications there newer than their last digest; returns the new rows.
+    /// Each member's digest is read and written in one transaction that first locks their
+    /// membership row, so two digest runs at once do not both mail the same notifications, and a
+    /// run repeated after a crash finds nothing new.
+    pub async fn queue_digests(
+        &self,
+        project_id: &str,
+        public_url: &str,
+    ) -> Result<Vec<OutboxMail>> {
+        let members: Vec<(String, String)> = sqlx::query_as(
+            "SELECT u.id, u.email FROM memberships m JOIN users u ON u.id = m.user_id \
+             WHERE m.project_id = $1 AND u.mail_pref = 'daily' ORDER BY u.id",
+        )
+        .bind(project_id)
+        .fetch_all(self.pool())
+        .await?;
+        let project_name: String = sqlx::query_scalar("SELECT name FROM projects WHERE id = $1")
+            .bind(project_id)
+            .fetch_optional(self.pool())
+            .await?
+            .ok_or(StoreError::NotFound("project"))?;
+        let mut out = Vec::new();
+        for (user_id, email) in members {
+            let mut tx = self.begin_write().await?;
+            sqlx::query(
+                "UPDATE memberships SET role = role WHERE project_id = $1 AND user_id = $2",
+            )
+            .bind(project_id)
+            .bind(&user_id)
+            .execute(&mut *tx)
+            .await?;
+            let last: Option<String> = sqlx::query_scalar(
+                "SELECT MAX(created_at) FROM mail_outbox WHERE project_id = $1 AND recipient_id = $2 AND reason = 'digest'",
+            )
+            .bind(project_id)
+            .bind(&user_id)
+            .fetch_one(&mut *tx)
+            .await?;
+            let pending: Vec<(String, String)> = sqlx::query_as(
+                "SELECT message_id, reason FROM notifications WHERE project_id = $1 AND user_id = $2 \
+                 AND read_at IS NULL AND created_at > $3 ORDER BY id LIMIT 200",
+            )
+            .bind(project_id)
+            .bind(&user_id)
+            .bind(last.unwrap_or_default())
+            .fetch_all(&mut *tx)
+            .await?;
+            if pending.is_empty() {
+                tx.commit().await?;
+                continue;
+            }
+            let mut body = format!(
+                "What happened on \u{201c}{project_name}\u{201d} since your last digest:\n\n"
+            );
+            for (message_id, reason) in &pending {
+                let row = sqlx::query(&format!(
+                    "SELECT {MESSAGE_COLUMNS} FROM {MESSAGE_FROM} WHERE m.id = $1"
+                ))
+                .bind(message_id)
+                .fetch_one(&mut *tx)
+                .await?;
+                let m = message_from_row(&row)?;
+                let who = m.author_name.clone().unwrap_or_else(|| "Someone".into());
+                let what = if reason == REASON_MENTION {
+                    "mentioned you"
+                } else {
+                    "replied in your thread"
+                };
+                body.push_str(&format!(
+                    "* {who} {what}:\n{}\n{}\n\n",
+                    m.body,
+                    message_link(public_url, &m)
+                ));
+            }
+            body.push_str("-- \nYou get this digest because your mail preference is daily.\n");
+            let id = new_id();
+            sqlx::query(
+                "INSERT INTO mail_outbox (id, project_id, message_id, sender_id, recipient_id, to_email, reason, subject, body_text, link, state, attempts, smtp_message_id, created_at) \
+                 VALUES ($1, $2, NULL, NULL, $3, $4, 'digest', $5, $6, $7, 'queued', 0, $8, $9)",
+            )
+            .bind(&id)
+            .bind(project_id)
+            .bind(&user_id)
+            .bind(&email)
+            .bind(format!(
+                "Your ekonte digest: {} on \u{201c}{project_name}\u{201d}",
+                pending.len()
+            ))
+            .bind(&body)
+            .bind(public_url.trim_end_matches('/'))
+            .bind(smtp_message_id(&id))
+            .bind(now())
+            .execute(&mut *tx)
+            .await?;
+            tx.commit().await?;
+            out.push(self.outbox_mail(&id).await?);
+        }
+        Ok(out)
     }
 
     /// Counts an attempt to send a queued mail (before it is made) and returns the row; none

@@ -466,6 +466,49 @@ impl JobHandler for MailSend {
     }
 }
 
+/// `mail.digest`: queues one digest mail for each `daily` member of the job's project (see
+/// `Store::queue_digests`) and starts their `mail.send` jobs when this worker can send. Payload:
+/// `{"public_url"}` (the server's address, for links). A crash between queuing and starting the
+/// sends leaves those digests `queued` in the outbox, where they show.
+pub struct MailDigest {
+    pub mail: Option<crate::mail::MailConfig>,
+}
+
+#[derive(Deserialize)]
+struct DigestPayload {
+    public_url: String,
+}
+
+impl JobHandler for MailDigest {
+    fn run(&self, ctx: JobContext) -> BoxFuture<'static, Result<serde_json::Value, JobError>> {
+        let can_send = self.mail.is_some();
+        Box::pin(async move {
+            use ekonte_store::jobs::NewJob;
+            let project = ctx
+                .job
+                .project_id
+                .clone()
+                .ok_or_else(|| JobError::Permanent("a digest needs a project".into()))?;
+            let p: DigestPayload = serde_json::from_value(ctx.job.payload.clone())
+                .map_err(|e| JobError::Permanent(format!("bad mail.digest payload: {e}")))?;
+            let rows = ctx.store.queue_digests(&project, &p.public_url).await?;
+            if can_send {
+                for r in &rows {
+                    let mut job = NewJob::new("mail.send", serde_json::json!({"outbox_id": r.id}))
+                        .in_project(&project)
+                        .attempts(ekonte_store::messages::MAIL_ATTEMPTS);
+                    job.created_by = ctx.job.created_by.clone();
+                    ctx.store.enqueue(job).await?;
+                }
+            }
+            Ok(serde_json::json!({
+                "digests": rows.iter().map(|r| &r.id).collect::<Vec<_>>(),
+                "sending": can_send,
+            }))
+        })
+    }
+}
+
 /// Every kind this build knows, with no SMTP server (mail stays in the outbox).
 pub fn registry(libraries: LibraryCache) -> Registry {
     registry_with_mail(libraries, None)
@@ -477,6 +520,10 @@ pub fn registry_with_mail(
     mail: Option<crate::mail::MailConfig>,
 ) -> Registry {
     let mut r = Registry::new();
+    r.insert(
+        "mail.digest".into(),
+        Arc::new(MailDigest { mail: mail.clone() }),
+    );
     r.insert("mail.send".into(), Arc::new(MailSend { mail }));
     r.insert("noop".into(), Arc::new(Noop));
     r.insert(

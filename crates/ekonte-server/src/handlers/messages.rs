@@ -5,7 +5,7 @@
 //! `innerHTML`); mail carries them as `text/plain`. A message may be anchored to a panel, a
 //! character and a frame, and carry an annotation: strokes over the panel in the sketch JSON's
 //! shape, checked with the same rules as a figure's strokes. `@name` mentions (a member's name
-//! without spaces, or their e-mail address) notify that member; unknown ones stay plain text.
+//! without spaces, their e-mail address or its part before the `@`) notify that member; unknown ones stay plain text.
 //! A reply notifies the thread's author. Only a message's author may edit or delete it.
 //!
 //! Mail: a mention or a reply mails the person when their `mail_pref` is `each` (`daily` and
@@ -24,19 +24,15 @@ use axum::Json;
 use ekonte_pose::sketch::StrokeJson;
 use ekonte_store::boards::Owned;
 use ekonte_store::domain::{LongText, Role};
+use ekonte_store::jobs::Job;
 use ekonte_store::jobs::NewJob;
 use ekonte_store::messages::{
-    Message, NewMail, NewMessage, Notification, Notified, OutboxMail, REASON_MENTION, REASON_REPLY,
-    REASON_SENT,
+    message_link, Message, NewMail, NewMessage, Notification, Notified, OutboxMail, MAIL_ATTEMPTS,
+    REASON_MENTION, REASON_REPLY, REASON_SENT,
 };
 use ekonte_store::{Page, PageRequest};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
-
-/// How often a `mail.send` job tries before the mail is marked failed: with the worker's
-/// doubling backoff (capped at five minutes) this rides out an SMTP server that is down for
-/// well over an hour.
-pub const MAIL_ATTEMPTS: i64 = 25;
 
 /// Checks an annotation with a figure's stroke rules; an empty or unreadable drawing is fine
 /// (an annotation need not be a figure), a malformed one is a 422 naming the stroke.
@@ -138,18 +134,6 @@ fn require_author(caller: &Caller, m: &Message) -> ApiResult<()> {
     Ok(())
 }
 
-/// The link a mail gives to the message: its panel on the storyboard (or the storyboard).
-pub fn message_link(state: &AppState, m: &Message) -> String {
-    let base = state.settings.public_url.trim_end_matches('/');
-    match &m.panel_id {
-        Some(p) => format!(
-            "{base}/storyboards/{}/panels/{p}?message={}",
-            m.storyboard_id, m.id
-        ),
-        None => format!("{base}/storyboards/{}?message={}", m.storyboard_id, m.id),
-    }
-}
-
 /// Queues one mail about a message for one member, and starts its `mail.send` job when this
 /// server has an SMTP server to send through.
 async fn queue_mail_for(
@@ -167,7 +151,7 @@ async fn queue_mail_for(
         REASON_REPLY => format!("{author} replied on \u{201c}{title}\u{201d}"),
         _ => format!("{author} sent you a message on \u{201c}{title}\u{201d}"),
     };
-    let link = message_link(state, m);
+    let link = message_link(&state.settings.public_url, m);
     let why = match reason {
         REASON_MENTION => "you were mentioned",
         REASON_REPLY => "someone replied in a thread you started",
@@ -566,4 +550,24 @@ pub async fn mark_read(
         marked,
         unread: state.store.unread_count(&caller.user_id).await?,
     }))
+}
+
+/// Mail each member whose preference is `daily` one digest of their unread notifications in this
+/// project since their last digest (owners; a `mail.digest` job). Run it once a day, e.g. from
+/// cron: `curl -X POST -H "authorization: Bearer $TOKEN" $EKONTE/api/v1/projects/$P/mail/digest`.
+#[utoipa::path(post, path = "/projects/{project_id}/mail/digest", tag = "messages", params(("project_id" = String, Path)),
+    responses((status = 202, body = Job), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody)))]
+pub async fn mail_digest(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(project_id): Path<String>,
+) -> ApiResult<(StatusCode, Json<Job>)> {
+    caller.access(&state, &project_id, Need::Own).await?;
+    let job = NewJob::new(
+        "mail.digest",
+        serde_json::json!({"public_url": state.settings.public_url}),
+    )
+    .in_project(&project_id)
+    .by(&caller.user_id);
+    Ok((StatusCode::ACCEPTED, Json(state.enqueue(job).await?)))
 }
