@@ -24,17 +24,6 @@ fn standing(arm: f64) -> serde_json::Value {
     json!({"joints": joints, "score": 1.0})
 }
 
-async fn wait_job(c: &Client, id: &str) -> serde_json::Value {
-    for _ in 0..1200 {
-        let r = c.get(&format!("/api/v1/jobs/{id}")).await;
-        if ["succeeded", "failed", "cancelled"].contains(&r.body["state"].as_str().unwrap_or("")) {
-            return r.body;
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-    panic!("job {id} did not end");
-}
-
 #[tokio::test]
 async fn a_storyboard_becomes_motion() {
     for app in spawn_apps().await {
@@ -90,7 +79,7 @@ async fn a_storyboard_becomes_motion() {
             .post(&format!("/api/v1/storyboards/{sid}/motion"), json!({}))
             .await;
         expect(&r, 202, b);
-        let failed = wait_job(&ann, &r.field("id")).await;
+        let failed = ann.wait_job(&r.field("id")).await;
         assert_eq!(failed["state"], "failed", "{b}: {failed}");
         assert!(
             failed["error"]
@@ -124,7 +113,7 @@ async fn a_storyboard_becomes_motion() {
             .post(&format!("/api/v1/storyboards/{sid}/motion"), json!({}))
             .await;
         expect(&r, 202, b);
-        let done = wait_job(&ann, &r.field("id")).await;
+        let done = ann.wait_job(&r.field("id")).await;
         assert_eq!(done["state"], "succeeded", "{b}: {done}");
         assert_eq!(
             done["result"]["frames"], 75,
@@ -187,7 +176,7 @@ async fn a_storyboard_becomes_motion() {
             .post(&format!("/api/v1/panels/{p1}/motion"), json!({}))
             .await;
         expect(&r, 202, b);
-        assert_eq!(wait_job(&ann, &r.field("id")).await["state"], "succeeded");
+        assert_eq!(ann.wait_job(&r.field("id")).await["state"], "succeeded");
         let m = ann
             .get(&format!("/api/v1/storyboards/{sid}/motion?panel_id={p1}"))
             .await;

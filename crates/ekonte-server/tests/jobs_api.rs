@@ -9,18 +9,6 @@ use ekonte_worker::{Pool, WorkerConfig};
 use serde_json::json;
 use std::time::Duration;
 
-async fn wait_for_end(c: &Client, id: &str) -> serde_json::Value {
-    for _ in 0..400 {
-        let r = c.get(&format!("/api/v1/jobs/{id}")).await;
-        let state = r.body["state"].as_str().unwrap_or("").to_string();
-        if ["succeeded", "failed", "cancelled"].contains(&state.as_str()) {
-            return r.body;
-        }
-        tokio::time::sleep(Duration::from_millis(25)).await;
-    }
-    panic!("job {id} did not end");
-}
-
 #[tokio::test]
 async fn jobs_run_fail_and_cancel() {
     for app in spawn_apps().await {
@@ -71,7 +59,7 @@ async fn jobs_run_fail_and_cancel() {
             )
             .await;
         expect(&ok, 202, b);
-        let done = wait_for_end(&ann, &ok.field("id")).await;
+        let done = ann.wait_job(&ok.field("id")).await;
         assert_eq!(done["state"], "succeeded", "{b}: {done}");
         assert_eq!(done["result"]["ok"], true);
         assert_eq!(done["progress"], 1.0);
@@ -85,7 +73,7 @@ async fn jobs_run_fail_and_cancel() {
             )
             .await;
         expect(&bad, 202, b);
-        let failed = wait_for_end(&ann, &bad.field("id")).await;
+        let failed = ann.wait_job(&bad.field("id")).await;
         assert_eq!(failed["state"], "failed", "{b}: {failed}");
         assert_eq!(failed["attempts"], 3);
         assert!(

@@ -10,17 +10,6 @@ use ekonte_worker::{Pool, WorkerConfig};
 use serde_json::json;
 use std::time::Duration;
 
-async fn wait_for_end(c: &Client, id: &str) -> serde_json::Value {
-    for _ in 0..1200 {
-        let r = c.get(&format!("/api/v1/jobs/{id}")).await;
-        if ["succeeded", "failed", "cancelled"].contains(&r.body["state"].as_str().unwrap_or("")) {
-            return r.body;
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-    panic!("job {id} did not end");
-}
-
 #[tokio::test]
 async fn upload_segment_plot_export_delete() {
     let Some(dir) = ekonte_motion::testdata::motion_dir() else {
@@ -57,7 +46,7 @@ async fn upload_segment_plot_export_delete() {
             .send_file(&format!("{base}/clips"), "broken.bvh", broken)
             .await;
         expect(&r, 202, b);
-        let job = wait_for_end(&ann, &r.field("id")).await;
+        let job = ann.wait_job(&r.field("id")).await;
         assert_eq!(job["state"], "failed", "{b}: {job}");
         let err = job["error"].as_str().unwrap();
         assert!(
@@ -76,13 +65,13 @@ async fn upload_segment_plot_export_delete() {
             .send_file(&format!("{base}/clips"), "walk.bvh", walk.clone())
             .await;
         expect(&r, 202, b);
-        let job = wait_for_end(&ann, &r.field("id")).await;
+        let job = ann.wait_job(&r.field("id")).await;
         assert_eq!(job["state"], "succeeded", "{b}: {job}");
         assert!(job["result"]["files"][0]["residual_m"].as_f64().unwrap() < 0.02);
         let r = ann
             .send_file(&format!("{base}/clips"), "bow.bvh", bow.clone())
             .await;
-        let job = wait_for_end(&ann, &r.field("id")).await;
+        let job = ann.wait_job(&r.field("id")).await;
         assert_eq!(job["state"], "succeeded", "{b}: {job}");
 
         let clips = ann.get(&format!("{base}/clips")).await;

@@ -38,17 +38,6 @@ fn strokes(j: &JointPositions) -> Value {
     Value::Array(strokes)
 }
 
-async fn wait_job(c: &Client, id: &str) -> Value {
-    for _ in 0..600 {
-        let r = c.get(&format!("/api/v1/jobs/{id}")).await;
-        if ["succeeded", "failed", "cancelled"].contains(&r.body["state"].as_str().unwrap_or("")) {
-            return r.body;
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-    panic!("job {id} did not end");
-}
-
 #[tokio::test]
 async fn sketches_become_poses() {
     for app in spawn_apps().await {
@@ -168,13 +157,13 @@ async fn sketches_become_poses() {
             ekonte_worker::kinds::registry(app.libraries.clone()),
             config,
         );
-        let stale = wait_job(&ann, &stale_job).await;
+        let stale = ann.wait_job(&stale_job).await;
         assert_eq!(stale["state"], "succeeded", "{b}: {stale}");
         assert!(
             stale["result"]["skipped"].is_string(),
             "{b}: the stale estimate is skipped: {stale}"
         );
-        let done = wait_job(&ann, &job).await;
+        let done = ann.wait_job(&job).await;
         assert_eq!(done["state"], "succeeded", "{b}: {done}");
         assert_eq!(done["result"]["stored"], true);
         let f = ann.get(&fig).await;
@@ -210,7 +199,7 @@ async fn sketches_become_poses() {
         // Re-estimation on demand is a 202 job.
         let r = ann.post(&format!("{fig}/estimate"), json!({})).await;
         expect(&r, 202, b);
-        assert_eq!(wait_job(&ann, &r.field("id")).await["state"], "succeeded");
+        assert_eq!(ann.wait_job(&r.field("id")).await["state"], "succeeded");
         pool.shutdown(Duration::from_secs(5)).await;
     }
 }

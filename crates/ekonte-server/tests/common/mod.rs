@@ -239,6 +239,20 @@ impl Client {
         Resp { status, body }
     }
 
+    /// Waits (at most a minute) until a job has ended; returns it.
+    pub async fn wait_job(&self, id: &str) -> Value {
+        for _ in 0..1200 {
+            let r = self.get(&format!("/api/v1/jobs/{id}")).await;
+            if ["succeeded", "failed", "cancelled"]
+                .contains(&r.body["state"].as_str().unwrap_or(""))
+            {
+                return r.body;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+        }
+        panic!("job {id} did not end within a minute");
+    }
+
     pub async fn get(&self, path: &str) -> Resp {
         self.send(Method::GET, path, None).await
     }
