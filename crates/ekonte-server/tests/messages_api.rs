@@ -294,6 +294,23 @@ async fn board_threads_mentions_and_inbox() {
             .await;
         expect(&e, 200, b);
         assert!(e.body["edited_at"].is_string());
+        // An edit that mentions someone new tells them, and only them.
+        let e = s
+            .ann
+            .patch(&path, json!({"body": "Fix the left arm @Bob, @CatStevens"}))
+            .await;
+        expect(&e, 200, b);
+        assert_eq!(e.body["mentions"].as_array().unwrap().len(), 2);
+        assert_eq!(
+            s.cat.get("/api/v1/notifications/unread-count").await.body["unread"],
+            1,
+            "{b}"
+        );
+        assert_eq!(
+            s.bob.get("/api/v1/notifications/unread-count").await.body["unread"],
+            1,
+            "{b}"
+        );
 
         // Resolve and reopen (from a reply: the thread's root changes).
         let res = s

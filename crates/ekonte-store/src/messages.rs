@@ -413,31 +413,62 @@ impl Store {
     }
 
     /// Changes a message's text and annotation (the author's edit). Mentions are re-read from the
-    /// new text; an edit notifies nobody new.
+    /// new text; members mentioned now but not before are notified (in the same transaction) and
+    /// returned, so they can be mailed.
     pub async fn edit_message(
         &self,
         id: &str,
         body: Option<&str>,
         annotation: Option<&serde_json::Value>,
         mentions: Option<&[String]>,
-    ) -> Result<Message> {
+    ) -> Result<(Message, Vec<Notified>)> {
         let m = self.message(id).await?;
         if m.deleted_at.is_some() {
             return Err(StoreError::Invalid(
                 "a deleted message cannot be edited".into(),
             ));
         }
+        let mentions = mentions.map_or(m.mentions.clone(), <[String]>::to_vec);
+        let newly: Vec<Notified> = mentions
+            .iter()
+            .filter(|u| !m.mentions.contains(u) && m.author_id.as_ref() != Some(*u))
+            .map(|u| Notified {
+                user_id: u.clone(),
+                reason: REASON_MENTION,
+            })
+            .collect();
+        let at = now();
+        let mut tx = self.begin_write().await?;
         sqlx::query(
             "UPDATE messages SET body = $1, annotation = $2, mentions = $3, edited_at = $4 WHERE id = $5",
         )
         .bind(body.unwrap_or(&m.body))
         .bind(to_json(annotation.unwrap_or(&m.annotation)))
-        .bind(to_json(&mentions.map_or(m.mentions.clone(), <[String]>::to_vec)))
-        .bind(now())
+        .bind(to_json(&mentions))
+        .bind(&at)
         .bind(id)
-        .execute(self.pool())
+        .execute(&mut *tx)
         .await?;
-        self.message(id).await
+        let mut notified = Vec::new();
+        for n in newly {
+            let done = sqlx::query(
+                "INSERT INTO notifications (id, user_id, project_id, message_id, reason, created_at) VALUES ($1, $2, $3, $4, $5, $6) \
+                 ON CONFLICT (user_id, message_id, reason) DO NOTHING",
+            )
+            .bind(new_id())
+            .bind(&n.user_id)
+            .bind(&m.project_id)
+            .bind(id)
+            .bind(n.reason)
+            .bind(&at)
+            .execute(&mut *tx)
+            .await?;
+            if done.rows_affected() == 1 {
+                notified.push(n);
+            }
+        }
+        tx.commit().await?;
+        Ok((self.message(id).await?, notified))
     }
 
     /// Deletes a message: its text, annotation and mentions go, the row stays so its thread

@@ -287,7 +287,7 @@ pub async fn get_message(
     ))
 }
 
-/// Edit your message's text or annotation (its author only).
+/// Edit your message's text or annotation (its author only); members it newly mentions are notified.
 #[utoipa::path(patch, path = "/messages/{message_id}", tag = "messages", params(("message_id" = String, Path)), request_body = MessageEdit,
     responses((status = 200, body = Message), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody), (status = 422, body = ErrorBody)))]
 pub async fn edit_message(
@@ -312,17 +312,22 @@ pub async fn edit_message(
         ),
         None => None,
     };
-    Ok(Json(
-        state
-            .store
-            .edit_message(
-                &id,
-                req.body.as_ref().map(LongText::as_str),
-                annotation.as_ref(),
-                mentions.as_deref(),
-            )
-            .await?,
-    ))
+    let (message, notified) = state
+        .store
+        .edit_message(
+            &id,
+            req.body.as_ref().map(LongText::as_str),
+            annotation.as_ref(),
+            mentions.as_deref(),
+        )
+        .await?;
+    // Newly mentioned members are told (and mailed) as for a new message.
+    for Notified { user_id, reason } in &notified {
+        if state.store.user(user_id).await?.mail_pref == "each" {
+            queue_mail_for(&state, &message, &caller.user_id, user_id, reason).await?;
+        }
+    }
+    Ok(Json(message))
 }
 
 /// Delete your message (its author only). The thread keeps its place, emptied.
