@@ -318,3 +318,100 @@ async fn the_command_line_imports_motion() {
         "the failed import stored nothing"
     );
 }
+
+/// Two server processes on one database: an edit made through one reaches a client of the other
+/// (the pushes come from the shared operation log).
+#[tokio::test]
+async fn two_servers_push_each_others_edits() {
+    use futures::{SinkExt, StreamExt};
+    use tokio_tungstenite::tungstenite::{client::IntoClientRequest, Message};
+    for db in ekonte_store::testing::fresh_databases().await {
+        if db.backend != "postgres" {
+            continue; // several servers share a database on PostgreSQL
+        }
+        let (_one, base1) = start_server(&db.url, &["--workers", "0"]);
+        let (_two, base2) = start_server(&db.url, &["--workers", "0"]);
+        let http = reqwest::Client::new();
+        let r = http
+            .post(format!("{base1}/api/v1/auth/register"))
+            .json(&json!({"email": "ann@example.com", "name": "Ann", "password": "password123"}))
+            .send()
+            .await
+            .unwrap();
+        let cookie = r
+            .headers()
+            .get_all("set-cookie")
+            .iter()
+            .filter_map(|v| v.to_str().ok())
+            .find(|c| c.starts_with("ekonte_session="))
+            .unwrap()
+            .split(';')
+            .next()
+            .unwrap()
+            .to_string();
+        let body: serde_json::Value = r.json().await.unwrap();
+        let csrf = body["csrf_token"].as_str().unwrap().to_string();
+        let post = |url: String, b: serde_json::Value| {
+            http.post(url)
+                .header("cookie", &cookie)
+                .header("x-csrf-token", &csrf)
+                .json(&b)
+                .send()
+        };
+        let pid: serde_json::Value = post(format!("{base1}/api/v1/projects"), json!({"name": "P"}))
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        let pid = pid["id"].as_str().unwrap().to_string();
+        let sb: serde_json::Value = post(
+            format!("{base1}/api/v1/projects/{pid}/storyboards"),
+            json!({"title": "S"}),
+        )
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+        let sid = sb["id"].as_str().unwrap().to_string();
+        let connect = |base: &str| {
+            let mut req = format!(
+                "{}/api/v1/storyboards/{sid}/live",
+                base.replace("http://", "ws://")
+            )
+            .into_client_request()
+            .unwrap();
+            req.headers_mut().insert("cookie", cookie.parse().unwrap());
+            tokio_tungstenite::connect_async(req)
+        };
+        let (mut a, _) = connect(&base1).await.unwrap();
+        let (mut b, _) = connect(&base2).await.unwrap();
+        // Wait until the second server has this client subscribed (its snapshot has come).
+        loop {
+            let Some(Ok(Message::Text(t))) = b.next().await else {
+                panic!("the second server closed the socket")
+            };
+            if serde_json::from_str::<serde_json::Value>(&t).unwrap()["type"] == "snapshot" {
+                break;
+            }
+        }
+        let op = json!({"type": "op", "op_id": "x1", "op": {"kind": "panel.create", "dialogue": "across"}});
+        a.send(Message::Text(op.to_string().into())).await.unwrap();
+        let deadline = Instant::now() + Duration::from_secs(10);
+        let mut seen = false;
+        while Instant::now() < deadline && !seen {
+            let Ok(Some(Ok(Message::Text(t)))) =
+                tokio::time::timeout(Duration::from_secs(5), b.next()).await
+            else {
+                continue;
+            };
+            let m: serde_json::Value = serde_json::from_str(&t).unwrap();
+            seen = m["type"] == "change" && m["data"]["dialogue"] == "across";
+        }
+        assert!(
+            seen,
+            "a client of the second server saw the first server's edit"
+        );
+    }
+}
