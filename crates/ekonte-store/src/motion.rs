@@ -140,7 +140,8 @@ impl Store {
             .bind(job_id)
             .bind(now())
             .execute(&mut *tx)
-            .await?;
+            .await
+            .map_err(crate::error::on_unique("the built-in library is being stored by another server"))?;
             ids.push(id);
         }
         tx.commit().await?;
@@ -448,7 +449,11 @@ impl LibraryCache {
                 .into_iter()
                 .map(|c| (format!("builtin/{}.bvh", c.name), c))
                 .collect();
-            store.replace_import(None, "builtin", &named).await?;
+            match store.replace_import(None, "builtin", &named).await {
+                // Another server stored it at the same moment: use theirs.
+                Ok(_) | Err(StoreError::Conflict(_)) => {}
+                Err(e) => return Err(e),
+            }
         }
         self.get(store, BUILTIN).await
     }
