@@ -575,18 +575,6 @@ async fn wait_all_sent(
     );
 }
 
-/// Waits (bounded) until a job has finished; returns it.
-async fn wait_job(client: &Client, id: &str) -> Value {
-    for _ in 0..400 {
-        let j = client.get(&format!("/api/v1/jobs/{id}")).await;
-        if ["succeeded", "failed", "cancelled"].contains(&j.body["state"].as_str().unwrap_or("")) {
-            return j.body;
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-    panic!("job {id} did not finish");
-}
-
 /// The parts of a received mail a test looks at.
 struct Parsed {
     subject: String,
@@ -740,7 +728,7 @@ async fn mail_arrives_with_the_panel_and_mentions_mail_only_the_mentioned() {
         expect(&s.bob.post(&digest, json!({})).await, 403, b);
         let d = s.ann.post(&digest, json!({})).await;
         expect(&d, 202, b);
-        let dj = wait_job(&s.ann, &d.field("id")).await;
+        let dj = s.ann.wait_job(&d.field("id")).await;
         assert_eq!(dj["state"], "succeeded", "{b}: {dj}");
         assert_eq!(
             dj["result"]["digests"].as_array().map(Vec::len),
@@ -765,7 +753,7 @@ async fn mail_arrives_with_the_panel_and_mentions_mail_only_the_mentioned() {
         // A second run finds nothing new to send.
         let again = s.ann.post(&digest, json!({})).await;
         expect(&again, 202, b);
-        let job = wait_job(&s.ann, &again.field("id")).await;
+        let job = s.ann.wait_job(&again.field("id")).await;
         assert_eq!(job["state"], "succeeded", "{b}: {job}");
         assert_eq!(job["result"]["digests"], json!([]), "{b}: {job}");
         assert_eq!(got.lock().unwrap().len(), 4);
