@@ -353,7 +353,10 @@ impl JobHandler for MotionGenerate {
 /// server's acceptance and that update's commit: a crash (or a lost database) there leaves the
 /// row queued and the job's lease lapses, so the mail goes out again — with the same Message-ID
 /// (derived from the outbox id), which lets mail clients and the recipient's server drop it as a
-/// duplicate. While the SMTP server is unreachable the job fails with a retry and the worker's
+/// duplicate. The same holds for a worker that stalls past its job's lease while talking to the
+/// SMTP server: the worker that takes the job over may send too. Keeping `--smtp-timeout-secs`
+/// (20 s) below the job lease (30 s) makes that unlikely.
+/// While the SMTP server is unreachable the job fails with a retry and the worker's
 /// backoff spaces the attempts; after the last one the row is marked `failed`.
 pub struct MailSend {
     /// Where to send; none leaves the mail in the outbox (the job fails saying so).
