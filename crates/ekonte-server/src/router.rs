@@ -155,6 +155,19 @@ async fn healthz(State(state): State<AppState>) -> impl IntoResponse {
     }
 }
 
+/// What `/` shows when the web client has not been built: where the API is.
+async fn no_client() -> impl IntoResponse {
+    (
+        axum::http::StatusCode::OK,
+        [(axum::http::header::CONTENT_TYPE, "text/html; charset=utf-8")],
+        "<!doctype html><title>ekonte</title><h1>ekonte is running</h1>\
+         <p>The web client is not built in this installation (no <code>web/dist</code>). \
+         The REST API is under <code>/api/v1</code>; its OpenAPI document is at \
+         <a href=\"/api/v1/openapi.json\">/api/v1/openapi.json</a>, and <a href=\"/healthz\">/healthz</a> \
+         says whether the database answers.</p>",
+    )
+}
+
 async fn api_not_found() -> ApiError {
     ApiError::not_found("route")
 }
@@ -166,12 +179,22 @@ pub fn router(state: AppState) -> Router {
     let request_id = HeaderName::from_static("x-request-id");
     let web_dir = state.settings.web_dir.clone();
     let index = web_dir.join("index.html");
-    Router::new()
+    let app = Router::new()
         .merge(api_router)
         .route("/api/v1/openapi.json", get(openapi_json).with_state(doc))
         .route("/api/v1/{*rest}", axum::routing::any(api_not_found))
-        .route("/healthz", get(healthz))
-        .fallback_service(tower_http::services::ServeDir::new(web_dir).fallback(tower_http::services::ServeFile::new(index)))
+        .route("/healthz", get(healthz));
+    // The built web client, with its index page for every other path (client-side routes);
+    // without a built client, a page that says where the API is.
+    let app = if index.exists() {
+        app.fallback_service(
+            tower_http::services::ServeDir::new(web_dir)
+                .fallback(tower_http::services::ServeFile::new(index)),
+        )
+    } else {
+        app.fallback(no_client)
+    };
+    app
         .layer(DefaultBodyLimit::max(UPLOAD_LIMIT))
         .layer(
             TraceLayer::new_for_http().make_span_with(|req: &Request<_>| {

@@ -87,6 +87,10 @@ async fn the_binary_serves_and_stops_gracefully() {
         let http = reqwest::Client::new();
         let health = http.get(format!("{base}/healthz")).send().await.unwrap();
         assert_eq!(health.status(), 200, "{}", db.backend);
+        // Without a built web client, / says where the API is.
+        let home = http.get(format!("{base}/")).send().await.unwrap();
+        assert_eq!(home.status(), 200);
+        assert!(home.text().await.unwrap().contains("/api/v1/openapi.json"));
         let r = http
             .post(format!("{base}/api/v1/auth/register"))
             .json(&json!({"email": "ann@example.com", "name": "Ann", "password": "password123"}))
