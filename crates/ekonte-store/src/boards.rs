@@ -586,22 +586,12 @@ impl Store {
         alternatives: &serde_json::Value,
     ) -> Result<Figure> {
         let mut tx = self.begin_write().await?;
-        let sb = panel_storyboard(&mut tx, panel_id).await?;
-        let done = sqlx::query(
-            "UPDATE figures SET pose = $1, alternatives = $2, chosen = 0, updated_at = $3 WHERE panel_id = $4 AND character_id = $5",
-        )
-        .bind(to_json(pose))
-        .bind(to_json(alternatives))
-        .bind(now())
-        .bind(panel_id)
-        .bind(character_id)
-        .execute(&mut *tx)
-        .await?;
-        if done.rows_affected() == 0 {
+        if !self
+            .write_estimate(&mut tx, panel_id, character_id, pose, alternatives)
+            .await?
+        {
             return Err(StoreError::NotFound("figure"));
         }
-        self.bump(&mut tx, &sb, Event::figure(panel_id, character_id))
-            .await?;
         tx.commit().await?;
         self.figure(panel_id, character_id).await
     }
@@ -631,8 +621,24 @@ impl Store {
         if strokes_fingerprint(&current) != fingerprint {
             return Ok(false);
         }
-        let sb = panel_storyboard(&mut tx, panel_id).await?;
-        sqlx::query(
+        self.write_estimate(&mut tx, panel_id, character_id, pose, alternatives)
+            .await?;
+        tx.commit().await?;
+        Ok(true)
+    }
+
+    /// Writes an estimate (pose, alternatives, the first chosen) on a figure in `tx`, logging the
+    /// change; false when there is no such figure.
+    async fn write_estimate(
+        &self,
+        tx: &mut Tx<'_>,
+        panel_id: &str,
+        character_id: &str,
+        pose: &serde_json::Value,
+        alternatives: &serde_json::Value,
+    ) -> Result<bool> {
+        let sb = panel_storyboard(tx, panel_id).await?;
+        let done = sqlx::query(
             "UPDATE figures SET pose = $1, alternatives = $2, chosen = 0, updated_at = $3 WHERE panel_id = $4 AND character_id = $5",
         )
         .bind(to_json(pose))
@@ -640,11 +646,13 @@ impl Store {
         .bind(now())
         .bind(panel_id)
         .bind(character_id)
-        .execute(&mut *tx)
+        .execute(&mut **tx)
         .await?;
-        self.bump(&mut tx, &sb, Event::figure(panel_id, character_id))
+        if done.rows_affected() == 0 {
+            return Ok(false);
+        }
+        self.bump(tx, &sb, Event::figure(panel_id, character_id))
             .await?;
-        tx.commit().await?;
         Ok(true)
     }
 
