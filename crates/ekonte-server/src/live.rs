@@ -113,6 +113,10 @@ impl Hub {
 
 /// Tails a storyboard's log and pushes each change, until its last client leaves.
 async fn tail(hub: Arc<Hub>, store: Store, room: Arc<Room>) {
+    // Job progress: the newest update time pushed, and the jobs already pushed at that time (the
+    // stored times have millisecond resolution, so several updates can share one).
+    let mut jobs_since = ekonte_store::now();
+    let mut jobs_at_since: Vec<String> = Vec::new();
     loop {
         tokio::select! {
             _ = room.wake.notified() => {},
@@ -129,6 +133,29 @@ async fn tail(hub: Arc<Hub>, store: Store, room: Arc<Room>) {
             }
             Err(e) => {
                 tracing::warn!(error = %e, storyboard = %room.id, "reading the operation log failed")
+            }
+        }
+        match store.storyboard_jobs_since(&room.id, &jobs_since).await {
+            Ok(jobs) => {
+                for job in jobs {
+                    let key = format!("{}@{}", job.id, job.updated_at);
+                    if job.updated_at == jobs_since && jobs_at_since.contains(&key) {
+                        continue;
+                    }
+                    if job.updated_at != jobs_since {
+                        jobs_since = job.updated_at.clone();
+                        jobs_at_since.clear();
+                    }
+                    jobs_at_since.push(key);
+                    let msg = json!({"type": "job", "job": {
+                        "id": job.id, "kind": job.kind, "state": job.state, "progress": job.progress,
+                        "progress_message": job.progress_message, "error": job.error, "result": job.result,
+                    }});
+                    let _ = room.tx.send(Arc::new(msg.to_string()));
+                }
+            }
+            Err(e) => {
+                tracing::warn!(error = %e, storyboard = %room.id, "reading job progress failed")
             }
         }
         let mut rooms = hub.rooms.lock().unwrap_or_else(|e| e.into_inner());

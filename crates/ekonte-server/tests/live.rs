@@ -354,3 +354,62 @@ async fn concurrent_editors_converge() {
         }
     }
 }
+
+/// Jobs about the storyboard (here the estimate its new strokes start) report on its channel.
+#[tokio::test]
+async fn job_progress_is_pushed() {
+    for app in spawn_apps().await {
+        let b = app.backend;
+        let ann = Client::register(&app, "ann@example.com", "Ann").await;
+        let pid = ann
+            .post("/api/v1/projects", json!({"name": "P"}))
+            .await
+            .field("id");
+        let cid = ann
+            .post(
+                &format!("/api/v1/projects/{pid}/characters"),
+                json!({"name": "Hero", "color": "#ff0000"}),
+            )
+            .await
+            .field("id");
+        let sid = ann
+            .post(
+                &format!("/api/v1/projects/{pid}/storyboards"),
+                json!({"title": "S"}),
+            )
+            .await
+            .field("id");
+        let panel = ann
+            .post(&format!("/api/v1/storyboards/{sid}/panels"), json!({}))
+            .await
+            .field("id");
+        let mut ws = connect(&app, &ann, &sid, None).await;
+        until(&mut ws, "snapshot").await;
+        // A standing stick figure: torso, head, arms and legs as straight strokes.
+        let strokes = json!([
+            {"points": [[640, 400], [640, 250]]}, {"points": [[640, 250], [640, 210]]},
+            {"points": [[640, 255], [600, 330]]}, {"points": [[600, 330], [590, 400]]},
+            {"points": [[640, 255], [680, 330]]}, {"points": [[680, 330], [690, 400]]},
+            {"points": [[640, 400], [620, 480]]}, {"points": [[620, 480], [615, 560]]},
+            {"points": [[640, 400], [660, 480]]}, {"points": [[660, 480], [665, 560]]}
+        ]);
+        send_op(&mut ws, "s-1", json!({"kind": "figure.strokes", "panel_id": panel, "character_id": cid, "strokes": strokes})).await;
+        let (job, _) = until(&mut ws, "job").await;
+        assert_eq!(job["job"]["kind"], "pose.estimate", "{b}: {job}");
+        assert_eq!(job["job"]["state"], "queued");
+        // Cancelling it is pushed too.
+        let id = job["job"]["id"].as_str().unwrap().to_string();
+        expect(
+            &ann.post(&format!("/api/v1/jobs/{id}/cancel"), json!({}))
+                .await,
+            200,
+            b,
+        );
+        loop {
+            let (m, _) = until(&mut ws, "job").await;
+            if m["job"]["id"] == id.as_str() && m["job"]["state"] == "cancelled" {
+                break;
+            }
+        }
+    }
+}

@@ -94,11 +94,14 @@ pub struct NewJob {
     pub payload: serde_json::Value,
     pub max_attempts: i64,
     pub created_by: Option<String>,
+    /// The storyboard the job is about, whose live channel pushes its progress.
+    pub storyboard_id: Option<String>,
 }
 
 impl NewJob {
     pub fn new(kind: &str, payload: serde_json::Value) -> NewJob {
         NewJob {
+            storyboard_id: None,
             project_id: None,
             kind: kind.to_string(),
             payload,
@@ -109,6 +112,11 @@ impl NewJob {
 
     pub fn in_project(mut self, project_id: &str) -> NewJob {
         self.project_id = Some(project_id.to_string());
+        self
+    }
+
+    pub fn about_storyboard(mut self, storyboard_id: &str) -> NewJob {
+        self.storyboard_id = Some(storyboard_id.to_string());
         self
     }
 
@@ -175,8 +183,8 @@ impl Store {
         let id = new_id();
         let at = now();
         sqlx::query(
-            "INSERT INTO jobs (id, project_id, kind, payload, state, attempts, max_attempts, run_after, created_by, created_at, updated_at) \
-             VALUES ($1, $2, $3, $4, 'queued', 0, $5, $6, $7, $6, $6)",
+            "INSERT INTO jobs (id, project_id, kind, payload, state, attempts, max_attempts, run_after, created_by, created_at, updated_at, storyboard_id) \
+             VALUES ($1, $2, $3, $4, 'queued', 0, $5, $6, $7, $6, $6, $8)",
         )
         .bind(&id)
         .bind(&job.project_id)
@@ -185,6 +193,7 @@ impl Store {
         .bind(job.max_attempts)
         .bind(&at)
         .bind(&job.created_by)
+        .bind(&job.storyboard_id)
         .execute(self.pool())
         .await?;
         self.job(&id).await
@@ -385,6 +394,22 @@ impl Store {
         .execute(self.pool())
         .await?;
         self.job(id).await
+    }
+
+    /// A storyboard's jobs changed after `since` (a stored timestamp), oldest change first.
+    pub async fn storyboard_jobs_since(
+        &self,
+        storyboard_id: &str,
+        since: &str,
+    ) -> Result<Vec<Job>> {
+        let rows = sqlx::query(&format!(
+            "SELECT {JOB_COLUMNS} FROM jobs WHERE storyboard_id = $1 AND updated_at >= $2 ORDER BY updated_at, id LIMIT 200"
+        ))
+        .bind(storyboard_id)
+        .bind(since)
+        .fetch_all(self.pool())
+        .await?;
+        rows.iter().map(job_from_row).collect()
     }
 
     /// Counts of jobs by state (for benchmarks and the health page).

@@ -42,6 +42,7 @@ async fn start(
         .enqueue(
             NewJob::new("motion.generate", payload)
                 .in_project(project)
+                .about_storyboard(storyboard)
                 .by(&caller.user_id)
                 .attempts(2),
         )

@@ -67,6 +67,7 @@ pub async fn enqueue_estimate(
     });
     let job = NewJob::new("pose.estimate", payload)
         .in_project(&panel.project_id)
+        .about_storyboard(&panel.storyboard_id)
         .by(&caller.user_id);
     Ok(state.enqueue(job).await?)
 }
