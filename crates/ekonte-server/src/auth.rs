@@ -142,6 +142,21 @@ impl Caller {
         Ok(role)
     }
 
+    /// The project of a row the caller may touch as `need` asks; a row they cannot see reads
+    /// exactly like a missing one ("panel not found").
+    pub async fn access_to(
+        &self,
+        state: &AppState,
+        row: ekonte_store::boards::Owned<'_>,
+        need: Need,
+    ) -> Result<String, ApiError> {
+        let project = state.store.project_of(row).await?;
+        self.access(state, &project, need)
+            .await
+            .map_err(|e| e.hiding_as(row.what()))?;
+        Ok(project)
+    }
+
     /// Refuses API tokens for account-level actions (tokens act in their projects only).
     pub fn require_session(&self) -> Result<(), ApiError> {
         match self.credential {

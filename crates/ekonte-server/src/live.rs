@@ -225,11 +225,9 @@ pub async fn live(
     ApiQuery(q): ApiQuery<LiveQuery>,
     upgrade: Result<WebSocketUpgrade, axum::extract::ws::rejection::WebSocketUpgradeRejection>,
 ) -> ApiResult<Response> {
-    let project = state.store.project_of(Owned::Storyboard(&id)).await?;
-    caller
-        .access(&state, &project, Need::Read)
-        .await
-        .map_err(|e| e.hiding_as("storyboard"))?;
+    let project = caller
+        .access_to(&state, Owned::Storyboard(&id), Need::Read)
+        .await?;
     let upgrade = upgrade.map_err(|_| ApiError::UpgradeRequired)?;
     let sb = state.store.storyboard(&id).await?;
     let room = state

@@ -144,6 +144,19 @@ async fn panel_key(tx: &mut Tx<'_>, panel_id: &str, storyboard_id: &str) -> Resu
     }
 }
 
+impl Owned<'_> {
+    /// What the row is, in messages ("panel not found").
+    pub fn what(&self) -> &'static str {
+        match self {
+            Owned::Storyboard(_) => "storyboard",
+            Owned::Panel(_) => "panel",
+            Owned::Character(_) => "character",
+            Owned::Clip(_) => "timeline clip",
+            Owned::Status(_) => "status",
+        }
+    }
+}
+
 impl Store {
     /// The project a row belongs to, or not-found.
     pub async fn project_of(&self, owned: Owned<'_>) -> Result<String> {

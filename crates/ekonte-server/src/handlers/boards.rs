@@ -64,20 +64,12 @@ async fn storyboard_access(
     id: &str,
     need: Need,
 ) -> ApiResult<()> {
-    let project = state.store.project_of(Owned::Storyboard(id)).await?;
-    caller
-        .access(state, &project, need)
-        .await
-        .map_err(|e| e.hiding_as("storyboard"))?;
+    caller.access_to(state, Owned::Storyboard(id), need).await?;
     Ok(())
 }
 
 async fn panel_access(state: &AppState, caller: &Caller, id: &str, need: Need) -> ApiResult<()> {
-    let project = state.store.project_of(Owned::Panel(id)).await?;
-    caller
-        .access(state, &project, need)
-        .await
-        .map_err(|e| e.hiding_as("panel"))?;
+    caller.access_to(state, Owned::Panel(id), need).await?;
     Ok(())
 }
 
@@ -491,11 +483,7 @@ pub async fn create_clip(
 }
 
 async fn clip_access(state: &AppState, caller: &Caller, id: &str, need: Need) -> ApiResult<()> {
-    let project = state.store.project_of(Owned::Clip(id)).await?;
-    caller
-        .access(state, &project, need)
-        .await
-        .map_err(|e| e.hiding_as("timeline clip"))?;
+    caller.access_to(state, Owned::Clip(id), need).await?;
     Ok(())
 }
 

@@ -22,11 +22,7 @@ async fn storyboard_project(
     id: &str,
     need: Need,
 ) -> ApiResult<String> {
-    let project = state.store.project_of(Owned::Storyboard(id)).await?;
-    caller
-        .access(state, &project, need)
-        .await
-        .map_err(|e| e.hiding_as("storyboard"))?;
+    let project = caller.access_to(state, Owned::Storyboard(id), need).await?;
     Ok(project)
 }
 
@@ -72,11 +68,9 @@ pub async fn generate_panel(
     caller: Caller,
     Path(id): Path<String>,
 ) -> ApiResult<(StatusCode, Json<Job>)> {
-    let project = state.store.project_of(Owned::Panel(&id)).await?;
-    caller
-        .access(&state, &project, Need::Write)
-        .await
-        .map_err(|e| e.hiding_as("panel"))?;
+    let project = caller
+        .access_to(&state, Owned::Panel(&id), Need::Write)
+        .await?;
     let panel = state.store.panel(&id).await?;
     Ok((
         StatusCode::ACCEPTED,

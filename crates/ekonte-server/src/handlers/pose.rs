@@ -113,11 +113,7 @@ async fn figure_access(
     panel: &str,
     need: Need,
 ) -> ApiResult<()> {
-    let project = state.store.project_of(Owned::Panel(panel)).await?;
-    caller
-        .access(state, &project, need)
-        .await
-        .map_err(|e| e.hiding_as("panel"))?;
+    caller.access_to(state, Owned::Panel(panel), need).await?;
     Ok(())
 }
 

@@ -17,11 +17,9 @@ pub async fn panel_progress(
     caller: Caller,
     Path(id): Path<String>,
 ) -> ApiResult<Json<PanelProgress>> {
-    let project = state.store.project_of(Owned::Panel(&id)).await?;
     caller
-        .access(&state, &project, Need::Read)
-        .await
-        .map_err(|e| e.hiding_as("panel"))?;
+        .access_to(&state, Owned::Panel(&id), Need::Read)
+        .await?;
     Ok(Json(state.store.panel_progress(&id).await?))
 }
 
@@ -32,10 +30,8 @@ pub async fn storyboard_progress(
     caller: Caller,
     Path(id): Path<String>,
 ) -> ApiResult<Json<StoryboardProgress>> {
-    let project = state.store.project_of(Owned::Storyboard(&id)).await?;
     caller
-        .access(&state, &project, Need::Read)
-        .await
-        .map_err(|e| e.hiding_as("storyboard"))?;
+        .access_to(&state, Owned::Storyboard(&id), Need::Read)
+        .await?;
     Ok(Json(state.store.storyboard_progress(&id).await?))
 }

@@ -288,11 +288,9 @@ pub async fn get_character(
     caller: Caller,
     Path(id): Path<String>,
 ) -> ApiResult<Json<Character>> {
-    let project = state.store.project_of(Owned::Character(&id)).await?;
     caller
-        .access(&state, &project, Need::Read)
-        .await
-        .map_err(|e| e.hiding_as("character"))?;
+        .access_to(&state, Owned::Character(&id), Need::Read)
+        .await?;
     Ok(Json(state.store.character(&id).await?))
 }
 
@@ -303,11 +301,9 @@ pub async fn update_character(
     Path(id): Path<String>,
     ApiJson(req): ApiJson<CharacterUpdate>,
 ) -> ApiResult<Json<Character>> {
-    let project = state.store.project_of(Owned::Character(&id)).await?;
     caller
-        .access(&state, &project, Need::Write)
-        .await
-        .map_err(|e| e.hiding_as("character"))?;
+        .access_to(&state, Owned::Character(&id), Need::Write)
+        .await?;
     Ok(Json(
         state
             .store
@@ -327,11 +323,9 @@ pub async fn delete_character(
     caller: Caller,
     Path(id): Path<String>,
 ) -> ApiResult<StatusCode> {
-    let project = state.store.project_of(Owned::Character(&id)).await?;
     caller
-        .access(&state, &project, Need::Write)
-        .await
-        .map_err(|e| e.hiding_as("character"))?;
+        .access_to(&state, Owned::Character(&id), Need::Write)
+        .await?;
     state.store.delete_character(&id).await?;
     Ok(no_content())
 }
@@ -425,11 +419,9 @@ pub async fn update_status(
     Path(id): Path<String>,
     ApiJson(req): ApiJson<StatusUpdate>,
 ) -> ApiResult<Json<Status>> {
-    let project = state.store.project_of(Owned::Status(&id)).await?;
     caller
-        .access(&state, &project, Need::Own)
-        .await
-        .map_err(|e| e.hiding_as("status"))?;
+        .access_to(&state, Owned::Status(&id), Need::Own)
+        .await?;
     check_order(req.sort_order)?;
     let patch = StatusPatch {
         name: req.name,
@@ -447,11 +439,9 @@ pub async fn delete_status(
     caller: Caller,
     Path(id): Path<String>,
 ) -> ApiResult<StatusCode> {
-    let project = state.store.project_of(Owned::Status(&id)).await?;
     caller
-        .access(&state, &project, Need::Own)
-        .await
-        .map_err(|e| e.hiding_as("status"))?;
+        .access_to(&state, Owned::Status(&id), Need::Own)
+        .await?;
     state.store.delete_status(&id).await?;
     Ok(no_content())
 }
