@@ -160,22 +160,21 @@ impl Owned<'_> {
 impl Store {
     /// The project a row belongs to, or not-found.
     pub async fn project_of(&self, owned: Owned<'_>) -> Result<String> {
-        let (sql, id, what) = match owned {
-            Owned::Storyboard(id) => ("SELECT project_id FROM storyboards WHERE id = $1", id, "storyboard"),
-            Owned::Panel(id) => ("SELECT project_id FROM panels WHERE id = $1", id, "panel"),
-            Owned::Character(id) => ("SELECT project_id FROM characters WHERE id = $1", id, "character"),
+        let (sql, id) = match owned {
+            Owned::Storyboard(id) => ("SELECT project_id FROM storyboards WHERE id = $1", id),
+            Owned::Panel(id) => ("SELECT project_id FROM panels WHERE id = $1", id),
+            Owned::Character(id) => ("SELECT project_id FROM characters WHERE id = $1", id),
             Owned::Clip(id) => (
                 "SELECT p.project_id FROM timeline_clips c JOIN panels p ON p.id = c.panel_id WHERE c.id = $1",
                 id,
-                "timeline clip",
             ),
-            Owned::Status(id) => ("SELECT project_id FROM statuses WHERE id = $1", id, "status"),
+            Owned::Status(id) => ("SELECT project_id FROM statuses WHERE id = $1", id),
         };
         let project: Option<String> = sqlx::query_scalar(sql)
             .bind(id)
             .fetch_optional(self.pool())
             .await?;
-        project.ok_or(StoreError::NotFound(what))
+        project.ok_or(StoreError::NotFound(owned.what()))
     }
 
     // --- storyboards ---
