@@ -92,6 +92,10 @@ fn default_fov() -> f64 {
 
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct StrokeJson {
+    /// A client-chosen id (the browser client names every stroke, so that adds and removes from
+    /// several people commute); kept as given, not read by estimation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub id: Option<String>,
     pub points: Vec<Vec<f64>>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub part: Option<String>,
@@ -246,6 +250,7 @@ impl Sketch {
                 .strokes
                 .iter()
                 .map(|s| StrokeJson {
+                    id: None,
                     points: s.points.iter().map(|p| vec![p.x, p.y]).collect(),
                     part: s.part.map(|p| p.name().to_string()),
                 })

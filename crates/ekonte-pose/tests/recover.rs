@@ -264,6 +264,7 @@ proptest! {
             strokes: strokes
                 .into_iter()
                 .map(|(pts, part)| ekonte_pose::sketch::StrokeJson {
+                    id: None,
                     points: pts.into_iter().map(|(x, y)| vec![x, y]).collect(),
                     part: part.map(|i| names[i].to_string()),
                 })

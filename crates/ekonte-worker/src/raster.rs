@@ -165,6 +165,7 @@ mod tests {
     #[test]
     fn strokes_scale_and_png_decodes() {
         let strokes = vec![StrokeJson {
+            id: None,
             points: vec![vec![0.0, 360.0], vec![1280.0, 360.0]],
             part: None,
         }];

@@ -1,0 +1,301 @@
+// The shapes the REST API and the live socket speak (see the OpenAPI document at
+// /api/v1/openapi.json and docs/realtime.md).
+
+export type Role = "owner" | "editor" | "viewer";
+export type MailPref = "each" | "daily" | "never";
+
+export interface User {
+  id: string;
+  email: string;
+  name: string;
+  mail_pref: MailPref;
+  created_at: string;
+}
+
+export interface Page<T> {
+  items: T[];
+  next_cursor: string | null;
+}
+
+export interface Project {
+  id: string;
+  name: string;
+  fps: number;
+  role: Role;
+  created_at: string;
+  updated_at: string;
+}
+
+export interface Member {
+  user_id: string;
+  email: string;
+  name: string;
+  role: Role;
+  created_at: string;
+}
+
+export interface Character {
+  id: string;
+  project_id: string;
+  name: string;
+  color: string;
+  proportions: { height_m: number; arm_scale: number; leg_scale: number };
+}
+
+export interface Status {
+  id: string;
+  project_id: string;
+  name: string;
+  color: string;
+  is_default: boolean;
+  is_wip: boolean;
+  is_feedback: boolean;
+  is_retake: boolean;
+  is_done: boolean;
+  sort_order: number;
+}
+
+export interface Storyboard {
+  id: string;
+  project_id: string;
+  title: string;
+  revision: number;
+  created_at: string;
+  updated_at: string;
+}
+
+/** A panel camera: world position, orientation quaternion [x, y, z, w], vertical field of view. */
+export interface PanelCamera {
+  position: [number, number, number];
+  orientation: [number, number, number, number];
+  fov_y_deg: number;
+}
+
+export interface Panel {
+  id: string;
+  storyboard_id: string;
+  project_id: string;
+  position: string;
+  duration_frames: number;
+  dialogue: string;
+  action: string;
+  notes: string;
+  camera: PanelCamera;
+  status_id: string | null;
+  created_at: string;
+  updated_at: string;
+}
+
+/** One point of a stroke: x, y in the panel's 1280×720 drawing space, then pen pressure. */
+export type Point = [number, number] | [number, number, number];
+
+export interface Stroke {
+  /** Client-chosen, so adds and removes from several people commute. */
+  id?: string;
+  points: Point[];
+  part?: string;
+}
+
+export type Vec3 = [number, number, number];
+export type Joints = Record<string, Vec3>;
+
+export interface Alternative {
+  joints: Joints;
+  score: number;
+}
+
+/** An estimated pose, in the panel camera's space (x right, y up, looking down −z). */
+export interface Pose {
+  joints: Joints;
+  score: number;
+  reprojection_error_px: number;
+  low_confidence: boolean;
+  inferred?: string[];
+  alternatives?: Alternative[];
+  [k: string]: unknown;
+}
+
+export interface Figure {
+  id: string;
+  panel_id: string;
+  character_id: string;
+  strokes: Stroke[];
+  pose: Pose | null;
+  alternatives: Alternative[];
+  chosen: number;
+  created_at: string;
+  updated_at: string;
+}
+
+export interface Clip {
+  id: string;
+  panel_id: string;
+  character_id: string;
+  start_frame: number;
+  end_frame: number;
+  speed: number;
+  motion_ref: string | null;
+  variation_amount: number;
+  variation_seed: number | null;
+}
+
+export interface Message {
+  id: string;
+  project_id: string;
+  storyboard_id: string;
+  panel_id: string | null;
+  character_id: string | null;
+  frame: number | null;
+  parent_id: string | null;
+  author_id: string | null;
+  author_name: string | null;
+  body: string;
+  annotation: Stroke[];
+  mentions: string[];
+  resolved_at?: string | null;
+  edited_at: string | null;
+  deleted_at: string | null;
+  created_at: string;
+}
+
+export interface Notification {
+  id: string;
+  project_id: string;
+  message_id: string;
+  reason: string;
+  read_at: string | null;
+  created_at: string;
+  message: Message;
+}
+
+export interface OutboxMail {
+  id: string;
+  to_email: string;
+  reason: string;
+  subject: string;
+  state: string;
+  attempts: number;
+  last_error: string | null;
+  created_at: string;
+  sent_at: string | null;
+}
+
+export interface Job {
+  id: string;
+  kind: string;
+  state: string;
+  progress: number;
+  progress_message: string;
+  error: string | null;
+  result: unknown;
+}
+
+export interface StatusCount {
+  status_id: string;
+  name: string;
+  color: string;
+  count: number;
+}
+
+export interface StoryboardProgress {
+  storyboard_id: string;
+  panels: number;
+  statuses: StatusCount[];
+  without_status: number;
+  drawing: number;
+  pose: number;
+  motion: number;
+  model: number;
+  done_fraction: number;
+}
+
+/** The canonical skeleton: each joint's offset from its parent in the rest pose. */
+export interface Skeleton {
+  offsets: Vec3[];
+}
+
+export interface MotionPose {
+  root: Vec3;
+  /** Each joint's rotation relative to its parent, as [x, y, z, w]. */
+  rotations: [number, number, number, number][];
+}
+
+export interface CharacterMotion {
+  character: string;
+  placements: { panel: string; start: number; end: number; speed: number }[];
+  motion: {
+    first_frame: number;
+    fps: number;
+    poses: MotionPose[];
+    skeleton: Skeleton;
+    contacts: [boolean, boolean][];
+  };
+}
+
+export interface GeneratedMotion {
+  storyboard_id: string;
+  job_id: string;
+  revision: number;
+  frames: number;
+  fps: number;
+  motion: { characters: CharacterMotion[]; fps: number; frames: number };
+}
+
+export const PARTS = [
+  "head",
+  "torso",
+  "upper_arm_l",
+  "forearm_l",
+  "upper_arm_r",
+  "forearm_r",
+  "thigh_l",
+  "shin_l",
+  "thigh_r",
+  "shin_r",
+] as const;
+
+/** Canonical joints in contract order (a parent before its children) and each one's parent. */
+export const JOINTS = [
+  "pelvis",
+  "neck",
+  "head",
+  "shoulder_l",
+  "elbow_l",
+  "wrist_l",
+  "shoulder_r",
+  "elbow_r",
+  "wrist_r",
+  "hip_l",
+  "knee_l",
+  "ankle_l",
+  "hip_r",
+  "knee_r",
+  "ankle_r",
+] as const;
+export type JointName = (typeof JOINTS)[number];
+
+export const PARENT: Record<JointName, JointName | null> = {
+  pelvis: null,
+  neck: "pelvis",
+  head: "neck",
+  shoulder_l: "neck",
+  elbow_l: "shoulder_l",
+  wrist_l: "elbow_l",
+  shoulder_r: "neck",
+  elbow_r: "shoulder_r",
+  wrist_r: "elbow_r",
+  hip_l: "pelvis",
+  knee_l: "hip_l",
+  ankle_l: "knee_l",
+  hip_r: "pelvis",
+  knee_r: "hip_r",
+  ankle_r: "knee_r",
+};
+
+/** The bones drawn for a figure: each joint but the root, to its parent. */
+export const BONES: [JointName, JointName][] = JOINTS.filter((j) => PARENT[j] !== null).map(
+  (j) => [PARENT[j] as JointName, j],
+);
+
+export const CANVAS_WIDTH = 1280;
+export const CANVAS_HEIGHT = 720;

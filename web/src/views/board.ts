@@ -1,0 +1,359 @@
+// A storyboard: the grid of panel cards (status band, thumbnail with the estimated pose, shot
+// number, duration, who is on it), drag to reorder, the board's progress, the message board, the
+// panel editor and the player. Every edit goes through the live socket.
+
+import { all, api, describe } from "../api";
+import { BoardState, type Change } from "../board";
+import { h, clear, toast, initials, personColor } from "../dom";
+import { Live, type ConnectionState, type Op, type PresenceMember } from "../live";
+import type { App } from "../main";
+import type { Character, Job, Member, Message, Panel, Project, Status, Storyboard, StoryboardProgress } from "../model";
+import { drawPose2d, drawStrokes } from "../sketch";
+import { PanelEditor } from "./editor";
+import { MessageBoard } from "./messages";
+import { Player } from "./player";
+
+/** Everything the board's parts share. */
+export interface BoardContext {
+  app: App;
+  project: Project;
+  storyboardId: string;
+  state: BoardState;
+  live: Live;
+  characters: Character[];
+  statuses: Status[];
+  members: Member[];
+  presence: PresenceMember[];
+  canEdit: boolean;
+  /** Sends an operation; a rejection is shown to the user. */
+  send(op: Op): Promise<number | null>;
+  openPanel(id: string | null): void;
+  refreshCharacters(): Promise<void>;
+  onJob: ((job: Job) => void)[];
+}
+
+export function drawThumbnail(canvas: HTMLCanvasElement, ctx: BoardContext, panel: Panel): void {
+  const g = canvas.getContext("2d");
+  if (!g) return;
+  const scale = canvas.width / 1280;
+  g.fillStyle = "#fff";
+  g.fillRect(0, 0, canvas.width, canvas.height);
+  for (const f of ctx.state.figuresOf(panel.id)) {
+    const color = ctx.characters.find((c) => c.id === f.character_id)?.color ?? "#333";
+    if (f.pose?.joints) drawPose2d(g, f.pose.joints, panel.camera.fov_y_deg, scale, color);
+    drawStrokes(g, f.strokes, "#222", scale, 3);
+  }
+}
+
+export async function boardPage(app: App, main: HTMLElement, id: string, panelId: string | null): Promise<() => void> {
+  const storyboard = await api<Storyboard>("GET", `/storyboards/${id}`);
+  const [project, characters, statuses, members] = await Promise.all([
+    api<Project>("GET", `/projects/${storyboard.project_id}`),
+    all<Character>(`/projects/${storyboard.project_id}/characters`),
+    api<{ items: Status[] }>("GET", `/projects/${storyboard.project_id}/statuses`).then((r) => r.items),
+    all<Member>(`/projects/${storyboard.project_id}/members`),
+  ]);
+  app.setCrumbs([project.name, `/projects/${project.id}`], storyboard.title);
+  const state = new BoardState();
+  state.storyboard = storyboard;
+
+  const connection = h("span", { class: "connection connecting", "data-state": "connecting", title: "Connection to the server" }, "connecting…");
+  const presenceBox = h("div", { class: "presence", "aria-label": "Who is here" });
+  const progressBox = h("div", { class: "progress-bar", "aria-label": "Progress of the storyboard" });
+  const progressText = h("span", { class: "muted progress-text" });
+  const grid = h("div", { class: "grid", "data-testid": "grid" });
+  const title = h("h1", { class: "board-title", title: "Click to rename", tabindex: "0" }, storyboard.title);
+  const side = h("aside", { class: "side" });
+  const layout = h("div", { class: "board-layout" }, h("div", { class: "board-main" }, grid), side);
+  let editor: PanelEditor | null = null;
+  let player: Player | null = null;
+  let renderQueued = false;
+  let progressTimer: number | undefined;
+
+  const ctx: BoardContext = {
+    app,
+    project,
+    storyboardId: id,
+    state,
+    live: null as unknown as Live,
+    characters,
+    statuses,
+    members,
+    presence: [],
+    canEdit: project.role !== "viewer",
+    async send(op) {
+      try {
+        return await ctx.live.send(op);
+      } catch {
+        return null;
+      }
+    },
+    openPanel(pid) {
+      app.go(pid ? `/storyboards/${id}/panels/${pid}` : `/storyboards/${id}`, true);
+      showEditor(pid);
+    },
+    async refreshCharacters() {
+      ctx.characters = await all<Character>(`/projects/${project.id}/characters`);
+    },
+    onJob: [],
+  };
+
+  const messages = new MessageBoard(ctx);
+  side.append(messages.element);
+
+  const render = () => {
+    if (renderQueued) return;
+    renderQueued = true;
+    requestAnimationFrame(() => {
+      renderQueued = false;
+      renderGrid();
+      editor?.refresh();
+      messages.refresh();
+      title.textContent = state.storyboard?.title ?? storyboard.title;
+    });
+  };
+
+  const scheduleProgress = () => {
+    window.clearTimeout(progressTimer);
+    progressTimer = window.setTimeout(async () => {
+      try {
+        const p = await api<StoryboardProgress>("GET", `/storyboards/${id}/progress`);
+        clear(progressBox);
+        for (const s of p.statuses) {
+          if (!s.count) continue;
+          progressBox.append(h("span", { style: { background: s.color, flexGrow: String(s.count) }, title: `${s.name}: ${s.count}` }));
+        }
+        progressText.textContent = `${p.panels} panels · ${p.statuses.filter((s) => s.count).map((s) => `${s.count} ${s.name}`).join(" · ")} · drawn ${p.drawing} · posed ${p.pose}`;
+      } catch {
+        /* the bar waits for the next change */
+      }
+    }, 250);
+  };
+
+  const live = new Live(
+    id,
+    {
+      snapshot(s) {
+        state.applySnapshot(s);
+        render();
+        scheduleProgress();
+      },
+      change(c: Change) {
+        if (state.applyChange(c)) {
+          render();
+          if (c.event.entity !== "message") scheduleProgress();
+          else app.inbox.refresh();
+        }
+      },
+      presence(m) {
+        ctx.presence = m;
+        renderPresence();
+        render();
+      },
+      job(job) {
+        for (const f of ctx.onJob) f(job);
+      },
+      reject(_opId, code, reason) {
+        toast(code === "target_deleted" ? "That panel was deleted by someone else." : `Not saved: ${reason}`, "error");
+      },
+      state(s: ConnectionState, detail) {
+        connection.className = `connection ${s}`;
+        connection.dataset.state = s;
+        connection.textContent = s === "live" ? "live" : s === "connecting" ? "connecting…" : `offline — ${detail ?? "reconnecting"}`;
+        if (s === "live") void messages.load();
+      },
+      fatal(_code, message) {
+        toast(message, "error");
+        connection.className = "connection offline";
+        connection.textContent = "disconnected";
+      },
+    },
+    () => state.revision,
+  );
+  ctx.live = live;
+
+  function renderPresence() {
+    clear(presenceBox);
+    const seen = new Set<string>();
+    for (const p of ctx.presence) {
+      if (seen.has(p.user_id)) continue;
+      seen.add(p.user_id);
+      const m = members.find((x) => x.user_id === p.user_id);
+      const name = m?.name ?? "someone";
+      const where = p.panel_id ? `on shot ${state.orderedPanels().findIndex((x) => x.id === p.panel_id) + 1}` : "on the board";
+      presenceBox.append(h("span", { class: "avatar", style: { background: personColor(p.user_id) }, title: `${name} (${where})`, "data-user": p.user_id }, initials(name)));
+    }
+  }
+
+  // ---- the grid -------------------------------------------------------------------------
+  const statusOf = (p: Panel) => statuses.find((s) => s.id === p.status_id) ?? null;
+
+  function card(panel: Panel, index: number): HTMLElement {
+    const status = statusOf(panel);
+    const thumb = h("canvas", { class: "thumb", width: 320, height: 180, "aria-label": `Drawing of shot ${index + 1}` });
+    drawThumbnail(thumb, ctx, panel);
+    const here = ctx.presence.filter((p) => p.panel_id === panel.id && p.client_id !== live.myClientId);
+    const statusSelect = h("select", { class: "status-select", "aria-label": `Status of shot ${index + 1}`, disabled: !ctx.canEdit },
+      ...statuses.map((s) => h("option", { value: s.id, selected: s.id === panel.status_id }, s.name)));
+    statusSelect.addEventListener("change", () => void ctx.send({ kind: "panel.status", panel_id: panel.id, status_id: statusSelect.value }));
+    const seconds = (panel.duration_frames / project.fps).toFixed(1);
+    const el = h("article", {
+        class: "card",
+        "data-panel-id": panel.id,
+        "data-index": index,
+        "data-status": status?.name ?? "",
+        tabindex: "0",
+      },
+      h("div", { class: "band", style: { background: status?.color ?? "#ccc" }, "data-testid": "band" }, h("span", {}, status?.name ?? "no status")),
+      h("div", { class: "thumb-wrap", onclick: () => ctx.openPanel(panel.id), title: "Open the panel" }, thumb,
+        here.length ? h("div", { class: "here" }, ...here.map((p) => h("span", { class: "avatar small", style: { background: personColor(p.user_id) }, title: members.find((m) => m.user_id === p.user_id)?.name ?? "" }, initials(members.find((m) => m.user_id === p.user_id)?.name ?? "?")))) : null),
+      h("footer", {},
+        h("span", { class: "shot" }, `Shot ${index + 1}`),
+        h("span", { class: "duration", title: `${panel.duration_frames} frames` }, `${seconds} s`),
+        panel.dialogue ? h("span", { class: "dialogue", title: panel.dialogue }, `“${panel.dialogue}”`) : null,
+      ),
+      ctx.canEdit
+        ? h("div", { class: "card-actions" },
+            statusSelect,
+            h("button", { class: "icon", title: "Insert a panel after this one", "aria-label": "Insert after", onclick: () => void ctx.send({ kind: "panel.create", after: panel.id, duration_frames: panel.duration_frames }) }, "+"),
+            h("button", { class: "icon", title: "Duplicate", "aria-label": "Duplicate", onclick: () => void duplicate(panel) }, "⧉"),
+            h("button", { class: "icon danger", title: "Delete", "aria-label": "Delete", onclick: () => { if (confirm(`Delete shot ${index + 1}?`)) void ctx.send({ kind: "panel.delete", id: panel.id }); } }, "×"))
+        : h("div", { class: "card-actions" }, h("span", { class: "muted" }, status?.name ?? "")),
+    );
+    if (ctx.canEdit) enableDrag(el, panel);
+    return el;
+  }
+
+  function renderGrid() {
+    const panels = state.orderedPanels();
+    clear(grid);
+    panels.forEach((p, i) => grid.append(card(p, i)));
+    if (ctx.canEdit) grid.append(h("button", { class: "add-panel", onclick: () => void ctx.send({ kind: "panel.create" }), title: "Add a panel at the end (N)" }, "+ Add panel"));
+    else if (!panels.length) grid.append(h("p", { class: "hint" }, "This storyboard has no panels yet."));
+  }
+
+  async function duplicate(panel: Panel) {
+    // REST gives the new panel's id, which the copied drawings need; the change is pushed to all.
+    try {
+      const copy = await api<Panel>("POST", `/storyboards/${id}/panels`, {
+        after: panel.id, duration_frames: panel.duration_frames, dialogue: panel.dialogue, action: panel.action, notes: panel.notes, camera: panel.camera,
+      });
+      for (const f of state.figuresOf(panel.id)) await api("PUT", `/panels/${copy.id}/figures/${f.character_id}`, { strokes: f.strokes });
+    } catch (e) {
+      toast(describe(e), "error");
+    }
+  }
+
+  // Drag to reorder with pointer events (mouse, pen and touch alike).
+  function enableDrag(el: HTMLElement, panel: Panel) {
+    el.addEventListener("pointerdown", (down: PointerEvent) => {
+      if ((down.target as HTMLElement).closest("button, select, input")) return;
+      if (down.button !== 0) return;
+      const startX = down.clientX;
+      const startY = down.clientY;
+      let dragging = false;
+      let marker: HTMLElement | null = null;
+      let target = -1;
+      const move = (ev: PointerEvent) => {
+        if (!dragging && Math.hypot(ev.clientX - startX, ev.clientY - startY) < 8) return;
+        if (!dragging) {
+          dragging = true;
+          el.classList.add("dragging");
+          marker = h("div", { class: "drop-marker" });
+        }
+        el.style.transform = `translate(${ev.clientX - startX}px, ${ev.clientY - startY}px)`;
+        const cards = [...grid.querySelectorAll<HTMLElement>(".card")].filter((c) => c !== el);
+        target = cards.length;
+        for (let i = 0; i < cards.length; i++) {
+          const r = cards[i].getBoundingClientRect();
+          const before = ev.clientY < r.top ? true : ev.clientY > r.bottom ? false : ev.clientX < r.left + r.width / 2;
+          if (before) {
+            target = i;
+            break;
+          }
+        }
+        if (marker) {
+          if (target < cards.length) cards[target].before(marker);
+          else (cards[cards.length - 1] ?? el).after(marker);
+        }
+      };
+      const up = () => {
+        window.removeEventListener("pointermove", move);
+        window.removeEventListener("pointerup", up);
+        window.removeEventListener("pointercancel", up);
+        if (!dragging) return;
+        el.classList.remove("dragging");
+        el.style.transform = "";
+        marker?.remove();
+        const current = state.orderedPanels().findIndex((p) => p.id === panel.id);
+        if (target >= 0 && target !== current) void ctx.send({ kind: "panel.move", id: panel.id, ...state.neighboursFor(panel.id, target) });
+        // Swallow the click that ends a drag.
+        el.addEventListener("click", (c) => c.stopPropagation(), { capture: true, once: true });
+      };
+      window.addEventListener("pointermove", move);
+      window.addEventListener("pointerup", up);
+      window.addEventListener("pointercancel", up);
+    });
+  }
+
+  // ---- header ---------------------------------------------------------------------------
+  title.addEventListener("click", () => {
+    if (!ctx.canEdit) return;
+    const t = prompt("Rename storyboard", state.storyboard?.title ?? "");
+    if (t) void ctx.send({ kind: "storyboard.rename", title: t });
+  });
+  const playButton = h("button", { class: "primary", title: "Play the storyboard's motion (Space)", onclick: () => openPlayer() }, "▶ Play");
+  const messagesButton = h("button", { title: "Show or hide the message board (M)", onclick: () => side.classList.toggle("hidden") }, "Messages");
+
+  function openPlayer() {
+    if (player) return;
+    player = new Player(ctx, () => {
+      player = null;
+    });
+    document.body.append(player.element);
+    void player.start();
+  }
+
+  function showEditor(pid: string | null) {
+    editor?.close();
+    editor = null;
+    live.setPanel(pid);
+    if (!pid) return;
+    editor = new PanelEditor(ctx, pid, () => ctx.openPanel(null));
+    main.append(editor.element);
+    editor.mount();
+    messages.setPanel(pid);
+  }
+
+  const keys = (ev: KeyboardEvent) => {
+    if (editor || player) return;
+    const t = ev.target as HTMLElement;
+    if (t.tagName === "INPUT" || t.tagName === "TEXTAREA" || t.tagName === "SELECT") return;
+    if (ev.key === "n" && ctx.canEdit) void ctx.send({ kind: "panel.create" });
+    else if (ev.key === " ") {
+      ev.preventDefault();
+      openPlayer();
+    } else if (ev.key === "m") side.classList.toggle("hidden");
+  };
+  window.addEventListener("keydown", keys);
+
+  main.append(
+    h("section", { class: "board" },
+      h("div", { class: "board-head" }, title, connection, presenceBox, h("div", { class: "spacer" }), messagesButton, playButton),
+      h("div", { class: "board-progress" }, progressBox, progressText),
+      layout,
+    ),
+  );
+  if (panelId) showEditor(panelId);
+  void messages.load();
+
+  return () => {
+    window.removeEventListener("keydown", keys);
+    window.clearTimeout(progressTimer);
+    editor?.close();
+    player?.close();
+    live.close();
+  };
+}
+
+export type { Message };

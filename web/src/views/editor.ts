@@ -1,0 +1,591 @@
+// The panel editor: a drawing canvas driven by pointer events (pen pressure when the device gives
+// it), one layer per character in its colour, eraser, undo and redo, labelling a stroke as a body
+// part; the estimated 3D pose over the drawing (from the panel's camera) and in an orbiting view;
+// the ranked alternatives to pick from; a one-click flip of a limb; the panel's fields and status.
+
+import * as THREE from "three";
+import { OrbitControls } from "three/examples/jsm/controls/OrbitControls.js";
+import { api, describe } from "../api";
+import { h, clear, toast, isTyping } from "../dom";
+import { CANVAS_HEIGHT, CANVAS_WIDTH, PARTS, type Character, type Job, type Panel, type Point, type Stroke } from "../model";
+import { applyEdit, drawStrokes, hits, History, simplify, strokeId, type Edit } from "../sketch";
+import { centroid } from "../kinematics";
+import { JointedFigure, figureScene, renderer } from "../figure3d";
+import type { BoardContext } from "./board";
+
+/** Whether the server takes single-stroke operations (it answers an unknown kind with `invalid`). */
+let strokeOps = true;
+
+const FLIPS: [string, string][] = [
+  ["upper_arm_l", "L arm"],
+  ["forearm_l", "L forearm"],
+  ["upper_arm_r", "R arm"],
+  ["forearm_r", "R forearm"],
+  ["thigh_l", "L thigh"],
+  ["shin_l", "L shin"],
+  ["thigh_r", "R thigh"],
+  ["shin_r", "R shin"],
+];
+
+type Tool = "pen" | "eraser";
+
+interface PendingAdd {
+  stroke: Stroke;
+  revision?: number;
+}
+
+export class PanelEditor {
+  readonly element: HTMLElement;
+  private sketch: HTMLCanvasElement;
+  private gl: HTMLCanvasElement;
+  private orbit: HTMLCanvasElement;
+  private tool: Tool = "pen";
+  private layer: string | null = null;
+  private label = "";
+  private history = new History();
+  private pendingAdds = new Map<string, Map<string, PendingAdd>>();
+  private pendingRemoves = new Map<string, Map<string, number | undefined>>();
+  private drawing: { points: Point[]; pointerId: number } | null = null;
+  private erasing: { removed: Stroke[]; pointerId: number } | null = null;
+  private scene = figureScene();
+  private figures = new Map<string, JointedFigure>();
+  private preview = new JointedFigure("#888");
+  private grid = new THREE.GridHelper(6, 12, 0x99a, 0xccd);
+  private camView = new THREE.PerspectiveCamera(40, CANVAS_WIDTH / CANVAS_HEIGHT, 0.02, 200);
+  private orbitCam = new THREE.PerspectiveCamera(40, 4 / 3, 0.02, 200);
+  private glRenderer: THREE.WebGLRenderer | null = null;
+  private orbitRenderer: THREE.WebGLRenderer | null = null;
+  private controls: OrbitControls | null = null;
+  private aimed = false;
+  private estimating = new Set<string>();
+  private awaiting = false;
+  private awaitTimer: number | undefined;
+  private spinner: HTMLElement;
+  private layersBox: HTMLElement;
+  private altsBox: HTMLElement;
+  private flipBox: HTMLElement;
+  private fields: Record<"dialogue" | "action" | "notes", HTMLTextAreaElement>;
+  private duration: HTMLInputElement;
+  private status: HTMLSelectElement;
+  private shot: HTMLElement;
+  private info: HTMLElement;
+  private toolButtons: Record<Tool, HTMLButtonElement>;
+  private undoButton: HTMLButtonElement;
+  private redoButton: HTMLButtonElement;
+  private raf = 0;
+  private keys = (ev: KeyboardEvent) => this.onKey(ev);
+  private saveTimers = new Map<string, number>();
+
+  constructor(
+    private ctx: BoardContext,
+    private panelId: string,
+    private onClose: () => void,
+  ) {
+    this.sketch = h("canvas", { class: "sketch", width: CANVAS_WIDTH, height: CANVAS_HEIGHT, "data-testid": "sketch", "aria-label": "Drawing" });
+    this.gl = h("canvas", { class: "pose-overlay", "data-testid": "pose-view", "aria-hidden": "true" });
+    this.orbit = h("canvas", { class: "orbit", "data-testid": "orbit-view", width: 360, height: 270, title: "Drag to orbit, scroll to zoom" });
+    this.spinner = h("span", { class: "estimating", hidden: true, "data-testid": "estimating" }, h("span", { class: "spin" }), "Estimating pose…");
+    this.info = h("span", { class: "muted pose-info", "data-testid": "pose-info" });
+    this.layersBox = h("ul", { class: "layers", "aria-label": "Layers" });
+    this.altsBox = h("div", { class: "alternatives", "data-testid": "alternatives" });
+    this.flipBox = h("div", { class: "flips" });
+    const area = (name: string) => h("textarea", { name, rows: 2, disabled: !ctx.canEdit, "aria-label": name });
+    this.fields = { dialogue: area("dialogue"), action: area("action"), notes: area("notes") };
+    this.duration = h("input", { type: "number", min: "0.1", step: "0.1", name: "duration", disabled: !ctx.canEdit, "aria-label": "Duration in seconds" });
+    this.status = h("select", { name: "status", disabled: !ctx.canEdit, "aria-label": "Status" }, ...ctx.statuses.map((s) => h("option", { value: s.id }, s.name)));
+    this.shot = h("strong", { class: "shot-title" });
+    const toolButton = (t: Tool, label: string, key: string) =>
+      h("button", { class: "tool", title: `${label} (${key})`, "aria-pressed": "false", onclick: () => this.setTool(t) }, label);
+    this.toolButtons = { pen: toolButton("pen", "Pen", "B"), eraser: toolButton("eraser", "Eraser", "E") };
+    this.undoButton = h("button", { title: "Undo (Ctrl+Z)", onclick: () => this.undo() }, "Undo");
+    this.redoButton = h("button", { title: "Redo (Ctrl+Shift+Z)", onclick: () => this.redo() }, "Redo");
+    const labelSelect = h("select", { "aria-label": "Label the next strokes as a body part", title: "Label the next strokes as a body part (optional)" },
+      h("option", { value: "" }, "no part label"), ...PARTS.map((p) => h("option", { value: p }, p.replace(/_/g, " "))));
+    labelSelect.addEventListener("change", () => (this.label = labelSelect.value));
+    const overlayToggle = h("input", { type: "checkbox", checked: true, "aria-label": "Show the 3D pose over the drawing" });
+    overlayToggle.addEventListener("change", () => this.gl.classList.toggle("hidden", !overlayToggle.checked));
+
+    this.element = h("div", { class: "editor", role: "dialog", "aria-label": "Panel editor", "data-panel-id": panelId },
+      h("div", { class: "editor-bar" },
+        h("button", { onclick: () => this.close(true), title: "Back to the board (Esc)" }, "← Board"),
+        h("button", { class: "icon", onclick: () => this.step(-1), title: "Previous panel (←)", "aria-label": "Previous panel" }, "‹"),
+        this.shot,
+        h("button", { class: "icon", onclick: () => this.step(1), title: "Next panel (→)", "aria-label": "Next panel" }, "›"),
+        h("span", { class: "sep" }),
+        ...(ctx.canEdit ? [this.toolButtons.pen, this.toolButtons.eraser, this.undoButton, this.redoButton, labelSelect] : [h("span", { class: "muted" }, "View only")]),
+        h("label", { class: "check" }, overlayToggle, "3D over drawing"),
+        this.spinner,
+        h("div", { class: "spacer" }),
+        this.info,
+      ),
+      h("div", { class: "editor-body" },
+        h("div", { class: "layers-col" }, h("h3", {}, "Layers"), this.layersBox,
+          ctx.canEdit ? h("button", { class: "link", onclick: () => void this.addCharacter() }, "+ Character") : null),
+        h("div", { class: "stage-col" }, h("div", { class: "stage" }, this.sketch, this.gl)),
+        h("div", { class: "inspector" },
+          h("h3", {}, "3D pose"), this.orbit,
+          h("h3", {}, "Alternatives"), this.altsBox,
+          h("h3", {}, "Flip toward / away"), this.flipBox,
+          h("h3", {}, "Panel"),
+          h("label", {}, "Status", this.status),
+          h("label", {}, "Duration (s)", this.duration),
+          h("label", {}, "Dialogue", this.fields.dialogue),
+          h("label", {}, "Action", this.fields.action),
+          h("label", {}, "Notes", this.fields.notes),
+        ),
+      ),
+    );
+
+    for (const f of FLIPS)
+      this.flipBox.append(h("button", { class: "small", title: `Flip the ${f[1]} toward or away from the camera`, "data-part": f[0], onclick: () => void this.flip(f[0]), disabled: !ctx.canEdit }, f[1]));
+    for (const [name, el] of Object.entries(this.fields)) el.addEventListener("input", () => this.saveField(name, () => ({ [name]: el.value })));
+    this.duration.addEventListener("input", () =>
+      this.saveField("duration", () => {
+        const frames = Math.round(Number(this.duration.value) * ctx.project.fps);
+        return frames >= 1 ? { duration_frames: frames } : null;
+      }),
+    );
+    this.status.addEventListener("change", () => void ctx.send({ kind: "panel.status", panel_id: this.panelId, status_id: this.status.value }));
+    this.setupPointer();
+    this.scene.add(this.preview.group, this.grid);
+    ctx.onJob.push(this.jobListener);
+  }
+
+  private jobListener = (job: Job) => {
+    if (job.kind !== "pose.estimate") return;
+    if (job.state === "queued" || job.state === "running") this.estimating.add(job.id);
+    else {
+      this.estimating.delete(job.id);
+      if (!this.estimating.size) this.awaiting = false;
+    }
+    this.updateSpinner();
+  };
+
+  mount(): void {
+    this.glRenderer = renderer(this.gl, true);
+    this.orbitRenderer = renderer(this.orbit, false);
+    this.orbitRenderer.setClearColor(0xf3f4f7, 1);
+    this.controls = new OrbitControls(this.orbitCam, this.orbit);
+    this.controls.addEventListener("change", () => this.render3d());
+    const resize = new ResizeObserver(() => this.render3d());
+    resize.observe(this.sketch);
+    window.addEventListener("keydown", this.keys);
+    void this.ensureCharacter().then(() => this.refresh());
+  }
+
+  close(navigate = false): void {
+    window.removeEventListener("keydown", this.keys);
+    cancelAnimationFrame(this.raf);
+    this.ctx.onJob = this.ctx.onJob.filter((f) => f !== this.jobListener);
+    this.controls?.dispose();
+    this.glRenderer?.dispose();
+    this.orbitRenderer?.dispose();
+    this.element.remove();
+    if (navigate) this.onClose();
+  }
+
+  private get panel(): Panel | undefined {
+    return this.ctx.state.panels.get(this.panelId);
+  }
+
+  private async ensureCharacter() {
+    if (this.ctx.characters.length || !this.ctx.canEdit) {
+      this.layer = this.ctx.characters[0]?.id ?? null;
+      return;
+    }
+    // Drawing needs a layer: a project without characters gets its first one.
+    try {
+      await api<Character>("POST", `/projects/${this.ctx.project.id}/characters`, { name: "Character 1", color: "#e4572e" });
+      await this.ctx.refreshCharacters();
+      this.layer = this.ctx.characters[0]?.id ?? null;
+    } catch (e) {
+      toast(describe(e), "error");
+    }
+  }
+
+  private async addCharacter() {
+    const name = prompt("Name of the new character");
+    if (!name) return;
+    const hue = (this.ctx.characters.length * 137) % 360;
+    const color = hslToHex(hue, 70, 48);
+    try {
+      const c = await api<Character>("POST", `/projects/${this.ctx.project.id}/characters`, { name, color });
+      await this.ctx.refreshCharacters();
+      this.layer = c.id;
+      this.refresh();
+    } catch (e) {
+      toast(describe(e), "error");
+    }
+  }
+
+  // ---- strokes --------------------------------------------------------------------------
+
+  /** A layer's strokes as this user sees them: the server's plus edits not yet confirmed. */
+  private strokes(layer: string): Stroke[] {
+    const rev = this.ctx.state.revision;
+    const adds = this.pendingAdds.get(layer);
+    const removes = this.pendingRemoves.get(layer);
+    if (adds) for (const [id, p] of adds) if (p.revision !== undefined && p.revision <= rev) adds.delete(id);
+    if (removes) for (const [id, r] of removes) if (r !== undefined && r <= rev) removes.delete(id);
+    const base = this.ctx.state.strokesOf(this.panelId, layer);
+    const have = new Set(base.map((s) => s.id));
+    const out = base.filter((s) => !s.id || !removes?.has(s.id));
+    if (adds) for (const [id, p] of adds) if (!have.has(id) && !removes?.has(id)) out.push(p.stroke);
+    return out;
+  }
+
+  private async commit(edit: Edit) {
+    const layer = edit.layer;
+    const adds = this.pendingAdds.get(layer) ?? new Map<string, PendingAdd>();
+    const removes = this.pendingRemoves.get(layer) ?? new Map<string, number | undefined>();
+    this.pendingAdds.set(layer, adds);
+    this.pendingRemoves.set(layer, removes);
+    for (const s of edit.added) adds.set(s.id as string, { stroke: s });
+    for (const s of edit.removed) if (s.id) removes.set(s.id, undefined);
+    this.awaiting = true;
+    window.clearTimeout(this.awaitTimer);
+    this.awaitTimer = window.setTimeout(() => ((this.awaiting = false), this.updateSpinner()), 15000);
+    this.updateSpinner();
+    this.redraw();
+    const base = { panel_id: this.panelId, character_id: layer };
+    const sendWhole = async () => {
+      const rev = await this.ctx.send({ kind: "figure.strokes", ...base, strokes: this.strokes(layer) });
+      if (rev !== null) {
+        for (const s of edit.added) adds.set(s.id as string, { stroke: s, revision: rev });
+        for (const s of edit.removed) if (s.id) removes.set(s.id, rev);
+      }
+    };
+    if (!strokeOps) return sendWhole();
+    try {
+      for (const s of edit.added) {
+        const rev = await this.ctx.live.send({ kind: "figure.stroke_add", ...base, stroke: s });
+        adds.set(s.id as string, { stroke: s, revision: rev });
+      }
+      for (const s of edit.removed) {
+        if (!s.id) continue;
+        const rev = await this.ctx.live.send({ kind: "figure.stroke_remove", ...base, stroke_id: s.id });
+        removes.set(s.id, rev);
+      }
+    } catch (e) {
+      if (String((e as Error).message).includes("unknown variant")) {
+        strokeOps = false;
+        await sendWhole();
+      }
+    }
+  }
+
+  private setupPointer() {
+    const c = this.sketch;
+    const at = (ev: PointerEvent): Point => {
+      const r = c.getBoundingClientRect();
+      const x = ((ev.clientX - r.left) * CANVAS_WIDTH) / r.width;
+      const y = ((ev.clientY - r.top) * CANVAS_HEIGHT) / r.height;
+      const pressure = ev.pointerType === "pen" && ev.pressure > 0 ? ev.pressure : 0.5;
+      return [Math.round(x * 10) / 10, Math.round(y * 10) / 10, Math.round(pressure * 100) / 100];
+    };
+    c.addEventListener("pointerdown", (ev) => {
+      if (!this.ctx.canEdit || !this.layer || ev.button > 0) return;
+      ev.preventDefault();
+      c.setPointerCapture(ev.pointerId);
+      const eraser = this.tool === "eraser" || ev.button === 5 || (ev.buttons & 32) !== 0;
+      if (eraser) {
+        this.erasing = { removed: [], pointerId: ev.pointerId };
+        this.eraseAt(at(ev));
+      } else {
+        this.drawing = { points: [at(ev)], pointerId: ev.pointerId };
+      }
+    });
+    c.addEventListener("pointermove", (ev) => {
+      if (this.drawing && ev.pointerId === this.drawing.pointerId) {
+        const events = typeof ev.getCoalescedEvents === "function" ? ev.getCoalescedEvents() : [ev];
+        for (const e of events.length ? events : [ev]) this.drawing.points.push(at(e));
+        this.redraw();
+      } else if (this.erasing && ev.pointerId === this.erasing.pointerId) {
+        this.eraseAt(at(ev));
+      }
+    });
+    const end = (ev: PointerEvent) => {
+      if (this.drawing && ev.pointerId === this.drawing.pointerId && this.layer) {
+        const points = simplify(this.drawing.points, 0.75);
+        this.drawing = null;
+        const stroke: Stroke = { id: strokeId(), points };
+        if (this.label) stroke.part = this.label;
+        const edit: Edit = { layer: this.layer, added: [stroke], removed: [] };
+        this.history.record(edit);
+        void this.commit(edit);
+      } else if (this.erasing && ev.pointerId === this.erasing.pointerId && this.layer) {
+        const removed = this.erasing.removed;
+        this.erasing = null;
+        if (removed.length) {
+          const edit: Edit = { layer: this.layer, added: [], removed };
+          this.history.record(edit);
+          void this.commit(edit);
+        }
+      }
+      this.updateButtons();
+    };
+    c.addEventListener("pointerup", end);
+    c.addEventListener("pointercancel", end);
+  }
+
+  private eraseAt(p: Point) {
+    if (!this.erasing || !this.layer) return;
+    const r = (12 * CANVAS_WIDTH) / Math.max(1, this.sketch.getBoundingClientRect().width);
+    for (const s of this.strokes(this.layer)) {
+      if (!s.id || this.erasing.removed.includes(s)) continue;
+      if (hits(s, [p[0], p[1]], Math.max(6, r))) {
+        this.erasing.removed.push(s);
+        const removes = this.pendingRemoves.get(this.layer) ?? new Map();
+        removes.set(s.id, undefined);
+        this.pendingRemoves.set(this.layer, removes);
+      }
+    }
+    this.redraw();
+  }
+
+  private undo() {
+    const e = this.history.undo();
+    if (e) void this.commit(e);
+    this.updateButtons();
+  }
+
+  private redo() {
+    const e = this.history.redo();
+    if (e) void this.commit(e);
+    this.updateButtons();
+  }
+
+  private setTool(t: Tool) {
+    this.tool = t;
+    for (const [k, b] of Object.entries(this.toolButtons)) b.setAttribute("aria-pressed", String(k === t));
+    this.sketch.dataset.tool = t;
+  }
+
+  private updateButtons() {
+    this.undoButton.disabled = !this.history.canUndo;
+    this.redoButton.disabled = !this.history.canRedo;
+  }
+
+  private updateSpinner() {
+    this.spinner.hidden = !(this.awaiting || this.estimating.size > 0);
+  }
+
+  private onKey(ev: KeyboardEvent) {
+    if (isTyping(ev.target)) return;
+    const mod = ev.ctrlKey || ev.metaKey;
+    if (mod && ev.key.toLowerCase() === "z") {
+      ev.preventDefault();
+      if (ev.shiftKey) this.redo();
+      else this.undo();
+    } else if (mod && ev.key.toLowerCase() === "y") {
+      ev.preventDefault();
+      this.redo();
+    } else if (!mod && (ev.key === "b" || ev.key === "p")) this.setTool("pen");
+    else if (!mod && ev.key === "e") this.setTool("eraser");
+    else if (ev.key === "Escape") this.close(true);
+    else if (ev.key === "ArrowLeft") this.step(-1);
+    else if (ev.key === "ArrowRight") this.step(1);
+    else if (!mod && /^[1-9]$/.test(ev.key)) {
+      const c = this.ctx.characters[Number(ev.key) - 1];
+      if (c) {
+        this.layer = c.id;
+        this.refresh();
+      }
+    }
+  }
+
+  private step(d: number) {
+    const panels = this.ctx.state.orderedPanels();
+    const i = panels.findIndex((p) => p.id === this.panelId);
+    const next = panels[i + d];
+    if (next) this.ctx.openPanel(next.id);
+  }
+
+  private saveField(name: string, body: () => Record<string, unknown> | null) {
+    window.clearTimeout(this.saveTimers.get(name));
+    this.saveTimers.set(
+      name,
+      window.setTimeout(() => {
+        const b = body();
+        if (b) void this.ctx.send({ kind: "panel.update", id: this.panelId, ...b });
+      }, 400),
+    );
+  }
+
+  private async flip(part: string) {
+    if (!this.layer) return;
+    try {
+      await api("POST", `/panels/${this.panelId}/figures/${this.layer}/flip`, { part });
+    } catch (e) {
+      toast(describe(e), "error");
+    }
+  }
+
+  // ---- rendering ------------------------------------------------------------------------
+
+  /** Everything again from the board's state (called on every change). */
+  refresh(): void {
+    const panel = this.panel;
+    if (!panel) {
+      toast("This panel was deleted.", "error");
+      this.close(true);
+      return;
+    }
+    const panels = this.ctx.state.orderedPanels();
+    const index = panels.findIndex((p) => p.id === this.panelId);
+    this.shot.textContent = `Shot ${index + 1} of ${panels.length}`;
+    for (const [k, el] of Object.entries(this.fields)) {
+      const v = (panel as unknown as Record<string, string>)[k] ?? "";
+      if (document.activeElement !== el && el.value !== v) el.value = v;
+    }
+    const secs = String(Math.round((panel.duration_frames / this.ctx.project.fps) * 10) / 10);
+    if (document.activeElement !== this.duration && this.duration.value !== secs) this.duration.value = secs;
+    if (panel.status_id) this.status.value = panel.status_id;
+    if (!this.layer && this.ctx.characters.length) this.layer = this.ctx.characters[0].id;
+    this.renderLayers();
+    this.redraw();
+    this.renderAlternatives();
+    this.render3d();
+    this.updateButtons();
+    this.setTool(this.tool);
+  }
+
+  private renderLayers() {
+    clear(this.layersBox);
+    this.ctx.characters.forEach((c, i) => {
+      const n = this.strokes(c.id).length;
+      const f = this.ctx.state.figure(this.panelId, c.id);
+      this.layersBox.append(
+        h("li", { class: c.id === this.layer ? "active" : "", "data-character": c.id },
+          h("button", { class: "layer", onclick: () => ((this.layer = c.id), this.refresh()), title: `Draw ${c.name} (${i + 1})` },
+            h("span", { class: "swatch", style: { background: c.color } }), c.name,
+            h("span", { class: "muted" }, ` ${n} stroke${n === 1 ? "" : "s"}${f?.pose ? " · posed" : ""}`))),
+      );
+    });
+  }
+
+  private redraw() {
+    const g = this.sketch.getContext("2d");
+    if (!g) return;
+    g.fillStyle = "#fff";
+    g.fillRect(0, 0, CANVAS_WIDTH, CANVAS_HEIGHT);
+    // Thirds, as a faint guide.
+    g.strokeStyle = "#eef0f4";
+    g.lineWidth = 1;
+    for (const x of [CANVAS_WIDTH / 3, (2 * CANVAS_WIDTH) / 3]) (g.beginPath(), g.moveTo(x, 0), g.lineTo(x, CANVAS_HEIGHT), g.stroke());
+    for (const y of [CANVAS_HEIGHT / 3, (2 * CANVAS_HEIGHT) / 3]) (g.beginPath(), g.moveTo(0, y), g.lineTo(CANVAS_WIDTH, y), g.stroke());
+    let total = 0;
+    for (const c of this.ctx.characters) {
+      const strokes = this.strokes(c.id);
+      total += strokes.length;
+      const erased = this.erasing?.removed ?? [];
+      drawStrokes(g, strokes.filter((s) => !erased.includes(s)), c.color, 1, 3.5, c.id === this.layer ? 1 : 0.35);
+    }
+    if (this.drawing && this.layer) {
+      const color = this.ctx.characters.find((c) => c.id === this.layer)?.color ?? "#000";
+      drawStrokes(g, [{ points: this.drawing.points }], color, 1, 3.5);
+    }
+    this.sketch.dataset.strokes = String(total);
+  }
+
+  private figureFor(c: Character): JointedFigure {
+    let f = this.figures.get(c.id);
+    if (!f) {
+      f = new JointedFigure(c.color);
+      this.figures.set(c.id, f);
+      this.scene.add(f.group);
+    }
+    return f;
+  }
+
+  private render3d() {
+    cancelAnimationFrame(this.raf);
+    this.raf = requestAnimationFrame(() => this.draw3d());
+  }
+
+  private draw3d() {
+    const panel = this.panel;
+    if (!panel || !this.glRenderer || !this.orbitRenderer) return;
+    let posed = 0;
+    let lowest = Infinity;
+    let focus: [number, number, number] | null = null;
+    for (const c of this.ctx.characters) {
+      const fig = this.ctx.state.figure(this.panelId, c.id);
+      const joints = fig?.pose?.joints ?? null;
+      this.figureFor(c).set(joints);
+      if (joints) {
+        posed++;
+        for (const j of ["ankle_l", "ankle_r"]) lowest = Math.min(lowest, joints[j]?.[1] ?? Infinity);
+        if (c.id === this.layer || !focus) focus = centroid(joints);
+        if (c.id === this.layer)
+          this.info.textContent = `${fig?.pose?.low_confidence ? "low confidence · " : ""}reprojection ${(fig?.pose?.reprojection_error_px ?? 0).toFixed(1)} px`;
+      }
+    }
+    if (!posed) this.info.textContent = "";
+    this.gl.dataset.posed = String(posed);
+    this.preview.group.visible = false;
+    // The panel camera: the estimate is in its space, so this view lines up with the drawing.
+    const rect = this.sketch.getBoundingClientRect();
+    if (rect.width > 0) this.glRenderer.setSize(rect.width, rect.height, false);
+    this.camView.fov = panel.camera.fov_y_deg;
+    this.camView.aspect = CANVAS_WIDTH / CANVAS_HEIGHT;
+    this.camView.updateProjectionMatrix();
+    this.grid.visible = false;
+    this.glRenderer.render(this.scene, this.camView);
+    // The orbiting view, aimed at the active figure the first time it has one.
+    if (focus && !this.aimed && this.controls) {
+      this.controls.target.set(...focus);
+      this.orbitCam.position.set(focus[0] + 2.2, focus[1] + 0.8, focus[2] + 2.2);
+      this.controls.update();
+      this.aimed = true;
+    }
+    if (Number.isFinite(lowest)) {
+      this.grid.position.set(focus?.[0] ?? 0, lowest - 0.03, focus?.[2] ?? -3);
+      this.grid.visible = true;
+    }
+    this.orbitRenderer.render(this.scene, this.orbitCam);
+    this.grid.visible = false;
+  }
+
+  private renderAlternatives() {
+    clear(this.altsBox);
+    const fig = this.layer ? this.ctx.state.figure(this.panelId, this.layer) : undefined;
+    const alts = fig?.alternatives ?? [];
+    if (!alts.length) {
+      this.altsBox.append(h("p", { class: "muted" }, fig?.strokes.length ? "Waiting for the estimate…" : "Draw a stick figure: head, body, arms and legs."));
+      return;
+    }
+    const color = this.ctx.characters.find((c) => c.id === this.layer)?.color ?? "#888";
+    const side = new THREE.PerspectiveCamera(40, 4 / 3, 0.02, 200);
+    alts.slice(0, 6).forEach((alt, i) => {
+      const canvas = h("canvas", { width: 120, height: 90 });
+      const button = h("button", { class: `alt ${i === fig?.chosen ? "chosen" : ""}`, title: `Reading ${i + 1}: score ${alt.score.toFixed(3)} (seen from the side)`, "data-index": i,
+        onclick: () => this.layer && void this.ctx.send({ kind: "figure.choose", panel_id: this.panelId, character_id: this.layer, index: i }), disabled: !this.ctx.canEdit },
+        canvas, h("span", {}, i === fig?.chosen ? "chosen" : `#${i + 1}`));
+      this.altsBox.append(button);
+      // Rendered from the side, where readings that look alike from the camera differ.
+      requestAnimationFrame(() => {
+        if (!this.orbitRenderer) return;
+        const c = centroid(alt.joints);
+        side.position.set(c[0] + 3, c[1] + 0.4, c[2] + 0.6);
+        side.lookAt(c[0], c[1], c[2]);
+        const hidden = [...this.figures.values()].map((f) => [f, f.group.visible] as const);
+        for (const [f] of hidden) f.group.visible = false;
+        this.preview.setColor(color);
+        this.preview.set(alt.joints);
+        this.orbitRenderer.render(this.scene, side);
+        canvas.getContext("2d")?.drawImage(this.orbit, 0, 0, 120, 90);
+        this.preview.group.visible = false;
+        for (const [f, v] of hidden) f.group.visible = v;
+        this.render3d();
+      });
+    });
+  }
+}
+
+function hslToHex(hue: number, s: number, l: number): string {
+  const c = new THREE.Color().setHSL(hue / 360, s / 100, l / 100);
+  return `#${c.getHexString()}`;
+}
+
+export { applyEdit };
