@@ -47,9 +47,12 @@ export class BoardState {
   figures = new Map<string, Figure>();
   clips = new Map<string, Clip>();
   messages = new Map<string, Message>();
+  /** Whether a snapshot has arrived (before it, a missing panel is not yet known, not deleted). */
+  loaded = false;
 
   applySnapshot(s: Snapshot): void {
     this.storyboard = s.storyboard;
+    this.loaded = true;
     this.revision = s.revision;
     this.panels = new Map(s.panels.map((p) => [p.id, p]));
     this.figures = new Map(s.figures.map((f) => [figureKey(f.panel_id, f.character_id), f]));

@@ -14,6 +14,8 @@ import { Inbox } from "./views/inbox";
 export interface App {
   user: User;
   go(path: string, replace?: boolean): void;
+  /** Changes the address without leaving the view (a panel opened on the board). */
+  setUrl(path: string): void;
   inbox: Inbox;
   setCrumbs(...crumbs: (string | [string, string])[]): void;
 }
@@ -38,6 +40,8 @@ document.addEventListener("click", (ev) => {
 });
 
 async function currentUser(): Promise<User | null> {
+  // Without the CSRF cookie there is no session to ask about.
+  if (!document.cookie.split(";").some((c) => c.trim().startsWith("ekonte_csrf="))) return null;
   try {
     return await api<User>("GET", "/auth/me");
   } catch (e) {
@@ -125,6 +129,7 @@ async function start(user: User) {
   app = {
     user,
     go,
+    setUrl: (path) => history.replaceState(null, "", path),
     inbox,
     setCrumbs(...items) {
       clear(crumbs);

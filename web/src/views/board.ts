@@ -45,6 +45,18 @@ export function drawThumbnail(canvas: HTMLCanvasElement, ctx: BoardContext, pane
   }
 }
 
+/** Black or white, whichever reads better on a background colour (WCAG relative luminance). */
+export function inkOn(hex: string): string {
+  const m = hex.match(/^#?([0-9a-f]{2})([0-9a-f]{2})([0-9a-f]{2})/i);
+  if (!m) return "#000";
+  const lin = (c: string) => {
+    const v = parseInt(c, 16) / 255;
+    return v <= 0.03928 ? v / 12.92 : ((v + 0.055) / 1.055) ** 2.4;
+  };
+  const l = 0.2126 * lin(m[1]) + 0.7152 * lin(m[2]) + 0.0722 * lin(m[3]);
+  return l > 0.35 ? "#1d2230" : "#fff";
+}
+
 export async function boardPage(app: App, main: HTMLElement, id: string, panelId: string | null): Promise<() => void> {
   const storyboard = await api<Storyboard>("GET", `/storyboards/${id}`);
   const [project, characters, statuses, members] = await Promise.all([
@@ -89,7 +101,7 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
       }
     },
     openPanel(pid) {
-      app.go(pid ? `/storyboards/${id}/panels/${pid}` : `/storyboards/${id}`, true);
+      app.setUrl(pid ? `/storyboards/${id}/panels/${pid}` : `/storyboards/${id}`);
       showEditor(pid);
     },
     async refreshCharacters() {
@@ -153,7 +165,9 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
       job(job) {
         for (const f of ctx.onJob) f(job);
       },
-      reject(_opId, code, reason) {
+      reject(_opId, code, reason, op) {
+        // A server without single-stroke operations: the editor sends the whole layer instead.
+        if (op.kind.startsWith("figure.stroke_") && reason.includes("unknown variant")) return;
         toast(code === "target_deleted" ? "That panel was deleted by someone else." : `Not saved: ${reason}`, "error");
       },
       state(s: ConnectionState, detail) {
@@ -171,12 +185,14 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
     () => state.revision,
   );
   ctx.live = live;
+  // The open socket, for trying a dropped connection from the console or a browser test.
+  (window as unknown as { __ekonteLive?: Live }).__ekonteLive = live;
 
   function renderPresence() {
     clear(presenceBox);
     const seen = new Set<string>();
     for (const p of ctx.presence) {
-      if (seen.has(p.user_id)) continue;
+      if (seen.has(p.user_id) || p.client_id === live.myClientId) continue;
       seen.add(p.user_id);
       const m = members.find((x) => x.user_id === p.user_id);
       const name = m?.name ?? "someone";
@@ -204,7 +220,7 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
         "data-status": status?.name ?? "",
         tabindex: "0",
       },
-      h("div", { class: "band", style: { background: status?.color ?? "#ccc" }, "data-testid": "band" }, h("span", {}, status?.name ?? "no status")),
+      h("div", { class: "band", style: { background: status?.color ?? "#ccc", color: inkOn(status?.color ?? "#ccc") }, "data-testid": "band" }, h("span", {}, status?.name ?? "no status")),
       h("div", { class: "thumb-wrap", onclick: () => ctx.openPanel(panel.id), title: "Open the panel" }, thumb,
         here.length ? h("div", { class: "here" }, ...here.map((p) => h("span", { class: "avatar small", style: { background: personColor(p.user_id) }, title: members.find((m) => m.user_id === p.user_id)?.name ?? "" }, initials(members.find((m) => m.user_id === p.user_id)?.name ?? "?")))) : null),
       h("footer", {},
@@ -216,7 +232,7 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
         ? h("div", { class: "card-actions" },
             statusSelect,
             h("button", { class: "icon", title: "Insert a panel after this one", "aria-label": "Insert after", onclick: () => void ctx.send({ kind: "panel.create", after: panel.id, duration_frames: panel.duration_frames }) }, "+"),
-            h("button", { class: "icon", title: "Duplicate", "aria-label": "Duplicate", onclick: () => void duplicate(panel) }, "⧉"),
+            h("button", { class: "icon", title: "Duplicate", "aria-label": "Duplicate", onclick: () => void duplicate(panel) }, "Copy"),
             h("button", { class: "icon danger", title: "Delete", "aria-label": "Delete", onclick: () => { if (confirm(`Delete shot ${index + 1}?`)) void ctx.send({ kind: "panel.delete", id: panel.id }); } }, "×"))
         : h("div", { class: "card-actions" }, h("span", { class: "muted" }, status?.name ?? "")),
     );

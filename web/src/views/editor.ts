@@ -117,6 +117,7 @@ export class PanelEditor {
         this.spinner,
         h("div", { class: "spacer" }),
         this.info,
+        h("button", { title: "Messages about this panel (M)", onclick: () => document.body.classList.toggle("drawer-open") }, "Messages"),
       ),
       h("div", { class: "editor-body" },
         h("div", { class: "layers-col" }, h("h3", {}, "Layers"), this.layersBox,
@@ -165,15 +166,21 @@ export class PanelEditor {
     this.glRenderer = renderer(this.gl, true);
     this.orbitRenderer = renderer(this.orbit, false);
     this.orbitRenderer.setClearColor(0xf3f4f7, 1);
+    // Orbit controls need the camera away from its target from the start.
+    this.orbitCam.position.set(2.2, 0.8, -0.8);
     this.controls = new OrbitControls(this.orbitCam, this.orbit);
+    this.controls.target.set(0, 0, -3);
+    this.controls.update();
     this.controls.addEventListener("change", () => this.render3d());
     const resize = new ResizeObserver(() => this.render3d());
     resize.observe(this.sketch);
     window.addEventListener("keydown", this.keys);
+    (window as unknown as { __ekonteEditor?: unknown }).__ekonteEditor = this;
     void this.ensureCharacter().then(() => this.refresh());
   }
 
   close(navigate = false): void {
+    document.body.classList.remove("drawer-open");
     window.removeEventListener("keydown", this.keys);
     cancelAnimationFrame(this.raf);
     this.ctx.onJob = this.ctx.onJob.filter((f) => f !== this.jobListener);
@@ -382,6 +389,7 @@ export class PanelEditor {
       this.redo();
     } else if (!mod && (ev.key === "b" || ev.key === "p")) this.setTool("pen");
     else if (!mod && ev.key === "e") this.setTool("eraser");
+    else if (!mod && ev.key === "m") document.body.classList.toggle("drawer-open");
     else if (ev.key === "Escape") this.close(true);
     else if (ev.key === "ArrowLeft") this.step(-1);
     else if (ev.key === "ArrowRight") this.step(1);
@@ -427,6 +435,7 @@ export class PanelEditor {
   refresh(): void {
     const panel = this.panel;
     if (!panel) {
+      if (!this.ctx.state.loaded) return;
       toast("This panel was deleted.", "error");
       this.close(true);
       return;
@@ -532,12 +541,18 @@ export class PanelEditor {
     this.camView.updateProjectionMatrix();
     this.grid.visible = false;
     this.glRenderer.render(this.scene, this.camView);
-    // The orbiting view, aimed at the active figure the first time it has one.
-    if (focus && !this.aimed && this.controls) {
-      this.controls.target.set(...focus);
-      this.orbitCam.position.set(focus[0] + 2.2, focus[1] + 0.8, focus[2] + 2.2);
-      this.controls.update();
-      this.aimed = true;
+    // The orbiting view, aimed at the active figure: again whenever the figure has moved away from
+    // where the view looks (a first estimate from a head alone can sit far off).
+    if (focus && this.controls) {
+      const t = this.controls.target;
+      const moved = Math.hypot(t.x - focus[0], t.y - focus[1], t.z - focus[2]);
+      if (!this.aimed || moved > 1) {
+        const offset = this.aimed ? this.orbitCam.position.clone().sub(t) : new THREE.Vector3(2.2, 0.8, 2.2);
+        this.controls.target.set(...focus);
+        this.orbitCam.position.set(focus[0] + offset.x, focus[1] + offset.y, focus[2] + offset.z);
+        this.controls.update();
+        this.aimed = true;
+      }
     }
     if (Number.isFinite(lowest)) {
       this.grid.position.set(focus?.[0] ?? 0, lowest - 0.03, focus?.[2] ?? -3);

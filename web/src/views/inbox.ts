@@ -13,7 +13,7 @@ export class Inbox {
 
   constructor(private go: (path: string) => void) {
     this.badge = h("span", { class: "badge", hidden: true, "data-testid": "unread" }, "0");
-    this.button = h("button", { class: "inbox-button", title: "Notifications", "aria-label": "Notifications", onclick: () => void this.toggle() }, "🔔", this.badge);
+    this.button = h("button", { class: "inbox-button", title: "Notifications", "aria-label": "Notifications", onclick: () => void this.toggle() }, "Inbox", this.badge);
     this.list = h("ul", { class: "notifications" });
     this.panel = h("div", { class: "inbox", hidden: true, "data-testid": "inbox" },
       h("div", { class: "inbox-head" }, h("strong", {}, "Notifications"), h("button", { class: "link", onclick: () => void this.markAll() }, "Mark all read")),

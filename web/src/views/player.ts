@@ -6,7 +6,7 @@ import { api, ApiError, describe } from "../api";
 import { h } from "../dom";
 import { JointedFigure, figureScene, renderer } from "../figure3d";
 import { forward } from "../kinematics";
-import type { GeneratedMotion, Job, Panel } from "../model";
+import type { GeneratedMotion, Job, Panel, StoryboardProgress } from "../model";
 import type { BoardContext } from "./board";
 
 /** Which panel shows at a frame: panels follow one another with their durations. */
@@ -72,10 +72,14 @@ export class Player {
     this.renderer.setClearColor(0xeef0f5, 1);
     try {
       let m: GeneratedMotion | null = null;
-      try {
-        m = await api<GeneratedMotion>("GET", `/storyboards/${this.ctx.storyboardId}/motion`);
-      } catch (e) {
-        if (!(e instanceof ApiError && e.status === 404)) throw e;
+      // Only ask for a stored motion when the board says one was generated.
+      const progress = await api<StoryboardProgress>("GET", `/storyboards/${this.ctx.storyboardId}/progress`);
+      if (progress.motion > 0) {
+        try {
+          m = await api<GeneratedMotion>("GET", `/storyboards/${this.ctx.storyboardId}/motion`);
+        } catch (e) {
+          if (!(e instanceof ApiError && e.status === 404)) throw e;
+        }
       }
       if (!m || m.revision < this.ctx.state.revision) m = await this.generate();
       if (m) this.load(m);

@@ -1,0 +1,217 @@
+// @ts-check
+// The browser client in Debian's Chromium against the real server: an artist's whole session and
+// two people working on one storyboard at once. Screenshots go to web/e2e/screenshots/.
+
+import { test, before, after } from "node:test";
+import assert from "node:assert/strict";
+import { join } from "node:path";
+import {
+  missing, startServer, startSmtp, startBrowser, newPage, waitFor, stickFigure, drawStrokes, inkedPixels, canvasData, shots,
+} from "./harness.mjs";
+
+const why = missing();
+if (why && process.env.CI === "true") throw new Error(`browser tests cannot run: ${why}`);
+
+let server, smtp, chrome;
+const stamp = Date.now();
+const ann = { name: "Ann Artist", email: `ann${stamp}@example.com`, password: "storyboard1" };
+const bob = { name: "Bob Animator", email: `bob${stamp}@example.com`, password: "storyboard2" };
+
+before(async () => {
+  if (why) return;
+  smtp = await startSmtp();
+  server = await startServer(smtp.port);
+  chrome = await startBrowser();
+});
+
+after(async () => {
+  await chrome?.close();
+  await server?.stop();
+  await smtp?.close();
+});
+
+async function signUp(page, who) {
+  await page.goto(`${server.url}/signup`);
+  await page.fill("input[name=name]", who.name);
+  await page.fill("input[name=email]", who.email);
+  await page.fill("input[name=password]", who.password);
+  await page.click("button[type=submit]");
+  await page.waitForSelector("text=Projects");
+}
+
+const cardIds = (page) => page.$$eval(".grid .card", (cards) => cards.map((c) => /** @type {HTMLElement} */ (c).dataset.panelId));
+
+test("the storyboard, end to end, for two people", { skip: why ?? false, timeout: 180_000 }, async () => {
+  const a = await newPage(chrome.browser);
+  const b = await newPage(chrome.browser);
+  const pa = a.page;
+  const pb = b.page;
+  try {
+    await artistsSession(a, b);
+  } catch (e) {
+    await pa.screenshot({ path: join(shots, "failure-ann.png") }).catch(() => undefined);
+    await pb.screenshot({ path: join(shots, "failure-bob.png") }).catch(() => undefined);
+    console.log("Ann's console:", a.errors, "Bob's console:", b.errors);
+    throw e;
+  }
+});
+
+async function artistsSession(a, b) {
+  const pa = a.page;
+  const pb = b.page;
+
+  // Sign up both; Ann makes a project and a storyboard and adds Bob.
+  await signUp(pa, ann);
+  await signUp(pb, bob);
+  await pa.fill("input[name=project-name]", "Short film");
+  await pa.click("text=Create project");
+  await pa.waitForSelector("h1:has-text('Short film')");
+  await pa.fill("input[name=email]", bob.email);
+  await pa.click("text=Add member");
+  await pa.waitForSelector(`td:has-text('${bob.email}')`);
+  await pa.fill("input[name=storyboard-title]", "Opening");
+  await pa.click("text=Create storyboard");
+  await pa.waitForSelector(".connection.live");
+
+  // Three panels.
+  for (let i = 0; i < 3; i++) await pa.click(".add-panel");
+  await waitFor(async () => (await cardIds(pa)).length === 3, "three panel cards");
+  const [p1, p2, p3] = await cardIds(pa);
+  await pa.screenshot({ path: join(shots, "01-grid.png") });
+
+  // Draw a stick figure on the first panel; its 3D pose appears within 2 s.
+  await pa.click(`.card[data-panel-id="${p1}"] .thumb-wrap`);
+  await pa.waitForSelector("[data-testid=sketch]");
+  await pa.waitForSelector(".layers li.active");
+  await drawStrokes(pa, stickFigure());
+  const drawnAt = Date.now();
+  const posed = await waitFor(() => pa.$eval("[data-testid=pose-view]", (c) => /** @type {HTMLElement} */ (c).dataset.posed === "1"), "the estimated pose", 2000);
+  console.log(`pose shown ${Date.now() - drawnAt} ms after the last stroke`);
+  assert.ok(posed.value);
+  const stored = await pa.evaluate(async (panel) => {
+    const figs = await (await fetch(`/api/v1/panels/${panel}/figures`)).json();
+    return figs.items?.[0] ?? null;
+  }, p1);
+  assert.ok(stored?.pose?.joints?.pelvis, "the figure's pose is stored");
+  assert.equal(stored.strokes.length, 10, "all ten strokes are stored");
+  assert.ok((await inkedPixels(pa, "[data-testid=pose-view]")) > 200, "the 3D view over the drawing is not blank");
+  assert.ok((await inkedPixels(pa, "[data-testid=orbit-view]")) > 200, "the orbiting 3D view is not blank");
+  await waitFor(() => pa.$$eval("[data-testid=alternatives] .alt", (x) => x.length >= 1), "ranked alternatives");
+  await pa.waitForTimeout(150);
+  await pa.screenshot({ path: join(shots, "02-editor-pose.png") });
+
+  // Both on panel 2: Ann's strokes reach Bob within 1 s.
+  await pb.goto(`${server.url}/storyboards/${new URL(pa.url()).pathname.split("/")[2]}/panels/${p2}`);
+  await pb.waitForSelector("[data-testid=sketch]");
+  await pb.waitForSelector(".connection.live");
+  await pa.click("text=›");
+  await waitFor(async () => (await pa.$eval(".editor", (e) => /** @type {HTMLElement} */ (e).dataset.panelId)) === p2, "Ann on panel 2");
+  await pa.waitForSelector(".layers li.active");
+  const before = Number(await pb.$eval("[data-testid=sketch]", (c) => /** @type {HTMLElement} */ (c).dataset.strokes));
+  await drawStrokes(pa, [[[300, 300], [500, 320], [700, 300]]]);
+  const sent = Date.now();
+  const seen = await waitFor(async () => Number(await pb.$eval("[data-testid=sketch]", (c) => /** @type {HTMLElement} */ (c).dataset.strokes)) === before + 1, "Ann's stroke on Bob's screen", 1000);
+  console.log(`Ann's stroke reached Bob in ${seen.ms} ms (${Date.now() - sent} ms wall)`);
+  // And Bob's back to Ann.
+  await drawStrokes(pb, [[[300, 500], [700, 520]]]);
+  await waitFor(async () => Number(await pa.$eval("[data-testid=sketch]", (c) => /** @type {HTMLElement} */ (c).dataset.strokes)) === before + 2, "Bob's stroke on Ann's screen", 1000);
+  await pb.screenshot({ path: join(shots, "03-bob-sees-ann.png") });
+
+  // Back on the board: a status change recolours the card for both.
+  await pa.click("text=← Board");
+  await pb.click("text=← Board");
+  await pa.waitForSelector(`.card[data-panel-id="${p1}"]`);
+  const band = (page) => page.$eval(`.card[data-panel-id="${p1}"] [data-testid=band]`, (e) => getComputedStyle(e).backgroundColor);
+  const bandBefore = await band(pb);
+  await pa.selectOption(`.card[data-panel-id="${p1}"] .status-select`, { label: "WIP" });
+  await waitFor(async () => (await band(pa)) !== bandBefore && (await band(pb)) !== bandBefore, "the card recoloured for both", 2000);
+  assert.equal(await band(pa), "rgb(50, 115, 220)");
+  assert.equal(await band(pb), "rgb(50, 115, 220)");
+
+  // Drag the third card before the first; the order survives a reload.
+  const from = await pa.locator(`.card[data-panel-id="${p3}"] .band`).boundingBox();
+  const to = await pa.locator(`.card[data-panel-id="${p1}"] .thumb-wrap`).boundingBox();
+  assert.ok(from && to);
+  await pa.mouse.move(from.x + from.width / 2, from.y + from.height / 2);
+  await pa.mouse.down();
+  for (let k = 1; k <= 10; k++) await pa.mouse.move(from.x + ((to.x + 10 - from.x) * k) / 10, from.y + ((to.y + to.height / 2 - from.y) * k) / 10);
+  await pa.mouse.up();
+  await waitFor(async () => (await cardIds(pa))[0] === p3, "the dragged card first", 2000);
+  await waitFor(async () => (await cardIds(pb))[0] === p3, "the dragged card first for Bob", 2000);
+  await pa.reload();
+  await pa.waitForSelector(".connection.live");
+  await waitFor(async () => (await cardIds(pa)).length === 3, "cards after reload");
+  assert.deepEqual(await cardIds(pa), [p3, p1, p2]);
+  await pa.screenshot({ path: join(shots, "04-grid-after-reload.png") });
+
+  // A message with an annotation on panel 1, mentioning Bob: Bob sees it live with the unread count,
+  // and the mail arrives.
+  await pa.click(`.card[data-panel-id="${p1}"] .thumb-wrap`);
+  await pa.waitForSelector("[data-testid=sketch]");
+  await pa.click(".editor-bar >> text=Messages");
+  await pa.click("text=✎ Annotate");
+  const ann_canvas = await pa.locator("[data-testid=annotate]").boundingBox();
+  assert.ok(ann_canvas);
+  await pa.mouse.move(ann_canvas.x + ann_canvas.width * 0.45, ann_canvas.y + ann_canvas.height * 0.3);
+  await pa.mouse.down();
+  await pa.mouse.move(ann_canvas.x + ann_canvas.width * 0.6, ann_canvas.y + ann_canvas.height * 0.32, { steps: 8 });
+  await pa.mouse.move(ann_canvas.x + ann_canvas.width * 0.6, ann_canvas.y + ann_canvas.height * 0.5, { steps: 8 });
+  await pa.mouse.up();
+  await pa.click("text=Use annotation");
+  await pa.click(".compose textarea");
+  await pa.keyboard.type("Lovely pose, @Bo");
+  await pa.waitForSelector(".suggestions li:has-text('@BobAnimator')");
+  await pa.keyboard.press("Enter");
+  await pa.keyboard.type("can you push the arm further back? <script>alert(1)</script>");
+  assert.match(await pa.inputValue(".compose textarea"), /@BobAnimator /);
+  await pa.click(".compose button[type=submit]");
+  await waitFor(() => pb.$$eval(".thread .body", (els) => els.some((e) => e.textContent?.includes("push the arm"))), "the message on Bob's board", 3000);
+  await waitFor(async () => (await pb.$eval("[data-testid=unread]", (e) => e.textContent)) === "1", "Bob's unread count", 3000);
+  assert.equal(await pb.$$eval("script", (s) => s.filter((x) => x.textContent?.includes("alert(1)")).length), 0, "the script tag stays text");
+  await pb.screenshot({ path: join(shots, "05-bob-message.png") });
+  const mail = await waitFor(() => smtp.mails.find((m) => m.envelopeTo.includes(bob.email)), "the mention mail", 10000);
+  assert.deepEqual(mail.value.envelopeTo, [bob.email]);
+  assert.ok(smtp.mails.every((m) => !m.envelopeTo.includes(ann.email)), "only the mentioned member is mailed");
+  assert.match(mail.value.text ?? "", /push the arm/);
+  const png = mail.value.attachments.find((x) => x.contentType === "image/png");
+  assert.ok(png && png.content.length > 1000, "the mail carries the panel as a PNG");
+
+  // Play: the canvas changes from frame to frame.
+  await pa.click("text=← Board");
+  await pa.click("text=▶ Play");
+  await pa.waitForSelector(".player button.primary:not([disabled])", { timeout: 20000 });
+  await pa.click(".player button.primary");
+  const f0 = await canvasData(pa, "[data-testid=player-canvas]");
+  await pa.waitForTimeout(400);
+  const f1 = await canvasData(pa, "[data-testid=player-canvas]");
+  assert.notEqual(f0, f1, "the player's canvas changes while playing");
+  assert.ok((await inkedPixels(pa, "[data-testid=player-canvas]")) > 500);
+  await pa.screenshot({ path: join(shots, "06-player.png") });
+
+  assert.deepEqual(a.errors, [], "no errors in Ann's console");
+  assert.deepEqual(b.errors, [], "no errors in Bob's console");
+}
+
+test("a lost connection shows, reconnects and keeps the edits made meanwhile", { skip: why ?? false, timeout: 60_000 }, async () => {
+  const { page, errors } = await newPage(chrome.browser, { width: 1024, height: 768 });
+  await page.goto(`${server.url}/signin`);
+  await page.fill("input[name=email]", ann.email);
+  await page.fill("input[name=password]", ann.password);
+  await page.click("button[type=submit]");
+  await page.click("text=Short film");
+  await page.click("text=Opening");
+  await page.waitForSelector(".connection.live");
+  const count = (await cardIds(page)).length;
+  await page.context().setOffline(true);
+  await page.evaluate(() => /** @type {any} */ (window).__ekonteLive?.dropForTest());
+  await page.waitForSelector(".connection.offline", { timeout: 5000 });
+  await page.click(".add-panel");
+  await page.context().setOffline(false);
+  await page.waitForSelector(".connection.live", { timeout: 10000 });
+  await waitFor(async () => (await cardIds(page)).length === count + 1, "the panel added while offline", 5000);
+  await page.reload();
+  await page.waitForSelector(".connection.live");
+  await waitFor(async () => (await cardIds(page)).length === count + 1, "the panel after reload", 5000);
+  await page.screenshot({ path: join(shots, "07-tablet-after-reconnect.png") });
+  assert.deepEqual(errors.filter((e) => !e.includes("ERR_INTERNET_DISCONNECTED") && !e.includes("WebSocket")), []);
+});
