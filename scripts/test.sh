@@ -1,10 +1,13 @@
 #!/usr/bin/env bash
-# The whole test suite: every Rust crate (unit, property, integration and end-to-end tests) and the
-# Node-driven checks (glTF validator; the web client's type check and tests once it exists).
+# The whole test suite: every Rust crate (unit, property, integration and end-to-end tests), the
+# web client's type check and unit tests, and its browser tests in Chromium against the real
+# server (plus the glTF validator, which the Rust tests drive through Node).
 #
 # PostgreSQL: set EKONTE_TEST_POSTGRES_URL to an admin URL (e.g.
 # postgres://postgres:postgres@127.0.0.1:5432/postgres) and every storage and API test also runs
 # on PostgreSQL, each in a database of its own. Without it they run on SQLite only (CI requires it).
+# Browser tests need Debian's Chromium at /usr/bin/chromium (apt-get install chromium); without it
+# they are skipped with a message, except when CI=true, where that is a failure.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -17,6 +20,7 @@ done
 
 cargo test --workspace "$@"
 
-if [ -f web/package.json ] && grep -q '"test"' web/package.json; then
-  (cd web && npm test)
-fi
+echo "== web client: type check, unit tests, build, browser tests"
+(cd web && npm test && npm run build)
+cargo build -p ekonte
+(cd web && EKONTE_BIN="$PWD/../target/debug/ekonte" npm run e2e)
