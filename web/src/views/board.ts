@@ -81,6 +81,8 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
   let player: Player | null = null;
   let renderQueued = false;
   let progressTimer: number | undefined;
+  /** What the pipeline has done for each panel (drawing, pose, motion, model), from the server. */
+  const pipeline = new Map<string, { drawing: boolean; pose: boolean; motion: boolean; model: boolean }>();
 
   const ctx: BoardContext = {
     app,
@@ -135,7 +137,14 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
           if (!s.count) continue;
           progressBox.append(h("span", { style: { background: s.color, flexGrow: String(s.count) }, title: `${s.name}: ${s.count}` }));
         }
-        progressText.textContent = `${p.panels} panels · ${p.statuses.filter((s) => s.count).map((s) => `${s.count} ${s.name}`).join(" · ")} · drawn ${p.drawing} · posed ${p.pose}`;
+        progressText.textContent = `${p.panels} panels · ${p.statuses.filter((s) => s.count).map((s) => `${s.count} ${s.name}`).join(" · ")} · drawn ${p.drawing} · posed ${p.pose} · motion ${p.motion}`;
+        const states = await Promise.all(
+          state.orderedPanels().map((panel) =>
+            api<{ panel_id: string; drawing: boolean; pose: boolean; motion: boolean; model: boolean }>("GET", `/panels/${panel.id}/progress`).catch(() => null),
+          ),
+        );
+        for (const st of states) if (st) pipeline.set(st.panel_id, st);
+        render();
       } catch {
         /* the bar waits for the next change */
       }
@@ -226,7 +235,8 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
       h("footer", {},
         h("span", { class: "shot" }, `Shot ${index + 1}`),
         h("span", { class: "duration", title: `${panel.duration_frames} frames` }, `${seconds} s`),
-        panel.dialogue ? h("span", { class: "dialogue", title: panel.dialogue }, `“${panel.dialogue}”`) : null,
+        panel.dialogue ? h("span", { class: "dialogue", title: panel.dialogue }, `“${panel.dialogue}”`) : h("span", { class: "spacer" }),
+        pipelineChips(panel),
       ),
       ctx.canEdit
         ? h("div", { class: "card-actions" },
@@ -238,6 +248,20 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
     );
     if (ctx.canEdit) enableDrag(el, panel);
     return el;
+  }
+
+  function pipelineChips(panel: Panel): HTMLElement {
+    const drawn = state.figuresOf(panel.id).some((f) => f.strokes.length > 0);
+    const posed = state.figuresOf(panel.id).some((f) => !!f.pose);
+    const known = pipeline.get(panel.id);
+    const steps: [string, string, boolean][] = [
+      ["D", "drawing present", drawn],
+      ["P", "pose estimated", posed],
+      ["M", "motion generated", known?.motion ?? false],
+      ["C", "character model assigned", known?.model ?? false],
+    ];
+    return h("span", { class: "pipeline", "aria-label": "Pipeline" },
+      ...steps.map(([letter, what, done]) => h("span", { class: done ? "step done" : "step", title: `${what}: ${done ? "yes" : "not yet"}` }, letter)));
   }
 
   function renderGrid() {

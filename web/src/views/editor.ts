@@ -68,6 +68,9 @@ export class PanelEditor {
   private duration: HTMLInputElement;
   private status: HTMLSelectElement;
   private shot: HTMLElement;
+  private historyBox: HTMLElement;
+  private historyFor = "";
+  private statusComment: HTMLInputElement;
   private info: HTMLElement;
   private toolButtons: Record<Tool, HTMLButtonElement>;
   private undoButton: HTMLButtonElement;
@@ -94,6 +97,8 @@ export class PanelEditor {
     this.duration = h("input", { type: "number", min: "0.1", step: "0.1", name: "duration", disabled: !ctx.canEdit, "aria-label": "Duration in seconds" });
     this.status = h("select", { name: "status", disabled: !ctx.canEdit, "aria-label": "Status" }, ...ctx.statuses.map((s) => h("option", { value: s.id }, s.name)));
     this.shot = h("strong", { class: "shot-title" });
+    this.historyBox = h("ul", { class: "history", "data-testid": "status-history" });
+    this.statusComment = h("input", { placeholder: "Comment for the next status change (optional)", "aria-label": "Status comment", disabled: !ctx.canEdit });
     const toolButton = (t: Tool, label: string, key: string) =>
       h("button", { class: "tool", title: `${label} (${key})`, "aria-pressed": "false", onclick: () => this.setTool(t) }, label);
     this.toolButtons = { pen: toolButton("pen", "Pen", "B"), eraser: toolButton("eraser", "Eraser", "E") };
@@ -128,11 +133,12 @@ export class PanelEditor {
           h("h3", {}, "Alternatives"), this.altsBox,
           h("h3", {}, "Flip toward / away"), this.flipBox,
           h("h3", {}, "Panel"),
-          h("label", {}, "Status", this.status),
+          h("label", {}, "Status", this.status, this.statusComment),
           h("label", {}, "Duration (s)", this.duration),
           h("label", {}, "Dialogue", this.fields.dialogue),
           h("label", {}, "Action", this.fields.action),
           h("label", {}, "Notes", this.fields.notes),
+          h("h3", {}, "Status history"), this.historyBox,
         ),
       ),
     );
@@ -146,7 +152,11 @@ export class PanelEditor {
         return frames >= 1 ? { duration_frames: frames } : null;
       }),
     );
-    this.status.addEventListener("change", () => void ctx.send({ kind: "panel.status", panel_id: this.panelId, status_id: this.status.value }));
+    this.status.addEventListener("change", () => {
+      const comment = this.statusComment.value.trim();
+      this.statusComment.value = "";
+      void ctx.send({ kind: "panel.status", panel_id: this.panelId, status_id: this.status.value, ...(comment ? { comment } : {}) });
+    });
     this.setupPointer();
     this.scene.add(this.preview.group, this.grid);
     ctx.onJob.push(this.jobListener);
@@ -420,6 +430,32 @@ export class PanelEditor {
     );
   }
 
+  private async loadHistory() {
+    try {
+      const page = await api<{ items: { from_status_id: string | null; to_status_id: string | null; user_id: string | null; comment: string; created_at: string }[] }>(
+        "GET",
+        `/panels/${this.panelId}/status-history?limit=20`,
+      );
+      clear(this.historyBox);
+      const status = (id: string | null) => this.ctx.statuses.find((s) => s.id === id);
+      const who = (id: string | null) => this.ctx.members.find((m) => m.user_id === id)?.name ?? "someone";
+      for (const c of page.items) {
+        const from = status(c.from_status_id);
+        const to = status(c.to_status_id);
+        this.historyBox.append(
+          h("li", { title: c.created_at },
+            `${new Date(c.created_at).toLocaleString()} · ${who(c.user_id)}: `,
+            h("span", { class: "dot", style: { background: from?.color ?? "#ccc" } }), from?.name ?? "none", " → ",
+            h("span", { class: "dot", style: { background: to?.color ?? "#ccc" } }), to?.name ?? "none",
+            c.comment ? ` — ${c.comment}` : ""),
+        );
+      }
+      if (!page.items.length) this.historyBox.append(h("li", { class: "muted" }, "No changes yet."));
+    } catch {
+      /* shown on the next change */
+    }
+  }
+
   private async flip(part: string) {
     if (!this.layer) return;
     try {
@@ -450,6 +486,11 @@ export class PanelEditor {
     const secs = String(Math.round((panel.duration_frames / this.ctx.project.fps) * 10) / 10);
     if (document.activeElement !== this.duration && this.duration.value !== secs) this.duration.value = secs;
     if (panel.status_id) this.status.value = panel.status_id;
+    const key = `${panel.status_id}@${panel.updated_at}`;
+    if (key !== this.historyFor) {
+      this.historyFor = key;
+      void this.loadHistory();
+    }
     if (!this.layer && this.ctx.characters.length) this.layer = this.ctx.characters[0].id;
     this.renderLayers();
     this.redraw();
