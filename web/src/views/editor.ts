@@ -12,6 +12,7 @@ import { applyEdit, drawStrokes, hits, History, simplify, strokeId, type Edit } 
 import { centroid } from "../kinematics";
 import { JointedFigure, figureScene, renderer } from "../figure3d";
 import type { BoardContext } from "./board";
+import { Timeline } from "./timeline";
 
 /** Whether the server takes single-stroke operations (it answers an unknown kind with `invalid`). */
 let strokeOps = true;
@@ -71,6 +72,7 @@ export class PanelEditor {
   private historyBox: HTMLElement;
   private historyFor = "";
   private statusComment: HTMLInputElement;
+  private timeline: Timeline;
   private info: HTMLElement;
   private toolButtons: Record<Tool, HTMLButtonElement>;
   private undoButton: HTMLButtonElement;
@@ -97,6 +99,7 @@ export class PanelEditor {
     this.duration = h("input", { type: "number", min: "0.1", step: "0.1", name: "duration", disabled: !ctx.canEdit, "aria-label": "Duration in seconds" });
     this.status = h("select", { name: "status", disabled: !ctx.canEdit, "aria-label": "Status" }, ...ctx.statuses.map((s) => h("option", { value: s.id }, s.name)));
     this.shot = h("strong", { class: "shot-title" });
+    this.timeline = new Timeline(ctx, panelId);
     this.historyBox = h("ul", { class: "history", "data-testid": "status-history" });
     this.statusComment = h("input", { placeholder: "Comment for the next status change (optional)", "aria-label": "Status comment", disabled: !ctx.canEdit });
     const toolButton = (t: Tool, label: string, key: string) =>
@@ -127,7 +130,8 @@ export class PanelEditor {
       h("div", { class: "editor-body" },
         h("div", { class: "layers-col" }, h("h3", {}, "Layers"), this.layersBox,
           ctx.canEdit ? h("button", { class: "link", onclick: () => void this.addCharacter() }, "+ Character") : null),
-        h("div", { class: "stage-col" }, h("div", { class: "stage" }, this.sketch, this.gl)),
+        h("div", { class: "stage-col" }, h("div", { class: "stage" }, this.sketch, this.gl),
+          h("h3", {}, "Timing in this panel"), this.timeline.element),
         h("div", { class: "inspector" },
           h("h3", {}, "3D pose"), this.orbit,
           h("h3", {}, "Alternatives"), this.altsBox,
@@ -493,6 +497,7 @@ export class PanelEditor {
     }
     if (!this.layer && this.ctx.characters.length) this.layer = this.ctx.characters[0].id;
     this.renderLayers();
+    this.timeline.refresh();
     this.redraw();
     this.renderAlternatives();
     this.render3d();

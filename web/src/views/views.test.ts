@@ -38,3 +38,16 @@ describe("status band ink", () => {
     expect(inkOn("not a colour")).toBe("#000");
   });
 });
+
+import { dragBar } from "./timeline";
+
+describe("timeline bars", () => {
+  it("move and resize inside the panel, never shorter than a frame", () => {
+    expect(dragBar(10, 30, "body", 5, 48)).toEqual([15, 35]);
+    expect(dragBar(10, 30, "body", 40, 48)).toEqual([28, 48]);
+    expect(dragBar(10, 30, "body", -40, 48)).toEqual([0, 20]);
+    expect(dragBar(10, 30, "start", 25, 48)).toEqual([29, 30]);
+    expect(dragBar(10, 30, "end", 100, 48)).toEqual([10, 48]);
+    expect(dragBar(10, 30, "end", -50, 48)).toEqual([10, 11]);
+  });
+});
