@@ -757,6 +757,40 @@ async fn mail_arrives_with_the_panel_and_mentions_mail_only_the_mentioned() {
         assert_eq!(job["state"], "succeeded", "{b}: {job}");
         assert_eq!(job["result"]["digests"], json!([]), "{b}: {job}");
         assert_eq!(got.lock().unwrap().len(), 4);
+
+        // The daily schedule queues the same job for every project with a daily member, and it
+        // sends nothing a digest already carried.
+        let daily = app
+            .store
+            .projects_with_daily_members()
+            .await
+            .expect("daily members");
+        assert_eq!(daily, vec![s.project.clone()], "{b}");
+        let queued = ekonte_worker::digest::queue_daily_digests(&app.store, "http://127.0.0.1")
+            .await
+            .expect("digests queued");
+        assert_eq!(queued, 1, "{b}");
+        let jobs = s
+            .ann
+            .get(&format!("/api/v1/projects/{}/jobs?limit=200", s.project))
+            .await;
+        let by_hand = [d.field("id"), again.field("id")];
+        let scheduled: Vec<String> = jobs.body["items"]
+            .as_array()
+            .map(|items| {
+                items
+                    .iter()
+                    .filter(|j| j["kind"] == "mail.digest")
+                    .map(|j| j["id"].as_str().unwrap_or_default().to_string())
+                    .filter(|id| !by_hand.contains(id))
+                    .collect()
+            })
+            .unwrap_or_default();
+        assert_eq!(scheduled.len(), 1, "{b}: {}", jobs.body);
+        let scheduled = &scheduled[0];
+        let job = s.ann.wait_job(scheduled).await;
+        assert_eq!(job["state"], "succeeded", "{b}: {job}");
+        assert_eq!(got.lock().unwrap().len(), 4, "{b}");
         pool.shutdown(Duration::from_secs(2)).await;
     }
 }

@@ -552,6 +552,16 @@ impl Store {
         Ok(Page::from_rows(items, limit, |n| n.id.clone()))
     }
 
+    /// The projects with at least one member whose mail preference is `daily`.
+    pub async fn projects_with_daily_members(&self) -> Result<Vec<String>> {
+        Ok(sqlx::query_scalar(
+            "SELECT DISTINCT m.project_id FROM memberships m JOIN users u ON u.id = m.user_id \
+             WHERE u.mail_pref = 'daily' ORDER BY m.project_id",
+        )
+        .fetch_all(self.pool())
+        .await?)
+    }
+
     /// How many of a person's notifications are unread.
     pub async fn unread_count(&self, user_id: &str) -> Result<i64> {
         Ok(sqlx::query_scalar(

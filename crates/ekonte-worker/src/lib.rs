@@ -5,6 +5,7 @@
 //! CPU-heavy handlers run their work with `spawn_blocking`, so the async threads stay free for
 //! lease renewals and HTTP.
 
+pub mod digest;
 pub mod kinds;
 pub mod mail;
 pub mod raster;
@@ -356,6 +357,9 @@ pub struct WorkerSettings {
     /// Seconds to wait for the SMTP server before an attempt counts as failed (and is retried).
     #[arg(long, env = "EKONTE_SMTP_TIMEOUT_SECS", default_value_t = 20)]
     pub smtp_timeout_secs: u64,
+    /// The hour of the day (UTC, 0–23) at which members who chose a daily digest get it, or `off`.
+    #[arg(long, env = "EKONTE_DIGEST_HOUR", default_value = "7", value_parser = digest::parse_hour)]
+    pub digest_hour: Option<u32>,
 }
 
 impl WorkerSettings {

@@ -61,6 +61,10 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
             .jobs
             .config()
             .map(|c| Pool::start(store.clone(), ekonte_worker::kinds::registry_with_mail(libraries.clone(), args.jobs.mail(settings.smtp.as_deref())), c));
+        let digests = match (&pool, args.jobs.digest_hour) {
+            (Some(_), Some(hour)) => Some(ekonte_worker::digest::spawn_schedule(store.clone(), settings.public_url.clone(), hour)),
+            _ => None,
+        };
         tracing::info!(%addr, db = %ekonte_store::redact(&settings.database_url), workers = ?args.jobs.workers, "ekonte is serving");
         // Said on stdout too, so scripts and tests that start the binary can find the port.
         println!("listening on http://{addr}");
@@ -69,6 +73,9 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
             state = state.with_job_waker(p.waker());
         }
         ekonte_server::serve(listener, state, shutdown_signal()).await?;
+        if let Some(d) = digests {
+            d.abort();
+        }
         if let Some(p) = pool {
             p.shutdown(SHUTDOWN_GRACE).await;
         }
