@@ -32,6 +32,10 @@ export class MessageBoard {
   private annotationPreview: HTMLCanvasElement;
   private panelId: string | null = null;
   private filter: "open" | "all" = "open";
+  private character: HTMLSelectElement;
+  private frame: HTMLInputElement;
+  /** A message to bring into view once it is loaded (the link in a mail names it). */
+  private focus: string | null = new URLSearchParams(location.search).get("message");
   private replying: string | null = null;
 
   constructor(private ctx: BoardContext) {
@@ -40,6 +44,9 @@ export class MessageBoard {
     this.suggestions = h("ul", { class: "suggestions", role: "listbox", hidden: true });
     this.anchor = h("input", { type: "checkbox", checked: true, "aria-label": "Anchor to the open panel" });
     this.anchorLabel = h("span", {}, "on the board");
+    this.character = h("select", { "aria-label": "About which character" }, h("option", { value: "" }, "any character"),
+      ...ctx.characters.map((c) => h("option", { value: c.id }, c.name)));
+    this.frame = h("input", { type: "number", min: "0", step: "1", placeholder: "frame", "aria-label": "At which frame", class: "frame-input" });
     this.annotationPreview = h("canvas", { class: "annotation-preview", width: 160, height: 90, hidden: true });
     this.compose.addEventListener("input", () => this.suggest());
     this.compose.addEventListener("keydown", (ev) => this.suggestKeys(ev));
@@ -52,6 +59,7 @@ export class MessageBoard {
       canWrite
         ? h("form", { class: "compose", onsubmit: (e: Event) => (e.preventDefault(), void this.send()) },
             h("div", { class: "compose-anchor" }, h("label", { class: "check" }, this.anchor, this.anchorLabel),
+              this.character, this.frame,
               h("button", { type: "button", class: "small", onclick: () => this.drawAnnotation(), title: "Draw over the panel" }, "✎ Annotate"),
               this.annotationPreview),
             h("div", { class: "compose-box" }, this.compose, this.suggestions),
@@ -80,6 +88,7 @@ export class MessageBoard {
     const shot = (id: string | null) => (id ? panels.findIndex((p) => p.id === id) + 1 : 0);
     this.anchorLabel.textContent = this.panelId ? `on shot ${shot(this.panelId)}` : "on the board";
     this.anchor.disabled = !this.panelId;
+    this.character.disabled = this.frame.disabled = !this.panelId;
     clear(this.list);
     const threads = this.ctx.state.threads().filter((t) => this.filter === "all" || !t.root.resolved_at);
     if (!threads.length) this.list.append(h("p", { class: "muted" }, this.filter === "open" ? "No open threads." : "No messages yet."));
@@ -98,6 +107,12 @@ export class MessageBoard {
         ),
       );
       this.list.append(el);
+      if (this.focus && (t.root.id === this.focus || t.replies.some((r) => r.id === this.focus))) {
+        this.focus = null;
+        el.classList.add("focused");
+        document.body.classList.add("drawer-open");
+        requestAnimationFrame(() => el.scrollIntoView({ block: "center" }));
+      }
     }
   }
 
@@ -117,7 +132,10 @@ export class MessageBoard {
       h("div", { class: "meta" },
         h("span", { class: "avatar small", style: { background: personColor(m.author_id ?? "") } }, initials(m.author_name ?? "?")),
         h("strong", {}, m.author_name ?? "someone"),
-        shot ? h("span", { class: "muted" }, ` · shot ${shot}${m.frame !== null ? ` · frame ${m.frame}` : ""}`) : null,
+        shot
+          ? h("span", { class: "muted" },
+              ` · shot ${shot}${m.character_id ? ` · ${this.ctx.characters.find((c) => c.id === m.character_id)?.name ?? "a character"}` : ""}${m.frame !== null ? ` · frame ${m.frame}` : ""}`)
+          : null,
         h("span", { class: "muted", title: m.created_at }, ` · ${new Date(m.created_at).toLocaleString()}`),
         m.edited_at ? h("span", { class: "muted" }, " (edited)") : null,
         mine && !m.deleted_at
@@ -141,7 +159,11 @@ export class MessageBoard {
     if (!body) return;
     const req: Record<string, unknown> = { body };
     if (this.replying) req.parent_id = this.replying;
-    else if (this.anchor.checked && this.panelId) req.panel_id = this.panelId;
+    else if (this.anchor.checked && this.panelId) {
+      req.panel_id = this.panelId;
+      if (this.character.value) req.character_id = this.character.value;
+      if (this.frame.value !== "" && Number(this.frame.value) >= 0) req.frame = Math.round(Number(this.frame.value));
+    }
     if (this.annotation.length) {
       req.annotation = this.annotation.map((s) => ({ points: s.points.map((p) => [p[0], p[1]]) }));
       if (!req.panel_id && this.panelId) req.panel_id = this.panelId;
