@@ -213,5 +213,10 @@ test("a lost connection shows, reconnects and keeps the edits made meanwhile", {
   await page.waitForSelector(".connection.live");
   await waitFor(async () => (await cardIds(page)).length === count + 1, "the panel after reload", 5000);
   await page.screenshot({ path: join(shots, "07-tablet-after-reconnect.png") });
+  // The editor on a tablet-sized screen.
+  await page.click(".card .thumb-wrap");
+  await page.waitForSelector("[data-testid=sketch]");
+  await page.waitForTimeout(300);
+  await page.screenshot({ path: join(shots, "08-tablet-editor.png") });
   assert.deepEqual(errors.filter((e) => !e.includes("ERR_INTERNET_DISCONNECTED") && !e.includes("WebSocket")), []);
 });
