@@ -62,8 +62,8 @@ export class BoardState {
 
   /** Applies one change; returns false when it was older than what is already applied. */
   applyChange(c: Change): boolean {
-    if (c.revision <= this.revision && c.event.entity !== "message") return false;
-    if (c.event.entity !== "message") this.revision = c.revision;
+    if (c.revision <= this.revision) return false;
+    this.revision = c.revision;
     const e = c.event;
     switch (e.entity) {
       case "storyboard":

@@ -1,5 +1,6 @@
 // The live socket of one storyboard: operations out (each with its own id, kept until the server
-// acknowledges it, and sent again after a reconnect), changes, presence and job progress in.
+// acknowledges it, and sent again after a reconnect under the same client id, so it applies once),
+// changes, presence and job progress in.
 
 import type { Change, Snapshot } from "./board";
 import type { Job } from "./model";
@@ -35,6 +36,8 @@ export class Live {
   private ws: WebSocket | null = null;
   private seq = 0;
   private readonly prefix = Math.random().toString(36).slice(2, 8);
+  /** This tab's client id, sent on every (re)connect so re-sent operations apply only once. */
+  private readonly tabId = `tab-${Date.now().toString(36)}-${Math.random().toString(36).slice(2, 10)}`;
   private pending = new Map<string, Pending>();
   private revision: number | null = null;
   private clientId: string | null = null;
@@ -102,8 +105,9 @@ export class Live {
     if (this.closed) return;
     this.setState("connecting");
     const proto = location.protocol === "https:" ? "wss" : "ws";
-    const since = this.revision === null ? "" : `?since=${this.getRevision()}`;
-    const ws = new WebSocket(`${proto}://${location.host}/api/v1/storyboards/${this.storyboardId}/live${since}`);
+    const query = new URLSearchParams({ client_id: this.tabId });
+    if (this.revision !== null) query.set("since", String(this.getRevision()));
+    const ws = new WebSocket(`${proto}://${location.host}/api/v1/storyboards/${this.storyboardId}/live?${query}`);
     this.ws = ws;
     ws.onopen = () => {
       this.retry = 0;
