@@ -33,8 +33,21 @@ use tokio::sync::{broadcast, Notify};
 pub const MAX_CLIENTS: usize = 200;
 /// Largest message a client may send.
 pub const MAX_MESSAGE_BYTES: usize = 2 * 1024 * 1024;
-/// Operations per second one client may send (a burst of twice that is allowed).
+/// Operations per second one client may send (a burst of twice that is allowed), unless
+/// `EKONTE_LIVE_OPS_PER_SECOND` says otherwise (the live benchmark raises it to find the highest
+/// sustained rate).
 pub const OPS_PER_SECOND: f64 = 50.0;
+
+fn ops_per_second() -> f64 {
+    static RATE: std::sync::OnceLock<f64> = std::sync::OnceLock::new();
+    *RATE.get_or_init(|| {
+        std::env::var("EKONTE_LIVE_OPS_PER_SECOND")
+            .ok()
+            .and_then(|v| v.parse::<f64>().ok())
+            .filter(|r| r.is_finite() && *r > 0.0)
+            .unwrap_or(OPS_PER_SECOND)
+    })
+}
 /// How often a storyboard's task looks at the log when nothing woke it (other processes' writes
 /// and REST writes).
 const POLL: Duration = Duration::from_millis(50);
@@ -47,16 +60,45 @@ const MAX_REPLAY: i64 = 1000;
 #[derive(Default)]
 pub struct Hub {
     rooms: Mutex<HashMap<String, Arc<Room>>>,
+    /// Whether the task listening for other processes' commits (PostgreSQL) was started.
+    listening: std::sync::atomic::AtomicBool,
+}
+
+/// A message for every client of a room, serialised once.
+struct Pushed {
+    /// The revision of a `change` (none for other messages).
+    revision: Option<i64>,
+    text: String,
+}
+
+impl Pushed {
+    fn change(revision: i64, msg: &Value) -> Arc<Pushed> {
+        Arc::new(Pushed {
+            revision: Some(revision),
+            text: msg.to_string(),
+        })
+    }
+
+    fn other(msg: &Value) -> Arc<Pushed> {
+        Arc::new(Pushed {
+            revision: None,
+            text: msg.to_string(),
+        })
+    }
 }
 
 struct Room {
     id: String,
-    tx: broadcast::Sender<Arc<String>>,
+    tx: broadcast::Sender<Arc<Pushed>>,
     wake: Notify,
     /// The last revision pushed.
     pushed: AtomicI64,
     clients: AtomicUsize,
     presence: Mutex<HashMap<String, Value>>,
+    /// Serialises this process's operations on the storyboard. They are serialised in the
+    /// database anyway (each raises the storyboard's revision); queueing here instead keeps the
+    /// waiting ones from holding pooled connections the log's readers need.
+    apply: tokio::sync::Mutex<()>,
 }
 
 impl Hub {
@@ -67,6 +109,9 @@ impl Hub {
         storyboard_id: &str,
         revision: i64,
     ) -> Option<Arc<Room>> {
+        if !self.listening.swap(true, Ordering::SeqCst) {
+            tokio::spawn(listen(Arc::downgrade(self), store.clone()));
+        }
         let mut rooms = self.rooms.lock().unwrap_or_else(|e| e.into_inner());
         if let Some(room) = rooms.get(storyboard_id) {
             if room.clients.load(Ordering::SeqCst) >= MAX_CLIENTS {
@@ -83,6 +128,7 @@ impl Hub {
             pushed: AtomicI64::new(revision),
             clients: AtomicUsize::new(1),
             presence: Mutex::new(HashMap::new()),
+            apply: tokio::sync::Mutex::new(()),
         });
         rooms.insert(storyboard_id.to_string(), room.clone());
         tokio::spawn(tail(self.clone(), store.clone(), room.clone()));
@@ -111,6 +157,34 @@ impl Hub {
     }
 }
 
+/// Wakes a room whenever any process commits a change to its storyboard (PostgreSQL `LISTEN`);
+/// reconnects after a lost connection. Returns at once on SQLite, where one process writes and
+/// local writes wake their room themselves.
+async fn listen(hub: std::sync::Weak<Hub>, store: Store) {
+    loop {
+        match store.op_listener().await {
+            Ok(None) => return,
+            Ok(Some(mut listener)) => loop {
+                match listener.recv().await {
+                    Ok((storyboard_id, _revision)) => match hub.upgrade() {
+                        Some(hub) => hub.changed(&storyboard_id),
+                        None => return,
+                    },
+                    Err(e) => {
+                        tracing::warn!(error = %e, "listening for committed changes failed");
+                        break;
+                    }
+                }
+            },
+            Err(e) => tracing::warn!(error = %e, "could not listen for committed changes"),
+        }
+        if hub.strong_count() == 0 {
+            return;
+        }
+        tokio::time::sleep(Duration::from_secs(1)).await;
+    }
+}
+
 /// Tails a storyboard's log and pushes each change, until its last client leaves.
 async fn tail(hub: Arc<Hub>, store: Store, room: Arc<Room>) {
     // Job progress: the newest update time pushed, and the jobs already pushed at that time (the
@@ -127,7 +201,7 @@ async fn tail(hub: Arc<Hub>, store: Store, room: Arc<Room>) {
             Ok(ops) => {
                 for op in ops {
                     let msg = change_message(&store, &room.id, &op).await;
-                    let _ = room.tx.send(Arc::new(msg.to_string()));
+                    let _ = room.tx.send(Pushed::change(op.revision, &msg));
                     room.pushed.store(op.revision, Ordering::SeqCst);
                 }
             }
@@ -151,7 +225,7 @@ async fn tail(hub: Arc<Hub>, store: Store, room: Arc<Room>) {
                         "id": job.id, "kind": job.kind, "state": job.state, "progress": job.progress,
                         "progress_message": job.progress_message, "error": job.error, "result": job.result,
                     }});
-                    let _ = room.tx.send(Arc::new(msg.to_string()));
+                    let _ = room.tx.send(Pushed::other(&msg));
                 }
             }
             Err(e) => {
@@ -180,6 +254,7 @@ async fn change_message(store: &Store, storyboard_id: &str, op: &LoggedOp) -> Va
                 _ => Ok(Value::Null),
             },
             "clip" => store.clip(&e.id).await.map(|x| json!(x)),
+            "message" => store.message(&e.id).await.map(|x| json!(x)),
             _ => Ok(Value::Null),
         };
         found.unwrap_or(Value::Null)
@@ -203,8 +278,8 @@ fn broadcast_presence(room: &Room) {
         .values()
         .cloned()
         .collect();
-    let _ = room.tx.send(Arc::new(
-        json!({"type": "presence", "members": members}).to_string(),
+    let _ = room.tx.send(Pushed::other(
+        &json!({"type": "presence", "members": members}),
     ));
 }
 
@@ -213,6 +288,18 @@ fn broadcast_presence(room: &Room) {
 pub struct LiveQuery {
     /// The last revision this client saw: it receives every change after it (or a snapshot).
     since: Option<i64>,
+    /// This client's id, chosen by the client (1–100 letters, digits, `-`, `_`, `.`, `:`) and kept
+    /// across reconnections, so an operation re-sent after a reconnection is recognised (answered
+    /// with its first `ack`, not applied twice). Default: a new id for each connection.
+    client_id: Option<String>,
+}
+
+fn valid_client_id(id: &str) -> bool {
+    !id.is_empty()
+        && id.len() <= 100
+        && id
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.' | ':'))
 }
 
 /// Open the storyboard's live channel (a websocket). See `docs/realtime.md` for the messages.
@@ -228,6 +315,14 @@ pub async fn live(
     let project = caller
         .access_to(&state, Owned::Storyboard(&id), Need::Read)
         .await?;
+    if let Some(c) = &q.client_id {
+        if !valid_client_id(c) {
+            return Err(ApiError::invalid(
+                "client_id",
+                "1–100 letters, digits, '-', '_', '.' or ':'",
+            ));
+        }
+    }
     let upgrade = upgrade.map_err(|_| ApiError::UpgradeRequired)?;
     let sb = state.store.storyboard(&id).await?;
     let room = state
@@ -239,7 +334,9 @@ pub async fn live(
         })?;
     Ok(upgrade
         .max_message_size(MAX_MESSAGE_BYTES)
-        .on_upgrade(move |socket| connection(state, caller, project, room, q.since, socket))
+        .on_upgrade(move |socket| {
+            connection(state, caller, project, room, q.since, q.client_id, socket)
+        })
         .into_response())
 }
 
@@ -252,8 +349,9 @@ struct Bucket {
 impl Bucket {
     fn take(&mut self) -> bool {
         let now = Instant::now();
-        self.tokens = (self.tokens + now.duration_since(self.last).as_secs_f64() * OPS_PER_SECOND)
-            .min(2.0 * OPS_PER_SECOND);
+        let rate = ops_per_second();
+        self.tokens = (self.tokens + now.duration_since(self.last).as_secs_f64() * rate)
+            .min(2.0 * rate);
         self.last = now;
         if self.tokens >= 1.0 {
             self.tokens -= 1.0;
@@ -270,9 +368,10 @@ async fn connection(
     project: String,
     room: Arc<Room>,
     since: Option<i64>,
+    client_id: Option<String>,
     mut socket: WebSocket,
 ) {
-    let client_id = ekonte_store::new_id();
+    let client_id = client_id.unwrap_or_else(ekonte_store::new_id);
     // Subscribe before reading the catch-up, so nothing falls between the two.
     let mut rx = room.tx.subscribe();
     let mut seen = match catch_up(&state.store, &room.id, since, &client_id, &mut socket).await {
@@ -283,8 +382,30 @@ async fn connection(
         }
     };
     let mut bucket = Bucket {
-        tokens: 2.0 * OPS_PER_SECOND,
+        tokens: 2.0 * ops_per_second(),
         last: Instant::now(),
+    };
+    // Operations are applied in order by a task of their own, so that pushes keep flowing to
+    // this client while its operations wait for the database.
+    let (ops_tx, mut ops_rx) = tokio::sync::mpsc::channel::<(String, Value)>(256);
+    let (answers_tx, mut answers_rx) = tokio::sync::mpsc::channel::<Value>(256);
+    let applier = {
+        let (state, caller, project, room, client_id) = (
+            state.clone(),
+            caller.clone(),
+            project.clone(),
+            room.clone(),
+            client_id.clone(),
+        );
+        tokio::spawn(async move {
+            while let Some((op_id, op)) = ops_rx.recv().await {
+                let answer =
+                    apply_and_answer(&state, &caller, &project, &room, &client_id, op_id, op).await;
+                if answers_tx.send(answer).await.is_err() {
+                    break;
+                }
+            }
+        })
     };
     let mut recheck = tokio::time::interval(RECHECK);
     let mut ping = tokio::time::interval(Duration::from_secs(15));
@@ -297,22 +418,35 @@ async fn connection(
                     Message::Close(_) => break,
                     _ => continue,
                 };
-                let reply = handle(&state, &caller, &project, &room, &client_id, &mut bucket, &text).await;
-                if let Some(reply) = reply {
-                    if socket.send(Message::Text(reply.to_string().into())).await.is_err() {
-                        break;
+                match handle(&caller, &room, &client_id, &mut bucket, &text) {
+                    Handled::Reply(reply) => {
+                        if socket.send(Message::Text(reply.to_string().into())).await.is_err() {
+                            break;
+                        }
                     }
+                    Handled::Nothing => {}
+                    Handled::Apply(op_id, op) => {
+                        if ops_tx.send((op_id, op)).await.is_err() {
+                            break;
+                        }
+                    }
+                }
+            }
+            answer = answers_rx.recv() => {
+                let Some(answer) = answer else { break };
+                if socket.send(Message::Text(answer.to_string().into())).await.is_err() {
+                    break;
                 }
             }
             pushed = rx.recv() => {
                 match pushed {
                     Ok(msg) => {
                         // Changes already sent in the catch-up are not sent again.
-                        if let Some(rev) = revision_of(&msg) {
+                        if let Some(rev) = msg.revision {
                             if rev <= seen { continue; }
                             seen = rev;
                         }
-                        if socket.send(Message::Text(msg.as_str().into())).await.is_err() { break; }
+                        if socket.send(Message::Text(msg.text.as_str().into())).await.is_err() { break; }
                     }
                     Err(broadcast::error::RecvError::Lagged(_)) => {
                         // Too slow to follow: start again from what it has seen.
@@ -336,17 +470,8 @@ async fn connection(
             }
         }
     }
+    applier.abort();
     state.hub.leave(&room, &client_id);
-}
-
-fn revision_of(msg: &str) -> Option<i64> {
-    if !msg.starts_with("{\"type\":\"change\"") && !msg.contains("\"type\":\"change\"") {
-        return None;
-    }
-    serde_json::from_str::<Value>(msg)
-        .ok()?
-        .get("revision")?
-        .as_i64()
 }
 
 /// Sends `hello` and what the client missed since `since` (or a snapshot); returns the revision
@@ -424,24 +549,35 @@ enum ClientMessage {
     Ping,
 }
 
-/// Answers one client message (none for presence, which is broadcast instead).
-async fn handle(
-    state: &AppState,
+/// What to do with one client message.
+enum Handled {
+    /// Answer it at once.
+    Reply(Value),
+    /// Nothing to answer (presence is broadcast instead).
+    Nothing,
+    /// An operation to apply (in this connection's applier task, in order).
+    Apply(String, Value),
+}
+
+/// Reads one client message: answers pings, broadcasts presence, and checks an operation's id
+/// and the client's rate before it is queued for applying.
+fn handle(
     caller: &Caller,
-    project: &str,
     room: &Room,
     client_id: &str,
     bucket: &mut Bucket,
     text: &str,
-) -> Option<Value> {
+) -> Handled {
     let msg: ClientMessage = match parse_json(text.as_bytes()) {
         Ok(m) => m,
         Err(e) => {
-            return Some(json!({"type": "error", "code": "invalid", "message": e.to_string()}))
+            return Handled::Reply(
+                json!({"type": "error", "code": "invalid", "message": e.to_string()}),
+            )
         }
     };
     match msg {
-        ClientMessage::Ping => Some(json!({"type": "pong"})),
+        ClientMessage::Ping => Handled::Reply(json!({"type": "pong"})),
         ClientMessage::Presence { panel_id } => {
             let entry =
                 json!({"client_id": client_id, "user_id": caller.user_id, "panel_id": panel_id});
@@ -450,35 +586,61 @@ async fn handle(
                 .unwrap_or_else(|e| e.into_inner())
                 .insert(client_id.to_string(), entry);
             broadcast_presence(room);
-            None
+            Handled::Nothing
         }
         ClientMessage::Op { op_id, op } => {
             if op_id.is_empty() || op_id.len() > 100 {
-                return Some(
+                return Handled::Reply(
                     json!({"type": "reject", "op_id": op_id, "code": "invalid", "reason": "op_id must be 1–100 characters"}),
                 );
             }
             if !bucket.take() {
-                return Some(
-                    json!({"type": "reject", "op_id": op_id, "code": "rate_limited", "reason": format!("more than {OPS_PER_SECOND} operations per second")}),
+                return Handled::Reply(
+                    json!({"type": "reject", "op_id": op_id, "code": "rate_limited", "reason": format!("more than {} operations per second", ops_per_second())}),
                 );
             }
-            match apply(state, caller, project, &room.id, client_id, &op_id, op).await {
-                Ok(revision) => {
-                    state.hub.changed(&room.id);
-                    Some(json!({"type": "ack", "op_id": op_id, "revision": revision}))
-                }
-                Err(e) => {
-                    let code = match &e {
-                        ApiError::Forbidden(_) => "forbidden",
-                        ApiError::NotFound(_) => "target_deleted",
-                        _ => "invalid",
-                    };
-                    Some(
-                        json!({"type": "reject", "op_id": op_id, "code": code, "reason": e.to_string()}),
-                    )
-                }
-            }
+            Handled::Apply(op_id, op)
+        }
+    }
+}
+
+/// Applies one operation and answers `ack` or `reject`.
+async fn apply_and_answer(
+    state: &AppState,
+    caller: &Caller,
+    project: &str,
+    room: &Room,
+    client_id: &str,
+    op_id: String,
+    op: Value,
+) -> Value {
+    let queued = room.apply.lock().await;
+    let applied = apply(state, caller, project, &room.id, client_id, &op_id, op).await;
+    drop(queued);
+    let applied = match applied {
+        // The same operation, re-sent on another connection of this client, won the race.
+        Err(e) => match state
+            .store
+            .op_revision(&room.id, client_id, &op_id, &caller.user_id)
+            .await
+        {
+            Ok(Some(rev)) => Ok(rev),
+            _ => Err(e),
+        },
+        ok => ok,
+    };
+    match applied {
+        Ok(revision) => {
+            state.hub.changed(&room.id);
+            json!({"type": "ack", "op_id": op_id, "revision": revision})
+        }
+        Err(e) => {
+            let code = match &e {
+                ApiError::Forbidden(_) => "forbidden",
+                ApiError::NotFound(_) => "target_deleted",
+                _ => "invalid",
+            };
+            json!({"type": "reject", "op_id": op_id, "code": code, "reason": e.to_string()})
         }
     }
 }
@@ -526,7 +688,19 @@ enum Op {
     Strokes {
         panel_id: String,
         character_id: String,
-        strokes: Vec<ekonte_pose::sketch::StrokeJson>,
+        strokes: Vec<LiveStroke>,
+    },
+    #[serde(rename = "figure.stroke_add")]
+    StrokeAdd {
+        panel_id: String,
+        character_id: String,
+        stroke: LiveStroke,
+    },
+    #[serde(rename = "figure.stroke_remove")]
+    StrokeRemove {
+        panel_id: String,
+        character_id: String,
+        stroke_id: String,
     },
     #[serde(rename = "figure.choose")]
     Choose {
@@ -556,6 +730,23 @@ enum Op {
     DeleteClip { id: String },
 }
 
+/// A sketch JSON stroke with the id its client gave it (required by `figure.stroke_add`, optional
+/// in `figure.strokes`; kept in the figure's strokes either way).
+#[derive(Clone, Deserialize, serde::Serialize)]
+struct LiveStroke {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    id: Option<String>,
+    #[serde(flatten)]
+    stroke: ekonte_pose::sketch::StrokeJson,
+}
+
+/// Whether a figure's stored strokes make a readable sketch (then an estimate is started).
+fn readable(strokes: &Value) -> bool {
+    let strokes: Vec<ekonte_pose::sketch::StrokeJson> =
+        serde_json::from_value(strokes.clone()).unwrap_or_default();
+    !strokes.is_empty() && crate::handlers::pose::check_strokes(&strokes).unwrap_or(false)
+}
+
 /// The row an operation targets must be in this storyboard.
 async fn in_storyboard(store: &Store, storyboard_id: &str, panel_id: &str) -> ApiResult<()> {
     let p = store.panel(panel_id).await?;
@@ -579,7 +770,7 @@ async fn apply(
     caller.access(state, project, Need::Write).await?;
     if let Some(rev) = state
         .store
-        .op_revision(storyboard_id, client_id, op_id)
+        .op_revision(storyboard_id, client_id, op_id, &caller.user_id)
         .await?
     {
         return Ok(rev);
@@ -665,11 +856,46 @@ async fn apply(
             strokes,
         } => {
             in_storyboard(&store, storyboard_id, &panel_id).await?;
-            let readable = crate::handlers::pose::check_strokes(&strokes)?;
+            let plain: Vec<_> = strokes.iter().map(|s| s.stroke.clone()).collect();
+            let readable = crate::handlers::pose::check_strokes(&plain)?;
             let value = serde_json::to_value(&strokes).map_err(|e| ApiError::Internal(e.into()))?;
             let figure = store.put_figure(&panel_id, &character_id, &value).await?;
             if readable {
                 crate::handlers::pose::enqueue_estimate(state, caller, &figure).await?;
+            }
+        }
+        Op::StrokeAdd {
+            panel_id,
+            character_id,
+            stroke,
+        } => {
+            in_storyboard(&store, storyboard_id, &panel_id).await?;
+            if stroke.id.is_none() {
+                return Err(ApiError::invalid("stroke.id", "a string id is required"));
+            }
+            // The stroke alone must be well formed (points, part); readability is the figure's.
+            crate::handlers::pose::check_strokes(std::slice::from_ref(&stroke.stroke))?;
+            let value = serde_json::to_value(&stroke).map_err(|e| ApiError::Internal(e.into()))?;
+            let (figure, changed) = store.add_stroke(&panel_id, &character_id, &value).await?;
+            if let (Some(figure), true) = (figure, changed) {
+                if readable(&figure.strokes) {
+                    crate::handlers::pose::enqueue_estimate(state, caller, &figure).await?;
+                }
+            }
+        }
+        Op::StrokeRemove {
+            panel_id,
+            character_id,
+            stroke_id,
+        } => {
+            in_storyboard(&store, storyboard_id, &panel_id).await?;
+            let (figure, changed) = store
+                .remove_stroke(&panel_id, &character_id, &stroke_id)
+                .await?;
+            if let (Some(figure), true) = (figure, changed) {
+                if readable(&figure.strokes) {
+                    crate::handlers::pose::enqueue_estimate(state, caller, &figure).await?;
+                }
             }
         }
         Op::Choose {
@@ -732,7 +958,7 @@ async fn apply(
     }
     state
         .store
-        .op_revision(storyboard_id, client_id, op_id)
+        .op_revision(storyboard_id, client_id, op_id, &caller.user_id)
         .await?
         .ok_or_else(|| ApiError::Internal(anyhow::anyhow!("an applied operation was not logged")))
 }

@@ -413,3 +413,306 @@ async fn job_progress_is_pushed() {
         }
     }
 }
+
+/// Connects with a client-chosen id (kept across reconnections).
+async fn connect_as(app: &TestApp, c: &Client, sb: &str, since: Option<i64>, client: &str) -> Ws {
+    let q = match since {
+        Some(s) => format!("?since={s}&client_id={client}"),
+        None => format!("?client_id={client}"),
+    };
+    let url = format!(
+        "{}/api/v1/storyboards/{sb}/live{q}",
+        app.base.replace("http://", "ws://")
+    );
+    let mut req = url.into_client_request().unwrap();
+    if let Auth::Session { cookie, .. } = &c.auth {
+        req.headers_mut().insert("cookie", cookie.parse().unwrap());
+    }
+    tokio_tungstenite::connect_async(req)
+        .await
+        .expect("websocket connects")
+        .0
+}
+
+/// A project with a character, a storyboard and a panel; returns (project, character, storyboard, panel).
+async fn board(ann: &Client) -> (String, String, String, String) {
+    let pid = ann
+        .post("/api/v1/projects", json!({"name": "P"}))
+        .await
+        .field("id");
+    let cid = ann
+        .post(
+            &format!("/api/v1/projects/{pid}/characters"),
+            json!({"name": "Hero", "color": "#ff0000"}),
+        )
+        .await
+        .field("id");
+    let sid = ann
+        .post(
+            &format!("/api/v1/projects/{pid}/storyboards"),
+            json!({"title": "S"}),
+        )
+        .await
+        .field("id");
+    let panel = ann
+        .post(&format!("/api/v1/storyboards/{sid}/panels"), json!({}))
+        .await
+        .field("id");
+    (pid, cid, sid, panel)
+}
+
+fn stroke_ids(figure: &Value) -> Vec<String> {
+    figure["strokes"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(|s| s["id"].as_str().map(String::from))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Stroke adds and removes commute: a remove that arrives before its add leaves a tombstone, a
+/// repeated add changes nothing, and every client's figure ends the same.
+#[tokio::test]
+async fn stroke_adds_and_removes_commute() {
+    for app in spawn_apps().await {
+        let b = app.backend;
+        let ann = Client::register(&app, "ann@example.com", "Ann").await;
+        let (_pid, cid, sid, panel) = board(&ann).await;
+        let mut a = connect(&app, &ann, &sid, None).await;
+        until(&mut a, "snapshot").await;
+        let add = |id: &str, x: f64| {
+            json!({"kind": "figure.stroke_add", "panel_id": panel, "character_id": cid,
+                   "stroke": {"id": id, "points": [[x, 100.0], [x, 300.0]], "part": "torso"}})
+        };
+        let remove = |id: &str| json!({"kind": "figure.stroke_remove", "panel_id": panel, "character_id": cid, "stroke_id": id});
+        // Removing a stroke that has not arrived: acknowledged, changes nothing, figure absent.
+        send_op(&mut a, "r-late", remove("s2")).await;
+        let (ack, _) = until(&mut a, "ack").await;
+        assert_eq!(ack["op_id"], "r-late", "{b}");
+        let (ch, _) = until(&mut a, "change").await;
+        assert_eq!(ch["event"]["entity"], "figure", "{b}");
+        assert!(ch["data"].is_null(), "{b}: no figure yet: {ch}");
+        for (op_id, op) in [
+            ("a1", add("s1", 400.0)),
+            ("a2", add("s2", 500.0)), // removed before it arrived: stays removed
+            ("a3", add("s3", 600.0)),
+            ("a1-again", add("s1", 999.0)), // an id already present: no change
+            ("r3", remove("s3")),
+        ] {
+            send_op(&mut a, op_id, op).await;
+            let (ack, _) = until(&mut a, "ack").await;
+            assert_eq!(ack["op_id"], op_id, "{b}: {ack}");
+        }
+        let fig = ann
+            .get(&format!("/api/v1/panels/{panel}/figures/{cid}"))
+            .await;
+        expect(&fig, 200, b);
+        assert_eq!(stroke_ids(&fig.body), vec!["s1"], "{b}: {}", fig.body);
+        assert_eq!(fig.body["strokes"][0]["points"][0][0], 400.0, "{b}");
+        // An add of an id removed earlier stays removed, in any order.
+        send_op(&mut a, "a3-again", add("s3", 600.0)).await;
+        until(&mut a, "ack").await;
+        // A stroke without an id, or with bad points, is rejected.
+        send_op(
+            &mut a,
+            "bad-1",
+            json!({"kind": "figure.stroke_add", "panel_id": panel, "character_id": cid, "stroke": {"points": [[1, 2], [3, 4]]}}),
+        )
+        .await;
+        let (rej, _) = until(&mut a, "reject").await;
+        assert_eq!(rej["code"], "invalid", "{b}: {rej}");
+        send_op(
+            &mut a,
+            "bad-2",
+            json!({"kind": "figure.stroke_add", "panel_id": panel, "character_id": cid, "stroke": {"id": "x", "points": []}}),
+        )
+        .await;
+        let (rej, _) = until(&mut a, "reject").await;
+        assert_eq!(rej["code"], "invalid", "{b}: {rej}");
+
+        // Two clients adding and removing the same strokes in opposite orders end equal.
+        let mut one = connect(&app, &ann, &sid, None).await;
+        let mut two = connect(&app, &ann, &sid, None).await;
+        until(&mut one, "snapshot").await;
+        until(&mut two, "snapshot").await;
+        let ones = [add("t1", 410.0), remove("t2"), add("t3", 430.0)];
+        let twos = [add("t2", 420.0), remove("t1"), add("t4", 440.0)];
+        for (i, (x, y)) in ones.iter().zip(twos.iter()).enumerate() {
+            send_op(&mut one, &format!("o{i}"), x.clone()).await;
+            send_op(&mut two, &format!("t{i}"), y.clone()).await;
+        }
+        // Each client's last figure change, once it has seen the final revision.
+        let mut seen = [(0i64, Value::Null), (0i64, Value::Null)];
+        for (k, ws) in [&mut one, &mut two].into_iter().enumerate() {
+            let mut acks = 0;
+            while acks < 3 {
+                let m = next(ws).await;
+                if m["type"] == "ack" {
+                    acks += 1;
+                }
+                if m["type"] == "change" {
+                    seen[k] = (m["revision"].as_i64().unwrap(), m["data"].clone());
+                }
+            }
+        }
+        let final_rev = app.store.storyboard(&sid).await.unwrap().revision;
+        for (k, ws) in [&mut one, &mut two].into_iter().enumerate() {
+            while seen[k].0 < final_rev {
+                let m = next(ws).await;
+                if m["type"] == "change" {
+                    seen[k] = (m["revision"].as_i64().unwrap(), m["data"].clone());
+                }
+            }
+        }
+        assert_eq!(stroke_ids(&seen[0].1), stroke_ids(&seen[1].1), "{b}");
+        let last = seen[0].1.clone();
+        let mut ids = stroke_ids(&last);
+        ids.sort();
+        assert_eq!(ids, vec!["s1", "t3", "t4"], "{b}: {last}");
+        // figure.strokes replaces the list and keeps the ids it is given.
+        send_op(
+            &mut a,
+            "replace",
+            json!({"kind": "figure.strokes", "panel_id": panel, "character_id": cid,
+                   "strokes": [{"id": "k1", "points": [[1, 1], [2, 2]]}, {"points": [[3, 3], [4, 4]]}]}),
+        )
+        .await;
+        until(&mut a, "ack").await;
+        let fig = ann
+            .get(&format!("/api/v1/panels/{panel}/figures/{cid}"))
+            .await;
+        assert_eq!(stroke_ids(&fig.body), vec!["k1"], "{b}: {}", fig.body);
+        assert_eq!(fig.body["strokes"].as_array().unwrap().len(), 2, "{b}");
+    }
+}
+
+/// The message board's changes are pushed on the storyboard's channel as `message` changes.
+#[tokio::test]
+async fn messages_are_pushed_live() {
+    for app in spawn_apps().await {
+        let b = app.backend;
+        let ann = Client::register(&app, "ann@example.com", "Ann").await;
+        let (_pid, _cid, sid, panel) = board(&ann).await;
+        let mut ws = connect(&app, &ann, &sid, None).await;
+        until(&mut ws, "snapshot").await;
+        let message_change = |m: &Value| m["type"] == "change" && m["event"]["entity"] == "message";
+        async fn next_message(ws: &mut Ws, is: impl Fn(&Value) -> bool) -> Value {
+            loop {
+                let m = next(ws).await;
+                if is(&m) {
+                    return m;
+                }
+            }
+        }
+        let posted = ann
+            .post(
+                &format!("/api/v1/storyboards/{sid}/messages"),
+                json!({"body": "Look at this", "panel_id": panel}),
+            )
+            .await;
+        expect(&posted, 201, b);
+        let mid = posted.field("id");
+        let m = next_message(&mut ws, message_change).await;
+        assert_eq!(m["event"]["id"], mid.as_str(), "{b}: {m}");
+        let shown = ann.get(&format!("/api/v1/messages/{mid}")).await;
+        assert_eq!(m["data"], shown.body, "{b}: the row as REST returns it");
+        assert_eq!(m["data"]["body"], "Look at this");
+        let reply = ann
+            .post(
+                &format!("/api/v1/storyboards/{sid}/messages"),
+                json!({"body": "Done", "parent_id": mid}),
+            )
+            .await;
+        expect(&reply, 201, b);
+        let m = next_message(&mut ws, message_change).await;
+        assert_eq!(m["data"]["parent_id"], mid.as_str(), "{b}: a reply");
+        expect(
+            &ann.patch(
+                &format!("/api/v1/messages/{mid}"),
+                json!({"body": "Look here"}),
+            )
+            .await,
+            200,
+            b,
+        );
+        let m = next_message(&mut ws, message_change).await;
+        assert_eq!(m["data"]["body"], "Look here", "{b}: an edit");
+        assert!(m["data"]["edited_at"].is_string());
+        expect(
+            &ann.post(&format!("/api/v1/messages/{mid}/resolve"), json!({}))
+                .await,
+            200,
+            b,
+        );
+        let m = next_message(&mut ws, message_change).await;
+        assert!(m["data"]["resolved_at"].is_string(), "{b}: resolved: {m}");
+        let rid = reply.field("id");
+        expect(
+            &ann.delete(&format!("/api/v1/messages/{rid}")).await,
+            204,
+            b,
+        );
+        let m = next_message(&mut ws, message_change).await;
+        assert_eq!(m["event"]["id"], rid.as_str());
+        assert!(m["data"]["deleted_at"].is_string(), "{b}: deleted: {m}");
+        assert_eq!(m["data"]["body"], "");
+        let shown = ann.get(&format!("/api/v1/messages/{rid}")).await;
+        assert_eq!(m["data"], shown.body, "{b}: as REST shows it");
+    }
+}
+
+/// An operation re-sent after a reconnection with the same client id is answered with its first
+/// revision, not applied again; a bad client id is refused.
+#[tokio::test]
+async fn a_resent_operation_after_reconnecting_is_not_applied_twice() {
+    for app in spawn_apps().await {
+        let b = app.backend;
+        let ann = Client::register(&app, "ann@example.com", "Ann").await;
+        let bob = Client::register(&app, "bob@example.com", "Bob").await;
+        let (pid, _cid, sid, _panel) = board(&ann).await;
+        expect(
+            &ann.post(
+                &format!("/api/v1/projects/{pid}/members"),
+                json!({"email": "bob@example.com", "role": "editor"}),
+            )
+            .await,
+            201,
+            b,
+        );
+        expect(
+            &ann.get(&format!(
+                "/api/v1/storyboards/{sid}/live?client_id=no%20spaces"
+            ))
+            .await,
+            422,
+            b,
+        );
+        let mut ws = connect_as(&app, &ann, &sid, None, "tab-1").await;
+        let (hello, _) = until(&mut ws, "hello").await;
+        assert_eq!(hello["client_id"], "tab-1", "{b}");
+        let op = json!({"kind": "panel.create", "dialogue": "once"});
+        send_op(&mut ws, "x-1", op.clone()).await;
+        let (ack, _) = until(&mut ws, "ack").await;
+        let rev = ack["revision"].as_i64().unwrap();
+        drop(ws);
+        let mut ws = connect_as(&app, &ann, &sid, Some(rev), "tab-1").await;
+        send_op(&mut ws, "x-1", op.clone()).await;
+        let (again, _) = until(&mut ws, "ack").await;
+        assert_eq!(again["revision"], rev, "{b}: the first revision");
+        // Another user with the same client and op ids is not taken for the first.
+        let mut other = connect_as(&app, &bob, &sid, None, "tab-1").await;
+        send_op(&mut other, "x-1", op.clone()).await;
+        let (answer, _) = until(&mut other, "reject").await;
+        assert_eq!(answer["code"], "invalid", "{b}: {answer}");
+        let panels = ann.get(&format!("/api/v1/storyboards/{sid}/panels")).await;
+        let n = panels.body["items"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|p| p["dialogue"] == "once")
+            .count();
+        assert_eq!(n, 1, "{b}: applied once");
+    }
+}

@@ -567,6 +567,114 @@ impl Store {
         self.figure(panel_id, character_id).await
     }
 
+    /// Adds one stroke (a sketch JSON stroke carrying a client-chosen string `id`) to a figure,
+    /// creating the figure if needed. Stroke edits commute: an id already present, or removed
+    /// before (a tombstone, see [`Store::remove_stroke`]), changes nothing. The revision is raised
+    /// and logged either way, so the operation is acknowledged like any other. Returns the figure
+    /// as it now is (none when it does not exist) and whether the strokes changed.
+    pub async fn add_stroke(
+        &self,
+        panel_id: &str,
+        character_id: &str,
+        stroke: &serde_json::Value,
+    ) -> Result<(Option<Figure>, bool)> {
+        let stroke_id = stroke_id_of(stroke)?;
+        let p = self.figure_target(panel_id, character_id).await?;
+        let at = now();
+        let mut tx = self.begin_write().await?;
+        // Raising the revision first takes the storyboard's row lock (PostgreSQL) or the write
+        // lock (SQLite), so the read-modify-write of the strokes below is serialised.
+        self.bump(
+            &mut tx,
+            &p.storyboard_id,
+            Event::figure(panel_id, character_id),
+        )
+        .await?;
+        let removed: Option<i64> = sqlx::query_scalar(
+            "SELECT 1 FROM figure_stroke_tombstones WHERE panel_id = $1 AND character_id = $2 AND stroke_id = $3",
+        )
+        .bind(panel_id)
+        .bind(character_id)
+        .bind(&stroke_id)
+        .fetch_optional(&mut *tx)
+        .await?;
+        let mut strokes = current_strokes(&mut tx, panel_id, character_id).await?;
+        let present = strokes
+            .iter()
+            .any(|s| s.get("id").and_then(|v| v.as_str()) == Some(stroke_id.as_str()));
+        let changed = removed.is_none() && !present;
+        if changed {
+            strokes.push(stroke.clone());
+            upsert_strokes(&mut tx, panel_id, character_id, &strokes, &at).await?;
+        }
+        tx.commit().await?;
+        Ok((self.figure_if_any(panel_id, character_id).await?, changed))
+    }
+
+    /// Removes the stroke `stroke_id` from a figure and remembers the removal (a tombstone), so
+    /// that an add of the same id arriving later stays removed. Removing an unknown id changes no
+    /// strokes (but leaves the tombstone). Returns the figure as it now is and whether its strokes
+    /// changed.
+    pub async fn remove_stroke(
+        &self,
+        panel_id: &str,
+        character_id: &str,
+        stroke_id: &str,
+    ) -> Result<(Option<Figure>, bool)> {
+        check_stroke_id(stroke_id)?;
+        let p = self.figure_target(panel_id, character_id).await?;
+        let at = now();
+        let mut tx = self.begin_write().await?;
+        self.bump(
+            &mut tx,
+            &p.storyboard_id,
+            Event::figure(panel_id, character_id),
+        )
+        .await?;
+        sqlx::query(
+            "INSERT INTO figure_stroke_tombstones (panel_id, character_id, stroke_id, created_at) VALUES ($1, $2, $3, $4) \
+             ON CONFLICT (panel_id, character_id, stroke_id) DO NOTHING",
+        )
+        .bind(panel_id)
+        .bind(character_id)
+        .bind(stroke_id)
+        .bind(&at)
+        .execute(&mut *tx)
+        .await?;
+        let strokes = current_strokes(&mut tx, panel_id, character_id).await?;
+        let kept: Vec<serde_json::Value> = strokes
+            .iter()
+            .filter(|s| s.get("id").and_then(|v| v.as_str()) != Some(stroke_id))
+            .cloned()
+            .collect();
+        let changed = kept.len() != strokes.len();
+        if changed {
+            upsert_strokes(&mut tx, panel_id, character_id, &kept, &at).await?;
+        }
+        tx.commit().await?;
+        Ok((self.figure_if_any(panel_id, character_id).await?, changed))
+    }
+
+    /// The panel a figure edit targets, after checking the character is in its project.
+    async fn figure_target(&self, panel_id: &str, character_id: &str) -> Result<Panel> {
+        let p = self.panel(panel_id).await?;
+        let c_project = self.project_of(Owned::Character(character_id)).await;
+        if c_project.ok().as_deref() != Some(p.project_id.as_str()) {
+            return Err(StoreError::Invalid(format!(
+                "character {character_id} is not in this project"
+            )));
+        }
+        Ok(p)
+    }
+
+    async fn figure_if_any(&self, panel_id: &str, character_id: &str) -> Result<Option<Figure>> {
+        match self.figure(panel_id, character_id).await {
+            Ok(f) => Ok(Some(f)),
+            Err(StoreError::NotFound(_)) => Ok(None),
+            Err(e) => Err(e),
+        }
+    }
+
     pub async fn figure(&self, panel_id: &str, character_id: &str) -> Result<Figure> {
         let row = sqlx::query(&format!(
             "SELECT {FIGURE_COLUMNS} FROM figures WHERE panel_id = $1 AND character_id = $2"
@@ -859,4 +967,69 @@ impl Store {
         tx.commit().await?;
         Ok(())
     }
+}
+
+/// Longest client-chosen stroke id.
+pub const MAX_STROKE_ID: usize = 100;
+
+fn check_stroke_id(id: &str) -> Result<()> {
+    if id.is_empty() || id.len() > MAX_STROKE_ID {
+        return Err(StoreError::Invalid(format!(
+            "stroke id must be 1–{MAX_STROKE_ID} characters"
+        )));
+    }
+    Ok(())
+}
+
+/// The `id` string of a stroke to add.
+fn stroke_id_of(stroke: &serde_json::Value) -> Result<String> {
+    let id = stroke
+        .get("id")
+        .and_then(|v| v.as_str())
+        .ok_or_else(|| StoreError::Invalid("stroke.id: a string is required".into()))?;
+    check_stroke_id(id)?;
+    Ok(id.to_string())
+}
+
+/// A figure's strokes inside a write transaction (empty when it has no figure yet).
+async fn current_strokes(
+    tx: &mut sqlx::Transaction<'_, sqlx::Any>,
+    panel_id: &str,
+    character_id: &str,
+) -> Result<Vec<serde_json::Value>> {
+    let text: Option<String> =
+        sqlx::query_scalar("SELECT strokes FROM figures WHERE panel_id = $1 AND character_id = $2")
+            .bind(panel_id)
+            .bind(character_id)
+            .fetch_optional(&mut **tx)
+            .await?;
+    Ok(match text {
+        Some(t) => match from_json::<serde_json::Value>(&t)? {
+            serde_json::Value::Array(a) => a,
+            _ => Vec::new(),
+        },
+        None => Vec::new(),
+    })
+}
+
+async fn upsert_strokes(
+    tx: &mut sqlx::Transaction<'_, sqlx::Any>,
+    panel_id: &str,
+    character_id: &str,
+    strokes: &[serde_json::Value],
+    at: &str,
+) -> Result<()> {
+    sqlx::query(
+        "INSERT INTO figures (id, panel_id, character_id, strokes, alternatives, chosen, created_at, updated_at) \
+         VALUES ($1, $2, $3, $4, '[]', 0, $5, $5) \
+         ON CONFLICT (panel_id, character_id) DO UPDATE SET strokes = excluded.strokes, updated_at = excluded.updated_at",
+    )
+    .bind(new_id())
+    .bind(panel_id)
+    .bind(character_id)
+    .bind(to_json(&strokes))
+    .bind(at)
+    .execute(&mut **tx)
+    .await?;
+    Ok(())
 }

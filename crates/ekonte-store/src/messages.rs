@@ -4,7 +4,9 @@
 //! drawn annotation (strokes in the panel's drawing space, as in the sketch JSON). A reply names
 //! its thread's first message, so a thread is one root and a flat list of replies. Bodies are
 //! plain text: they are stored exactly as written (a `<script>` tag stays text) and every client
-//! must render them as text. Deleting keeps the row, emptied, so threads stay whole.
+//! must render them as text. Deleting keeps the row, emptied, so threads stay whole. Every change
+//! to a board (a new message or reply, an edit, a deletion, a thread resolved or reopened) is
+//! logged in the storyboard's operation log in its transaction, so live clients receive it.
 //!
 //! Notifications are written in the same transaction as the message that causes them (a mention,
 //! or a reply in a thread someone started). Mail goes through `mail_outbox`: a row is queued, a
@@ -360,6 +362,8 @@ impl Store {
             .execute(&mut *tx)
             .await?;
         }
+        self.bump(&mut tx, storyboard_id, crate::oplog::Event::message(&id))
+            .await?;
         tx.commit().await?;
         Ok((self.message(&id).await?, notified))
     }
@@ -467,6 +471,8 @@ impl Store {
                 notified.push(n);
             }
         }
+        self.bump(&mut tx, &m.storyboard_id, crate::oplog::Event::message(id))
+            .await?;
         tx.commit().await?;
         Ok((self.message(id).await?, notified))
     }
@@ -489,6 +495,12 @@ impl Store {
             .bind(id)
             .execute(&mut *tx)
             .await?;
+        let sb: String = sqlx::query_scalar("SELECT storyboard_id FROM messages WHERE id = $1")
+            .bind(id)
+            .fetch_one(&mut *tx)
+            .await?;
+        self.bump(&mut tx, &sb, crate::oplog::Event::message(id))
+            .await?;
         tx.commit().await?;
         Ok(())
     }
@@ -507,12 +519,20 @@ impl Store {
         } else {
             (None, None)
         };
+        let mut tx = self.begin_write().await?;
         sqlx::query("UPDATE messages SET resolved_at = $1, resolved_by = $2 WHERE id = $3")
             .bind(at)
             .bind(by)
             .bind(&root)
-            .execute(self.pool())
+            .execute(&mut *tx)
             .await?;
+        self.bump(
+            &mut tx,
+            &m.storyboard_id,
+            crate::oplog::Event::message(&root),
+        )
+        .await?;
+        tx.commit().await?;
         self.message(&root).await
     }
 

@@ -4,6 +4,11 @@
 //! each change — the changed row as it now is — to every client on the storyboard, whichever
 //! process and whichever route (websocket or REST) made it. A reconnecting client asks for the
 //! events after the last revision it saw.
+//!
+//! On PostgreSQL each logged change also sends `NOTIFY ekonte_ops, '<storyboard id> <revision>'`
+//! inside its transaction, so it is delivered exactly when the change commits; every server process
+//! listens ([`OpListener`]) and reads the log at once instead of waiting for its next poll. The log
+//! stays the source of truth: a missed notification only delays a push until the poll.
 
 use crate::{now, Result, Store, StoreError};
 use serde::{Deserialize, Serialize};
@@ -13,7 +18,7 @@ use sqlx::Row;
 /// events in revision order converges whatever happened in between.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Event {
-    /// `storyboard`, `panel`, `figure` or `clip`.
+    /// `storyboard`, `panel`, `figure`, `clip` or `message`.
     pub entity: String,
     /// The row's id (for a figure, the panel id and character id below identify it).
     pub id: String,
@@ -66,6 +71,17 @@ impl Event {
         }
     }
 
+    /// A message on the storyboard's board (new, edited, deleted or its thread resolved).
+    pub fn message(id: &str) -> Event {
+        Event {
+            entity: "message".into(),
+            id: id.into(),
+            panel_id: None,
+            character_id: None,
+            deleted: false,
+        }
+    }
+
     pub fn deleted(mut self) -> Event {
         self.deleted = true;
         self
@@ -79,6 +95,29 @@ pub struct Origin {
     pub client_id: String,
     pub op_id: String,
     pub user_id: String,
+}
+
+/// The PostgreSQL notification channel of committed changes.
+pub const NOTIFY_CHANNEL: &str = "ekonte_ops";
+
+/// Committed changes of every process, as they commit (PostgreSQL `LISTEN`).
+pub struct OpListener {
+    listener: sqlx::postgres::PgListener,
+}
+
+impl OpListener {
+    /// The next committed change: its storyboard and revision. After a lost connection it
+    /// reconnects (notifications sent meanwhile are lost; the log's poll covers them).
+    pub async fn recv(&mut self) -> Result<(String, i64)> {
+        loop {
+            let n = self.listener.recv().await?;
+            if let Some((sb, rev)) = n.payload().split_once(' ') {
+                if let Ok(rev) = rev.parse() {
+                    return Ok((sb.to_string(), rev));
+                }
+            }
+        }
+    }
 }
 
 /// One logged change.
@@ -131,6 +170,14 @@ impl Store {
         .execute(&mut **tx)
         .await
         .map_err(crate::error::on_unique("this operation was already applied"))?;
+        if self.backend() == crate::Backend::Postgres {
+            // Delivered to every listener when (and only if) the transaction commits.
+            sqlx::query("SELECT 1 FROM (SELECT pg_notify($1, $2)) AS sent")
+                .bind(NOTIFY_CHANNEL)
+                .bind(format!("{storyboard_id} {rev}"))
+                .execute(&mut **tx)
+                .await?;
+        }
         Ok(rev)
     }
 
@@ -150,36 +197,51 @@ impl Store {
         .bind(limit)
         .fetch_all(self.pool())
         .await?;
-        rows.iter()
-            .map(|r| {
-                let event: String = r.try_get("event")?;
-                Ok(LoggedOp {
-                    revision: r.try_get("revision")?,
-                    event: crate::models::from_json(&event)?,
-                    client_id: r.try_get("client_id")?,
-                    op_id: r.try_get("op_id")?,
-                    user_id: r.try_get("user_id")?,
-                    created_at: r.try_get("created_at")?,
-                })
-            })
-            .collect()
+        rows.iter().map(logged_from_row).collect()
     }
 
-    /// The revision at which a client's operation was applied, if it was.
+    /// The change logged at one revision, if any.
+    pub async fn op_at(&self, storyboard_id: &str, revision: i64) -> Result<Option<LoggedOp>> {
+        let row = sqlx::query(
+            "SELECT revision, client_id, op_id, user_id, event, created_at FROM storyboard_ops \
+             WHERE storyboard_id = $1 AND revision = $2",
+        )
+        .bind(storyboard_id)
+        .bind(revision)
+        .fetch_optional(self.pool())
+        .await?;
+        row.as_ref().map(logged_from_row).transpose()
+    }
+
+    /// The revision at which a client's operation was applied by `user_id`, if it was.
     pub async fn op_revision(
         &self,
         storyboard_id: &str,
         client_id: &str,
         op_id: &str,
+        user_id: &str,
     ) -> Result<Option<i64>> {
         Ok(sqlx::query_scalar(
-            "SELECT revision FROM storyboard_ops WHERE storyboard_id = $1 AND client_id = $2 AND op_id = $3",
+            "SELECT revision FROM storyboard_ops WHERE storyboard_id = $1 AND client_id = $2 AND op_id = $3 AND user_id = $4",
         )
         .bind(storyboard_id)
         .bind(client_id)
         .bind(op_id)
+        .bind(user_id)
         .fetch_optional(self.pool())
         .await?)
+    }
+
+    /// A listener for the changes committed by every process on this database: PostgreSQL's
+    /// `LISTEN ekonte_ops`. None on SQLite (one process; the log is polled).
+    pub async fn op_listener(&self) -> Result<Option<OpListener>> {
+        if self.backend() != crate::Backend::Postgres {
+            return Ok(None);
+        }
+        let url = self.pool().connect_options().database_url.clone();
+        let mut listener = sqlx::postgres::PgListener::connect(url.as_str()).await?;
+        listener.listen(NOTIFY_CHANNEL).await?;
+        Ok(Some(OpListener { listener }))
     }
 
     /// The first revision still in the log (older ones may be pruned), or none when empty.
@@ -191,4 +253,16 @@ impl Store {
                 .await?,
         )
     }
+}
+
+fn logged_from_row(r: &sqlx::any::AnyRow) -> Result<LoggedOp> {
+    let event: String = r.try_get("event")?;
+    Ok(LoggedOp {
+        revision: r.try_get("revision")?,
+        event: crate::models::from_json(&event)?,
+        client_id: r.try_get("client_id")?,
+        op_id: r.try_get("op_id")?,
+        user_id: r.try_get("user_id")?,
+        created_at: r.try_get("created_at")?,
+    })
 }
