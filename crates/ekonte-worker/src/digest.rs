@@ -59,7 +59,18 @@ pub fn spawn_schedule(store: Store, public_url: String, hour: u32) -> tokio::tas
     })
 }
 
-/// `--digest-hour`: an hour of the day (0–23, UTC) or `off`.
+/// `--digest-hour`: an hour of the day (0–23, UTC), or none for `off`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct DigestHour(pub Option<u32>);
+
+impl std::str::FromStr for DigestHour {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        parse_hour(s).map(DigestHour)
+    }
+}
+
+/// An hour of the day (0–23, UTC) or `off`.
 pub fn parse_hour(s: &str) -> Result<Option<u32>, String> {
     match s.trim() {
         "off" | "never" | "" => Ok(None),

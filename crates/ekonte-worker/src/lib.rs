@@ -358,8 +358,8 @@ pub struct WorkerSettings {
     #[arg(long, env = "EKONTE_SMTP_TIMEOUT_SECS", default_value_t = 20)]
     pub smtp_timeout_secs: u64,
     /// The hour of the day (UTC, 0–23) at which members who chose a daily digest get it, or `off`.
-    #[arg(long, env = "EKONTE_DIGEST_HOUR", default_value = "7", value_parser = digest::parse_hour)]
-    pub digest_hour: Option<u32>,
+    #[arg(long, env = "EKONTE_DIGEST_HOUR", default_value = "7")]
+    pub digest_hour: digest::DigestHour,
 }
 
 impl WorkerSettings {

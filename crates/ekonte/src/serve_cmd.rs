@@ -61,7 +61,7 @@ pub fn serve(args: ServeArgs) -> anyhow::Result<()> {
             .jobs
             .config()
             .map(|c| Pool::start(store.clone(), ekonte_worker::kinds::registry_with_mail(libraries.clone(), args.jobs.mail(settings.smtp.as_deref())), c));
-        let digests = match (&pool, args.jobs.digest_hour) {
+        let digests = match (&pool, args.jobs.digest_hour.0) {
             (Some(_), Some(hour)) => Some(ekonte_worker::digest::spawn_schedule(store.clone(), settings.public_url.clone(), hour)),
             _ => None,
         };
