@@ -181,10 +181,16 @@ async function artistsSession(a, b) {
   await pa.click("text=▶ Play");
   await pa.waitForSelector(".player button.primary:not([disabled])", { timeout: 20000 });
   await pa.click(".player button.primary");
-  const f0 = await canvasData(pa, "[data-testid=player-canvas]");
-  await pa.waitForTimeout(400);
-  const f1 = await canvasData(pa, "[data-testid=player-canvas]");
-  assert.notEqual(f0, f1, "the player's canvas changes while playing");
+  // The first shot holds its figure still (no key before it); across the shots the figure moves.
+  const frames = new Set();
+  const playedFrames = [];
+  for (let i = 0; i < 25 && frames.size < 3; i++) {
+    frames.add(await canvasData(pa, "[data-testid=player-canvas]"));
+    playedFrames.push(Number(await pa.$eval("[data-testid=player-canvas]", (c) => /** @type {HTMLElement} */ (c).dataset.frame)));
+    await pa.waitForTimeout(250);
+  }
+  assert.ok(frames.size >= 3, `the player's canvas changes from frame to frame (${frames.size} distinct images at frames ${playedFrames.join(", ")})`);
+  assert.ok(playedFrames[playedFrames.length - 1] > playedFrames[0], "the frame counter advances");
   assert.ok((await inkedPixels(pa, "[data-testid=player-canvas]")) > 500);
   await pa.screenshot({ path: join(shots, "06-player.png") });
 
