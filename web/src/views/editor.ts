@@ -28,7 +28,7 @@ const FLIPS: [string, string][] = [
   ["shin_r", "R shin"],
 ];
 
-type Tool = "pen" | "eraser";
+type Tool = "pen" | "eraser" | "label";
 
 interface PendingAdd {
   stroke: Stroke;
@@ -104,7 +104,8 @@ export class PanelEditor {
     this.statusComment = h("input", { placeholder: "Comment for the next status change (optional)", "aria-label": "Status comment", disabled: !ctx.canEdit });
     const toolButton = (t: Tool, label: string, key: string) =>
       h("button", { class: "tool", title: `${label} (${key})`, "aria-pressed": "false", onclick: () => this.setTool(t) }, label);
-    this.toolButtons = { pen: toolButton("pen", "Pen", "B"), eraser: toolButton("eraser", "Eraser", "E") };
+    this.toolButtons = { pen: toolButton("pen", "Pen", "B"), eraser: toolButton("eraser", "Eraser", "E"), label: toolButton("label", "Label", "L") };
+    this.toolButtons.label.title = "Label a stroke: choose a body part, then click the stroke (L)";
     this.undoButton = h("button", { title: "Undo (Ctrl+Z)", onclick: () => this.undo() }, "Undo");
     this.redoButton = h("button", { title: "Redo (Ctrl+Shift+Z)", onclick: () => this.redo() }, "Redo");
     const labelSelect = h("select", { "aria-label": "Label the next strokes as a body part", title: "Label the next strokes as a body part (optional)" },
@@ -120,7 +121,7 @@ export class PanelEditor {
         this.shot,
         h("button", { class: "icon", onclick: () => this.step(1), title: "Next panel (→)", "aria-label": "Next panel" }, "›"),
         h("span", { class: "sep" }),
-        ...(ctx.canEdit ? [this.toolButtons.pen, this.toolButtons.eraser, this.undoButton, this.redoButton, labelSelect] : [h("span", { class: "muted" }, "View only")]),
+        ...(ctx.canEdit ? [this.toolButtons.pen, this.toolButtons.eraser, this.toolButtons.label, this.undoButton, this.redoButton, labelSelect] : [h("span", { class: "muted" }, "View only")]),
         h("label", { class: "check" }, overlayToggle, "3D over drawing"),
         this.spinner,
         h("div", { class: "spacer" }),
@@ -309,6 +310,10 @@ export class PanelEditor {
       ev.preventDefault();
       c.setPointerCapture(ev.pointerId);
       const eraser = this.tool === "eraser" || ev.button === 5 || (ev.buttons & 32) !== 0;
+      if (this.tool === "label") {
+        this.labelAt(at(ev));
+        return;
+      }
       if (eraser) {
         this.erasing = { removed: [], pointerId: ev.pointerId };
         this.eraseAt(at(ev));
@@ -364,6 +369,20 @@ export class PanelEditor {
     this.redraw();
   }
 
+  /** Gives the stroke under the pointer the chosen part label (or clears it): a new stroke for the old. */
+  private labelAt(p: Point) {
+    if (!this.layer) return;
+    const r = Math.max(6, (12 * CANVAS_WIDTH) / Math.max(1, this.sketch.getBoundingClientRect().width));
+    const target = this.strokes(this.layer).find((s) => hits(s, [p[0], p[1]], r));
+    if (!target || (target.part ?? "") === this.label) return;
+    const relabelled: Stroke = { id: strokeId(), points: target.points };
+    if (this.label) relabelled.part = this.label;
+    const edit: Edit = { layer: this.layer, added: [relabelled], removed: [target] };
+    this.history.record(edit);
+    void this.commit(edit);
+    this.updateButtons();
+  }
+
   private undo() {
     const e = this.history.undo();
     if (e) void this.commit(e);
@@ -403,6 +422,7 @@ export class PanelEditor {
       this.redo();
     } else if (!mod && (ev.key === "b" || ev.key === "p")) this.setTool("pen");
     else if (!mod && ev.key === "e") this.setTool("eraser");
+    else if (!mod && ev.key === "l") this.setTool("label");
     else if (!mod && ev.key === "m") document.body.classList.toggle("drawer-open");
     else if (ev.key === "Escape") this.close(true);
     else if (ev.key === "ArrowLeft") this.step(-1);
@@ -535,6 +555,18 @@ export class PanelEditor {
       total += strokes.length;
       const erased = this.erasing?.removed ?? [];
       drawStrokes(g, strokes.filter((s) => !erased.includes(s)), c.color, 1, 3.5, c.id === this.layer ? 1 : 0.35);
+      if (c.id === this.layer) {
+        // Labelled strokes say which part they are.
+        g.save();
+        g.font = "13px system-ui, sans-serif";
+        g.fillStyle = "#5a6072";
+        for (const st of strokes) {
+          if (!st.part || !st.points.length) continue;
+          const mid = st.points[Math.floor(st.points.length / 2)];
+          g.fillText(st.part.replace(/_/g, " "), mid[0] + 8, mid[1] - 6);
+        }
+        g.restore();
+      }
     }
     if (this.drawing && this.layer) {
       const color = this.ctx.characters.find((c) => c.id === this.layer)?.color ?? "#000";
