@@ -97,6 +97,18 @@ async function artistsSession(a, b) {
   assert.ok((await inkedPixels(pa, "[data-testid=pose-view]")) > 200, "the 3D view over the drawing is not blank");
   assert.ok((await inkedPixels(pa, "[data-testid=orbit-view]")) > 200, "the orbiting 3D view is not blank");
   await waitFor(() => pa.$$eval("[data-testid=alternatives] .alt", (x) => x.length >= 1), "ranked alternatives");
+  // Label the body line as the torso: pick the part, the Label tool, click the stroke.
+  await pa.selectOption("select[aria-label='Label the next strokes as a body part']", "torso");
+  await pa.keyboard.press("l");
+  const sketchBox = await pa.locator("[data-testid=sketch]").boundingBox();
+  assert.ok(sketchBox);
+  await pa.mouse.click(sketchBox.x + (640 * sketchBox.width) / 1280, sketchBox.y + (270 * sketchBox.height) / 720);
+  const labelled = await waitFor(async () => {
+    const figs = await pa.evaluate(async (panel) => (await (await fetch(`/api/v1/panels/${panel}/figures`)).json()).items?.[0], p1);
+    return figs?.strokes?.some((x) => x.part === "torso") ? figs : null;
+  }, "the torso label stored", 3000);
+  assert.equal(labelled.value.strokes.length, 10, "labelling replaces the stroke, it adds none");
+  await pa.keyboard.press("b");
   await pa.waitForTimeout(150);
   await pa.screenshot({ path: join(shots, "02-editor-pose.png") });
 
