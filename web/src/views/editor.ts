@@ -89,7 +89,7 @@ export class PanelEditor {
     this.sketch = h("canvas", { class: "sketch", width: CANVAS_WIDTH, height: CANVAS_HEIGHT, "data-testid": "sketch", "aria-label": "Drawing" });
     this.gl = h("canvas", { class: "pose-overlay", "data-testid": "pose-view", "aria-hidden": "true" });
     this.orbit = h("canvas", { class: "orbit", "data-testid": "orbit-view", width: 360, height: 270, title: "Drag to orbit, scroll to zoom" });
-    this.spinner = h("span", { class: "estimating", hidden: true, "data-testid": "estimating" }, h("span", { class: "spin" }), "Estimating pose…");
+    this.spinner = h("span", { class: "estimating idle", "data-testid": "estimating" }, h("span", { class: "spin" }), "Estimating pose…");
     this.info = h("span", { class: "muted pose-info", "data-testid": "pose-info" });
     this.layersBox = h("ul", { class: "layers", "aria-label": "Layers" });
     this.altsBox = h("div", { class: "alternatives", "data-testid": "alternatives" });
@@ -407,7 +407,10 @@ export class PanelEditor {
   }
 
   private updateSpinner() {
-    this.spinner.hidden = !(this.awaiting || this.estimating.size > 0);
+    // Hidden by visibility, so the toolbar never reflows (and the drawing never moves) mid-stroke.
+    const busy = this.awaiting || this.estimating.size > 0;
+    this.spinner.classList.toggle("idle", !busy);
+    this.spinner.dataset.busy = String(busy);
   }
 
   private onKey(ev: KeyboardEvent) {
