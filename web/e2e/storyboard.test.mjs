@@ -105,9 +105,10 @@ async function artistsSession(a, b) {
   await pa.mouse.click(sketchBox.x + (640 * sketchBox.width) / 1280, sketchBox.y + (270 * sketchBox.height) / 720);
   const labelled = await waitFor(async () => {
     const figs = await pa.evaluate(async (panel) => (await (await fetch(`/api/v1/panels/${panel}/figures`)).json()).items?.[0], p1);
-    return figs?.strokes?.some((x) => x.part === "torso") ? figs : null;
-  }, "the torso label stored", 3000);
-  assert.equal(labelled.value.strokes.length, 10, "labelling replaces the stroke, it adds none");
+    // The new stroke's add and the old one's remove are two operations: wait for both.
+    return figs?.strokes?.some((x) => x.part === "torso") && figs.strokes.length === 10 ? figs : null;
+  }, "the torso label stored, in place of the unlabelled stroke", 3000);
+  assert.equal(labelled.value.strokes.filter((x) => x.part === "torso").length, 1);
   await pa.keyboard.press("b");
   await pa.waitForTimeout(150);
   await pa.screenshot({ path: join(shots, "02-editor-pose.png") });
