@@ -83,11 +83,25 @@ async function artistsSession(a, b) {
   await pa.click(`.card[data-panel-id="${p1}"] .thumb-wrap`);
   await pa.waitForSelector("[data-testid=sketch]");
   await pa.waitForSelector(".layers li.active");
+  // The page notes when the 3D view first shows a pose (the clock is the one this test reads).
+  await pa.evaluate(() => {
+    const v = /** @type {HTMLElement} */ (document.querySelector("[data-testid=pose-view]"));
+    new MutationObserver(() => {
+      if (v.dataset.posed === "1" && !(/** @type {any} */ (window).__posedAt)) /** @type {any} */ (window).__posedAt = Date.now();
+    }).observe(v, { attributes: true, attributeFilter: ["data-posed"] });
+  });
   await drawStrokes(pa, stickFigure());
-  const drawnAt = Date.now();
-  const posed = await waitFor(() => pa.$eval("[data-testid=pose-view]", (c) => /** @type {HTMLElement} */ (c).dataset.posed === "1"), "the estimated pose", 2000);
-  console.log(`pose shown ${Date.now() - drawnAt} ms after the last stroke`);
-  assert.ok(posed.value);
+  const drawnAt = await pa.evaluate(() => Date.now());
+  const posedAt = await waitFor(() => pa.evaluate(() => /** @type {any} */ (window).__posedAt ?? 0), "the estimated pose", 5000);
+  const poseLatency = Math.max(0, posedAt.value - drawnAt);
+  // A pose shows as soon as a partial drawing reads; the estimate of the whole figure is done when
+  // the editor stops saying it is estimating.
+  const settled = await waitFor(() => pa.$eval("[data-testid=estimating]", (e) => /** @type {HTMLElement} */ (e).dataset.busy === "false"), "the final estimate", 5000);
+  const settleLatency = (await pa.evaluate(() => Date.now())) - drawnAt;
+  console.log(`pose first shown ${poseLatency} ms after the last stroke; the whole figure's estimate in ${settleLatency} ms`);
+  assert.ok(settled.value);
+  assert.ok(poseLatency <= 2000, `the pose took ${poseLatency} ms to show (at most 2000)`);
+  assert.ok(settleLatency <= 2000, `the final estimate took ${settleLatency} ms (at most 2000)`);
   const stored = await pa.evaluate(async (panel) => {
     const figs = await (await fetch(`/api/v1/panels/${panel}/figures`)).json();
     return figs.items?.[0] ?? null;
@@ -121,10 +135,19 @@ async function artistsSession(a, b) {
   await waitFor(async () => (await pa.$eval(".editor", (e) => /** @type {HTMLElement} */ (e).dataset.panelId)) === p2, "Ann on panel 2");
   await pa.waitForSelector(".layers li.active");
   const before = Number(await pb.$eval("[data-testid=sketch]", (c) => /** @type {HTMLElement} */ (c).dataset.strokes));
+  // Bob's page notes the moment its drawing shows one more stroke (both pages share the clock).
+  await pb.evaluate((n) => {
+    const c = /** @type {HTMLElement} */ (document.querySelector("[data-testid=sketch]"));
+    new MutationObserver(() => {
+      if (Number(c.dataset.strokes) === n + 1 && !(/** @type {any} */ (window).__strokeSeenAt)) /** @type {any} */ (window).__strokeSeenAt = Date.now();
+    }).observe(c, { attributes: true, attributeFilter: ["data-strokes"] });
+  }, before);
   await drawStrokes(pa, [[[300, 300], [500, 320], [700, 300]]]);
-  const sent = Date.now();
-  const seen = await waitFor(async () => Number(await pb.$eval("[data-testid=sketch]", (c) => /** @type {HTMLElement} */ (c).dataset.strokes)) === before + 1, "Ann's stroke on Bob's screen", 1000);
-  console.log(`Ann's stroke reached Bob in ${seen.ms} ms (${Date.now() - sent} ms wall)`);
+  const sent = await pa.evaluate(() => Date.now());
+  const seenAt = await waitFor(() => pb.evaluate(() => /** @type {any} */ (window).__strokeSeenAt ?? 0), "Ann's stroke on Bob's screen", 3000);
+  const latency = seenAt.value - sent;
+  console.log(`Ann's stroke reached Bob's screen ${latency} ms after her pen lifted`);
+  assert.ok(latency <= 1000, `Ann's stroke took ${latency} ms to reach Bob (at most 1000)`);
   // And Bob's back to Ann.
   await drawStrokes(pb, [[[300, 500], [700, 520]]]);
   await waitFor(async () => Number(await pa.$eval("[data-testid=sketch]", (c) => /** @type {HTMLElement} */ (c).dataset.strokes)) === before + 2, "Bob's stroke on Ann's screen", 1000);
