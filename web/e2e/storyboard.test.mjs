@@ -124,6 +124,16 @@ async function artistsSession(a, b) {
   }, "the torso label stored, in place of the unlabelled stroke", 3000);
   assert.equal(labelled.value.strokes.filter((x) => x.part === "torso").length, 1);
   await pa.keyboard.press("b");
+  // One click flips the left arm toward or away from the camera: the elbow changes depth.
+  await waitFor(() => pa.$eval("[data-testid=estimating]", (e) => /** @type {HTMLElement} */ (e).dataset.busy === "false"), "the relabelled estimate", 5000);
+  const figureNow = () => pa.evaluate(async (panel) => (await (await fetch(`/api/v1/panels/${panel}/figures`)).json()).items?.[0], p1);
+  const beforeFlip = (await figureNow()).pose.joints.elbow_l;
+  await pa.click("button[data-part=upper_arm_l]");
+  const flipped = await waitFor(async () => {
+    const e = (await figureNow())?.pose?.joints?.elbow_l;
+    return e && Math.abs(e[2] - beforeFlip[2]) > 0.02 ? e : null;
+  }, "the flipped arm", 3000);
+  console.log(`flip moved the left elbow's depth from ${beforeFlip[2].toFixed(3)} to ${flipped.value[2].toFixed(3)} m`);
   await pa.waitForTimeout(150);
   await pa.screenshot({ path: join(shots, "02-editor-pose.png") });
 
