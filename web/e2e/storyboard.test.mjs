@@ -251,6 +251,18 @@ test("a lost connection shows, reconnects and keeps the edits made meanwhile", {
   await page.fill("input[name=password]", ann.password);
   await page.click("button[type=submit]");
   await page.click("text=Short film");
+  // Storyboards are made, renamed and deleted from the project page.
+  await page.fill("input[name=storyboard-title]", "Scratch");
+  await page.click("text=Create storyboard");
+  await page.waitForSelector(".connection.live");
+  await page.goBack();
+  await page.waitForSelector("li:has-text('Scratch')");
+  page.once("dialog", (d) => d.accept("Scratch two"));
+  await page.click("li:has-text('Scratch') >> text=Rename");
+  await page.waitForSelector("li:has-text('Scratch two')");
+  page.once("dialog", (d) => d.accept());
+  await page.click("li:has-text('Scratch two') >> text=Delete");
+  await waitFor(async () => (await page.$$("li:has-text('Scratch')")).length === 0, "the deleted storyboard gone");
   await page.click("text=Opening");
   await page.waitForSelector(".connection.live");
   const count = (await cardIds(page)).length;
