@@ -350,8 +350,8 @@ impl Bucket {
     fn take(&mut self) -> bool {
         let now = Instant::now();
         let rate = ops_per_second();
-        self.tokens = (self.tokens + now.duration_since(self.last).as_secs_f64() * rate)
-            .min(2.0 * rate);
+        self.tokens =
+            (self.tokens + now.duration_since(self.last).as_secs_f64() * rate).min(2.0 * rate);
         self.last = now;
         if self.tokens >= 1.0 {
             self.tokens -= 1.0;

@@ -13,6 +13,7 @@ use ekonte_store::boards::{ClipFields, PanelFields, Placement};
 use ekonte_store::domain::*;
 use ekonte_store::projects::StatusFlags;
 use ekonte_store::{hash_token, Store};
+use futures::StreamExt;
 use reqwest::Method;
 use serde_json::{json, Value};
 use std::collections::{BTreeSet, HashMap};
@@ -458,83 +459,22 @@ async fn every_route_checks_who_is_asking() {
 
     for app in spawn_apps().await {
         let people = people(&app).await;
-        let mut failures = Vec::new();
-        let mut n = 0;
-        for (method, path, body, expected) in TABLE {
-            for (i, who) in PRINCIPALS.iter().enumerate() {
-                n += 1;
-                let (vars, read_token) = fixture(
-                    &app.store,
-                    &people,
-                    n,
-                    ["segments", "pose/", "motion"]
-                        .iter()
-                        .any(|k| path.contains(k)),
-                )
-                .await;
-                let mut client = match *who {
-                    "anonymous" => Client::anonymous(&app),
-                    "non-member" => people.stranger.clone(),
-                    "viewer" => people.viewer.clone(),
-                    "editor" => people.editor.clone(),
-                    "owner" => people.owner.clone(),
-                    "token-elsewhere" => people.elsewhere.clone(),
-                    _ => read_token,
-                };
-                // Signing out ends the session: do it on a session of its own.
-                if *path == "/api/v1/auth/logout" {
-                    if let Auth::Session { .. } = client.auth {
-                        let email = format!(
-                            "{}@example.com",
-                            if *who == "non-member" {
-                                "stranger"
-                            } else {
-                                who
-                            }
-                        );
-                        client = Client::login(&app, &email, "password123")
-                            .await
-                            .unwrap_or_else(|r| panic!("{}", r.body));
-                    }
-                }
-                let method = Method::from_bytes(method.as_bytes()).unwrap();
-                let r = if *body == "multipart" {
-                    let bvh = ekonte_motion::retarget::clip_to_bvh(&small_clip()).to_bvh_string();
-                    client.send_file(&fill(path, &vars), "swing.bvh", bvh).await
-                } else if *body == "sketch" {
-                    let sketch = json!({"width": 1280, "height": 720, "strokes": stick_figure()});
-                    client
-                        .send(method.clone(), &fill(path, &vars), Some(sketch))
-                        .await
-                } else {
-                    let body: Option<Value> = (!body.is_empty())
-                        .then(|| serde_json::from_str(&fill(body, &vars)).unwrap());
-                    client.send(method.clone(), &fill(path, &vars), body).await
-                };
-                assert_ne!(
-                    r.status.as_u16(),
-                    500,
-                    "{} {method} {path} as {who}: {}",
-                    app.backend,
-                    r.body
-                );
-                if r.status.as_u16() != expected[i] {
-                    failures.push(format!(
-                        "{method} {path} as {who}: expected {}, got {} {}",
-                        expected[i],
-                        r.status.as_u16(),
-                        r.body
-                    ));
-                }
-                if r.status.is_client_error() {
-                    assert!(
-                        r.body["error"]["code"].is_string(),
-                        "{method} {path} as {who}: error shape: {}",
-                        r.body
-                    );
-                }
-            }
-        }
+        // Every cell has rows of its own, so cells run a few at a time.
+        let cells = TABLE.iter().flat_map(|(method, path, body, expected)| {
+            PRINCIPALS
+                .iter()
+                .enumerate()
+                .map(move |(i, who)| (*method, *path, *body, expected[i], *who))
+        });
+        let failures: Vec<String> = futures::stream::iter(cells.enumerate())
+            .map(|(n, (method, path, body, expected, who))| {
+                let (app, people) = (&app, &people);
+                async move { cell(app, people, n + 1, method, path, body, expected, who).await }
+            })
+            .buffer_unordered(6)
+            .filter_map(|failure| async move { failure })
+            .collect()
+            .await;
         assert!(
             failures.is_empty(),
             "{}: {} cells differ:\n{}",
@@ -543,4 +483,84 @@ async fn every_route_checks_who_is_asking() {
             failures.join("\n")
         );
     }
+}
+
+/// One cell of the table: fresh rows, the request as `who`, and what differs from `expected`.
+#[allow(clippy::too_many_arguments)]
+async fn cell(
+    app: &TestApp,
+    people: &People,
+    n: usize,
+    method: &str,
+    path: &str,
+    body: &str,
+    expected: u16,
+    who: &str,
+) -> Option<String> {
+    let (vars, read_token) = fixture(
+        &app.store,
+        people,
+        n,
+        ["segments", "pose/", "motion"]
+            .iter()
+            .any(|k| path.contains(k)),
+    )
+    .await;
+    let mut client = match who {
+        "anonymous" => Client::anonymous(app),
+        "non-member" => people.stranger.clone(),
+        "viewer" => people.viewer.clone(),
+        "editor" => people.editor.clone(),
+        "owner" => people.owner.clone(),
+        "token-elsewhere" => people.elsewhere.clone(),
+        _ => read_token,
+    };
+    // Signing out ends the session: do it on a session of its own.
+    if path == "/api/v1/auth/logout" {
+        if let Auth::Session { .. } = client.auth {
+            let email = format!(
+                "{}@example.com",
+                if who == "non-member" { "stranger" } else { who }
+            );
+            client = Client::login(app, &email, "password123")
+                .await
+                .unwrap_or_else(|r| panic!("{}", r.body));
+        }
+    }
+    let method = Method::from_bytes(method.as_bytes()).unwrap();
+    let r = if body == "multipart" {
+        let bvh = ekonte_motion::retarget::clip_to_bvh(&small_clip()).to_bvh_string();
+        client.send_file(&fill(path, &vars), "swing.bvh", bvh).await
+    } else if body == "sketch" {
+        let sketch = json!({"width": 1280, "height": 720, "strokes": stick_figure()});
+        client
+            .send(method.clone(), &fill(path, &vars), Some(sketch))
+            .await
+    } else {
+        let body: Option<Value> =
+            (!body.is_empty()).then(|| serde_json::from_str(&fill(body, &vars)).unwrap());
+        client.send(method.clone(), &fill(path, &vars), body).await
+    };
+    assert_ne!(
+        r.status.as_u16(),
+        500,
+        "{} {method} {path} as {who}: {}",
+        app.backend,
+        r.body
+    );
+    let failure = (r.status.as_u16() != expected).then(|| {
+        format!(
+            "{method} {path} as {who}: expected {expected}, got {} {}",
+            r.status.as_u16(),
+            r.body
+        )
+    });
+    if r.status.is_client_error() {
+        assert!(
+            r.body["error"]["code"].is_string(),
+            "{method} {path} as {who}: error shape: {}",
+            r.body
+        );
+    }
+    failure
 }
