@@ -19,7 +19,7 @@ use axum::extract::{Path, State};
 use axum::response::{IntoResponse, Response};
 use ekonte_store::boards::{ClipFields, Owned, PanelFields, Placement};
 use ekonte_store::domain::{Amount, Camera, DurationFrames, Frame, LongText, Speed, Title};
-use ekonte_store::oplog::{LoggedOp, Origin};
+use ekonte_store::oplog::{Event, LoggedOp, Origin};
 use ekonte_store::{Store, StoreError};
 use serde::Deserialize;
 use serde_json::{json, Value};
@@ -99,6 +99,9 @@ struct Room {
     /// database anyway (each raises the storyboard's revision); queueing here instead keeps the
     /// waiting ones from holding pooled connections the log's readers need.
     apply: tokio::sync::Mutex<()>,
+    /// The changes this process's operations made, by revision, as their storage calls returned
+    /// them: the tail pushes these instead of reading the rows again.
+    ready: Mutex<HashMap<i64, (Event, Value)>>,
 }
 
 impl Hub {
@@ -129,6 +132,7 @@ impl Hub {
             clients: AtomicUsize::new(1),
             presence: Mutex::new(HashMap::new()),
             apply: tokio::sync::Mutex::new(()),
+            ready: Mutex::new(HashMap::new()),
         });
         rooms.insert(storyboard_id.to_string(), room.clone());
         tokio::spawn(tail(self.clone(), store.clone(), room.clone()));
@@ -191,6 +195,7 @@ async fn tail(hub: Arc<Hub>, store: Store, room: Arc<Room>) {
     // stored times have millisecond resolution, so several updates can share one).
     let mut jobs_since = ekonte_store::now();
     let mut jobs_at_since: Vec<String> = Vec::new();
+    let mut jobs_read = Instant::now();
     loop {
         tokio::select! {
             _ = room.wake.notified() => {},
@@ -200,42 +205,69 @@ async fn tail(hub: Arc<Hub>, store: Store, room: Arc<Room>) {
         match store.ops_after(&room.id, after, 500).await {
             Ok(ops) => {
                 for op in ops {
-                    let msg = change_message(&store, &room.id, &op).await;
+                    let ready = room
+                        .ready
+                        .lock()
+                        .unwrap_or_else(|e| e.into_inner())
+                        .remove(&op.revision);
+                    let msg = match ready {
+                        Some((event, data)) if event == op.event => change_json(&op, data),
+                        _ => change_message(&store, &room.id, &op).await,
+                    };
                     let _ = room.tx.send(Pushed::change(op.revision, &msg));
                     room.pushed.store(op.revision, Ordering::SeqCst);
                 }
+                let pushed = room.pushed.load(Ordering::SeqCst);
+                room.ready
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .retain(|rev, _| *rev > pushed);
             }
             Err(e) => {
                 tracing::warn!(error = %e, storyboard = %room.id, "reading the operation log failed")
             }
         }
-        match store.storyboard_jobs_since(&room.id, &jobs_since).await {
-            Ok(jobs) => {
-                for job in jobs {
-                    let key = format!("{}@{}", job.id, job.updated_at);
-                    if job.updated_at == jobs_since && jobs_at_since.contains(&key) {
-                        continue;
-                    }
-                    if job.updated_at != jobs_since {
-                        jobs_since = job.updated_at.clone();
-                        jobs_at_since.clear();
-                    }
-                    jobs_at_since.push(key);
-                    let msg = json!({"type": "job", "job": {
-                        "id": job.id, "kind": job.kind, "state": job.state, "progress": job.progress,
-                        "progress_message": job.progress_message, "error": job.error, "result": job.result,
-                    }});
-                    let _ = room.tx.send(Pushed::other(&msg));
-                }
-            }
-            Err(e) => {
-                tracing::warn!(error = %e, storyboard = %room.id, "reading job progress failed")
-            }
+        // Job progress is read at the poll's pace, not on every change.
+        if jobs_read.elapsed() >= POLL {
+            jobs_read = Instant::now();
+            push_jobs(&store, &room, &mut jobs_since, &mut jobs_at_since).await;
         }
         let mut rooms = hub.rooms.lock().unwrap_or_else(|e| e.into_inner());
         if room.clients.load(Ordering::SeqCst) == 0 {
             rooms.remove(&room.id);
             return;
+        }
+    }
+}
+
+/// Pushes the storyboard's jobs updated since the last look.
+async fn push_jobs(
+    store: &Store,
+    room: &Room,
+    jobs_since: &mut String,
+    jobs_at_since: &mut Vec<String>,
+) {
+    match store.storyboard_jobs_since(&room.id, jobs_since).await {
+        Ok(jobs) => {
+            for job in jobs {
+                let key = format!("{}@{}", job.id, job.updated_at);
+                if job.updated_at == *jobs_since && jobs_at_since.contains(&key) {
+                    continue;
+                }
+                if job.updated_at != *jobs_since {
+                    *jobs_since = job.updated_at.clone();
+                    jobs_at_since.clear();
+                }
+                jobs_at_since.push(key);
+                let msg = json!({"type": "job", "job": {
+                    "id": job.id, "kind": job.kind, "state": job.state, "progress": job.progress,
+                    "progress_message": job.progress_message, "error": job.error, "result": job.result,
+                }});
+                let _ = room.tx.send(Pushed::other(&msg));
+            }
+        }
+        Err(e) => {
+            tracing::warn!(error = %e, storyboard = %room.id, "reading job progress failed")
         }
     }
 }
@@ -259,10 +291,14 @@ async fn change_message(store: &Store, storyboard_id: &str, op: &LoggedOp) -> Va
         };
         found.unwrap_or(Value::Null)
     };
+    change_json(op, data)
+}
+
+fn change_json(op: &LoggedOp, data: Value) -> Value {
     json!({
         "type": "change",
         "revision": op.revision,
-        "event": e,
+        "event": op.event,
         "data": data,
         "client_id": op.client_id,
         "op_id": op.op_id,
@@ -334,6 +370,8 @@ pub async fn live(
         })?;
     Ok(upgrade
         .max_message_size(MAX_MESSAGE_BYTES)
+        // Each read zeroes this much buffer first: keep it near the size of one operation.
+        .read_buffer_size(16 * 1024)
         .on_upgrade(move |socket| {
             connection(state, caller, project, room, q.since, q.client_id, socket)
         })
@@ -350,8 +388,8 @@ impl Bucket {
     fn take(&mut self) -> bool {
         let now = Instant::now();
         let rate = ops_per_second();
-        self.tokens = (self.tokens + now.duration_since(self.last).as_secs_f64() * rate)
-            .min(2.0 * rate);
+        self.tokens =
+            (self.tokens + now.duration_since(self.last).as_secs_f64() * rate).min(2.0 * rate);
         self.last = now;
         if self.tokens >= 1.0 {
             self.tokens -= 1.0;
@@ -614,34 +652,53 @@ async fn apply_and_answer(
     op_id: String,
     op: Value,
 ) -> Value {
-    let queued = room.apply.lock().await;
-    let applied = apply(state, caller, project, &room.id, client_id, &op_id, op).await;
-    drop(queued);
-    let applied = match applied {
-        // The same operation, re-sent on another connection of this client, won the race.
-        Err(e) => match state
+    let reject = |e: ApiError| {
+        let code = match &e {
+            ApiError::Forbidden(_) => "forbidden",
+            ApiError::NotFound(_) => "target_deleted",
+            _ => "invalid",
+        };
+        json!({"type": "reject", "op_id": op_id, "code": code, "reason": e.to_string()})
+    };
+    let ack = |revision: i64| json!({"type": "ack", "op_id": op_id, "revision": revision});
+    let earlier = || async {
+        state
             .store
             .op_revision(&room.id, client_id, &op_id, &caller.user_id)
             .await
-        {
-            Ok(Some(rev)) => Ok(rev),
-            _ => Err(e),
-        },
-        ok => ok,
     };
+    // Checks that need no order run before queueing: the role, a re-sent operation, the shape.
+    if let Err(e) = caller.access(state, project, Need::Write).await {
+        return reject(e);
+    }
+    match earlier().await {
+        Ok(Some(rev)) => return ack(rev),
+        Ok(None) => {}
+        Err(e) => return reject(e.into()),
+    }
+    let op: Op = match parse_json(op.to_string().as_bytes()) {
+        Ok(op) => op,
+        Err(e) => return reject(e),
+    };
+    let queued = room.apply.lock().await;
+    let applied = apply(state, caller, &room.id, client_id, &op_id, op).await;
+    drop(queued);
     match applied {
-        Ok(revision) => {
+        Ok(Applied { revision, change }) => {
+            if let Some(change) = change {
+                room.ready
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .insert(revision, change);
+            }
             state.hub.changed(&room.id);
-            json!({"type": "ack", "op_id": op_id, "revision": revision})
+            ack(revision)
         }
-        Err(e) => {
-            let code = match &e {
-                ApiError::Forbidden(_) => "forbidden",
-                ApiError::NotFound(_) => "target_deleted",
-                _ => "invalid",
-            };
-            json!({"type": "reject", "op_id": op_id, "code": code, "reason": e.to_string()})
-        }
+        // The same operation, re-sent on another connection of this client, won the race.
+        Err(e) => match earlier().await {
+            Ok(Some(rev)) => ack(rev),
+            _ => reject(e),
+        },
     }
 }
 
@@ -756,37 +813,37 @@ async fn in_storyboard(store: &Store, storyboard_id: &str, panel_id: &str) -> Ap
     Ok(())
 }
 
-/// Validates and applies an operation; returns the revision it was committed at. A re-sent
-/// operation (same client and op id) is answered with its first revision.
+/// What an applied operation changed: its revision and, when the storage call returned the
+/// changed row, the change to push (so the log's tail need not read the row again).
+struct Applied {
+    revision: i64,
+    change: Option<(Event, Value)>,
+}
+
+fn row<T: serde::Serialize>(event: Event, row: &T) -> Option<(Event, Value)> {
+    serde_json::to_value(row).ok().map(|v| (event, v))
+}
+
+/// Applies a validated operation (the caller may write; it was not applied before) and returns
+/// the revision it was committed at.
 async fn apply(
     state: &AppState,
     caller: &Caller,
-    project: &str,
     storyboard_id: &str,
     client_id: &str,
     op_id: &str,
-    op: Value,
-) -> ApiResult<i64> {
-    caller.access(state, project, Need::Write).await?;
-    if let Some(rev) = state
-        .store
-        .op_revision(storyboard_id, client_id, op_id, &caller.user_id)
-        .await?
-    {
-        return Ok(rev);
-    }
-    let op: Op = crate::extract::parse_json(op.to_string().as_bytes())?;
-    let store = state.store.with_origin(Origin {
-        client_id: client_id.into(),
-        op_id: op_id.into(),
-        user_id: caller.user_id.clone(),
-    });
+    op: Op,
+) -> ApiResult<Applied> {
+    let origin = Origin::new(client_id, op_id, &caller.user_id);
+    let committed = origin.revision.clone();
+    let store = state.store.with_origin(origin);
     let one = |s: Option<Speed>| {
         s.map_or_else(|| Speed::try_from(1.0).map_err(ApiError::Unprocessable), Ok)
     };
-    match op {
+    let change = match op {
         Op::RenameStoryboard { title } => {
-            store.rename_storyboard(storyboard_id, &title).await?;
+            let sb = store.rename_storyboard(storyboard_id, &title).await?;
+            row(Event::storyboard(), &sb)
         }
         Op::CreatePanel {
             after,
@@ -804,13 +861,15 @@ async fn apply(
                 notes,
                 camera,
             };
-            store
+            let p = store
                 .create_panel(storyboard_id, &Placement { after, before }, &fields)
                 .await?;
+            row(Event::panel(&p.id), &p)
         }
         Op::MovePanel { id, after, before } => {
             in_storyboard(&store, storyboard_id, &id).await?;
-            store.move_panel(&id, &Placement { after, before }).await?;
+            let p = store.move_panel(&id, &Placement { after, before }).await?;
+            row(Event::panel(&id), &p)
         }
         Op::UpdatePanel {
             id,
@@ -821,7 +880,7 @@ async fn apply(
             camera,
         } => {
             in_storyboard(&store, storyboard_id, &id).await?;
-            store
+            let p = store
                 .update_panel(
                     &id,
                     &PanelFields {
@@ -833,10 +892,12 @@ async fn apply(
                     },
                 )
                 .await?;
+            row(Event::panel(&id), &p)
         }
         Op::DeletePanel { id } => {
             in_storyboard(&store, storyboard_id, &id).await?;
             store.delete_panel(&id).await?;
+            Some((Event::panel(&id).deleted(), Value::Null))
         }
         Op::SetStatus {
             panel_id,
@@ -849,6 +910,7 @@ async fn apply(
             store
                 .set_panel_status(&panel_id, &status_id, Some(&caller.user_id), &comment)
                 .await?;
+            None
         }
         Op::Strokes {
             panel_id,
@@ -860,9 +922,11 @@ async fn apply(
             let readable = crate::handlers::pose::check_strokes(&plain)?;
             let value = serde_json::to_value(&strokes).map_err(|e| ApiError::Internal(e.into()))?;
             let figure = store.put_figure(&panel_id, &character_id, &value).await?;
+            let change = row(Event::figure(&panel_id, &character_id), &figure);
             if readable {
                 crate::handlers::pose::enqueue_estimate(state, caller, &figure).await?;
             }
+            change
         }
         Op::StrokeAdd {
             panel_id,
@@ -877,11 +941,17 @@ async fn apply(
             crate::handlers::pose::check_strokes(std::slice::from_ref(&stroke.stroke))?;
             let value = serde_json::to_value(&stroke).map_err(|e| ApiError::Internal(e.into()))?;
             let (figure, changed) = store.add_stroke(&panel_id, &character_id, &value).await?;
+            let event = Event::figure(&panel_id, &character_id);
+            let change = match &figure {
+                Some(f) => row(event, f),
+                None => Some((event, Value::Null)),
+            };
             if let (Some(figure), true) = (figure, changed) {
                 if readable(&figure.strokes) {
                     crate::handlers::pose::enqueue_estimate(state, caller, &figure).await?;
                 }
             }
+            change
         }
         Op::StrokeRemove {
             panel_id,
@@ -892,11 +962,17 @@ async fn apply(
             let (figure, changed) = store
                 .remove_stroke(&panel_id, &character_id, &stroke_id)
                 .await?;
+            let event = Event::figure(&panel_id, &character_id);
+            let change = match &figure {
+                Some(f) => row(event, f),
+                None => Some((event, Value::Null)),
+            };
             if let (Some(figure), true) = (figure, changed) {
                 if readable(&figure.strokes) {
                     crate::handlers::pose::enqueue_estimate(state, caller, &figure).await?;
                 }
             }
+            change
         }
         Op::Choose {
             panel_id,
@@ -904,9 +980,10 @@ async fn apply(
             index,
         } => {
             in_storyboard(&store, storyboard_id, &panel_id).await?;
-            store
+            let f = store
                 .choose_alternative(&panel_id, &character_id, index)
                 .await?;
+            row(Event::figure(&panel_id, &character_id), &f)
         }
         Op::CreateClip {
             panel_id,
@@ -926,7 +1003,8 @@ async fn apply(
                 variation_seed: None,
                 variation_amount: Amount::try_from(0.0).map_err(ApiError::Unprocessable)?,
             };
-            store.create_clip(&panel_id, &fields).await?;
+            let c = store.create_clip(&panel_id, &fields).await?;
+            row(Event::clip(&c.id, &panel_id), &c)
         }
         Op::UpdateClip {
             id,
@@ -948,17 +1026,25 @@ async fn apply(
                 variation_amount: Amount::try_from(clip.variation_amount)
                     .map_err(ApiError::Unprocessable)?,
             };
-            store.update_clip(&id, &fields).await?;
+            let c = store.update_clip(&id, &fields).await?;
+            row(Event::clip(&id, &c.panel_id), &c)
         }
         Op::DeleteClip { id } => {
             let clip = store.clip(&id).await?;
             in_storyboard(&store, storyboard_id, &clip.panel_id).await?;
             store.delete_clip(&id).await?;
+            Some((Event::clip(&id, &clip.panel_id).deleted(), Value::Null))
         }
-    }
-    state
-        .store
-        .op_revision(storyboard_id, client_id, op_id, &caller.user_id)
-        .await?
-        .ok_or_else(|| ApiError::Internal(anyhow::anyhow!("an applied operation was not logged")))
+    };
+    let revision = match committed.load(Ordering::SeqCst) {
+        0 => state
+            .store
+            .op_revision(storyboard_id, client_id, op_id, &caller.user_id)
+            .await?
+            .ok_or_else(|| {
+                ApiError::Internal(anyhow::anyhow!("an applied operation was not logged"))
+            })?,
+        r => r,
+    };
+    Ok(Applied { revision, change })
 }

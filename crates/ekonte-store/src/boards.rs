@@ -371,31 +371,19 @@ impl Store {
     }
 
     pub async fn update_panel(&self, id: &str, fields: &PanelFields) -> Result<Panel> {
-        let mut p = self.panel(id).await?;
-        if let Some(d) = fields.duration_frames {
-            p.duration_frames = d.get();
-        }
-        if let Some(t) = &fields.dialogue {
-            p.dialogue = t.to_string();
-        }
-        if let Some(t) = &fields.action {
-            p.action = t.to_string();
-        }
-        if let Some(t) = &fields.notes {
-            p.notes = t.to_string();
-        }
-        if let Some(c) = fields.camera {
-            p.camera = c;
-        }
+        let p = self.panel(id).await?;
         let mut tx = self.begin_write().await?;
+        // Only the given properties change, in one statement: concurrent updates of different
+        // properties of one panel all survive (per-property last writer wins).
         let done = sqlx::query(
-            "UPDATE panels SET duration_frames = $1, dialogue = $2, action = $3, notes = $4, camera = $5, updated_at = $6 WHERE id = $7",
+            "UPDATE panels SET duration_frames = COALESCE($1, duration_frames), dialogue = COALESCE($2, dialogue), \
+             action = COALESCE($3, action), notes = COALESCE($4, notes), camera = COALESCE($5, camera), updated_at = $6 WHERE id = $7",
         )
-        .bind(p.duration_frames)
-        .bind(&p.dialogue)
-        .bind(&p.action)
-        .bind(&p.notes)
-        .bind(to_json(&p.camera))
+        .bind(fields.duration_frames.map(|d| d.get()))
+        .bind(fields.dialogue.as_ref().map(|t| t.to_string()))
+        .bind(fields.action.as_ref().map(|t| t.to_string()))
+        .bind(fields.notes.as_ref().map(|t| t.to_string()))
+        .bind(fields.camera.as_ref().map(to_json))
         .bind(now())
         .bind(id)
         .execute(&mut *tx)

@@ -95,6 +95,25 @@ pub struct Origin {
     pub client_id: String,
     pub op_id: String,
     pub user_id: String,
+    /// The revision of the last change logged through this origin (0 before any): once the
+    /// call that made it returned, it is committed.
+    pub revision: std::sync::Arc<std::sync::atomic::AtomicI64>,
+}
+
+impl Origin {
+    pub fn new(client_id: &str, op_id: &str, user_id: &str) -> Origin {
+        Origin {
+            client_id: client_id.into(),
+            op_id: op_id.into(),
+            user_id: user_id.into(),
+            revision: Default::default(),
+        }
+    }
+
+    /// The revision of the last change logged through this origin, if any.
+    pub fn revision(&self) -> Option<i64> {
+        Some(self.revision.load(std::sync::atomic::Ordering::SeqCst)).filter(|r| *r > 0)
+    }
 }
 
 /// The PostgreSQL notification channel of committed changes.
@@ -170,6 +189,9 @@ impl Store {
         .execute(&mut **tx)
         .await
         .map_err(crate::error::on_unique("this operation was already applied"))?;
+        if let Some(o) = origin {
+            o.revision.store(rev, std::sync::atomic::Ordering::SeqCst);
+        }
         if self.backend() == crate::Backend::Postgres {
             // Delivered to every listener when (and only if) the transaction commits.
             sqlx::query("SELECT 1 FROM (SELECT pg_notify($1, $2)) AS sent")
@@ -265,4 +287,68 @@ fn logged_from_row(r: &sqlx::any::AnyRow) -> Result<LoggedOp> {
         user_id: r.try_get("user_id")?,
         created_at: r.try_get("created_at")?,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::domain::{Fps, Name, Title};
+    use crate::testing::fresh_stores;
+
+    /// On PostgreSQL a committed change is announced with its storyboard and revision; a rolled
+    /// back one is not. SQLite has no listener.
+    #[tokio::test]
+    async fn committed_changes_are_announced() {
+        for (b, store) in fresh_stores().await {
+            let user = store
+                .create_user(
+                    &crate::domain::Email::try_from("a@example.com".to_string()).unwrap(),
+                    &Name::try_from("A").unwrap(),
+                    "h",
+                )
+                .await
+                .unwrap();
+            let p = store
+                .create_project(
+                    &user.id,
+                    &Name::try_from("P").unwrap(),
+                    Fps::try_from(24).unwrap(),
+                )
+                .await
+                .unwrap();
+            let one = store
+                .create_storyboard(&p.id, &Title::try_from("S").unwrap())
+                .await
+                .unwrap();
+            let two = store
+                .create_storyboard(&p.id, &Title::try_from("S2").unwrap())
+                .await
+                .unwrap();
+            let mut listener = store.op_listener().await.expect("listen");
+            if b == "sqlite" {
+                assert!(listener.is_none());
+                continue;
+            }
+            let Some(listener) = listener.as_mut() else {
+                panic!("{b}: a listener")
+            };
+            // A change rolled back (on the second storyboard) announces nothing.
+            {
+                let mut tx = store.begin_write().await.unwrap();
+                store
+                    .bump(&mut tx, &two.id, super::Event::storyboard())
+                    .await
+                    .unwrap();
+                tx.rollback().await.unwrap();
+            }
+            let renamed = store
+                .rename_storyboard(&one.id, &Title::try_from("T").unwrap())
+                .await
+                .unwrap();
+            let got = tokio::time::timeout(std::time::Duration::from_secs(10), listener.recv())
+                .await
+                .expect("a notification")
+                .expect("received");
+            assert_eq!(got, (one.id.clone(), renamed.revision), "{b}");
+        }
+    }
 }

@@ -175,7 +175,7 @@ pub async fn connect(
     let cookie = tokio_tungstenite::tungstenite::http::HeaderValue::from_str(cookie)
         .map_err(|e| e.to_string())?;
     req.headers_mut().insert("cookie", cookie);
-    let (ws, _) = tokio_tungstenite::connect_async(req)
+    let (ws, _) = tokio_tungstenite::connect_async_with_config(req, Some(small_reads()), true)
         .await
         .map_err(|e| e.to_string())?;
     Ok(ws)
@@ -588,4 +588,10 @@ pub async fn fresh_load(base: &str, cookie: &str, storyboard: &str) -> Result<Mi
             return Ok(mirror);
         }
     }
+}
+
+/// A client configuration whose reads zero 16 KiB, not the default 128 KiB, before each read
+/// (a measurable cost with many connections receiving many small messages).
+pub fn small_reads() -> tokio_tungstenite::tungstenite::protocol::WebSocketConfig {
+    tokio_tungstenite::tungstenite::protocol::WebSocketConfig::default().read_buffer_size(16 * 1024)
 }

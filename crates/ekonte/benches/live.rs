@@ -1,0 +1,611 @@
+//! The live channel under load, against the Yjs reference server, in one run.
+//!
+//! For 10, 50 and 200 clients on one storyboard (one shared document) it measures, on ekonte over
+//! SQLite, ekonte over PostgreSQL (when `EKONTE_TEST_POSTGRES_URL` names a server) and
+//! `y-websocket@2.1.0`'s server (`web/tools/yjs-bench`, started with node on 127.0.0.1):
+//!
+//! - **ack latency**: from sending an update to its sender's acknowledgement. ekonte's `ack` comes
+//!   after the operation is committed; y-websocket has no acknowledgement, so its figure is the time
+//!   until the sender receives its own update back (the server broadcasts every applied update to
+//!   every connection, the sender's too): applied in memory, never stored.
+//! - **fan-out latency**: from sending an update to each other client receiving it (a `change`
+//!   carrying the update's text, or the y-protocol update carrying it). ekonte pushes rows as they
+//!   are now, so two updates of one row close together can arrive as one push; every update a push
+//!   covers counts as delivered then.
+//! - both at a fixed offered load: each client sends `min(10, 500 / clients)` updates per second
+//!   for 5 s, evenly spread;
+//! - **sustained rate**: every client sends `3000 / clients` updates as fast as the server takes
+//!   them (at most 4 unacknowledged each); the rate is all updates over the time until every
+//!   client has received every other client's last update.
+//!
+//! The workload is the same on both: each client sets its own entry of the shared document to a
+//! 64-byte text (`panel.update` of the client's own panel's `dialogue`; in Yjs `map.set("c<i>",
+//! text)` on one `Y.Map`, updates pre-built by `web/tools/yjs-bench/gen.cjs`). The clients are
+//! Rust websocket clients in this process (ekonte's protocol; for y-websocket the y-protocol sync
+//! "update" message, binary); servers run as their own processes (`ekonte serve` built by this
+//! bench, release, no job workers, the per-client rate limit raised). Everything shares the
+//! machine's cores, clients included.
+//!
+//! Run: `cargo bench -p ekonte --bench live` (set `EKONTE_TEST_POSTGRES_URL` for PostgreSQL;
+//! `EKONTE_BENCH_CLIENTS=10,50` to choose the client counts).
+
+#[path = "../tests/live_support/mod.rs"]
+mod live_support;
+
+use futures::{SinkExt, StreamExt};
+use live_support::{connect, setup_board, Session, Ws};
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+use tokio_tungstenite::tungstenite::Message;
+
+const VALUE_BYTES: usize = 64;
+const FIXED_SECS: f64 = 5.0;
+const MAX_OFFERED: f64 = 500.0;
+const SUSTAINED_TOTAL: usize = 3000;
+const WINDOW: usize = 4;
+
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Kind {
+    Ekonte,
+    Yjs,
+}
+
+/// Where the clients of one run connect.
+#[derive(Clone)]
+struct Target {
+    kind: Kind,
+    /// ekonte: the base URL; Yjs: the websocket URL of the document.
+    url: String,
+    cookie: String,
+    storyboard: String,
+    panels: Vec<String>,
+    /// Yjs: each client's framed updates, in order.
+    updates: Arc<Vec<Vec<Vec<u8>>>>,
+}
+
+/// Send times (µs since the run's start, +1; 0 = not sent), by client and sequence number.
+struct Sent {
+    at: Vec<Vec<AtomicU64>>,
+}
+
+impl Sent {
+    fn new(clients: usize, per_client: usize) -> Sent {
+        Sent {
+            at: (0..clients)
+                .map(|_| (0..per_client).map(|_| AtomicU64::new(0)).collect())
+                .collect(),
+        }
+    }
+
+    fn mark(&self, client: usize, seq: usize, now_us: u64) {
+        self.at[client][seq].store(now_us + 1, Ordering::SeqCst);
+    }
+
+    fn get(&self, client: usize, seq: usize) -> Option<u64> {
+        let v = self.at.get(client)?.get(seq)?.load(Ordering::SeqCst);
+        (v > 0).then(|| v - 1)
+    }
+}
+
+/// What one client measured in one phase.
+#[derive(Default)]
+struct Measured {
+    ack_us: Vec<u64>,
+    fanout_us: Vec<u64>,
+    /// Other clients' last updates never received.
+    missing: usize,
+    /// When it had received every other client's last update (µs since start).
+    complete_us: u64,
+}
+
+/// A `~<client>:<seq>~` marker in a message.
+fn marker(bytes: &[u8]) -> Option<(usize, usize)> {
+    let mut i = 0;
+    while i < bytes.len() {
+        if bytes[i] == b'~' {
+            let rest = &bytes[i + 1..];
+            let colon = rest.iter().position(|&b| b == b':')?;
+            let end = rest.iter().position(|&b| b == b'~')?;
+            if colon < end {
+                let a = std::str::from_utf8(&rest[..colon]).ok()?.parse().ok();
+                let b = std::str::from_utf8(&rest[colon + 1..end])
+                    .ok()?
+                    .parse()
+                    .ok();
+                if let (Some(a), Some(b)) = (a, b) {
+                    return Some((a, b));
+                }
+            }
+        }
+        i += 1;
+    }
+    None
+}
+
+fn ekonte_op(t: &Target, client: usize, seq: usize) -> String {
+    let mark = format!("~{client}:{seq}~");
+    let text = format!(
+        "{mark}{}",
+        "x".repeat(VALUE_BYTES.saturating_sub(mark.len()))
+    );
+    serde_json::json!({"type": "op", "op_id": format!("{seq}"), "op": {
+        "kind": "panel.update", "id": t.panels[client % t.panels.len()], "dialogue": text}})
+    .to_string()
+}
+
+/// A connected client: its socket and, per other client, the last sequence number received.
+struct Conn {
+    ws: Ws,
+    seen: Vec<Option<usize>>,
+}
+
+async fn open(t: &Target, client: usize, clients: usize) -> Result<Conn, String> {
+    let ws = match t.kind {
+        Kind::Ekonte => {
+            let mut ws = connect(
+                &t.url,
+                &t.cookie,
+                &t.storyboard,
+                None,
+                Some(&format!("bench-{client}")),
+            )
+            .await?;
+            loop {
+                let m = live_support::next_json(&mut ws, Duration::from_secs(30)).await?;
+                if m["type"] == "snapshot" {
+                    break;
+                }
+            }
+            ws
+        }
+        Kind::Yjs => {
+            let (mut ws, _) = tokio_tungstenite::connect_async_with_config(
+                t.url.as_str(),
+                Some(live_support::small_reads()),
+                true,
+            )
+            .await
+            .map_err(|e| e.to_string())?;
+            // The server's sync step 1 says the connection is set up.
+            tokio::time::timeout(Duration::from_secs(30), ws.next())
+                .await
+                .map_err(|_| "no sync step from y-websocket".to_string())?;
+            ws
+        }
+    };
+    Ok(Conn {
+        ws,
+        seen: vec![None; clients],
+    })
+}
+
+/// One phase for one client: sends `count` updates starting at `first` (at `interval` apart
+/// from `start + offset`, or as fast as `WINDOW` allows when `interval` is none), and receives
+/// until it has every other client's last update (`first + count - 1`) or `deadline`.
+#[allow(clippy::too_many_arguments)]
+async fn phase(
+    t: Target,
+    mut conn: Conn,
+    client: usize,
+    first: usize,
+    count: usize,
+    interval: Option<Duration>,
+    offset: Duration,
+    start: Instant,
+    sent: Arc<Sent>,
+    deadline: Duration,
+) -> (Conn, Measured) {
+    let mut m = Measured::default();
+    let clients = conn.seen.len();
+    let last = first + count - 1;
+    let us = |at: Instant| at.duration_since(start).as_micros() as u64;
+    let mut next = first;
+    let mut acked = 0usize;
+    let mut next_at = start + offset;
+    let end = start + deadline;
+    let others_done = |seen: &[Option<usize>]| {
+        seen.iter()
+            .enumerate()
+            .all(|(j, s)| j == client || s.is_some_and(|s| s >= last))
+    };
+    loop {
+        let now = Instant::now();
+        if now >= end {
+            break;
+        }
+        let sending = next <= last
+            && match interval {
+                Some(_) => now >= next_at,
+                None => next - first - acked < WINDOW,
+            };
+        if sending {
+            let msg = match t.kind {
+                Kind::Ekonte => Message::Text(ekonte_op(&t, client, next).into()),
+                Kind::Yjs => Message::Binary(t.updates[client][next].clone().into()),
+            };
+            sent.mark(client, next, us(Instant::now()));
+            if conn.ws.send(msg).await.is_err() {
+                break;
+            }
+            next += 1;
+            if let Some(iv) = interval {
+                next_at += iv;
+            }
+            continue;
+        }
+        if next > last && acked >= count && others_done(&conn.seen) {
+            break;
+        }
+        let wait = match interval {
+            Some(_) if next <= last => next_at.saturating_duration_since(now),
+            _ => end.saturating_duration_since(now),
+        };
+        let msg = match tokio::time::timeout(wait, conn.ws.next()).await {
+            Err(_) => continue,
+            Ok(Some(Ok(msg))) => msg,
+            Ok(_) => break,
+        };
+        let got = us(Instant::now());
+        let bytes: &[u8] = match &msg {
+            Message::Text(t) => t.as_bytes(),
+            Message::Binary(b) => b,
+            _ => continue,
+        };
+        if t.kind == Kind::Ekonte && bytes.ends_with(b"\"type\":\"ack\"}") {
+            let v: serde_json::Value = serde_json::from_slice(bytes).unwrap_or_default();
+            if let Some(seq) = v["op_id"].as_str().and_then(|s| s.parse::<usize>().ok()) {
+                if let Some(at) = sent.get(client, seq) {
+                    m.ack_us.push(got.saturating_sub(at));
+                    acked += 1;
+                }
+            }
+            continue;
+        }
+        if t.kind == Kind::Ekonte && bytes.ends_with(b"\"type\":\"reject\"}") {
+            acked += 1;
+            continue;
+        }
+        let Some((j, seq)) = marker(bytes) else {
+            continue;
+        };
+        if j == client {
+            if t.kind == Kind::Yjs {
+                if let Some(at) = sent.get(client, seq) {
+                    m.ack_us.push(got.saturating_sub(at));
+                    acked += 1;
+                }
+            }
+            continue;
+        }
+        if j >= clients {
+            continue;
+        }
+        // Every update of j up to seq is delivered by this message.
+        let from = conn.seen[j].map_or(first, |s| (s + 1).max(first));
+        for k in from..=seq {
+            if let Some(at) = sent.get(j, k) {
+                m.fanout_us.push(got.saturating_sub(at));
+            }
+        }
+        if conn.seen[j].is_none_or(|s| seq > s) {
+            conn.seen[j] = Some(seq);
+        }
+        if others_done(&conn.seen) && m.complete_us == 0 {
+            m.complete_us = got;
+        }
+    }
+    m.missing = conn
+        .seen
+        .iter()
+        .enumerate()
+        .filter(|(j, s)| *j != client && !s.is_some_and(|s| s >= last))
+        .count();
+    if m.complete_us == 0 && m.missing == 0 {
+        m.complete_us = us(Instant::now());
+    }
+    (conn, m)
+}
+
+fn pct(v: &mut [u64], p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_unstable();
+    let i = ((v.len() as f64 - 1.0) * p).round() as usize;
+    v[i] as f64 / 1000.0
+}
+
+struct Row {
+    system: String,
+    clients: usize,
+    offered: f64,
+    ack: (f64, f64),
+    fanout: (f64, f64),
+    missing: usize,
+    sustained: f64,
+    sustained_missing: usize,
+}
+
+/// Runs both phases with `clients` clients on `t`.
+async fn run(system: &str, t: Target, clients: usize) -> Result<Row, String> {
+    let rate = (MAX_OFFERED / clients as f64).min(10.0);
+    let fixed = (rate * FIXED_SECS).ceil() as usize;
+    let burst = SUSTAINED_TOTAL.div_ceil(clients);
+    let sent = Arc::new(Sent::new(clients, fixed + burst));
+    let mut conns = Vec::new();
+    for i in 0..clients {
+        conns.push(open(&t, i, clients).await?);
+    }
+    // Fixed offered load.
+    let start = Instant::now();
+    let interval = Duration::from_secs_f64(1.0 / rate);
+    let mut tasks = Vec::new();
+    for (i, c) in conns.into_iter().enumerate() {
+        let offset = interval.mul_f64(i as f64 / clients as f64);
+        tasks.push(tokio::spawn(phase(
+            t.clone(),
+            c,
+            i,
+            0,
+            fixed,
+            Some(interval),
+            offset,
+            start,
+            sent.clone(),
+            Duration::from_secs_f64(FIXED_SECS + 20.0),
+        )));
+    }
+    let (mut acks, mut fan, mut missing) = (Vec::new(), Vec::new(), 0);
+    let mut conns = Vec::new();
+    for task in tasks {
+        let (c, m) = task.await.map_err(|e| e.to_string())?;
+        acks.extend(m.ack_us);
+        fan.extend(m.fanout_us);
+        missing += m.missing;
+        conns.push(c);
+    }
+    // As fast as it goes.
+    let start2 = Instant::now();
+    let mut tasks = Vec::new();
+    for (i, c) in conns.into_iter().enumerate() {
+        tasks.push(tokio::spawn(phase(
+            t.clone(),
+            c,
+            i,
+            fixed,
+            burst,
+            None,
+            Duration::ZERO,
+            start2,
+            sent.clone(),
+            Duration::from_secs(60),
+        )));
+    }
+    let mut done_us = 0u64;
+    let mut sustained_missing = 0;
+    for task in tasks {
+        let (c, m) = task.await.map_err(|e| e.to_string())?;
+        done_us = done_us.max(m.complete_us);
+        sustained_missing += m.missing;
+        let mut ws = c.ws;
+        let _ = ws.close(None).await;
+    }
+    let sustained = (clients * burst) as f64 / (done_us.max(1) as f64 / 1e6);
+    Ok(Row {
+        system: system.to_string(),
+        clients,
+        offered: rate * clients as f64,
+        ack: (pct(&mut acks, 0.5), pct(&mut acks, 0.99)),
+        fanout: (pct(&mut fan, 0.5), pct(&mut fan, 0.99)),
+        missing,
+        sustained,
+        sustained_missing,
+    })
+}
+
+fn start_ekonte(db: &str) -> Result<(Proc, String), String> {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ekonte"))
+        .args([
+            "serve",
+            "--db",
+            db,
+            "--bind",
+            "127.0.0.1:0",
+            "--workers",
+            "0",
+        ])
+        .env("EKONTE_LOG", "warn")
+        .env("EKONTE_LIVE_OPS_PER_SECOND", "100000")
+        .stdin(Stdio::null())
+        .stderr(Stdio::null())
+        .stdout(Stdio::piped())
+        .spawn()
+        .map_err(|e| format!("start ekonte serve: {e}"))?;
+    let stdout = child.stdout.take().ok_or("no stdout")?;
+    let mut line = String::new();
+    BufReader::new(stdout)
+        .read_line(&mut line)
+        .map_err(|e| e.to_string())?;
+    let base = line
+        .trim()
+        .strip_prefix("listening on ")
+        .ok_or_else(|| format!("unexpected first line {line:?}"))?
+        .to_string();
+    Ok((Proc(child), base))
+}
+
+async fn ekonte_target(db: &str, clients: usize) -> Result<(Proc, Target), String> {
+    let (proc, base) = start_ekonte(db)?;
+    let owner = Session::register(&base, "bench@example.com").await;
+    let board = setup_board(&base, &owner, clients).await;
+    Ok((
+        proc,
+        Target {
+            kind: Kind::Ekonte,
+            url: base,
+            cookie: owner.cookie,
+            storyboard: board.storyboard,
+            panels: board.panels,
+            updates: Arc::new(Vec::new()),
+        },
+    ))
+}
+
+fn yjs_dir() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../web/tools/yjs-bench")
+}
+
+fn yjs_updates(clients: usize, per_client: usize) -> Result<Vec<Vec<Vec<u8>>>, String> {
+    use base64::Engine;
+    let out = Command::new("node")
+        .arg("gen.cjs")
+        .args([
+            clients.to_string(),
+            per_client.to_string(),
+            VALUE_BYTES.to_string(),
+        ])
+        .current_dir(yjs_dir())
+        .output()
+        .map_err(|e| format!("node gen.cjs: {e}"))?;
+    if !out.status.success() {
+        return Err(String::from_utf8_lossy(&out.stderr).to_string());
+    }
+    let mut updates = vec![Vec::new(); clients];
+    for line in String::from_utf8_lossy(&out.stdout).lines() {
+        let mut parts = line.split(' ');
+        let (Some(c), Some(_seq), Some(b)) = (parts.next(), parts.next(), parts.next()) else {
+            continue;
+        };
+        let c: usize = c.parse().map_err(|_| format!("bad line {line}"))?;
+        let bytes = base64::engine::general_purpose::STANDARD
+            .decode(b)
+            .map_err(|e| e.to_string())?;
+        updates[c].push(bytes);
+    }
+    Ok(updates)
+}
+
+fn start_yjs() -> Result<(Proc, u16), String> {
+    let dir = yjs_dir();
+    if !dir.join("node_modules/y-websocket").exists() {
+        let ok = Command::new("npm")
+            .args([
+                "ci",
+                "--omit=optional",
+                "--no-audit",
+                "--no-fund",
+                "--loglevel=error",
+            ])
+            .current_dir(&dir)
+            .status()
+            .map_err(|e| format!("npm ci: {e}"))?;
+        if !ok.success() {
+            return Err("npm ci in web/tools/yjs-bench failed".into());
+        }
+    }
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map_err(|e| e.to_string())?
+        .port();
+    let mut child = Command::new("node")
+        .arg("node_modules/y-websocket/bin/server.cjs")
+        .env("HOST", "127.0.0.1")
+        .env("PORT", port.to_string())
+        .current_dir(&dir)
+        .stdin(Stdio::null())
+        .stderr(Stdio::null())
+        .stdout(Stdio::piped())
+        .spawn()
+        .map_err(|e| format!("node y-websocket: {e}"))?;
+    let stdout = child.stdout.take().ok_or("no stdout")?;
+    let mut line = String::new();
+    BufReader::new(stdout)
+        .read_line(&mut line)
+        .map_err(|e| e.to_string())?;
+    if !line.contains("running at") {
+        return Err(format!("y-websocket said {line:?}"));
+    }
+    Ok((Proc(child), port))
+}
+
+#[tokio::main(flavor = "multi_thread", worker_threads = 2)]
+async fn main() {
+    let counts: Vec<usize> = std::env::var("EKONTE_BENCH_CLIENTS")
+        .ok()
+        .map(|v| v.split(',').filter_map(|x| x.trim().parse().ok()).collect())
+        .unwrap_or_else(|| vec![10, 50, 200]);
+    let mut rows = Vec::new();
+    let dbs = ekonte_store::testing::fresh_databases().await;
+    if !dbs.iter().any(|d| d.backend == "postgres") {
+        eprintln!("note: EKONTE_TEST_POSTGRES_URL is not set; ekonte on SQLite only");
+    }
+    for &n in &counts {
+        for db in ekonte_store::testing::fresh_databases().await {
+            let name = format!("ekonte {}", db.backend);
+            eprintln!("{name}, {n} clients…");
+            match ekonte_target(&db.url, n).await {
+                Ok((_server, t)) => match run(&name, t, n).await {
+                    Ok(r) => rows.push(r),
+                    Err(e) => eprintln!("{name} {n}: {e}"),
+                },
+                Err(e) => eprintln!("{name}: {e}"),
+            }
+        }
+        eprintln!("y-websocket, {n} clients…");
+        let rate = (MAX_OFFERED / n as f64).min(10.0);
+        let per_client = (rate * FIXED_SECS).ceil() as usize + SUSTAINED_TOTAL.div_ceil(n);
+        let yjs = yjs_updates(n, per_client).and_then(|u| Ok((u, start_yjs()?)));
+        match yjs {
+            Ok((updates, (_server, port))) => {
+                let t = Target {
+                    kind: Kind::Yjs,
+                    url: format!("ws://127.0.0.1:{port}/bench-{n}"),
+                    cookie: String::new(),
+                    storyboard: String::new(),
+                    panels: Vec::new(),
+                    updates: Arc::new(updates),
+                };
+                match run("y-websocket 2.1.0", t, n).await {
+                    Ok(r) => rows.push(r),
+                    Err(e) => eprintln!("y-websocket {n}: {e}"),
+                }
+            }
+            Err(e) => eprintln!("y-websocket: {e}"),
+        }
+    }
+    println!(
+        "| server | clients | offered ops/s | ack p50 ms | ack p99 ms | fan-out p50 ms | fan-out p99 ms | missed | sustained ops/s |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for r in &rows {
+        println!(
+            "| {} | {} | {:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {:.0}{} |",
+            r.system,
+            r.clients,
+            r.offered,
+            r.ack.0,
+            r.ack.1,
+            r.fanout.0,
+            r.fanout.1,
+            r.missing,
+            r.sustained,
+            if r.sustained_missing > 0 {
+                format!(" ({} missed)", r.sustained_missing)
+            } else {
+                String::new()
+            }
+        );
+    }
+}
