@@ -149,18 +149,21 @@ async function artistsSession(a, b) {
   await pb.evaluate((n) => {
     const c = /** @type {HTMLElement} */ (document.querySelector("[data-testid=sketch]"));
     new MutationObserver(() => {
-      if (Number(c.dataset.strokes) === n + 1 && !(/** @type {any} */ (window).__strokeSeenAt)) /** @type {any} */ (window).__strokeSeenAt = Date.now();
+      if (Number(c.dataset.strokes) === n + 6 && !(/** @type {any} */ (window).__strokeSeenAt)) /** @type {any} */ (window).__strokeSeenAt = Date.now();
     }).observe(c, { attributes: true, attributeFilter: ["data-strokes"] });
   }, before);
-  await drawStrokes(pa, [[[300, 300], [500, 320], [700, 300]]]);
+  // Ann draws the figure's head, body and arms; Bob its legs.
+  const second = stickFigure(760, 140, 1.1);
+  await drawStrokes(pa, second.slice(0, 6));
   const sent = await pa.evaluate(() => Date.now());
   const seenAt = await waitFor(() => pb.evaluate(() => /** @type {any} */ (window).__strokeSeenAt ?? 0), "Ann's stroke on Bob's screen", 3000);
   const latency = seenAt.value - sent;
-  console.log(`Ann's stroke reached Bob's screen ${latency} ms after her pen lifted`);
+  console.log(`Ann's last stroke reached Bob's screen ${latency} ms after her pen lifted`);
   assert.ok(latency <= 1000, `Ann's stroke took ${latency} ms to reach Bob (at most 1000)`);
   // And Bob's back to Ann.
-  await drawStrokes(pb, [[[300, 500], [700, 520]]]);
-  await waitFor(async () => Number(await pa.$eval("[data-testid=sketch]", (c) => /** @type {HTMLElement} */ (c).dataset.strokes)) === before + 2, "Bob's stroke on Ann's screen", 1000);
+  await drawStrokes(pb, second.slice(6));
+  await waitFor(async () => Number(await pa.$eval("[data-testid=sketch]", (c) => /** @type {HTMLElement} */ (c).dataset.strokes)) === before + 10, "Bob's strokes on Ann's screen", 2000);
+  await waitFor(() => pb.$eval("[data-testid=estimating]", (e) => /** @type {HTMLElement} */ (e).dataset.busy === "false"), "the shared figure's estimate", 5000);
   await pb.screenshot({ path: join(shots, "03-bob-sees-ann.png") });
 
   // Back on the board: a status change recolours the card for both.
