@@ -78,6 +78,7 @@ export class PanelEditor {
   private undoButton: HTMLButtonElement;
   private redoButton: HTMLButtonElement;
   private raf = 0;
+  private resize: ResizeObserver | null = null;
   private keys = (ev: KeyboardEvent) => this.onKey(ev);
   private saveTimers = new Map<string, number>();
 
@@ -187,8 +188,8 @@ export class PanelEditor {
     this.controls.target.set(0, 0, -3);
     this.controls.update();
     this.controls.addEventListener("change", () => this.render3d());
-    const resize = new ResizeObserver(() => this.render3d());
-    resize.observe(this.sketch);
+    this.resize = new ResizeObserver(() => this.render3d());
+    this.resize.observe(this.sketch);
     window.addEventListener("keydown", this.keys);
     (window as unknown as { __ekonteEditor?: unknown }).__ekonteEditor = this;
     void this.ensureCharacter().then(() => this.refresh());
@@ -198,6 +199,7 @@ export class PanelEditor {
     document.body.classList.remove("drawer-open");
     window.removeEventListener("keydown", this.keys);
     cancelAnimationFrame(this.raf);
+    this.resize?.disconnect();
     this.ctx.onJob = this.ctx.onJob.filter((f) => f !== this.jobListener);
     this.controls?.dispose();
     this.glRenderer?.dispose();
