@@ -283,6 +283,14 @@ test("a lost connection shows, reconnects and keeps the edits made meanwhile", {
   // The editor on a tablet-sized screen.
   await page.click(".card .thumb-wrap");
   await page.waitForSelector("[data-testid=sketch]");
+  // The panel's camera: a 30° pan is stored as the camera's orientation.
+  const panelId = await page.$eval(".editor", (e) => /** @type {HTMLElement} */ (e).dataset.panelId);
+  await page.fill("input[name=cam-pan]", "30");
+  const turned = await waitFor(async () => {
+    const p = await page.evaluate(async (id) => (await fetch(`/api/v1/panels/${id}`)).json(), panelId);
+    return Math.abs(p.camera.orientation[1] - Math.sin(Math.PI / 12)) < 1e-6 ? p : null;
+  }, "the panned camera stored", 3000);
+  assert.equal(turned.value.camera.fov_y_deg, 40);
   await page.waitForTimeout(300);
   await page.screenshot({ path: join(shots, "08-tablet-editor.png") });
   assert.deepEqual(errors.filter((e) => !e.includes("ERR_INTERNET_DISCONNECTED") && !e.includes("WebSocket")), []);

@@ -62,3 +62,22 @@ describe("camera frames", () => {
     close(centroid({ a: [0, 0, 0], b: [2, 4, -6] }), [1, 2, -3]);
   });
 });
+
+import { quatToYawPitch, yawPitchToQuat } from "./kinematics";
+
+describe("camera angles", () => {
+  it("turn the view direction as a camera operator would", () => {
+    // No turn looks down −Z; a 90° pan looks down −X; a 30° tilt looks up.
+    close(quatRotate(yawPitchToQuat(0, 0), [0, 0, -1]), [0, 0, -1]);
+    close(quatRotate(yawPitchToQuat(90, 0), [0, 0, -1]), [-1, 0, 0]);
+    const up = quatRotate(yawPitchToQuat(0, 30), [0, 0, -1]);
+    close(up, [0, Math.sin(Math.PI / 6), -Math.cos(Math.PI / 6)]);
+  });
+  it("read back the angles they were built from", () => {
+    for (const [yaw, pitch] of [[0, 0], [35, -12], [-120, 40], [179, 5]]) {
+      const [y, p] = quatToYawPitch(yawPitchToQuat(yaw, pitch));
+      expect(y).toBeCloseTo(yaw, 1);
+      expect(p).toBeCloseTo(pitch, 1);
+    }
+  });
+});

@@ -60,3 +60,20 @@ export function centroid(joints: Joints): Vec3 {
   const s = vs.reduce((a, v) => [a[0] + v[0], a[1] + v[1], a[2] + v[2]], [0, 0, 0] as Vec3);
   return [s[0] / vs.length, s[1] / vs.length, s[2] / vs.length];
 }
+
+/** A camera turned by `yaw` about the vertical, then tilted by `pitch` (degrees; no roll). */
+export function yawPitchToQuat(yawDeg: number, pitchDeg: number): Quat {
+  const y = (yawDeg * Math.PI) / 360;
+  const p = (pitchDeg * Math.PI) / 360;
+  return quatMul([0, Math.sin(y), 0, Math.cos(y)], [Math.sin(p), 0, 0, Math.cos(p)]);
+}
+
+/** The yaw and pitch (degrees) of a camera orientation, as `yawPitchToQuat` builds them. */
+export function quatToYawPitch(q: Quat): [number, number] {
+  // The camera looks down its −Z: where that axis points gives both angles.
+  const f = quatRotate(q, [0, 0, -1]);
+  const yaw = Math.atan2(-f[0], -f[2]);
+  const pitch = Math.asin(Math.max(-1, Math.min(1, f[1])));
+  const deg = (r: number) => Math.round(((r * 180) / Math.PI) * 100) / 100;
+  return [deg(yaw), deg(pitch)];
+}

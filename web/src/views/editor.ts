@@ -9,7 +9,7 @@ import { api, describe } from "../api";
 import { h, clear, toast, isTyping } from "../dom";
 import { CANVAS_HEIGHT, CANVAS_WIDTH, PARTS, type Character, type Job, type Panel, type Point, type Stroke } from "../model";
 import { applyEdit, drawStrokes, hits, History, simplify, strokeId, type Edit } from "../sketch";
-import { centroid } from "../kinematics";
+import { centroid, quatToYawPitch, yawPitchToQuat } from "../kinematics";
 import { JointedFigure, figureScene, renderer } from "../figure3d";
 import type { BoardContext } from "./board";
 import { Timeline } from "./timeline";
@@ -73,6 +73,7 @@ export class PanelEditor {
   private historyFor = "";
   private statusComment: HTMLInputElement;
   private timeline: Timeline;
+  private cameraFields: Record<"x" | "y" | "z" | "pan" | "tilt" | "fov", HTMLInputElement>;
   private info: HTMLElement;
   private toolButtons: Record<Tool, HTMLButtonElement>;
   private undoButton: HTMLButtonElement;
@@ -101,6 +102,25 @@ export class PanelEditor {
     this.status = h("select", { name: "status", disabled: !ctx.canEdit, "aria-label": "Status" }, ...ctx.statuses.map((s) => h("option", { value: s.id }, s.name)));
     this.shot = h("strong", { class: "shot-title" });
     this.timeline = new Timeline(ctx, panelId);
+    const num = (name: string, label: string, step: string, extra: Record<string, string> = {}) =>
+      h("input", { type: "number", step, name, "aria-label": label, title: label, disabled: !ctx.canEdit, class: "cam", ...extra });
+    this.cameraFields = {
+      x: num("cam-x", "Camera x (m)", "0.1"),
+      y: num("cam-y", "Camera height (m)", "0.1"),
+      z: num("cam-z", "Camera z (m)", "0.1"),
+      pan: num("cam-pan", "Pan (degrees)", "1"),
+      tilt: num("cam-tilt", "Tilt (degrees)", "1", { min: "-89", max: "89" }),
+      fov: num("cam-fov", "Vertical field of view (degrees)", "1", { min: "5", max: "120" }),
+    };
+    for (const el of Object.values(this.cameraFields))
+      el.addEventListener("input", () =>
+        this.saveField("camera", () => {
+          const f = this.cameraFields;
+          const v = Object.fromEntries(Object.entries(f).map(([k, e]) => [k, Number(e.value)])) as Record<keyof typeof f, number>;
+          if (Object.values(v).some((n) => !Number.isFinite(n)) || v.fov <= 0 || v.fov >= 180) return null;
+          return { camera: { position: [v.x, v.y, v.z], orientation: yawPitchToQuat(v.pan, v.tilt), fov_y_deg: v.fov } };
+        }),
+      );
     this.historyBox = h("ul", { class: "history", "data-testid": "status-history" });
     this.statusComment = h("input", { placeholder: "Comment for the next status change (optional)", "aria-label": "Status comment", disabled: !ctx.canEdit });
     const toolButton = (t: Tool, label: string, key: string) =>
@@ -144,6 +164,10 @@ export class PanelEditor {
           h("label", {}, "Dialogue", this.fields.dialogue),
           h("label", {}, "Action", this.fields.action),
           h("label", {}, "Notes", this.fields.notes),
+          h("h3", {}, "Camera"),
+          h("div", { class: "camera-grid" },
+            h("label", {}, "x", this.cameraFields.x), h("label", {}, "height", this.cameraFields.y), h("label", {}, "z", this.cameraFields.z),
+            h("label", {}, "pan °", this.cameraFields.pan), h("label", {}, "tilt °", this.cameraFields.tilt), h("label", {}, "lens °", this.cameraFields.fov)),
           h("h3", {}, "Status history"), this.historyBox,
         ),
       ),
@@ -515,6 +539,12 @@ export class PanelEditor {
     const secs = String(Math.round((panel.duration_frames / this.ctx.project.fps) * 10) / 10);
     if (document.activeElement !== this.duration && this.duration.value !== secs) this.duration.value = secs;
     if (panel.status_id) this.status.value = panel.status_id;
+    const [pan, tilt] = quatToYawPitch(panel.camera.orientation);
+    const cam = { x: panel.camera.position[0], y: panel.camera.position[1], z: panel.camera.position[2], pan, tilt, fov: panel.camera.fov_y_deg };
+    for (const [k, el] of Object.entries(this.cameraFields)) {
+      const v = String(Math.round(cam[k as keyof typeof cam] * 100) / 100);
+      if (document.activeElement !== el && el.value !== v) el.value = v;
+    }
     const key = `${panel.status_id}@${panel.updated_at}`;
     if (key !== this.historyFor) {
       this.historyFor = key;
