@@ -880,6 +880,10 @@ async fn apply(
             camera,
         } => {
             in_storyboard(&store, storyboard_id, &id).await?;
+            let fov_before = match &camera {
+                Some(_) => Some(store.panel(&id).await?.camera.fov_y_deg),
+                None => None,
+            };
             let p = store
                 .update_panel(
                     &id,
@@ -892,6 +896,16 @@ async fn apply(
                     },
                 )
                 .await?;
+            if let Some(before) = fov_before {
+                crate::handlers::pose::reestimate_after_lens_change(
+                    state,
+                    caller,
+                    &id,
+                    before,
+                    p.camera.fov_y_deg,
+                )
+                .await?;
+            }
             row(Event::panel(&id), &p)
         }
         Op::DeletePanel { id } => {

@@ -200,6 +200,58 @@ async fn sketches_become_poses() {
         let r = ann.post(&format!("{fig}/estimate"), json!({})).await;
         expect(&r, 202, b);
         assert_eq!(ann.wait_job(&r.field("id")).await["state"], "succeeded");
+
+        // A new lens on the panel reads the drawing again: through a wider view the same drawing
+        // is a nearer figure. The same lens again queues nothing.
+        let jobs_url = format!("/api/v1/projects/{pid}/jobs?limit=200");
+        let estimates = |body: &serde_json::Value| {
+            body["items"]
+                .as_array()
+                .map(|items| {
+                    items
+                        .iter()
+                        .filter(|j| j["kind"] == "pose.estimate")
+                        .map(|j| j["id"].as_str().unwrap_or_default().to_string())
+                        .collect::<Vec<_>>()
+                })
+                .unwrap_or_default()
+        };
+        let before = estimates(&ann.get(&jobs_url).await.body);
+        let depth =
+            |f: &serde_json::Value| f["pose"]["joints"]["pelvis"][2].as_f64().unwrap_or(0.0);
+        let depth_before = depth(&ann.get(&fig).await.body);
+        let camera = json!({"camera": {"position": [0.0, 1.0, 4.0], "orientation": [0.0, 0.0, 0.0, 1.0], "fov_y_deg": 70.0}});
+        expect(
+            &ann.patch(&format!("/api/v1/panels/{panel}"), camera.clone())
+                .await,
+            200,
+            b,
+        );
+        let after: Vec<String> = estimates(&ann.get(&jobs_url).await.body)
+            .into_iter()
+            .filter(|id| !before.contains(id))
+            .collect();
+        assert_eq!(
+            after.len(),
+            1,
+            "{b}: one figure on the panel, one new estimate"
+        );
+        assert_eq!(ann.wait_job(&after[0]).await["state"], "succeeded");
+        let depth_after = depth(&ann.get(&fig).await.body);
+        assert!(
+            depth_after > depth_before,
+            "{b}: a 70° lens brings the figure nearer ({depth_before} → {depth_after})"
+        );
+        expect(
+            &ann.patch(&format!("/api/v1/panels/{panel}"), camera).await,
+            200,
+            b,
+        );
+        assert_eq!(
+            estimates(&ann.get(&jobs_url).await.body).len(),
+            before.len() + 1,
+            "{b}: the same lens queues nothing"
+        );
         pool.shutdown(Duration::from_secs(5)).await;
     }
 }

@@ -216,6 +216,7 @@ pub async fn update_panel(
     ApiJson(req): ApiJson<PanelUpdate>,
 ) -> ApiResult<Json<Panel>> {
     panel_access(&state, &caller, &id, Need::Write).await?;
+    let fov_before = state.store.panel(&id).await?.camera.fov_y_deg;
     let fields = PanelFields {
         duration_frames: req.duration_frames,
         dialogue: req.dialogue,
@@ -223,7 +224,16 @@ pub async fn update_panel(
         notes: req.notes,
         camera: req.camera,
     };
-    Ok(Json(state.store.update_panel(&id, &fields).await?))
+    let panel = state.store.update_panel(&id, &fields).await?;
+    crate::handlers::pose::reestimate_after_lens_change(
+        &state,
+        &caller,
+        &id,
+        fov_before,
+        panel.camera.fov_y_deg,
+    )
+    .await?;
+    Ok(Json(panel))
 }
 
 /// Move a panel to another place in its storyboard.

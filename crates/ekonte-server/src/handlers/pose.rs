@@ -72,6 +72,28 @@ pub async fn enqueue_estimate(
     Ok(state.enqueue(job).await?)
 }
 
+/// After a panel's lens changed, its figures' poses were read through the old one: estimate every
+/// readable figure on the panel again. Nothing happens when the field of view is the same.
+pub async fn reestimate_after_lens_change(
+    state: &AppState,
+    caller: &Caller,
+    panel_id: &str,
+    fov_before: f64,
+    fov_now: f64,
+) -> ApiResult<()> {
+    if (fov_before - fov_now).abs() < 1e-9 {
+        return Ok(());
+    }
+    for figure in state.store.list_figures(panel_id).await? {
+        let strokes: Vec<StrokeJson> =
+            serde_json::from_value(figure.strokes.clone()).unwrap_or_default();
+        if !strokes.is_empty() && check_strokes(&strokes).unwrap_or(false) {
+            enqueue_estimate(state, caller, &figure).await?;
+        }
+    }
+    Ok(())
+}
+
 #[derive(Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct EstimateQuery {
