@@ -6,7 +6,7 @@
 //! standard body (a different seed for the prior and the test poses), which the table says.
 //! Run: `cargo bench -p ekonte-pose --bench estimate` (EKONTE_BENCH_DRAWINGS sets drawings per fold).
 
-use ekonte_motion::JointPositions;
+use ekonte_motion::{Joint, JointPositions};
 use ekonte_pose::estimate::{near_far, LIMBS};
 use ekonte_pose::metrics::{mpjpe, n_mpjpe, pa_mpjpe};
 use ekonte_pose::render::{draw, DrawOptions};
@@ -14,7 +14,20 @@ use ekonte_pose::{prior, synthetic, Camera, Estimator, PosePrior};
 use nalgebra::{Rotation3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use std::f64::consts::{FRAC_PI_2, TAU};
 use std::time::Instant;
+
+/// The pose that draws the same under orthographic projection: depths reflected about the pelvis
+/// and left and right swapped (the mirror pose seen from behind).
+fn mirrored(j: &JointPositions) -> JointPositions {
+    let z0 = j.get(Joint::Pelvis).z;
+    let mut out = JointPositions::zeros();
+    for k in Joint::ALL {
+        let p = j.get(k.mirror());
+        out.set(k, Vector3::new(p.x, p.y, 2.0 * z0 - p.z));
+    }
+    out
+}
 
 struct Case {
     truth: JointPositions,
@@ -49,6 +62,14 @@ struct Acc {
     limbs_total: usize,
     ms: Vec<f64>,
     failures: usize,
+    /// Drawings whose best reading redraws the truth's image (every joint within 4 % of the
+    /// figure's height plus three noise σ, as labelled or with left and right swapped).
+    image_right: usize,
+    /// Drawings whose best reading faces within 90° of the truth's facing.
+    facing_right: usize,
+    /// N-MPJPE of the truth's own front/back mirror (what a perfect reader scores when it picks
+    /// the other facing).
+    mirror_floor: Vec<f64>,
 }
 
 impl Acc {
@@ -57,8 +78,28 @@ impl Acc {
         pred: &JointPositions,
         alts: &[JointPositions],
         truth: &JointPositions,
+        camera: &Camera,
+        noise: f64,
         ms: f64,
     ) {
+        let height = ekonte_pose::render::figure_height_px(camera, truth).max(1.0);
+        // The drawn joints themselves are off by the drawing's noise (σ per coordinate).
+        let tol = (0.04 + 3.0 * noise) * height;
+        let redraws = |swap: bool| {
+            Joint::ALL.iter().all(|&j| {
+                let k = if swap { j.mirror() } else { j };
+                (camera.project(&pred.get(k)) - camera.project(&truth.get(j))).norm() < tol
+            })
+        };
+        if redraws(false) || redraws(true) {
+            self.image_right += 1;
+        }
+        let dy = (prior::facing_yaw(pred) - prior::facing_yaw(truth)).rem_euclid(TAU);
+        if !(FRAC_PI_2..=TAU - FRAC_PI_2).contains(&dy) {
+            self.facing_right += 1;
+        }
+        self.mirror_floor
+            .push(n_mpjpe(&mirrored(truth), truth).0 * 1000.0);
         self.mpjpe.push(mpjpe(pred, truth) * 1000.0);
         let (n, s) = n_mpjpe(pred, truth);
         self.nmpjpe.push(n * 1000.0);
@@ -85,6 +126,19 @@ impl Acc {
             }
         }
         self.ms.push(ms);
+    }
+
+    fn diagnostics(&self, name: &str) {
+        let n = self.mpjpe.len().max(1) as f64;
+        let floor = self.mirror_floor.iter().sum::<f64>() / n;
+        println!(
+            "| {:<26} | {:>6.0} % | {:>6.0} % | {:>8.1} | {:>8.1} |",
+            name,
+            self.image_right as f64 / n * 100.0,
+            self.facing_right as f64 / n * 100.0,
+            floor,
+            floor / 2.0,
+        );
     }
 
     fn row(&self, name: &str) {
@@ -227,6 +281,7 @@ fn main() {
         "variant / method", "n", "MPJPE", "N-MPJPE", "N-MPJPE²", "scale", "PA", "best3PA", "best3≤30", "near/far", "ms", "fail"
     );
     println!("|{}|", ["-"; 12].map(|_| "---").join("|"));
+    let mut diag = Vec::new();
     for v in variants() {
         let mut ours = Acc::default();
         let mut base = Acc::default();
@@ -245,20 +300,45 @@ fn main() {
                         let ms = t.elapsed().as_secs_f64() * 1000.0;
                         let alts: Vec<JointPositions> =
                             e.alternatives.iter().map(|a| a.joints).collect();
-                        ours.add(&e.joints, &alts, &case.truth, ms);
+                        ours.add(
+                            &e.joints,
+                            &alts,
+                            &case.truth,
+                            &case.camera,
+                            v.opts.noise,
+                            ms,
+                        );
                     }
                     Err(_) => ours.failures += 1,
                 }
                 let t = Instant::now();
                 match est.nearest_pose(&sketch) {
-                    Ok(p) => base.add(&p, &[], &case.truth, t.elapsed().as_secs_f64() * 1000.0),
+                    Ok(p) => base.add(
+                        &p,
+                        &[],
+                        &case.truth,
+                        &case.camera,
+                        v.opts.noise,
+                        t.elapsed().as_secs_f64() * 1000.0,
+                    ),
                     Err(_) => base.failures += 1,
                 }
             }
         }
         ours.row(&format!("{} / ours", v.name));
         base.row(&format!("{} / nearest pose", v.name));
+        diag.push((v.name, ours));
+    }
+    println!();
+    println!(
+        "| {:<26} | {:>8} | {:>8} | {:>8} | {:>8} |",
+        "variant (ours)", "image ok", "facing", "mirror", "mirror/2"
+    );
+    println!("|{}|", ["-"; 5].map(|_| "---").join("|"));
+    for (name, acc) in &diag {
+        acc.diagnostics(name);
     }
     println!("total {:.1} s", t0.elapsed().as_secs_f64());
     println!("mm; MPJPE root-aligned; N-MPJPE with the best single scale (mean scale in `scale`); N-MPJPE² = better of the best reading and its other-facing alternative; PA = Procrustes; best3PA = best PA of the top three readings; best3≤30 = share of drawings with best3PA ≤ 30 mm; near/far = share of limbs (|Δz| ≥ 0.2 length in truth) whose distal end is on the right side; ms per figure (ours: all readings; baseline: the lookup)");
+    println!("diagnostics: image ok = share of drawings whose best reading redraws the truth (every joint within 4 % of the figure's height plus 3 noise σ, as labelled or left/right swapped); facing = share whose best reading faces within 90° of the truth; mirror = N-MPJPE of the truth's own front/back mirror (draws the same), so a perfect reader that cannot tell the facing scores about mirror/2");
 }

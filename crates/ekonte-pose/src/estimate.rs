@@ -2,9 +2,13 @@
 //! estimation from a line drawing"; JP4812063).
 //!
 //! 1. The strokes become line segments and head circles ([`crate::segments`]).
-//! 2. Hypotheses: the library views whose normalised projection best fits the drawing, over yaw and
-//!    scale ([`PosePrior::nearest_views`]); each is placed in camera space from the drawing's size and
-//!    position.
+//! 2. An unlabelled drawing is parsed as a joint graph ([`crate::parse`]): the cheapest readings of
+//!    which line is which part, each named left/right four ways, are scored by how well the
+//!    library draws them (the residual of [`PosePrior::nearest_by_joints`] over every yaw) and the
+//!    best few are read as labelled drawings (step 4). Only a drawing that does not parse (or a
+//!    labelled one) takes hypotheses from the library views whose normalised projection best fits
+//!    it, over yaw and scale ([`PosePrior::nearest_views`]), each placed in camera space from the
+//!    drawing's size and position, and finds its parts by the filter's correspondence (step 3).
 //! 3. Each hypothesis is refined part by part — torso, head, upper arms and thighs, forearms and
 //!    shins, children attached to their parent's end — by the EKF of [`crate::filter`]. The drawn
 //!    segment of a part is found by the overlap test on the image line ((c − q₁′)·(c − q₂′) < 0) and χ²
@@ -19,8 +23,13 @@
 //!    was unlabelled, with left and right swapped (a stick figure and its mirror seen from behind
 //!    draw alike) — from the library poses that best fit the drawn joints over every yaw
 //!    ([`PosePrior::nearest_by_joints`]); the best readings are also tried nearer and farther.
-//! 5. Ranking: fit to the drawing (joint reprojection error), likelihood under the library (mean
-//!    joint distance to the nearest library pose), joint limits (knees do not bend forwards, hanging
+//! 5. Each limb chain of the best readings takes the near/far reading of its upper and lower part
+//!    (both intersections of the distal joint's ray with the bone's sphere) whose configuration in
+//!    its torso frame is nearest the library's chains ([`PosePrior::chain_distance`]): a part-wise
+//!    prior, which holds across performers and styles where whole poses do not.
+//! 6. Ranking: fit to the drawing (joint reprojection error), likelihood under the library (mean
+//!    joint distance to the nearest library pose, and each chain's distance to the library's
+//!    chains), joint limits (knees do not bend forwards, hanging
 //!    arms not backwards), and parts left unexplained. The first alternative is the best reading
 //!    facing the other way; the others are other hypotheses and single-limb flips (a limb toward or
 //!    away from the camera, [`flip_limb`]) of the best ones, kept only when they are a genuinely
@@ -28,6 +37,7 @@
 
 use crate::camera::Camera;
 use crate::filter::{self, Row};
+use crate::parse;
 use crate::prior::{self, PosePrior, Seg2};
 use crate::segments::{self, Drawing, HeadCircle, LineSegment};
 use crate::sketch::{Sketch, SketchError};
@@ -81,6 +91,21 @@ pub struct EstimatorConfig {
     /// Yaw range (± radians) and steps of the joint look-up around a reading's yaw.
     pub yaw_spread: f64,
     pub yaw_steps: usize,
+    /// Joint-graph readings of an unlabelled drawing ([`crate::parse`]) scored against the library.
+    pub parses: usize,
+    /// Of those readings × their four left/right namings, how many are refined by the filter.
+    pub parse_sets: usize,
+    /// Scale of a limb chain's distance to the library's chains in the ranking cost.
+    pub chain_scale: f64,
+    /// Settle the best readings' limb chains by the library's chains, and how many readings.
+    pub settle: bool,
+    pub settled: usize,
+    /// Weight of the whole-pose library distance in the ranking cost.
+    pub library_weight: f64,
+    /// Weight of a joint-graph reading's own cost in the ranking.
+    pub parse_weight: f64,
+    /// Also try the distance-field hypotheses' own correspondence when the drawing parsed.
+    pub coarse_with_parses: bool,
 }
 
 impl Default for EstimatorConfig {
@@ -100,7 +125,15 @@ impl Default for EstimatorConfig {
             correspondences: 3,
             per_reading: 3,
             yaw_spread: 0.7,
-            yaw_steps: 12,
+            yaw_steps: 24,
+            parses: 6,
+            parse_sets: 4,
+            chain_scale: 0.15,
+            settle: true,
+            settled: 8,
+            library_weight: 1.0,
+            parse_weight: 0.0,
+            coarse_with_parses: false,
         }
     }
 }
@@ -179,6 +212,9 @@ struct Reading {
     cost: f64,
     /// Which reading of the drawing's items (as drawn, as found, swapped) it was fitted to.
     set: usize,
+    /// Cost of its set's reading of the drawing (the joint graph's and the library's 2D fit),
+    /// part of `cost`.
+    set_cost: f64,
 }
 
 /// Pose estimation from sketches against one prior. Cheap to share between threads.
@@ -382,10 +418,58 @@ impl Estimator {
         let mut items: Vec<Item> = drawing.segments.iter().copied().map(Item::Line).collect();
         items.extend(drawing.circles.iter().copied().map(Item::Circle));
         let extent = drawing.extent_px;
-        let views = self.prior.nearest_views(&field, self.config.hypotheses);
-        if views.is_empty() {
+        // The joint-graph readings of an unlabelled drawing, each named left/right four ways,
+        // scored by how well the library can draw them; the best few are read as labelled.
+        let any_unlabelled = items
+            .iter()
+            .any(|it| matches!(it, Item::Line(s) if s.part.is_none()));
+        let mut parse_sets: Vec<(f64, Vec<Item>)> = Vec::new();
+        if any_unlabelled {
+            let mut named: Vec<(f64, Vec<Item>)> = Vec::new();
+            for p in parse::parse(&drawing, &self.prior.bone_lengths, self.config.parses) {
+                for (swap_arms, swap_legs) in
+                    [(false, false), (true, true), (true, false), (false, true)]
+                {
+                    let mut set: Vec<Item> = p
+                        .labelled(swap_arms, swap_legs)
+                        .into_iter()
+                        .map(Item::Line)
+                        .collect();
+                    if let Some(parse::Head::Circle(c)) = p.head {
+                        set.push(Item::Circle(c));
+                    }
+                    let observed = observed_joints(&set, extent);
+                    let Some(&(_, _, _, _, resid)) = self
+                        .prior
+                        .nearest_by_joints(
+                            &observed,
+                            0.0,
+                            std::f64::consts::PI,
+                            self.config.yaw_steps,
+                            1,
+                        )
+                        .first()
+                    else {
+                        continue;
+                    };
+                    let sigma = self.config.fit_sigma * 2.0 * extent;
+                    let cost = p.cost + resid / (sigma * sigma);
+                    named.push((cost, set));
+                }
+            }
+            named.sort_by(|a, b| a.0.total_cmp(&b.0));
+            parse_sets.extend(named.into_iter().take(self.config.parse_sets));
+        }
+        if self.prior.views.is_empty() {
             return Err(SketchError::Unreadable("the prior is empty".into()));
         }
+        // Without a joint-graph reading (a labelled or unparseable drawing), the library views
+        // nearest the drawing's distance field are the hypotheses whose correspondence is tried.
+        let views = if parse_sets.is_empty() || self.config.coarse_with_parses {
+            self.prior.nearest_views(&field, self.config.hypotheses)
+        } else {
+            Vec::new()
+        };
         let mut coarse: Vec<Reading> = Vec::new();
         for &(vi, _) in &views {
             let placed = self.place(&cam, vi, &centre, radius);
@@ -402,9 +486,6 @@ impl Estimator {
         // joints are looked up in the library over every yaw, and the best fits are refined.
         let mut sets: Vec<Vec<Item>> = vec![items.clone()];
         let mut readings: Vec<Reading> = Vec::new();
-        let any_unlabelled = items
-            .iter()
-            .any(|it| matches!(it, Item::Line(s) if s.part.is_none()));
         // The best few coarse readings that disagree on which drawn line is which part.
         let mut seen: Vec<Vec<Option<usize>>> = Vec::new();
         for r in &coarse {
@@ -428,26 +509,16 @@ impl Estimator {
             }
             sets.push(found_set);
         }
+        let mut set_costs = vec![0.0; sets.len()];
+        for (c, set) in parse_sets {
+            sets.push(set);
+            set_costs.push(c * self.config.parse_weight);
+        }
         for (si, set) in sets.iter().enumerate().skip(1).chain(
             // A fully labelled drawing is its own labelled reading.
             (sets.len() == 1).then_some((0, &sets[0])),
         ) {
-            let observed: Vec<(Joint, Vector2<f64>)> = set
-                .iter()
-                .filter_map(|it| match it {
-                    Item::Line(s) => s.part.map(|p| (p, s)),
-                    Item::Circle(_) => None,
-                })
-                .flat_map(|(p, s)| {
-                    let (prox, distal) = p.joints();
-                    let up = |q: &Vector2<f64>| Vector2::new(q.x, -q.y);
-                    let mut v = vec![(distal, up(&s.b))];
-                    if p == Part::Torso {
-                        v.push((prox, up(&s.a)));
-                    }
-                    v
-                })
-                .collect();
+            let observed = observed_joints(set, extent);
             let found = self.prior.nearest_by_joints(
                 &observed,
                 0.0,
@@ -459,6 +530,8 @@ impl Estimator {
                 let start = self.place_fit(&cam, pi, yaw, scale, &shift);
                 let mut r = self.filter_pass(&cam, set, extent, &start, false);
                 r.set = si;
+                r.set_cost = set_costs[si];
+                r.cost += r.set_cost;
                 readings.push(r);
             }
         }
@@ -473,11 +546,21 @@ impl Estimator {
                 let start = JointPositions(r.joints.0.map(|p| p + shift));
                 let mut again = self.filter_pass(&cam, &sets[r.set], extent, &start, false);
                 again.set = r.set;
+                again.set_cost = r.set_cost;
+                again.cost += again.set_cost;
                 rescaled.push(again);
             }
         }
         readings.extend(rescaled);
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+        // Each limb chain of the best readings takes the near/far reading (of its upper and
+        // lower part) that the library's chains find likeliest.
+        if self.config.settle {
+            for r in readings.iter_mut().take(self.config.settled) {
+                self.settle_chains(&cam, extent, r);
+            }
+            readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+        }
         // Single-limb flips of the best reading.
         let mut flips = Vec::new();
         for r in readings.iter().take(1) {
@@ -1019,9 +1102,50 @@ impl Estimator {
             reproj_px: 0.0,
             cost: 0.0,
             set: 0,
+            set_cost: 0.0,
         };
         self.score(cam, extent, &mut r);
         r
+    }
+
+    /// Turns each limb chain of a reading to the near/far reading of its drawn parts (both
+    /// intersections of each distal joint's ray with its bone's sphere, [`flip_limb`]) whose
+    /// configuration is nearest the library's chains; the image stays the same. Re-scores it.
+    fn settle_chains(&self, cam: &Camera, extent: f64, r: &mut Reading) {
+        let chains = [
+            (Part::UpperArmL, Part::ForearmL),
+            (Part::UpperArmR, Part::ForearmR),
+            (Part::ThighL, Part::ShinL),
+            (Part::ThighR, Part::ShinR),
+        ];
+        for (c, (upper, lower)) in chains.into_iter().enumerate() {
+            let drawn = |p: Part| r.matched[part_index(p)].is_some();
+            let mut best = (
+                self.prior
+                    .chain_distance(&r.joints, c)
+                    .unwrap_or(f64::INFINITY),
+                r.joints,
+            );
+            for (fu, fl) in [(true, false), (false, true), (true, true)] {
+                if (fu && !drawn(upper)) || (fl && !drawn(lower)) {
+                    continue;
+                }
+                let mut j = r.joints;
+                if fu {
+                    j = flip_limb(&j, upper);
+                }
+                if fl {
+                    j = flip_limb(&j, lower);
+                }
+                if let Some(d) = self.prior.chain_distance(&j, c) {
+                    if d < best.0 {
+                        best = (d, j);
+                    }
+                }
+            }
+            r.joints = best.1;
+        }
+        self.score(cam, extent, r);
     }
 
     /// Reprojection error and ranking cost of a reading.
@@ -1054,9 +1178,15 @@ impl Estimator {
             100.0
         };
         let lib = self.prior.distance_to_library(&r.joints) / self.config.library_scale;
+        let chains: f64 = (0..4)
+            .filter_map(|c| self.prior.chain_distance(&r.joints, c))
+            .map(|d| (d / self.config.chain_scale).powi(2))
+            .sum();
         let missing = r.matched.iter().filter(|m| m.is_none()).count() as f64;
-        r.cost = fit
-            + lib * lib
+        r.cost = r.set_cost
+            + fit
+            + self.config.library_weight * lib * lib
+            + chains
             + joint_limit_penalty(&r.joints)
             + 1.5 * missing
             + 1.5 * r.unused_items as f64;
@@ -1159,6 +1289,54 @@ fn labelled_items(r: &Reading, items: &[Item]) -> Vec<Item> {
     for (it, u) in items.iter().zip(used) {
         if !u {
             out.push(*it);
+        }
+    }
+    out
+}
+
+/// The drawn joints of a labelled reading (image points in "up" coordinates, x right, y up) for a
+/// library look-up: each labelled line's distal joint, the torso's pelvis, a head circle's head
+/// joint (where the circle meets the neck→centre line), and a shoulder or hip where an upper limb
+/// is drawn from it rather than from the neck or pelvis (a child's drawing). Lines are taken
+/// proximal end first.
+fn observed_joints(set: &[Item], extent: f64) -> Vec<(Joint, Vector2<f64>)> {
+    let up = |q: &Vector2<f64>| Vector2::new(q.x, -q.y);
+    let torso = set.iter().find_map(|it| match it {
+        Item::Line(s) if s.part == Some(Part::Torso) => Some(*s),
+        _ => None,
+    });
+    let mut out = Vec::with_capacity(JOINT_COUNT);
+    for it in set {
+        match it {
+            Item::Line(s) => {
+                let Some(part) = s.part else { continue };
+                let (prox, distal) = part.joints();
+                out.push((distal, up(&s.b)));
+                let root = match (part, torso) {
+                    (Part::Torso, _) => {
+                        out.push((prox, up(&s.a)));
+                        None
+                    }
+                    (Part::UpperArmL | Part::UpperArmR, Some(t)) => Some(t.b),
+                    (Part::ThighL | Part::ThighR, Some(t)) => Some(t.a),
+                    _ => None,
+                };
+                if let Some(r) = root {
+                    if (s.a - r).norm() > 0.04 * extent {
+                        out.push((prox, up(&s.a)));
+                    }
+                }
+            }
+            Item::Circle(c) => {
+                let Some(t) = torso else { continue };
+                let has_head_line = set
+                    .iter()
+                    .any(|i| matches!(i, Item::Line(s) if s.part == Some(Part::Head)));
+                let d = c.centre - t.b;
+                if !has_head_line && d.norm() > 1e-9 {
+                    out.push((Joint::Head, up(&(c.centre - d.normalize() * c.radius))));
+                }
+            }
         }
     }
     out

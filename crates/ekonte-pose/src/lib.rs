@@ -9,6 +9,7 @@ pub mod camera;
 pub mod estimate;
 pub mod filter;
 pub mod metrics;
+pub mod parse;
 pub mod prior;
 pub mod render;
 pub mod segments;

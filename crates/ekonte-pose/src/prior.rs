@@ -23,6 +23,79 @@ const GRID_HALF: f64 = 2.4;
 /// At most this many library poses are indexed.
 pub const MAX_INDEXED_POSES: usize = 800;
 
+/// At most this many limb-chain configurations are kept per kind (arms, legs).
+pub const MAX_CHAIN_POINTS: usize = 3000;
+
+/// The limb chains: (root, middle, end joint, side), left first; a right chain is mirrored onto the
+/// left (x negated in its torso frame) so both sides share one set.
+pub const CHAINS: [(Joint, Joint, Joint, f64); 4] = [
+    (Joint::ShoulderL, Joint::ElbowL, Joint::WristL, 1.0),
+    (Joint::ShoulderR, Joint::ElbowR, Joint::WristR, -1.0),
+    (Joint::HipL, Joint::KneeL, Joint::AnkleL, 1.0),
+    (Joint::HipR, Joint::KneeR, Joint::AnkleR, -1.0),
+];
+
+/// A limb chain's configuration: its upper and lower bone directions in its torso frame.
+pub type ChainPoint = [f32; 6];
+
+/// The torso frame a chain hangs from, as rows: x the body's own left (along the shoulders for
+/// arms, the hips for legs, made perpendicular to y), y pelvis → neck, z = x × y forward.
+fn torso_frame(p: &JointPositions, arms: bool) -> Option<[Vector3<f64>; 3]> {
+    let y = p.get(Joint::Neck) - p.get(Joint::Pelvis);
+    let y = y.try_normalize(1e-9)?;
+    let lat = if arms {
+        p.get(Joint::ShoulderL) - p.get(Joint::ShoulderR)
+    } else {
+        p.get(Joint::HipL) - p.get(Joint::HipR)
+    };
+    let x = (lat - y * lat.dot(&y)).try_normalize(1e-9)?;
+    Some([x, y, x.cross(&y)])
+}
+
+/// The configuration of chain `c` (an index into [`CHAINS`]) of a pose, in any frame.
+pub fn chain_point(p: &JointPositions, c: usize) -> Option<ChainPoint> {
+    let (root, mid, end, side) = CHAINS[c];
+    let f = torso_frame(p, c < 2)?;
+    let u = (p.get(mid) - p.get(root)).try_normalize(1e-9)?;
+    let l = (p.get(end) - p.get(mid)).try_normalize(1e-9)?;
+    let local = |v: Vector3<f64>| [side * f[0].dot(&v), f[1].dot(&v), f[2].dot(&v)];
+    let (u, l) = (local(u), local(l));
+    Some([
+        u[0] as f32,
+        u[1] as f32,
+        u[2] as f32,
+        l[0] as f32,
+        l[1] as f32,
+        l[2] as f32,
+    ])
+}
+
+fn chain_sq(a: &ChainPoint, b: &ChainPoint) -> f32 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+}
+
+/// Greedy farthest-point subset of chain configurations.
+fn farthest_chains(all: &[ChainPoint], max: usize) -> Vec<ChainPoint> {
+    if all.len() <= max {
+        return all.to_vec();
+    }
+    let mut chosen = vec![all[0]];
+    let mut dist: Vec<f32> = all.iter().map(|p| chain_sq(p, &all[0])).collect();
+    while chosen.len() < max {
+        let (best, _) =
+            dist.iter().enumerate().fold(
+                (0, -1.0f32),
+                |acc, (i, &d)| if d > acc.1 { (i, d) } else { acc },
+            );
+        let pick = all[best];
+        chosen.push(pick);
+        for (d, p) in dist.iter_mut().zip(all) {
+            *d = d.min(chain_sq(p, &pick));
+        }
+    }
+    chosen
+}
+
 /// Why a prior could not be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PriorError {
@@ -118,6 +191,9 @@ pub struct PosePrior {
     /// Indexed poses, canonical frame (pelvis at 0, facing +Z), with their own bone lengths.
     pub poses: Vec<JointPositions>,
     pub views: Vec<View>,
+    /// Arm and leg chain configurations of the library's frames ([`chain_point`]), both sides.
+    pub arm_chains: Vec<ChainPoint>,
+    pub leg_chains: Vec<ChainPoint>,
 }
 
 /// The yaw that turns a pose so its lateral axis (own left) points along +X.
@@ -204,6 +280,16 @@ impl PosePrior {
         // Thin long captures first, then keep a spread-out subset.
         let stride = frames.len().div_ceil(20_000).max(1);
         let all: Vec<JointPositions> = frames.iter().step_by(stride).map(canonical).collect();
+        let chains_of = |cs: [usize; 2]| {
+            let pts: Vec<ChainPoint> = all
+                .iter()
+                .flat_map(|p| cs.map(|c| chain_point(p, c)))
+                .flatten()
+                .collect();
+            farthest_chains(&pts, MAX_CHAIN_POINTS)
+        };
+        let arm_chains = chains_of([0, 1]);
+        let leg_chains = chains_of([2, 3]);
         let poses = farthest_point_subset(&all, MAX_INDEXED_POSES);
         let mut views = Vec::with_capacity(poses.len() * YAW_STEPS);
         for (pi, p) in poses.iter().enumerate() {
@@ -226,6 +312,8 @@ impl PosePrior {
             bone_lengths,
             poses,
             views,
+            arm_chains,
+            leg_chains,
         })
     }
 
@@ -302,9 +390,13 @@ impl PosePrior {
         let n = observed.len() as f64;
         let qc = observed.iter().map(|(_, q)| q).sum::<Vector2<f64>>() / n;
         let qq: f64 = observed.iter().map(|(_, q)| (q - qc).norm_squared()).sum();
+        // A spread of a half turn or more covers the whole circle: steps around it, none twice.
+        let full = spread >= std::f64::consts::PI;
         let yaws: Vec<f64> = (0..steps.max(1))
             .map(|i| {
-                if steps <= 1 {
+                if full {
+                    yaw + std::f64::consts::TAU * i as f64 / steps.max(1) as f64
+                } else if steps <= 1 {
                     yaw
                 } else {
                     yaw - spread + 2.0 * spread * i as f64 / (steps - 1) as f64
@@ -312,7 +404,11 @@ impl PosePrior {
             })
             .collect();
         let trig: Vec<(f64, f64)> = yaws.iter().map(|y| (y.cos(), y.sin())).collect();
-        let mut out: Vec<(usize, f64, f64, Vector2<f64>, f64)> = Vec::new();
+        if k == 0 {
+            return Vec::new();
+        }
+        // The k best so far, best first (k is small: a sorted insert beats collecting them all).
+        let mut out: Vec<(usize, f64, f64, Vector2<f64>, f64)> = Vec::with_capacity(k + 1);
         for (pi, pose) in self.poses.iter().enumerate() {
             // Turned by a yaw, a joint's image is (x c + z s, y). The best scale and the residual
             // need only these sums over the observed joints (centred), so each yaw costs O(1).
@@ -344,20 +440,36 @@ impl PosePrior {
                 if pp <= 1e-12 || pq <= 0.0 {
                     continue;
                 }
-                let scale = pq / pp;
                 let resid = (qq - pq * pq / pp).max(0.0);
+                if out.len() == k && out.last().is_some_and(|w| w.4 <= resid) {
+                    continue;
+                }
+                let scale = pq / pp;
                 let pc = Vector2::new(c * mx + s * mz, my);
-                out.push((pi, yaws[yi], scale, qc - pc * scale, resid));
+                let at = out.partition_point(|o| o.4 <= resid);
+                out.insert(at, (pi, yaws[yi], scale, qc - pc * scale, resid));
+                out.truncate(k);
             }
         }
-        let k = k.min(out.len());
-        if k == 0 {
-            return Vec::new();
-        }
-        out.select_nth_unstable_by(k - 1, |a, b| a.4.total_cmp(&b.4));
-        out.truncate(k);
-        out.sort_by(|a, b| a.4.total_cmp(&b.4));
         out
+    }
+
+    /// How far (Euclidean, in [`chain_point`]'s six numbers) chain `c` of a pose is from the
+    /// nearest chain configuration of the library: the part-wise likelihood of a limb's reading,
+    /// which holds across performers and styles where whole poses do not. `None` when the chain is
+    /// degenerate.
+    pub fn chain_distance(&self, p: &JointPositions, c: usize) -> Option<f64> {
+        let q = chain_point(p, c)?;
+        let set = if c < 2 {
+            &self.arm_chains
+        } else {
+            &self.leg_chains
+        };
+        let best = set
+            .iter()
+            .map(|x| chain_sq(x, &q))
+            .fold(f32::INFINITY, f32::min);
+        best.is_finite().then(|| f64::from(best).sqrt())
     }
 
     /// Root-mean-square joint distance (metres) from a pose, in any frame, to its nearest library

@@ -66,6 +66,10 @@ pub struct Drawing {
     pub circles: Vec<HeadCircle>,
     /// The larger side of the figure's bounding box, pixels (sets every tolerance).
     pub extent_px: f64,
+    /// Points inside straight segments where a joint was drawn though the line goes on: where two
+    /// strokes that continue one line were merged, and where a stroke bends too little to count
+    /// as a corner (a nearly straight limb drawn in one go). A straight limb is split there.
+    pub joint_hints: Vec<Vector2<f64>>,
 }
 
 /// Distance from `p` to the segment (a, b).
@@ -261,7 +265,11 @@ fn polyline_pieces(verts: &[Vector2<f64>], extent: f64) -> Vec<(Vector2<f64>, Ve
 
 /// Merges pairs of unlabelled segments that continue one line (nearly collinear, ends close, not
 /// overlapping much), until none is left.
-fn merge_continuations(segments: &mut Vec<LineSegment>, extent: f64) {
+fn merge_continuations(
+    segments: &mut Vec<LineSegment>,
+    hints: &mut Vec<Vector2<f64>>,
+    extent: f64,
+) {
     let gap_tol = 0.025 * extent;
     let off_tol = 0.02 * extent;
     loop {
@@ -314,14 +322,15 @@ fn merge_continuations(segments: &mut Vec<LineSegment>, extent: f64) {
                 if merged < 0.9 * (s.length() + t.length()) {
                     continue;
                 }
-                found = Some((i, j, a, b));
+                found = Some((i, j, a, b, joint));
                 break 'outer;
             }
         }
         match found {
-            Some((i, j, a, b)) => {
+            Some((i, j, a, b, joint)) => {
                 segments[i] = LineSegment { a, b, part: None };
                 segments.remove(j);
+                hints.push(joint);
             }
             None => return,
         }
@@ -335,6 +344,7 @@ pub fn extract(sketch: &Sketch) -> Drawing {
     let mut segments = Vec::new();
     let mut circles = Vec::new();
     let mut labelled: Vec<(Part, Vec<Vector2<f64>>)> = Vec::new();
+    let mut hints = Vec::new();
     for stroke in &sketch.strokes {
         let pts = thin(&stroke.points, 0.25, 4000);
         if let Some(part) = stroke.part {
@@ -353,10 +363,13 @@ pub fn extract(sketch: &Sketch) -> Drawing {
         }
         let verts = rdp(&pts, eps);
         for (a, b) in polyline_pieces(&verts, extent) {
+            if let Some(h) = slight_bend(&pts, &a, &b, extent) {
+                hints.push(h);
+            }
             segments.push(LineSegment { a, b, part: None });
         }
     }
-    merge_continuations(&mut segments, extent);
+    merge_continuations(&mut segments, &mut hints, extent);
     for (part, pts) in labelled {
         if pts.len() < 2 {
             continue;
@@ -380,7 +393,42 @@ pub fn extract(sketch: &Sketch) -> Drawing {
         segments,
         circles,
         extent_px: extent,
+        joint_hints: hints,
     }
+}
+
+/// The point of a stroke's straight piece (a, b) that stands farthest off its chord, when it
+/// stands off more than 1 % of the figure's extent in the piece's middle (between 15 % and 85 % of
+/// its length): a slight bend, where a nearly straight limb's middle joint is. A hand's wobble is
+/// a fraction of that.
+fn slight_bend(
+    points: &[Vector2<f64>],
+    a: &Vector2<f64>,
+    b: &Vector2<f64>,
+    extent: f64,
+) -> Option<Vector2<f64>> {
+    let d = b - a;
+    let len = d.norm();
+    if len < 0.1 * extent {
+        return None;
+    }
+    let u = d / len;
+    let mut best: Option<(f64, Vector2<f64>)> = None;
+    for p in points {
+        let t = (p - a).dot(&u) / len;
+        if !(0.15..=0.85).contains(&t) {
+            continue;
+        }
+        let off = (p - a).perp(&u).abs();
+        // Points of other pieces of the stroke are far off this one.
+        if off > 0.06 * extent {
+            continue;
+        }
+        if best.is_none_or(|(o, _)| off > o) {
+            best = Some((off, *p));
+        }
+    }
+    best.filter(|(o, _)| *o > 0.01 * extent).map(|(_, p)| p)
 }
 
 #[cfg(test)]

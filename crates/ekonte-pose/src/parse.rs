@@ -1,0 +1,604 @@
+//! Reading an unlabelled stick figure as a body: which drawn line is which part.
+//!
+//! The drawing is parsed as a joint graph, a pictorial-structure search over the body's tree
+//! (Felzenszwalb & Huttenlocher 2005) whose parts are the drawn lines. Every drawn line, either way
+//! round, is tried as the torso (pelvis → neck). The head is the circle or the short line at the
+//! neck end. An upper limb is a line that starts near the neck (arms: at a shoulder, or at the neck
+//! itself as children draw them) or near the pelvis (legs: at a hip or at the pelvis); its lower
+//! limb is the line that starts where it ends, and a straight limb drawn as one line is split at the
+//! library's bone-length ratio. A candidate costs the squared gaps of its junctions in units of a
+//! junction tolerance σ_J (Σ (gap / σ_J)², the negative log-likelihood of Gaussian junction noise up
+//! to a constant), plus fixed costs for lines it leaves unexplained and parts it leaves missing.
+//!
+//! Left and right, and so front and back, are not settled here: a [`Parse`] holds the two arm chains
+//! and the two leg chains in no particular order, and [`Parse::labelled`] names them for each of
+//! the four assignments, for the library and the filter to decide between.
+
+use crate::segments::{Drawing, HeadCircle, LineSegment};
+use ekonte_motion::{Joint, Part, JOINT_COUNT};
+use nalgebra::Vector2;
+
+/// Junction tolerance σ_J, as a share of the figure's extent (endpoints of lines that meet at a
+/// joint are this far apart, one standard deviation; a noisy drawing's ends are ~2–3 % apart).
+pub const JUNCTION_SD: f64 = 0.03;
+/// How far from the neck a shoulder may be drawn, as a share of the figure's extent (a shoulder is
+/// ≤ 0.2 m from the neck on a body ~1.6 m tall in the drawing).
+const SHOULDER_REACH: f64 = 0.13;
+/// How far from the pelvis a hip may be drawn, as a share of the figure's extent.
+const HIP_REACH: f64 = 0.08;
+/// Cost of a drawn line (longer than 5 % of the extent) that no part explains.
+const UNEXPLAINED: f64 = 5.0;
+/// Cost of a limb chain that is not drawn at all.
+const MISSING_LIMB: f64 = 9.0;
+/// Cost of a lower limb not drawn (an upper limb alone).
+const MISSING_LOWER: f64 = 4.0;
+/// Cost of reading one straight line as a whole limb (two parts).
+const STRAIGHT_LIMB: f64 = 1.0;
+/// Cost of a head that is not drawn.
+const MISSING_HEAD: f64 = 5.0;
+/// Chain candidates kept per limb kind (arm, leg) for the joint search.
+const CHAINS_KEPT: usize = 8;
+
+type Seg = (Vector2<f64>, Vector2<f64>);
+
+/// An upper limb with its lower limb, proximal ends first.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Chain {
+    pub upper: Seg,
+    pub lower: Option<Seg>,
+    /// Indices of the drawing's segments used (the same twice for a split straight limb).
+    items: [Option<usize>; 2],
+    cost: f64,
+}
+
+/// The figure's head as drawn.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Head {
+    Line(Seg),
+    Circle(HeadCircle),
+}
+
+/// One reading of which drawn line is which part.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Parse {
+    /// Pelvis → neck.
+    pub torso: Seg,
+    pub head: Option<Head>,
+    /// The arm chains and the leg chains, in no particular order (left/right is open).
+    pub arms: Vec<Chain>,
+    pub legs: Vec<Chain>,
+    /// Drawn lines no part explains.
+    pub unexplained: usize,
+    /// Junction, missing-part and unexplained-line cost (dimensionless, lower is better).
+    pub cost: f64,
+    /// Which drawing segments it uses, sorted (two parses using the same lines the same way are
+    /// one reading).
+    key: Vec<(usize, u8)>,
+}
+
+fn gap_cost(p: &Vector2<f64>, q: &Vector2<f64>, sigma: f64) -> f64 {
+    ((p - q).norm() / sigma).powi(2)
+}
+
+/// Cost of a limb drawn starting `d` px from its torso end when it may start up to `reach` away.
+fn reach_cost(d: f64, reach: f64, sigma: f64) -> f64 {
+    ((d - reach).max(0.0) / sigma).powi(2)
+}
+
+impl Parse {
+    /// The drawing's lines labelled with their parts, proximal end first, arms and legs named as
+    /// given (`swap_arms` / `swap_legs` exchange left and right). The first arm chain is the left
+    /// one unless swapped.
+    pub fn labelled(&self, swap_arms: bool, swap_legs: bool) -> Vec<LineSegment> {
+        let mut out = vec![LineSegment {
+            a: self.torso.0,
+            b: self.torso.1,
+            part: Some(Part::Torso),
+        }];
+        if let Some(Head::Line((a, b))) = self.head {
+            out.push(LineSegment {
+                a,
+                b,
+                part: Some(Part::Head),
+            });
+        }
+        let mut name = |chains: &[Chain], swap: bool, parts: [(Part, Part); 2]| {
+            for (k, c) in chains.iter().enumerate() {
+                let (upper, lower) = parts[if swap { 1 - k.min(1) } else { k.min(1) }];
+                out.push(LineSegment {
+                    a: c.upper.0,
+                    b: c.upper.1,
+                    part: Some(upper),
+                });
+                if let Some((a, b)) = c.lower {
+                    out.push(LineSegment {
+                        a,
+                        b,
+                        part: Some(lower),
+                    });
+                }
+            }
+        };
+        name(
+            &self.arms,
+            swap_arms,
+            [
+                (Part::UpperArmL, Part::ForearmL),
+                (Part::UpperArmR, Part::ForearmR),
+            ],
+        );
+        name(
+            &self.legs,
+            swap_legs,
+            [(Part::ThighL, Part::ShinL), (Part::ThighR, Part::ShinR)],
+        );
+        out
+    }
+}
+
+/// Limb chains that could hang from `root` (the neck for arms, the pelvis for legs), cheapest
+/// first, at most [`CHAINS_KEPT`].
+#[allow(clippy::too_many_arguments)]
+fn chains(
+    segs: &[LineSegment],
+    taken: &[bool],
+    root: &Vector2<f64>,
+    reach: f64,
+    ratio: f64,
+    sigma: f64,
+    min_len: f64,
+    hints: &[Vector2<f64>],
+) -> Vec<Chain> {
+    let mut out: Vec<Chain> = Vec::new();
+    for (i, u) in segs.iter().enumerate() {
+        if taken[i] || u.length() < min_len {
+            continue;
+        }
+        for (s, e) in [(u.a, u.b), (u.b, u.a)] {
+            let start = reach_cost((s - root).norm(), reach, sigma);
+            // A limb pointing back at its root is read the other way round.
+            if (e - root).norm() < (s - root).norm() {
+                continue;
+            }
+            // Upper alone, or a straight limb drawn in one line.
+            out.push(Chain {
+                upper: (s, e),
+                lower: None,
+                items: [Some(i), None],
+                cost: start + MISSING_LOWER,
+            });
+            let (split, cost) = split_point(&s, &e, ratio, hints, sigma);
+            out.push(Chain {
+                upper: (s, split),
+                lower: Some((split, e)),
+                items: [Some(i), Some(i)],
+                cost: start + cost,
+            });
+            for (j, v) in segs.iter().enumerate() {
+                if j == i || taken[j] || v.length() < min_len {
+                    continue;
+                }
+                let (p, q) = if (v.a - e).norm() <= (v.b - e).norm() {
+                    (v.a, v.b)
+                } else {
+                    (v.b, v.a)
+                };
+                let link = gap_cost(&p, &e, sigma);
+                if link > 16.0 {
+                    continue;
+                }
+                out.push(Chain {
+                    upper: (s, e),
+                    lower: Some((p, q)),
+                    items: [Some(i), Some(j)],
+                    cost: start + link,
+                });
+            }
+        }
+    }
+    out.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+    out.truncate(CHAINS_KEPT);
+    out
+}
+
+/// Where a straight line (s, e) holding two parts is split: at a drawn joint hint on it in its
+/// middle (nearest the bone ratio), else at the bone ratio; with the cost of reading it so (a hint
+/// says a joint was drawn there, so it costs less).
+fn split_point(
+    s: &Vector2<f64>,
+    e: &Vector2<f64>,
+    ratio: f64,
+    hints: &[Vector2<f64>],
+    sigma: f64,
+) -> (Vector2<f64>, f64) {
+    let d = e - s;
+    let len2 = d.norm_squared();
+    let mut best = (s + d * ratio, STRAIGHT_LIMB, f64::INFINITY);
+    if len2 <= 0.0 {
+        return (best.0, best.1);
+    }
+    for h in hints {
+        let t = (h - s).dot(&d) / len2;
+        if !(0.2..=0.85).contains(&t) {
+            continue;
+        }
+        let off = (h - (s + d * t)).norm();
+        if off > sigma {
+            continue;
+        }
+        let miss = (t - ratio).abs();
+        if miss < best.2 {
+            best = (*h, 0.3 * STRAIGHT_LIMB, miss);
+        }
+    }
+    (best.0, best.1)
+}
+
+fn uses(c: &Chain) -> impl Iterator<Item = usize> + '_ {
+    c.items.iter().flatten().copied()
+}
+
+/// Choices of at most two disjoint chains from `chains` that avoid the items in `avoid` (a bit
+/// mask): (chains, cost, items used), cheapest first, a missing chain costing [`MISSING_LIMB`].
+fn pairs(chains: &[Chain], avoid: u64) -> Vec<(Vec<Chain>, f64, u64)> {
+    let cm = |c: &Chain| uses(c).fold(0u64, |m, i| m | 1 << i);
+    let mut out = vec![(Vec::new(), 2.0 * MISSING_LIMB, 0)];
+    for (i, a) in chains.iter().enumerate() {
+        let ma = cm(a);
+        if ma & avoid != 0 {
+            continue;
+        }
+        out.push((vec![*a], a.cost + MISSING_LIMB, ma));
+        for b in &chains[i + 1..] {
+            let mb = cm(b);
+            if mb & (avoid | ma) == 0 {
+                out.push((vec![*a, *b], a.cost + b.cost, ma | mb));
+            }
+        }
+    }
+    out.sort_by(|a, b| a.1.total_cmp(&b.1));
+    out
+}
+
+fn mask(flags: &[bool]) -> u64 {
+    flags
+        .iter()
+        .enumerate()
+        .fold(0, |m, (i, &f)| if f { m | 1 << i } else { m })
+}
+
+/// The cheapest readings of an unlabelled drawing, at most `max`, cheapest first. `lengths` are
+/// the body's bone lengths (for splitting a straight limb). Empty when any line is labelled (a
+/// labelled drawing is read as labelled) or nothing could be a torso.
+pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec<Parse> {
+    let segs = &drawing.segments;
+    // (At most 64 lines: the search keeps its sets of lines as bit masks; a drawing of more is
+    // read by the filter's own correspondence.)
+    if segs.is_empty() || segs.len() > 64 || segs.iter().any(|s| s.part.is_some()) || max == 0 {
+        return Vec::new();
+    }
+    let ext = drawing.extent_px.max(1.0);
+    let sigma = JUNCTION_SD * ext;
+    let min_len = 0.02 * ext;
+    let ratio = |upper: Joint, lower: Joint| {
+        let (u, l) = (lengths[upper.index()], lengths[lower.index()]);
+        if u + l > 1e-9 {
+            u / (u + l)
+        } else {
+            0.5
+        }
+    };
+    let arm_ratio = ratio(Joint::ElbowL, Joint::WristL);
+    let leg_ratio = ratio(Joint::KneeL, Joint::AnkleL);
+    let mut out: Vec<Parse> = Vec::new();
+    let mut taken = vec![false; segs.len()];
+    let long_lines = mask(
+        &segs
+            .iter()
+            .map(|s| s.length() > 0.05 * ext)
+            .collect::<Vec<_>>(),
+    );
+    for (ti, t) in segs.iter().enumerate() {
+        if t.length() < 0.08 * ext {
+            continue;
+        }
+        // Either way round; and the torso line may run on into the head (drawn in one line, or
+        // merged with it when they continue each other): split at the bone ratio.
+        let torso_ratio = ratio(Joint::Neck, Joint::Head);
+        let options = [(t.a, t.b), (t.b, t.a)].into_iter().flat_map(|(p, e)| {
+            let (split, _) = split_point(&p, &e, torso_ratio, &drawing.joint_hints, sigma);
+            [(p, e, None), (p, split, Some((split, e)))]
+        });
+        for (pelvis, neck, head_in_line) in options {
+            let torso_len = (neck - pelvis).norm();
+            // Figures are drawn upright more often than not.
+            let upright = 2.0 * ((neck.y - pelvis.y) / torso_len).max(0.0);
+            // Head options: the circle nearest the neck, the short lines starting at it, none.
+            let mut heads: Vec<(Option<Head>, Option<usize>, f64)> = Vec::new();
+            if let Some(h) = head_in_line {
+                heads.push((Some(Head::Line(h)), None, STRAIGHT_LIMB));
+            } else {
+                heads.push((None, None, MISSING_HEAD));
+            }
+            let circle = drawing.circles.iter().min_by(|a, b| {
+                ((a.centre - neck).norm() - a.radius)
+                    .abs()
+                    .total_cmp(&((b.centre - neck).norm() - b.radius).abs())
+            });
+            if let Some(c) = circle.filter(|_| head_in_line.is_none()) {
+                let ring = ((c.centre - neck).norm() - c.radius).max(0.0);
+                heads.push((Some(Head::Circle(*c)), None, (ring / (1.5 * sigma)).powi(2)));
+            }
+            let mut lines: Vec<(Option<Head>, Option<usize>, f64)> = Vec::new();
+            for (hi, h) in segs.iter().enumerate() {
+                if hi == ti || h.length() < min_len || head_in_line.is_some() {
+                    continue;
+                }
+                let (p, q) = if (h.a - neck).norm() <= (h.b - neck).norm() {
+                    (h.a, h.b)
+                } else {
+                    (h.b, h.a)
+                };
+                let long = (h.length() / torso_len - 0.7).max(0.0) * 10.0;
+                let cost = gap_cost(&p, &neck, sigma) + long * long;
+                if cost < 16.0 {
+                    lines.push((Some(Head::Line((p, q))), Some(hi), cost));
+                }
+            }
+            lines.sort_by(|a, b| a.2.total_cmp(&b.2));
+            heads.extend(lines.into_iter().take(2));
+            for (head, head_item, head_cost) in heads {
+                taken.iter_mut().for_each(|x| *x = false);
+                taken[ti] = true;
+                if let Some(h) = head_item {
+                    taken[h] = true;
+                }
+                let arm_chains = chains(
+                    segs,
+                    &taken,
+                    &neck,
+                    SHOULDER_REACH * ext,
+                    arm_ratio,
+                    sigma,
+                    min_len,
+                    &drawing.joint_hints,
+                );
+                let leg_chains = chains(
+                    segs,
+                    &taken,
+                    &pelvis,
+                    HIP_REACH * ext,
+                    leg_ratio,
+                    sigma,
+                    min_len,
+                    &drawing.joint_hints,
+                );
+                let base = head_cost + upright;
+                let taken_mask = mask(&taken);
+                let arm_pairs = pairs(&arm_chains, 0);
+                for (arms, arm_cost, arm_mask) in &arm_pairs {
+                    let full = out.len() >= max * 4;
+                    if full && out.last().is_some_and(|w| w.cost <= base + arm_cost) {
+                        break;
+                    }
+                    for (legs, leg_cost, leg_mask) in pairs(&leg_chains, *arm_mask) {
+                        let used = taken_mask | arm_mask | leg_mask;
+                        let unexplained = long_lines & !used;
+                        let cost = base
+                            + arm_cost
+                            + leg_cost
+                            + UNEXPLAINED * unexplained.count_ones() as f64;
+                        if out.len() >= max * 4 && out.last().is_some_and(|w| w.cost <= cost) {
+                            continue;
+                        }
+                        let mut key: Vec<(usize, u8)> =
+                            vec![(ti, if head_in_line.is_some() { 4 } else { 0 })];
+                        if let Some(h) = head_item {
+                            key.push((h, 1));
+                        }
+                        for c in arms {
+                            key.extend(uses(c).map(|i| (i, 2)));
+                        }
+                        for c in &legs {
+                            key.extend(uses(c).map(|i| (i, 3)));
+                        }
+                        key.sort_unstable();
+                        let p = Parse {
+                            torso: (pelvis, neck),
+                            head,
+                            arms: arms.clone(),
+                            legs,
+                            unexplained: unexplained.count_ones() as usize,
+                            cost,
+                            key,
+                        };
+                        if let Some(same) = out.iter_mut().find(|o| o.key == p.key) {
+                            if p.cost < same.cost {
+                                *same = p;
+                            }
+                        } else {
+                            out.push(p);
+                        }
+                        out.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+                        out.truncate(max * 4);
+                    }
+                }
+            }
+        }
+    }
+    out.truncate(max);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::segments;
+    use crate::sketch::{Sketch, Stroke};
+
+    fn v(x: f64, y: f64) -> Vector2<f64> {
+        Vector2::new(x, y)
+    }
+
+    fn lengths() -> [f64; JOINT_COUNT] {
+        let sk = ekonte_motion::Skeleton::standard();
+        let mut l = [0.0; JOINT_COUNT];
+        for j in Joint::ALL {
+            l[j.index()] = sk.bone_length(j);
+        }
+        l
+    }
+
+    fn drawing(lines: &[(Vector2<f64>, Vector2<f64>)]) -> Drawing {
+        let strokes = lines
+            .iter()
+            .map(|(a, b)| Stroke {
+                points: vec![*a, *b],
+                part: None,
+            })
+            .collect();
+        segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"))
+    }
+
+    fn same(s: &LineSegment, a: Vector2<f64>, b: Vector2<f64>) -> bool {
+        (s.a - a).norm() < 1.0 && (s.b - b).norm() < 1.0
+    }
+
+    /// A front-view figure, drawn in shuffled order and directions; every part is found, proximal
+    /// end first, and the two left/right namings of each pair are the figure's two sides.
+    #[test]
+    fn a_shuffled_unlabelled_stick_figure_is_parsed_into_its_parts() {
+        let (pelvis, neck, head) = (v(400.0, 300.0), v(400.0, 180.0), v(412.0, 152.0));
+        let (sh_l, el_l, wr_l) = (v(430.0, 190.0), v(470.0, 250.0), v(520.0, 230.0));
+        let (sh_r, el_r, wr_r) = (v(370.0, 190.0), v(340.0, 255.0), v(345.0, 320.0));
+        let (hip_l, kn_l, an_l) = (v(415.0, 305.0), v(430.0, 390.0), v(435.0, 470.0));
+        let (hip_r, kn_r, an_r) = (v(385.0, 305.0), v(360.0, 385.0), v(330.0, 460.0));
+        let d = drawing(&[
+            (kn_r, an_r),
+            (head, neck),
+            (el_l, sh_l),
+            (pelvis, neck),
+            (wr_r, el_r),
+            (hip_l, kn_l),
+            (el_l, wr_l),
+            (an_l, kn_l),
+            (sh_r, el_r),
+            (kn_r, hip_r),
+        ]);
+        assert_eq!(d.segments.len(), 10, "{:?}", d.segments);
+        let parses = parse(&d, &lengths(), 5);
+        let best = &parses[0];
+        assert!((best.torso.0 - pelvis).norm() < 1.0 && (best.torso.1 - neck).norm() < 1.0);
+        assert_eq!(best.unexplained, 0);
+        // One of the four namings is the truth, and its mirror is another.
+        let truth = [
+            (Part::Head, neck, head),
+            (Part::UpperArmL, sh_l, el_l),
+            (Part::ForearmL, el_l, wr_l),
+            (Part::UpperArmR, sh_r, el_r),
+            (Part::ForearmR, el_r, wr_r),
+            (Part::ThighL, hip_l, kn_l),
+            (Part::ShinL, kn_l, an_l),
+            (Part::ThighR, hip_r, kn_r),
+            (Part::ShinR, kn_r, an_r),
+        ];
+        let matches = |segs: &[LineSegment], mirror: bool| {
+            truth.iter().all(|&(p, a, b)| {
+                let p = if mirror {
+                    crate::estimate::mirror_part(p)
+                } else {
+                    p
+                };
+                segs.iter().any(|s| s.part == Some(p) && same(s, a, b))
+            })
+        };
+        let namings: Vec<Vec<LineSegment>> = [(false, false), (true, true)]
+            .iter()
+            .map(|&(a, l)| best.labelled(a, l))
+            .collect();
+        let straight = namings.iter().filter(|n| matches(n, false)).count();
+        let mirrored = namings.iter().filter(|n| matches(n, true)).count();
+        assert_eq!((straight, mirrored), (1, 1), "{namings:?}");
+    }
+
+    /// A child's figure: arms from the neck, legs from the pelvis, the head a circle, a straight
+    /// arm as one line (split at the bone ratio).
+    #[test]
+    fn a_child_style_figure_with_a_straight_arm_is_parsed() {
+        let (pelvis, neck) = (v(400.0, 300.0), v(400.0, 180.0));
+        let wr_l = v(520.0, 180.0);
+        let (el_r, wr_r) = (v(350.0, 240.0), v(360.0, 300.0));
+        let (kn_l, an_l) = (v(430.0, 390.0), v(435.0, 470.0));
+        let (kn_r, an_r) = (v(370.0, 390.0), v(350.0, 470.0));
+        let circle: Vec<Vector2<f64>> = (0..=28)
+            .map(|i| {
+                let t = i as f64 / 28.0 * std::f64::consts::TAU;
+                v(400.0, 150.0) + v(t.cos(), t.sin()) * 25.0
+            })
+            .collect();
+        let mut strokes: Vec<Stroke> = [
+            (neck, wr_l),
+            (neck, el_r),
+            (el_r, wr_r),
+            (pelvis, neck),
+            (pelvis, kn_l),
+            (kn_l, an_l),
+            (pelvis, kn_r),
+            (kn_r, an_r),
+        ]
+        .iter()
+        .map(|(a, b)| Stroke {
+            points: vec![*b, *a],
+            part: None,
+        })
+        .collect();
+        strokes.push(Stroke {
+            points: circle,
+            part: None,
+        });
+        let d = segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"));
+        let parses = parse(&d, &lengths(), 5);
+        let best = &parses[0];
+        assert!(matches!(best.head, Some(Head::Circle(_))));
+        assert!((best.torso.1 - neck).norm() < 1.0, "{best:?}");
+        assert_eq!(best.arms.len(), 2);
+        assert_eq!(best.legs.len(), 2);
+        let straight = best
+            .arms
+            .iter()
+            .find(|c| (c.lower.map_or(c.upper.1, |l| l.1) - wr_l).norm() < 1.0)
+            .expect("the straight arm");
+        let lower = straight.lower.expect("split into two parts");
+        let (ls, le) = lengths_of(&straight.upper, &lower);
+        let sk = ekonte_motion::Skeleton::standard();
+        let want = sk.bone_length(Joint::ElbowL)
+            / (sk.bone_length(Joint::ElbowL) + sk.bone_length(Joint::WristL));
+        assert!((ls / (ls + le) - want).abs() < 1e-6);
+    }
+
+    fn lengths_of(a: &Seg, b: &Seg) -> (f64, f64) {
+        ((a.1 - a.0).norm(), (b.1 - b.0).norm())
+    }
+
+    #[test]
+    fn labelled_or_empty_drawings_are_not_parsed() {
+        let d = Drawing {
+            segments: vec![LineSegment {
+                a: v(0.0, 0.0),
+                b: v(0.0, 100.0),
+                part: Some(Part::Torso),
+            }],
+            circles: vec![],
+            extent_px: 100.0,
+            joint_hints: vec![],
+        };
+        assert!(parse(&d, &lengths(), 4).is_empty());
+        let empty = Drawing {
+            segments: vec![],
+            circles: vec![],
+            extent_px: 100.0,
+            joint_hints: vec![],
+        };
+        assert!(parse(&empty, &lengths(), 4).is_empty());
+    }
+}
