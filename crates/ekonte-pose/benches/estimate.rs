@@ -17,6 +17,22 @@ use rand_chacha::ChaCha8Rng;
 use std::f64::consts::{FRAC_PI_2, TAU};
 use std::time::Instant;
 
+/// CPU time this thread has run, ns (Linux: /proc/thread-self/schedstat), `None` elsewhere.
+fn thread_cpu_ns() -> Option<u64> {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()?
+        .split_whitespace()
+        .next()?
+        .parse()
+        .ok()
+}
+
+/// CPU milliseconds since a [`thread_cpu_ns`] reading.
+fn cpu_ms_since(start: Option<u64>) -> Option<f64> {
+    let (a, b) = (start?, thread_cpu_ns()?);
+    Some(b.saturating_sub(a) as f64 / 1e6)
+}
+
 /// The pose that draws the same under orthographic projection: depths reflected about the pelvis
 /// and left and right swapped (the mirror pose seen from behind).
 fn mirrored(j: &JointPositions) -> JointPositions {
@@ -61,6 +77,9 @@ struct Acc {
     limbs_right: usize,
     limbs_total: usize,
     ms: Vec<f64>,
+    /// CPU time of the estimating thread, ms (the wall time counts other work on a shared
+    /// machine too).
+    cpu_ms: Vec<f64>,
     failures: usize,
     /// Drawings whose best reading redraws the truth's image (every joint within 4 % of the
     /// figure's height plus three noise σ, as labelled or with left and right swapped).
@@ -80,7 +99,7 @@ impl Acc {
         truth: &JointPositions,
         camera: &Camera,
         noise: f64,
-        ms: f64,
+        (ms, cpu_ms): (f64, Option<f64>),
     ) {
         let height = ekonte_pose::render::figure_height_px(camera, truth).max(1.0);
         // The drawn joints themselves are off by the drawing's noise (σ per coordinate).
@@ -126,6 +145,9 @@ impl Acc {
             }
         }
         self.ms.push(ms);
+        if let Some(c) = cpu_ms {
+            self.cpu_ms.push(c);
+        }
     }
 
     fn diagnostics(&self, name: &str) {
@@ -152,7 +174,7 @@ impl Acc {
         let within = self.best3.iter().filter(|&&e| e <= 30.0).count() as f64
             / self.best3.len().max(1) as f64;
         println!(
-            "| {:<26} | {:>4} | {:>6.1} | {:>7.1} | {:>8.1} | {:>5.2} | {:>6.1} | {:>7.1} | {:>6.0} % | {:>6.0} % | {:>5.2} | {:>4} |",
+            "| {:<26} | {:>4} | {:>6.1} | {:>7.1} | {:>8.1} | {:>5.2} | {:>6.1} | {:>7.1} | {:>6.0} % | {:>6.0} % | {:>5.2} | {:>6.2} | {:>4} |",
             name,
             self.mpjpe.len(),
             mean(&self.mpjpe),
@@ -164,6 +186,7 @@ impl Acc {
             within * 100.0,
             self.limbs_right as f64 / self.limbs_total.max(1) as f64 * 100.0,
             mean(&self.ms),
+            mean(&self.cpu_ms),
             self.failures,
         );
     }
@@ -277,10 +300,10 @@ fn main() {
         t0.elapsed().as_secs_f64()
     );
     println!(
-        "| {:<26} | {:>4} | {:>6} | {:>7} | {:>8} | {:>5} | {:>6} | {:>7} | {:>8} | {:>8} | {:>5} | {:>4} |",
-        "variant / method", "n", "MPJPE", "N-MPJPE", "N-MPJPE²", "scale", "PA", "best3PA", "best3≤30", "near/far", "ms", "fail"
+        "| {:<26} | {:>4} | {:>6} | {:>7} | {:>8} | {:>5} | {:>6} | {:>7} | {:>8} | {:>8} | {:>5} | {:>6} | {:>4} |",
+        "variant / method", "n", "MPJPE", "N-MPJPE", "N-MPJPE²", "scale", "PA", "best3PA", "best3≤30", "near/far", "ms", "cpu ms", "fail"
     );
-    println!("|{}|", ["-"; 12].map(|_| "---").join("|"));
+    println!("|{}|", ["-"; 13].map(|_| "---").join("|"));
     let mut diag = Vec::new();
     for v in variants() {
         let mut ours = Acc::default();
@@ -295,9 +318,10 @@ fn main() {
                     continue;
                 };
                 let t = Instant::now();
+                let c = thread_cpu_ns();
                 match est.estimate(&sketch) {
                     Ok(e) => {
-                        let ms = t.elapsed().as_secs_f64() * 1000.0;
+                        let ms = (t.elapsed().as_secs_f64() * 1000.0, cpu_ms_since(c));
                         let alts: Vec<JointPositions> =
                             e.alternatives.iter().map(|a| a.joints).collect();
                         ours.add(
@@ -312,6 +336,7 @@ fn main() {
                     Err(_) => ours.failures += 1,
                 }
                 let t = Instant::now();
+                let c = thread_cpu_ns();
                 match est.nearest_pose(&sketch) {
                     Ok(p) => base.add(
                         &p,
@@ -319,7 +344,7 @@ fn main() {
                         &case.truth,
                         &case.camera,
                         v.opts.noise,
-                        t.elapsed().as_secs_f64() * 1000.0,
+                        (t.elapsed().as_secs_f64() * 1000.0, cpu_ms_since(c)),
                     ),
                     Err(_) => base.failures += 1,
                 }
@@ -339,6 +364,6 @@ fn main() {
         acc.diagnostics(name);
     }
     println!("total {:.1} s", t0.elapsed().as_secs_f64());
-    println!("mm; MPJPE root-aligned; N-MPJPE with the best single scale (mean scale in `scale`); N-MPJPE² = better of the best reading and its other-facing alternative; PA = Procrustes; best3PA = best PA of the top three readings; best3≤30 = share of drawings with best3PA ≤ 30 mm; near/far = share of limbs (|Δz| ≥ 0.2 length in truth) whose distal end is on the right side; ms per figure (ours: all readings; baseline: the lookup)");
+    println!("mm; MPJPE root-aligned; N-MPJPE with the best single scale (mean scale in `scale`); N-MPJPE² = better of the best reading and its other-facing alternative; PA = Procrustes; best3PA = best PA of the top three readings; best3≤30 = share of drawings with best3PA ≤ 30 mm; near/far = share of limbs (|Δz| ≥ 0.2 length in truth) whose distal end is on the right side; ms per figure, wall clock (ours: all readings; baseline: the lookup); cpu ms = the estimating thread's CPU time (the wall clock also counts whatever else runs on a shared machine)");
     println!("diagnostics: image ok = share of drawings whose best reading redraws the truth (every joint within 4 % of the figure's height plus 3 noise σ, as labelled or left/right swapped); facing = share whose best reading faces within 90° of the truth; mirror = N-MPJPE of the truth's own front/back mirror (draws the same), so a perfect reader that cannot tell the facing scores about mirror/2");
 }

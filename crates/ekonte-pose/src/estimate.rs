@@ -4,11 +4,13 @@
 //! 1. The strokes become line segments and head circles ([`crate::segments`]).
 //! 2. An unlabelled drawing is parsed as a joint graph ([`crate::parse`]): the cheapest readings of
 //!    which line is which part, each named left/right four ways, are scored by how well the
-//!    library draws them (the residual of [`PosePrior::nearest_by_joints`] over every yaw) and the
-//!    best few are read as labelled drawings (step 4). Only a drawing that does not parse (or a
-//!    labelled one) takes hypotheses from the library views whose normalised projection best fits
-//!    it, over yaw and scale ([`PosePrior::nearest_views`]), each placed in camera space from the
-//!    drawing's size and position, and finds its parts by the filter's correspondence (step 3).
+//!    library draws them (the residual of [`PosePrior::nearest_by_joints_among`] over every yaw);
+//!    the best few, and always the best one's mirror naming, are read as labelled drawings (step
+//!    4). A fully labelled drawing is its own reading once its lines are oriented. Only a drawing
+//!    that does neither (partly labelled, or not parseable) takes hypotheses from the library
+//!    views whose normalised projection best fits it, over yaw and scale
+//!    ([`PosePrior::nearest_views`]), each placed in camera space from the drawing's size and
+//!    position, and finds its parts by the filter's correspondence (step 3).
 //! 3. Each hypothesis is refined part by part — torso, head, upper arms and thighs, forearms and
 //!    shins, children attached to their parent's end — by the EKF of [`crate::filter`]. The drawn
 //!    segment of a part is found by the overlap test on the image line ((c − q₁′)·(c − q₂′) < 0) and χ²
@@ -18,22 +20,27 @@
 //!    end-point row: the distal joint in the plane through its drawn end point perpendicular to the
 //!    segment's plane, so the drawn length (foreshortening) counts. Before each limb's update the
 //!    filter is re-linearised at the point of its drawn ray, at the bone's length, on the
-//!    hypothesis's side (toward or away from the camera).
-//! 4. With the parts found, the drawing is read again as a labelled one — as found and, when it
-//!    was unlabelled, with left and right swapped (a stick figure and its mirror seen from behind
-//!    draw alike) — from the library poses that best fit the drawn joints over every yaw
-//!    ([`PosePrior::nearest_by_joints`]); the best readings are also tried nearer and farther.
+//!    hypothesis's side (toward or away from the camera). The measurement noise B follows the
+//!    drawing: its end-point noise is estimated from the gaps of its junctions
+//!    ([`parse::Parse::noise_share`]) and, as it grows to 2 % of the figure, the end-point rows
+//!    weigh less, the limbs' prior spread shrinks toward the library hypothesis and limbs are no
+//!    longer snapped onto their drawn rays (a noisy drawn length is not a foreshortening).
+//! 4. With the parts found, the drawing is read again as a labelled one from the library poses
+//!    that best fit the drawn joints over every yaw ([`PosePrior::nearest_by_joints`]); the best
+//!    readings are also tried nearer and farther.
 //! 5. Each limb chain of the best readings takes the near/far reading of its upper and lower part
 //!    (both intersections of the distal joint's ray with the bone's sphere) whose configuration in
 //!    its torso frame is nearest the library's chains ([`PosePrior::chain_distance`]): a part-wise
 //!    prior, which holds across performers and styles where whole poses do not.
 //! 6. Ranking: fit to the drawing (joint reprojection error), likelihood under the library (mean
 //!    joint distance to the nearest library pose, and each chain's distance to the library's
-//!    chains), joint limits (knees do not bend forwards, hanging
-//!    arms not backwards), and parts left unexplained. The first alternative is the best reading
-//!    facing the other way; the others are other hypotheses and single-limb flips (a limb toward or
-//!    away from the camera, [`flip_limb`]) of the best ones, kept only when they are a genuinely
-//!    different reading.
+//!    chains), joint limits (knees do not bend forwards, hanging arms not backwards), and parts
+//!    left unexplained. For an unlabelled drawing the best reading's mirror seen from the other
+//!    side (depths reflected, left and right swapped — it draws alike) is refined too, and the
+//!    first alternative is the reading nearest that mirror: from the front the figure facing the
+//!    other way, from the side the other limb of each pair toward the camera. The others are other
+//!    hypotheses and single-limb flips (a limb toward or away from the camera, [`flip_limb`]) of
+//!    the best ones, kept only when they are a genuinely different reading.
 
 use crate::camera::Camera;
 use crate::filter::{self, Row};
@@ -102,6 +109,15 @@ pub struct EstimatorConfig {
     pub settled: usize,
     /// Weight of the whole-pose library distance in the ranking cost.
     pub library_weight: f64,
+    /// Yaw steps and library poses of the cheap look-up that scores each naming of a reading.
+    pub naming_yaw_steps: usize,
+    pub naming_poses: usize,
+    /// Junction noise (share of the extent) below which a drawing counts as clean, and the factors
+    /// on the line and end-point spreads and the limbs' rotation spread at 2 % noise.
+    pub noise_floor: f64,
+    pub noisy_line: f64,
+    pub noisy_end: f64,
+    pub noisy_limb: f64,
     /// Weight of a joint-graph reading's own cost in the ranking.
     pub parse_weight: f64,
     /// Also try the distance-field hypotheses' own correspondence when the drawing parsed.
@@ -117,7 +133,7 @@ impl Default for EstimatorConfig {
             limb_rotation_sd: 0.6,
             torso_rotation_sd: 0.3,
             iterations: 4,
-            library_scale: 0.07,
+            library_scale: 0.1,
             fit_sigma: 0.015,
             max_alternatives: 5,
             refined_readings: 4,
@@ -126,16 +142,33 @@ impl Default for EstimatorConfig {
             per_reading: 3,
             yaw_spread: 0.7,
             yaw_steps: 24,
-            parses: 6,
+            parses: 3,
             parse_sets: 4,
-            chain_scale: 0.15,
+            chain_scale: 0.25,
             settle: true,
             settled: 8,
-            library_weight: 1.0,
+            library_weight: 3.0,
+            naming_yaw_steps: 16,
+            naming_poses: 400,
+            noise_floor: 0.002,
+            noisy_line: 1.0,
+            noisy_end: 2.0,
+            noisy_limb: 0.5,
             parse_weight: 0.0,
             coarse_with_parses: false,
         }
     }
+}
+
+/// The drawing's noise as the filter weighs it: line and end-point spreads (shares of the
+/// figure's extent), the limbs' prior rotation spread, and whether a limb is first turned onto its
+/// drawn ray (worth it only when the drawn end is to be trusted).
+#[derive(Clone, Copy, Debug)]
+struct Sigmas {
+    line: f64,
+    end: f64,
+    limb_sd: f64,
+    snap: bool,
 }
 
 /// One ranked reading of the drawing.
@@ -423,15 +456,17 @@ impl Estimator {
         let any_unlabelled = items
             .iter()
             .any(|it| matches!(it, Item::Line(s) if s.part.is_none()));
-        let mut parse_sets: Vec<(f64, Vec<Item>)> = Vec::new();
+        let mut parse_sets: Vec<(f64, Vec<Item>, f64)> = Vec::new();
+        let clean = self.sigmas(0.0);
         if any_unlabelled {
-            let mut named: Vec<(f64, Vec<Item>)> = Vec::new();
-            for p in parse::parse(&drawing, &self.prior.bone_lengths, self.config.parses) {
-                for (swap_arms, swap_legs) in
-                    [(false, false), (true, true), (true, false), (false, true)]
-                {
+            // (cost, set, noise, parse, naming)
+            type Named = (f64, Vec<Item>, f64, usize, (bool, bool));
+            let mut named: Vec<Named> = Vec::new();
+            let parses = parse::parse(&drawing, &self.prior.bone_lengths, self.config.parses);
+            for (pi, p) in parses.iter().enumerate() {
+                for naming in [(false, false), (true, true), (true, false), (false, true)] {
                     let mut set: Vec<Item> = p
-                        .labelled(swap_arms, swap_legs)
+                        .labelled(naming.0, naming.1)
                         .into_iter()
                         .map(Item::Line)
                         .collect();
@@ -441,12 +476,13 @@ impl Estimator {
                     let observed = observed_joints(&set, extent);
                     let Some(&(_, _, _, _, resid)) = self
                         .prior
-                        .nearest_by_joints(
+                        .nearest_by_joints_among(
                             &observed,
                             0.0,
                             std::f64::consts::PI,
-                            self.config.yaw_steps,
+                            self.config.naming_yaw_steps,
                             1,
+                            self.config.naming_poses,
                         )
                         .first()
                     else {
@@ -454,11 +490,24 @@ impl Estimator {
                     };
                     let sigma = self.config.fit_sigma * 2.0 * extent;
                     let cost = p.cost + resid / (sigma * sigma);
-                    named.push((cost, set));
+                    named.push((cost, set, p.noise_share(extent), pi, naming));
                 }
             }
             named.sort_by(|a, b| a.0.total_cmp(&b.0));
-            parse_sets.extend(named.into_iter().take(self.config.parse_sets));
+            // The best naming's mirror (left and right swapped throughout: the figure seen from
+            // the other side) always goes on, so both facings are read.
+            let mirror = named.first().map(|b| (b.3, (!b.4 .0, !b.4 .1)));
+            let mut kept: Vec<_> = Vec::new();
+            for (k, n) in named.into_iter().enumerate() {
+                if k < self.config.parse_sets || Some((n.3, n.4)) == mirror {
+                    kept.push((n.0, n.1, n.2));
+                }
+            }
+            parse_sets.extend(kept);
+        } else if let Some(set) = oriented_labels(&items) {
+            // Every line labelled: the drawing is its own reading, once each line is oriented.
+            let noise = labelled_noise(&set, extent);
+            parse_sets.push((0.0, set, noise));
         }
         if self.prior.views.is_empty() {
             return Err(SketchError::Unreadable("the prior is empty".into()));
@@ -476,7 +525,7 @@ impl Estimator {
             // A stick figure seen from the front and its mirror seen from the back draw alike:
             // try both readings.
             for start in [placed, reflected(&placed)] {
-                coarse.push(self.filter_pass(&cam, &items, extent, &start, true));
+                coarse.push(self.filter_pass(&cam, &items, extent, &start, true, &clean));
             }
         }
         coarse.sort_by(|a, b| a.cost.total_cmp(&b.cost));
@@ -510,9 +559,11 @@ impl Estimator {
             sets.push(found_set);
         }
         let mut set_costs = vec![0.0; sets.len()];
-        for (c, set) in parse_sets {
+        let mut set_sigmas = vec![clean; sets.len()];
+        for (c, set, noise) in parse_sets {
             sets.push(set);
             set_costs.push(c * self.config.parse_weight);
+            set_sigmas.push(self.sigmas(noise));
         }
         for (si, set) in sets.iter().enumerate().skip(1).chain(
             // A fully labelled drawing is its own labelled reading.
@@ -528,7 +579,7 @@ impl Estimator {
             );
             for (pi, yaw, scale, shift, _) in found {
                 let start = self.place_fit(&cam, pi, yaw, scale, &shift);
-                let mut r = self.filter_pass(&cam, set, extent, &start, false);
+                let mut r = self.filter_pass(&cam, set, extent, &start, false, &set_sigmas[si]);
                 r.set = si;
                 r.set_cost = set_costs[si];
                 r.cost += r.set_cost;
@@ -544,7 +595,14 @@ impl Estimator {
             for s in [0.92, 0.96, 1.04, 1.08] {
                 let shift = r.joints.get(Joint::Pelvis) * (s - 1.0);
                 let start = JointPositions(r.joints.0.map(|p| p + shift));
-                let mut again = self.filter_pass(&cam, &sets[r.set], extent, &start, false);
+                let mut again = self.filter_pass(
+                    &cam,
+                    &sets[r.set],
+                    extent,
+                    &start,
+                    false,
+                    &set_sigmas[r.set],
+                );
                 again.set = r.set;
                 again.set_cost = r.set_cost;
                 again.cost += again.set_cost;
@@ -575,18 +633,37 @@ impl Estimator {
                 flips.push(f);
             }
         }
+        // The best reading's mirror seen from the other side, refined against the drawing named
+        // the other way round (under perspective it draws only nearly alike). A labelled drawing
+        // says which side is which: no mirror.
+        if let Some(best) = readings.first().filter(|_| any_unlabelled) {
+            let set = swap_sides(&sets[best.set]);
+            let sig = set_sigmas[best.set];
+            let mut m = self.filter_pass(&cam, &set, extent, &reflected(&best.joints), false, &sig);
+            m.set = best.set;
+            m.set_cost = best.set_cost;
+            m.cost += m.set_cost;
+            flips.push(m);
+        }
         readings.extend(flips);
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         let mut kept: Vec<Reading> = Vec::new();
-        // The first alternative is the best reading facing the other way, when there is one: a
-        // stick figure seen from the front and its mirror seen from behind draw alike, so this is
-        // the one doubt the drawing cannot settle.
+        // The first alternative is the best reading's mirror seen from the other side (depths
+        // reflected, left and right swapped: it draws alike, so this is the one doubt the drawing
+        // cannot settle) — the refined reading nearest it. From the front, that is the figure
+        // facing the other way; from the side, the other limb of each pair toward the camera.
         if let Some(first) = readings.first() {
-            let yaw = prior::facing_yaw(&first.joints);
-            if let Some(other) = readings.iter().find(|r| {
-                let d = (prior::facing_yaw(&r.joints) - yaw).rem_euclid(std::f64::consts::TAU);
-                (d - std::f64::consts::PI).abs() < std::f64::consts::FRAC_PI_2
-            }) {
+            let mirror = reflected(&first.joints).root_relative();
+            if let Some(other) = readings
+                .iter()
+                .skip(1)
+                .filter(|r| distinct_readings(&first.joints, &r.joints))
+                .min_by(|a, b| {
+                    let da = a.joints.root_relative().mean_distance(&mirror) + 0.01 * a.cost;
+                    let db = b.joints.root_relative().mean_distance(&mirror) + 0.01 * b.cost;
+                    da.total_cmp(&db)
+                })
+            {
                 kept.push(first.clone());
                 kept.push(other.clone());
             }
@@ -646,6 +723,7 @@ impl Estimator {
         obs: &Obs,
         joints: &JointPositions,
         extent: f64,
+        sig: &Sigmas,
     ) -> Vec<Row> {
         let (prox, distal) = part.joints();
         let var = |j: Joint, sigma: f64| {
@@ -660,26 +738,26 @@ impl Estimator {
         let mut rows = vec![Row {
             joint: distal,
             normal: obs.normal,
-            var: var(distal, self.config.line_sigma),
+            var: var(distal, sig.line),
         }];
         if let Some(m) = end_normal(&obs.dist) {
             rows.push(Row {
                 joint: distal,
                 normal: m,
-                var: var(distal, self.config.end_sigma),
+                var: var(distal, sig.end),
             });
         }
         if obs.prox_observed {
             rows.push(Row {
                 joint: prox,
                 normal: obs.normal,
-                var: var(prox, self.config.line_sigma),
+                var: var(prox, sig.line),
             });
             if let Some(m) = end_normal(&obs.prox) {
                 rows.push(Row {
                     joint: prox,
                     normal: m,
-                    var: var(prox, self.config.end_sigma),
+                    var: var(prox, sig.end),
                 });
             }
         }
@@ -698,6 +776,7 @@ impl Estimator {
         carried: &[Matrix3<f64>; JOINT_COUNT],
         cov: &DMatrix<f64>,
         extent: f64,
+        sig: &Sigmas,
     ) -> Option<Obs> {
         let (prox, distal) = part.joints();
         let p1 = cam.project(&joints.get(prox));
@@ -761,7 +840,7 @@ impl Estimator {
         let pivot = joints.get(prox);
         let moving: &[Joint] = if is_torso { &Joint::ALL } else { &[distal] };
         let mut best: Option<(f64, Obs)> = None;
-        let sigma_l = self.config.line_sigma * extent;
+        let sigma_l = sig.line * extent;
         for (i, it) in items.iter().enumerate() {
             let Item::Line(s) = it else { continue };
             if used[i] || s.part.is_some() {
@@ -865,6 +944,7 @@ impl Estimator {
         extent: f64,
         start: &JointPositions,
         coarse: bool,
+        sig: &Sigmas,
     ) -> Reading {
         let mut items = items.to_vec();
         let mut used = vec![false; items.len()];
@@ -897,10 +977,12 @@ impl Estimator {
                     r, r, r, lateral, lateral, along,
                 ]))
             } else {
-                DMatrix::identity(3, 3) * self.config.limb_rotation_sd.powi(2)
+                DMatrix::identity(3, 3) * sig.limb_sd.powi(2)
             };
             let found = if round == 0 {
-                self.correspond(cam, &items, &used, part, &joints, &carried, &cov, extent)
+                self.correspond(
+                    cam, &items, &used, part, &joints, &carried, &cov, extent, sig,
+                )
             } else {
                 attached(cam, &items, &used, part, &joints, extent).or_else(|| {
                     // Nothing starts at the parent's end: the parent's line was a straight limb
@@ -1004,15 +1086,15 @@ impl Estimator {
                     }
                 }
             }
-            let mut rows = self.rows(cam, part, &obs, &joints, extent);
+            let mut rows = self.rows(cam, part, &obs, &joints, extent, sig);
             if part == Part::Torso {
                 // The torso's twist is seen in where the arms and legs start: tentative matches of
                 // the upper arms and thighs add their drawn start points as shoulder and hip rows,
                 // unless they start at the neck or pelvis (a child's drawing).
                 for limb in [Part::UpperArmL, Part::UpperArmR, Part::ThighL, Part::ThighR] {
-                    let Some(o) =
-                        self.correspond(cam, &items, &used, limb, &joints, &carried, &cov, extent)
-                    else {
+                    let Some(o) = self.correspond(
+                        cam, &items, &used, limb, &joints, &carried, &cov, extent, sig,
+                    ) else {
                         continue;
                     };
                     let (root_joint, _) = limb.joints();
@@ -1024,10 +1106,8 @@ impl Estimator {
                     let at_root = (cam.project(&joints.get(root_joint)) - o.prox).norm();
                     let at_centre = (cam.project(&joints.get(centre)) - o.prox).norm();
                     if at_root < at_centre {
-                        let var = (self.config.end_sigma
-                            * extent
-                            * cam.metres_per_px(-joints.get(root_joint).z))
-                        .powi(2);
+                        let var = (sig.end * extent * cam.metres_per_px(-joints.get(root_joint).z))
+                            .powi(2);
                         rows.push(Row {
                             joint: root_joint,
                             normal: o.normal,
@@ -1046,7 +1126,7 @@ impl Estimator {
             }
             let moving = moving_joints(part);
             let pivot = joints.get(prox);
-            if part != Part::Torso {
+            if part != Part::Torso && sig.snap {
                 // Re-linearise at the reading the hypothesis suggests: the distal joint on its
                 // drawn ray, on the hypothesis's side (toward or away from the camera).
                 snap_to_ray(&mut joints, moving, prox, distal, &cam.ray(&obs.dist));
@@ -1146,6 +1226,21 @@ impl Estimator {
             r.joints = best.1;
         }
         self.score(cam, extent, r);
+    }
+
+    /// The filter's weights for a drawing whose end points are off by `noise` (σ per coordinate,
+    /// as a share of the figure's extent, estimated from its junctions): from the configured
+    /// clean-drawing spreads, blended toward trusting the library's limb directions more than the
+    /// drawn lengths as the noise grows to 2 %.
+    fn sigmas(&self, noise: f64) -> Sigmas {
+        let w =
+            ((noise - self.config.noise_floor) / (0.02 - self.config.noise_floor)).clamp(0.0, 1.0);
+        Sigmas {
+            line: self.config.line_sigma * (1.0 + w * (self.config.noisy_line - 1.0)),
+            end: self.config.end_sigma * (1.0 + w * (self.config.noisy_end - 1.0)),
+            limb_sd: self.config.limb_rotation_sd * (1.0 + w * (self.config.noisy_limb - 1.0)),
+            snap: w < 0.5,
+        }
     }
 
     /// Reprojection error and ranking cost of a reading.
@@ -1340,6 +1435,124 @@ fn observed_joints(set: &[Item], extent: f64) -> Vec<(Joint, Vector2<f64>)> {
         }
     }
     out
+}
+
+/// A fully labelled drawing's items with every line oriented proximal end first: the torso's neck
+/// end is the one nearer the head (its line or circle), else nearer the upper arms, else the upper
+/// one; every other part starts at the end nearer where it hangs from (the neck for the head and
+/// the arms, the pelvis for the legs, the upper limb's far end for a lower limb). `None` without a
+/// torso line.
+fn oriented_labels(items: &[Item]) -> Option<Vec<Item>> {
+    let line = |p: Part| {
+        items.iter().find_map(|it| match it {
+            Item::Line(s) if s.part == Some(p) => Some(*s),
+            _ => None,
+        })
+    };
+    let torso = line(Part::Torso)?;
+    let dist_to = |q: &Vector2<f64>, s: &LineSegment| (q - s.a).norm().min((q - s.b).norm());
+    let head_hint: Option<(Vector2<f64>, Vector2<f64>)> = line(Part::Head)
+        .map(|h| (h.a, h.b))
+        .or_else(|| {
+            items.iter().find_map(|it| match it {
+                Item::Circle(c) => Some((c.centre, c.centre)),
+                _ => None,
+            })
+        })
+        .or_else(|| {
+            line(Part::UpperArmL)
+                .or(line(Part::UpperArmR))
+                .map(|u| (u.a, u.b))
+        });
+    let neck_is_b = match head_hint {
+        Some((a, b)) => {
+            let hint = LineSegment { a, b, part: None };
+            dist_to(&torso.b, &hint) <= dist_to(&torso.a, &hint)
+        }
+        None => torso.b.y <= torso.a.y,
+    };
+    let (pelvis, neck) = if neck_is_b {
+        (torso.a, torso.b)
+    } else {
+        (torso.b, torso.a)
+    };
+    let mut oriented: Vec<LineSegment> = vec![LineSegment {
+        a: pelvis,
+        b: neck,
+        part: Some(Part::Torso),
+    }];
+    let orient = |s: LineSegment, anchor: Vector2<f64>| {
+        if (s.a - anchor).norm() <= (s.b - anchor).norm() {
+            s
+        } else {
+            LineSegment {
+                a: s.b,
+                b: s.a,
+                part: s.part,
+            }
+        }
+    };
+    for (p, anchor) in [
+        (Part::Head, neck),
+        (Part::UpperArmL, neck),
+        (Part::UpperArmR, neck),
+        (Part::ThighL, pelvis),
+        (Part::ThighR, pelvis),
+    ] {
+        if let Some(s) = line(p) {
+            oriented.push(orient(s, anchor));
+        }
+    }
+    for (p, upper, fallback) in [
+        (Part::ForearmL, Part::UpperArmL, neck),
+        (Part::ForearmR, Part::UpperArmR, neck),
+        (Part::ShinL, Part::ThighL, pelvis),
+        (Part::ShinR, Part::ThighR, pelvis),
+    ] {
+        let anchor = oriented
+            .iter()
+            .find(|s| s.part == Some(upper))
+            .map_or(fallback, |u| u.b);
+        if let Some(s) = line(p) {
+            oriented.push(orient(s, anchor));
+        }
+    }
+    let mut out: Vec<Item> = oriented.into_iter().map(Item::Line).collect();
+    out.extend(
+        items
+            .iter()
+            .filter(|it| matches!(it, Item::Circle(_)))
+            .copied(),
+    );
+    Some(out)
+}
+
+/// End-point noise of an oriented labelled drawing (σ per coordinate as a share of `extent`), as
+/// [`parse::Parse::noise_share`] reads it: from the gaps where the head meets the torso's neck
+/// end and where each lower limb meets its upper limb, those that meet exactly left out.
+fn labelled_noise(set: &[Item], extent: f64) -> f64 {
+    let line = |p: Part| {
+        set.iter().find_map(|it| match it {
+            Item::Line(s) if s.part == Some(p) => Some(*s),
+            _ => None,
+        })
+    };
+    let pairs = [
+        (Part::Torso, Part::Head),
+        (Part::UpperArmL, Part::ForearmL),
+        (Part::UpperArmR, Part::ForearmR),
+        (Part::ThighL, Part::ShinL),
+        (Part::ThighR, Part::ShinR),
+    ];
+    let gaps: Vec<f64> = pairs
+        .iter()
+        .filter_map(|&(a, b)| Some((line(b)?.a - line(a)?.b).norm_squared()))
+        .filter(|&g| g > 1e-6)
+        .collect();
+    if gaps.is_empty() || extent <= 0.0 {
+        return 0.0;
+    }
+    (gaps.iter().sum::<f64>() / gaps.len() as f64 / 4.0).sqrt() / extent
 }
 
 /// The part on the other side of the body (itself for torso and head).

@@ -36,6 +36,8 @@ const MISSING_LOWER: f64 = 4.0;
 const STRAIGHT_LIMB: f64 = 1.0;
 /// Cost of a head that is not drawn.
 const MISSING_HEAD: f64 = 5.0;
+/// Cost of reading a short tail dropped from a stroke's end as a lower limb.
+const TAIL: f64 = 0.5;
 /// Chain candidates kept per limb kind (arm, leg) for the joint search.
 const CHAINS_KEPT: usize = 8;
 
@@ -49,6 +51,8 @@ pub struct Chain {
     /// Indices of the drawing's segments used (the same twice for a split straight limb).
     items: [Option<usize>; 2],
     cost: f64,
+    /// Squared gap (px²) between the upper limb's end and a separately drawn lower limb's start.
+    link: Option<f64>,
 }
 
 /// The figure's head as drawn.
@@ -71,6 +75,9 @@ pub struct Parse {
     pub unexplained: usize,
     /// Junction, missing-part and unexplained-line cost (dimensionless, lower is better).
     pub cost: f64,
+    /// Squared gaps (px²) of its junctions between separately drawn lines (neck and head, upper
+    /// and lower limbs): they measure how carefully the figure was drawn.
+    pub junction_gaps: Vec<f64>,
     /// Which drawing segments it uses, sorted (two parses using the same lines the same way are
     /// one reading).
     key: Vec<(usize, u8)>,
@@ -86,6 +93,18 @@ fn reach_cost(d: f64, reach: f64, sigma: f64) -> f64 {
 }
 
 impl Parse {
+    /// The drawing's end-point noise, σ per coordinate as a share of `extent`, from the junction
+    /// gaps (two independent ends each off by σ are apart by 2σ² per coordinate on average, so
+    /// σ² = mean gap² / 4); 0 without junctions. Junctions that meet exactly (pieces of one
+    /// stroke, or a careful drawing) are left out.
+    pub fn noise_share(&self, extent: f64) -> f64 {
+        if self.junction_gaps.is_empty() || extent <= 0.0 {
+            return 0.0;
+        }
+        let mean = self.junction_gaps.iter().sum::<f64>() / self.junction_gaps.len() as f64;
+        (mean / 4.0).sqrt() / extent
+    }
+
     /// The drawing's lines labelled with their parts, proximal end first, arms and legs named as
     /// given (`swap_arms` / `swap_legs` exchange left and right). The first arm chain is the left
     /// one unless swapped.
@@ -148,6 +167,7 @@ fn chains(
     sigma: f64,
     min_len: f64,
     hints: &[Vector2<f64>],
+    tails: &[LineSegment],
 ) -> Vec<Chain> {
     let mut out: Vec<Chain> = Vec::new();
     for (i, u) in segs.iter().enumerate() {
@@ -166,6 +186,7 @@ fn chains(
                 lower: None,
                 items: [Some(i), None],
                 cost: start + MISSING_LOWER,
+                link: None,
             });
             let (split, cost) = split_point(&s, &e, ratio, hints, sigma);
             out.push(Chain {
@@ -173,7 +194,22 @@ fn chains(
                 lower: Some((split, e)),
                 items: [Some(i), Some(i)],
                 cost: start + cost,
+                link: None,
             });
+            // A tail of the same stroke (a lower limb seen nearly end-on) may be the lower limb.
+            for (k, t) in tails.iter().enumerate() {
+                let link = gap_cost(&t.a, &e, sigma);
+                if link > 1.0 || taken[segs.len() + k] {
+                    continue;
+                }
+                out.push(Chain {
+                    upper: (s, e),
+                    lower: Some((t.a, t.b)),
+                    items: [Some(i), Some(segs.len() + k)],
+                    cost: start + link + TAIL,
+                    link: None,
+                });
+            }
             for (j, v) in segs.iter().enumerate() {
                 if j == i || taken[j] || v.length() < min_len {
                     continue;
@@ -192,6 +228,7 @@ fn chains(
                     lower: Some((p, q)),
                     items: [Some(i), Some(j)],
                     cost: start + link,
+                    link: Some((p - e).norm_squared()),
                 });
             }
         }
@@ -274,7 +311,11 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
     let segs = &drawing.segments;
     // (At most 64 lines: the search keeps its sets of lines as bit masks; a drawing of more is
     // read by the filter's own correspondence.)
-    if segs.is_empty() || segs.len() > 64 || segs.iter().any(|s| s.part.is_some()) || max == 0 {
+    if segs.is_empty()
+        || segs.len() + drawing.tails.len() > 64
+        || segs.iter().any(|s| s.part.is_some())
+        || max == 0
+    {
         return Vec::new();
     }
     let ext = drawing.extent_px.max(1.0);
@@ -291,7 +332,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
     let arm_ratio = ratio(Joint::ElbowL, Joint::WristL);
     let leg_ratio = ratio(Joint::KneeL, Joint::AnkleL);
     let mut out: Vec<Parse> = Vec::new();
-    let mut taken = vec![false; segs.len()];
+    let mut taken = vec![false; segs.len() + drawing.tails.len()];
     let long_lines = mask(
         &segs
             .iter()
@@ -362,6 +403,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                     sigma,
                     min_len,
                     &drawing.joint_hints,
+                    &drawing.tails,
                 );
                 let leg_chains = chains(
                     segs,
@@ -372,6 +414,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                     sigma,
                     min_len,
                     &drawing.joint_hints,
+                    &drawing.tails,
                 );
                 let base = head_cost + upright;
                 let taken_mask = mask(&taken);
@@ -403,7 +446,21 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                             key.extend(uses(c).map(|i| (i, 3)));
                         }
                         key.sort_unstable();
+                        let mut junction_gaps: Vec<f64> = arms
+                            .iter()
+                            .chain(&legs)
+                            .filter_map(|c| c.link)
+                            // Pieces of one stroke meet exactly: no evidence either way.
+                            .filter(|&g| g > 1e-6)
+                            .collect();
+                        if let (Some(_), Some(Head::Line((a, _)))) = (head_item, head) {
+                            let g = (a - neck).norm_squared();
+                            if g > 1e-6 {
+                                junction_gaps.push(g);
+                            }
+                        }
                         let p = Parse {
+                            junction_gaps,
                             torso: (pelvis, neck),
                             head,
                             arms: arms.clone(),
@@ -581,6 +638,32 @@ mod tests {
     }
 
     #[test]
+    fn the_noise_of_a_drawing_is_read_from_its_junction_gaps() {
+        // Two junctions 6 px and 8 px apart: σ² = (36 + 64) / 2 / 4 = 12.5 px².
+        let mut p = parse(
+            &drawing(&[
+                (v(400.0, 300.0), v(400.0, 180.0)),
+                (v(300.0, 50.0), v(320.0, 60.0)),
+            ]),
+            &lengths(),
+            1,
+        )
+        .remove(0);
+        p.junction_gaps = vec![36.0, 64.0];
+        assert!((p.noise_share(250.0) - 12.5f64.sqrt() / 250.0).abs() < 1e-12);
+        p.junction_gaps.clear();
+        assert_eq!(p.noise_share(250.0), 0.0);
+        // Strokes that meet exactly say nothing: a clean figure parses with no junction gaps.
+        let clean = drawing(&[
+            (v(400.0, 300.0), v(400.0, 180.0)),
+            (v(400.0, 180.0), v(412.0, 152.0)),
+            (v(430.0, 190.0), v(470.0, 250.0)),
+            (v(470.0, 250.0), v(520.0, 230.0)),
+        ]);
+        assert!(parse(&clean, &lengths(), 1)[0].junction_gaps.is_empty());
+    }
+
+    #[test]
     fn labelled_or_empty_drawings_are_not_parsed() {
         let d = Drawing {
             segments: vec![LineSegment {
@@ -591,6 +674,7 @@ mod tests {
             circles: vec![],
             extent_px: 100.0,
             joint_hints: vec![],
+            tails: vec![],
         };
         assert!(parse(&d, &lengths(), 4).is_empty());
         let empty = Drawing {
@@ -598,6 +682,7 @@ mod tests {
             circles: vec![],
             extent_px: 100.0,
             joint_hints: vec![],
+            tails: vec![],
         };
         assert!(parse(&empty, &lengths(), 4).is_empty());
     }

@@ -384,6 +384,20 @@ impl PosePrior {
         steps: usize,
         k: usize,
     ) -> Vec<(usize, f64, f64, Vector2<f64>, f64)> {
+        self.nearest_by_joints_among(observed, yaw, spread, steps, k, self.poses.len())
+    }
+
+    /// [`PosePrior::nearest_by_joints`] among the first `poses` indexed poses only (the first ones
+    /// of the farthest-point subset are the most spread out: a cheap, coarse look-up).
+    pub fn nearest_by_joints_among(
+        &self,
+        observed: &[(Joint, Vector2<f64>)],
+        yaw: f64,
+        spread: f64,
+        steps: usize,
+        k: usize,
+        poses: usize,
+    ) -> Vec<(usize, f64, f64, Vector2<f64>, f64)> {
         if observed.len() < 3 {
             return Vec::new();
         }
@@ -409,7 +423,7 @@ impl PosePrior {
         }
         // The k best so far, best first (k is small: a sorted insert beats collecting them all).
         let mut out: Vec<(usize, f64, f64, Vector2<f64>, f64)> = Vec::with_capacity(k + 1);
-        for (pi, pose) in self.poses.iter().enumerate() {
+        for (pi, pose) in self.poses.iter().enumerate().take(poses) {
             // Turned by a yaw, a joint's image is (x c + z s, y). The best scale and the residual
             // need only these sums over the observed joints (centred), so each yaw costs O(1).
             let (mut mx, mut my, mut mz) = (0.0, 0.0, 0.0);
@@ -465,10 +479,16 @@ impl PosePrior {
         } else {
             &self.leg_chains
         };
-        let best = set
-            .iter()
-            .map(|x| chain_sq(x, &q))
-            .fold(f32::INFINITY, f32::min);
+        // The upper bone's three numbers first: most configurations are out by then.
+        let mut best = f32::INFINITY;
+        for x in set {
+            let up = (x[0] - q[0]).powi(2) + (x[1] - q[1]).powi(2) + (x[2] - q[2]).powi(2);
+            if up >= best {
+                continue;
+            }
+            let d = up + (x[3] - q[3]).powi(2) + (x[4] - q[4]).powi(2) + (x[5] - q[5]).powi(2);
+            best = best.min(d);
+        }
         best.is_finite().then(|| f64::from(best).sqrt())
     }
 
@@ -563,6 +583,42 @@ mod tests {
             *x += Vector3::new(1.0, 2.0, -3.0);
         }
         assert!(prior.distance_to_library(&moved) < 1e-9);
+    }
+
+    #[test]
+    fn chain_configurations_are_read_in_the_torso_frame_and_found_in_the_library() {
+        let rest = Skeleton::standard().rest_positions();
+        // Known answer: the rest pose (a T-pose) holds both arms straight out to its sides —
+        // along +x for the left, and for the right once mirrored — and stands on straight legs.
+        for c in 0..4 {
+            let q = chain_point(&rest, c).expect("a chain");
+            let (up, low) = ([q[0], q[1], q[2]], [q[3], q[4], q[5]]);
+            if c < 2 {
+                assert!(up[0] > 0.95 && low[0] > 0.95, "arm {c}: {q:?}");
+            } else {
+                assert!(up[1] < -0.95 && low[1] < -0.95, "leg {c}: {q:?}");
+            }
+        }
+        // Left and right are mirrored onto one set: a symmetric pose's chains coincide.
+        let l = chain_point(&rest, 0).expect("left arm");
+        let r = chain_point(&rest, 1).expect("right arm");
+        assert!(chain_sq(&l, &r) < 1e-9);
+        // A library pose's chains are in the library, whatever its yaw and place; a limb
+        // pointing backwards over the shoulder is far from every hanging or reaching arm.
+        let poses = synthetic::poses(200, 3);
+        let prior = PosePrior::from_joint_positions(&poses).expect("prior");
+        let mut moved = turned(&poses[7], 2.3);
+        for x in moved.0.iter_mut() {
+            *x += Vector3::new(0.5, 0.1, -4.0);
+        }
+        for c in 0..4 {
+            assert!(prior.chain_distance(&moved, c).expect("a chain") < 1e-5);
+        }
+        let mut odd = rest;
+        let sh = odd.get(Joint::ShoulderL);
+        odd.set(Joint::ElbowL, sh + Vector3::new(0.0, 0.2, -0.2));
+        odd.set(Joint::WristL, sh + Vector3::new(0.0, 0.4, -0.4));
+        assert!(prior.chain_distance(&odd, 0).expect("a chain") > 0.3);
     }
 
     #[test]

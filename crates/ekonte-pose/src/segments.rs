@@ -70,6 +70,9 @@ pub struct Drawing {
     /// strokes that continue one line were merged, and where a stroke bends too little to count
     /// as a corner (a nearly straight limb drawn in one go). A straight limb is split there.
     pub joint_hints: Vec<Vector2<f64>>,
+    /// Short pieces dropped at the ends of strokes as hooks (a pen's flick, or a lower limb seen
+    /// nearly end-on and drawn on in one stroke), from the stroke's side outward.
+    pub tails: Vec<LineSegment>,
 }
 
 /// Distance from `p` to the segment (a, b).
@@ -219,7 +222,12 @@ fn angle_between(u: &Vector2<f64>, v: &Vector2<f64>) -> f64 {
 }
 
 /// Splits a simplified polyline at its corners and merges pieces that go on in one direction.
-fn polyline_pieces(verts: &[Vector2<f64>], extent: f64) -> Vec<(Vector2<f64>, Vector2<f64>)> {
+/// Short pieces dropped at its ends go to `tails`, from the stroke's side outward.
+fn polyline_pieces(
+    verts: &[Vector2<f64>],
+    extent: f64,
+    tails: &mut Vec<(Vector2<f64>, Vector2<f64>)>,
+) -> Vec<(Vector2<f64>, Vector2<f64>)> {
     let mut pieces: Vec<(Vector2<f64>, Vector2<f64>)> = verts
         .windows(2)
         .filter(|w| (w[1] - w[0]).norm() > 1e-9)
@@ -241,12 +249,15 @@ fn polyline_pieces(verts: &[Vector2<f64>], extent: f64) -> Vec<(Vector2<f64>, Ve
     // Hooks at the ends (a flick of the pen, over-shoot back along the line) are dropped.
     let hook = 0.05 * extent;
     while merged.len() > 1 && (merged[0].1 - merged[0].0).norm() < hook {
-        merged.remove(0);
+        let (a, b) = merged.remove(0);
+        tails.push((b, a));
     }
     while merged.len() > 1
         && (merged[merged.len() - 1].1 - merged[merged.len() - 1].0).norm() < hook
     {
-        merged.pop();
+        if let Some(t) = merged.pop() {
+            tails.push(t);
+        }
     }
     // A tiny interior piece between two corners: join its neighbours at its midpoint.
     let mut i = 1;
@@ -345,6 +356,7 @@ pub fn extract(sketch: &Sketch) -> Drawing {
     let mut circles = Vec::new();
     let mut labelled: Vec<(Part, Vec<Vector2<f64>>)> = Vec::new();
     let mut hints = Vec::new();
+    let mut tails = Vec::new();
     for stroke in &sketch.strokes {
         let pts = thin(&stroke.points, 0.25, 4000);
         if let Some(part) = stroke.part {
@@ -362,12 +374,18 @@ pub fn extract(sketch: &Sketch) -> Drawing {
             continue;
         }
         let verts = rdp(&pts, eps);
-        for (a, b) in polyline_pieces(&verts, extent) {
+        let mut ends = Vec::new();
+        for (a, b) in polyline_pieces(&verts, extent, &mut ends) {
             if let Some(h) = slight_bend(&pts, &a, &b, extent) {
                 hints.push(h);
             }
             segments.push(LineSegment { a, b, part: None });
         }
+        tails.extend(
+            ends.into_iter()
+                .filter(|(a, b)| (b - a).norm() >= 0.015 * extent)
+                .map(|(a, b)| LineSegment { a, b, part: None }),
+        );
     }
     merge_continuations(&mut segments, &mut hints, extent);
     for (part, pts) in labelled {
@@ -394,6 +412,7 @@ pub fn extract(sketch: &Sketch) -> Drawing {
         circles,
         extent_px: extent,
         joint_hints: hints,
+        tails,
     }
 }
 
@@ -580,6 +599,50 @@ mod tests {
         assert_eq!(labelled.len(), 1);
         assert_eq!(labelled[0].part, Some(Part::UpperArmL));
         assert!((labelled[0].length() - 160.0).abs() < 1.0);
+    }
+
+    #[test]
+    fn joints_inside_straight_lines_are_kept_as_hints_and_end_hooks_as_tails() {
+        // A straight arm drawn as two strokes meeting at the elbow: one line, the elbow a hint.
+        let d = extract(&sketch(vec![
+            vec![v(100.0, 100.0), v(180.0, 100.0)],
+            vec![v(180.0, 100.0), v(300.0, 102.0)],
+            vec![v(100.0, 150.0), v(100.0, 400.0)],
+        ]));
+        assert_eq!(d.segments.len(), 2, "{:?}", d.segments);
+        assert!(
+            d.joint_hints.iter().any(|h| near(*h, v(180.0, 100.0), 1.0)),
+            "{:?}",
+            d.joint_hints
+        );
+        // One stroke bending by 8° at (200, 300): below the corner angle, so one line, but the
+        // bend is a hint. A 16 px flick at its end (over the simplification's 10.5 px, under the
+        // hook's 17.5 px) is dropped as a hook and kept as a tail.
+        let bend = v(200.0, 300.0);
+        let end = bend + v(150.0, 0.0);
+        let tip = bend
+            + v(
+                -150.0 * 8f64.to_radians().cos(),
+                -150.0 * 8f64.to_radians().sin(),
+            );
+        let flick = end + v(0.0, 16.0);
+        let d = extract(&sketch(vec![
+            dense(&[tip, bend, end, flick], 3.0, 0.0),
+            vec![v(100.0, 50.0), v(100.0, 400.0)],
+        ]));
+        assert_eq!(d.segments.len(), 2, "{:?}", d.segments);
+        assert!(
+            d.joint_hints.iter().any(|h| near(*h, bend, 3.0)),
+            "{:?}",
+            d.joint_hints
+        );
+        assert!(
+            d.tails
+                .iter()
+                .any(|t| near(t.a, end, 3.0) && near(t.b, flick, 3.0)),
+            "{:?}",
+            d.tails
+        );
     }
 
     #[test]

@@ -282,3 +282,52 @@ proptest! {
         let _ = Sketch::from_json_str(&text);
     }
 }
+
+#[test]
+fn unlabelled_figures_are_parsed_into_their_parts_and_the_mirror_reading_is_kept() {
+    // Known answer: library poses drawn unlabelled (shuffled strokes, either direction) through a
+    // known camera. Parts assigned: some returned reading redraws every joint of the truth, with
+    // the truth's own labels (its left is the drawing's left), within 3 % of the figure's height,
+    // in at least 7 of 8 cases. Mirror kept: a stick figure and its mirror seen from behind
+    // (depths reflected, left and right swapped) draw alike, so the first alternative is nearer
+    // the best reading's mirror than the best reading is (mean joint distance), every time.
+    let est = estimator();
+    let cam = camera();
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let mut assigned = 0;
+    for i in 0..8 {
+        let truth = in_view(&est.prior().poses[i * 17 + 5], 0.75 * i as f64 + 0.3, 4.5);
+        let sketch = draw(&cam, &truth, &DrawOptions::default(), &mut rng).expect("drawable");
+        let e = est.estimate(&sketch).expect("estimate");
+        let height = ekonte_pose::render::figure_height_px(&cam, &truth);
+        let redraws = |j: &JointPositions| {
+            Joint::ALL.iter().all(|&k| {
+                (cam.project(&j.get(k)) - cam.project(&truth.get(k))).norm() < 0.03 * height
+            })
+        };
+        if redraws(&e.joints) || e.alternatives.iter().any(|a| redraws(&a.joints)) {
+            assigned += 1;
+        }
+        let first = e.alternatives.first().expect("an alternative");
+        let mirror = mirror_of(&e.joints).root_relative();
+        let to_mirror = |j: &JointPositions| j.root_relative().mean_distance(&mirror);
+        assert!(
+            to_mirror(&first.joints) < 0.5 * to_mirror(&e.joints),
+            "case {i}: first alternative {:.3} m from the mirror, best {:.3} m",
+            to_mirror(&first.joints),
+            to_mirror(&e.joints)
+        );
+    }
+    assert!(assigned >= 7, "{assigned} of 8 drawings read part for part");
+}
+
+/// Depths reflected about the pelvis, left and right swapped.
+fn mirror_of(j: &JointPositions) -> JointPositions {
+    let z0 = j.get(Joint::Pelvis).z;
+    let mut out = JointPositions::zeros();
+    for k in Joint::ALL {
+        let p = j.get(k.mirror());
+        out.set(k, Vector3::new(p.x, p.y, 2.0 * z0 - p.z));
+    }
+    out
+}
