@@ -146,7 +146,7 @@ impl Default for EstimatorConfig {
             parse_sets: 4,
             chain_scale: 0.25,
             settle: true,
-            settled: 8,
+            settled: 5,
             library_weight: 3.0,
             naming_yaw_steps: 16,
             naming_poses: 400,
@@ -169,6 +169,10 @@ struct Sigmas {
     end: f64,
     limb_sd: f64,
     snap: bool,
+    /// The reprojection error's scale in the ranking, relative to the clean drawing's.
+    fit_scale: f64,
+    /// The drawing is noisy enough that limb chains are also taken whole from the library.
+    noisy: bool,
 }
 
 /// One ranked reading of the drawing.
@@ -248,6 +252,8 @@ struct Reading {
     /// Cost of its set's reading of the drawing (the joint graph's and the library's 2D fit),
     /// part of `cost`.
     set_cost: f64,
+    /// Scale of the reprojection error in its cost, relative to a clean drawing's.
+    fit_scale: f64,
 }
 
 /// Pose estimation from sketches against one prior. Cheap to share between threads.
@@ -610,6 +616,24 @@ impl Estimator {
             }
         }
         readings.extend(rescaled);
+        readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+        // A noisy drawing's limb lengths say little about depth: the best readings are also
+        // refined from their limb chains taken whole from the library (the configurations that
+        // draw nearest the drawn joints), trusting the drawing only as far as its noise allows.
+        let mut whole = Vec::new();
+        for r in readings.iter().take(self.config.depth_searched) {
+            let sig = set_sigmas[r.set];
+            if !sig.noisy {
+                continue;
+            }
+            let start = self.library_chains(&cam, r);
+            let mut again = self.filter_pass(&cam, &sets[r.set], extent, &start, false, &sig);
+            again.set = r.set;
+            again.set_cost = r.set_cost;
+            again.cost += again.set_cost;
+            whole.push(again);
+        }
+        readings.extend(whole);
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         // Each limb chain of the best readings takes the near/far reading (of its upper and
         // lower part) that the library's chains find likeliest.
@@ -1183,9 +1207,43 @@ impl Estimator {
             cost: 0.0,
             set: 0,
             set_cost: 0.0,
+            fit_scale: sig.fit_scale,
         };
         self.score(cam, extent, &mut r);
         r
+    }
+
+    /// A reading with each drawn limb chain replaced by the library chain configuration whose
+    /// middle and end joints project nearest the drawn ones (in its torso frame, with its bone
+    /// lengths).
+    fn library_chains(&self, cam: &Camera, r: &Reading) -> JointPositions {
+        let chains = [
+            (Part::UpperArmL, Part::ForearmL),
+            (Part::UpperArmR, Part::ForearmR),
+            (Part::ThighL, Part::ShinL),
+            (Part::ThighR, Part::ShinR),
+        ];
+        let mut out = r.joints;
+        for (c, (upper, lower)) in chains.into_iter().enumerate() {
+            let Some(u) = r.matched[part_index(upper)] else {
+                continue;
+            };
+            let l = r.matched[part_index(lower)];
+            let best = self.prior.best_library_chain(&r.joints, c, |m, e| {
+                let mut k = (cam.project(m) - u.dist).norm_squared();
+                if let Some(l) = l {
+                    k += (cam.project(e) - l.dist).norm_squared();
+                }
+                k
+            });
+            if let Some((m, e)) = best {
+                let (_, mid) = upper.joints();
+                let (_, end) = lower.joints();
+                out.set(mid, m);
+                out.set(end, e);
+            }
+        }
+        out
     }
 
     /// Turns each limb chain of a reading to the near/far reading of its drawn parts (both
@@ -1240,6 +1298,8 @@ impl Estimator {
             end: self.config.end_sigma * (1.0 + w * (self.config.noisy_end - 1.0)),
             limb_sd: self.config.limb_rotation_sd * (1.0 + w * (self.config.noisy_limb - 1.0)),
             snap: w < 0.5,
+            fit_scale: (1.0 + (noise / self.config.fit_sigma).powi(2)).sqrt(),
+            noisy: w >= 0.5,
         }
     }
 
@@ -1266,7 +1326,7 @@ impl Estimator {
         } else {
             f64::INFINITY
         };
-        let sigma = self.config.fit_sigma * extent;
+        let sigma = self.config.fit_sigma * extent * r.fit_scale;
         let fit = if n > 0 {
             sq / n as f64 / (sigma * sigma)
         } else {

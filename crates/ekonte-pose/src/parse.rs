@@ -419,12 +419,16 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                 let base = head_cost + upright;
                 let taken_mask = mask(&taken);
                 let arm_pairs = pairs(&arm_chains, 0);
+                let leg_pairs = pairs(&leg_chains, 0);
                 for (arms, arm_cost, arm_mask) in &arm_pairs {
                     let full = out.len() >= max * 4;
                     if full && out.last().is_some_and(|w| w.cost <= base + arm_cost) {
                         break;
                     }
-                    for (legs, leg_cost, leg_mask) in pairs(&leg_chains, *arm_mask) {
+                    for (legs, leg_cost, leg_mask) in &leg_pairs {
+                        if leg_mask & arm_mask != 0 {
+                            continue;
+                        }
                         let used = taken_mask | arm_mask | leg_mask;
                         let unexplained = long_lines & !used;
                         let cost = base
@@ -442,13 +446,13 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                         for c in arms {
                             key.extend(uses(c).map(|i| (i, 2)));
                         }
-                        for c in &legs {
+                        for c in legs {
                             key.extend(uses(c).map(|i| (i, 3)));
                         }
                         key.sort_unstable();
                         let mut junction_gaps: Vec<f64> = arms
                             .iter()
-                            .chain(&legs)
+                            .chain(legs)
                             .filter_map(|c| c.link)
                             // Pieces of one stroke meet exactly: no evidence either way.
                             .filter(|&g| g > 1e-6)
@@ -464,7 +468,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                             torso: (pelvis, neck),
                             head,
                             arms: arms.clone(),
-                            legs,
+                            legs: legs.clone(),
                             unexplained: unexplained.count_ones() as usize,
                             cost,
                             key,

@@ -191,7 +191,8 @@ pub struct PosePrior {
     /// Indexed poses, canonical frame (pelvis at 0, facing +Z), with their own bone lengths.
     pub poses: Vec<JointPositions>,
     pub views: Vec<View>,
-    /// Arm and leg chain configurations of the library's frames ([`chain_point`]), both sides.
+    /// Arm and leg chain configurations of the library's frames ([`chain_point`]), both sides,
+    /// sorted by their first number.
     pub arm_chains: Vec<ChainPoint>,
     pub leg_chains: Vec<ChainPoint>,
 }
@@ -286,7 +287,10 @@ impl PosePrior {
                 .flat_map(|p| cs.map(|c| chain_point(p, c)))
                 .flatten()
                 .collect();
-            farthest_chains(&pts, MAX_CHAIN_POINTS)
+            let mut kept = farthest_chains(&pts, MAX_CHAIN_POINTS);
+            // Sorted by the first number, for the bounded scan of `chain_distance`.
+            kept.sort_by(|a, b| a[0].total_cmp(&b[0]));
+            kept
         };
         let arm_chains = chains_of([0, 1]);
         let leg_chains = chains_of([2, 3]);
@@ -479,17 +483,64 @@ impl PosePrior {
         } else {
             &self.leg_chains
         };
-        // The upper bone's three numbers first: most configurations are out by then.
+        // The set is sorted by its first number: scan outward from where the query falls and
+        // stop each way once that number alone is farther off than the best so far (exact).
+        let start = set.partition_point(|x| x[0] < q[0]);
         let mut best = f32::INFINITY;
-        for x in set {
+        let visit = |x: &ChainPoint, best: &mut f32| {
             let up = (x[0] - q[0]).powi(2) + (x[1] - q[1]).powi(2) + (x[2] - q[2]).powi(2);
-            if up >= best {
-                continue;
+            if up < *best {
+                let d = up + (x[3] - q[3]).powi(2) + (x[4] - q[4]).powi(2) + (x[5] - q[5]).powi(2);
+                *best = best.min(d);
             }
-            let d = up + (x[3] - q[3]).powi(2) + (x[4] - q[4]).powi(2) + (x[5] - q[5]).powi(2);
-            best = best.min(d);
+        };
+        for x in &set[start..] {
+            if (x[0] - q[0]).powi(2) >= best {
+                break;
+            }
+            visit(x, &mut best);
+        }
+        for x in set[..start].iter().rev() {
+            if (x[0] - q[0]).powi(2) >= best {
+                break;
+            }
+            visit(x, &mut best);
         }
         best.is_finite().then(|| f64::from(best).sqrt())
+    }
+
+    /// The library chain configuration that, hung from chain `c`'s root joint of `p` in `p`'s
+    /// torso frame with `p`'s bone lengths, minimises `cost(elbow or knee, wrist or ankle)`; its
+    /// middle and end joint positions. `None` when the chain is degenerate.
+    pub fn best_library_chain(
+        &self,
+        p: &JointPositions,
+        c: usize,
+        cost: impl Fn(&Vector3<f64>, &Vector3<f64>) -> f64,
+    ) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let (root, mid, end, side) = CHAINS[c];
+        let f = torso_frame(p, c < 2)?;
+        let r = p.get(root);
+        let l1 = (p.get(mid) - r).norm();
+        let l2 = (p.get(end) - p.get(mid)).norm();
+        let set = if c < 2 {
+            &self.arm_chains
+        } else {
+            &self.leg_chains
+        };
+        let world = |x: f32, y: f32, z: f32| {
+            f[0] * (side * f64::from(x)) + f[1] * f64::from(y) + f[2] * f64::from(z)
+        };
+        let mut best: Option<(f64, Vector3<f64>, Vector3<f64>)> = None;
+        for q in set {
+            let m = r + world(q[0], q[1], q[2]) * l1;
+            let e = m + world(q[3], q[4], q[5]) * l2;
+            let k = cost(&m, &e);
+            if best.as_ref().is_none_or(|b| k < b.0) {
+                best = Some((k, m, e));
+            }
+        }
+        best.map(|(_, m, e)| (m, e))
     }
 
     /// Root-mean-square joint distance (metres) from a pose, in any frame, to its nearest library
