@@ -23,6 +23,79 @@ const GRID_HALF: f64 = 2.4;
 /// At most this many library poses are indexed.
 pub const MAX_INDEXED_POSES: usize = 800;
 
+/// At most this many limb-chain configurations are kept per kind (arms, legs).
+pub const MAX_CHAIN_POINTS: usize = 3000;
+
+/// The limb chains: (root, middle, end joint, side), left first; a right chain is mirrored onto the
+/// left (x negated in its torso frame) so both sides share one set.
+pub const CHAINS: [(Joint, Joint, Joint, f64); 4] = [
+    (Joint::ShoulderL, Joint::ElbowL, Joint::WristL, 1.0),
+    (Joint::ShoulderR, Joint::ElbowR, Joint::WristR, -1.0),
+    (Joint::HipL, Joint::KneeL, Joint::AnkleL, 1.0),
+    (Joint::HipR, Joint::KneeR, Joint::AnkleR, -1.0),
+];
+
+/// A limb chain's configuration: its upper and lower bone directions in its torso frame.
+pub type ChainPoint = [f32; 6];
+
+/// The torso frame a chain hangs from, as rows: x the body's own left (along the shoulders for
+/// arms, the hips for legs, made perpendicular to y), y pelvis → neck, z = x × y forward.
+fn torso_frame(p: &JointPositions, arms: bool) -> Option<[Vector3<f64>; 3]> {
+    let y = p.get(Joint::Neck) - p.get(Joint::Pelvis);
+    let y = y.try_normalize(1e-9)?;
+    let lat = if arms {
+        p.get(Joint::ShoulderL) - p.get(Joint::ShoulderR)
+    } else {
+        p.get(Joint::HipL) - p.get(Joint::HipR)
+    };
+    let x = (lat - y * lat.dot(&y)).try_normalize(1e-9)?;
+    Some([x, y, x.cross(&y)])
+}
+
+/// The configuration of chain `c` (an index into [`CHAINS`]) of a pose, in any frame.
+pub fn chain_point(p: &JointPositions, c: usize) -> Option<ChainPoint> {
+    let (root, mid, end, side) = CHAINS[c];
+    let f = torso_frame(p, c < 2)?;
+    let u = (p.get(mid) - p.get(root)).try_normalize(1e-9)?;
+    let l = (p.get(end) - p.get(mid)).try_normalize(1e-9)?;
+    let local = |v: Vector3<f64>| [side * f[0].dot(&v), f[1].dot(&v), f[2].dot(&v)];
+    let (u, l) = (local(u), local(l));
+    Some([
+        u[0] as f32,
+        u[1] as f32,
+        u[2] as f32,
+        l[0] as f32,
+        l[1] as f32,
+        l[2] as f32,
+    ])
+}
+
+fn chain_sq(a: &ChainPoint, b: &ChainPoint) -> f32 {
+    a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+}
+
+/// Greedy farthest-point subset of chain configurations.
+fn farthest_chains(all: &[ChainPoint], max: usize) -> Vec<ChainPoint> {
+    if all.len() <= max {
+        return all.to_vec();
+    }
+    let mut chosen = vec![all[0]];
+    let mut dist: Vec<f32> = all.iter().map(|p| chain_sq(p, &all[0])).collect();
+    while chosen.len() < max {
+        let (best, _) =
+            dist.iter().enumerate().fold(
+                (0, -1.0f32),
+                |acc, (i, &d)| if d > acc.1 { (i, d) } else { acc },
+            );
+        let pick = all[best];
+        chosen.push(pick);
+        for (d, p) in dist.iter_mut().zip(all) {
+            *d = d.min(chain_sq(p, &pick));
+        }
+    }
+    chosen
+}
+
 /// Why a prior could not be built.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PriorError {
@@ -118,6 +191,10 @@ pub struct PosePrior {
     /// Indexed poses, canonical frame (pelvis at 0, facing +Z), with their own bone lengths.
     pub poses: Vec<JointPositions>,
     pub views: Vec<View>,
+    /// Arm and leg chain configurations of the library's frames ([`chain_point`]), both sides,
+    /// sorted by their first number.
+    pub arm_chains: Vec<ChainPoint>,
+    pub leg_chains: Vec<ChainPoint>,
 }
 
 /// The yaw that turns a pose so its lateral axis (own left) points along +X.
@@ -204,6 +281,19 @@ impl PosePrior {
         // Thin long captures first, then keep a spread-out subset.
         let stride = frames.len().div_ceil(20_000).max(1);
         let all: Vec<JointPositions> = frames.iter().step_by(stride).map(canonical).collect();
+        let chains_of = |cs: [usize; 2]| {
+            let pts: Vec<ChainPoint> = all
+                .iter()
+                .flat_map(|p| cs.map(|c| chain_point(p, c)))
+                .flatten()
+                .collect();
+            let mut kept = farthest_chains(&pts, MAX_CHAIN_POINTS);
+            // Sorted by the first number, for the bounded scan of `chain_distance`.
+            kept.sort_by(|a, b| a[0].total_cmp(&b[0]));
+            kept
+        };
+        let arm_chains = chains_of([0, 1]);
+        let leg_chains = chains_of([2, 3]);
         let poses = farthest_point_subset(&all, MAX_INDEXED_POSES);
         let mut views = Vec::with_capacity(poses.len() * YAW_STEPS);
         for (pi, p) in poses.iter().enumerate() {
@@ -226,6 +316,8 @@ impl PosePrior {
             bone_lengths,
             poses,
             views,
+            arm_chains,
+            leg_chains,
         })
     }
 
@@ -296,15 +388,33 @@ impl PosePrior {
         steps: usize,
         k: usize,
     ) -> Vec<(usize, f64, f64, Vector2<f64>, f64)> {
+        self.nearest_by_joints_among(observed, yaw, spread, steps, k, self.poses.len())
+    }
+
+    /// [`PosePrior::nearest_by_joints`] among the first `poses` indexed poses only (the first ones
+    /// of the farthest-point subset are the most spread out: a cheap, coarse look-up).
+    pub fn nearest_by_joints_among(
+        &self,
+        observed: &[(Joint, Vector2<f64>)],
+        yaw: f64,
+        spread: f64,
+        steps: usize,
+        k: usize,
+        poses: usize,
+    ) -> Vec<(usize, f64, f64, Vector2<f64>, f64)> {
         if observed.len() < 3 {
             return Vec::new();
         }
         let n = observed.len() as f64;
         let qc = observed.iter().map(|(_, q)| q).sum::<Vector2<f64>>() / n;
         let qq: f64 = observed.iter().map(|(_, q)| (q - qc).norm_squared()).sum();
+        // A spread of a half turn or more covers the whole circle: steps around it, none twice.
+        let full = spread >= std::f64::consts::PI;
         let yaws: Vec<f64> = (0..steps.max(1))
             .map(|i| {
-                if steps <= 1 {
+                if full {
+                    yaw + std::f64::consts::TAU * i as f64 / steps.max(1) as f64
+                } else if steps <= 1 {
                     yaw
                 } else {
                     yaw - spread + 2.0 * spread * i as f64 / (steps - 1) as f64
@@ -312,8 +422,12 @@ impl PosePrior {
             })
             .collect();
         let trig: Vec<(f64, f64)> = yaws.iter().map(|y| (y.cos(), y.sin())).collect();
-        let mut out: Vec<(usize, f64, f64, Vector2<f64>, f64)> = Vec::new();
-        for (pi, pose) in self.poses.iter().enumerate() {
+        if k == 0 {
+            return Vec::new();
+        }
+        // The k best so far, best first (k is small: a sorted insert beats collecting them all).
+        let mut out: Vec<(usize, f64, f64, Vector2<f64>, f64)> = Vec::with_capacity(k + 1);
+        for (pi, pose) in self.poses.iter().enumerate().take(poses) {
             // Turned by a yaw, a joint's image is (x c + z s, y). The best scale and the residual
             // need only these sums over the observed joints (centred), so each yaw costs O(1).
             let (mut mx, mut my, mut mz) = (0.0, 0.0, 0.0);
@@ -344,20 +458,89 @@ impl PosePrior {
                 if pp <= 1e-12 || pq <= 0.0 {
                     continue;
                 }
-                let scale = pq / pp;
                 let resid = (qq - pq * pq / pp).max(0.0);
+                if out.len() == k && out.last().is_some_and(|w| w.4 <= resid) {
+                    continue;
+                }
+                let scale = pq / pp;
                 let pc = Vector2::new(c * mx + s * mz, my);
-                out.push((pi, yaws[yi], scale, qc - pc * scale, resid));
+                let at = out.partition_point(|o| o.4 <= resid);
+                out.insert(at, (pi, yaws[yi], scale, qc - pc * scale, resid));
+                out.truncate(k);
             }
         }
-        let k = k.min(out.len());
-        if k == 0 {
-            return Vec::new();
-        }
-        out.select_nth_unstable_by(k - 1, |a, b| a.4.total_cmp(&b.4));
-        out.truncate(k);
-        out.sort_by(|a, b| a.4.total_cmp(&b.4));
         out
+    }
+
+    /// How far (Euclidean, in [`chain_point`]'s six numbers) chain `c` of a pose is from the
+    /// nearest chain configuration of the library: the part-wise likelihood of a limb's reading,
+    /// which holds across performers and styles where whole poses do not. `None` when the chain is
+    /// degenerate.
+    pub fn chain_distance(&self, p: &JointPositions, c: usize) -> Option<f64> {
+        let q = chain_point(p, c)?;
+        let set = if c < 2 {
+            &self.arm_chains
+        } else {
+            &self.leg_chains
+        };
+        // The set is sorted by its first number: scan outward from where the query falls and
+        // stop each way once that number alone is farther off than the best so far (exact).
+        let start = set.partition_point(|x| x[0] < q[0]);
+        let mut best = f32::INFINITY;
+        let visit = |x: &ChainPoint, best: &mut f32| {
+            let up = (x[0] - q[0]).powi(2) + (x[1] - q[1]).powi(2) + (x[2] - q[2]).powi(2);
+            if up < *best {
+                let d = up + (x[3] - q[3]).powi(2) + (x[4] - q[4]).powi(2) + (x[5] - q[5]).powi(2);
+                *best = best.min(d);
+            }
+        };
+        for x in &set[start..] {
+            if (x[0] - q[0]).powi(2) >= best {
+                break;
+            }
+            visit(x, &mut best);
+        }
+        for x in set[..start].iter().rev() {
+            if (x[0] - q[0]).powi(2) >= best {
+                break;
+            }
+            visit(x, &mut best);
+        }
+        best.is_finite().then(|| f64::from(best).sqrt())
+    }
+
+    /// The library chain configuration that, hung from chain `c`'s root joint of `p` in `p`'s
+    /// torso frame with `p`'s bone lengths, minimises `cost(elbow or knee, wrist or ankle)`; its
+    /// middle and end joint positions. `None` when the chain is degenerate.
+    pub fn best_library_chain(
+        &self,
+        p: &JointPositions,
+        c: usize,
+        cost: impl Fn(&Vector3<f64>, &Vector3<f64>) -> f64,
+    ) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let (root, mid, end, side) = CHAINS[c];
+        let f = torso_frame(p, c < 2)?;
+        let r = p.get(root);
+        let l1 = (p.get(mid) - r).norm();
+        let l2 = (p.get(end) - p.get(mid)).norm();
+        let set = if c < 2 {
+            &self.arm_chains
+        } else {
+            &self.leg_chains
+        };
+        let world = |x: f32, y: f32, z: f32| {
+            f[0] * (side * f64::from(x)) + f[1] * f64::from(y) + f[2] * f64::from(z)
+        };
+        let mut best: Option<(f64, Vector3<f64>, Vector3<f64>)> = None;
+        for q in set {
+            let m = r + world(q[0], q[1], q[2]) * l1;
+            let e = m + world(q[3], q[4], q[5]) * l2;
+            let k = cost(&m, &e);
+            if best.as_ref().is_none_or(|b| k < b.0) {
+                best = Some((k, m, e));
+            }
+        }
+        best.map(|(_, m, e)| (m, e))
     }
 
     /// Root-mean-square joint distance (metres) from a pose, in any frame, to its nearest library
@@ -451,6 +634,42 @@ mod tests {
             *x += Vector3::new(1.0, 2.0, -3.0);
         }
         assert!(prior.distance_to_library(&moved) < 1e-9);
+    }
+
+    #[test]
+    fn chain_configurations_are_read_in_the_torso_frame_and_found_in_the_library() {
+        let rest = Skeleton::standard().rest_positions();
+        // Known answer: the rest pose (a T-pose) holds both arms straight out to its sides —
+        // along +x for the left, and for the right once mirrored — and stands on straight legs.
+        for c in 0..4 {
+            let q = chain_point(&rest, c).expect("a chain");
+            let (up, low) = ([q[0], q[1], q[2]], [q[3], q[4], q[5]]);
+            if c < 2 {
+                assert!(up[0] > 0.95 && low[0] > 0.95, "arm {c}: {q:?}");
+            } else {
+                assert!(up[1] < -0.95 && low[1] < -0.95, "leg {c}: {q:?}");
+            }
+        }
+        // Left and right are mirrored onto one set: a symmetric pose's chains coincide.
+        let l = chain_point(&rest, 0).expect("left arm");
+        let r = chain_point(&rest, 1).expect("right arm");
+        assert!(chain_sq(&l, &r) < 1e-9);
+        // A library pose's chains are in the library, whatever its yaw and place; a limb
+        // pointing backwards over the shoulder is far from every hanging or reaching arm.
+        let poses = synthetic::poses(200, 3);
+        let prior = PosePrior::from_joint_positions(&poses).expect("prior");
+        let mut moved = turned(&poses[7], 2.3);
+        for x in moved.0.iter_mut() {
+            *x += Vector3::new(0.5, 0.1, -4.0);
+        }
+        for c in 0..4 {
+            assert!(prior.chain_distance(&moved, c).expect("a chain") < 1e-5);
+        }
+        let mut odd = rest;
+        let sh = odd.get(Joint::ShoulderL);
+        odd.set(Joint::ElbowL, sh + Vector3::new(0.0, 0.2, -0.2));
+        odd.set(Joint::WristL, sh + Vector3::new(0.0, 0.4, -0.4));
+        assert!(prior.chain_distance(&odd, 0).expect("a chain") > 0.3);
     }
 
     #[test]
