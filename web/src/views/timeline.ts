@@ -2,7 +2,8 @@
 // within the panel; a longer bar at the same motion plays slower). Drag the bar to move it, its
 // ends to resize it; edits go through the live socket as clip operations.
 
-import { h, clear } from "../dom";
+import { api, describe } from "../api";
+import { h, clear, toast } from "../dom";
 import type { Clip } from "../model";
 import type { BoardContext } from "./board";
 
@@ -15,14 +16,62 @@ export function dragBar(start: number, end: number, part: "start" | "end" | "bod
   return [s, s + width];
 }
 
+/** A stored variation model: several performances of one action, aligned (REST `/motion/variations`). */
+interface Variation {
+  id: string;
+  name: string;
+  motion_ref: string;
+}
+
 export class Timeline {
   readonly element: HTMLElement;
+  /** The project's variation models, loaded once per editor (none when the server has none). */
+  private variations: Variation[] = [];
 
   constructor(
     private ctx: BoardContext,
     private panelId: string,
   ) {
     this.element = h("div", { class: "timeline", "data-testid": "timeline" });
+    void api<{ items: Variation[] }>("GET", `/projects/${ctx.project.id}/motion/variations?limit=200`)
+      .then((page) => {
+        this.variations = page.items ?? [];
+        this.refresh();
+      })
+      .catch(() => undefined);
+  }
+
+  /** Motion and variation of a bar go over REST (the live clip operations carry timing only). */
+  private async setMotion(clip: Clip, motionRef: string | null, amount: number, seed: number | null) {
+    try {
+      await api("PUT", `/clips/${clip.id}`, {
+        character_id: clip.character_id,
+        start_frame: clip.start_frame,
+        end_frame: clip.end_frame,
+        speed: clip.speed,
+        motion_ref: motionRef,
+        variation_amount: amount,
+        variation_seed: seed,
+      });
+    } catch (e) {
+      toast(describe(e), "error");
+    }
+  }
+
+  private variationControls(clip: Clip): HTMLElement | null {
+    if (!this.variations.length && !clip.motion_ref) return null;
+    const select = h("select", { "aria-label": "Motion for this bar", title: "The motion: chosen by ekonte, or sampled from a variation model" },
+      h("option", { value: "" }, "auto motion"),
+      ...this.variations.map((v) => h("option", { value: v.motion_ref, selected: v.motion_ref === clip.motion_ref }, `variation: ${v.name}`)));
+    const amount = h("input", { type: "range", min: "0", max: "2", step: "0.1", value: clip.variation_amount, "aria-label": "Variation amount", title: `Variation amount ${clip.variation_amount}` });
+    const seed = h("input", { type: "number", min: "0", step: "1", value: clip.variation_seed ?? 0, class: "seed", "aria-label": "Variation seed", title: "Seed: another number, another performance" });
+    const save = () => void this.setMotion(clip, select.value || null, Number(amount.value), select.value ? Math.max(0, Math.round(Number(seed.value))) : null);
+    select.addEventListener("change", save);
+    amount.addEventListener("change", save);
+    seed.addEventListener("change", save);
+    const on = !!select.value;
+    amount.disabled = seed.disabled = !on;
+    return h("span", { class: "variation" }, select, amount, seed);
   }
 
   refresh(): void {
@@ -49,7 +98,10 @@ export class Timeline {
             const v = Number(speed.value);
             if (v > 0) void this.ctx.send({ kind: "clip.update", id: clip.id, character_id: clip.character_id, start_frame: clip.start_frame, end_frame: clip.end_frame, speed: v });
           });
-          row.append(speed, h("button", { class: "icon danger", title: "Remove the timeline bar", "aria-label": `Remove ${c.name}'s bar`, onclick: () => void this.ctx.send({ kind: "clip.delete", id: clip.id }) }, "×"));
+          row.append(speed);
+          const v = this.variationControls(clip);
+          if (v) row.append(v);
+          row.append(h("button", { class: "icon danger", title: "Remove the timeline bar", "aria-label": `Remove ${c.name}'s bar`, onclick: () => void this.ctx.send({ kind: "clip.delete", id: clip.id }) }, "×"));
         }
       } else if (this.ctx.canEdit) {
         track.append(h("button", { class: "link", onclick: () => void this.ctx.send({ kind: "clip.create", panel_id: this.panelId, character_id: c.id, start_frame: 0, end_frame: length }) }, "+ timing"));
