@@ -9,7 +9,11 @@
 //! indexed by a coarse distance field of its normalised drawing (centroid at 0, RMS radius 1): the
 //! drawing's own distance field finds the poses whose projection best fits it, over yaw and scale,
 //! without knowing which stroke is which part (the "rough pose from stored examples" of JP4812063).
-//! The same subset scores a pose's likelihood: the mean joint distance to its nearest library pose.
+//! A larger farthest-point subset, which begins with the indexed one, scores a pose's likelihood:
+//! the joint distance to its nearest library pose. Limb chains are scored part-wise: every
+//! frame's upper and lower bone directions of each arm and leg in its torso frame (the right side
+//! mirrored onto the left) form a second, farthest-point-thinned set, and a chain's likelihood is
+//! its distance to the nearest of them ([`PosePrior::chain_distance`]).
 
 use ekonte_motion::{Joint, JointPositions, JOINT_COUNT};
 use nalgebra::{Rotation3, Vector2, Vector3};
@@ -23,6 +27,8 @@ const GRID_HALF: f64 = 2.4;
 /// At most this many library poses are indexed.
 pub const MAX_INDEXED_POSES: usize = 800;
 
+/// At most this many library poses score a reading's likelihood.
+pub const MAX_LIBRARY_POSES: usize = 3000;
 /// At most this many limb-chain configurations are kept per kind (arms, legs).
 pub const MAX_CHAIN_POINTS: usize = 3000;
 
@@ -191,6 +197,9 @@ pub struct PosePrior {
     /// Indexed poses, canonical frame (pelvis at 0, facing +Z), with their own bone lengths.
     pub poses: Vec<JointPositions>,
     pub views: Vec<View>,
+    /// The poses a reading's likelihood is scored against ([`PosePrior::distance_to_library`]):
+    /// a larger farthest-point subset than the index, which it starts with.
+    pub library: Vec<JointPositions>,
     /// Arm and leg chain configurations of the library's frames ([`chain_point`]), both sides,
     /// sorted by their first number.
     pub arm_chains: Vec<ChainPoint>,
@@ -294,7 +303,10 @@ impl PosePrior {
         };
         let arm_chains = chains_of([0, 1]);
         let leg_chains = chains_of([2, 3]);
-        let poses = farthest_point_subset(&all, MAX_INDEXED_POSES);
+        // Greedy farthest-point picks come in order: the first indexed poses of the larger
+        // likelihood set are the index itself.
+        let library = farthest_point_subset(&all, MAX_LIBRARY_POSES.max(MAX_INDEXED_POSES));
+        let poses: Vec<JointPositions> = library.iter().take(MAX_INDEXED_POSES).copied().collect();
         let mut views = Vec::with_capacity(poses.len() * YAW_STEPS);
         for (pi, p) in poses.iter().enumerate() {
             for k in 0..YAW_STEPS {
@@ -318,6 +330,7 @@ impl PosePrior {
             views,
             arm_chains,
             leg_chains,
+            library,
         })
     }
 
@@ -550,7 +563,7 @@ impl PosePrior {
         const ORDER: [usize; JOINT_COUNT] = [5, 8, 11, 14, 4, 7, 10, 13, 2, 1, 3, 6, 9, 12, 0];
         let c = canonical(p);
         let mut best = f64::INFINITY;
-        for q in &self.poses {
+        for q in &self.library {
             // Stop summing once this pose cannot beat the best so far.
             let mut sum = 0.0;
             for &k in &ORDER {
