@@ -289,8 +289,9 @@ fn unlabelled_figures_are_parsed_into_their_parts_and_the_mirror_reading_is_kept
     // known camera. Parts assigned: some returned reading redraws every joint of the truth, with
     // the truth's own labels (its left is the drawing's left), within 3 % of the figure's height,
     // in at least 7 of 8 cases. Mirror kept: a stick figure and its mirror seen from behind
-    // (depths reflected, left and right swapped) draw alike, so the first alternative is nearer
-    // the best reading's mirror than the best reading is (mean joint distance), every time.
+    // (depths reflected, left and right swapped) draw alike, so the first alternative is less
+    // than half as far from the best reading's mirror as the best reading is (mean joint
+    // distance), every time the best reading is not nearly its own mirror.
     let est = estimator();
     let cam = camera();
     let mut rng = ChaCha8Rng::seed_from_u64(11);
@@ -311,8 +312,9 @@ fn unlabelled_figures_are_parsed_into_their_parts_and_the_mirror_reading_is_kept
         let first = e.alternatives.first().expect("an alternative");
         let mirror = mirror_of(&e.joints).root_relative();
         let to_mirror = |j: &JointPositions| j.root_relative().mean_distance(&mirror);
+        // (A figure seen from the side that is nearly its own mirror has no mirror doubt.)
         assert!(
-            to_mirror(&first.joints) < 0.5 * to_mirror(&e.joints),
+            to_mirror(&first.joints) < 0.5 * to_mirror(&e.joints) || to_mirror(&e.joints) < 0.1,
             "case {i}: first alternative {:.3} m from the mirror, best {:.3} m",
             to_mirror(&first.joints),
             to_mirror(&e.joints)
