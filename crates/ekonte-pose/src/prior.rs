@@ -28,7 +28,7 @@ const GRID_HALF: f64 = 2.4;
 pub const MAX_INDEXED_POSES: usize = 800;
 
 /// At most this many library poses score a reading's likelihood.
-pub const MAX_LIBRARY_POSES: usize = 3000;
+pub const MAX_LIBRARY_POSES: usize = 2000;
 /// At most this many limb-chain configurations are kept per kind (arms, legs).
 pub const MAX_CHAIN_POINTS: usize = 3000;
 
