@@ -1,7 +1,8 @@
 //! In-betweening benchmark: leave-one-out over the shared capture (`../shared/data/motion`).
 //!
 //! Every clip is retargeted to the canonical body and resampled to 30 fps. For each test clip the
-//! library is every *other* clip (the test clip is excluded from the search). Two protocols:
+//! library is every *other* clip and its left–right mirror (`MotionIndex::build_mirrored`; the test
+//! clip and its mirror are both excluded from the search). Two protocols:
 //! - (a) LaFAN1 (Harvey et al. 2020, §6.1): 10 context frames, a transition of 5, 15, 30 or 45
 //!   frames, one target frame; windows every `STRIDE` frames.
 //! - (b) storyboard keys: one key pose every 1 s or every 2 s over `STORY_SECONDS` s, no context.
@@ -18,7 +19,7 @@
 //!
 //! The same windows are scored for ours (library), Interp and Zero-Velocity, and for the ground
 //! truth's own foot skate. A last row times the generation of 10 s of motion (keys every 1 s) from a
-//! library of at least one hour (the capture mirrored and repeated).
+//! library of at least one hour (the capture repeated and indexed with its mirrors).
 //!
 //! Run: `cargo bench -p ekonte-motion --bench inbetween` (env `INBETWEEN_MAX_CLIPS=N` for a quick run).
 
@@ -27,7 +28,7 @@ use ekonte_motion::inbetween::{
     generate, heading, resample, Key, Keys, Method, MotionIndex, Request, Settings, SourceClip,
     INDEX_FPS,
 };
-use ekonte_motion::{Clip, Joint, JointPositions, Pose, Skeleton, JOINT_COUNT};
+use ekonte_motion::{Clip, Joint, JointPositions, Pose, JOINT_COUNT};
 use nalgebra::{UnitQuaternion, Vector3};
 use std::time::Instant;
 
@@ -132,37 +133,6 @@ fn stats_of(windows: &[Scored]) -> ([f64; 45], [f64; 45]) {
     (mean, std)
 }
 
-fn mirror(clip: &Clip, name: &str) -> Clip {
-    let m = |v: Vector3<f64>| Vector3::new(-v.x, v.y, v.z);
-    let mq = |q: &UnitQuaternion<f64>| {
-        let c = q.quaternion();
-        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(c.w, c.i, -c.j, -c.k))
-    };
-    let mut offsets = clip.skeleton.offsets;
-    for j in Joint::ALL {
-        offsets[j.index()] = m(clip.skeleton.offsets[j.mirror().index()]);
-    }
-    let poses = clip
-        .poses
-        .iter()
-        .map(|p| {
-            let mut o = *p;
-            o.root = m(p.root);
-            for j in Joint::ALL {
-                o.rotations[j.index()] = mq(&p.rotations[j.mirror().index()]);
-            }
-            o
-        })
-        .collect();
-    Clip {
-        name: name.to_string(),
-        label: clip.label.clone(),
-        fps: clip.fps,
-        skeleton: Skeleton { offsets },
-        poses,
-    }
-}
-
 fn sources(clips: &[Clip]) -> Vec<SourceClip<'_>> {
     clips
         .iter()
@@ -207,7 +177,8 @@ fn main() {
         t_load.elapsed().as_secs_f64()
     );
     let t_index = Instant::now();
-    let index = MotionIndex::build(&sources(&clips));
+    // Every clip and its mirror; a test clip leaves out both.
+    let index = MotionIndex::build_mirrored(&sources(&clips));
     println!(
         "index of {} frames built in {:.2} s",
         index.frames(),
@@ -251,8 +222,7 @@ fn main() {
         let mut fallbacks = 0;
         for &c in &test_clips {
             let clip = &clips[c];
-            let id = index.clip_id(&clip.name);
-            let exclude: Vec<usize> = id.into_iter().collect();
+            let exclude = index.clip_ids(&clip.name);
             let pos = clip.positions();
             let floor = floor_of(&pos);
             let need = CONTEXT + n + 1;
@@ -392,7 +362,7 @@ fn main() {
         let (mut fallbacks, mut gap_count) = (0, 0);
         for &c in &test_clips {
             let clip = &clips[c];
-            let exclude: Vec<usize> = index.clip_id(&clip.name).into_iter().collect();
+            let exclude = index.clip_ids(&clip.name);
             let pos = clip.positions();
             let floor = floor_of(&pos);
             let mut start = 0;
@@ -495,27 +465,22 @@ fn main() {
         );
     }
 
-    // Timing with a library of at least an hour.
+    // Timing with an index of at least an hour: the capture repeated, then indexed with its mirrors.
     let mut big: Vec<Clip> = Vec::new();
     let mut frames = 0usize;
     let mut copy = 0;
-    while frames < 3600 * 30 {
+    while 2 * frames < 3600 * 30 {
         for c in &clips {
-            let m = if copy % 2 == 0 {
-                c.clone()
-            } else {
-                mirror(c, &c.name)
-            };
-            frames += m.poses.len();
+            frames += c.poses.len();
             big.push(Clip {
                 name: format!("{}#{copy}", c.name),
-                ..m
+                ..c.clone()
             });
         }
         copy += 1;
     }
     let t_big = Instant::now();
-    let big_index = MotionIndex::build(&sources(&big));
+    let big_index = MotionIndex::build_mirrored(&sources(&big));
     let build = t_big.elapsed().as_secs_f64();
     let probe = clips
         .iter()
@@ -551,7 +516,7 @@ fn main() {
     }
     times.sort_by(f64::total_cmp);
     println!(
-        "\ntiming: 10 s of motion (11 keys, 1 per s) from a library of {} frames ({:.1} h, {} clips): median {:.1} ms, best {:.1} ms (index built once in {:.1} s)",
+        "\ntiming: 10 s of motion (11 keys, 1 per s) from an index of {} frames ({:.1} h: {} clips and their mirrors): median {:.1} ms, best {:.1} ms (index built once in {:.1} s)",
         big_index.frames(),
         big_index.frames() as f64 / 30.0 / 3600.0,
         big.len(),
