@@ -48,8 +48,10 @@ pub struct VariationSpec {
     pub amount: f64,
 }
 
-/// Mean motion and spread of several performances.
-#[derive(Clone, Debug)]
+/// Mean motion and spread of several performances. Serialises (for storage) as
+/// [`VariationData`], whose vectors are checked for length when read back.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(into = "VariationData", try_from = "VariationData")]
 pub struct VariationModel {
     pub fps: f64,
     /// Label of the first performance (what the action is).
@@ -64,6 +66,80 @@ pub struct VariationModel {
     pub sigmas: Vec<f64>,
     /// Which performance was the time reference.
     pub medoid: usize,
+}
+
+/// The stored form of a [`VariationModel`]: the same fields with pose vectors as plain lists.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct VariationData {
+    pub fps: f64,
+    pub label: Label,
+    pub reference: Clip,
+    pub mean: Vec<Vec<f64>>,
+    pub modes: Vec<Vec<Vec<f64>>>,
+    pub sigmas: Vec<f64>,
+    pub medoid: usize,
+}
+
+impl From<VariationModel> for VariationData {
+    fn from(m: VariationModel) -> Self {
+        VariationData {
+            fps: m.fps,
+            label: m.label,
+            reference: m.reference,
+            mean: m.mean.iter().map(|x| x.to_vec()).collect(),
+            modes: m
+                .modes
+                .iter()
+                .map(|mode| mode.iter().map(|x| x.to_vec()).collect())
+                .collect(),
+            sigmas: m.sigmas,
+            medoid: m.medoid,
+        }
+    }
+}
+
+impl TryFrom<VariationData> for VariationModel {
+    type Error = String;
+    fn try_from(d: VariationData) -> Result<Self, String> {
+        let vector = |v: &Vec<f64>| -> Result<PoseVector, String> {
+            let x: PoseVector = v
+                .as_slice()
+                .try_into()
+                .map_err(|_| format!("a pose vector has {} numbers, not {DIMS}", v.len()))?;
+            if x.iter().all(|v| v.is_finite()) {
+                Ok(x)
+            } else {
+                Err("a pose vector is not finite".into())
+            }
+        };
+        let mean = d.mean.iter().map(vector).collect::<Result<Vec<_>, _>>()?;
+        let mut modes = Vec::with_capacity(d.modes.len());
+        for mode in &d.modes {
+            if mode.len() != mean.len() {
+                return Err(format!(
+                    "a mode has {} frames, the mean {}",
+                    mode.len(),
+                    mean.len()
+                ));
+            }
+            modes.push(mode.iter().map(vector).collect::<Result<Vec<_>, _>>()?);
+        }
+        if d.sigmas.len() != modes.len() || !d.sigmas.iter().all(|s| s.is_finite()) {
+            return Err("one finite sigma per mode is needed".into());
+        }
+        if mean.is_empty() || !d.fps.is_finite() || d.fps <= 0.0 {
+            return Err("a model needs frames and a frame rate".into());
+        }
+        Ok(VariationModel {
+            fps: d.fps,
+            label: d.label,
+            reference: d.reference,
+            mean,
+            modes,
+            sigmas: d.sigmas,
+            medoid: d.medoid,
+        })
+    }
 }
 
 /// DTW of two curves (Euclidean frame distance): the warping path as (i, j) pairs from (0, 0) to
@@ -326,6 +402,16 @@ impl VariationModel {
         out
     }
 
+    /// The spread per frame of the common timeline, one number: the root mean square over the
+    /// pose-vector coordinates of [`VariationModel::spread`] (for plotting where the performers
+    /// differ most).
+    pub fn spread_per_frame(&self) -> Vec<f64> {
+        self.spread()
+            .iter()
+            .map(|s| (s.iter().map(|v| v * v).sum::<f64>() / DIMS as f64).sqrt())
+            .collect()
+    }
+
     /// The sampled deviation from the mean, one vector per frame of the common timeline.
     pub fn deviation(&self, spec: VariationSpec) -> Result<Vec<PoseVector>, VariationError> {
         if !spec.amount.is_finite() || !(0.0..=3.0).contains(&spec.amount) {
@@ -513,6 +599,29 @@ mod tests {
             VariationModel::fit(&performances()[..1]).unwrap_err(),
             VariationError::TooFew(1)
         );
+    }
+
+    #[test]
+    fn a_model_survives_its_stored_form_and_bad_data_is_refused() {
+        let model = VariationModel::fit(&performances()).unwrap();
+        let text = serde_json::to_string(&model).unwrap();
+        let back: VariationModel = serde_json::from_str(&text).unwrap();
+        let spec = VariationSpec {
+            seed: 5,
+            amount: 1.5,
+        };
+        assert_eq!(
+            back.deviation(spec).unwrap(),
+            model.deviation(spec).unwrap()
+        );
+        assert_eq!(back.spread_per_frame(), model.spread_per_frame());
+        assert_eq!(model.spread_per_frame().len(), model.frames());
+        let mut data = VariationData::from(model);
+        data.mean[3].pop();
+        let e = serde_json::from_value::<VariationModel>(serde_json::to_value(&data).unwrap())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("63 numbers, not 64"), "{e}");
     }
 
     #[test]

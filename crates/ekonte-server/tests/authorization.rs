@@ -29,8 +29,8 @@ const PRINCIPALS: [&str; 7] = [
 
 /// One row: method, path template, body template, expected status per principal (in PRINCIPALS
 /// order). Templates use {project}, {storyboard}, {panel}, {panel2}, {character}, {clip},
-/// {status}, {wip}, {member}, {outsider_email}, {token}, {job}, {motion_clip},
-/// {segment}, {unique}, {message}; the body `multipart` uploads a small BVH file.
+/// {status}, {wip}, {member}, {outsider_email}, {token}, {job}, {motion_clip}, {motion_clip2},
+/// {variation}, {segment}, {unique}, {message}; the body `multipart` uploads a small BVH file.
 #[rustfmt::skip]
 const TABLE: &[(&str, &str, &str, [u16; 7])] = &[
     ("POST", "/api/v1/auth/register", r#"{"email":"new{unique}@example.com","name":"N","password":"password123"}"#, [201, 201, 201, 201, 201, 201, 201]),
@@ -94,6 +94,11 @@ const TABLE: &[(&str, &str, &str, [u16; 7])] = &[
     ("GET", "/api/v1/projects/{project}/motion/clips/{motion_clip}/bvh", "", [401, 404, 200, 200, 200, 404, 200]),
     ("GET", "/api/v1/projects/{project}/motion/segments", "", [401, 404, 200, 200, 200, 404, 200]),
     ("GET", "/api/v1/projects/{project}/motion/segments/{segment}", "", [401, 404, 200, 200, 200, 404, 200]),
+    ("GET", "/api/v1/projects/{project}/motion/variations", "", [401, 404, 200, 200, 200, 404, 200]),
+    ("POST", "/api/v1/projects/{project}/motion/variations", r#"{"name":"Swings","clip_ids":["{motion_clip}","{motion_clip2}"]}"#, [401, 404, 403, 201, 201, 404, 403]),
+    ("GET", "/api/v1/projects/{project}/motion/variations/{variation}", "", [401, 404, 200, 200, 200, 404, 200]),
+    ("DELETE", "/api/v1/projects/{project}/motion/variations/{variation}", "", [401, 404, 403, 204, 204, 404, 403]),
+    ("GET", "/api/v1/projects/{project}/motion/variations/{variation}/sample", "", [401, 404, 200, 200, 200, 404, 200]),
     ("POST", "/api/v1/pose/estimate?project_id={project}", "sketch", [401, 404, 200, 200, 200, 404, 200]),
     ("POST", "/api/v1/panels/{panel}/figures/{character}/estimate", "{}", [401, 404, 403, 202, 202, 404, 403]),
     ("POST", "/api/v1/panels/{panel}/figures/{character}/flip", r#"{"part":"forearm_l"}"#, [401, 404, 403, 200, 200, 404, 403]),
@@ -232,12 +237,30 @@ async fn fixture(
         .enqueue(ekonte_store::jobs::NewJob::new("noop", json!({})).in_project(&p.id))
         .await
         .unwrap();
-    let motion = small_clip();
+    let motions = [
+        small_clip(1.0),
+        ekonte_motion::Clip {
+            name: "swing2".into(),
+            ..small_clip(0.6)
+        },
+    ];
     let stored = store
         .replace_import(
             Some(&p.id),
             &format!("job-{n}"),
-            &[("m.bvh".into(), motion)],
+            &[
+                ("m.bvh".into(), motions[0].clone()),
+                ("m2.bvh".into(), motions[1].clone()),
+            ],
+        )
+        .await
+        .unwrap();
+    let variation = store
+        .create_variation(
+            &p.id,
+            "Swing",
+            &[stored[0].id.clone(), stored[1].id.clone()],
+            &ekonte_motion::variation::VariationModel::fit(&motions).unwrap(),
         )
         .await
         .unwrap();
@@ -321,6 +344,8 @@ async fn fixture(
         ("token", doomed.id),
         ("job", job.id),
         ("motion_clip", stored[0].id.clone()),
+        ("motion_clip2", stored[1].id.clone()),
+        ("variation", variation.id),
         ("segment", segment),
         ("unique", n.to_string()),
         ("message", message.id),
@@ -345,8 +370,8 @@ fn stick_figure() -> Value {
     Value::Array(strokes)
 }
 
-/// A short motion on the standard body: the arms swing and the body turns.
-fn small_clip() -> ekonte_motion::Clip {
+/// A short motion on the standard body: the arms swing (by `amplitude`) and the body turns.
+fn small_clip(amplitude: f64) -> ekonte_motion::Clip {
     use ekonte_motion::{Joint, Pose, Skeleton};
     use nalgebra::{UnitQuaternion, Vector3};
     let poses = (0..60)
@@ -357,9 +382,9 @@ fn small_clip() -> ekonte_motion::Clip {
             p.rotations[Joint::Pelvis.index()] =
                 UnitQuaternion::from_euler_angles(0.0, 0.3 * t.sin(), 0.0);
             p.rotations[Joint::ShoulderL.index()] =
-                UnitQuaternion::from_euler_angles(0.0, 0.0, -1.2 + 0.5 * t.sin());
+                UnitQuaternion::from_euler_angles(0.0, 0.0, -1.2 + 0.5 * amplitude * t.sin());
             p.rotations[Joint::ShoulderR.index()] =
-                UnitQuaternion::from_euler_angles(0.0, 0.0, 1.2 + 0.5 * t.cos());
+                UnitQuaternion::from_euler_angles(0.0, 0.0, 1.2 + 0.5 * amplitude * t.cos());
             p.rotations[Joint::HipL.index()] =
                 UnitQuaternion::from_euler_angles(0.4 * t.sin(), 0.0, 0.0);
             p
@@ -499,7 +524,8 @@ async fn every_route_checks_who_is_asking() {
                 }
                 let method = Method::from_bytes(method.as_bytes()).unwrap();
                 let r = if *body == "multipart" {
-                    let bvh = ekonte_motion::retarget::clip_to_bvh(&small_clip()).to_bvh_string();
+                    let bvh =
+                        ekonte_motion::retarget::clip_to_bvh(&small_clip(1.0)).to_bvh_string();
                     client.send_file(&fill(path, &vars), "swing.bvh", bvh).await
                 } else if *body == "sketch" {
                     let sketch = json!({"width": 1280, "height": 720, "strokes": stick_figure()});

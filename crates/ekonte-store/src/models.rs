@@ -152,7 +152,9 @@ pub struct TimelineClip {
     pub end_frame: i64,
     /// 1 is the motion's own pace; a longer bar at the same motion is slower.
     pub speed: f64,
-    /// The motion to use (a library segment or clip id), or none to choose automatically.
+    /// The motion to use, or none to choose automatically; `variation:<id>` adds that variation
+    /// model's spread over the bar, sampled with `variation_seed` (0 when none) and
+    /// `variation_amount` (0 = no variation, 1 = the performers' own spread).
     pub motion_ref: Option<String>,
     pub variation_seed: Option<i64>,
     pub variation_amount: f64,

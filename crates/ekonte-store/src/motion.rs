@@ -553,3 +553,153 @@ impl Store {
         }
     }
 }
+
+/// A variation model as the API shows it: what it was built from and its spread (the model itself,
+/// mean and modes, stays in the store and is read by generation).
+#[derive(Clone, Debug, Serialize, ToSchema)]
+pub struct MotionVariation {
+    pub id: String,
+    pub project_id: String,
+    pub name: String,
+    /// What the performances show (the first clip's content).
+    pub content: String,
+    /// The motion clips it was built from, in the order given.
+    pub clip_ids: Vec<String>,
+    /// The clip the others were aligned to (least total time-warping cost to them).
+    pub medoid_clip_id: String,
+    pub fps: f64,
+    /// Frames of the common (aligned) timeline.
+    pub frames: i64,
+    /// Standard deviation along each principal mode of the spread, largest first.
+    pub sigmas: Vec<f64>,
+    /// Per frame of the common timeline, the RMS spread of the pose vector.
+    pub spread: Vec<f64>,
+    /// What a timeline clip's `motion_ref` says to use this variation.
+    pub motion_ref: String,
+    pub created_at: String,
+}
+
+const VARIATION_COLUMNS: &str =
+    "id, project_id, name, content, clip_ids, medoid_clip_id, fps, frames, sigmas, spread, created_at";
+
+/// The `motion_ref` of a timeline clip that uses a variation.
+pub fn variation_ref(id: &str) -> String {
+    format!("variation:{id}")
+}
+
+/// The variation id a `motion_ref` names, if it names one.
+pub fn variation_of_ref(motion_ref: &str) -> Option<&str> {
+    motion_ref.strip_prefix("variation:")
+}
+
+fn variation_from_row(row: &AnyRow) -> Result<MotionVariation> {
+    let id: String = row.try_get("id")?;
+    Ok(MotionVariation {
+        motion_ref: variation_ref(&id),
+        id,
+        project_id: row.try_get("project_id")?,
+        name: row.try_get("name")?,
+        content: row.try_get("content")?,
+        clip_ids: crate::models::from_json(&row.try_get::<String, _>("clip_ids")?)?,
+        medoid_clip_id: row.try_get("medoid_clip_id")?,
+        fps: row.try_get("fps")?,
+        frames: row.try_get("frames")?,
+        sigmas: crate::models::from_json(&row.try_get::<String, _>("sigmas")?)?,
+        spread: crate::models::from_json(&row.try_get::<String, _>("spread")?)?,
+        created_at: row.try_get("created_at")?,
+    })
+}
+
+impl Store {
+    /// Stores a variation model built from `clip_ids` (its medoid is `clip_ids[model.medoid]`).
+    /// A name already used in the project is a conflict.
+    pub async fn create_variation(
+        &self,
+        project_id: &str,
+        name: &str,
+        clip_ids: &[String],
+        model: &ekonte_motion::variation::VariationModel,
+    ) -> Result<MotionVariation> {
+        let id = new_id();
+        let medoid = clip_ids.get(model.medoid).cloned().unwrap_or_default();
+        sqlx::query(
+            "INSERT INTO motion_variations (id, project_id, name, content, clip_ids, medoid_clip_id, fps, frames, sigmas, spread, data, created_at) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12)",
+        )
+        .bind(&id)
+        .bind(project_id)
+        .bind(name)
+        .bind(&model.label.content)
+        .bind(crate::models::to_json(&clip_ids))
+        .bind(medoid)
+        .bind(model.fps)
+        .bind(model.frames() as i64)
+        .bind(crate::models::to_json(&model.sigmas))
+        .bind(crate::models::to_json(&model.spread_per_frame()))
+        .bind(crate::models::to_json(model))
+        .bind(now())
+        .execute(self.pool())
+        .await
+        .map_err(crate::error::on_unique(format!(
+            "the project already has a variation called `{name}`"
+        )))?;
+        self.variation(&id).await
+    }
+
+    pub async fn variation(&self, id: &str) -> Result<MotionVariation> {
+        let row = sqlx::query(&format!(
+            "SELECT {VARIATION_COLUMNS} FROM motion_variations WHERE id = $1"
+        ))
+        .bind(id)
+        .fetch_optional(self.pool())
+        .await?
+        .ok_or(StoreError::NotFound("motion variation"))?;
+        variation_from_row(&row)
+    }
+
+    /// A variation with its model, for generation and sampling.
+    pub async fn variation_model(
+        &self,
+        id: &str,
+    ) -> Result<(MotionVariation, ekonte_motion::variation::VariationModel)> {
+        let row = sqlx::query(&format!(
+            "SELECT {VARIATION_COLUMNS}, data FROM motion_variations WHERE id = $1"
+        ))
+        .bind(id)
+        .fetch_optional(self.pool())
+        .await?
+        .ok_or(StoreError::NotFound("motion variation"))?;
+        let data: String = row.try_get("data")?;
+        Ok((variation_from_row(&row)?, crate::models::from_json(&data)?))
+    }
+
+    /// A project's variations, by id.
+    pub async fn list_variations(
+        &self,
+        project_id: &str,
+        limit: i64,
+        after: Option<&str>,
+    ) -> Result<Page<MotionVariation>> {
+        let rows = sqlx::query(&format!(
+            "SELECT {VARIATION_COLUMNS} FROM motion_variations WHERE project_id = $1 AND id > $2 ORDER BY id LIMIT $3"
+        ))
+        .bind(project_id)
+        .bind(after.unwrap_or(""))
+        .bind(limit + 1)
+        .fetch_all(self.pool())
+        .await?;
+        let items = rows
+            .iter()
+            .map(variation_from_row)
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Page::from_rows(items, limit, |v| v.id.clone()))
+    }
+
+    pub async fn delete_variation(&self, id: &str) -> Result<()> {
+        sqlx::query("DELETE FROM motion_variations WHERE id = $1")
+            .bind(id)
+            .execute(self.pool())
+            .await?;
+        Ok(())
+    }
+}

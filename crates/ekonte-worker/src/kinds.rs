@@ -207,7 +207,9 @@ impl JobHandler for PoseEstimate {
 /// `motion.generate`: a storyboard's (or one panel's) motion. Each figure's estimated pose is a
 /// key, moved from its panel's camera space into the world; each character's timeline bar on a
 /// panel says when its move starts and ends; the gaps are filled from the project's library and
-/// the result stored (replacing the previous one). Payload: `{"storyboard_id", "panel_id"?}`.
+/// the result stored (replacing the previous one). A bar whose `motion_ref` is `variation:<id>` adds
+/// that variation model's sampled spread (its seed and amount) over the bar, keys kept exact.
+/// Payload: `{"storyboard_id", "panel_id"?}`.
 pub struct MotionGenerate {
     pub libraries: LibraryCache,
 }
@@ -255,6 +257,8 @@ impl JobHandler for MotionGenerate {
                 panels: Vec::new(),
             };
             let mut keys = 0;
+            // Variation models the timeline clips name (`motion_ref` = `variation:<id>`), by id.
+            let mut models = std::collections::BTreeMap::new();
             for panel in &panels {
                 let figures = ctx.store.list_figures(&panel.id).await?;
                 let clips = ctx.store.list_clips(&panel.id).await?;
@@ -274,12 +278,41 @@ impl JobHandler for MotionGenerate {
                         .and_then(|c| {
                             let start = c.start_frame.max(0) as u32;
                             let end = (c.end_frame.max(0) as u32).min(duration.saturating_sub(1));
+                            let variation = c
+                                .motion_ref
+                                .as_deref()
+                                .and_then(ekonte_store::motion::variation_of_ref)
+                                .map(|id| timeline::ClipVariation {
+                                    model: id.to_string(),
+                                    // Seeds are stored signed; any 64 bits make a seed.
+                                    seed: c.variation_seed.unwrap_or(0) as u64,
+                                    amount: c.variation_amount,
+                                });
                             (start < end).then_some(timeline::TimelineClip {
                                 start,
                                 end,
-                                variation: None,
+                                variation,
                             })
                         });
+                    if let Some(v) = clip.as_ref().and_then(|c| c.variation.as_ref()) {
+                        if !models.contains_key(&v.model) {
+                            let missing = || {
+                                JobError::Permanent(format!(
+                                    "panel {}: the timeline clip names variation {}, which this project does not have",
+                                    panel.id, v.model
+                                ))
+                            };
+                            let (meta, model) = match ctx.store.variation_model(&v.model).await {
+                                Ok(found) => found,
+                                Err(ekonte_store::StoreError::NotFound(_)) => return Err(missing()),
+                                Err(e) => return Err(e.into()),
+                            };
+                            if meta.project_id != sb.project_id {
+                                return Err(missing());
+                            }
+                            models.insert(v.model.clone(), model);
+                        }
+                    }
                     tracks.push(timeline::Track {
                         character: f.character_id.clone(),
                         keys: vec![timeline::TrackKey {
@@ -305,12 +338,7 @@ impl JobHandler for MotionGenerate {
             let kit = libraries.for_project(&ctx.store, &sb.project_id).await?;
             ctx.progress(0.5, "generating");
             let motion = tokio::task::spawn_blocking(move || {
-                timeline::generate_storyboard(
-                    &board,
-                    &kit.index,
-                    &Default::default(),
-                    &Default::default(),
-                )
+                timeline::generate_storyboard(&board, &kit.index, &models, &Default::default())
             })
             .await
             .map_err(|e| JobError::Retry(format!("generation stopped: {e}")))?

@@ -1,20 +1,24 @@
 //! A project's motion library over REST: upload BVH files (imported and segmented by a job), list
-//! clips and segments, fetch a segment's eigen-curve for plotting, export a clip as BVH, delete.
+//! clips and segments, fetch a segment's eigen-curve for plotting, export a clip as BVH, delete;
+//! and variation models: several performances of one action from the library, aligned in time,
+//! their mean and spread stored by name (`ekonte_motion::variation`), sampled as BVH with a seed
+//! and an amount, and used by timeline clips whose `motion_ref` is `variation:<id>`.
 
 use super::{no_content, page_of};
 use crate::auth::{Caller, Need};
 use crate::error::{ApiError, ApiResult, ErrorBody};
-use crate::extract::{ApiQuery, UPLOAD_LIMIT};
+use crate::extract::{ApiJson, ApiQuery, UPLOAD_LIMIT};
 use crate::AppState;
 use axum::extract::{Multipart, Path, State};
 use axum::http::{header, StatusCode};
 use axum::response::IntoResponse;
 use axum::Json;
+use ekonte_motion::variation::{VariationModel, VariationSpec};
 use ekonte_store::jobs::{Job, NewJob};
-use ekonte_store::motion::{MotionClip, MotionSegment, SegmentCurve};
+use ekonte_store::motion::{MotionClip, MotionSegment, MotionVariation, SegmentCurve};
 use ekonte_store::{Page, PageRequest};
 use serde::Deserialize;
-use utoipa::IntoParams;
+use utoipa::{IntoParams, ToSchema};
 
 /// Most files one upload may carry.
 const MAX_FILES: usize = 200;
@@ -214,4 +218,198 @@ pub async fn get_segment(
         return Err(ApiError::not_found("segment"));
     }
     Ok(Json(curve))
+}
+
+// --- variations ---
+
+/// Most performances one variation model is built from (alignment costs grow with their square).
+const MAX_PERFORMANCES: usize = 20;
+/// Longest performance, in frames at the first performance's rate.
+const MAX_PERFORMANCE_FRAMES: f64 = 1800.0;
+/// Longest variation name.
+const MAX_NAME: usize = 100;
+
+#[derive(Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct VariationRequest {
+    /// Unique in the project, 1–100 characters.
+    name: String,
+    /// Two to twenty distinct clips of the project's library (built-in or uploaded), performances
+    /// of one action; the first one's frame rate is the model's.
+    clip_ids: Vec<String>,
+}
+
+/// Build a variation model from several performances of one action in the project's library:
+/// each is aligned in time to the medoid performance (dynamic time warping), and their mean motion
+/// and spread in the eigenspace are stored under the name.
+#[utoipa::path(post, path = "/projects/{project_id}/motion/variations", tag = "motion", params(("project_id" = String, Path)),
+    request_body = VariationRequest,
+    responses((status = 201, body = MotionVariation), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody), (status = 409, body = ErrorBody), (status = 422, body = ErrorBody)))]
+pub async fn create_variation(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(project_id): Path<String>,
+    ApiJson(req): ApiJson<VariationRequest>,
+) -> ApiResult<(StatusCode, Json<MotionVariation>)> {
+    caller.access(&state, &project_id, Need::Write).await?;
+    let name = req.name.trim().to_string();
+    if name.is_empty() || name.chars().count() > MAX_NAME {
+        return Err(ApiError::invalid(
+            "name",
+            format!("must be 1 to {MAX_NAME} characters"),
+        ));
+    }
+    let n = req.clip_ids.len();
+    if !(2..=MAX_PERFORMANCES).contains(&n) {
+        return Err(ApiError::invalid(
+            "clip_ids",
+            format!("give 2 to {MAX_PERFORMANCES} clips (performances of one action), got {n}"),
+        ));
+    }
+    let mut clips = Vec::with_capacity(n);
+    for (i, id) in req.clip_ids.iter().enumerate() {
+        if req.clip_ids[..i].contains(id) {
+            return Err(ApiError::invalid(
+                format!("clip_ids[{i}]"),
+                format!("clip {id} is given twice"),
+            ));
+        }
+        let unknown = || {
+            ApiError::invalid(
+                format!("clip_ids[{i}]"),
+                format!("no motion clip {id} in this project's library"),
+            )
+        };
+        match visible_clip(&state, &project_id, id).await {
+            Ok(_) => {}
+            Err(ApiError::NotFound(_)) => return Err(unknown()),
+            Err(e) => return Err(e),
+        }
+        let clip = state.store.motion_clip_data(id).await?;
+        clips.push(clip);
+    }
+    let fps = clips[0].fps;
+    for (i, c) in clips.iter().enumerate() {
+        if c.poses.len() as f64 * fps / c.fps > MAX_PERFORMANCE_FRAMES {
+            return Err(ApiError::invalid(
+                format!("clip_ids[{i}]"),
+                format!(
+                    "clip {} is longer than {MAX_PERFORMANCE_FRAMES} frames at {fps} fps: use a take of the one action",
+                    req.clip_ids[i]
+                ),
+            ));
+        }
+    }
+    let model = tokio::task::spawn_blocking(move || VariationModel::fit(&clips))
+        .await
+        .map_err(|e| ApiError::Internal(e.into()))?
+        .map_err(|e| ApiError::invalid("clip_ids", e.to_string()))?;
+    let stored = state
+        .store
+        .create_variation(&project_id, &name, &req.clip_ids, &model)
+        .await?;
+    Ok((StatusCode::CREATED, Json(stored)))
+}
+
+/// The project's variation models.
+#[utoipa::path(get, path = "/projects/{project_id}/motion/variations", tag = "motion", params(("project_id" = String, Path), PageRequest),
+    responses((status = 200, body = Page<MotionVariation>), (status = 404, body = ErrorBody)))]
+pub async fn list_variations(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(project_id): Path<String>,
+    ApiQuery(q): ApiQuery<PageRequest>,
+) -> ApiResult<Json<Page<MotionVariation>>> {
+    caller.access(&state, &project_id, Need::Read).await?;
+    let (limit, after) = page_of(&q)?;
+    Ok(Json(
+        state
+            .store
+            .list_variations(&project_id, limit, after.as_deref())
+            .await?,
+    ))
+}
+
+/// A variation of the project, or not found.
+async fn project_variation(
+    state: &AppState,
+    project_id: &str,
+    id: &str,
+) -> ApiResult<MotionVariation> {
+    let v = state.store.variation(id).await?;
+    if v.project_id != project_id {
+        return Err(ApiError::not_found("motion variation"));
+    }
+    Ok(v)
+}
+
+#[utoipa::path(get, path = "/projects/{project_id}/motion/variations/{variation_id}", tag = "motion", params(("project_id" = String, Path), ("variation_id" = String, Path)),
+    responses((status = 200, body = MotionVariation), (status = 404, body = ErrorBody)))]
+pub async fn get_variation(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path((project_id, id)): Path<(String, String)>,
+) -> ApiResult<Json<MotionVariation>> {
+    caller.access(&state, &project_id, Need::Read).await?;
+    Ok(Json(project_variation(&state, &project_id, &id).await?))
+}
+
+/// Delete a variation model (timeline clips that name it then fail to generate, saying so).
+#[utoipa::path(delete, path = "/projects/{project_id}/motion/variations/{variation_id}", tag = "motion", params(("project_id" = String, Path), ("variation_id" = String, Path)),
+    responses((status = 204), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody)))]
+pub async fn delete_variation(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path((project_id, id)): Path<(String, String)>,
+) -> ApiResult<StatusCode> {
+    caller.access(&state, &project_id, Need::Write).await?;
+    project_variation(&state, &project_id, &id).await?;
+    state.store.delete_variation(&id).await?;
+    Ok(no_content())
+}
+
+#[derive(Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct SampleQuery {
+    /// Seed of the sample (default 0): the same seed and amount give the same motion.
+    seed: Option<u64>,
+    /// 0 is the mean motion, 1 the performers' own spread (default), up to 3.
+    amount: Option<f64>,
+}
+
+/// A new performance sampled from the variation's spread, as BVH of the canonical skeleton.
+#[utoipa::path(get, path = "/projects/{project_id}/motion/variations/{variation_id}/sample", tag = "motion", params(("project_id" = String, Path), ("variation_id" = String, Path), SampleQuery),
+    responses((status = 200, content_type = "text/plain", body = String), (status = 404, body = ErrorBody), (status = 422, body = ErrorBody)))]
+pub async fn sample_variation(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path((project_id, id)): Path<(String, String)>,
+    ApiQuery(q): ApiQuery<SampleQuery>,
+) -> ApiResult<impl IntoResponse> {
+    caller.access(&state, &project_id, Need::Read).await?;
+    let meta = project_variation(&state, &project_id, &id).await?;
+    let (_, model) = state.store.variation_model(&id).await?;
+    let spec = VariationSpec {
+        seed: q.seed.unwrap_or(0),
+        amount: q.amount.unwrap_or(1.0),
+    };
+    let clip = model
+        .sample(spec)
+        .map_err(|e| ApiError::invalid("amount", e.to_string()))?;
+    let text = ekonte_motion::retarget::clip_to_bvh(&clip).to_bvh_string();
+    let disposition = format!(
+        "attachment; filename=\"{}-seed{}.bvh\"",
+        meta.name.replace(['"', '\\', '/'], "_"),
+        spec.seed
+    );
+    Ok((
+        [
+            (
+                header::CONTENT_TYPE,
+                "text/plain; charset=utf-8".to_string(),
+            ),
+            (header::CONTENT_DISPOSITION, disposition),
+        ],
+        text,
+    ))
 }
