@@ -401,24 +401,28 @@ async fn variations_are_built_sampled_and_used_by_timeline_clips() {
             );
         }
 
-        // A clip naming a variation the project does not have: generation fails and says so.
-        expect(
-            &ann.put(
+        // A clip may only name a variation the project has.
+        let bad = ann
+            .put(
                 &format!("/api/v1/clips/{clip_id}"),
                 bar(1.0, "variation:nope"),
             )
-            .await,
-            200,
-            b,
+            .await;
+        expect(&bad, 422, b);
+        assert_eq!(
+            bad.body["error"]["details"]["field"], "motion_ref",
+            "{}",
+            bad.body
         );
+
+        // Once the variation is deleted, generating the clip that names it fails and says so.
+        expect(&ann.delete(&format!("{base}/{vid}")).await, 204, b);
+        expect(&ann.get(&format!("{base}/{vid}")).await, 404, b);
         let failed = generate().await.unwrap_err();
         assert!(
             failed["error"].as_str().unwrap().contains("does not have"),
             "{b}: {failed}"
         );
-
-        expect(&ann.delete(&format!("{base}/{vid}")).await, 204, b);
-        expect(&ann.get(&format!("{base}/{vid}")).await, 404, b);
         pool.shutdown(Duration::from_secs(5)).await;
     }
 }

@@ -421,8 +421,11 @@ pub struct ClipRequest {
     /// 1 is the motion's own pace (default).
     #[schema(value_type = Option<f64>)]
     speed: Option<Speed>,
+    /// `variation:<id>` adds that variation model's sampled spread over the bar.
     motion_ref: Option<String>,
+    /// Seed of the variation's sample (0 when none).
     variation_seed: Option<i64>,
+    /// 0 (default) is no variation, 1 the performers' own spread, up to 3.
     #[schema(value_type = Option<f64>)]
     variation_amount: Option<Amount>,
 }
@@ -475,11 +478,33 @@ pub async fn create_clip(
     Path(id): Path<String>,
     ApiJson(req): ApiJson<ClipRequest>,
 ) -> ApiResult<(StatusCode, Json<TimelineClip>)> {
-    panel_access(&state, &caller, &id, Need::Write).await?;
+    let project = caller
+        .access_to(&state, Owned::Panel(&id), Need::Write)
+        .await?;
+    check_motion_ref(&state, &project, req.motion_ref.as_deref()).await?;
     Ok((
         StatusCode::CREATED,
         Json(state.store.create_clip(&id, &req.into_fields()?).await?),
     ))
+}
+
+/// A `motion_ref` of the form `variation:<id>` must name one of the project's variation models.
+async fn check_motion_ref(
+    state: &AppState,
+    project: &str,
+    motion_ref: Option<&str>,
+) -> ApiResult<()> {
+    let Some(id) = motion_ref.and_then(ekonte_store::motion::variation_of_ref) else {
+        return Ok(());
+    };
+    match state.store.variation(id).await {
+        Ok(v) if v.project_id == project => Ok(()),
+        Ok(_) | Err(ekonte_store::StoreError::NotFound(_)) => Err(ApiError::invalid(
+            "motion_ref",
+            format!("the project has no variation {id} (see /projects/{{id}}/motion/variations)"),
+        )),
+        Err(e) => Err(e.into()),
+    }
 }
 
 async fn clip_access(state: &AppState, caller: &Caller, id: &str, need: Need) -> ApiResult<()> {
@@ -505,7 +530,10 @@ pub async fn update_clip(
     Path(id): Path<String>,
     ApiJson(req): ApiJson<ClipRequest>,
 ) -> ApiResult<Json<TimelineClip>> {
-    clip_access(&state, &caller, &id, Need::Write).await?;
+    let project = caller
+        .access_to(&state, Owned::Clip(&id), Need::Write)
+        .await?;
+    check_motion_ref(&state, &project, req.motion_ref.as_deref()).await?;
     Ok(Json(
         state.store.update_clip(&id, &req.into_fields()?).await?,
     ))
