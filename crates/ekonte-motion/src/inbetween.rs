@@ -823,18 +823,22 @@ pub fn generate(
     }
     // The coarse scan of the current start key, reused from the previous gap's end key.
     let mut scan_from: Option<(u64, Vec<f32>)> = None;
+    // Candidate lists, reused from gap to gap (they hold a large share of the index's frames).
+    let mut scratch = Scratch::default();
+    let mut spare_scan: Vec<f32> = Vec::new();
     for w in 0..keys.len().saturating_sub(1) {
         let (k0, k1) = (&keys[w], &keys[w + 1]);
         let n = (k1.frame - k0.frame) as usize;
         // The same pose at both keys: the character holds still (a timeline's wait).
         let hold = k0.joints.mean_distance(&k1.joints) < settings.hold_distance;
         if !hold && scan_from.as_ref().is_none_or(|(f, _)| *f != k0.frame) {
-            scan_from = Some((k0.frame, coarse_scan(index, &k0.joints, size)));
+            let buffer = scan_from.take().map(|(_, v)| v).unwrap_or_default();
+            scan_from = Some((k0.frame, coarse_scan(index, &k0.joints, size, buffer)));
         }
         let scan_to = if hold {
             Vec::new()
         } else {
-            coarse_scan(index, &k1.joints, size)
+            coarse_scan(index, &k1.joints, size, std::mem::take(&mut spare_scan))
         };
         let (choices, upper_choices) = if hold {
             (Vec::new(), Vec::new())
@@ -851,10 +855,13 @@ pub fn generate(
                 settings,
                 scan_from.as_ref().map_or(&[][..], |(_, v)| v.as_slice()),
                 &scan_to,
+                &mut scratch,
             )
         };
         if !hold {
-            scan_from = Some((k1.frame, scan_to));
+            if let Some((_, old)) = scan_from.replace((k1.frame, scan_to)) {
+                spare_scan = old;
+            }
         }
         let choice = choices.first();
         let fits = choice.is_some_and(|c| c.end_distance <= settings.fallback_distance);
@@ -1051,6 +1058,13 @@ pub fn generate(
     })
 }
 
+/// Reusable candidate lists of [`search`]: (coarse distance, index frame).
+#[derive(Default)]
+struct Scratch {
+    starts: Vec<(f32, u32)>,
+    ends: Vec<(f32, u32)>,
+}
+
 #[allow(clippy::too_many_arguments)]
 fn search(
     index: &MotionIndex,
@@ -1064,6 +1078,7 @@ fn search(
     settings: &Settings,
     scan0: &[f32],
     scan1: &[f32],
+    scratch: &mut Scratch,
 ) -> (Vec<Choice>, Vec<Choice>) {
     if index.frames() == 0
         || n == 0
@@ -1114,8 +1129,9 @@ fn search(
     // once per key: a gap's end key is the next gap's start key). Starts are preselected by pose,
     // then ranked with the velocity so far; ends by pose.
     let hvf: Option<Vec<f32>> = hv.as_ref().map(|v| v.iter().map(|&x| x as f32).collect());
-    let mut starts: Vec<(f32, u32)> = Vec::new();
-    let mut ends: Vec<(f32, u32)> = Vec::new();
+    let Scratch { starts, ends } = scratch;
+    starts.clear();
+    ends.clear();
     for c in 0..index.clips.len() {
         let clip = &index.clips[c];
         if exclude.contains(&c) || clip.len <= min_len {
@@ -1139,7 +1155,7 @@ fn search(
         }
     };
     if let Some(hvf) = &hvf {
-        keep(&mut starts, 4 * settings.candidates);
+        keep(starts, 4 * settings.candidates);
         for (s, f) in starts.iter_mut() {
             let f = *f as usize;
             let v = &index.vcoords[f * dims..(f + 1) * dims];
@@ -1150,8 +1166,8 @@ fn search(
                     .sum::<f32>();
         }
     }
-    keep(&mut starts, settings.candidates);
-    keep(&mut ends, settings.candidates);
+    keep(starts, settings.candidates);
+    keep(ends, settings.candidates);
     let mask = upper_mask();
     let mut all: Vec<Choice> = Vec::new();
     let mut consider = |s: usize, len: usize| {
@@ -1224,12 +1240,12 @@ fn search(
         .iter()
         .map(|f| (nominal * f).round().max(1.0) as usize)
         .collect();
-    for &(_, s) in &starts {
+    for &(_, s) in starts.iter() {
         for &len in &lens {
             consider(s as usize, len);
         }
     }
-    for &(_, e) in &ends {
+    for &(_, e) in ends.iter() {
         for &len in &lens {
             if let Some(s) = (e as usize).checked_sub(len) {
                 consider(s, len);
@@ -1308,8 +1324,15 @@ fn average_runs(
     (poses, contacts)
 }
 
-/// Squared eigenspace distance of every index frame to a key pose (the coarse search's scan).
-fn coarse_scan(index: &MotionIndex, key: &JointPositions, size: f64) -> Vec<f32> {
+/// Squared eigenspace distance of every index frame to a key pose (the coarse search's scan),
+/// written into `out` (a spare buffer of an earlier scan, so no fresh pages each key).
+fn coarse_scan(
+    index: &MotionIndex,
+    key: &JointPositions,
+    size: f64,
+    mut out: Vec<f32>,
+) -> Vec<f32> {
+    out.clear();
     let g: Vec<f32> = index
         .project(&describe(key, size), true)
         .iter()
@@ -1317,13 +1340,16 @@ fn coarse_scan(index: &MotionIndex, key: &JointPositions, size: f64) -> Vec<f32>
         .collect();
     let dims = index.dims;
     if dims == 0 {
-        return vec![f32::INFINITY; index.frames()];
+        out.resize(index.frames(), f32::INFINITY);
+        return out;
     }
-    index
-        .coords
-        .chunks_exact(dims)
-        .map(|c| c.iter().zip(&g).map(|(a, b)| (a - b) * (a - b)).sum())
-        .collect()
+    out.extend(index.coords.chunks_exact(dims).map(|c| {
+        c.iter()
+            .zip(&g)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f32>()
+    }));
+    out
 }
 
 /// Cubic Hermite basis at `t` in [0, 1]: (h00, h10, h01, h11).
