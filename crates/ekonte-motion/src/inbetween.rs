@@ -1784,6 +1784,55 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_mirrored_index_holds_each_clip_and_its_mirror_and_leaving_out_removes_both() {
+        let sk = Skeleton::standard();
+        // A walk that turns left: its mirror turns right.
+        let walk = synthetic_walk(240, 30.0, 1.2, 0.4);
+        let index = MotionIndex::build_mirrored(&[SourceClip {
+            name: "walk",
+            fps: 30.0,
+            skeleton: &sk,
+            poses: &walk,
+        }]);
+        assert_eq!(index.clip_count(), 2);
+        assert_eq!(index.frames(), 2 * walk.len());
+        assert_eq!(index.clip_ids("walk"), vec![0, 1]);
+        assert_eq!(index.clip_id(&mirror_name("walk")), Some(1));
+        // Keys from the right-turning mirror are met by the mirror (not the original) exactly.
+        let (msk, mirrored) = crate::clip::mirror_motion(&sk, &walk);
+        let keys = keys_from(&msk, &mirrored, &[40, 70], 30.0);
+        let settings = Settings {
+            foot_cleanup: false,
+            ..Settings::default()
+        };
+        let request = Request {
+            keys: &keys,
+            context: &[],
+            exclude_clips: &[],
+        };
+        let motion = generate(&index, &request, &settings).unwrap();
+        let source = motion.gaps[0].source.as_ref().unwrap();
+        assert_eq!(source.clip, mirror_name("walk"));
+        let out = motion.positions();
+        for (i, p) in out.iter().enumerate() {
+            let d = p.mean_distance(&msk.forward(&mirrored[40 + i]));
+            assert!(d < 1e-3, "frame {i} off by {d} m");
+        }
+        // Leaving the clip out leaves its mirror out too: nothing is left to search.
+        let excluded = index.clip_ids("walk");
+        let none = generate(
+            &index,
+            &Request {
+                exclude_clips: &excluded,
+                ..request
+            },
+            &settings,
+        )
+        .unwrap();
+        assert_eq!(none.gaps[0].method, Method::InterpFallback);
+    }
+
+    #[test]
     fn keys_unlike_anything_in_the_library_fall_back_on_interp_and_say_so() {
         let (sk, walk, index) = walk_index();
         // A deep crouch with both arms straight up: nothing like the walk.
