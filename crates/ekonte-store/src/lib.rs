@@ -88,6 +88,11 @@ impl Store {
                             sqlx::query("PRAGMA synchronous = NORMAL")
                                 .execute(&mut *conn)
                                 .await?;
+                            // Checkpoints run in the background (below), not inside a commit,
+                            // where they would stall that writer and every one queued behind it.
+                            sqlx::query("PRAGMA wal_autocheckpoint = 0")
+                                .execute(&mut *conn)
+                                .await?;
                             Ok(())
                         })
                     })
@@ -103,7 +108,10 @@ impl Store {
             }
         };
         match backend {
-            Backend::Sqlite => SQLITE_MIGRATIONS.run(&pool).await?,
+            Backend::Sqlite => {
+                SQLITE_MIGRATIONS.run(&pool).await?;
+                tokio::spawn(checkpoint_wal(pool.clone()));
+            }
             Backend::Postgres => POSTGRES_MIGRATIONS.run(&pool).await?,
         }
         Ok(Store {
@@ -140,6 +148,23 @@ impl Store {
 
     pub async fn close(&self) {
         self.pool.close().await;
+    }
+}
+
+/// Copies SQLite's write-ahead log into the database every 200 ms (a passive checkpoint: it never
+/// blocks writers), until the pool closes.
+async fn checkpoint_wal(pool: AnyPool) {
+    loop {
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        if pool.is_closed() {
+            return;
+        }
+        if let Err(e) = sqlx::query("PRAGMA wal_checkpoint(PASSIVE)")
+            .execute(&pool)
+            .await
+        {
+            tracing::debug!(error = %e, "WAL checkpoint failed");
+        }
     }
 }
 
