@@ -89,9 +89,12 @@ async function artistsSession(a, b) {
     new MutationObserver(() => {
       if (v.dataset.posed === "1" && !(/** @type {any} */ (window).__posedAt)) /** @type {any} */ (window).__posedAt = Date.now();
     }).observe(v, { attributes: true, attributeFilter: ["data-posed"] });
+    document.querySelector("[data-testid=sketch]")?.addEventListener("pointerup", () => {
+      /** @type {any} */ (window).__penUpAt = Date.now();
+    }, { capture: true });
   });
   await drawStrokes(pa, stickFigure());
-  const drawnAt = await pa.evaluate(() => Date.now());
+  const drawnAt = await pa.evaluate(() => /** @type {any} */ (window).__penUpAt);
   const posedAt = await waitFor(() => pa.evaluate(() => /** @type {any} */ (window).__posedAt ?? 0), "the estimated pose", 5000);
   const poseLatency = Math.max(0, posedAt.value - drawnAt);
   // A pose shows as soon as a partial drawing reads; the estimate of the whole figure is done when
@@ -152,10 +155,16 @@ async function artistsSession(a, b) {
       if (Number(c.dataset.strokes) === n + 6 && !(/** @type {any} */ (window).__strokeSeenAt)) /** @type {any} */ (window).__strokeSeenAt = Date.now();
     }).observe(c, { attributes: true, attributeFilter: ["data-strokes"] });
   }, before);
+  // Ann's page notes when her pen lifts (the last pointerup on the drawing).
+  await pa.evaluate(() => {
+    document.querySelector("[data-testid=sketch]")?.addEventListener("pointerup", () => {
+      /** @type {any} */ (window).__penUpAt = Date.now();
+    }, { capture: true });
+  });
   // Ann draws the figure's head, body and arms; Bob its legs.
   const second = stickFigure(760, 140, 1.1);
   await drawStrokes(pa, second.slice(0, 6));
-  const sent = await pa.evaluate(() => Date.now());
+  const sent = await pa.evaluate(() => /** @type {any} */ (window).__penUpAt);
   const seenAt = await waitFor(() => pb.evaluate(() => /** @type {any} */ (window).__strokeSeenAt ?? 0), "Ann's stroke on Bob's screen", 3000);
   const latency = seenAt.value - sent;
   console.log(`Ann's last stroke reached Bob's screen ${latency} ms after her pen lifted`);
