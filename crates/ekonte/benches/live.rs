@@ -468,6 +468,8 @@ fn yjs_dir() -> std::path::PathBuf {
 }
 
 fn yjs_updates(clients: usize, per_client: usize) -> Result<Vec<Vec<Vec<u8>>>, String> {
+    // gen.cjs needs yjs itself, so the packages come first.
+    install_yjs()?;
     use base64::Engine;
     let out = Command::new("node")
         .arg("gen.cjs")
@@ -497,7 +499,8 @@ fn yjs_updates(clients: usize, per_client: usize) -> Result<Vec<Vec<Vec<u8>>>, S
     Ok(updates)
 }
 
-fn start_yjs() -> Result<(Proc, u16), String> {
+/// `npm ci` in `web/tools/yjs-bench` on first use (from its lock file).
+fn install_yjs() -> Result<(), String> {
     let dir = yjs_dir();
     if !dir.join("node_modules/y-websocket").exists() {
         let ok = Command::new("npm")
@@ -515,6 +518,12 @@ fn start_yjs() -> Result<(Proc, u16), String> {
             return Err("npm ci in web/tools/yjs-bench failed".into());
         }
     }
+    Ok(())
+}
+
+fn start_yjs() -> Result<(Proc, u16), String> {
+    install_yjs()?;
+    let dir = yjs_dir();
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .and_then(|l| l.local_addr())
         .map_err(|e| e.to_string())?
