@@ -69,6 +69,17 @@ async function artistsSession(a, b) {
   await pa.fill("input[name=email]", bob.email);
   await pa.click("text=Add member");
   await pa.waitForSelector(`td:has-text('${bob.email}')`);
+  // Owners add statuses and set their flags.
+  await pa.fill("input[name=status-name]", "Layout");
+  await pa.click("text=Add status");
+  await pa.waitForSelector("input[aria-label='Layout is wip']");
+  await pa.check("input[aria-label='Layout is wip']");
+  await waitFor(async () => {
+    const project = new URL(pa.url()).pathname.split("/")[2];
+    const list = await pa.evaluate(async (p) => (await (await fetch(`/api/v1/projects/${p}/statuses`)).json()).items, project);
+    return list.find((x) => x.name === "Layout" && x.is_wip);
+  }, "the new status, flagged work in progress", 3000);
+  await pa.screenshot({ path: join(shots, "00-project.png"), fullPage: true });
   await pa.fill("input[name=storyboard-title]", "Opening");
   await pa.click("text=Create storyboard");
   await pa.waitForSelector(".connection.live");

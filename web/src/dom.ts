@@ -11,7 +11,11 @@ export function h<K extends keyof HTMLElementTagNameMap>(tag: K, attrs: Attrs = 
     if (k.startsWith("on") && typeof v === "function") el.addEventListener(k.slice(2), v as EventListener);
     else if (k === "style" && typeof v === "object") Object.assign(el.style, v);
     else if (k === "class") el.className = String(v);
-    else if (k === "value" && "value" in el) (el as HTMLInputElement).value = String(v);
+    else if (k === "value" && "value" in el) {
+      // The attribute too, so a form's reset() returns to it.
+      el.setAttribute("value", String(v));
+      (el as HTMLInputElement).value = String(v);
+    }
     else if (v === true) el.setAttribute(k, "");
     else el.setAttribute(k, String(v));
   }

@@ -129,22 +129,46 @@ export async function projectPage(app: App, main: HTMLElement, id: string): Prom
   const renderStatuses = async () => {
     const items = (await api<{ items: Status[] }>("GET", `/projects/${id}/statuses`)).items;
     clear(statuses);
-    statuses.append(h("tr", {}, h("th", {}, "Colour"), h("th", {}, "Name"), h("th", {}, "Order"), h("th", {}, "Flags")));
+    statuses.append(h("tr", {}, h("th", {}, "Colour"), h("th", {}, "Name"), h("th", {}, "Order"), h("th", {}, "Flags"), h("th", {})));
     for (const s of items) {
       const color = h("input", { type: "color", value: s.color, disabled: !owner, "aria-label": `Colour of ${s.name}` });
       const name = h("input", { value: s.name, disabled: !owner, "aria-label": `Name of ${s.name}` });
       const order = h("input", { type: "number", value: s.sort_order, disabled: !owner, style: { width: "4em" }, "aria-label": `Order of ${s.name}` });
+      const flagNames = ["default", "wip", "feedback", "retake", "done"] as const;
+      const flagBoxes = flagNames.map((f) =>
+        h("input", { type: "checkbox", checked: (s as unknown as Record<string, boolean>)[`is_${f}`], disabled: !owner, "aria-label": `${s.name} is ${f}`, title: f }));
       const save = async () => {
-        try { await api("PATCH", `/statuses/${s.id}`, { name: name.value, color: color.value, sort_order: Number(order.value) }); }
-        catch (e) { toast(describe(e), "error"); await renderStatuses(); }
+        const flags = Object.fromEntries(flagNames.map((f, i) => [`is_${f}`, flagBoxes[i].checked]));
+        try { await api("PATCH", `/statuses/${s.id}`, { name: name.value, color: color.value, sort_order: Number(order.value), flags }); }
+        catch (e) { toast(describe(e), "error"); }
+        await renderStatuses();
       };
       color.addEventListener("change", save);
       name.addEventListener("change", save);
       order.addEventListener("change", save);
-      const flags = ["default", "wip", "feedback", "retake", "done"].filter((f) => (s as unknown as Record<string, boolean>)[`is_${f}`]).join(", ");
-      statuses.append(h("tr", {}, h("td", {}, color), h("td", {}, name), h("td", {}, order), h("td", { class: "muted" }, flags)));
+      for (const b of flagBoxes) b.addEventListener("change", save);
+      const flags = h("span", { class: "flags" }, ...flagNames.map((f, i) => h("label", { class: "check" }, flagBoxes[i], f)));
+      const remove = owner
+        ? h("button", { class: "link danger", onclick: async () => {
+            if (!confirm(`Delete the status “${s.name}”?`)) return;
+            try { await api("DELETE", `/statuses/${s.id}`); } catch (e) { toast(describe(e), "error"); }
+            await renderStatuses();
+          } }, "Delete")
+        : null;
+      statuses.append(h("tr", {}, h("td", {}, color), h("td", {}, name), h("td", {}, order), h("td", {}, flags), h("td", {}, remove)));
     }
   };
+
+  const addStatus = h("form", { class: "inline" },
+    h("input", { name: "status-name", placeholder: "New status name", required: true, "aria-label": "New status name" }),
+    h("input", { name: "status-color", type: "color", value: "#7950f2", "aria-label": "New status colour" }),
+    h("button", { type: "submit", class: "primary" }, "Add status"));
+  addStatus.addEventListener("submit", async (ev) => {
+    ev.preventDefault();
+    const d = new FormData(addStatus);
+    try { await api("POST", `/projects/${id}/statuses`, { name: d.get("status-name"), color: d.get("status-color") }); addStatus.reset(); await renderStatuses(); }
+    catch (e) { toast(describe(e), "error"); }
+  });
 
   main.append(
     h("section", { class: "page" },
@@ -163,8 +187,9 @@ export async function projectPage(app: App, main: HTMLElement, id: string): Prom
       members,
       owner ? addMember : null,
       h("h2", {}, "Statuses"),
-      owner ? null : h("p", { class: "muted" }, "Owners can rename and recolour statuses."),
+      owner ? null : h("p", { class: "muted" }, "Owners can rename, recolour, reorder and flag statuses."),
       statuses,
+      owner ? addStatus : null,
     ),
   );
   await Promise.all([renderBoards(), renderMembers(), renderCharacters(), renderStatuses()]);
