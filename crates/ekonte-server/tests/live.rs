@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{expect, spawn_apps, Auth, Client, TestApp};
+use common::{board, expect, spawn_apps, Auth, Client, TestApp};
 use futures::{SinkExt, StreamExt};
 use rand::{Rng, SeedableRng};
 use serde_json::{json, Value};
@@ -361,28 +361,7 @@ async fn job_progress_is_pushed() {
     for app in spawn_apps().await {
         let b = app.backend;
         let ann = Client::register(&app, "ann@example.com", "Ann").await;
-        let pid = ann
-            .post("/api/v1/projects", json!({"name": "P"}))
-            .await
-            .field("id");
-        let cid = ann
-            .post(
-                &format!("/api/v1/projects/{pid}/characters"),
-                json!({"name": "Hero", "color": "#ff0000"}),
-            )
-            .await
-            .field("id");
-        let sid = ann
-            .post(
-                &format!("/api/v1/projects/{pid}/storyboards"),
-                json!({"title": "S"}),
-            )
-            .await
-            .field("id");
-        let panel = ann
-            .post(&format!("/api/v1/storyboards/{sid}/panels"), json!({}))
-            .await
-            .field("id");
+        let (_, cid, sid, panel) = board(&ann).await;
         let mut ws = connect(&app, &ann, &sid, None).await;
         until(&mut ws, "snapshot").await;
         // A standing stick figure: torso, head, arms and legs as straight strokes.
@@ -432,33 +411,6 @@ async fn connect_as(app: &TestApp, c: &Client, sb: &str, since: Option<i64>, cli
         .await
         .expect("websocket connects")
         .0
-}
-
-/// A project with a character, a storyboard and a panel; returns (project, character, storyboard, panel).
-async fn board(ann: &Client) -> (String, String, String, String) {
-    let pid = ann
-        .post("/api/v1/projects", json!({"name": "P"}))
-        .await
-        .field("id");
-    let cid = ann
-        .post(
-            &format!("/api/v1/projects/{pid}/characters"),
-            json!({"name": "Hero", "color": "#ff0000"}),
-        )
-        .await
-        .field("id");
-    let sid = ann
-        .post(
-            &format!("/api/v1/projects/{pid}/storyboards"),
-            json!({"title": "S"}),
-        )
-        .await
-        .field("id");
-    let panel = ann
-        .post(&format!("/api/v1/storyboards/{sid}/panels"), json!({}))
-        .await
-        .field("id");
-    (pid, cid, sid, panel)
 }
 
 fn stroke_ids(figure: &Value) -> Vec<String> {

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{expect, spawn_apps, Client};
+use common::{board, expect, spawn_apps, Client};
 use ekonte_motion::{Joint, JointPositions, Part, Pose, Skeleton};
 use ekonte_worker::{Pool, WorkerConfig};
 use nalgebra::{UnitQuaternion, Vector3};
@@ -93,28 +93,7 @@ async fn sketches_become_poses() {
         );
 
         // A figure on a panel: strokes stored, a job estimates them.
-        let pid = ann
-            .post("/api/v1/projects", json!({"name": "P"}))
-            .await
-            .field("id");
-        let cid = ann
-            .post(
-                &format!("/api/v1/projects/{pid}/characters"),
-                json!({"name": "Hero", "color": "#ff0000"}),
-            )
-            .await
-            .field("id");
-        let sid = ann
-            .post(
-                &format!("/api/v1/projects/{pid}/storyboards"),
-                json!({"title": "S"}),
-            )
-            .await
-            .field("id");
-        let panel = ann
-            .post(&format!("/api/v1/storyboards/{sid}/panels"), json!({}))
-            .await
-            .field("id");
+        let (pid, cid, sid, panel) = board(&ann).await;
         let fig = format!("/api/v1/panels/{panel}/figures/{cid}");
         let first = ann
             .put(&fig, json!({"strokes": strokes(&figure(0.2))}))

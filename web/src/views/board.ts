@@ -81,8 +81,22 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
   let player: Player | null = null;
   let renderQueued = false;
   let progressTimer: number | undefined;
-  /** What the pipeline has done for each panel (drawing, pose, motion, model), from the server. */
-  const pipeline = new Map<string, { drawing: boolean; pose: boolean; motion: boolean; model: boolean }>();
+  /** Whether motion was generated for each panel (from the server; the other pipeline steps follow
+   * from the figures the board already holds). Asked again only when a generation ends or a panel
+   * appears, not on every change. */
+  const motionDone = new Map<string, boolean>();
+  let motionTimer: number | undefined;
+  const refreshMotion = (only?: string[]) => {
+    window.clearTimeout(motionTimer);
+    motionTimer = window.setTimeout(async () => {
+      const panels = only ?? state.orderedPanels().map((p) => p.id);
+      const states = await Promise.all(
+        panels.map((pid) => api<{ panel_id: string; motion: boolean }>("GET", `/panels/${pid}/progress`).catch(() => null)),
+      );
+      for (const st of states) if (st) motionDone.set(st.panel_id, st.motion);
+      render();
+    }, 250);
+  };
 
   const ctx: BoardContext = {
     app,
@@ -138,13 +152,6 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
           progressBox.append(h("span", { style: { background: s.color, flexGrow: String(s.count) }, title: `${s.name}: ${s.count}` }));
         }
         progressText.textContent = `${p.panels} panels · ${p.statuses.filter((s) => s.count).map((s) => `${s.count} ${s.name}`).join(" · ")} · drawn ${p.drawing} · posed ${p.pose} · motion ${p.motion}`;
-        const states = await Promise.all(
-          state.orderedPanels().map((panel) =>
-            api<{ panel_id: string; drawing: boolean; pose: boolean; motion: boolean; model: boolean }>("GET", `/panels/${panel.id}/progress`).catch(() => null),
-          ),
-        );
-        for (const st of states) if (st) pipeline.set(st.panel_id, st);
-        render();
       } catch {
         /* the bar waits for the next change */
       }
@@ -158,12 +165,14 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
         state.applySnapshot(s);
         render();
         scheduleProgress();
+        refreshMotion();
       },
       change(c: Change) {
         if (state.applyChange(c)) {
           render();
           if (c.event.entity !== "message") scheduleProgress();
           else app.inbox.refresh();
+          if (c.event.entity === "panel" && !c.event.deleted && !motionDone.has(c.event.id)) refreshMotion([c.event.id]);
         }
       },
       presence(m) {
@@ -173,10 +182,9 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
       },
       job(job) {
         for (const f of ctx.onJob) f(job);
+        if (job.kind === "motion.generate" && job.state === "succeeded") refreshMotion();
       },
-      reject(_opId, code, reason, op) {
-        // A server without single-stroke operations: the editor sends the whole layer instead.
-        if (op.kind.startsWith("figure.stroke_") && reason.includes("unknown variant")) return;
+      reject(_opId, code, reason) {
         toast(code === "target_deleted" ? "That panel was deleted by someone else." : `Not saved: ${reason}`, "error");
       },
       state(s: ConnectionState, detail) {
@@ -251,14 +259,14 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
   }
 
   function pipelineChips(panel: Panel): HTMLElement {
-    const drawn = state.figuresOf(panel.id).some((f) => f.strokes.length > 0);
-    const posed = state.figuresOf(panel.id).some((f) => !!f.pose);
-    const known = pipeline.get(panel.id);
+    // As the server derives them (crates/ekonte-store/src/progress.rs): a model is assigned when
+    // the panel has figures, each of which belongs to a character.
+    const figures = state.figuresOf(panel.id);
     const steps: [string, string, boolean][] = [
-      ["D", "drawing present", drawn],
-      ["P", "pose estimated", posed],
-      ["M", "motion generated", known?.motion ?? false],
-      ["C", "character model assigned", known?.model ?? false],
+      ["D", "drawing present", figures.some((f) => f.strokes.length > 0)],
+      ["P", "pose estimated", figures.some((f) => !!f.pose)],
+      ["M", "motion generated", motionDone.get(panel.id) ?? false],
+      ["C", "character model assigned", figures.length > 0],
     ];
     return h("span", { class: "pipeline", "aria-label": "Pipeline" },
       ...steps.map(([letter, what, done]) => h("span", { class: done ? "step done" : "step", title: `${what}: ${done ? "yes" : "not yet"}` }, letter)));
@@ -390,6 +398,7 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
   return () => {
     window.removeEventListener("keydown", keys);
     window.clearTimeout(progressTimer);
+    window.clearTimeout(motionTimer);
     editor?.close();
     player?.close();
     live.close();

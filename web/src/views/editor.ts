@@ -8,14 +8,11 @@ import { OrbitControls } from "three/examples/jsm/controls/OrbitControls.js";
 import { api, describe } from "../api";
 import { h, clear, toast, isTyping } from "../dom";
 import { CANVAS_HEIGHT, CANVAS_WIDTH, PARTS, type Character, type Job, type Panel, type Point, type Stroke } from "../model";
-import { applyEdit, drawStrokes, hits, History, simplify, strokeId, type Edit } from "../sketch";
+import { drawStrokes, hits, History, simplify, strokeId, type Edit } from "../sketch";
 import { centroid, quatToYawPitch, yawPitchToQuat } from "../kinematics";
 import { JointedFigure, figureScene, renderer } from "../figure3d";
 import type { BoardContext } from "./board";
 import { Timeline } from "./timeline";
-
-/** Whether the server takes single-stroke operations (it answers an unknown kind with `invalid`). */
-let strokeOps = true;
 
 const FLIPS: [string, string][] = [
   ["upper_arm_l", "L arm"],
@@ -296,29 +293,14 @@ export class PanelEditor {
     this.updateSpinner();
     this.redraw();
     const base = { panel_id: this.panelId, character_id: layer };
-    const sendWhole = async () => {
-      const rev = await this.ctx.send({ kind: "figure.strokes", ...base, strokes: this.strokes(layer) });
-      if (rev !== null) {
-        for (const s of edit.added) adds.set(s.id as string, { stroke: s, revision: rev });
-        for (const s of edit.removed) if (s.id) removes.set(s.id, rev);
-      }
-    };
-    if (!strokeOps) return sendWhole();
-    try {
-      for (const s of edit.added) {
-        const rev = await this.ctx.live.send({ kind: "figure.stroke_add", ...base, stroke: s });
-        adds.set(s.id as string, { stroke: s, revision: rev });
-      }
-      for (const s of edit.removed) {
-        if (!s.id) continue;
-        const rev = await this.ctx.live.send({ kind: "figure.stroke_remove", ...base, stroke_id: s.id });
-        removes.set(s.id, rev);
-      }
-    } catch (e) {
-      if (String((e as Error).message).includes("unknown variant")) {
-        strokeOps = false;
-        await sendWhole();
-      }
+    for (const s of edit.added) {
+      const rev = await this.ctx.send({ kind: "figure.stroke_add", ...base, stroke: s });
+      if (rev !== null) adds.set(s.id as string, { stroke: s, revision: rev });
+    }
+    for (const s of edit.removed) {
+      if (!s.id) continue;
+      const rev = await this.ctx.send({ kind: "figure.stroke_remove", ...base, stroke_id: s.id });
+      if (rev !== null) removes.set(s.id, rev);
     }
   }
 
@@ -382,10 +364,10 @@ export class PanelEditor {
 
   private eraseAt(p: Point) {
     if (!this.erasing || !this.layer) return;
-    const r = (12 * CANVAS_WIDTH) / Math.max(1, this.sketch.getBoundingClientRect().width);
+    const r = this.hitRadius();
     for (const s of this.strokes(this.layer)) {
       if (!s.id || this.erasing.removed.includes(s)) continue;
-      if (hits(s, [p[0], p[1]], Math.max(6, r))) {
+      if (hits(s, [p[0], p[1]], r)) {
         this.erasing.removed.push(s);
         const removes = this.pendingRemoves.get(this.layer) ?? new Map();
         removes.set(s.id, undefined);
@@ -395,11 +377,15 @@ export class PanelEditor {
     this.redraw();
   }
 
+  /** How near a stroke the pointer must be to touch it: 12 screen pixels, in drawing space. */
+  private hitRadius(): number {
+    return Math.max(6, (12 * CANVAS_WIDTH) / Math.max(1, this.sketch.getBoundingClientRect().width));
+  }
+
   /** Gives the stroke under the pointer the chosen part label (or clears it): a new stroke for the old. */
   private labelAt(p: Point) {
     if (!this.layer) return;
-    const r = Math.max(6, (12 * CANVAS_WIDTH) / Math.max(1, this.sketch.getBoundingClientRect().width));
-    const target = this.strokes(this.layer).find((s) => hits(s, [p[0], p[1]], r));
+    const target = this.strokes(this.layer).find((s) => hits(s, [p[0], p[1]], this.hitRadius()));
     if (!target || (target.part ?? "") === this.label) return;
     const relabelled: Stroke = { id: strokeId(), points: target.points };
     if (this.label) relabelled.part = this.label;
@@ -716,4 +702,3 @@ function hslToHex(hue: number, s: number, l: number): string {
   return `#${c.getHexString()}`;
 }
 
-export { applyEdit };

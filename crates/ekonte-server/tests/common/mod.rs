@@ -291,3 +291,30 @@ impl Client {
             .await
     }
 }
+
+/// A project with a character, a storyboard and a panel; returns (project, character, storyboard, panel).
+pub async fn board(ann: &Client) -> (String, String, String, String) {
+    let pid = ann
+        .post("/api/v1/projects", json!({"name": "P"}))
+        .await
+        .field("id");
+    let cid = ann
+        .post(
+            &format!("/api/v1/projects/{pid}/characters"),
+            json!({"name": "Hero", "color": "#ff0000"}),
+        )
+        .await
+        .field("id");
+    let sid = ann
+        .post(
+            &format!("/api/v1/projects/{pid}/storyboards"),
+            json!({"title": "S"}),
+        )
+        .await
+        .field("id");
+    let panel = ann
+        .post(&format!("/api/v1/storyboards/{sid}/panels"), json!({}))
+        .await
+        .field("id");
+    (pid, cid, sid, panel)
+}
