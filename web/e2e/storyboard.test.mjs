@@ -289,6 +289,9 @@ test("a lost connection shows, reconnects and keeps the edits made meanwhile", {
   await page.click("text=Opening");
   await page.waitForSelector(".connection.live");
   const count = (await cardIds(page)).length;
+  // Cards stay the same elements while nothing they show changes (a card replaced under the
+  // pointer would swallow a click): mark them, and look for the marks after the reconnect.
+  await page.$$eval(".grid .card, .grid .add-panel", (els) => els.forEach((e) => ((/** @type {HTMLElement} */ (e)).dataset.mark = "kept")));
   await page.context().setOffline(true);
   await page.evaluate(() => /** @type {any} */ (window).__ekonteLive?.dropForTest());
   await page.waitForSelector(".connection.offline", { timeout: 5000 });
@@ -296,6 +299,7 @@ test("a lost connection shows, reconnects and keeps the edits made meanwhile", {
   await page.context().setOffline(false);
   await page.waitForSelector(".connection.live", { timeout: 10000 });
   await waitFor(async () => (await cardIds(page)).length === count + 1, "the panel added while offline", 5000);
+  assert.equal(await page.$$eval(".grid [data-mark=kept]", (els) => els.length), count + 1, "the cards and the add button that did not change are the same elements after the reconnect");
   await page.reload();
   await page.waitForSelector(".connection.live");
   await waitFor(async () => (await cardIds(page)).length === count + 1, "the panel after reload", 5000);

@@ -35,6 +35,23 @@ const change = (revision: number, entity: string, id: string, data: unknown, ext
 });
 
 describe("BoardState", () => {
+  it("keeps the project's characters: added, changed in place, and deleted with their figures", () => {
+    const s = new BoardState();
+    const hero = { id: "h", project_id: "p", name: "Hero", color: "#e4572e", proportions: { height_m: 1.7, arm_scale: 1, leg_scale: 1 }, created_at: "", updated_at: "" };
+    s.applySnapshot({ ...snapshot([panel("a", "V")]), characters: [hero], figures: [{ id: "f", panel_id: "a", character_id: "h", strokes: [], pose: null, alternatives: [], chosen: 0, created_at: "", updated_at: "" }] });
+    expect(s.characters.map((c) => c.name)).toEqual(["Hero"]);
+    const before = s.characters;
+    expect(s.applyChange(change(4, "character", "v", { ...hero, id: "v", name: "Villain" }))).toBe(true);
+    expect(s.characters.map((c) => c.name)).toEqual(["Hero", "Villain"]);
+    expect(s.characters).not.toBe(before);
+    s.applyChange(change(5, "character", "h", { ...hero, color: "#000000" }));
+    expect(s.characters.map((c) => [c.id, c.color])).toEqual([["h", "#000000"], ["v", "#e4572e"]]);
+    expect(s.figuresOf("a")).toHaveLength(1);
+    s.applyChange(change(6, "character", "h", null));
+    expect(s.characters.map((c) => c.id)).toEqual(["v"]);
+    expect(s.figuresOf("a")).toHaveLength(0);
+  });
+
   it("orders panels by their fractional keys in byte order, then by id", () => {
     const s = new BoardState();
     s.applySnapshot(snapshot([panel("c", "b"), panel("a", "V"), panel("b", "a"), panel("d", "b")]));

@@ -2,7 +2,7 @@
 // in revision order. Changes carry the row as it is now, so applying them in order converges on
 // the server's state whatever was missed in between (docs/realtime.md).
 
-import type { Clip, Figure, Message, Panel, Storyboard, Stroke } from "./model";
+import type { Character, Clip, Figure, Message, Panel, Storyboard, Stroke } from "./model";
 
 export interface ChangeEvent {
   entity: string;
@@ -30,6 +30,8 @@ export interface Snapshot {
   figures: Figure[];
   clips: Clip[];
   messages?: Message[];
+  /** The project's characters (their changes are logged in every storyboard of the project). */
+  characters?: Character[];
 }
 
 export const figureKey = (panelId: string, characterId: string) => `${panelId}/${characterId}`;
@@ -47,6 +49,8 @@ export class BoardState {
   figures = new Map<string, Figure>();
   clips = new Map<string, Clip>();
   messages = new Map<string, Message>();
+  /** The project's characters, in the order they were made. */
+  characters: Character[] = [];
   /** Whether a snapshot has arrived (before it, a missing panel is not yet known, not deleted). */
   loaded = false;
 
@@ -58,6 +62,7 @@ export class BoardState {
     this.figures = new Map(s.figures.map((f) => [figureKey(f.panel_id, f.character_id), f]));
     this.clips = new Map(s.clips.map((c) => [c.id, c]));
     if (s.messages) this.messages = new Map(s.messages.map((m) => [m.id, m]));
+    if (s.characters) this.characters = s.characters;
   }
 
   /** Applies one change; returns false when it was older than what is already applied. */
@@ -93,6 +98,20 @@ export class BoardState {
         if (e.deleted || !c.data) this.messages.delete(e.id);
         else this.messages.set(e.id, c.data as Message);
         break;
+      case "character": {
+        // A new array, so views comparing by identity see the change.
+        const rest = this.characters.filter((x) => x.id !== e.id);
+        if (e.deleted || !c.data) {
+          this.characters = rest;
+          // The character's figures and clips went with it.
+          for (const [k, f] of this.figures) if (f.character_id === e.id) this.figures.delete(k);
+          for (const [k, cl] of this.clips) if (cl.character_id === e.id) this.clips.delete(k);
+        } else {
+          const i = this.characters.findIndex((x) => x.id === e.id);
+          this.characters = i >= 0 ? this.characters.map((x) => (x.id === e.id ? (c.data as Character) : x)) : [...rest, c.data as Character];
+        }
+        break;
+      }
     }
     return true;
   }

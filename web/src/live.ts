@@ -13,6 +13,9 @@ export interface PresenceMember {
   panel_id: string | null;
 }
 
+/** How long after an acknowledgement its change may take to arrive before it counts as lost. */
+const LOST_AFTER_MS = 3000;
+
 export type ConnectionState = "connecting" | "live" | "offline";
 
 export interface LiveHandlers {
@@ -32,6 +35,34 @@ interface Pending {
   reject: (e: Error) => void;
 }
 
+/**
+ * Every revision of a storyboard reaches every client, in order (docs/realtime.md): a change
+ * whose revision skips one means a push was lost on the way, and the client resumes from the last
+ * revision it has rather than build on a hole.
+ */
+export class RevisionGate {
+  private last: number | null = null;
+
+  /** A snapshot (or a resume's start) at `revision`. */
+  reset(revision: number): void {
+    this.last = revision;
+  }
+
+  /** Whether a change at `revision` applies next, is one already had, or comes after a hole. */
+  accept(revision: number): "apply" | "old" | "gap" {
+    if (this.last === null) return "gap";
+    if (revision <= this.last) return "old";
+    if (revision > this.last + 1) return "gap";
+    this.last = revision;
+    return "apply";
+  }
+
+  /** Whether changes up to `revision` (an acknowledged one's) have all arrived. */
+  has(revision: number): boolean {
+    return this.last !== null && this.last >= revision;
+  }
+}
+
 export class Live {
   private ws: WebSocket | null = null;
   private seq = 0;
@@ -45,6 +76,9 @@ export class Live {
   private retry = 0;
   private panelId: string | null = null;
   private heartbeat: number | undefined;
+  private readonly gate = new RevisionGate();
+  /** The revision the current connection resumed from (null for a first connection). */
+  private resumedFrom: number | null = null;
   state: ConnectionState = "connecting";
 
   constructor(
@@ -101,12 +135,26 @@ export class Live {
     this.handlers.state(s, detail);
   }
 
+  /** Drops the connection and connects again from the last revision held. */
+  private resume() {
+    const ws = this.ws;
+    this.ws = null;
+    ws?.close();
+    window.clearInterval(this.heartbeat);
+    this.setState("connecting");
+    window.setTimeout(() => this.connect(), 0);
+  }
+
   private connect() {
     if (this.closed) return;
     this.setState("connecting");
     const proto = location.protocol === "https:" ? "wss" : "ws";
     const query = new URLSearchParams({ client_id: this.tabId });
-    if (this.revision !== null) query.set("since", String(this.getRevision()));
+    this.resumedFrom = null;
+    if (this.revision !== null) {
+      this.resumedFrom = this.getRevision();
+      query.set("since", String(this.resumedFrom));
+    }
     const ws = new WebSocket(`${proto}://${location.host}/api/v1/storyboards/${this.storyboardId}/live?${query}`);
     this.ws = ws;
     ws.onopen = () => {
@@ -139,19 +187,35 @@ export class Live {
       case "hello":
         this.clientId = String(msg.client_id);
         this.revision = Number(msg.revision);
+        // A resume replays the changes after the revision asked for; a snapshot resets it.
+        if (this.resumedFrom !== null) this.gate.reset(this.resumedFrom);
         break;
       case "snapshot":
+        this.gate.reset(Number(msg.revision));
         this.handlers.snapshot(msg as unknown as Snapshot);
         break;
-      case "change":
-        this.handlers.change(msg as unknown as Change);
+      case "change": {
+        const verdict = this.gate.accept(Number(msg.revision));
+        if (verdict === "gap") {
+          this.resume();
+          return;
+        }
+        if (verdict === "apply") this.handlers.change(msg as unknown as Change);
         break;
+      }
       case "ack": {
         const p = this.pending.get(String(msg.op_id));
         if (p) {
           this.pending.delete(String(msg.op_id));
           p.resolve(Number(msg.revision));
         }
+        // The change itself follows the acknowledgement at once; if it has not come in a while,
+        // it was lost: resume.
+        const rev = Number(msg.revision);
+        const ws = this.ws;
+        window.setTimeout(() => {
+          if (this.ws === ws && ws?.readyState === WebSocket.OPEN && !this.gate.has(rev)) this.resume();
+        }, LOST_AFTER_MS);
         break;
       }
       case "reject": {

@@ -18,9 +18,12 @@ use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::{Path, State};
 use axum::response::{IntoResponse, Response};
 use ekonte_store::boards::{ClipFields, Owned, PanelFields, Placement};
-use ekonte_store::domain::{Amount, Camera, DurationFrames, Frame, LongText, Speed, Title};
+use ekonte_store::domain::{
+    Amount, Camera, Color, DurationFrames, Frame, LongText, Name, Proportions, Speed, Title,
+};
 use ekonte_store::oplog::{Event, LoggedOp, Origin};
 use ekonte_store::{Store, StoreError};
+use futures::SinkExt;
 use serde::Deserialize;
 use serde_json::{json, Value};
 use std::collections::HashMap;
@@ -53,6 +56,8 @@ fn ops_per_second() -> f64 {
 const POLL: Duration = Duration::from_millis(50);
 /// How often a connection re-checks that its member still belongs to the project.
 const RECHECK: Duration = Duration::from_secs(5);
+/// Most pushes written to one client before its socket is flushed.
+const MAX_BATCH: usize = 64;
 /// Most changes replayed to a reconnecting client before it gets a snapshot instead.
 const MAX_REPLAY: i64 = 1000;
 
@@ -102,6 +107,10 @@ struct Room {
     /// The changes this process's operations made, by revision, as their storage calls returned
     /// them: the tail pushes these instead of reading the rows again.
     ready: Mutex<HashMap<i64, (Event, Value)>>,
+    /// Panels known to belong to this storyboard (a panel never moves to another one), so an
+    /// operation's target is looked up once, not on every edit. A deleted panel may stay here: the
+    /// storage call then finds it gone and the operation is rejected as `target_deleted`.
+    panels: Mutex<std::collections::HashSet<String>>,
 }
 
 impl Hub {
@@ -133,6 +142,7 @@ impl Hub {
             presence: Mutex::new(HashMap::new()),
             apply: tokio::sync::Mutex::new(()),
             ready: Mutex::new(HashMap::new()),
+            panels: Mutex::new(Default::default()),
         });
         rooms.insert(storyboard_id.to_string(), room.clone());
         tokio::spawn(tail(self.clone(), store.clone(), room.clone()));
@@ -146,6 +156,18 @@ impl Hub {
             .remove(client_id);
         room.clients.fetch_sub(1, Ordering::SeqCst);
         broadcast_presence(room);
+    }
+
+    /// Wakes every open storyboard's task (after a write whose storyboard is not known here).
+    pub fn wake_all(&self) {
+        for room in self
+            .rooms
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .values()
+        {
+            room.wake.notify_one();
+        }
     }
 
     /// Wakes a storyboard's task after a local write, so its change goes out at once.
@@ -287,6 +309,7 @@ async fn change_message(store: &Store, storyboard_id: &str, op: &LoggedOp) -> Va
             },
             "clip" => store.clip(&e.id).await.map(|x| json!(x)),
             "message" => store.message(&e.id).await.map(|x| json!(x)),
+            "character" => store.character(&e.id).await.map(|x| json!(x)),
             _ => Ok(Value::Null),
         };
         found.unwrap_or(Value::Null)
@@ -428,17 +451,17 @@ async fn connection(
     let (ops_tx, mut ops_rx) = tokio::sync::mpsc::channel::<(String, Value)>(256);
     let (answers_tx, mut answers_rx) = tokio::sync::mpsc::channel::<Value>(256);
     let applier = {
-        let (state, caller, project, room, client_id) = (
-            state.clone(),
-            caller.clone(),
-            project.clone(),
-            room.clone(),
-            client_id.clone(),
-        );
+        let mut applier = Applier {
+            state: state.clone(),
+            caller: caller.clone(),
+            project: project.clone(),
+            room: room.clone(),
+            client_id: client_id.clone(),
+            may_write_until: None,
+        };
         tokio::spawn(async move {
             while let Some((op_id, op)) = ops_rx.recv().await {
-                let answer =
-                    apply_and_answer(&state, &caller, &project, &room, &client_id, op_id, op).await;
+                let answer = applier.answer(op_id, op).await;
                 if answers_tx.send(answer).await.is_err() {
                     break;
                 }
@@ -477,24 +500,42 @@ async fn connection(
                 }
             }
             pushed = rx.recv() => {
-                match pushed {
-                    Ok(msg) => {
-                        // Changes already sent in the catch-up are not sent again.
-                        if let Some(rev) = msg.revision {
-                            if rev <= seen { continue; }
-                            seen = rev;
+                // Whatever else is already waiting goes out with it, in one write.
+                let mut next = Some(pushed);
+                let mut open = true;
+                let mut fed = 0;
+                while let Some(pushed) = next.take() {
+                    match pushed {
+                        Ok(msg) => {
+                            // Changes already sent in the catch-up are not sent again.
+                            let fresh = match msg.revision {
+                                Some(rev) if rev <= seen => false,
+                                Some(rev) => { seen = rev; true }
+                                None => true,
+                            };
+                            if fresh {
+                                if socket.feed(Message::Text(msg.text.as_str().into())).await.is_err() { open = false; break; }
+                                fed += 1;
+                            }
                         }
-                        if socket.send(Message::Text(msg.text.as_str().into())).await.is_err() { break; }
-                    }
-                    Err(broadcast::error::RecvError::Lagged(_)) => {
-                        // Too slow to follow: start again from what it has seen.
-                        match catch_up(&state.store, &room.id, Some(seen), &client_id, &mut socket).await {
-                            Ok(rev) => seen = rev,
-                            Err(()) => break,
+                        Err(broadcast::error::RecvError::Lagged(_)) => {
+                            // Too slow to follow: start again from what it has seen.
+                            match catch_up(&state.store, &room.id, Some(seen), &client_id, &mut socket).await {
+                                Ok(rev) => seen = rev,
+                                Err(()) => { open = false; break; }
+                            }
                         }
+                        Err(broadcast::error::RecvError::Closed) => { open = false; break; }
                     }
-                    Err(broadcast::error::RecvError::Closed) => break,
+                    if fed < MAX_BATCH {
+                        next = match rx.try_recv() {
+                            Ok(msg) => Some(Ok(msg)),
+                            Err(broadcast::error::TryRecvError::Lagged(n)) => Some(Err(broadcast::error::RecvError::Lagged(n))),
+                            Err(_) => None,
+                        };
+                    }
                 }
+                if !open || socket.flush().await.is_err() { break; }
             }
             _ = recheck.tick() => {
                 if caller.access(&state, &project, Need::Read).await.is_err() {
@@ -573,8 +614,22 @@ pub async fn snapshot(store: &Store, storyboard_id: &str) -> Result<Value, Store
         figures.extend(store.list_figures(&p.id).await?);
         clips.extend(store.list_clips(&p.id).await?);
     }
+    // The project's characters too: their changes are logged in this storyboard's log.
+    let mut characters = Vec::new();
+    let mut after: Option<String> = None;
+    loop {
+        let page = store
+            .list_characters(&sb.project_id, 200, after.as_deref())
+            .await?;
+        let more = page.next_cursor.is_some();
+        after = page.items.last().map(|c| c.id.clone());
+        characters.extend(page.items);
+        if !more {
+            break;
+        }
+    }
     Ok(
-        json!({"type": "snapshot", "revision": sb.revision, "storyboard": sb, "panels": panels, "figures": figures, "clips": clips}),
+        json!({"type": "snapshot", "revision": sb.revision, "storyboard": sb, "panels": panels, "figures": figures, "clips": clips, "characters": characters}),
     )
 }
 
@@ -642,69 +697,122 @@ fn handle(
     }
 }
 
-/// Applies one operation and answers `ack` or `reject`.
-async fn apply_and_answer(
-    state: &AppState,
-    caller: &Caller,
-    project: &str,
-    room: &Room,
-    client_id: &str,
-    op_id: String,
-    op: Value,
-) -> Value {
-    let reject = |e: ApiError| {
-        let code = match &e {
-            ApiError::Forbidden(_) => "forbidden",
-            ApiError::NotFound(_) => "target_deleted",
-            _ => "invalid",
+/// How long a connection trusts a check that its member may write: a role lowered to viewer, or
+/// a member removed, stops that member's edits within this time.
+const WRITE_CHECK: Duration = Duration::from_secs(1);
+
+/// Applies one connection's operations, in order.
+struct Applier {
+    state: AppState,
+    caller: Caller,
+    project: String,
+    room: Arc<Room>,
+    client_id: String,
+    /// Until when the last check that the caller may write holds.
+    may_write_until: Option<Instant>,
+}
+
+impl Applier {
+    /// Applies one operation and answers `ack` or `reject`.
+    async fn answer(&mut self, op_id: String, op: Value) -> Value {
+        let reject = |e: ApiError| {
+            let code = match &e {
+                ApiError::Forbidden(_) => "forbidden",
+                ApiError::NotFound(_) => "target_deleted",
+                _ => "invalid",
+            };
+            json!({"type": "reject", "op_id": op_id, "code": code, "reason": e.to_string()})
         };
-        json!({"type": "reject", "op_id": op_id, "code": code, "reason": e.to_string()})
-    };
-    let ack = |revision: i64| json!({"type": "ack", "op_id": op_id, "revision": revision});
-    let earlier = || async {
-        state
-            .store
-            .op_revision(&room.id, client_id, &op_id, &caller.user_id)
-            .await
-    };
-    // Checks that need no order run before queueing: the role, a re-sent operation, the shape.
-    if let Err(e) = caller.access(state, project, Need::Write).await {
-        return reject(e);
-    }
-    match earlier().await {
-        Ok(Some(rev)) => return ack(rev),
-        Ok(None) => {}
-        Err(e) => return reject(e.into()),
-    }
-    let op: Op = match parse_json(op.to_string().as_bytes()) {
-        Ok(op) => op,
-        Err(e) => return reject(e),
-    };
-    let queued = room.apply.lock().await;
-    let applied = apply(state, caller, &room.id, client_id, &op_id, op).await;
-    drop(queued);
-    match applied {
-        Ok(Applied { revision, change }) => {
-            if let Some(change) = change {
-                room.ready
-                    .lock()
-                    .unwrap_or_else(|e| e.into_inner())
-                    .insert(revision, change);
+        let ack = |revision: i64| json!({"type": "ack", "op_id": op_id, "revision": revision});
+        let (state, caller, room) = (&self.state, &self.caller, &*self.room);
+        let earlier = || async {
+            state
+                .store
+                .op_revision(&room.id, &self.client_id, &op_id, &caller.user_id)
+                .await
+        };
+        // Checks that need no order run before queueing: the role, then the shape.
+        if self.may_write_until.is_none_or(|t| Instant::now() >= t) {
+            if let Err(e) = caller.access(state, &self.project, Need::Write).await {
+                self.may_write_until = None;
+                return reject(e);
             }
-            state.hub.changed(&room.id);
-            ack(revision)
+            self.may_write_until = Some(Instant::now() + WRITE_CHECK);
         }
-        // The same operation, re-sent on another connection of this client, won the race.
-        Err(e) => match earlier().await {
-            Ok(Some(rev)) => ack(rev),
-            _ => reject(e),
-        },
+        let op = match parse_op(op) {
+            Ok(op) => op,
+            Err(e) => return reject(e),
+        };
+        // An operation re-sent after a reconnect is not looked up first: logging it again breaks
+        // the log's unique (client, operation) key and rolls its transaction back, and the error
+        // path below answers the first application's revision.
+        let queued = room.apply.lock().await;
+        let applied = apply(
+            state,
+            caller,
+            &self.project,
+            room,
+            &self.client_id,
+            &op_id,
+            op,
+        )
+        .await;
+        drop(queued);
+        match applied {
+            Ok(Applied { revision, change }) => {
+                if let Some(change) = change {
+                    room.ready
+                        .lock()
+                        .unwrap_or_else(|e| e.into_inner())
+                        .insert(revision, change);
+                }
+                state.hub.changed(&room.id);
+                ack(revision)
+            }
+            // Applied before (re-sent, perhaps on another connection of this client).
+            Err(e) => match earlier().await {
+                Ok(Some(rev)) => ack(rev),
+                _ => reject(e),
+            },
+        }
     }
 }
 
-/// The operations a client can send (see `docs/realtime.md`).
+/// Reads an operation: `{"kind": K, fields…}` is read as the variant K of [`Op`] with those
+/// fields, so that an error names the field at fault (`color`, `camera.position[2]`), which an
+/// internally tagged enum loses.
+fn parse_op(mut op: Value) -> ApiResult<Op> {
+    let kind = match op.as_object_mut().map(|o| o.remove("kind")) {
+        None => return Err(ApiError::invalid("op", "must be a JSON object")),
+        Some(None) => return Err(ApiError::invalid("kind", "missing field `kind`")),
+        Some(Some(Value::String(k))) => k,
+        Some(Some(_)) => {
+            return Err(ApiError::invalid(
+                "kind",
+                "must be a string naming the operation",
+            ))
+        }
+    };
+    let prefix = format!("{kind}.");
+    match parse_json::<Op>(json!({ kind: op }).to_string().as_bytes()) {
+        Ok(op) => Ok(op),
+        Err(ApiError::Invalid { field, message }) => {
+            let field = match field.strip_prefix(&prefix) {
+                Some(f) => f.to_string(),
+                // Not one of the operations: the message lists them.
+                None if message.starts_with("unknown variant") => "kind".to_string(),
+                None => field,
+            };
+            Err(ApiError::Invalid { field, message })
+        }
+        Err(e) => Err(e),
+    }
+}
+
+/// The operations a client can send (see `docs/realtime.md`), read by [`parse_op`] from the
+/// `kind`-tagged form clients send.
 #[derive(Deserialize)]
-#[serde(tag = "kind", deny_unknown_fields)]
+#[serde(deny_unknown_fields)]
 enum Op {
     #[serde(rename = "storyboard.rename")]
     RenameStoryboard { title: Title },
@@ -785,6 +893,20 @@ enum Op {
     },
     #[serde(rename = "clip.delete")]
     DeleteClip { id: String },
+    /// A character of the project (every storyboard of the project receives the change).
+    #[serde(rename = "character.create")]
+    CreateCharacter {
+        name: Name,
+        color: Color,
+        proportions: Option<Proportions>,
+    },
+    #[serde(rename = "character.update")]
+    UpdateCharacter {
+        id: String,
+        name: Option<Name>,
+        color: Option<Color>,
+        proportions: Option<Proportions>,
+    },
 }
 
 /// A sketch JSON stroke with the id its client gave it (required by `figure.stroke_add`, optional
@@ -805,11 +927,24 @@ fn readable(strokes: &Value) -> bool {
 }
 
 /// The row an operation targets must be in this storyboard.
-async fn in_storyboard(store: &Store, storyboard_id: &str, panel_id: &str) -> ApiResult<()> {
+async fn in_storyboard(store: &Store, room: &Room, panel_id: &str) -> ApiResult<()> {
+    let known = |r: &Room| {
+        r.panels
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .contains(panel_id)
+    };
+    if known(room) {
+        return Ok(());
+    }
     let p = store.panel(panel_id).await?;
-    if p.storyboard_id != storyboard_id {
+    if p.storyboard_id != room.id {
         return Err(ApiError::not_found("panel"));
     }
+    room.panels
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .insert(p.id);
     Ok(())
 }
 
@@ -829,14 +964,17 @@ fn row<T: serde::Serialize>(event: Event, row: &T) -> Option<(Event, Value)> {
 async fn apply(
     state: &AppState,
     caller: &Caller,
-    storyboard_id: &str,
+    project: &str,
+    room: &Room,
     client_id: &str,
     op_id: &str,
     op: Op,
 ) -> ApiResult<Applied> {
+    let storyboard_id = room.id.as_str();
     let origin = Origin::new(client_id, op_id, &caller.user_id);
     let committed = origin.revision.clone();
     let store = state.store.with_origin(origin);
+    let mut project_wide = false;
     let one = |s: Option<Speed>| {
         s.map_or_else(|| Speed::try_from(1.0).map_err(ApiError::Unprocessable), Ok)
     };
@@ -867,7 +1005,7 @@ async fn apply(
             row(Event::panel(&p.id), &p)
         }
         Op::MovePanel { id, after, before } => {
-            in_storyboard(&store, storyboard_id, &id).await?;
+            in_storyboard(&store, room, &id).await?;
             let p = store.move_panel(&id, &Placement { after, before }).await?;
             row(Event::panel(&id), &p)
         }
@@ -879,7 +1017,7 @@ async fn apply(
             notes,
             camera,
         } => {
-            in_storyboard(&store, storyboard_id, &id).await?;
+            in_storyboard(&store, room, &id).await?;
             let fov_before = match &camera {
                 Some(_) => Some(store.panel(&id).await?.camera.fov_y_deg),
                 None => None,
@@ -909,7 +1047,7 @@ async fn apply(
             row(Event::panel(&id), &p)
         }
         Op::DeletePanel { id } => {
-            in_storyboard(&store, storyboard_id, &id).await?;
+            in_storyboard(&store, room, &id).await?;
             store.delete_panel(&id).await?;
             Some((Event::panel(&id).deleted(), Value::Null))
         }
@@ -918,7 +1056,7 @@ async fn apply(
             status_id,
             comment,
         } => {
-            in_storyboard(&store, storyboard_id, &panel_id).await?;
+            in_storyboard(&store, room, &panel_id).await?;
             let comment =
                 comment.unwrap_or(LongText::try_from("").map_err(ApiError::Unprocessable)?);
             store
@@ -931,7 +1069,7 @@ async fn apply(
             character_id,
             strokes,
         } => {
-            in_storyboard(&store, storyboard_id, &panel_id).await?;
+            in_storyboard(&store, room, &panel_id).await?;
             let plain: Vec<_> = strokes.iter().map(|s| s.stroke.clone()).collect();
             let readable = crate::handlers::pose::check_strokes(&plain)?;
             let value = serde_json::to_value(&strokes).map_err(|e| ApiError::Internal(e.into()))?;
@@ -947,7 +1085,7 @@ async fn apply(
             character_id,
             stroke,
         } => {
-            in_storyboard(&store, storyboard_id, &panel_id).await?;
+            in_storyboard(&store, room, &panel_id).await?;
             if stroke.id.is_none() {
                 return Err(ApiError::invalid("stroke.id", "a string id is required"));
             }
@@ -972,7 +1110,7 @@ async fn apply(
             character_id,
             stroke_id,
         } => {
-            in_storyboard(&store, storyboard_id, &panel_id).await?;
+            in_storyboard(&store, room, &panel_id).await?;
             let (figure, changed) = store
                 .remove_stroke(&panel_id, &character_id, &stroke_id)
                 .await?;
@@ -993,7 +1131,7 @@ async fn apply(
             character_id,
             index,
         } => {
-            in_storyboard(&store, storyboard_id, &panel_id).await?;
+            in_storyboard(&store, room, &panel_id).await?;
             let f = store
                 .choose_alternative(&panel_id, &character_id, index)
                 .await?;
@@ -1007,7 +1145,7 @@ async fn apply(
             speed,
             motion_ref,
         } => {
-            in_storyboard(&store, storyboard_id, &panel_id).await?;
+            in_storyboard(&store, room, &panel_id).await?;
             let fields = ClipFields {
                 character_id,
                 start_frame,
@@ -1029,7 +1167,7 @@ async fn apply(
             motion_ref,
         } => {
             let clip = store.clip(&id).await?;
-            in_storyboard(&store, storyboard_id, &clip.panel_id).await?;
+            in_storyboard(&store, room, &clip.panel_id).await?;
             let fields = ClipFields {
                 character_id,
                 start_frame,
@@ -1045,12 +1183,45 @@ async fn apply(
         }
         Op::DeleteClip { id } => {
             let clip = store.clip(&id).await?;
-            in_storyboard(&store, storyboard_id, &clip.panel_id).await?;
+            in_storyboard(&store, room, &clip.panel_id).await?;
             store.delete_clip(&id).await?;
             Some((Event::clip(&id, &clip.panel_id).deleted(), Value::Null))
         }
+        Op::CreateCharacter {
+            name,
+            color,
+            proportions,
+        } => {
+            project_wide = true;
+            let c = store
+                .create_character(project, &name, &color, &proportions.unwrap_or_default())
+                .await?;
+            row(Event::character(&c.id), &c)
+        }
+        Op::UpdateCharacter {
+            id,
+            name,
+            color,
+            proportions,
+        } => {
+            project_wide = true;
+            if store.character(&id).await?.project_id != project {
+                return Err(ApiError::not_found("character"));
+            }
+            let c = store
+                .update_character(&id, name.as_ref(), color.as_ref(), proportions.as_ref())
+                .await?;
+            row(Event::character(&id), &c)
+        }
     };
-    let revision = match committed.load(Ordering::SeqCst) {
+    // A project-wide change is logged in every storyboard of the project: the revision that
+    // matters to this client is this storyboard's.
+    let last = if project_wide {
+        0
+    } else {
+        committed.load(Ordering::SeqCst)
+    };
+    let revision = match last {
         0 => state
             .store
             .op_revision(storyboard_id, client_id, op_id, &caller.user_id)

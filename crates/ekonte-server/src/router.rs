@@ -171,6 +171,23 @@ async fn no_client() -> impl IntoResponse {
     )
 }
 
+/// After a REST write, every open storyboard of this process looks at its log at once, so the
+/// change reaches its clients as a websocket operation's does rather than at the next poll.
+/// (Which storyboard a route touched is the store's business; a look finding nothing new is one
+/// indexed read per open storyboard.)
+async fn wake_after_write(
+    State(state): State<AppState>,
+    req: Request<axum::body::Body>,
+    next: axum::middleware::Next,
+) -> axum::response::Response {
+    let writes = !req.method().is_safe();
+    let res = next.run(req).await;
+    if writes && res.status().is_success() {
+        state.hub.wake_all();
+    }
+    res
+}
+
 async fn api_not_found() -> ApiError {
     ApiError::not_found("route")
 }
@@ -198,6 +215,10 @@ pub fn router(state: AppState) -> Router {
         app.fallback(no_client)
     };
     app
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            wake_after_write,
+        ))
         .layer(DefaultBodyLimit::max(UPLOAD_LIMIT))
         .layer(
             TraceLayer::new_for_http().make_span_with(|req: &Request<_>| {

@@ -668,3 +668,142 @@ async fn a_resent_operation_after_reconnecting_is_not_applied_twice() {
         assert_eq!(n, 1, "{b}: applied once");
     }
 }
+
+/// Characters are the project's: adding or changing one (live or by REST) reaches the clients of
+/// every storyboard of the project; a character of another project cannot be changed, and a bad
+/// colour is rejected with its field.
+#[tokio::test]
+async fn character_changes_reach_every_storyboard_of_the_project() {
+    for app in spawn_apps().await {
+        let b = app.backend;
+        let ann = Client::register(&app, "ann@example.com", "Ann").await;
+        let (pid, hero, sid, panel) = board(&ann).await;
+        let other = ann
+            .post(
+                &format!("/api/v1/projects/{pid}/storyboards"),
+                json!({"title": "Other"}),
+            )
+            .await
+            .field("id");
+        let (_p2, foreign, _s2, _) = board(&ann).await;
+        let mut a = connect(&app, &ann, &sid, None).await;
+        let mut o = connect(&app, &ann, &other, None).await;
+        let (snap, _) = until(&mut a, "snapshot").await;
+        assert_eq!(snap["characters"][0]["id"], hero.as_str(), "{b}: {snap}");
+        until(&mut o, "snapshot").await;
+        let is_character = |m: &Value| m["type"] == "change" && m["event"]["entity"] == "character";
+        async fn next_where(ws: &mut Ws, is: impl Fn(&Value) -> bool) -> Value {
+            loop {
+                let m = next(ws).await;
+                if is(&m) {
+                    return m;
+                }
+            }
+        }
+
+        send_op(
+            &mut a,
+            "c-1",
+            json!({"kind": "character.create", "name": "Villain", "color": "#223344"}),
+        )
+        .await;
+        let (ack, _) = until(&mut a, "ack").await;
+        let rev = ack["revision"].as_i64().unwrap();
+        let here = next_where(&mut a, is_character).await;
+        assert_eq!(
+            here["revision"], rev,
+            "{b}: acknowledged at this storyboard's revision"
+        );
+        assert_eq!(here["data"]["name"], "Villain");
+        let there = next_where(&mut o, is_character).await;
+        assert_eq!(
+            there["data"]["id"], here["data"]["id"],
+            "{b}: the other storyboard too"
+        );
+        let villain = here["data"]["id"].as_str().unwrap().to_string();
+
+        // Re-sent: acknowledged with the first revision, and no second villain.
+        send_op(
+            &mut a,
+            "c-1",
+            json!({"kind": "character.create", "name": "Villain", "color": "#223344"}),
+        )
+        .await;
+        let (again, _) = until(&mut a, "ack").await;
+        assert_eq!(again["revision"], rev, "{b}");
+        let listed = ann.get(&format!("/api/v1/projects/{pid}/characters")).await;
+        assert_eq!(listed.body["items"].as_array().unwrap().len(), 2, "{b}");
+
+        send_op(
+            &mut a,
+            "c-2",
+            json!({"kind": "character.update", "id": villain, "color": "#00ff00"}),
+        )
+        .await;
+        until(&mut a, "ack").await;
+        let changed = next_where(&mut o, is_character).await;
+        assert_eq!(changed["data"]["color"], "#00ff00", "{b}");
+        assert_eq!(changed["data"]["name"], "Villain", "{b}: the name is kept");
+
+        // A REST change is pushed the same way.
+        expect(
+            &ann.patch(
+                &format!("/api/v1/characters/{hero}"),
+                json!({"name": "Heroine"}),
+            )
+            .await,
+            200,
+            b,
+        );
+        let pushed = next_where(&mut o, is_character).await;
+        assert_eq!(pushed["data"]["name"], "Heroine", "{b}");
+        assert_eq!(
+            pushed["data"]["color"], "#ff0000",
+            "{b}: the colour is kept"
+        );
+
+        // Another project's character is not this storyboard's to change; a bad colour is named.
+        send_op(
+            &mut a,
+            "c-3",
+            json!({"kind": "character.update", "id": foreign, "name": "Stolen"}),
+        )
+        .await;
+        let (rej, _) = until(&mut a, "reject").await;
+        assert_eq!(rej["code"], "target_deleted", "{b}: {rej}");
+        let kept = ann.get(&format!("/api/v1/characters/{foreign}")).await;
+        assert_eq!(kept.body["name"], "Hero", "{b}");
+        send_op(
+            &mut a,
+            "c-4",
+            json!({"kind": "character.create", "name": "X", "color": "red"}),
+        )
+        .await;
+        let (rej, _) = until(&mut a, "reject").await;
+        assert_eq!(rej["code"], "invalid", "{b}");
+        assert!(
+            rej["reason"].as_str().unwrap().starts_with("color: "),
+            "{b}: the field is named: {rej}"
+        );
+        // Any operation's errors name the field, nested ones with their path.
+        for (op, field) in [
+            (
+                json!({"kind": "panel.update", "id": panel, "camera": {"position": [0, 1, "x"], "orientation": [0, 0, 0, 1], "fov_y_deg": 40}}),
+                "camera.position[2]: ",
+            ),
+            (
+                json!({"kind": "panel.update", "id": panel, "duration_frames": 0}),
+                "duration_frames: ",
+            ),
+            (json!({"kind": "panel.explode"}), "kind: "),
+            (json!({"dialogue": "no kind"}), "kind: "),
+        ] {
+            send_op(&mut a, "c-5", op).await;
+            let (rej, _) = until(&mut a, "reject").await;
+            assert!(
+                rej["reason"].as_str().unwrap().starts_with(field),
+                "{b}: {field} {rej}"
+            );
+        }
+    }
+}

@@ -18,7 +18,7 @@ use sqlx::Row;
 /// events in revision order converges whatever happened in between.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Event {
-    /// `storyboard`, `panel`, `figure`, `clip` or `message`.
+    /// `storyboard`, `panel`, `figure`, `clip`, `message` or `character`.
     pub entity: String,
     /// The row's id (for a figure, the panel id and character id below identify it).
     pub id: String,
@@ -78,6 +78,18 @@ impl Event {
             id: id.into(),
             panel_id: None,
             character_id: None,
+            deleted: false,
+        }
+    }
+
+    /// A character of the storyboard's project (logged in every storyboard of the project, since
+    /// each one draws it).
+    pub fn character(id: &str) -> Event {
+        Event {
+            entity: "character".into(),
+            id: id.into(),
+            panel_id: None,
+            character_id: Some(id.into()),
             deleted: false,
         }
     }
@@ -201,6 +213,25 @@ impl Store {
                 .await?;
         }
         Ok(rev)
+    }
+
+    /// Logs `event` in every storyboard of a project (in id order, so two such transactions never
+    /// wait on each other's locks); for changes every storyboard shows, such as a character's.
+    pub(crate) async fn bump_project(
+        &self,
+        tx: &mut sqlx::Transaction<'_, sqlx::Any>,
+        project_id: &str,
+        event: Event,
+    ) -> Result<()> {
+        let boards: Vec<String> =
+            sqlx::query_scalar("SELECT id FROM storyboards WHERE project_id = $1 ORDER BY id")
+                .bind(project_id)
+                .fetch_all(&mut **tx)
+                .await?;
+        for sb in boards {
+            self.bump(tx, &sb, event.clone()).await?;
+        }
+        Ok(())
     }
 
     /// The logged changes after `revision`, oldest first, at most `limit`.

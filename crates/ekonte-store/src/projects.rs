@@ -389,6 +389,7 @@ impl Store {
     ) -> Result<Character> {
         let id = new_id();
         let at = now();
+        let mut tx = self.begin_write().await?;
         sqlx::query(&format!(
             "INSERT INTO characters ({CHARACTER_COLUMNS}) VALUES ($1, $2, $3, $4, $5, $6, $6)"
         ))
@@ -398,8 +399,11 @@ impl Store {
         .bind(color.as_str())
         .bind(to_json(proportions))
         .bind(&at)
-        .execute(self.pool())
+        .execute(&mut *tx)
         .await?;
+        self.bump_project(&mut tx, project_id, crate::oplog::Event::character(&id))
+            .await?;
+        tx.commit().await?;
         self.character(&id).await
     }
 
@@ -442,32 +446,47 @@ impl Store {
         color: Option<&Color>,
         proportions: Option<&Proportions>,
     ) -> Result<Character> {
-        let mut c = self.character(id).await?;
-        if let Some(n) = name {
-            c.name = n.to_string();
+        let c = self.character(id).await?;
+        let mut tx = self.begin_write().await?;
+        // Only the given properties change, in one statement (per-property last writer wins).
+        let done = sqlx::query(
+            "UPDATE characters SET name = COALESCE($1, name), color = COALESCE($2, color), \
+             proportions = COALESCE($3, proportions), updated_at = $4 WHERE id = $5",
+        )
+        .bind(name.map(|n| n.to_string()))
+        .bind(color.map(|c| c.as_str().to_string()))
+        .bind(proportions.map(to_json))
+        .bind(now())
+        .bind(id)
+        .execute(&mut *tx)
+        .await?;
+        if done.rows_affected() == 0 {
+            return Err(StoreError::NotFound("character"));
         }
-        if let Some(col) = color {
-            c.color = col.as_str().to_string();
-        }
-        if let Some(p) = proportions {
-            c.proportions = *p;
-        }
-        sqlx::query("UPDATE characters SET name = $1, color = $2, proportions = $3, updated_at = $4 WHERE id = $5")
-            .bind(&c.name)
-            .bind(&c.color)
-            .bind(to_json(&c.proportions))
-            .bind(now())
-            .bind(id)
-            .execute(self.pool())
+        self.bump_project(&mut tx, &c.project_id, crate::oplog::Event::character(id))
             .await?;
+        tx.commit().await?;
         self.character(id).await
     }
 
     pub async fn delete_character(&self, id: &str) -> Result<()> {
-        sqlx::query("DELETE FROM characters WHERE id = $1")
+        let Ok(c) = self.character(id).await else {
+            return Ok(());
+        };
+        let mut tx = self.begin_write().await?;
+        let done = sqlx::query("DELETE FROM characters WHERE id = $1")
             .bind(id)
-            .execute(self.pool())
+            .execute(&mut *tx)
             .await?;
+        if done.rows_affected() > 0 {
+            self.bump_project(
+                &mut tx,
+                &c.project_id,
+                crate::oplog::Event::character(id).deleted(),
+            )
+            .await?;
+        }
+        tx.commit().await?;
         Ok(())
     }
 

@@ -68,6 +68,7 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
   app.setCrumbs([project.name, `/projects/${project.id}`], storyboard.title);
   const state = new BoardState();
   state.storyboard = storyboard;
+  state.characters = characters;
 
   const connection = h("span", { class: "connection connecting", "data-state": "connecting", title: "Connection to the server" }, "connecting…");
   const presenceBox = h("div", { class: "presence", "aria-label": "Who is here" });
@@ -93,8 +94,14 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
       const states = await Promise.all(
         panels.map((pid) => api<{ panel_id: string; motion: boolean }>("GET", `/panels/${pid}/progress`).catch(() => null)),
       );
-      for (const st of states) if (st) motionDone.set(st.panel_id, st.motion);
-      render();
+      for (const st of states) {
+        if (!st || motionDone.get(st.panel_id) === st.motion) continue;
+        motionDone.set(st.panel_id, st.motion);
+        // Only the card's pipeline chips change: the card itself stays (see renderGrid).
+        const panel = state.panels.get(st.panel_id);
+        const chips = cards.get(st.panel_id)?.el.querySelector(".pipeline");
+        if (panel && chips) chips.replaceWith(pipelineChips(panel));
+      }
     }, 250);
   };
 
@@ -121,7 +128,7 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
       showEditor(pid);
     },
     async refreshCharacters() {
-      ctx.characters = await all<Character>(`/projects/${project.id}/characters`);
+      ctx.characters = state.characters = await all<Character>(`/projects/${project.id}/characters`);
     },
     onJob: [],
   };
@@ -163,12 +170,15 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
     {
       snapshot(s) {
         state.applySnapshot(s);
+        if (s.characters) ctx.characters = state.characters;
         render();
         scheduleProgress();
         refreshMotion();
       },
       change(c: Change) {
         if (state.applyChange(c)) {
+          // A character added or changed anywhere in the project (its colour, its name).
+          if (c.event.entity === "character") ctx.characters = state.characters;
           render();
           if (c.event.entity !== "message") scheduleProgress();
           else app.inbox.refresh();
@@ -272,12 +282,32 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
       ...steps.map(([letter, what, done]) => h("span", { class: done ? "step done" : "step", title: `${what}: ${done ? "yes" : "not yet"}` }, letter)));
   }
 
+  // Cards are rebuilt only when what they show changed, and left in place otherwise: a card
+  // replaced under the pointer would swallow a click, and an open status menu would close, each
+  // time someone else joins or edits another panel.
+  const cards = new Map<string, { el: HTMLElement; shows: unknown[] }>();
+  const addPanel = h("button", { class: "add-panel", onclick: () => void ctx.send({ kind: "panel.create" }), title: "Add a panel at the end (N)" }, "+ Add panel");
+  const noPanels = h("p", { class: "hint" }, "This storyboard has no panels yet.");
+
   function renderGrid() {
     const panels = state.orderedPanels();
-    clear(grid);
-    panels.forEach((p, i) => grid.append(card(p, i)));
-    if (ctx.canEdit) grid.append(h("button", { class: "add-panel", onclick: () => void ctx.send({ kind: "panel.create" }), title: "Add a panel at the end (N)" }, "+ Add panel"));
-    else if (!panels.length) grid.append(h("p", { class: "hint" }, "This storyboard has no panels yet."));
+    const wanted: HTMLElement[] = panels.map((panel, index) => {
+      const here = ctx.presence.filter((p) => p.panel_id === panel.id && p.client_id !== live.myClientId).map((p) => p.user_id).join();
+      // Compared by identity: the board state replaces an object whenever it changes.
+      const shows = [panel, index, here, ctx.characters, ...state.figuresOf(panel.id)];
+      const known = cards.get(panel.id);
+      if (known && known.shows.length === shows.length && known.shows.every((x, i) => x === shows[i])) return known.el;
+      const el = card(panel, index);
+      cards.set(panel.id, { el, shows });
+      return el;
+    });
+    for (const id of [...cards.keys()]) if (!state.panels.has(id)) cards.delete(id);
+    if (ctx.canEdit) wanted.push(addPanel);
+    else if (!panels.length) wanted.push(noPanels);
+    wanted.forEach((el, i) => {
+      if (grid.children[i] !== el) grid.insertBefore(el, grid.children[i] ?? null);
+    });
+    while (grid.children.length > wanted.length) grid.lastElementChild?.remove();
   }
 
   async function duplicate(panel: Panel) {
@@ -336,7 +366,9 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
         const current = state.orderedPanels().findIndex((p) => p.id === panel.id);
         if (target >= 0 && target !== current) void ctx.send({ kind: "panel.move", id: panel.id, ...state.neighboursFor(panel.id, target) });
         // Swallow the click that ends a drag.
-        el.addEventListener("click", (c) => c.stopPropagation(), { capture: true, once: true });
+        const swallow = (c: Event) => c.stopPropagation();
+        el.addEventListener("click", swallow, { capture: true, once: true });
+        window.setTimeout(() => el.removeEventListener("click", swallow, { capture: true }), 0);
       };
       window.addEventListener("pointermove", move);
       window.addEventListener("pointerup", up);
