@@ -100,10 +100,13 @@ struct Room {
     pushed: AtomicI64,
     clients: AtomicUsize,
     presence: Mutex<HashMap<String, Value>>,
-    /// Serialises this process's operations on the storyboard. They are serialised in the
-    /// database anyway (each raises the storyboard's revision); queueing here instead keeps the
-    /// waiting ones from holding pooled connections the log's readers need.
-    apply: tokio::sync::Mutex<()>,
+    /// Bounds this process's operations in flight on the storyboard. Their commits are serialised
+    /// in the database anyway (each raises the storyboard's revision, holding its row until the
+    /// commit); queueing here keeps the waiting ones from holding pooled connections the log's
+    /// readers need. On PostgreSQL a few run at once, so one's reads and row updates overlap
+    /// another's commit; SQLite has one writer, and a second would wait in its busy handler's
+    /// sleeps, so there it is one.
+    apply: tokio::sync::Semaphore,
     /// The changes this process's operations made, by revision, as their storage calls returned
     /// them: the tail pushes these instead of reading the rows again.
     ready: Mutex<HashMap<i64, (Event, Value)>>,
@@ -140,7 +143,10 @@ impl Hub {
             pushed: AtomicI64::new(revision),
             clients: AtomicUsize::new(1),
             presence: Mutex::new(HashMap::new()),
-            apply: tokio::sync::Mutex::new(()),
+            apply: tokio::sync::Semaphore::new(match store.backend() {
+                ekonte_store::Backend::Postgres => 4,
+                ekonte_store::Backend::Sqlite => 1,
+            }),
             ready: Mutex::new(HashMap::new()),
             panels: Mutex::new(Default::default()),
         });
@@ -746,17 +752,37 @@ impl Applier {
         // An operation re-sent after a reconnect is not looked up first: logging it again breaks
         // the log's unique (client, operation) key and rolls its transaction back, and the error
         // path below answers the first application's revision.
-        let queued = room.apply.lock().await;
-        let applied = apply(
+        let Ok(queued) = room.apply.acquire().await else {
+            return reject(ApiError::Internal(anyhow::anyhow!("the storyboard closed")));
+        };
+        let mut applied = apply(
             state,
             caller,
             &self.project,
             room,
             &self.client_id,
             &op_id,
-            op,
+            op.clone(),
         )
         .await;
+        // Two operations in flight on one storyboard can lock the same rows in opposite orders
+        // (PostgreSQL then aborts one): the aborted one is applied again.
+        for _ in 0..3 {
+            match &applied {
+                Err(e) if lost_a_race(e) => {}
+                _ => break,
+            }
+            applied = apply(
+                state,
+                caller,
+                &self.project,
+                room,
+                &self.client_id,
+                &op_id,
+                op.clone(),
+            )
+            .await;
+        }
         drop(queued);
         match applied {
             Ok(Applied { revision, change }) => {
@@ -776,6 +802,16 @@ impl Applier {
             },
         }
     }
+}
+
+/// Whether an operation failed only because the database aborted it to break a deadlock or a
+/// serialisation conflict, so that applying it again can succeed.
+fn lost_a_race(e: &ApiError) -> bool {
+    let ApiError::Internal(e) = e else {
+        return false;
+    };
+    e.downcast_ref::<StoreError>()
+        .is_some_and(StoreError::lost_a_race)
 }
 
 /// Reads an operation: `{"kind": K, fields…}` is read as the variant K of [`Op`] with those
@@ -811,7 +847,7 @@ fn parse_op(mut op: Value) -> ApiResult<Op> {
 
 /// The operations a client can send (see `docs/realtime.md`), read by [`parse_op`] from the
 /// `kind`-tagged form clients send.
-#[derive(Deserialize)]
+#[derive(Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 enum Op {
     #[serde(rename = "storyboard.rename")]

@@ -59,6 +59,25 @@ async fn until(ws: &mut Ws, kind: &str) -> (Value, Vec<Value>) {
     }
 }
 
+/// Reads until the `ack` of `op_id` and the change it made (at the ack's revision) have both
+/// arrived: they come on one socket from two tasks, in either order.
+async fn ack_and_change(ws: &mut Ws, op_id: &str) -> (Value, Value) {
+    let (mut ack, mut change) = (None::<Value>, Vec::new());
+    loop {
+        let m = next(ws).await;
+        if m["type"] == "ack" && m["op_id"] == op_id {
+            ack = Some(m);
+        } else if m["type"] == "change" {
+            change.push(m);
+        }
+        if let Some(a) = &ack {
+            if let Some(c) = change.iter().find(|c| c["revision"] == a["revision"]) {
+                return (a.clone(), c.clone());
+            }
+        }
+    }
+}
+
 async fn send_op(ws: &mut Ws, op_id: &str, op: Value) {
     ws.send(Message::Text(
         json!({"type": "op", "op_id": op_id, "op": op})
@@ -441,9 +460,8 @@ async fn stroke_adds_and_removes_commute() {
         let remove = |id: &str| json!({"kind": "figure.stroke_remove", "panel_id": panel, "character_id": cid, "stroke_id": id});
         // Removing a stroke that has not arrived: acknowledged, changes nothing, figure absent.
         send_op(&mut a, "r-late", remove("s2")).await;
-        let (ack, _) = until(&mut a, "ack").await;
+        let (ack, ch) = ack_and_change(&mut a, "r-late").await;
         assert_eq!(ack["op_id"], "r-late", "{b}");
-        let (ch, _) = until(&mut a, "change").await;
         assert_eq!(ch["event"]["entity"], "figure", "{b}");
         assert!(ch["data"].is_null(), "{b}: no figure yet: {ch}");
         for (op_id, op) in [
@@ -707,9 +725,8 @@ async fn character_changes_reach_every_storyboard_of_the_project() {
             json!({"kind": "character.create", "name": "Villain", "color": "#223344"}),
         )
         .await;
-        let (ack, _) = until(&mut a, "ack").await;
+        let (ack, here) = ack_and_change(&mut a, "c-1").await;
         let rev = ack["revision"].as_i64().unwrap();
-        let here = next_where(&mut a, is_character).await;
         assert_eq!(
             here["revision"], rev,
             "{b}: acknowledged at this storyboard's revision"

@@ -22,6 +22,19 @@ pub enum StoreError {
     Corrupt(String),
 }
 
+impl StoreError {
+    /// Whether the database aborted the transaction only to break a deadlock or a serialisation
+    /// conflict (PostgreSQL 40P01, 40001): running it again can succeed.
+    pub fn lost_a_race(&self) -> bool {
+        match self {
+            StoreError::Database(sqlx::Error::Database(db)) => {
+                matches!(db.code().as_deref(), Some("40P01") | Some("40001"))
+            }
+            _ => false,
+        }
+    }
+}
+
 pub type Result<T, E = StoreError> = std::result::Result<T, E>;
 
 /// Turns a unique-constraint violation into a conflict with a message the client can use.

@@ -178,6 +178,32 @@ impl Store {
         event: Event,
     ) -> Result<i64> {
         let at = now();
+        let origin = self.origin.as_deref();
+        if self.backend() == crate::Backend::Postgres {
+            // One round trip: the storyboard's row stays locked from here to the commit, so every
+            // other change to the storyboard waits this long.
+            let rev: Option<i64> = sqlx::query_scalar(
+                "WITH raised AS (UPDATE storyboards SET revision = revision + 1, updated_at = $1 WHERE id = $2 RETURNING revision), \
+                 logged AS (INSERT INTO storyboard_ops (storyboard_id, revision, client_id, op_id, user_id, event, created_at) \
+                   SELECT $2, revision, $3, $4, $5, $6, $1 FROM raised RETURNING revision) \
+                 SELECT revision FROM logged, LATERAL (SELECT pg_notify($7, $2 || ' ' || logged.revision)) AS sent",
+            )
+            .bind(&at)
+            .bind(storyboard_id)
+            .bind(origin.map(|o| o.client_id.as_str()))
+            .bind(origin.map(|o| o.op_id.as_str()))
+            .bind(origin.map(|o| o.user_id.as_str()))
+            .bind(crate::models::to_json(&event))
+            .bind(NOTIFY_CHANNEL)
+            .fetch_optional(&mut **tx)
+            .await
+            .map_err(crate::error::on_unique("this operation was already applied"))?;
+            let rev = rev.ok_or(StoreError::NotFound("storyboard"))?;
+            if let Some(o) = origin {
+                o.revision.store(rev, std::sync::atomic::Ordering::SeqCst);
+            }
+            return Ok(rev);
+        }
         let rev: Option<i64> = sqlx::query_scalar(
             "UPDATE storyboards SET revision = revision + 1, updated_at = $1 WHERE id = $2 RETURNING revision",
         )
@@ -186,7 +212,6 @@ impl Store {
         .fetch_optional(&mut **tx)
         .await?;
         let rev = rev.ok_or(StoreError::NotFound("storyboard"))?;
-        let origin = self.origin.as_deref();
         sqlx::query(
             "INSERT INTO storyboard_ops (storyboard_id, revision, client_id, op_id, user_id, event, created_at) \
              VALUES ($1, $2, $3, $4, $5, $6, $7)",
@@ -203,14 +228,6 @@ impl Store {
         .map_err(crate::error::on_unique("this operation was already applied"))?;
         if let Some(o) = origin {
             o.revision.store(rev, std::sync::atomic::Ordering::SeqCst);
-        }
-        if self.backend() == crate::Backend::Postgres {
-            // Delivered to every listener when (and only if) the transaction commits.
-            sqlx::query("SELECT 1 FROM (SELECT pg_notify($1, $2)) AS sent")
-                .bind(NOTIFY_CHANNEL)
-                .bind(format!("{storyboard_id} {rev}"))
-                .execute(&mut **tx)
-                .await?;
         }
         Ok(rev)
     }
