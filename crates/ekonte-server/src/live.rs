@@ -1182,6 +1182,8 @@ async fn apply(
             motion_ref,
         } => {
             in_storyboard(&store, room, &panel_id).await?;
+            crate::handlers::boards::check_motion_ref(state, project, motion_ref.as_deref())
+                .await?;
             let fields = ClipFields {
                 character_id,
                 start_frame,
@@ -1204,6 +1206,8 @@ async fn apply(
         } => {
             let clip = store.clip(&id).await?;
             in_storyboard(&store, room, &clip.panel_id).await?;
+            crate::handlers::boards::check_motion_ref(state, project, motion_ref.as_deref())
+                .await?;
             let fields = ClipFields {
                 character_id,
                 start_frame,

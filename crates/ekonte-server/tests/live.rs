@@ -813,6 +813,11 @@ async fn character_changes_reach_every_storyboard_of_the_project() {
                 "duration_frames: ",
             ),
             (json!({"kind": "panel.explode"}), "kind: "),
+            // A clip's variation model must be one of the project's, as over REST.
+            (
+                json!({"kind": "clip.create", "panel_id": panel, "character_id": hero, "start_frame": 0, "end_frame": 12, "motion_ref": "variation:nope"}),
+                "motion_ref: ",
+            ),
             (json!({"dialogue": "no kind"}), "kind: "),
         ] {
             send_op(&mut a, "c-5", op).await;

@@ -499,7 +499,7 @@ pub async fn create_clip(
 }
 
 /// A `motion_ref` of the form `variation:<id>` must name one of the project's variation models.
-async fn check_motion_ref(
+pub(crate) async fn check_motion_ref(
     state: &AppState,
     project: &str,
     motion_ref: Option<&str>,
