@@ -755,24 +755,11 @@ impl Applier {
         let Ok(queued) = room.apply.acquire().await else {
             return reject(ApiError::Internal(anyhow::anyhow!("the storyboard closed")));
         };
-        let mut applied = apply(
-            state,
-            caller,
-            &self.project,
-            room,
-            &self.client_id,
-            &op_id,
-            op.clone(),
-        )
-        .await;
         // Two operations in flight on one storyboard can lock the same rows in opposite orders
         // (PostgreSQL then aborts one): the aborted one is applied again.
-        for _ in 0..3 {
-            match &applied {
-                Err(e) if lost_a_race(e) => {}
-                _ => break,
-            }
-            applied = apply(
+        let mut retries = 0;
+        let applied = loop {
+            let applied = apply(
                 state,
                 caller,
                 &self.project,
@@ -782,7 +769,11 @@ impl Applier {
                 op.clone(),
             )
             .await;
-        }
+            match &applied {
+                Err(e) if lost_a_race(e) && retries < 3 => retries += 1,
+                _ => break applied,
+            }
+        };
         drop(queued);
         match applied {
             Ok(Applied { revision, change }) => {

@@ -47,6 +47,16 @@ async fn next(ws: &mut Ws) -> Value {
     }
 }
 
+/// The next message `is` accepts (the ones before it are dropped).
+async fn next_where(ws: &mut Ws, is: impl Fn(&Value) -> bool) -> Value {
+    loop {
+        let m = next(ws).await;
+        if is(&m) {
+            return m;
+        }
+    }
+}
+
 /// Reads until a message of `kind` arrives (others are returned too, in order).
 async fn until(ws: &mut Ws, kind: &str) -> (Value, Vec<Value>) {
     let mut before = Vec::new();
@@ -568,14 +578,6 @@ async fn messages_are_pushed_live() {
         let mut ws = connect(&app, &ann, &sid, None).await;
         until(&mut ws, "snapshot").await;
         let message_change = |m: &Value| m["type"] == "change" && m["event"]["entity"] == "message";
-        async fn next_message(ws: &mut Ws, is: impl Fn(&Value) -> bool) -> Value {
-            loop {
-                let m = next(ws).await;
-                if is(&m) {
-                    return m;
-                }
-            }
-        }
         let posted = ann
             .post(
                 &format!("/api/v1/storyboards/{sid}/messages"),
@@ -584,7 +586,7 @@ async fn messages_are_pushed_live() {
             .await;
         expect(&posted, 201, b);
         let mid = posted.field("id");
-        let m = next_message(&mut ws, message_change).await;
+        let m = next_where(&mut ws, message_change).await;
         assert_eq!(m["event"]["id"], mid.as_str(), "{b}: {m}");
         let shown = ann.get(&format!("/api/v1/messages/{mid}")).await;
         assert_eq!(m["data"], shown.body, "{b}: the row as REST returns it");
@@ -596,7 +598,7 @@ async fn messages_are_pushed_live() {
             )
             .await;
         expect(&reply, 201, b);
-        let m = next_message(&mut ws, message_change).await;
+        let m = next_where(&mut ws, message_change).await;
         assert_eq!(m["data"]["parent_id"], mid.as_str(), "{b}: a reply");
         expect(
             &ann.patch(
@@ -607,7 +609,7 @@ async fn messages_are_pushed_live() {
             200,
             b,
         );
-        let m = next_message(&mut ws, message_change).await;
+        let m = next_where(&mut ws, message_change).await;
         assert_eq!(m["data"]["body"], "Look here", "{b}: an edit");
         assert!(m["data"]["edited_at"].is_string());
         expect(
@@ -616,7 +618,7 @@ async fn messages_are_pushed_live() {
             200,
             b,
         );
-        let m = next_message(&mut ws, message_change).await;
+        let m = next_where(&mut ws, message_change).await;
         assert!(m["data"]["resolved_at"].is_string(), "{b}: resolved: {m}");
         let rid = reply.field("id");
         expect(
@@ -624,7 +626,7 @@ async fn messages_are_pushed_live() {
             204,
             b,
         );
-        let m = next_message(&mut ws, message_change).await;
+        let m = next_where(&mut ws, message_change).await;
         assert_eq!(m["event"]["id"], rid.as_str());
         assert!(m["data"]["deleted_at"].is_string(), "{b}: deleted: {m}");
         assert_eq!(m["data"]["body"], "");
@@ -710,14 +712,6 @@ async fn character_changes_reach_every_storyboard_of_the_project() {
         assert_eq!(snap["characters"][0]["id"], hero.as_str(), "{b}: {snap}");
         until(&mut o, "snapshot").await;
         let is_character = |m: &Value| m["type"] == "change" && m["event"]["entity"] == "character";
-        async fn next_where(ws: &mut Ws, is: impl Fn(&Value) -> bool) -> Value {
-            loop {
-                let m = next(ws).await;
-                if is(&m) {
-                    return m;
-                }
-            }
-        }
 
         send_op(
             &mut a,
