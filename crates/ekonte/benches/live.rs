@@ -18,6 +18,10 @@
 //!   them (at most 4 unacknowledged each); the rate is all updates over the time until every
 //!   client has received every other client's last update.
 //!
+//! - **CPU** during the fixed load: the server process's and the bench process's (the clients')
+//!   CPU time as % of one core, and the whole machine's busy share (both cores; PostgreSQL's own
+//!   processes show only here), from `/proc`: how much of a latency is the machine being full.
+//!
 //! The workload is the same on both: each client sets its own entry of the shared document to a
 //! 64-byte text (`panel.update` of the client's own panel's `dialogue`; in Yjs `map.set("c<i>",
 //! text)` on one `Y.Map`, updates pre-built by `web/tools/yjs-bench/gen.cjs`). The clients are
@@ -73,6 +77,8 @@ struct Target {
     panels: Vec<String>,
     /// Yjs: each client's framed updates, in order.
     updates: Arc<Vec<Vec<Vec<u8>>>>,
+    /// The server's process (for its CPU time).
+    pid: u32,
 }
 
 /// Send times (µs since the run's start, +1; 0 = not sent), by client and sequence number.
@@ -336,6 +342,79 @@ struct Row {
     missing: usize,
     sustained: f64,
     sustained_missing: usize,
+    /// During the fixed load: the server's and the clients' CPU (% of one core) and the whole
+    /// machine's busy share (%, both cores; PostgreSQL's own processes are in this one).
+    cpu: Cpu,
+}
+
+#[derive(Clone, Copy, Default)]
+struct Cpu {
+    server: f64,
+    clients: f64,
+    machine: f64,
+}
+
+/// A process's CPU time so far, in clock ticks (`/proc/<pid>/stat`: utime + stime).
+fn process_ticks(pid: &str) -> Option<u64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // The command name may hold spaces; the fields after it are fixed.
+    let rest = &stat[stat.rfind(')')? + 1..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    Some(f.get(11)?.parse::<u64>().ok()? + f.get(12)?.parse::<u64>().ok()?)
+}
+
+/// The machine's (busy, total) clock ticks so far, from `/proc/stat`.
+fn machine_ticks() -> Option<(u64, u64)> {
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let v: Vec<u64> = stat
+        .lines()
+        .next()?
+        .split_whitespace()
+        .skip(1)
+        .filter_map(|x| x.parse().ok())
+        .collect();
+    let total: u64 = v.iter().take(8).sum();
+    let idle = v.get(3)? + v.get(4)?;
+    Some((total - idle, total))
+}
+
+/// CPU shares over a stretch of wall time, from readings at its start.
+struct CpuClock {
+    at: Instant,
+    server: Option<u64>,
+    clients: Option<u64>,
+    machine: Option<(u64, u64)>,
+}
+
+impl CpuClock {
+    fn start(pid: u32) -> CpuClock {
+        CpuClock {
+            at: Instant::now(),
+            server: process_ticks(&pid.to_string()),
+            clients: process_ticks("self"),
+            machine: machine_ticks(),
+        }
+    }
+
+    fn stop(&self, pid: u32) -> Cpu {
+        // Linux reports these in USER_HZ, 100 per second.
+        let secs = self.at.elapsed().as_secs_f64().max(1e-9);
+        let share = |a: Option<u64>, b: Option<u64>| match (a, b) {
+            (Some(a), Some(b)) => (b.saturating_sub(a)) as f64 / 100.0 / secs * 100.0,
+            _ => f64::NAN,
+        };
+        let machine = match (self.machine, machine_ticks()) {
+            (Some((b0, t0)), Some((b1, t1))) if t1 > t0 => {
+                (b1 - b0) as f64 / (t1 - t0) as f64 * 100.0
+            }
+            _ => f64::NAN,
+        };
+        Cpu {
+            server: share(self.server, process_ticks(&pid.to_string())),
+            clients: share(self.clients, process_ticks("self")),
+            machine,
+        }
+    }
 }
 
 /// Runs both phases with `clients` clients on `t`.
@@ -349,6 +428,7 @@ async fn run(system: &str, t: Target, clients: usize) -> Result<Row, String> {
         conns.push(open(&t, i, clients).await?);
     }
     // Fixed offered load.
+    let clock = CpuClock::start(t.pid);
     let start = Instant::now();
     let interval = Duration::from_secs_f64(1.0 / rate);
     let mut tasks = Vec::new();
@@ -376,6 +456,7 @@ async fn run(system: &str, t: Target, clients: usize) -> Result<Row, String> {
         missing += m.missing;
         conns.push(c);
     }
+    let cpu = clock.stop(t.pid);
     // As fast as it goes.
     let start2 = Instant::now();
     let mut tasks = Vec::new();
@@ -412,6 +493,7 @@ async fn run(system: &str, t: Target, clients: usize) -> Result<Row, String> {
         missing,
         sustained,
         sustained_missing,
+        cpu,
     })
 }
 
@@ -448,6 +530,7 @@ fn start_ekonte(db: &str) -> Result<(Proc, String), String> {
 
 async fn ekonte_target(db: &str, clients: usize) -> Result<(Proc, Target), String> {
     let (proc, base) = start_ekonte(db)?;
+    let pid = proc.0.id();
     let owner = Session::register(&base, "bench@example.com").await;
     let board = setup_board(&base, &owner, clients).await;
     Ok((
@@ -459,6 +542,7 @@ async fn ekonte_target(db: &str, clients: usize) -> Result<(Proc, Target), Strin
             storyboard: board.storyboard,
             panels: board.panels,
             updates: Arc::new(Vec::new()),
+            pid,
         },
     ))
 }
@@ -577,7 +661,7 @@ async fn main() {
         let per_client = (rate * FIXED_SECS).ceil() as usize + SUSTAINED_TOTAL.div_ceil(n);
         let yjs = yjs_updates(n, per_client).and_then(|u| Ok((u, start_yjs()?)));
         match yjs {
-            Ok((updates, (_server, port))) => {
+            Ok((updates, (server, port))) => {
                 let t = Target {
                     kind: Kind::Yjs,
                     url: format!("ws://127.0.0.1:{port}/bench-{n}"),
@@ -585,6 +669,7 @@ async fn main() {
                     storyboard: String::new(),
                     panels: Vec::new(),
                     updates: Arc::new(updates),
+                    pid: server.0.id(),
                 };
                 match run("y-websocket 2.1.0", t, n).await {
                     Ok(r) => rows.push(r),
@@ -595,12 +680,12 @@ async fn main() {
         }
     }
     println!(
-        "| server | clients | offered ops/s | ack p50 ms | ack p99 ms | fan-out p50 ms | fan-out p99 ms | missed | sustained ops/s |"
+        "| server | clients | offered ops/s | ack p50 ms | ack p99 ms | fan-out p50 ms | fan-out p99 ms | missed | sustained ops/s | server CPU % | clients CPU % | machine busy % |"
     );
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for r in &rows {
         println!(
-            "| {} | {} | {:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {:.0}{} |",
+            "| {} | {} | {:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {:.0}{} | {:.0} | {:.0} | {:.0} |",
             r.system,
             r.clients,
             r.offered,
@@ -614,7 +699,10 @@ async fn main() {
                 format!(" ({} missed)", r.sustained_missing)
             } else {
                 String::new()
-            }
+            },
+            r.cpu.server,
+            r.cpu.clients,
+            r.cpu.machine,
         );
     }
 }
