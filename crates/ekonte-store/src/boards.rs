@@ -371,14 +371,15 @@ impl Store {
     }
 
     pub async fn update_panel(&self, id: &str, fields: &PanelFields) -> Result<Panel> {
-        let p = self.panel(id).await?;
         let mut tx = self.begin_write().await?;
         // Only the given properties change, in one statement: concurrent updates of different
-        // properties of one panel all survive (per-property last writer wins).
-        let done = sqlx::query(
+        // properties of one panel all survive (per-property last writer wins). The row comes back
+        // from the same statement (an edit is the most frequent write: a camera drag sends many).
+        let row = sqlx::query(&format!(
             "UPDATE panels SET duration_frames = COALESCE($1, duration_frames), dialogue = COALESCE($2, dialogue), \
-             action = COALESCE($3, action), notes = COALESCE($4, notes), camera = COALESCE($5, camera), updated_at = $6 WHERE id = $7",
-        )
+             action = COALESCE($3, action), notes = COALESCE($4, notes), camera = COALESCE($5, camera), updated_at = $6 WHERE id = $7 \
+             RETURNING {PANEL_COLUMNS}"
+        ))
         .bind(fields.duration_frames.map(|d| d.get()))
         .bind(fields.dialogue.as_ref().map(|t| t.to_string()))
         .bind(fields.action.as_ref().map(|t| t.to_string()))
@@ -386,15 +387,14 @@ impl Store {
         .bind(fields.camera.as_ref().map(to_json))
         .bind(now())
         .bind(id)
-        .execute(&mut *tx)
-        .await?;
-        if done.rows_affected() == 0 {
-            return Err(StoreError::NotFound("panel"));
-        }
+        .fetch_optional(&mut *tx)
+        .await?
+        .ok_or(StoreError::NotFound("panel"))?;
+        let p = panel_from_row(&row)?;
         self.bump(&mut tx, &p.storyboard_id, Event::panel(id))
             .await?;
         tx.commit().await?;
-        self.panel(id).await
+        Ok(p)
     }
 
     /// Moves a panel to a new place in its storyboard.
