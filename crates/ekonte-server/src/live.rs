@@ -99,7 +99,9 @@ struct Room {
     /// The last revision pushed.
     pushed: AtomicI64,
     clients: AtomicUsize,
-    presence: Mutex<HashMap<String, Value>>,
+    /// Where each connection is, by connection (not client id: a reconnecting tab's old
+    /// connection may close after its new one arrived, and a client id is the client's to choose).
+    presence: Mutex<HashMap<u64, Value>>,
     /// Bounds this process's operations in flight on the storyboard. Their commits are serialised
     /// in the database anyway (each raises the storyboard's revision, holding its row until the
     /// commit); queueing here keeps the waiting ones from holding pooled connections the log's
@@ -155,11 +157,11 @@ impl Hub {
         Some(room)
     }
 
-    fn leave(&self, room: &Room, client_id: &str) {
+    fn leave(&self, room: &Room, connection: u64) {
         room.presence
             .lock()
             .unwrap_or_else(|e| e.into_inner())
-            .remove(client_id);
+            .remove(&connection);
         room.clients.fetch_sub(1, Ordering::SeqCst);
         broadcast_presence(room);
     }
@@ -439,12 +441,14 @@ async fn connection(
     mut socket: WebSocket,
 ) {
     let client_id = client_id.unwrap_or_else(ekonte_store::new_id);
+    static CONNECTIONS: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let connection_no = CONNECTIONS.fetch_add(1, Ordering::Relaxed);
     // Subscribe before reading the catch-up, so nothing falls between the two.
     let mut rx = room.tx.subscribe();
     let mut seen = match catch_up(&state.store, &room.id, since, &client_id, &mut socket).await {
         Ok(rev) => rev,
         Err(()) => {
-            state.hub.leave(&room, &client_id);
+            state.hub.leave(&room, connection_no);
             return;
         }
     };
@@ -485,7 +489,7 @@ async fn connection(
                     Message::Close(_) => break,
                     _ => continue,
                 };
-                match handle(&caller, &room, &client_id, &mut bucket, &text) {
+                match handle(&caller, &room, connection_no, &client_id, &mut bucket, &text) {
                     Handled::Reply(reply) => {
                         if socket.send(Message::Text(reply.to_string().into())).await.is_err() {
                             break;
@@ -556,7 +560,7 @@ async fn connection(
         }
     }
     applier.abort();
-    state.hub.leave(&room, &client_id);
+    state.hub.leave(&room, connection_no);
 }
 
 /// Sends `hello` and what the client missed since `since` (or a snapshot); returns the revision
@@ -663,6 +667,7 @@ enum Handled {
 fn handle(
     caller: &Caller,
     room: &Room,
+    connection: u64,
     client_id: &str,
     bucket: &mut Bucket,
     text: &str,
@@ -683,7 +688,7 @@ fn handle(
             room.presence
                 .lock()
                 .unwrap_or_else(|e| e.into_inner())
-                .insert(client_id.to_string(), entry);
+                .insert(connection, entry);
             broadcast_presence(room);
             Handled::Nothing
         }

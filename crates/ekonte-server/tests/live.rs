@@ -823,3 +823,35 @@ async fn character_changes_reach_every_storyboard_of_the_project() {
         }
     }
 }
+
+/// Presence is kept per connection: a tab's old connection closing after its new one arrived (the
+/// same client id) does not take the tab off the storyboard.
+#[tokio::test]
+async fn presence_survives_an_old_connection_of_the_same_client_closing() {
+    for app in spawn_apps().await {
+        let b = app.backend;
+        let ann = Client::register(&app, "ann@example.com", "Ann").await;
+        let (_pid, _cid, sid, panel) = board(&ann).await;
+        let presence = json!({"type": "presence", "panel_id": panel}).to_string();
+        let mut old = connect_as(&app, &ann, &sid, None, "tab-1").await;
+        until(&mut old, "snapshot").await;
+        old.send(Message::Text(presence.clone().into()))
+            .await
+            .unwrap();
+        until(&mut old, "presence").await;
+        let mut new = connect_as(&app, &ann, &sid, None, "tab-1").await;
+        until(&mut new, "snapshot").await;
+        new.send(Message::Text(presence.into())).await.unwrap();
+        until(&mut new, "presence").await;
+        old.close(None).await.unwrap();
+        // The broadcast that follows the old connection's leaving still has the tab, on the panel.
+        let after = loop {
+            let (p, _) = until(&mut new, "presence").await;
+            if p["members"].as_array().unwrap().len() == 1 {
+                break p;
+            }
+        };
+        assert_eq!(after["members"][0]["client_id"], "tab-1", "{b}: {after}");
+        assert_eq!(after["members"][0]["panel_id"], panel.as_str(), "{b}");
+    }
+}
