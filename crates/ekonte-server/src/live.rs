@@ -54,6 +54,17 @@ fn ops_per_second() -> f64 {
 /// How often a storyboard's task looks at the log when nothing woke it (other processes' writes
 /// and REST writes).
 const POLL: Duration = Duration::from_millis(50);
+/// How long a connection may stay silent (no message, no answer to the server's pings) before it
+/// is closed: 45 s, or `EKONTE_LIVE_SILENCE_SECS`.
+fn allowed_silence() -> Duration {
+    let secs = std::env::var("EKONTE_LIVE_SILENCE_SECS")
+        .ok()
+        .and_then(|v| v.parse::<u64>().ok())
+        .filter(|s| *s >= 1)
+        .unwrap_or(45);
+    Duration::from_secs(secs)
+}
+
 /// How often a connection re-checks that its member still belongs to the project.
 const RECHECK: Duration = Duration::from_secs(5);
 /// Most pushes written to one client before its socket is flushed.
@@ -479,11 +490,16 @@ async fn connection(
         })
     };
     let mut recheck = tokio::time::interval(RECHECK);
-    let mut ping = tokio::time::interval(Duration::from_secs(15));
+    // The heartbeat: a ping every third of the allowed silence; a client heard from in none of
+    // that time (no message, no pong) is gone, and leaves the storyboard's presence.
+    let silence = allowed_silence();
+    let mut ping = tokio::time::interval(silence / 3);
+    let mut heard = Instant::now();
     loop {
         tokio::select! {
             incoming = socket.recv() => {
                 let Some(Ok(msg)) = incoming else { break };
+                heard = Instant::now();
                 let text = match msg {
                     Message::Text(t) => t.to_string(),
                     Message::Close(_) => break,
@@ -555,6 +571,11 @@ async fn connection(
                 }
             }
             _ = ping.tick() => {
+                if heard.elapsed() > silence {
+                    let bye = json!({"type": "error", "code": "timeout", "message": format!("nothing heard from this client for {} s", silence.as_secs())});
+                    let _ = socket.send(Message::Text(bye.to_string().into())).await;
+                    break;
+                }
                 if socket.send(Message::Ping(Vec::new().into())).await.is_err() { break; }
             }
         }

@@ -6,97 +6,13 @@
 
 mod common;
 
-use common::{board, expect, spawn_apps, Auth, Client, TestApp};
-use futures::{SinkExt, StreamExt};
+use common::ws::{ack_and_change, connect, connect_as, next, next_where, send_op, until};
+use common::{board, expect, spawn_apps, Client};
+use futures::SinkExt;
 use rand::{Rng, SeedableRng};
 use serde_json::{json, Value};
 use std::collections::BTreeMap;
-use std::time::Duration;
-use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::Message;
-
-type Ws =
-    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
-
-async fn connect(app: &TestApp, c: &Client, sb: &str, since: Option<i64>) -> Ws {
-    let q = since.map(|s| format!("?since={s}")).unwrap_or_default();
-    let url = format!(
-        "{}/api/v1/storyboards/{sb}/live{q}",
-        app.base.replace("http://", "ws://")
-    );
-    let mut req = url.into_client_request().unwrap();
-    if let Auth::Session { cookie, .. } = &c.auth {
-        req.headers_mut().insert("cookie", cookie.parse().unwrap());
-    }
-    let (ws, _) = tokio_tungstenite::connect_async(req)
-        .await
-        .expect("websocket connects");
-    ws
-}
-
-async fn next(ws: &mut Ws) -> Value {
-    loop {
-        let msg = tokio::time::timeout(Duration::from_secs(10), ws.next())
-            .await
-            .expect("a message within 10 s")
-            .expect("open")
-            .expect("ok");
-        if let Message::Text(t) = msg {
-            return serde_json::from_str(&t).unwrap();
-        }
-    }
-}
-
-/// The next message `is` accepts (the ones before it are dropped).
-async fn next_where(ws: &mut Ws, is: impl Fn(&Value) -> bool) -> Value {
-    loop {
-        let m = next(ws).await;
-        if is(&m) {
-            return m;
-        }
-    }
-}
-
-/// Reads until a message of `kind` arrives (others are returned too, in order).
-async fn until(ws: &mut Ws, kind: &str) -> (Value, Vec<Value>) {
-    let mut before = Vec::new();
-    loop {
-        let m = next(ws).await;
-        if m["type"] == kind {
-            return (m, before);
-        }
-        before.push(m);
-    }
-}
-
-/// Reads until the `ack` of `op_id` and the change it made (at the ack's revision) have both
-/// arrived: they come on one socket from two tasks, in either order.
-async fn ack_and_change(ws: &mut Ws, op_id: &str) -> (Value, Value) {
-    let (mut ack, mut change) = (None::<Value>, Vec::new());
-    loop {
-        let m = next(ws).await;
-        if m["type"] == "ack" && m["op_id"] == op_id {
-            ack = Some(m);
-        } else if m["type"] == "change" {
-            change.push(m);
-        }
-        if let Some(a) = &ack {
-            if let Some(c) = change.iter().find(|c| c["revision"] == a["revision"]) {
-                return (a.clone(), c.clone());
-            }
-        }
-    }
-}
-
-async fn send_op(ws: &mut Ws, op_id: &str, op: Value) {
-    ws.send(Message::Text(
-        json!({"type": "op", "op_id": op_id, "op": op})
-            .to_string()
-            .into(),
-    ))
-    .await
-    .unwrap();
-}
 
 #[tokio::test]
 async fn edits_are_ordered_acknowledged_and_pushed() {
@@ -420,26 +336,6 @@ async fn job_progress_is_pushed() {
             }
         }
     }
-}
-
-/// Connects with a client-chosen id (kept across reconnections).
-async fn connect_as(app: &TestApp, c: &Client, sb: &str, since: Option<i64>, client: &str) -> Ws {
-    let q = match since {
-        Some(s) => format!("?since={s}&client_id={client}"),
-        None => format!("?client_id={client}"),
-    };
-    let url = format!(
-        "{}/api/v1/storyboards/{sb}/live{q}",
-        app.base.replace("http://", "ws://")
-    );
-    let mut req = url.into_client_request().unwrap();
-    if let Auth::Session { cookie, .. } = &c.auth {
-        req.headers_mut().insert("cookie", cookie.parse().unwrap());
-    }
-    tokio_tungstenite::connect_async(req)
-        .await
-        .expect("websocket connects")
-        .0
 }
 
 fn stroke_ids(figure: &Value) -> Vec<String> {

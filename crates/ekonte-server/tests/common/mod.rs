@@ -3,6 +3,8 @@
 
 #![allow(dead_code)]
 
+pub mod ws;
+
 use ekonte_server::{AppState, ServeSettings};
 use ekonte_store::Store;
 use reqwest::{Method, StatusCode};
