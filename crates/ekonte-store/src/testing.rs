@@ -71,6 +71,48 @@ pub async fn fresh_postgres(admin_url: &str) -> TestDb {
     }
 }
 
+/// Removes a test database made by [`fresh_databases`]: the SQLite file (with its WAL), or the
+/// PostgreSQL database (its open connections closed). Blocking, for a test's teardown; a database
+/// not named like a test's is left alone.
+pub fn discard(url: &str) {
+    if let Some(path) = url.strip_prefix("sqlite://") {
+        if path.contains("ekonte-test-") {
+            for suffix in ["", "-wal", "-shm"] {
+                let _ = std::fs::remove_file(format!("{path}{suffix}"));
+            }
+        }
+        return;
+    }
+    let (Ok(admin), Some((_, name))) = (
+        std::env::var("EKONTE_TEST_POSTGRES_URL"),
+        url.rsplit_once('/'),
+    ) else {
+        return;
+    };
+    let name = name.to_string();
+    if !name.starts_with("ekonte_test_")
+        || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+    {
+        return;
+    }
+    // On a thread of its own: the caller may be inside a runtime (a Drop in an async test).
+    let _ = std::thread::spawn(move || {
+        use sqlx::Connection;
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .ok()?;
+        rt.block_on(async {
+            let mut conn = sqlx::PgConnection::connect(&admin).await.ok()?;
+            sqlx::query(&format!("DROP DATABASE IF EXISTS {name} WITH (FORCE)"))
+                .execute(&mut conn)
+                .await
+                .ok()
+        })
+    })
+    .join();
+}
+
 /// Connects a store to every fresh test database.
 pub async fn fresh_stores() -> Vec<(&'static str, Store)> {
     let mut out = Vec::new();

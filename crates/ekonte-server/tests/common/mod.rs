@@ -17,12 +17,17 @@ pub struct TestApp {
     pub libraries: ekonte_store::motion::LibraryCache,
     pub backend: &'static str,
     shutdown: Option<tokio::sync::oneshot::Sender<()>>,
+    /// The database made for this app alone, removed with it.
+    owned_db: Option<String>,
 }
 
 impl Drop for TestApp {
     fn drop(&mut self) {
         if let Some(tx) = self.shutdown.take() {
             let _ = tx.send(());
+        }
+        if let Some(url) = self.owned_db.take() {
+            ekonte_store::testing::discard(&url);
         }
     }
 }
@@ -56,6 +61,7 @@ pub async fn spawn_app_with(backend: &'static str, url: &str, settings: ServeSet
         libraries,
         backend,
         shutdown: Some(tx),
+        owned_db: None,
     }
 }
 
@@ -63,7 +69,9 @@ pub async fn spawn_app_with(backend: &'static str, url: &str, settings: ServeSet
 pub async fn spawn_apps() -> Vec<TestApp> {
     let mut apps = Vec::new();
     for db in ekonte_store::testing::fresh_databases().await {
-        apps.push(spawn_app(db.backend, &db.url).await);
+        let mut app = spawn_app(db.backend, &db.url).await;
+        app.owned_db = Some(db.url);
+        apps.push(app);
     }
     apps
 }
