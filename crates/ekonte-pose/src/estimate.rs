@@ -41,6 +41,14 @@
 //!    other way, from the side the other limb of each pair toward the camera. The others are other
 //!    hypotheses and single-limb flips (a limb toward or away from the camera, [`flip_limb`]) of
 //!    the best ones, kept only when they are a genuinely different reading.
+//! 7. On a noisy drawing a drawn length off by the noise would read as foreshortening: each
+//!    returned reading's drawn limb chains become their posterior mean over the library's chain
+//!    configurations, each weighted by its share of the library's frames times the Gaussian
+//!    likelihood of the drawn joints (σ² = noise² + a floor for the performer's proportions),
+//!    among those with the reading's own near/far sides ([`PosePrior::chain_posterior`]): where
+//!    the drawing cannot tell, the library's depth wins. A reading no library pose comes near
+//!    (its prior cost above [`EstimatorConfig::implausible`]), one with most parts missing, no
+//!    torso, or a large reprojection error is flagged `low_confidence`.
 
 use crate::camera::Camera;
 use crate::filter::{self, Row};
@@ -118,10 +126,25 @@ pub struct EstimatorConfig {
     pub noisy_line: f64,
     pub noisy_end: f64,
     pub noisy_limb: f64,
+    /// Factor on the torso's rotation spread at 2 % noise.
+    pub noisy_torso: f64,
     /// Weight of a joint-graph reading's own cost in the ranking.
     pub parse_weight: f64,
     /// Also try the distance-field hypotheses' own correspondence when the drawing parsed.
     pub coarse_with_parses: bool,
+    /// Each returned reading's drawn limb chains become the posterior mean over the library's
+    /// chains ([`PosePrior::chain_posterior`]): 0 off, 1 keeping each limb's near/far side,
+    /// 2 the best reading over both sides (the alternatives keep theirs).
+    pub soft_chains: u8,
+    /// Spread (share of the extent) of a drawn joint about a library chain's image besides the
+    /// drawing's own noise: the proportions of the person drawn are not the library's.
+    pub soft_floor: f64,
+    /// How many of the returned readings, and from what estimated noise (share of the extent).
+    pub soft_readings: usize,
+    pub soft_min_noise: f64,
+    /// A best reading whose prior cost (library distance, chains, joint limits) is above this is
+    /// flagged low-confidence.
+    pub implausible: f64,
 }
 
 impl Default for EstimatorConfig {
@@ -154,8 +177,14 @@ impl Default for EstimatorConfig {
             noisy_line: 1.0,
             noisy_end: 2.0,
             noisy_limb: 0.5,
+            noisy_torso: 1.0,
             parse_weight: 0.0,
             coarse_with_parses: false,
+            soft_chains: 1,
+            soft_floor: 0.01,
+            soft_readings: 3,
+            soft_min_noise: 0.01,
+            implausible: 30.0,
         }
     }
 }
@@ -168,9 +197,13 @@ struct Sigmas {
     line: f64,
     end: f64,
     limb_sd: f64,
+    /// The torso's prior rotation spread (radians).
+    torso_sd: f64,
     snap: bool,
     /// The reprojection error's scale in the ranking, relative to the clean drawing's.
     fit_scale: f64,
+    /// The drawing's estimated end-point noise, σ per coordinate as a share of its extent.
+    noise: f64,
     /// The drawing is noisy enough that limb chains are also taken whole from the library.
     noisy: bool,
 }
@@ -254,6 +287,10 @@ struct Reading {
     set_cost: f64,
     /// Scale of the reprojection error in its cost, relative to a clean drawing's.
     fit_scale: f64,
+    /// The drawing's estimated end-point noise (share of the extent) it was fitted with.
+    noise: f64,
+    /// The prior's part of `cost`: library distance, limb chains and joint limits.
+    implausibility: f64,
 }
 
 /// Pose estimation from sketches against one prior. Cheap to share between threads.
@@ -700,6 +737,15 @@ impl Estimator {
                 kept.push(r);
             }
         }
+        if self.config.soft_chains > 0 {
+            for (k, r) in kept.iter_mut().enumerate().take(self.config.soft_readings) {
+                if r.noise < self.config.soft_min_noise {
+                    continue;
+                }
+                let either_side = k == 0 && self.config.soft_chains == 2;
+                self.soft_chains(&cam, extent, r, either_side);
+            }
+        }
         let best = kept
             .first()
             .cloned()
@@ -717,6 +763,9 @@ impl Estimator {
         let low_confidence = best.matched[part_index(Part::Torso)].is_none()
             || inferred.len() > 5
             || best.reproj_px > 0.08 * extent
+            // A body no library pose comes near (a square read as a torso, an arm and a leg): on
+            // drawn figures this stays under 15 in 99 % of the bench's drawings.
+            || best.implausibility > self.config.implausible
             || !best.joints.is_finite();
         if !best.joints.is_finite() {
             return Err(SketchError::Unreadable("the fit diverged".into()));
@@ -994,7 +1043,7 @@ impl Estimator {
             }
             let (prox, distal) = part.joints();
             let cov = if part == Part::Torso {
-                let r = self.config.torso_rotation_sd.powi(2);
+                let r = sig.torso_sd.powi(2);
                 let lateral = (0.1f64).powi(2);
                 let along = (0.15 * depth).powi(2);
                 DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
@@ -1208,6 +1257,8 @@ impl Estimator {
             set: 0,
             set_cost: 0.0,
             fit_scale: sig.fit_scale,
+            noise: sig.noise,
+            implausibility: 0.0,
         };
         self.score(cam, extent, &mut r);
         r
@@ -1246,6 +1297,60 @@ impl Estimator {
         out
     }
 
+    /// Replaces each drawn limb chain of a reading by its posterior mean over the library's
+    /// chains given the drawn middle and end joints ([`PosePrior::chain_posterior`]): image error
+    /// Gaussian with σ² = (noise² + floor²)·extent² per coordinate, where noise is the drawing's
+    /// estimated end-point noise. Unless `either_side`, only configurations with each drawn part
+    /// on the reading's own near/far side count (an alternative stays the reading it is).
+    /// Re-scores it.
+    fn soft_chains(&self, cam: &Camera, extent: f64, r: &mut Reading, either_side: bool) {
+        let chains = [
+            (Part::UpperArmL, Part::ForearmL),
+            (Part::UpperArmR, Part::ForearmR),
+            (Part::ThighL, Part::ShinL),
+            (Part::ThighR, Part::ShinR),
+        ];
+        let sigma = extent * (r.noise.powi(2) + self.config.soft_floor.powi(2)).sqrt();
+        let inv = 1.0 / (2.0 * sigma * sigma).max(1e-12);
+        let mut out = r.joints;
+        for (c, (upper, lower)) in chains.into_iter().enumerate() {
+            let Some(u) = r.matched[part_index(upper)] else {
+                continue;
+            };
+            let l = r.matched[part_index(lower)];
+            let (root, mid) = upper.joints();
+            let (_, end) = lower.joints();
+            let side_u = near_far(&r.joints, upper);
+            let side_l = near_far(&r.joints, lower);
+            let root_p = r.joints.get(root);
+            let same_side = |v: Vector3<f64>, side: i8| {
+                side == 0 || (v.z > 0.0) == (side > 0) || v.z.abs() < 0.2 * v.norm()
+            };
+            let post = self.prior.chain_posterior(
+                &r.joints,
+                c,
+                |m, e| {
+                    let mut k = (cam.project(m) - u.dist).norm_squared();
+                    if let Some(l) = l {
+                        k += (cam.project(e) - l.dist).norm_squared();
+                    }
+                    k * inv
+                },
+                |m, e| {
+                    either_side
+                        || (same_side(m - root_p, side_u)
+                            && (l.is_none() || same_side(e - m, side_l)))
+                },
+            );
+            if let Some((m, e)) = post {
+                out.set(mid, m);
+                out.set(end, e);
+            }
+        }
+        r.joints = out;
+        self.score(cam, extent, r);
+    }
+
     /// Turns each limb chain of a reading to the near/far reading of its drawn parts (both
     /// intersections of each distal joint's ray with its bone's sphere, [`flip_limb`]) whose
     /// configuration is nearest the library's chains; the image stays the same. Re-scores it.
@@ -1259,9 +1364,7 @@ impl Estimator {
         for (c, (upper, lower)) in chains.into_iter().enumerate() {
             let drawn = |p: Part| r.matched[part_index(p)].is_some();
             let mut best = (
-                self.prior
-                    .chain_distance(&r.joints, c)
-                    .unwrap_or(f64::INFINITY),
+                self.chain_cost(&r.joints, c).unwrap_or(f64::INFINITY),
                 r.joints,
             );
             for (fu, fl) in [(true, false), (false, true), (true, true)] {
@@ -1275,7 +1378,7 @@ impl Estimator {
                 if fl {
                     j = flip_limb(&j, lower);
                 }
-                if let Some(d) = self.prior.chain_distance(&j, c) {
+                if let Some(d) = self.chain_cost(&j, c) {
                     if d < best.0 {
                         best = (d, j);
                     }
@@ -1297,10 +1400,19 @@ impl Estimator {
             line: self.config.line_sigma * (1.0 + w * (self.config.noisy_line - 1.0)),
             end: self.config.end_sigma * (1.0 + w * (self.config.noisy_end - 1.0)),
             limb_sd: self.config.limb_rotation_sd * (1.0 + w * (self.config.noisy_limb - 1.0)),
+            torso_sd: self.config.torso_rotation_sd * (1.0 + w * (self.config.noisy_torso - 1.0)),
             snap: w < 0.5,
             fit_scale: (1.0 + (noise / self.config.fit_sigma).powi(2)).sqrt(),
+            noise,
             noisy: w >= 0.5,
         }
+    }
+
+    /// Ranking cost of limb chain `c` of a pose under the library's chains: its distance to the
+    /// nearest configuration, scaled by `chain_scale`, squared.
+    fn chain_cost(&self, j: &JointPositions, c: usize) -> Option<f64> {
+        let d = self.prior.chain_distance(j, c)?;
+        Some((d / self.config.chain_scale).powi(2))
     }
 
     /// Reprojection error and ranking cost of a reading.
@@ -1333,18 +1445,11 @@ impl Estimator {
             100.0
         };
         let lib = self.prior.distance_to_library(&r.joints) / self.config.library_scale;
-        let chains: f64 = (0..4)
-            .filter_map(|c| self.prior.chain_distance(&r.joints, c))
-            .map(|d| (d / self.config.chain_scale).powi(2))
-            .sum();
+        let chains: f64 = (0..4).filter_map(|c| self.chain_cost(&r.joints, c)).sum();
         let missing = r.matched.iter().filter(|m| m.is_none()).count() as f64;
-        r.cost = r.set_cost
-            + fit
-            + self.config.library_weight * lib * lib
-            + chains
-            + joint_limit_penalty(&r.joints)
-            + 1.5 * missing
-            + 1.5 * r.unused_items as f64;
+        r.implausibility =
+            self.config.library_weight * lib * lib + chains + joint_limit_penalty(&r.joints);
+        r.cost = r.set_cost + fit + r.implausibility + 1.5 * missing + 1.5 * r.unused_items as f64;
         if !r.cost.is_finite() {
             r.cost = f64::MAX;
         }

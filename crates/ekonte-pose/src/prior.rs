@@ -80,13 +80,16 @@ fn chain_sq(a: &ChainPoint, b: &ChainPoint) -> f32 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
 }
 
-/// Greedy farthest-point subset of chain configurations.
-fn farthest_chains(all: &[ChainPoint], max: usize) -> Vec<ChainPoint> {
+/// Greedy farthest-point subset of chain configurations, with how many of `all` each one is the
+/// nearest kept configuration of (its share of the library's frames: the density the subset
+/// stands for).
+fn farthest_chains(all: &[ChainPoint], max: usize) -> (Vec<ChainPoint>, Vec<f32>) {
     if all.len() <= max {
-        return all.to_vec();
+        return (all.to_vec(), vec![1.0; all.len()]);
     }
     let mut chosen = vec![all[0]];
     let mut dist: Vec<f32> = all.iter().map(|p| chain_sq(p, &all[0])).collect();
+    let mut owner = vec![0usize; all.len()];
     while chosen.len() < max {
         let (best, _) =
             dist.iter().enumerate().fold(
@@ -94,12 +97,21 @@ fn farthest_chains(all: &[ChainPoint], max: usize) -> Vec<ChainPoint> {
                 |acc, (i, &d)| if d > acc.1 { (i, d) } else { acc },
             );
         let pick = all[best];
+        let k = chosen.len();
         chosen.push(pick);
-        for (d, p) in dist.iter_mut().zip(all) {
-            *d = d.min(chain_sq(p, &pick));
+        for ((d, o), p) in dist.iter_mut().zip(owner.iter_mut()).zip(all) {
+            let e = chain_sq(p, &pick);
+            if e < *d {
+                *d = e;
+                *o = k;
+            }
         }
     }
-    chosen
+    let mut counts = vec![0f32; chosen.len()];
+    for o in owner {
+        counts[o] += 1.0;
+    }
+    (chosen, counts)
 }
 
 /// Why a prior could not be built.
@@ -204,6 +216,10 @@ pub struct PosePrior {
     /// sorted by their first number.
     pub arm_chains: Vec<ChainPoint>,
     pub leg_chains: Vec<ChainPoint>,
+    /// Each kept chain configuration's share of the library's chains (the frames it is the
+    /// nearest kept configuration of; each set sums to 1): the density the thinned set stands for.
+    pub arm_chain_weights: Vec<f32>,
+    pub leg_chain_weights: Vec<f32>,
 }
 
 /// The yaw that turns a pose so its lateral axis (own left) points along +X.
@@ -296,13 +312,18 @@ impl PosePrior {
                 .flat_map(|p| cs.map(|c| chain_point(p, c)))
                 .flatten()
                 .collect();
-            let mut kept = farthest_chains(&pts, MAX_CHAIN_POINTS);
+            let (kept, counts) = farthest_chains(&pts, MAX_CHAIN_POINTS);
             // Sorted by the first number, for the bounded scan of `chain_distance`.
-            kept.sort_by(|a, b| a[0].total_cmp(&b[0]));
-            kept
+            let mut order: Vec<usize> = (0..kept.len()).collect();
+            order.sort_by(|&a, &b| kept[a][0].total_cmp(&kept[b][0]));
+            let total = counts.iter().sum::<f32>().max(1.0);
+            (
+                order.iter().map(|&i| kept[i]).collect::<Vec<_>>(),
+                order.iter().map(|&i| counts[i] / total).collect::<Vec<_>>(),
+            )
         };
-        let arm_chains = chains_of([0, 1]);
-        let leg_chains = chains_of([2, 3]);
+        let (arm_chains, arm_chain_weights) = chains_of([0, 1]);
+        let (leg_chains, leg_chain_weights) = chains_of([2, 3]);
         // Greedy farthest-point picks come in order: the first indexed poses of the larger
         // likelihood set are the index itself.
         let library = farthest_point_subset(&all, MAX_LIBRARY_POSES.max(MAX_INDEXED_POSES));
@@ -330,6 +351,8 @@ impl PosePrior {
             views,
             arm_chains,
             leg_chains,
+            arm_chain_weights,
+            leg_chain_weights,
             library,
         })
     }
@@ -556,6 +579,72 @@ impl PosePrior {
         best.map(|(_, m, e)| (m, e))
     }
 
+    /// The posterior mean of chain `c`'s middle and end joints given the drawing: every library
+    /// chain configuration, hung from `p`'s root joint in `p`'s torso frame with `p`'s bone
+    /// lengths, weighted by its share of the library times exp(−`nll`(middle, end)) (the drawing's
+    /// negative log-likelihood), among those `keep` accepts; the means are put back at the bone
+    /// lengths. The estimate that minimises the expected squared joint error when the drawing
+    /// cannot tell one reading from another (a limb nearly in the image plane drawn a little
+    /// short, its near and far readings). `None` when the chain is degenerate or nothing is kept.
+    pub fn chain_posterior(
+        &self,
+        p: &JointPositions,
+        c: usize,
+        nll: impl Fn(&Vector3<f64>, &Vector3<f64>) -> f64,
+        keep: impl Fn(&Vector3<f64>, &Vector3<f64>) -> bool,
+    ) -> Option<(Vector3<f64>, Vector3<f64>)> {
+        let (root, mid, end, side) = CHAINS[c];
+        let f = torso_frame(p, c < 2)?;
+        let r = p.get(root);
+        let l1 = (p.get(mid) - r).norm();
+        let l2 = (p.get(end) - p.get(mid)).norm();
+        let (set, weights) = if c < 2 {
+            (&self.arm_chains, &self.arm_chain_weights)
+        } else {
+            (&self.leg_chains, &self.leg_chain_weights)
+        };
+        let world = |x: f32, y: f32, z: f32| {
+            f[0] * (side * f64::from(x)) + f[1] * f64::from(y) + f[2] * f64::from(z)
+        };
+        // One pass, the weights relative to the smallest cost so far (rescaled when it drops),
+        // so they neither underflow nor need a buffer.
+        let mut best = f64::INFINITY;
+        let (mut wm, mut we, mut total) = (Vector3::zeros(), Vector3::zeros(), 0.0);
+        for (q, &w) in set.iter().zip(weights) {
+            let m = r + world(q[0], q[1], q[2]) * l1;
+            let e = m + world(q[3], q[4], q[5]) * l2;
+            if !keep(&m, &e) {
+                continue;
+            }
+            let k = nll(&m, &e);
+            if !k.is_finite() {
+                continue;
+            }
+            if k < best {
+                let shrink = if best.is_finite() {
+                    (k - best).exp()
+                } else {
+                    0.0
+                };
+                wm *= shrink;
+                we *= shrink;
+                total *= shrink;
+                best = k;
+            }
+            let x = (best - k).exp() * f64::from(w);
+            wm += (m - r) * x;
+            we += (e - m) * x;
+            total += x;
+        }
+        if total <= 0.0 {
+            return None;
+        }
+        let u = (wm / total).try_normalize(1e-9)?;
+        let v = (we / total).try_normalize(1e-9)?;
+        let m = r + u * l1;
+        Some((m, m + v * l2))
+    }
+
     /// Root-mean-square joint distance (metres) from a pose, in any frame, to its nearest library
     /// pose.
     pub fn distance_to_library(&self, p: &JointPositions) -> f64 {
@@ -683,6 +772,57 @@ mod tests {
         odd.set(Joint::ElbowL, sh + Vector3::new(0.0, 0.2, -0.2));
         odd.set(Joint::WristL, sh + Vector3::new(0.0, 0.4, -0.4));
         assert!(prior.chain_distance(&odd, 0).expect("a chain") > 0.3);
+    }
+
+    #[test]
+    fn chain_weights_are_shares_and_the_posterior_follows_the_evidence() {
+        // Thinning keeps a share per configuration: every frame's chain is counted once.
+        let all: Vec<ChainPoint> = (0..50)
+            .map(|i| [i as f32 * 0.01, 0.0, 0.0, 0.0, 0.0, 0.0])
+            .chain(std::iter::repeat_n([1.0, 0.0, 0.0, 1.0, 0.0, 0.0], 150))
+            .collect();
+        let (kept, counts) = farthest_chains(&all, 5);
+        assert_eq!(kept.len(), 5);
+        assert_eq!(counts.iter().sum::<f32>(), 200.0);
+        let heavy = kept
+            .iter()
+            .position(|k| k == &[1.0, 0.0, 0.0, 1.0, 0.0, 0.0])
+            .expect("the repeated configuration is kept");
+        assert!(counts[heavy] >= 150.0);
+        // Known answers on the library's own chains: evidence that names one library
+        // configuration sharply gives back that configuration; no evidence at all gives the
+        // share-weighted mean direction, whatever the pose's place.
+        let poses = synthetic::poses(200, 3);
+        let prior = PosePrior::from_joint_positions(&poses).expect("prior");
+        let mut p = turned(&poses[11], 0.7);
+        for x in p.0.iter_mut() {
+            *x += Vector3::new(0.3, 0.0, -4.0);
+        }
+        let (m0, e0) = (p.get(Joint::KneeL), p.get(Joint::AnkleL));
+        let sharp = |m: &Vector3<f64>, e: &Vector3<f64>| {
+            ((m - m0).norm_squared() + (e - e0).norm_squared()) * 1e6
+        };
+        let (m, e) = prior
+            .chain_posterior(&p, 2, sharp, |_, _| true)
+            .expect("a chain");
+        assert!(
+            (m - m0).norm() < 0.02 && (e - e0).norm() < 0.02,
+            "{m:?} {e:?}"
+        );
+        let (m, _) = prior
+            .chain_posterior(&p, 2, |_, _| 0.0, |_, _| true)
+            .expect("a chain");
+        let f = torso_frame(&p, false).expect("a frame");
+        let l1 = (m0 - p.get(Joint::HipL)).norm();
+        let mut mean = Vector3::zeros();
+        for (q, &w) in prior.leg_chains.iter().zip(&prior.leg_chain_weights) {
+            mean += (f[0] * f64::from(q[0]) + f[1] * f64::from(q[1]) + f[2] * f64::from(q[2]))
+                * f64::from(w);
+        }
+        let want = p.get(Joint::HipL) + mean.normalize() * l1;
+        assert!((m - want).norm() < 1e-6, "{m:?} vs {want:?}");
+        // Nothing accepted: no answer.
+        assert!(prior.chain_posterior(&p, 2, sharp, |_, _| false).is_none());
     }
 
     #[test]

@@ -334,3 +334,170 @@ fn mirror_of(j: &JointPositions) -> JointPositions {
     }
     out
 }
+
+/// A standing figure (canonical frame: facing +Z, its left on +X) on the standard body with the
+/// left knee bent deeply and the right one a little — a step forward — arms hanging, the elbows
+/// bent forward.
+fn stepping_figure() -> JointPositions {
+    let sk = ekonte_motion::Skeleton::standard();
+    let mut p = sk.rest_positions();
+    let len = |j: Joint| sk.bone_length(j);
+    let dir = |y: f64, z: f64| Vector3::new(0.0, y, z).normalize();
+    // (hip, knee, ankle, thigh direction, shin direction): the thigh swings forward (+Z), the
+    // shin hangs back from the knee (a knee bends forward, the ankle behind it).
+    for (hip, knee, ankle, thigh, shin) in [
+        (
+            Joint::HipL,
+            Joint::KneeL,
+            Joint::AnkleL,
+            dir(-1.0, 0.9),
+            dir(-1.0, -0.35),
+        ),
+        (
+            Joint::HipR,
+            Joint::KneeR,
+            Joint::AnkleR,
+            dir(-1.0, 0.2),
+            dir(-1.0, -0.25),
+        ),
+    ] {
+        let k = p.get(hip) + thigh * len(knee);
+        p.set(knee, k);
+        p.set(ankle, k + shin * len(ankle));
+    }
+    for (sh, el, wr) in [
+        (Joint::ShoulderL, Joint::ElbowL, Joint::WristL),
+        (Joint::ShoulderR, Joint::ElbowR, Joint::WristR),
+    ] {
+        let e = p.get(sh) + dir(-1.0, -0.15) * len(el);
+        p.set(el, e);
+        p.set(wr, e + dir(-0.6, 1.0) * len(wr));
+    }
+    p
+}
+
+#[test]
+fn a_side_view_figure_with_bent_knees_is_read_facing_the_way_its_knees_point() {
+    // Known answer: from the side, a bent knee and elbow show which way the figure faces (knees
+    // bend forward); read unlabelled, facing left, facing right and a little turned, the best
+    // reading faces within 30° of the truth, the top three hold a reading within 50 mm PA-MPJPE of
+    // the truth, and one within 60 mm of its mirror (the other leg toward the camera, which from
+    // the side faces the same way).
+    let est = estimator();
+    let cam = camera();
+    let canon = stepping_figure();
+    for (i, yaw) in [
+        std::f64::consts::FRAC_PI_2,
+        -std::f64::consts::FRAC_PI_2,
+        1.3,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let truth = in_view(&canon, yaw, 4.5);
+        let mut rng = ChaCha8Rng::seed_from_u64(20 + i as u64);
+        let sketch = draw(&cam, &truth, &DrawOptions::default(), &mut rng).expect("drawable");
+        let e = est.estimate(&sketch).expect("estimate");
+        let off = (prior::facing_yaw(&e.joints) - prior::facing_yaw(&truth))
+            .rem_euclid(std::f64::consts::TAU);
+        let off = off.min(std::f64::consts::TAU - off);
+        let top3: Vec<&JointPositions> = std::iter::once(&e.joints)
+            .chain(e.alternatives.iter().take(2).map(|a| &a.joints))
+            .collect();
+        let best = top3
+            .iter()
+            .map(|j| pa_mpjpe(j, &truth))
+            .fold(f64::INFINITY, f64::min);
+        let mirror = mirror_of(&truth);
+        let to_mirror = top3
+            .iter()
+            .map(|j| pa_mpjpe(j, &mirror))
+            .fold(f64::INFINITY, f64::min);
+        eprintln!(
+            "yaw {yaw}: facing off {:.0}°, best of three {:.1} mm, mirror {:.1} mm",
+            off.to_degrees(),
+            best * 1000.0,
+            to_mirror * 1000.0
+        );
+        assert!(
+            off < std::f64::consts::FRAC_PI_6,
+            "yaw {yaw}: best reading faces {:.0}° off",
+            off.to_degrees()
+        );
+        assert!(
+            best < 0.050,
+            "yaw {yaw}: best of three {:.1} mm",
+            best * 1000.0
+        );
+        assert!(
+            to_mirror < 0.060,
+            "yaw {yaw}: no top-three reading near the mirror ({:.1} mm)",
+            to_mirror * 1000.0
+        );
+    }
+}
+
+#[test]
+fn drawings_that_are_not_a_figure_are_flagged_low_confidence() {
+    // Two lines (a cross, a corner), a lone circle and a square are valid sketches but not stick
+    // figures: each gets a finite pose flagged low-confidence (or a clear error), never a
+    // confident reading. A whole figure is not flagged.
+    let est = estimator();
+    let v = Vector2::new;
+    let line = |a: Vector2<f64>, b: Vector2<f64>| Stroke {
+        points: vec![a, b],
+        part: None,
+    };
+    let circle: Vec<Vector2<f64>> = (0..=28)
+        .map(|i| {
+            let t = i as f64 / 28.0 * std::f64::consts::TAU;
+            v(400.0, 300.0) + v(t.cos(), t.sin()) * 60.0
+        })
+        .collect();
+    let cases: Vec<(&str, Vec<Stroke>)> = vec![
+        (
+            "a cross",
+            vec![
+                line(v(300.0, 200.0), v(500.0, 400.0)),
+                line(v(500.0, 200.0), v(300.0, 400.0)),
+            ],
+        ),
+        (
+            "a corner",
+            vec![
+                line(v(300.0, 200.0), v(300.0, 400.0)),
+                line(v(300.0, 400.0), v(480.0, 400.0)),
+            ],
+        ),
+        (
+            "a circle",
+            vec![Stroke {
+                points: circle,
+                part: None,
+            }],
+        ),
+        (
+            "a square",
+            vec![
+                line(v(300.0, 200.0), v(500.0, 200.0)),
+                line(v(500.0, 200.0), v(500.0, 400.0)),
+                line(v(500.0, 400.0), v(300.0, 400.0)),
+                line(v(300.0, 400.0), v(300.0, 200.0)),
+            ],
+        ),
+    ];
+    for (name, strokes) in cases {
+        let sketch = Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid");
+        match est.estimate(&sketch) {
+            Ok(e) => {
+                assert!(e.low_confidence, "{name} read with confidence: {e:?}");
+                assert!(e.joints.is_finite(), "{name}");
+            }
+            Err(err) => assert!(!err.to_string().is_empty(), "{name}"),
+        }
+    }
+    let truth = in_view(&est.prior().poses[3], 0.4, 4.5);
+    let mut rng = ChaCha8Rng::seed_from_u64(30);
+    let sketch = draw(&camera(), &truth, &DrawOptions::default(), &mut rng).expect("drawable");
+    assert!(!est.estimate(&sketch).expect("estimate").low_confidence);
+}
