@@ -62,6 +62,9 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 /// χ² gate for a rank-2 innovation at 99 %.
 pub const CHI2_GATE: f64 = 9.21;
+/// Mean joint distance (m) past which the best reading's mirror counts as another reading.
+const MIRROR_DISTINCT: f64 = 0.03;
+
 /// χ² gate for a rank-1 innovation at 99 %.
 pub const CHI2_GATE_1: f64 = 6.63;
 
@@ -91,8 +94,12 @@ pub struct EstimatorConfig {
     pub iterations: usize,
     /// Scale (metres) of the library distance in the ranking cost.
     pub library_scale: f64,
-    /// Scale of the reprojection error in the ranking cost, as a share of the figure's extent.
+    /// Scale of the reprojection error in the ranking cost, as a share of the figure's extent, on
+    /// a clean drawing (tight: under perspective a reading and its mirror draw only nearly alike,
+    /// and that is most of what tells them apart); `noisy_fit` is its factor at 2 % noise, and a
+    /// drawing's own noise adds in quadrature.
     pub fit_sigma: f64,
+    pub noisy_fit: f64,
     /// Alternatives returned at most.
     pub max_alternatives: usize,
     /// Coarse readings whose drawn joints are looked up again in the library.
@@ -120,6 +127,8 @@ pub struct EstimatorConfig {
     /// Yaw steps and library poses of the cheap look-up that scores each naming of a reading.
     pub naming_yaw_steps: usize,
     pub naming_poses: usize,
+    /// Scale of that look-up's residual (share of the extent) in a naming's score.
+    pub naming_sigma: f64,
     /// Junction noise (share of the extent) below which a drawing counts as clean, and the factors
     /// on the line and end-point spreads and the limbs' rotation spread at 2 % noise.
     pub noise_floor: f64,
@@ -157,10 +166,11 @@ impl Default for EstimatorConfig {
             torso_rotation_sd: 0.3,
             iterations: 4,
             library_scale: 0.1,
-            fit_sigma: 0.015,
+            fit_sigma: 0.008,
+            noisy_fit: 1.875,
             max_alternatives: 5,
             refined_readings: 4,
-            depth_searched: 2,
+            depth_searched: 1,
             correspondences: 3,
             per_reading: 3,
             yaw_spread: 0.7,
@@ -173,6 +183,7 @@ impl Default for EstimatorConfig {
             library_weight: 3.0,
             naming_yaw_steps: 16,
             naming_poses: 400,
+            naming_sigma: 0.03,
             noise_floor: 0.002,
             noisy_line: 1.0,
             noisy_end: 2.0,
@@ -291,6 +302,8 @@ struct Reading {
     noise: f64,
     /// The prior's part of `cost`: library distance, limb chains and joint limits.
     implausibility: f64,
+    /// The library pose nearest it when last scored (where the next search starts).
+    nearest: Option<usize>,
 }
 
 /// Pose estimation from sketches against one prior. Cheap to share between threads.
@@ -531,7 +544,7 @@ impl Estimator {
                     else {
                         continue;
                     };
-                    let sigma = self.config.fit_sigma * 2.0 * extent;
+                    let sigma = self.config.naming_sigma * extent;
                     let cost = p.cost + resid / (sigma * sigma);
                     named.push((cost, set, p.noise_share(extent), pi, naming));
                 }
@@ -705,6 +718,17 @@ impl Estimator {
             m.set_cost = best.set_cost;
             m.cost += m.set_cost;
             flips.push(m);
+            // The mirror itself as well, each part matched to its mirror part's line: the filter's
+            // refit may drift from it to another reading, and this one doubt should always be
+            // offered.
+            let mut raw = best.clone();
+            raw.joints = reflected(&best.joints);
+            for p in Part::ALL {
+                raw.matched[part_index(mirror_part(p))] = best.matched[part_index(p)];
+            }
+            raw.nearest = None;
+            self.score(&cam, extent, &mut raw);
+            flips.push(raw);
         }
         readings.extend(flips);
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
@@ -718,7 +742,16 @@ impl Estimator {
             if let Some(other) = readings
                 .iter()
                 .skip(1)
-                .filter(|r| distinct_readings(&first.joints, &r.joints))
+                // The mirror is offered whenever it is not the same reading (a figure seen from
+                // the side is nearly its own mirror, yet which leg is nearer still differs).
+                .filter(|r| {
+                    distinct_readings(&first.joints, &r.joints)
+                        || first
+                            .joints
+                            .root_relative()
+                            .mean_distance(&r.joints.root_relative())
+                            > MIRROR_DISTINCT
+                })
                 .min_by(|a, b| {
                     let da = a.joints.root_relative().mean_distance(&mirror) + 0.01 * a.cost;
                     let db = b.joints.root_relative().mean_distance(&mirror) + 0.01 * b.cost;
@@ -1259,6 +1292,7 @@ impl Estimator {
             fit_scale: sig.fit_scale,
             noise: sig.noise,
             implausibility: 0.0,
+            nearest: None,
         };
         self.score(cam, extent, &mut r);
         r
@@ -1402,7 +1436,10 @@ impl Estimator {
             limb_sd: self.config.limb_rotation_sd * (1.0 + w * (self.config.noisy_limb - 1.0)),
             torso_sd: self.config.torso_rotation_sd * (1.0 + w * (self.config.noisy_torso - 1.0)),
             snap: w < 0.5,
-            fit_scale: (1.0 + (noise / self.config.fit_sigma).powi(2)).sqrt(),
+            fit_scale: {
+                let fs = self.config.fit_sigma * (1.0 + w * (self.config.noisy_fit - 1.0));
+                fs / self.config.fit_sigma * (1.0 + (noise / fs).powi(2)).sqrt()
+            },
             noise,
             noisy: w >= 0.5,
         }
@@ -1444,7 +1481,9 @@ impl Estimator {
         } else {
             100.0
         };
-        let lib = self.prior.distance_to_library(&r.joints) / self.config.library_scale;
+        let (lib, nearest) = self.prior.nearest_in_library(&r.joints, r.nearest);
+        r.nearest = Some(nearest);
+        let lib = lib / self.config.library_scale;
         let chains: f64 = (0..4).filter_map(|c| self.chain_cost(&r.joints, c)).sum();
         let missing = r.matched.iter().filter(|m| m.is_none()).count() as f64;
         r.implausibility =

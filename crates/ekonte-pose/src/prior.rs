@@ -631,6 +631,10 @@ impl PosePrior {
                 total *= shrink;
                 best = k;
             }
+            // Beyond e⁻³⁰ of the best a configuration adds nothing.
+            if k - best > 30.0 {
+                continue;
+            }
             let x = (best - k).exp() * f64::from(w);
             wm += (m - r) * x;
             we += (e - m) * x;
@@ -648,22 +652,35 @@ impl PosePrior {
     /// Root-mean-square joint distance (metres) from a pose, in any frame, to its nearest library
     /// pose.
     pub fn distance_to_library(&self, p: &JointPositions) -> f64 {
+        self.nearest_in_library(p, None).0
+    }
+
+    /// [`PosePrior::distance_to_library`] and the index of that nearest library pose; `hint` (a
+    /// library index, say the nearest pose of a reading this one was made from) is scored first,
+    /// so the early exits start tight. The answer does not depend on the hint.
+    pub fn nearest_in_library(&self, p: &JointPositions, hint: Option<usize>) -> (f64, usize) {
         // Extremities first: they differ most, so the early exit comes sooner.
         const ORDER: [usize; JOINT_COUNT] = [5, 8, 11, 14, 4, 7, 10, 13, 2, 1, 3, 6, 9, 12, 0];
         let c = canonical(p);
-        let mut best = f64::INFINITY;
-        for q in &self.library {
+        let mut best = (f64::INFINITY, 0usize);
+        let mut visit = |i: usize, q: &JointPositions| {
             // Stop summing once this pose cannot beat the best so far.
             let mut sum = 0.0;
             for &k in &ORDER {
                 sum += (c.0[k] - q.0[k]).norm_squared();
-                if sum >= best {
-                    break;
+                if sum >= best.0 {
+                    return;
                 }
             }
-            best = best.min(sum);
+            best = (sum, i);
+        };
+        if let Some(h) = hint.filter(|&h| h < self.library.len()) {
+            visit(h, &self.library[h]);
         }
-        (best / JOINT_COUNT as f64).sqrt()
+        for (i, q) in self.library.iter().enumerate() {
+            visit(i, q);
+        }
+        ((best.0 / JOINT_COUNT as f64).sqrt(), best.1)
     }
 }
 
