@@ -192,7 +192,7 @@ impl Default for EstimatorConfig {
             parse_weight: 0.0,
             coarse_with_parses: false,
             soft_chains: 1,
-            soft_floor: 0.01,
+            soft_floor: 0.02,
             soft_readings: 3,
             soft_min_noise: 0.01,
             implausible: 30.0,
