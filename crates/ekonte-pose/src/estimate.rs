@@ -21,7 +21,8 @@
 //!    segment's plane, so the drawn length (foreshortening) counts. Before each limb's update the
 //!    filter is re-linearised at the point of its drawn ray, at the bone's length, on the
 //!    hypothesis's side (toward or away from the camera). The measurement noise B follows the
-//!    drawing: its end-point noise is estimated from the gaps of its junctions
+//!    drawing: its end-point noise is estimated from the gaps of its junctions and how far its
+//!    arms' and legs' start points sit off symmetric about the spine
 //!    ([`parse::Parse::noise_share`]) and, as it grows to 2 % of the figure, the end-point rows
 //!    weigh less, the limbs' prior spread shrinks toward the library hypothesis and limbs are no
 //!    longer snapped onto their drawn rays (a noisy drawn length is not a foreshortening).

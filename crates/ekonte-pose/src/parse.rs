@@ -38,6 +38,9 @@ const STRAIGHT_LIMB: f64 = 1.0;
 const MISSING_HEAD: f64 = 5.0;
 /// Cost of reading a short tail dropped from a stroke's end as a lower limb.
 const TAIL: f64 = 0.5;
+/// How far (share of the extent) the midpoint of the arms' or legs' start points lies off the
+/// spine on a clean drawing (perspective, the neck turned against the chest).
+const SYMMETRY_SLACK: f64 = 0.006;
 /// Chain candidates kept per limb kind (arm, leg) for the joint search.
 const CHAINS_KEPT: usize = 8;
 
@@ -78,6 +81,10 @@ pub struct Parse {
     /// Squared gaps (px²) of its junctions between separately drawn lines (neck and head, upper
     /// and lower limbs): they measure how carefully the figure was drawn.
     pub junction_gaps: Vec<f64>,
+    /// Squared offsets (px²), across the torso line, of the midpoint of the two arms' start
+    /// points from the neck and of the two legs' from the pelvis. On the body the shoulders and
+    /// the hips sit symmetrically about the spine, so these are the drawing's noise alone.
+    pub symmetry_gaps: Vec<f64>,
     /// Which drawing segments it uses, sorted (two parses using the same lines the same way are
     /// one reading).
     key: Vec<(usize, u8)>,
@@ -94,15 +101,21 @@ fn reach_cost(d: f64, reach: f64, sigma: f64) -> f64 {
 
 impl Parse {
     /// The drawing's end-point noise, σ per coordinate as a share of `extent`, from the junction
-    /// gaps (two independent ends each off by σ are apart by 2σ² per coordinate on average, so
-    /// σ² = mean gap² / 4); 0 without junctions. Junctions that meet exactly (pieces of one
-    /// stroke, or a careful drawing) are left out.
+    /// gaps (two independent ends each off by σ are apart by 2σ² per coordinate on average) and
+    /// the symmetry gaps (1.5σ² across the torso): the pooled per-coordinate estimate; 0 without
+    /// either. Junctions that meet exactly (pieces of one stroke, or a careful drawing) are left
+    /// out; a figure drawn with its limbs in one stroke each has few junctions, so the symmetry
+    /// of its shoulders and hips carries most of the evidence.
     pub fn noise_share(&self, extent: f64) -> f64 {
-        if self.junction_gaps.is_empty() || extent <= 0.0 {
+        // A junction's gap² has expectation 4σ² (two coordinates, two noisy ends); a symmetry
+        // gap² 1.5σ² (one coordinate: the neck or pelvis, and the mean of two starts).
+        let samples = 2 * self.junction_gaps.len() + self.symmetry_gaps.len();
+        if samples == 0 || extent <= 0.0 {
             return 0.0;
         }
-        let mean = self.junction_gaps.iter().sum::<f64>() / self.junction_gaps.len() as f64;
-        (mean / 4.0).sqrt() / extent
+        let sum = self.junction_gaps.iter().sum::<f64>() / 2.0
+            + self.symmetry_gaps.iter().sum::<f64>() / 1.5;
+        (sum / samples as f64).sqrt() / extent
     }
 
     /// The drawing's lines labelled with their parts, proximal end first, arms and legs named as
@@ -463,8 +476,22 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                                 junction_gaps.push(g);
                             }
                         }
+                        let across = |chains: &[Chain], root: Vector2<f64>| {
+                            let [a, b] = chains else { return None };
+                            let axis = (neck - pelvis).try_normalize(1e-9)?;
+                            let off = (a.upper.0 + b.upper.0) / 2.0 - root;
+                            // Perspective and the neck's own turn move the midpoint a little
+                            // on a clean drawing too: that much is not noise.
+                            let allowance = (SYMMETRY_SLACK * ext).powi(2);
+                            Some(((off.x * axis.y - off.y * axis.x).powi(2) - allowance).max(0.0))
+                        };
+                        let symmetry_gaps: Vec<f64> = [across(arms, neck), across(legs, pelvis)]
+                            .into_iter()
+                            .flatten()
+                            .collect();
                         let p = Parse {
                             junction_gaps,
+                            symmetry_gaps,
                             torso: (pelvis, neck),
                             head,
                             arms: arms.clone(),
@@ -654,8 +681,14 @@ mod tests {
         )
         .remove(0);
         p.junction_gaps = vec![36.0, 64.0];
+        p.symmetry_gaps.clear();
         assert!((p.noise_share(250.0) - 12.5f64.sqrt() / 250.0).abs() < 1e-12);
+        // Plus one symmetry gap of 6 px² (expectation 1.5σ², one coordinate):
+        // σ² = (100 / 2 + 6 / 1.5) / (2·2 + 1) = 10.8 px².
+        p.symmetry_gaps = vec![6.0];
+        assert!((p.noise_share(250.0) - 10.8f64.sqrt() / 250.0).abs() < 1e-12);
         p.junction_gaps.clear();
+        p.symmetry_gaps.clear();
         assert_eq!(p.noise_share(250.0), 0.0);
         // Strokes that meet exactly say nothing: a clean figure parses with no junction gaps.
         let clean = drawing(&[
@@ -665,6 +698,26 @@ mod tests {
             (v(470.0, 250.0), v(520.0, 230.0)),
         ]);
         assert!(parse(&clean, &lengths(), 1)[0].junction_gaps.is_empty());
+        // Shoulders sit symmetrically about the spine: arms drawn from (430, 190) and (380, 190)
+        // on a vertical torso put their midpoint 5 px across it, less the clean drawing's slack.
+        let lines = [
+            (v(400.0, 300.0), v(400.0, 180.0)),
+            (v(400.0, 180.0), v(400.0, 150.0)),
+            (v(430.0, 190.0), v(470.0, 250.0)),
+            (v(470.0, 250.0), v(520.0, 230.0)),
+            (v(380.0, 190.0), v(340.0, 250.0)),
+            (v(340.0, 250.0), v(300.0, 230.0)),
+        ];
+        let d = drawing(&lines);
+        let best = &parse(&d, &lengths(), 1)[0];
+        assert_eq!(best.arms.len(), 2, "{best:?}");
+        let want = 25.0 - (SYMMETRY_SLACK * d.extent_px).powi(2);
+        assert_eq!(best.symmetry_gaps.len(), 1, "{:?}", best.symmetry_gaps);
+        assert!(
+            (best.symmetry_gaps[0] - want).abs() < 1e-6,
+            "{:?}",
+            best.symmetry_gaps
+        );
     }
 
     #[test]
