@@ -305,6 +305,9 @@ struct Reading {
     implausibility: f64,
     /// The library pose nearest it when last scored (where the next search starts).
     nearest: Option<usize>,
+    /// Each limb chain's configuration and ranking cost when last scored: a chain whose
+    /// configuration has not changed (a flip of another limb) is not looked up again.
+    chain_memo: [Option<(prior::ChainPoint, f64)>; 4],
 }
 
 /// Pose estimation from sketches against one prior. Cheap to share between threads.
@@ -1294,6 +1297,7 @@ impl Estimator {
             noise: sig.noise,
             implausibility: 0.0,
             nearest: None,
+            chain_memo: [None; 4],
         };
         self.score(cam, extent, &mut r);
         r
@@ -1364,13 +1368,8 @@ impl Estimator {
             let post = self.prior.chain_posterior(
                 &r.joints,
                 c,
-                |m, e| {
-                    let mut k = (cam.project(m) - u.dist).norm_squared();
-                    if let Some(l) = l {
-                        k += (cam.project(e) - l.dist).norm_squared();
-                    }
-                    k * inv
-                },
+                |m| (cam.project(m) - u.dist).norm_squared() * inv,
+                |e| l.map_or(0.0, |l| (cam.project(e) - l.dist).norm_squared() * inv),
                 |m, e| {
                     either_side
                         || (same_side(m - root_p, side_u)
@@ -1485,7 +1484,25 @@ impl Estimator {
         let (lib, nearest) = self.prior.nearest_in_library(&r.joints, r.nearest);
         r.nearest = Some(nearest);
         let lib = lib / self.config.library_scale;
-        let chains: f64 = (0..4).filter_map(|c| self.chain_cost(&r.joints, c)).sum();
+        let mut chains = 0.0;
+        for c in 0..4 {
+            let Some(q) = prior::chain_point(&r.joints, c) else {
+                r.chain_memo[c] = None;
+                continue;
+            };
+            let cost = match r.chain_memo[c] {
+                Some((was, cost)) if was == q => cost,
+                _ => {
+                    let Some(cost) = self.chain_cost(&r.joints, c) else {
+                        r.chain_memo[c] = None;
+                        continue;
+                    };
+                    r.chain_memo[c] = Some((q, cost));
+                    cost
+                }
+            };
+            chains += cost;
+        }
         let missing = r.matched.iter().filter(|m| m.is_none()).count() as f64;
         r.implausibility =
             self.config.library_weight * lib * lib + chains + joint_limit_penalty(&r.joints);

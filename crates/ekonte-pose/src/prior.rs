@@ -581,8 +581,8 @@ impl PosePrior {
 
     /// The posterior mean of chain `c`'s middle and end joints given the drawing: every library
     /// chain configuration, hung from `p`'s root joint in `p`'s torso frame with `p`'s bone
-    /// lengths, weighted by its share of the library times exp(−`nll`(middle, end)) (the drawing's
-    /// negative log-likelihood), among those `keep` accepts; the means are put back at the bone
+    /// lengths, weighted by its share of the library times exp(−`nll_mid`(middle) − `nll_end`(end))
+    /// (the drawing's negative log-likelihood), among those `keep` accepts; the means are put back at the bone
     /// lengths. The estimate that minimises the expected squared joint error when the drawing
     /// cannot tell one reading from another (a limb nearly in the image plane drawn a little
     /// short, its near and far readings). `None` when the chain is degenerate or nothing is kept.
@@ -590,7 +590,8 @@ impl PosePrior {
         &self,
         p: &JointPositions,
         c: usize,
-        nll: impl Fn(&Vector3<f64>, &Vector3<f64>) -> f64,
+        nll_mid: impl Fn(&Vector3<f64>) -> f64,
+        nll_end: impl Fn(&Vector3<f64>) -> f64,
         keep: impl Fn(&Vector3<f64>, &Vector3<f64>) -> bool,
     ) -> Option<(Vector3<f64>, Vector3<f64>)> {
         let (root, mid, end, side) = CHAINS[c];
@@ -612,11 +613,16 @@ impl PosePrior {
         let (mut wm, mut we, mut total) = (Vector3::zeros(), Vector3::zeros(), 0.0);
         for (q, &w) in set.iter().zip(weights) {
             let m = r + world(q[0], q[1], q[2]) * l1;
+            // The middle joint's term alone can rule a configuration out.
+            let km = nll_mid(&m);
+            if km.is_nan() || km - best > 30.0 {
+                continue;
+            }
             let e = m + world(q[3], q[4], q[5]) * l2;
             if !keep(&m, &e) {
                 continue;
             }
-            let k = nll(&m, &e);
+            let k = km + nll_end(&e);
             if !k.is_finite() {
                 continue;
             }
@@ -827,7 +833,7 @@ mod tests {
             "{m:?} {e:?}"
         );
         let (m, _) = prior
-            .chain_posterior(&p, 2, |_, _| 0.0, |_, _| true)
+            .chain_posterior(&p, 2, |_| 0.0, |_| 0.0, |_, _| true)
             .expect("a chain");
         let f = torso_frame(&p, false).expect("a frame");
         let l1 = (m0 - p.get(Joint::HipL)).norm();
@@ -839,7 +845,9 @@ mod tests {
         let want = p.get(Joint::HipL) + mean.normalize() * l1;
         assert!((m - want).norm() < 1e-6, "{m:?} vs {want:?}");
         // Nothing accepted: no answer.
-        assert!(prior.chain_posterior(&p, 2, sharp, |_, _| false).is_none());
+        assert!(prior
+            .chain_posterior(&p, 2, sharp_m, sharp_e, |_, _| false)
+            .is_none());
     }
 
     #[test]
