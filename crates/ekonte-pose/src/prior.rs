@@ -822,11 +822,10 @@ mod tests {
             *x += Vector3::new(0.3, 0.0, -4.0);
         }
         let (m0, e0) = (p.get(Joint::KneeL), p.get(Joint::AnkleL));
-        let sharp = |m: &Vector3<f64>, e: &Vector3<f64>| {
-            ((m - m0).norm_squared() + (e - e0).norm_squared()) * 1e6
-        };
+        let sharp_m = |m: &Vector3<f64>| (m - m0).norm_squared() * 1e6;
+        let sharp_e = |e: &Vector3<f64>| (e - e0).norm_squared() * 1e6;
         let (m, e) = prior
-            .chain_posterior(&p, 2, sharp, |_, _| true)
+            .chain_posterior(&p, 2, sharp_m, sharp_e, |_, _| true)
             .expect("a chain");
         assert!(
             (m - m0).norm() < 0.02 && (e - e0).norm() < 0.02,
