@@ -368,11 +368,18 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
             // Figures are drawn upright more often than not.
             let upright = 2.0 * ((neck.y - pelvis.y) / torso_len).max(0.0);
             // Head options: the circle nearest the neck, the short lines starting at it, none.
+            // A drawn circle is the head unless a better reading explains it: any other head
+            // leaves it unexplained.
+            let circle_left = if drawing.circles.is_empty() {
+                0.0
+            } else {
+                UNEXPLAINED
+            };
             let mut heads: Vec<(Option<Head>, Option<usize>, f64)> = Vec::new();
             if let Some(h) = head_in_line {
-                heads.push((Some(Head::Line(h)), None, STRAIGHT_LIMB));
+                heads.push((Some(Head::Line(h)), None, STRAIGHT_LIMB + circle_left));
             } else {
-                heads.push((None, None, MISSING_HEAD));
+                heads.push((None, None, MISSING_HEAD + circle_left));
             }
             let circle = drawing.circles.iter().min_by(|a, b| {
                 ((a.centre - neck).norm() - a.radius)
@@ -380,7 +387,11 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                     .total_cmp(&((b.centre - neck).norm() - b.radius).abs())
             });
             if let Some(c) = circle.filter(|_| head_in_line.is_none()) {
-                let ring = ((c.centre - neck).norm() - c.radius).max(0.0);
+                // The circle starts where the head joint is, up to a neck's length (the head
+                // bone, scaled by the torso) from the torso's end.
+                let neck_len = torso_len * lengths[Joint::Head.index()]
+                    / lengths[Joint::Neck.index()].max(1e-9);
+                let ring = ((c.centre - neck).norm() - c.radius - neck_len).max(0.0);
                 heads.push((Some(Head::Circle(*c)), None, (ring / (1.5 * sigma)).powi(2)));
             }
             let mut lines: Vec<(Option<Head>, Option<usize>, f64)> = Vec::new();
@@ -394,7 +405,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                     (h.b, h.a)
                 };
                 let long = (h.length() / torso_len - 0.7).max(0.0) * 10.0;
-                let cost = gap_cost(&p, &neck, sigma) + long * long;
+                let cost = gap_cost(&p, &neck, sigma) + long * long + circle_left;
                 if cost < 16.0 {
                     lines.push((Some(Head::Line((p, q))), Some(hi), cost));
                 }
@@ -662,6 +673,49 @@ mod tests {
         let want = sk.bone_length(Joint::ElbowL)
             / (sk.bone_length(Joint::ElbowL) + sk.bone_length(Joint::WristL));
         assert!((ls / (ls + le) - want).abs() < 1e-6);
+    }
+
+    /// A child's figure whose head circle begins a neck's length above the torso (where the head
+    /// joint is): the circle is the head and the torso keeps its whole line, not split into a
+    /// torso and a head line with the circle left over.
+    #[test]
+    fn a_head_circle_a_neck_above_the_torso_is_the_head() {
+        let (pelvis, neck) = (v(400.0, 300.0), v(400.0, 180.0));
+        let l = lengths();
+        let neck_len = 120.0 * l[Joint::Head.index()] / l[Joint::Neck.index()];
+        let centre = v(400.0, 180.0 - neck_len - 25.0);
+        let circle: Vec<Vector2<f64>> = (0..=28)
+            .map(|i| {
+                let t = i as f64 / 28.0 * std::f64::consts::TAU;
+                centre + v(t.cos(), t.sin()) * 25.0
+            })
+            .collect();
+        let mut strokes: Vec<Stroke> = [
+            (pelvis, neck),
+            (neck, v(460.0, 240.0)),
+            (v(460.0, 240.0), v(500.0, 300.0)),
+            (neck, v(340.0, 240.0)),
+            (v(340.0, 240.0), v(300.0, 300.0)),
+            (pelvis, v(430.0, 390.0)),
+            (v(430.0, 390.0), v(435.0, 470.0)),
+            (pelvis, v(370.0, 390.0)),
+            (v(370.0, 390.0), v(350.0, 470.0)),
+        ]
+        .iter()
+        .map(|(a, b)| Stroke {
+            points: vec![*a, *b],
+            part: None,
+        })
+        .collect();
+        strokes.push(Stroke {
+            points: circle,
+            part: None,
+        });
+        let d = segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"));
+        let best = &parse(&d, &l, 3)[0];
+        assert!(matches!(best.head, Some(Head::Circle(_))), "{best:?}");
+        assert!((best.torso.0 - pelvis).norm() < 1.0, "{best:?}");
+        assert!((best.torso.1 - neck).norm() < 1.0, "{best:?}");
     }
 
     fn lengths_of(a: &Seg, b: &Seg) -> (f64, f64) {
