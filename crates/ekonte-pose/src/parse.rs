@@ -8,7 +8,10 @@
 //! limb is the line that starts where it ends, and a straight limb drawn as one line is split at the
 //! library's bone-length ratio. A candidate costs the squared gaps of its junctions in units of a
 //! junction tolerance σ_J (Σ (gap / σ_J)², the negative log-likelihood of Gaussian junction noise up
-//! to a constant), plus fixed costs for lines it leaves unexplained and parts it leaves missing.
+//! to a constant), plus fixed costs for lines (and a head circle) it leaves unexplained and parts
+//! it leaves missing, plus how far the midpoints of its two arms' and two legs' start points sit
+//! across the spine (shoulders and hips are symmetric about it, so a limb read from its far end —
+//! a hand at the chin taken for a shoulder — costs there).
 //!
 //! Left and right, and so front and back, are not settled here: a [`Parse`] holds the two arm chains
 //! and the two leg chains in no particular order, and [`Parse::labelled`] names them for each of
@@ -41,6 +44,9 @@ const TAIL: f64 = 0.5;
 /// How far (share of the extent) the midpoint of the arms' or legs' start points lies off the
 /// spine on a clean drawing (perspective, the neck turned against the chest).
 const SYMMETRY_SLACK: f64 = 0.006;
+/// Weight of the arms' and legs' asymmetry about the spine (squared, in junction tolerances) in a
+/// reading's cost.
+const SYMMETRY_WEIGHT: f64 = 0.5;
 /// Chain candidates kept per limb kind (arm, leg) for the joint search.
 const CHAINS_KEPT: usize = 8;
 
@@ -455,9 +461,28 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                         }
                         let used = taken_mask | arm_mask | leg_mask;
                         let unexplained = long_lines & !used;
+                        let across = |chains: &[Chain], root: Vector2<f64>| {
+                            let [a, b] = chains else { return None };
+                            let axis = (neck - pelvis).try_normalize(1e-9)?;
+                            let off = (a.upper.0 + b.upper.0) / 2.0 - root;
+                            // Perspective and the neck's own turn move the midpoint a little
+                            // on a clean drawing too: that much is not noise.
+                            let allowance = (SYMMETRY_SLACK * ext).powi(2);
+                            Some(((off.x * axis.y - off.y * axis.x).powi(2) - allowance).max(0.0))
+                        };
+                        let symmetry_gaps: Vec<f64> = [across(arms, neck), across(legs, pelvis)]
+                            .into_iter()
+                            .flatten()
+                            .collect();
+                        // Shoulders and hips sit symmetrically about the spine: a limb read from
+                        // its far end (a hand at the chin read as a shoulder) is off it.
+                        let asymmetry: f64 = symmetry_gaps.iter().sum::<f64>()
+                            / (1.5 * sigma * sigma)
+                            * SYMMETRY_WEIGHT;
                         let cost = base
                             + arm_cost
                             + leg_cost
+                            + asymmetry
                             + UNEXPLAINED * unexplained.count_ones() as f64;
                         if out.len() >= max * 4 && out.last().is_some_and(|w| w.cost <= cost) {
                             continue;
@@ -487,19 +512,6 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                                 junction_gaps.push(g);
                             }
                         }
-                        let across = |chains: &[Chain], root: Vector2<f64>| {
-                            let [a, b] = chains else { return None };
-                            let axis = (neck - pelvis).try_normalize(1e-9)?;
-                            let off = (a.upper.0 + b.upper.0) / 2.0 - root;
-                            // Perspective and the neck's own turn move the midpoint a little
-                            // on a clean drawing too: that much is not noise.
-                            let allowance = (SYMMETRY_SLACK * ext).powi(2);
-                            Some(((off.x * axis.y - off.y * axis.x).powi(2) - allowance).max(0.0))
-                        };
-                        let symmetry_gaps: Vec<f64> = [across(arms, neck), across(legs, pelvis)]
-                            .into_iter()
-                            .flatten()
-                            .collect();
                         let p = Parse {
                             junction_gaps,
                             symmetry_gaps,
@@ -716,6 +728,39 @@ mod tests {
         assert!(matches!(best.head, Some(Head::Circle(_))), "{best:?}");
         assert!((best.torso.0 - pelvis).norm() < 1.0, "{best:?}");
         assert!((best.torso.1 - neck).norm() < 1.0, "{best:?}");
+    }
+
+    /// A hand raised to the chin ends nearer the neck than its shoulder: read from the wrist, the
+    /// arm would start off the spine's symmetry with the other shoulder, so it is read from the
+    /// shoulder.
+    #[test]
+    fn an_arm_with_its_hand_at_the_chin_is_read_from_the_shoulder() {
+        let (pelvis, neck) = (v(400.0, 300.0), v(400.0, 180.0));
+        let (sh_l, el_l, wr_l) = (v(426.0, 190.0), v(450.0, 245.0), v(410.0, 196.0));
+        let (sh_r, el_r, wr_r) = (v(374.0, 190.0), v(345.0, 250.0), v(335.0, 310.0));
+        let d = drawing(&[
+            (wr_l, el_l),
+            (pelvis, neck),
+            (neck, v(402.0, 150.0)),
+            (el_l, sh_l),
+            (sh_r, el_r),
+            (el_r, wr_r),
+            (v(412.0, 305.0), v(425.0, 390.0)),
+            (v(425.0, 390.0), v(430.0, 470.0)),
+            (v(388.0, 305.0), v(370.0, 390.0)),
+            (v(370.0, 390.0), v(355.0, 470.0)),
+        ]);
+        let best = &parse(&d, &lengths(), 3)[0];
+        assert_eq!(best.arms.len(), 2, "{best:?}");
+        for c in &best.arms {
+            let starts_at_shoulder =
+                (c.upper.0 - sh_l).norm() < 1.0 || (c.upper.0 - sh_r).norm() < 1.0;
+            assert!(
+                starts_at_shoulder,
+                "an arm read from {:?}: {best:?}",
+                c.upper.0
+            );
+        }
     }
 
     fn lengths_of(a: &Seg, b: &Seg) -> (f64, f64) {
