@@ -1398,7 +1398,8 @@ impl Estimator {
         for (c, (upper, lower)) in chains.into_iter().enumerate() {
             let drawn = |p: Part| r.matched[part_index(p)].is_some();
             let mut best = (
-                self.chain_cost(&r.joints, c).unwrap_or(f64::INFINITY),
+                self.chain_cost_memo(&mut r.chain_memo[c], &r.joints, c)
+                    .unwrap_or(f64::INFINITY),
                 r.joints,
             );
             for (fu, fl) in [(true, false), (false, true), (true, true)] {
@@ -1419,6 +1420,10 @@ impl Estimator {
                 }
             }
             r.joints = best.1;
+            // Flipping another chain's limbs leaves this chain's configuration as it is.
+            r.chain_memo[c] = prior::chain_point(&r.joints, c)
+                .filter(|_| best.0.is_finite())
+                .map(|q| (q, best.0));
         }
         self.score(cam, extent, r);
     }
@@ -1450,6 +1455,28 @@ impl Estimator {
     fn chain_cost(&self, j: &JointPositions, c: usize) -> Option<f64> {
         let d = self.prior.chain_distance(j, c)?;
         Some((d / self.config.chain_scale).powi(2))
+    }
+
+    /// [`Estimator::chain_cost`] through a reading's memo of that chain: looked up only when the
+    /// chain's configuration differs from the remembered one.
+    fn chain_cost_memo(
+        &self,
+        memo: &mut Option<(prior::ChainPoint, f64)>,
+        j: &JointPositions,
+        c: usize,
+    ) -> Option<f64> {
+        let Some(q) = prior::chain_point(j, c) else {
+            *memo = None;
+            return None;
+        };
+        if let Some((was, cost)) = *memo {
+            if was == q {
+                return Some(cost);
+            }
+        }
+        let cost = self.chain_cost(j, c);
+        *memo = cost.map(|k| (q, k));
+        cost
     }
 
     /// Reprojection error and ranking cost of a reading.
@@ -1486,22 +1513,9 @@ impl Estimator {
         let lib = lib / self.config.library_scale;
         let mut chains = 0.0;
         for c in 0..4 {
-            let Some(q) = prior::chain_point(&r.joints, c) else {
-                r.chain_memo[c] = None;
-                continue;
-            };
-            let cost = match r.chain_memo[c] {
-                Some((was, cost)) if was == q => cost,
-                _ => {
-                    let Some(cost) = self.chain_cost(&r.joints, c) else {
-                        r.chain_memo[c] = None;
-                        continue;
-                    };
-                    r.chain_memo[c] = Some((q, cost));
-                    cost
-                }
-            };
-            chains += cost;
+            if let Some(cost) = self.chain_cost_memo(&mut r.chain_memo[c], &r.joints, c) {
+                chains += cost;
+            }
         }
         let missing = r.matched.iter().filter(|m| m.is_none()).count() as f64;
         r.implausibility =
