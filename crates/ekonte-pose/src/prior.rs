@@ -463,23 +463,22 @@ impl PosePrior {
         }
         // The k best so far, best first (k is small: a sorted insert beats collecting them all).
         let mut out: Vec<(usize, f64, f64, Vector2<f64>, f64)> = Vec::with_capacity(k + 1);
+        // The observed points centred once (their sum is 0, so the cross terms below need the
+        // pose's raw sums only).
+        let centred: Vec<(usize, Vector2<f64>)> =
+            observed.iter().map(|(j, q)| (j.index(), q - qc)).collect();
         for (pi, pose) in self.poses.iter().enumerate().take(poses) {
             // Turned by a yaw, a joint's image is (x c + z s, y). The best scale and the residual
             // need only these sums over the observed joints (centred), so each yaw costs O(1).
             let (mut mx, mut my, mut mz) = (0.0, 0.0, 0.0);
-            for (j, _) in observed {
-                let p = pose.get(*j);
-                mx += p.x;
-                my += p.y;
-                mz += p.z;
-            }
-            let (mx, my, mz) = (mx / n, my / n, mz / n);
             let (mut sxx, mut sxz, mut szz, mut syy, mut sxq, mut szq, mut syq) =
                 (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-            for (j, q) in observed {
-                let p = pose.get(*j);
-                let (x, y, z) = (p.x - mx, p.y - my, p.z - mz);
-                let qd = q - qc;
+            for &(j, qd) in &centred {
+                let p = pose.0[j];
+                let (x, y, z) = (p.x, p.y, p.z);
+                mx += x;
+                my += y;
+                mz += z;
                 sxx += x * x;
                 sxz += x * z;
                 szz += z * z;
@@ -488,6 +487,11 @@ impl PosePrior {
                 szq += z * qd.x;
                 syq += y * qd.y;
             }
+            let (mx, my, mz) = (mx / n, my / n, mz / n);
+            sxx -= n * mx * mx;
+            sxz -= n * mx * mz;
+            szz -= n * mz * mz;
+            syy -= n * my * my;
             for (yi, &(c, s)) in trig.iter().enumerate() {
                 let pp = c * c * sxx + 2.0 * c * s * sxz + s * s * szz + syy;
                 let pq = c * sxq + s * szq + syq;
