@@ -582,10 +582,11 @@ impl Estimator {
         let mut coarse: Vec<Reading> = Vec::new();
         for &(vi, _) in &views {
             let placed = self.place(&cam, vi, &centre, radius);
+            let hint = Some(self.prior.views[vi].pose);
             // A stick figure seen from the front and its mirror seen from the back draw alike:
             // try both readings.
             for start in [placed, reflected(&placed)] {
-                coarse.push(self.filter_pass(&cam, &items, extent, &start, true, &clean));
+                coarse.push(self.filter_pass(&cam, &items, extent, &start, true, &clean, hint));
             }
         }
         coarse.sort_by(|a, b| a.cost.total_cmp(&b.cost));
@@ -639,7 +640,9 @@ impl Estimator {
             );
             for (pi, yaw, scale, shift, _) in found {
                 let start = self.place_fit(&cam, pi, yaw, scale, &shift);
-                let mut r = self.filter_pass(&cam, set, extent, &start, false, &set_sigmas[si]);
+                // The indexed poses are the library's first ones: the start is its own hint.
+                let mut r =
+                    self.filter_pass(&cam, set, extent, &start, false, &set_sigmas[si], Some(pi));
                 r.set = si;
                 r.set_cost = set_costs[si];
                 r.cost += r.set_cost;
@@ -662,6 +665,7 @@ impl Estimator {
                     &start,
                     false,
                     &set_sigmas[r.set],
+                    r.nearest,
                 );
                 again.set = r.set;
                 again.set_cost = r.set_cost;
@@ -681,7 +685,8 @@ impl Estimator {
                 continue;
             }
             let start = self.library_chains(&cam, r);
-            let mut again = self.filter_pass(&cam, &sets[r.set], extent, &start, false, &sig);
+            let mut again =
+                self.filter_pass(&cam, &sets[r.set], extent, &start, false, &sig, r.nearest);
             again.set = r.set;
             again.set_cost = r.set_cost;
             again.cost += again.set_cost;
@@ -717,7 +722,15 @@ impl Estimator {
         if let Some(best) = readings.first().filter(|_| any_unlabelled) {
             let set = swap_sides(&sets[best.set]);
             let sig = set_sigmas[best.set];
-            let mut m = self.filter_pass(&cam, &set, extent, &reflected(&best.joints), false, &sig);
+            let mut m = self.filter_pass(
+                &cam,
+                &set,
+                extent,
+                &reflected(&best.joints),
+                false,
+                &sig,
+                None,
+            );
             m.set = best.set;
             m.set_cost = best.set_cost;
             m.cost += m.set_cost;
@@ -1055,6 +1068,7 @@ impl Estimator {
         start: &JointPositions,
         coarse: bool,
         sig: &Sigmas,
+        hint: Option<usize>,
     ) -> Reading {
         let mut items = items.to_vec();
         let mut used = vec![false; items.len()];
@@ -1296,7 +1310,7 @@ impl Estimator {
             fit_scale: sig.fit_scale,
             noise: sig.noise,
             implausibility: 0.0,
-            nearest: None,
+            nearest: hint,
             chain_memo: [None; 4],
         };
         self.score(cam, extent, &mut r);
