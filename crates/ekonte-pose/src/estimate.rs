@@ -1060,6 +1060,7 @@ impl Estimator {
 
     /// One pass of correspondence and EKF updates over the parts in the design's order; `coarse`
     /// passes (there to find which line is which part) iterate each update less.
+    #[allow(clippy::too_many_arguments)]
     fn filter_pass(
         &self,
         cam: &Camera,
