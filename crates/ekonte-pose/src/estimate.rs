@@ -21,7 +21,8 @@
 //!    segment's plane, so the drawn length (foreshortening) counts. Before each limb's update the
 //!    filter is re-linearised at the point of its drawn ray, at the bone's length, on the
 //!    hypothesis's side (toward or away from the camera). The measurement noise B follows the
-//!    drawing: its end-point noise is estimated from the gaps of its junctions
+//!    drawing: its end-point noise is estimated from the gaps of its junctions and how far its
+//!    arms' and legs' start points sit off symmetric about the spine
 //!    ([`parse::Parse::noise_share`]) and, as it grows to 2 % of the figure, the end-point rows
 //!    weigh less, the limbs' prior spread shrinks toward the library hypothesis and limbs are no
 //!    longer snapped onto their drawn rays (a noisy drawn length is not a foreshortening).
@@ -41,6 +42,14 @@
 //!    other way, from the side the other limb of each pair toward the camera. The others are other
 //!    hypotheses and single-limb flips (a limb toward or away from the camera, [`flip_limb`]) of
 //!    the best ones, kept only when they are a genuinely different reading.
+//! 7. On a noisy drawing a drawn length off by the noise would read as foreshortening: each
+//!    returned reading's drawn limb chains become their posterior mean over the library's chain
+//!    configurations, each weighted by its share of the library's frames times the Gaussian
+//!    likelihood of the drawn joints (σ² = noise² + a floor for the performer's proportions),
+//!    among those with the reading's own near/far sides ([`PosePrior::chain_posterior`]): where
+//!    the drawing cannot tell, the library's depth wins. A reading no library pose comes near
+//!    (its prior cost above [`EstimatorConfig::implausible`]), one with most parts missing, no
+//!    torso, or a large reprojection error is flagged `low_confidence`.
 
 use crate::camera::Camera;
 use crate::filter::{self, Row};
@@ -54,6 +63,9 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 /// χ² gate for a rank-2 innovation at 99 %.
 pub const CHI2_GATE: f64 = 9.21;
+/// Mean joint distance (m) past which the best reading's mirror counts as another reading.
+const MIRROR_DISTINCT: f64 = 0.03;
+
 /// χ² gate for a rank-1 innovation at 99 %.
 pub const CHI2_GATE_1: f64 = 6.63;
 
@@ -83,8 +95,12 @@ pub struct EstimatorConfig {
     pub iterations: usize,
     /// Scale (metres) of the library distance in the ranking cost.
     pub library_scale: f64,
-    /// Scale of the reprojection error in the ranking cost, as a share of the figure's extent.
+    /// Scale of the reprojection error in the ranking cost, as a share of the figure's extent, on
+    /// a clean drawing (tight: under perspective a reading and its mirror draw only nearly alike,
+    /// and that is most of what tells them apart); `noisy_fit` is its factor at 2 % noise, and a
+    /// drawing's own noise adds in quadrature.
     pub fit_sigma: f64,
+    pub noisy_fit: f64,
     /// Alternatives returned at most.
     pub max_alternatives: usize,
     /// Coarse readings whose drawn joints are looked up again in the library.
@@ -112,16 +128,33 @@ pub struct EstimatorConfig {
     /// Yaw steps and library poses of the cheap look-up that scores each naming of a reading.
     pub naming_yaw_steps: usize,
     pub naming_poses: usize,
+    /// Scale of that look-up's residual (share of the extent) in a naming's score.
+    pub naming_sigma: f64,
     /// Junction noise (share of the extent) below which a drawing counts as clean, and the factors
     /// on the line and end-point spreads and the limbs' rotation spread at 2 % noise.
     pub noise_floor: f64,
     pub noisy_line: f64,
     pub noisy_end: f64,
     pub noisy_limb: f64,
+    /// Factor on the torso's rotation spread at 2 % noise.
+    pub noisy_torso: f64,
     /// Weight of a joint-graph reading's own cost in the ranking.
     pub parse_weight: f64,
     /// Also try the distance-field hypotheses' own correspondence when the drawing parsed.
     pub coarse_with_parses: bool,
+    /// Each returned reading's drawn limb chains become the posterior mean over the library's
+    /// chains ([`PosePrior::chain_posterior`]): 0 off, 1 keeping each limb's near/far side,
+    /// 2 the best reading over both sides (the alternatives keep theirs).
+    pub soft_chains: u8,
+    /// Spread (share of the extent) of a drawn joint about a library chain's image besides the
+    /// drawing's own noise: the proportions of the person drawn are not the library's.
+    pub soft_floor: f64,
+    /// How many of the returned readings, and from what estimated noise (share of the extent).
+    pub soft_readings: usize,
+    pub soft_min_noise: f64,
+    /// A best reading whose prior cost (library distance, chains, joint limits) is above this is
+    /// flagged low-confidence.
+    pub implausible: f64,
 }
 
 impl Default for EstimatorConfig {
@@ -134,10 +167,11 @@ impl Default for EstimatorConfig {
             torso_rotation_sd: 0.3,
             iterations: 4,
             library_scale: 0.1,
-            fit_sigma: 0.015,
+            fit_sigma: 0.008,
+            noisy_fit: 1.875,
             max_alternatives: 5,
             refined_readings: 4,
-            depth_searched: 2,
+            depth_searched: 1,
             correspondences: 3,
             per_reading: 3,
             yaw_spread: 0.7,
@@ -150,12 +184,19 @@ impl Default for EstimatorConfig {
             library_weight: 3.0,
             naming_yaw_steps: 16,
             naming_poses: 400,
+            naming_sigma: 0.03,
             noise_floor: 0.002,
             noisy_line: 1.0,
             noisy_end: 2.0,
             noisy_limb: 0.5,
+            noisy_torso: 1.0,
             parse_weight: 0.0,
             coarse_with_parses: false,
+            soft_chains: 1,
+            soft_floor: 0.02,
+            soft_readings: 3,
+            soft_min_noise: 0.01,
+            implausible: 30.0,
         }
     }
 }
@@ -168,9 +209,13 @@ struct Sigmas {
     line: f64,
     end: f64,
     limb_sd: f64,
+    /// The torso's prior rotation spread (radians).
+    torso_sd: f64,
     snap: bool,
     /// The reprojection error's scale in the ranking, relative to the clean drawing's.
     fit_scale: f64,
+    /// The drawing's estimated end-point noise, σ per coordinate as a share of its extent.
+    noise: f64,
     /// The drawing is noisy enough that limb chains are also taken whole from the library.
     noisy: bool,
 }
@@ -254,6 +299,15 @@ struct Reading {
     set_cost: f64,
     /// Scale of the reprojection error in its cost, relative to a clean drawing's.
     fit_scale: f64,
+    /// The drawing's estimated end-point noise (share of the extent) it was fitted with.
+    noise: f64,
+    /// The prior's part of `cost`: library distance, limb chains and joint limits.
+    implausibility: f64,
+    /// The library pose nearest it when last scored (where the next search starts).
+    nearest: Option<usize>,
+    /// Each limb chain's configuration and ranking cost when last scored: a chain whose
+    /// configuration has not changed (a flip of another limb) is not looked up again.
+    chain_memo: [Option<(prior::ChainPoint, f64)>; 4],
 }
 
 /// Pose estimation from sketches against one prior. Cheap to share between threads.
@@ -494,7 +548,7 @@ impl Estimator {
                     else {
                         continue;
                     };
-                    let sigma = self.config.fit_sigma * 2.0 * extent;
+                    let sigma = self.config.naming_sigma * extent;
                     let cost = p.cost + resid / (sigma * sigma);
                     named.push((cost, set, p.noise_share(extent), pi, naming));
                 }
@@ -528,10 +582,11 @@ impl Estimator {
         let mut coarse: Vec<Reading> = Vec::new();
         for &(vi, _) in &views {
             let placed = self.place(&cam, vi, &centre, radius);
+            let hint = Some(self.prior.views[vi].pose);
             // A stick figure seen from the front and its mirror seen from the back draw alike:
             // try both readings.
             for start in [placed, reflected(&placed)] {
-                coarse.push(self.filter_pass(&cam, &items, extent, &start, true, &clean));
+                coarse.push(self.filter_pass(&cam, &items, extent, &start, true, &clean, hint));
             }
         }
         coarse.sort_by(|a, b| a.cost.total_cmp(&b.cost));
@@ -585,7 +640,9 @@ impl Estimator {
             );
             for (pi, yaw, scale, shift, _) in found {
                 let start = self.place_fit(&cam, pi, yaw, scale, &shift);
-                let mut r = self.filter_pass(&cam, set, extent, &start, false, &set_sigmas[si]);
+                // The indexed poses are the library's first ones: the start is its own hint.
+                let mut r =
+                    self.filter_pass(&cam, set, extent, &start, false, &set_sigmas[si], Some(pi));
                 r.set = si;
                 r.set_cost = set_costs[si];
                 r.cost += r.set_cost;
@@ -608,6 +665,7 @@ impl Estimator {
                     &start,
                     false,
                     &set_sigmas[r.set],
+                    r.nearest,
                 );
                 again.set = r.set;
                 again.set_cost = r.set_cost;
@@ -627,7 +685,8 @@ impl Estimator {
                 continue;
             }
             let start = self.library_chains(&cam, r);
-            let mut again = self.filter_pass(&cam, &sets[r.set], extent, &start, false, &sig);
+            let mut again =
+                self.filter_pass(&cam, &sets[r.set], extent, &start, false, &sig, r.nearest);
             again.set = r.set;
             again.set_cost = r.set_cost;
             again.cost += again.set_cost;
@@ -663,11 +722,30 @@ impl Estimator {
         if let Some(best) = readings.first().filter(|_| any_unlabelled) {
             let set = swap_sides(&sets[best.set]);
             let sig = set_sigmas[best.set];
-            let mut m = self.filter_pass(&cam, &set, extent, &reflected(&best.joints), false, &sig);
+            let mut m = self.filter_pass(
+                &cam,
+                &set,
+                extent,
+                &reflected(&best.joints),
+                false,
+                &sig,
+                None,
+            );
             m.set = best.set;
             m.set_cost = best.set_cost;
             m.cost += m.set_cost;
             flips.push(m);
+            // The mirror itself as well, each part matched to its mirror part's line: the filter's
+            // refit may drift from it to another reading, and this one doubt should always be
+            // offered.
+            let mut raw = best.clone();
+            raw.joints = reflected(&best.joints);
+            for p in Part::ALL {
+                raw.matched[part_index(mirror_part(p))] = best.matched[part_index(p)];
+            }
+            raw.nearest = None;
+            self.score(&cam, extent, &mut raw);
+            flips.push(raw);
         }
         readings.extend(flips);
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
@@ -681,7 +759,16 @@ impl Estimator {
             if let Some(other) = readings
                 .iter()
                 .skip(1)
-                .filter(|r| distinct_readings(&first.joints, &r.joints))
+                // The mirror is offered whenever it is not the same reading (a figure seen from
+                // the side is nearly its own mirror, yet which leg is nearer still differs).
+                .filter(|r| {
+                    distinct_readings(&first.joints, &r.joints)
+                        || first
+                            .joints
+                            .root_relative()
+                            .mean_distance(&r.joints.root_relative())
+                            > MIRROR_DISTINCT
+                })
                 .min_by(|a, b| {
                     let da = a.joints.root_relative().mean_distance(&mirror) + 0.01 * a.cost;
                     let db = b.joints.root_relative().mean_distance(&mirror) + 0.01 * b.cost;
@@ -698,6 +785,15 @@ impl Estimator {
             }
             if kept.iter().all(|k| distinct_readings(&k.joints, &r.joints)) {
                 kept.push(r);
+            }
+        }
+        if self.config.soft_chains > 0 {
+            for (k, r) in kept.iter_mut().enumerate().take(self.config.soft_readings) {
+                if r.noise < self.config.soft_min_noise {
+                    continue;
+                }
+                let either_side = k == 0 && self.config.soft_chains == 2;
+                self.soft_chains(&cam, extent, r, either_side);
             }
         }
         let best = kept
@@ -717,6 +813,9 @@ impl Estimator {
         let low_confidence = best.matched[part_index(Part::Torso)].is_none()
             || inferred.len() > 5
             || best.reproj_px > 0.08 * extent
+            // A body no library pose comes near (a square read as a torso, an arm and a leg): on
+            // drawn figures this stays under 15 in 99 % of the bench's drawings.
+            || best.implausibility > self.config.implausible
             || !best.joints.is_finite();
         if !best.joints.is_finite() {
             return Err(SketchError::Unreadable("the fit diverged".into()));
@@ -961,6 +1060,7 @@ impl Estimator {
 
     /// One pass of correspondence and EKF updates over the parts in the design's order; `coarse`
     /// passes (there to find which line is which part) iterate each update less.
+    #[allow(clippy::too_many_arguments)]
     fn filter_pass(
         &self,
         cam: &Camera,
@@ -969,6 +1069,7 @@ impl Estimator {
         start: &JointPositions,
         coarse: bool,
         sig: &Sigmas,
+        hint: Option<usize>,
     ) -> Reading {
         let mut items = items.to_vec();
         let mut used = vec![false; items.len()];
@@ -994,7 +1095,7 @@ impl Estimator {
             }
             let (prox, distal) = part.joints();
             let cov = if part == Part::Torso {
-                let r = self.config.torso_rotation_sd.powi(2);
+                let r = sig.torso_sd.powi(2);
                 let lateral = (0.1f64).powi(2);
                 let along = (0.15 * depth).powi(2);
                 DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![
@@ -1208,6 +1309,10 @@ impl Estimator {
             set: 0,
             set_cost: 0.0,
             fit_scale: sig.fit_scale,
+            noise: sig.noise,
+            implausibility: 0.0,
+            nearest: hint,
+            chain_memo: [None; 4],
         };
         self.score(cam, extent, &mut r);
         r
@@ -1246,6 +1351,55 @@ impl Estimator {
         out
     }
 
+    /// Replaces each drawn limb chain of a reading by its posterior mean over the library's
+    /// chains given the drawn middle and end joints ([`PosePrior::chain_posterior`]): image error
+    /// Gaussian with σ² = (noise² + floor²)·extent² per coordinate, where noise is the drawing's
+    /// estimated end-point noise. Unless `either_side`, only configurations with each drawn part
+    /// on the reading's own near/far side count (an alternative stays the reading it is).
+    /// Re-scores it.
+    fn soft_chains(&self, cam: &Camera, extent: f64, r: &mut Reading, either_side: bool) {
+        let chains = [
+            (Part::UpperArmL, Part::ForearmL),
+            (Part::UpperArmR, Part::ForearmR),
+            (Part::ThighL, Part::ShinL),
+            (Part::ThighR, Part::ShinR),
+        ];
+        let sigma = extent * (r.noise.powi(2) + self.config.soft_floor.powi(2)).sqrt();
+        let inv = 1.0 / (2.0 * sigma * sigma).max(1e-12);
+        let mut out = r.joints;
+        for (c, (upper, lower)) in chains.into_iter().enumerate() {
+            let Some(u) = r.matched[part_index(upper)] else {
+                continue;
+            };
+            let l = r.matched[part_index(lower)];
+            let (root, mid) = upper.joints();
+            let (_, end) = lower.joints();
+            let side_u = near_far(&r.joints, upper);
+            let side_l = near_far(&r.joints, lower);
+            let root_p = r.joints.get(root);
+            let same_side = |v: Vector3<f64>, side: i8| {
+                side == 0 || (v.z > 0.0) == (side > 0) || v.z.abs() < 0.2 * v.norm()
+            };
+            let post = self.prior.chain_posterior(
+                &r.joints,
+                c,
+                |m| (cam.project(m) - u.dist).norm_squared() * inv,
+                |e| l.map_or(0.0, |l| (cam.project(e) - l.dist).norm_squared() * inv),
+                |m, e| {
+                    either_side
+                        || (same_side(m - root_p, side_u)
+                            && (l.is_none() || same_side(e - m, side_l)))
+                },
+            );
+            if let Some((m, e)) = post {
+                out.set(mid, m);
+                out.set(end, e);
+            }
+        }
+        r.joints = out;
+        self.score(cam, extent, r);
+    }
+
     /// Turns each limb chain of a reading to the near/far reading of its drawn parts (both
     /// intersections of each distal joint's ray with its bone's sphere, [`flip_limb`]) whose
     /// configuration is nearest the library's chains; the image stays the same. Re-scores it.
@@ -1259,8 +1413,7 @@ impl Estimator {
         for (c, (upper, lower)) in chains.into_iter().enumerate() {
             let drawn = |p: Part| r.matched[part_index(p)].is_some();
             let mut best = (
-                self.prior
-                    .chain_distance(&r.joints, c)
+                self.chain_cost_memo(&mut r.chain_memo[c], &r.joints, c)
                     .unwrap_or(f64::INFINITY),
                 r.joints,
             );
@@ -1275,13 +1428,17 @@ impl Estimator {
                 if fl {
                     j = flip_limb(&j, lower);
                 }
-                if let Some(d) = self.prior.chain_distance(&j, c) {
+                if let Some(d) = self.chain_cost(&j, c) {
                     if d < best.0 {
                         best = (d, j);
                     }
                 }
             }
             r.joints = best.1;
+            // Flipping another chain's limbs leaves this chain's configuration as it is.
+            r.chain_memo[c] = prior::chain_point(&r.joints, c)
+                .filter(|_| best.0.is_finite())
+                .map(|q| (q, best.0));
         }
         self.score(cam, extent, r);
     }
@@ -1297,10 +1454,44 @@ impl Estimator {
             line: self.config.line_sigma * (1.0 + w * (self.config.noisy_line - 1.0)),
             end: self.config.end_sigma * (1.0 + w * (self.config.noisy_end - 1.0)),
             limb_sd: self.config.limb_rotation_sd * (1.0 + w * (self.config.noisy_limb - 1.0)),
+            torso_sd: self.config.torso_rotation_sd * (1.0 + w * (self.config.noisy_torso - 1.0)),
             snap: w < 0.5,
-            fit_scale: (1.0 + (noise / self.config.fit_sigma).powi(2)).sqrt(),
+            fit_scale: {
+                let fs = self.config.fit_sigma * (1.0 + w * (self.config.noisy_fit - 1.0));
+                fs / self.config.fit_sigma * (1.0 + (noise / fs).powi(2)).sqrt()
+            },
+            noise,
             noisy: w >= 0.5,
         }
+    }
+
+    /// Ranking cost of limb chain `c` of a pose under the library's chains: its distance to the
+    /// nearest configuration, scaled by `chain_scale`, squared.
+    fn chain_cost(&self, j: &JointPositions, c: usize) -> Option<f64> {
+        let d = self.prior.chain_distance(j, c)?;
+        Some((d / self.config.chain_scale).powi(2))
+    }
+
+    /// [`Estimator::chain_cost`] through a reading's memo of that chain: looked up only when the
+    /// chain's configuration differs from the remembered one.
+    fn chain_cost_memo(
+        &self,
+        memo: &mut Option<(prior::ChainPoint, f64)>,
+        j: &JointPositions,
+        c: usize,
+    ) -> Option<f64> {
+        let Some(q) = prior::chain_point(j, c) else {
+            *memo = None;
+            return None;
+        };
+        if let Some((was, cost)) = *memo {
+            if was == q {
+                return Some(cost);
+            }
+        }
+        let cost = self.chain_cost(j, c);
+        *memo = cost.map(|k| (q, k));
+        cost
     }
 
     /// Reprojection error and ranking cost of a reading.
@@ -1332,19 +1523,19 @@ impl Estimator {
         } else {
             100.0
         };
-        let lib = self.prior.distance_to_library(&r.joints) / self.config.library_scale;
-        let chains: f64 = (0..4)
-            .filter_map(|c| self.prior.chain_distance(&r.joints, c))
-            .map(|d| (d / self.config.chain_scale).powi(2))
-            .sum();
+        let (lib, nearest) = self.prior.nearest_in_library(&r.joints, r.nearest);
+        r.nearest = Some(nearest);
+        let lib = lib / self.config.library_scale;
+        let mut chains = 0.0;
+        for c in 0..4 {
+            if let Some(cost) = self.chain_cost_memo(&mut r.chain_memo[c], &r.joints, c) {
+                chains += cost;
+            }
+        }
         let missing = r.matched.iter().filter(|m| m.is_none()).count() as f64;
-        r.cost = r.set_cost
-            + fit
-            + self.config.library_weight * lib * lib
-            + chains
-            + joint_limit_penalty(&r.joints)
-            + 1.5 * missing
-            + 1.5 * r.unused_items as f64;
+        r.implausibility =
+            self.config.library_weight * lib * lib + chains + joint_limit_penalty(&r.joints);
+        r.cost = r.set_cost + fit + r.implausibility + 1.5 * missing + 1.5 * r.unused_items as f64;
         if !r.cost.is_finite() {
             r.cost = f64::MAX;
         }

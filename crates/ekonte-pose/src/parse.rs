@@ -8,7 +8,10 @@
 //! limb is the line that starts where it ends, and a straight limb drawn as one line is split at the
 //! library's bone-length ratio. A candidate costs the squared gaps of its junctions in units of a
 //! junction tolerance σ_J (Σ (gap / σ_J)², the negative log-likelihood of Gaussian junction noise up
-//! to a constant), plus fixed costs for lines it leaves unexplained and parts it leaves missing.
+//! to a constant), plus fixed costs for lines (and a head circle) it leaves unexplained and parts
+//! it leaves missing, plus how far the midpoints of its two arms' and two legs' start points sit
+//! across the spine (shoulders and hips are symmetric about it, so a limb read from its far end —
+//! a hand at the chin taken for a shoulder — costs there).
 //!
 //! Left and right, and so front and back, are not settled here: a [`Parse`] holds the two arm chains
 //! and the two leg chains in no particular order, and [`Parse::labelled`] names them for each of
@@ -38,6 +41,12 @@ const STRAIGHT_LIMB: f64 = 1.0;
 const MISSING_HEAD: f64 = 5.0;
 /// Cost of reading a short tail dropped from a stroke's end as a lower limb.
 const TAIL: f64 = 0.5;
+/// How far (share of the extent) the midpoint of the arms' or legs' start points lies off the
+/// spine on a clean drawing (perspective, the neck turned against the chest).
+const SYMMETRY_SLACK: f64 = 0.006;
+/// Weight of the arms' and legs' asymmetry about the spine (squared, in junction tolerances) in a
+/// reading's cost.
+const SYMMETRY_WEIGHT: f64 = 0.5;
 /// Chain candidates kept per limb kind (arm, leg) for the joint search.
 const CHAINS_KEPT: usize = 8;
 
@@ -78,6 +87,10 @@ pub struct Parse {
     /// Squared gaps (px²) of its junctions between separately drawn lines (neck and head, upper
     /// and lower limbs): they measure how carefully the figure was drawn.
     pub junction_gaps: Vec<f64>,
+    /// Squared offsets (px²), across the torso line, of the midpoint of the two arms' start
+    /// points from the neck and of the two legs' from the pelvis. On the body the shoulders and
+    /// the hips sit symmetrically about the spine, so these are the drawing's noise alone.
+    pub symmetry_gaps: Vec<f64>,
     /// Which drawing segments it uses, sorted (two parses using the same lines the same way are
     /// one reading).
     key: Vec<(usize, u8)>,
@@ -94,15 +107,21 @@ fn reach_cost(d: f64, reach: f64, sigma: f64) -> f64 {
 
 impl Parse {
     /// The drawing's end-point noise, σ per coordinate as a share of `extent`, from the junction
-    /// gaps (two independent ends each off by σ are apart by 2σ² per coordinate on average, so
-    /// σ² = mean gap² / 4); 0 without junctions. Junctions that meet exactly (pieces of one
-    /// stroke, or a careful drawing) are left out.
+    /// gaps (two independent ends each off by σ are apart by 2σ² per coordinate on average) and
+    /// the symmetry gaps (1.5σ² across the torso): the pooled per-coordinate estimate; 0 without
+    /// either. Junctions that meet exactly (pieces of one stroke, or a careful drawing) are left
+    /// out; a figure drawn with its limbs in one stroke each has few junctions, so the symmetry
+    /// of its shoulders and hips carries most of the evidence.
     pub fn noise_share(&self, extent: f64) -> f64 {
-        if self.junction_gaps.is_empty() || extent <= 0.0 {
+        // A junction's gap² has expectation 4σ² (two coordinates, two noisy ends); a symmetry
+        // gap² 1.5σ² (one coordinate: the neck or pelvis, and the mean of two starts).
+        let samples = 2 * self.junction_gaps.len() + self.symmetry_gaps.len();
+        if samples == 0 || extent <= 0.0 {
             return 0.0;
         }
-        let mean = self.junction_gaps.iter().sum::<f64>() / self.junction_gaps.len() as f64;
-        (mean / 4.0).sqrt() / extent
+        let sum = self.junction_gaps.iter().sum::<f64>() / 2.0
+            + self.symmetry_gaps.iter().sum::<f64>() / 1.5;
+        (sum / samples as f64).sqrt() / extent
     }
 
     /// The drawing's lines labelled with their parts, proximal end first, arms and legs named as
@@ -355,11 +374,18 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
             // Figures are drawn upright more often than not.
             let upright = 2.0 * ((neck.y - pelvis.y) / torso_len).max(0.0);
             // Head options: the circle nearest the neck, the short lines starting at it, none.
+            // A drawn circle is the head unless a better reading explains it: any other head
+            // leaves it unexplained.
+            let circle_left = if drawing.circles.is_empty() {
+                0.0
+            } else {
+                UNEXPLAINED
+            };
             let mut heads: Vec<(Option<Head>, Option<usize>, f64)> = Vec::new();
             if let Some(h) = head_in_line {
-                heads.push((Some(Head::Line(h)), None, STRAIGHT_LIMB));
+                heads.push((Some(Head::Line(h)), None, STRAIGHT_LIMB + circle_left));
             } else {
-                heads.push((None, None, MISSING_HEAD));
+                heads.push((None, None, MISSING_HEAD + circle_left));
             }
             let circle = drawing.circles.iter().min_by(|a, b| {
                 ((a.centre - neck).norm() - a.radius)
@@ -367,7 +393,11 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                     .total_cmp(&((b.centre - neck).norm() - b.radius).abs())
             });
             if let Some(c) = circle.filter(|_| head_in_line.is_none()) {
-                let ring = ((c.centre - neck).norm() - c.radius).max(0.0);
+                // The circle starts where the head joint is, up to a neck's length (the head
+                // bone, scaled by the torso) from the torso's end.
+                let neck_len = torso_len * lengths[Joint::Head.index()]
+                    / lengths[Joint::Neck.index()].max(1e-9);
+                let ring = ((c.centre - neck).norm() - c.radius - neck_len).max(0.0);
                 heads.push((Some(Head::Circle(*c)), None, (ring / (1.5 * sigma)).powi(2)));
             }
             let mut lines: Vec<(Option<Head>, Option<usize>, f64)> = Vec::new();
@@ -381,7 +411,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                     (h.b, h.a)
                 };
                 let long = (h.length() / torso_len - 0.7).max(0.0) * 10.0;
-                let cost = gap_cost(&p, &neck, sigma) + long * long;
+                let cost = gap_cost(&p, &neck, sigma) + long * long + circle_left;
                 if cost < 16.0 {
                     lines.push((Some(Head::Line((p, q))), Some(hi), cost));
                 }
@@ -431,9 +461,28 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                         }
                         let used = taken_mask | arm_mask | leg_mask;
                         let unexplained = long_lines & !used;
+                        let across = |chains: &[Chain], root: Vector2<f64>| {
+                            let [a, b] = chains else { return None };
+                            let axis = (neck - pelvis).try_normalize(1e-9)?;
+                            let off = (a.upper.0 + b.upper.0) / 2.0 - root;
+                            // Perspective and the neck's own turn move the midpoint a little
+                            // on a clean drawing too: that much is not noise.
+                            let allowance = (SYMMETRY_SLACK * ext).powi(2);
+                            Some(((off.x * axis.y - off.y * axis.x).powi(2) - allowance).max(0.0))
+                        };
+                        let symmetry_gaps: Vec<f64> = [across(arms, neck), across(legs, pelvis)]
+                            .into_iter()
+                            .flatten()
+                            .collect();
+                        // Shoulders and hips sit symmetrically about the spine: a limb read from
+                        // its far end (a hand at the chin read as a shoulder) is off it.
+                        let asymmetry: f64 = symmetry_gaps.iter().sum::<f64>()
+                            / (1.5 * sigma * sigma)
+                            * SYMMETRY_WEIGHT;
                         let cost = base
                             + arm_cost
                             + leg_cost
+                            + asymmetry
                             + UNEXPLAINED * unexplained.count_ones() as f64;
                         if out.len() >= max * 4 && out.last().is_some_and(|w| w.cost <= cost) {
                             continue;
@@ -465,6 +514,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                         }
                         let p = Parse {
                             junction_gaps,
+                            symmetry_gaps,
                             torso: (pelvis, neck),
                             head,
                             arms: arms.clone(),
@@ -637,6 +687,82 @@ mod tests {
         assert!((ls / (ls + le) - want).abs() < 1e-6);
     }
 
+    /// A child's figure whose head circle begins a neck's length above the torso (where the head
+    /// joint is): the circle is the head and the torso keeps its whole line, not split into a
+    /// torso and a head line with the circle left over.
+    #[test]
+    fn a_head_circle_a_neck_above_the_torso_is_the_head() {
+        let (pelvis, neck) = (v(400.0, 300.0), v(400.0, 180.0));
+        let l = lengths();
+        let neck_len = 120.0 * l[Joint::Head.index()] / l[Joint::Neck.index()];
+        let centre = v(400.0, 180.0 - neck_len - 25.0);
+        let circle: Vec<Vector2<f64>> = (0..=28)
+            .map(|i| {
+                let t = i as f64 / 28.0 * std::f64::consts::TAU;
+                centre + v(t.cos(), t.sin()) * 25.0
+            })
+            .collect();
+        let mut strokes: Vec<Stroke> = [
+            (pelvis, neck),
+            (neck, v(460.0, 240.0)),
+            (v(460.0, 240.0), v(500.0, 300.0)),
+            (neck, v(340.0, 240.0)),
+            (v(340.0, 240.0), v(300.0, 300.0)),
+            (pelvis, v(430.0, 390.0)),
+            (v(430.0, 390.0), v(435.0, 470.0)),
+            (pelvis, v(370.0, 390.0)),
+            (v(370.0, 390.0), v(350.0, 470.0)),
+        ]
+        .iter()
+        .map(|(a, b)| Stroke {
+            points: vec![*a, *b],
+            part: None,
+        })
+        .collect();
+        strokes.push(Stroke {
+            points: circle,
+            part: None,
+        });
+        let d = segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"));
+        let best = &parse(&d, &l, 3)[0];
+        assert!(matches!(best.head, Some(Head::Circle(_))), "{best:?}");
+        assert!((best.torso.0 - pelvis).norm() < 1.0, "{best:?}");
+        assert!((best.torso.1 - neck).norm() < 1.0, "{best:?}");
+    }
+
+    /// A hand raised to the chin ends nearer the neck than its shoulder: read from the wrist, the
+    /// arm would start off the spine's symmetry with the other shoulder, so it is read from the
+    /// shoulder.
+    #[test]
+    fn an_arm_with_its_hand_at_the_chin_is_read_from_the_shoulder() {
+        let (pelvis, neck) = (v(400.0, 300.0), v(400.0, 180.0));
+        let (sh_l, el_l, wr_l) = (v(426.0, 190.0), v(450.0, 245.0), v(410.0, 196.0));
+        let (sh_r, el_r, wr_r) = (v(374.0, 190.0), v(345.0, 250.0), v(335.0, 310.0));
+        let d = drawing(&[
+            (wr_l, el_l),
+            (pelvis, neck),
+            (neck, v(402.0, 150.0)),
+            (el_l, sh_l),
+            (sh_r, el_r),
+            (el_r, wr_r),
+            (v(412.0, 305.0), v(425.0, 390.0)),
+            (v(425.0, 390.0), v(430.0, 470.0)),
+            (v(388.0, 305.0), v(370.0, 390.0)),
+            (v(370.0, 390.0), v(355.0, 470.0)),
+        ]);
+        let best = &parse(&d, &lengths(), 3)[0];
+        assert_eq!(best.arms.len(), 2, "{best:?}");
+        for c in &best.arms {
+            let starts_at_shoulder =
+                (c.upper.0 - sh_l).norm() < 1.0 || (c.upper.0 - sh_r).norm() < 1.0;
+            assert!(
+                starts_at_shoulder,
+                "an arm read from {:?}: {best:?}",
+                c.upper.0
+            );
+        }
+    }
+
     fn lengths_of(a: &Seg, b: &Seg) -> (f64, f64) {
         ((a.1 - a.0).norm(), (b.1 - b.0).norm())
     }
@@ -654,8 +780,14 @@ mod tests {
         )
         .remove(0);
         p.junction_gaps = vec![36.0, 64.0];
+        p.symmetry_gaps.clear();
         assert!((p.noise_share(250.0) - 12.5f64.sqrt() / 250.0).abs() < 1e-12);
+        // Plus one symmetry gap of 6 px² (expectation 1.5σ², one coordinate):
+        // σ² = (100 / 2 + 6 / 1.5) / (2·2 + 1) = 10.8 px².
+        p.symmetry_gaps = vec![6.0];
+        assert!((p.noise_share(250.0) - 10.8f64.sqrt() / 250.0).abs() < 1e-12);
         p.junction_gaps.clear();
+        p.symmetry_gaps.clear();
         assert_eq!(p.noise_share(250.0), 0.0);
         // Strokes that meet exactly say nothing: a clean figure parses with no junction gaps.
         let clean = drawing(&[
@@ -665,6 +797,26 @@ mod tests {
             (v(470.0, 250.0), v(520.0, 230.0)),
         ]);
         assert!(parse(&clean, &lengths(), 1)[0].junction_gaps.is_empty());
+        // Shoulders sit symmetrically about the spine: arms drawn from (430, 190) and (380, 190)
+        // on a vertical torso put their midpoint 5 px across it, less the clean drawing's slack.
+        let lines = [
+            (v(400.0, 300.0), v(400.0, 180.0)),
+            (v(400.0, 180.0), v(400.0, 150.0)),
+            (v(430.0, 190.0), v(470.0, 250.0)),
+            (v(470.0, 250.0), v(520.0, 230.0)),
+            (v(380.0, 190.0), v(340.0, 250.0)),
+            (v(340.0, 250.0), v(300.0, 230.0)),
+        ];
+        let d = drawing(&lines);
+        let best = &parse(&d, &lengths(), 1)[0];
+        assert_eq!(best.arms.len(), 2, "{best:?}");
+        let want = 25.0 - (SYMMETRY_SLACK * d.extent_px).powi(2);
+        assert_eq!(best.symmetry_gaps.len(), 1, "{:?}", best.symmetry_gaps);
+        assert!(
+            (best.symmetry_gaps[0] - want).abs() < 1e-6,
+            "{:?}",
+            best.symmetry_gaps
+        );
     }
 
     #[test]
