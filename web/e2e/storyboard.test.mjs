@@ -303,6 +303,9 @@ test("a lost connection shows, reconnects and keeps the edits made meanwhile", {
   await page.reload();
   await page.waitForSelector(".connection.live");
   await waitFor(async () => (await cardIds(page)).length === count + 1, "the panel after reload", 5000);
+  // The progress bar counts the panels, coloured by status.
+  await waitFor(async () => (await page.$eval(".progress-text", (e) => e.textContent ?? "")).startsWith(`${count + 1} panels`), "the progress bar's count", 3000);
+  assert.ok((await page.$$(".progress-bar span")).length >= 1, "the progress bar has a coloured part");
   await page.screenshot({ path: join(shots, "07-tablet-after-reconnect.png") });
   // The editor on a tablet-sized screen.
   await page.click(".card .thumb-wrap");

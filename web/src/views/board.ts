@@ -148,7 +148,8 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
     });
   };
 
-  const scheduleProgress = () => {
+  /** Asks for the progress bar's counts once changes settle (at once on a fresh snapshot). */
+  const scheduleProgress = (delayMs = 250) => {
     window.clearTimeout(progressTimer);
     progressTimer = window.setTimeout(async () => {
       try {
@@ -162,7 +163,7 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
       } catch {
         /* the bar waits for the next change */
       }
-    }, 250);
+    }, delayMs);
   };
 
   const live = new Live(
@@ -172,7 +173,7 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
         state.applySnapshot(s);
         if (s.characters) ctx.characters = state.characters;
         render();
-        scheduleProgress();
+        scheduleProgress(0);
         refreshMotion();
       },
       change(c: Change) {
