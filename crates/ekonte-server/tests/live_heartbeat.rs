@@ -27,6 +27,11 @@ async fn a_silent_client_is_dropped_and_leaves_presence() {
             .await
             .unwrap();
         here.send(Message::Text(presence.into())).await.unwrap();
+        // Both are on the storyboard (the two presence messages may be handled in either order).
+        next_where(&mut here, |m| {
+            m["type"] == "presence" && m["members"].as_array().is_some_and(|ms| ms.len() == 2)
+        })
+        .await;
         // `gone` is never read again, so it never answers a ping; `here` is read (and answers).
         let start = Instant::now();
         let left = next_where(&mut here, |m| {
