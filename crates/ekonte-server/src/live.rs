@@ -646,19 +646,7 @@ pub async fn snapshot(store: &Store, storyboard_id: &str) -> Result<Value, Store
         clips.extend(store.list_clips(&p.id).await?);
     }
     // The project's characters too: their changes are logged in this storyboard's log.
-    let mut characters = Vec::new();
-    let mut after: Option<String> = None;
-    loop {
-        let page = store
-            .list_characters(&sb.project_id, 200, after.as_deref())
-            .await?;
-        let more = page.next_cursor.is_some();
-        after = page.items.last().map(|c| c.id.clone());
-        characters.extend(page.items);
-        if !more {
-            break;
-        }
-    }
+    let characters = store.all_characters(&sb.project_id).await?;
     Ok(
         json!({"type": "snapshot", "revision": sb.revision, "storyboard": sb, "panels": panels, "figures": figures, "clips": clips, "characters": characters}),
     )

@@ -446,48 +446,58 @@ impl Store {
         color: Option<&Color>,
         proportions: Option<&Proportions>,
     ) -> Result<Character> {
-        let c = self.character(id).await?;
         let mut tx = self.begin_write().await?;
-        // Only the given properties change, in one statement (per-property last writer wins).
-        let done = sqlx::query(
+        // Only the given properties change, in one statement (per-property last writer wins),
+        // which also returns the row.
+        let row = sqlx::query(&format!(
             "UPDATE characters SET name = COALESCE($1, name), color = COALESCE($2, color), \
-             proportions = COALESCE($3, proportions), updated_at = $4 WHERE id = $5",
-        )
+             proportions = COALESCE($3, proportions), updated_at = $4 WHERE id = $5 \
+             RETURNING {CHARACTER_COLUMNS}"
+        ))
         .bind(name.map(|n| n.to_string()))
         .bind(color.map(|c| c.as_str().to_string()))
         .bind(proportions.map(to_json))
         .bind(now())
         .bind(id)
-        .execute(&mut *tx)
-        .await?;
-        if done.rows_affected() == 0 {
-            return Err(StoreError::NotFound("character"));
-        }
+        .fetch_optional(&mut *tx)
+        .await?
+        .ok_or(StoreError::NotFound("character"))?;
+        let c = character_from_row(&row)?;
         self.bump_project(&mut tx, &c.project_id, crate::oplog::Event::character(id))
             .await?;
         tx.commit().await?;
-        self.character(id).await
+        Ok(c)
     }
 
+    /// Deletes a character (with its figures and clips); deleting one already gone is no error.
     pub async fn delete_character(&self, id: &str) -> Result<()> {
-        let Ok(c) = self.character(id).await else {
-            return Ok(());
-        };
         let mut tx = self.begin_write().await?;
-        let done = sqlx::query("DELETE FROM characters WHERE id = $1")
-            .bind(id)
-            .execute(&mut *tx)
-            .await?;
-        if done.rows_affected() > 0 {
+        let project: Option<String> =
+            sqlx::query_scalar("DELETE FROM characters WHERE id = $1 RETURNING project_id")
+                .bind(id)
+                .fetch_optional(&mut *tx)
+                .await?;
+        if let Some(project) = project {
             self.bump_project(
                 &mut tx,
-                &c.project_id,
+                &project,
                 crate::oplog::Event::character(id).deleted(),
             )
             .await?;
         }
         tx.commit().await?;
         Ok(())
+    }
+
+    /// Every character of a project, by id (all at once: a project has tens, not thousands).
+    pub async fn all_characters(&self, project_id: &str) -> Result<Vec<Character>> {
+        let rows = sqlx::query(&format!(
+            "SELECT {CHARACTER_COLUMNS} FROM characters WHERE project_id = $1 ORDER BY id"
+        ))
+        .bind(project_id)
+        .fetch_all(self.pool())
+        .await?;
+        rows.iter().map(character_from_row).collect()
     }
 
     // --- statuses ---

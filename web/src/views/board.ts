@@ -232,11 +232,13 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
   // ---- the grid -------------------------------------------------------------------------
   const statusOf = (p: Panel) => statuses.find((s) => s.id === p.status_id) ?? null;
 
-  function card(panel: Panel, index: number): HTMLElement {
+  /** Who else is on a panel (this tab left out). */
+  const othersOn = (panelId: string) => ctx.presence.filter((p) => p.panel_id === panelId && p.client_id !== live.myClientId);
+
+  function card(panel: Panel, index: number, here: PresenceMember[]): HTMLElement {
     const status = statusOf(panel);
     const thumb = h("canvas", { class: "thumb", width: 320, height: 180, "aria-label": `Drawing of shot ${index + 1}` });
     drawThumbnail(thumb, ctx, panel);
-    const here = ctx.presence.filter((p) => p.panel_id === panel.id && p.client_id !== live.myClientId);
     const statusSelect = h("select", { class: "status-select", "aria-label": `Status of shot ${index + 1}`, disabled: !ctx.canEdit },
       ...statuses.map((s) => h("option", { value: s.id, selected: s.id === panel.status_id }, s.name)));
     statusSelect.addEventListener("change", () => void ctx.send({ kind: "panel.status", panel_id: panel.id, status_id: statusSelect.value }));
@@ -293,12 +295,12 @@ export async function boardPage(app: App, main: HTMLElement, id: string, panelId
   function renderGrid() {
     const panels = state.orderedPanels();
     const wanted: HTMLElement[] = panels.map((panel, index) => {
-      const here = ctx.presence.filter((p) => p.panel_id === panel.id && p.client_id !== live.myClientId).map((p) => p.user_id).join();
+      const here = othersOn(panel.id);
       // Compared by identity: the board state replaces an object whenever it changes.
-      const shows = [panel, index, here, ctx.characters, ...state.figuresOf(panel.id)];
+      const shows = [panel, index, here.map((p) => p.user_id).join(), ctx.characters, ...state.figuresOf(panel.id)];
       const known = cards.get(panel.id);
       if (known && known.shows.length === shows.length && known.shows.every((x, i) => x === shows[i])) return known.el;
-      const el = card(panel, index);
+      const el = card(panel, index, here);
       cards.set(panel.id, { el, shows });
       return el;
     });
