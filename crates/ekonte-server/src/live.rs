@@ -68,7 +68,7 @@ fn allowed_silence() -> Duration {
 /// How often a connection re-checks that its member still belongs to the project.
 const RECHECK: Duration = Duration::from_secs(5);
 /// Most pushes written to one client before its socket is flushed.
-const MAX_BATCH: usize = 64;
+const MAX_FEED: usize = 64;
 /// Most changes replayed to a reconnecting client before it gets a snapshot instead.
 const MAX_REPLAY: i64 = 1000;
 
@@ -113,13 +113,11 @@ struct Room {
     /// Where each connection is, by connection (not client id: a reconnecting tab's old
     /// connection may close after its new one arrived, and a client id is the client's to choose).
     presence: Mutex<HashMap<u64, Value>>,
-    /// Bounds this process's operations in flight on the storyboard. Their commits are serialised
-    /// in the database anyway (each raises the storyboard's revision, holding its row until the
-    /// commit); queueing here keeps the waiting ones from holding pooled connections the log's
-    /// readers need. On PostgreSQL a few run at once, so one's reads and row updates overlap
-    /// another's commit; SQLite has one writer, and a second would wait in its busy handler's
-    /// sleeps, so there it is one.
-    apply: tokio::sync::Semaphore,
+    /// Operations waiting for the storyboard's next batch, oldest first (see [`Applier::answer`]).
+    pending: Mutex<std::collections::VecDeque<Queued>>,
+    /// Held by the connection committing a batch of this storyboard's operations: one at a time
+    /// per process (the storyboard's revision is a single row, so batches serialise anyway).
+    leader: Arc<tokio::sync::Mutex<()>>,
     /// The changes this process's operations made, by revision, as their storage calls returned
     /// them: the tail pushes these instead of reading the rows again.
     ready: Mutex<HashMap<i64, (Event, Value)>>,
@@ -156,10 +154,8 @@ impl Hub {
             pushed: AtomicI64::new(revision),
             clients: AtomicUsize::new(1),
             presence: Mutex::new(HashMap::new()),
-            apply: tokio::sync::Semaphore::new(match store.backend() {
-                ekonte_store::Backend::Postgres => 4,
-                ekonte_store::Backend::Sqlite => 1,
-            }),
+            pending: Mutex::new(Default::default()),
+            leader: Arc::new(tokio::sync::Mutex::new(())),
             ready: Mutex::new(HashMap::new()),
             panels: Mutex::new(Default::default()),
         });
@@ -553,7 +549,7 @@ async fn connection(
                         }
                         Err(broadcast::error::RecvError::Closed) => { open = false; break; }
                     }
-                    if fed < MAX_BATCH {
+                    if fed < MAX_FEED {
                         next = match rx.try_recv() {
                             Ok(msg) => Some(Ok(msg)),
                             Err(broadcast::error::TryRecvError::Lagged(n)) => Some(Err(broadcast::error::RecvError::Lagged(n))),
@@ -763,48 +759,200 @@ impl Applier {
             Ok(op) => op,
             Err(e) => return reject(e),
         };
-        // An operation re-sent after a reconnect is not looked up first: logging it again breaks
-        // the log's unique (client, operation) key and rolls its transaction back, and the error
-        // path below answers the first application's revision.
-        let Ok(queued) = room.apply.acquire().await else {
-            return reject(ApiError::Internal(anyhow::anyhow!("the storyboard closed")));
-        };
-        // Two operations in flight on one storyboard can lock the same rows in opposite orders
-        // (PostgreSQL then aborts one): the aborted one is applied again.
-        let mut retries = 0;
+        // Group commit: the operation joins the storyboard's queue; whichever connection holds
+        // the leader lock next commits everything queued by then in one transaction, and answers
+        // each operation's waiter. So while one batch commits, the next gathers, and a commit
+        // (with its flush to disk) is paid once per batch, not once per operation.
+        let (tx, mut rx) = tokio::sync::oneshot::channel();
+        room.pending
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push_back(Queued {
+                caller: caller.clone(),
+                project: self.project.clone(),
+                client_id: self.client_id.clone(),
+                op_id: op_id.clone(),
+                op,
+                answer: tx,
+            });
         let applied = loop {
-            let applied = apply(
-                state,
-                caller,
-                &self.project,
-                room,
-                &self.client_id,
-                &op_id,
-                op.clone(),
-            )
+            // The answer, when a batch led by another connection carried it; else the lead.
+            let leader = tokio::select! {
+                biased;
+                applied = &mut rx => break applied.unwrap_or_else(|_| {
+                    Err(ApiError::Internal(anyhow::anyhow!("the operation was dropped")))
+                }),
+                leader = self.room.leader.clone().lock_owned() => leader,
+            };
+            let batch: Vec<Queued> = {
+                let mut pending = room.pending.lock().unwrap_or_else(|e| e.into_inner());
+                let n = pending.len().min(MAX_BATCH_OPS);
+                pending.drain(..n).collect()
+            };
+            // Its own task: the batch carries other connections' operations, so closing this
+            // connection (which aborts its applier) must not cancel it.
+            let (state, room) = (state.clone(), self.room.clone());
+            let _ = tokio::spawn(async move {
+                commit_batch(&state, &room, batch).await;
+                drop(leader);
+            })
             .await;
-            match &applied {
-                Err(e) if lost_a_race(e) && retries < 3 => retries += 1,
-                _ => break applied,
-            }
         };
-        drop(queued);
         match applied {
-            Ok(Applied { revision, change }) => {
-                if let Some(change) = change {
-                    room.ready
-                        .lock()
-                        .unwrap_or_else(|e| e.into_inner())
-                        .insert(revision, change);
-                }
-                state.hub.changed(&room.id);
-                ack(revision)
-            }
+            Ok(revision) => ack(revision),
             // Applied before (re-sent, perhaps on another connection of this client).
             Err(e) => match earlier().await {
                 Ok(Some(rev)) => ack(rev),
                 _ => reject(e),
             },
+        }
+    }
+}
+
+/// Most operations committed in one transaction.
+const MAX_BATCH_OPS: usize = 64;
+
+/// An operation waiting for its storyboard's next batch.
+struct Queued {
+    caller: Caller,
+    project: String,
+    client_id: String,
+    op_id: String,
+    op: Op,
+    /// Its revision once committed, or why it was not applied.
+    answer: tokio::sync::oneshot::Sender<ApiResult<i64>>,
+}
+
+/// Commits a batch of operations in one transaction and answers each. A batch is all or nothing
+/// (see [`ekonte_store::Batch`]): when one operation fails, nothing of it is kept and each is
+/// applied again alone, so the failing one is rejected and the others succeed as they would have.
+async fn commit_batch(state: &AppState, room: &Room, batch: Vec<Queued>) {
+    let mut results: Vec<ApiResult<Applied>> = Vec::with_capacity(batch.len());
+    let mut rest = &batch[..];
+    while !rest.is_empty() {
+        if rest.len() == 1 {
+            results.push(apply_alone(state, room, &rest[0]).await);
+            break;
+        }
+        match apply_together(state, room, rest).await {
+            Ok(applied) => {
+                results.extend(applied.into_iter().map(Ok));
+                break;
+            }
+            // The operations before the failing one applied: they go again together, the
+            // failing one alone (for its answer), and the batch goes on after it.
+            Err(Failed::At(k)) => {
+                if k > 0 {
+                    match apply_together(state, room, &rest[..k]).await {
+                        Ok(applied) => results.extend(applied.into_iter().map(Ok)),
+                        Err(_) => {
+                            for q in &rest[..k] {
+                                results.push(apply_alone(state, room, q).await);
+                            }
+                        }
+                    }
+                }
+                results.push(apply_alone(state, room, &rest[k]).await);
+                rest = &rest[k + 1..];
+            }
+            Err(Failed::Commit) => {
+                for q in rest {
+                    results.push(apply_alone(state, room, q).await);
+                }
+                break;
+            }
+        }
+    }
+    for (q, result) in batch.into_iter().zip(results) {
+        let answer = result.map(|Applied { revision, change }| {
+            if let Some(change) = change {
+                room.ready
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .insert(revision, change);
+            }
+            revision
+        });
+        let _ = q.answer.send(answer);
+    }
+    state.hub.changed(&room.id);
+}
+
+/// Why a batch kept nothing.
+enum Failed {
+    /// The operation at this index failed (those before it applied).
+    At(usize),
+    /// The transaction could not start or commit.
+    Commit,
+}
+
+/// Applies every operation of a batch in one transaction; when one of them fails (or the
+/// transaction does), nothing is kept.
+async fn apply_together(
+    state: &AppState,
+    room: &Room,
+    batch: &[Queued],
+) -> Result<Vec<Applied>, Failed> {
+    let tx = match state.store.batch().await {
+        Ok(tx) => tx,
+        Err(e) => {
+            tracing::warn!(error = %e, "could not start a batch");
+            return Err(Failed::Commit);
+        }
+    };
+    // Every call the operations make, checks and job enqueues included, joins the transaction.
+    let mut joined = state.clone();
+    joined.store = tx.store().clone();
+    let mut applied = Vec::with_capacity(batch.len());
+    for (k, q) in batch.iter().enumerate() {
+        let one = apply(
+            &joined,
+            &q.caller,
+            &q.project,
+            room,
+            &q.client_id,
+            &q.op_id,
+            q.op.clone(),
+        )
+        .await;
+        match one {
+            Ok(a) if !tx.poisoned() => applied.push(a),
+            _ => {
+                drop(joined);
+                let _ = tx.rollback().await;
+                return Err(Failed::At(k));
+            }
+        }
+    }
+    drop(joined);
+    match tx.commit().await {
+        Ok(ekonte_store::Committed::All) => Ok(applied),
+        Ok(ekonte_store::Committed::RolledBack) => Err(Failed::Commit),
+        Err(e) => {
+            tracing::warn!(error = %e, "a batch's commit failed");
+            Err(Failed::Commit)
+        }
+    }
+}
+
+/// Applies one operation in its own transaction. Two transactions on one storyboard can lock the
+/// same rows in opposite orders (PostgreSQL then aborts one): the aborted one is applied again.
+async fn apply_alone(state: &AppState, room: &Room, q: &Queued) -> ApiResult<Applied> {
+    let mut retries = 0;
+    loop {
+        let applied = apply(
+            state,
+            &q.caller,
+            &q.project,
+            room,
+            &q.client_id,
+            &q.op_id,
+            q.op.clone(),
+        )
+        .await;
+        match &applied {
+            Err(e) if lost_a_race(e) && retries < 3 => retries += 1,
+            _ => return applied,
         }
     }
 }

@@ -751,3 +751,109 @@ async fn presence_survives_an_old_connection_of_the_same_client_closing() {
         assert_eq!(after["members"][0]["panel_id"], panel.as_str(), "{b}");
     }
 }
+
+/// Operations sent at the same instant by many clients are committed together (group commit);
+/// one among them that cannot apply (its panel was deleted) is rejected alone, and every other
+/// one is acknowledged, once, with its own revision, and kept.
+#[tokio::test]
+async fn a_failing_operation_among_simultaneous_ones_rejects_only_itself() {
+    const CLIENTS: usize = 8;
+    const OPS: usize = 6;
+    for app in spawn_apps().await {
+        let b = app.backend;
+        let owner = Client::register(&app, "owner@example.com", "Owner").await;
+        let pid = owner
+            .post("/api/v1/projects", json!({"name": "P"}))
+            .await
+            .field("id");
+        let sid = owner
+            .post(
+                &format!("/api/v1/projects/{pid}/storyboards"),
+                json!({"title": "S"}),
+            )
+            .await
+            .field("id");
+        let mut panels = Vec::new();
+        for _ in 0..=CLIENTS {
+            panels.push(
+                owner
+                    .post(&format!("/api/v1/storyboards/{sid}/panels"), json!({}))
+                    .await
+                    .field("id"),
+            );
+        }
+        let gone = panels.pop().unwrap();
+        expect(
+            &owner.delete(&format!("/api/v1/panels/{gone}")).await,
+            204,
+            b,
+        );
+        let mut sockets = Vec::new();
+        for _ in 0..CLIENTS {
+            let mut ws = connect(&app, &owner, &sid, None).await;
+            until(&mut ws, "snapshot").await;
+            sockets.push(ws);
+        }
+        // Every client sends all its operations at once; the odd-numbered ones of client 0 edit
+        // the deleted panel.
+        let barrier = std::sync::Arc::new(tokio::sync::Barrier::new(CLIENTS));
+        let mut tasks = Vec::new();
+        for (i, mut ws) in sockets.into_iter().enumerate() {
+            let (mine, gone, barrier) = (panels[i].clone(), gone.clone(), barrier.clone());
+            tasks.push(tokio::spawn(async move {
+                barrier.wait().await;
+                for k in 0..OPS {
+                    let id = if i == 0 && k % 2 == 1 { &gone } else { &mine };
+                    send_op(
+                        &mut ws,
+                        &format!("{i}-{k}"),
+                        json!({"kind": "panel.update", "id": id, "dialogue": format!("d{i}-{k}")}),
+                    )
+                    .await;
+                }
+                let mut answers = BTreeMap::new();
+                while answers.len() < OPS {
+                    let m = next(&mut ws).await;
+                    if m["type"] == "ack" || m["type"] == "reject" {
+                        answers.insert(m["op_id"].as_str().unwrap().to_string(), m);
+                    }
+                }
+                answers
+            }));
+        }
+        let mut revisions = Vec::new();
+        for (i, t) in tasks.into_iter().enumerate() {
+            let answers = t.await.unwrap();
+            for k in 0..OPS {
+                let a = &answers[&format!("{i}-{k}")];
+                if i == 0 && k % 2 == 1 {
+                    assert_eq!(a["type"], "reject", "{b}: {a}");
+                    assert_eq!(a["code"], "target_deleted", "{b}: {a}");
+                } else {
+                    assert_eq!(a["type"], "ack", "{b}: {a}");
+                    revisions.push(a["revision"].as_i64().unwrap());
+                }
+            }
+        }
+        let applied = revisions.len();
+        revisions.sort();
+        revisions.dedup();
+        assert_eq!(
+            revisions.len(),
+            applied,
+            "{b}: every operation its own revision"
+        );
+        for (i, panel) in panels.iter().enumerate() {
+            let p = owner.get(&format!("/api/v1/panels/{panel}")).await;
+            let last = if i == 0 { OPS - 2 } else { OPS - 1 };
+            assert_eq!(p.body["dialogue"], format!("d{i}-{last}"), "{b}: panel {i}");
+        }
+        // Each acknowledged operation is logged once, and nothing else was.
+        let logged = app
+            .store
+            .ops_after(&sid, revisions[0] - 1, 1000)
+            .await
+            .unwrap();
+        assert_eq!(logged.len(), applied, "{b}");
+    }
+}

@@ -42,7 +42,7 @@ impl Store {
         .bind(password_hash)
         .bind(&user.mail_pref)
         .bind(&user.created_at)
-        .execute(self.pool())
+        .execute(&mut *self.conn().await?)
         .await
         .map_err(on_unique(
             "an account with this e-mail address already exists",
@@ -53,7 +53,7 @@ impl Store {
     pub async fn user(&self, id: &str) -> Result<User> {
         sqlx::query_as::<_, User>(&format!("SELECT {USER_COLUMNS} FROM users WHERE id = $1"))
             .bind(id)
-            .fetch_optional(self.pool())
+            .fetch_optional(&mut *self.conn().await?)
             .await?
             .ok_or(StoreError::NotFound("user"))
     }
@@ -63,7 +63,7 @@ impl Store {
             "SELECT {USER_COLUMNS} FROM users WHERE email = $1"
         ))
         .bind(email.as_str())
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?)
     }
 
@@ -73,7 +73,7 @@ impl Store {
             "SELECT {USER_COLUMNS}, password_hash FROM users WHERE email = $1"
         ))
         .bind(email.as_str())
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?;
         match row {
             None => Ok(None),
@@ -88,7 +88,7 @@ impl Store {
     pub async fn password_hash(&self, user_id: &str) -> Result<String> {
         sqlx::query_scalar::<_, String>("SELECT password_hash FROM users WHERE id = $1")
             .bind(user_id)
-            .fetch_optional(self.pool())
+            .fetch_optional(&mut *self.conn().await?)
             .await?
             .ok_or(StoreError::NotFound("user"))
     }
@@ -125,14 +125,14 @@ impl Store {
             sqlx::query("UPDATE users SET name = $1 WHERE id = $2")
                 .bind(name.as_str())
                 .bind(user_id)
-                .execute(self.pool())
+                .execute(&mut *self.conn().await?)
                 .await?;
         }
         if let Some(pref) = mail_pref {
             sqlx::query("UPDATE users SET mail_pref = $1 WHERE id = $2")
                 .bind(pref)
                 .bind(user_id)
-                .execute(self.pool())
+                .execute(&mut *self.conn().await?)
                 .await?;
         }
         self.user(user_id).await
@@ -156,7 +156,7 @@ impl Store {
         .bind(csrf)
         .bind(now())
         .bind(expires_at)
-        .execute(self.pool())
+        .execute(&mut *self.conn().await?)
         .await?;
         Ok(())
     }
@@ -168,7 +168,7 @@ impl Store {
         )
         .bind(token_hash)
         .bind(now())
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?;
         row.map(|r| {
             Ok(Session {
@@ -183,7 +183,7 @@ impl Store {
     pub async fn delete_session(&self, token_hash: &str) -> Result<()> {
         sqlx::query("DELETE FROM sessions WHERE token_hash = $1")
             .bind(token_hash)
-            .execute(self.pool())
+            .execute(&mut *self.conn().await?)
             .await?;
         Ok(())
     }
@@ -219,7 +219,7 @@ impl Store {
         .bind(scope.as_str())
         .bind(to_json(&token.projects))
         .bind(&token.created_at)
-        .execute(self.pool())
+        .execute(&mut *self.conn().await?)
         .await?;
         Ok(token)
     }
@@ -253,7 +253,7 @@ impl Store {
         .bind(user_id)
         .bind(after.unwrap_or(""))
         .bind(limit + 1)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         let tokens = rows
             .iter()
@@ -270,7 +270,7 @@ impl Store {
         .bind(now())
         .bind(token_id)
         .bind(user_id)
-        .execute(self.pool())
+        .execute(&mut *self.conn().await?)
         .await?;
         if done.rows_affected() == 0 {
             return Err(StoreError::NotFound("token"));
@@ -285,7 +285,7 @@ impl Store {
              FROM api_tokens WHERE token_hash = $1 AND revoked_at IS NULL",
         )
         .bind(token_hash)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?;
         let Some(row) = row else { return Ok(None) };
         let token = Self::token_from_row(&row)?;
@@ -293,7 +293,7 @@ impl Store {
         let _ = sqlx::query("UPDATE api_tokens SET last_used_at = $1 WHERE id = $2")
             .bind(now())
             .bind(&token.id)
-            .execute(self.pool())
+            .execute(&mut *self.conn().await?)
             .await;
         Ok(Some(TokenGrant {
             token_id: token.id,

@@ -119,9 +119,9 @@ fn clip_from_row(row: &AnyRow) -> Result<TimelineClip> {
     })
 }
 
-type Tx<'a> = sqlx::Transaction<'a, sqlx::Any>;
+type Tx = crate::WriteTx;
 
-async fn panel_storyboard(tx: &mut Tx<'_>, panel_id: &str) -> Result<String> {
+async fn panel_storyboard(tx: &mut Tx, panel_id: &str) -> Result<String> {
     let sb: Option<String> = sqlx::query_scalar("SELECT storyboard_id FROM panels WHERE id = $1")
         .bind(panel_id)
         .fetch_optional(&mut **tx)
@@ -130,7 +130,7 @@ async fn panel_storyboard(tx: &mut Tx<'_>, panel_id: &str) -> Result<String> {
 }
 
 /// The order key of a panel that must be in `storyboard_id`.
-async fn panel_key(tx: &mut Tx<'_>, panel_id: &str, storyboard_id: &str) -> Result<String> {
+async fn panel_key(tx: &mut Tx, panel_id: &str, storyboard_id: &str) -> Result<String> {
     let row: Option<(String, String)> =
         sqlx::query_as("SELECT position, storyboard_id FROM panels WHERE id = $1")
             .bind(panel_id)
@@ -172,7 +172,7 @@ impl Store {
         };
         let project: Option<String> = sqlx::query_scalar(sql)
             .bind(id)
-            .fetch_optional(self.pool())
+            .fetch_optional(&mut *self.conn().await?)
             .await?;
         project.ok_or(StoreError::NotFound(owned.what()))
     }
@@ -189,7 +189,7 @@ impl Store {
         .bind(project_id)
         .bind(title.as_str())
         .bind(&at)
-        .execute(self.pool())
+        .execute(&mut *self.conn().await?)
         .await?;
         self.storyboard(&id).await
     }
@@ -199,7 +199,7 @@ impl Store {
             "SELECT id, project_id, title, revision, created_at, updated_at FROM storyboards WHERE id = $1",
         )
         .bind(id)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?
         .ok_or(StoreError::NotFound("storyboard"))
     }
@@ -217,7 +217,7 @@ impl Store {
         .bind(project_id)
         .bind(after.unwrap_or(""))
         .bind(limit + 1)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         Ok(Page::from_rows(rows, limit, |s| s.id.clone()))
     }
@@ -237,7 +237,7 @@ impl Store {
     pub async fn delete_storyboard(&self, id: &str) -> Result<()> {
         sqlx::query("DELETE FROM storyboards WHERE id = $1")
             .bind(id)
-            .execute(self.pool())
+            .execute(&mut *self.conn().await?)
             .await?;
         Ok(())
     }
@@ -246,7 +246,7 @@ impl Store {
 
     /// The order key for a placement in a storyboard.
     async fn place(
-        tx: &mut Tx<'_>,
+        tx: &mut Tx,
         storyboard_id: &str,
         at: &Placement,
         moving: Option<&str>,
@@ -342,7 +342,7 @@ impl Store {
     pub async fn panel(&self, id: &str) -> Result<Panel> {
         let row = sqlx::query(&format!("SELECT {PANEL_COLUMNS} FROM panels WHERE id = $1"))
             .bind(id)
-            .fetch_optional(self.pool())
+            .fetch_optional(&mut *self.conn().await?)
             .await?
             .ok_or(StoreError::NotFound("panel"))?;
         panel_from_row(&row)
@@ -361,7 +361,7 @@ impl Store {
         .bind(storyboard_id)
         .bind(after.unwrap_or(""))
         .bind(limit + 1)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         let items = rows
             .iter()
@@ -509,7 +509,7 @@ impl Store {
         .bind(panel_id)
         .bind(after.unwrap_or(""))
         .bind(limit + 1)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         Ok(Page::from_rows(rows, limit, |c| c.id.clone()))
     }
@@ -669,7 +669,7 @@ impl Store {
         ))
         .bind(panel_id)
         .bind(character_id)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?
         .ok_or(StoreError::NotFound("figure"))?;
         figure_from_row(&row)
@@ -680,7 +680,7 @@ impl Store {
             "SELECT {FIGURE_COLUMNS} FROM figures WHERE panel_id = $1 ORDER BY id"
         ))
         .bind(panel_id)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         rows.iter().map(figure_from_row).collect()
     }
@@ -739,7 +739,7 @@ impl Store {
     /// change; false when there is no such figure.
     async fn write_estimate(
         &self,
-        tx: &mut Tx<'_>,
+        tx: &mut Tx,
         panel_id: &str,
         character_id: &str,
         pose: &serde_json::Value,
@@ -900,7 +900,7 @@ impl Store {
             "SELECT {CLIP_COLUMNS} FROM timeline_clips WHERE id = $1"
         ))
         .bind(id)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?
         .ok_or(StoreError::NotFound("timeline clip"))?;
         clip_from_row(&row)
@@ -911,7 +911,7 @@ impl Store {
             "SELECT {CLIP_COLUMNS} FROM timeline_clips WHERE panel_id = $1 ORDER BY start_frame, id"
         ))
         .bind(panel_id)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         rows.iter().map(clip_from_row).collect()
     }
@@ -981,7 +981,7 @@ fn stroke_id_of(stroke: &serde_json::Value) -> Result<String> {
 
 /// A figure's strokes inside a write transaction (empty when it has no figure yet).
 async fn current_strokes(
-    tx: &mut sqlx::Transaction<'_, sqlx::Any>,
+    tx: &mut crate::WriteTx,
     panel_id: &str,
     character_id: &str,
 ) -> Result<Vec<serde_json::Value>> {
@@ -1001,7 +1001,7 @@ async fn current_strokes(
 }
 
 async fn upsert_strokes(
-    tx: &mut sqlx::Transaction<'_, sqlx::Any>,
+    tx: &mut crate::WriteTx,
     panel_id: &str,
     character_id: &str,
     strokes: &[serde_json::Value],

@@ -18,6 +18,9 @@ pub enum StoreError {
     Database(#[from] sqlx::Error),
     #[error("migration failed: {0}")]
     Migrate(#[from] sqlx::migrate::MigrateError),
+    /// A call could not run inside its batch (see [`crate::Batch`]); outside one it would have.
+    #[error("batched write: {0}")]
+    Batch(&'static str),
     #[error("stored JSON is corrupt: {0}")]
     Corrupt(String),
 }

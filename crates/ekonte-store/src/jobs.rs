@@ -194,7 +194,7 @@ impl Store {
         .bind(&at)
         .bind(&job.created_by)
         .bind(&job.storyboard_id)
-        .execute(self.pool())
+        .execute(&mut *self.conn().await?)
         .await?;
         self.job(&id).await
     }
@@ -202,7 +202,7 @@ impl Store {
     pub async fn job(&self, id: &str) -> Result<Job> {
         let row = sqlx::query(&format!("SELECT {JOB_COLUMNS} FROM jobs WHERE id = $1"))
             .bind(id)
-            .fetch_optional(self.pool())
+            .fetch_optional(&mut *self.conn().await?)
             .await?
             .ok_or(StoreError::NotFound("job"))?;
         job_from_row(&row)
@@ -225,7 +225,7 @@ impl Store {
         .bind(filter.kind.as_deref().unwrap_or(""))
         .bind(before.unwrap_or(""))
         .bind(limit + 1)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         let jobs = rows.iter().map(job_from_row).collect::<Result<Vec<_>>>()?;
         Ok(Page::from_rows(jobs, limit, |j| j.id.clone()))
@@ -241,7 +241,7 @@ impl Store {
              WHERE state = 'running' AND lease_expires_at < $1 AND attempts >= max_attempts",
         )
         .bind(&at)
-        .execute(self.pool())
+        .execute(&mut *self.conn().await?)
         .await?;
         let lock = match self.backend() {
             Backend::Postgres => "FOR UPDATE SKIP LOCKED",
@@ -257,7 +257,7 @@ impl Store {
         .bind(worker)
         .bind(now_plus_ms(lease_ms))
         .bind(&at)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?;
         row.as_ref().map(job_from_row).transpose()
     }
@@ -287,7 +287,7 @@ impl Store {
         .bind(now())
         .bind(id)
         .bind(worker)
-        .execute(self.pool())
+        .execute(&mut *self.conn().await?)
         .await?;
         Ok(done.rows_affected() == 1)
     }
@@ -331,7 +331,7 @@ impl Store {
         Ok(
             sqlx::query_scalar("SELECT COUNT(*) FROM noop_runs WHERE job_id = $1")
                 .bind(job_id)
-                .fetch_one(self.pool())
+                .fetch_one(&mut *self.conn().await?)
                 .await?,
         )
     }
@@ -341,7 +341,7 @@ impl Store {
         let rows = sqlx::query(
             "SELECT worker, COUNT(*) AS n FROM noop_runs GROUP BY worker ORDER BY worker",
         )
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         rows.iter()
             .map(|r| Ok((r.try_get("worker")?, r.try_get("n")?)))
@@ -374,7 +374,7 @@ impl Store {
         .bind(&error)
         .bind(id)
         .bind(worker)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?;
         Ok(match row {
             Some(r) => JobState::parse(&r.try_get::<String, _>("state")?),
@@ -391,7 +391,7 @@ impl Store {
         )
         .bind(&at)
         .bind(id)
-        .execute(self.pool())
+        .execute(&mut *self.conn().await?)
         .await?;
         self.job(id).await
     }
@@ -407,7 +407,7 @@ impl Store {
         ))
         .bind(storyboard_id)
         .bind(since)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         rows.iter().map(job_from_row).collect()
     }
@@ -416,7 +416,7 @@ impl Store {
     pub async fn job_counts(&self) -> Result<Vec<(String, i64)>> {
         let rows =
             sqlx::query("SELECT state, COUNT(*) AS n FROM jobs GROUP BY state ORDER BY state")
-                .fetch_all(self.pool())
+                .fetch_all(&mut *self.conn().await?)
                 .await?;
         rows.iter()
             .map(|r| Ok((r.try_get("state")?, r.try_get("n")?)))
@@ -425,7 +425,7 @@ impl Store {
 }
 
 async fn complete_in(
-    tx: &mut sqlx::Transaction<'_, sqlx::Any>,
+    tx: &mut crate::WriteTx,
     id: &str,
     worker: &str,
     result: &serde_json::Value,

@@ -6,6 +6,7 @@
 //! its own migrations (`migrations/sqlite`, `migrations/postgres`), applied at connect.
 
 pub mod accounts;
+pub mod batch;
 pub mod boards;
 pub mod domain;
 mod error;
@@ -20,6 +21,7 @@ pub mod progress;
 pub mod projects;
 pub mod testing;
 
+pub use batch::{Batch, Committed, WriteTx};
 pub use error::{Result, StoreError};
 pub use page::{Page, PageRequest};
 
@@ -45,6 +47,8 @@ pub struct Store {
     backend: Backend,
     /// Who the changes made through this handle come from (a live client), for the operation log.
     origin: Option<std::sync::Arc<oplog::Origin>>,
+    /// The batch this handle's calls join, if any ([`Store::batch`]).
+    pinned: Option<std::sync::Arc<batch::Pinned>>,
 }
 
 impl Store {
@@ -72,6 +76,9 @@ impl Store {
                 AnyPoolOptions::new()
                     .max_connections(8)
                     .acquire_timeout(Duration::from_secs(30))
+                    // A file on this machine does not go stale; checking each connection on
+                    // every acquire would cost a hand-off to its thread per query.
+                    .test_before_acquire(false)
                     .after_connect(|conn, _| {
                         Box::pin(async move {
                             // WAL lets readers run beside the one writer; busy_timeout makes
@@ -118,6 +125,7 @@ impl Store {
             pool,
             backend,
             origin: None,
+            pinned: None,
         })
     }
 
@@ -128,16 +136,6 @@ impl Store {
     /// The pool, for the crate's own modules.
     pub(crate) fn pool(&self) -> &AnyPool {
         &self.pool
-    }
-
-    /// Starts a transaction that will write. On SQLite it takes the write lock at once
-    /// (`BEGIN IMMEDIATE`), so concurrent writers queue on `busy_timeout` instead of failing when
-    /// a read lock cannot be upgraded.
-    pub(crate) async fn begin_write(&self) -> Result<sqlx::Transaction<'static, sqlx::Any>> {
-        Ok(match self.backend {
-            Backend::Sqlite => self.pool.begin_with("BEGIN IMMEDIATE").await?,
-            Backend::Postgres => self.pool.begin().await?,
-        })
     }
 
     /// Checks that the database answers (for `/healthz`).

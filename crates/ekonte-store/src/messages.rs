@@ -241,7 +241,7 @@ impl Store {
             "SELECT u.id, u.email, u.name FROM memberships m JOIN users u ON u.id = m.user_id WHERE m.project_id = $1",
         )
         .bind(project_id)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         let mut ids = Vec::new();
         for t in &tokens {
@@ -373,7 +373,7 @@ impl Store {
             "SELECT {MESSAGE_COLUMNS} FROM {MESSAGE_FROM} WHERE m.id = $1"
         ))
         .bind(id)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?
         .ok_or(StoreError::NotFound("message"))?;
         message_from_row(&row)
@@ -383,7 +383,7 @@ impl Store {
     pub async fn message_project(&self, id: &str) -> Result<String> {
         let p: Option<String> = sqlx::query_scalar("SELECT project_id FROM messages WHERE id = $1")
             .bind(id)
-            .fetch_optional(self.pool())
+            .fetch_optional(&mut *self.conn().await?)
             .await?;
         p.ok_or(StoreError::NotFound("message"))
     }
@@ -407,7 +407,7 @@ impl Store {
         .bind(panel_id.unwrap_or(""))
         .bind(thread_id.unwrap_or(""))
         .bind(limit + 1)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         let items = rows
             .iter()
@@ -554,7 +554,7 @@ impl Store {
         .bind(before.unwrap_or(""))
         .bind(unread_only as i64)
         .bind(limit + 1)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         let mut items = Vec::new();
         for row in &rows {
@@ -578,7 +578,7 @@ impl Store {
             "SELECT DISTINCT m.project_id FROM memberships m JOIN users u ON u.id = m.user_id \
              WHERE u.mail_pref = 'daily' ORDER BY m.project_id",
         )
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?)
     }
 
@@ -588,7 +588,7 @@ impl Store {
             "SELECT COUNT(*) FROM notifications WHERE user_id = $1 AND read_at IS NULL",
         )
         .bind(user_id)
-        .fetch_one(self.pool())
+        .fetch_one(&mut *self.conn().await?)
         .await?)
     }
 
@@ -602,7 +602,7 @@ impl Store {
             )
             .bind(&at)
             .bind(user_id)
-            .execute(self.pool())
+            .execute(&mut *self.conn().await?)
             .await?
             .rows_affected()),
             Some(ids) => {
@@ -645,7 +645,7 @@ impl Store {
         .bind(&mail.link)
         .bind(smtp_message_id(&id))
         .bind(now())
-        .execute(self.pool())
+        .execute(&mut *self.conn().await?)
         .await?;
         self.outbox_mail(&id).await
     }
@@ -655,7 +655,7 @@ impl Store {
             "SELECT {OUTBOX_COLUMNS} FROM mail_outbox WHERE id = $1"
         ))
         .bind(id)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?
         .ok_or(StoreError::NotFound("mail"))?;
         outbox_from_row(&row)
@@ -676,7 +676,7 @@ impl Store {
         .bind(after.unwrap_or(""))
         .bind(sender_id.unwrap_or(""))
         .bind(limit + 1)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         let items = rows
             .iter()
@@ -700,11 +700,11 @@ impl Store {
              WHERE m.project_id = $1 AND u.mail_pref = 'daily' ORDER BY u.id",
         )
         .bind(project_id)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         let project_name: String = sqlx::query_scalar("SELECT name FROM projects WHERE id = $1")
             .bind(project_id)
-            .fetch_optional(self.pool())
+            .fetch_optional(&mut *self.conn().await?)
             .await?
             .ok_or(StoreError::NotFound("project"))?;
         let mut out = Vec::new();
@@ -793,7 +793,7 @@ impl Store {
             "UPDATE mail_outbox SET attempts = attempts + 1 WHERE id = $1 AND state = 'queued'",
         )
         .bind(id)
-        .execute(self.pool())
+        .execute(&mut *self.conn().await?)
         .await?;
         if done.rows_affected() == 0 {
             self.outbox_mail(id).await?;
@@ -810,7 +810,7 @@ impl Store {
         )
         .bind(now())
         .bind(id)
-        .execute(self.pool())
+        .execute(&mut *self.conn().await?)
         .await?;
         Ok(done.rows_affected() == 1)
     }
@@ -823,7 +823,7 @@ impl Store {
         .bind(error)
         .bind(give_up as i64)
         .bind(id)
-        .execute(self.pool())
+        .execute(&mut *self.conn().await?)
         .await?;
         Ok(())
     }

@@ -157,7 +157,7 @@ impl Store {
             "SELECT {CLIP_COLUMNS} FROM motion_clips WHERE id = $1"
         ))
         .bind(id)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?
         .ok_or(StoreError::NotFound("motion clip"))?;
         clip_from_row(&row)
@@ -169,7 +169,7 @@ impl Store {
             "SELECT {CLIP_COLUMNS}, bvh FROM motion_clips WHERE id = $1"
         ))
         .bind(id)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?
         .ok_or(StoreError::NotFound("motion clip"))?;
         let meta = clip_from_row(&row)?;
@@ -197,7 +197,7 @@ impl Store {
         .bind(project_id)
         .bind(after.unwrap_or(""))
         .bind(limit + 1)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         let items = rows.iter().map(clip_from_row).collect::<Result<Vec<_>>>()?;
         Ok(Page::from_rows(items, limit, |c| c.id.clone()))
@@ -206,7 +206,7 @@ impl Store {
     pub async fn delete_motion_clip(&self, id: &str) -> Result<()> {
         sqlx::query("DELETE FROM motion_clips WHERE id = $1")
             .bind(id)
-            .execute(self.pool())
+            .execute(&mut *self.conn().await?)
             .await?;
         Ok(())
     }
@@ -215,7 +215,7 @@ impl Store {
     pub async fn builtin_clip_count(&self) -> Result<i64> {
         Ok(
             sqlx::query_scalar("SELECT COUNT(*) FROM motion_clips WHERE project_id IS NULL")
-                .fetch_one(self.pool())
+                .fetch_one(&mut *self.conn().await?)
                 .await?,
         )
     }
@@ -225,7 +225,7 @@ impl Store {
         let own: i64 =
             sqlx::query_scalar("SELECT COUNT(*) FROM motion_clips WHERE project_id = $1")
                 .bind(project_id)
-                .fetch_one(self.pool())
+                .fetch_one(&mut *self.conn().await?)
                 .await?;
         Ok(if own > 0 {
             project_id.to_string()
@@ -241,7 +241,7 @@ impl Store {
             "SELECT COUNT(*) AS n, COALESCE(MAX(id), '') AS last FROM motion_clips WHERE project_id IS NULL OR project_id = $1",
         )
         .bind(project)
-        .fetch_one(self.pool())
+        .fetch_one(&mut *self.conn().await?)
         .await?;
         let n: i64 = row.try_get("n")?;
         let last: String = row.try_get("last")?;
@@ -255,7 +255,7 @@ impl Store {
             "SELECT {CLIP_COLUMNS}, bvh FROM motion_clips WHERE project_id IS NULL OR project_id = $1 ORDER BY id"
         ))
         .bind(project)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         let mut out = Vec::new();
         for row in &rows {
@@ -328,7 +328,7 @@ impl Store {
         .bind(clip_id.unwrap_or(""))
         .bind(after.unwrap_or(""))
         .bind(limit + 1)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         let items = rows
             .iter()
@@ -342,7 +342,7 @@ impl Store {
             "SELECT {SEGMENT_COLUMNS}, samples, coefficients FROM motion_segments WHERE id = $1"
         ))
         .bind(id)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?
         .ok_or(StoreError::NotFound("segment"))?;
         let samples: String = row.try_get("samples")?;
@@ -502,7 +502,7 @@ impl Store {
         .bind(motion.fps)
         .bind(crate::models::to_json(motion))
         .bind(now())
-        .execute(self.pool())
+        .execute(&mut *self.conn().await?)
         .await?;
         Ok(())
     }
@@ -519,7 +519,7 @@ impl Store {
         )
         .bind(storyboard_id)
         .bind(panel_id.unwrap_or(""))
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?
         .ok_or(StoreError::NotFound("generated motion"))?;
         let panel: String = row.try_get("panel_id")?;
@@ -638,7 +638,7 @@ impl Store {
         .bind(crate::models::to_json(&model.spread_per_frame()))
         .bind(crate::models::to_json(model))
         .bind(now())
-        .execute(self.pool())
+        .execute(&mut *self.conn().await?)
         .await
         .map_err(crate::error::on_unique(format!(
             "the project already has a variation called `{name}`"
@@ -651,7 +651,7 @@ impl Store {
             "SELECT {VARIATION_COLUMNS} FROM motion_variations WHERE id = $1"
         ))
         .bind(id)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?
         .ok_or(StoreError::NotFound("motion variation"))?;
         variation_from_row(&row)
@@ -666,7 +666,7 @@ impl Store {
             "SELECT {VARIATION_COLUMNS}, data FROM motion_variations WHERE id = $1"
         ))
         .bind(id)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?
         .ok_or(StoreError::NotFound("motion variation"))?;
         let data: String = row.try_get("data")?;
@@ -686,7 +686,7 @@ impl Store {
         .bind(project_id)
         .bind(after.unwrap_or(""))
         .bind(limit + 1)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         let items = rows
             .iter()
@@ -698,7 +698,7 @@ impl Store {
     pub async fn delete_variation(&self, id: &str) -> Result<()> {
         sqlx::query("DELETE FROM motion_variations WHERE id = $1")
             .bind(id)
-            .execute(self.pool())
+            .execute(&mut *self.conn().await?)
             .await?;
         Ok(())
     }

@@ -173,7 +173,7 @@ impl Store {
     /// Raises a storyboard's revision and logs `event` at it; returns the new revision.
     pub(crate) async fn bump(
         &self,
-        tx: &mut sqlx::Transaction<'_, sqlx::Any>,
+        tx: &mut crate::WriteTx,
         storyboard_id: &str,
         event: Event,
     ) -> Result<i64> {
@@ -236,7 +236,7 @@ impl Store {
     /// wait on each other's locks); for changes every storyboard shows, such as a character's.
     pub(crate) async fn bump_project(
         &self,
-        tx: &mut sqlx::Transaction<'_, sqlx::Any>,
+        tx: &mut crate::WriteTx,
         project_id: &str,
         event: Event,
     ) -> Result<()> {
@@ -265,7 +265,7 @@ impl Store {
         .bind(storyboard_id)
         .bind(revision)
         .bind(limit)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         rows.iter().map(logged_from_row).collect()
     }
@@ -278,7 +278,7 @@ impl Store {
         )
         .bind(storyboard_id)
         .bind(revision)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?;
         row.as_ref().map(logged_from_row).transpose()
     }
@@ -298,7 +298,7 @@ impl Store {
         .bind(client_id)
         .bind(op_id)
         .bind(user_id)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?)
     }
 
@@ -319,7 +319,7 @@ impl Store {
         Ok(
             sqlx::query_scalar("SELECT MIN(revision) FROM storyboard_ops WHERE storyboard_id = $1")
                 .bind(storyboard_id)
-                .fetch_one(self.pool())
+                .fetch_one(&mut *self.conn().await?)
                 .await?,
         )
     }

@@ -80,7 +80,7 @@ impl Store {
         )
         .bind(&panel.storyboard_id)
         .bind(&panel.id)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?;
         let motion = own_motion.is_some()
             || board_motion_at.is_some_and(|at| panel.created_at.as_str() <= at);
@@ -102,7 +102,7 @@ impl Store {
             "SELECT created_at FROM generated_motions WHERE storyboard_id = $1 AND panel_id = ''",
         )
         .bind(storyboard_id)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?)
     }
 

@@ -159,7 +159,7 @@ impl Store {
     pub async fn project_exists(&self, project_id: &str) -> Result<bool> {
         let n: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM projects WHERE id = $1")
             .bind(project_id)
-            .fetch_one(self.pool())
+            .fetch_one(&mut *self.conn().await?)
             .await?;
         Ok(n > 0)
     }
@@ -168,7 +168,7 @@ impl Store {
     pub async fn project_fps(&self, project_id: &str) -> Result<i64> {
         sqlx::query_scalar("SELECT fps FROM projects WHERE id = $1")
             .bind(project_id)
-            .fetch_optional(self.pool())
+            .fetch_optional(&mut *self.conn().await?)
             .await?
             .ok_or(StoreError::NotFound("project"))
     }
@@ -180,7 +180,7 @@ impl Store {
         )
         .bind(project_id)
         .bind(user_id)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?;
         Ok(role.as_deref().and_then(Role::parse))
     }
@@ -193,7 +193,7 @@ impl Store {
         ))
         .bind(project_id)
         .bind(user_id)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?
         .ok_or(StoreError::NotFound("project"))?;
         project_from_row(&row)
@@ -215,7 +215,7 @@ impl Store {
         .bind(after.unwrap_or(""))
         // Filtering a token's projects happens after the fetch, so fetch enough to fill a page.
         .bind(if only.is_some() { 10_000 } else { limit + 1 })
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         let mut projects = rows
             .iter()
@@ -239,7 +239,7 @@ impl Store {
                 .bind(name.as_str())
                 .bind(&at)
                 .bind(project_id)
-                .execute(self.pool())
+                .execute(&mut *self.conn().await?)
                 .await?;
         }
         if let Some(fps) = fps {
@@ -247,7 +247,7 @@ impl Store {
                 .bind(fps.get())
                 .bind(&at)
                 .bind(project_id)
-                .execute(self.pool())
+                .execute(&mut *self.conn().await?)
                 .await?;
         }
         Ok(())
@@ -256,7 +256,7 @@ impl Store {
     pub async fn delete_project(&self, project_id: &str) -> Result<()> {
         sqlx::query("DELETE FROM projects WHERE id = $1")
             .bind(project_id)
-            .execute(self.pool())
+            .execute(&mut *self.conn().await?)
             .await?;
         Ok(())
     }
@@ -277,7 +277,7 @@ impl Store {
         .bind(project_id)
         .bind(after.unwrap_or(""))
         .bind(limit + 1)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         let members = rows
             .iter()
@@ -293,7 +293,7 @@ impl Store {
         )
         .bind(project_id)
         .bind(user_id)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?
         .ok_or(StoreError::NotFound("member"))?;
         member_from_row(&row)
@@ -305,7 +305,7 @@ impl Store {
             .bind(user_id)
             .bind(role.as_str())
             .bind(now())
-            .execute(self.pool())
+            .execute(&mut *self.conn().await?)
             .await
             .map_err(on_unique("that person is already a member of this project"))?;
         self.member(project_id, user_id).await
@@ -359,7 +359,7 @@ impl Store {
     }
 
     async fn ensure_another_owner(
-        tx: &mut sqlx::Transaction<'_, sqlx::Any>,
+        tx: &mut crate::WriteTx,
         project_id: &str,
         user_id: &str,
     ) -> Result<()> {
@@ -412,7 +412,7 @@ impl Store {
             "SELECT {CHARACTER_COLUMNS} FROM characters WHERE id = $1"
         ))
         .bind(id)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?
         .ok_or(StoreError::NotFound("character"))?;
         character_from_row(&row)
@@ -430,7 +430,7 @@ impl Store {
         .bind(project_id)
         .bind(after.unwrap_or(""))
         .bind(limit + 1)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         let items = rows
             .iter()
@@ -495,7 +495,7 @@ impl Store {
             "SELECT {CHARACTER_COLUMNS} FROM characters WHERE project_id = $1 ORDER BY id"
         ))
         .bind(project_id)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         rows.iter().map(character_from_row).collect()
     }
@@ -507,7 +507,7 @@ impl Store {
             "SELECT {STATUS_COLUMNS} FROM statuses WHERE project_id = $1 ORDER BY sort_order, id"
         ))
         .bind(project_id)
-        .fetch_all(self.pool())
+        .fetch_all(&mut *self.conn().await?)
         .await?;
         rows.iter().map(status_from_row).collect()
     }
@@ -517,7 +517,7 @@ impl Store {
             "SELECT {STATUS_COLUMNS} FROM statuses WHERE id = $1"
         ))
         .bind(id)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?
         .ok_or(StoreError::NotFound("status"))?;
         status_from_row(&row)
@@ -617,7 +617,7 @@ impl Store {
         let s = self.status(id).await?;
         let count: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM statuses WHERE project_id = $1")
             .bind(&s.project_id)
-            .fetch_one(self.pool())
+            .fetch_one(&mut *self.conn().await?)
             .await?;
         if count <= 1 {
             return Err(StoreError::Invalid(
@@ -650,7 +650,7 @@ impl Store {
             "SELECT id FROM statuses WHERE project_id = $1 ORDER BY is_default DESC, sort_order LIMIT 1",
         )
         .bind(project_id)
-        .fetch_optional(self.pool())
+        .fetch_optional(&mut *self.conn().await?)
         .await?)
     }
 }

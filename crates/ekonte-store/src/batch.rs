@@ -1,0 +1,397 @@
+//! Group commit: several writes in one database transaction.
+//!
+//! A [`Batch`] holds one pooled connection inside a write transaction. The store it hands out
+//! ([`Batch::store`]) runs every call on that connection: reads see the batch's own earlier writes,
+//! and a write's own transaction ([`WriteTx`]) joins the batch's instead of starting one. Nothing
+//! is durable until [`Batch::commit`], which commits every write at once: one commit (and, with
+//! `synchronous = FULL` or `synchronous_commit = on`, one flush to disk) for all of them, where
+//! one transaction per write pays it each time. This is the classic group commit of database
+//! logs (Gray & Reuter, *Transaction Processing*, §9.4.7; PostgreSQL's `commit_delay`).
+//!
+//! A write inside a batch takes no savepoint of its own (on SQLite each statement is a hand-off
+//! to the connection's thread, so a savepoint per write would cost as much as the commit it saves).
+//! So a batch is all or nothing: a write that fails, or that drops its transaction uncommitted,
+//! *poisons* the batch, and [`Batch::commit`] then rolls everything back and says so; the caller
+//! applies the writes again one by one. A read made while the batch's connection is already in
+//! use (a read inside a write's transaction, which outside a batch would take a second pooled
+//! connection) fails the same way rather than wait for itself.
+
+use crate::{Backend, Result, Store, StoreError};
+use sqlx::pool::PoolConnection;
+use sqlx::{Any, AnyConnection, TransactionManager};
+use std::ops::{Deref, DerefMut};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use tokio::sync::{Mutex, OwnedMutexGuard};
+
+type Tm = <Any as sqlx::Database>::TransactionManager;
+
+/// The connection a batch's calls share, and whether one of them failed.
+#[derive(Debug)]
+pub(crate) struct Pinned {
+    conn: Arc<Mutex<PoolConnection<Any>>>,
+    /// A write failed or was abandoned: the batch must roll back.
+    poisoned: AtomicBool,
+    /// The batch ended; a store handle kept past it must not write outside it.
+    closed: AtomicBool,
+}
+
+impl Pinned {
+    fn poison(&self) {
+        self.poisoned.store(true, Ordering::SeqCst);
+    }
+
+    fn take(self: &Arc<Self>) -> Result<OwnedMutexGuard<PoolConnection<Any>>> {
+        if self.closed.load(Ordering::SeqCst) {
+            return Err(StoreError::Batch("the batch has ended"));
+        }
+        match self.conn.clone().try_lock_owned() {
+            Ok(g) => Ok(g),
+            Err(_) => {
+                self.poison();
+                Err(StoreError::Batch(
+                    "a read inside a write's transaction cannot share a batch's connection",
+                ))
+            }
+        }
+    }
+}
+
+/// A write's transaction: its own, or its share of a [`Batch`]. Derefs to the connection, so
+/// queries run on `&mut *tx` (or `&mut **tx` through a `&mut WriteTx`) either way.
+pub enum WriteTx {
+    Own(sqlx::Transaction<'static, Any>),
+    Shared {
+        conn: OwnedMutexGuard<PoolConnection<Any>>,
+        unfinished: Unfinished,
+    },
+}
+
+/// Poisons its batch when dropped before its write committed.
+pub struct Unfinished {
+    batch: Arc<Pinned>,
+    done: bool,
+}
+
+impl Drop for Unfinished {
+    fn drop(&mut self) {
+        if !self.done {
+            self.batch.poison();
+        }
+    }
+}
+
+impl WriteTx {
+    /// Commits its own transaction; in a batch, marks this write as complete (the batch commits).
+    pub async fn commit(self) -> std::result::Result<(), sqlx::Error> {
+        match self {
+            WriteTx::Own(tx) => tx.commit().await,
+            WriteTx::Shared { mut unfinished, .. } => {
+                unfinished.done = true;
+                Ok(())
+            }
+        }
+    }
+
+    /// Rolls its own transaction back; in a batch, rolls the whole batch back (poisons it).
+    pub async fn rollback(self) -> std::result::Result<(), sqlx::Error> {
+        match self {
+            WriteTx::Own(tx) => tx.rollback().await,
+            WriteTx::Shared { .. } => Ok(()),
+        }
+    }
+}
+
+impl Deref for WriteTx {
+    type Target = AnyConnection;
+    fn deref(&self) -> &AnyConnection {
+        match self {
+            WriteTx::Own(tx) => tx,
+            WriteTx::Shared { conn, .. } => conn,
+        }
+    }
+}
+
+impl DerefMut for WriteTx {
+    fn deref_mut(&mut self) -> &mut AnyConnection {
+        match self {
+            WriteTx::Own(tx) => &mut *tx,
+            WriteTx::Shared { conn, .. } => &mut *conn,
+        }
+    }
+}
+
+/// A connection for one read: from the pool, or the batch's.
+pub(crate) enum Conn {
+    Pooled(PoolConnection<Any>),
+    Shared(OwnedMutexGuard<PoolConnection<Any>>),
+}
+
+impl Deref for Conn {
+    type Target = AnyConnection;
+    fn deref(&self) -> &AnyConnection {
+        match self {
+            Conn::Pooled(c) => c,
+            Conn::Shared(c) => c,
+        }
+    }
+}
+
+impl DerefMut for Conn {
+    fn deref_mut(&mut self) -> &mut AnyConnection {
+        match self {
+            Conn::Pooled(c) => &mut *c,
+            Conn::Shared(c) => &mut *c,
+        }
+    }
+}
+
+impl Store {
+    /// A connection for a read: the batch's when this handle belongs to one.
+    pub(crate) async fn conn(&self) -> Result<Conn> {
+        match &self.pinned {
+            Some(p) => Ok(Conn::Shared(p.take()?)),
+            None => Ok(Conn::Pooled(self.pool().acquire().await?)),
+        }
+    }
+
+    /// A write's transaction: the batch's when this handle belongs to one, else its own.
+    pub(crate) async fn begin_write(&self) -> Result<WriteTx> {
+        if let Some(p) = &self.pinned {
+            return Ok(WriteTx::Shared {
+                conn: p.take()?,
+                unfinished: Unfinished {
+                    batch: p.clone(),
+                    done: false,
+                },
+            });
+        }
+        Ok(WriteTx::Own(match self.backend() {
+            Backend::Sqlite => self.pool().begin_with("BEGIN IMMEDIATE").await?,
+            Backend::Postgres => self.pool().begin().await?,
+        }))
+    }
+
+    /// Starts a batch: a write transaction that every call through [`Batch::store`] joins.
+    pub async fn batch(&self) -> Result<Batch> {
+        if self.pinned.is_some() {
+            return Err(StoreError::Batch("batches do not nest"));
+        }
+        let mut conn = self.pool().acquire().await?;
+        let begin = match self.backend() {
+            Backend::Sqlite => Some("BEGIN IMMEDIATE".into()),
+            Backend::Postgres => None,
+        };
+        Tm::begin(&mut conn, begin).await?;
+        let pinned = Arc::new(Pinned {
+            conn: Arc::new(Mutex::new(conn)),
+            poisoned: AtomicBool::new(false),
+            closed: AtomicBool::new(false),
+        });
+        let mut store = self.clone();
+        store.pinned = Some(pinned.clone());
+        Ok(Batch { store, pinned })
+    }
+}
+
+/// Writes gathered into one transaction (see the module's documentation).
+pub struct Batch {
+    store: Store,
+    pinned: Arc<Pinned>,
+}
+
+/// How a batch ended.
+#[derive(Debug, PartialEq, Eq)]
+pub enum Committed {
+    /// Every write in it is durable.
+    All,
+    /// A write failed or was abandoned: nothing in the batch was kept.
+    RolledBack,
+}
+
+impl Batch {
+    /// The store whose calls join this batch (clone it freely, e.g. `with_origin`; every clone
+    /// stops working once the batch ends).
+    pub fn store(&self) -> &Store {
+        &self.store
+    }
+
+    /// Whether a write in the batch failed (it will roll back).
+    pub fn poisoned(&self) -> bool {
+        self.pinned.poisoned.load(Ordering::SeqCst)
+    }
+
+    /// Commits every write in the batch, or rolls them all back if one failed.
+    pub async fn commit(self) -> Result<Committed> {
+        self.pinned.closed.store(true, Ordering::SeqCst);
+        let mut conn = self.pinned.conn.lock().await;
+        if self.pinned.poisoned.load(Ordering::SeqCst) {
+            Tm::rollback(&mut conn).await?;
+            return Ok(Committed::RolledBack);
+        }
+        match Tm::commit(&mut conn).await {
+            Ok(()) => Ok(Committed::All),
+            Err(e) => {
+                // A failed COMMIT may leave the transaction open (PostgreSQL after an error
+                // keeps it aborted): end it, so the connection goes back to the pool clean.
+                if Tm::get_transaction_depth(&conn) > 0 {
+                    let _ = Tm::rollback(&mut conn).await;
+                }
+                Err(e.into())
+            }
+        }
+    }
+
+    /// Rolls every write in the batch back.
+    pub async fn rollback(self) -> Result<()> {
+        self.pinned.closed.store(true, Ordering::SeqCst);
+        let mut conn = self.pinned.conn.lock().await;
+        Tm::rollback(&mut conn).await?;
+        Ok(())
+    }
+}
+
+impl Drop for Batch {
+    fn drop(&mut self) {
+        self.pinned.closed.store(true, Ordering::SeqCst);
+        // Not committed (a cancelled task): roll back before the connection is reused.
+        if let Ok(mut conn) = self.pinned.conn.try_lock() {
+            if Tm::get_transaction_depth(&conn) > 0 {
+                Tm::start_rollback(&mut conn);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Committed;
+    use crate::boards::{PanelFields, Placement};
+    use crate::domain::{Email, Fps, LongText, Name, Title};
+    use crate::testing::fresh_stores;
+    use crate::Store;
+
+    async fn storyboard(store: &Store) -> String {
+        let user = store
+            .create_user(
+                &Email::try_from("a@example.com".to_string()).unwrap(),
+                &Name::try_from("A").unwrap(),
+                "h",
+            )
+            .await
+            .unwrap();
+        let p = store
+            .create_project(
+                &user.id,
+                &Name::try_from("P").unwrap(),
+                Fps::try_from(24).unwrap(),
+            )
+            .await
+            .unwrap();
+        store
+            .create_storyboard(&p.id, &Title::try_from("S").unwrap())
+            .await
+            .unwrap()
+            .id
+    }
+
+    fn dialogue(text: &str) -> PanelFields {
+        PanelFields {
+            dialogue: Some(LongText::try_from(text).unwrap()),
+            ..Default::default()
+        }
+    }
+
+    /// A batch's writes see each other, are invisible outside it until it commits, and take one
+    /// revision each, in order.
+    #[tokio::test]
+    async fn a_batch_commits_its_writes_together() {
+        for (b, store) in fresh_stores().await {
+            let sb = storyboard(&store).await;
+            let before = store.storyboard(&sb).await.unwrap().revision;
+            let batch = store.batch().await.unwrap();
+            let inside = batch.store();
+            let p = inside
+                .create_panel(&sb, &Placement::default(), &PanelFields::default())
+                .await
+                .unwrap();
+            // The batch reads its own write; the rest of the store does not see it yet.
+            let updated = inside
+                .update_panel(&p.id, &dialogue("hello"))
+                .await
+                .unwrap();
+            assert_eq!(updated.dialogue, "hello", "{b}");
+            assert!(
+                store.panel(&p.id).await.is_err(),
+                "{b}: visible before commit"
+            );
+            assert_eq!(batch.commit().await.unwrap(), Committed::All, "{b}");
+            assert_eq!(store.panel(&p.id).await.unwrap().dialogue, "hello", "{b}");
+            let ops = store.ops_after(&sb, before, 10).await.unwrap();
+            let revs: Vec<i64> = ops.iter().map(|o| o.revision).collect();
+            assert_eq!(revs, vec![before + 1, before + 2], "{b}");
+        }
+    }
+
+    /// One failing write rolls the whole batch back, and the store is usable after it.
+    #[tokio::test]
+    async fn a_failing_write_rolls_the_batch_back() {
+        for (b, store) in fresh_stores().await {
+            let sb = storyboard(&store).await;
+            let before = store.storyboard(&sb).await.unwrap().revision;
+            let batch = store.batch().await.unwrap();
+            let p = batch
+                .store()
+                .create_panel(&sb, &Placement::default(), &PanelFields::default())
+                .await
+                .unwrap();
+            assert!(!batch.poisoned(), "{b}");
+            let missing = batch
+                .store()
+                .update_panel("no-such-panel", &dialogue("x"))
+                .await;
+            assert!(missing.is_err(), "{b}");
+            // A read after the failure still runs on the batch's connection.
+            assert!(batch.store().panel(&p.id).await.is_ok(), "{b}");
+            // The failing write ended its share of the transaction uncommitted.
+            assert!(batch.poisoned(), "{b}");
+            assert_eq!(batch.commit().await.unwrap(), Committed::RolledBack, "{b}");
+            assert!(store.panel(&p.id).await.is_err(), "{b}: rolled back");
+            assert_eq!(store.storyboard(&sb).await.unwrap().revision, before, "{b}");
+            // The connection went back to the pool clean: writes work as before.
+            let q = store
+                .create_panel(&sb, &Placement::default(), &PanelFields::default())
+                .await
+                .unwrap();
+            assert_eq!(q.storyboard_id, sb, "{b}");
+        }
+    }
+
+    /// A handle kept past its batch's end refuses to run, instead of writing outside it; a
+    /// dropped batch is rolled back.
+    #[tokio::test]
+    async fn a_batch_ends_for_every_handle() {
+        for (b, store) in fresh_stores().await {
+            let sb = storyboard(&store).await;
+            let batch = store.batch().await.unwrap();
+            let kept = batch.store().clone();
+            assert!(kept.batch().await.is_err(), "{b}: batches do not nest");
+            batch.rollback().await.unwrap();
+            assert!(
+                matches!(kept.storyboard(&sb).await, Err(crate::StoreError::Batch(_))),
+                "{b}"
+            );
+            let dropped = store.batch().await.unwrap();
+            let p = dropped
+                .store()
+                .create_panel(&sb, &Placement::default(), &PanelFields::default())
+                .await
+                .unwrap();
+            drop(dropped);
+            assert!(
+                store.panel(&p.id).await.is_err(),
+                "{b}: a dropped batch keeps nothing"
+            );
+        }
+    }
+}
