@@ -92,7 +92,10 @@ impl Store {
                             sqlx::query("PRAGMA foreign_keys = ON")
                                 .execute(&mut *conn)
                                 .await?;
-                            sqlx::query("PRAGMA synchronous = NORMAL")
+                            // An acknowledged change survives a power cut: each commit waits
+                            // for the log's flush to disk (operations share one commit when they
+                            // arrive together: see `batch`).
+                            sqlx::query("PRAGMA synchronous = FULL")
                                 .execute(&mut *conn)
                                 .await?;
                             // Checkpoints run in the background (below), not inside a commit,

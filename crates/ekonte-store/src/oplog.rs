@@ -204,28 +204,22 @@ impl Store {
             }
             return Ok(rev);
         }
+        // One statement: the log row goes in at the next revision, and a trigger
+        // (migrations/sqlite/0011) raises the storyboard to it.
         let rev: Option<i64> = sqlx::query_scalar(
-            "UPDATE storyboards SET revision = revision + 1, updated_at = $1 WHERE id = $2 RETURNING revision",
-        )
-        .bind(&at)
-        .bind(storyboard_id)
-        .fetch_optional(&mut **tx)
-        .await?;
-        let rev = rev.ok_or(StoreError::NotFound("storyboard"))?;
-        sqlx::query(
             "INSERT INTO storyboard_ops (storyboard_id, revision, client_id, op_id, user_id, event, created_at) \
-             VALUES ($1, $2, $3, $4, $5, $6, $7)",
+             SELECT id, revision + 1, $2, $3, $4, $5, $6 FROM storyboards WHERE id = $1 RETURNING revision",
         )
         .bind(storyboard_id)
-        .bind(rev)
         .bind(origin.map(|o| o.client_id.as_str()))
         .bind(origin.map(|o| o.op_id.as_str()))
         .bind(origin.map(|o| o.user_id.as_str()))
         .bind(crate::models::to_json(&event))
         .bind(&at)
-        .execute(&mut **tx)
+        .fetch_optional(&mut **tx)
         .await
         .map_err(crate::error::on_unique("this operation was already applied"))?;
+        let rev = rev.ok_or(StoreError::NotFound("storyboard"))?;
         if let Some(o) = origin {
             o.revision.store(rev, std::sync::atomic::Ordering::SeqCst);
         }

@@ -14,9 +14,19 @@ pub struct TestDb {
 
 /// URLs of fresh, empty databases on every backend available to this test run.
 pub async fn fresh_databases() -> Vec<TestDb> {
+    databases(false).await
+}
+
+/// As [`fresh_databases`], but PostgreSQL's commits wait for their flush to disk as a production
+/// server's do (the server's default `synchronous_commit = on`), for benchmarks of durable writes.
+pub async fn durable_databases() -> Vec<TestDb> {
+    databases(true).await
+}
+
+async fn databases(durable: bool) -> Vec<TestDb> {
     let mut dbs = vec![fresh_sqlite()];
     match std::env::var("EKONTE_TEST_POSTGRES_URL") {
-        Ok(admin) if !admin.is_empty() => dbs.push(fresh_postgres(&admin).await),
+        Ok(admin) if !admin.is_empty() => dbs.push(postgres(&admin, durable).await),
         _ => {
             if std::env::var("CI").as_deref() == Ok("true") {
                 panic!(
@@ -41,6 +51,10 @@ pub fn fresh_sqlite() -> TestDb {
 
 /// A fresh PostgreSQL database on the server of `admin_url`.
 pub async fn fresh_postgres(admin_url: &str) -> TestDb {
+    postgres(admin_url, false).await
+}
+
+async fn postgres(admin_url: &str, durable: bool) -> TestDb {
     use sqlx::Connection;
     let name = format!("ekonte_test_{}", uuid::Uuid::new_v4().simple());
     let mut conn = sqlx::PgConnection::connect(admin_url)
@@ -56,14 +70,16 @@ pub async fn fresh_postgres(admin_url: &str) -> TestDb {
         .await
         .unwrap_or_else(|e| panic!("cannot create test database {name}: {e}"));
     // Test databases need not survive a power cut; without waiting for each commit's flush the
-    // suite runs several times faster. (Durability itself is exercised on SQLite and in the
-    // SIGKILL tests, which do not depend on fsync.)
-    sqlx::query(&format!(
-        "ALTER DATABASE {name} SET synchronous_commit = off"
-    ))
-    .execute(&mut conn)
-    .await
-    .unwrap_or_else(|e| panic!("cannot configure test database {name}: {e}"));
+    // suite runs several times faster. (What an acknowledgement promises is exercised in the
+    // SIGKILL tests, which do not depend on the flush, and measured durable by the benchmarks.)
+    if !durable {
+        sqlx::query(&format!(
+            "ALTER DATABASE {name} SET synchronous_commit = off"
+        ))
+        .execute(&mut conn)
+        .await
+        .unwrap_or_else(|e| panic!("cannot configure test database {name}: {e}"));
+    }
     let base = admin_url.rsplit_once('/').map_or(admin_url, |(b, _)| b);
     TestDb {
         backend: "postgres",

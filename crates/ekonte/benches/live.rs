@@ -30,6 +30,11 @@
 //! bench, release, no job workers, the per-client rate limit raised). Everything shares the
 //! machine's cores, clients included.
 //!
+//! ekonte commits durably, as a production server does: SQLite with `synchronous = FULL` (each
+//! commit waits for the write-ahead log's flush to disk), PostgreSQL with its default
+//! `synchronous_commit = on` (unlike the test suite's databases). Operations that arrive together
+//! share one commit (group commit, `ekonte_store::Batch`).
+//!
 //! Run: `cargo bench -p ekonte --bench live` (set `EKONTE_TEST_POSTGRES_URL` for PostgreSQL;
 //! `EKONTE_BENCH_CLIENTS=10,50` to choose the client counts).
 
@@ -640,21 +645,24 @@ async fn main() {
         .map(|v| v.split(',').filter_map(|x| x.trim().parse().ok()).collect())
         .unwrap_or_else(|| vec![10, 50, 200]);
     let mut rows = Vec::new();
-    let dbs = ekonte_store::testing::fresh_databases().await;
-    if !dbs.iter().any(|d| d.backend == "postgres") {
+    if std::env::var("EKONTE_TEST_POSTGRES_URL").map_or(true, |v| v.is_empty()) {
         eprintln!("note: EKONTE_TEST_POSTGRES_URL is not set; ekonte on SQLite only");
     }
     for &n in &counts {
-        for db in ekonte_store::testing::fresh_databases().await {
+        for db in ekonte_store::testing::durable_databases().await {
             let name = format!("ekonte {}", db.backend);
             eprintln!("{name}, {n} clients…");
             match ekonte_target(&db.url, n).await {
-                Ok((_server, t)) => match run(&name, t, n).await {
-                    Ok(r) => rows.push(r),
-                    Err(e) => eprintln!("{name} {n}: {e}"),
-                },
+                Ok((server, t)) => {
+                    match run(&name, t, n).await {
+                        Ok(r) => rows.push(r),
+                        Err(e) => eprintln!("{name} {n}: {e}"),
+                    }
+                    drop(server);
+                }
                 Err(e) => eprintln!("{name}: {e}"),
             }
+            ekonte_store::testing::discard(&db.url);
         }
         eprintln!("y-websocket, {n} clients…");
         let rate = (MAX_OFFERED / n as f64).min(10.0);
