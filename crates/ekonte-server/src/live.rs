@@ -84,21 +84,22 @@ pub struct Hub {
 struct Pushed {
     /// The revision of a `change` (none for other messages).
     revision: Option<i64>,
-    text: String,
+    /// Shared by every client's send (a reference count, not a copy per client).
+    text: axum::extract::ws::Utf8Bytes,
 }
 
 impl Pushed {
     fn change(revision: i64, msg: &Value) -> Arc<Pushed> {
         Arc::new(Pushed {
             revision: Some(revision),
-            text: msg.to_string(),
+            text: msg.to_string().into(),
         })
     }
 
     fn other(msg: &Value) -> Arc<Pushed> {
         Arc::new(Pushed {
             revision: None,
-            text: msg.to_string(),
+            text: msg.to_string().into(),
         })
     }
 }
@@ -536,7 +537,7 @@ async fn connection(
                                 None => true,
                             };
                             if fresh {
-                                if socket.feed(Message::Text(msg.text.as_str().into())).await.is_err() { open = false; break; }
+                                if socket.feed(Message::Text(msg.text.clone())).await.is_err() { open = false; break; }
                                 fed += 1;
                             }
                         }
