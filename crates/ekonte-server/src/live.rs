@@ -464,11 +464,13 @@ async fn connection(
         tokens: 2.0 * ops_per_second(),
         last: Instant::now(),
     };
-    // Operations are applied in order by a task of their own, so that pushes keep flowing to
-    // this client while its operations wait for the database.
+    // Operations are checked and queued in order by a task of their own, and their answers
+    // awaited in order by another, so that pushes keep flowing to this client while its
+    // operations wait for the database, and its next operations join the same batch.
     let (ops_tx, mut ops_rx) = tokio::sync::mpsc::channel::<(String, Value)>(256);
+    let (submitted_tx, mut submitted_rx) = tokio::sync::mpsc::channel::<Submitted>(256);
     let (answers_tx, mut answers_rx) = tokio::sync::mpsc::channel::<Value>(256);
-    let applier = {
+    let submitter = {
         let mut applier = Applier {
             state: state.clone(),
             caller: caller.clone(),
@@ -479,7 +481,23 @@ async fn connection(
         };
         tokio::spawn(async move {
             while let Some((op_id, op)) = ops_rx.recv().await {
-                let answer = applier.answer(op_id, op).await;
+                let submitted = applier.submit(op_id, op).await;
+                if submitted_tx.send(submitted).await.is_err() {
+                    break;
+                }
+            }
+        })
+    };
+    let settler = {
+        let (state, room, client_id, caller) = (
+            state.clone(),
+            room.clone(),
+            client_id.clone(),
+            caller.clone(),
+        );
+        tokio::spawn(async move {
+            while let Some(submitted) = submitted_rx.recv().await {
+                let answer = settle(&state, &room, &client_id, &caller, submitted).await;
                 if answers_tx.send(answer).await.is_err() {
                     break;
                 }
@@ -577,7 +595,8 @@ async fn connection(
             }
         }
     }
-    applier.abort();
+    submitter.abort();
+    settler.abort();
     state.hub.leave(&room, connection_no);
 }
 
@@ -729,42 +748,47 @@ struct Applier {
     may_write_until: Option<Instant>,
 }
 
+/// An operation on its way: answered at once (refused before queueing), or waiting for its batch.
+enum Submitted {
+    Answered(Value),
+    Waiting {
+        op_id: String,
+        answer: tokio::sync::oneshot::Receiver<ApiResult<i64>>,
+    },
+}
+
+/// The `reject` answer for an error.
+fn rejection(op_id: &str, e: ApiError) -> Value {
+    let code = match &e {
+        ApiError::Forbidden(_) => "forbidden",
+        ApiError::NotFound(_) => "target_deleted",
+        _ => "invalid",
+    };
+    json!({"type": "reject", "op_id": op_id, "code": code, "reason": e.to_string()})
+}
+
 impl Applier {
-    /// Applies one operation and answers `ack` or `reject`.
-    async fn answer(&mut self, op_id: String, op: Value) -> Value {
-        let reject = |e: ApiError| {
-            let code = match &e {
-                ApiError::Forbidden(_) => "forbidden",
-                ApiError::NotFound(_) => "target_deleted",
-                _ => "invalid",
-            };
-            json!({"type": "reject", "op_id": op_id, "code": code, "reason": e.to_string()})
-        };
-        let ack = |revision: i64| json!({"type": "ack", "op_id": op_id, "revision": revision});
+    /// Checks an operation (the right to write, its shape) and queues it for the storyboard's
+    /// next batch; it does not wait for the batch, so a client's next operations can join the
+    /// same one.
+    async fn submit(&mut self, op_id: String, op: Value) -> Submitted {
         let (state, caller, room) = (&self.state, &self.caller, &*self.room);
-        let earlier = || async {
-            state
-                .store
-                .op_revision(&room.id, &self.client_id, &op_id, &caller.user_id)
-                .await
-        };
         // Checks that need no order run before queueing: the role, then the shape.
         if self.may_write_until.is_none_or(|t| Instant::now() >= t) {
             if let Err(e) = caller.access(state, &self.project, Need::Write).await {
                 self.may_write_until = None;
-                return reject(e);
+                return Submitted::Answered(rejection(&op_id, e));
             }
             self.may_write_until = Some(Instant::now() + WRITE_CHECK);
         }
         let op = match parse_op(op) {
             Ok(op) => op,
-            Err(e) => return reject(e),
+            Err(e) => return Submitted::Answered(rejection(&op_id, e)),
         };
-        // Group commit: the operation joins the storyboard's queue; whichever connection holds
-        // the leader lock next commits everything queued by then in one transaction, and answers
-        // each operation's waiter. So while one batch commits, the next gathers, and a commit
-        // (with its flush to disk) is paid once per batch, not once per operation.
-        let (tx, mut rx) = tokio::sync::oneshot::channel();
+        // An operation re-sent after a reconnect is not looked up first: logging it again breaks
+        // the log's unique (client, operation) key, and `settle` then answers the first
+        // application's revision.
+        let (tx, rx) = tokio::sync::oneshot::channel();
         room.pending
             .lock()
             .unwrap_or_else(|e| e.into_inner())
@@ -776,37 +800,61 @@ impl Applier {
                 op,
                 answer: tx,
             });
-        let applied = loop {
-            // The answer, when a batch led by another connection carried it; else the lead.
-            let leader = tokio::select! {
-                biased;
-                applied = &mut rx => break applied.unwrap_or_else(|_| {
-                    Err(ApiError::Internal(anyhow::anyhow!("the operation was dropped")))
-                }),
-                leader = self.room.leader.clone().lock_owned() => leader,
-            };
-            let batch: Vec<Queued> = {
-                let mut pending = room.pending.lock().unwrap_or_else(|e| e.into_inner());
-                let n = pending.len().min(MAX_BATCH_OPS);
-                pending.drain(..n).collect()
-            };
-            // Its own task: the batch carries other connections' operations, so closing this
-            // connection (which aborts its applier) must not cancel it.
-            let (state, room) = (state.clone(), self.room.clone());
-            let _ = tokio::spawn(async move {
-                commit_batch(&state, &room, batch).await;
-                drop(leader);
-            })
-            .await;
+        Submitted::Waiting { op_id, answer: rx }
+    }
+}
+
+/// Waits for a submitted operation's batch and answers `ack` or `reject`.
+///
+/// Group commit: whichever connection holds the storyboard's leader lock next commits everything
+/// queued by then in one transaction and answers each operation's waiter. So while one batch
+/// commits, the next gathers, and a commit (with its flush to disk) is paid once per batch, not
+/// once per operation.
+async fn settle(
+    state: &AppState,
+    room: &Arc<Room>,
+    client_id: &str,
+    caller: &Caller,
+    s: Submitted,
+) -> Value {
+    let (op_id, mut rx) = match s {
+        Submitted::Answered(v) => return v,
+        Submitted::Waiting { op_id, answer } => (op_id, answer),
+    };
+    let applied = loop {
+        // The answer, when a batch led by another connection carried it; else the lead.
+        let leader = tokio::select! {
+            biased;
+            applied = &mut rx => break applied.unwrap_or_else(|_| {
+                Err(ApiError::Internal(anyhow::anyhow!("the operation was dropped")))
+            }),
+            leader = room.leader.clone().lock_owned() => leader,
         };
-        match applied {
-            Ok(revision) => ack(revision),
-            // Applied before (re-sent, perhaps on another connection of this client).
-            Err(e) => match earlier().await {
-                Ok(Some(rev)) => ack(rev),
-                _ => reject(e),
-            },
-        }
+        let batch: Vec<Queued> = {
+            let mut pending = room.pending.lock().unwrap_or_else(|e| e.into_inner());
+            let n = pending.len().min(MAX_BATCH_OPS);
+            pending.drain(..n).collect()
+        };
+        // Its own task: the batch carries other connections' operations, so closing this
+        // connection (which aborts its tasks) must not cancel it.
+        let (state, room) = (state.clone(), room.clone());
+        let _ = tokio::spawn(async move {
+            commit_batch(&state, &room, batch).await;
+            drop(leader);
+        })
+        .await;
+    };
+    match applied {
+        Ok(revision) => json!({"type": "ack", "op_id": op_id, "revision": revision}),
+        // Applied before (re-sent, perhaps on another connection of this client).
+        Err(e) => match state
+            .store
+            .op_revision(&room.id, client_id, &op_id, &caller.user_id)
+            .await
+        {
+            Ok(Some(rev)) => json!({"type": "ack", "op_id": op_id, "revision": rev}),
+            _ => rejection(&op_id, e),
+        },
     }
 }
 

@@ -5,11 +5,17 @@
 
 use crate::Store;
 
-/// A database made for one test.
+/// A database made for one test; dropping it removes the database ([`discard`]).
 pub struct TestDb {
     /// `sqlite` or `postgres`, for messages.
     pub backend: &'static str,
     pub url: String,
+}
+
+impl Drop for TestDb {
+    fn drop(&mut self) {
+        discard(&self.url);
+    }
 }
 
 /// URLs of fresh, empty databases on every backend available to this test run.
@@ -129,14 +135,27 @@ pub fn discard(url: &str) {
     .join();
 }
 
+/// A store on a test database, which is removed when this is dropped. Derefs to the [`Store`].
+pub struct TestStore {
+    store: Store,
+    _db: TestDb,
+}
+
+impl std::ops::Deref for TestStore {
+    type Target = Store;
+    fn deref(&self) -> &Store {
+        &self.store
+    }
+}
+
 /// Connects a store to every fresh test database.
-pub async fn fresh_stores() -> Vec<(&'static str, Store)> {
+pub async fn fresh_stores() -> Vec<(&'static str, TestStore)> {
     let mut out = Vec::new();
     for db in fresh_databases().await {
         let store = Store::connect(&db.url)
             .await
             .unwrap_or_else(|e| panic!("{}: cannot open test database: {e}", db.backend));
-        out.push((db.backend, store));
+        out.push((db.backend, TestStore { store, _db: db }));
     }
     out
 }

@@ -17,17 +17,14 @@ pub struct TestApp {
     pub libraries: ekonte_store::motion::LibraryCache,
     pub backend: &'static str,
     shutdown: Option<tokio::sync::oneshot::Sender<()>>,
-    /// The database made for this app alone, removed with it.
-    owned_db: Option<String>,
+    /// The database made for this app alone, removed with it (after the server stopped).
+    owned_db: Option<ekonte_store::testing::TestDb>,
 }
 
 impl Drop for TestApp {
     fn drop(&mut self) {
         if let Some(tx) = self.shutdown.take() {
             let _ = tx.send(());
-        }
-        if let Some(url) = self.owned_db.take() {
-            ekonte_store::testing::discard(&url);
         }
     }
 }
@@ -70,7 +67,7 @@ pub async fn spawn_apps() -> Vec<TestApp> {
     let mut apps = Vec::new();
     for db in ekonte_store::testing::fresh_databases().await {
         let mut app = spawn_app(db.backend, &db.url).await;
-        app.owned_db = Some(db.url);
+        app.owned_db = Some(db);
         apps.push(app);
     }
     apps
