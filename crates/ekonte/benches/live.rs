@@ -14,7 +14,7 @@
 //!   covers counts as delivered then.
 //! - both at a fixed offered load: each client sends `min(10, 500 / clients)` updates per second
 //!   for 5 s, evenly spread;
-//! - **sustained rate**: every client sends `3000 / clients` updates as fast as the server takes
+//! - **sustained rate**: every client sends `15000 / clients` updates as fast as the server takes
 //!   them (at most 4 unacknowledged each); the rate is all updates over the time until every
 //!   client has received every other client's last update.
 //!
@@ -53,7 +53,7 @@ use tokio_tungstenite::tungstenite::Message;
 const VALUE_BYTES: usize = 64;
 const FIXED_SECS: f64 = 5.0;
 const MAX_OFFERED: f64 = 500.0;
-const SUSTAINED_TOTAL: usize = 3000;
+const SUSTAINED_TOTAL: usize = 15000;
 const WINDOW: usize = 4;
 
 struct Proc(Child);
