@@ -2,7 +2,9 @@
 //!
 //! A client's edits arrive as operations with ids it chose; each is validated, applied through
 //! the storage API (which orders it with the storyboard's next revision and logs it in the same
-//! transaction) and answered `ack` with that revision, or `reject` with the reason. Pushes come
+//! transaction) and answered `ack` with that revision, or `reject` with the reason. Operations
+//! queued on a storyboard at once are committed together, one transaction and one flush to disk
+//! for the batch (group commit: `settle`, `commit_batch`). Pushes come
 //! from the operation log, not from the request that made a change: one task per open storyboard
 //! in each process tails the log and sends every change — the changed row as it is now — to all of
 //! that storyboard's clients. So REST writes, other processes' writes and websocket writes reach
