@@ -956,16 +956,7 @@ async fn apply_together(
     joined.store = tx.store().clone();
     let mut applied = Vec::with_capacity(batch.len());
     for (k, q) in batch.iter().enumerate() {
-        let one = apply(
-            &joined,
-            &q.caller,
-            &q.project,
-            room,
-            &q.client_id,
-            &q.op_id,
-            q.op.clone(),
-        )
-        .await;
+        let one = apply_queued(&joined, room, q).await;
         match one {
             Ok(a) if !tx.poisoned() => applied.push(a),
             _ => {
@@ -986,21 +977,17 @@ async fn apply_together(
     }
 }
 
+async fn apply_queued(state: &AppState, room: &Room, q: &Queued) -> ApiResult<Applied> {
+    let (caller, project, client_id, op_id) = (&q.caller, &q.project, &q.client_id, &q.op_id);
+    apply(state, caller, project, room, client_id, op_id, q.op.clone()).await
+}
+
 /// Applies one operation in its own transaction. Two transactions on one storyboard can lock the
 /// same rows in opposite orders (PostgreSQL then aborts one): the aborted one is applied again.
 async fn apply_alone(state: &AppState, room: &Room, q: &Queued) -> ApiResult<Applied> {
     let mut retries = 0;
     loop {
-        let applied = apply(
-            state,
-            &q.caller,
-            &q.project,
-            room,
-            &q.client_id,
-            &q.op_id,
-            q.op.clone(),
-        )
-        .await;
+        let applied = apply_queued(state, room, q).await;
         match &applied {
             Err(e) if lost_a_race(e) && retries < 3 => retries += 1,
             _ => return applied,

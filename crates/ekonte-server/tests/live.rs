@@ -762,19 +762,9 @@ async fn a_failing_operation_among_simultaneous_ones_rejects_only_itself() {
     for app in spawn_apps().await {
         let b = app.backend;
         let owner = Client::register(&app, "owner@example.com", "Owner").await;
-        let pid = owner
-            .post("/api/v1/projects", json!({"name": "P"}))
-            .await
-            .field("id");
-        let sid = owner
-            .post(
-                &format!("/api/v1/projects/{pid}/storyboards"),
-                json!({"title": "S"}),
-            )
-            .await
-            .field("id");
-        let mut panels = Vec::new();
-        for _ in 0..=CLIENTS {
+        let (_, _, sid, first) = board(&owner).await;
+        let mut panels = vec![first];
+        for _ in 0..CLIENTS {
             panels.push(
                 owner
                     .post(&format!("/api/v1/storyboards/{sid}/panels"), json!({}))

@@ -267,29 +267,14 @@ impl Drop for Batch {
 mod tests {
     use super::Committed;
     use crate::boards::{PanelFields, Placement};
-    use crate::domain::{Email, Fps, LongText, Name, Title};
+    use crate::domain::{LongText, Title};
     use crate::testing::fresh_stores;
     use crate::Store;
 
     async fn storyboard(store: &Store) -> String {
-        let user = store
-            .create_user(
-                &Email::try_from("a@example.com".to_string()).unwrap(),
-                &Name::try_from("A").unwrap(),
-                "h",
-            )
-            .await
-            .unwrap();
-        let p = store
-            .create_project(
-                &user.id,
-                &Name::try_from("P").unwrap(),
-                Fps::try_from(24).unwrap(),
-            )
-            .await
-            .unwrap();
+        let (_, project) = crate::testing::seed_project(store).await;
         store
-            .create_storyboard(&p.id, &Title::try_from("S").unwrap())
+            .create_storyboard(&project, &Title::try_from("S").unwrap())
             .await
             .unwrap()
             .id

@@ -333,7 +333,7 @@ fn logged_from_row(r: &sqlx::any::AnyRow) -> Result<LoggedOp> {
 
 #[cfg(test)]
 mod tests {
-    use crate::domain::{Fps, Name, Title};
+    use crate::domain::Title;
     use crate::testing::fresh_stores;
 
     /// On PostgreSQL a committed change is announced with its storyboard and revision; a rolled
@@ -341,28 +341,13 @@ mod tests {
     #[tokio::test]
     async fn committed_changes_are_announced() {
         for (b, store) in fresh_stores().await {
-            let user = store
-                .create_user(
-                    &crate::domain::Email::try_from("a@example.com".to_string()).unwrap(),
-                    &Name::try_from("A").unwrap(),
-                    "h",
-                )
-                .await
-                .unwrap();
-            let p = store
-                .create_project(
-                    &user.id,
-                    &Name::try_from("P").unwrap(),
-                    Fps::try_from(24).unwrap(),
-                )
-                .await
-                .unwrap();
+            let (_, project) = crate::testing::seed_project(&store).await;
             let one = store
-                .create_storyboard(&p.id, &Title::try_from("S").unwrap())
+                .create_storyboard(&project, &Title::try_from("S").unwrap())
                 .await
                 .unwrap();
             let two = store
-                .create_storyboard(&p.id, &Title::try_from("S2").unwrap())
+                .create_storyboard(&project, &Title::try_from("S2").unwrap())
                 .await
                 .unwrap();
             let mut listener = store.op_listener().await.expect("listen");

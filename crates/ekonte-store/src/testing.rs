@@ -159,3 +159,26 @@ pub async fn fresh_stores() -> Vec<(&'static str, TestStore)> {
     }
     out
 }
+
+/// A user (`a@example.com`) and a project of theirs at 24 fps, for tests that need somewhere to
+/// write: the user's id and the project's.
+pub async fn seed_project(store: &Store) -> (String, String) {
+    use crate::domain::{Email, Fps, Name};
+    let user = store
+        .create_user(
+            &Email::try_from("a@example.com".to_string()).expect("email"),
+            &Name::try_from("A").expect("name"),
+            "h",
+        )
+        .await
+        .expect("create the test user");
+    let project = store
+        .create_project(
+            &user.id,
+            &Name::try_from("P").expect("name"),
+            Fps::try_from(24).expect("fps"),
+        )
+        .await
+        .expect("create the test project");
+    (user.id, project.id)
+}

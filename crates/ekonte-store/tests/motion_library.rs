@@ -2,7 +2,6 @@
 //! segmented; clips read back to the same motion; a project's uploads join its own library.
 
 use ekonte_motion::clip::Clip;
-use ekonte_store::domain::{Email, Fps, Name};
 use ekonte_store::motion::{LibraryCache, BUILTIN};
 use ekonte_store::testing::fresh_stores;
 
@@ -33,23 +32,8 @@ async fn builtin_library_is_stored_segmented_and_cached() {
         assert_eq!(curve.coefficients.len(), lib.eigenspace.k());
 
         // Clips read back to the same motion (joint positions within 0.1 mm).
-        let user = store
-            .create_user(
-                &Email::try_from("a@example.com".to_string()).unwrap(),
-                &Name::try_from("A").unwrap(),
-                "h",
-            )
-            .await
-            .unwrap();
-        let p = store
-            .create_project(
-                &user.id,
-                &Name::try_from("P").unwrap(),
-                Fps::try_from(24).unwrap(),
-            )
-            .await
-            .unwrap();
-        let page = store.list_motion_clips(&p.id, 200, None).await.unwrap();
+        let (_, project) = ekonte_store::testing::seed_project(&store).await;
+        let page = store.list_motion_clips(&project, 200, None).await.unwrap();
         let first = &page.items[0];
         let back = store.motion_clip_data(&first.id).await.unwrap();
         let original = lib
@@ -74,19 +58,23 @@ async fn builtin_library_is_stored_segmented_and_cached() {
         );
 
         // An upload makes the project's own library: built-in clips plus the upload.
-        assert_eq!(store.library_key(&p.id).await.unwrap(), BUILTIN);
+        assert_eq!(store.library_key(&project).await.unwrap(), BUILTIN);
         let upload: Clip = original.slice(0, 60);
         store
-            .replace_import(Some(&p.id), "job-1", &[("walk.bvh".into(), upload.clone())])
+            .replace_import(
+                Some(&project),
+                "job-1",
+                &[("walk.bvh".into(), upload.clone())],
+            )
             .await
             .unwrap();
         // Running the same import again replaces rather than duplicates.
         store
-            .replace_import(Some(&p.id), "job-1", &[("walk.bvh".into(), upload)])
+            .replace_import(Some(&project), "job-1", &[("walk.bvh".into(), upload)])
             .await
             .unwrap();
-        assert_eq!(store.library_key(&p.id).await.unwrap(), p.id);
-        let own = cache.for_project(&store, &p.id).await.unwrap();
+        assert_eq!(store.library_key(&project).await.unwrap(), project);
+        let own = cache.for_project(&store, &project).await.unwrap();
         assert_eq!(own.library.clips.len(), lib.clips.len() + 1, "{backend}");
     }
 }
