@@ -120,6 +120,10 @@ pub struct EstimatorConfig {
     pub parse_sets: usize,
     /// Scale of a limb chain's distance to the library's chains in the ranking cost.
     pub chain_scale: f64,
+    /// Weight of a limb chain's density under the library's chains in the ranking cost (0: off)
+    /// and the kernel width, in [`prior::chain_point`]'s units ([`Estimator::chain_cost`]).
+    pub chain_density: f64,
+    pub chain_bandwidth: f64,
     /// Settle the best readings' limb chains by the library's chains, and how many readings.
     pub settle: bool,
     pub settled: usize,
@@ -179,6 +183,8 @@ impl Default for EstimatorConfig {
             parses: 3,
             parse_sets: 4,
             chain_scale: 0.25,
+            chain_density: 0.25,
+            chain_bandwidth: 0.2,
             settle: true,
             settled: 5,
             library_weight: 3.0,
@@ -284,6 +290,32 @@ struct Obs {
     prox_observed: bool,
 }
 
+/// A pose as the estimator ranks it ([`Estimator::estimate_probed`]).
+#[derive(Clone, Debug)]
+pub struct Probe {
+    /// The refined pose, camera space.
+    pub joints: JointPositions,
+    /// Ranking cost (lower is better), its prior part, and the reprojection error in pixels.
+    pub cost: f64,
+    pub implausibility: f64,
+    pub reprojection_px: f64,
+}
+
+impl Probe {
+    fn of(r: &Reading) -> Probe {
+        Probe {
+            joints: r.joints,
+            cost: r.cost,
+            implausibility: r.implausibility,
+            reprojection_px: r.reproj_px,
+        }
+    }
+}
+
+/// A limb chain's ranking cost: its nearest-configuration term (part of a reading's
+/// implausibility) and its density term ([`Estimator::chain_cost`]).
+type ChainCost = (f64, f64);
+
 /// One refined hypothesis.
 #[derive(Clone, Debug)]
 struct Reading {
@@ -307,7 +339,7 @@ struct Reading {
     nearest: Option<usize>,
     /// Each limb chain's configuration and ranking cost when last scored: a chain whose
     /// configuration has not changed (a flip of another limb) is not looked up again.
-    chain_memo: [Option<(prior::ChainPoint, f64)>; 4],
+    chain_memo: [Option<(prior::ChainPoint, ChainCost)>; 4],
 }
 
 /// Pose estimation from sketches against one prior. Cheap to share between threads.
@@ -505,6 +537,20 @@ impl Estimator {
 
     /// Estimates the figure's 3D pose with ranked alternatives.
     pub fn estimate(&self, sketch: &Sketch) -> Result<Estimate, SketchError> {
+        Ok(self.estimate_probed(sketch, &[])?.0)
+    }
+
+    /// [`Estimator::estimate`], and how a given pose would have ranked: each probe (camera space,
+    /// say the true pose of a test drawing) refined by the filter against the best reading's
+    /// correspondence, named either way round, the cheaper kept. The first [`Probe`] is the best
+    /// reading's own before the alternatives are chosen. For diagnosis: a probe cheaper than the
+    /// best reading is a search failure, a dearer one a failure of the ranking.
+    pub fn estimate_probed(
+        &self,
+        sketch: &Sketch,
+        probes: &[JointPositions],
+    ) -> Result<(Estimate, Vec<Probe>), SketchError> {
+        let mut probed = Vec::new();
         let cam = sketch.camera();
         let drawing = segments::extract(sketch);
         let (centre, radius, field) = Self::describe(&drawing)?;
@@ -702,6 +748,25 @@ impl Estimator {
             }
             readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         }
+        if let Some(best) = readings.first() {
+            probed.push(Probe::of(best));
+            for p in probes {
+                let sig = set_sigmas[best.set];
+                let mut top: Option<Reading> = None;
+                for set in [sets[best.set].clone(), swap_sides(&sets[best.set])] {
+                    let mut r = self.filter_pass(&cam, &set, extent, p, false, &sig, None);
+                    r.set = best.set;
+                    r.set_cost = best.set_cost;
+                    r.cost += r.set_cost;
+                    if top.as_ref().is_none_or(|t| r.cost < t.cost) {
+                        top = Some(r);
+                    }
+                }
+                if let Some(t) = top {
+                    probed.push(Probe::of(&t));
+                }
+            }
+        }
         // Single-limb flips of the best reading.
         let mut flips = Vec::new();
         for r in readings.iter().take(1) {
@@ -820,22 +885,25 @@ impl Estimator {
         if !best.joints.is_finite() {
             return Err(SketchError::Unreadable("the fit diverged".into()));
         }
-        Ok(Estimate {
-            joints: best.joints,
-            alternatives: kept
-                .iter()
-                .zip(&weights)
-                .skip(1)
-                .map(|(r, w)| Alternative {
-                    joints: r.joints,
-                    score: w / total,
-                })
-                .collect(),
-            reprojection_error_px: best.reproj_px,
-            inferred,
-            low_confidence,
-            score: weights[0] / total,
-        })
+        Ok((
+            Estimate {
+                joints: best.joints,
+                alternatives: kept
+                    .iter()
+                    .zip(&weights)
+                    .skip(1)
+                    .map(|(r, w)| Alternative {
+                        joints: r.joints,
+                        score: w / total,
+                    })
+                    .collect(),
+                reprojection_error_px: best.reproj_px,
+                inferred,
+                low_confidence,
+                score: weights[0] / total,
+            },
+            probed,
+        ))
     }
 
     /// Rows of a matched observation for the update and for translation refitting.
@@ -1412,9 +1480,9 @@ impl Estimator {
         ];
         for (c, (upper, lower)) in chains.into_iter().enumerate() {
             let drawn = |p: Part| r.matched[part_index(p)].is_some();
+            let total = |k: ChainCost| k.0 + k.1;
             let mut best = (
-                self.chain_cost_memo(&mut r.chain_memo[c], &r.joints, c)
-                    .unwrap_or(f64::INFINITY),
+                self.chain_cost_memo(&mut r.chain_memo[c], &r.joints, c),
                 r.joints,
             );
             for (fu, fl) in [(true, false), (false, true), (true, true)] {
@@ -1429,16 +1497,15 @@ impl Estimator {
                     j = flip_limb(&j, lower);
                 }
                 if let Some(d) = self.chain_cost(&j, c) {
-                    if d < best.0 {
-                        best = (d, j);
+                    if best.0.is_none_or(|b| total(d) < total(b)) {
+                        best = (Some(d), j);
                     }
                 }
             }
             r.joints = best.1;
             // Flipping another chain's limbs leaves this chain's configuration as it is.
-            r.chain_memo[c] = prior::chain_point(&r.joints, c)
-                .filter(|_| best.0.is_finite())
-                .map(|q| (q, best.0));
+            r.chain_memo[c] =
+                prior::chain_point(&r.joints, c).zip(best.0.filter(|&b| total(b).is_finite()));
         }
         self.score(cam, extent, r);
     }
@@ -1465,21 +1532,33 @@ impl Estimator {
         }
     }
 
-    /// Ranking cost of limb chain `c` of a pose under the library's chains: its distance to the
-    /// nearest configuration, scaled by `chain_scale`, squared.
-    fn chain_cost(&self, j: &JointPositions, c: usize) -> Option<f64> {
+    /// Ranking cost of limb chain `c` of a pose under the library's chains: its distance d to the
+    /// nearest configuration, (d / `chain_scale`)² (part of a reading's implausibility), and,
+    /// weighted by `chain_density`, −2 ln ρ of the chains' kernel density there
+    /// ([`PosePrior::chain_density`], bandwidth `chain_bandwidth`). The nearest distance says
+    /// whether the library ever held the limb so; the density says how often — a forearm
+    /// pointing back beside the body is in the library, yet far less common than in front of it,
+    /// and that is much of what tells a reading from its mirror.
+    fn chain_cost(&self, j: &JointPositions, c: usize) -> Option<ChainCost> {
         let d = self.prior.chain_distance(j, c)?;
-        Some((d / self.config.chain_scale).powi(2))
+        let near = (d / self.config.chain_scale).powi(2);
+        if self.config.chain_density <= 0.0 {
+            return Some((near, 0.0));
+        }
+        let rho = self
+            .prior
+            .chain_density(j, c, self.config.chain_bandwidth)?;
+        Some((near, -2.0 * self.config.chain_density * rho.max(1e-12).ln()))
     }
 
     /// [`Estimator::chain_cost`] through a reading's memo of that chain: looked up only when the
     /// chain's configuration differs from the remembered one.
     fn chain_cost_memo(
         &self,
-        memo: &mut Option<(prior::ChainPoint, f64)>,
+        memo: &mut Option<(prior::ChainPoint, ChainCost)>,
         j: &JointPositions,
         c: usize,
-    ) -> Option<f64> {
+    ) -> Option<ChainCost> {
         let Some(q) = prior::chain_point(j, c) else {
             *memo = None;
             return None;
@@ -1526,16 +1605,22 @@ impl Estimator {
         let (lib, nearest) = self.prior.nearest_in_library(&r.joints, r.nearest);
         r.nearest = Some(nearest);
         let lib = lib / self.config.library_scale;
-        let mut chains = 0.0;
+        let (mut chains, mut density) = (0.0, 0.0);
         for c in 0..4 {
-            if let Some(cost) = self.chain_cost_memo(&mut r.chain_memo[c], &r.joints, c) {
-                chains += cost;
+            if let Some((near, dens)) = self.chain_cost_memo(&mut r.chain_memo[c], &r.joints, c) {
+                chains += near;
+                density += dens;
             }
         }
         let missing = r.matched.iter().filter(|m| m.is_none()).count() as f64;
         r.implausibility =
             self.config.library_weight * lib * lib + chains + joint_limit_penalty(&r.joints);
-        r.cost = r.set_cost + fit + r.implausibility + 1.5 * missing + 1.5 * r.unused_items as f64;
+        r.cost = r.set_cost
+            + fit
+            + r.implausibility
+            + density
+            + 1.5 * missing
+            + 1.5 * r.unused_items as f64;
         if !r.cost.is_finite() {
             r.cost = f64::MAX;
         }
@@ -1566,7 +1651,11 @@ fn snap_to_ray(
     if target.norm() < 1e-9 {
         return;
     }
-    let Some(rot) = nalgebra::Rotation3::rotation_between(&v, &target) else {
+    // (nalgebra takes the acos of the unit vectors' dot product, which rounding can push past
+    // 1 when they are nearly parallel: a limb already on its ray would become NaN.)
+    let Some(rot) = nalgebra::Rotation3::rotation_between(&v, &target)
+        .filter(|r| r.matrix().iter().all(|x| x.is_finite()))
+    else {
         return;
     };
     for &j in moving {

@@ -31,6 +31,8 @@ pub const MAX_INDEXED_POSES: usize = 800;
 pub const MAX_LIBRARY_POSES: usize = 2000;
 /// At most this many limb-chain configurations are kept per kind (arms, legs).
 pub const MAX_CHAIN_POINTS: usize = 3000;
+/// At most this many centres per kind carry the chains' density ([`PosePrior::chain_density`]).
+pub const MAX_DENSITY_POINTS: usize = 400;
 
 /// The limb chains: (root, middle, end joint, side), left first; a right chain is mirrored onto the
 /// left (x negated in its torso frame) so both sides share one set.
@@ -220,6 +222,10 @@ pub struct PosePrior {
     /// nearest kept configuration of; each set sums to 1): the density the thinned set stands for.
     pub arm_chain_weights: Vec<f32>,
     pub leg_chain_weights: Vec<f32>,
+    /// Fewer, farther-apart arm and leg chain configurations with their shares of the library's
+    /// chains (each set sums to 1): the centres of [`PosePrior::chain_density`].
+    pub arm_density: Vec<(ChainPoint, f32)>,
+    pub leg_density: Vec<(ChainPoint, f32)>,
 }
 
 /// The yaw that turns a pose so its lateral axis (own left) points along +X.
@@ -312,6 +318,12 @@ impl PosePrior {
                 .flat_map(|p| cs.map(|c| chain_point(p, c)))
                 .flatten()
                 .collect();
+            let (centres, shares) = farthest_chains(&pts, MAX_DENSITY_POINTS);
+            let total = shares.iter().sum::<f32>().max(1.0);
+            let density: Vec<(ChainPoint, f32)> = centres
+                .into_iter()
+                .zip(shares.iter().map(|w| w / total))
+                .collect();
             let (kept, counts) = farthest_chains(&pts, MAX_CHAIN_POINTS);
             // Sorted by the first number, for the bounded scan of `chain_distance`.
             let mut order: Vec<usize> = (0..kept.len()).collect();
@@ -320,10 +332,11 @@ impl PosePrior {
             (
                 order.iter().map(|&i| kept[i]).collect::<Vec<_>>(),
                 order.iter().map(|&i| counts[i] / total).collect::<Vec<_>>(),
+                density,
             )
         };
-        let (arm_chains, arm_chain_weights) = chains_of([0, 1]);
-        let (leg_chains, leg_chain_weights) = chains_of([2, 3]);
+        let (arm_chains, arm_chain_weights, arm_density) = chains_of([0, 1]);
+        let (leg_chains, leg_chain_weights, leg_density) = chains_of([2, 3]);
         // Greedy farthest-point picks come in order: the first indexed poses of the larger
         // likelihood set are the index itself.
         let library = farthest_point_subset(&all, MAX_LIBRARY_POSES.max(MAX_INDEXED_POSES));
@@ -353,6 +366,8 @@ impl PosePrior {
             leg_chains,
             arm_chain_weights,
             leg_chain_weights,
+            arm_density,
+            leg_density,
             library,
         })
     }
@@ -547,6 +562,30 @@ impl PosePrior {
             visit(x, &mut best);
         }
         best.is_finite().then(|| f64::from(best).sqrt())
+    }
+
+    /// The kernel density of the library's limb chains at chain `c` of a pose, relative to the
+    /// library spread evenly over its density centres: ρ(q) = m Σᵢ wᵢ exp(−|q − qᵢ|² / 2h²) over
+    /// the m centres qᵢ of [`PosePrior::arm_density`] or [`PosePrior::leg_density`] with their
+    /// shares wᵢ of the library's frames (a Parzen window, Parzen 1962), centres beyond 3h left
+    /// out. `None` when the chain is degenerate.
+    pub fn chain_density(&self, p: &JointPositions, c: usize, h: f64) -> Option<f64> {
+        let q = chain_point(p, c)?;
+        let set = if c < 2 {
+            &self.arm_density
+        } else {
+            &self.leg_density
+        };
+        let inv = (1.0 / (2.0 * h * h)) as f32;
+        let cut = (9.0 * h * h) as f32;
+        let mut sum = 0f32;
+        for (x, w) in set {
+            let d = chain_sq(x, &q);
+            if d < cut {
+                sum += w * (-d * inv).exp();
+            }
+        }
+        Some(f64::from(sum) * set.len() as f64)
     }
 
     /// The library chain configuration that, hung from chain `c`'s root joint of `p` in `p`'s
@@ -799,6 +838,45 @@ mod tests {
         odd.set(Joint::ElbowL, sh + Vector3::new(0.0, 0.2, -0.2));
         odd.set(Joint::WristL, sh + Vector3::new(0.0, 0.4, -0.4));
         assert!(prior.chain_distance(&odd, 0).expect("a chain") > 0.3);
+    }
+
+    #[test]
+    fn chain_density_is_the_parzen_window_of_the_library_chains() {
+        // Known answer: a library of one symmetric pose (the rest pose) holds two chain
+        // configurations per kind, left and mirrored right, identical: two centres of share ½.
+        // At its own chains the relative density is m·Σ wᵢ = 2; at a chain whose configuration
+        // is d away it is 2·exp(−d²/2h²); beyond 3h nothing counts.
+        let rest = Skeleton::standard().rest_positions();
+        let prior = PosePrior::from_joint_positions(&[rest]).expect("prior");
+        assert_eq!(prior.arm_density.len(), 2);
+        let total: f32 = prior.leg_density.iter().map(|(_, w)| w).sum();
+        assert!((total - 1.0).abs() < 1e-6);
+        let h = 0.2;
+        for c in 0..4 {
+            let rho = prior.chain_density(&rest, c, h).expect("a chain");
+            assert!((rho - 2.0).abs() < 1e-5, "chain {c}: {rho}");
+        }
+        // The left forearm turned 20° about the vertical: only its lower direction changes.
+        let mut bent = rest;
+        let el = bent.get(Joint::ElbowL);
+        let turn = Rotation3::from_axis_angle(&Vector3::y_axis(), 20f64.to_radians());
+        bent.set(Joint::WristL, el + turn * (bent.get(Joint::WristL) - el));
+        let (a, b) = (
+            chain_point(&rest, 0).expect("a chain"),
+            chain_point(&bent, 0).expect("a chain"),
+        );
+        let d2 = f64::from(chain_sq(&a, &b));
+        assert!(d2 > 0.1 && d2 < 9.0 * h * h, "{d2}");
+        let rho = prior.chain_density(&bent, 0, h).expect("a chain");
+        let want = 2.0 * (-d2 / (2.0 * h * h)).exp();
+        assert!((rho - want).abs() < 1e-4 * want.max(1.0), "{rho} vs {want}");
+        // The right arm is untouched, and far off is nothing at all.
+        assert!((prior.chain_density(&bent, 1, h).expect("a chain") - 2.0).abs() < 1e-5);
+        let mut up = rest;
+        let sh = up.get(Joint::ShoulderL);
+        up.set(Joint::ElbowL, sh + Vector3::new(0.0, 0.3, 0.0));
+        up.set(Joint::WristL, sh + Vector3::new(0.0, 0.55, 0.0));
+        assert_eq!(prior.chain_density(&up, 0, h), Some(0.0));
     }
 
     #[test]

@@ -324,6 +324,46 @@ fn unlabelled_figures_are_parsed_into_their_parts_and_the_mirror_reading_is_kept
     assert!(assigned >= 7, "{assigned} of 8 drawings read part for part");
 }
 
+#[test]
+fn a_probed_true_pose_redraws_its_drawing_and_is_ranked_like_a_reading() {
+    // Known answer: a library pose drawn labelled through a known camera and probed as itself:
+    // refined against the drawing it stays where it is (it already redraws it exactly), well
+    // under a pixel off and within 5 mm of itself, and its ranking cost is finite (a limb that
+    // starts on its drawn ray once turned to NaN and the reading was dropped).
+    let est = estimator();
+    let cam = camera();
+    let mut rng = ChaCha8Rng::seed_from_u64(21);
+    for i in 0..4 {
+        let truth = in_view(&est.prior().poses[i * 29 + 2], 0.9 * i as f64 + 0.4, 4.2);
+        let opts = DrawOptions {
+            labelled: true,
+            ..Default::default()
+        };
+        let sketch = draw(&cam, &truth, &opts, &mut rng).expect("drawable");
+        let (e, probes) = est
+            .estimate_probed(&sketch, &[truth, mirror_of(&truth)])
+            .expect("estimate");
+        assert_eq!(probes.len(), 3, "case {i}");
+        let t = &probes[1];
+        assert!(
+            t.reprojection_px < 0.5,
+            "case {i}: {} px",
+            t.reprojection_px
+        );
+        assert!(
+            mpjpe(&t.joints, &truth) < 0.005,
+            "case {i}: {:.1} mm",
+            mpjpe(&t.joints, &truth) * 1000.0
+        );
+        assert!(
+            t.cost.is_finite() && t.implausibility.is_finite(),
+            "case {i}"
+        );
+        assert!(probes[0].cost.is_finite(), "case {i}");
+        assert!(e.reprojection_error_px.is_finite());
+    }
+}
+
 /// Depths reflected about the pelvis, left and right swapped.
 fn mirror_of(j: &JointPositions) -> JointPositions {
     let z0 = j.get(Joint::Pelvis).z;
