@@ -34,9 +34,10 @@
 //!    its torso frame is nearest the library's chains ([`PosePrior::chain_distance`]): a part-wise
 //!    prior, which holds across performers and styles where whole poses do not.
 //! 6. Ranking: fit to the drawing (joint reprojection error), likelihood under the library (mean
-//!    joint distance to the nearest library pose, and each chain's distance to the library's
-//!    chains), joint limits (knees do not bend forwards, hanging arms not backwards), and parts
-//!    left unexplained. For an unlabelled drawing the best reading's mirror seen from the other
+//!    joint distance to the nearest library pose; each chain's distance to the nearest of the
+//!    library's chains and −2 ln of their kernel density there, [`PosePrior::chain_density`] —
+//!    how often the library holds a limb so, not only whether it ever did), joint limits (knees
+//!    do not bend forwards, hanging arms not backwards), and parts left unexplained. For an unlabelled drawing the best reading's mirror seen from the other
 //!    side (depths reflected, left and right swapped — it draws alike) is refined too, and the
 //!    first alternative is the reading nearest that mirror: from the front the figure facing the
 //!    other way, from the side the other limb of each pair toward the camera. The others are other
@@ -542,8 +543,8 @@ impl Estimator {
 
     /// [`Estimator::estimate`], and how a given pose would have ranked: each probe (camera space,
     /// say the true pose of a test drawing) refined by the filter against the best reading's
-    /// correspondence, named either way round, the cheaper kept. The first [`Probe`] is the best
-    /// reading's own before the alternatives are chosen. For diagnosis: a probe cheaper than the
+    /// correspondence, named either way round, the cheaper kept. The first [`Probe`] is the
+    /// returned best reading's own. For diagnosis: a probe cheaper than the
     /// best reading is a search failure, a dearer one a failure of the ranking.
     pub fn estimate_probed(
         &self,
@@ -749,7 +750,6 @@ impl Estimator {
             readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         }
         if let Some(best) = readings.first() {
-            probed.push(Probe::of(best));
             for p in probes {
                 let sig = set_sigmas[best.set];
                 let mut top: Option<Reading> = None;
@@ -865,6 +865,7 @@ impl Estimator {
             .first()
             .cloned()
             .ok_or_else(|| SketchError::Unreadable("no hypothesis survived".into()))?;
+        probed.insert(0, Probe::of(&best));
         let min_cost = best.cost;
         let weights: Vec<f64> = kept
             .iter()

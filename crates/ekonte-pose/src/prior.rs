@@ -13,7 +13,9 @@
 //! the joint distance to its nearest library pose. Limb chains are scored part-wise: every
 //! frame's upper and lower bone directions of each arm and leg in its torso frame (the right side
 //! mirrored onto the left) form a second, farthest-point-thinned set, and a chain's likelihood is
-//! its distance to the nearest of them ([`PosePrior::chain_distance`]).
+//! its distance to the nearest of them ([`PosePrior::chain_distance`]) and their density there: a
+//! Parzen window (Parzen 1962) over a coarser farthest-point set of [`MAX_DENSITY_POINTS`] centres,
+//! each weighted by the share of the library's chains nearest it ([`PosePrior::chain_density`]).
 
 use ekonte_motion::{Joint, JointPositions, JOINT_COUNT};
 use nalgebra::{Rotation3, Vector2, Vector3};
