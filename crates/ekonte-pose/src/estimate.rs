@@ -18,7 +18,11 @@
 //!    from the parent's update), k < 9.21; the smallest k wins. A labelled stroke is trusted. Besides
 //!    the design's rows (both end points in the segment's plane), each matched segment adds an
 //!    end-point row: the distal joint in the plane through its drawn end point perpendicular to the
-//!    segment's plane, so the drawn length (foreshortening) counts. Before each limb's update the
+//!    segment's plane, so the drawn length (foreshortening) counts; the torso's update also takes
+//!    the drawn start points of the upper arms and thighs as shoulder and hip rows, and when at
+//!    least two are drawn its prior rotation spread opens from 0.3 to 0.7 rad on a clean drawing
+//!    (the drawing, not the hypothesis's yaw step, says how the torso is turned). Before each
+//!    limb's update the
 //!    filter is re-linearised at the point of its drawn ray, at the bone's length, on the
 //!    hypothesis's side (toward or away from the camera). The measurement noise B follows the
 //!    drawing: its end-point noise is estimated from the gaps of its junctions and how far its
@@ -90,8 +94,11 @@ pub struct EstimatorConfig {
     pub end_sigma: f64,
     /// Prior spread of a limb's rotation, radians.
     pub limb_rotation_sd: f64,
-    /// Prior spread of the torso's rotation, radians.
+    /// Prior spread of the torso's rotation, radians; `torso_drawn_sd` when at least two of the
+    /// shoulders and hips are drawn (upper arms and thighs not drawn from the neck or pelvis), on
+    /// a clean drawing (it fades to the former as the noise grows to 2 %).
     pub torso_rotation_sd: f64,
+    pub torso_drawn_sd: f64,
     /// Iterations of each iterated-EKF update.
     pub iterations: usize,
     /// Scale (metres) of the library distance in the ranking cost.
@@ -170,6 +177,7 @@ impl Default for EstimatorConfig {
             end_sigma: 0.03,
             limb_rotation_sd: 0.6,
             torso_rotation_sd: 0.3,
+            torso_drawn_sd: 0.7,
             iterations: 4,
             library_scale: 0.1,
             fit_sigma: 0.008,
@@ -218,6 +226,8 @@ struct Sigmas {
     limb_sd: f64,
     /// The torso's prior rotation spread (radians).
     torso_sd: f64,
+    /// …and when at least two shoulders or hips are drawn (their start points fix its turn).
+    torso_open_sd: f64,
     snap: bool,
     /// The reprojection error's scale in the ranking, relative to the clean drawing's.
     fit_scale: f64,
@@ -1281,7 +1291,9 @@ impl Estimator {
                 }
             }
             let mut rows = self.rows(cam, part, &obs, &joints, extent, sig);
+            let mut cov = cov;
             if part == Part::Torso {
+                let mut roots_seen = 0;
                 // The torso's twist is seen in where the arms and legs start: tentative matches of
                 // the upper arms and thighs add their drawn start points as shoulder and hip rows,
                 // unless they start at the neck or pelvis (a child's drawing).
@@ -1300,6 +1312,7 @@ impl Estimator {
                     let at_root = (cam.project(&joints.get(root_joint)) - o.prox).norm();
                     let at_centre = (cam.project(&joints.get(centre)) - o.prox).norm();
                     if at_root < at_centre {
+                        roots_seen += 1;
                         let var = (sig.end * extent * cam.metres_per_px(-joints.get(root_joint).z))
                             .powi(2);
                         rows.push(Row {
@@ -1315,6 +1328,15 @@ impl Estimator {
                                 var,
                             });
                         }
+                    }
+                }
+                // With shoulders or hips drawn, the drawing itself says how the torso is turned:
+                // the hypothesis's turn need not hold it back (from the side a library pose a
+                // yaw step off is still the nearest fit).
+                if roots_seen >= 2 {
+                    let r = sig.torso_open_sd.powi(2);
+                    for k in 0..3 {
+                        cov[(k, k)] = r;
                     }
                 }
             }
@@ -1523,6 +1545,10 @@ impl Estimator {
             end: self.config.end_sigma * (1.0 + w * (self.config.noisy_end - 1.0)),
             limb_sd: self.config.limb_rotation_sd * (1.0 + w * (self.config.noisy_limb - 1.0)),
             torso_sd: self.config.torso_rotation_sd * (1.0 + w * (self.config.noisy_torso - 1.0)),
+            // Fading to the tight spread as the noise grows: noisy start points fix little.
+            torso_open_sd: self.config.torso_drawn_sd
+                + w * (self.config.torso_rotation_sd * self.config.noisy_torso
+                    - self.config.torso_drawn_sd),
             snap: w < 0.5,
             fit_scale: {
                 let fs = self.config.fit_sigma * (1.0 + w * (self.config.noisy_fit - 1.0));

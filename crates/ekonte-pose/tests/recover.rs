@@ -541,3 +541,55 @@ fn drawings_that_are_not_a_figure_are_flagged_low_confidence() {
     let sketch = draw(&camera(), &truth, &DrawOptions::default(), &mut rng).expect("drawable");
     assert!(!est.estimate(&sketch).expect("estimate").low_confidence);
 }
+
+#[test]
+fn a_torso_turned_away_from_every_library_pose_is_read_from_its_drawn_shoulders_and_hips() {
+    // Known answer: the library holds one pose, upright; the drawing is that pose leaning 20°
+    // sideways in the image plane and turned 40° (between the joint look-up's 15° yaw steps),
+    // labelled. Its shoulders and hips are drawn, so the torso's turn is read from them rather
+    // than held near the upright start: root-aligned MPJPE under 15 mm (9.6 mm when written).
+    // With the torso held to its start's turn as tightly as when no shoulder or hip is drawn, the
+    // error is larger (21.8 mm when written).
+    let sk = ekonte_motion::Skeleton::standard();
+    let mut rest = sk.rest_positions();
+    // Arms down a little so the pose is not flat.
+    for (sh, el, wr) in [
+        (Joint::ShoulderL, Joint::ElbowL, Joint::WristL),
+        (Joint::ShoulderR, Joint::ElbowR, Joint::WristR),
+    ] {
+        let s = rest.get(sh);
+        let dir =
+            Vector3::new(if sh == Joint::ShoulderL { 0.5 } else { -0.5 }, -0.8, 0.3).normalize();
+        let l1 = (rest.get(el) - s).norm();
+        let l2 = (rest.get(wr) - rest.get(el)).norm();
+        rest.set(el, s + dir * l1);
+        rest.set(wr, s + dir * (l1 + l2));
+    }
+    let prior = PosePrior::from_joint_positions(&[rest]).expect("prior");
+    let lean = Rotation3::from_axis_angle(&Vector3::z_axis(), 20f64.to_radians());
+    let turn = Rotation3::from_axis_angle(&Vector3::y_axis(), (30f64 + 10.0).to_radians());
+    let truth = JointPositions(
+        rest.0
+            .map(|p| lean * turn * p + Vector3::new(0.1, 0.0, -4.5)),
+    );
+    let opts = DrawOptions {
+        labelled: true,
+        ..Default::default()
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    let sketch = draw(&camera(), &truth, &opts, &mut rng).expect("drawable");
+    let read = |config: ekonte_pose::EstimatorConfig| {
+        let e = Estimator::with_config(prior.clone(), config)
+            .estimate(&sketch)
+            .expect("estimate");
+        mpjpe(&e.joints, &truth)
+    };
+    let open = read(ekonte_pose::EstimatorConfig::default());
+    let held = read(ekonte_pose::EstimatorConfig {
+        torso_drawn_sd: 0.3,
+        ..Default::default()
+    });
+    eprintln!("open {:.1} mm, held {:.1} mm", open * 1000.0, held * 1000.0);
+    assert!(open < 0.015, "{:.1} mm", open * 1000.0);
+    assert!(held > open + 0.005, "held {held} vs open {open}");
+}
