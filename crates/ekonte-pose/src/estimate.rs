@@ -18,7 +18,11 @@
 //!    from the parent's update), k < 9.21; the smallest k wins. A labelled stroke is trusted. Besides
 //!    the design's rows (both end points in the segment's plane), each matched segment adds an
 //!    end-point row: the distal joint in the plane through its drawn end point perpendicular to the
-//!    segment's plane, so the drawn length (foreshortening) counts. Before each limb's update the
+//!    segment's plane, so the drawn length (foreshortening) counts; the torso's update also takes
+//!    the drawn start points of the upper arms and thighs as shoulder and hip rows, and when at
+//!    least two are drawn its prior rotation spread opens from 0.3 to 0.7 rad on a clean drawing
+//!    (the drawing, not the hypothesis's yaw step, says how the torso is turned). Before each
+//!    limb's update the
 //!    filter is re-linearised at the point of its drawn ray, at the bone's length, on the
 //!    hypothesis's side (toward or away from the camera). The measurement noise B follows the
 //!    drawing: its end-point noise is estimated from the gaps of its junctions and how far its
@@ -34,9 +38,10 @@
 //!    its torso frame is nearest the library's chains ([`PosePrior::chain_distance`]): a part-wise
 //!    prior, which holds across performers and styles where whole poses do not.
 //! 6. Ranking: fit to the drawing (joint reprojection error), likelihood under the library (mean
-//!    joint distance to the nearest library pose, and each chain's distance to the library's
-//!    chains), joint limits (knees do not bend forwards, hanging arms not backwards), and parts
-//!    left unexplained. For an unlabelled drawing the best reading's mirror seen from the other
+//!    joint distance to the nearest library pose; each chain's distance to the nearest of the
+//!    library's chains and −2 ln of their kernel density there, [`PosePrior::chain_density`] —
+//!    how often the library holds a limb so, not only whether it ever did), joint limits (knees
+//!    do not bend forwards, hanging arms not backwards), and parts left unexplained. For an unlabelled drawing the best reading's mirror seen from the other
 //!    side (depths reflected, left and right swapped — it draws alike) is refined too, and the
 //!    first alternative is the reading nearest that mirror: from the front the figure facing the
 //!    other way, from the side the other limb of each pair toward the camera. The others are other
@@ -89,8 +94,11 @@ pub struct EstimatorConfig {
     pub end_sigma: f64,
     /// Prior spread of a limb's rotation, radians.
     pub limb_rotation_sd: f64,
-    /// Prior spread of the torso's rotation, radians.
+    /// Prior spread of the torso's rotation, radians; `torso_drawn_sd` when at least two of the
+    /// shoulders and hips are drawn (upper arms and thighs not drawn from the neck or pelvis), on
+    /// a clean drawing (it fades to the former as the noise grows to 2 %).
     pub torso_rotation_sd: f64,
+    pub torso_drawn_sd: f64,
     /// Iterations of each iterated-EKF update.
     pub iterations: usize,
     /// Scale (metres) of the library distance in the ranking cost.
@@ -120,6 +128,10 @@ pub struct EstimatorConfig {
     pub parse_sets: usize,
     /// Scale of a limb chain's distance to the library's chains in the ranking cost.
     pub chain_scale: f64,
+    /// Weight of a limb chain's density under the library's chains in the ranking cost (0: off)
+    /// and the kernel width, in [`prior::chain_point`]'s units ([`Estimator::chain_cost`]).
+    pub chain_density: f64,
+    pub chain_bandwidth: f64,
     /// Settle the best readings' limb chains by the library's chains, and how many readings.
     pub settle: bool,
     pub settled: usize,
@@ -165,6 +177,7 @@ impl Default for EstimatorConfig {
             end_sigma: 0.03,
             limb_rotation_sd: 0.6,
             torso_rotation_sd: 0.3,
+            torso_drawn_sd: 0.7,
             iterations: 4,
             library_scale: 0.1,
             fit_sigma: 0.008,
@@ -179,6 +192,8 @@ impl Default for EstimatorConfig {
             parses: 3,
             parse_sets: 4,
             chain_scale: 0.25,
+            chain_density: 0.25,
+            chain_bandwidth: 0.2,
             settle: true,
             settled: 5,
             library_weight: 3.0,
@@ -211,6 +226,8 @@ struct Sigmas {
     limb_sd: f64,
     /// The torso's prior rotation spread (radians).
     torso_sd: f64,
+    /// …and when at least two shoulders or hips are drawn (their start points fix its turn).
+    torso_open_sd: f64,
     snap: bool,
     /// The reprojection error's scale in the ranking, relative to the clean drawing's.
     fit_scale: f64,
@@ -284,6 +301,32 @@ struct Obs {
     prox_observed: bool,
 }
 
+/// A pose as the estimator ranks it ([`Estimator::estimate_probed`]).
+#[derive(Clone, Debug)]
+pub struct Probe {
+    /// The refined pose, camera space.
+    pub joints: JointPositions,
+    /// Ranking cost (lower is better), its prior part, and the reprojection error in pixels.
+    pub cost: f64,
+    pub implausibility: f64,
+    pub reprojection_px: f64,
+}
+
+impl Probe {
+    fn of(r: &Reading) -> Probe {
+        Probe {
+            joints: r.joints,
+            cost: r.cost,
+            implausibility: r.implausibility,
+            reprojection_px: r.reproj_px,
+        }
+    }
+}
+
+/// A limb chain's ranking cost: its nearest-configuration term (part of a reading's
+/// implausibility) and its density term ([`Estimator::chain_cost`]).
+type ChainCost = (f64, f64);
+
 /// One refined hypothesis.
 #[derive(Clone, Debug)]
 struct Reading {
@@ -307,7 +350,7 @@ struct Reading {
     nearest: Option<usize>,
     /// Each limb chain's configuration and ranking cost when last scored: a chain whose
     /// configuration has not changed (a flip of another limb) is not looked up again.
-    chain_memo: [Option<(prior::ChainPoint, f64)>; 4],
+    chain_memo: [Option<(prior::ChainPoint, ChainCost)>; 4],
 }
 
 /// Pose estimation from sketches against one prior. Cheap to share between threads.
@@ -505,6 +548,20 @@ impl Estimator {
 
     /// Estimates the figure's 3D pose with ranked alternatives.
     pub fn estimate(&self, sketch: &Sketch) -> Result<Estimate, SketchError> {
+        Ok(self.estimate_probed(sketch, &[])?.0)
+    }
+
+    /// [`Estimator::estimate`], and how a given pose would have ranked: each probe (camera space,
+    /// say the true pose of a test drawing) refined by the filter against the best reading's
+    /// correspondence, named either way round, the cheaper kept. The first [`Probe`] is the
+    /// returned best reading's own. For diagnosis: a probe cheaper than the
+    /// best reading is a search failure, a dearer one a failure of the ranking.
+    pub fn estimate_probed(
+        &self,
+        sketch: &Sketch,
+        probes: &[JointPositions],
+    ) -> Result<(Estimate, Vec<Probe>), SketchError> {
+        let mut probed = Vec::new();
         let cam = sketch.camera();
         let drawing = segments::extract(sketch);
         let (centre, radius, field) = Self::describe(&drawing)?;
@@ -702,6 +759,24 @@ impl Estimator {
             }
             readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         }
+        if let Some(best) = readings.first() {
+            for p in probes {
+                let sig = set_sigmas[best.set];
+                let mut top: Option<Reading> = None;
+                for set in [sets[best.set].clone(), swap_sides(&sets[best.set])] {
+                    let mut r = self.filter_pass(&cam, &set, extent, p, false, &sig, None);
+                    r.set = best.set;
+                    r.set_cost = best.set_cost;
+                    r.cost += r.set_cost;
+                    if top.as_ref().is_none_or(|t| r.cost < t.cost) {
+                        top = Some(r);
+                    }
+                }
+                if let Some(t) = top {
+                    probed.push(Probe::of(&t));
+                }
+            }
+        }
         // Single-limb flips of the best reading.
         let mut flips = Vec::new();
         for r in readings.iter().take(1) {
@@ -800,6 +875,7 @@ impl Estimator {
             .first()
             .cloned()
             .ok_or_else(|| SketchError::Unreadable("no hypothesis survived".into()))?;
+        probed.insert(0, Probe::of(&best));
         let min_cost = best.cost;
         let weights: Vec<f64> = kept
             .iter()
@@ -820,22 +896,25 @@ impl Estimator {
         if !best.joints.is_finite() {
             return Err(SketchError::Unreadable("the fit diverged".into()));
         }
-        Ok(Estimate {
-            joints: best.joints,
-            alternatives: kept
-                .iter()
-                .zip(&weights)
-                .skip(1)
-                .map(|(r, w)| Alternative {
-                    joints: r.joints,
-                    score: w / total,
-                })
-                .collect(),
-            reprojection_error_px: best.reproj_px,
-            inferred,
-            low_confidence,
-            score: weights[0] / total,
-        })
+        Ok((
+            Estimate {
+                joints: best.joints,
+                alternatives: kept
+                    .iter()
+                    .zip(&weights)
+                    .skip(1)
+                    .map(|(r, w)| Alternative {
+                        joints: r.joints,
+                        score: w / total,
+                    })
+                    .collect(),
+                reprojection_error_px: best.reproj_px,
+                inferred,
+                low_confidence,
+                score: weights[0] / total,
+            },
+            probed,
+        ))
     }
 
     /// Rows of a matched observation for the update and for translation refitting.
@@ -1212,7 +1291,9 @@ impl Estimator {
                 }
             }
             let mut rows = self.rows(cam, part, &obs, &joints, extent, sig);
+            let mut cov = cov;
             if part == Part::Torso {
+                let mut roots_seen = 0;
                 // The torso's twist is seen in where the arms and legs start: tentative matches of
                 // the upper arms and thighs add their drawn start points as shoulder and hip rows,
                 // unless they start at the neck or pelvis (a child's drawing).
@@ -1231,6 +1312,7 @@ impl Estimator {
                     let at_root = (cam.project(&joints.get(root_joint)) - o.prox).norm();
                     let at_centre = (cam.project(&joints.get(centre)) - o.prox).norm();
                     if at_root < at_centre {
+                        roots_seen += 1;
                         let var = (sig.end * extent * cam.metres_per_px(-joints.get(root_joint).z))
                             .powi(2);
                         rows.push(Row {
@@ -1246,6 +1328,15 @@ impl Estimator {
                                 var,
                             });
                         }
+                    }
+                }
+                // With shoulders or hips drawn, the drawing itself says how the torso is turned:
+                // the hypothesis's turn need not hold it back (from the side a library pose a
+                // yaw step off is still the nearest fit).
+                if roots_seen >= 2 {
+                    let r = sig.torso_open_sd.powi(2);
+                    for k in 0..3 {
+                        cov[(k, k)] = r;
                     }
                 }
             }
@@ -1412,9 +1503,9 @@ impl Estimator {
         ];
         for (c, (upper, lower)) in chains.into_iter().enumerate() {
             let drawn = |p: Part| r.matched[part_index(p)].is_some();
+            let total = |k: ChainCost| k.0 + k.1;
             let mut best = (
-                self.chain_cost_memo(&mut r.chain_memo[c], &r.joints, c)
-                    .unwrap_or(f64::INFINITY),
+                self.chain_cost_memo(&mut r.chain_memo[c], &r.joints, c),
                 r.joints,
             );
             for (fu, fl) in [(true, false), (false, true), (true, true)] {
@@ -1429,16 +1520,15 @@ impl Estimator {
                     j = flip_limb(&j, lower);
                 }
                 if let Some(d) = self.chain_cost(&j, c) {
-                    if d < best.0 {
-                        best = (d, j);
+                    if best.0.is_none_or(|b| total(d) < total(b)) {
+                        best = (Some(d), j);
                     }
                 }
             }
             r.joints = best.1;
             // Flipping another chain's limbs leaves this chain's configuration as it is.
-            r.chain_memo[c] = prior::chain_point(&r.joints, c)
-                .filter(|_| best.0.is_finite())
-                .map(|q| (q, best.0));
+            r.chain_memo[c] =
+                prior::chain_point(&r.joints, c).zip(best.0.filter(|&b| total(b).is_finite()));
         }
         self.score(cam, extent, r);
     }
@@ -1455,6 +1545,10 @@ impl Estimator {
             end: self.config.end_sigma * (1.0 + w * (self.config.noisy_end - 1.0)),
             limb_sd: self.config.limb_rotation_sd * (1.0 + w * (self.config.noisy_limb - 1.0)),
             torso_sd: self.config.torso_rotation_sd * (1.0 + w * (self.config.noisy_torso - 1.0)),
+            // Fading to the tight spread as the noise grows: noisy start points fix little.
+            torso_open_sd: self.config.torso_drawn_sd
+                + w * (self.config.torso_rotation_sd * self.config.noisy_torso
+                    - self.config.torso_drawn_sd),
             snap: w < 0.5,
             fit_scale: {
                 let fs = self.config.fit_sigma * (1.0 + w * (self.config.noisy_fit - 1.0));
@@ -1465,21 +1559,33 @@ impl Estimator {
         }
     }
 
-    /// Ranking cost of limb chain `c` of a pose under the library's chains: its distance to the
-    /// nearest configuration, scaled by `chain_scale`, squared.
-    fn chain_cost(&self, j: &JointPositions, c: usize) -> Option<f64> {
+    /// Ranking cost of limb chain `c` of a pose under the library's chains: its distance d to the
+    /// nearest configuration, (d / `chain_scale`)² (part of a reading's implausibility), and,
+    /// weighted by `chain_density`, −2 ln ρ of the chains' kernel density there
+    /// ([`PosePrior::chain_density`], bandwidth `chain_bandwidth`). The nearest distance says
+    /// whether the library ever held the limb so; the density says how often — a forearm
+    /// pointing back beside the body is in the library, yet far less common than in front of it,
+    /// and that is much of what tells a reading from its mirror.
+    fn chain_cost(&self, j: &JointPositions, c: usize) -> Option<ChainCost> {
         let d = self.prior.chain_distance(j, c)?;
-        Some((d / self.config.chain_scale).powi(2))
+        let near = (d / self.config.chain_scale).powi(2);
+        if self.config.chain_density <= 0.0 {
+            return Some((near, 0.0));
+        }
+        let rho = self
+            .prior
+            .chain_density(j, c, self.config.chain_bandwidth)?;
+        Some((near, -2.0 * self.config.chain_density * rho.max(1e-12).ln()))
     }
 
     /// [`Estimator::chain_cost`] through a reading's memo of that chain: looked up only when the
     /// chain's configuration differs from the remembered one.
     fn chain_cost_memo(
         &self,
-        memo: &mut Option<(prior::ChainPoint, f64)>,
+        memo: &mut Option<(prior::ChainPoint, ChainCost)>,
         j: &JointPositions,
         c: usize,
-    ) -> Option<f64> {
+    ) -> Option<ChainCost> {
         let Some(q) = prior::chain_point(j, c) else {
             *memo = None;
             return None;
@@ -1526,16 +1632,22 @@ impl Estimator {
         let (lib, nearest) = self.prior.nearest_in_library(&r.joints, r.nearest);
         r.nearest = Some(nearest);
         let lib = lib / self.config.library_scale;
-        let mut chains = 0.0;
+        let (mut chains, mut density) = (0.0, 0.0);
         for c in 0..4 {
-            if let Some(cost) = self.chain_cost_memo(&mut r.chain_memo[c], &r.joints, c) {
-                chains += cost;
+            if let Some((near, dens)) = self.chain_cost_memo(&mut r.chain_memo[c], &r.joints, c) {
+                chains += near;
+                density += dens;
             }
         }
         let missing = r.matched.iter().filter(|m| m.is_none()).count() as f64;
         r.implausibility =
             self.config.library_weight * lib * lib + chains + joint_limit_penalty(&r.joints);
-        r.cost = r.set_cost + fit + r.implausibility + 1.5 * missing + 1.5 * r.unused_items as f64;
+        r.cost = r.set_cost
+            + fit
+            + r.implausibility
+            + density
+            + 1.5 * missing
+            + 1.5 * r.unused_items as f64;
         if !r.cost.is_finite() {
             r.cost = f64::MAX;
         }
@@ -1566,7 +1678,11 @@ fn snap_to_ray(
     if target.norm() < 1e-9 {
         return;
     }
-    let Some(rot) = nalgebra::Rotation3::rotation_between(&v, &target) else {
+    // (nalgebra takes the acos of the unit vectors' dot product, which rounding can push past
+    // 1 when they are nearly parallel: a limb already on its ray would become NaN.)
+    let Some(rot) = nalgebra::Rotation3::rotation_between(&v, &target)
+        .filter(|r| r.matrix().iter().all(|x| x.is_finite()))
+    else {
         return;
     };
     for &j in moving {
