@@ -30,6 +30,9 @@
 //! bench, release, no job workers, the per-client rate limit raised). Everything shares the
 //! machine's cores, clients included.
 //!
+//! After the table, a probe of the disk: how long a flush (`fsync`) takes here, since a durable
+//! commit waits for one and its slowest flushes bound ekonte's p99 (y-websocket stores nothing).
+//!
 //! ekonte commits durably, as a production server does: SQLite with `synchronous = FULL` (each
 //! commit waits for the write-ahead log's flush to disk), PostgreSQL with its default
 //! `synchronous_commit = on` (unlike the test suite's databases). Operations that arrive together
@@ -638,6 +641,31 @@ fn start_yjs() -> Result<(Proc, u16), String> {
     Ok((Proc(child), port))
 }
 
+/// How long a flush to disk takes on this machine: `fsync` after each 8 KiB append to a file in
+/// the folder the SQLite databases are made in, every 2 ms for `secs` seconds (a durable commit
+/// waits for one). Returns (p50, p99, p99.9, max) in ms and the flushes over 20 ms.
+fn flush_probe(secs: f64) -> Result<(f64, f64, f64, f64, usize), String> {
+    use std::io::Write;
+    let path = std::env::temp_dir().join(format!("ekonte-flush-probe-{}", std::process::id()));
+    let mut f = std::fs::File::create(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let block = vec![b'x'; 8192];
+    let mut ms = Vec::new();
+    let end = Instant::now() + Duration::from_secs_f64(secs);
+    while Instant::now() < end {
+        f.write_all(&block).map_err(|e| e.to_string())?;
+        let t = Instant::now();
+        f.sync_all().map_err(|e| e.to_string())?;
+        ms.push(t.elapsed().as_secs_f64() * 1000.0);
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    drop(f);
+    let _ = std::fs::remove_file(&path);
+    let spikes = ms.iter().filter(|&&x| x > 20.0).count();
+    ms.sort_by(f64::total_cmp);
+    let at = |p: f64| ms[((ms.len() as f64 * p) as usize).min(ms.len() - 1)];
+    Ok((at(0.5), at(0.99), at(0.999), ms[ms.len() - 1], spikes))
+}
+
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
 async fn main() {
     let counts: Vec<usize> = std::env::var("EKONTE_BENCH_CLIENTS")
@@ -687,6 +715,7 @@ async fn main() {
             Err(e) => eprintln!("y-websocket: {e}"),
         }
     }
+    let probe = flush_probe(10.0);
     println!(
         "| server | clients | offered ops/s | ack p50 ms | ack p99 ms | fan-out p50 ms | fan-out p99 ms | missed | sustained ops/s | server CPU % | clients CPU % | machine busy % |"
     );
@@ -712,5 +741,12 @@ async fn main() {
             r.cpu.clients,
             r.cpu.machine,
         );
+    }
+    match probe {
+        Ok((p50, p99, p999, max, spikes)) => println!(
+            "\nflush to disk (fsync after an 8 KiB append, every 2 ms for 10 s, in {}): p50 {p50:.2} ms, p99 {p99:.2} ms, p99.9 {p999:.1} ms, max {max:.1} ms; {spikes} over 20 ms",
+            std::env::temp_dir().display()
+        ),
+        Err(e) => eprintln!("flush probe: {e}"),
     }
 }
