@@ -952,8 +952,12 @@ async fn apply_together(
         }
     };
     // Every call the operations make, checks and job enqueues included, joins the transaction.
+    // Workers are woken for the batch's new jobs only once it commits (woken before, they would
+    // find nothing yet and wait for their next poll).
     let mut joined = state.clone();
     joined.store = tx.store().clone();
+    let enqueued = Arc::new(Notify::new());
+    joined.job_waker = enqueued.clone();
     let mut applied = Vec::with_capacity(batch.len());
     for (k, q) in batch.iter().enumerate() {
         let one = apply_queued(&joined, room, q).await;
@@ -968,7 +972,13 @@ async fn apply_together(
     }
     drop(joined);
     match tx.commit().await {
-        Ok(ekonte_store::Committed::All) => Ok(applied),
+        Ok(ekonte_store::Committed::All) => {
+            use futures::FutureExt;
+            if enqueued.notified().now_or_never().is_some() {
+                state.job_waker.notify_one();
+            }
+            Ok(applied)
+        }
         Ok(ekonte_store::Committed::RolledBack) => Err(Failed::Commit),
         Err(e) => {
             tracing::warn!(error = %e, "a batch's commit failed");
