@@ -246,20 +246,16 @@ impl Store {
         limit: i64,
         after: Option<&str>,
     ) -> Result<Page<ApiToken>> {
-        let rows = sqlx::query(
+        self.keyset_page(
             "SELECT id, user_id, name, scope, projects, created_at, last_used_at, revoked_at \
              FROM api_tokens WHERE user_id = $1 AND id > $2 ORDER BY id LIMIT $3",
+            user_id,
+            after,
+            limit,
+            Self::token_from_row,
+            |t| t.id.clone(),
         )
-        .bind(user_id)
-        .bind(after.unwrap_or(""))
-        .bind(limit + 1)
-        .fetch_all(&mut *self.conn().await?)
-        .await?;
-        let tokens = rows
-            .iter()
-            .map(Self::token_from_row)
-            .collect::<Result<Vec<_>>>()?;
-        Ok(Page::from_rows(tokens, limit, |t| t.id.clone()))
+        .await
     }
 
     /// Revokes one of the user's tokens; another user's token is not found.

@@ -210,16 +210,16 @@ impl Store {
         limit: i64,
         after: Option<&str>,
     ) -> Result<Page<Storyboard>> {
-        let rows = sqlx::query_as::<_, Storyboard>(
+        self.keyset_page(
             "SELECT id, project_id, title, revision, created_at, updated_at FROM storyboards \
              WHERE project_id = $1 AND id > $2 ORDER BY id LIMIT $3",
+            project_id,
+            after,
+            limit,
+            |r| Ok(sqlx::FromRow::from_row(r)?),
+            |s: &Storyboard| s.id.clone(),
         )
-        .bind(project_id)
-        .bind(after.unwrap_or(""))
-        .bind(limit + 1)
-        .fetch_all(&mut *self.conn().await?)
-        .await?;
-        Ok(Page::from_rows(rows, limit, |s| s.id.clone()))
+        .await
     }
 
     pub async fn rename_storyboard(&self, id: &str, title: &Title) -> Result<Storyboard> {
@@ -355,19 +355,17 @@ impl Store {
         limit: i64,
         after: Option<&str>,
     ) -> Result<Page<Panel>> {
-        let rows = sqlx::query(&format!(
+        self.keyset_page(
+            &format!(
             "SELECT {PANEL_COLUMNS} FROM panels WHERE storyboard_id = $1 AND position > $2 ORDER BY position LIMIT $3"
-        ))
-        .bind(storyboard_id)
-        .bind(after.unwrap_or(""))
-        .bind(limit + 1)
-        .fetch_all(&mut *self.conn().await?)
-        .await?;
-        let items = rows
-            .iter()
-            .map(panel_from_row)
-            .collect::<Result<Vec<_>>>()?;
-        Ok(Page::from_rows(items, limit, |p| p.position.clone()))
+        ),
+            storyboard_id,
+            after,
+            limit,
+            panel_from_row,
+            |p| p.position.clone(),
+        )
+        .await
     }
 
     pub async fn update_panel(&self, id: &str, fields: &PanelFields) -> Result<Panel> {
@@ -502,16 +500,16 @@ impl Store {
         limit: i64,
         after: Option<&str>,
     ) -> Result<Page<StatusChange>> {
-        let rows = sqlx::query_as::<_, StatusChange>(
+        self.keyset_page(
             "SELECT id, panel_id, from_status_id, to_status_id, user_id, comment, created_at \
              FROM status_history WHERE panel_id = $1 AND id > $2 ORDER BY id LIMIT $3",
+            panel_id,
+            after,
+            limit,
+            |r| Ok(sqlx::FromRow::from_row(r)?),
+            |c: &StatusChange| c.id.clone(),
         )
-        .bind(panel_id)
-        .bind(after.unwrap_or(""))
-        .bind(limit + 1)
-        .fetch_all(&mut *self.conn().await?)
-        .await?;
-        Ok(Page::from_rows(rows, limit, |c| c.id.clone()))
+        .await
     }
 
     // --- figures ---

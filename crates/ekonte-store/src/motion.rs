@@ -191,16 +191,17 @@ impl Store {
         limit: i64,
         after: Option<&str>,
     ) -> Result<Page<MotionClip>> {
-        let rows = sqlx::query(&format!(
+        self.keyset_page(
+            &format!(
             "SELECT {CLIP_COLUMNS} FROM motion_clips WHERE (project_id IS NULL OR project_id = $1) AND id > $2 ORDER BY id LIMIT $3"
-        ))
-        .bind(project_id)
-        .bind(after.unwrap_or(""))
-        .bind(limit + 1)
-        .fetch_all(&mut *self.conn().await?)
-        .await?;
-        let items = rows.iter().map(clip_from_row).collect::<Result<Vec<_>>>()?;
-        Ok(Page::from_rows(items, limit, |c| c.id.clone()))
+        ),
+            project_id,
+            after,
+            limit,
+            clip_from_row,
+            |c| c.id.clone(),
+        )
+        .await
     }
 
     pub async fn delete_motion_clip(&self, id: &str) -> Result<()> {
@@ -680,19 +681,17 @@ impl Store {
         limit: i64,
         after: Option<&str>,
     ) -> Result<Page<MotionVariation>> {
-        let rows = sqlx::query(&format!(
+        self.keyset_page(
+            &format!(
             "SELECT {VARIATION_COLUMNS} FROM motion_variations WHERE project_id = $1 AND id > $2 ORDER BY id LIMIT $3"
-        ))
-        .bind(project_id)
-        .bind(after.unwrap_or(""))
-        .bind(limit + 1)
-        .fetch_all(&mut *self.conn().await?)
-        .await?;
-        let items = rows
-            .iter()
-            .map(variation_from_row)
-            .collect::<Result<Vec<_>>>()?;
-        Ok(Page::from_rows(items, limit, |v| v.id.clone()))
+        ),
+            project_id,
+            after,
+            limit,
+            variation_from_row,
+            |v| v.id.clone(),
+        )
+        .await
     }
 
     pub async fn delete_variation(&self, id: &str) -> Result<()> {

@@ -80,3 +80,30 @@ fn decode_cursor(cursor: &str) -> Option<String> {
         .ok()
         .and_then(|b| String::from_utf8(b).ok())
 }
+
+impl crate::Store {
+    /// One page of a list kept in key order: `sql` selects the rows whose parent is `$1` and whose
+    /// sort key is after `$2` (`''` for the first page), in key order, `LIMIT $3`; `from_row` reads
+    /// one row and `key` gives an item's sort key for the next page's cursor.
+    pub(crate) async fn keyset_page<T>(
+        &self,
+        sql: &str,
+        parent: &str,
+        after: Option<&str>,
+        limit: i64,
+        from_row: impl Fn(&sqlx::any::AnyRow) -> crate::Result<T>,
+        key: impl Fn(&T) -> String,
+    ) -> crate::Result<Page<T>> {
+        let rows = sqlx::query(sql)
+            .bind(parent)
+            .bind(after.unwrap_or(""))
+            .bind(limit + 1)
+            .fetch_all(&mut *self.conn().await?)
+            .await?;
+        let items = rows
+            .iter()
+            .map(from_row)
+            .collect::<crate::Result<Vec<_>>>()?;
+        Ok(Page::from_rows(items, limit, key))
+    }
+}

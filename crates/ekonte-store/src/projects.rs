@@ -269,21 +269,17 @@ impl Store {
         limit: i64,
         after: Option<&str>,
     ) -> Result<Page<Member>> {
-        let rows = sqlx::query(
+        self.keyset_page(
             "SELECT m.user_id, u.email, u.name, m.role, m.created_at FROM memberships m \
              JOIN users u ON u.id = m.user_id WHERE m.project_id = $1 AND m.user_id > $2 \
              ORDER BY m.user_id LIMIT $3",
+            project_id,
+            after,
+            limit,
+            member_from_row,
+            |m| m.user_id.clone(),
         )
-        .bind(project_id)
-        .bind(after.unwrap_or(""))
-        .bind(limit + 1)
-        .fetch_all(&mut *self.conn().await?)
-        .await?;
-        let members = rows
-            .iter()
-            .map(member_from_row)
-            .collect::<Result<Vec<_>>>()?;
-        Ok(Page::from_rows(members, limit, |m| m.user_id.clone()))
+        .await
     }
 
     pub async fn member(&self, project_id: &str, user_id: &str) -> Result<Member> {
@@ -424,19 +420,17 @@ impl Store {
         limit: i64,
         after: Option<&str>,
     ) -> Result<Page<Character>> {
-        let rows = sqlx::query(&format!(
+        self.keyset_page(
+            &format!(
             "SELECT {CHARACTER_COLUMNS} FROM characters WHERE project_id = $1 AND id > $2 ORDER BY id LIMIT $3"
-        ))
-        .bind(project_id)
-        .bind(after.unwrap_or(""))
-        .bind(limit + 1)
-        .fetch_all(&mut *self.conn().await?)
-        .await?;
-        let items = rows
-            .iter()
-            .map(character_from_row)
-            .collect::<Result<Vec<_>>>()?;
-        Ok(Page::from_rows(items, limit, |c| c.id.clone()))
+        ),
+            project_id,
+            after,
+            limit,
+            character_from_row,
+            |c| c.id.clone(),
+        )
+        .await
     }
 
     pub async fn update_character(
