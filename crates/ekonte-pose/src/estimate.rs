@@ -31,12 +31,20 @@
 //!    weigh less, the limbs' prior spread shrinks toward the library hypothesis and limbs are no
 //!    longer snapped onto their drawn rays (a noisy drawn length is not a foreshortening).
 //! 4. With the parts found, the drawing is read again as a labelled one from the library poses
-//!    that best fit the drawn joints over every yaw ([`PosePrior::nearest_by_joints`]); the best
-//!    readings are also tried nearer and farther.
+//!    that best fit the drawn joints over every yaw ([`PosePrior::nearest_by_joints`]). On a
+//!    clean drawing the best readings are refined again from their own answer (the filter's prior
+//!    then sits there, not at the library pose they started from) and the best one also from its
+//!    torso depth-reversed ([`necker_torso`]: a flat torso turned +θ or −θ, leaning toward or
+//!    away, draws alike); the best readings are also tried nearer and farther.
 //! 5. Each limb chain of the best readings takes the near/far reading of its upper and lower part
 //!    (both intersections of the distal joint's ray with the bone's sphere) whose configuration in
 //!    its torso frame is nearest the library's chains ([`PosePrior::chain_distance`]): a part-wise
 //!    prior, which holds across performers and styles where whole poses do not.
+//!    The best readings after that (and the best one's mirror below) are also polished on all
+//!    their drawn joints at once ([`crate::polish`], Levenberg–Marquardt over the root shift and
+//!    every part's rotation with a Gaussian prior on the change, bones kept at their lengths):
+//!    the filter fixed the torso before any limb was read. Polished and unpolished readings both
+//!    stay; the ranking decides.
 //! 6. Ranking: fit to the drawing (joint reprojection error), likelihood under the library (mean
 //!    joint distance to the nearest library pose; each chain's distance to the nearest of the
 //!    library's chains and −2 ln of their kernel density there, [`PosePrior::chain_density`] —
@@ -59,6 +67,7 @@
 use crate::camera::Camera;
 use crate::filter::{self, Row};
 use crate::parse;
+use crate::polish;
 use crate::prior::{self, PosePrior, Seg2};
 use crate::segments::{self, Drawing, HeadCircle, LineSegment};
 use crate::sketch::{Sketch, SketchError};
@@ -167,6 +176,23 @@ pub struct EstimatorConfig {
     /// A best reading whose prior cost (library distance, chains, joint limits) is above this is
     /// flagged low-confidence.
     pub implausible: f64,
+    /// Of the refined readings of a clean drawing, how many are refined again from their torso
+    /// turned to its depth-reversed reading ([`necker_torso`]), and how many again from
+    /// themselves (the filter's prior then sits at the first pass's answer, not at the library
+    /// pose it started from).
+    pub necker: usize,
+    pub recentre: usize,
+    /// Readings (after the chains are settled) polished on their drawn joints
+    /// ([`crate::polish`]), and that step's settings: the drawn joints' spread floor (share of
+    /// the extent, the drawing's own noise adds in quadrature), the bone-length factors' spread
+    /// (0: bones keep their lengths), the limbs' rotation spread (radians), the estimated noise
+    /// (share of the extent) above which a drawing is not polished, and the steps.
+    pub polished: usize,
+    pub polish_floor: f64,
+    pub polish_length: f64,
+    pub polish_limb: f64,
+    pub polish_max_noise: f64,
+    pub polish_iterations: usize,
 }
 
 impl Default for EstimatorConfig {
@@ -212,6 +238,14 @@ impl Default for EstimatorConfig {
             soft_readings: 3,
             soft_min_noise: 0.01,
             implausible: 30.0,
+            necker: 1,
+            recentre: 2,
+            polished: 3,
+            polish_floor: 0.004,
+            polish_length: 0.0,
+            polish_limb: 0.5,
+            polish_max_noise: 0.01,
+            polish_iterations: 6,
         }
     }
 }
@@ -708,6 +742,39 @@ impl Estimator {
         }
         readings.extend(coarse.into_iter().take(self.config.refined_readings));
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+        // The filter's answer leans toward the library pose it started from (the prior's mean):
+        // on a clean drawing the best few are refined again from themselves, and from their torso
+        // depth-reversed (the turn a drawn torso cannot tell from its mirror in depth).
+        let mut extra = Vec::new();
+        for (k, r) in readings.iter().enumerate() {
+            if set_sigmas[r.set].noisy {
+                continue;
+            }
+            let mut starts = Vec::new();
+            if k < self.config.necker {
+                starts.push(necker_torso(&r.joints));
+            }
+            if k < self.config.recentre {
+                starts.push(r.joints);
+            }
+            for start in starts {
+                let mut again = self.filter_pass(
+                    &cam,
+                    &sets[r.set],
+                    extent,
+                    &start,
+                    false,
+                    &set_sigmas[r.set],
+                    r.nearest,
+                );
+                again.set = r.set;
+                again.set_cost = r.set_cost;
+                again.cost += again.set_cost;
+                extra.push(again);
+            }
+        }
+        readings.extend(extra);
+        readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         // Depth is weakly seen (bone lengths differ between people): the best readings are tried
         // nearer and farther along the viewing rays, which keeps the drawing's image.
         let mut rescaled = Vec::new();
@@ -759,6 +826,17 @@ impl Estimator {
             }
             readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         }
+        // The best readings are polished on their drawn joints, all parts at once (the filter
+        // fixed the torso before any limb was read); the polished reading stands beside the
+        // original and the cost decides.
+        let mut polished = Vec::new();
+        for r in readings.iter().take(self.config.polished) {
+            if let Some(p) = self.polish_reading(&cam, extent, r) {
+                polished.push(p);
+            }
+        }
+        readings.extend(polished);
+        readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         if let Some(best) = readings.first() {
             for p in probes {
                 let sig = set_sigmas[best.set];
@@ -773,6 +851,10 @@ impl Estimator {
                     }
                 }
                 if let Some(t) = top {
+                    let t = match self.polish_reading(&cam, extent, &t) {
+                        Some(p) if p.cost < t.cost && self.config.polished > 0 => p,
+                        _ => t,
+                    };
                     probed.push(Probe::of(&t));
                 }
             }
@@ -809,6 +891,13 @@ impl Estimator {
             m.set = best.set;
             m.set_cost = best.set_cost;
             m.cost += m.set_cost;
+            // The best reading was polished on its drawn joints: so is its mirror, or the
+            // polish alone would decide the facing.
+            if self.config.polished > 0 {
+                if let Some(p) = self.polish_reading(&cam, extent, &m) {
+                    flips.push(p);
+                }
+            }
             flips.push(m);
             // The mirror itself as well, each part matched to its mirror part's line: the filter's
             // refit may drift from it to another reading, and this one doubt should always be
@@ -1409,6 +1498,49 @@ impl Estimator {
         r
     }
 
+    /// The reading after [`polish::polish`] on its drawn joints, re-scored; `None` on a noisy
+    /// drawing (its drawn joints are not worth bending the bones to) or when nothing moved.
+    fn polish_reading(&self, cam: &Camera, extent: f64, r: &Reading) -> Option<Reading> {
+        if r.noise > self.config.polish_max_noise {
+            return None;
+        }
+        let mut targets = Vec::new();
+        for part in Part::ALL {
+            let Some(obs) = r.matched[part_index(part)] else {
+                continue;
+            };
+            let (prox, distal) = part.joints();
+            targets.push((distal, obs.dist));
+            if obs.prox_observed {
+                targets.push((prox, obs.prox));
+            }
+            // The drawn start of an upper arm or thigh is its shoulder or hip unless drawn from
+            // the neck or pelvis.
+            if let Some(centre) = torso_end(part) {
+                let at_root = (cam.project(&r.joints.get(prox)) - obs.prox).norm();
+                let at_centre = (cam.project(&r.joints.get(centre)) - obs.prox).norm();
+                if at_root < at_centre {
+                    targets.push((prox, obs.prox));
+                }
+            }
+        }
+        let depth = (-r.joints.get(Joint::Pelvis).z).max(0.1);
+        let sp = polish::Spreads {
+            pixel: extent * (r.noise.powi(2) + self.config.polish_floor.powi(2)).sqrt(),
+            torso: self.config.torso_rotation_sd,
+            limb: self.config.polish_limb,
+            length: self.config.polish_length,
+            lateral: 0.1,
+            depth: 0.15 * depth,
+            iterations: self.config.polish_iterations,
+        };
+        let joints = polish::polish(cam, &r.joints, &targets, &sp)?;
+        let mut out = r.clone();
+        out.joints = joints;
+        self.score(cam, extent, &mut out);
+        Some(out)
+    }
+
     /// A reading with each drawn limb chain replaced by the library chain configuration whose
     /// middle and end joints project nearest the drawn ones (in its torso frame, with its bone
     /// lengths).
@@ -1963,6 +2095,35 @@ fn reflected(j: &JointPositions) -> JointPositions {
     out
 }
 
+/// The whole body turned about the pelvis so that its torso frame (spine and lateral axis) is
+/// the torso's depth-reversed reading: both axes reflected in the plane through the pelvis
+/// perpendicular to its viewing ray, M = I − 2ddᵀ, and the frame completed by their cross
+/// product (a proper rotation). A flat, symmetric torso and its depth reversal draw alike under
+/// orthographic projection (a torso turned by +θ from the camera and by −θ; leaning toward it and
+/// away), with left and right where they were — the Necker cube's ambiguity.
+pub fn necker_torso(j: &JointPositions) -> JointPositions {
+    let p = j.get(Joint::Pelvis);
+    let Some(d) = p.try_normalize(1e-9) else {
+        return *j;
+    };
+    let Some(y) = (j.get(Joint::Neck) - p).try_normalize(1e-9) else {
+        return *j;
+    };
+    let lat = (j.get(Joint::ShoulderL) - j.get(Joint::ShoulderR))
+        + (j.get(Joint::HipL) - j.get(Joint::HipR));
+    let Some(x) = (lat - y * lat.dot(&y)).try_normalize(1e-9) else {
+        return *j;
+    };
+    let z = x.cross(&y);
+    let m = |v: Vector3<f64>| v - d * (2.0 * v.dot(&d));
+    let (x2, y2) = (m(x), m(y));
+    let z2 = x2.cross(&y2);
+    let from = Matrix3::from_columns(&[x, y, z]);
+    let to = Matrix3::from_columns(&[x2, y2, z2]);
+    let rot = to * from.transpose();
+    JointPositions(j.0.map(|q| p + rot * (q - p)))
+}
+
 /// The part a drawn line may run on into (a straight limb, or the head line going on from the
 /// torso).
 fn child_of(part: Part) -> Option<Part> {
@@ -2037,5 +2198,63 @@ pub fn near_far(j: &JointPositions, limb: Part) -> i8 {
         1
     } else {
         -1
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A flat, left/right-symmetric body facing +Z (its own left along +X), pelvis at the origin.
+    fn flat_body() -> JointPositions {
+        use Joint::*;
+        let mut j = JointPositions::zeros();
+        let at = [
+            (Pelvis, [0.0, 0.0]),
+            (Neck, [0.0, 0.5]),
+            (Head, [0.0, 0.7]),
+            (ShoulderL, [0.2, 0.45]),
+            (ElbowL, [0.25, 0.17]),
+            (WristL, [0.3, -0.08]),
+            (ShoulderR, [-0.2, 0.45]),
+            (ElbowR, [-0.25, 0.17]),
+            (WristR, [-0.3, -0.08]),
+            (HipL, [0.1, 0.0]),
+            (KneeL, [0.12, -0.45]),
+            (AnkleL, [0.12, -0.88]),
+            (HipR, [-0.1, 0.0]),
+            (KneeR, [-0.12, -0.45]),
+            (AnkleR, [-0.12, -0.88]),
+        ];
+        for (k, [x, y]) in at {
+            j.set(k, Vector3::new(x, y, 0.0));
+        }
+        j
+    }
+
+    fn placed(p: &JointPositions, yaw: f64) -> JointPositions {
+        let t = Vector3::new(0.0, 0.0, -5.0);
+        JointPositions(prior::turned(p, yaw).0.map(|x| x + t))
+    }
+
+    #[test]
+    fn the_depth_reversed_torso_of_a_turned_figure_is_the_figure_turned_the_other_way() {
+        // On the optical axis, a flat figure turned by +0.4 rad reverses to the one turned by
+        // −0.4 rad: the same image under orthographic projection, the left shoulder now farther.
+        let body = flat_body();
+        let out = necker_torso(&placed(&body, 0.4));
+        let want = placed(&body, -0.4);
+        for k in Joint::ALL {
+            assert!(
+                (out.get(k) - want.get(k)).norm() < 1e-9,
+                "{k:?}: {:?} vs {:?}",
+                out.get(k),
+                want.get(k)
+            );
+        }
+        // Twice is the identity, and a figure square to its ray is its own reversal.
+        let back = necker_torso(&out);
+        assert!(back.mean_distance(&placed(&body, 0.4)) < 1e-9);
+        assert!(necker_torso(&placed(&body, 0.0)).mean_distance(&placed(&body, 0.0)) < 1e-9);
     }
 }

@@ -10,6 +10,7 @@ pub mod estimate;
 pub mod filter;
 pub mod metrics;
 pub mod parse;
+pub mod polish;
 pub mod prior;
 pub mod render;
 pub mod segments;

@@ -547,9 +547,11 @@ fn a_torso_turned_away_from_every_library_pose_is_read_from_its_drawn_shoulders_
     // Known answer: the library holds one pose, upright; the drawing is that pose leaning 20°
     // sideways in the image plane and turned 40° (between the joint look-up's 15° yaw steps),
     // labelled. Its shoulders and hips are drawn, so the torso's turn is read from them rather
-    // than held near the upright start: root-aligned MPJPE under 15 mm (9.6 mm when written).
+    // than held near the upright start: root-aligned MPJPE under 15 mm (2.1 mm when written; the
+    // filter alone, 9.6 mm).
     // With the torso held to its start's turn as tightly as when no shoulder or hip is drawn, the
-    // error is larger (21.8 mm when written).
+    // filter alone errs more (21.8 mm when written); refining its answer again and polishing it
+    // on the drawn joints ([`ekonte_pose::polish`]) recovers most of that.
     let sk = ekonte_motion::Skeleton::standard();
     let mut rest = sk.rest_positions();
     // Arms down a little so the pose is not flat.
@@ -585,11 +587,40 @@ fn a_torso_turned_away_from_every_library_pose_is_read_from_its_drawn_shoulders_
         mpjpe(&e.joints, &truth)
     };
     let open = read(ekonte_pose::EstimatorConfig::default());
+    // The filter alone (no second refinement, no polish) with the torso held tight.
+    let filter_only = ekonte_pose::EstimatorConfig {
+        necker: 0,
+        recentre: 0,
+        polished: 0,
+        ..Default::default()
+    };
+    let open_filter = read(filter_only.clone());
+    let held_filter = read(ekonte_pose::EstimatorConfig {
+        torso_drawn_sd: 0.3,
+        ..filter_only
+    });
+    // Held tight, but refined again from its own answer and polished on the drawn joints: the
+    // second pass's prior sits at the first one's answer, and the polish fits the torso and
+    // limbs together (2.7 mm when written).
     let held = read(ekonte_pose::EstimatorConfig {
         torso_drawn_sd: 0.3,
         ..Default::default()
     });
-    eprintln!("open {:.1} mm, held {:.1} mm", open * 1000.0, held * 1000.0);
+    eprintln!(
+        "open {:.1} mm (filter only {:.1}), held {:.1} mm (filter only {:.1})",
+        open * 1000.0,
+        open_filter * 1000.0,
+        held * 1000.0,
+        held_filter * 1000.0
+    );
     assert!(open < 0.015, "{:.1} mm", open * 1000.0);
-    assert!(held > open + 0.005, "held {held} vs open {open}");
+    assert!(open_filter < 0.015, "{:.1} mm", open_filter * 1000.0);
+    assert!(
+        held_filter > open_filter + 0.005,
+        "held {held_filter} vs open {open_filter}"
+    );
+    assert!(
+        held < held_filter - 0.005,
+        "refined again and polished {held} vs the filter alone {held_filter}"
+    );
 }

@@ -1,0 +1,318 @@
+//! Joint refinement of a whole reading on its drawn joints: a damped Gauss–Newton
+//! (Levenberg–Marquardt, Nocedal & Wright, *Numerical Optimization*, 2nd ed., §10.3) over the
+//! body's root translation, every part's rotation about its proximal joint and four symmetric
+//! bone-length factors (upper arms, forearms, thighs, shins).
+//!
+//! The filter of [`crate::filter`] fits part by part, torso first: the torso's update sees only
+//! the torso line and the drawn shoulders and hips, so it fixes the figure's depth and turn before
+//! any limb is read, and a limb then takes the direction that best reaches its drawn end from
+//! there with the library pose's bone lengths. When the person drawn has other proportions than
+//! the library pose the reading started from (or the torso was placed a little too far), the
+//! limbs cannot reach their drawn ends and the reading misfits the drawing, and a reading that
+//! fits worse is also ranked worse. This step minimises, over θ = [t, r_torso, r_part…, s_group…],
+//!
+//!   E(θ) = Σ_j ‖π(X_j(θ)) − q_j‖² / σ² + Σ_k (θ_k / σ_k)²,
+//!
+//! the drawn joints' reprojection error plus a Gaussian prior on the change from the reading
+//! (each rotation vector within σ_r, each length factor within σ_s of 1, the translation within
+//! its own spreads), with the forward kinematics X(θ) applied parents first: the torso turns the
+//! whole body about the pelvis and shifts it; each part's bone is stretched by its group's factor
+//! and then turned about its (moved) proximal joint, carrying the joints that hang from it. The
+//! Jacobian is taken by forward differences; each step solves (JᵀJ + λ diag(JᵀJ)) δ = −Jᵀr and λ
+//! shrinks on a step that lowers E, grows on one that does not.
+//!
+//! The estimator holds the bone lengths (σ_s = 0, [`crate::EstimatorConfig::polish_length`]): on
+//! the bench, free length factors let a reading's mirror redraw the drawing as well as the
+//! reading does, and under perspective how nearly the two draw alike is much of what tells the
+//! facing (unlabelled N-MPJPE 64.8 mm held, 70.2 mm at σ_s = 0.06).
+
+use crate::camera::Camera;
+use ekonte_motion::{Joint, JointPositions, Part};
+use nalgebra::{DMatrix, DVector, Rotation3, Vector2, Vector3};
+
+/// Spreads of the prior on the change from the reading, and the drawn joints' noise.
+#[derive(Clone, Copy, Debug)]
+pub struct Spreads {
+    /// σ of a drawn joint, pixels.
+    pub pixel: f64,
+    /// σ of the torso's and each limb's rotation change, radians.
+    pub torso: f64,
+    pub limb: f64,
+    /// σ of a bone-length factor about 1.
+    pub length: f64,
+    /// σ of the sideways and depth translation, metres.
+    pub lateral: f64,
+    pub depth: f64,
+    /// Levenberg–Marquardt steps at most.
+    pub iterations: usize,
+}
+
+/// The parts below the torso, parents first ([`Part::ALL`] without the torso).
+const LIMB_PARTS: [Part; 9] = [
+    Part::Head,
+    Part::UpperArmL,
+    Part::UpperArmR,
+    Part::ThighL,
+    Part::ThighR,
+    Part::ForearmL,
+    Part::ForearmR,
+    Part::ShinL,
+    Part::ShinR,
+];
+
+/// Translation, torso rotation, nine part rotations, four length factors.
+const DIM: usize = 3 + 3 + 3 * LIMB_PARTS.len() + 4;
+
+/// Which length factor stretches a part's bone (the head keeps its length).
+fn length_group(p: Part) -> Option<usize> {
+    match p {
+        Part::UpperArmL | Part::UpperArmR => Some(0),
+        Part::ForearmL | Part::ForearmR => Some(1),
+        Part::ThighL | Part::ThighR => Some(2),
+        Part::ShinL | Part::ShinR => Some(3),
+        _ => None,
+    }
+}
+
+/// The joints a part carries: its distal joint and everything that hangs from it.
+fn carried(p: Part) -> &'static [Joint] {
+    use Joint::*;
+    match p {
+        Part::Head => &[Head],
+        Part::UpperArmL => &[ElbowL, WristL],
+        Part::ForearmL => &[WristL],
+        Part::UpperArmR => &[ElbowR, WristR],
+        Part::ForearmR => &[WristR],
+        Part::ThighL => &[KneeL, AnkleL],
+        Part::ShinL => &[AnkleL],
+        Part::ThighR => &[KneeR, AnkleR],
+        Part::ShinR => &[AnkleR],
+        Part::Torso => &Joint::ALL,
+    }
+}
+
+/// The forward kinematics X(θ) from `start`.
+fn pose(start: &JointPositions, th: &DVector<f64>) -> JointPositions {
+    let mut j = *start;
+    let pelvis = start.get(Joint::Pelvis);
+    let t = Vector3::new(th[0], th[1], th[2]);
+    let rt = Rotation3::new(Vector3::new(th[3], th[4], th[5]));
+    for k in Joint::ALL {
+        j.set(k, pelvis + rt * (start.get(k) - pelvis) + t);
+    }
+    for (i, &p) in LIMB_PARTS.iter().enumerate() {
+        let (prox, distal) = p.joints();
+        let moving = carried(p);
+        if let Some(g) = length_group(p) {
+            let stretch = (j.get(distal) - j.get(prox)) * th[6 + 3 * LIMB_PARTS.len() + g];
+            for &m in moving {
+                j.set(m, j.get(m) + stretch);
+            }
+        }
+        let o = 6 + 3 * i;
+        let r = Rotation3::new(Vector3::new(th[o], th[o + 1], th[o + 2]));
+        let pivot = j.get(prox);
+        for &m in moving {
+            j.set(m, pivot + r * (j.get(m) - pivot));
+        }
+    }
+    j
+}
+
+/// The drawn joints' image errors over σ, r(θ).
+fn residuals(
+    cam: &Camera,
+    start: &JointPositions,
+    targets: &[(Joint, Vector2<f64>)],
+    sp: &Spreads,
+    th: &DVector<f64>,
+) -> DVector<f64> {
+    let j = pose(start, th);
+    let mut r = DVector::zeros(2 * targets.len());
+    for (i, (joint, q)) in targets.iter().enumerate() {
+        let e = (cam.project(&j.get(*joint)) - q) / sp.pixel;
+        r[2 * i] = e.x;
+        r[2 * i + 1] = e.y;
+    }
+    r
+}
+
+/// The prior's precisions, diag(1/σ_k²) (the translation: sideways and along −Z).
+fn precisions(sp: &Spreads) -> DVector<f64> {
+    DVector::from_fn(DIM, |k, _| {
+        let s = match k {
+            0 | 1 => sp.lateral,
+            2 => sp.depth,
+            3..=5 => sp.torso,
+            k if k < 6 + 3 * LIMB_PARTS.len() => sp.limb,
+            _ => sp.length,
+        };
+        // A spread of 0 holds the parameter (bones keep their lengths).
+        1.0 / (s * s).max(1e-18)
+    })
+}
+
+/// The reading that minimises E(θ) from `start` (see the module's doc), or `None` when there is
+/// nothing to fit or the solve fails.
+pub fn polish(
+    cam: &Camera,
+    start: &JointPositions,
+    targets: &[(Joint, Vector2<f64>)],
+    sp: &Spreads,
+) -> Option<JointPositions> {
+    if targets.is_empty() || !start.is_finite() || sp.pixel <= 0.0 {
+        return None;
+    }
+    let prec = precisions(sp);
+    let energy =
+        |r: &DVector<f64>, th: &DVector<f64>| r.norm_squared() + th.component_mul(th).dot(&prec);
+    let mut th = DVector::<f64>::zeros(DIM);
+    let mut r = residuals(cam, start, targets, sp, &th);
+    let mut e = energy(&r, &th);
+    let mut lambda = 1e-3;
+    let step = 1e-6;
+    let mut jac = DMatrix::<f64>::zeros(r.len(), DIM);
+    for _ in 0..sp.iterations {
+        for k in 0..DIM {
+            let mut t2 = th.clone();
+            t2[k] += step;
+            let r2 = residuals(cam, start, targets, sp, &t2);
+            jac.set_column(k, &((r2 - &r) / step));
+        }
+        // Normal equations of the image rows plus the prior's (diagonal) rows.
+        let mut a = jac.transpose() * &jac;
+        let mut g = jac.transpose() * &r;
+        for k in 0..DIM {
+            a[(k, k)] += prec[k];
+            g[k] += prec[k] * th[k];
+        }
+        let mut improved = false;
+        for _ in 0..4 {
+            let mut damped = a.clone();
+            for k in 0..DIM {
+                damped[(k, k)] += lambda * a[(k, k)];
+            }
+            let Some(chol) = damped.cholesky() else {
+                lambda *= 4.0;
+                continue;
+            };
+            let t2 = &th + chol.solve(&(-&g));
+            let r2 = residuals(cam, start, targets, sp, &t2);
+            let e2 = energy(&r2, &t2);
+            if e2.is_finite() && e2 < e {
+                let gain = e - e2;
+                th = t2;
+                r = r2;
+                e = e2;
+                lambda = (lambda / 3.0).max(1e-9);
+                improved = gain > 1e-6 * e.max(1.0);
+                break;
+            }
+            lambda *= 4.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    let out = pose(start, &th);
+    out.is_finite().then_some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synthetic;
+
+    fn spreads() -> Spreads {
+        Spreads {
+            pixel: 0.5,
+            torso: 0.3,
+            limb: 0.5,
+            length: 0.08,
+            lateral: 0.2,
+            depth: 0.5,
+            iterations: 20,
+        }
+    }
+
+    fn in_view(p: &JointPositions) -> JointPositions {
+        JointPositions(p.0.map(|x| x + Vector3::new(0.1, 0.0, -4.5)))
+    }
+
+    #[test]
+    fn with_no_change_needed_the_reading_stays() {
+        let cam = Camera::new(800.0, 600.0, 40.0);
+        let truth = in_view(&synthetic::poses(1, 5)[0]);
+        let targets: Vec<_> = Joint::ALL
+            .iter()
+            .map(|&j| (j, cam.project(&truth.get(j))))
+            .collect();
+        let out = polish(&cam, &truth, &targets, &spreads()).expect("polished");
+        assert!(
+            out.mean_distance(&truth) < 1e-6,
+            "{}",
+            out.mean_distance(&truth)
+        );
+    }
+
+    #[test]
+    fn a_bent_elbow_and_a_turned_torso_are_recovered_from_the_drawn_joints_with_rigid_bones() {
+        // The drawing is of the reading with its torso turned 0.15 rad, shifted 5 cm and its left
+        // elbow bent 0.4 rad more; the reading misfits it by many pixels. With the bone lengths
+        // held (σ = 0), the polish redraws it and finds those joints.
+        let cam = Camera::new(800.0, 600.0, 40.0);
+        let start = in_view(&synthetic::poses(1, 7)[0]);
+        let mut th = DVector::zeros(DIM);
+        th[0] = 0.05;
+        th[4] = 0.15;
+        let fl = 6 + 3 * LIMB_PARTS
+            .iter()
+            .position(|&p| p == Part::ForearmL)
+            .expect("a limb part");
+        th[fl] = 0.4;
+        let truth = pose(&start, &th);
+        let targets: Vec<_> = Joint::ALL
+            .iter()
+            .map(|&j| (j, cam.project(&truth.get(j))))
+            .collect();
+        let px = |p: &JointPositions| {
+            targets
+                .iter()
+                .map(|(j, q)| (cam.project(&p.get(*j)) - q).norm())
+                .fold(0.0, f64::max)
+        };
+        assert!(px(&start) > 10.0, "the start already fits: {}", px(&start));
+        let rigid = Spreads {
+            length: 0.0,
+            ..spreads()
+        };
+        let out = polish(&cam, &start, &targets, &rigid).expect("polished");
+        assert!(px(&out) < 0.5, "worst joint still {} px off", px(&out));
+        for j in Joint::ALL {
+            let Some(parent) = j.parent() else { continue };
+            let len = |p: &JointPositions| (p.get(j) - p.get(parent)).norm();
+            assert!(
+                (len(&out) - len(&start)).abs() < 1e-9,
+                "{j:?} changed length"
+            );
+        }
+        assert!(
+            (out.get(Joint::WristL) - truth.get(Joint::WristL)).norm() < 0.02,
+            "{:?} vs {:?}",
+            out.get(Joint::WristL),
+            truth.get(Joint::WristL)
+        );
+        assert!(
+            out.mean_distance(&truth) < 0.01,
+            "{}",
+            out.mean_distance(&truth)
+        );
+    }
+
+    #[test]
+    fn without_drawn_joints_there_is_nothing_to_polish() {
+        let cam = Camera::new(800.0, 600.0, 40.0);
+        let start = in_view(&synthetic::poses(1, 7)[0]);
+        assert!(polish(&cam, &start, &[], &spreads()).is_none());
+    }
+}
