@@ -399,7 +399,7 @@ fn part_index(p: Part) -> usize {
 }
 
 /// The joints moved by a part's update: the distal joint and its descendants (all for the torso).
-fn moving_joints(part: Part) -> &'static [Joint] {
+pub(crate) fn moving_joints(part: Part) -> &'static [Joint] {
     use Joint::*;
     match part {
         Part::Torso => &Joint::ALL,
@@ -745,6 +745,16 @@ impl Estimator {
         // The filter's answer leans toward the library pose it started from (the prior's mean):
         // on a clean drawing the best few are refined again from themselves, and from their torso
         // depth-reversed (the turn a drawn torso cannot tell from its mirror in depth).
+        // Refines a reading again from another start, keeping its parse and that parse's cost.
+        let refine_from = |r: &Reading, start: &JointPositions| {
+            let sig = &set_sigmas[r.set];
+            let mut again =
+                self.filter_pass(&cam, &sets[r.set], extent, start, false, sig, r.nearest);
+            again.set = r.set;
+            again.set_cost = r.set_cost;
+            again.cost += again.set_cost;
+            again
+        };
         let mut extra = Vec::new();
         for (k, r) in readings.iter().enumerate() {
             if set_sigmas[r.set].noisy {
@@ -758,19 +768,7 @@ impl Estimator {
                 starts.push(r.joints);
             }
             for start in starts {
-                let mut again = self.filter_pass(
-                    &cam,
-                    &sets[r.set],
-                    extent,
-                    &start,
-                    false,
-                    &set_sigmas[r.set],
-                    r.nearest,
-                );
-                again.set = r.set;
-                again.set_cost = r.set_cost;
-                again.cost += again.set_cost;
-                extra.push(again);
+                extra.push(refine_from(r, &start));
             }
         }
         readings.extend(extra);
@@ -782,19 +780,7 @@ impl Estimator {
             for s in [0.92, 0.96, 1.04, 1.08] {
                 let shift = r.joints.get(Joint::Pelvis) * (s - 1.0);
                 let start = JointPositions(r.joints.0.map(|p| p + shift));
-                let mut again = self.filter_pass(
-                    &cam,
-                    &sets[r.set],
-                    extent,
-                    &start,
-                    false,
-                    &set_sigmas[r.set],
-                    r.nearest,
-                );
-                again.set = r.set;
-                again.set_cost = r.set_cost;
-                again.cost += again.set_cost;
-                rescaled.push(again);
+                rescaled.push(refine_from(r, &start));
             }
         }
         readings.extend(rescaled);
@@ -804,17 +790,11 @@ impl Estimator {
         // draw nearest the drawn joints), trusting the drawing only as far as its noise allows.
         let mut whole = Vec::new();
         for r in readings.iter().take(self.config.depth_searched) {
-            let sig = set_sigmas[r.set];
-            if !sig.noisy {
+            if !set_sigmas[r.set].noisy {
                 continue;
             }
             let start = self.library_chains(&cam, r);
-            let mut again =
-                self.filter_pass(&cam, &sets[r.set], extent, &start, false, &sig, r.nearest);
-            again.set = r.set;
-            again.set_cost = r.set_cost;
-            again.cost += again.set_cost;
-            whole.push(again);
+            whole.push(refine_from(r, &start));
         }
         readings.extend(whole);
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));

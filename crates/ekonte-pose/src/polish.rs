@@ -47,18 +47,8 @@ pub struct Spreads {
     pub iterations: usize,
 }
 
-/// The parts below the torso, parents first ([`Part::ALL`] without the torso).
-const LIMB_PARTS: [Part; 9] = [
-    Part::Head,
-    Part::UpperArmL,
-    Part::UpperArmR,
-    Part::ThighL,
-    Part::ThighR,
-    Part::ForearmL,
-    Part::ForearmR,
-    Part::ShinL,
-    Part::ShinR,
-];
+/// The parts below the torso, parents first ([`Part::ALL`] without the torso, which leads it).
+const LIMB_PARTS: &[Part] = Part::ALL.split_at(1).1;
 
 /// Translation, torso rotation, nine part rotations, four length factors.
 const DIM: usize = 3 + 3 + 3 * LIMB_PARTS.len() + 4;
@@ -74,23 +64,6 @@ fn length_group(p: Part) -> Option<usize> {
     }
 }
 
-/// The joints a part carries: its distal joint and everything that hangs from it.
-fn carried(p: Part) -> &'static [Joint] {
-    use Joint::*;
-    match p {
-        Part::Head => &[Head],
-        Part::UpperArmL => &[ElbowL, WristL],
-        Part::ForearmL => &[WristL],
-        Part::UpperArmR => &[ElbowR, WristR],
-        Part::ForearmR => &[WristR],
-        Part::ThighL => &[KneeL, AnkleL],
-        Part::ShinL => &[AnkleL],
-        Part::ThighR => &[KneeR, AnkleR],
-        Part::ShinR => &[AnkleR],
-        Part::Torso => &Joint::ALL,
-    }
-}
-
 /// The forward kinematics X(θ) from `start`.
 fn pose(start: &JointPositions, th: &DVector<f64>) -> JointPositions {
     let mut j = *start;
@@ -102,7 +75,7 @@ fn pose(start: &JointPositions, th: &DVector<f64>) -> JointPositions {
     }
     for (i, &p) in LIMB_PARTS.iter().enumerate() {
         let (prox, distal) = p.joints();
-        let moving = carried(p);
+        let moving = crate::estimate::moving_joints(p);
         if let Some(g) = length_group(p) {
             let stretch = (j.get(distal) - j.get(prox)) * th[6 + 3 * LIMB_PARTS.len() + g];
             for &m in moving {

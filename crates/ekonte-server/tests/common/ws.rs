@@ -12,7 +12,23 @@ pub type Ws =
     tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
 
 pub async fn connect(app: &TestApp, c: &Client, sb: &str, since: Option<i64>) -> Ws {
-    let q = since.map(|s| format!("?since={s}")).unwrap_or_default();
+    open(app, c, sb, since, None).await
+}
+
+/// Opens the storyboard's live socket with the caller's session, from `since`, as `client`.
+async fn open(app: &TestApp, c: &Client, sb: &str, since: Option<i64>, client: Option<&str>) -> Ws {
+    let mut query = Vec::new();
+    if let Some(s) = since {
+        query.push(format!("since={s}"));
+    }
+    if let Some(id) = client {
+        query.push(format!("client_id={id}"));
+    }
+    let q = if query.is_empty() {
+        String::new()
+    } else {
+        format!("?{}", query.join("&"))
+    };
     let url = format!(
         "{}/api/v1/storyboards/{sb}/live{q}",
         app.base.replace("http://", "ws://")
@@ -21,10 +37,10 @@ pub async fn connect(app: &TestApp, c: &Client, sb: &str, since: Option<i64>) ->
     if let Auth::Session { cookie, .. } = &c.auth {
         req.headers_mut().insert("cookie", cookie.parse().unwrap());
     }
-    let (ws, _) = tokio_tungstenite::connect_async(req)
+    tokio_tungstenite::connect_async(req)
         .await
-        .expect("websocket connects");
-    ws
+        .expect("websocket connects")
+        .0
 }
 
 pub async fn next(ws: &mut Ws) -> Value {
@@ -99,20 +115,5 @@ pub async fn connect_as(
     since: Option<i64>,
     client: &str,
 ) -> Ws {
-    let q = match since {
-        Some(s) => format!("?since={s}&client_id={client}"),
-        None => format!("?client_id={client}"),
-    };
-    let url = format!(
-        "{}/api/v1/storyboards/{sb}/live{q}",
-        app.base.replace("http://", "ws://")
-    );
-    let mut req = url.into_client_request().unwrap();
-    if let Auth::Session { cookie, .. } = &c.auth {
-        req.headers_mut().insert("cookie", cookie.parse().unwrap());
-    }
-    tokio_tungstenite::connect_async(req)
-        .await
-        .expect("websocket connects")
-        .0
+    open(app, c, sb, since, Some(client)).await
 }
