@@ -288,6 +288,9 @@ test("a lost connection shows, reconnects and keeps the edits made meanwhile", {
   await waitFor(async () => (await page.$$("li:has-text('Scratch')")).length === 0, "the deleted storyboard gone");
   await page.click("text=Opening");
   await page.waitForSelector(".connection.live");
+  // "live" shows when the socket opens, before its snapshot is drawn: the count waits for the
+  // grid (the storyboard has the first test's panels, all drawn at once from the snapshot).
+  await page.waitForSelector(".grid .card");
   const count = (await cardIds(page)).length;
   // Cards stay the same elements while nothing they show changes (a card replaced under the
   // pointer would swallow a click): mark them, and look for the marks after the reconnect.
