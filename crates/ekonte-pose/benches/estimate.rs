@@ -4,7 +4,8 @@
 //! Data: leave-one-out over the shared capture (../shared/data/motion) when the motion library can
 //! load it — the held-out clip's style/take is not in the prior — otherwise generated poses on the
 //! standard body (a different seed for the prior and the test poses), which the table says.
-//! Run: `cargo bench -p ekonte-pose --bench estimate` (EKONTE_BENCH_DRAWINGS sets drawings per fold).
+//! Run: `cargo bench -p ekonte-pose --bench estimate` (EKONTE_BENCH_DRAWINGS sets drawings per fold;
+//! EKONTE_BENCH_VARIANTS, e.g. `noisy,unlabelled`, runs only those variants, on the same drawings).
 
 use ekonte_motion::{Joint, JointPositions};
 use ekonte_pose::estimate::{near_far, LIMBS};
@@ -304,8 +305,17 @@ fn main() {
         "variant / method", "n", "MPJPE", "N-MPJPE", "N-MPJPE²", "scale", "PA", "best3PA", "best3≤30", "near/far", "ms", "cpu ms", "fail"
     );
     println!("|{}|", ["-"; 13].map(|_| "---").join("|"));
+    let only: Option<Vec<String>> = std::env::var("EKONTE_BENCH_VARIANTS")
+        .ok()
+        .map(|v| v.split(',').map(|s| s.trim().to_string()).collect());
     let mut diag = Vec::new();
     for v in variants() {
+        if only
+            .as_ref()
+            .is_some_and(|o| !o.iter().any(|n| n == v.name))
+        {
+            continue;
+        }
         let mut ours = Acc::default();
         let mut base = Acc::default();
         let mut rng = ChaCha8Rng::seed_from_u64(42);
