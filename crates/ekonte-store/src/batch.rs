@@ -15,6 +15,15 @@
 //! applies the writes again one by one. A read made while the batch's connection is already in
 //! use (a read inside a write's transaction, which outside a batch would take a second pooled
 //! connection) fails the same way rather than wait for itself.
+//!
+//! A batch also logs its changes at once. Each change's revision is given as it is made (the
+//! storyboard's revision is read once per batch, and on PostgreSQL its row locked, as the first
+//! change's own raise would), and its log row is kept in memory; [`Batch::commit`] writes them
+//! all in one multi-row statement before it commits, and raises each storyboard to its last
+//! revision. So a change in a batch costs its own statements and no log statement: the log's
+//! rows are the same, in the same order, as one statement per change would have written. Inside
+//! the batch, [`Store::storyboard`] reports the revision the batch has reached; the log's rows
+//! are not visible in it until the commit (nothing inside a batch reads them).
 
 use crate::{Backend, Result, Store, StoreError};
 use sqlx::pool::PoolConnection;
@@ -34,7 +43,41 @@ pub(crate) struct Pinned {
     poisoned: AtomicBool,
     /// The batch ended; a store handle kept past it must not write outside it.
     closed: AtomicBool,
+    /// The log rows of the batch's changes, written at its commit.
+    pub(crate) log: std::sync::Mutex<Deferred>,
 }
+
+/// Changes a batch has made but not logged yet (see the module's documentation).
+#[derive(Debug, Default)]
+pub(crate) struct Deferred {
+    /// Each storyboard the batch changed, with the revision it has reached.
+    pub(crate) reached: Vec<(String, i64)>,
+    pub(crate) rows: Vec<LogRow>,
+}
+
+/// One row of `storyboard_ops`, as `bump` would have inserted it.
+#[derive(Debug)]
+pub(crate) struct LogRow {
+    pub(crate) storyboard_id: String,
+    pub(crate) revision: i64,
+    pub(crate) client_id: Option<String>,
+    pub(crate) op_id: Option<String>,
+    pub(crate) user_id: Option<String>,
+    pub(crate) event: String,
+    pub(crate) created_at: String,
+}
+
+impl Deferred {
+    pub(crate) fn reached(&self, storyboard_id: &str) -> Option<i64> {
+        self.reached
+            .iter()
+            .find(|(id, _)| id == storyboard_id)
+            .map(|(_, r)| *r)
+    }
+}
+
+/// Log rows per statement: 7 parameters each, well under SQLite's limit of 32,766.
+const ROWS_PER_INSERT: usize = 64;
 
 impl Pinned {
     fn poison(&self) {
@@ -187,6 +230,7 @@ impl Store {
             conn: Arc::new(Mutex::new(conn)),
             poisoned: AtomicBool::new(false),
             closed: AtomicBool::new(false),
+            log: std::sync::Mutex::new(Deferred::default()),
         });
         let mut store = self.clone();
         store.pinned = Some(pinned.clone());
@@ -229,6 +273,17 @@ impl Batch {
             Tm::rollback(&mut conn).await?;
             return Ok(Committed::RolledBack);
         }
+        let deferred =
+            std::mem::take(&mut *self.pinned.log.lock().unwrap_or_else(|e| e.into_inner()));
+        if let Err(e) = write_log(&mut conn, self.store.backend(), &deferred).await {
+            let _ = Tm::rollback(&mut conn).await;
+            return match e {
+                // An operation logged before (re-sent): the caller applies them one by one,
+                // and that one then finds its earlier revision.
+                sqlx::Error::Database(db) if db.is_unique_violation() => Ok(Committed::RolledBack),
+                e => Err(e.into()),
+            };
+        }
         match Tm::commit(&mut conn).await {
             Ok(()) => Ok(Committed::All),
             Err(e) => {
@@ -249,6 +304,70 @@ impl Batch {
         Tm::rollback(&mut conn).await?;
         Ok(())
     }
+}
+
+/// Writes a batch's log rows and raises each storyboard it changed to its last revision (on
+/// SQLite the log's trigger does that, migration 0011); on PostgreSQL also tells the other
+/// processes (`NOTIFY`, delivered at the commit).
+async fn write_log(
+    conn: &mut AnyConnection,
+    backend: Backend,
+    deferred: &Deferred,
+) -> std::result::Result<(), sqlx::Error> {
+    for chunk in deferred.rows.chunks(ROWS_PER_INSERT) {
+        let values: Vec<String> = (0..chunk.len())
+            .map(|i| {
+                let b = i * 7;
+                format!(
+                    "(${}, ${}, ${}, ${}, ${}, ${}, ${})",
+                    b + 1,
+                    b + 2,
+                    b + 3,
+                    b + 4,
+                    b + 5,
+                    b + 6,
+                    b + 7
+                )
+            })
+            .collect();
+        let sql = format!(
+            "INSERT INTO storyboard_ops (storyboard_id, revision, client_id, op_id, user_id, event, created_at) VALUES {}",
+            values.join(", ")
+        );
+        let mut q = sqlx::query(&sql);
+        for r in chunk {
+            q = q
+                .bind(&r.storyboard_id)
+                .bind(r.revision)
+                .bind(r.client_id.as_deref())
+                .bind(r.op_id.as_deref())
+                .bind(r.user_id.as_deref())
+                .bind(&r.event)
+                .bind(&r.created_at);
+        }
+        q.execute(&mut *conn).await?;
+    }
+    if backend == Backend::Postgres {
+        for (storyboard_id, revision) in &deferred.reached {
+            let at = deferred
+                .rows
+                .iter()
+                .rev()
+                .find(|r| &r.storyboard_id == storyboard_id)
+                .map_or_else(crate::now, |r| r.created_at.clone());
+            sqlx::query(
+                "WITH raised AS (UPDATE storyboards SET revision = $1, updated_at = $2 WHERE id = $3 RETURNING id) \
+                 SELECT pg_notify($4, $3 || ' ' || $1) FROM raised",
+            )
+            .bind(revision)
+            .bind(at)
+            .bind(storyboard_id)
+            .bind(crate::oplog::NOTIFY_CHANNEL)
+            .execute(&mut *conn)
+            .await?;
+        }
+    }
+    Ok(())
 }
 
 impl Drop for Batch {
@@ -349,6 +468,111 @@ mod tests {
                 .await
                 .unwrap();
             assert_eq!(q.storyboard_id, sb, "{b}");
+        }
+    }
+
+    /// A batch logs its changes at its commit: each with its own revision and origin, in order,
+    /// over two storyboards; inside it the storyboard reports the revision reached; outside,
+    /// nothing shows until the commit, and the next write after it takes the next revision. A
+    /// change logged before (a re-sent operation) makes the commit keep nothing.
+    #[tokio::test]
+    async fn a_batch_logs_its_changes_at_its_commit() {
+        use crate::oplog::Origin;
+        for (b, store) in fresh_stores().await {
+            let sb = storyboard(&store).await;
+            let project = store.storyboard(&sb).await.unwrap().project_id;
+            let other = store
+                .create_storyboard(&project, &Title::try_from("T").unwrap())
+                .await
+                .unwrap()
+                .id;
+            let p = store
+                .create_panel(&sb, &Placement::default(), &PanelFields::default())
+                .await
+                .unwrap();
+            let (before, other_before) = (
+                store.storyboard(&sb).await.unwrap().revision,
+                store.storyboard(&other).await.unwrap().revision,
+            );
+            let batch = store.batch().await.unwrap();
+            let by = |op: &str| batch.store().with_origin(Origin::new("c1", op, "u1"));
+            by("a").update_panel(&p.id, &dialogue("one")).await.unwrap();
+            let renamed = by("b")
+                .rename_storyboard(&other, &Title::try_from("T2").unwrap())
+                .await
+                .unwrap();
+            assert_eq!(renamed.revision, other_before + 1, "{b}: reached inside");
+            by("c").update_panel(&p.id, &dialogue("two")).await.unwrap();
+            assert_eq!(
+                batch.store().storyboard(&sb).await.unwrap().revision,
+                before + 2,
+                "{b}"
+            );
+            assert!(
+                store.ops_after(&sb, before, 10).await.unwrap().is_empty(),
+                "{b}"
+            );
+            assert_eq!(store.storyboard(&sb).await.unwrap().revision, before, "{b}");
+            assert_eq!(batch.commit().await.unwrap(), Committed::All, "{b}");
+            let ops = store.ops_after(&sb, before, 10).await.unwrap();
+            let got: Vec<(i64, Option<&str>)> = ops
+                .iter()
+                .map(|o| (o.revision, o.op_id.as_deref()))
+                .collect();
+            assert_eq!(
+                got,
+                vec![(before + 1, Some("a")), (before + 2, Some("c"))],
+                "{b}"
+            );
+            assert!(
+                ops.iter().all(|o| o.client_id.as_deref() == Some("c1")
+                    && o.user_id.as_deref() == Some("u1")
+                    && o.event.entity == "panel"),
+                "{b}"
+            );
+            let other_ops = store.ops_after(&other, other_before, 10).await.unwrap();
+            assert_eq!(other_ops.len(), 1, "{b}");
+            assert_eq!(other_ops[0].op_id.as_deref(), Some("b"), "{b}");
+            assert_eq!(
+                store.storyboard(&sb).await.unwrap().revision,
+                before + 2,
+                "{b}"
+            );
+            assert_eq!(
+                store.storyboard(&other).await.unwrap().revision,
+                other_before + 1,
+                "{b}"
+            );
+            store.update_panel(&p.id, &dialogue("three")).await.unwrap();
+            assert_eq!(
+                store.storyboard(&sb).await.unwrap().revision,
+                before + 3,
+                "{b}"
+            );
+
+            // Operation "a" again: the log's key refuses it, and the batch keeps nothing.
+            let batch = store.batch().await.unwrap();
+            let by = |op: &str| batch.store().with_origin(Origin::new("c1", op, "u1"));
+            by("d")
+                .update_panel(&p.id, &dialogue("four"))
+                .await
+                .unwrap();
+            by("a")
+                .update_panel(&p.id, &dialogue("five"))
+                .await
+                .unwrap();
+            assert_eq!(batch.commit().await.unwrap(), Committed::RolledBack, "{b}");
+            assert_eq!(store.panel(&p.id).await.unwrap().dialogue, "three", "{b}");
+            assert_eq!(
+                store.storyboard(&sb).await.unwrap().revision,
+                before + 3,
+                "{b}"
+            );
+            assert_eq!(
+                store.ops_after(&sb, before + 3, 10).await.unwrap().len(),
+                0,
+                "{b}"
+            );
         }
     }
 

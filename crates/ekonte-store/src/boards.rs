@@ -195,13 +195,24 @@ impl Store {
     }
 
     pub async fn storyboard(&self, id: &str) -> Result<Storyboard> {
-        sqlx::query_as::<_, Storyboard>(
+        let mut sb = sqlx::query_as::<_, Storyboard>(
             "SELECT id, project_id, title, revision, created_at, updated_at FROM storyboards WHERE id = $1",
         )
         .bind(id)
         .fetch_optional(&mut *self.conn().await?)
         .await?
-        .ok_or(StoreError::NotFound("storyboard"))
+        .ok_or(StoreError::NotFound("storyboard"))?;
+        // Inside a batch, the revision its changes have reached (raised at its commit).
+        if let Some(p) = &self.pinned {
+            let log = p.log.lock().unwrap_or_else(|e| e.into_inner());
+            if let Some(rev) = log.reached(id) {
+                sb.revision = rev;
+                if let Some(r) = log.rows.iter().rev().find(|r| r.storyboard_id == id) {
+                    sb.updated_at = r.created_at.clone();
+                }
+            }
+        }
+        Ok(sb)
     }
 
     pub async fn list_storyboards(

@@ -179,6 +179,11 @@ impl Store {
     ) -> Result<i64> {
         let at = now();
         let origin = self.origin.as_deref();
+        if let Some(pinned) = &self.pinned {
+            return self
+                .bump_in_batch(pinned, tx, storyboard_id, event, at)
+                .await;
+        }
         if self.backend() == crate::Backend::Postgres {
             // One round trip: the storyboard's row stays locked from here to the commit, so every
             // other change to the storyboard waits this long.
@@ -220,6 +225,61 @@ impl Store {
         .await
         .map_err(crate::error::on_unique("this operation was already applied"))?;
         let rev = rev.ok_or(StoreError::NotFound("storyboard"))?;
+        if let Some(o) = origin {
+            o.revision.store(rev, std::sync::atomic::Ordering::SeqCst);
+        }
+        Ok(rev)
+    }
+
+    /// [`Store::bump`] inside a batch: the revision is the storyboard's next one, the log row
+    /// is written at the batch's commit (see [`crate::Batch`]).
+    async fn bump_in_batch(
+        &self,
+        pinned: &crate::batch::Pinned,
+        tx: &mut crate::WriteTx,
+        storyboard_id: &str,
+        event: Event,
+        at: String,
+    ) -> Result<i64> {
+        let reached = pinned
+            .log
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .reached(storyboard_id);
+        let current = match reached {
+            Some(r) => r,
+            None => {
+                // The first change of this storyboard in the batch: on PostgreSQL its row stays
+                // locked from here to the commit, as a raise of its revision would hold it.
+                let sql = match self.backend() {
+                    crate::Backend::Postgres => {
+                        "SELECT revision FROM storyboards WHERE id = $1 FOR UPDATE"
+                    }
+                    crate::Backend::Sqlite => "SELECT revision FROM storyboards WHERE id = $1",
+                };
+                let rev: Option<i64> = sqlx::query_scalar(sql)
+                    .bind(storyboard_id)
+                    .fetch_optional(&mut **tx)
+                    .await?;
+                rev.ok_or(StoreError::NotFound("storyboard"))?
+            }
+        };
+        let rev = current + 1;
+        let origin = self.origin.as_deref();
+        let mut log = pinned.log.lock().unwrap_or_else(|e| e.into_inner());
+        match log.reached.iter_mut().find(|(id, _)| id == storyboard_id) {
+            Some(r) => r.1 = rev,
+            None => log.reached.push((storyboard_id.to_string(), rev)),
+        }
+        log.rows.push(crate::batch::LogRow {
+            storyboard_id: storyboard_id.to_string(),
+            revision: rev,
+            client_id: origin.map(|o| o.client_id.clone()),
+            op_id: origin.map(|o| o.op_id.clone()),
+            user_id: origin.map(|o| o.user_id.clone()),
+            event: crate::models::to_json(&event),
+            created_at: at,
+        });
         if let Some(o) = origin {
             o.revision.store(rev, std::sync::atomic::Ordering::SeqCst);
         }
