@@ -76,9 +76,6 @@ impl Deferred {
     }
 }
 
-/// Log rows per statement: 7 parameters each, well under SQLite's limit of 32,766.
-const ROWS_PER_INSERT: usize = 64;
-
 impl Pinned {
     fn poison(&self) {
         self.poisoned.store(true, Ordering::SeqCst);
@@ -314,39 +311,38 @@ async fn write_log(
     backend: Backend,
     deferred: &Deferred,
 ) -> std::result::Result<(), sqlx::Error> {
-    for chunk in deferred.rows.chunks(ROWS_PER_INSERT) {
-        let values: Vec<String> = (0..chunk.len())
-            .map(|i| {
-                let b = i * 7;
-                format!(
-                    "(${}, ${}, ${}, ${}, ${}, ${}, ${})",
-                    b + 1,
-                    b + 2,
-                    b + 3,
-                    b + 4,
-                    b + 5,
-                    b + 6,
-                    b + 7
-                )
-            })
-            .collect();
-        let sql = format!(
-            "INSERT INTO storyboard_ops (storyboard_id, revision, client_id, op_id, user_id, event, created_at) VALUES {}",
-            values.join(", ")
-        );
-        let mut q = sqlx::query(&sql);
-        for r in chunk {
-            q = q
-                .bind(&r.storyboard_id)
-                .bind(r.revision)
-                .bind(r.client_id.as_deref())
-                .bind(r.op_id.as_deref())
-                .bind(r.user_id.as_deref())
-                .bind(&r.event)
-                .bind(&r.created_at);
-        }
-        q.execute(&mut *conn).await?;
+    if deferred.rows.is_empty() {
+        return Ok(());
     }
+    // The rows go in as one JSON array, so the statement is the same text whatever their number
+    // (prepared once per connection) and takes one parameter, not seven per row.
+    let rows: Vec<serde_json::Value> = deferred
+        .rows
+        .iter()
+        .map(|r| {
+            serde_json::json!({
+                "s": r.storyboard_id, "r": r.revision, "c": r.client_id, "o": r.op_id,
+                "u": r.user_id, "e": r.event, "t": r.created_at,
+            })
+        })
+        .collect();
+    let sql = match backend {
+        // In array order, so the log's trigger leaves each storyboard at its last revision.
+        Backend::Sqlite => {
+            "INSERT INTO storyboard_ops (storyboard_id, revision, client_id, op_id, user_id, event, created_at) \
+             SELECT value ->> '$.s', value ->> '$.r', value ->> '$.c', value ->> '$.o', value ->> '$.u', \
+             value ->> '$.e', value ->> '$.t' FROM json_each($1) ORDER BY key"
+        }
+        Backend::Postgres => {
+            "INSERT INTO storyboard_ops (storyboard_id, revision, client_id, op_id, user_id, event, created_at) \
+             SELECT s, r, c, o, u, e, t FROM jsonb_to_recordset($1::jsonb) \
+             AS x(s TEXT, r BIGINT, c TEXT, o TEXT, u TEXT, e TEXT, t TEXT)"
+        }
+    };
+    sqlx::query(sql)
+        .bind(serde_json::Value::Array(rows).to_string())
+        .execute(&mut *conn)
+        .await?;
     if backend == Backend::Postgres {
         for (storyboard_id, revision) in &deferred.reached {
             let at = deferred
