@@ -60,9 +60,15 @@
 //!    configurations, each weighted by its share of the library's frames times the Gaussian
 //!    likelihood of the drawn joints (σ² = noise² + a floor for the performer's proportions),
 //!    among those with the reading's own near/far sides ([`PosePrior::chain_posterior`]): where
-//!    the drawing cannot tell, the library's depth wins. A reading no library pose comes near
-//!    (its prior cost above [`EstimatorConfig::implausible`]), one with most parts missing, no
-//!    torso, or a large reprojection error is flagged `low_confidence`.
+//!    the drawing cannot tell, the library's depth wins. The best reading then becomes the
+//!    posterior mean of the best readings that face its way (weights exp(−Δcost / 2T), bones at
+//!    its own lengths, [`blend`]): under squared error the Bayes estimate is the posterior mean,
+//!    and at 2 % noise many readings — a limb toward or away from the camera, a pair named the
+//!    other way, another library start — draw the drawing about as well. The readings facing the
+//!    other way stay out (the mirror is the first alternative): on a figure and its mirror a
+//!    mean is right for neither, and the facing is decided, not averaged. A reading no library
+//!    pose comes near (its prior cost above [`EstimatorConfig::implausible`]), one with most
+//!    parts missing, no torso, or a large reprojection error is flagged `low_confidence`.
 
 use crate::camera::Camera;
 use crate::filter::{self, Row};
@@ -193,6 +199,11 @@ pub struct EstimatorConfig {
     pub polish_limb: f64,
     pub polish_max_noise: f64,
     pub polish_iterations: usize,
+    /// On a noisy drawing (estimated noise at least `soft_min_noise`) the best reading becomes
+    /// the mean of the best `blend_pool` readings that face its way, each weighted by
+    /// exp(−Δcost / 2T) at this temperature T ([`Estimator::blend_best`]; 0: off).
+    pub blend_temperature: f64,
+    pub blend_pool: usize,
 }
 
 impl Default for EstimatorConfig {
@@ -246,6 +257,8 @@ impl Default for EstimatorConfig {
             polish_limb: 0.5,
             polish_max_noise: 0.01,
             polish_iterations: 6,
+            blend_temperature: 2.0,
+            blend_pool: 40,
         }
     }
 }
@@ -777,7 +790,15 @@ impl Estimator {
         // nearer and farther along the viewing rays, which keeps the drawing's image.
         let mut rescaled = Vec::new();
         for r in readings.iter().take(self.config.depth_searched) {
-            for s in [0.92, 0.96, 1.04, 1.08] {
+            // A noisy drawing's depth is no better seen than within the coarser steps (on the
+            // bench two steps read as well as four, and two filter passes fewer pay for step 7's
+            // blend).
+            let scales: &[f64] = if set_sigmas[r.set].noisy {
+                &[0.94, 1.06]
+            } else {
+                &[0.92, 0.96, 1.04, 1.08]
+            };
+            for &s in scales {
                 let shift = r.joints.get(Joint::Pelvis) * (s - 1.0);
                 let start = JointPositions(r.joints.0.map(|p| p + shift));
                 rescaled.push(refine_from(r, &start));
@@ -893,6 +914,12 @@ impl Estimator {
         }
         readings.extend(flips);
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+        // The readings the best one may be blended with on a noisy drawing (step 7).
+        let pool: Vec<(JointPositions, f64)> = readings
+            .iter()
+            .take(self.config.blend_pool)
+            .map(|r| (r.joints, r.cost))
+            .collect();
         let mut kept: Vec<Reading> = Vec::new();
         // The first alternative is the best reading's mirror seen from the other side (depths
         // reflected, left and right swapped: it draws alike, so this is the one doubt the drawing
@@ -940,6 +967,9 @@ impl Estimator {
                 self.soft_chains(&cam, extent, r, either_side);
             }
         }
+        if let Some(best) = kept.first_mut() {
+            self.blend_best(&cam, extent, best, &pool);
+        }
         let best = kept
             .first()
             .cloned()
@@ -984,6 +1014,49 @@ impl Estimator {
             },
             probed,
         ))
+    }
+
+    /// On a noisy drawing the best reading becomes the posterior mean of the readings that face
+    /// its way: each is a reading the drawing cannot tell from it (a limb toward or away from the
+    /// camera, a limb pair named the other way, another library start), and under squared error
+    /// the Bayes estimate is the posterior mean, not the single likeliest reading. The weights are
+    /// exp(−Δcost / 2T) at [`EstimatorConfig::blend_temperature`] T (the ranking cost is a
+    /// negative log-posterior up to its loose fit scale; T > 1 widens it), the best reading itself
+    /// weighted 1; the mean is taken root-relative and put back at the best reading's pelvis with
+    /// its bone lengths ([`blend`]). Re-scores it. Readings facing the other way (more than 90°
+    /// off) are left out: the mirror is the first alternative, and half a figure facing each way
+    /// is neither reading.
+    fn blend_best(
+        &self,
+        cam: &Camera,
+        extent: f64,
+        best: &mut Reading,
+        pool: &[(JointPositions, f64)],
+    ) {
+        let t = self.config.blend_temperature;
+        if t <= 0.0 || best.noise < self.config.soft_min_noise {
+            return;
+        }
+        let yaw = prior::facing_yaw(&best.joints);
+        let same_facing = |j: &JointPositions| {
+            let d = (prior::facing_yaw(j) - yaw).rem_euclid(std::f64::consts::TAU);
+            !(std::f64::consts::FRAC_PI_2..=3.0 * std::f64::consts::FRAC_PI_2).contains(&d)
+        };
+        let mut group: Vec<(JointPositions, f64)> = vec![(best.joints, 1.0)];
+        // The pool's first reading is the best one before its chains were made soft.
+        for (j, c) in pool.iter().skip(1) {
+            if same_facing(j) {
+                group.push((*j, (-(c - best.cost).max(0.0) / (2.0 * t)).exp()));
+            }
+        }
+        if group.len() < 2 {
+            return;
+        }
+        let mean = blend(&best.joints, &group);
+        if mean.is_finite() {
+            best.joints = mean;
+            self.score(cam, extent, best);
+        }
     }
 
     /// Rows of a matched observation for the update and for translation refitting.
@@ -2034,6 +2107,33 @@ fn labelled_noise(set: &[Item], extent: f64) -> f64 {
     (gaps.iter().sum::<f64>() / gaps.len() as f64 / 4.0).sqrt() / extent
 }
 
+/// The weighted mean of `poses` (root-relative, each with its weight), placed at `like`'s pelvis
+/// with `like`'s bone lengths: each bone, parents first, along the mean's direction from its
+/// parent joint.
+pub fn blend(like: &JointPositions, poses: &[(JointPositions, f64)]) -> JointPositions {
+    let total: f64 = poses.iter().map(|(_, w)| w).sum();
+    if poses.is_empty() || total.is_nan() || total <= 0.0 {
+        return *like;
+    }
+    let mut mean = [Vector3::zeros(); JOINT_COUNT];
+    for (p, w) in poses {
+        let r = p.root_relative();
+        for (m, q) in mean.iter_mut().zip(r.0.iter()) {
+            *m += q * (w / total);
+        }
+    }
+    let mut out = *like;
+    for j in Joint::ALL {
+        let Some(parent) = j.parent() else { continue };
+        let len = (like.get(j) - like.get(parent)).norm();
+        let dir = (mean[j.index()] - mean[parent.index()])
+            .try_normalize(1e-9)
+            .unwrap_or_else(|| (like.get(j) - like.get(parent)) / len.max(1e-9));
+        out.set(j, out.get(parent) + dir * len);
+    }
+    out
+}
+
 /// The part on the other side of the body (itself for torso and head).
 pub fn mirror_part(p: Part) -> Part {
     match p {
@@ -2215,6 +2315,59 @@ mod tests {
     fn placed(p: &JointPositions, yaw: f64) -> JointPositions {
         let t = Vector3::new(0.0, 0.0, -5.0);
         JointPositions(prior::turned(p, yaw).0.map(|x| x + t))
+    }
+
+    #[test]
+    fn blending_a_limb_read_toward_and_away_from_the_camera_gives_their_mean_direction() {
+        // Known answer: the left forearm turned 0.5 rad toward the camera in one reading and
+        // 0.5 rad away in the other, weighted alike: the mean direction is straight down, at the
+        // forearm's length; the rest of the body is where both readings put it.
+        let body = placed(&flat_body(), 0.0);
+        let (elbow, wrist) = (body.get(Joint::ElbowL), body.get(Joint::WristL));
+        let len = (wrist - elbow).norm();
+        let turned = |a: f64| {
+            let mut j = body;
+            j.set(
+                Joint::WristL,
+                elbow + Vector3::new(0.0, -a.cos(), a.sin()) * len,
+            );
+            j
+        };
+        let (toward, away) = (turned(0.5), turned(-0.5));
+        let mean = blend(&toward, &[(toward, 1.0), (away, 1.0)]);
+        let want = elbow + Vector3::new(0.0, -len, 0.0);
+        assert!(
+            (mean.get(Joint::WristL) - want).norm() < 1e-9,
+            "{:?}",
+            mean.get(Joint::WristL)
+        );
+        for k in Joint::ALL.into_iter().filter(|&k| k != Joint::WristL) {
+            assert!((mean.get(k) - body.get(k)).norm() < 1e-9, "{k:?}");
+        }
+        // Weighted 3 : 1, the direction is the weighted mean's: atan(0.5 sin 0.5 / cos 0.5).
+        let mean = blend(&toward, &[(toward, 3.0), (away, 1.0)]);
+        let v = mean.get(Joint::WristL) - elbow;
+        assert!((v.norm() - len).abs() < 1e-9);
+        let want = (0.5 * 0.5f64.sin()).atan2(0.5f64.cos());
+        assert!((v.z.atan2(-v.y) - want).abs() < 1e-9, "{}", v.z.atan2(-v.y));
+        // Each bone keeps the first pose's length, whatever the others' lengths and places.
+        let mut stretched = away;
+        for k in Joint::ALL {
+            stretched.set(k, stretched.get(k) * 1.3 + Vector3::new(2.0, 0.0, 0.0));
+        }
+        let mean = blend(&toward, &[(toward, 1.0), (stretched, 2.0)]);
+        for k in Joint::ALL {
+            let Some(p) = k.parent() else { continue };
+            let want = (toward.get(k) - toward.get(p)).norm();
+            assert!(
+                ((mean.get(k) - mean.get(p)).norm() - want).abs() < 1e-9,
+                "{k:?}"
+            );
+        }
+        assert!((mean.get(Joint::Pelvis) - toward.get(Joint::Pelvis)).norm() < 1e-12);
+        // Nothing to blend, or no weight: the pose itself.
+        assert!(blend(&toward, &[]).mean_distance(&toward) < 1e-12);
+        assert!(blend(&toward, &[(away, 0.0)]).mean_distance(&toward) < 1e-12);
     }
 
     #[test]

@@ -5,7 +5,9 @@ use ekonte_motion::{Joint, JointPositions, Part};
 use ekonte_pose::estimate::{flip_limb, near_far};
 use ekonte_pose::metrics::{mpjpe, pa_mpjpe};
 use ekonte_pose::render::{draw, DrawOptions};
-use ekonte_pose::{prior, synthetic, Camera, Estimator, PosePrior, Sketch, SketchJson, Stroke};
+use ekonte_pose::{
+    prior, synthetic, Camera, Estimator, EstimatorConfig, PosePrior, Sketch, SketchJson, Stroke,
+};
 use nalgebra::{Rotation3, Vector2, Vector3};
 use proptest::prelude::*;
 use rand::SeedableRng;
@@ -623,4 +625,63 @@ fn a_torso_turned_away_from_every_library_pose_is_read_from_its_drawn_shoulders_
         held < held_filter - 0.005,
         "refined again and polished {held} vs the filter alone {held_filter}"
     );
+}
+
+#[test]
+fn a_noisy_drawings_best_reading_is_blended_with_its_same_facing_readings() {
+    // The posterior-mean step's bookkeeping, against the same estimator with the step off: on
+    // noisy drawings (end points off by 2 % of the figure's height, polylines, each limb one
+    // stroke) it moves the best reading in most cases, yet keeps its pelvis, every bone's length
+    // and the way it faces; a clean drawing's estimate is left exactly as it was.
+    let est = estimator();
+    let off = Estimator::with_config(
+        est.prior().clone(),
+        EstimatorConfig {
+            blend_temperature: 0.0,
+            ..Default::default()
+        },
+    );
+    let cam = camera();
+    let noisy = DrawOptions {
+        noise: 0.02,
+        polyline: true,
+        limbs_one_stroke: true,
+        ..Default::default()
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(23);
+    let mut moved = 0;
+    for i in 0..6 {
+        let truth = in_view(&est.prior().poses[i * 13 + 7], 1.1 * i as f64 + 0.2, 4.6);
+        let sketch = draw(&cam, &truth, &noisy, &mut rng).expect("drawable");
+        let (a, b) = (
+            est.estimate(&sketch).expect("estimate"),
+            off.estimate(&sketch).expect("estimate"),
+        );
+        if a.joints.mean_distance(&b.joints) > 1e-3 {
+            moved += 1;
+        }
+        assert!((a.joints.get(Joint::Pelvis) - b.joints.get(Joint::Pelvis)).norm() < 1e-9);
+        for k in Joint::ALL {
+            let Some(p) = k.parent() else { continue };
+            let (la, lb) = (
+                (a.joints.get(k) - a.joints.get(p)).norm(),
+                (b.joints.get(k) - b.joints.get(p)).norm(),
+            );
+            assert!((la - lb).abs() < 1e-9, "case {i}, {k:?}: {la} vs {lb}");
+        }
+        let turn = (prior::facing_yaw(&a.joints) - prior::facing_yaw(&b.joints))
+            .rem_euclid(std::f64::consts::TAU);
+        assert!(
+            !(std::f64::consts::FRAC_PI_2..=3.0 * std::f64::consts::FRAC_PI_2).contains(&turn),
+            "case {i}: turned {turn} rad"
+        );
+    }
+    assert!(moved >= 4, "the blend moved {moved} of 6 noisy readings");
+    let truth = in_view(&est.prior().poses[40], 0.7, 4.6);
+    let sketch = draw(&cam, &truth, &DrawOptions::default(), &mut rng).expect("drawable");
+    let (a, b) = (
+        est.estimate(&sketch).expect("estimate"),
+        off.estimate(&sketch).expect("estimate"),
+    );
+    assert!(a.joints.mean_distance(&b.joints) < 1e-12);
 }
