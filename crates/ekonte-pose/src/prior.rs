@@ -228,6 +228,88 @@ pub struct PosePrior {
     /// chains (each set sums to 1): the centres of [`PosePrior::chain_density`].
     pub arm_density: Vec<(ChainPoint, f32)>,
     pub leg_density: Vec<(ChainPoint, f32)>,
+    /// The library's principal axes ([`LIBRARY_AXES`] of them, unit vectors over the 45 joint
+    /// coordinates), each library pose's coordinates along them, and the library's order by the
+    /// first: the bounds of [`PosePrior::nearest_in_library`]'s pruned scan.
+    library_axes: [[f64; 3 * JOINT_COUNT]; LIBRARY_AXES],
+    library_coords: Vec<[f64; LIBRARY_AXES]>,
+    library_order: Vec<usize>,
+}
+
+/// Principal axes of the library whose coordinates bound a pose's distance to each library pose.
+const LIBRARY_AXES: usize = 8;
+
+/// A pose's 45 joint coordinates along one axis.
+fn along(axis: &[f64; 3 * JOINT_COUNT], p: &JointPositions) -> f64 {
+    p.0.iter()
+        .enumerate()
+        .map(|(j, v)| axis[3 * j] * v.x + axis[3 * j + 1] * v.y + axis[3 * j + 2] * v.z)
+        .sum()
+}
+
+/// The leading principal axes of a set of poses (their 45 joint coordinates, centred), by power
+/// iteration with deflation: unit and mutually orthogonal. Any unit vector u bounds a distance
+/// from below, (u·a − u·b)² ≤ |a − b|², so the axes only make the bound tight, never wrong.
+fn principal_axes(poses: &[JointPositions]) -> [[f64; 3 * JOINT_COUNT]; LIBRARY_AXES] {
+    const D: usize = 3 * JOINT_COUNT;
+    let flat = |p: &JointPositions| -> [f64; D] {
+        let mut x = [0.0; D];
+        for (j, v) in p.0.iter().enumerate() {
+            x[3 * j] = v.x;
+            x[3 * j + 1] = v.y;
+            x[3 * j + 2] = v.z;
+        }
+        x
+    };
+    let n = poses.len().max(1) as f64;
+    let mut mean = [0.0; D];
+    for p in poses {
+        for (m, x) in mean.iter_mut().zip(flat(p)) {
+            *m += x / n;
+        }
+    }
+    let mut cov = vec![[0.0; D]; D];
+    for p in poses {
+        let x = flat(p);
+        for a in 0..D {
+            let da = x[a] - mean[a];
+            for b in 0..D {
+                cov[a][b] += da * (x[b] - mean[b]) / n;
+            }
+        }
+    }
+    let mut axes = [[0.0; D]; LIBRARY_AXES];
+    for k in 0..LIBRARY_AXES {
+        // A fixed, generic start; the earlier axes projected out at every step.
+        let mut v = [0.0; D];
+        for (i, x) in v.iter_mut().enumerate() {
+            *x = 1.0 + 0.1 * i as f64;
+        }
+        for _ in 0..100 {
+            let mut w = [0.0; D];
+            for a in 0..D {
+                w[a] = (0..D).map(|b| cov[a][b] * v[b]).sum();
+            }
+            for prev in axes.iter().take(k) {
+                let d: f64 = w.iter().zip(prev).map(|(x, y)| x * y).sum();
+                for (x, y) in w.iter_mut().zip(prev) {
+                    *x -= d * y;
+                }
+            }
+            let norm = w.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if norm < 1e-12 {
+                break;
+            }
+            v = w.map(|x| x / norm);
+        }
+        let norm = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        axes[k] = if norm > 1e-9 {
+            v.map(|x| x / norm)
+        } else {
+            [0.0; D]
+        };
+    }
+    axes
 }
 
 /// The yaw that turns a pose so its lateral axis (own left) points along +X.
@@ -343,6 +425,13 @@ impl PosePrior {
         // likelihood set are the index itself.
         let library = farthest_point_subset(&all, MAX_LIBRARY_POSES.max(MAX_INDEXED_POSES));
         let poses: Vec<JointPositions> = library.iter().take(MAX_INDEXED_POSES).copied().collect();
+        let library_axes = principal_axes(&library);
+        let library_coords: Vec<[f64; LIBRARY_AXES]> = library
+            .iter()
+            .map(|p| library_axes.map(|a| along(&a, p)))
+            .collect();
+        let mut library_order: Vec<usize> = (0..library.len()).collect();
+        library_order.sort_by(|&a, &b| library_coords[a][0].total_cmp(&library_coords[b][0]));
         let mut views = Vec::with_capacity(poses.len() * YAW_STEPS);
         for (pi, p) in poses.iter().enumerate() {
             for k in 0..YAW_STEPS {
@@ -371,6 +460,9 @@ impl PosePrior {
             arm_density,
             leg_density,
             library,
+            library_axes,
+            library_coords,
+            library_order,
         })
     }
 
@@ -713,23 +805,47 @@ impl PosePrior {
         // Extremities first: they differ most, so the early exit comes sooner.
         const ORDER: [usize; JOINT_COUNT] = [5, 8, 11, 14, 4, 7, 10, 13, 2, 1, 3, 6, 9, 12, 0];
         let c = canonical(p);
-        let mut best = (f64::INFINITY, 0usize);
-        let mut visit = |i: usize, q: &JointPositions| {
+        let qc = self.library_axes.map(|a| along(&a, &c));
+        let mut best = (f64::INFINITY, usize::MAX);
+        let visit = |i: usize, best: &mut (f64, usize)| {
+            // The coordinates along the principal axes bound the distance from below.
+            let k = &self.library_coords[i];
+            let bound: f64 = (0..LIBRARY_AXES).map(|a| (k[a] - qc[a]).powi(2)).sum();
+            if bound >= best.0 {
+                return;
+            }
             // Stop summing once this pose cannot beat the best so far.
+            let q = &self.library[i];
             let mut sum = 0.0;
-            for &k in &ORDER {
-                sum += (c.0[k] - q.0[k]).norm_squared();
+            for &j in &ORDER {
+                sum += (c.0[j] - q.0[j]).norm_squared();
                 if sum >= best.0 {
                     return;
                 }
             }
-            best = (sum, i);
+            *best = (sum, i);
         };
         if let Some(h) = hint.filter(|&h| h < self.library.len()) {
-            visit(h, &self.library[h]);
+            visit(h, &mut best);
         }
-        for (i, q) in self.library.iter().enumerate() {
-            visit(i, q);
+        // Outward from the query along the first axis, each way until that coordinate alone is
+        // farther off than the best so far: exact, the same answer as scanning every pose.
+        let order = &self.library_order;
+        let start = order.partition_point(|&i| self.library_coords[i][0] < qc[0]);
+        for &i in &order[start..] {
+            if (self.library_coords[i][0] - qc[0]).powi(2) >= best.0 {
+                break;
+            }
+            visit(i, &mut best);
+        }
+        for &i in order[..start].iter().rev() {
+            if (self.library_coords[i][0] - qc[0]).powi(2) >= best.0 {
+                break;
+            }
+            visit(i, &mut best);
+        }
+        if best.1 == usize::MAX {
+            best.1 = 0;
         }
         ((best.0 / JOINT_COUNT as f64).sqrt(), best.1)
     }
@@ -840,6 +956,65 @@ mod tests {
         odd.set(Joint::ElbowL, sh + Vector3::new(0.0, 0.2, -0.2));
         odd.set(Joint::WristL, sh + Vector3::new(0.0, 0.4, -0.4));
         assert!(prior.chain_distance(&odd, 0).expect("a chain") > 0.3);
+    }
+
+    #[test]
+    fn the_pruned_library_scan_finds_what_scanning_every_pose_finds() {
+        // 2500 frames: more than the library keeps, so it is a farthest-point subset.
+        let frames = synthetic::poses(2500, 3);
+        let prior = PosePrior::from_joint_positions(&frames).expect("prior");
+        assert_eq!(prior.library.len(), MAX_LIBRARY_POSES);
+        // The axes are unit and orthogonal, the first the widest spread of the library.
+        for a in 0..LIBRARY_AXES {
+            for b in 0..LIBRARY_AXES {
+                let d: f64 = (0..3 * JOINT_COUNT)
+                    .map(|i| prior.library_axes[a][i] * prior.library_axes[b][i])
+                    .sum();
+                let want = if a == b { 1.0 } else { 0.0 };
+                assert!((d - want).abs() < 1e-6, "axes {a}, {b}: {d}");
+            }
+        }
+        let spread = |a: usize| {
+            let k: Vec<f64> = prior.library_coords.iter().map(|c| c[a]).collect();
+            let m = k.iter().sum::<f64>() / k.len() as f64;
+            k.iter().map(|x| (x - m).powi(2)).sum::<f64>() / k.len() as f64
+        };
+        assert!(spread(0) >= spread(1) && spread(1) >= spread(2) && spread(2) > 0.0);
+        // Held-out poses (another seed), turned and moved, with and without a hint.
+        let brute = |p: &JointPositions| {
+            let c = canonical(p);
+            prior
+                .library
+                .iter()
+                .enumerate()
+                .map(|(i, q)| {
+                    (
+                        c.0.iter()
+                            .zip(&q.0)
+                            .map(|(a, b)| (a - b).norm_squared())
+                            .sum::<f64>(),
+                        i,
+                    )
+                })
+                .fold((f64::INFINITY, 0), |a, b| if b.0 < a.0 { b } else { a })
+        };
+        for (k, p) in synthetic::poses(60, 11).iter().enumerate() {
+            let moved = JointPositions(
+                turned(p, 0.7 * k as f64)
+                    .0
+                    .map(|x| x + Vector3::new(0.3, -1.0, -4.0)),
+            );
+            let (want, wi) = brute(&moved);
+            let want = (want / JOINT_COUNT as f64).sqrt();
+            for hint in [None, Some(k), Some(wi)] {
+                let (d, i) = prior.nearest_in_library(&moved, hint);
+                assert!(
+                    (d - want).abs() < 1e-12,
+                    "pose {k}, hint {hint:?}: {d} vs {want}"
+                );
+                assert_eq!(i, wi, "pose {k}");
+            }
+        }
     }
 
     #[test]
