@@ -193,6 +193,9 @@ pub struct EstimatorConfig {
     pub polish_limb: f64,
     pub polish_max_noise: f64,
     pub polish_iterations: usize,
+    /// Best readings of a clean unlabelled drawing read again with only their legs, or only
+    /// their arms, named the other way round (each pair's left/right is its own doubt).
+    pub pair_swaps: usize,
 }
 
 impl Default for EstimatorConfig {
@@ -246,6 +249,7 @@ impl Default for EstimatorConfig {
             polish_limb: 0.5,
             polish_max_noise: 0.01,
             polish_iterations: 6,
+            pair_swaps: 1,
         }
     }
 }
@@ -816,6 +820,35 @@ impl Estimator {
             }
         }
         readings.extend(polished);
+        readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+        // Which arm of the two (or which leg) is the left one is each pair's own doubt — from the
+        // side, which is the nearer; the whole body's mirror (below) swaps both pairs at once.
+        // The best clean readings of an unlabelled drawing are read again with only their legs,
+        // or only their arms, named the other way round, from the pose with those two limbs
+        // exchanged, and their chains settled and polished as the best readings' were.
+        let mut swapped = Vec::new();
+        for r in readings.iter().take(self.config.pair_swaps) {
+            if !any_unlabelled || set_sigmas[r.set].noisy {
+                continue;
+            }
+            for legs in [true, false] {
+                let set = swap_pair(&sets[r.set], legs);
+                let sig = set_sigmas[r.set];
+                let start = swapped_pair(&r.joints, legs);
+                let mut s = self.filter_pass(&cam, &set, extent, &start, false, &sig, r.nearest);
+                s.set = r.set;
+                s.set_cost = r.set_cost;
+                s.cost += s.set_cost;
+                if self.config.settle {
+                    self.settle_chains(&cam, extent, &mut s);
+                }
+                if self.config.polished > 0 {
+                    swapped.extend(self.polish_reading(&cam, extent, &s));
+                }
+                swapped.push(s);
+            }
+        }
+        readings.extend(swapped);
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         if let Some(best) = readings.first() {
             for p in probes {
@@ -2049,6 +2082,50 @@ pub fn mirror_part(p: Part) -> Part {
     }
 }
 
+/// The legs' labels (or the arms') swapped left for right, the other parts' kept.
+fn swap_pair(items: &[Item], legs: bool) -> Vec<Item> {
+    items
+        .iter()
+        .map(|it| match it {
+            Item::Line(s) => Item::Line(LineSegment {
+                part: s.part.map(|p| {
+                    let is_leg =
+                        matches!(p, Part::ThighL | Part::ThighR | Part::ShinL | Part::ShinR);
+                    let is_arm = matches!(
+                        p,
+                        Part::UpperArmL | Part::UpperArmR | Part::ForearmL | Part::ForearmR
+                    );
+                    if (legs && is_leg) || (!legs && is_arm) {
+                        mirror_part(p)
+                    } else {
+                        p
+                    }
+                }),
+                ..*s
+            }),
+            c => *c,
+        })
+        .collect()
+}
+
+/// A pose with its two legs (or arms) exchanged: each chain's knee and ankle (elbow and wrist)
+/// take the other chain's, moved by the offset between the two hips (shoulders).
+fn swapped_pair(j: &JointPositions, legs: bool) -> JointPositions {
+    use Joint::*;
+    let (rl, rr, chain) = if legs {
+        (HipL, HipR, [(KneeL, KneeR), (AnkleL, AnkleR)])
+    } else {
+        (ShoulderL, ShoulderR, [(ElbowL, ElbowR), (WristL, WristR)])
+    };
+    let off = j.get(rl) - j.get(rr);
+    let mut out = *j;
+    for (l, r) in chain {
+        out.set(l, j.get(r) + off);
+        out.set(r, j.get(l) - off);
+    }
+    out
+}
+
 /// Labels swapped left for right.
 fn swap_sides(items: &[Item]) -> Vec<Item> {
     items
@@ -2215,6 +2292,75 @@ mod tests {
     fn placed(p: &JointPositions, yaw: f64) -> JointPositions {
         let t = Vector3::new(0.0, 0.0, -5.0);
         JointPositions(prior::turned(p, yaw).0.map(|x| x + t))
+    }
+
+    #[test]
+    fn exchanging_a_pair_moves_each_limb_onto_the_other_side_and_undoes_itself() {
+        use Joint::*;
+        // A figure with its left leg stepping forward and its right arm raised.
+        let mut body = flat_body();
+        body.set(KneeL, Vector3::new(0.12, -0.4, 0.2));
+        body.set(AnkleL, Vector3::new(0.12, -0.8, 0.1));
+        body.set(ElbowR, Vector3::new(-0.3, 0.7, 0.0));
+        body.set(WristR, Vector3::new(-0.3, 0.95, 0.1));
+        let legs = swapped_pair(&body, true);
+        // The left leg now hangs from the left hip as the right one hung from the right: hips
+        // 0.2 m apart along x.
+        let off = Vector3::new(0.2, 0.0, 0.0);
+        for (l, r) in [(KneeL, KneeR), (AnkleL, AnkleR)] {
+            assert!((legs.get(l) - (body.get(r) + off)).norm() < 1e-12, "{l:?}");
+            assert!((legs.get(r) - (body.get(l) - off)).norm() < 1e-12, "{r:?}");
+        }
+        // Everything else stays, the bones keep their lengths, and twice is the identity.
+        for j in [
+            Pelvis, Neck, Head, HipL, HipR, ElbowR, WristR, ElbowL, WristL,
+        ] {
+            assert!((legs.get(j) - body.get(j)).norm() < 1e-12, "{j:?}");
+        }
+        let len = |p: &JointPositions, a: Joint, b: Joint| (p.get(a) - p.get(b)).norm();
+        assert!((len(&legs, KneeL, HipL) - len(&body, KneeR, HipR)).abs() < 1e-12);
+        assert!((len(&legs, AnkleL, KneeL) - len(&body, AnkleR, KneeR)).abs() < 1e-12);
+        assert!(swapped_pair(&legs, true).mean_distance(&body) < 1e-12);
+        // The arms: the raised arm is now the left one, from the left shoulder.
+        let arms = swapped_pair(&body, false);
+        let off = body.get(ShoulderL) - body.get(ShoulderR);
+        assert!((arms.get(WristL) - (body.get(WristR) + off)).norm() < 1e-12);
+        assert!((arms.get(KneeL) - body.get(KneeL)).norm() < 1e-12);
+        // The labels: only the pair's own lines change sides.
+        let line = |p: Part| {
+            Item::Line(LineSegment {
+                a: Vector2::new(0.0, 0.0),
+                b: Vector2::new(1.0, 0.0),
+                part: Some(p),
+            })
+        };
+        let items: Vec<Item> = Part::ALL.into_iter().map(line).collect();
+        let parts = |items: &[Item]| -> Vec<Option<Part>> {
+            items
+                .iter()
+                .map(|it| match it {
+                    Item::Line(s) => s.part,
+                    Item::Circle(_) => None,
+                })
+                .collect()
+        };
+        let want = |legs: bool| -> Vec<Option<Part>> {
+            Part::ALL
+                .into_iter()
+                .map(|p| {
+                    let leg = matches!(p, Part::ThighL | Part::ThighR | Part::ShinL | Part::ShinR);
+                    let arm = !leg && p != Part::Torso && p != Part::Head;
+                    Some(if (legs && leg) || (!legs && arm) {
+                        mirror_part(p)
+                    } else {
+                        p
+                    })
+                })
+                .collect()
+        };
+        assert_eq!(parts(&swap_pair(&items, true)), want(true));
+        assert_eq!(parts(&swap_pair(&items, false)), want(false));
+        assert_ne!(want(true), want(false));
     }
 
     #[test]

@@ -417,6 +417,26 @@ fn stepping_figure() -> JointPositions {
 }
 
 #[test]
+fn side_views_read_with_one_pair_named_the_wrong_way_round_are_read_again_with_it_swapped() {
+    // Known answer: from the side, which leg (or arm) is the left one is a doubt of its own,
+    // apart from the whole figure's mirror. These exact, unlabelled side views of held-out
+    // poses are first read with one pair named the wrong way round (without reading the best
+    // reading again with its legs or arms swapped — `pair_swaps: 0` — their best readings are
+    // 100 to 380 mm N-MPJPE off); with it, the best reading is within 30 mm PA-MPJPE.
+    let est = estimator();
+    let cam = camera();
+    let poses = synthetic::poses(200, 5);
+    for (i, yaw) in [(135, 1.9), (189, 1.2), (191, 1.57)] {
+        let truth = in_view(&prior::canonical(&poses[i]), yaw, 4.5);
+        let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
+        let sketch = draw(&cam, &truth, &DrawOptions::default(), &mut rng).expect("drawable");
+        let e = est.estimate(&sketch).expect("estimate");
+        let pa = pa_mpjpe(&e.joints, &truth);
+        assert!(pa < 0.030, "pose {i}, yaw {yaw}: {:.1} mm", pa * 1000.0);
+    }
+}
+
+#[test]
 fn a_side_view_figure_with_bent_knees_is_read_facing_the_way_its_knees_point() {
     // Known answer: from the side, a bent knee and elbow show which way the figure faces (knees
     // bend forward); read unlabelled, facing left, facing right and a little turned, the best
