@@ -44,7 +44,12 @@
 //!    their drawn joints at once ([`crate::polish`], Levenberg–Marquardt over the root shift and
 //!    every part's rotation with a Gaussian prior on the change, bones kept at their lengths):
 //!    the filter fixed the torso before any limb was read. Polished and unpolished readings both
-//!    stay; the ranking decides.
+//!    stay; the ranking decides. On a clean unlabelled drawing the best reading is also read with
+//!    only its legs, or only its arms, named the other way round ([`EstimatorConfig::pair_swaps`]:
+//!    from the pose with that pair's two limbs exchanged, each hung from the other's hip or
+//!    shoulder, refined, its chains settled and polished): which of two limbs is the left one is
+//!    each pair's own doubt — from the side, which leg or arm is the nearer — while the body's
+//!    mirror (step 6) swaps both pairs at once.
 //! 6. Ranking: fit to the drawing (joint reprojection error), likelihood under the library (mean
 //!    joint distance to the nearest library pose; each chain's distance to the nearest of the
 //!    library's chains and −2 ln of their kernel density there, [`PosePrior::chain_density`] —

@@ -10,10 +10,13 @@
 //! drawing's own distance field finds the poses whose projection best fits it, over yaw and scale,
 //! without knowing which stroke is which part (the "rough pose from stored examples" of JP4812063).
 //! A larger farthest-point subset, which begins with the indexed one, scores a pose's likelihood:
-//! the joint distance to its nearest library pose. Limb chains are scored part-wise: every
-//! frame's upper and lower bone directions of each arm and leg in its torso frame (the right side
-//! mirrored onto the left) form a second, farthest-point-thinned set, and a chain's likelihood is
-//! its distance to the nearest of them ([`PosePrior::chain_distance`]) and their density there: a
+//! the joint distance to its nearest library pose, found by an exact pruned scan (the projection
+//! search of Friedman, Baskett & Shustek 1975, on the library's principal axes): the library is
+//! sorted along the first axis and a pose is skipped once its coordinates along the first few
+//! already put it farther than the best so far, as (u·a − u·b)² ≤ |a − b|² for a unit u. Limb
+//! chains are scored part-wise: every frame's upper and lower bone directions of each arm and leg
+//! in its torso frame (the right side mirrored onto the left) form a second, farthest-point-thinned
+//! set, and a chain's likelihood is its distance to the nearest of them ([`PosePrior::chain_distance`]) and their density there: a
 //! Parzen window (Parzen 1962) over a coarser farthest-point set of [`MAX_DENSITY_POINTS`] centres,
 //! each weighted by the share of the library's chains nearest it ([`PosePrior::chain_density`]).
 
