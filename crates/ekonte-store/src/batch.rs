@@ -499,6 +499,13 @@ mod tests {
                 .unwrap();
             assert_eq!(renamed.revision, other_before + 1, "{b}: reached inside");
             by("c").update_panel(&p.id, &dialogue("two")).await.unwrap();
+            // The batch's own changes are found by their origin before they are written.
+            let found = batch
+                .store()
+                .op_revision(&sb, "c1", "c", "u1")
+                .await
+                .unwrap();
+            assert_eq!(found, Some(before + 2), "{b}");
             assert_eq!(
                 batch.store().storyboard(&sb).await.unwrap().revision,
                 before + 2,

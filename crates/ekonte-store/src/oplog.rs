@@ -345,6 +345,19 @@ impl Store {
         op_id: &str,
         user_id: &str,
     ) -> Result<Option<i64>> {
+        // Inside a batch, its own changes are logged at its commit: look among them first.
+        if let Some(p) = &self.pinned {
+            let log = p.log.lock().unwrap_or_else(|e| e.into_inner());
+            let mine = log.rows.iter().rev().find(|r| {
+                r.storyboard_id == storyboard_id
+                    && r.client_id.as_deref() == Some(client_id)
+                    && r.op_id.as_deref() == Some(op_id)
+                    && r.user_id.as_deref() == Some(user_id)
+            });
+            if let Some(r) = mine {
+                return Ok(Some(r.revision));
+            }
+        }
         Ok(sqlx::query_scalar(
             "SELECT revision FROM storyboard_ops WHERE storyboard_id = $1 AND client_id = $2 AND op_id = $3 AND user_id = $4",
         )
