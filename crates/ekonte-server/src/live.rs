@@ -959,14 +959,31 @@ async fn apply_together(
     let enqueued = Arc::new(Notify::new());
     joined.job_waker = enqueued.clone();
     let mut applied = Vec::with_capacity(batch.len());
-    for (k, q) in batch.iter().enumerate() {
-        let one = apply_queued(&joined, room, q).await;
+    let mut k = 0;
+    while k < batch.len() {
+        // Panel updates in a row are applied a panel at a time (see `apply_panel_updates`).
+        let run = batch[k..]
+            .iter()
+            .take_while(|q| matches!(q.op, Op::UpdatePanel { .. }))
+            .count();
+        let (one, failed_at) = if run >= 2 {
+            match apply_panel_updates(&joined, room, &batch[k..k + run]).await {
+                Ok(v) => (Ok(v), k),
+                Err(i) => (Err(()), k + i),
+            }
+        } else {
+            let one = apply_queued(&joined, room, &batch[k]).await;
+            (one.map(|a| vec![a]).map_err(|_| ()), k)
+        };
         match one {
-            Ok(a) if !tx.poisoned() => applied.push(a),
+            Ok(v) if !tx.poisoned() => {
+                k += v.len();
+                applied.extend(v);
+            }
             _ => {
                 drop(joined);
                 let _ = tx.rollback().await;
-                return Err(Failed::At(k));
+                return Err(Failed::At(failed_at));
             }
         }
     }
@@ -985,6 +1002,102 @@ async fn apply_together(
             Err(Failed::Commit)
         }
     }
+}
+
+/// Applies consecutive `panel.update`s (from any clients) with one update of each panel they
+/// touch: its fields merged in their order (each property as the last of them set it), each
+/// operation still logged at its own revision. Updates of different panels commute and per-
+/// property last writer wins makes the merged update the same row as the updates one after
+/// another, so this is the same result as applying them in turn; a camera drag or several
+/// clients typing send many updates of few panels. A failure gives the index of the first
+/// operation on the failing panel (the batch then applies that one alone for its answer).
+async fn apply_panel_updates(
+    state: &AppState,
+    room: &Room,
+    run: &[Queued],
+) -> Result<Vec<Applied>, usize> {
+    // Each panel with its operations, in the order of their first.
+    let mut panels: Vec<(&str, Vec<usize>)> = Vec::new();
+    for (i, q) in run.iter().enumerate() {
+        let Op::UpdatePanel { id, .. } = &q.op else {
+            return Err(i);
+        };
+        match panels.iter_mut().find(|(p, _)| p == id) {
+            Some((_, ops)) => ops.push(i),
+            None => panels.push((id.as_str(), vec![i])),
+        }
+    }
+    let mut applied: Vec<Option<Applied>> = run.iter().map(|_| None).collect();
+    for (id, ops) in panels {
+        let first = ops[0];
+        let mut fields = PanelFields::default();
+        let mut lens_by = None;
+        for &i in &ops {
+            if let Op::UpdatePanel {
+                duration_frames,
+                dialogue,
+                action,
+                notes,
+                camera,
+                ..
+            } = &run[i].op
+            {
+                if camera.is_some() {
+                    lens_by = Some(&run[i].caller);
+                }
+                fields = fields.then(PanelFields {
+                    duration_frames: *duration_frames,
+                    dialogue: dialogue.clone(),
+                    action: action.clone(),
+                    notes: notes.clone(),
+                    camera: *camera,
+                });
+            }
+        }
+        in_storyboard(&state.store, room, id)
+            .await
+            .map_err(|_| first)?;
+        let fov_before = match lens_by {
+            Some(_) => Some(
+                state
+                    .store
+                    .panel(id)
+                    .await
+                    .map_err(|_| first)?
+                    .camera
+                    .fov_y_deg,
+            ),
+            None => None,
+        };
+        let origins = ops
+            .iter()
+            .map(|&i| Origin::new(&run[i].client_id, &run[i].op_id, &run[i].caller.user_id))
+            .collect();
+        let (p, revisions) = state
+            .store
+            .update_panel_for(id, &fields, origins)
+            .await
+            .map_err(|_| first)?;
+        if let (Some(caller), Some(before)) = (lens_by, fov_before) {
+            crate::handlers::pose::reestimate_after_lens_change(
+                state,
+                caller,
+                id,
+                before,
+                p.camera.fov_y_deg,
+            )
+            .await
+            .map_err(|_| first)?;
+        }
+        let change = row(Event::panel(id), &p);
+        for (&i, revision) in ops.iter().zip(revisions) {
+            applied[i] = Some(Applied {
+                revision,
+                change: change.clone(),
+            });
+        }
+    }
+    applied.into_iter().collect::<Option<Vec<_>>>().ok_or(0)
 }
 
 async fn apply_queued(state: &AppState, room: &Room, q: &Queued) -> ApiResult<Applied> {

@@ -847,3 +847,111 @@ async fn a_failing_operation_among_simultaneous_ones_rejects_only_itself() {
         assert_eq!(logged.len(), applied, "{b}");
     }
 }
+
+/// Updates of the same panels sent at the same instant by many clients, each setting one of
+/// several properties, end as if applied one by one in the order of their revisions: each
+/// property holds the value of the last operation (by revision) that set it. Every operation is
+/// acknowledged once at its own revision and logged once, and another client receives a change
+/// for every revision, in order, the last of each panel showing its final row.
+#[tokio::test]
+async fn simultaneous_updates_of_the_same_panels_end_as_applied_in_revision_order() {
+    const CLIENTS: usize = 6;
+    const OPS: usize = 8;
+    for app in spawn_apps().await {
+        let b = app.backend;
+        let owner = Client::register(&app, "owner@example.com", "Owner").await;
+        let (_, _, sid, first) = board(&owner).await;
+        let second: String = owner
+            .post(&format!("/api/v1/storyboards/{sid}/panels"), json!({}))
+            .await
+            .field("id");
+        let panels = [first, second];
+        let mut observer = connect(&app, &owner, &sid, None).await;
+        let (snapshot, _) = until(&mut observer, "snapshot").await;
+        let start = snapshot["revision"].as_i64().unwrap();
+        let mut sockets = Vec::new();
+        for _ in 0..CLIENTS {
+            let mut ws = connect(&app, &owner, &sid, None).await;
+            until(&mut ws, "snapshot").await;
+            sockets.push(ws);
+        }
+        // Operation (i, k): panel k % 2; property by (i + k) % 3; value names the operation.
+        let op_of = |i: usize, k: usize| {
+            let prop = ["dialogue", "action", "notes"][(i + k) % 3];
+            let mut op = json!({"kind": "panel.update", "id": panels[k % 2]});
+            op[prop] = json!(format!("{i}-{k}"));
+            (k % 2, prop, op)
+        };
+        let barrier = std::sync::Arc::new(tokio::sync::Barrier::new(CLIENTS));
+        let mut tasks = Vec::new();
+        for (i, mut ws) in sockets.into_iter().enumerate() {
+            let barrier = barrier.clone();
+            let ops: Vec<Value> = (0..OPS).map(|k| op_of(i, k).2).collect();
+            tasks.push(tokio::spawn(async move {
+                barrier.wait().await;
+                for (k, op) in ops.into_iter().enumerate() {
+                    send_op(&mut ws, &format!("{i}-{k}"), op).await;
+                }
+                let mut acks = BTreeMap::new();
+                while acks.len() < OPS {
+                    let m = next(&mut ws).await;
+                    if m["type"] == "reject" {
+                        panic!("rejected: {m}");
+                    }
+                    if m["type"] == "ack" {
+                        acks.insert(
+                            m["op_id"].as_str().unwrap().to_string(),
+                            m["revision"].as_i64().unwrap(),
+                        );
+                    }
+                }
+                acks
+            }));
+        }
+        // (revision, panel, property, value) of every operation.
+        let mut applied = Vec::new();
+        for (i, t) in tasks.into_iter().enumerate() {
+            let acks = t.await.unwrap();
+            for k in 0..OPS {
+                let (panel, prop, _) = op_of(i, k);
+                applied.push((acks[&format!("{i}-{k}")], panel, prop, format!("{i}-{k}")));
+            }
+        }
+        applied.sort();
+        let revisions: Vec<i64> = applied.iter().map(|a| a.0).collect();
+        let want: Vec<i64> = (start + 1..=start + (CLIENTS * OPS) as i64).collect();
+        assert_eq!(revisions, want, "{b}: one revision each, none skipped");
+        for (n, panel) in panels.iter().enumerate() {
+            let row = owner.get(&format!("/api/v1/panels/{panel}")).await.body;
+            for prop in ["dialogue", "action", "notes"] {
+                let last = applied.iter().rev().find(|a| a.1 == n && a.2 == prop);
+                let expected = last.map_or("".to_string(), |a| a.3.clone());
+                assert_eq!(row[prop], expected, "{b}: panel {n} {prop}");
+            }
+        }
+        // The observer gets every revision in order; each panel's last change is its final row.
+        let mut last_seen: BTreeMap<String, Value> = BTreeMap::new();
+        let mut seen = start;
+        while seen < *want.last().unwrap() {
+            let m = next(&mut observer).await;
+            if m["type"] != "change" {
+                continue;
+            }
+            let r = m["revision"].as_i64().unwrap();
+            assert_eq!(r, seen + 1, "{b}: pushed in order");
+            seen = r;
+            last_seen.insert(
+                m["data"]["id"].as_str().unwrap().to_string(),
+                m["data"].clone(),
+            );
+        }
+        for panel in &panels {
+            let row = owner.get(&format!("/api/v1/panels/{panel}")).await.body;
+            for prop in ["dialogue", "action", "notes"] {
+                assert_eq!(last_seen[panel][prop], row[prop], "{b}: pushed {prop}");
+            }
+        }
+        let logged = app.store.ops_after(&sid, start, 1000).await.unwrap();
+        assert_eq!(logged.len(), CLIENTS * OPS, "{b}: logged once each");
+    }
+}

@@ -21,6 +21,19 @@ pub struct PanelFields {
     pub camera: Option<Camera>,
 }
 
+impl PanelFields {
+    /// These fields, then `later`'s over them: what applying one update after the other sets.
+    pub fn then(self, later: PanelFields) -> PanelFields {
+        PanelFields {
+            duration_frames: later.duration_frames.or(self.duration_frames),
+            dialogue: later.dialogue.or(self.dialogue),
+            action: later.action.or(self.action),
+            notes: later.notes.or(self.notes),
+            camera: later.camera.or(self.camera),
+        }
+    }
+}
+
 /// Where to put a panel: after one panel, before another, or at the end when neither is given.
 #[derive(Clone, Debug, Default)]
 pub struct Placement {
@@ -380,6 +393,20 @@ impl Store {
     }
 
     pub async fn update_panel(&self, id: &str, fields: &PanelFields) -> Result<Panel> {
+        Ok(self.update_panel_for(id, fields, Vec::new()).await?.0)
+    }
+
+    /// Updates a panel once for several operations: `fields` are theirs merged (each property
+    /// as the last of them set it), and each is logged at its own revision, in the order given,
+    /// as if applied one after another (per-property last writer wins gives the same row). With
+    /// no origins, the one change is logged with this store's own. Returns the panel and the
+    /// revisions.
+    pub async fn update_panel_for(
+        &self,
+        id: &str,
+        fields: &PanelFields,
+        origins: Vec<crate::oplog::Origin>,
+    ) -> Result<(Panel, Vec<i64>)> {
         let mut tx = self.begin_write().await?;
         // Only the given properties change, in one statement: concurrent updates of different
         // properties of one panel all survive (per-property last writer wins). The row comes back
@@ -400,10 +427,19 @@ impl Store {
         .await?
         .ok_or(StoreError::NotFound("panel"))?;
         let p = panel_from_row(&row)?;
-        self.bump(&mut tx, &p.storyboard_id, Event::panel(id))
-            .await?;
+        let mut revisions = Vec::with_capacity(origins.len().max(1));
+        if origins.is_empty() {
+            revisions.push(
+                self.bump(&mut tx, &p.storyboard_id, Event::panel(id))
+                    .await?,
+            );
+        }
+        for origin in origins {
+            let by = self.with_origin(origin);
+            revisions.push(by.bump(&mut tx, &p.storyboard_id, Event::panel(id)).await?);
+        }
         tx.commit().await?;
-        Ok(p)
+        Ok((p, revisions))
     }
 
     /// Moves a panel to a new place in its storyboard.
