@@ -29,7 +29,7 @@ use futures::SinkExt;
 use serde::Deserialize;
 use serde_json::{json, Value};
 use std::collections::HashMap;
-use std::sync::atomic::{AtomicI64, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::{broadcast, Notify};
@@ -122,8 +122,12 @@ struct Room {
     /// per process (the storyboard's revision is a single row, so batches serialise anyway).
     leader: Arc<tokio::sync::Mutex<()>>,
     /// The changes this process's operations made, by revision, as their storage calls returned
-    /// them: the tail pushes these instead of reading the rows again.
-    ready: Mutex<HashMap<i64, (Event, Value)>>,
+    /// them, once committed: the tail pushes these as they are, in order, without reading the
+    /// log or the rows again.
+    ready: Mutex<HashMap<i64, (LoggedOp, Value)>>,
+    /// Whether the log may hold changes not in `ready` (another process's, a REST write's, an
+    /// operation that returned no row): the tail then reads the log.
+    unread: AtomicBool,
     /// Panels known to belong to this storyboard (a panel never moves to another one), so an
     /// operation's target is looked up once, not on every edit. A deleted panel may stay here: the
     /// storage call then finds it gone and the operation is rejected as `target_deleted`.
@@ -160,6 +164,7 @@ impl Hub {
             pending: Mutex::new(Default::default()),
             leader: Arc::new(tokio::sync::Mutex::new(())),
             ready: Mutex::new(HashMap::new()),
+            unread: AtomicBool::new(true),
             panels: Mutex::new(Default::default()),
         });
         rooms.insert(storyboard_id.to_string(), room.clone());
@@ -184,6 +189,7 @@ impl Hub {
             .unwrap_or_else(|e| e.into_inner())
             .values()
         {
+            room.unread.store(true, Ordering::SeqCst);
             room.wake.notify_one();
         }
     }
@@ -196,6 +202,7 @@ impl Hub {
             .unwrap_or_else(|e| e.into_inner())
             .get(storyboard_id)
         {
+            room.unread.store(true, Ordering::SeqCst);
             room.wake.notify_one();
         }
     }
@@ -237,34 +244,57 @@ async fn tail(hub: Arc<Hub>, store: Store, room: Arc<Room>) {
     let mut jobs_at_since: Vec<String> = Vec::new();
     let mut jobs_read = Instant::now();
     loop {
-        tokio::select! {
-            _ = room.wake.notified() => {},
-            _ = tokio::time::sleep(POLL) => {},
+        let polled = tokio::select! {
+            _ = room.wake.notified() => false,
+            _ = tokio::time::sleep(POLL) => true,
+        };
+        let unread = room.unread.swap(false, Ordering::SeqCst) || polled;
+        // This process's own committed changes, in revision order, go out as they are.
+        loop {
+            let next = room.pushed.load(Ordering::SeqCst) + 1;
+            let ready = room
+                .ready
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .remove(&next);
+            let Some((op, data)) = ready else { break };
+            let _ = room.tx.send(Pushed::change(next, &change_json(&op, data)));
+            room.pushed.store(next, Ordering::SeqCst);
         }
-        let after = room.pushed.load(Ordering::SeqCst);
-        match store.ops_after(&room.id, after, 500).await {
-            Ok(ops) => {
-                for op in ops {
-                    let ready = room
-                        .ready
+        // A revision missing before the ready ones was committed elsewhere: read the log. (One
+        // already pushed from the log, before its batch put it here, is dropped.)
+        let gap = {
+            let pushed = room.pushed.load(Ordering::SeqCst);
+            let mut ready = room.ready.lock().unwrap_or_else(|e| e.into_inner());
+            ready.retain(|rev, _| *rev > pushed);
+            !ready.is_empty()
+        };
+        if unread || gap {
+            let after = room.pushed.load(Ordering::SeqCst);
+            match store.ops_after(&room.id, after, 500).await {
+                Ok(ops) => {
+                    for op in ops {
+                        let ready = room
+                            .ready
+                            .lock()
+                            .unwrap_or_else(|e| e.into_inner())
+                            .remove(&op.revision);
+                        let msg = match ready {
+                            Some((mine, data)) if mine.event == op.event => change_json(&op, data),
+                            _ => change_message(&store, &room.id, &op).await,
+                        };
+                        let _ = room.tx.send(Pushed::change(op.revision, &msg));
+                        room.pushed.store(op.revision, Ordering::SeqCst);
+                    }
+                    let pushed = room.pushed.load(Ordering::SeqCst);
+                    room.ready
                         .lock()
                         .unwrap_or_else(|e| e.into_inner())
-                        .remove(&op.revision);
-                    let msg = match ready {
-                        Some((event, data)) if event == op.event => change_json(&op, data),
-                        _ => change_message(&store, &room.id, &op).await,
-                    };
-                    let _ = room.tx.send(Pushed::change(op.revision, &msg));
-                    room.pushed.store(op.revision, Ordering::SeqCst);
+                        .retain(|rev, _| *rev > pushed);
                 }
-                let pushed = room.pushed.load(Ordering::SeqCst);
-                room.ready
-                    .lock()
-                    .unwrap_or_else(|e| e.into_inner())
-                    .retain(|rev, _| *rev > pushed);
-            }
-            Err(e) => {
-                tracing::warn!(error = %e, storyboard = %room.id, "reading the operation log failed")
+                Err(e) => {
+                    tracing::warn!(error = %e, storyboard = %room.id, "reading the operation log failed")
+                }
             }
         }
         // Job progress is read at the poll's pace, not on every change.
@@ -914,19 +944,41 @@ async fn commit_batch(state: &AppState, room: &Room, batch: Vec<Queued>) {
             }
         }
     }
+    // Changes the tail cannot push as they are: logged without a row to push, or in the other
+    // storyboards of the project.
+    let mut unread = false;
     for (q, result) in batch.into_iter().zip(results) {
+        unread |= matches!(
+            q.op,
+            Op::CreateCharacter { .. } | Op::UpdateCharacter { .. }
+        );
         let answer = result.map(|Applied { revision, change }| {
-            if let Some(change) = change {
-                room.ready
-                    .lock()
-                    .unwrap_or_else(|e| e.into_inner())
-                    .insert(revision, change);
+            match change {
+                Some((event, data)) => {
+                    let op = LoggedOp {
+                        revision,
+                        event,
+                        client_id: Some(q.client_id.clone()),
+                        op_id: Some(q.op_id.clone()),
+                        user_id: Some(q.caller.user_id.clone()),
+                        created_at: ekonte_store::now(),
+                    };
+                    room.ready
+                        .lock()
+                        .unwrap_or_else(|e| e.into_inner())
+                        .insert(revision, (op, data));
+                }
+                None => unread = true,
             }
             revision
         });
         let _ = q.answer.send(answer);
     }
-    state.hub.changed(&room.id);
+    if unread {
+        state.hub.wake_all();
+    } else {
+        room.wake.notify_one();
+    }
 }
 
 /// Why a batch kept nothing.
