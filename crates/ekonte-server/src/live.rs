@@ -1068,44 +1068,62 @@ async fn apply_panel_updates(
     room: &Room,
     run: &[Queued],
 ) -> Result<Vec<Applied>, usize> {
-    // Each panel with its operations, in the order of their first.
-    let mut panels: Vec<(&str, Vec<usize>)> = Vec::new();
+    /// One panel's operations (indices into `run`), their fields merged, and who last moved
+    /// its camera.
+    struct Merged<'a> {
+        id: &'a str,
+        ops: Vec<usize>,
+        fields: PanelFields,
+        lens_by: Option<&'a Caller>,
+    }
+    // Each panel, in the order of its first operation.
+    let mut panels: Vec<Merged> = Vec::new();
     for (i, q) in run.iter().enumerate() {
-        let Op::UpdatePanel { id, .. } = &q.op else {
+        let Op::UpdatePanel {
+            id,
+            duration_frames,
+            dialogue,
+            action,
+            notes,
+            camera,
+        } = &q.op
+        else {
             return Err(i);
         };
-        match panels.iter_mut().find(|(p, _)| p == id) {
-            Some((_, ops)) => ops.push(i),
-            None => panels.push((id.as_str(), vec![i])),
+        let k = match panels.iter().position(|m| m.id == id) {
+            Some(k) => k,
+            None => {
+                panels.push(Merged {
+                    id,
+                    ops: Vec::new(),
+                    fields: PanelFields::default(),
+                    lens_by: None,
+                });
+                panels.len() - 1
+            }
+        };
+        let m = &mut panels[k];
+        m.ops.push(i);
+        if camera.is_some() {
+            m.lens_by = Some(&q.caller);
         }
+        m.fields = std::mem::take(&mut m.fields).then(PanelFields {
+            duration_frames: *duration_frames,
+            dialogue: dialogue.clone(),
+            action: action.clone(),
+            notes: notes.clone(),
+            camera: *camera,
+        });
     }
     let mut applied: Vec<Option<Applied>> = run.iter().map(|_| None).collect();
-    for (id, ops) in panels {
+    for Merged {
+        id,
+        ops,
+        fields,
+        lens_by,
+    } in panels
+    {
         let first = ops[0];
-        let mut fields = PanelFields::default();
-        let mut lens_by = None;
-        for &i in &ops {
-            if let Op::UpdatePanel {
-                duration_frames,
-                dialogue,
-                action,
-                notes,
-                camera,
-                ..
-            } = &run[i].op
-            {
-                if camera.is_some() {
-                    lens_by = Some(&run[i].caller);
-                }
-                fields = fields.then(PanelFields {
-                    duration_frames: *duration_frames,
-                    dialogue: dialogue.clone(),
-                    action: action.clone(),
-                    notes: notes.clone(),
-                    camera: *camera,
-                });
-            }
-        }
         in_storyboard(&state.store, room, id)
             .await
             .map_err(|_| first)?;

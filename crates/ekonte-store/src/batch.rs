@@ -50,8 +50,7 @@ pub(crate) struct Pinned {
 /// Changes a batch has made but not logged yet (see the module's documentation).
 #[derive(Debug, Default)]
 pub(crate) struct Deferred {
-    /// Each storyboard the batch changed, with the revision it has reached.
-    pub(crate) reached: Vec<(String, i64)>,
+    /// In revision order per storyboard: a storyboard's last row holds the revision it reached.
     pub(crate) rows: Vec<LogRow>,
 }
 
@@ -68,11 +67,12 @@ pub(crate) struct LogRow {
 }
 
 impl Deferred {
-    pub(crate) fn reached(&self, storyboard_id: &str) -> Option<i64> {
-        self.reached
+    /// The storyboard's last change in the batch, if it has one.
+    pub(crate) fn last(&self, storyboard_id: &str) -> Option<&LogRow> {
+        self.rows
             .iter()
-            .find(|(id, _)| id == storyboard_id)
-            .map(|(_, r)| *r)
+            .rev()
+            .find(|r| r.storyboard_id == storyboard_id)
     }
 }
 
@@ -344,20 +344,21 @@ async fn write_log(
         .execute(&mut *conn)
         .await?;
     if backend == Backend::Postgres {
-        for (storyboard_id, revision) in &deferred.reached {
-            let at = deferred
-                .rows
+        // Each storyboard's last row: the revision it reached.
+        let logged = &deferred.rows;
+        let lasts = logged.iter().enumerate().filter(|(i, r)| {
+            !logged[i + 1..]
                 .iter()
-                .rev()
-                .find(|r| &r.storyboard_id == storyboard_id)
-                .map_or_else(crate::now, |r| r.created_at.clone());
+                .any(|later| later.storyboard_id == r.storyboard_id)
+        });
+        for (_, last) in lasts {
             sqlx::query(
                 "WITH raised AS (UPDATE storyboards SET revision = $1, updated_at = $2 WHERE id = $3 RETURNING id) \
                  SELECT pg_notify($4, $3 || ' ' || $1) FROM raised",
             )
-            .bind(revision)
-            .bind(at)
-            .bind(storyboard_id)
+            .bind(last.revision)
+            .bind(&last.created_at)
+            .bind(&last.storyboard_id)
             .bind(crate::oplog::NOTIFY_CHANNEL)
             .execute(&mut *conn)
             .await?;

@@ -218,11 +218,9 @@ impl Store {
         // Inside a batch, the revision its changes have reached (raised at its commit).
         if let Some(p) = &self.pinned {
             let log = p.log.lock().unwrap_or_else(|e| e.into_inner());
-            if let Some(rev) = log.reached(id) {
-                sb.revision = rev;
-                if let Some(r) = log.rows.iter().rev().find(|r| r.storyboard_id == id) {
-                    sb.updated_at = r.created_at.clone();
-                }
+            if let Some(last) = log.last(id) {
+                sb.revision = last.revision;
+                sb.updated_at = last.created_at.clone();
             }
         }
         Ok(sb)

@@ -245,7 +245,8 @@ impl Store {
             .log
             .lock()
             .unwrap_or_else(|e| e.into_inner())
-            .reached(storyboard_id);
+            .last(storyboard_id)
+            .map(|r| r.revision);
         let current = match reached {
             Some(r) => r,
             None => {
@@ -267,10 +268,6 @@ impl Store {
         let rev = current + 1;
         let origin = self.origin.as_deref();
         let mut log = pinned.log.lock().unwrap_or_else(|e| e.into_inner());
-        match log.reached.iter_mut().find(|(id, _)| id == storyboard_id) {
-            Some(r) => r.1 = rev,
-            None => log.reached.push((storyboard_id.to_string(), rev)),
-        }
         log.rows.push(crate::batch::LogRow {
             storyboard_id: storyboard_id.to_string(),
             revision: rev,
