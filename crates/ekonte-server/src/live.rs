@@ -19,7 +19,7 @@ use crate::AppState;
 use axum::extract::ws::{Message, WebSocket, WebSocketUpgrade};
 use axum::extract::{Path, State};
 use axum::response::{IntoResponse, Response};
-use ekonte_store::boards::{ClipFields, Owned, PanelFields, Placement};
+use ekonte_store::boards::{ClipFields, Owned, PanelFields, PanelUpdate, Placement};
 use ekonte_store::domain::{
     Amount, Camera, Color, DurationFrames, Frame, LongText, Name, Proportions, Speed, Title,
 };
@@ -1013,7 +1013,7 @@ async fn apply_together(
     let mut applied = Vec::with_capacity(batch.len());
     let mut k = 0;
     while k < batch.len() {
-        // Panel updates in a row are applied a panel at a time (see `apply_panel_updates`).
+        // Panel updates in a row are merged per panel (see `apply_panel_updates`).
         let run = batch[k..]
             .iter()
             .take_while(|q| matches!(q.op, Op::UpdatePanel { .. }))
@@ -1057,7 +1057,8 @@ async fn apply_together(
 }
 
 /// Applies consecutive `panel.update`s (from any clients) with one update of each panel they
-/// touch: its fields merged in their order (each property as the last of them set it), each
+/// touch, all in one statement (a lens change alone: it re-estimates the panel's figures): each
+/// panel's fields merged in their order (each property as the last of them set it), each
 /// operation still logged at its own revision. Updates of different panels commute and per-
 /// property last writer wins makes the merged update the same row as the updates one after
 /// another, so this is the same result as applying them in turn; a camera drag or several
@@ -1116,56 +1117,78 @@ async fn apply_panel_updates(
         });
     }
     let mut applied: Vec<Option<Applied>> = run.iter().map(|_| None).collect();
+    let mut record =
+        |id: &str, ops: &[usize], p: &ekonte_store::models::Panel, revisions: Vec<i64>| {
+            let change = row(Event::panel(id), p);
+            for (&i, revision) in ops.iter().zip(revisions) {
+                applied[i] = Some(Applied {
+                    revision,
+                    change: change.clone(),
+                });
+            }
+        };
+    for m in &panels {
+        in_storyboard(&state.store, room, m.id)
+            .await
+            .map_err(|_| m.ops[0])?;
+    }
+    let origins = |ops: &[usize]| {
+        ops.iter()
+            .map(|&i| Origin::new(&run[i].client_id, &run[i].op_id, &run[i].caller.user_id))
+            .collect::<Vec<_>>()
+    };
+    // The panels whose camera stays as it was go in one statement; a lens change also
+    // re-estimates the panel's figures, so those go one by one after.
+    let (plain, lens): (Vec<Merged>, Vec<Merged>) =
+        panels.into_iter().partition(|m| m.lens_by.is_none());
+    let updates = plain
+        .iter()
+        .map(|m| PanelUpdate {
+            id: m.id,
+            fields: m.fields.clone(),
+            origins: origins(&m.ops),
+        })
+        .collect();
+    let mut updated = state
+        .store
+        .update_panels_for(updates)
+        .await
+        .map_err(|_| plain.first().map_or(0, |m| m.ops[0]))?
+        .into_iter()
+        .peekable();
+    for m in &plain {
+        // A panel left out of the answer was deleted meanwhile.
+        match updated.next_if(|(p, _)| p.id == m.id) {
+            Some((p, revisions)) => record(m.id, &m.ops, &p, revisions),
+            None => return Err(m.ops[0]),
+        }
+    }
     for Merged {
         id,
         ops,
         fields,
         lens_by,
-    } in panels
+    } in lens
     {
         let first = ops[0];
-        in_storyboard(&state.store, room, id)
-            .await
-            .map_err(|_| first)?;
-        let fov_before = match lens_by {
-            Some(_) => Some(
-                state
-                    .store
-                    .panel(id)
-                    .await
-                    .map_err(|_| first)?
-                    .camera
-                    .fov_y_deg,
-            ),
-            None => None,
-        };
-        let origins = ops
-            .iter()
-            .map(|&i| Origin::new(&run[i].client_id, &run[i].op_id, &run[i].caller.user_id))
-            .collect();
+        let before = state.store.panel(id).await.map_err(|_| first)?;
         let (p, revisions) = state
             .store
-            .update_panel_for(id, &fields, origins)
+            .update_panel_for(id, &fields, origins(&ops))
             .await
             .map_err(|_| first)?;
-        if let (Some(caller), Some(before)) = (lens_by, fov_before) {
+        if let Some(caller) = lens_by {
             crate::handlers::pose::reestimate_after_lens_change(
                 state,
                 caller,
                 id,
-                before,
+                before.camera.fov_y_deg,
                 p.camera.fov_y_deg,
             )
             .await
             .map_err(|_| first)?;
         }
-        let change = row(Event::panel(id), &p);
-        for (&i, revision) in ops.iter().zip(revisions) {
-            applied[i] = Some(Applied {
-                revision,
-                change: change.clone(),
-            });
-        }
+        record(id, &ops, &p, revisions);
     }
     applied.into_iter().collect::<Option<Vec<_>>>().ok_or(0)
 }

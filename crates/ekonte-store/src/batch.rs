@@ -468,6 +468,115 @@ mod tests {
         }
     }
 
+    /// Several panels updated in one call: each changes only the properties given, its
+    /// operations are logged at their own revisions, panel after panel in the order given; a
+    /// deleted panel is left out and logs nothing; a panel given twice is refused.
+    #[tokio::test]
+    async fn several_panels_update_in_one_call() {
+        use crate::boards::PanelUpdate;
+        use crate::oplog::Origin;
+        for (b, store) in fresh_stores().await {
+            let sb = storyboard(&store).await;
+            let mut ids = Vec::new();
+            for _ in 0..3 {
+                let p = store
+                    .create_panel(&sb, &Placement::default(), &dialogue("before"))
+                    .await
+                    .unwrap();
+                ids.push(p.id);
+            }
+            store.delete_panel(&ids[2]).await.unwrap();
+            let before = store.storyboard(&sb).await.unwrap().revision;
+            let notes = PanelFields {
+                notes: Some(LongText::try_from("n").unwrap()),
+                ..Default::default()
+            };
+            let origins = |ops: &[&str]| ops.iter().map(|o| Origin::new("c", o, "u")).collect();
+            let updates = vec![
+                PanelUpdate {
+                    id: &ids[1],
+                    fields: notes.clone(),
+                    origins: origins(&["x"]),
+                },
+                PanelUpdate {
+                    id: &ids[2],
+                    fields: notes.clone(),
+                    origins: origins(&["gone"]),
+                },
+                PanelUpdate {
+                    id: &ids[0],
+                    fields: dialogue("a").then(notes.clone()),
+                    origins: origins(&["y", "z"]),
+                },
+            ];
+            let batch = store.batch().await.unwrap();
+            let got = batch.store().update_panels_for(updates).await.unwrap();
+            assert_eq!(batch.commit().await.unwrap(), Committed::All, "{b}");
+            let answer: Vec<(&str, Vec<i64>)> = got
+                .iter()
+                .map(|(p, r)| (p.id.as_str(), r.clone()))
+                .collect();
+            assert_eq!(
+                answer,
+                vec![
+                    (ids[1].as_str(), vec![before + 1]),
+                    (ids[0].as_str(), vec![before + 2, before + 3])
+                ],
+                "{b}"
+            );
+            let first = store.panel(&ids[0]).await.unwrap();
+            assert_eq!(
+                (first.dialogue.as_str(), first.notes.as_str()),
+                ("a", "n"),
+                "{b}"
+            );
+            let second = store.panel(&ids[1]).await.unwrap();
+            assert_eq!(
+                (second.dialogue.as_str(), second.notes.as_str()),
+                ("before", "n"),
+                "{b}"
+            );
+            assert_eq!(
+                (got[1].0.notes.as_str(), &got[1].0.updated_at),
+                ("n", &first.updated_at),
+                "{b}: the answer is the stored row"
+            );
+            let logged: Vec<Option<String>> = store
+                .ops_after(&sb, before, 10)
+                .await
+                .unwrap()
+                .into_iter()
+                .map(|o| o.op_id)
+                .collect();
+            assert_eq!(logged, ["x", "y", "z"].map(|o| Some(o.to_string())), "{b}");
+            assert_eq!(
+                store.storyboard(&sb).await.unwrap().revision,
+                before + 3,
+                "{b}"
+            );
+
+            let twice = vec![
+                PanelUpdate {
+                    id: &ids[0],
+                    fields: notes.clone(),
+                    origins: Vec::new(),
+                },
+                PanelUpdate {
+                    id: &ids[0],
+                    fields: notes.clone(),
+                    origins: Vec::new(),
+                },
+            ];
+            let refused = store.update_panels_for(twice).await;
+            assert!(matches!(refused, Err(crate::StoreError::Invalid(_))), "{b}");
+            assert_eq!(
+                store.storyboard(&sb).await.unwrap().revision,
+                before + 3,
+                "{b}"
+            );
+        }
+    }
+
     /// A batch logs its changes at its commit: each with its own revision and origin, in order,
     /// over two storyboards; inside it the storyboard reports the revision reached; outside,
     /// nothing shows until the commit, and the next write after it takes the next revision. A

@@ -34,6 +34,15 @@ impl PanelFields {
     }
 }
 
+/// One panel's part of [`Store::update_panels_for`]: its operations' fields merged in their
+/// order ([`PanelFields::then`]) and who sent each of them.
+#[derive(Clone, Debug)]
+pub struct PanelUpdate<'a> {
+    pub id: &'a str,
+    pub fields: PanelFields,
+    pub origins: Vec<crate::oplog::Origin>,
+}
+
 /// Where to put a panel: after one panel, before another, or at the end when neither is given.
 #[derive(Clone, Debug, Default)]
 pub struct Placement {
@@ -405,39 +414,117 @@ impl Store {
         fields: &PanelFields,
         origins: Vec<crate::oplog::Origin>,
     ) -> Result<(Panel, Vec<i64>)> {
-        let mut tx = self.begin_write().await?;
-        // Only the given properties change, in one statement: concurrent updates of different
-        // properties of one panel all survive (per-property last writer wins). The row comes back
-        // from the same statement (an edit is the most frequent write: a camera drag sends many).
-        let row = sqlx::query(&format!(
-            "UPDATE panels SET duration_frames = COALESCE($1, duration_frames), dialogue = COALESCE($2, dialogue), \
-             action = COALESCE($3, action), notes = COALESCE($4, notes), camera = COALESCE($5, camera), updated_at = $6 WHERE id = $7 \
-             RETURNING {PANEL_COLUMNS}"
-        ))
-        .bind(fields.duration_frames.map(|d| d.get()))
-        .bind(fields.dialogue.as_ref().map(|t| t.to_string()))
-        .bind(fields.action.as_ref().map(|t| t.to_string()))
-        .bind(fields.notes.as_ref().map(|t| t.to_string()))
-        .bind(fields.camera.as_ref().map(to_json))
-        .bind(now())
-        .bind(id)
-        .fetch_optional(&mut *tx)
-        .await?
-        .ok_or(StoreError::NotFound("panel"))?;
-        let p = panel_from_row(&row)?;
-        let mut revisions = Vec::with_capacity(origins.len().max(1));
-        if origins.is_empty() {
-            revisions.push(
-                self.bump(&mut tx, &p.storyboard_id, Event::panel(id))
-                    .await?,
-            );
+        let update = PanelUpdate {
+            id,
+            fields: fields.clone(),
+            origins,
+        };
+        self.update_panels(vec![update], true)
+            .await?
+            .pop()
+            .ok_or(StoreError::NotFound("panel"))
+    }
+
+    /// Updates several panels in one statement, each as [`Store::update_panel_for`] would: its
+    /// operations logged in the order given, panel after panel. Panels that do not exist (deleted
+    /// meanwhile) are left out of the answer and log nothing; the others come back in the order
+    /// given, each with its revisions.
+    pub async fn update_panels_for(
+        &self,
+        updates: Vec<PanelUpdate<'_>>,
+    ) -> Result<Vec<(Panel, Vec<i64>)>> {
+        self.update_panels(updates, false).await
+    }
+
+    /// [`Store::update_panels_for`]; with `all`, a missing panel fails the call before it
+    /// commits (in a batch, that leaves the batch to roll back), as a write of one panel does.
+    async fn update_panels(
+        &self,
+        updates: Vec<PanelUpdate<'_>>,
+        all: bool,
+    ) -> Result<Vec<(Panel, Vec<i64>)>> {
+        if updates.is_empty() {
+            return Ok(Vec::new());
         }
-        for origin in origins {
-            let by = self.with_origin(origin);
-            revisions.push(by.bump(&mut tx, &p.storyboard_id, Event::panel(id)).await?);
+        for (i, u) in updates.iter().enumerate() {
+            if updates[..i].iter().any(|earlier| earlier.id == u.id) {
+                return Err(StoreError::Invalid(format!(
+                    "panel {} is updated twice in one call; merge its fields first",
+                    u.id
+                )));
+            }
+        }
+        // Only the given properties change (COALESCE keeps the others), so concurrent updates of
+        // different properties of one panel all survive (per-property last writer wins). The
+        // panels go in as one JSON array: one statement, the same text whatever their number
+        // (prepared once per connection), and the rows come back from it.
+        let rows: Vec<serde_json::Value> = updates
+            .iter()
+            .map(|u| {
+                let f = &u.fields;
+                serde_json::json!({
+                    "i": u.id,
+                    "d": f.duration_frames.map(|d| d.get()),
+                    "g": f.dialogue.as_ref().map(|t| t.to_string()),
+                    "a": f.action.as_ref().map(|t| t.to_string()),
+                    "n": f.notes.as_ref().map(|t| t.to_string()),
+                    "c": f.camera.as_ref().map(to_json),
+                })
+            })
+            .collect();
+        let given = match self.backend() {
+            crate::Backend::Sqlite => {
+                "SELECT value ->> '$.i' AS u_id, value ->> '$.d' AS u_duration, value ->> '$.g' AS u_dialogue, \
+                 value ->> '$.a' AS u_action, value ->> '$.n' AS u_notes, value ->> '$.c' AS u_camera FROM json_each($2)"
+            }
+            crate::Backend::Postgres => {
+                "SELECT i AS u_id, d AS u_duration, g AS u_dialogue, a AS u_action, n AS u_notes, c AS u_camera \
+                 FROM jsonb_to_recordset($2::jsonb) AS x(i TEXT, d INTEGER, g TEXT, a TEXT, n TEXT, c TEXT)"
+            }
+        };
+        // The given rows' columns are named apart from the panel's, so the SET and RETURNING lists
+        // name the panel's own. (SQLite numbers `$n` parameters in the order they first appear.)
+        let sql = format!(
+            "UPDATE panels SET duration_frames = COALESCE(u.u_duration, panels.duration_frames), \
+             dialogue = COALESCE(u.u_dialogue, panels.dialogue), action = COALESCE(u.u_action, panels.action), \
+             notes = COALESCE(u.u_notes, panels.notes), camera = COALESCE(u.u_camera, panels.camera), updated_at = $1 \
+             FROM ({given}) AS u WHERE panels.id = u.u_id RETURNING {PANEL_COLUMNS}"
+        );
+        let mut tx = self.begin_write().await?;
+        let changed = sqlx::query(&sql)
+            .bind(now())
+            .bind(serde_json::Value::Array(rows).to_string())
+            .fetch_all(&mut *tx)
+            .await?
+            .iter()
+            .map(panel_from_row)
+            .collect::<Result<Vec<Panel>>>()?;
+        let mut out = Vec::with_capacity(changed.len());
+        for u in updates {
+            let Some(p) = changed.iter().find(|p| p.id == u.id) else {
+                if all {
+                    return Err(StoreError::NotFound("panel"));
+                }
+                continue;
+            };
+            let mut revisions = Vec::with_capacity(u.origins.len().max(1));
+            if u.origins.is_empty() {
+                revisions.push(
+                    self.bump(&mut tx, &p.storyboard_id, Event::panel(u.id))
+                        .await?,
+                );
+            }
+            for origin in u.origins {
+                let by = self.with_origin(origin);
+                revisions.push(
+                    by.bump(&mut tx, &p.storyboard_id, Event::panel(u.id))
+                        .await?,
+                );
+            }
+            out.push((p.clone(), revisions));
         }
         tx.commit().await?;
-        Ok((p, revisions))
+        Ok(out)
     }
 
     /// Moves a panel to a new place in its storyboard.
