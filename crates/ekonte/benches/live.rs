@@ -31,7 +31,11 @@
 //! machine's cores, clients included.
 //!
 //! After the table, a probe of the disk: how long a flush (`fsync`) takes here, since a durable
-//! commit waits for one and its slowest flushes bound ekonte's p99 (y-websocket stores nothing).
+//! commit waits for one and its slowest flushes bound ekonte's p99 (y-websocket stores nothing);
+//! and a probe of the machine: how late a thread that sleeps 1 ms wakes, with nothing else of the
+//! bench running, since a stalled process delays every update in flight (for both servers).
+//! `TMPDIR=/dev/shm` puts the SQLite databases (and the flush probe) in memory: not durable, a
+//! diagnosis of how much of the tail is the disk's.
 //!
 //! ekonte commits durably, as a production server does: SQLite with `synchronous = FULL` (each
 //! commit waits for the write-ahead log's flush to disk), PostgreSQL with its default
@@ -641,6 +645,24 @@ fn start_yjs() -> Result<(Proc, u16), String> {
     Ok((Proc(child), port))
 }
 
+/// How late this machine runs a thread that asks to wake in 1 ms, over `secs` seconds of
+/// asking again and again with nothing else of the bench running: what the scheduler (and the
+/// virtual machine under it) adds to any latency here, for ekonte and y-websocket alike. Returns
+/// (p50, p99, p99.9, max) of the lateness in ms and the wakes over 20 ms late.
+fn wake_probe(secs: f64) -> (f64, f64, f64, f64, usize) {
+    let mut ms = Vec::new();
+    let end = Instant::now() + Duration::from_secs_f64(secs);
+    while Instant::now() < end {
+        let t = Instant::now();
+        std::thread::sleep(Duration::from_millis(1));
+        ms.push((t.elapsed().as_secs_f64() * 1000.0 - 1.0).max(0.0));
+    }
+    let late = ms.iter().filter(|&&x| x > 20.0).count();
+    ms.sort_by(f64::total_cmp);
+    let at = |p: f64| ms[((ms.len() as f64 * p) as usize).min(ms.len() - 1)];
+    (at(0.5), at(0.99), at(0.999), ms[ms.len() - 1], late)
+}
+
 /// How long a flush to disk takes on this machine: `fsync` after each 8 KiB append to a file in
 /// the folder the SQLite databases are made in, every 2 ms for `secs` seconds (a durable commit
 /// waits for one). Returns (p50, p99, p99.9, max) in ms and the flushes over 20 ms.
@@ -716,6 +738,7 @@ async fn main() {
         }
     }
     let probe = flush_probe(10.0);
+    let wake = wake_probe(10.0);
     println!(
         "| server | clients | offered ops/s | ack p50 ms | ack p99 ms | fan-out p50 ms | fan-out p99 ms | missed | sustained ops/s | server CPU % | clients CPU % | machine busy % |"
     );
@@ -749,4 +772,8 @@ async fn main() {
         ),
         Err(e) => eprintln!("flush probe: {e}"),
     }
+    let (p50, p99, p999, max, late) = wake;
+    println!(
+        "wake-up (a thread sleeping 1 ms, again and again for 10 s, nothing else running): late by p50 {p50:.2} ms, p99 {p99:.2} ms, p99.9 {p999:.1} ms, max {max:.1} ms; {late} over 20 ms late"
+    );
 }
