@@ -23,7 +23,7 @@ use ekonte_store::boards::{ClipFields, Owned, PanelFields, PanelUpdate, Placemen
 use ekonte_store::domain::{
     Amount, Camera, Color, DurationFrames, Frame, LongText, Name, Proportions, Speed, Title,
 };
-use ekonte_store::oplog::{Event, LoggedOp, Origin};
+use ekonte_store::oplog::{Event, LoggedOp, Notice, Origin};
 use ekonte_store::{Store, StoreError};
 use futures::SinkExt;
 use serde::Deserialize;
@@ -78,6 +78,10 @@ const MAX_REPLAY: i64 = 1000;
 #[derive(Default)]
 pub struct Hub {
     rooms: Mutex<HashMap<String, Arc<Room>>>,
+    /// Counts changes of members that take a right away (a role lowered, a member removed, a
+    /// project deleted), here or, on PostgreSQL, in any process: each open connection checks
+    /// its member's rights again when it moves.
+    members: tokio::sync::watch::Sender<u64>,
     /// Whether the task listening for other processes' commits (PostgreSQL) was started.
     listening: std::sync::atomic::AtomicBool,
 }
@@ -181,6 +185,11 @@ impl Hub {
         broadcast_presence(room);
     }
 
+    /// Tells every open connection to check its member's rights again (see `Hub::members`).
+    pub fn members_changed(&self) {
+        self.members.send_modify(|n| *n += 1);
+    }
+
     /// Wakes every open storyboard's task (after a write whose storyboard is not known here).
     pub fn wake_all(&self) {
         for room in self
@@ -217,9 +226,12 @@ async fn listen(hub: std::sync::Weak<Hub>, store: Store) {
             Ok(None) => return,
             Ok(Some(mut listener)) => loop {
                 match listener.recv().await {
-                    Ok((storyboard_id, _revision)) => match hub.upgrade() {
-                        Some(hub) => hub.changed(&storyboard_id),
-                        None => return,
+                    Ok(notice) => match (hub.upgrade(), notice) {
+                        (Some(hub), Notice::Change { storyboard_id, .. }) => {
+                            hub.changed(&storyboard_id)
+                        }
+                        (Some(hub), Notice::Members { .. }) => hub.members_changed(),
+                        (None, _) => return,
                     },
                     Err(e) => {
                         tracing::warn!(error = %e, "listening for committed changes failed");
@@ -485,6 +497,7 @@ async fn connection(
     let connection_no = CONNECTIONS.fetch_add(1, Ordering::Relaxed);
     // Subscribe before reading the catch-up, so nothing falls between the two.
     let mut rx = room.tx.subscribe();
+    let mut members = state.hub.members.subscribe();
     let mut seen = match catch_up(&state.store, &room.id, since, &client_id, &mut socket).await {
         Ok(rev) => rev,
         Err(()) => {
@@ -510,6 +523,7 @@ async fn connection(
             room: room.clone(),
             client_id: client_id.clone(),
             may_write_until: None,
+            members: state.hub.members.subscribe(),
         };
         tokio::spawn(async move {
             while let Some((op_id, op)) = ops_rx.recv().await {
@@ -612,6 +626,14 @@ async fn connection(
             }
             _ = recheck.tick() => {
                 if caller.access(&state, &project, Need::Read).await.is_err() {
+                    let bye = json!({"type": "error", "code": "forbidden", "message": "you are no longer a member of this project"});
+                    let _ = socket.send(Message::Text(bye.to_string().into())).await;
+                    break;
+                }
+            }
+            changed = members.changed() => {
+                // A member lost a right somewhere: is it this one's?
+                if changed.is_err() || caller.access(&state, &project, Need::Read).await.is_err() {
                     let bye = json!({"type": "error", "code": "forbidden", "message": "you are no longer a member of this project"});
                     let _ = socket.send(Message::Text(bye.to_string().into())).await;
                     break;
@@ -765,8 +787,10 @@ fn handle(
     }
 }
 
-/// How long a connection trusts a check that its member may write: a role lowered to viewer, or
-/// a member removed, stops that member's edits within this time.
+/// How long a connection trusts a check that its member may write. A role lowered to viewer, or a
+/// member removed, stops that member's edits at once when the change is made through this
+/// process (or, on PostgreSQL, any process: its `NOTIFY`), and within this time otherwise (a
+/// notification lost while the listener reconnects, or a change made straight in the database).
 const WRITE_CHECK: Duration = Duration::from_secs(1);
 
 /// Applies one connection's operations, in order.
@@ -776,8 +800,10 @@ struct Applier {
     project: String,
     room: Arc<Room>,
     client_id: String,
-    /// Until when the last check that the caller may write holds.
+    /// Until when the last check that the caller may write holds (at most [`WRITE_CHECK`], and
+    /// only while no member loses a right).
     may_write_until: Option<Instant>,
+    members: tokio::sync::watch::Receiver<u64>,
 }
 
 /// An operation on its way: answered at once (refused before queueing), or waiting for its batch.
@@ -806,6 +832,12 @@ impl Applier {
     async fn submit(&mut self, op_id: String, op: Value) -> Submitted {
         let (state, caller, room) = (&self.state, &self.caller, &*self.room);
         // Checks that need no order run before queueing: the role, then the shape.
+        // A change of members anywhere ends the trust in the last check (`has_changed` errs only
+        // once the hub is gone, and then nothing is trusted).
+        if self.members.has_changed().unwrap_or(true) {
+            self.members.mark_unchanged();
+            self.may_write_until = None;
+        }
         if self.may_write_until.is_none_or(|t| Instant::now() >= t) {
             if let Err(e) = caller.access(state, &self.project, Need::Write).await {
                 self.may_write_until = None;

@@ -1,8 +1,8 @@
 //! The live channel, on every backend: operations are acknowledged with their revision and pushed
 //! to everyone (REST writes too); viewers are refused; a re-sent operation is not applied twice;
 //! an edit to a deleted panel is rejected; a reconnecting client resumes from its revision; a
-//! removed member is disconnected; and several clients editing at once all end with the server's
-//! state.
+//! removed member is disconnected; a role lowered to viewer stops edits at once; and several
+//! clients editing at once all end with the server's state.
 
 mod common;
 
@@ -185,6 +185,60 @@ async fn edits_are_ordered_acknowledged_and_pushed() {
         );
         let (bye, _) = until(&mut v, "error").await;
         assert_eq!(bye["code"], "forbidden", "{b}");
+    }
+}
+
+/// A role lowered to viewer stops the member's next edit at once, though a check made just before
+/// would still be trusted for a while; raised again, the member edits again.
+#[tokio::test]
+async fn a_lowered_role_stops_edits_at_once() {
+    for app in spawn_apps().await {
+        let b = app.backend;
+        let ann = Client::register(&app, "ann@example.com", "Ann").await;
+        let bob = Client::register(&app, "bob@example.com", "Bob").await;
+        let pid = ann
+            .post("/api/v1/projects", json!({"name": "P"}))
+            .await
+            .field("id");
+        expect(
+            &ann.post(
+                &format!("/api/v1/projects/{pid}/members"),
+                json!({"email": "bob@example.com", "role": "editor"}),
+            )
+            .await,
+            201,
+            b,
+        );
+        let sid = ann
+            .post(
+                &format!("/api/v1/projects/{pid}/storyboards"),
+                json!({"title": "S"}),
+            )
+            .await
+            .field("id");
+        let mut bb = connect(&app, &bob, &sid, None).await;
+        assert_eq!(next(&mut bb).await["type"], "hello");
+        assert_eq!(next(&mut bb).await["type"], "snapshot");
+        send_op(&mut bb, "b-1", json!({"kind": "panel.create"})).await;
+        let (ack, _) = until(&mut bb, "ack").await;
+        assert_eq!(ack["op_id"], "b-1", "{b}");
+        let bid = bob.user_id.clone().unwrap();
+        let role = |r: &str| json!({"role": r});
+        let path = format!("/api/v1/projects/{pid}/members/{bid}");
+        expect(&ann.patch(&path, role("viewer")).await, 200, b);
+        send_op(&mut bb, "b-2", json!({"kind": "panel.create"})).await;
+        let (rej, _) = until(&mut bb, "reject").await;
+        assert_eq!(
+            (rej["op_id"].as_str(), rej["code"].as_str()),
+            (Some("b-2"), Some("forbidden")),
+            "{b}: {rej}"
+        );
+        expect(&ann.patch(&path, role("editor")).await, 200, b);
+        send_op(&mut bb, "b-3", json!({"kind": "panel.create"})).await;
+        let (ack, _) = until(&mut bb, "ack").await;
+        assert_eq!(ack["op_id"], "b-3", "{b}");
+        let panels = ann.get(&format!("/api/v1/storyboards/{sid}/panels")).await;
+        assert_eq!(panels.body["items"].as_array().unwrap().len(), 2, "{b}");
     }
 }
 

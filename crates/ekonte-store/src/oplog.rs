@@ -136,18 +136,62 @@ pub struct OpListener {
     listener: sqlx::postgres::PgListener,
 }
 
+/// What a notification on [`NOTIFY_CHANNEL`] announces (payload `<storyboard> <revision>` or
+/// `members <project>`).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Notice {
+    /// A change logged at this revision of this storyboard.
+    Change {
+        storyboard_id: String,
+        revision: i64,
+    },
+    /// A member of this project lost a right (role lowered, removed, the project deleted):
+    /// open connections check theirs again.
+    Members { project_id: String },
+}
+
 impl OpListener {
-    /// The next committed change: its storyboard and revision. After a lost connection it
-    /// reconnects (notifications sent meanwhile are lost; the log's poll covers them).
-    pub async fn recv(&mut self) -> Result<(String, i64)> {
+    /// The next committed notice. After a lost connection it reconnects (notifications sent
+    /// meanwhile are lost; the log's poll and the connections' periodic checks cover them).
+    pub async fn recv(&mut self) -> Result<Notice> {
         loop {
             let n = self.listener.recv().await?;
-            if let Some((sb, rev)) = n.payload().split_once(' ') {
-                if let Ok(rev) = rev.parse() {
-                    return Ok((sb.to_string(), rev));
+            match n.payload().split_once(' ') {
+                Some(("members", project)) => {
+                    return Ok(Notice::Members {
+                        project_id: project.to_string(),
+                    })
                 }
+                Some((sb, rev)) => {
+                    if let Ok(revision) = rev.parse() {
+                        return Ok(Notice::Change {
+                            storyboard_id: sb.to_string(),
+                            revision,
+                        });
+                    }
+                }
+                None => {}
             }
         }
+    }
+}
+
+impl Store {
+    /// On PostgreSQL, announces at `tx`'s commit that a project's members changed (see
+    /// [`Notice::Members`]); nothing on SQLite, where one process serves.
+    pub(crate) async fn announce_members(
+        &self,
+        tx: &mut crate::WriteTx,
+        project_id: &str,
+    ) -> Result<()> {
+        if self.backend() == crate::Backend::Postgres {
+            sqlx::query("SELECT pg_notify($1, 'members ' || $2)")
+                .bind(NOTIFY_CHANNEL)
+                .bind(project_id)
+                .execute(&mut **tx)
+                .await?;
+        }
+        Ok(())
     }
 }
 
@@ -407,7 +451,8 @@ mod tests {
     use crate::testing::fresh_stores;
 
     /// On PostgreSQL a committed change is announced with its storyboard and revision; a rolled
-    /// back one is not. SQLite has no listener.
+    /// back one is not; a change of members is announced with its project. SQLite has no
+    /// listener.
     #[tokio::test]
     async fn committed_changes_are_announced() {
         for (b, store) in fresh_stores().await {
@@ -445,7 +490,27 @@ mod tests {
                 .await
                 .expect("a notification")
                 .expect("received");
-            assert_eq!(got, (one.id.clone(), renamed.revision), "{b}");
+            assert_eq!(
+                got,
+                super::Notice::Change {
+                    storyboard_id: one.id.clone(),
+                    revision: renamed.revision
+                },
+                "{b}"
+            );
+            // Deleting the project takes its members' rights: announced as such.
+            store.delete_project(&project).await.unwrap();
+            let got = tokio::time::timeout(std::time::Duration::from_secs(10), listener.recv())
+                .await
+                .expect("a notification")
+                .expect("received");
+            assert_eq!(
+                got,
+                super::Notice::Members {
+                    project_id: project.clone()
+                },
+                "{b}"
+            );
         }
     }
 }

@@ -254,10 +254,13 @@ impl Store {
     }
 
     pub async fn delete_project(&self, project_id: &str) -> Result<()> {
+        let mut tx = self.begin_write().await?;
         sqlx::query("DELETE FROM projects WHERE id = $1")
             .bind(project_id)
-            .execute(&mut *self.conn().await?)
+            .execute(&mut *tx)
             .await?;
+        self.announce_members(&mut tx, project_id).await?;
+        tx.commit().await?;
         Ok(())
     }
 
@@ -327,6 +330,7 @@ impl Store {
             .bind(user_id)
             .execute(&mut *tx)
             .await?;
+        self.announce_members(&mut tx, project_id).await?;
         tx.commit().await?;
         self.member(project_id, user_id).await
     }
@@ -350,6 +354,7 @@ impl Store {
             .bind(user_id)
             .execute(&mut *tx)
             .await?;
+        self.announce_members(&mut tx, project_id).await?;
         tx.commit().await?;
         Ok(())
     }

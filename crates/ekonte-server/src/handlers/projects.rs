@@ -116,6 +116,7 @@ pub async fn delete_project(
 ) -> ApiResult<StatusCode> {
     caller.access(&state, &project_id, Need::Own).await?;
     state.store.delete_project(&project_id).await?;
+    state.hub.members_changed();
     Ok(no_content())
 }
 
@@ -192,12 +193,13 @@ pub async fn set_role(
     ApiJson(req): ApiJson<RoleUpdate>,
 ) -> ApiResult<Json<Member>> {
     caller.access(&state, &project_id, Need::Own).await?;
-    Ok(Json(
-        state
-            .store
-            .set_role(&project_id, &user_id, req.role)
-            .await?,
-    ))
+    let member = state
+        .store
+        .set_role(&project_id, &user_id, req.role)
+        .await?;
+    // Open live connections check their rights again at once (a role lowered to viewer).
+    state.hub.members_changed();
+    Ok(Json(member))
 }
 
 /// Remove a member (owners), or leave the project yourself.
@@ -217,6 +219,8 @@ pub async fn remove_member(
     }
     caller.access(&state, &project_id, need).await?;
     state.store.remove_member(&project_id, &user_id).await?;
+    // The removed member's open live connections close at once.
+    state.hub.members_changed();
     Ok(no_content())
 }
 
