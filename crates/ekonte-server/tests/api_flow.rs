@@ -66,15 +66,8 @@ async fn two_people_share_a_storyboard() {
         );
 
         // Bob as viewer: reads, cannot write.
-        expect(
-            &ann.post(
-                &format!("/api/v1/projects/{pid}/members"),
-                json!({"email": "BOB@example.com", "role": "viewer"}),
-            )
-            .await,
-            201,
-            b,
-        );
+        // The address is matched whatever its case.
+        ann.add_member(&pid, "BOB@example.com", "viewer").await;
         assert_eq!(order(bob.clone(), sid.clone()).await.len(), 3);
         let r = bob
             .post(&format!("/api/v1/storyboards/{sid}/panels"), json!({}))
@@ -358,15 +351,7 @@ async fn members_roles_and_leaving() {
             .await;
         expect(&r, 422, b);
         assert_eq!(r.body["error"]["details"]["field"], "email");
-        expect(
-            &ann.post(
-                &format!("/api/v1/projects/{pid}/members"),
-                json!({"email": "bob@example.com", "role": "editor"}),
-            )
-            .await,
-            201,
-            b,
-        );
+        ann.add_member(&pid, "bob@example.com", "editor").await;
         let bid = bob.user_id.clone().unwrap();
         let aid = ann.user_id.clone().unwrap();
         // Editors write content but do not manage people.

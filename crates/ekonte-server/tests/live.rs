@@ -25,17 +25,8 @@ async fn edits_are_ordered_acknowledged_and_pushed() {
             .post("/api/v1/projects", json!({"name": "P"}))
             .await
             .field("id");
-        for (email, role) in [("bob@example.com", "editor"), ("vic@example.com", "viewer")] {
-            expect(
-                &ann.post(
-                    &format!("/api/v1/projects/{pid}/members"),
-                    json!({"email": email, "role": role}),
-                )
-                .await,
-                201,
-                b,
-            );
-        }
+        ann.add_member(&pid, "bob@example.com", "editor").await;
+        ann.add_member(&pid, "vic@example.com", "viewer").await;
         let sid = ann
             .post(
                 &format!("/api/v1/projects/{pid}/storyboards"),
@@ -196,26 +187,8 @@ async fn a_lowered_role_stops_edits_at_once() {
         let b = app.backend;
         let ann = Client::register(&app, "ann@example.com", "Ann").await;
         let bob = Client::register(&app, "bob@example.com", "Bob").await;
-        let pid = ann
-            .post("/api/v1/projects", json!({"name": "P"}))
-            .await
-            .field("id");
-        expect(
-            &ann.post(
-                &format!("/api/v1/projects/{pid}/members"),
-                json!({"email": "bob@example.com", "role": "editor"}),
-            )
-            .await,
-            201,
-            b,
-        );
-        let sid = ann
-            .post(
-                &format!("/api/v1/projects/{pid}/storyboards"),
-                json!({"title": "S"}),
-            )
-            .await
-            .field("id");
+        let (pid, _, sid, _) = board(&ann).await;
+        ann.add_member(&pid, "bob@example.com", "editor").await;
         let mut bb = connect(&app, &bob, &sid, None).await;
         assert_eq!(next(&mut bb).await["type"], "hello");
         assert_eq!(next(&mut bb).await["type"], "snapshot");
@@ -238,7 +211,8 @@ async fn a_lowered_role_stops_edits_at_once() {
         let (ack, _) = until(&mut bb, "ack").await;
         assert_eq!(ack["op_id"], "b-3", "{b}");
         let panels = ann.get(&format!("/api/v1/storyboards/{sid}/panels")).await;
-        assert_eq!(panels.body["items"].as_array().unwrap().len(), 2, "{b}");
+        // The board's own panel and two of Bob's.
+        assert_eq!(panels.body["items"].as_array().unwrap().len(), 3, "{b}");
     }
 }
 
@@ -594,15 +568,7 @@ async fn a_resent_operation_after_reconnecting_is_not_applied_twice() {
         let ann = Client::register(&app, "ann@example.com", "Ann").await;
         let bob = Client::register(&app, "bob@example.com", "Bob").await;
         let (pid, _cid, sid, _panel) = board(&ann).await;
-        expect(
-            &ann.post(
-                &format!("/api/v1/projects/{pid}/members"),
-                json!({"email": "bob@example.com", "role": "editor"}),
-            )
-            .await,
-            201,
-            b,
-        );
+        ann.add_member(&pid, "bob@example.com", "editor").await;
         expect(
             &ann.get(&format!(
                 "/api/v1/storyboards/{sid}/live?client_id=no%20spaces"

@@ -52,13 +52,7 @@ async fn scene(app: &TestApp) -> Scene {
         ("cat@example.com", "editor"),
         ("dan@example.com", "viewer"),
     ] {
-        let r = ann
-            .post(
-                &format!("/api/v1/projects/{project}/members"),
-                json!({"email": email, "role": role}),
-            )
-            .await;
-        expect(&r, 201, app.backend);
+        ann.add_member(&project, email, role).await;
     }
     let storyboard = ann
         .post(

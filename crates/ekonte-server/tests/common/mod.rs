@@ -279,6 +279,17 @@ impl Client {
     pub async fn delete(&self, path: &str) -> Resp {
         self.send(Method::DELETE, path, None).await
     }
+
+    /// Adds a member to a project by e-mail, with a role (this client must own the project).
+    pub async fn add_member(&self, project: &str, email: &str, role: &str) {
+        let r = self
+            .post(
+                &format!("/api/v1/projects/{project}/members"),
+                json!({"email": email, "role": role}),
+            )
+            .await;
+        expect(&r, 201, email);
+    }
 }
 
 /// Asserts a response's status, showing the body when it differs.
