@@ -49,9 +49,9 @@
 mod live_support;
 
 use futures::{SinkExt, StreamExt};
-use live_support::{connect, setup_board, Session, Ws};
+use live_support::{connect, setup_board, start_serve, Proc, Session, Ws};
 use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
@@ -62,15 +62,6 @@ const FIXED_SECS: f64 = 5.0;
 const MAX_OFFERED: f64 = 500.0;
 const SUSTAINED_TOTAL: usize = 15000;
 const WINDOW: usize = 4;
-
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 #[derive(Clone, Copy, PartialEq)]
 enum Kind {
@@ -510,34 +501,11 @@ async fn run(system: &str, t: Target, clients: usize) -> Result<Row, String> {
 }
 
 fn start_ekonte(db: &str) -> Result<(Proc, String), String> {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_ekonte"))
-        .args([
-            "serve",
-            "--db",
-            db,
-            "--bind",
-            "127.0.0.1:0",
-            "--workers",
-            "0",
-        ])
-        .env("EKONTE_LOG", "warn")
-        .env("EKONTE_LIVE_OPS_PER_SECOND", "100000")
-        .stdin(Stdio::null())
-        .stderr(Stdio::null())
-        .stdout(Stdio::piped())
-        .spawn()
-        .map_err(|e| format!("start ekonte serve: {e}"))?;
-    let stdout = child.stdout.take().ok_or("no stdout")?;
-    let mut line = String::new();
-    BufReader::new(stdout)
-        .read_line(&mut line)
-        .map_err(|e| e.to_string())?;
-    let base = line
-        .trim()
-        .strip_prefix("listening on ")
-        .ok_or_else(|| format!("unexpected first line {line:?}"))?
-        .to_string();
-    Ok((Proc(child), base))
+    start_serve(
+        db,
+        &["--workers", "0"],
+        &[("EKONTE_LIVE_OPS_PER_SECOND", "100000")],
+    )
 }
 
 async fn ekonte_target(db: &str, clients: usize) -> Result<(Proc, Target), String> {

@@ -2,50 +2,19 @@
 //! as separate processes (1,000 jobs across two workers, each run exactly once), and a worker killed
 //! with SIGKILL mid-job whose job another process finishes after the lease lapses.
 
+#[path = "live_support/mod.rs"]
+mod live_support;
+
 use ekonte_store::jobs::{JobState, NewJob};
 use ekonte_store::Store;
+use live_support::{ekonte, start_serve, Proc};
 use serde_json::json;
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
+use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn ekonte(args: &[&str]) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_ekonte"));
-    c.args(args)
-        .env("EKONTE_LOG", "warn")
-        .stdin(Stdio::null())
-        .stderr(Stdio::null());
-    c
-}
 
 /// Starts `ekonte serve` on an ephemeral port and returns it with its base URL.
 fn start_server(db: &str, extra: &[&str]) -> (Proc, String) {
-    let mut args = vec!["serve", "--db", db, "--bind", "127.0.0.1:0"];
-    args.extend_from_slice(extra);
-    let mut child = ekonte(&args)
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("start ekonte serve");
-    let stdout = child.stdout.take().expect("stdout");
-    let mut line = String::new();
-    BufReader::new(stdout)
-        .read_line(&mut line)
-        .expect("read the listening line");
-    let base = line
-        .trim()
-        .strip_prefix("listening on ")
-        .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
-        .to_string();
-    (Proc(child), base)
+    start_serve(db, extra, &[]).expect("ekonte serve")
 }
 
 fn start_worker(db: &str, extra: &[&str]) -> Proc {

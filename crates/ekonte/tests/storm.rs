@@ -16,48 +16,11 @@ use ekonte_server::{AppState, ServeSettings};
 use ekonte_store::Store;
 use live_support::*;
 use std::collections::{HashMap, HashSet};
-use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Stdio};
 use std::time::Duration;
-
-struct Proc(Child);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
 
 /// Starts `ekonte serve` (no job workers) on an ephemeral port; returns it and its base URL.
 fn start_server(db: &str) -> (Proc, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_ekonte"))
-        .args([
-            "serve",
-            "--db",
-            db,
-            "--bind",
-            "127.0.0.1:0",
-            "--workers",
-            "0",
-        ])
-        .env("EKONTE_LOG", "warn")
-        .stdin(Stdio::null())
-        .stderr(Stdio::null())
-        .stdout(Stdio::piped())
-        .spawn()
-        .expect("start ekonte serve");
-    let stdout = child.stdout.take().expect("stdout");
-    let mut line = String::new();
-    BufReader::new(stdout)
-        .read_line(&mut line)
-        .expect("read the listening line");
-    let base = line
-        .trim()
-        .strip_prefix("listening on ")
-        .unwrap_or_else(|| panic!("unexpected first line {line:?}"))
-        .to_string();
-    (Proc(child), base)
+    start_serve(db, &["--workers", "0"], &[]).expect("ekonte serve")
 }
 
 /// Starts the router in this process on an ephemeral port.

@@ -14,6 +14,56 @@ use std::time::{Duration, Instant};
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::Message;
 
+/// A child process, killed (and reaped) when dropped.
+pub struct Proc(pub std::process::Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// The `ekonte` binary with `args`, logging warnings only, stdin and stderr closed.
+pub fn ekonte(args: &[&str]) -> std::process::Command {
+    let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_ekonte"));
+    c.args(args)
+        .env("EKONTE_LOG", "warn")
+        .stdin(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null());
+    c
+}
+
+/// Starts `ekonte serve` on `db` and an ephemeral port, with `extra` arguments and `envs`;
+/// returns it and the base URL it prints first.
+pub fn start_serve(
+    db: &str,
+    extra: &[&str],
+    envs: &[(&str, &str)],
+) -> Result<(Proc, String), String> {
+    use std::io::BufRead;
+    let mut args = vec!["serve", "--db", db, "--bind", "127.0.0.1:0"];
+    args.extend_from_slice(extra);
+    let mut cmd = ekonte(&args);
+    cmd.envs(envs.iter().copied())
+        .stdout(std::process::Stdio::piped());
+    let mut child = Proc(
+        cmd.spawn()
+            .map_err(|e| format!("start ekonte serve: {e}"))?,
+    );
+    let stdout = child.0.stdout.take().ok_or("no stdout")?;
+    let mut line = String::new();
+    std::io::BufReader::new(stdout)
+        .read_line(&mut line)
+        .map_err(|e| format!("read the listening line: {e}"))?;
+    let base = line
+        .trim()
+        .strip_prefix("listening on ")
+        .ok_or_else(|| format!("unexpected first line {line:?}"))?
+        .to_string();
+    Ok((child, base))
+}
+
 pub type Ws =
     tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
 
