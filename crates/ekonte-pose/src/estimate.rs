@@ -59,7 +59,11 @@
 //!    first alternative is the reading nearest that mirror: from the front the figure facing the
 //!    other way, from the side the other limb of each pair toward the camera. The others are other
 //!    hypotheses and single-limb flips (a limb toward or away from the camera, [`flip_limb`]) of
-//!    the best ones, kept only when they are a genuinely different reading.
+//!    the best ones, kept only when they are a genuinely different reading. On a clean drawing the
+//!    facing is then also tested by perspective ([`crate::facing`]): the best reading's body,
+//!    facing its way and the other, is hung from its torso fitted to the drawn shoulders and hips,
+//!    and each facing's readings pay the squared shortfall of its limbs to their drawn joints (a
+//!    limb drawn at full length from the near shoulder cannot reach as far from the far one).
 //! 7. On a noisy drawing a drawn length off by the noise would read as foreshortening: each
 //!    returned reading's drawn limb chains become their posterior mean over the library's chain
 //!    configurations, each weighted by its share of the library's frames times the Gaussian
@@ -212,6 +216,12 @@ pub struct EstimatorConfig {
     /// Best readings of a clean unlabelled drawing read again with only their legs, or only
     /// their arms, named the other way round (each pair's left/right is its own doubt).
     pub pair_swaps: usize,
+    /// Spread (share of the extent) of a clean drawing's joints in the facing test of
+    /// [`crate::facing`]: on an unlabelled drawing whose estimated noise is at most `noise_floor`,
+    /// every returned reading pays the squared shortfall by which the best reading's limbs, hung
+    /// from its torso fitted to the drawing, miss their drawn joints when it faces that reading's
+    /// way, over σ² (the drawing's noise adds in quadrature); 0: off.
+    pub reach_sigma: f64,
 }
 
 impl Default for EstimatorConfig {
@@ -268,6 +278,7 @@ impl Default for EstimatorConfig {
             blend_temperature: 2.0,
             blend_pool: 40,
             pair_swaps: 1,
+            reach_sigma: 0.003,
         }
     }
 }
@@ -996,6 +1007,9 @@ impl Estimator {
                 kept.push(r);
             }
         }
+        if any_unlabelled {
+            self.facing_by_reach(&cam, extent, &mut kept);
+        }
         if self.config.soft_chains > 0 {
             for (k, r) in kept.iter_mut().enumerate().take(self.config.soft_readings) {
                 if r.noise < self.config.soft_min_noise {
@@ -1094,6 +1108,54 @@ impl Estimator {
         if mean.is_finite() {
             best.joints = mean;
             self.score(cam, extent, best);
+        }
+    }
+
+    /// The facing test of [`crate::facing`] on a clean unlabelled drawing's returned readings
+    /// (best first, its mirror alternative second, when that faces the other way): the best
+    /// reading's body, as read and mirrored (the drawing named the other way round), is hung from
+    /// its torso fitted to the drawn pelvis, shoulders and hips, and the squared pixels by which
+    /// its limbs then fall short of their drawn joints, over σ² ([`EstimatorConfig::reach_sigma`]
+    /// of the extent, the drawing's noise in quadrature), are added to the cost of every reading
+    /// facing that way. The first alternative becomes the best reading when it is then the
+    /// cheaper one; the others stay in cost order. Under weak perspective both shortfalls are
+    /// equal and nothing changes. Skipped when the shoulders or hips are not drawn (a child's
+    /// drawing starts the limbs at the neck and pelvis).
+    fn facing_by_reach(&self, cam: &Camera, extent: f64, kept: &mut [Reading]) {
+        let s = self.config.reach_sigma;
+        if s <= 0.0 || kept.len() < 2 {
+            return;
+        }
+        let (best, other) = (&kept[0], &kept[1]);
+        if best.noise > self.config.noise_floor {
+            return;
+        }
+        let yaw = prior::facing_yaw(&best.joints);
+        let same_facing = |j: &JointPositions| {
+            let d = (prior::facing_yaw(j) - yaw).rem_euclid(std::f64::consts::TAU);
+            !(std::f64::consts::FRAC_PI_2..=3.0 * std::f64::consts::FRAC_PI_2).contains(&d)
+        };
+        if same_facing(&other.joints) {
+            return;
+        }
+        let Some((this_way, other_way)) =
+            crate::facing::evidence(cam, &best.joints, &drawn_joints(best, extent))
+        else {
+            return;
+        };
+        let sigma2 = (s * s + best.noise * best.noise) * extent * extent;
+        for r in kept.iter_mut() {
+            r.cost += if same_facing(&r.joints) {
+                this_way
+            } else {
+                other_way
+            } / sigma2;
+        }
+        if kept[1].cost < kept[0].cost {
+            kept.swap(0, 1);
+        }
+        if kept.len() > 2 {
+            kept[2..].sort_by(|a, b| a.cost.total_cmp(&b.cost));
         }
     }
 
@@ -1974,6 +2036,42 @@ fn labelled_items(r: &Reading, items: &[Item]) -> Vec<Item> {
     for (it, u) in items.iter().zip(used) {
         if !u {
             out.push(*it);
+        }
+    }
+    out
+}
+
+/// The drawn image points of a reading's joints, from its matched lines: the torso's two ends (its
+/// pelvis end when drawn), each limb line's distal end, and each upper arm's or thigh's start when
+/// it is drawn from a shoulder or hip (more than 1 % of the extent from the drawn neck or pelvis;
+/// a child's drawing starts them there).
+fn drawn_joints(r: &Reading, extent: f64) -> crate::facing::Drawn {
+    let mut out: crate::facing::Drawn = [None; JOINT_COUNT];
+    let torso = r.matched[part_index(Part::Torso)];
+    if let Some(t) = torso {
+        out[Joint::Neck.index()] = Some(t.dist);
+        if t.prox_observed {
+            out[Joint::Pelvis.index()] = Some(t.prox);
+        }
+    }
+    for part in Part::ALL {
+        if part == Part::Torso || part == Part::Head {
+            continue;
+        }
+        let Some(obs) = r.matched[part_index(part)] else {
+            continue;
+        };
+        let (prox, distal) = part.joints();
+        out[distal.index()] = Some(obs.dist);
+        let root = match (torso_end(part), torso) {
+            (Some(Joint::Neck), Some(t)) => Some(t.dist),
+            (Some(_), Some(t)) if t.prox_observed => Some(t.prox),
+            _ => None,
+        };
+        if let Some(root) = root {
+            if (obs.prox - root).norm() > 0.01 * extent {
+                out[prox.index()] = Some(obs.prox);
+            }
         }
     }
     out

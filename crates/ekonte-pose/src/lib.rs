@@ -7,6 +7,7 @@
 
 pub mod camera;
 pub mod estimate;
+pub mod facing;
 pub mod filter;
 pub mod metrics;
 pub mod parse;

@@ -1,0 +1,320 @@
+//! Which way a figure faces, from whether its limbs can reach their drawn joints under
+//! perspective.
+//!
+//! A pose and its mirror seen from the other side (depths reflected about the pelvis, left and
+//! right swapped) draw alike under orthographic projection, and the ranking's prior terms cannot
+//! tell them apart (the mirror is a valid mirror-image body). Under a pinhole camera they do not
+//! draw alike: the parts nearer the camera are drawn larger. A limb drawn at nearly its full
+//! length from the near shoulder (or hip) cannot be drawn that long from the far one with the same
+//! bone: read facing the other way, that shoulder is the far one, and the bone falls short of its
+//! drawn end.
+//!
+//! For a body B (a reading, camera space) and its drawn joints q, the test computes for B as read
+//! and for its mirror M(B) with the drawing named the other way round:
+//!
+//! 1. the rigid torso (pelvis, shoulders and hips, in the body's own shape) fitted to the drawn
+//!    torso joints by Levenberg–Marquardt over its rotation about its centroid and its translation,
+//!    minimising Σ‖π(R(sₖ − c) + c + t) − qₖ‖² (π the pinhole projection; Nocedal & Wright,
+//!    *Numerical Optimization*, 2nd ed., §10.3);
+//! 2. from each fitted shoulder or hip P, the drawn elbow or knee is reached along its viewing ray
+//!    r with the body's bone length l: the ray passes at h = ‖P − (P·r) r‖ from P, so the bone falls
+//!    short by e = max(0, h − l) (it meets the ray at P·r ± √(l² − h²) when it reaches); the wrist
+//!    or ankle likewise from the elbow's or knee's reachable point that falls short least;
+//! 3. the shortfall S = Σ (e · f / z_P)² in squared pixels (f the focal length, z_P the depth of
+//!    the limb's shoulder or hip).
+//!
+//! Both readings use the same torso shape and bone lengths (the mirror's are the body's, mirrored),
+//! so what differs is only which shoulders and hips sit nearer the camera: under weak perspective
+//! the two shortfalls are equal. The estimator adds S / σ² to the cost of every reading that faces
+//! the body's way and S′ / σ² (the mirror's) to those facing the other way
+//! ([`crate::EstimatorConfig::reach_sigma`]).
+
+use crate::camera::Camera;
+use ekonte_motion::{Joint, JointPositions, JOINT_COUNT};
+use nalgebra::{Matrix6, Rotation3, Vector2, Vector3, Vector6};
+
+/// The rigid torso's joints fitted to the drawing: the pelvis, shoulders and hips. (The neck is
+/// left out: where the head line runs on from the torso line, a parse puts the drawn neck at the
+/// shoulders' level, a few pixels off.)
+pub const TORSO: [Joint; 5] = [
+    Joint::Pelvis,
+    Joint::ShoulderL,
+    Joint::ShoulderR,
+    Joint::HipL,
+    Joint::HipR,
+];
+
+/// Each limb chain: shoulder or hip, elbow or knee, wrist or ankle.
+const CHAINS: [(Joint, Joint, Joint); 4] = [
+    (Joint::ShoulderL, Joint::ElbowL, Joint::WristL),
+    (Joint::ShoulderR, Joint::ElbowR, Joint::WristR),
+    (Joint::HipL, Joint::KneeL, Joint::AnkleL),
+    (Joint::HipR, Joint::KneeR, Joint::AnkleR),
+];
+
+/// Drawn image points by joint (`None`: not drawn).
+pub type Drawn = [Option<Vector2<f64>>; JOINT_COUNT];
+
+/// The body's torso, turned and shifted rigidly to fit the drawn torso joints (all five must be
+/// drawn); its joints in [`TORSO`] order, and the RMS reprojection error in pixels.
+pub fn fit_torso(
+    cam: &Camera,
+    body: &JointPositions,
+    drawn: &Drawn,
+) -> Option<([Vector3<f64>; 5], f64)> {
+    let shape = TORSO.map(|j| body.get(j));
+    let q: Vec<Vector2<f64>> = TORSO
+        .iter()
+        .map(|j| drawn[j.index()])
+        .collect::<Option<_>>()?;
+    let c = shape.iter().sum::<Vector3<f64>>() / shape.len() as f64;
+    let moved = |th: &Vector6<f64>| {
+        let r = Rotation3::new(Vector3::new(th[0], th[1], th[2]));
+        let t = Vector3::new(th[3], th[4], th[5]);
+        shape.map(|s| c + r * (s - c) + t)
+    };
+    let residual = |th: &Vector6<f64>| {
+        let p = moved(th);
+        let mut out = [0.0; 10];
+        for k in 0..5 {
+            let d = cam.project(&p[k]) - q[k];
+            out[2 * k] = d.x;
+            out[2 * k + 1] = d.y;
+        }
+        out
+    };
+    let energy = |r: &[f64; 10]| r.iter().map(|x| x * x).sum::<f64>();
+    let mut th = Vector6::zeros();
+    let mut r0 = residual(&th);
+    let mut e0 = energy(&r0);
+    let mut lambda = 1e-3;
+    for _ in 0..60 {
+        // Forward differences: radians for the rotation, metres for the translation.
+        let mut jac = [[0.0; 6]; 10];
+        for i in 0..6 {
+            let h = if i < 3 { 1e-7 } else { 1e-6 };
+            let mut t2 = th;
+            t2[i] += h;
+            let r1 = residual(&t2);
+            for k in 0..10 {
+                jac[k][i] = (r1[k] - r0[k]) / h;
+            }
+        }
+        let mut jtj = Matrix6::<f64>::zeros();
+        let mut g = Vector6::<f64>::zeros();
+        for k in 0..10 {
+            for a in 0..6 {
+                g[a] += jac[k][a] * r0[k];
+                for b in 0..6 {
+                    jtj[(a, b)] += jac[k][a] * jac[k][b];
+                }
+            }
+        }
+        let mut damped = jtj;
+        for i in 0..6 {
+            damped[(i, i)] += lambda * jtj[(i, i)].max(1e-12);
+        }
+        let Some(step) = damped.lu().solve(&(-g)) else {
+            break;
+        };
+        let t2 = th + step;
+        let r1 = residual(&t2);
+        let e1 = energy(&r1);
+        if e1 < e0 {
+            let gain = e0 - e1;
+            th = t2;
+            r0 = r1;
+            e0 = e1;
+            lambda *= 0.3;
+            if gain < 1e-14 {
+                break;
+            }
+        } else {
+            lambda *= 10.0;
+            if lambda > 1e12 {
+                break;
+            }
+        }
+    }
+    let p = moved(&th);
+    p.iter()
+        .all(|x| x.iter().all(|v| v.is_finite()))
+        .then(|| (p, (e0 / 5.0).sqrt()))
+}
+
+/// The squared pixels by which the body's limbs, hung from its fitted torso at its bone lengths,
+/// fall short of their drawn elbows, knees, wrists and ankles (module doc, steps 1–3). `None`
+/// when the torso's five joints are not all drawn.
+pub fn shortfall(cam: &Camera, body: &JointPositions, drawn: &Drawn) -> Option<f64> {
+    let (torso, _) = fit_torso(cam, body, drawn)?;
+    let mut total = 0.0;
+    for (k, (root, mid, end)) in CHAINS.into_iter().enumerate() {
+        let p = torso[1 + k];
+        let depth = -p.z;
+        if depth <= 1e-6 {
+            continue;
+        }
+        let px = cam.focal_px / depth;
+        let Some(q1) = drawn[mid.index()] else {
+            continue;
+        };
+        let l1 = (body.get(mid) - body.get(root)).norm();
+        let r1 = cam.ray(&q1);
+        let s0 = p.dot(&r1);
+        let h1 = (p - r1 * s0).norm();
+        total += ((h1 - l1).max(0.0) * px).powi(2);
+        let Some(q2) = drawn[end.index()] else {
+            continue;
+        };
+        let l2 = (body.get(end) - body.get(mid)).norm();
+        let r2 = cam.ray(&q2);
+        let reach = |m: Vector3<f64>| ((m - r2 * m.dot(&r2)).norm() - l2).max(0.0);
+        let e2 = if h1 < l1 {
+            let w = (l1 * l1 - h1 * h1).sqrt();
+            reach(r1 * (s0 - w)).min(reach(r1 * (s0 + w)))
+        } else {
+            reach(r1 * s0)
+        };
+        total += (e2 * px).powi(2);
+    }
+    total.is_finite().then_some(total)
+}
+
+/// The body's mirror seen from the other side: depths reflected about the pelvis, left and right
+/// swapped (it draws as the body does under orthographic projection).
+pub fn mirrored(j: &JointPositions) -> JointPositions {
+    let z0 = j.get(Joint::Pelvis).z;
+    let mut out = JointPositions::zeros();
+    for k in Joint::ALL {
+        let p = j.get(k.mirror());
+        out.set(k, Vector3::new(p.x, p.y, 2.0 * z0 - p.z));
+    }
+    out
+}
+
+/// The [`shortfall`] of the body as read and of its [`mirrored`] body with the drawing named the
+/// other way round: (as read, mirrored), squared pixels.
+pub fn evidence(cam: &Camera, body: &JointPositions, drawn: &Drawn) -> Option<(f64, f64)> {
+    let swapped: Drawn = std::array::from_fn(|i| drawn[Joint::ALL[i].mirror().index()]);
+    Some((
+        shortfall(cam, body, drawn)?,
+        shortfall(cam, &mirrored(body), &swapped)?,
+    ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A body facing +Z (own left along +X), pelvis at the origin, arms and legs hanging
+    /// straight down at their full lengths: every limb lies in the body's frontal plane.
+    fn standing() -> JointPositions {
+        use Joint::*;
+        let mut j = JointPositions::zeros();
+        let at = [
+            (Pelvis, [0.0, 0.0]),
+            (Neck, [0.0, 0.5]),
+            (Head, [0.0, 0.7]),
+            (ShoulderL, [0.18, 0.45]),
+            (ElbowL, [0.2, 0.17]),
+            (WristL, [0.22, -0.06]),
+            (ShoulderR, [-0.18, 0.45]),
+            (ElbowR, [-0.2, 0.17]),
+            (WristR, [-0.22, -0.06]),
+            (HipL, [0.09, 0.0]),
+            (KneeL, [0.1, -0.42]),
+            (AnkleL, [0.1, -0.84]),
+            (HipR, [-0.09, 0.0]),
+            (KneeR, [-0.1, -0.42]),
+            (AnkleR, [-0.1, -0.84]),
+        ];
+        for (k, [x, y]) in at {
+            j.set(k, Vector3::new(x, y, 0.0));
+        }
+        j
+    }
+
+    /// The body turned by `yaw` about the vertical and placed `depth` metres in front of the
+    /// camera.
+    fn placed(p: &JointPositions, yaw: f64, depth: f64) -> JointPositions {
+        let r = Rotation3::from_axis_angle(&Vector3::y_axis(), yaw);
+        let t = Vector3::new(0.15, -0.1, -depth);
+        JointPositions(p.0.map(|x| r * x + t))
+    }
+
+    fn drawing(cam: &Camera, p: &JointPositions) -> Drawn {
+        std::array::from_fn(|i| Some(cam.project(&p.get(Joint::ALL[i]))))
+    }
+
+    fn camera() -> Camera {
+        Camera::new(800.0, 600.0, 40.0)
+    }
+
+    #[test]
+    fn the_torso_fit_recovers_a_torso_drawn_through_the_camera() {
+        // Known answer: the body's own torso, started 0.1 rad and 20 cm off, is fitted back onto
+        // its exact drawing: every joint where it was, no residual.
+        let cam = camera();
+        let truth = placed(&standing(), 0.6, 4.0);
+        let drawn = drawing(&cam, &truth);
+        let off = Rotation3::from_axis_angle(&Vector3::y_axis(), 0.1);
+        let pelvis = truth.get(Joint::Pelvis);
+        let start = JointPositions(
+            truth
+                .0
+                .map(|x| pelvis + off * (x - pelvis) + Vector3::new(0.05, 0.0, -0.2)),
+        );
+        let (fitted, rms) = fit_torso(&cam, &start, &drawn).expect("all five drawn");
+        assert!(rms < 1e-4, "rms {rms}");
+        for (k, j) in TORSO.iter().enumerate() {
+            let d = (fitted[k] - truth.get(*j)).norm();
+            assert!(d < 1e-4, "{j}: {d} m off");
+        }
+        // Without a drawn hip there is nothing to fit.
+        let mut partial = drawn;
+        partial[Joint::HipL.index()] = None;
+        assert!(fit_torso(&cam, &truth, &partial).is_none());
+        assert!(shortfall(&cam, &truth, &partial).is_none());
+    }
+
+    #[test]
+    fn a_turned_figure_reaches_its_drawing_facing_its_own_way_and_falls_short_facing_the_other() {
+        // Known answer: a figure turned 30° from the camera, limbs at full length in its frontal
+        // plane, drawn through a 40° pinhole from 4 m. Read facing its own way every limb
+        // reaches its drawn joints exactly (no shortfall); its mirror seen from the other side,
+        // which draws alike under orthographic projection (the ranking's chain and joint-limit
+        // terms tie on it), hangs the limbs from the far shoulder and hip and falls short by
+        // about f·l·Δz / z² ≈ 3–5 px per limb. Read from the mirror (the drawing named the other
+        // way round) the test picks the figure again.
+        let cam = camera();
+        let truth = placed(&standing(), 0.52, 4.0);
+        let drawn = drawing(&cam, &truth);
+        let (own, other) = evidence(&cam, &truth, &drawn).expect("drawn torso");
+        assert!(own < 1e-6, "own facing falls short by {own} px²");
+        assert!(other > 10.0, "the mirror falls short by only {other} px²");
+        let mirror = mirrored(&truth);
+        let swapped: Drawn = std::array::from_fn(|i| drawn[Joint::ALL[i].mirror().index()]);
+        let (m_own, m_other) = evidence(&cam, &mirror, &swapped).expect("drawn torso");
+        assert!(
+            m_other < 1e-6 && m_own > 10.0,
+            "from the mirror: {m_own} px² its way, {m_other} px² the figure's way"
+        );
+    }
+
+    #[test]
+    fn under_weak_perspective_both_facings_fall_short_alike() {
+        // Known answer: seen from 400 m through a lens 100 times longer (the same image size),
+        // the projection is all but orthographic, and the figure and its mirror draw alike: the
+        // test says nothing (both shortfalls within a hundredth of a pixel², where at 4 m the
+        // mirror's is above 10 px²).
+        let near = camera();
+        let cam = Camera {
+            focal_px: near.focal_px * 100.0,
+            ..near
+        };
+        let truth = placed(&standing(), 0.52, 400.0);
+        let drawn = drawing(&cam, &truth);
+        let (own, other) = evidence(&cam, &truth, &drawn).expect("drawn torso");
+        assert!(own < 1e-6 && other < 1e-2, "{own} {other}");
+    }
+}
