@@ -61,7 +61,8 @@
 //!    hypotheses and single-limb flips (a limb toward or away from the camera, [`flip_limb`]) of
 //!    the best ones, kept only when they are a genuinely different reading. On a clean drawing the
 //!    facing is then also tested by perspective ([`crate::facing`]): the best reading's body,
-//!    facing its way and the other, is hung from its torso fitted to the drawn shoulders and hips,
+//!    facing its way and the other, is hung from its drawn shoulders and hips at the depths of its
+//!    torso fitted to them,
 //!    and each facing's readings pay the squared shortfall of its limbs to their drawn joints (a
 //!    limb drawn at full length from the near shoulder cannot reach as far from the far one).
 //! 7. On a noisy drawing a drawn length off by the noise would read as foreshortening: each
@@ -1114,7 +1115,8 @@ impl Estimator {
     /// The facing test of [`crate::facing`] on a clean unlabelled drawing's returned readings
     /// (best first, its mirror alternative second, when that faces the other way): the best
     /// reading's body, as read and mirrored (the drawing named the other way round), is hung from
-    /// its torso fitted to the drawn pelvis, shoulders and hips, and the squared pixels by which
+    /// its drawn shoulders and hips at the depths of its torso fitted to the drawn pelvis,
+    /// shoulders and hips, and the squared pixels by which
     /// its limbs then fall short of their drawn joints, over σ² ([`EstimatorConfig::reach_sigma`]
     /// of the extent, the drawing's noise in quadrature), are added to the cost of every reading
     /// facing that way. The first alternative becomes the best reading when it is then the

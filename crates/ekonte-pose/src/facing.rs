@@ -16,10 +16,13 @@
 //!    torso joints by Levenberg–Marquardt over its rotation about its centroid and its translation,
 //!    minimising Σ‖π(R(sₖ − c) + c + t) − qₖ‖² (π the pinhole projection; Nocedal & Wright,
 //!    *Numerical Optimization*, 2nd ed., §10.3);
-//! 2. from each fitted shoulder or hip P, the drawn elbow or knee is reached along its viewing ray
-//!    r with the body's bone length l: the ray passes at h = ‖P − (P·r) r‖ from P, so the bone falls
-//!    short by e = max(0, h − l) (it meets the ray at P·r ± √(l² − h²) when it reaches); the wrist
-//!    or ankle likewise from the elbow's or knee's reachable point that falls short least;
+//! 2. each shoulder or hip P is put on its drawn point's ray at the fitted torso's depth for it
+//!    (the drawn point is exact where the torso's shape, a library pose's, is not; the facing acts
+//!    through which of them is nearer); from P the drawn elbow or knee is reached along its
+//!    viewing ray r with the body's bone length l: the ray passes at h = ‖P − (P·r) r‖ from P, so
+//!    the bone falls short by e = max(0, h − l) (it meets the ray at P·r ± √(l² − h²) when it
+//!    reaches); the wrist or ankle likewise from the elbow's or knee's reachable point that falls
+//!    short least;
 //! 3. the shortfall S = Σ (e · f / z_P)² in squared pixels (f the focal length, z_P the depth of
 //!    the limb's shoulder or hip).
 //!
@@ -149,11 +152,13 @@ pub fn shortfall(cam: &Camera, body: &JointPositions, drawn: &Drawn) -> Option<f
     let (torso, _) = fit_torso(cam, body, drawn)?;
     let mut total = 0.0;
     for (k, (root, mid, end)) in CHAINS.into_iter().enumerate() {
-        let p = torso[1 + k];
-        let depth = -p.z;
+        let depth = -torso[1 + k].z;
         if depth <= 1e-6 {
             continue;
         }
+        // The shoulder or hip where it is drawn, at its fitted depth: the facing acts through
+        // which of them is nearer, and the drawn point is exact where the torso's shape is not.
+        let p = drawn[root.index()].map_or(torso[1 + k], |q| cam.back_project(&q, depth));
         let px = cam.focal_px / depth;
         let Some(q1) = drawn[mid.index()] else {
             continue;
@@ -284,19 +289,20 @@ mod tests {
         // reaches its drawn joints exactly (no shortfall); its mirror seen from the other side,
         // which draws alike under orthographic projection (the ranking's chain and joint-limit
         // terms tie on it), hangs the limbs from the far shoulder and hip and falls short by
-        // about f·l·Δz / z² ≈ 3–5 px per limb. Read from the mirror (the drawing named the other
-        // way round) the test picks the figure again.
+        // about 10 px² in all (a pixel or two per limb: f·l·Δz / z² with Δz the shoulders' and
+        // hips' depth spread). Read from the mirror (the drawing named the other way round) the
+        // test picks the figure again.
         let cam = camera();
         let truth = placed(&standing(), 0.52, 4.0);
         let drawn = drawing(&cam, &truth);
         let (own, other) = evidence(&cam, &truth, &drawn).expect("drawn torso");
         assert!(own < 1e-6, "own facing falls short by {own} px²");
-        assert!(other > 10.0, "the mirror falls short by only {other} px²");
+        assert!(other > 5.0, "the mirror falls short by only {other} px²");
         let mirror = mirrored(&truth);
         let swapped: Drawn = std::array::from_fn(|i| drawn[Joint::ALL[i].mirror().index()]);
         let (m_own, m_other) = evidence(&cam, &mirror, &swapped).expect("drawn torso");
         assert!(
-            m_other < 1e-6 && m_own > 10.0,
+            m_other < 1e-6 && m_own > 5.0,
             "from the mirror: {m_own} px² its way, {m_other} px² the figure's way"
         );
     }
@@ -306,7 +312,7 @@ mod tests {
         // Known answer: seen from 400 m through a lens 100 times longer (the same image size),
         // the projection is all but orthographic, and the figure and its mirror draw alike: the
         // test says nothing (both shortfalls within a hundredth of a pixel², where at 4 m the
-        // mirror's is above 10 px²).
+        // mirror's is about 10 px²).
         let near = camera();
         let cam = Camera {
             focal_px: near.focal_px * 100.0,
