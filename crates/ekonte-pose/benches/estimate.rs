@@ -34,18 +34,6 @@ fn cpu_ms_since(start: Option<u64>) -> Option<f64> {
     Some(b.saturating_sub(a) as f64 / 1e6)
 }
 
-/// The pose that draws the same under orthographic projection: depths reflected about the pelvis
-/// and left and right swapped (the mirror pose seen from behind).
-fn mirrored(j: &JointPositions) -> JointPositions {
-    let z0 = j.get(Joint::Pelvis).z;
-    let mut out = JointPositions::zeros();
-    for k in Joint::ALL {
-        let p = j.get(k.mirror());
-        out.set(k, Vector3::new(p.x, p.y, 2.0 * z0 - p.z));
-    }
-    out
-}
-
 struct Case {
     truth: JointPositions,
     camera: Camera,
@@ -119,7 +107,7 @@ impl Acc {
             self.facing_right += 1;
         }
         self.mirror_floor
-            .push(n_mpjpe(&mirrored(truth), truth).0 * 1000.0);
+            .push(n_mpjpe(&ekonte_pose::facing::mirrored(truth), truth).0 * 1000.0);
         self.mpjpe.push(mpjpe(pred, truth) * 1000.0);
         let (n, s) = n_mpjpe(pred, truth);
         self.nmpjpe.push(n * 1000.0);

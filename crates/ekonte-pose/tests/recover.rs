@@ -313,7 +313,7 @@ fn unlabelled_figures_are_parsed_into_their_parts_and_the_mirror_reading_is_kept
             assigned += 1;
         }
         let first = e.alternatives.first().expect("an alternative");
-        let mirror = mirror_of(&e.joints).root_relative();
+        let mirror = ekonte_pose::facing::mirrored(&e.joints).root_relative();
         let to_mirror = |j: &JointPositions| j.root_relative().mean_distance(&mirror);
         // (A figure seen from the side that is nearly its own mirror has no mirror doubt.)
         assert!(
@@ -343,7 +343,7 @@ fn a_probed_true_pose_redraws_its_drawing_and_is_ranked_like_a_reading() {
         };
         let sketch = draw(&cam, &truth, &opts, &mut rng).expect("drawable");
         let (e, probes) = est
-            .estimate_probed(&sketch, &[truth, mirror_of(&truth)])
+            .estimate_probed(&sketch, &[truth, ekonte_pose::facing::mirrored(&truth)])
             .expect("estimate");
         assert_eq!(probes.len(), 3, "case {i}");
         let t = &probes[1];
@@ -364,17 +364,6 @@ fn a_probed_true_pose_redraws_its_drawing_and_is_ranked_like_a_reading() {
         assert!(probes[0].cost.is_finite(), "case {i}");
         assert!(e.reprojection_error_px.is_finite());
     }
-}
-
-/// Depths reflected about the pelvis, left and right swapped.
-fn mirror_of(j: &JointPositions) -> JointPositions {
-    let z0 = j.get(Joint::Pelvis).z;
-    let mut out = JointPositions::zeros();
-    for k in Joint::ALL {
-        let p = j.get(k.mirror());
-        out.set(k, Vector3::new(p.x, p.y, 2.0 * z0 - p.z));
-    }
-    out
 }
 
 /// A standing figure (canonical frame: facing +Z, its left on +X) on the standard body with the
@@ -470,7 +459,7 @@ fn a_side_view_figure_with_bent_knees_is_read_facing_the_way_its_knees_point() {
             .iter()
             .map(|j| pa_mpjpe(j, &truth))
             .fold(f64::INFINITY, f64::min);
-        let mirror = mirror_of(&truth);
+        let mirror = ekonte_pose::facing::mirrored(&truth);
         let to_mirror = top3
             .iter()
             .map(|j| pa_mpjpe(j, &mirror))
