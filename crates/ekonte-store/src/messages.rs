@@ -398,22 +398,19 @@ impl Store {
         limit: i64,
         after: Option<&str>,
     ) -> Result<Page<Message>> {
-        let rows = sqlx::query(&format!(
-            "SELECT {MESSAGE_COLUMNS} FROM {MESSAGE_FROM} WHERE m.storyboard_id = $1 AND m.id > $2 \
-             AND ($3 = '' OR m.panel_id = $3) AND ($4 = '' OR m.id = $4 OR m.parent_id = $4) ORDER BY m.id LIMIT $5"
-        ))
-        .bind(storyboard_id)
-        .bind(after.unwrap_or(""))
-        .bind(panel_id.unwrap_or(""))
-        .bind(thread_id.unwrap_or(""))
-        .bind(limit + 1)
-        .fetch_all(&mut *self.conn().await?)
-        .await?;
-        let items = rows
-            .iter()
-            .map(message_from_row)
-            .collect::<Result<Vec<_>>>()?;
-        Ok(Page::from_rows(items, limit, |m| m.id.clone()))
+        self.keyset_page_filtered(
+            &format!(
+                "SELECT {MESSAGE_COLUMNS} FROM {MESSAGE_FROM} WHERE m.storyboard_id = $1 AND m.id > $2 \
+                 AND ($3 = '' OR m.panel_id = $3) AND ($4 = '' OR m.id = $4 OR m.parent_id = $4) ORDER BY m.id LIMIT $5"
+            ),
+            storyboard_id,
+            after,
+            &[panel_id, thread_id],
+            limit,
+            message_from_row,
+            |m| m.id.clone(),
+        )
+        .await
     }
 
     /// Changes a message's text and annotation (the author's edit). Mentions are re-read from the

@@ -321,21 +321,19 @@ impl Store {
         limit: i64,
         after: Option<&str>,
     ) -> Result<Page<MotionSegment>> {
-        let rows = sqlx::query(&format!(
-            "SELECT {SEGMENT_COLUMNS} FROM motion_segments WHERE library_key = $1 AND ($2 = '' OR clip_id = $2) AND id > $3 \
-             ORDER BY id LIMIT $4"
-        ))
-        .bind(key)
-        .bind(clip_id.unwrap_or(""))
-        .bind(after.unwrap_or(""))
-        .bind(limit + 1)
-        .fetch_all(&mut *self.conn().await?)
-        .await?;
-        let items = rows
-            .iter()
-            .map(segment_from_row)
-            .collect::<Result<Vec<_>>>()?;
-        Ok(Page::from_rows(items, limit, |s| s.id.clone()))
+        self.keyset_page_filtered(
+            &format!(
+                "SELECT {SEGMENT_COLUMNS} FROM motion_segments WHERE library_key = $1 AND id > $2 \
+                 AND ($3 = '' OR clip_id = $3) ORDER BY id LIMIT $4"
+            ),
+            key,
+            after,
+            &[clip_id],
+            limit,
+            segment_from_row,
+            |s| s.id.clone(),
+        )
+        .await
     }
 
     pub async fn segment_curve(&self, id: &str) -> Result<SegmentCurve> {

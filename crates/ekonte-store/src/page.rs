@@ -94,9 +94,28 @@ impl crate::Store {
         from_row: impl Fn(&sqlx::any::AnyRow) -> crate::Result<T>,
         key: impl Fn(&T) -> String,
     ) -> crate::Result<Page<T>> {
-        let rows = sqlx::query(sql)
-            .bind(parent)
-            .bind(after.unwrap_or(""))
+        self.keyset_page_filtered(sql, parent, after, &[], limit, from_row, key)
+            .await
+    }
+
+    /// [`Store::keyset_page`] with optional filters: each of `filters` is bound after the cursor
+    /// (`$3`, `$4`, …, `''` when not given, for the `sql` to read as "any") and the limit last.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) async fn keyset_page_filtered<T>(
+        &self,
+        sql: &str,
+        parent: &str,
+        after: Option<&str>,
+        filters: &[Option<&str>],
+        limit: i64,
+        from_row: impl Fn(&sqlx::any::AnyRow) -> crate::Result<T>,
+        key: impl Fn(&T) -> String,
+    ) -> crate::Result<Page<T>> {
+        let mut query = sqlx::query(sql).bind(parent).bind(after.unwrap_or(""));
+        for f in filters {
+            query = query.bind(f.unwrap_or(""));
+        }
+        let rows = query
             .bind(limit + 1)
             .fetch_all(&mut *self.conn().await?)
             .await?;
