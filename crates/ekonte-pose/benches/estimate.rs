@@ -5,7 +5,8 @@
 //! load it — the held-out clip's style/take is not in the prior — otherwise generated poses on the
 //! standard body (a different seed for the prior and the test poses), which the table says.
 //! Run: `cargo bench -p ekonte-pose --bench estimate` (EKONTE_BENCH_DRAWINGS sets drawings per fold;
-//! EKONTE_BENCH_VARIANTS, e.g. `noisy,unlabelled`, runs only those variants, on the same drawings).
+//! EKONTE_BENCH_VARIANTS, e.g. `noisy,unlabelled`, runs only those variants, on the same drawings;
+//! EKONTE_BENCH_SEED, default 42, seeds the cameras and the drawing noise).
 
 use ekonte_motion::{Joint, JointPositions};
 use ekonte_pose::estimate::{near_far, LIMBS};
@@ -281,10 +282,16 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(50);
+    // The cameras' (and noise's) seed: other seeds draw the same poses from other viewpoints, a
+    // held-out check on anything tuned at the default.
+    let seed: u64 = std::env::var("EKONTE_BENCH_SEED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(42);
     let t0 = Instant::now();
     let (source, folds) = folds(drawings);
     println!(
-        "data: {source}; {} fold(s), prior built in {:.1} s",
+        "data: {source}; {} fold(s), prior built in {:.1} s; camera and noise seed {seed}",
         folds.len(),
         t0.elapsed().as_secs_f64()
     );
@@ -306,7 +313,7 @@ fn main() {
         }
         let mut ours = Acc::default();
         let mut base = Acc::default();
-        let mut rng = ChaCha8Rng::seed_from_u64(42);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
         for (prior, held_out) in &folds {
             let est = Estimator::new(prior.clone());
             for pose in held_out {
