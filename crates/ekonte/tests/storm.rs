@@ -5,7 +5,8 @@
 //!   order without gaps, and stroke adds and removes commuted (no removed id is on a figure, every
 //!   other acknowledged add is);
 //! - the same with the clients split across two `ekonte serve` processes on one PostgreSQL
-//!   database (pushes between them by LISTEN/NOTIFY and the shared log);
+//!   database (pushes between them by LISTEN/NOTIFY and the shared log); and there a member
+//!   lowered to viewer through one server has the next edit on the other rejected;
 //! - the real binary killed with SIGKILL mid-storm and restarted: every acknowledged operation is
 //!   there at its acknowledged revision, clients that reconnect with `since` and their `client_id`
 //!   and re-send what had no answer lose nothing, and nothing is applied twice.
@@ -209,6 +210,83 @@ async fn twenty_clients_converge_across_two_servers_on_postgres() {
     }
     if !ran {
         eprintln!("skipped: set EKONTE_TEST_POSTGRES_URL to run the two-server storm");
+    }
+}
+
+/// The next answer to an operation (`ack` or `reject`), skipping pushes.
+async fn answer(ws: &mut Ws) -> serde_json::Value {
+    loop {
+        let m = next_json(ws, Duration::from_secs(10))
+            .await
+            .expect("an answer");
+        if m["type"] == "ack" || m["type"] == "reject" {
+            return m;
+        }
+    }
+}
+
+/// On PostgreSQL a role lowered through one server reaches the other by its `NOTIFY`: a member
+/// whose edit the other server has just accepted (a check it would otherwise trust for 1 s) has
+/// the next one rejected.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_role_lowered_on_one_server_stops_edits_on_the_other() {
+    let mut ran = false;
+    for db in ekonte_store::testing::fresh_databases().await {
+        if db.backend != "postgres" {
+            continue;
+        }
+        let (_one, base1) = start_server(&db.url);
+        let (_two, base2) = start_server(&db.url);
+        let owner = Session::register(&base1, "owner@example.com").await;
+        let bob = Session::register(&base1, "bob@example.com").await;
+        let board = setup_board(&base1, &owner, 1).await;
+        let members = format!("{base1}/api/v1/projects/{}/members", board.project);
+        let member = owner
+            .post(
+                &members,
+                serde_json::json!({"email": "bob@example.com", "role": "editor"}),
+            )
+            .await;
+        let bid = member["user_id"].as_str().expect("user id").to_string();
+        let mut ws = connect(&base2, &bob.cookie, &board.storyboard, None, None)
+            .await
+            .expect("connect");
+        let op = |id: &str| {
+            let m = serde_json::json!({"type": "op", "op_id": id, "op": {"kind": "panel.create"}});
+            tokio_tungstenite::tungstenite::Message::Text(m.to_string().into())
+        };
+        use futures::SinkExt;
+        ws.send(op("b-1")).await.expect("send");
+        let ack = answer(&mut ws).await;
+        assert_eq!(
+            (ack["type"].as_str(), ack["op_id"].as_str()),
+            (Some("ack"), Some("b-1")),
+            "{ack}"
+        );
+        owner
+            .patch(
+                &format!("{members}/{bid}"),
+                serde_json::json!({"role": "viewer"}),
+            )
+            .await;
+        // The notice travels through PostgreSQL to the other server; give it a moment (well
+        // inside the 1 s the check would be trusted without it).
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        ws.send(op("b-2")).await.expect("send");
+        let rej = answer(&mut ws).await;
+        assert_eq!(
+            (
+                rej["type"].as_str(),
+                rej["op_id"].as_str(),
+                rej["code"].as_str()
+            ),
+            (Some("reject"), Some("b-2"), Some("forbidden")),
+            "{rej}"
+        );
+        ran = true;
+    }
+    if !ran {
+        eprintln!("skipped: set EKONTE_TEST_POSTGRES_URL to run the two-server role test");
     }
 }
 

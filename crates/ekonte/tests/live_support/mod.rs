@@ -100,9 +100,18 @@ impl Session {
     }
 
     pub async fn post(&self, url: &str, body: Value) -> Value {
+        self.write(reqwest::Method::POST, url, body).await
+    }
+
+    pub async fn patch(&self, url: &str, body: Value) -> Value {
+        self.write(reqwest::Method::PATCH, url, body).await
+    }
+
+    /// An unsafe request (with the CSRF token) that must succeed; its JSON answer.
+    async fn write(&self, method: reqwest::Method, url: &str, body: Value) -> Value {
         let r = self
             .http
-            .post(url)
+            .request(method.clone(), url)
             .header("cookie", &self.cookie)
             .header("x-csrf-token", &self.csrf)
             .json(&body)
@@ -111,7 +120,7 @@ impl Session {
             .expect("request");
         let status = r.status();
         let v: Value = r.json().await.unwrap_or(Value::Null);
-        assert!(status.is_success(), "POST {url}: {status} {v}");
+        assert!(status.is_success(), "{method} {url}: {status} {v}");
         v
     }
 
