@@ -1102,12 +1102,12 @@ async fn apply_panel_updates(
     run: &[Queued],
 ) -> Result<Vec<Applied>, usize> {
     /// One panel's operations (indices into `run`), their fields merged, and who last moved
-    /// its camera.
+    /// its camera (while none did, the first operation's sender).
     struct Merged<'a> {
         id: &'a str,
         ops: Vec<usize>,
         fields: PanelFields,
-        lens_by: Option<&'a Caller>,
+        lens_by: &'a Caller,
     }
     // Each panel, in the order of its first operation.
     let mut panels: Vec<Merged> = Vec::new();
@@ -1130,7 +1130,7 @@ async fn apply_panel_updates(
                     id,
                     ops: Vec::new(),
                     fields: PanelFields::default(),
-                    lens_by: None,
+                    lens_by: &q.caller,
                 });
                 panels.len() - 1
             }
@@ -1138,7 +1138,7 @@ async fn apply_panel_updates(
         let m = &mut panels[k];
         m.ops.push(i);
         if camera.is_some() {
-            m.lens_by = Some(&q.caller);
+            m.lens_by = &q.caller;
         }
         m.fields = std::mem::take(&mut m.fields).then(PanelFields {
             duration_frames: *duration_frames,
@@ -1172,7 +1172,7 @@ async fn apply_panel_updates(
     // The panels whose camera stays as it was go in one statement; a lens change also
     // re-estimates the panel's figures, so those go one by one after.
     let (plain, lens): (Vec<Merged>, Vec<Merged>) =
-        panels.into_iter().partition(|m| m.lens_by.is_none());
+        panels.into_iter().partition(|m| m.fields.camera.is_none());
     let updates = plain
         .iter()
         .map(|m| PanelUpdate {
@@ -1202,27 +1202,41 @@ async fn apply_panel_updates(
         lens_by,
     } in lens
     {
-        let first = ops[0];
-        let before = state.store.panel(id).await.map_err(|_| first)?;
-        let (p, revisions) = state
-            .store
-            .update_panel_for(id, &fields, origins(&ops))
-            .await
-            .map_err(|_| first)?;
-        if let Some(caller) = lens_by {
-            crate::handlers::pose::reestimate_after_lens_change(
-                state,
-                caller,
-                id,
-                before.camera.fov_y_deg,
-                p.camera.fov_y_deg,
-            )
-            .await
-            .map_err(|_| first)?;
-        }
+        let (p, revisions) =
+            update_one_panel(state, &state.store, lens_by, id, &fields, origins(&ops))
+                .await
+                .map_err(|_| ops[0])?;
         record(id, &ops, &p, revisions);
     }
     applied.into_iter().collect::<Option<Vec<_>>>().ok_or(0)
+}
+
+/// Updates one panel for its operations (`origins`; none: logged with `store`'s own) and, when
+/// its camera is set, re-estimates its figures for the new lens (as `caller`).
+async fn update_one_panel(
+    state: &AppState,
+    store: &Store,
+    caller: &Caller,
+    id: &str,
+    fields: &PanelFields,
+    origins: Vec<Origin>,
+) -> ApiResult<(ekonte_store::models::Panel, Vec<i64>)> {
+    let fov_before = match fields.camera {
+        Some(_) => Some(store.panel(id).await?.camera.fov_y_deg),
+        None => None,
+    };
+    let (p, revisions) = store.update_panel_for(id, fields, origins).await?;
+    if let Some(before) = fov_before {
+        crate::handlers::pose::reestimate_after_lens_change(
+            state,
+            caller,
+            id,
+            before,
+            p.camera.fov_y_deg,
+        )
+        .await?;
+    }
+    Ok((p, revisions))
 }
 
 async fn apply_queued(state: &AppState, room: &Room, q: &Queued) -> ApiResult<Applied> {
@@ -1493,32 +1507,14 @@ async fn apply(
             camera,
         } => {
             in_storyboard(&store, room, &id).await?;
-            let fov_before = match &camera {
-                Some(_) => Some(store.panel(&id).await?.camera.fov_y_deg),
-                None => None,
+            let fields = PanelFields {
+                duration_frames,
+                dialogue,
+                action,
+                notes,
+                camera,
             };
-            let p = store
-                .update_panel(
-                    &id,
-                    &PanelFields {
-                        duration_frames,
-                        dialogue,
-                        action,
-                        notes,
-                        camera,
-                    },
-                )
-                .await?;
-            if let Some(before) = fov_before {
-                crate::handlers::pose::reestimate_after_lens_change(
-                    state,
-                    caller,
-                    &id,
-                    before,
-                    p.camera.fov_y_deg,
-                )
-                .await?;
-            }
+            let (p, _) = update_one_panel(state, &store, caller, &id, &fields, Vec::new()).await?;
             row(Event::panel(&id), &p)
         }
         Op::DeletePanel { id } => {

@@ -473,6 +473,12 @@ mod tests {
             let Some(listener) = listener.as_mut() else {
                 panic!("{b}: a listener")
             };
+            async fn next(listener: &mut super::OpListener) -> super::Notice {
+                tokio::time::timeout(std::time::Duration::from_secs(10), listener.recv())
+                    .await
+                    .expect("a notification")
+                    .expect("received")
+            }
             // A change rolled back (on the second storyboard) announces nothing.
             {
                 let mut tx = store.begin_write().await.unwrap();
@@ -486,10 +492,7 @@ mod tests {
                 .rename_storyboard(&one.id, &Title::try_from("T").unwrap())
                 .await
                 .unwrap();
-            let got = tokio::time::timeout(std::time::Duration::from_secs(10), listener.recv())
-                .await
-                .expect("a notification")
-                .expect("received");
+            let got = next(listener).await;
             assert_eq!(
                 got,
                 super::Notice::Change {
@@ -500,10 +503,7 @@ mod tests {
             );
             // Deleting the project takes its members' rights: announced as such.
             store.delete_project(&project).await.unwrap();
-            let got = tokio::time::timeout(std::time::Duration::from_secs(10), listener.recv())
-                .await
-                .expect("a notification")
-                .expect("received");
+            let got = next(listener).await;
             assert_eq!(
                 got,
                 super::Notice::Members {

@@ -625,10 +625,18 @@ fn wake_probe(secs: f64) -> (f64, f64, f64, f64, usize) {
         std::thread::sleep(Duration::from_millis(1));
         ms.push((t.elapsed().as_secs_f64() * 1000.0 - 1.0).max(0.0));
     }
-    let late = ms.iter().filter(|&&x| x > 20.0).count();
+    tail_of(ms)
+}
+
+/// A probe's (p50, p99, p99.9, max) in ms and how many of its times were over 20 ms.
+fn tail_of(mut ms: Vec<f64>) -> (f64, f64, f64, f64, usize) {
+    if ms.is_empty() {
+        return (f64::NAN, f64::NAN, f64::NAN, f64::NAN, 0);
+    }
+    let over = ms.iter().filter(|&&x| x > 20.0).count();
     ms.sort_by(f64::total_cmp);
     let at = |p: f64| ms[((ms.len() as f64 * p) as usize).min(ms.len() - 1)];
-    (at(0.5), at(0.99), at(0.999), ms[ms.len() - 1], late)
+    (at(0.5), at(0.99), at(0.999), ms[ms.len() - 1], over)
 }
 
 /// How long a flush to disk takes on this machine: `fsync` after each 8 KiB append to a file in
@@ -650,10 +658,7 @@ fn flush_probe(secs: f64) -> Result<(f64, f64, f64, f64, usize), String> {
     }
     drop(f);
     let _ = std::fs::remove_file(&path);
-    let spikes = ms.iter().filter(|&&x| x > 20.0).count();
-    ms.sort_by(f64::total_cmp);
-    let at = |p: f64| ms[((ms.len() as f64 * p) as usize).min(ms.len() - 1)];
-    Ok((at(0.5), at(0.99), at(0.999), ms[ms.len() - 1], spikes))
+    Ok(tail_of(ms))
 }
 
 #[tokio::main(flavor = "multi_thread", worker_threads = 2)]
