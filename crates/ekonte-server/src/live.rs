@@ -582,9 +582,22 @@ async fn connection(
             }
             answer = answers_rx.recv() => {
                 let Some(answer) = answer else { break };
-                if socket.send(Message::Text(answer.to_string().into())).await.is_err() {
-                    break;
+                // The answers already waiting (a batch answers many at once) go out with it, in
+                // one write.
+                let mut next = Some(answer);
+                let mut fed = 0;
+                let mut open = true;
+                while let Some(answer) = next.take() {
+                    if socket.feed(Message::Text(answer.to_string().into())).await.is_err() {
+                        open = false;
+                        break;
+                    }
+                    fed += 1;
+                    if fed < MAX_FEED {
+                        next = answers_rx.try_recv().ok();
+                    }
                 }
+                if !open || socket.flush().await.is_err() { break; }
             }
             pushed = rx.recv() => {
                 // Whatever else is already waiting goes out with it, in one write.
@@ -899,12 +912,20 @@ async fn settle(
             let n = pending.len().min(MAX_BATCH_OPS);
             pending.drain(..n).collect()
         };
+        if batch.is_empty() {
+            // This operation is in a batch already (committed, its flush or answer on the way).
+            drop(leader);
+            break (&mut rx).await.unwrap_or_else(|_| {
+                Err(ApiError::Internal(anyhow::anyhow!(
+                    "the operation was dropped"
+                )))
+            });
+        }
         // Its own task: the batch carries other connections' operations, so closing this
         // connection (which aborts its tasks) must not cancel it.
         let (state, room) = (state.clone(), room.clone());
         let _ = tokio::spawn(async move {
-            commit_batch(&state, &room, batch).await;
-            drop(leader);
+            commit_batch(&state, &room, batch, leader).await;
         })
         .await;
     };
@@ -939,8 +960,24 @@ struct Queued {
 /// Commits a batch of operations in one transaction and answers each. A batch is all or nothing
 /// (see [`ekonte_store::Batch`]): when one operation fails, nothing of it is kept and each is
 /// applied again alone, so the failing one is rejected and the others succeed as they would have.
-async fn commit_batch(state: &AppState, room: &Room, batch: Vec<Queued>) {
+///
+/// `leader` (the storyboard's leader lock) is let go once the batch is stored, before its
+/// operations are answered, so the next batch begins while this one's answers go out (the tail
+/// pushes the two in revision order whichever reaches `ready` first).
+async fn commit_batch(
+    state: &AppState,
+    room: &Room,
+    batch: Vec<Queued>,
+    leader: tokio::sync::OwnedMutexGuard<()>,
+) {
     let mut results: Vec<ApiResult<Applied>> = Vec::with_capacity(batch.len());
+    // The results each batch's flush to disk stands behind.
+    let mut flushes: Vec<(std::ops::Range<usize>, ekonte_store::Flush)> = Vec::new();
+    let mut together = |results: &mut Vec<ApiResult<Applied>>, (applied, flush): Stored| {
+        let from = results.len();
+        results.extend(applied.into_iter().map(Ok));
+        flushes.push((from..results.len(), flush));
+    };
     let mut rest = &batch[..];
     while !rest.is_empty() {
         if rest.len() == 1 {
@@ -948,8 +985,8 @@ async fn commit_batch(state: &AppState, room: &Room, batch: Vec<Queued>) {
             break;
         }
         match apply_together(state, room, rest).await {
-            Ok(applied) => {
-                results.extend(applied.into_iter().map(Ok));
+            Ok(stored) => {
+                together(&mut results, stored);
                 break;
             }
             // The operations before the failing one applied: they go again together, the
@@ -957,7 +994,7 @@ async fn commit_batch(state: &AppState, room: &Room, batch: Vec<Queued>) {
             Err(Failed::At(k)) => {
                 if k > 0 {
                     match apply_together(state, room, &rest[..k]).await {
-                        Ok(applied) => results.extend(applied.into_iter().map(Ok)),
+                        Ok(stored) => together(&mut results, stored),
                         Err(_) => {
                             for q in &rest[..k] {
                                 results.push(apply_alone(state, room, q).await);
@@ -973,6 +1010,18 @@ async fn commit_batch(state: &AppState, room: &Room, batch: Vec<Queued>) {
                     results.push(apply_alone(state, room, q).await);
                 }
                 break;
+            }
+        }
+    }
+    // Stored: the next batch may begin while this one's flushes run and its answers go out.
+    drop(leader);
+    for (range, flush) in flushes {
+        if let Err(e) = flush.flushed().await {
+            tracing::error!(error = %e, "a batch could not be flushed to disk");
+            for r in &mut results[range] {
+                *r = Err(ApiError::Internal(anyhow::anyhow!(
+                    "the change could not be flushed to disk"
+                )));
             }
         }
     }
@@ -1013,6 +1062,9 @@ async fn commit_batch(state: &AppState, room: &Room, batch: Vec<Queued>) {
     }
 }
 
+/// A batch's operations as applied and committed, and its flush to disk still to wait for.
+type Stored = (Vec<Applied>, ekonte_store::Flush);
+
 /// Why a batch kept nothing.
 enum Failed {
     /// The operation at this index failed (those before it applied).
@@ -1023,11 +1075,7 @@ enum Failed {
 
 /// Applies every operation of a batch in one transaction; when one of them fails (or the
 /// transaction does), nothing is kept.
-async fn apply_together(
-    state: &AppState,
-    room: &Room,
-    batch: &[Queued],
-) -> Result<Vec<Applied>, Failed> {
+async fn apply_together(state: &AppState, room: &Room, batch: &[Queued]) -> Result<Stored, Failed> {
     let tx = match state.store.batch().await {
         Ok(tx) => tx,
         Err(e) => {
@@ -1072,15 +1120,15 @@ async fn apply_together(
         }
     }
     drop(joined);
-    match tx.commit().await {
-        Ok(ekonte_store::Committed::All) => {
+    match tx.commit_written().await {
+        Ok((ekonte_store::Committed::All, flush)) => {
             use futures::FutureExt;
             if enqueued.notified().now_or_never().is_some() {
                 state.job_waker.notify_one();
             }
-            Ok(applied)
+            Ok((applied, flush))
         }
-        Ok(ekonte_store::Committed::RolledBack) => Err(Failed::Commit),
+        Ok((ekonte_store::Committed::RolledBack, _)) => Err(Failed::Commit),
         Err(e) => {
             tracing::warn!(error = %e, "a batch's commit failed");
             Err(Failed::Commit)

@@ -217,7 +217,9 @@ impl Store {
         if self.pinned.is_some() {
             return Err(StoreError::Batch("batches do not nest"));
         }
-        let mut conn = self.pool().acquire().await?;
+        // On a SQLite file, a connection that commits without waiting for the disk (`flush`).
+        let pool = self.unflushed.as_ref().map_or(self.pool(), |u| &u.pool);
+        let mut conn = pool.acquire().await?;
         let begin = match self.backend() {
             Backend::Sqlite => Some("BEGIN IMMEDIATE".into()),
             Backend::Postgres => None,
@@ -241,6 +243,20 @@ pub struct Batch {
     pinned: Arc<Pinned>,
 }
 
+/// A committed batch's flush to disk, still to wait for ([`Batch::commit_written`]).
+#[must_use = "a batch is not durable until its flush returns"]
+pub struct Flush(Option<(Arc<crate::flush::Unflushed>, u64)>);
+
+impl Flush {
+    /// Returns once the batch is on disk.
+    pub async fn flushed(self) -> Result<()> {
+        match self.0 {
+            Some((u, seq)) => u.flush(seq).await,
+            None => Ok(()),
+        }
+    }
+}
+
 /// How a batch ended.
 #[derive(Debug, PartialEq, Eq)]
 pub enum Committed {
@@ -262,8 +278,31 @@ impl Batch {
         self.pinned.poisoned.load(Ordering::SeqCst)
     }
 
-    /// Commits every write in the batch, or rolls them all back if one failed.
+    /// Commits every write in the batch, or rolls them all back if one failed; returns once the
+    /// commit is on disk.
     pub async fn commit(self) -> Result<Committed> {
+        let (committed, flush) = self.commit_written().await?;
+        flush.flushed().await?;
+        Ok(committed)
+    }
+
+    /// [`Batch::commit`] without waiting for the disk: returns once the commit is written, with
+    /// its flush still to wait for ([`Flush::flushed`]); nothing in the batch is durable, nor
+    /// may be acknowledged, before that returns. The connection is let go first, so on SQLite the
+    /// next batch writes while this one's flush runs (see `flush`); on PostgreSQL the commit
+    /// itself waits for the disk and the flush has nothing left to do.
+    pub async fn commit_written(self) -> Result<(Committed, Flush)> {
+        let committed = self.finish().await?;
+        let flush = match (&committed, &self.store.unflushed) {
+            (Committed::All, Some(u)) => Flush(Some((u.clone(), u.committed()))),
+            _ => Flush(None),
+        };
+        // The connection goes back to the pool here (the caller dropped the batch's stores).
+        drop(self);
+        Ok((committed, flush))
+    }
+
+    async fn finish(&self) -> Result<Committed> {
         self.pinned.closed.store(true, Ordering::SeqCst);
         let mut conn = self.pinned.conn.lock().await;
         if self.pinned.poisoned.load(Ordering::SeqCst) {
@@ -431,6 +470,81 @@ mod tests {
             let ops = store.ops_after(&sb, before, 10).await.unwrap();
             let revs: Vec<i64> = ops.iter().map(|o| o.revision).collect();
             assert_eq!(revs, vec![before + 1, before + 2], "{b}");
+        }
+    }
+
+    /// On a SQLite file a batch commits on a connection that does not wait for the disk
+    /// (`synchronous = NORMAL`, where every other connection runs `FULL`) and flushes the log
+    /// itself: `commit_written` leaves the flush to wait for, one flush covers every commit before
+    /// it, and the log's reads (passed on as durable) wait for the flushes first. On PostgreSQL
+    /// the commit itself waited, so there is nothing left to flush.
+    #[tokio::test]
+    async fn a_batch_is_flushed_before_it_counts_as_durable() {
+        for (b, store) in fresh_stores().await {
+            let sb = storyboard(&store).await;
+            let before = store.storyboard(&sb).await.unwrap().revision;
+            let marks = |s: &Store| {
+                s.unflushed.as_ref().map(|u| {
+                    (
+                        u.committed.load(std::sync::atomic::Ordering::SeqCst),
+                        u.flushed.load(std::sync::atomic::Ordering::SeqCst),
+                    )
+                })
+            };
+            let mut written = Vec::new();
+            for text in ["one", "two"] {
+                let batch = store.batch().await.unwrap();
+                if b == "sqlite" {
+                    let mode: i64 = sqlx::query_scalar("PRAGMA synchronous")
+                        .fetch_one(&mut *batch.store().conn().await.unwrap())
+                        .await
+                        .unwrap();
+                    assert_eq!(mode, 1, "the batch connection runs NORMAL");
+                }
+                batch
+                    .store()
+                    .create_panel(&sb, &Placement::default(), &PanelFields::default())
+                    .await
+                    .unwrap();
+                let (committed, flush) = batch.commit_written().await.unwrap();
+                assert_eq!(committed, Committed::All, "{b}: {text}");
+                written.push(flush);
+            }
+            match marks(&store) {
+                Some((committed, flushed)) => {
+                    assert_eq!((committed, flushed), (2, 0), "{b}: written, not flushed");
+                    let mode: i64 = sqlx::query_scalar("PRAGMA synchronous")
+                        .fetch_one(store.pool())
+                        .await
+                        .unwrap();
+                    assert_eq!(mode, 2, "the other connections run FULL");
+                    // The second commit's flush covers the first's.
+                    written.pop().unwrap().flushed().await.unwrap();
+                    assert_eq!(marks(&store), Some((2, 2)), "{b}");
+                    written.pop().unwrap().flushed().await.unwrap();
+                    assert_eq!(marks(&store), Some((2, 2)), "{b}: no second flush");
+                    // A commit not yet flushed is flushed before the log is read.
+                    let batch = store.batch().await.unwrap();
+                    batch
+                        .store()
+                        .create_panel(&sb, &Placement::default(), &PanelFields::default())
+                        .await
+                        .unwrap();
+                    let (_, unwaited) = batch.commit_written().await.unwrap();
+                    assert_eq!(marks(&store), Some((3, 2)), "{b}");
+                    let ops = store.ops_after(&sb, before, 10).await.unwrap();
+                    assert_eq!(ops.len(), 3, "{b}");
+                    assert_eq!(marks(&store), Some((3, 3)), "{b}: read after its flush");
+                    unwaited.flushed().await.unwrap();
+                }
+                None => {
+                    assert_eq!(b, "postgres", "a SQLite file has batch connections");
+                    for flush in written {
+                        flush.flushed().await.unwrap();
+                    }
+                    assert_eq!(store.ops_after(&sb, before, 10).await.unwrap().len(), 2);
+                }
+            }
         }
     }
 

@@ -10,6 +10,7 @@ pub mod batch;
 pub mod boards;
 pub mod domain;
 mod error;
+mod flush;
 pub mod fractional;
 pub mod jobs;
 pub mod messages;
@@ -21,7 +22,7 @@ pub mod progress;
 pub mod projects;
 pub mod testing;
 
-pub use batch::{Batch, Committed, WriteTx};
+pub use batch::{Batch, Committed, Flush, WriteTx};
 pub use error::{Result, StoreError};
 pub use page::{Page, PageRequest};
 
@@ -49,6 +50,9 @@ pub struct Store {
     origin: Option<std::sync::Arc<oplog::Origin>>,
     /// The batch this handle's calls join, if any ([`Store::batch`]).
     pinned: Option<std::sync::Arc<batch::Pinned>>,
+    /// SQLite on a file: the connections batches commit on without waiting for the disk, and
+    /// their flushes (see `flush`).
+    unflushed: Option<std::sync::Arc<flush::Unflushed>>,
 }
 
 impl Store {
@@ -66,56 +70,32 @@ impl Store {
                 redact(url)
             )));
         };
-        let pool = match backend {
+        let (pool, unflushed) = match backend {
             Backend::Sqlite => {
                 // Create the file on first start; the Any driver would refuse a missing one.
                 let opts =
                     sqlx::sqlite::SqliteConnectOptions::from_str(url)?.create_if_missing(true);
+                let file = opts.get_filename().to_path_buf();
                 drop(sqlx::SqlitePool::connect_with(opts).await?);
-                let url = url.to_string();
-                AnyPoolOptions::new()
-                    .max_connections(8)
-                    .acquire_timeout(Duration::from_secs(30))
-                    // A file on this machine does not go stale; checking each connection on
-                    // every acquire would cost a hand-off to its thread per query.
-                    .test_before_acquire(false)
-                    .after_connect(|conn, _| {
-                        Box::pin(async move {
-                            // WAL lets readers run beside the one writer; busy_timeout makes
-                            // writers queue rather than fail; foreign keys enforce cascades.
-                            sqlx::query("PRAGMA journal_mode = WAL")
-                                .execute(&mut *conn)
-                                .await?;
-                            sqlx::query("PRAGMA busy_timeout = 10000")
-                                .execute(&mut *conn)
-                                .await?;
-                            sqlx::query("PRAGMA foreign_keys = ON")
-                                .execute(&mut *conn)
-                                .await?;
-                            // An acknowledged change survives a power cut: each commit waits
-                            // for the log's flush to disk (operations share one commit when they
-                            // arrive together: see `batch`).
-                            sqlx::query("PRAGMA synchronous = FULL")
-                                .execute(&mut *conn)
-                                .await?;
-                            // Checkpoints run in the background (below), not inside a commit,
-                            // where they would stall that writer and every one queued behind it.
-                            sqlx::query("PRAGMA wal_autocheckpoint = 0")
-                                .execute(&mut *conn)
-                                .await?;
-                            Ok(())
-                        })
-                    })
-                    .connect(&url)
-                    .await?
+                let pool = sqlite_pool(url, 8, Synchronous::Full).await?;
+                // Batches get their own connections on a file (an in-memory database is not
+                // durable anyway, and a second pool would open another one).
+                if !std::fs::metadata(&file).is_ok_and(|m| m.is_file()) {
+                    (pool, None)
+                } else {
+                    let batches = sqlite_pool(url, 2, Synchronous::Normal).await?;
+                    let unflushed = flush::Unflushed::new(batches, file);
+                    (pool, Some(std::sync::Arc::new(unflushed)))
+                }
             }
-            Backend::Postgres => {
+            Backend::Postgres => (
                 AnyPoolOptions::new()
                     .max_connections(16)
                     .acquire_timeout(Duration::from_secs(30))
                     .connect(url)
-                    .await?
-            }
+                    .await?,
+                None,
+            ),
         };
         match backend {
             Backend::Sqlite => {
@@ -129,6 +109,7 @@ impl Store {
             backend,
             origin: None,
             pinned: None,
+            unflushed,
         })
     }
 
@@ -148,8 +129,68 @@ impl Store {
     }
 
     pub async fn close(&self) {
+        if let Some(u) = &self.unflushed {
+            u.pool.close().await;
+        }
         self.pool.close().await;
     }
+
+    /// Returns once every batch committed so far is on disk (see `flush`): for reads whose
+    /// result is passed on as durable.
+    pub(crate) async fn flushed(&self) -> Result<()> {
+        match &self.unflushed {
+            Some(u) => u.flush_all().await,
+            None => Ok(()),
+        }
+    }
+}
+
+/// How a SQLite connection's commits wait for the disk.
+#[derive(Clone, Copy)]
+enum Synchronous {
+    /// Each commit flushes the write-ahead log: an acknowledged change survives a power cut.
+    Full,
+    /// Commits do not wait for the disk; the batch connections flush the log themselves after
+    /// committing (see `flush`), before anything in the batch is acknowledged.
+    Normal,
+}
+
+/// A pool of SQLite connections to `url`.
+async fn sqlite_pool(url: &str, connections: u32, sync: Synchronous) -> Result<AnyPool> {
+    let synchronous = match sync {
+        Synchronous::Full => "PRAGMA synchronous = FULL",
+        Synchronous::Normal => "PRAGMA synchronous = NORMAL",
+    };
+    Ok(AnyPoolOptions::new()
+        .max_connections(connections)
+        .acquire_timeout(Duration::from_secs(30))
+        // A file on this machine does not go stale; checking each connection on every acquire
+        // would cost a hand-off to its thread per query.
+        .test_before_acquire(false)
+        .after_connect(move |conn, _| {
+            Box::pin(async move {
+                // WAL lets readers run beside the one writer; busy_timeout makes writers queue
+                // rather than fail; foreign keys enforce cascades.
+                sqlx::query("PRAGMA journal_mode = WAL")
+                    .execute(&mut *conn)
+                    .await?;
+                sqlx::query("PRAGMA busy_timeout = 10000")
+                    .execute(&mut *conn)
+                    .await?;
+                sqlx::query("PRAGMA foreign_keys = ON")
+                    .execute(&mut *conn)
+                    .await?;
+                sqlx::query(synchronous).execute(&mut *conn).await?;
+                // Checkpoints run in the background (`checkpoint_wal`), not inside a commit,
+                // where they would stall that writer and every one queued behind it.
+                sqlx::query("PRAGMA wal_autocheckpoint = 0")
+                    .execute(&mut *conn)
+                    .await?;
+                Ok(())
+            })
+        })
+        .connect(url)
+        .await?)
 }
 
 /// Copies SQLite's write-ahead log into the database every 200 ms (a passive checkpoint: it never

@@ -346,13 +346,16 @@ impl Store {
         Ok(())
     }
 
-    /// The logged changes after `revision`, oldest first, at most `limit`.
+    /// The logged changes after `revision`, oldest first, at most `limit`: only changes on disk
+    /// (every batch committed so far is flushed first, see `flush`), since they are pushed on
+    /// to clients as durable.
     pub async fn ops_after(
         &self,
         storyboard_id: &str,
         revision: i64,
         limit: i64,
     ) -> Result<Vec<LoggedOp>> {
+        self.flushed().await?;
         let rows = sqlx::query(
             "SELECT revision, client_id, op_id, user_id, event, created_at FROM storyboard_ops \
              WHERE storyboard_id = $1 AND revision > $2 ORDER BY revision LIMIT $3",
@@ -367,6 +370,7 @@ impl Store {
 
     /// The change logged at one revision, if any.
     pub async fn op_at(&self, storyboard_id: &str, revision: i64) -> Result<Option<LoggedOp>> {
+        self.flushed().await?;
         let row = sqlx::query(
             "SELECT revision, client_id, op_id, user_id, event, created_at FROM storyboard_ops \
              WHERE storyboard_id = $1 AND revision = $2",
@@ -378,7 +382,8 @@ impl Store {
         row.as_ref().map(logged_from_row).transpose()
     }
 
-    /// The revision at which a client's operation was applied by `user_id`, if it was.
+    /// The revision at which a client's operation was applied by `user_id`, if it was (and is on
+    /// disk: it is acknowledged with it).
     pub async fn op_revision(
         &self,
         storyboard_id: &str,
@@ -399,6 +404,7 @@ impl Store {
                 return Ok(Some(r.revision));
             }
         }
+        self.flushed().await?;
         Ok(sqlx::query_scalar(
             "SELECT revision FROM storyboard_ops WHERE storyboard_id = $1 AND client_id = $2 AND op_id = $3 AND user_id = $4",
         )

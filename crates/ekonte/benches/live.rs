@@ -60,7 +60,16 @@ use tokio_tungstenite::tungstenite::Message;
 const VALUE_BYTES: usize = 64;
 const FIXED_SECS: f64 = 5.0;
 const MAX_OFFERED: f64 = 500.0;
+/// Updates all clients send together in the sustained phase, unless `EKONTE_BENCH_SUSTAINED`
+/// says otherwise (a longer phase averages over more of the machine's stalls).
 const SUSTAINED_TOTAL: usize = 15000;
+
+fn sustained_total() -> usize {
+    std::env::var("EKONTE_BENCH_SUSTAINED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(SUSTAINED_TOTAL)
+}
 const WINDOW: usize = 4;
 
 #[derive(Clone, Copy, PartialEq)]
@@ -424,7 +433,7 @@ impl CpuClock {
 async fn run(system: &str, t: Target, clients: usize) -> Result<Row, String> {
     let rate = (MAX_OFFERED / clients as f64).min(10.0);
     let fixed = (rate * FIXED_SECS).ceil() as usize;
-    let burst = SUSTAINED_TOTAL.div_ceil(clients);
+    let burst = sustained_total().div_ceil(clients);
     let sent = Arc::new(Sent::new(clients, fixed + burst));
     let mut conns = Vec::new();
     for i in 0..clients {
@@ -689,7 +698,7 @@ async fn main() {
         }
         eprintln!("y-websocket, {n} clients…");
         let rate = (MAX_OFFERED / n as f64).min(10.0);
-        let per_client = (rate * FIXED_SECS).ceil() as usize + SUSTAINED_TOTAL.div_ceil(n);
+        let per_client = (rate * FIXED_SECS).ceil() as usize + sustained_total().div_ceil(n);
         let yjs = yjs_updates(n, per_client).and_then(|u| Ok((u, start_yjs()?)));
         match yjs {
             Ok((updates, (server, port))) => {
