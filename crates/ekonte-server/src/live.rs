@@ -971,12 +971,12 @@ async fn commit_batch(
     leader: tokio::sync::OwnedMutexGuard<()>,
 ) {
     let mut results: Vec<ApiResult<Applied>> = Vec::with_capacity(batch.len());
-    // The results each batch's flush to disk stands behind.
-    let mut flushes: Vec<(std::ops::Range<usize>, ekonte_store::Flush)> = Vec::new();
-    let mut together = |results: &mut Vec<ApiResult<Applied>>, (applied, flush): Stored| {
+    // The results each batch's flush to disk stands behind, and whether it enqueued jobs.
+    let mut flushes: Vec<(std::ops::Range<usize>, ekonte_store::Flush, bool)> = Vec::new();
+    let mut together = |results: &mut Vec<ApiResult<Applied>>, stored: Stored| {
         let from = results.len();
-        results.extend(applied.into_iter().map(Ok));
-        flushes.push((from..results.len(), flush));
+        results.extend(stored.applied.into_iter().map(Ok));
+        flushes.push((from..results.len(), stored.flush, stored.jobs));
     };
     let mut rest = &batch[..];
     while !rest.is_empty() {
@@ -1015,8 +1015,12 @@ async fn commit_batch(
     }
     // Stored: the next batch may begin while this one's flushes run and its answers go out.
     drop(leader);
-    for (range, flush) in flushes {
-        if let Err(e) = flush.flushed().await {
+    for (range, flush, jobs) in flushes {
+        let flushed = flush.flushed().await;
+        if jobs {
+            state.job_waker.notify_one();
+        }
+        if let Err(e) = flushed {
             tracing::error!(error = %e, "a batch could not be flushed to disk");
             for r in &mut results[range] {
                 *r = Err(ApiError::Internal(anyhow::anyhow!(
@@ -1063,7 +1067,12 @@ async fn commit_batch(
 }
 
 /// A batch's operations as applied and committed, and its flush to disk still to wait for.
-type Stored = (Vec<Applied>, ekonte_store::Flush);
+struct Stored {
+    applied: Vec<Applied>,
+    flush: ekonte_store::Flush,
+    /// Whether it enqueued jobs (the workers are woken once it is on disk).
+    jobs: bool,
+}
 
 /// Why a batch kept nothing.
 enum Failed {
@@ -1084,8 +1093,8 @@ async fn apply_together(state: &AppState, room: &Room, batch: &[Queued]) -> Resu
         }
     };
     // Every call the operations make, checks and job enqueues included, joins the transaction.
-    // Workers are woken for the batch's new jobs only once it commits (woken before, they would
-    // find nothing yet and wait for their next poll).
+    // Workers are woken for the batch's new jobs only once it is on disk (woken before its
+    // commit, they would find nothing yet and wait for their next poll).
     let mut joined = state.clone();
     joined.store = tx.store().clone();
     let enqueued = Arc::new(Notify::new());
@@ -1123,10 +1132,11 @@ async fn apply_together(state: &AppState, room: &Room, batch: &[Queued]) -> Resu
     match tx.commit_written().await {
         Ok((ekonte_store::Committed::All, flush)) => {
             use futures::FutureExt;
-            if enqueued.notified().now_or_never().is_some() {
-                state.job_waker.notify_one();
-            }
-            Ok((applied, flush))
+            Ok(Stored {
+                applied,
+                flush,
+                jobs: enqueued.notified().now_or_never().is_some(),
+            })
         }
         Ok((ekonte_store::Committed::RolledBack, _)) => Err(Failed::Commit),
         Err(e) => {
