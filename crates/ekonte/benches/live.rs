@@ -16,7 +16,9 @@
 //!   for 5 s, evenly spread;
 //! - **sustained rate**: every client sends `15000 / clients` updates as fast as the server takes
 //!   them (at most 4 unacknowledged each); the rate is all updates over the time until every
-//!   client has received every other client's last update.
+//!   client has received every other client's last update. `EKONTE_BENCH_SUSTAINED` sets the
+//!   total (15000 lasts under 2 s at 10 clients; a longer phase averages over more of the
+//!   machine's stalls).
 //!
 //! - **CPU** during the fixed load: the server process's and the bench process's (the clients')
 //!   CPU time as % of one core, and the whole machine's busy share (both cores; PostgreSQL's own
