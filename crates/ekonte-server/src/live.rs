@@ -584,18 +584,11 @@ async fn connection(
                 let Some(answer) = answer else { break };
                 // The answers already waiting (a batch answers many at once) go out with it, in
                 // one write.
-                let mut next = Some(answer);
-                let mut fed = 0;
-                let mut open = true;
-                while let Some(answer) = next.take() {
-                    if socket.feed(Message::Text(answer.to_string().into())).await.is_err() {
-                        open = false;
-                        break;
-                    }
-                    fed += 1;
-                    if fed < MAX_FEED {
-                        next = answers_rx.try_recv().ok();
-                    }
+                let mut open = socket.feed(Message::Text(answer.to_string().into())).await.is_ok();
+                for _ in 1..MAX_FEED {
+                    if !open { break; }
+                    let Ok(answer) = answers_rx.try_recv() else { break };
+                    open = socket.feed(Message::Text(answer.to_string().into())).await.is_ok();
                 }
                 if !open || socket.flush().await.is_err() { break; }
             }

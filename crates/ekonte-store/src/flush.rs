@@ -70,6 +70,8 @@ impl Unflushed {
         }
         // Every commit numbered by now is in the log file before this flush starts.
         let upto = self.committed.load(Ordering::SeqCst);
+        // Opened by name each time, not kept open: a log SQLite had deleted and made again would
+        // leave a kept descriptor flushing the old file (an open costs microseconds).
         let wal = self.wal.clone();
         tokio::task::spawn_blocking(move || {
             std::fs::File::open(&wal)

@@ -368,20 +368,6 @@ impl Store {
         rows.iter().map(logged_from_row).collect()
     }
 
-    /// The change logged at one revision, if any.
-    pub async fn op_at(&self, storyboard_id: &str, revision: i64) -> Result<Option<LoggedOp>> {
-        self.flushed().await?;
-        let row = sqlx::query(
-            "SELECT revision, client_id, op_id, user_id, event, created_at FROM storyboard_ops \
-             WHERE storyboard_id = $1 AND revision = $2",
-        )
-        .bind(storyboard_id)
-        .bind(revision)
-        .fetch_optional(&mut *self.conn().await?)
-        .await?;
-        row.as_ref().map(logged_from_row).transpose()
-    }
-
     /// The revision at which a client's operation was applied by `user_id`, if it was (and is on
     /// disk: it is acknowledged with it).
     pub async fn op_revision(

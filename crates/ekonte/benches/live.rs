@@ -65,6 +65,7 @@ const MAX_OFFERED: f64 = 500.0;
 /// Updates all clients send together in the sustained phase, unless `EKONTE_BENCH_SUSTAINED`
 /// says otherwise (a longer phase averages over more of the machine's stalls).
 const SUSTAINED_TOTAL: usize = 15000;
+const WINDOW: usize = 4;
 
 fn sustained_total() -> usize {
     std::env::var("EKONTE_BENCH_SUSTAINED")
@@ -72,7 +73,6 @@ fn sustained_total() -> usize {
         .and_then(|v| v.parse().ok())
         .unwrap_or(SUSTAINED_TOTAL)
 }
-const WINDOW: usize = 4;
 
 #[derive(Clone, Copy, PartialEq)]
 enum Kind {
