@@ -224,21 +224,32 @@ async fn listen(hub: std::sync::Weak<Hub>, store: Store) {
     loop {
         match store.op_listener().await {
             Ok(None) => return,
-            Ok(Some(mut listener)) => loop {
-                match listener.recv().await {
-                    Ok(notice) => match (hub.upgrade(), notice) {
-                        (Some(hub), Notice::Change { storyboard_id, .. }) => {
-                            hub.changed(&storyboard_id)
+            Ok(Some(mut listener)) => {
+                // Listening from now on: what was announced before it (the listener starts
+                // with the first connection, and starts again after a failure) is looked at
+                // again, as after a lost connection.
+                let mut notice = Ok(Notice::Resumed);
+                loop {
+                    match notice {
+                        Ok(notice) => match (hub.upgrade(), notice) {
+                            (Some(hub), Notice::Change { storyboard_id, .. }) => {
+                                hub.changed(&storyboard_id)
+                            }
+                            (Some(hub), Notice::Members { .. }) => hub.members_changed(),
+                            (Some(hub), Notice::Resumed) => {
+                                hub.members_changed();
+                                hub.wake_all();
+                            }
+                            (None, _) => return,
+                        },
+                        Err(e) => {
+                            tracing::warn!(error = %e, "listening for committed changes failed");
+                            break;
                         }
-                        (Some(hub), Notice::Members { .. }) => hub.members_changed(),
-                        (None, _) => return,
-                    },
-                    Err(e) => {
-                        tracing::warn!(error = %e, "listening for committed changes failed");
-                        break;
                     }
+                    notice = listener.recv().await;
                 }
-            },
+            }
             Err(e) => tracing::warn!(error = %e, "could not listen for committed changes"),
         }
         if hub.strong_count() == 0 {
@@ -795,9 +806,22 @@ fn handle(
 
 /// How long a connection trusts a check that its member may write. A role lowered to viewer, or a
 /// member removed, stops that member's edits at once when the change is made through this
-/// process (or, on PostgreSQL, any process: its `NOTIFY`), and within this time otherwise (a
-/// notification lost while the listener reconnects, or a change made straight in the database).
+/// process (or, on PostgreSQL, any process: its `NOTIFY`; a listener that starts or reconnects
+/// re-checks everything, since notices sent meanwhile are lost), and within this time otherwise
+/// (a change made straight in the database).
+/// `EKONTE_LIVE_WRITE_CHECK_MS` changes it (the tests lengthen it to show the notification alone
+/// stops the edits).
 const WRITE_CHECK: Duration = Duration::from_secs(1);
+
+fn write_check() -> Duration {
+    static TRUST: std::sync::OnceLock<Duration> = std::sync::OnceLock::new();
+    *TRUST.get_or_init(|| {
+        std::env::var("EKONTE_LIVE_WRITE_CHECK_MS")
+            .ok()
+            .and_then(|v| v.parse::<u64>().ok())
+            .map_or(WRITE_CHECK, Duration::from_millis)
+    })
+}
 
 /// Applies one connection's operations, in order.
 struct Applier {
@@ -849,7 +873,7 @@ impl Applier {
                 self.may_write_until = None;
                 return Submitted::Answered(rejection(&op_id, e));
             }
-            self.may_write_until = Some(Instant::now() + WRITE_CHECK);
+            self.may_write_until = Some(Instant::now() + write_check());
         }
         let op = match parse_op(op) {
             Ok(op) => op,

@@ -148,14 +148,19 @@ pub enum Notice {
     /// A member of this project lost a right (role lowered, removed, the project deleted):
     /// open connections check theirs again.
     Members { project_id: String },
+    /// The listener lost its connection and is listening again: notices sent meanwhile are
+    /// lost, so whatever they could have announced must be looked at again.
+    Resumed,
 }
 
 impl OpListener {
-    /// The next committed notice. After a lost connection it reconnects (notifications sent
-    /// meanwhile are lost; the log's poll and the connections' periodic checks cover them).
+    /// The next committed notice. After a lost connection it reconnects and answers
+    /// [`Notice::Resumed`] (notifications sent meanwhile are lost).
     pub async fn recv(&mut self) -> Result<Notice> {
         loop {
-            let n = self.listener.recv().await?;
+            let Some(n) = self.listener.try_recv().await? else {
+                return Ok(Notice::Resumed);
+            };
             match n.payload().split_once(' ') {
                 Some(("members", project)) => {
                     return Ok(Notice::Members {

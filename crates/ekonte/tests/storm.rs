@@ -226,8 +226,8 @@ async fn answer(ws: &mut Ws) -> serde_json::Value {
 }
 
 /// On PostgreSQL a role lowered through one server reaches the other by its `NOTIFY`: a member
-/// whose edit the other server has just accepted (a check it would otherwise trust for 1 s) has
-/// the next one rejected.
+/// whose edit the other server has just accepted (a check it is told to trust for 60 s) has the
+/// next one rejected.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_role_lowered_on_one_server_stops_edits_on_the_other() {
     let mut ran = false;
@@ -236,7 +236,13 @@ async fn a_role_lowered_on_one_server_stops_edits_on_the_other() {
             continue;
         }
         let (_one, base1) = start_server(&db.url);
-        let (_two, base2) = start_server(&db.url);
+        // Only the notice can end the trust in Bob's check within the test.
+        let (_two, base2) = start_serve(
+            &db.url,
+            &["--workers", "0"],
+            &[("EKONTE_LIVE_WRITE_CHECK_MS", "60000")],
+        )
+        .expect("ekonte serve");
         let owner = Session::register(&base1, "owner@example.com").await;
         let bob = Session::register(&base1, "bob@example.com").await;
         let board = setup_board(&base1, &owner, 1).await;
@@ -270,8 +276,8 @@ async fn a_role_lowered_on_one_server_stops_edits_on_the_other() {
             )
             .await;
         // The notice travels through PostgreSQL to the other server; give it a moment (well
-        // inside the 1 s the check would be trusted without it).
-        tokio::time::sleep(Duration::from_millis(200)).await;
+        // inside the 60 s the check is trusted without it, and long enough on a busy machine).
+        tokio::time::sleep(Duration::from_secs(2)).await;
         ws.send(op("b-2")).await.expect("send");
         let rej = answer(&mut ws).await;
         assert_eq!(
