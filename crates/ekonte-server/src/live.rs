@@ -1102,7 +1102,7 @@ enum Failed {
 /// Applies every operation of a batch in one transaction; when one of them fails (or the
 /// transaction does), nothing is kept.
 async fn apply_together(state: &AppState, room: &Room, batch: &[Queued]) -> Result<Stored, Failed> {
-    let tx = match state.store.batch().await {
+    let tx = match state.store.batch_on(&room.id).await {
         Ok(tx) => tx,
         Err(e) => {
             tracing::warn!(error = %e, "could not start a batch");

@@ -24,6 +24,16 @@
 //! rows are the same, in the same order, as one statement per change would have written. Inside
 //! the batch, [`Store::storyboard`] reports the revision the batch has reached; the log's rows
 //! are not visible in it until the commit (nothing inside a batch reads them).
+//!
+//! On a SQLite file a batch's transaction is begun and ended by statements of its own, not by
+//! sqlx's transaction manager, to save hand-offs to the connection's thread (each costs a wake-up
+//! of another thread; the commit is what the storyboard's next batch waits for):
+//! [`Store::batch_on`] begins with `BEGIN IMMEDIATE` and reads the storyboard's revision in the
+//! same statement list (the manager takes two hand-offs for the begin alone, and the revision
+//! read a third), and the commit goes with the log's rows (one hand-off where there were two). So
+//! a batch of panel updates makes three hand-offs: the begin, the panels' update and the commit.
+//! sqlx does not know of such a transaction, so a batch dropped before it ends (a cancelled
+//! task) closes its connection instead of returning it to the pool: closing rolls it back.
 
 use crate::{Backend, Result, Store, StoreError};
 use sqlx::pool::PoolConnection;
@@ -45,6 +55,29 @@ pub(crate) struct Pinned {
     closed: AtomicBool,
     /// The log rows of the batch's changes, written at its commit.
     pub(crate) log: std::sync::Mutex<Deferred>,
+    /// Whether the transaction is begun and ended by this module's own statements rather than
+    /// sqlx's transaction manager (a batch connection of a SQLite file, see [`Store::batch_on`]).
+    raw: bool,
+    /// A raw transaction not ended yet. sqlx does not know of it, so until it ends the
+    /// connection is closed rather than returned to the pool (closing rolls it back).
+    open: AtomicBool,
+}
+
+impl Drop for Pinned {
+    fn drop(&mut self) {
+        if !self.open.load(Ordering::SeqCst) {
+            return;
+        }
+        // Every handle on the connection holds the batch too (`WriteTx` drops its guard first),
+        // so nothing else holds it by now.
+        match Arc::get_mut(&mut self.conn) {
+            Some(conn) => conn.get_mut().close_on_drop(),
+            None => match self.conn.try_lock() {
+                Ok(mut conn) => conn.close_on_drop(),
+                Err(_) => tracing::error!("a batch's connection outlived it inside a transaction"),
+            },
+        }
+    }
 }
 
 /// Changes a batch has made but not logged yet (see the module's documentation).
@@ -52,6 +85,8 @@ pub(crate) struct Pinned {
 pub(crate) struct Deferred {
     /// In revision order per storyboard: a storyboard's last row holds the revision it reached.
     pub(crate) rows: Vec<LogRow>,
+    /// Storyboards' revisions as read with the batch's begin ([`Store::batch_on`]).
+    pub(crate) read: Vec<(String, i64)>,
 }
 
 /// One row of `storyboard_ops`, as `bump` would have inserted it.
@@ -74,9 +109,24 @@ impl Deferred {
             .rev()
             .find(|r| r.storyboard_id == storyboard_id)
     }
+
+    /// The revision the storyboard has reached in the batch, when its log rows or the batch's
+    /// begin tell it.
+    pub(crate) fn reached(&self, storyboard_id: &str) -> Option<i64> {
+        self.last(storyboard_id).map(|r| r.revision).or_else(|| {
+            self.read
+                .iter()
+                .find(|(id, _)| id == storyboard_id)
+                .map(|(_, r)| *r)
+        })
+    }
 }
 
 impl Pinned {
+    pub(crate) fn log(&self) -> std::sync::MutexGuard<'_, Deferred> {
+        self.log.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
     fn poison(&self) {
         self.poisoned.store(true, Ordering::SeqCst);
     }
@@ -214,23 +264,63 @@ impl Store {
 
     /// Starts a batch: a write transaction that every call through [`Batch::store`] joins.
     pub async fn batch(&self) -> Result<Batch> {
+        self.begin_batch(None).await
+    }
+
+    /// [`Store::batch`] for changes to one storyboard (a live batch): on a SQLite file its
+    /// revision is read in the same hand-off to the connection's thread as the begin, where the
+    /// batch's first change would read it with a statement of its own.
+    pub async fn batch_on(&self, storyboard_id: &str) -> Result<Batch> {
+        self.begin_batch(Some(storyboard_id)).await
+    }
+
+    async fn begin_batch(&self, storyboard_id: Option<&str>) -> Result<Batch> {
         if self.pinned.is_some() {
             return Err(StoreError::Batch("batches do not nest"));
         }
-        // On a SQLite file, a connection that commits without waiting for the disk (`flush`).
-        let pool = self.unflushed.as_ref().map_or(self.pool(), |u| &u.pool);
-        let mut conn = pool.acquire().await?;
-        let begin = match self.backend() {
-            Backend::Sqlite => Some("BEGIN IMMEDIATE".into()),
-            Backend::Postgres => None,
+        // On a SQLite file, a connection that commits without waiting for the disk (`flush`),
+        // whose transactions are begun and ended by statements of ours: sqlx's transaction
+        // manager would take a hand-off of its own for each, and two for a `BEGIN IMMEDIATE`.
+        let (pool, raw) = match &self.unflushed {
+            Some(u) => (&u.pool, true),
+            None => (self.pool(), false),
         };
-        Tm::begin(&mut conn, begin).await?;
         let pinned = Arc::new(Pinned {
-            conn: Arc::new(Mutex::new(conn)),
+            conn: Arc::new(Mutex::new(pool.acquire().await?)),
             poisoned: AtomicBool::new(false),
             closed: AtomicBool::new(false),
             log: std::sync::Mutex::new(Deferred::default()),
+            raw,
+            // From before the begin: a begin that fails halfway closes the connection.
+            open: AtomicBool::new(raw),
         });
+        {
+            let mut conn = pinned.conn.lock().await;
+            match (raw, storyboard_id) {
+                (true, Some(id)) => {
+                    // The write lock is taken first, so the revision stays as read.
+                    let read: Vec<i64> = sqlx::query_scalar(
+                        "BEGIN IMMEDIATE; SELECT revision FROM storyboards WHERE id = $1",
+                    )
+                    .bind(id)
+                    .fetch_all(&mut **conn)
+                    .await?;
+                    if let Some(&revision) = read.first() {
+                        pinned.log().read.push((id.to_string(), revision));
+                    }
+                }
+                (true, None) => {
+                    sqlx::query("BEGIN IMMEDIATE").execute(&mut **conn).await?;
+                }
+                (false, _) => {
+                    let begin = match self.backend() {
+                        Backend::Sqlite => Some("BEGIN IMMEDIATE".into()),
+                        Backend::Postgres => None,
+                    };
+                    Tm::begin(&mut conn, begin).await?;
+                }
+            }
+        }
         let mut store = self.clone();
         store.pinned = Some(pinned.clone());
         Ok(Batch { store, pinned })
@@ -306,19 +396,30 @@ impl Batch {
         self.pinned.closed.store(true, Ordering::SeqCst);
         let mut conn = self.pinned.conn.lock().await;
         if self.pinned.poisoned.load(Ordering::SeqCst) {
-            Tm::rollback(&mut conn).await?;
+            self.pinned.rollback(&mut conn).await?;
             return Ok(Committed::RolledBack);
         }
-        let deferred =
-            std::mem::take(&mut *self.pinned.log.lock().unwrap_or_else(|e| e.into_inner()));
-        if let Err(e) = write_log(&mut conn, self.store.backend(), &deferred).await {
-            let _ = Tm::rollback(&mut conn).await;
+        let deferred = std::mem::take(&mut *self.pinned.log());
+        let backend = self.store.backend();
+        let logged = if self.pinned.raw {
+            // The log's rows and the commit in one hand-off.
+            write_sqlite_log(&mut conn, &deferred.rows, true).await
+        } else {
+            write_log(&mut conn, backend, &deferred).await
+        };
+        if let Err(e) = logged {
+            // On a raw transaction a failed COMMIT is ended by the connection's closing.
+            let _ = self.pinned.rollback(&mut conn).await;
             return match e {
                 // An operation logged before (re-sent): the caller applies them one by one,
                 // and that one then finds its earlier revision.
                 sqlx::Error::Database(db) if db.is_unique_violation() => Ok(Committed::RolledBack),
                 e => Err(e.into()),
             };
+        }
+        if self.pinned.raw {
+            self.pinned.open.store(false, Ordering::SeqCst);
+            return Ok(Committed::All);
         }
         match Tm::commit(&mut conn).await {
             Ok(()) => Ok(Committed::All),
@@ -337,24 +438,100 @@ impl Batch {
     pub async fn rollback(self) -> Result<()> {
         self.pinned.closed.store(true, Ordering::SeqCst);
         let mut conn = self.pinned.conn.lock().await;
-        Tm::rollback(&mut conn).await?;
+        self.pinned.rollback(&mut conn).await
+    }
+}
+
+impl Pinned {
+    /// Rolls the batch's transaction back.
+    async fn rollback(&self, conn: &mut PoolConnection<Any>) -> Result<()> {
+        if !self.raw {
+            return Ok(Tm::rollback(conn).await?);
+        }
+        sqlx::query("ROLLBACK").execute(&mut **conn).await?;
+        self.open.store(false, Ordering::SeqCst);
         Ok(())
     }
 }
 
+/// Writes a batch's log rows on SQLite, in revision order, so the log's trigger (migration 0011)
+/// leaves each storyboard at its last revision; with `commit`, the commit of a raw transaction
+/// goes in the same statement list (one hand-off to the connection's thread for both; SQLite
+/// runs the `COMMIT` only when the inserts succeeded). Each statement takes up to
+/// [`LOG_ROWS_PER_STATEMENT`] rows as plain parameters: a row costs SQLite less so than decoded
+/// from JSON.
+async fn write_sqlite_log(
+    conn: &mut AnyConnection,
+    rows: &[LogRow],
+    commit: bool,
+) -> std::result::Result<(), sqlx::Error> {
+    if rows.is_empty() {
+        if commit {
+            sqlx::query("COMMIT").execute(&mut *conn).await?;
+        }
+        return Ok(());
+    }
+    let chunks: Vec<&[LogRow]> = rows.chunks(LOG_ROWS_PER_STATEMENT).collect();
+    for (i, chunk) in chunks.iter().enumerate() {
+        let mut sql = String::from(
+            "INSERT INTO storyboard_ops (storyboard_id, revision, client_id, op_id, user_id, event, created_at) VALUES ",
+        );
+        for k in 0..chunk.len() {
+            if k > 0 {
+                sql.push(',');
+            }
+            let p = 7 * k;
+            sql.push_str(&format!(
+                "(${}, ${}, ${}, ${}, ${}, ${}, ${})",
+                p + 1,
+                p + 2,
+                p + 3,
+                p + 4,
+                p + 5,
+                p + 6,
+                p + 7
+            ));
+        }
+        if commit && i + 1 == chunks.len() {
+            sql.push_str("; COMMIT");
+        }
+        let mut q = sqlx::query(&sql);
+        for r in *chunk {
+            q = q
+                .bind(&r.storyboard_id)
+                .bind(r.revision)
+                .bind(&r.client_id)
+                .bind(&r.op_id)
+                .bind(&r.user_id)
+                .bind(&r.event)
+                .bind(&r.created_at);
+        }
+        q.execute(&mut *conn).await?;
+    }
+    Ok(())
+}
+
+/// Log rows one SQLite statement inserts (7 parameters each). The statement's text depends on
+/// their number, so a connection prepares at most this many texts.
+const LOG_ROWS_PER_STATEMENT: usize = 64;
+
 /// Writes a batch's log rows and raises each storyboard it changed to its last revision (on
 /// SQLite the log's trigger does that, migration 0011); on PostgreSQL also tells the other
-/// processes (`NOTIFY`, delivered at the commit).
+/// processes (`NOTIFY`, delivered at the commit), in the same statement.
 async fn write_log(
     conn: &mut AnyConnection,
     backend: Backend,
     deferred: &Deferred,
 ) -> std::result::Result<(), sqlx::Error> {
+    if backend == Backend::Sqlite {
+        return write_sqlite_log(conn, &deferred.rows, false).await;
+    }
     if deferred.rows.is_empty() {
         return Ok(());
     }
     // The rows go in as one JSON array, so the statement is the same text whatever their number
-    // (prepared once per connection) and takes one parameter, not seven per row.
+    // (prepared once per connection) and takes one parameter, not seven per row. A data-modifying
+    // `WITH` runs whether or not the query reads it.
     let rows: Vec<serde_json::Value> = deferred
         .rows
         .iter()
@@ -365,44 +542,20 @@ async fn write_log(
             })
         })
         .collect();
-    let sql = match backend {
-        // In array order, so the log's trigger leaves each storyboard at its last revision.
-        Backend::Sqlite => {
-            "INSERT INTO storyboard_ops (storyboard_id, revision, client_id, op_id, user_id, event, created_at) \
-             SELECT value ->> '$.s', value ->> '$.r', value ->> '$.c', value ->> '$.o', value ->> '$.u', \
-             value ->> '$.e', value ->> '$.t' FROM json_each($1) ORDER BY key"
-        }
-        Backend::Postgres => {
-            "INSERT INTO storyboard_ops (storyboard_id, revision, client_id, op_id, user_id, event, created_at) \
-             SELECT s, r, c, o, u, e, t FROM jsonb_to_recordset($1::jsonb) \
-             AS x(s TEXT, r BIGINT, c TEXT, o TEXT, u TEXT, e TEXT, t TEXT)"
-        }
-    };
-    sqlx::query(sql)
-        .bind(serde_json::Value::Array(rows).to_string())
-        .execute(&mut *conn)
-        .await?;
-    if backend == Backend::Postgres {
-        // Each storyboard's last row: the revision it reached.
-        let logged = &deferred.rows;
-        let lasts = logged.iter().enumerate().filter(|(i, r)| {
-            !logged[i + 1..]
-                .iter()
-                .any(|later| later.storyboard_id == r.storyboard_id)
-        });
-        for (_, last) in lasts {
-            sqlx::query(
-                "WITH raised AS (UPDATE storyboards SET revision = $1, updated_at = $2 WHERE id = $3 RETURNING id) \
-                 SELECT pg_notify($4, $3 || ' ' || $1) FROM raised",
-            )
-            .bind(last.revision)
-            .bind(&last.created_at)
-            .bind(&last.storyboard_id)
-            .bind(crate::oplog::NOTIFY_CHANNEL)
-            .execute(&mut *conn)
-            .await?;
-        }
-    }
+    sqlx::query(
+        "WITH x AS (SELECT * FROM jsonb_to_recordset($1::jsonb) \
+           AS x(s TEXT, r BIGINT, c TEXT, o TEXT, u TEXT, e TEXT, t TEXT)), \
+         logged AS (INSERT INTO storyboard_ops (storyboard_id, revision, client_id, op_id, user_id, event, created_at) \
+           SELECT s, r, c, o, u, e, t FROM x), \
+         reached AS (SELECT DISTINCT ON (s) s, r, t FROM x ORDER BY s, r DESC), \
+         raised AS (UPDATE storyboards SET revision = reached.r, updated_at = reached.t FROM reached \
+           WHERE storyboards.id = reached.s RETURNING storyboards.id, storyboards.revision) \
+         SELECT pg_notify($2, id || ' ' || revision) FROM raised",
+    )
+    .bind(serde_json::Value::Array(rows).to_string())
+    .bind(crate::oplog::NOTIFY_CHANNEL)
+    .execute(&mut *conn)
+    .await?;
     Ok(())
 }
 
@@ -545,6 +698,108 @@ mod tests {
                     assert_eq!(store.ops_after(&sb, before, 10).await.unwrap().len(), 2);
                 }
             }
+        }
+    }
+
+    /// A batch on one storyboard starts from its revision: on a SQLite file read with the begin,
+    /// in the same statement list; on PostgreSQL by the first change (which locks its row).
+    #[tokio::test]
+    async fn a_batch_on_a_storyboard_starts_from_its_revision() {
+        for (b, store) in fresh_stores().await {
+            let sb = storyboard(&store).await;
+            for _ in 0..2 {
+                store
+                    .create_panel(&sb, &Placement::default(), &PanelFields::default())
+                    .await
+                    .unwrap();
+            }
+            let at = store.storyboard(&sb).await.unwrap().revision;
+            let batch = store.batch_on(&sb).await.unwrap();
+            let read = batch.pinned.log().read.clone();
+            match b {
+                "sqlite" => assert_eq!(read, vec![(sb.clone(), at)], "read with the begin"),
+                _ => assert!(read.is_empty(), "{b}: read by the first change"),
+            }
+            for _ in 0..2 {
+                batch
+                    .store()
+                    .create_panel(&sb, &Placement::default(), &PanelFields::default())
+                    .await
+                    .unwrap();
+            }
+            assert_eq!(batch.commit().await.unwrap(), Committed::All, "{b}");
+            let revs: Vec<i64> = store
+                .ops_after(&sb, at, 10)
+                .await
+                .unwrap()
+                .iter()
+                .map(|o| o.revision)
+                .collect();
+            assert_eq!(revs, vec![at + 1, at + 2], "{b}");
+            assert_eq!(store.storyboard(&sb).await.unwrap().revision, at + 2, "{b}");
+            // A storyboard that does not exist: nothing is read, and a change to it fails.
+            let batch = store.batch_on("no-such-storyboard").await.unwrap();
+            assert!(batch.pinned.log().read.is_empty(), "{b}");
+            let missing = batch
+                .store()
+                .create_panel(
+                    "no-such-storyboard",
+                    &Placement::default(),
+                    &PanelFields::default(),
+                )
+                .await;
+            assert!(missing.is_err(), "{b}");
+            batch.rollback().await.unwrap();
+        }
+    }
+
+    /// A batch dropped before its commit (a cancelled task) keeps nothing and leaves no open
+    /// transaction behind on its connection: on a SQLite file, one the pool did not know of
+    /// would hold the database's write lock, and every later write would time out.
+    #[tokio::test]
+    async fn an_abandoned_batch_leaves_no_transaction_behind() {
+        for (b, store) in fresh_stores().await {
+            let sb = storyboard(&store).await;
+            let at = store.storyboard(&sb).await.unwrap().revision;
+            // More batches than the batch connections, so a connection is used again.
+            for _ in 0..3 {
+                let batch = store.batch_on(&sb).await.unwrap();
+                batch
+                    .store()
+                    .create_panel(&sb, &Placement::default(), &PanelFields::default())
+                    .await
+                    .unwrap();
+                drop(batch);
+            }
+            assert_eq!(store.storyboard(&sb).await.unwrap().revision, at, "{b}");
+            // A write outside a batch, then batches again, all commit.
+            store
+                .create_panel(&sb, &Placement::default(), &PanelFields::default())
+                .await
+                .unwrap();
+            for _ in 0..3 {
+                let batch = store.batch_on(&sb).await.unwrap();
+                batch
+                    .store()
+                    .create_panel(&sb, &Placement::default(), &PanelFields::default())
+                    .await
+                    .unwrap();
+                assert_eq!(batch.commit().await.unwrap(), Committed::All, "{b}");
+            }
+            let revs: Vec<i64> = store
+                .ops_after(&sb, at, 10)
+                .await
+                .unwrap()
+                .iter()
+                .map(|o| o.revision)
+                .collect();
+            assert_eq!(revs, (at + 1..=at + 4).collect::<Vec<_>>(), "{b}");
+            let panels = store.list_panels(&sb, 100, None).await.unwrap();
+            assert_eq!(
+                panels.items.len(),
+                4,
+                "{b}: the abandoned panels are not there"
+            );
         }
     }
 

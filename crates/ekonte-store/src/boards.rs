@@ -226,7 +226,7 @@ impl Store {
         .ok_or(StoreError::NotFound("storyboard"))?;
         // Inside a batch, the revision its changes have reached (raised at its commit).
         if let Some(p) = &self.pinned {
-            let log = p.log.lock().unwrap_or_else(|e| e.into_inner());
+            let log = p.log();
             if let Some(last) = log.last(id) {
                 sb.revision = last.revision;
                 sb.updated_at = last.created_at.clone();

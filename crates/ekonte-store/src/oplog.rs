@@ -290,12 +290,7 @@ impl Store {
         event: Event,
         at: String,
     ) -> Result<i64> {
-        let reached = pinned
-            .log
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .last(storyboard_id)
-            .map(|r| r.revision);
+        let reached = pinned.log().reached(storyboard_id);
         let current = match reached {
             Some(r) => r,
             None => {
@@ -316,7 +311,7 @@ impl Store {
         };
         let rev = current + 1;
         let origin = self.origin.as_deref();
-        let mut log = pinned.log.lock().unwrap_or_else(|e| e.into_inner());
+        let mut log = pinned.log();
         log.rows.push(crate::batch::LogRow {
             storyboard_id: storyboard_id.to_string(),
             revision: rev,
@@ -384,7 +379,7 @@ impl Store {
     ) -> Result<Option<i64>> {
         // Inside a batch, its own changes are logged at its commit: look among them first.
         if let Some(p) = &self.pinned {
-            let log = p.log.lock().unwrap_or_else(|e| e.into_inner());
+            let log = p.log();
             let mine = log.rows.iter().rev().find(|r| {
                 r.storyboard_id == storyboard_id
                     && r.client_id.as_deref() == Some(client_id)
