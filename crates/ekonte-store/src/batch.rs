@@ -48,7 +48,7 @@ type Tm = <Any as sqlx::Database>::TransactionManager;
 /// The connection a batch's calls share, and whether one of them failed.
 #[derive(Debug)]
 pub(crate) struct Pinned {
-    conn: Arc<Mutex<PoolConnection<Any>>>,
+    conn: Arc<Mutex<BatchConn>>,
     /// A write failed or was abandoned: the batch must roll back.
     poisoned: AtomicBool,
     /// The batch ended; a store handle kept past it must not write outside it.
@@ -58,25 +58,38 @@ pub(crate) struct Pinned {
     /// Whether the transaction is begun and ended by this module's own statements rather than
     /// sqlx's transaction manager (a batch connection of a SQLite file, see [`Store::batch_on`]).
     raw: bool,
-    /// A raw transaction not ended yet. sqlx does not know of it, so until it ends the
-    /// connection is closed rather than returned to the pool (closing rolls it back).
-    open: AtomicBool,
 }
 
-impl Drop for Pinned {
+/// A batch's connection, and whether it holds a raw transaction not ended yet. Dropped inside a
+/// transaction (a batch cancelled, or a handle on its connection kept past the batch), it ends
+/// it before the pool reuses the connection: sqlx's own is rolled back, and a raw one, which
+/// sqlx does not know of, by closing the connection instead of returning it.
+#[derive(Debug)]
+pub struct BatchConn {
+    conn: PoolConnection<Any>,
+    open: bool,
+}
+
+impl Drop for BatchConn {
     fn drop(&mut self) {
-        if !self.open.load(Ordering::SeqCst) {
-            return;
+        if self.open {
+            self.conn.close_on_drop();
+        } else if Tm::get_transaction_depth(&self.conn) > 0 {
+            Tm::start_rollback(&mut self.conn);
         }
-        // Every handle on the connection holds the batch too (`WriteTx` drops its guard first),
-        // so nothing else holds it by now.
-        match Arc::get_mut(&mut self.conn) {
-            Some(conn) => conn.get_mut().close_on_drop(),
-            None => match self.conn.try_lock() {
-                Ok(mut conn) => conn.close_on_drop(),
-                Err(_) => tracing::error!("a batch's connection outlived it inside a transaction"),
-            },
-        }
+    }
+}
+
+impl Deref for BatchConn {
+    type Target = PoolConnection<Any>;
+    fn deref(&self) -> &PoolConnection<Any> {
+        &self.conn
+    }
+}
+
+impl DerefMut for BatchConn {
+    fn deref_mut(&mut self) -> &mut PoolConnection<Any> {
+        &mut self.conn
     }
 }
 
@@ -131,7 +144,7 @@ impl Pinned {
         self.poisoned.store(true, Ordering::SeqCst);
     }
 
-    fn take(self: &Arc<Self>) -> Result<OwnedMutexGuard<PoolConnection<Any>>> {
+    fn take(self: &Arc<Self>) -> Result<OwnedMutexGuard<BatchConn>> {
         if self.closed.load(Ordering::SeqCst) {
             return Err(StoreError::Batch("the batch has ended"));
         }
@@ -152,7 +165,7 @@ impl Pinned {
 pub enum WriteTx {
     Own(sqlx::Transaction<'static, Any>),
     Shared {
-        conn: OwnedMutexGuard<PoolConnection<Any>>,
+        conn: OwnedMutexGuard<BatchConn>,
         unfinished: Unfinished,
     },
 }
@@ -214,7 +227,7 @@ impl DerefMut for WriteTx {
 /// A connection for one read: from the pool, or the batch's.
 pub(crate) enum Conn {
     Pooled(PoolConnection<Any>),
-    Shared(OwnedMutexGuard<PoolConnection<Any>>),
+    Shared(OwnedMutexGuard<BatchConn>),
 }
 
 impl Deref for Conn {
@@ -286,13 +299,15 @@ impl Store {
             None => (self.pool(), false),
         };
         let pinned = Arc::new(Pinned {
-            conn: Arc::new(Mutex::new(pool.acquire().await?)),
+            conn: Arc::new(Mutex::new(BatchConn {
+                conn: pool.acquire().await?,
+                // From before the begin: a begin that fails halfway closes the connection.
+                open: raw,
+            })),
             poisoned: AtomicBool::new(false),
             closed: AtomicBool::new(false),
             log: std::sync::Mutex::new(Deferred::default()),
             raw,
-            // From before the begin: a begin that fails halfway closes the connection.
-            open: AtomicBool::new(raw),
         });
         {
             let mut conn = pinned.conn.lock().await;
@@ -303,14 +318,14 @@ impl Store {
                         "BEGIN IMMEDIATE; SELECT revision FROM storyboards WHERE id = $1",
                     )
                     .bind(id)
-                    .fetch_all(&mut **conn)
+                    .fetch_all(&mut ***conn)
                     .await?;
                     if let Some(&revision) = read.first() {
                         pinned.log().read.push((id.to_string(), revision));
                     }
                 }
                 (true, None) => {
-                    sqlx::query("BEGIN IMMEDIATE").execute(&mut **conn).await?;
+                    sqlx::query("BEGIN IMMEDIATE").execute(&mut ***conn).await?;
                 }
                 (false, _) => {
                     let begin = match self.backend() {
@@ -418,7 +433,7 @@ impl Batch {
             };
         }
         if self.pinned.raw {
-            self.pinned.open.store(false, Ordering::SeqCst);
+            conn.open = false;
             return Ok(Committed::All);
         }
         match Tm::commit(&mut conn).await {
@@ -444,12 +459,12 @@ impl Batch {
 
 impl Pinned {
     /// Rolls the batch's transaction back.
-    async fn rollback(&self, conn: &mut PoolConnection<Any>) -> Result<()> {
+    async fn rollback(&self, conn: &mut BatchConn) -> Result<()> {
         if !self.raw {
-            return Ok(Tm::rollback(conn).await?);
+            return Ok(Tm::rollback(&mut conn.conn).await?);
         }
-        sqlx::query("ROLLBACK").execute(&mut **conn).await?;
-        self.open.store(false, Ordering::SeqCst);
+        sqlx::query("ROLLBACK").execute(&mut *conn.conn).await?;
+        conn.open = false;
         Ok(())
     }
 }
@@ -458,8 +473,8 @@ impl Pinned {
 /// leaves each storyboard at its last revision; with `commit`, the commit of a raw transaction
 /// goes in the same statement list (one hand-off to the connection's thread for both; SQLite
 /// runs the `COMMIT` only when the inserts succeeded). Each statement takes up to
-/// [`LOG_ROWS_PER_STATEMENT`] rows as plain parameters: a row costs SQLite less so than decoded
-/// from JSON.
+/// [`LOG_ROWS_PER_STATEMENT`] rows as plain parameters, which cost SQLite less than decoding the
+/// rows from one JSON array.
 async fn write_sqlite_log(
     conn: &mut AnyConnection,
     rows: &[LogRow],
@@ -753,9 +768,11 @@ mod tests {
         }
     }
 
-    /// A batch dropped before its commit (a cancelled task) keeps nothing and leaves no open
-    /// transaction behind on its connection: on a SQLite file, one the pool did not know of
-    /// would hold the database's write lock, and every later write would time out.
+    /// A batch dropped before its commit (a cancelled task), also while a handle on its
+    /// connection outlives it, keeps nothing and leaves no open transaction behind on its
+    /// connection: on a SQLite file one the pool did not know of would hold the database's write
+    /// lock, and every later write would time out; on PostgreSQL the next user of the connection
+    /// would write inside it (a savepoint of a transaction never committed).
     #[tokio::test]
     async fn an_abandoned_batch_leaves_no_transaction_behind() {
         for (b, store) in fresh_stores().await {
@@ -771,6 +788,16 @@ mod tests {
                     .unwrap();
                 drop(batch);
             }
+            // A handle on the batch's connection kept past the batch's end.
+            let batch = store.batch_on(&sb).await.unwrap();
+            batch
+                .store()
+                .create_panel(&sb, &Placement::default(), &PanelFields::default())
+                .await
+                .unwrap();
+            let kept = batch.store().conn().await.unwrap();
+            drop(batch);
+            drop(kept);
             assert_eq!(store.storyboard(&sb).await.unwrap().revision, at, "{b}");
             // A write outside a batch, then batches again, all commit.
             store
