@@ -603,6 +603,20 @@ mod tests {
             .id
     }
 
+    /// Adds a panel at the end of the storyboard, through `store` (a batch's or not).
+    async fn add_panel(store: &Store, sb: &str) {
+        store
+            .create_panel(sb, &Placement::default(), &PanelFields::default())
+            .await
+            .unwrap();
+    }
+
+    /// The revisions logged after `at`.
+    async fn logged_after(store: &Store, sb: &str, at: i64) -> Vec<i64> {
+        let ops = store.ops_after(sb, at, 100).await.unwrap();
+        ops.iter().map(|o| o.revision).collect()
+    }
+
     fn dialogue(text: &str) -> PanelFields {
         PanelFields {
             dialogue: Some(LongText::try_from(text).unwrap()),
@@ -723,10 +737,7 @@ mod tests {
         for (b, store) in fresh_stores().await {
             let sb = storyboard(&store).await;
             for _ in 0..2 {
-                store
-                    .create_panel(&sb, &Placement::default(), &PanelFields::default())
-                    .await
-                    .unwrap();
+                add_panel(&store, &sb).await;
             }
             let at = store.storyboard(&sb).await.unwrap().revision;
             let batch = store.batch_on(&sb).await.unwrap();
@@ -736,21 +747,14 @@ mod tests {
                 _ => assert!(read.is_empty(), "{b}: read by the first change"),
             }
             for _ in 0..2 {
-                batch
-                    .store()
-                    .create_panel(&sb, &Placement::default(), &PanelFields::default())
-                    .await
-                    .unwrap();
+                add_panel(batch.store(), &sb).await;
             }
             assert_eq!(batch.commit().await.unwrap(), Committed::All, "{b}");
-            let revs: Vec<i64> = store
-                .ops_after(&sb, at, 10)
-                .await
-                .unwrap()
-                .iter()
-                .map(|o| o.revision)
-                .collect();
-            assert_eq!(revs, vec![at + 1, at + 2], "{b}");
+            assert_eq!(
+                logged_after(&store, &sb, at).await,
+                vec![at + 1, at + 2],
+                "{b}"
+            );
             assert_eq!(store.storyboard(&sb).await.unwrap().revision, at + 2, "{b}");
             // A storyboard that does not exist: nothing is read, and a change to it fails.
             let batch = store.batch_on("no-such-storyboard").await.unwrap();
@@ -781,46 +785,25 @@ mod tests {
             // More batches than the batch connections, so a connection is used again.
             for _ in 0..3 {
                 let batch = store.batch_on(&sb).await.unwrap();
-                batch
-                    .store()
-                    .create_panel(&sb, &Placement::default(), &PanelFields::default())
-                    .await
-                    .unwrap();
+                add_panel(batch.store(), &sb).await;
                 drop(batch);
             }
             // A handle on the batch's connection kept past the batch's end.
             let batch = store.batch_on(&sb).await.unwrap();
-            batch
-                .store()
-                .create_panel(&sb, &Placement::default(), &PanelFields::default())
-                .await
-                .unwrap();
+            add_panel(batch.store(), &sb).await;
             let kept = batch.store().conn().await.unwrap();
             drop(batch);
             drop(kept);
             assert_eq!(store.storyboard(&sb).await.unwrap().revision, at, "{b}");
             // A write outside a batch, then batches again, all commit.
-            store
-                .create_panel(&sb, &Placement::default(), &PanelFields::default())
-                .await
-                .unwrap();
+            add_panel(&store, &sb).await;
             for _ in 0..3 {
                 let batch = store.batch_on(&sb).await.unwrap();
-                batch
-                    .store()
-                    .create_panel(&sb, &Placement::default(), &PanelFields::default())
-                    .await
-                    .unwrap();
+                add_panel(batch.store(), &sb).await;
                 assert_eq!(batch.commit().await.unwrap(), Committed::All, "{b}");
             }
-            let revs: Vec<i64> = store
-                .ops_after(&sb, at, 10)
-                .await
-                .unwrap()
-                .iter()
-                .map(|o| o.revision)
-                .collect();
-            assert_eq!(revs, (at + 1..=at + 4).collect::<Vec<_>>(), "{b}");
+            let all: Vec<i64> = (at + 1..=at + 4).collect();
+            assert_eq!(logged_after(&store, &sb, at).await, all, "{b}");
             let panels = store.list_panels(&sb, 100, None).await.unwrap();
             assert_eq!(
                 panels.items.len(),
