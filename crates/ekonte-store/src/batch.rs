@@ -55,9 +55,6 @@ pub(crate) struct Pinned {
     closed: AtomicBool,
     /// The log rows of the batch's changes, written at its commit.
     pub(crate) log: std::sync::Mutex<Deferred>,
-    /// Whether the transaction is begun and ended by this module's own statements rather than
-    /// sqlx's transaction manager (a batch connection of a SQLite file, see [`Store::batch_on`]).
-    raw: bool,
 }
 
 /// A batch's connection, and whether it holds a raw transaction not ended yet. Dropped inside a
@@ -67,16 +64,38 @@ pub(crate) struct Pinned {
 #[derive(Debug)]
 pub struct BatchConn {
     conn: PoolConnection<Any>,
+    /// Whether its transactions are begun and ended by this module's own statements rather than
+    /// sqlx's transaction manager (a batch connection of a SQLite file, see [`Store::batch_on`]).
+    raw: bool,
+    /// A raw transaction not ended yet.
     open: bool,
 }
 
-impl Drop for BatchConn {
-    fn drop(&mut self) {
+impl BatchConn {
+    /// Rolls the batch's transaction back.
+    async fn rollback(&mut self) -> Result<()> {
+        if !self.raw {
+            return Ok(Tm::rollback(&mut self.conn).await?);
+        }
+        sqlx::query("ROLLBACK").execute(&mut *self.conn).await?;
+        self.open = false;
+        Ok(())
+    }
+
+    /// Makes sure a transaction still open ends before the pool reuses the connection (a batch
+    /// abandoned): sqlx's own is rolled back, a raw one by closing the connection once dropped.
+    fn abandon(&mut self) {
         if self.open {
             self.conn.close_on_drop();
         } else if Tm::get_transaction_depth(&self.conn) > 0 {
             Tm::start_rollback(&mut self.conn);
         }
+    }
+}
+
+impl Drop for BatchConn {
+    fn drop(&mut self) {
+        self.abandon();
     }
 }
 
@@ -301,13 +320,13 @@ impl Store {
         let pinned = Arc::new(Pinned {
             conn: Arc::new(Mutex::new(BatchConn {
                 conn: pool.acquire().await?,
+                raw,
                 // From before the begin: a begin that fails halfway closes the connection.
                 open: raw,
             })),
             poisoned: AtomicBool::new(false),
             closed: AtomicBool::new(false),
             log: std::sync::Mutex::new(Deferred::default()),
-            raw,
         });
         {
             let mut conn = pinned.conn.lock().await;
@@ -411,12 +430,12 @@ impl Batch {
         self.pinned.closed.store(true, Ordering::SeqCst);
         let mut conn = self.pinned.conn.lock().await;
         if self.pinned.poisoned.load(Ordering::SeqCst) {
-            self.pinned.rollback(&mut conn).await?;
+            conn.rollback().await?;
             return Ok(Committed::RolledBack);
         }
         let deferred = std::mem::take(&mut *self.pinned.log());
         let backend = self.store.backend();
-        let logged = if self.pinned.raw {
+        let logged = if conn.raw {
             // The log's rows and the commit in one hand-off.
             write_sqlite_log(&mut conn, &deferred.rows, true).await
         } else {
@@ -424,7 +443,7 @@ impl Batch {
         };
         if let Err(e) = logged {
             // On a raw transaction a failed COMMIT is ended by the connection's closing.
-            let _ = self.pinned.rollback(&mut conn).await;
+            let _ = conn.rollback().await;
             return match e {
                 // An operation logged before (re-sent): the caller applies them one by one,
                 // and that one then finds its earlier revision.
@@ -432,7 +451,7 @@ impl Batch {
                 e => Err(e.into()),
             };
         }
-        if self.pinned.raw {
+        if conn.raw {
             conn.open = false;
             return Ok(Committed::All);
         }
@@ -452,20 +471,7 @@ impl Batch {
     /// Rolls every write in the batch back.
     pub async fn rollback(self) -> Result<()> {
         self.pinned.closed.store(true, Ordering::SeqCst);
-        let mut conn = self.pinned.conn.lock().await;
-        self.pinned.rollback(&mut conn).await
-    }
-}
-
-impl Pinned {
-    /// Rolls the batch's transaction back.
-    async fn rollback(&self, conn: &mut BatchConn) -> Result<()> {
-        if !self.raw {
-            return Ok(Tm::rollback(&mut conn.conn).await?);
-        }
-        sqlx::query("ROLLBACK").execute(&mut *conn.conn).await?;
-        conn.open = false;
-        Ok(())
+        self.pinned.conn.lock().await.rollback().await
     }
 }
 
@@ -577,11 +583,10 @@ async fn write_log(
 impl Drop for Batch {
     fn drop(&mut self) {
         self.pinned.closed.store(true, Ordering::SeqCst);
-        // Not committed (a cancelled task): roll back before the connection is reused.
+        // Not committed (a cancelled task): end it now, though store handles may keep the
+        // connection a while (a handle holding it ends it when it lets go, `BatchConn`).
         if let Ok(mut conn) = self.pinned.conn.try_lock() {
-            if Tm::get_transaction_depth(&conn) > 0 {
-                Tm::start_rollback(&mut conn);
-            }
+            conn.abandon();
         }
     }
 }
@@ -683,11 +688,7 @@ mod tests {
                         .unwrap();
                     assert_eq!(mode, 1, "the batch connection runs NORMAL");
                 }
-                batch
-                    .store()
-                    .create_panel(&sb, &Placement::default(), &PanelFields::default())
-                    .await
-                    .unwrap();
+                add_panel(batch.store(), &sb).await;
                 let (committed, flush) = batch.commit_written().await.unwrap();
                 assert_eq!(committed, Committed::All, "{b}: {text}");
                 written.push(flush);
@@ -707,11 +708,7 @@ mod tests {
                     assert_eq!(marks(&store), Some((2, 2)), "{b}: no second flush");
                     // A commit not yet flushed is flushed before the log is read.
                     let batch = store.batch().await.unwrap();
-                    batch
-                        .store()
-                        .create_panel(&sb, &Placement::default(), &PanelFields::default())
-                        .await
-                        .unwrap();
+                    add_panel(batch.store(), &sb).await;
                     let (_, unwaited) = batch.commit_written().await.unwrap();
                     assert_eq!(marks(&store), Some((3, 2)), "{b}");
                     let ops = store.ops_after(&sb, before, 10).await.unwrap();
