@@ -2467,32 +2467,7 @@ pub fn near_far(j: &JointPositions, limb: Part) -> i8 {
 mod tests {
     use super::*;
 
-    /// A flat, left/right-symmetric body facing +Z (its own left along +X), pelvis at the origin.
-    fn flat_body() -> JointPositions {
-        use Joint::*;
-        let mut j = JointPositions::zeros();
-        let at = [
-            (Pelvis, [0.0, 0.0]),
-            (Neck, [0.0, 0.5]),
-            (Head, [0.0, 0.7]),
-            (ShoulderL, [0.2, 0.45]),
-            (ElbowL, [0.25, 0.17]),
-            (WristL, [0.3, -0.08]),
-            (ShoulderR, [-0.2, 0.45]),
-            (ElbowR, [-0.25, 0.17]),
-            (WristR, [-0.3, -0.08]),
-            (HipL, [0.1, 0.0]),
-            (KneeL, [0.12, -0.45]),
-            (AnkleL, [0.12, -0.88]),
-            (HipR, [-0.1, 0.0]),
-            (KneeR, [-0.12, -0.45]),
-            (AnkleR, [-0.12, -0.88]),
-        ];
-        for (k, [x, y]) in at {
-            j.set(k, Vector3::new(x, y, 0.0));
-        }
-        j
-    }
+    use crate::synthetic::flat_body;
 
     fn placed(p: &JointPositions, yaw: f64) -> JointPositions {
         let t = Vector3::new(0.0, 0.0, -5.0);

@@ -211,33 +211,7 @@ pub fn evidence(cam: &Camera, body: &JointPositions, drawn: &Drawn) -> Option<(f
 mod tests {
     use super::*;
 
-    /// A body facing +Z (own left along +X), pelvis at the origin, arms and legs hanging
-    /// straight down at their full lengths: every limb lies in the body's frontal plane.
-    fn standing() -> JointPositions {
-        use Joint::*;
-        let mut j = JointPositions::zeros();
-        let at = [
-            (Pelvis, [0.0, 0.0]),
-            (Neck, [0.0, 0.5]),
-            (Head, [0.0, 0.7]),
-            (ShoulderL, [0.18, 0.45]),
-            (ElbowL, [0.2, 0.17]),
-            (WristL, [0.22, -0.06]),
-            (ShoulderR, [-0.18, 0.45]),
-            (ElbowR, [-0.2, 0.17]),
-            (WristR, [-0.22, -0.06]),
-            (HipL, [0.09, 0.0]),
-            (KneeL, [0.1, -0.42]),
-            (AnkleL, [0.1, -0.84]),
-            (HipR, [-0.09, 0.0]),
-            (KneeR, [-0.1, -0.42]),
-            (AnkleR, [-0.1, -0.84]),
-        ];
-        for (k, [x, y]) in at {
-            j.set(k, Vector3::new(x, y, 0.0));
-        }
-        j
-    }
+    use crate::synthetic::flat_body;
 
     /// The body turned by `yaw` about the vertical and placed `depth` metres in front of the
     /// camera.
@@ -260,7 +234,7 @@ mod tests {
         // Known answer: the body's own torso, started 0.1 rad and 20 cm off, is fitted back onto
         // its exact drawing: every joint where it was, no residual.
         let cam = camera();
-        let truth = placed(&standing(), 0.6, 4.0);
+        let truth = placed(&flat_body(), 0.6, 4.0);
         let drawn = drawing(&cam, &truth);
         let off = Rotation3::from_axis_angle(&Vector3::y_axis(), 0.1);
         let pelvis = truth.get(Joint::Pelvis);
@@ -293,7 +267,7 @@ mod tests {
         // hips' depth spread). Read from the mirror (the drawing named the other way round) the
         // test picks the figure again.
         let cam = camera();
-        let truth = placed(&standing(), 0.52, 4.0);
+        let truth = placed(&flat_body(), 0.52, 4.0);
         let drawn = drawing(&cam, &truth);
         let (own, other) = evidence(&cam, &truth, &drawn).expect("drawn torso");
         assert!(own < 1e-6, "own facing falls short by {own} px²");
@@ -318,7 +292,7 @@ mod tests {
             focal_px: near.focal_px * 100.0,
             ..near
         };
-        let truth = placed(&standing(), 0.52, 400.0);
+        let truth = placed(&flat_body(), 0.52, 400.0);
         let drawn = drawing(&cam, &truth);
         let (own, other) = evidence(&cam, &truth, &drawn).expect("drawn torso");
         assert!(own < 1e-6 && other < 1e-2, "{own} {other}");

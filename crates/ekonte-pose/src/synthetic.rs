@@ -18,6 +18,36 @@ fn normal(rng: &mut ChaCha8Rng, mean: f64, sd: f64) -> f64 {
     mean + sd * (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
+/// A flat, left/right-symmetric body facing +Z (its own left along +X), pelvis at the origin,
+/// arms and legs hanging down: every limb lies in the body's frontal plane, so its depth is the
+/// one thing a drawing of it leaves open (the tests' known answer).
+#[cfg(test)]
+pub(crate) fn flat_body() -> JointPositions {
+    use Joint::*;
+    let mut j = JointPositions::zeros();
+    let at = [
+        (Pelvis, [0.0, 0.0]),
+        (Neck, [0.0, 0.5]),
+        (Head, [0.0, 0.7]),
+        (ShoulderL, [0.2, 0.45]),
+        (ElbowL, [0.25, 0.17]),
+        (WristL, [0.3, -0.08]),
+        (ShoulderR, [-0.2, 0.45]),
+        (ElbowR, [-0.25, 0.17]),
+        (WristR, [-0.3, -0.08]),
+        (HipL, [0.1, 0.0]),
+        (KneeL, [0.12, -0.45]),
+        (AnkleL, [0.12, -0.88]),
+        (HipR, [-0.1, 0.0]),
+        (KneeR, [-0.12, -0.45]),
+        (AnkleR, [-0.12, -0.88]),
+    ];
+    for (k, [x, y]) in at {
+        j.set(k, Vector3::new(x, y, 0.0));
+    }
+    j
+}
+
 /// `n` random plausible poses on [`Skeleton::standard`], repeatable from `seed`.
 pub fn poses(n: usize, seed: u64) -> Vec<JointPositions> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
