@@ -14,11 +14,11 @@
 //!   covers counts as delivered then.
 //! - both at a fixed offered load: each client sends `min(10, 500 / clients)` updates per second
 //!   for 5 s, evenly spread;
-//! - **sustained rate**: every client sends `15000 / clients` updates as fast as the server takes
+//! - **sustained rate**: every client sends `60000 / clients` updates as fast as the server takes
 //!   them (at most 4 unacknowledged each); the rate is all updates over the time until every
 //!   client has received every other client's last update. `EKONTE_BENCH_SUSTAINED` sets the
-//!   total (15000 lasts under 2 s at 10 clients; a longer phase averages over more of the
-//!   machine's stalls).
+//!   total (60000 lasts about 5 s at 10 clients: long enough that one of the machine's stalls
+//!   does not halve a figure, as it could with the 15000 of sessions 4–8).
 //!
 //! - **CPU** during the fixed load: the server process's and the bench process's (the clients')
 //!   CPU time as % of one core, and the whole machine's busy share (both cores; PostgreSQL's own
@@ -64,7 +64,7 @@ const FIXED_SECS: f64 = 5.0;
 const MAX_OFFERED: f64 = 500.0;
 /// Updates all clients send together in the sustained phase, unless `EKONTE_BENCH_SUSTAINED`
 /// says otherwise (a longer phase averages over more of the machine's stalls).
-const SUSTAINED_TOTAL: usize = 15000;
+const SUSTAINED_TOTAL: usize = 60000;
 const WINDOW: usize = 4;
 
 fn sustained_total() -> usize {
@@ -471,7 +471,8 @@ async fn run(system: &str, t: Target, clients: usize) -> Result<Row, String> {
         conns.push(c);
     }
     let cpu = clock.stop(t.pid);
-    // As fast as it goes.
+    // As fast as it goes, for as long as 250 updates a second would take (at least a minute).
+    let deadline = Duration::from_secs((sustained_total() as u64 / 250).max(60));
     let start2 = Instant::now();
     let mut tasks = Vec::new();
     for (i, c) in conns.into_iter().enumerate() {
@@ -485,14 +486,20 @@ async fn run(system: &str, t: Target, clients: usize) -> Result<Row, String> {
             Duration::ZERO,
             start2,
             sent.clone(),
-            Duration::from_secs(60),
+            deadline,
         )));
     }
     let mut done_us = 0u64;
     let mut sustained_missing = 0;
     for task in tasks {
         let (c, m) = task.await.map_err(|e| e.to_string())?;
-        done_us = done_us.max(m.complete_us);
+        // A client still missing updates at the deadline held the phase open until then: the
+        // rate is then at most what the table prints, with the missed updates beside it.
+        let complete_us = match m.missing {
+            0 => m.complete_us,
+            _ => deadline.as_micros() as u64,
+        };
+        done_us = done_us.max(complete_us);
         sustained_missing += m.missing;
         let mut ws = c.ws;
         let _ = ws.close(None).await;
@@ -740,7 +747,7 @@ async fn main() {
             r.missing,
             r.sustained,
             if r.sustained_missing > 0 {
-                format!(" ({} missed)", r.sustained_missing)
+                format!(" (at most: {} missed at the deadline)", r.sustained_missing)
             } else {
                 String::new()
             },
