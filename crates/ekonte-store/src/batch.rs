@@ -654,9 +654,11 @@ mod tests {
             );
             assert_eq!(batch.commit().await.unwrap(), Committed::All, "{b}");
             assert_eq!(store.panel(&p.id).await.unwrap().dialogue, "hello", "{b}");
-            let ops = store.ops_after(&sb, before, 10).await.unwrap();
-            let revs: Vec<i64> = ops.iter().map(|o| o.revision).collect();
-            assert_eq!(revs, vec![before + 1, before + 2], "{b}");
+            assert_eq!(
+                logged_after(&store, &sb, before).await,
+                vec![before + 1, before + 2],
+                "{b}"
+            );
         }
     }
 

@@ -493,8 +493,9 @@ async fn run(system: &str, t: Target, clients: usize) -> Result<Row, String> {
     let mut sustained_missing = 0;
     for task in tasks {
         let (c, m) = task.await.map_err(|e| e.to_string())?;
-        // A client still missing updates at the deadline held the phase open until then: the
-        // rate is then at most what the table prints, with the missed updates beside it.
+        // A client still short of another's last update at the deadline held the phase open at
+        // least until then: the rate printed is then an upper bound, with how many clients' last
+        // updates were missed beside it.
         let complete_us = match m.missing {
             0 => m.complete_us,
             _ => deadline.as_micros() as u64,
