@@ -15,10 +15,14 @@
 //! - both at a fixed offered load: each client sends `min(10, 500 / clients)` updates per second
 //!   for 5 s, evenly spread;
 //! - **sustained rate**: every client sends `60000 / clients` updates as fast as the server takes
-//!   them (at most 4 unacknowledged each); the rate is all updates over the time until every
-//!   client has received every other client's last update. `EKONTE_BENCH_SUSTAINED` sets the
-//!   total (60000 lasts about 5 s at 10 clients: long enough that one of the machine's stalls
-//!   does not halve a figure, as it could with the 15000 of sessions 4–8).
+//!   them, with at most 4 unacknowledged each, then again with 16, then with 64 (a phase each;
+//!   `EKONTE_BENCH_WINDOWS` sets the list); a phase's rate is all its updates over the time until
+//!   every client has received every other client's last update, and the **highest sustained
+//!   rate** is the best phase's. With 4 alone (sessions 4–9) the rate at 10 clients was what
+//!   40 round trips allow, not what a server can take. `EKONTE_BENCH_SUSTAINED` sets the total
+//!   (60000 lasts about 5 s at 10 clients: long enough that one of the machine's stalls does not
+//!   halve a figure, as it could with the 15000 of sessions 4–8). A rejected update (none should
+//!   be) is counted in the table's `rejected` column.
 //!
 //! - **CPU** during the fixed load: the server process's and the bench process's (the clients')
 //!   CPU time as % of one core, and the whole machine's busy share (both cores; PostgreSQL's own
@@ -54,7 +58,7 @@ use futures::{SinkExt, StreamExt};
 use live_support::{connect, setup_board, start_serve, Proc, Session, Ws};
 use std::io::{BufRead, BufReader};
 use std::process::{Command, Stdio};
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use tokio_tungstenite::tungstenite::Message;
@@ -65,7 +69,23 @@ const MAX_OFFERED: f64 = 500.0;
 /// Updates all clients send together in the sustained phase, unless `EKONTE_BENCH_SUSTAINED`
 /// says otherwise (a longer phase averages over more of the machine's stalls).
 const SUSTAINED_TOTAL: usize = 60000;
-const WINDOW: usize = 4;
+/// How many unacknowledged updates each client may have in the sustained phase, one phase per
+/// window, unless `EKONTE_BENCH_WINDOWS` says otherwise: the highest rate over them is the
+/// highest sustained rate (with 4 alone a server is held to what 4 round trips allow).
+const WINDOWS: [usize; 3] = [4, 16, 64];
+
+fn windows() -> Vec<usize> {
+    std::env::var("EKONTE_BENCH_WINDOWS")
+        .ok()
+        .map(|v| {
+            v.split(',')
+                .filter_map(|x| x.trim().parse().ok())
+                .filter(|&w| w > 0)
+                .collect::<Vec<usize>>()
+        })
+        .filter(|w| !w.is_empty())
+        .unwrap_or_else(|| WINDOWS.to_vec())
+}
 
 fn sustained_total() -> usize {
     std::env::var("EKONTE_BENCH_SUSTAINED")
@@ -98,6 +118,9 @@ struct Target {
 /// Send times (µs since the run's start, +1; 0 = not sent), by client and sequence number.
 struct Sent {
     at: Vec<Vec<AtomicU64>>,
+    /// Connections the server closed (or that failed) so far: once one is lost, its updates
+    /// will never all arrive, so every client ends the phase instead of waiting out the deadline.
+    lost: AtomicUsize,
 }
 
 impl Sent {
@@ -106,6 +129,7 @@ impl Sent {
             at: (0..clients)
                 .map(|_| (0..per_client).map(|_| AtomicU64::new(0)).collect())
                 .collect(),
+            lost: AtomicUsize::new(0),
         }
     }
 
@@ -128,6 +152,19 @@ struct Measured {
     missing: usize,
     /// When it had received every other client's last update (µs since start).
     complete_us: u64,
+    /// Its own updates the server rejected (none should be).
+    rejected: usize,
+    /// Its connection was closed by the server, or failed.
+    lost: bool,
+}
+
+/// How a client paces its sends in a phase.
+#[derive(Clone, Copy)]
+enum Pace {
+    /// One update every so often (the fixed offered load).
+    Every(Duration),
+    /// As fast as the server takes them, with at most this many unacknowledged.
+    Window(usize),
 }
 
 /// A `~<client>:<seq>~` marker in a message.
@@ -211,8 +248,8 @@ async fn open(t: &Target, client: usize, clients: usize) -> Result<Conn, String>
     })
 }
 
-/// One phase for one client: sends `count` updates starting at `first` (at `interval` apart
-/// from `start + offset`, or as fast as `WINDOW` allows when `interval` is none), and receives
+/// One phase for one client: sends `count` updates starting at `first` (as `pace` says, the
+/// first at `start + offset`), and receives
 /// until it has every other client's last update (`first + count - 1`) or `deadline`.
 #[allow(clippy::too_many_arguments)]
 async fn phase(
@@ -221,7 +258,7 @@ async fn phase(
     client: usize,
     first: usize,
     count: usize,
-    interval: Option<Duration>,
+    pace: Pace,
     offset: Duration,
     start: Instant,
     sent: Arc<Sent>,
@@ -246,9 +283,9 @@ async fn phase(
             break;
         }
         let sending = next <= last
-            && match interval {
-                Some(_) => now >= next_at,
-                None => next - first - acked < WINDOW,
+            && match pace {
+                Pace::Every(_) => now >= next_at,
+                Pace::Window(w) => next - first - acked < w,
             };
         if sending {
             let msg = match t.kind {
@@ -257,10 +294,12 @@ async fn phase(
             };
             sent.mark(client, next, us(Instant::now()));
             if conn.ws.send(msg).await.is_err() {
+                m.lost = true;
+                sent.lost.fetch_add(1, Ordering::SeqCst);
                 break;
             }
             next += 1;
-            if let Some(iv) = interval {
+            if let Pace::Every(iv) = pace {
                 next_at += iv;
             }
             continue;
@@ -268,14 +307,23 @@ async fn phase(
         if next > last && acked >= count && others_done(&conn.seen) {
             break;
         }
-        let wait = match interval {
-            Some(_) if next <= last => next_at.saturating_duration_since(now),
+        let wait = match pace {
+            Pace::Every(_) if next <= last => next_at.saturating_duration_since(now),
             _ => end.saturating_duration_since(now),
         };
+        if sent.lost.load(Ordering::SeqCst) > 0 {
+            break;
+        }
+        // Wake now and then to see whether another client's connection was lost.
+        let wait = wait.min(Duration::from_millis(100));
         let msg = match tokio::time::timeout(wait, conn.ws.next()).await {
             Err(_) => continue,
             Ok(Some(Ok(msg))) => msg,
-            Ok(_) => break,
+            Ok(_) => {
+                m.lost = true;
+                sent.lost.fetch_add(1, Ordering::SeqCst);
+                break;
+            }
         };
         let got = us(Instant::now());
         let bytes: &[u8] = match &msg {
@@ -295,6 +343,7 @@ async fn phase(
         }
         if t.kind == Kind::Ekonte && bytes.ends_with(b"\"type\":\"reject\"}") {
             acked += 1;
+            m.rejected += 1;
             continue;
         }
         let Some((j, seq)) = marker(bytes) else {
@@ -347,6 +396,34 @@ fn pct(v: &mut [u64], p: f64) -> f64 {
     v[i] as f64 / 1000.0
 }
 
+/// One sustained phase.
+struct Sustained {
+    window: usize,
+    ops_per_sec: f64,
+    /// Other clients' last updates missed at the deadline, summed over the clients.
+    missed: usize,
+    /// Connections the server closed (or that failed) during the phase.
+    lost: usize,
+}
+
+impl Sustained {
+    /// The phase's rate, if every connection lasted it.
+    fn rate(&self) -> Option<f64> {
+        (self.lost == 0).then_some(self.ops_per_sec)
+    }
+
+    fn cell(&self) -> String {
+        match (self.lost, self.missed) {
+            (0, 0) => format!("{:.0}", self.ops_per_sec),
+            (0, m) => format!(
+                "{:.0} (at most: {m} missed at the deadline)",
+                self.ops_per_sec
+            ),
+            (l, _) => format!("none: {l} connections lost"),
+        }
+    }
+}
+
 struct Row {
     system: String,
     clients: usize,
@@ -354,8 +431,12 @@ struct Row {
     ack: (f64, f64),
     fanout: (f64, f64),
     missing: usize,
-    sustained: f64,
-    sustained_missing: usize,
+    /// Connections the server closed (or that failed) in the fixed phase.
+    lost: usize,
+    /// The sustained phase at each window run.
+    sustained: Vec<Sustained>,
+    /// Updates the server rejected, in all phases.
+    rejected: usize,
     /// During the fixed load: the server's and the clients' CPU (% of one core) and the whole
     /// machine's busy share (%, both cores; PostgreSQL's own processes are in this one).
     cpu: Cpu,
@@ -436,7 +517,8 @@ async fn run(system: &str, t: Target, clients: usize) -> Result<Row, String> {
     let rate = (MAX_OFFERED / clients as f64).min(10.0);
     let fixed = (rate * FIXED_SECS).ceil() as usize;
     let burst = sustained_total().div_ceil(clients);
-    let sent = Arc::new(Sent::new(clients, fixed + burst));
+    let windows = windows();
+    let sent = Arc::new(Sent::new(clients, fixed + windows.len() * burst));
     let mut conns = Vec::new();
     for i in 0..clients {
         conns.push(open(&t, i, clients).await?);
@@ -454,58 +536,90 @@ async fn run(system: &str, t: Target, clients: usize) -> Result<Row, String> {
             i,
             0,
             fixed,
-            Some(interval),
+            Pace::Every(interval),
             offset,
             start,
             sent.clone(),
             Duration::from_secs_f64(FIXED_SECS + 20.0),
         )));
     }
-    let (mut acks, mut fan, mut missing) = (Vec::new(), Vec::new(), 0);
+    let (mut acks, mut fan, mut missing, mut rejected, mut lost) =
+        (Vec::new(), Vec::new(), 0, 0, 0);
     let mut conns = Vec::new();
     for task in tasks {
         let (c, m) = task.await.map_err(|e| e.to_string())?;
         acks.extend(m.ack_us);
         fan.extend(m.fanout_us);
         missing += m.missing;
+        rejected += m.rejected;
+        lost += usize::from(m.lost);
         conns.push(c);
     }
     let cpu = clock.stop(t.pid);
-    // As fast as it goes, for as long as 250 updates a second would take (at least a minute).
+    let fixed_lost = lost;
+    // As fast as it goes, for as long as 250 updates a second would take (at least a minute),
+    // once per window.
     let deadline = Duration::from_secs((sustained_total() as u64 / 250).max(60));
-    let start2 = Instant::now();
-    let mut tasks = Vec::new();
-    for (i, c) in conns.into_iter().enumerate() {
-        tasks.push(tokio::spawn(phase(
-            t.clone(),
-            c,
-            i,
-            fixed,
-            burst,
-            None,
-            Duration::ZERO,
-            start2,
-            sent.clone(),
-            deadline,
-        )));
+    let mut sustained: Vec<Sustained> = Vec::new();
+    for (k, &window) in windows.iter().enumerate() {
+        if lost > 0 {
+            break;
+        }
+        let start2 = Instant::now();
+        let mut tasks = Vec::new();
+        for (i, c) in conns.into_iter().enumerate() {
+            tasks.push(tokio::spawn(phase(
+                t.clone(),
+                c,
+                i,
+                fixed + k * burst,
+                burst,
+                Pace::Window(window),
+                Duration::ZERO,
+                start2,
+                sent.clone(),
+                deadline,
+            )));
+        }
+        let mut done_us = 0u64;
+        let (mut missed, mut phase_lost) = (0, 0);
+        conns = Vec::new();
+        for task in tasks {
+            let (c, m) = task.await.map_err(|e| e.to_string())?;
+            // A client still short of another's last update at the deadline held the phase open
+            // at least until then: the rate printed is then an upper bound, with how many
+            // clients' last updates were missed beside it.
+            let complete_us = match m.missing {
+                0 => m.complete_us,
+                _ => deadline.as_micros() as u64,
+            };
+            done_us = done_us.max(complete_us);
+            missed += m.missing;
+            rejected += m.rejected;
+            phase_lost += usize::from(m.lost);
+            conns.push(c);
+        }
+        let rate = (clients * burst) as f64 / (done_us.max(1) as f64 / 1e6);
+        let best = sustained
+            .iter()
+            .filter_map(Sustained::rate)
+            .fold(0.0, f64::max);
+        sustained.push(Sustained {
+            window,
+            ops_per_sec: rate,
+            missed,
+            lost: phase_lost,
+        });
+        lost += phase_lost;
+        // Past the highest rate (or missing updates): more in flight only queues more.
+        if missed > 0 || phase_lost > 0 || rate < best {
+            break;
+        }
     }
-    let mut done_us = 0u64;
-    let mut sustained_missing = 0;
-    for task in tasks {
-        let (c, m) = task.await.map_err(|e| e.to_string())?;
-        // A client still short of another's last update at the deadline held the phase open at
-        // least until then: the rate printed is then an upper bound, with how many clients' last
-        // updates were missed beside it.
-        let complete_us = match m.missing {
-            0 => m.complete_us,
-            _ => deadline.as_micros() as u64,
-        };
-        done_us = done_us.max(complete_us);
-        sustained_missing += m.missing;
+    for c in conns {
         let mut ws = c.ws;
         let _ = ws.close(None).await;
     }
-    let sustained = (clients * burst) as f64 / (done_us.max(1) as f64 / 1e6);
     Ok(Row {
         system: system.to_string(),
         clients,
@@ -513,8 +627,9 @@ async fn run(system: &str, t: Target, clients: usize) -> Result<Row, String> {
         ack: (pct(&mut acks, 0.5), pct(&mut acks, 0.99)),
         fanout: (pct(&mut fan, 0.5), pct(&mut fan, 0.99)),
         missing,
+        lost: fixed_lost,
         sustained,
-        sustained_missing,
+        rejected,
         cpu,
     })
 }
@@ -708,7 +823,8 @@ async fn main() {
         }
         eprintln!("y-websocket, {n} clients…");
         let rate = (MAX_OFFERED / n as f64).min(10.0);
-        let per_client = (rate * FIXED_SECS).ceil() as usize + sustained_total().div_ceil(n);
+        let per_client =
+            (rate * FIXED_SECS).ceil() as usize + windows().len() * sustained_total().div_ceil(n);
         let yjs = yjs_updates(n, per_client).and_then(|u| Ok((u, start_yjs()?)));
         match yjs {
             Ok((updates, (server, port))) => {
@@ -731,13 +847,28 @@ async fn main() {
     }
     let probe = flush_probe(10.0);
     let wake = wake_probe(10.0);
+    let windows = windows();
+    let list = |v: Vec<String>| v.join(" / ");
     println!(
-        "| server | clients | offered ops/s | ack p50 ms | ack p99 ms | fan-out p50 ms | fan-out p99 ms | missed | sustained ops/s | server CPU % | clients CPU % | machine busy % |"
+        "| server | clients | offered ops/s | ack p50 ms | ack p99 ms | fan-out p50 ms | fan-out p99 ms | missed | rejected | sustained ops/s at {} unacked | highest sustained ops/s | server CPU % | clients CPU % | machine busy % |",
+        list(windows.iter().map(|w| w.to_string()).collect())
     );
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for r in &rows {
+        let highest = r
+            .sustained
+            .iter()
+            .filter(|s| s.rate().is_some())
+            .max_by(|a, b| a.ops_per_sec.total_cmp(&b.ops_per_sec))
+            .map_or("-".to_string(), |s| {
+                format!("{} (at {})", s.cell(), s.window)
+            });
+        let missed = match r.lost {
+            0 => r.missing.to_string(),
+            l => format!("{} ({l} connections lost)", r.missing),
+        };
         println!(
-            "| {} | {} | {:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {:.0}{} | {:.0} | {:.0} | {:.0} |",
+            "| {} | {} | {:.0} | {:.1} | {:.1} | {:.1} | {:.1} | {} | {} | {} | {} | {:.0} | {:.0} | {:.0} |",
             r.system,
             r.clients,
             r.offered,
@@ -745,13 +876,15 @@ async fn main() {
             r.ack.1,
             r.fanout.0,
             r.fanout.1,
-            r.missing,
-            r.sustained,
-            if r.sustained_missing > 0 {
-                format!(" (at most: {} missed at the deadline)", r.sustained_missing)
-            } else {
-                String::new()
-            },
+            missed,
+            r.rejected,
+            // A window after the rate fell is not run: "-".
+            list(
+                (0..windows.len())
+                    .map(|k| r.sustained.get(k).map_or("-".to_string(), Sustained::cell))
+                    .collect()
+            ),
+            highest,
             r.cpu.server,
             r.cpu.clients,
             r.cpu.machine,
