@@ -960,8 +960,11 @@ async fn settle(
     }
 }
 
-/// Most operations committed in one transaction.
-const MAX_BATCH_OPS: usize = 64;
+/// Most operations committed in one transaction. With many operations in flight a larger batch
+/// pays a storyboard's one-batch-at-a-time commit for more of them: at 10 clients with 64
+/// unacknowledged each, 256 took PostgreSQL from about 12,500 to 18,300 updates/s and SQLite from
+/// 19,200 to 22,400 (medians of 4 A/B runs, session 10); 1024 was no better than 256.
+const MAX_BATCH_OPS: usize = 256;
 
 /// An operation waiting for its storyboard's next batch.
 struct Queued {

@@ -593,7 +593,7 @@ impl Drop for Batch {
 
 #[cfg(test)]
 mod tests {
-    use super::Committed;
+    use super::{Committed, LOG_ROWS_PER_STATEMENT};
     use crate::boards::{PanelFields, Placement};
     use crate::domain::{LongText, Title};
     use crate::testing::fresh_stores;
@@ -1064,6 +1064,48 @@ mod tests {
                 0,
                 "{b}"
             );
+        }
+    }
+
+    /// A batch of more operations than one log statement holds (on SQLite the rows go in chunks)
+    /// logs every one, in order, each with its own revision.
+    #[tokio::test]
+    async fn a_batch_of_many_operations_logs_them_all_in_order() {
+        use crate::oplog::Origin;
+        let n = 2 * LOG_ROWS_PER_STATEMENT + 22;
+        for (b, store) in fresh_stores().await {
+            let sb = storyboard(&store).await;
+            let p = store
+                .create_panel(&sb, &Placement::default(), &PanelFields::default())
+                .await
+                .unwrap();
+            let before = store.storyboard(&sb).await.unwrap().revision;
+            let batch = store.batch().await.unwrap();
+            for i in 0..n {
+                batch
+                    .store()
+                    .with_origin(Origin::new("c1", &format!("op{i}"), "u1"))
+                    .update_panel(&p.id, &dialogue(&format!("line {i}")))
+                    .await
+                    .unwrap();
+            }
+            assert_eq!(batch.commit().await.unwrap(), Committed::All, "{b}");
+            let ops = store.ops_after(&sb, before, 1000).await.unwrap();
+            let got: Vec<(i64, String)> = ops
+                .iter()
+                .map(|o| (o.revision, o.op_id.clone().unwrap_or_default()))
+                .collect();
+            let want: Vec<(i64, String)> = (0..n)
+                .map(|i| (before + 1 + i as i64, format!("op{i}")))
+                .collect();
+            assert_eq!(got, want, "{b}");
+            assert_eq!(
+                store.storyboard(&sb).await.unwrap().revision,
+                before + n as i64,
+                "{b}"
+            );
+            let last = format!("line {}", n - 1);
+            assert_eq!(store.panel(&p.id).await.unwrap().dialogue, last, "{b}");
         }
     }
 
