@@ -277,6 +277,18 @@ impl Store {
         }
     }
 
+    /// A connection for a single-statement write that need not be on disk when it returns (a
+    /// job's claim: lost in a crash of the machine, the job is only claimed again). On a SQLite
+    /// file it is a batch connection (`synchronous = NORMAL`), whose commit does not wait for
+    /// the flush; the next flushed commit carries it to disk, since every later commit is after
+    /// it in the write-ahead log. Elsewhere it is [`Store::conn`].
+    pub(crate) async fn conn_unflushed(&self) -> Result<Conn> {
+        match (&self.pinned, &self.unflushed) {
+            (None, Some(u)) => Ok(Conn::Pooled(u.pool.acquire().await?)),
+            _ => self.conn().await,
+        }
+    }
+
     /// A write's transaction: the batch's when this handle belongs to one, else its own.
     pub(crate) async fn begin_write(&self) -> Result<WriteTx> {
         if let Some(p) = &self.pinned {

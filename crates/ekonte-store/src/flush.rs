@@ -14,6 +14,10 @@
 //! before it started, and a commit already covered by another's flush does not flush again (the
 //! group commit of the disk writes, as PostgreSQL's WAL writer does for concurrent commits).
 //!
+//! A job's claim commits on these connections too, and is neither numbered nor flushed: nothing
+//! is answered as durable from it, and the next flushed commit carries it to disk
+//! (`Store::conn_unflushed`).
+//!
 //! What this changes for readers: between a batch's commit and its flush, other connections can
 //! read its rows (a REST read, for a fraction of a millisecond). Reads whose result is passed on
 //! as durable — the operation log read by the live tail and by a client's catch-up

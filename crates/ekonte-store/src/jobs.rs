@@ -241,7 +241,7 @@ impl Store {
              WHERE state = 'running' AND lease_expires_at < $1 AND attempts >= max_attempts",
         )
         .bind(&at)
-        .execute(&mut *self.conn().await?)
+        .execute(&mut *self.conn_unflushed().await?)
         .await?;
         let lock = match self.backend() {
             Backend::Postgres => "FOR UPDATE SKIP LOCKED",
@@ -257,7 +257,7 @@ impl Store {
         .bind(worker)
         .bind(now_plus_ms(lease_ms))
         .bind(&at)
-        .fetch_optional(&mut *self.conn().await?)
+        .fetch_optional(&mut *self.conn_unflushed().await?)
         .await?;
         row.as_ref().map(job_from_row).transpose()
     }
