@@ -235,13 +235,14 @@ impl Store {
     /// lapsed with no attempts left are failed first.
     pub async fn claim_job(&self, worker: &str, lease_ms: i64) -> Result<Option<Job>> {
         let at = now();
+        let mut conn = self.conn_unflushed().await?;
         sqlx::query(
             "UPDATE jobs SET state = 'failed', finished_at = $1, updated_at = $1, lease_owner = NULL, \
              error = COALESCE(error || '; ', '') || 'the worker running it stopped (lease lapsed) and no attempts are left' \
              WHERE state = 'running' AND lease_expires_at < $1 AND attempts >= max_attempts",
         )
         .bind(&at)
-        .execute(&mut *self.conn_unflushed().await?)
+        .execute(&mut *conn)
         .await?;
         let lock = match self.backend() {
             Backend::Postgres => "FOR UPDATE SKIP LOCKED",
@@ -257,7 +258,7 @@ impl Store {
         .bind(worker)
         .bind(now_plus_ms(lease_ms))
         .bind(&at)
-        .fetch_optional(&mut *self.conn_unflushed().await?)
+        .fetch_optional(&mut *conn)
         .await?;
         row.as_ref().map(job_from_row).transpose()
     }

@@ -512,6 +512,45 @@ impl CpuClock {
     }
 }
 
+/// One phase on every client's connection at once (`offset` gives each client's first send);
+/// each client's connection back with its figures, in client order.
+#[allow(clippy::too_many_arguments)]
+async fn phase_all(
+    t: &Target,
+    conns: Vec<Conn>,
+    first: usize,
+    count: usize,
+    pace: Pace,
+    offset: impl Fn(usize) -> Duration,
+    sent: &Arc<Sent>,
+    deadline: Duration,
+) -> Result<Vec<(Conn, Measured)>, String> {
+    let start = Instant::now();
+    let tasks: Vec<_> = conns
+        .into_iter()
+        .enumerate()
+        .map(|(i, c)| {
+            tokio::spawn(phase(
+                t.clone(),
+                c,
+                i,
+                first,
+                count,
+                pace,
+                offset(i),
+                start,
+                sent.clone(),
+                deadline,
+            ))
+        })
+        .collect();
+    let mut done = Vec::new();
+    for task in tasks {
+        done.push(task.await.map_err(|e| e.to_string())?);
+    }
+    Ok(done)
+}
+
 /// Runs both phases with `clients` clients on `t`.
 async fn run(system: &str, t: Target, clients: usize) -> Result<Row, String> {
     let rate = (MAX_OFFERED / clients as f64).min(10.0);
@@ -525,29 +564,22 @@ async fn run(system: &str, t: Target, clients: usize) -> Result<Row, String> {
     }
     // Fixed offered load.
     let clock = CpuClock::start(t.pid);
-    let start = Instant::now();
     let interval = Duration::from_secs_f64(1.0 / rate);
-    let mut tasks = Vec::new();
-    for (i, c) in conns.into_iter().enumerate() {
-        let offset = interval.mul_f64(i as f64 / clients as f64);
-        tasks.push(tokio::spawn(phase(
-            t.clone(),
-            c,
-            i,
-            0,
-            fixed,
-            Pace::Every(interval),
-            offset,
-            start,
-            sent.clone(),
-            Duration::from_secs_f64(FIXED_SECS + 20.0),
-        )));
-    }
+    let done = phase_all(
+        &t,
+        conns,
+        0,
+        fixed,
+        Pace::Every(interval),
+        |i| interval.mul_f64(i as f64 / clients as f64),
+        &sent,
+        Duration::from_secs_f64(FIXED_SECS + 20.0),
+    )
+    .await?;
     let (mut acks, mut fan, mut missing, mut rejected, mut lost) =
         (Vec::new(), Vec::new(), 0, 0, 0);
     let mut conns = Vec::new();
-    for task in tasks {
-        let (c, m) = task.await.map_err(|e| e.to_string())?;
+    for (c, m) in done {
         acks.extend(m.ack_us);
         fan.extend(m.fanout_us);
         missing += m.missing;
@@ -556,36 +588,26 @@ async fn run(system: &str, t: Target, clients: usize) -> Result<Row, String> {
         conns.push(c);
     }
     let cpu = clock.stop(t.pid);
-    let fixed_lost = lost;
     // As fast as it goes, for as long as 250 updates a second would take (at least a minute),
-    // once per window.
+    // once per window; not at all once a connection is lost.
     let deadline = Duration::from_secs((sustained_total() as u64 / 250).max(60));
     let mut sustained: Vec<Sustained> = Vec::new();
-    for (k, &window) in windows.iter().enumerate() {
-        if lost > 0 {
-            break;
-        }
-        let start2 = Instant::now();
-        let mut tasks = Vec::new();
-        for (i, c) in conns.into_iter().enumerate() {
-            tasks.push(tokio::spawn(phase(
-                t.clone(),
-                c,
-                i,
-                fixed + k * burst,
-                burst,
-                Pace::Window(window),
-                Duration::ZERO,
-                start2,
-                sent.clone(),
-                deadline,
-            )));
-        }
+    for (k, &window) in windows.iter().enumerate().filter(|_| lost == 0) {
+        let done = phase_all(
+            &t,
+            conns,
+            fixed + k * burst,
+            burst,
+            Pace::Window(window),
+            |_| Duration::ZERO,
+            &sent,
+            deadline,
+        )
+        .await?;
         let mut done_us = 0u64;
         let (mut missed, mut phase_lost) = (0, 0);
         conns = Vec::new();
-        for task in tasks {
-            let (c, m) = task.await.map_err(|e| e.to_string())?;
+        for (c, m) in done {
             // A client still short of another's last update at the deadline held the phase open
             // at least until then: the rate printed is then an upper bound, with how many
             // clients' last updates were missed beside it.
@@ -610,7 +632,6 @@ async fn run(system: &str, t: Target, clients: usize) -> Result<Row, String> {
             missed,
             lost: phase_lost,
         });
-        lost += phase_lost;
         // Past the highest rate (or missing updates): more in flight only queues more.
         if missed > 0 || phase_lost > 0 || rate < best {
             break;
@@ -627,7 +648,7 @@ async fn run(system: &str, t: Target, clients: usize) -> Result<Row, String> {
         ack: (pct(&mut acks, 0.5), pct(&mut acks, 0.99)),
         fanout: (pct(&mut fan, 0.5), pct(&mut fan, 0.99)),
         missing,
-        lost: fixed_lost,
+        lost,
         sustained,
         rejected,
         cpu,
