@@ -99,6 +99,17 @@ const MIRROR_DISTINCT: f64 = 0.03;
 /// χ² gate for a rank-1 innovation at 99 %.
 pub const CHI2_GATE_1: f64 = 6.63;
 
+/// The joints a drawn torso places: pelvis, neck, head, shoulders and hips.
+const TORSO_JOINTS: [Joint; 7] = [
+    Joint::Pelvis,
+    Joint::Neck,
+    Joint::Head,
+    Joint::ShoulderL,
+    Joint::ShoulderR,
+    Joint::HipL,
+    Joint::HipR,
+];
+
 /// The torso end a child might draw an upper limb from: the neck for arms, the pelvis for legs.
 fn torso_end(part: Part) -> Option<Joint> {
     match part {
@@ -223,6 +234,12 @@ pub struct EstimatorConfig {
     /// from its torso fitted to the drawing, miss their drawn joints when it faces that reading's
     /// way, over σ² (the drawing's noise adds in quadrature); 0: off.
     pub reach_sigma: f64,
+    /// Library starts per reading of a clean drawing looked up from its drawn torso alone
+    /// (pelvis, neck, head, shoulders, hips) at a yaw none of the whole-figure starts has, their
+    /// limb chains settled as soon as the filter has read them ([`Estimator::torso_starts`]): a
+    /// pose the library lacks draws its limbs unlike any library pose, and the whole-figure
+    /// look-up then turns the torso wrong. 0: off.
+    pub torso_starts: usize,
 }
 
 impl Default for EstimatorConfig {
@@ -236,8 +253,8 @@ impl Default for EstimatorConfig {
             torso_drawn_sd: 0.7,
             iterations: 4,
             library_scale: 0.1,
-            fit_sigma: 0.008,
-            noisy_fit: 1.875,
+            fit_sigma: 0.006,
+            noisy_fit: 2.5,
             max_alternatives: 5,
             refined_readings: 4,
             depth_searched: 1,
@@ -280,6 +297,7 @@ impl Default for EstimatorConfig {
             blend_pool: 40,
             pair_swaps: 1,
             reach_sigma: 0.003,
+            torso_starts: 1,
         }
     }
 }
@@ -614,6 +632,40 @@ impl Estimator {
         JointPositions(p.0.map(|x| x + t))
     }
 
+    /// Up to [`EstimatorConfig::torso_starts`] library starts looked up from the drawn torso's
+    /// joints alone (at least five of pelvis, neck, head, shoulders and hips), each at a yaw more
+    /// than 20° from every start in `found` (the whole-figure look-up's), best fit first.
+    fn torso_starts(
+        &self,
+        observed: &[(Joint, Vector2<f64>)],
+        found: &[(usize, f64, f64, Vector2<f64>, f64)],
+    ) -> Vec<(usize, f64, f64, Vector2<f64>, f64)> {
+        let torso: Vec<(Joint, Vector2<f64>)> = observed
+            .iter()
+            .copied()
+            .filter(|(j, _)| TORSO_JOINTS.contains(j))
+            .collect();
+        if self.config.torso_starts == 0 || torso.len() < 5 {
+            return Vec::new();
+        }
+        let apart = |a: f64, b: f64| {
+            let d = (a - b).rem_euclid(std::f64::consts::TAU);
+            d.min(std::f64::consts::TAU - d) > 20f64.to_radians()
+        };
+        self.prior
+            .nearest_by_joints(
+                &torso,
+                0.0,
+                std::f64::consts::PI,
+                self.config.yaw_steps,
+                4 * self.config.per_reading,
+            )
+            .into_iter()
+            .filter(|t| found.iter().all(|f| apart(f.1, t.1)))
+            .take(self.config.torso_starts)
+            .collect()
+    }
+
     /// Estimates the figure's 3D pose with ranked alternatives.
     pub fn estimate(&self, sketch: &Sketch) -> Result<Estimate, SketchError> {
         Ok(self.estimate_probed(sketch, &[])?.0)
@@ -763,7 +815,16 @@ impl Estimator {
                 self.config.yaw_steps,
                 self.config.per_reading,
             );
-            for (pi, yaw, scale, shift, _) in found {
+            // A pose the library lacks (a kick, a punch) draws its limbs unlike any library
+            // pose, and the whole-figure look-up may then turn the torso wrong: the drawn torso
+            // alone proposes its own yaw, whose reading has its limb chains settled at once (its
+            // limbs start as the library pose's, read again from the drawing by the filter).
+            let whole_figure = found.len();
+            let mut found = found;
+            if !set_sigmas[si].noisy {
+                found.extend(self.torso_starts(&observed, &found));
+            }
+            for (k, (pi, yaw, scale, shift, _)) in found.into_iter().enumerate() {
                 let start = self.place_fit(&cam, pi, yaw, scale, &shift);
                 // The indexed poses are the library's first ones: the start is its own hint.
                 let mut r =
@@ -771,6 +832,9 @@ impl Estimator {
                 r.set = si;
                 r.set_cost = set_costs[si];
                 r.cost += r.set_cost;
+                if k >= whole_figure && self.config.settle {
+                    self.settle_chains(&cam, extent, &mut r);
+                }
                 readings.push(r);
             }
         }

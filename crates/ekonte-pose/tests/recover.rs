@@ -598,11 +598,13 @@ fn a_torso_turned_away_from_every_library_pose_is_read_from_its_drawn_shoulders_
         mpjpe(&e.joints, &truth)
     };
     let open = read(ekonte_pose::EstimatorConfig::default());
-    // The filter alone (no second refinement, no polish) with the torso held tight.
+    // The filter alone (no second refinement, no polish, no start from the torso alone) with the
+    // torso held tight.
     let filter_only = ekonte_pose::EstimatorConfig {
         necker: 0,
         recentre: 0,
         polished: 0,
+        torso_starts: 0,
         ..Default::default()
     };
     let open_filter = read(filter_only.clone());
@@ -693,4 +695,76 @@ fn a_noisy_drawings_best_reading_is_blended_with_its_same_facing_readings() {
         off.estimate(&sketch).expect("estimate"),
     );
     assert!(a.joints.mean_distance(&b.joints) < 1e-12);
+}
+
+#[test]
+fn a_pose_the_library_lacks_is_read_from_a_start_found_by_its_drawn_torso() {
+    // Known answer: the library holds one pose, arms hanging; the drawing is the same body with
+    // both arms reaching out and one leg kicked forward and across, turned 130° (and, a second
+    // drawing, 300°), labelled. Its limbs drawn are unlike the library pose's at any yaw, so the
+    // whole-figure look-up turns the torso 30–40° wrong; the drawn torso alone finds its yaw.
+    // When written: without the torso's own start, 422.7 / 307.1 mm root-aligned MPJPE and the
+    // facing 31° / 39° off; with it 51.7 / 44.1 mm and within 1°.
+    let sk = ekonte_motion::Skeleton::standard();
+    let rest = sk.rest_positions();
+    // A limb from its proximal joint along `dir`, straight, with the rest pose's bone lengths.
+    let reach = |p: &mut JointPositions, [a, b, c]: [Joint; 3], dir: Vector3<f64>| {
+        let (l1, l2) = (
+            (rest.get(b) - rest.get(a)).norm(),
+            (rest.get(c) - rest.get(b)).norm(),
+        );
+        let d = dir.normalize();
+        p.set(b, p.get(a) + d * l1);
+        p.set(c, p.get(a) + d * (l1 + l2));
+    };
+    let arm_l = [Joint::ShoulderL, Joint::ElbowL, Joint::WristL];
+    let arm_r = [Joint::ShoulderR, Joint::ElbowR, Joint::WristR];
+    let mut hanging = rest;
+    reach(&mut hanging, arm_l, Vector3::new(0.3, -1.0, 0.1));
+    reach(&mut hanging, arm_r, Vector3::new(-0.3, -1.0, 0.1));
+    let mut novel = rest;
+    reach(&mut novel, arm_l, Vector3::new(-0.4, 0.2, 1.0));
+    reach(&mut novel, arm_r, Vector3::new(-1.0, 0.4, 0.6));
+    reach(
+        &mut novel,
+        [Joint::HipL, Joint::KneeL, Joint::AnkleL],
+        Vector3::new(-0.3, -0.5, 1.0),
+    );
+    let prior = PosePrior::from_joint_positions(&[hanging]).expect("prior");
+    let opts = DrawOptions {
+        labelled: true,
+        ..Default::default()
+    };
+    for yaw in [130f64, 300.0] {
+        let turn = Rotation3::from_axis_angle(&Vector3::y_axis(), yaw.to_radians());
+        let truth = JointPositions(novel.0.map(|p| turn * p + Vector3::new(0.1, 0.0, -4.5)));
+        let mut rng = ChaCha8Rng::seed_from_u64(31);
+        let sketch = draw(&camera(), &truth, &opts, &mut rng).expect("drawable");
+        let read = |torso_starts: usize| {
+            let config = EstimatorConfig {
+                torso_starts,
+                ..Default::default()
+            };
+            let e = Estimator::with_config(prior.clone(), config)
+                .estimate(&sketch)
+                .expect("estimate");
+            let off = (prior::facing_yaw(&e.joints) - prior::facing_yaw(&truth))
+                .rem_euclid(std::f64::consts::TAU)
+                .to_degrees();
+            (mpjpe(&e.joints, &truth), off.min(360.0 - off))
+        };
+        let (without, off_without) = read(0);
+        let (with, off_with) = read(EstimatorConfig::default().torso_starts);
+        eprintln!(
+            "turned {yaw}°: without {:.1} mm, {off_without:.0}° off; with {:.1} mm, {off_with:.0}° off",
+            without * 1000.0,
+            with * 1000.0
+        );
+        assert!(
+            off_without > 20.0,
+            "the whole-figure look-up alone: {off_without}°"
+        );
+        assert!(off_with < 5.0, "with the torso's own start: {off_with}°");
+        assert!(with < 0.08 && with < without / 3.0, "{with} vs {without}");
+    }
 }
