@@ -366,7 +366,8 @@ pub fn view_segments(p: &JointPositions) -> Vec<Seg2> {
 }
 
 impl PosePrior {
-    /// Builds the prior from joint positions of library frames (any skeleton, any facing).
+    /// Builds the prior from joint positions of library frames (any skeleton, any facing), each
+    /// put on the frames' [`TypicalBody`] first.
     pub fn from_joint_positions(frames: &[JointPositions]) -> Result<PosePrior, PriorError> {
         if frames.is_empty() {
             return Err(PriorError::Empty);
@@ -378,6 +379,12 @@ impl PosePrior {
                 return Err(PriorError::BadPose(i));
             }
         }
+        // One body for every frame: a library that mixes performers (the CMU subject's shoulders
+        // are a third wider than the Bandai Namco performer's) would otherwise read a drawing on
+        // whichever body its nearest start came from.
+        let body = TypicalBody::of(frames);
+        let frames: Vec<JointPositions> = frames.iter().map(|f| body.pose(f)).collect();
+        let frames = &frames[..];
         let mut bone_lengths = [0.0; JOINT_COUNT];
         for j in Joint::ALL.into_iter().skip(1) {
             let parent = j.parent().unwrap_or(Joint::Pelvis);
@@ -855,6 +862,116 @@ impl PosePrior {
 }
 
 /// Greedy farthest-point sampling by mean joint distance, starting from the first pose.
+/// The median of `v` (empty: 0).
+fn median(mut v: Vec<f64>) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// The body a library's poses are read on: the median length of each bone (a side's and its
+/// mirror's together) and a rigid torso, the median place of the shoulders (from the neck) and of
+/// the hips (from the pelvis) in the torso's frame ([`torso_frame`]: the shoulders' frame for the
+/// shoulders, the hips' for the hips), the two sides mirrored alike. Medians, so a library mostly
+/// of one performer keeps that performer's body whatever else it holds. The torso is rigid as the
+/// estimator's ten-part body has it: on the bench a per-pose tilt of the pelvis or shrug of the
+/// shoulders, kept, read worse (unlabelled N-MPJPE 57.4 → 59.8 mm).
+#[derive(Clone, Debug, PartialEq)]
+pub struct TypicalBody {
+    lengths: [f64; JOINT_COUNT],
+    /// The left shoulder from the neck and the left hip from the pelvis, in the torso's frame.
+    shoulder: Vector3<f64>,
+    hip: Vector3<f64>,
+}
+
+impl TypicalBody {
+    /// The typical body of some frames (at most 5,000 of them looked at, evenly spread).
+    pub fn of(frames: &[JointPositions]) -> TypicalBody {
+        let stride = frames.len().div_ceil(5000).max(1);
+        let some: Vec<&JointPositions> = frames.iter().step_by(stride).collect();
+        let mut lengths = [0.0; JOINT_COUNT];
+        for j in Joint::ALL.into_iter().skip(1) {
+            let parent = j.parent().unwrap_or(Joint::Pelvis);
+            let m = j.mirror();
+            let mp = m.parent().unwrap_or(Joint::Pelvis);
+            lengths[j.index()] = median(
+                some.iter()
+                    .flat_map(|f| {
+                        [
+                            (f.get(j) - f.get(parent)).norm(),
+                            (f.get(m) - f.get(mp)).norm(),
+                        ]
+                    })
+                    .collect(),
+            );
+        }
+        // The median place of a left joint `l` (and of `r`, its mirror, mirrored) from `from`.
+        let local = |from: Joint, l: Joint, r: Joint, arms: bool| {
+            let mut coords: [Vec<f64>; 3] = Default::default();
+            for f in &some {
+                let Some(frame) = torso_frame(f, arms) else {
+                    continue;
+                };
+                let (a, b) = (f.get(l) - f.get(from), f.get(r) - f.get(from));
+                for (k, axis) in frame.iter().enumerate() {
+                    let flip = if k == 0 { -1.0 } else { 1.0 };
+                    coords[k].extend([a.dot(axis), flip * b.dot(axis)]);
+                }
+            }
+            let [x, y, z] = coords.map(median);
+            Vector3::new(x, y, z)
+        };
+        TypicalBody {
+            lengths,
+            shoulder: local(Joint::Neck, Joint::ShoulderL, Joint::ShoulderR, true),
+            hip: local(Joint::Pelvis, Joint::HipL, Joint::HipR, false),
+        }
+    }
+
+    /// `p` on this body: the pelvis, the torso's two frames (so its twist) and the head's and
+    /// every limb's direction kept; the neck, shoulders and hips placed as this body's, every bone
+    /// at this body's length. A pose without a torso frame (neck on the pelvis, shoulders or hips
+    /// on the spine) is returned as it is.
+    pub fn pose(&self, p: &JointPositions) -> JointPositions {
+        let (Some(arms), Some(legs)) = (torso_frame(p, true), torso_frame(p, false)) else {
+            return *p;
+        };
+        let mut out = JointPositions::zeros();
+        let pelvis = p.get(Joint::Pelvis);
+        out.set(Joint::Pelvis, pelvis);
+        let neck = pelvis + arms[1] * self.lengths[Joint::Neck.index()];
+        out.set(Joint::Neck, neck);
+        // The left joint's place in `frame`, or the right one's (mirrored).
+        let at = |[x, y, z]: [Vector3<f64>; 3], v: &Vector3<f64>, left: bool| {
+            x * if left { v.x } else { -v.x } + y * v.y + z * v.z
+        };
+        out.set(Joint::ShoulderL, neck + at(arms, &self.shoulder, true));
+        out.set(Joint::ShoulderR, neck + at(arms, &self.shoulder, false));
+        out.set(Joint::HipL, pelvis + at(legs, &self.hip, true));
+        out.set(Joint::HipR, pelvis + at(legs, &self.hip, false));
+        for j in [
+            Joint::Head,
+            Joint::ElbowL,
+            Joint::WristL,
+            Joint::ElbowR,
+            Joint::WristR,
+            Joint::KneeL,
+            Joint::AnkleL,
+            Joint::KneeR,
+            Joint::AnkleR,
+        ] {
+            let parent = j.parent().unwrap_or(Joint::Pelvis);
+            let d = (p.get(j) - p.get(parent))
+                .try_normalize(1e-9)
+                .unwrap_or(-Vector3::y());
+            out.set(j, out.get(parent) + d * self.lengths[j.index()]);
+        }
+        out
+    }
+}
+
 fn farthest_point_subset(all: &[JointPositions], max: usize) -> Vec<JointPositions> {
     if all.len() <= max {
         return all.to_vec();
@@ -959,6 +1076,125 @@ mod tests {
         odd.set(Joint::ElbowL, sh + Vector3::new(0.0, 0.2, -0.2));
         odd.set(Joint::WristL, sh + Vector3::new(0.0, 0.4, -0.4));
         assert!(prior.chain_distance(&odd, 0).expect("a chain") > 0.3);
+    }
+
+    /// A pose of a body whose rest joint positions are `rest` (a rigid torso): every limb bone
+    /// and the head pointing anywhere, the whole turned and leant at random.
+    fn posed(rest: &JointPositions, rng: &mut rand_chacha::ChaCha8Rng) -> JointPositions {
+        use rand::Rng;
+        let mut p = *rest;
+        for j in [
+            Joint::Head,
+            Joint::ElbowL,
+            Joint::WristL,
+            Joint::ElbowR,
+            Joint::WristR,
+            Joint::KneeL,
+            Joint::AnkleL,
+            Joint::KneeR,
+            Joint::AnkleR,
+        ] {
+            let parent = j.parent().expect("a bone");
+            let len = (rest.get(j) - rest.get(parent)).norm();
+            let d = Vector3::new(
+                rng.gen_range(-1.0..1.0),
+                rng.gen_range(-1.0..1.0),
+                rng.gen_range(-1.0..1.0),
+            )
+            .normalize();
+            p.set(j, p.get(parent) + d * len);
+        }
+        let r = Rotation3::from_axis_angle(&Vector3::y_axis(), rng.gen_range(0.0..6.3))
+            * Rotation3::from_axis_angle(&Vector3::x_axis(), rng.gen_range(-0.5..0.5));
+        JointPositions(p.0.map(|x| r * x))
+    }
+
+    #[test]
+    fn a_library_of_two_bodies_is_read_on_the_more_common_one() {
+        // Known answer: 300 poses of the standard body and 100 of a body with shoulders and
+        // hips a third narrower, a longer spine and shorter forearms. The typical body is the
+        // standard one: a pose of it stays where it is, a pose of the other body moves onto it
+        // with its torso's turn and every limb bone's direction kept.
+        use rand::SeedableRng;
+        let sk = Skeleton::standard();
+        let rest = sk.rest_positions();
+        let mut narrow = rest;
+        let neck = rest.get(Joint::Neck) * 1.1;
+        narrow.set(Joint::Neck, neck);
+        for (j, from) in [
+            (Joint::ShoulderL, Joint::Neck),
+            (Joint::ShoulderR, Joint::Neck),
+            (Joint::HipL, Joint::Pelvis),
+            (Joint::HipR, Joint::Pelvis),
+        ] {
+            narrow.set(j, narrow.get(from) + (rest.get(j) - rest.get(from)) * 0.67);
+        }
+        for j in Joint::ALL.into_iter().skip(1) {
+            if matches!(
+                j,
+                Joint::Neck | Joint::ShoulderL | Joint::ShoulderR | Joint::HipL | Joint::HipR
+            ) {
+                continue;
+            }
+            let parent = j.parent().expect("a bone");
+            let factor = if matches!(j, Joint::WristL | Joint::WristR) {
+                0.85
+            } else {
+                1.0
+            };
+            narrow.set(
+                j,
+                narrow.get(parent) + (rest.get(j) - rest.get(parent)) * factor,
+            );
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let standard: Vec<JointPositions> = (0..300).map(|_| posed(&rest, &mut rng)).collect();
+        let other: Vec<JointPositions> = (0..100).map(|_| posed(&narrow, &mut rng)).collect();
+        let mut frames = standard.clone();
+        frames.extend(other.iter().copied());
+        let body = TypicalBody::of(&frames);
+        for j in Joint::ALL.into_iter().skip(1) {
+            let (got, want) = (body.lengths[j.index()], sk.bone_length(j));
+            assert!((got - want).abs() < 1e-9, "{j:?}: {got} vs {want}");
+        }
+        for p in &standard {
+            let q = body.pose(p);
+            for j in Joint::ALL {
+                assert!((q.get(j) - p.get(j)).norm() < 1e-9, "{j:?} moved");
+            }
+        }
+        let direction = |p: &JointPositions, j: Joint| {
+            (p.get(j) - p.get(j.parent().expect("a bone"))).normalize()
+        };
+        let across = |p: &JointPositions, l: Joint, r: Joint| (p.get(l) - p.get(r)).normalize();
+        for p in &other {
+            let q = body.pose(p);
+            for j in Joint::ALL.into_iter().skip(1) {
+                let len = (q.get(j) - q.get(j.parent().expect("a bone"))).norm();
+                assert!((len - sk.bone_length(j)).abs() < 1e-9, "{j:?} {len}");
+                if !matches!(
+                    j,
+                    Joint::ShoulderL | Joint::ShoulderR | Joint::HipL | Joint::HipR
+                ) {
+                    assert!(
+                        direction(&q, j).angle(&direction(p, j)) < 1e-6,
+                        "{j:?} turned"
+                    );
+                }
+            }
+            for (l, r) in [
+                (Joint::ShoulderL, Joint::ShoulderR),
+                (Joint::HipL, Joint::HipR),
+            ] {
+                assert!(across(&q, l, r).angle(&across(p, l, r)) < 1e-6);
+            }
+        }
+        // Every pose the prior holds is on that body.
+        let prior = PosePrior::from_joint_positions(&frames).expect("prior");
+        let width = |p: &JointPositions| (p.get(Joint::ShoulderL) - p.get(Joint::ShoulderR)).norm();
+        for p in &prior.library {
+            assert!((width(p) - width(&rest)).abs() < 1e-9);
+        }
     }
 
     #[test]
