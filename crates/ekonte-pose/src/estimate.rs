@@ -234,11 +234,12 @@ pub struct EstimatorConfig {
     /// from its torso fitted to the drawing, miss their drawn joints when it faces that reading's
     /// way, over σ² (the drawing's noise adds in quadrature); 0: off.
     pub reach_sigma: f64,
-    /// Library starts per reading of a clean drawing looked up from its drawn torso alone
-    /// (pelvis, neck, head, shoulders, hips) at a yaw none of the whole-figure starts has, their
-    /// limb chains settled as soon as the filter has read them ([`Estimator::torso_starts`]): a
-    /// pose the library lacks draws its limbs unlike any library pose, and the whole-figure
-    /// look-up then turns the torso wrong. 0: off.
+    /// Library starts of a clean labelled drawing looked up from its drawn torso alone (pelvis,
+    /// neck, head, shoulders, hips) at a yaw none of the whole-figure starts has, their limb
+    /// chains settled as soon as the filter has read them ([`Estimator::torso_starts`]): a pose
+    /// the library lacks draws its limbs unlike any library pose, and the whole-figure look-up
+    /// then turns the torso wrong. 0: off. Not on unlabelled drawings: there each of the parse's
+    /// readings would take one (about 0.6 cpu ms a figure) for under 1 mm on the bench.
     pub torso_starts: usize,
 }
 
@@ -821,7 +822,7 @@ impl Estimator {
             // limbs start as the library pose's, read again from the drawing by the filter).
             let whole_figure = found.len();
             let mut found = found;
-            if !set_sigmas[si].noisy {
+            if !set_sigmas[si].noisy && !any_unlabelled {
                 found.extend(self.torso_starts(&observed, &found));
             }
             for (k, (pi, yaw, scale, shift, _)) in found.into_iter().enumerate() {
