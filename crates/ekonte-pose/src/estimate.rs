@@ -239,7 +239,7 @@ pub struct EstimatorConfig {
     /// chains settled as soon as the filter has read them ([`Estimator::torso_starts`]): a pose
     /// the library lacks draws its limbs unlike any library pose, and the whole-figure look-up
     /// then turns the torso wrong. 0: off. Not on unlabelled drawings: there each of the parse's
-    /// readings would take one (about 0.6 cpu ms a figure) for under 1 mm on the bench.
+    /// readings would take one (about 0.6 cpu ms a figure) for 0.1–1.3 mm on the bench.
     pub torso_starts: usize,
 }
 
