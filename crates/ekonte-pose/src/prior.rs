@@ -871,6 +871,20 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// The joints that hang from the torso: the head and every limb joint below a shoulder or hip, each
+/// after its parent.
+const HANGING: [Joint; 9] = [
+    Joint::Head,
+    Joint::ElbowL,
+    Joint::WristL,
+    Joint::ElbowR,
+    Joint::WristR,
+    Joint::KneeL,
+    Joint::AnkleL,
+    Joint::KneeR,
+    Joint::AnkleR,
+];
+
 /// The body a library's poses are read on: the median length of each bone (a side's and its
 /// mirror's together) and a rigid torso, the median place of the shoulders (from the neck) and of
 /// the hips (from the pelvis) in the torso's frame ([`torso_frame`]: the shoulders' frame for the
@@ -951,17 +965,7 @@ impl TypicalBody {
         out.set(Joint::ShoulderR, neck + at(arms, &self.shoulder, false));
         out.set(Joint::HipL, pelvis + at(legs, &self.hip, true));
         out.set(Joint::HipR, pelvis + at(legs, &self.hip, false));
-        for j in [
-            Joint::Head,
-            Joint::ElbowL,
-            Joint::WristL,
-            Joint::ElbowR,
-            Joint::WristR,
-            Joint::KneeL,
-            Joint::AnkleL,
-            Joint::KneeR,
-            Joint::AnkleR,
-        ] {
+        for j in HANGING {
             let parent = j.parent().unwrap_or(Joint::Pelvis);
             let d = (p.get(j) - p.get(parent))
                 .try_normalize(1e-9)
@@ -1083,17 +1087,7 @@ mod tests {
     fn posed(rest: &JointPositions, rng: &mut rand_chacha::ChaCha8Rng) -> JointPositions {
         use rand::Rng;
         let mut p = *rest;
-        for j in [
-            Joint::Head,
-            Joint::ElbowL,
-            Joint::WristL,
-            Joint::ElbowR,
-            Joint::WristR,
-            Joint::KneeL,
-            Joint::AnkleL,
-            Joint::KneeR,
-            Joint::AnkleR,
-        ] {
+        for j in HANGING {
             let parent = j.parent().expect("a bone");
             let len = (rest.get(j) - rest.get(parent)).norm();
             let d = Vector3::new(
