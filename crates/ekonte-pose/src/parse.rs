@@ -185,7 +185,7 @@ fn chains(
     ratio: f64,
     sigma: f64,
     min_len: f64,
-    hints: &[Vector2<f64>],
+    hints: &[Vec<Vector2<f64>>],
     tails: &[LineSegment],
 ) -> Vec<Chain> {
     let mut out: Vec<Chain> = Vec::new();
@@ -207,7 +207,7 @@ fn chains(
                 cost: start + MISSING_LOWER,
                 link: None,
             });
-            let (split, cost) = split_point(&s, &e, ratio, hints, sigma);
+            let (split, cost) = split_point(&s, &e, ratio, &hints[i]);
             out.push(Chain {
                 upper: (s, split),
                 lower: Some((split, e)),
@@ -257,15 +257,15 @@ fn chains(
     out
 }
 
-/// Where a straight line (s, e) holding two parts is split: at a drawn joint hint on it in its
-/// middle (nearest the bone ratio), else at the bone ratio; with the cost of reading it so (a hint
-/// says a joint was drawn there, so it costs less).
+/// Where a straight line (s, e) holding two parts is split: at a drawn joint hint of that line in
+/// its middle (nearest the bone ratio), else at the bone ratio; with the cost of reading it so (a
+/// hint says a joint was drawn there, so it costs less). `hints` are the line's own
+/// ([`line_hints`]).
 fn split_point(
     s: &Vector2<f64>,
     e: &Vector2<f64>,
     ratio: f64,
     hints: &[Vector2<f64>],
-    sigma: f64,
 ) -> (Vector2<f64>, f64) {
     let d = e - s;
     let len2 = d.norm_squared();
@@ -278,16 +278,25 @@ fn split_point(
         if !(0.2..=0.85).contains(&t) {
             continue;
         }
-        let off = (h - (s + d * t)).norm();
-        if off > sigma {
-            continue;
-        }
         let miss = (t - ratio).abs();
         if miss < best.2 {
             best = (*h, 0.3 * STRAIGHT_LIMB, miss);
         }
     }
     (best.0, best.1)
+}
+
+/// Each drawn line's joint hints ([`Drawing::hint_lines`]): a hint is a joint of the line it was
+/// found on, whatever other line it stands near (two limbs drawn side by side are a few pixels
+/// apart).
+fn line_hints(drawing: &Drawing) -> Vec<Vec<Vector2<f64>>> {
+    let mut out = vec![Vec::new(); drawing.segments.len()];
+    for (h, &line) in drawing.joint_hints.iter().zip(&drawing.hint_lines) {
+        if let Some(hints) = out.get_mut(line) {
+            hints.push(*h);
+        }
+    }
+    out
 }
 
 fn uses(c: &Chain) -> impl Iterator<Item = usize> + '_ {
@@ -350,6 +359,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
     };
     let arm_ratio = ratio(Joint::ElbowL, Joint::WristL);
     let leg_ratio = ratio(Joint::KneeL, Joint::AnkleL);
+    let hints = line_hints(drawing);
     let mut out: Vec<Parse> = Vec::new();
     let mut taken = vec![false; segs.len() + drawing.tails.len()];
     let long_lines = mask(
@@ -366,7 +376,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
         // merged with it when they continue each other): split at the bone ratio.
         let torso_ratio = ratio(Joint::Neck, Joint::Head);
         let options = [(t.a, t.b), (t.b, t.a)].into_iter().flat_map(|(p, e)| {
-            let (split, _) = split_point(&p, &e, torso_ratio, &drawing.joint_hints, sigma);
+            let (split, _) = split_point(&p, &e, torso_ratio, &hints[ti]);
             [(p, e, None), (p, split, Some((split, e)))]
         });
         for (pelvis, neck, head_in_line) in options {
@@ -432,7 +442,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                     arm_ratio,
                     sigma,
                     min_len,
-                    &drawing.joint_hints,
+                    &hints,
                     &drawing.tails,
                 );
                 let leg_chains = chains(
@@ -443,7 +453,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                     leg_ratio,
                     sigma,
                     min_len,
-                    &drawing.joint_hints,
+                    &hints,
                     &drawing.tails,
                 );
                 let base = head_cost + upright;
@@ -687,6 +697,67 @@ mod tests {
         assert!((ls / (ls + le) - want).abs() < 1e-6);
     }
 
+    /// Known answer: legs drawn one stroke each, the left one's knee 7 px from the right one's
+    /// line. The left leg bends by 25° at its knee (under a corner's 28°, so it is one straight
+    /// line with a joint hint, the knee 6.5 % of the figure's extent off that line); the right one
+    /// is straight. The bent leg is split at its own knee; the straight one at the bone ratio, not
+    /// at the other leg's knee.
+    #[test]
+    fn a_slightly_bent_limb_drawn_in_one_stroke_is_split_at_its_own_knee() {
+        let (pelvis, neck) = (v(400.0, 300.0), v(400.0, 180.0));
+        let (hip_l, kn_l) = (v(410.0, 302.0), v(398.0, 400.0));
+        let shin = {
+            let t = (kn_l - hip_l).normalize();
+            let turn = (-25f64).to_radians();
+            v(
+                t.x * turn.cos() - t.y * turn.sin(),
+                t.x * turn.sin() + t.y * turn.cos(),
+            )
+        };
+        let an_l = kn_l + shin * 95.0;
+        let (hip_r, an_r) = (v(390.0, 302.0), v(392.0, 498.0));
+        let strokes: Vec<Stroke> = [
+            vec![pelvis, neck],
+            vec![neck, v(460.0, 250.0)],
+            vec![neck, v(340.0, 250.0)],
+            vec![hip_l, kn_l, an_l],
+            vec![hip_r, an_r],
+        ]
+        .into_iter()
+        .map(|points| Stroke { points, part: None })
+        .collect();
+        let d = segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"));
+        let ext = d.extent_px;
+        let off = segments::point_segment_distance(&kn_l, &hip_l, &an_l) / ext;
+        assert!(
+            off > 0.06 && off < segments::BEND_MAX_OFF,
+            "knee {off} of the extent off"
+        );
+        assert!(segments::point_segment_distance(&kn_l, &hip_r, &an_r) < 0.03 * ext);
+        assert!(
+            d.joint_hints.iter().any(|h| (h - kn_l).norm() < 1.0),
+            "{:?}",
+            d.joint_hints
+        );
+        let best = &parse(&d, &lengths(), 3)[0];
+        let leg_to = |ankle: Vector2<f64>| {
+            *best
+                .legs
+                .iter()
+                .find(|c| (c.lower.map_or(c.upper.1, |l| l.1) - ankle).norm() < 1.0)
+                .expect("the leg")
+        };
+        let bent = leg_to(an_l);
+        assert!((bent.upper.1 - kn_l).norm() < 1.0, "{bent:?}");
+        let straight = leg_to(an_r);
+        let lower = straight.lower.expect("split into two parts");
+        let (ls, le) = lengths_of(&straight.upper, &lower);
+        let sk = ekonte_motion::Skeleton::standard();
+        let want = sk.bone_length(Joint::KneeL)
+            / (sk.bone_length(Joint::KneeL) + sk.bone_length(Joint::AnkleL));
+        assert!((ls / (ls + le) - want).abs() < 1e-6, "{straight:?}");
+    }
+
     /// A child's figure whose head circle begins a neck's length above the torso (where the head
     /// joint is): the circle is the head and the torso keeps its whole line, not split into a
     /// torso and a head line with the circle left over.
@@ -830,6 +901,7 @@ mod tests {
             circles: vec![],
             extent_px: 100.0,
             joint_hints: vec![],
+            hint_lines: vec![],
             tails: vec![],
         };
         assert!(parse(&d, &lengths(), 4).is_empty());
@@ -838,6 +910,7 @@ mod tests {
             circles: vec![],
             extent_px: 100.0,
             joint_hints: vec![],
+            hint_lines: vec![],
             tails: vec![],
         };
         assert!(parse(&empty, &lengths(), 4).is_empty());

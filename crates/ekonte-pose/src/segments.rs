@@ -15,6 +15,10 @@ use nalgebra::Vector2;
 
 /// A turn sharper than this (degrees) between two simplified pieces is a corner (a joint).
 pub const CORNER_DEG: f64 = 28.0;
+/// How far (share of the figure's extent) a straight piece's slight bend, its joint hint, may
+/// stand off the piece's chord: a limb of half the extent bending just under a corner's angle at
+/// its middle stands 6 % off.
+pub const BEND_MAX_OFF: f64 = 0.1;
 /// Two pieces whose directions differ by less than this (degrees) may continue one line.
 pub const COLLINEAR_DEG: f64 = 14.0;
 
@@ -70,6 +74,8 @@ pub struct Drawing {
     /// strokes that continue one line were merged, and where a stroke bends too little to count
     /// as a corner (a nearly straight limb drawn in one go). A straight limb is split there.
     pub joint_hints: Vec<Vector2<f64>>,
+    /// The index (in `segments`) of the line each joint hint is a joint of.
+    pub hint_lines: Vec<usize>,
     /// Short pieces dropped at the ends of strokes as hooks (a pen's flick, or a lower limb seen
     /// nearly end-on and drawn on in one stroke), from the stroke's side outward.
     pub tails: Vec<LineSegment>,
@@ -278,7 +284,7 @@ fn polyline_pieces(
 /// overlapping much), until none is left.
 fn merge_continuations(
     segments: &mut Vec<LineSegment>,
-    hints: &mut Vec<Vector2<f64>>,
+    hints: &mut Vec<(usize, Vector2<f64>)>,
     extent: f64,
 ) {
     let gap_tol = 0.025 * extent;
@@ -341,7 +347,15 @@ fn merge_continuations(
             Some((i, j, a, b, joint)) => {
                 segments[i] = LineSegment { a, b, part: None };
                 segments.remove(j);
-                hints.push(joint);
+                // i < j: the hints of j's line are i's now, and the lines after j move down one.
+                for (line, _) in hints.iter_mut() {
+                    if *line == j {
+                        *line = i;
+                    } else if *line > j {
+                        *line -= 1;
+                    }
+                }
+                hints.push((i, joint));
             }
             None => return,
         }
@@ -377,7 +391,7 @@ pub fn extract(sketch: &Sketch) -> Drawing {
         let mut ends = Vec::new();
         for (a, b) in polyline_pieces(&verts, extent, &mut ends) {
             if let Some(h) = slight_bend(&pts, &a, &b, extent) {
-                hints.push(h);
+                hints.push((segments.len(), h));
             }
             segments.push(LineSegment { a, b, part: None });
         }
@@ -411,7 +425,8 @@ pub fn extract(sketch: &Sketch) -> Drawing {
         segments,
         circles,
         extent_px: extent,
-        joint_hints: hints,
+        joint_hints: hints.iter().map(|h| h.1).collect(),
+        hint_lines: hints.iter().map(|h| h.0).collect(),
         tails,
     }
 }
@@ -440,7 +455,7 @@ fn slight_bend(
         }
         let off = (p - a).perp(&u).abs();
         // Points of other pieces of the stroke are far off this one.
-        if off > 0.06 * extent {
+        if off > BEND_MAX_OFF * extent {
             continue;
         }
         if best.is_none_or(|(o, _)| off > o) {
