@@ -809,7 +809,7 @@ impl Estimator {
             (sets.len() == 1).then_some((0, &sets[0])),
         ) {
             let observed = observed_joints(set, extent);
-            let found = self.prior.nearest_by_joints(
+            let mut found = self.prior.nearest_by_joints(
                 &observed,
                 0.0,
                 std::f64::consts::PI,
@@ -821,7 +821,6 @@ impl Estimator {
             // alone proposes its own yaw, whose reading has its limb chains settled at once (its
             // limbs start as the library pose's, read again from the drawing by the filter).
             let whole_figure = found.len();
-            let mut found = found;
             if !set_sigmas[si].noisy && !any_unlabelled {
                 found.extend(self.torso_starts(&observed, &found));
             }

@@ -861,7 +861,6 @@ impl PosePrior {
     }
 }
 
-/// Greedy farthest-point sampling by mean joint distance, starting from the first pose.
 /// The median of `v` (empty: 0).
 fn median(mut v: Vec<f64>) -> f64 {
     if v.is_empty() {
@@ -976,6 +975,7 @@ impl TypicalBody {
     }
 }
 
+/// Greedy farthest-point sampling by mean joint distance, starting from the first pose.
 fn farthest_point_subset(all: &[JointPositions], max: usize) -> Vec<JointPositions> {
     if all.len() <= max {
         return all.to_vec();
