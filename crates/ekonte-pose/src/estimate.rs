@@ -145,6 +145,13 @@ pub struct EstimatorConfig {
     /// drawing's own noise adds in quadrature.
     pub fit_sigma: f64,
     pub noisy_fit: f64,
+    /// The clean scale of the reprojection error once every reading has been refined, settled,
+    /// polished and flipped, for the final ranking of a clean drawing (0: `fit_sigma` throughout).
+    /// A clean drawing's joints are good to about a pixel, and under perspective a reading and
+    /// its mirror draw only nearly alike; but comparing the filter's raw readings that tightly
+    /// would hand the later steps to whichever happens to fit best before they are polished,
+    /// not to the best readings.
+    pub final_fit_sigma: f64,
     /// Alternatives returned at most.
     pub max_alternatives: usize,
     /// Coarse readings whose drawn joints are looked up again in the library.
@@ -256,6 +263,7 @@ impl Default for EstimatorConfig {
             library_scale: 0.1,
             fit_sigma: 0.006,
             noisy_fit: 2.5,
+            final_fit_sigma: 0.004,
             max_alternatives: 5,
             refined_readings: 4,
             depth_searched: 1,
@@ -1027,6 +1035,9 @@ impl Estimator {
             flips.push(raw);
         }
         readings.extend(flips);
+        for r in readings.iter_mut() {
+            r.cost += self.final_fit(extent, r);
+        }
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         // The readings the best one may be blended with on a noisy drawing (step 7).
         let pool: Vec<(JointPositions, f64)> = readings
@@ -1223,6 +1234,18 @@ impl Estimator {
         if kept.len() > 2 {
             kept[2..].sort_by(|a, b| a.cost.total_cmp(&b.cost));
         }
+    }
+
+    /// What a clean drawing's reading adds to its cost when its fit is counted at
+    /// [`EstimatorConfig::final_fit_sigma`] instead of `fit_sigma` (0 on a noisy drawing, or when
+    /// that scale is off or not tighter).
+    fn final_fit(&self, extent: f64, r: &Reading) -> f64 {
+        let f = self.config.final_fit_sigma;
+        if f <= 0.0 || r.noise > self.config.noise_floor || !r.reproj_px.is_finite() {
+            return 0.0;
+        }
+        let fit = |clean: f64| (r.reproj_px / (clean * extent * r.fit_scale)).powi(2);
+        (fit(f) - fit(self.config.fit_sigma)).max(0.0)
     }
 
     /// Rows of a matched observation for the update and for translation refitting.

@@ -3,7 +3,7 @@
 
 use ekonte_motion::{Joint, JointPositions, Part};
 use ekonte_pose::estimate::{flip_limb, near_far};
-use ekonte_pose::metrics::{mpjpe, pa_mpjpe};
+use ekonte_pose::metrics::{mpjpe, n_mpjpe, pa_mpjpe};
 use ekonte_pose::render::{draw, DrawOptions};
 use ekonte_pose::{
     prior, synthetic, Camera, Estimator, EstimatorConfig, PosePrior, Sketch, SketchJson, Stroke,
@@ -424,6 +424,54 @@ fn side_views_read_with_one_pair_named_the_wrong_way_round_are_read_again_with_i
         let e = est.estimate(&sketch).expect("estimate");
         let pa = pa_mpjpe(&e.joints, &truth);
         assert!(pa < 0.030, "pose {i}, yaw {yaw}: {:.1} mm", pa * 1000.0);
+    }
+}
+
+#[test]
+fn a_clean_front_or_back_view_is_ranked_by_how_closely_each_facing_redraws_it() {
+    // Known answer: under perspective a figure and its mirror seen from the other side draw only
+    // nearly alike, and on a clean drawing the drawn joints are good to a pixel or so. These
+    // exact, unlabelled front and back views of held-out poses are read the wrong way round when
+    // the final ranking weighs the fit at the scale the filter's raw readings are compared at
+    // (`final_fit_sigma: 0`, N-MPJPE 386-488 mm when written); with the tighter final scale the
+    // best reading faces within 30° of the truth and is within 110 mm N-MPJPE (44.6, 69.0 and
+    // 101.4 mm when written). Over 240 such views of the first 120 poses (yaws 0.2 and 2.9), the
+    // tighter scale read 4 better by over 50 mm and 1 worse (pose 72 at 2.9: 42.9 → 125.5 mm).
+    let cam = camera();
+    let poses = synthetic::poses(200, 5);
+    let loose = Estimator::with_config(
+        estimator().prior().clone(),
+        EstimatorConfig {
+            final_fit_sigma: 0.0,
+            ..Default::default()
+        },
+    );
+    let facing_off = |a: &JointPositions, b: &JointPositions| {
+        let d = (prior::facing_yaw(a) - prior::facing_yaw(b)).rem_euclid(std::f64::consts::TAU);
+        d.min(std::f64::consts::TAU - d).to_degrees()
+    };
+    for (i, yaw) in [(25, 0.2), (27, 2.9), (67, 0.2)] {
+        let truth = in_view(&prior::canonical(&poses[i]), yaw, 4.5);
+        let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
+        let sketch = draw(&cam, &truth, &DrawOptions::default(), &mut rng).expect("drawable");
+        let tight = estimator().estimate(&sketch).expect("estimate").joints;
+        let wide = loose.estimate(&sketch).expect("estimate").joints;
+        let (n_tight, n_wide) = (n_mpjpe(&tight, &truth).0, n_mpjpe(&wide, &truth).0);
+        eprintln!(
+            "pose {i}, yaw {yaw}: {:.1} mm, facing {:.0}° off; loose {:.1} mm, {:.0}° off",
+            n_tight * 1000.0,
+            facing_off(&tight, &truth),
+            n_wide * 1000.0,
+            facing_off(&wide, &truth)
+        );
+        assert!(facing_off(&tight, &truth) < 30.0, "pose {i}");
+        assert!(n_tight < 0.110, "pose {i}: {:.1} mm", n_tight * 1000.0);
+        assert!(facing_off(&wide, &truth) > 90.0, "pose {i} (loose)");
+        assert!(
+            n_wide > 0.300,
+            "pose {i} (loose): {:.1} mm",
+            n_wide * 1000.0
+        );
     }
 }
 
