@@ -5,7 +5,8 @@
 //! load it — the held-out clip's style/take is not in the prior — otherwise generated poses on the
 //! standard body (a different seed for the prior and the test poses), which the table says.
 //! Run: `cargo bench -p ekonte-pose --bench estimate` (EKONTE_BENCH_DRAWINGS sets drawings per fold;
-//! EKONTE_BENCH_VARIANTS, e.g. `noisy,unlabelled`, runs only those variants, on the same drawings;
+//! EKONTE_BENCH_VARIANTS, e.g. `noisy,unlabelled`, runs only those variants, on the same drawings,
+//! and names the diagnostic ones, `noisy-labelled` and `one-stroke`, which run only when named;
 //! EKONTE_BENCH_SEED, default 42, seeds the cameras and the drawing noise).
 
 use ekonte_motion::{Joint, JointPositions};
@@ -185,6 +186,9 @@ impl Acc {
 struct Variant {
     name: &'static str,
     opts: DrawOptions,
+    /// A diagnostic variant, not one the issue names: run only when EKONTE_BENCH_VARIANTS names
+    /// it.
+    diagnostic: bool,
 }
 
 fn variants() -> Vec<Variant> {
@@ -195,10 +199,12 @@ fn variants() -> Vec<Variant> {
                 labelled: true,
                 ..Default::default()
             },
+            diagnostic: false,
         },
         Variant {
             name: "unlabelled",
             opts: DrawOptions::default(),
+            diagnostic: false,
         },
         Variant {
             name: "noisy",
@@ -208,6 +214,7 @@ fn variants() -> Vec<Variant> {
                 limbs_one_stroke: true,
                 ..Default::default()
             },
+            diagnostic: false,
         },
         Variant {
             name: "child-style",
@@ -215,6 +222,27 @@ fn variants() -> Vec<Variant> {
                 child: true,
                 ..Default::default()
             },
+            diagnostic: false,
+        },
+        // The noisy variant's ingredients apart: its 2 % noise on labelled two-point strokes
+        // (what is left once the facing and the naming are given), and its limbs drawn in one
+        // stroke on a clean unlabelled drawing.
+        Variant {
+            name: "noisy-labelled",
+            opts: DrawOptions {
+                noise: 0.02,
+                labelled: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+        },
+        Variant {
+            name: "one-stroke",
+            opts: DrawOptions {
+                limbs_one_stroke: true,
+                ..Default::default()
+            },
+            diagnostic: true,
         },
     ]
 }
@@ -305,10 +333,8 @@ fn main() {
         .map(|v| v.split(',').map(|s| s.trim().to_string()).collect());
     let mut diag = Vec::new();
     for v in variants() {
-        if only
-            .as_ref()
-            .is_some_and(|o| !o.iter().any(|n| n == v.name))
-        {
+        let named = only.as_ref().map(|o| o.iter().any(|n| n == v.name));
+        if named == Some(false) || (v.diagnostic && named.is_none()) {
             continue;
         }
         let mut ours = Acc::default();
