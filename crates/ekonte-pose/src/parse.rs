@@ -207,7 +207,7 @@ fn chains(
                 cost: start + MISSING_LOWER,
                 link: None,
             });
-            let (split, cost) = split_point(&s, &e, ratio, &hints[i]);
+            let (split, cost) = split_point(&s, &e, ratio, hints_of(hints, i));
             out.push(Chain {
                 upper: (s, split),
                 lower: Some((split, e)),
@@ -260,7 +260,7 @@ fn chains(
 /// Where a straight line (s, e) holding two parts is split: at a drawn joint hint of that line in
 /// its middle (nearest the bone ratio), else at the bone ratio; with the cost of reading it so (a
 /// hint says a joint was drawn there, so it costs less). `hints` are the line's own
-/// ([`line_hints`]).
+/// ([`hints_of`]).
 fn split_point(
     s: &Vector2<f64>,
     e: &Vector2<f64>,
@@ -286,17 +286,11 @@ fn split_point(
     (best.0, best.1)
 }
 
-/// Each drawn line's joint hints ([`Drawing::hint_lines`]): a hint is a joint of the line it was
+/// Line `i`'s own joint hints ([`Drawing::joint_hints`]): a hint is a joint of the line it was
 /// found on, whatever other line it stands near (two limbs drawn side by side are a few pixels
 /// apart).
-fn line_hints(drawing: &Drawing) -> Vec<Vec<Vector2<f64>>> {
-    let mut out = vec![Vec::new(); drawing.segments.len()];
-    for (h, &line) in drawing.joint_hints.iter().zip(&drawing.hint_lines) {
-        if let Some(hints) = out.get_mut(line) {
-            hints.push(*h);
-        }
-    }
-    out
+fn hints_of(hints: &[Vec<Vector2<f64>>], i: usize) -> &[Vector2<f64>] {
+    hints.get(i).map_or(&[], Vec::as_slice)
 }
 
 fn uses(c: &Chain) -> impl Iterator<Item = usize> + '_ {
@@ -359,7 +353,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
     };
     let arm_ratio = ratio(Joint::ElbowL, Joint::WristL);
     let leg_ratio = ratio(Joint::KneeL, Joint::AnkleL);
-    let hints = line_hints(drawing);
+    let hints = &drawing.joint_hints;
     let mut out: Vec<Parse> = Vec::new();
     let mut taken = vec![false; segs.len() + drawing.tails.len()];
     let long_lines = mask(
@@ -376,7 +370,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
         // merged with it when they continue each other): split at the bone ratio.
         let torso_ratio = ratio(Joint::Neck, Joint::Head);
         let options = [(t.a, t.b), (t.b, t.a)].into_iter().flat_map(|(p, e)| {
-            let (split, _) = split_point(&p, &e, torso_ratio, &hints[ti]);
+            let (split, _) = split_point(&p, &e, torso_ratio, hints_of(hints, ti));
             [(p, e, None), (p, split, Some((split, e)))]
         });
         for (pelvis, neck, head_in_line) in options {
@@ -442,7 +436,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                     arm_ratio,
                     sigma,
                     min_len,
-                    &hints,
+                    hints,
                     &drawing.tails,
                 );
                 let leg_chains = chains(
@@ -453,7 +447,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                     leg_ratio,
                     sigma,
                     min_len,
-                    &hints,
+                    hints,
                     &drawing.tails,
                 );
                 let base = head_cost + upright;
@@ -735,7 +729,10 @@ mod tests {
         );
         assert!(segments::point_segment_distance(&kn_l, &hip_r, &an_r) < 0.03 * ext);
         assert!(
-            d.joint_hints.iter().any(|h| (h - kn_l).norm() < 1.0),
+            d.joint_hints
+                .iter()
+                .flatten()
+                .any(|h| (h - kn_l).norm() < 1.0),
             "{:?}",
             d.joint_hints
         );
@@ -900,8 +897,7 @@ mod tests {
             }],
             circles: vec![],
             extent_px: 100.0,
-            joint_hints: vec![],
-            hint_lines: vec![],
+            joint_hints: vec![vec![]],
             tails: vec![],
         };
         assert!(parse(&d, &lengths(), 4).is_empty());
@@ -910,7 +906,6 @@ mod tests {
             circles: vec![],
             extent_px: 100.0,
             joint_hints: vec![],
-            hint_lines: vec![],
             tails: vec![],
         };
         assert!(parse(&empty, &lengths(), 4).is_empty());

@@ -70,12 +70,11 @@ pub struct Drawing {
     pub circles: Vec<HeadCircle>,
     /// The larger side of the figure's bounding box, pixels (sets every tolerance).
     pub extent_px: f64,
-    /// Points inside straight segments where a joint was drawn though the line goes on: where two
-    /// strokes that continue one line were merged, and where a stroke bends too little to count
-    /// as a corner (a nearly straight limb drawn in one go). A straight limb is split there.
-    pub joint_hints: Vec<Vector2<f64>>,
-    /// The index (in `segments`) of the line each joint hint is a joint of.
-    pub hint_lines: Vec<usize>,
+    /// Each segment's joint hints (one list per segment, in the same order): points inside the
+    /// straight line where a joint was drawn though the line goes on — where two strokes that
+    /// continue one line were merged, and where a stroke bends too little to count as a corner (a
+    /// nearly straight limb drawn in one go). A straight limb is split there.
+    pub joint_hints: Vec<Vec<Vector2<f64>>>,
     /// Short pieces dropped at the ends of strokes as hooks (a pen's flick, or a lower limb seen
     /// nearly end-on and drawn on in one stroke), from the stroke's side outward.
     pub tails: Vec<LineSegment>,
@@ -284,7 +283,7 @@ fn polyline_pieces(
 /// overlapping much), until none is left.
 fn merge_continuations(
     segments: &mut Vec<LineSegment>,
-    hints: &mut Vec<(usize, Vector2<f64>)>,
+    hints: &mut Vec<Vec<Vector2<f64>>>,
     extent: f64,
 ) {
     let gap_tol = 0.025 * extent;
@@ -347,15 +346,9 @@ fn merge_continuations(
             Some((i, j, a, b, joint)) => {
                 segments[i] = LineSegment { a, b, part: None };
                 segments.remove(j);
-                // i < j: the hints of j's line are i's now, and the lines after j move down one.
-                for (line, _) in hints.iter_mut() {
-                    if *line == j {
-                        *line = i;
-                    } else if *line > j {
-                        *line -= 1;
-                    }
-                }
-                hints.push((i, joint));
+                let merged = hints.remove(j);
+                hints[i].extend(merged);
+                hints[i].push(joint);
             }
             None => return,
         }
@@ -390,9 +383,7 @@ pub fn extract(sketch: &Sketch) -> Drawing {
         let verts = rdp(&pts, eps);
         let mut ends = Vec::new();
         for (a, b) in polyline_pieces(&verts, extent, &mut ends) {
-            if let Some(h) = slight_bend(&pts, &a, &b, extent) {
-                hints.push((segments.len(), h));
-            }
+            hints.push(slight_bend(&pts, &a, &b, extent).into_iter().collect());
             segments.push(LineSegment { a, b, part: None });
         }
         tails.extend(
@@ -419,14 +410,14 @@ pub fn extract(sketch: &Sketch) -> Drawing {
                 b,
                 part: Some(part),
             });
+            hints.push(Vec::new());
         }
     }
     Drawing {
         segments,
         circles,
         extent_px: extent,
-        joint_hints: hints.iter().map(|h| h.1).collect(),
-        hint_lines: hints.iter().map(|h| h.0).collect(),
+        joint_hints: hints,
         tails,
     }
 }
@@ -626,7 +617,10 @@ mod tests {
         ]));
         assert_eq!(d.segments.len(), 2, "{:?}", d.segments);
         assert!(
-            d.joint_hints.iter().any(|h| near(*h, v(180.0, 100.0), 1.0)),
+            d.joint_hints
+                .iter()
+                .flatten()
+                .any(|h| near(*h, v(180.0, 100.0), 1.0)),
             "{:?}",
             d.joint_hints
         );
@@ -647,7 +641,7 @@ mod tests {
         ]));
         assert_eq!(d.segments.len(), 2, "{:?}", d.segments);
         assert!(
-            d.joint_hints.iter().any(|h| near(*h, bend, 3.0)),
+            d.joint_hints.iter().flatten().any(|h| near(*h, bend, 3.0)),
             "{:?}",
             d.joint_hints
         );
