@@ -65,6 +65,10 @@
 //!    torso fitted to them,
 //!    and each facing's readings pay the squared shortfall of its limbs to their drawn joints (a
 //!    limb drawn at full length from the near shoulder cannot reach as far from the far one).
+//!    Everything so far reads the figure on the body's rigid torso. Once ranked, each returned
+//!    reading of a clean drawing that shows a shoulder is polished once more with its neck and
+//!    drawn shoulders free to move off that torso (a person shrugs; σ = 2 cm,
+//!    [`EstimatorConfig::polish_shoulder`]), its limbs refitted from there; its rank stays.
 //! 7. On a noisy drawing a drawn length off by the noise would read as foreshortening: each
 //!    returned reading's drawn limb chains become their posterior mean over the library's chain
 //!    configurations, each weighted by its share of the library's frames times the Gaussian
@@ -219,11 +223,16 @@ pub struct EstimatorConfig {
     /// Readings (after the chains are settled) polished on their drawn joints
     /// ([`crate::polish`]), and that step's settings: the drawn joints' spread floor (share of
     /// the extent, the drawing's own noise adds in quadrature), the bone-length factors' spread
-    /// (0: bones keep their lengths), the limbs' rotation spread (radians), the estimated noise
-    /// (share of the extent) above which a drawing is not polished, and the steps.
+    /// (0: bones keep their lengths), the spreads (metres) of the neck's shift and of each
+    /// shoulder's off the body's rigid torso in the final polish of the returned readings, taken
+    /// only where that joint is drawn (`polish_shoulder` 0: no final polish), the
+    /// limbs' rotation spread (radians), the estimated noise (share of the extent) above which a
+    /// drawing is not polished, and the steps.
     pub polished: usize,
     pub polish_floor: f64,
     pub polish_length: f64,
+    pub polish_neck: f64,
+    pub polish_shoulder: f64,
     pub polish_limb: f64,
     pub polish_max_noise: f64,
     pub polish_iterations: usize,
@@ -299,6 +308,8 @@ impl Default for EstimatorConfig {
             polished: 3,
             polish_floor: 0.004,
             polish_length: 0.0,
+            polish_neck: 0.02,
+            polish_shoulder: 0.02,
             polish_limb: 0.5,
             polish_max_noise: 0.01,
             polish_iterations: 6,
@@ -925,7 +936,7 @@ impl Estimator {
         // original and the cost decides.
         let mut polished = Vec::new();
         for r in readings.iter().take(self.config.polished) {
-            if let Some(p) = self.polish_reading(&cam, extent, r) {
+            if let Some(p) = self.polish_reading(&cam, extent, r, false) {
                 polished.push(p);
             }
         }
@@ -953,7 +964,7 @@ impl Estimator {
                     self.settle_chains(&cam, extent, &mut s);
                 }
                 if self.config.polished > 0 {
-                    swapped.extend(self.polish_reading(&cam, extent, &s));
+                    swapped.extend(self.polish_reading(&cam, extent, &s, false));
                 }
                 swapped.push(s);
             }
@@ -974,7 +985,7 @@ impl Estimator {
                     }
                 }
                 if let Some(t) = top {
-                    let t = match self.polish_reading(&cam, extent, &t) {
+                    let t = match self.polish_reading(&cam, extent, &t, false) {
                         Some(p) if p.cost < t.cost && self.config.polished > 0 => p,
                         _ => t,
                     };
@@ -1017,7 +1028,7 @@ impl Estimator {
             // The best reading was polished on its drawn joints: so is its mirror, or the
             // polish alone would decide the facing.
             if self.config.polished > 0 {
-                if let Some(p) = self.polish_reading(&cam, extent, &m) {
+                if let Some(p) = self.polish_reading(&cam, extent, &m, false) {
                     flips.push(p);
                 }
             }
@@ -1085,6 +1096,16 @@ impl Estimator {
         }
         if any_unlabelled {
             self.facing_by_reach(&cam, extent, &mut kept);
+        }
+        // The ranking is done on the body's rigid torso: each returned reading of a clean drawing
+        // now takes its drawn neck and shoulders (the person drawn shrugs, and their shoulders
+        // are not the library's), its limbs polished again from there. Its cost stays the one it
+        // was ranked by.
+        for r in kept.iter_mut() {
+            if let Some(p) = self.polish_reading(&cam, extent, r, true) {
+                r.joints = p.joints;
+                r.reproj_px = p.reproj_px;
+            }
         }
         if self.config.soft_chains > 0 {
             for (k, r) in kept.iter_mut().enumerate().take(self.config.soft_readings) {
@@ -1742,7 +1763,16 @@ impl Estimator {
 
     /// The reading after [`polish::polish`] on its drawn joints, re-scored; `None` on a noisy
     /// drawing (its drawn joints are not worth bending the bones to) or when nothing moved.
-    fn polish_reading(&self, cam: &Camera, extent: f64, r: &Reading) -> Option<Reading> {
+    /// Polished to `reshape` it, the neck and each drawn shoulder also move off the body's rigid
+    /// torso ([`EstimatorConfig::polish_shoulder`]); `None` then as well unless the drawing is
+    /// clean and shows a shoulder.
+    fn polish_reading(
+        &self,
+        cam: &Camera,
+        extent: f64,
+        r: &Reading,
+        reshape: bool,
+    ) -> Option<Reading> {
         if r.noise > self.config.polish_max_noise {
             return None;
         }
@@ -1767,11 +1797,32 @@ impl Estimator {
             }
         }
         let depth = (-r.joints.get(Joint::Pelvis).z).max(0.1);
+        // A shoulder moves off the body's rigid torso only where drawn, and the neck only with a
+        // drawn shoulder (arms drawn from the neck say nothing of where the shoulders are).
+        let drawn = |j: Joint| reshape && targets.iter().any(|(t, _)| *t == j);
+        let shoulder_drawn = drawn(Joint::ShoulderL) || drawn(Joint::ShoulderR);
+        let neck_free = drawn(Joint::Neck) && shoulder_drawn;
+        let clean = r.noise <= self.config.noise_floor;
+        if reshape && !(clean && shoulder_drawn && self.config.polish_shoulder > 0.0) {
+            return None;
+        }
         let sp = polish::Spreads {
             pixel: extent * (r.noise.powi(2) + self.config.polish_floor.powi(2)).sqrt(),
             torso: self.config.torso_rotation_sd,
             limb: self.config.polish_limb,
             length: self.config.polish_length,
+            neck: if neck_free {
+                self.config.polish_neck
+            } else {
+                0.0
+            },
+            shoulders: [Joint::ShoulderL, Joint::ShoulderR].map(|j| {
+                if drawn(j) {
+                    self.config.polish_shoulder
+                } else {
+                    0.0
+                }
+            }),
             lateral: 0.1,
             depth: 0.15 * depth,
             iterations: self.config.polish_iterations,

@@ -1,7 +1,8 @@
 //! Joint refinement of a whole reading on its drawn joints: a damped Gauss–Newton
 //! (Levenberg–Marquardt, Nocedal & Wright, *Numerical Optimization*, 2nd ed., §10.3) over the
-//! body's root translation, every part's rotation about its proximal joint and four symmetric
-//! bone-length factors (upper arms, forearms, thighs, shins).
+//! body's root translation, every part's rotation about its proximal joint, four symmetric
+//! bone-length factors (upper arms, forearms, thighs, shins) and shifts of the neck and of each
+//! shoulder off the rigid torso.
 //!
 //! The filter of [`crate::filter`] fits part by part, torso first: the torso's update sees only
 //! the torso line and the drawn shoulders and hips, so it fixes the figure's depth and turn before
@@ -25,6 +26,17 @@
 //! the bench, free length factors let a reading's mirror redraw the drawing as well as the
 //! reading does, and under perspective how nearly the two draw alike is much of what tells the
 //! facing (unlabelled N-MPJPE 64.8 mm held, 70.2 mm at σ_s = 0.06).
+//!
+//! The shifts are for the person's torso, which is not rigid: a shrug, a shoulder brought
+//! forward, a spine bent shorter move the neck and the shoulders by a centimetre or two from
+//! where the body's rigid torso has them (on the bench's held-out capture, 1 cm RMS for a
+//! shoulder, 0.5 cm for the neck), and an arm hung from a shoulder a centimetre off its drawn
+//! start reads its depth wrong. The neck's shift carries the head, the shoulders and the arms; a
+//! shoulder's carries its arm. The estimator frees them (σ = 2 cm each) only once the readings
+//! are ranked, for the same reason it holds the lengths: ranked with them free, a reading's
+//! mirror redraws the drawing as well as the reading does. A parameter whose spread is 0 is held:
+//! the solve runs over the free parameters only, and a forward difference rebuilds only the
+//! rotation its parameter belongs to.
 
 use crate::camera::Camera;
 use ekonte_motion::{Joint, JointPositions, Part};
@@ -40,6 +52,12 @@ pub struct Spreads {
     pub limb: f64,
     /// σ of a bone-length factor about 1.
     pub length: f64,
+    /// σ of the neck's shift (carrying the head, the shoulders and the arms) and of the left and
+    /// right shoulder's (carrying its arm), metres: the torso is rigid in the body, not in the
+    /// person.
+    pub neck: f64,
+    pub shoulders: [f64; 2],
+
     /// σ of the sideways and depth translation, metres.
     pub lateral: f64,
     pub depth: f64,
@@ -50,8 +68,26 @@ pub struct Spreads {
 /// The parts below the torso, parents first ([`Part::ALL`] without the torso, which leads it).
 const LIMB_PARTS: &[Part] = Part::ALL.split_at(1).1;
 
-/// Translation, torso rotation, nine part rotations, four length factors.
-const DIM: usize = 3 + 3 + 3 * LIMB_PARTS.len() + 4;
+/// Translation, torso rotation, nine part rotations, four length factors, the neck's shift and
+/// each shoulder's.
+const DIM: usize = 3 + 3 + 3 * LIMB_PARTS.len() + 4 + 9;
+/// Where the length factors and the shifts start in θ.
+const LENGTHS: usize = 6 + 3 * LIMB_PARTS.len();
+const SHIFTS: usize = LENGTHS + 4;
+
+/// The joints the neck's shift carries, and each shoulder's.
+const ABOVE_NECK: [Joint; 8] = [
+    Joint::Neck,
+    Joint::Head,
+    Joint::ShoulderL,
+    Joint::ElbowL,
+    Joint::WristL,
+    Joint::ShoulderR,
+    Joint::ElbowR,
+    Joint::WristR,
+];
+const ARM_L: [Joint; 3] = [Joint::ShoulderL, Joint::ElbowL, Joint::WristL];
+const ARM_R: [Joint; 3] = [Joint::ShoulderR, Joint::ElbowR, Joint::WristR];
 
 /// Which length factor stretches a part's bone (the head keeps its length).
 fn length_group(p: Part) -> Option<usize> {
@@ -64,26 +100,59 @@ fn length_group(p: Part) -> Option<usize> {
     }
 }
 
+/// The torso's and each limb part's rotation in θ.
+type Rotations = [Rotation3<f64>; 1 + LIMB_PARTS.len()];
+
+fn rotation(th: &DVector<f64>, o: usize) -> Rotation3<f64> {
+    Rotation3::new(Vector3::new(th[o], th[o + 1], th[o + 2]))
+}
+
+fn rotations(th: &DVector<f64>) -> Rotations {
+    std::array::from_fn(|i| rotation(th, 3 + 3 * i))
+}
+
+/// θ's rotations after its parameter `k` changed: only the rotation it belongs to is rebuilt.
+fn rotations_after(base: &Rotations, th: &DVector<f64>, k: usize) -> Rotations {
+    let mut out = *base;
+    if (3..LENGTHS).contains(&k) {
+        let i = (k - 3) / 3;
+        out[i] = rotation(th, 3 + 3 * i);
+    }
+    out
+}
+
 /// The forward kinematics X(θ) from `start`.
+#[cfg(test)]
 fn pose(start: &JointPositions, th: &DVector<f64>) -> JointPositions {
+    pose_with(start, th, &rotations(th))
+}
+
+/// The forward kinematics X(θ) from `start`, with θ's rotations built.
+fn pose_with(start: &JointPositions, th: &DVector<f64>, rots: &Rotations) -> JointPositions {
     let mut j = *start;
     let pelvis = start.get(Joint::Pelvis);
     let t = Vector3::new(th[0], th[1], th[2]);
-    let rt = Rotation3::new(Vector3::new(th[3], th[4], th[5]));
+    let rt = &rots[0];
     for k in Joint::ALL {
         j.set(k, pelvis + rt * (start.get(k) - pelvis) + t);
+    }
+    let shift = |k: usize| Vector3::new(th[SHIFTS + k], th[SHIFTS + k + 1], th[SHIFTS + k + 2]);
+    for (joints, k) in [(&ABOVE_NECK[..], 0), (&ARM_L[..], 3), (&ARM_R[..], 6)] {
+        let d = shift(k);
+        for &m in joints {
+            j.set(m, j.get(m) + d);
+        }
     }
     for (i, &p) in LIMB_PARTS.iter().enumerate() {
         let (prox, distal) = p.joints();
         let moving = crate::estimate::moving_joints(p);
         if let Some(g) = length_group(p) {
-            let stretch = (j.get(distal) - j.get(prox)) * th[6 + 3 * LIMB_PARTS.len() + g];
+            let stretch = (j.get(distal) - j.get(prox)) * th[LENGTHS + g];
             for &m in moving {
                 j.set(m, j.get(m) + stretch);
             }
         }
-        let o = 6 + 3 * i;
-        let r = Rotation3::new(Vector3::new(th[o], th[o + 1], th[o + 2]));
+        let r = &rots[1 + i];
         let pivot = j.get(prox);
         for &m in moving {
             j.set(m, pivot + r * (j.get(m) - pivot));
@@ -92,15 +161,13 @@ fn pose(start: &JointPositions, th: &DVector<f64>) -> JointPositions {
     j
 }
 
-/// The drawn joints' image errors over σ, r(θ).
+/// The drawn joints' image errors over σ, r(θ), for the pose `j` = X(θ).
 fn residuals(
     cam: &Camera,
-    start: &JointPositions,
+    j: &JointPositions,
     targets: &[(Joint, Vector2<f64>)],
     sp: &Spreads,
-    th: &DVector<f64>,
 ) -> DVector<f64> {
-    let j = pose(start, th);
     let mut r = DVector::zeros(2 * targets.len());
     for (i, (joint, q)) in targets.iter().enumerate() {
         let e = (cam.project(&j.get(*joint)) - q) / sp.pixel;
@@ -117,8 +184,11 @@ fn precisions(sp: &Spreads) -> DVector<f64> {
             0 | 1 => sp.lateral,
             2 => sp.depth,
             3..=5 => sp.torso,
-            k if k < 6 + 3 * LIMB_PARTS.len() => sp.limb,
-            _ => sp.length,
+            k if k < LENGTHS => sp.limb,
+            k if k < SHIFTS => sp.length,
+            k if k < SHIFTS + 3 => sp.neck,
+            k if k < SHIFTS + 6 => sp.shoulders[0],
+            _ => sp.shoulders[1],
         };
         // A spread of 0 holds the parameter (bones keep their lengths).
         1.0 / (s * s).max(1e-18)
@@ -126,7 +196,8 @@ fn precisions(sp: &Spreads) -> DVector<f64> {
 }
 
 /// The reading that minimises E(θ) from `start` (see the module's doc), or `None` when there is
-/// nothing to fit or the solve fails.
+/// nothing to fit or the solve fails. A parameter whose spread is 0 is held at 0: the solve runs
+/// over the free ones only.
 pub fn polish(
     cam: &Camera,
     start: &JointPositions,
@@ -136,45 +207,63 @@ pub fn polish(
     if targets.is_empty() || !start.is_finite() || sp.pixel <= 0.0 {
         return None;
     }
-    let prec = precisions(sp);
+    let all_prec = precisions(sp);
+    let free: Vec<usize> = (0..DIM).filter(|&k| all_prec[k] < 1e17).collect();
+    let n = free.len();
+    let prec = DVector::from_iterator(n, free.iter().map(|&k| all_prec[k]));
+    // θ in full from its free parameters.
+    let full = |x: &DVector<f64>| {
+        let mut th = DVector::<f64>::zeros(DIM);
+        for (i, &k) in free.iter().enumerate() {
+            th[k] = x[i];
+        }
+        th
+    };
     let energy =
-        |r: &DVector<f64>, th: &DVector<f64>| r.norm_squared() + th.component_mul(th).dot(&prec);
-    let mut th = DVector::<f64>::zeros(DIM);
-    let mut r = residuals(cam, start, targets, sp, &th);
-    let mut e = energy(&r, &th);
+        |r: &DVector<f64>, x: &DVector<f64>| r.norm_squared() + x.component_mul(x).dot(&prec);
+    let mut x = DVector::<f64>::zeros(n);
+    let mut th = full(&x);
+    let mut rots = rotations(&th);
+    let mut r = residuals(cam, &pose_with(start, &th, &rots), targets, sp);
+    let mut e = energy(&r, &x);
     let mut lambda = 1e-3;
     let step = 1e-6;
-    let mut jac = DMatrix::<f64>::zeros(r.len(), DIM);
+    let mut jac = DMatrix::<f64>::zeros(r.len(), n);
     for _ in 0..sp.iterations {
-        for k in 0..DIM {
+        for (i, &k) in free.iter().enumerate() {
             let mut t2 = th.clone();
             t2[k] += step;
-            let r2 = residuals(cam, start, targets, sp, &t2);
-            jac.set_column(k, &((r2 - &r) / step));
+            let moved = pose_with(start, &t2, &rotations_after(&rots, &t2, k));
+            let r2 = residuals(cam, &moved, targets, sp);
+            jac.set_column(i, &((r2 - &r) / step));
         }
         // Normal equations of the image rows plus the prior's (diagonal) rows.
         let mut a = jac.transpose() * &jac;
         let mut g = jac.transpose() * &r;
-        for k in 0..DIM {
-            a[(k, k)] += prec[k];
-            g[k] += prec[k] * th[k];
+        for i in 0..n {
+            a[(i, i)] += prec[i];
+            g[i] += prec[i] * x[i];
         }
         let mut improved = false;
         for _ in 0..4 {
             let mut damped = a.clone();
-            for k in 0..DIM {
-                damped[(k, k)] += lambda * a[(k, k)];
+            for i in 0..n {
+                damped[(i, i)] += lambda * a[(i, i)];
             }
             let Some(chol) = damped.cholesky() else {
                 lambda *= 4.0;
                 continue;
             };
-            let t2 = &th + chol.solve(&(-&g));
-            let r2 = residuals(cam, start, targets, sp, &t2);
-            let e2 = energy(&r2, &t2);
+            let x2 = &x + chol.solve(&(-&g));
+            let t2 = full(&x2);
+            let rots2 = rotations(&t2);
+            let r2 = residuals(cam, &pose_with(start, &t2, &rots2), targets, sp);
+            let e2 = energy(&r2, &x2);
             if e2.is_finite() && e2 < e {
                 let gain = e - e2;
+                x = x2;
                 th = t2;
+                rots = rots2;
                 r = r2;
                 e = e2;
                 lambda = (lambda / 3.0).max(1e-9);
@@ -187,7 +276,7 @@ pub fn polish(
             break;
         }
     }
-    let out = pose(start, &th);
+    let out = pose_with(start, &th, &rots);
     out.is_finite().then_some(out)
 }
 
@@ -202,6 +291,8 @@ mod tests {
             torso: 0.3,
             limb: 0.5,
             length: 0.08,
+            neck: 0.0,
+            shoulders: [0.0; 2],
             lateral: 0.2,
             depth: 0.5,
             iterations: 20,

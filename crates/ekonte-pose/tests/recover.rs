@@ -816,3 +816,69 @@ fn a_pose_the_library_lacks_is_read_from_a_start_found_by_its_drawn_torso() {
         assert!(with < 0.08 && with < without / 3.0, "{with} vs {without}");
     }
 }
+
+#[test]
+fn shrugged_shoulders_are_read_where_they_are_drawn() {
+    // Known answer: the estimator's body has a rigid torso, the person drawn does not. These
+    // exact labelled drawings are of 20 held-out poses with both shoulders raised 3 cm (each arm
+    // carried with its shoulder), at 20 yaws. Ranked on the rigid torso and then reshaped on the
+    // drawn neck and shoulders, the returned readings redraw the shoulders closer and are nearer
+    // the truth than without the reshaping (`polish_shoulder: 0`). When written: the shoulders
+    // 0.6 against 3.3 px off (median), N-MPJPE 69.9 against 77.7 mm (mean; a few poses are read
+    // far off either way, and some readings show no shoulder to reshape on).
+    let cam = camera();
+    let poses = synthetic::poses(40, 5);
+    let rigid = Estimator::with_config(
+        estimator().prior().clone(),
+        EstimatorConfig {
+            polish_shoulder: 0.0,
+            ..Default::default()
+        },
+    );
+    let opts = DrawOptions {
+        labelled: true,
+        ..Default::default()
+    };
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let median = |v: &[f64]| {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (mut err, mut err_rigid, mut px, mut px_rigid) = (vec![], vec![], vec![], vec![]);
+    for (k, i) in (0..40).step_by(2).enumerate() {
+        let mut canon = prior::canonical(&poses[i]);
+        for arm in [
+            [Joint::ShoulderL, Joint::ElbowL, Joint::WristL],
+            [Joint::ShoulderR, Joint::ElbowR, Joint::WristR],
+        ] {
+            for j in arm {
+                canon.set(j, canon.get(j) + Vector3::new(0.0, 0.03, 0.0));
+            }
+        }
+        let truth = in_view(&canon, 0.4 + 1.1 * k as f64, 4.5);
+        let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
+        let sketch = draw(&cam, &truth, &opts, &mut rng).expect("drawable");
+        let e = estimator().estimate(&sketch).expect("estimate").joints;
+        let r = rigid.estimate(&sketch).expect("estimate").joints;
+        let off = |p: &JointPositions| {
+            mean(
+                &[Joint::ShoulderL, Joint::ShoulderR]
+                    .map(|s| (cam.project(&p.get(s)) - cam.project(&truth.get(s))).norm()),
+            )
+        };
+        px.push(off(&e));
+        px_rigid.push(off(&r));
+        err.push(n_mpjpe(&e, &truth).0 * 1000.0);
+        err_rigid.push(n_mpjpe(&r, &truth).0 * 1000.0);
+    }
+    eprintln!(
+        "shoulders {:.1} px off reshaped, {:.1} px rigid (median); N-MPJPE {:.1} mm reshaped, {:.1} mm rigid",
+        median(&px),
+        median(&px_rigid),
+        mean(&err),
+        mean(&err_rigid)
+    );
+    assert!(median(&px) < 0.5 * median(&px_rigid));
+    assert!(mean(&err) < mean(&err_rigid) - 4.0);
+}
