@@ -83,6 +83,45 @@ pub fn chain_point(p: &JointPositions, c: usize) -> Option<ChainPoint> {
     ])
 }
 
+fn chain_dot(a: &ChainPoint, b: &ChainPoint) -> f32 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// The unit axis along which chain configurations spread most (power iteration on their
+/// covariance; the configurations' first number's axis when they do not spread).
+fn principal_chain_axis(pts: &[ChainPoint]) -> ChainPoint {
+    let n = pts.len().max(1) as f64;
+    let mut mean = [0.0f64; 6];
+    for p in pts {
+        for (m, &x) in mean.iter_mut().zip(p) {
+            *m += f64::from(x) / n;
+        }
+    }
+    let mut cov = [[0.0f64; 6]; 6];
+    for p in pts {
+        for a in 0..6 {
+            for b in 0..6 {
+                cov[a][b] += (f64::from(p[a]) - mean[a]) * (f64::from(p[b]) - mean[b]) / n;
+            }
+        }
+    }
+    let mut v = [1.0, 1.1, 1.2, 1.3, 1.4, 1.5];
+    for _ in 0..100 {
+        let w: Vec<f64> = cov
+            .iter()
+            .map(|row| row.iter().zip(&v).map(|(c, x)| c * x).sum())
+            .collect();
+        let norm = w.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if norm < 1e-12 {
+            return [1.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+        }
+        for (x, y) in v.iter_mut().zip(&w) {
+            *x = y / norm;
+        }
+    }
+    v.map(|x| x as f32)
+}
+
 fn chain_sq(a: &ChainPoint, b: &ChainPoint) -> f32 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
 }
@@ -220,9 +259,13 @@ pub struct PosePrior {
     /// a larger farthest-point subset than the index, which it starts with.
     pub library: Vec<JointPositions>,
     /// Arm and leg chain configurations of the library's frames ([`chain_point`]), both sides,
-    /// sorted by their first number.
+    /// sorted along their principal axis.
     pub arm_chains: Vec<ChainPoint>,
     pub leg_chains: Vec<ChainPoint>,
+    /// That axis (a unit vector) and each configuration's coordinate along it, in order: the
+    /// bounds of [`PosePrior::chain_distance`]'s scan.
+    arm_chain_keys: (ChainPoint, Vec<f32>),
+    leg_chain_keys: (ChainPoint, Vec<f32>),
     /// Each kept chain configuration's share of the library's chains (the frames it is the
     /// nearest kept configuration of; each set sums to 1): the density the thinned set stands for.
     pub arm_chain_weights: Vec<f32>,
@@ -419,18 +462,21 @@ impl PosePrior {
                 .zip(shares.iter().map(|w| w / total))
                 .collect();
             let (kept, counts) = farthest_chains(&pts, MAX_CHAIN_POINTS);
-            // Sorted by the first number, for the bounded scan of `chain_distance`.
+            // Sorted along their principal axis, for the bounded scan of `chain_distance`.
+            let axis = principal_chain_axis(&kept);
+            let keys: Vec<f32> = kept.iter().map(|x| chain_dot(&axis, x)).collect();
             let mut order: Vec<usize> = (0..kept.len()).collect();
-            order.sort_by(|&a, &b| kept[a][0].total_cmp(&kept[b][0]));
+            order.sort_by(|&a, &b| keys[a].total_cmp(&keys[b]));
             let total = counts.iter().sum::<f32>().max(1.0);
             (
                 order.iter().map(|&i| kept[i]).collect::<Vec<_>>(),
                 order.iter().map(|&i| counts[i] / total).collect::<Vec<_>>(),
                 density,
+                (axis, order.iter().map(|&i| keys[i]).collect::<Vec<_>>()),
             )
         };
-        let (arm_chains, arm_chain_weights, arm_density) = chains_of([0, 1]);
-        let (leg_chains, leg_chain_weights, leg_density) = chains_of([2, 3]);
+        let (arm_chains, arm_chain_weights, arm_density, arm_chain_keys) = chains_of([0, 1]);
+        let (leg_chains, leg_chain_weights, leg_density, leg_chain_keys) = chains_of([2, 3]);
         // Greedy farthest-point picks come in order: the first indexed poses of the larger
         // likelihood set are the index itself.
         let library = farthest_point_subset(&all, MAX_LIBRARY_POSES.max(MAX_INDEXED_POSES));
@@ -465,6 +511,8 @@ impl PosePrior {
             views,
             arm_chains,
             leg_chains,
+            arm_chain_keys,
+            leg_chain_keys,
             arm_chain_weights,
             leg_chain_weights,
             arm_density,
@@ -637,14 +685,16 @@ impl PosePrior {
     /// degenerate.
     pub fn chain_distance(&self, p: &JointPositions, c: usize) -> Option<f64> {
         let q = chain_point(p, c)?;
-        let set = if c < 2 {
-            &self.arm_chains
+        let (set, (axis, keys)) = if c < 2 {
+            (&self.arm_chains, &self.arm_chain_keys)
         } else {
-            &self.leg_chains
+            (&self.leg_chains, &self.leg_chain_keys)
         };
-        // The set is sorted by its first number: scan outward from where the query falls and
-        // stop each way once that number alone is farther off than the best so far (exact).
-        let start = set.partition_point(|x| x[0] < q[0]);
+        // The set is sorted along a unit axis: scan outward from where the query falls and stop
+        // each way once the distance along the axis alone is farther off than the best so far
+        // (exact: it is never more than the whole distance).
+        let key = chain_dot(axis, &q);
+        let start = keys.partition_point(|k| *k < key);
         let mut best = f32::INFINITY;
         let visit = |x: &ChainPoint, best: &mut f32| {
             let up = (x[0] - q[0]).powi(2) + (x[1] - q[1]).powi(2) + (x[2] - q[2]).powi(2);
@@ -653,14 +703,14 @@ impl PosePrior {
                 *best = best.min(d);
             }
         };
-        for x in &set[start..] {
-            if (x[0] - q[0]).powi(2) >= best {
+        for (x, k) in set[start..].iter().zip(&keys[start..]) {
+            if (k - key).powi(2) >= best {
                 break;
             }
             visit(x, &mut best);
         }
-        for x in set[..start].iter().rev() {
-            if (x[0] - q[0]).powi(2) >= best {
+        for (x, k) in set[..start].iter().zip(&keys[..start]).rev() {
+            if (k - key).powi(2) >= best {
                 break;
             }
             visit(x, &mut best);
