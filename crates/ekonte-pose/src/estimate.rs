@@ -236,6 +236,8 @@ pub struct EstimatorConfig {
     pub polish_limb: f64,
     pub polish_max_noise: f64,
     pub polish_iterations: usize,
+    /// Steps of the final polish that reshapes the returned readings (they start polished).
+    pub reshape_iterations: usize,
     /// On a noisy drawing (estimated noise at least `soft_min_noise`) the best reading becomes
     /// the mean of the best `blend_pool` readings that face its way, each weighted by
     /// exp(−Δcost / 2T) at this temperature T ([`Estimator::blend_best`]; 0: off).
@@ -313,6 +315,7 @@ impl Default for EstimatorConfig {
             polish_limb: 0.5,
             polish_max_noise: 0.01,
             polish_iterations: 6,
+            reshape_iterations: 3,
             blend_temperature: 2.0,
             blend_pool: 40,
             pair_swaps: 1,
@@ -1825,7 +1828,11 @@ impl Estimator {
             }),
             lateral: 0.1,
             depth: 0.15 * depth,
-            iterations: self.config.polish_iterations,
+            iterations: if reshape {
+                self.config.reshape_iterations
+            } else {
+                self.config.polish_iterations
+            },
         };
         let joints = polish::polish(cam, &r.joints, &targets, &sp)?;
         let mut out = r.clone();

@@ -824,7 +824,7 @@ fn shrugged_shoulders_are_read_where_they_are_drawn() {
     // carried with its shoulder), at 20 yaws. Ranked on the rigid torso and then reshaped on the
     // drawn neck and shoulders, the returned readings redraw the shoulders closer and are nearer
     // the truth than without the reshaping (`polish_shoulder: 0`). When written: the shoulders
-    // 0.6 against 3.3 px off (median), N-MPJPE 69.9 against 77.7 mm (mean; a few poses are read
+    // 0.6 against 3.3 px off (median), N-MPJPE 69.6 against 77.7 mm (mean; a few poses are read
     // far off either way, and some readings show no shoulder to reshape on).
     let cam = camera();
     let poses = synthetic::poses(40, 5);
