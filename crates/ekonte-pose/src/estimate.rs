@@ -176,7 +176,7 @@ pub struct EstimatorConfig {
     /// Scale of a limb chain's distance to the library's chains in the ranking cost.
     pub chain_scale: f64,
     /// Weight of a limb chain's density under the library's chains in the ranking cost (0: off)
-    /// and the kernel width, in [`prior::chain_point`]'s units ([`Estimator::chain_cost`]).
+    /// and the kernel width, in [`prior::chain_point`]'s units (`Estimator::chain_cost`).
     pub chain_density: f64,
     pub chain_bandwidth: f64,
     /// Settle the best readings' limb chains by the library's chains, and how many readings.
@@ -240,7 +240,7 @@ pub struct EstimatorConfig {
     pub reshape_iterations: usize,
     /// On a noisy drawing (estimated noise at least `soft_min_noise`) the best reading becomes
     /// the mean of the best `blend_pool` readings that face its way, each weighted by
-    /// exp(−Δcost / 2T) at this temperature T ([`Estimator::blend_best`]; 0: off).
+    /// exp(−Δcost / 2T) at this temperature T (`Estimator::blend_best`; 0: off).
     pub blend_temperature: f64,
     pub blend_pool: usize,
     /// Best readings of a clean unlabelled drawing read again with only their legs, or only
@@ -254,7 +254,7 @@ pub struct EstimatorConfig {
     pub reach_sigma: f64,
     /// Library starts of a clean labelled drawing looked up from its drawn torso alone (pelvis,
     /// neck, head, shoulders, hips) at a yaw none of the whole-figure starts has, their limb
-    /// chains settled as soon as the filter has read them ([`Estimator::torso_starts`]): a pose
+    /// chains settled as soon as the filter has read them (`Estimator::torso_starts`): a pose
     /// the library lacks draws its limbs unlike any library pose, and the whole-figure look-up
     /// then turns the torso wrong. 0: off. Not on unlabelled drawings: there each of the parse's
     /// readings would take one (about 0.6 cpu ms a figure) for 0.1–1.3 mm on the bench.

@@ -25,14 +25,14 @@ pub struct Row {
 /// The result of one part's update.
 #[derive(Clone, Debug)]
 pub struct Update {
-    /// Posterior covariance of [r] or [r, d].
+    /// Posterior covariance of \[r\] or \[r, d\].
     pub cov: DMatrix<f64>,
     /// Rotation (vector) and translation applied.
     pub rotation: Vector3<f64>,
     pub translation: Vector3<f64>,
 }
 
-/// The skew matrix [v]× with [v]× w = v × w.
+/// The skew matrix \[v\]× with \[v\]× w = v × w.
 pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
 }

@@ -936,7 +936,7 @@ const HANGING: [Joint; 9] = [
 
 /// The body a library's poses are read on: the median length of each bone (a side's and its
 /// mirror's together) and a rigid torso, the median place of the shoulders (from the neck) and of
-/// the hips (from the pelvis) in the torso's frame ([`torso_frame`]: the shoulders' frame for the
+/// the hips (from the pelvis) in the torso's frame (`torso_frame`: the shoulders' frame for the
 /// shoulders, the hips' for the hips), the two sides mirrored alike. Medians, so a library mostly
 /// of one performer keeps that performer's body whatever else it holds. The torso is rigid as the
 /// estimator's ten-part body has it: on the bench a per-pose tilt of the pelvis or shrug of the

@@ -1,4 +1,4 @@
-//! The kinds of job, each a [`JobHandler`](crate::JobHandler).
+//! The kinds of job, each a [`JobHandler`].
 
 use crate::{JobContext, JobError, JobHandler, Registry};
 use ekonte_store::motion::LibraryCache;
