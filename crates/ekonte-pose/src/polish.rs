@@ -75,17 +75,9 @@ const DIM: usize = 3 + 3 + 3 * LIMB_PARTS.len() + 4 + 9;
 const LENGTHS: usize = 6 + 3 * LIMB_PARTS.len();
 const SHIFTS: usize = LENGTHS + 4;
 
-/// The joints the neck's shift carries, and each shoulder's.
-const ABOVE_NECK: [Joint; 8] = [
-    Joint::Neck,
-    Joint::Head,
-    Joint::ShoulderL,
-    Joint::ElbowL,
-    Joint::WristL,
-    Joint::ShoulderR,
-    Joint::ElbowR,
-    Joint::WristR,
-];
+/// The joints the neck's shift carries (the neck, head and both arms: [`Joint::ALL`]'s second to
+/// ninth), and each shoulder's.
+const ABOVE_NECK: &[Joint] = Joint::ALL.split_at(9).0.split_at(1).1;
 const ARM_L: [Joint; 3] = [Joint::ShoulderL, Joint::ElbowL, Joint::WristL];
 const ARM_R: [Joint; 3] = [Joint::ShoulderR, Joint::ElbowR, Joint::WristR];
 
@@ -137,7 +129,7 @@ fn pose_with(start: &JointPositions, th: &DVector<f64>, rots: &Rotations) -> Joi
         j.set(k, pelvis + rt * (start.get(k) - pelvis) + t);
     }
     let shift = |k: usize| Vector3::new(th[SHIFTS + k], th[SHIFTS + k + 1], th[SHIFTS + k + 2]);
-    for (joints, k) in [(&ABOVE_NECK[..], 0), (&ARM_L[..], 3), (&ARM_R[..], 6)] {
+    for (joints, k) in [(ABOVE_NECK, 0), (&ARM_L[..], 3), (&ARM_R[..], 6)] {
         let d = shift(k);
         for &m in joints {
             j.set(m, j.get(m) + d);
@@ -283,6 +275,15 @@ pub fn polish(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_necks_shift_carries_the_neck_head_and_arms() {
+        use Joint::*;
+        let want = [
+            Neck, Head, ShoulderL, ElbowL, WristL, ShoulderR, ElbowR, WristR,
+        ];
+        assert_eq!(ABOVE_NECK, &want[..]);
+    }
     use crate::synthetic;
 
     fn spreads() -> Spreads {
