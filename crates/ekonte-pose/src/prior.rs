@@ -1242,6 +1242,52 @@ mod tests {
     }
 
     #[test]
+    fn the_pruned_chain_scan_finds_what_scanning_every_chain_finds() {
+        // 6000 frames: more chain configurations than the prior keeps.
+        let prior = PosePrior::from_joint_positions(&synthetic::poses(6000, 4)).expect("prior");
+        for (set, (axis, keys)) in [
+            (&prior.arm_chains, &prior.arm_chain_keys),
+            (&prior.leg_chains, &prior.leg_chain_keys),
+        ] {
+            assert_eq!(set.len(), MAX_CHAIN_POINTS);
+            let norm = chain_dot(axis, axis).sqrt();
+            assert!((norm - 1.0).abs() < 1e-4, "axis length {norm}");
+            assert!(keys.windows(2).all(|w| w[0] <= w[1]), "keys out of order");
+            // The axis is the widest spread: wider than along any one of the six numbers.
+            let spread = |f: &dyn Fn(&ChainPoint) -> f32| {
+                let v: Vec<f32> = set.iter().map(f).collect();
+                let m = v.iter().sum::<f32>() / v.len() as f32;
+                v.iter().map(|x| (x - m).powi(2)).sum::<f32>() / v.len() as f32
+            };
+            let along = spread(&|x| chain_dot(axis, x));
+            for i in 0..6 {
+                assert!(
+                    along >= spread(&|x| x[i]) * 0.999,
+                    "number {i} spreads wider"
+                );
+            }
+        }
+        // Held-out poses (another seed): the same nearest chain as a scan of every one.
+        for p in &synthetic::poses(80, 12) {
+            for c in 0..4 {
+                let q = chain_point(p, c).expect("a chain");
+                let set = if c < 2 {
+                    &prior.arm_chains
+                } else {
+                    &prior.leg_chains
+                };
+                let brute = set
+                    .iter()
+                    .map(|x| chain_sq(x, &q))
+                    .fold(f32::INFINITY, f32::min);
+                let got = prior.chain_distance(p, c).expect("a chain");
+                let want = f64::from(brute).sqrt();
+                assert!((got - want).abs() < 1e-6, "chain {c}: {got} against {want}");
+            }
+        }
+    }
+
+    #[test]
     fn the_pruned_library_scan_finds_what_scanning_every_pose_finds() {
         // 2500 frames: more than the library keeps, so it is a farthest-point subset.
         let frames = synthetic::poses(2500, 3);
