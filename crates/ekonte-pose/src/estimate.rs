@@ -1837,7 +1837,12 @@ impl Estimator {
         let joints = polish::polish(cam, &r.joints, &targets, &sp)?;
         let mut out = r.clone();
         out.joints = joints;
-        self.score(cam, extent, &mut out);
+        if reshape {
+            // Its rank stays: only its fit to the drawing is new.
+            out.reproj_px = reprojection_px(cam, &out).0;
+        } else {
+            self.score(cam, extent, &mut out);
+        }
         Some(out)
     }
 
@@ -2034,27 +2039,8 @@ impl Estimator {
 
     /// Reprojection error and ranking cost of a reading.
     fn score(&self, cam: &Camera, extent: f64, r: &mut Reading) {
-        let mut sq = 0.0;
-        let mut n = 0usize;
-        for part in Part::ALL {
-            let Some(obs) = r.matched[part_index(part)] else {
-                continue;
-            };
-            let (prox, distal) = part.joints();
-            let d = (cam.project(&r.joints.get(distal)) - obs.dist).norm();
-            sq += d * d;
-            n += 1;
-            if obs.prox_observed {
-                let d = (cam.project(&r.joints.get(prox)) - obs.prox).norm();
-                sq += d * d;
-                n += 1;
-            }
-        }
-        r.reproj_px = if n > 0 {
-            (sq / n as f64).sqrt()
-        } else {
-            f64::INFINITY
-        };
+        let (reproj, sq, n) = reprojection_px(cam, r);
+        r.reproj_px = reproj;
         let sigma = self.config.fit_sigma * extent * r.fit_scale;
         let fit = if n > 0 {
             sq / n as f64 / (sigma * sigma)
@@ -2590,6 +2576,33 @@ pub fn distinct_readings(a: &JointPositions, b: &JointPositions) -> bool {
         let sb = near_far(b, limb);
         sa != 0 && sb != 0 && sa != sb
     })
+}
+
+/// The RMS image distance (px) of a reading's matched joints from their drawn places (∞ with none
+/// matched), with the sum of squares and the count it is of.
+fn reprojection_px(cam: &Camera, r: &Reading) -> (f64, f64, usize) {
+    let mut sq = 0.0;
+    let mut n = 0usize;
+    for part in Part::ALL {
+        let Some(obs) = r.matched[part_index(part)] else {
+            continue;
+        };
+        let (prox, distal) = part.joints();
+        let d = (cam.project(&r.joints.get(distal)) - obs.dist).norm();
+        sq += d * d;
+        n += 1;
+        if obs.prox_observed {
+            let d = (cam.project(&r.joints.get(prox)) - obs.prox).norm();
+            sq += d * d;
+            n += 1;
+        }
+    }
+    let rms = if n > 0 {
+        (sq / n as f64).sqrt()
+    } else {
+        f64::INFINITY
+    };
+    (rms, sq, n)
 }
 
 /// +1 when the limb's distal end is nearer the camera than its proximal end, −1 when farther, 0
