@@ -1767,8 +1767,9 @@ impl Estimator {
     /// The reading after [`polish::polish`] on its drawn joints, re-scored; `None` on a noisy
     /// drawing (its drawn joints are not worth bending the bones to) or when nothing moved.
     /// Polished to `reshape` it, the neck and each drawn shoulder also move off the body's rigid
-    /// torso ([`EstimatorConfig::polish_shoulder`]); `None` then as well unless the drawing is
-    /// clean and shows a shoulder.
+    /// torso ([`EstimatorConfig::polish_shoulder`]) and only its reprojection error is new (its
+    /// cost stays the one it was ranked by); `None` then as well unless the drawing is clean and
+    /// shows a shoulder.
     fn polish_reading(
         &self,
         cam: &Camera,

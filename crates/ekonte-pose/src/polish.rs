@@ -57,7 +57,6 @@ pub struct Spreads {
     /// person.
     pub neck: f64,
     pub shoulders: [f64; 2],
-
     /// σ of the sideways and depth translation, metres.
     pub lateral: f64,
     pub depth: f64,
@@ -275,6 +274,7 @@ pub fn polish(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::synthetic;
 
     #[test]
     fn the_necks_shift_carries_the_neck_head_and_arms() {
@@ -284,7 +284,6 @@ mod tests {
         ];
         assert_eq!(ABOVE_NECK, &want[..]);
     }
-    use crate::synthetic;
 
     fn spreads() -> Spreads {
         Spreads {

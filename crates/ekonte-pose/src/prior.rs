@@ -87,39 +87,15 @@ fn chain_dot(a: &ChainPoint, b: &ChainPoint) -> f32 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// The unit axis along which chain configurations spread most (power iteration on their
-/// covariance; the configurations' first number's axis when they do not spread).
+/// The unit axis along which chain configurations spread most ([`leading_axes`]; the
+/// configurations' first number's axis when they do not spread).
 fn principal_chain_axis(pts: &[ChainPoint]) -> ChainPoint {
-    let n = pts.len().max(1) as f64;
-    let mut mean = [0.0f64; 6];
-    for p in pts {
-        for (m, &x) in mean.iter_mut().zip(p) {
-            *m += f64::from(x) / n;
-        }
+    let wide: Vec<[f64; 6]> = pts.iter().map(|p| p.map(f64::from)).collect();
+    let [axis] = leading_axes::<6, 1>(&wide);
+    if axis.iter().all(|&x| x == 0.0) {
+        return [1.0, 0.0, 0.0, 0.0, 0.0, 0.0];
     }
-    let mut cov = [[0.0f64; 6]; 6];
-    for p in pts {
-        for a in 0..6 {
-            for b in 0..6 {
-                cov[a][b] += (f64::from(p[a]) - mean[a]) * (f64::from(p[b]) - mean[b]) / n;
-            }
-        }
-    }
-    let mut v = [1.0, 1.1, 1.2, 1.3, 1.4, 1.5];
-    for _ in 0..100 {
-        let w: Vec<f64> = cov
-            .iter()
-            .map(|row| row.iter().zip(&v).map(|(c, x)| c * x).sum())
-            .collect();
-        let norm = w.iter().map(|x| x * x).sum::<f64>().sqrt();
-        if norm < 1e-12 {
-            return [1.0, 0.0, 0.0, 0.0, 0.0, 0.0];
-        }
-        for (x, y) in v.iter_mut().zip(&w) {
-            *x = y / norm;
-        }
-    }
-    v.map(|x| x as f32)
+    axis.map(|x| x as f32)
 }
 
 fn chain_sq(a: &ChainPoint, b: &ChainPoint) -> f32 {
@@ -297,26 +273,33 @@ fn along(axis: &[f64; 3 * JOINT_COUNT], p: &JointPositions) -> f64 {
 /// iteration with deflation: unit and mutually orthogonal. Any unit vector u bounds a distance
 /// from below, (u·a − u·b)² ≤ |a − b|², so the axes only make the bound tight, never wrong.
 fn principal_axes(poses: &[JointPositions]) -> [[f64; 3 * JOINT_COUNT]; LIBRARY_AXES] {
-    const D: usize = 3 * JOINT_COUNT;
-    let flat = |p: &JointPositions| -> [f64; D] {
-        let mut x = [0.0; D];
-        for (j, v) in p.0.iter().enumerate() {
-            x[3 * j] = v.x;
-            x[3 * j + 1] = v.y;
-            x[3 * j + 2] = v.z;
-        }
-        x
-    };
-    let n = poses.len().max(1) as f64;
+    let flat: Vec<[f64; 3 * JOINT_COUNT]> = poses
+        .iter()
+        .map(|p| {
+            let mut x = [0.0; 3 * JOINT_COUNT];
+            for (j, v) in p.0.iter().enumerate() {
+                x[3 * j] = v.x;
+                x[3 * j + 1] = v.y;
+                x[3 * j + 2] = v.z;
+            }
+            x
+        })
+        .collect();
+    leading_axes(&flat)
+}
+
+/// The `K` leading principal axes of some points in `D` dimensions (centred), by power iteration
+/// with deflation: unit and mutually orthogonal (an axis is 0 where the points do not spread).
+fn leading_axes<const D: usize, const K: usize>(points: &[[f64; D]]) -> [[f64; D]; K] {
+    let n = points.len().max(1) as f64;
     let mut mean = [0.0; D];
-    for p in poses {
-        for (m, x) in mean.iter_mut().zip(flat(p)) {
+    for p in points {
+        for (m, x) in mean.iter_mut().zip(p) {
             *m += x / n;
         }
     }
     let mut cov = vec![[0.0; D]; D];
-    for p in poses {
-        let x = flat(p);
+    for x in points {
         for a in 0..D {
             let da = x[a] - mean[a];
             for b in 0..D {
@@ -324,8 +307,8 @@ fn principal_axes(poses: &[JointPositions]) -> [[f64; 3 * JOINT_COUNT]; LIBRARY_
             }
         }
     }
-    let mut axes = [[0.0; D]; LIBRARY_AXES];
-    for k in 0..LIBRARY_AXES {
+    let mut axes = [[0.0; D]; K];
+    for k in 0..K {
         // A fixed, generic start; the earlier axes projected out at every step.
         let mut v = [0.0; D];
         for (i, x) in v.iter_mut().enumerate() {

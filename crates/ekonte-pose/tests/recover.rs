@@ -22,6 +22,11 @@ fn estimator() -> &'static Estimator {
     })
 }
 
+/// The shared estimator's prior read with another configuration.
+fn estimator_with(config: EstimatorConfig) -> Estimator {
+    Estimator::with_config(estimator().prior().clone(), config)
+}
+
 /// A canonical pose turned by `yaw` and put `depth` metres in front of the camera.
 fn in_view(p: &JointPositions, yaw: f64, depth: f64) -> JointPositions {
     let r = Rotation3::from_axis_angle(&Vector3::y_axis(), yaw);
@@ -439,13 +444,10 @@ fn a_clean_front_or_back_view_is_ranked_by_how_closely_each_facing_redraws_it() 
     // tighter scale read 4 better by over 50 mm and 1 worse (pose 72 at 2.9: 42.9 → 125.5 mm).
     let cam = camera();
     let poses = synthetic::poses(200, 5);
-    let loose = Estimator::with_config(
-        estimator().prior().clone(),
-        EstimatorConfig {
-            final_fit_sigma: 0.0,
-            ..Default::default()
-        },
-    );
+    let loose = estimator_with(EstimatorConfig {
+        final_fit_sigma: 0.0,
+        ..Default::default()
+    });
     let facing_off = |a: &JointPositions, b: &JointPositions| {
         let d = (prior::facing_yaw(a) - prior::facing_yaw(b)).rem_euclid(std::f64::consts::TAU);
         d.min(std::f64::consts::TAU - d).to_degrees()
@@ -693,13 +695,10 @@ fn a_noisy_drawings_best_reading_is_blended_with_its_same_facing_readings() {
     // stroke) it moves the best reading in most cases, yet keeps its pelvis, every bone's length
     // and the way it faces; a clean drawing's estimate is left exactly as it was.
     let est = estimator();
-    let off = Estimator::with_config(
-        est.prior().clone(),
-        EstimatorConfig {
-            blend_temperature: 0.0,
-            ..Default::default()
-        },
-    );
+    let off = estimator_with(EstimatorConfig {
+        blend_temperature: 0.0,
+        ..Default::default()
+    });
     let cam = camera();
     let noisy = DrawOptions {
         noise: 0.02,
@@ -828,13 +827,10 @@ fn shrugged_shoulders_are_read_where_they_are_drawn() {
     // far off either way, and some readings show no shoulder to reshape on).
     let cam = camera();
     let poses = synthetic::poses(40, 5);
-    let rigid = Estimator::with_config(
-        estimator().prior().clone(),
-        EstimatorConfig {
-            polish_shoulder: 0.0,
-            ..Default::default()
-        },
-    );
+    let rigid = estimator_with(EstimatorConfig {
+        polish_shoulder: 0.0,
+        ..Default::default()
+    });
     let opts = DrawOptions {
         labelled: true,
         ..Default::default()
