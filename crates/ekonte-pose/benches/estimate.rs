@@ -6,7 +6,8 @@
 //! standard body (a different seed for the prior and the test poses), which the table says.
 //! Run: `cargo bench -p ekonte-pose --bench estimate` (EKONTE_BENCH_DRAWINGS sets drawings per fold;
 //! EKONTE_BENCH_VARIANTS, e.g. `noisy,unlabelled`, runs only those variants, on the same drawings,
-//! and names the diagnostic ones, `noisy-labelled` and `one-stroke`, which run only when named;
+//! and names the diagnostic ones, `noisy-labelled`, `one-stroke` and `partly-labelled`, which run
+//! only when named;
 //! EKONTE_BENCH_SEED, default 42, seeds the cameras and the drawing noise).
 
 use ekonte_motion::{Joint, JointPositions};
@@ -239,6 +240,18 @@ fn variants() -> Vec<Variant> {
         Variant {
             name: "one-stroke",
             opts: DrawOptions {
+                limbs_one_stroke: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+        },
+        // What the client's Label tool gives when only some strokes are named: the torso and the
+        // head labelled, each limb in one unlabelled stroke (a one-stroke limb is two parts, so
+        // it takes no label). Beside `one-stroke`, the same strokes with no label at all.
+        Variant {
+            name: "partly-labelled",
+            opts: DrawOptions {
+                labelled: true,
                 limbs_one_stroke: true,
                 ..Default::default()
             },

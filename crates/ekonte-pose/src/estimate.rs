@@ -716,6 +716,15 @@ impl Estimator {
         let any_unlabelled = items
             .iter()
             .any(|it| matches!(it, Item::Line(s) if s.part.is_none()));
+        // A limb drawn with a label says which side its pair's limbs are on: that pair is not
+        // read the other way round, nor the figure from its other side.
+        let sided = |legs: bool| {
+            items
+                .iter()
+                .any(|it| matches!(it, Item::Line(s) if s.part.is_some_and(|p| in_pair(p, legs))))
+        };
+        let (arms_sided, legs_sided) = (sided(false), sided(true));
+        let mirrorable = any_unlabelled && !arms_sided && !legs_sided;
         let mut parse_sets: Vec<(f64, Vec<Item>, f64)> = Vec::new();
         let clean = self.sigmas(0.0);
         if any_unlabelled {
@@ -725,6 +734,9 @@ impl Estimator {
             let parses = parse::parse(&drawing, &self.prior.bone_lengths, self.config.parses);
             for (pi, p) in parses.iter().enumerate() {
                 for naming in [(false, false), (true, true), (true, false), (false, true)] {
+                    if !p.keeps_labels(naming.0, naming.1) {
+                        continue;
+                    }
                     let mut set: Vec<Item> = p
                         .labelled(naming.0, naming.1)
                         .into_iter()
@@ -814,7 +826,7 @@ impl Estimator {
             }
             seen.push(key);
             let found_set = labelled_items(r, &items);
-            if any_unlabelled {
+            if mirrorable {
                 sets.push(swap_sides(&found_set));
             }
             sets.push(found_set);
@@ -956,6 +968,9 @@ impl Estimator {
                 continue;
             }
             for legs in [true, false] {
+                if (legs && legs_sided) || (!legs && arms_sided) {
+                    continue;
+                }
                 let set = swap_pair(&sets[r.set], legs);
                 let sig = set_sigmas[r.set];
                 let start = swapped_pair(&r.joints, legs);
@@ -1011,9 +1026,9 @@ impl Estimator {
             }
         }
         // The best reading's mirror seen from the other side, refined against the drawing named
-        // the other way round (under perspective it draws only nearly alike). A labelled drawing
-        // says which side is which: no mirror.
-        if let Some(best) = readings.first().filter(|_| any_unlabelled) {
+        // the other way round (under perspective it draws only nearly alike). A drawing with a
+        // labelled limb says which side is which: no mirror.
+        if let Some(best) = readings.first().filter(|_| mirrorable) {
             let set = swap_sides(&sets[best.set]);
             let sig = set_sigmas[best.set];
             let mut m = self.filter_pass(
@@ -1097,7 +1112,7 @@ impl Estimator {
                 kept.push(r);
             }
         }
-        if any_unlabelled {
+        if mirrorable {
             self.facing_by_reach(&cam, extent, &mut kept);
         }
         // The ranking is done on the body's rigid torso: each returned reading of a clean drawing
@@ -2419,25 +2434,27 @@ pub fn mirror_part(p: Part) -> Part {
     }
 }
 
+/// Whether `p` is a leg's part (`legs`) or an arm's.
+fn in_pair(p: Part, legs: bool) -> bool {
+    if legs {
+        matches!(p, Part::ThighL | Part::ThighR | Part::ShinL | Part::ShinR)
+    } else {
+        matches!(
+            p,
+            Part::UpperArmL | Part::UpperArmR | Part::ForearmL | Part::ForearmR
+        )
+    }
+}
+
 /// The legs' labels (or the arms') swapped left for right, the other parts' kept.
 fn swap_pair(items: &[Item], legs: bool) -> Vec<Item> {
     items
         .iter()
         .map(|it| match it {
             Item::Line(s) => Item::Line(LineSegment {
-                part: s.part.map(|p| {
-                    let is_leg =
-                        matches!(p, Part::ThighL | Part::ThighR | Part::ShinL | Part::ShinR);
-                    let is_arm = matches!(
-                        p,
-                        Part::UpperArmL | Part::UpperArmR | Part::ForearmL | Part::ForearmR
-                    );
-                    if (legs && is_leg) || (!legs && is_arm) {
-                        mirror_part(p)
-                    } else {
-                        p
-                    }
-                }),
+                part: s
+                    .part
+                    .map(|p| if in_pair(p, legs) { mirror_part(p) } else { p }),
                 ..*s
             }),
             c => *c,

@@ -62,6 +62,8 @@ pub struct Chain {
     cost: f64,
     /// Squared gap (px²) between the upper limb's end and a separately drawn lower limb's start.
     link: Option<f64>,
+    /// The side its lines' labels give it (0 left, 1 right), when a line of it is labelled.
+    side: Option<usize>,
 }
 
 /// The figure's head as drawn.
@@ -124,6 +126,18 @@ impl Parse {
         (sum / samples as f64).sqrt() / extent
     }
 
+    /// Whether naming the arms and legs as [`Parse::labelled`] would (`swap_arms` / `swap_legs`)
+    /// keeps every labelled line's side: a limb drawn with a label is on the side it says.
+    pub fn keeps_labels(&self, swap_arms: bool, swap_legs: bool) -> bool {
+        let keeps = |chains: &[Chain], swap: bool| {
+            chains.iter().enumerate().all(|(k, c)| {
+                let at = if swap { 1 - k.min(1) } else { k.min(1) };
+                c.side.is_none_or(|s| s == at)
+            })
+        };
+        keeps(&self.arms, swap_arms) && keeps(&self.legs, swap_legs)
+    }
+
     /// The drawing's lines labelled with their parts, proximal end first, arms and legs named as
     /// given (`swap_arms` / `swap_legs` exchange left and right). The first arm chain is the left
     /// one unless swapped.
@@ -157,25 +171,39 @@ impl Parse {
                 }
             }
         };
-        name(
-            &self.arms,
-            swap_arms,
-            [
-                (Part::UpperArmL, Part::ForearmL),
-                (Part::UpperArmR, Part::ForearmR),
-            ],
-        );
-        name(
-            &self.legs,
-            swap_legs,
-            [(Part::ThighL, Part::ShinL), (Part::ThighR, Part::ShinR)],
-        );
+        name(&self.arms, swap_arms, ARM_PARTS);
+        name(&self.legs, swap_legs, LEG_PARTS);
         out
     }
 }
 
-/// Limb chains that could hang from `root` (the neck for arms, the pelvis for legs), cheapest
-/// first, at most [`CHAINS_KEPT`].
+/// The left and right arm's parts (upper, lower).
+const ARM_PARTS: [(Part, Part); 2] = [
+    (Part::UpperArmL, Part::ForearmL),
+    (Part::UpperArmR, Part::ForearmR),
+];
+/// The left and right leg's parts (upper, lower).
+const LEG_PARTS: [(Part, Part); 2] = [(Part::ThighL, Part::ShinL), (Part::ThighR, Part::ShinR)];
+
+/// The side (0 left, 1 right) a line labelled `label` takes as the upper (`lower` false) or lower
+/// part of one of `parts`' chains: `Ok(None)` unlabelled, `Err(())` when the label is another
+/// part's.
+fn side_of(
+    label: Option<Part>,
+    parts: &[(Part, Part); 2],
+    lower: bool,
+) -> Result<Option<usize>, ()> {
+    let Some(label) = label else { return Ok(None) };
+    parts
+        .iter()
+        .position(|&(u, l)| label == if lower { l } else { u })
+        .map(Some)
+        .ok_or(())
+}
+
+/// Limb chains of `parts` (an arm's or a leg's, left and right) that could hang from `root` (the
+/// neck for arms, the pelvis for legs), cheapest first, at most [`CHAINS_KEPT`]. A labelled line
+/// takes only its own part, on its own side.
 #[allow(clippy::too_many_arguments)]
 fn chains(
     segs: &[LineSegment],
@@ -187,12 +215,16 @@ fn chains(
     min_len: f64,
     hints: &[Vec<Vector2<f64>>],
     tails: &[LineSegment],
+    parts: &[(Part, Part); 2],
 ) -> Vec<Chain> {
     let mut out: Vec<Chain> = Vec::new();
     for (i, u) in segs.iter().enumerate() {
         if taken[i] || u.length() < min_len {
             continue;
         }
+        let Ok(side) = side_of(u.part, parts, false) else {
+            continue;
+        };
         for (s, e) in [(u.a, u.b), (u.b, u.a)] {
             let start = reach_cost((s - root).norm(), reach, sigma);
             // A limb pointing back at its root is read the other way round.
@@ -206,15 +238,20 @@ fn chains(
                 items: [Some(i), None],
                 cost: start + MISSING_LOWER,
                 link: None,
+                side,
             });
-            let (split, cost) = split_point(&s, &e, ratio, hints_of(hints, i));
-            out.push(Chain {
-                upper: (s, split),
-                lower: Some((split, e)),
-                items: [Some(i), Some(i)],
-                cost: start + cost,
-                link: None,
-            });
+            // A labelled line is one part: it is split only when unlabelled.
+            if u.part.is_none() {
+                let (split, cost) = split_point(&s, &e, ratio, hints_of(hints, i));
+                out.push(Chain {
+                    upper: (s, split),
+                    lower: Some((split, e)),
+                    items: [Some(i), Some(i)],
+                    cost: start + cost,
+                    link: None,
+                    side,
+                });
+            }
             // A tail of the same stroke (a lower limb seen nearly end-on) may be the lower limb.
             for (k, t) in tails.iter().enumerate() {
                 let link = gap_cost(&t.a, &e, sigma);
@@ -227,12 +264,19 @@ fn chains(
                     items: [Some(i), Some(segs.len() + k)],
                     cost: start + link + TAIL,
                     link: None,
+                    side,
                 });
             }
             for (j, v) in segs.iter().enumerate() {
                 if j == i || taken[j] || v.length() < min_len {
                     continue;
                 }
+                // The lower line's label, if any, is this chain's lower part on its side.
+                let side = match (side, side_of(v.part, parts, true)) {
+                    (_, Err(())) => continue,
+                    (Some(a), Ok(Some(b))) if a != b => continue,
+                    (a, Ok(b)) => a.or(b),
+                };
                 let (p, q) = if (v.a - e).norm() <= (v.b - e).norm() {
                     (v.a, v.b)
                 } else {
@@ -248,6 +292,7 @@ fn chains(
                     items: [Some(i), Some(j)],
                     cost: start + link,
                     link: Some((p - e).norm_squared()),
+                    side,
                 });
             }
         }
@@ -310,7 +355,8 @@ fn pairs(chains: &[Chain], avoid: u64) -> Vec<(Vec<Chain>, f64, u64)> {
         out.push((vec![*a], a.cost + MISSING_LIMB, ma));
         for b in &chains[i + 1..] {
             let mb = cm(b);
-            if mb & (avoid | ma) == 0 {
+            let same_side = a.side.is_some() && a.side == b.side;
+            if mb & (avoid | ma) == 0 && !same_side {
                 out.push((vec![*a, *b], a.cost + b.cost, ma | mb));
             }
         }
@@ -326,16 +372,18 @@ fn mask(flags: &[bool]) -> u64 {
         .fold(0, |m, (i, &f)| if f { m | 1 << i } else { m })
 }
 
-/// The cheapest readings of an unlabelled drawing, at most `max`, cheapest first. `lengths` are
-/// the body's bone lengths (for splitting a straight limb). Empty when any line is labelled (a
-/// labelled drawing is read as labelled) or nothing could be a torso.
+/// The cheapest readings of a drawing with unlabelled lines, at most `max`, cheapest first.
+/// `lengths` are the body's bone lengths (for splitting a straight limb). A labelled line is read
+/// only as its part (a labelled limb on its side, as [`Parse::keeps_labels`] tells the namings
+/// that keep it there). Empty when every line is labelled (the drawing is its own reading) or
+/// nothing could be a torso.
 pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec<Parse> {
     let segs = &drawing.segments;
     // (At most 64 lines: the search keeps its sets of lines as bit masks; a drawing of more is
     // read by the filter's own correspondence.)
     if segs.is_empty()
         || segs.len() + drawing.tails.len() > 64
-        || segs.iter().any(|s| s.part.is_some())
+        || segs.iter().all(|s| s.part.is_some())
         || max == 0
     {
         return Vec::new();
@@ -362,8 +410,16 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
             .map(|s| s.length() > 0.05 * ext)
             .collect::<Vec<_>>(),
     );
+    // A labelled line is trusted: every reading explains it as its part.
+    let labelled_lines = mask(&segs.iter().map(|s| s.part.is_some()).collect::<Vec<_>>());
+    let torso_labelled = segs.iter().any(|s| s.part == Some(Part::Torso));
+    let head_labelled = segs.iter().any(|s| s.part == Some(Part::Head));
     for (ti, t) in segs.iter().enumerate() {
-        if t.length() < 0.08 * ext {
+        // A labelled torso is the torso; no other labelled line is.
+        if t.length() < 0.08 * ext || t.part.is_some() != torso_labelled {
+            continue;
+        }
+        if t.part.is_some_and(|p| p != Part::Torso) {
             continue;
         }
         // Either way round; and the torso line may run on into the head (drawn in one line, or
@@ -371,7 +427,9 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
         let torso_ratio = ratio(Joint::Neck, Joint::Head);
         let options = [(t.a, t.b), (t.b, t.a)].into_iter().flat_map(|(p, e)| {
             let (split, _) = split_point(&p, &e, torso_ratio, hints_of(hints, ti));
-            [(p, e, None), (p, split, Some((split, e)))]
+            // A labelled torso line is the torso alone.
+            let with_head = t.part.is_none().then_some((p, split, Some((split, e))));
+            std::iter::once((p, e, None)).chain(with_head)
         });
         for (pelvis, neck, head_in_line) in options {
             let torso_len = (neck - pelvis).norm();
@@ -409,6 +467,10 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                 if hi == ti || h.length() < min_len || head_in_line.is_some() {
                     continue;
                 }
+                // A labelled head is the head; no other labelled line is.
+                if h.part.is_some() != head_labelled || h.part.is_some_and(|p| p != Part::Head) {
+                    continue;
+                }
                 let (p, q) = if (h.a - neck).norm() <= (h.b - neck).norm() {
                     (h.a, h.b)
                 } else {
@@ -438,6 +500,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                     min_len,
                     hints,
                     &drawing.tails,
+                    &ARM_PARTS,
                 );
                 let leg_chains = chains(
                     segs,
@@ -449,6 +512,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                     min_len,
                     hints,
                     &drawing.tails,
+                    &LEG_PARTS,
                 );
                 let base = head_cost + upright;
                 let taken_mask = mask(&taken);
@@ -464,6 +528,9 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                             continue;
                         }
                         let used = taken_mask | arm_mask | leg_mask;
+                        if labelled_lines & !used != 0 {
+                            continue;
+                        }
                         let unexplained = long_lines & !used;
                         let across = |chains: &[Chain], root: Vector2<f64>| {
                             let [a, b] = chains else { return None };
@@ -565,11 +632,16 @@ mod tests {
     }
 
     fn drawing(lines: &[(Vector2<f64>, Vector2<f64>)]) -> Drawing {
+        let unlabelled: Vec<_> = lines.iter().map(|&(a, b)| (a, b, None)).collect();
+        drawing_labelled(&unlabelled)
+    }
+
+    fn drawing_labelled(lines: &[(Vector2<f64>, Vector2<f64>, Option<Part>)]) -> Drawing {
         let strokes = lines
             .iter()
-            .map(|(a, b)| Stroke {
-                points: vec![*a, *b],
-                part: None,
+            .map(|&(a, b, part)| Stroke {
+                points: vec![a, b],
+                part,
             })
             .collect();
         segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"))
@@ -887,8 +959,72 @@ mod tests {
         );
     }
 
+    /// The figure above with its torso and right upper arm labelled and the rest not: the labelled
+    /// lines are read as their parts only, and only the namings that keep the labelled arm on the
+    /// right keep the labels (the legs are still free either way).
     #[test]
-    fn labelled_or_empty_drawings_are_not_parsed() {
+    fn labelled_lines_of_a_partly_labelled_figure_keep_their_parts_and_sides() {
+        let (pelvis, neck, head) = (v(400.0, 300.0), v(400.0, 180.0), v(412.0, 152.0));
+        let (sh_l, el_l, wr_l) = (v(430.0, 190.0), v(470.0, 250.0), v(520.0, 230.0));
+        let (sh_r, el_r, wr_r) = (v(370.0, 190.0), v(340.0, 255.0), v(345.0, 320.0));
+        let (hip_l, kn_l, an_l) = (v(415.0, 305.0), v(430.0, 390.0), v(435.0, 470.0));
+        let (hip_r, kn_r, an_r) = (v(385.0, 305.0), v(360.0, 385.0), v(330.0, 460.0));
+        let d = drawing_labelled(&[
+            (kn_r, an_r, None),
+            (head, neck, None),
+            (el_l, sh_l, None),
+            (neck, pelvis, Some(Part::Torso)),
+            (wr_r, el_r, None),
+            (hip_l, kn_l, None),
+            (el_l, wr_l, None),
+            (an_l, kn_l, None),
+            (el_r, sh_r, Some(Part::UpperArmR)),
+            (kn_r, hip_r, None),
+        ]);
+        let parses = parse(&d, &lengths(), 8);
+        assert!(!parses.is_empty());
+        for p in &parses {
+            assert!(same(
+                &LineSegment {
+                    a: p.torso.0,
+                    b: p.torso.1,
+                    part: None
+                },
+                pelvis,
+                neck
+            ));
+            let mut kept = 0;
+            for (arms, legs) in [(false, false), (true, true), (true, false), (false, true)] {
+                let named = p.labelled(arms, legs);
+                let arm_right = named
+                    .iter()
+                    .any(|s| s.part == Some(Part::UpperArmR) && same(s, sh_r, el_r));
+                assert_eq!(p.keeps_labels(arms, legs), arm_right, "{named:?}");
+                kept += usize::from(arm_right);
+            }
+            assert_eq!(kept, 2);
+        }
+        // The best reading is still the figure, part for part.
+        let best = parses[0].labelled(false, false);
+        let best = if parses[0].keeps_labels(false, false) {
+            best
+        } else {
+            parses[0].labelled(true, false)
+        };
+        for (p, a, b) in [
+            (Part::UpperArmR, sh_r, el_r),
+            (Part::ForearmR, el_r, wr_r),
+            (Part::Head, neck, head),
+        ] {
+            assert!(
+                best.iter().any(|s| s.part == Some(p) && same(s, a, b)),
+                "{best:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn fully_labelled_or_empty_drawings_are_not_parsed() {
         let d = Drawing {
             segments: vec![LineSegment {
                 a: v(0.0, 0.0),

@@ -878,3 +878,106 @@ fn shrugged_shoulders_are_read_where_they_are_drawn() {
     assert!(median(&px) < 0.5 * median(&px_rigid));
     assert!(mean(&err) < mean(&err_rigid) - 4.0);
 }
+
+/// The sketch with every stroke's label taken off.
+fn unlabelled(sketch: &Sketch, cam: &Camera) -> Sketch {
+    let strokes = sketch
+        .strokes
+        .iter()
+        .map(|s| Stroke {
+            points: s.points.clone(),
+            part: None,
+        })
+        .collect();
+    Sketch::new(
+        sketch.width,
+        sketch.height,
+        ekonte_pose::render::camera_fov_deg(cam),
+        strokes,
+    )
+    .expect("valid")
+}
+
+#[test]
+fn labelling_some_strokes_reads_no_worse_than_labelling_none() {
+    // Known answer: 16 held-out poses at 16 yaws, each drawn with its torso and head labelled and
+    // each limb in one unlabelled stroke (an artist who names the strokes that are one part),
+    // and the same strokes with no label at all. The labels narrow the parse; they must not cost
+    // accuracy. Tolerance: mean N-MPJPE of the partly labelled readings within 5 mm of the
+    // unlabelled ones'. When written: 97.1 against 97.0 mm (these generated poses reach far from
+    // the library's). Before labels were read in the parse, a drawing with any label skipped it
+    // and read 138.1 mm.
+    let cam = camera();
+    let poses = synthetic::poses(32, 5);
+    let opts = DrawOptions {
+        labelled: true,
+        limbs_one_stroke: true,
+        ..Default::default()
+    };
+    let (mut partly, mut none) = (vec![], vec![]);
+    for (k, i) in (0..32).step_by(2).enumerate() {
+        let truth = in_view(&prior::canonical(&poses[i]), 0.3 + 0.9 * k as f64, 4.5);
+        let mut rng = ChaCha8Rng::seed_from_u64(100 + i as u64);
+        let sketch = draw(&cam, &truth, &opts, &mut rng).expect("drawable");
+        assert!(sketch.strokes.iter().any(|s| s.part == Some(Part::Torso)));
+        assert!(sketch.strokes.iter().any(|s| s.part.is_none()));
+        let e = estimator().estimate(&sketch).expect("estimate");
+        let u = estimator()
+            .estimate(&unlabelled(&sketch, &cam))
+            .expect("estimate");
+        partly.push(n_mpjpe(&e.joints, &truth).0 * 1000.0);
+        none.push(n_mpjpe(&u.joints, &truth).0 * 1000.0);
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    eprintln!(
+        "N-MPJPE {:.1} mm partly labelled, {:.1} mm unlabelled",
+        mean(&partly),
+        mean(&none)
+    );
+    assert!(
+        mean(&partly) <= mean(&none) + 5.0,
+        "partly labelled {:.1} mm, unlabelled {:.1} mm",
+        mean(&partly),
+        mean(&none)
+    );
+}
+
+#[test]
+fn a_limb_drawn_with_a_label_is_read_on_the_side_it_says() {
+    // Known answer: 8 poses drawn unlabelled in two-point strokes but for the right upper arm,
+    // labelled. Unlabelled, the figure and its mirror seen from behind draw alike and both are
+    // offered; labelled, the arm says which side is which. Every returned reading draws its
+    // right elbow nearer the labelled stroke's far end from the neck than its left elbow.
+    let cam = camera();
+    let est = estimator();
+    for i in 0..8 {
+        let truth = in_view(&est.prior().poses[i * 19 + 7], 0.8 * i as f64 + 0.4, 4.5);
+        let mut rng = ChaCha8Rng::seed_from_u64(40 + i as u64);
+        let mut sketch = draw(&cam, &truth, &DrawOptions::default(), &mut rng).expect("drawable");
+        let shoulder = cam.project(&truth.get(Joint::ShoulderR));
+        let elbow = cam.project(&truth.get(Joint::ElbowR));
+        let arm = sketch
+            .strokes
+            .iter_mut()
+            .find(|s| {
+                let (a, b) = (s.points[0], *s.points.last().expect("points"));
+                ((a - shoulder).norm() < 1.0 && (b - elbow).norm() < 1.0)
+                    || ((b - shoulder).norm() < 1.0 && (a - elbow).norm() < 1.0)
+            })
+            .expect("the right upper arm's stroke");
+        arm.part = Some(Part::UpperArmR);
+        let e = est.estimate(&sketch).expect("estimate");
+        for (k, r) in std::iter::once(&e.joints)
+            .chain(e.alternatives.iter().map(|a| &a.joints))
+            .enumerate()
+        {
+            let off = |j: Joint| (cam.project(&r.get(j)) - elbow).norm();
+            assert!(
+                off(Joint::ElbowR) < off(Joint::ElbowL),
+                "case {i}, reading {k}: the labelled right arm's end is {:.1} px from the right elbow, {:.1} px from the left",
+                off(Joint::ElbowR),
+                off(Joint::ElbowL)
+            );
+        }
+    }
+}
