@@ -981,3 +981,63 @@ fn a_limb_drawn_with_a_label_is_read_on_the_side_it_says() {
         }
     }
 }
+
+#[test]
+fn an_unlabelled_ground_line_beside_a_labelled_figure_is_left_out() {
+    // Known answer: 12 held-out poses drawn labelled, then with an unlabelled ground line under
+    // their feet (a storyboard's usual extra stroke). The line explains no part: the figure reads
+    // as without it. Tolerance: mean N-MPJPE within 3 mm of the plain drawings'. When written:
+    // 41.5 against 41.8 mm. Before a drawing with labels went through the parse, the one
+    // unlabelled line sent it to the library-view search instead: 123.4 mm.
+    let cam = camera();
+    let poses = synthetic::poses(24, 9);
+    let opts = DrawOptions {
+        labelled: true,
+        ..Default::default()
+    };
+    let (mut plain, mut ground) = (vec![], vec![]);
+    for (k, i) in (0..24).step_by(2).enumerate() {
+        let truth = in_view(&prior::canonical(&poses[i]), 0.2 + 1.3 * k as f64, 4.5);
+        let mut rng = ChaCha8Rng::seed_from_u64(200 + i as u64);
+        let sketch = draw(&cam, &truth, &opts, &mut rng).expect("drawable");
+        let pts: Vec<Vector2<f64>> = sketch
+            .strokes
+            .iter()
+            .flat_map(|s| s.points.iter().copied())
+            .collect();
+        let x0 = pts.iter().map(|p| p.x).fold(f64::INFINITY, f64::min);
+        let x1 = pts.iter().map(|p| p.x).fold(f64::NEG_INFINITY, f64::max);
+        let y1 = pts.iter().map(|p| p.y).fold(f64::NEG_INFINITY, f64::max);
+        let mut strokes = sketch.strokes.clone();
+        strokes.push(Stroke {
+            points: vec![
+                Vector2::new(x0 - 30.0, y1 + 8.0),
+                Vector2::new(x1 + 30.0, y1 + 8.0),
+            ],
+            part: None,
+        });
+        let with_ground = Sketch::new(
+            sketch.width,
+            sketch.height,
+            ekonte_pose::render::camera_fov_deg(&cam),
+            strokes,
+        )
+        .expect("valid");
+        let e = estimator().estimate(&sketch).expect("estimate");
+        let g = estimator().estimate(&with_ground).expect("estimate");
+        plain.push(n_mpjpe(&e.joints, &truth).0 * 1000.0);
+        ground.push(n_mpjpe(&g.joints, &truth).0 * 1000.0);
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    eprintln!(
+        "N-MPJPE {:.1} mm with the ground line, {:.1} mm without",
+        mean(&ground),
+        mean(&plain)
+    );
+    assert!(
+        mean(&ground) <= mean(&plain) + 3.0,
+        "with the ground line {:.1} mm, without {:.1} mm",
+        mean(&ground),
+        mean(&plain)
+    );
+}
