@@ -6,7 +6,7 @@
 //! the pelvis and draws the head as a circle beyond the head joint (centre 0.1 m further along
 //! neck → head, radius 0.1 m). Options add end-point noise (σ as a share of the figure's image
 //! height), wobbly polylines instead of two-point strokes, arms and legs drawn in one stroke each,
-//! labels, and missing parts. Stroke order and direction are shuffled.
+//! labels, missing parts, and a ground line under the feet. Stroke order and direction are shuffled.
 
 use crate::camera::Camera;
 use crate::sketch::{Sketch, SketchError, Stroke};
@@ -31,6 +31,9 @@ pub struct DrawOptions {
     pub limbs_one_stroke: bool,
     /// Parts left undrawn.
     pub omit: Vec<Part>,
+    /// An unlabelled ground line under the feet, wider than the figure (a storyboard's usual
+    /// extra stroke, which no part explains).
+    pub ground: bool,
 }
 
 fn gauss(rng: &mut ChaCha8Rng) -> f64 {
@@ -137,6 +140,21 @@ pub fn draw(
             points.reverse();
         }
         out.push(Stroke { points, part });
+    }
+    if opts.ground {
+        let pts = out.iter().flat_map(|s| s.points.iter());
+        let (x0, x1, y1) = pts.fold(
+            (f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY),
+            |(x0, x1, y1), p| (x0.min(p.x), x1.max(p.x), y1.max(p.y)),
+        );
+        let margin = 0.1 * height;
+        out.push(Stroke {
+            points: vec![
+                Vector2::new(x0 - margin, y1 + 0.03 * height),
+                Vector2::new(x1 + margin, y1 + 0.03 * height),
+            ],
+            part: None,
+        });
     }
     out.shuffle(rng);
     Sketch::new(camera.width, camera.height, camera_fov_deg(camera), out)

@@ -1000,29 +1000,17 @@ fn an_unlabelled_ground_line_beside_a_labelled_figure_is_left_out() {
         let truth = in_view(&prior::canonical(&poses[i]), 0.2 + 1.3 * k as f64, 4.5);
         let mut rng = ChaCha8Rng::seed_from_u64(200 + i as u64);
         let sketch = draw(&cam, &truth, &opts, &mut rng).expect("drawable");
-        let pts: Vec<Vector2<f64>> = sketch
-            .strokes
-            .iter()
-            .flat_map(|s| s.points.iter().copied())
-            .collect();
-        let x0 = pts.iter().map(|p| p.x).fold(f64::INFINITY, f64::min);
-        let x1 = pts.iter().map(|p| p.x).fold(f64::NEG_INFINITY, f64::max);
-        let y1 = pts.iter().map(|p| p.y).fold(f64::NEG_INFINITY, f64::max);
-        let mut strokes = sketch.strokes.clone();
-        strokes.push(Stroke {
-            points: vec![
-                Vector2::new(x0 - 30.0, y1 + 8.0),
-                Vector2::new(x1 + 30.0, y1 + 8.0),
-            ],
-            part: None,
-        });
-        let with_ground = Sketch::new(
-            sketch.width,
-            sketch.height,
-            ekonte_pose::render::camera_fov_deg(&cam),
-            strokes,
+        let with_ground = draw(
+            &cam,
+            &truth,
+            &DrawOptions {
+                ground: true,
+                ..opts.clone()
+            },
+            &mut ChaCha8Rng::seed_from_u64(200 + i as u64),
         )
-        .expect("valid");
+        .expect("drawable");
+        assert_eq!(with_ground.strokes.len(), sketch.strokes.len() + 1);
         let e = estimator().estimate(&sketch).expect("estimate");
         let g = estimator().estimate(&with_ground).expect("estimate");
         plain.push(n_mpjpe(&e.joints, &truth).0 * 1000.0);
