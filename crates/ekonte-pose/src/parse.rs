@@ -303,7 +303,8 @@ fn chains(
 }
 
 /// Where a straight line (s, e) holding two parts is split: at a drawn joint hint of that line in
-/// its middle (nearest the bone ratio), else at the bone ratio; with the cost of reading it so (a
+/// its middle or within a tenth of its length of the bone ratio (nearest the bone ratio), else at
+/// the bone ratio; with the cost of reading it so (a
 /// hint says a joint was drawn there, so it costs less). `hints` are the line's own
 /// ([`hints_of`]).
 fn split_point(
@@ -320,7 +321,11 @@ fn split_point(
     }
     for h in hints {
         let t = (h - s).dot(&d) / len2;
-        if !(0.2..=0.85).contains(&t) {
+        // Inside the line's middle, or near where the bone ratio puts the joint (the neck of a
+        // torso drawn on into its head sits 0.85–0.9 along it).
+        let in_middle = (0.2..=0.85).contains(&t);
+        let near_ratio = (t - ratio).abs() <= 0.1 && t < 0.97;
+        if !in_middle && !near_ratio {
             continue;
         }
         let miss = (t - ratio).abs();
@@ -825,6 +830,43 @@ mod tests {
         let want = sk.bone_length(Joint::KneeL)
             / (sk.bone_length(Joint::KneeL) + sk.bone_length(Joint::AnkleL));
         assert!((ls / (ls + le) - want).abs() < 1e-6, "{straight:?}");
+    }
+
+    /// A torso drawn on into its head (two strokes that continue one line, merged into one with
+    /// a joint hint where they met): the line is split at the hint, though the neck sits 0.9 of
+    /// the way along it, beyond a limb's middle (the standard body's ratio would put it 0.84).
+    #[test]
+    fn a_torso_drawn_on_into_its_head_is_split_at_the_drawn_neck() {
+        let (pelvis, neck, head) = (v(400.0, 330.0), v(400.0, 195.0), v(400.0, 180.0));
+        let strokes: Vec<Stroke> = [
+            vec![pelvis, neck],
+            vec![neck, head],
+            vec![v(420.0, 200.0), v(470.0, 260.0), v(500.0, 320.0)],
+            vec![v(380.0, 200.0), v(330.0, 260.0), v(300.0, 320.0)],
+            vec![v(412.0, 334.0), v(430.0, 420.0), v(440.0, 500.0)],
+            vec![v(388.0, 334.0), v(370.0, 420.0), v(360.0, 500.0)],
+        ]
+        .into_iter()
+        .map(|points| Stroke { points, part: None })
+        .collect();
+        let d = segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"));
+        assert!(
+            d.segments
+                .iter()
+                .any(|s| same(s, pelvis, head) || same(s, head, pelvis)),
+            "merged into one line: {:?}",
+            d.segments
+        );
+        let best = &parse(&d, &lengths(), 3)[0];
+        assert!((best.torso.0 - pelvis).norm() < 1.0, "{best:?}");
+        assert!((best.torso.1 - neck).norm() < 1.0, "{best:?}");
+        let Some(Head::Line((a, b))) = best.head else {
+            panic!("a head line: {best:?}")
+        };
+        assert!(
+            (a - neck).norm() < 1.0 && (b - head).norm() < 1.0,
+            "{best:?}"
+        );
     }
 
     /// A child's figure whose head circle begins a neck's length above the torso (where the head
