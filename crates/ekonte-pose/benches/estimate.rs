@@ -6,8 +6,8 @@
 //! standard body (a different seed for the prior and the test poses), which the table says.
 //! Run: `cargo bench -p ekonte-pose --bench estimate` (EKONTE_BENCH_DRAWINGS sets drawings per fold;
 //! EKONTE_BENCH_VARIANTS, e.g. `noisy,unlabelled`, runs only those variants, on the same drawings,
-//! and names the diagnostic ones, `noisy-labelled`, `one-stroke`, `partly-labelled` and
-//! `labelled-ground`, which run only when named;
+//! and names the diagnostic ones, `noisy-labelled`, `one-stroke`, `partly-labelled`,
+//! `head-circle`, `feet`, `girdles`, `ground` and `labelled-ground`, which run only when named;
 //! EKONTE_BENCH_SEED, default 42, seeds the cameras and the drawing noise).
 
 use ekonte_motion::{Joint, JointPositions};
@@ -253,6 +253,40 @@ fn variants() -> Vec<Variant> {
             opts: DrawOptions {
                 labelled: true,
                 limbs_one_stroke: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+        },
+        // Stick figures as people also draw them, each beside `unlabelled`: with a circle for a
+        // head, with feet, with shoulder and hip lines, standing on a ground line.
+        Variant {
+            name: "head-circle",
+            opts: DrawOptions {
+                head_circle: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+        },
+        Variant {
+            name: "feet",
+            opts: DrawOptions {
+                feet: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+        },
+        Variant {
+            name: "girdles",
+            opts: DrawOptions {
+                girdles: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+        },
+        Variant {
+            name: "ground",
+            opts: DrawOptions {
+                ground: true,
                 ..Default::default()
             },
             diagnostic: true,

@@ -336,6 +336,36 @@ fn split_point(
     (best.0, best.1)
 }
 
+/// The drawn line that best reads as a girdle through `joint` (a shoulder line through the neck,
+/// a hip line through the pelvis): unlabelled, not `skip`, passing within 1.5 σ_J of the joint
+/// between its first and last fifth (a line that ends at the joint is a limb from it), across
+/// the spine `axis` (unit; at least 55° to it: the shoulders and hips are level across an
+/// upright body at any turn), and no longer than `max_len`. With its cost, the squared miss in
+/// σ_J.
+fn girdle(
+    segs: &[LineSegment],
+    skip: usize,
+    joint: &Vector2<f64>,
+    axis: &Vector2<f64>,
+    (min_len, max_len): (f64, f64),
+    sigma: f64,
+) -> Option<(usize, f64)> {
+    let across = 55f64.to_radians().cos();
+    segs.iter()
+        .enumerate()
+        .filter(|&(i, g)| {
+            i != skip && g.part.is_none() && (min_len..=max_len).contains(&g.length())
+        })
+        .filter_map(|(i, g)| {
+            let d = g.b - g.a;
+            let t = (joint - g.a).dot(&d) / d.norm_squared();
+            let miss = g.distance_to(joint) / sigma;
+            let level = g.direction().dot(axis).abs() <= across;
+            ((0.2..=0.8).contains(&t) && miss <= 1.5 && level).then_some((i, miss * miss))
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+}
+
 /// Line `i`'s own joint hints ([`Drawing::joint_hints`]): a hint is a joint of the line it was
 /// found on, whatever other line it stands near (two limbs drawn side by side are a few pixels
 /// apart).
@@ -489,12 +519,36 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
             }
             lines.sort_by(|a, b| a.2.total_cmp(&b.2));
             heads.extend(lines.into_iter().take(2));
-            for (head, head_item, head_cost) in heads {
+            // Shoulder and hip lines, when drawn, explain themselves; read with and without.
+            let spine = (neck - pelvis) / torso_len.max(1e-9);
+            let lens = (min_len, 0.9 * torso_len);
+            let shoulder_line = girdle(segs, ti, &neck, &spine, lens, sigma);
+            let hip_line = girdle(segs, ti, &pelvis, &spine, lens, sigma);
+            let mut girdles = vec![(None, None)];
+            for s in [None, shoulder_line] {
+                for h in [None, hip_line] {
+                    if (s.is_some() || h.is_some()) && s.map(|g| g.0) != h.map(|g| g.0) {
+                        girdles.push((s, h));
+                    }
+                }
+            }
+            for ((head, head_item, head_cost), (shoulders, hips)) in heads
+                .into_iter()
+                .flat_map(|h| girdles.iter().map(move |&g| (h, g)))
+            {
+                let girdle_items = [shoulders, hips].map(|g| g.map(|(i, _)| i));
+                if head_item.is_some() && girdle_items.contains(&head_item) {
+                    continue;
+                }
                 taken.iter_mut().for_each(|x| *x = false);
                 taken[ti] = true;
                 if let Some(h) = head_item {
                     taken[h] = true;
                 }
+                for g in girdle_items.into_iter().flatten() {
+                    taken[g] = true;
+                }
+                let girdle_cost: f64 = [shoulders, hips].iter().flatten().map(|g| g.1).sum();
                 let arm_chains = chains(
                     segs,
                     &taken,
@@ -519,7 +573,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                     &drawing.tails,
                     &LEG_PARTS,
                 );
-                let base = head_cost + upright;
+                let base = head_cost + upright + girdle_cost;
                 let taken_mask = mask(&taken);
                 let arm_pairs = pairs(&arm_chains, 0);
                 let leg_pairs = pairs(&leg_chains, 0);
@@ -555,10 +609,29 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                         let asymmetry: f64 = symmetry_gaps.iter().sum::<f64>()
                             / (1.5 * sigma * sigma)
                             * SYMMETRY_WEIGHT;
+                        // A girdle's limbs start at its ends: a line read as one that no limb
+                        // hangs from is a limb or a stray line, not a shoulder or hip line.
+                        let hung: f64 = [(shoulders, arms), (hips, legs)]
+                            .iter()
+                            .filter_map(|(g, chains)| Some((segs[g.as_ref()?.0], chains)))
+                            .map(|(g, chains)| {
+                                if chains.is_empty() {
+                                    return MISSING_LOWER;
+                                }
+                                chains
+                                    .iter()
+                                    .map(|c| {
+                                        let s = c.upper.0;
+                                        gap_cost(&s, &g.a, sigma).min(gap_cost(&s, &g.b, sigma))
+                                    })
+                                    .sum()
+                            })
+                            .sum();
                         let cost = base
                             + arm_cost
                             + leg_cost
                             + asymmetry
+                            + hung
                             + UNEXPLAINED * unexplained.count_ones() as f64;
                         if out.len() >= max * 4 && out.last().is_some_and(|w| w.cost <= cost) {
                             continue;
@@ -568,6 +641,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                         if let Some(h) = head_item {
                             key.push((h, 1));
                         }
+                        key.extend(girdle_items.iter().flatten().map(|&g| (g, 5)));
                         for c in arms {
                             key.extend(uses(c).map(|i| (i, 2)));
                         }
@@ -830,6 +904,61 @@ mod tests {
         let want = sk.bone_length(Joint::KneeL)
             / (sk.bone_length(Joint::KneeL) + sk.bone_length(Joint::AnkleL));
         assert!((ls / (ls + le) - want).abs() < 1e-6, "{straight:?}");
+    }
+
+    /// The front-view figure above with a shoulder line through its neck and a hip line through
+    /// its pelvis: both explain themselves (nothing left unexplained) and the limbs are read from
+    /// their ends, as without them.
+    #[test]
+    fn shoulder_and_hip_lines_are_read_as_girdles_the_limbs_hang_from() {
+        let (pelvis, neck, head) = (v(400.0, 300.0), v(400.0, 180.0), v(412.0, 152.0));
+        let (sh_l, el_l, wr_l) = (v(430.0, 182.0), v(470.0, 250.0), v(520.0, 230.0));
+        let (sh_r, el_r, wr_r) = (v(370.0, 178.0), v(340.0, 255.0), v(345.0, 320.0));
+        let (hip_l, kn_l, an_l) = (v(418.0, 301.0), v(430.0, 390.0), v(435.0, 470.0));
+        let (hip_r, kn_r, an_r) = (v(382.0, 299.0), v(360.0, 385.0), v(330.0, 460.0));
+        let d = drawing(&[
+            (kn_r, an_r),
+            (head, neck),
+            (sh_r, sh_l),
+            (el_l, sh_l),
+            (pelvis, neck),
+            (wr_r, el_r),
+            (hip_l, kn_l),
+            (el_l, wr_l),
+            (hip_l, hip_r),
+            (an_l, kn_l),
+            (sh_r, el_r),
+            (kn_r, hip_r),
+        ]);
+        let best = &parse(&d, &lengths(), 3)[0];
+        assert_eq!(best.unexplained, 0, "{best:?}");
+        assert!(same(
+            &LineSegment {
+                a: best.torso.0,
+                b: best.torso.1,
+                part: None
+            },
+            pelvis,
+            neck
+        ));
+        let starts = |chains: &[Chain]| {
+            let mut s: Vec<Vector2<f64>> = chains.iter().map(|c| c.upper.0).collect();
+            s.sort_by(|a, b| a.x.total_cmp(&b.x));
+            s
+        };
+        let near = |a: &[Vector2<f64>], b: &[Vector2<f64>]| {
+            a.len() == b.len() && a.iter().zip(b).all(|(p, q)| (p - q).norm() < 1.0)
+        };
+        assert!(near(&starts(&best.arms), &[sh_r, sh_l]), "{:?}", best.arms);
+        assert!(
+            near(&starts(&best.legs), &[hip_r, hip_l]),
+            "{:?}",
+            best.legs
+        );
+        let named = best.labelled(false, false);
+        for (a, b) in [(sh_l, el_l), (el_l, wr_l), (hip_l, kn_l), (kn_l, an_l)] {
+            assert!(named.iter().any(|s| same(s, a, b)), "{named:?}");
+        }
     }
 
     /// A torso drawn on into its head (two strokes that continue one line, merged into one with

@@ -6,7 +6,8 @@
 //! the pelvis and draws the head as a circle beyond the head joint (centre 0.1 m further along
 //! neck → head, radius 0.1 m). Options add end-point noise (σ as a share of the figure's image
 //! height), wobbly polylines instead of two-point strokes, arms and legs drawn in one stroke each,
-//! labels, missing parts, and a ground line under the feet. Stroke order and direction are shuffled.
+//! labels, missing parts, a ground line under the feet, feet, shoulder and hip lines, and a head
+//! circle on an adult figure. Stroke order and direction are shuffled.
 
 use crate::camera::Camera;
 use crate::sketch::{Sketch, SketchError, Stroke};
@@ -34,6 +35,15 @@ pub struct DrawOptions {
     /// An unlabelled ground line under the feet, wider than the figure (a storyboard's usual
     /// extra stroke, which no part explains).
     pub ground: bool,
+    /// The head as a circle (as the child style draws it) on a figure whose limbs start at the
+    /// shoulders and hips.
+    pub head_circle: bool,
+    /// A foot at each ankle: an unlabelled line 0.15 m forward along the ground (no part of the
+    /// ten-part body).
+    pub feet: bool,
+    /// A shoulder line and a hip line across the body, unlabelled (no part of the ten-part
+    /// body; the limbs start at their ends).
+    pub girdles: bool,
 }
 
 fn gauss(rng: &mut ChaCha8Rng) -> f64 {
@@ -96,7 +106,7 @@ pub fn draw(
             continue;
         }
         let label = opts.labelled.then_some(p);
-        if p == Part::Head && opts.child {
+        if p == Part::Head && (opts.child || opts.head_circle) {
             let neck = joints.get(Joint::Neck);
             let head = joints.get(Joint::Head);
             let dir = (head - neck).normalize();
@@ -115,6 +125,23 @@ pub fn draw(
         }
         let (_, distal) = p.joints();
         strokes.push((vec![start_of(p), img(distal)], label));
+    }
+    if opts.feet {
+        let lat = joints.get(Joint::HipL) - joints.get(Joint::HipR);
+        let up = joints.get(Joint::Neck) - joints.get(Joint::Pelvis);
+        let fwd = up.cross(&lat);
+        let fwd = nalgebra::Vector3::new(fwd.x, 0.0, fwd.z).normalize();
+        for a in [Joint::AnkleL, Joint::AnkleR] {
+            let p = joints.get(a);
+            strokes.push((
+                vec![camera.project(&p), camera.project(&(p + fwd * 0.15))],
+                None,
+            ));
+        }
+    }
+    if opts.girdles {
+        strokes.push((vec![img(Joint::ShoulderL), img(Joint::ShoulderR)], None));
+        strokes.push((vec![img(Joint::HipL), img(Joint::HipR)], None));
     }
     // Noise on every vertex except on circles (a circle's wobble is drawn separately).
     let mut out = Vec::new();

@@ -1029,3 +1029,52 @@ fn an_unlabelled_ground_line_beside_a_labelled_figure_is_left_out() {
         mean(&plain)
     );
 }
+
+#[test]
+fn shoulder_and_hip_lines_drawn_across_the_body_do_not_confuse_the_reading() {
+    // Known answer: 16 held-out poses at 16 yaws drawn unlabelled, then the same with a shoulder
+    // line and a hip line across the body (as many people draw a stick figure). The lines carry
+    // no part of their own; the limbs hang from their ends. Tolerance: mean N-MPJPE within 6 mm
+    // of the plain drawings'. When written: 119.6 against 115.3 mm (these generated poses reach
+    // far from the library's); before the parse read such lines, 135.7 mm.
+    let cam = camera();
+    let poses = synthetic::poses(32, 5);
+    let (mut plain, mut lined) = (vec![], vec![]);
+    for (k, i) in (0..32).step_by(2).enumerate() {
+        let truth = in_view(&prior::canonical(&poses[i]), 0.3 + 0.9 * k as f64, 4.5);
+        let sketch = draw(
+            &cam,
+            &truth,
+            &DrawOptions::default(),
+            &mut ChaCha8Rng::seed_from_u64(300 + i as u64),
+        )
+        .expect("drawable");
+        let with_lines = draw(
+            &cam,
+            &truth,
+            &DrawOptions {
+                girdles: true,
+                ..Default::default()
+            },
+            &mut ChaCha8Rng::seed_from_u64(300 + i as u64),
+        )
+        .expect("drawable");
+        assert_eq!(with_lines.strokes.len(), sketch.strokes.len() + 2);
+        let e = estimator().estimate(&sketch).expect("estimate");
+        let g = estimator().estimate(&with_lines).expect("estimate");
+        plain.push(n_mpjpe(&e.joints, &truth).0 * 1000.0);
+        lined.push(n_mpjpe(&g.joints, &truth).0 * 1000.0);
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    eprintln!(
+        "N-MPJPE {:.1} mm with shoulder and hip lines, {:.1} mm without",
+        mean(&lined),
+        mean(&plain)
+    );
+    assert!(
+        mean(&lined) <= mean(&plain) + 6.0,
+        "with the lines {:.1} mm, without {:.1} mm",
+        mean(&lined),
+        mean(&plain)
+    );
+}
