@@ -39,6 +39,14 @@ const MISSING_LOWER: f64 = 4.0;
 const STRAIGHT_LIMB: f64 = 1.0;
 /// Cost of a head that is not drawn.
 const MISSING_HEAD: f64 = 5.0;
+/// The longest line read as a foot, as a share of the figure's extent (a foot is 0.15 m of a body
+/// ~1.6 m tall).
+const FOOT_MAX: f64 = 0.15;
+/// A shin drawn shorter than this share of its thigh costs more the shorter it is (a foot at the
+/// end of a straight leg drawn in one line is no shin).
+const SHORT_SHIN: f64 = 0.35;
+/// Cost of reading a line as a foot at a leg's end.
+const FOOT: f64 = 0.5;
 /// Cost of reading a short tail dropped from a stroke's end as a lower limb.
 const TAIL: f64 = 0.5;
 /// How far (share of the extent) the midpoint of the arms' or legs' start points lies off the
@@ -57,8 +65,9 @@ type Seg = (Vector2<f64>, Vector2<f64>);
 pub struct Chain {
     pub upper: Seg,
     pub lower: Option<Seg>,
-    /// Indices of the drawing's segments used (the same twice for a split straight limb).
-    items: [Option<usize>; 2],
+    /// Indices of the drawing's segments used (the same twice for a split straight limb), and of
+    /// a foot drawn at a leg's end.
+    items: [Option<usize>; 3],
     cost: f64,
     /// Squared gap (px²) between the upper limb's end and a separately drawn lower limb's start.
     link: Option<f64>,
@@ -235,7 +244,7 @@ fn chains(
             out.push(Chain {
                 upper: (s, e),
                 lower: None,
-                items: [Some(i), None],
+                items: [Some(i), None, None],
                 cost: start + MISSING_LOWER,
                 link: None,
                 side,
@@ -246,7 +255,7 @@ fn chains(
                 out.push(Chain {
                     upper: (s, split),
                     lower: Some((split, e)),
-                    items: [Some(i), Some(i)],
+                    items: [Some(i), Some(i), None],
                     cost: start + cost,
                     link: None,
                     side,
@@ -261,7 +270,7 @@ fn chains(
                 out.push(Chain {
                     upper: (s, e),
                     lower: Some((t.a, t.b)),
-                    items: [Some(i), Some(segs.len() + k)],
+                    items: [Some(i), Some(segs.len() + k), None],
                     cost: start + link + TAIL,
                     link: None,
                     side,
@@ -286,11 +295,18 @@ fn chains(
                 if link > 16.0 {
                     continue;
                 }
+                // A shin drawn far shorter than its thigh is more likely a foot.
+                let stub = if parts == &LEG_PARTS {
+                    let r = (q - p).norm() / (e - s).norm().max(1e-9);
+                    ((SHORT_SHIN - r).max(0.0) / 0.1).powi(2)
+                } else {
+                    0.0
+                };
                 out.push(Chain {
                     upper: (s, e),
                     lower: Some((p, q)),
-                    items: [Some(i), Some(j)],
-                    cost: start + link,
+                    items: [Some(i), Some(j), None],
+                    cost: start + link + stub,
                     link: Some((p - e).norm_squared()),
                     side,
                 });
@@ -299,6 +315,49 @@ fn chains(
     }
     out.sort_by(|a, b| a.cost.total_cmp(&b.cost));
     out.truncate(CHAINS_KEPT);
+    // A leg may end in a drawn foot: a short line from its ankle that ends in the air, not above
+    // the ankle. It then explains itself (read beside the same leg without it; a foot is no part
+    // of the body).
+    if parts == &LEG_PARTS {
+        let extent = sigma / JUNCTION_SD;
+        let foot_at = |c: &Chain| {
+            // (A leg with no shin drawn has no ankle to stand on.)
+            let ankle = c.lower?.1;
+            segs.iter()
+                .enumerate()
+                .filter(|&(k, f)| {
+                    !taken[k]
+                        && f.part.is_none()
+                        && !c.items.contains(&Some(k))
+                        && (min_len..=FOOT_MAX * extent).contains(&f.length())
+                })
+                .filter_map(|(k, f)| {
+                    let (near, far) = if (f.a - ankle).norm() <= (f.b - ankle).norm() {
+                        (f.a, f.b)
+                    } else {
+                        (f.b, f.a)
+                    };
+                    let free = segs.iter().enumerate().all(|(o, g)| {
+                        o == k || ((g.a - far).norm() > sigma && (g.b - far).norm() > sigma)
+                    });
+                    let gap = gap_cost(&near, &ankle, sigma);
+                    (gap <= 1.0 && free && far.y >= ankle.y - sigma).then_some((k, gap))
+                })
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+        };
+        let feet: Vec<Chain> = out
+            .iter()
+            .filter_map(|c| {
+                let (f, gap) = foot_at(c)?;
+                let mut with_foot = *c;
+                with_foot.items[2] = Some(f);
+                with_foot.cost += gap + FOOT;
+                Some(with_foot)
+            })
+            .collect();
+        out.extend(feet);
+        out.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+    }
     out
 }
 
@@ -959,6 +1018,49 @@ mod tests {
         for (a, b) in [(sh_l, el_l), (el_l, wr_l), (hip_l, kn_l), (kn_l, an_l)] {
             assert!(named.iter().any(|s| same(s, a, b)), "{named:?}");
         }
+    }
+
+    /// The front-view figure above with a foot drawn at each ankle, one of its legs straight and
+    /// drawn as one line: the feet explain themselves and the straight leg is split into thigh
+    /// and shin, not read whole as a thigh with its foot for a shin.
+    #[test]
+    fn feet_drawn_at_the_ankles_are_not_read_as_shins() {
+        let (pelvis, neck, head) = (v(400.0, 300.0), v(400.0, 180.0), v(412.0, 152.0));
+        let (sh_l, el_l, wr_l) = (v(430.0, 190.0), v(470.0, 250.0), v(520.0, 230.0));
+        let (sh_r, el_r, wr_r) = (v(370.0, 190.0), v(340.0, 255.0), v(345.0, 320.0));
+        let (hip_l, kn_l, an_l) = (v(415.0, 305.0), v(430.0, 390.0), v(435.0, 470.0));
+        let (hip_r, an_r) = (v(385.0, 305.0), v(375.0, 470.0));
+        let d = drawing(&[
+            (head, neck),
+            (pelvis, neck),
+            (sh_l, el_l),
+            (el_l, wr_l),
+            (sh_r, el_r),
+            (el_r, wr_r),
+            (hip_l, kn_l),
+            (kn_l, an_l),
+            (hip_r, an_r),
+            (an_l, v(462.0, 474.0)),
+            (an_r, v(350.0, 476.0)),
+        ]);
+        let best = &parse(&d, &lengths(), 3)[0];
+        assert_eq!(best.unexplained, 0, "{best:?}");
+        let straight = best
+            .legs
+            .iter()
+            .find(|c| (c.upper.0 - hip_r).norm() < 1.0)
+            .expect("the straight leg");
+        let shin = straight.lower.expect("split into thigh and shin");
+        assert!((shin.1 - an_r).norm() < 1.0, "{straight:?}");
+        let bent = best
+            .legs
+            .iter()
+            .find(|c| (c.upper.0 - hip_l).norm() < 1.0)
+            .expect("the bent leg");
+        assert!(
+            (bent.upper.1 - kn_l).norm() < 1.0
+                && bent.lower.is_some_and(|l| (l.1 - an_l).norm() < 1.0)
+        );
     }
 
     /// A torso drawn on into its head (two strokes that continue one line, merged into one with

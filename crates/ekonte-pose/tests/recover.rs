@@ -1030,51 +1030,71 @@ fn an_unlabelled_ground_line_beside_a_labelled_figure_is_left_out() {
     );
 }
 
-#[test]
-fn shoulder_and_hip_lines_drawn_across_the_body_do_not_confuse_the_reading() {
-    // Known answer: 16 held-out poses at 16 yaws drawn unlabelled, then the same with a shoulder
-    // line and a hip line across the body (as many people draw a stick figure). The lines carry
-    // no part of their own; the limbs hang from their ends. Tolerance: mean N-MPJPE within 6 mm
-    // of the plain drawings'. When written: 119.6 against 115.3 mm (these generated poses reach
-    // far from the library's); before the parse read such lines, 135.7 mm.
+/// Mean N-MPJPE (mm) of 16 held-out poses at 16 yaws drawn unlabelled, plainly and with `extra`
+/// (the same strokes plus `added` more).
+fn plain_and_with(extra: DrawOptions, added: usize) -> (f64, f64) {
     let cam = camera();
     let poses = synthetic::poses(32, 5);
-    let (mut plain, mut lined) = (vec![], vec![]);
+    let (mut plain, mut with) = (vec![], vec![]);
     for (k, i) in (0..32).step_by(2).enumerate() {
         let truth = in_view(&prior::canonical(&poses[i]), 0.3 + 0.9 * k as f64, 4.5);
+        let seed = 300 + i as u64;
         let sketch = draw(
             &cam,
             &truth,
             &DrawOptions::default(),
-            &mut ChaCha8Rng::seed_from_u64(300 + i as u64),
+            &mut ChaCha8Rng::seed_from_u64(seed),
         )
         .expect("drawable");
-        let with_lines = draw(
-            &cam,
-            &truth,
-            &DrawOptions {
-                girdles: true,
-                ..Default::default()
-            },
-            &mut ChaCha8Rng::seed_from_u64(300 + i as u64),
-        )
-        .expect("drawable");
-        assert_eq!(with_lines.strokes.len(), sketch.strokes.len() + 2);
+        let more =
+            draw(&cam, &truth, &extra, &mut ChaCha8Rng::seed_from_u64(seed)).expect("drawable");
+        assert_eq!(more.strokes.len(), sketch.strokes.len() + added);
         let e = estimator().estimate(&sketch).expect("estimate");
-        let g = estimator().estimate(&with_lines).expect("estimate");
+        let m = estimator().estimate(&more).expect("estimate");
         plain.push(n_mpjpe(&e.joints, &truth).0 * 1000.0);
-        lined.push(n_mpjpe(&g.joints, &truth).0 * 1000.0);
+        with.push(n_mpjpe(&m.joints, &truth).0 * 1000.0);
     }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-    eprintln!(
-        "N-MPJPE {:.1} mm with shoulder and hip lines, {:.1} mm without",
-        mean(&lined),
-        mean(&plain)
+    (mean(&plain), mean(&with))
+}
+
+#[test]
+fn shoulder_and_hip_lines_drawn_across_the_body_do_not_confuse_the_reading() {
+    // Known answer: held-out poses drawn unlabelled, then the same with a shoulder line and a hip
+    // line across the body (as many people draw a stick figure). The lines carry no part of
+    // their own; the limbs hang from their ends. Tolerance: mean N-MPJPE within 6 mm of the
+    // plain drawings'. When written: 119.6 against 115.3 mm (these generated poses reach far
+    // from the library's); before the parse read such lines, 135.7 mm.
+    let (plain, lined) = plain_and_with(
+        DrawOptions {
+            girdles: true,
+            ..Default::default()
+        },
+        2,
     );
+    eprintln!("N-MPJPE {lined:.1} mm with shoulder and hip lines, {plain:.1} mm without");
     assert!(
-        mean(&lined) <= mean(&plain) + 6.0,
-        "with the lines {:.1} mm, without {:.1} mm",
-        mean(&lined),
-        mean(&plain)
+        lined <= plain + 6.0,
+        "with the lines {lined:.1} mm, without {plain:.1} mm"
+    );
+}
+
+#[test]
+fn feet_drawn_at_the_ankles_do_not_confuse_the_reading() {
+    // Known answer: as above, with a foot drawn forward from each ankle. A foot is no part of the
+    // body: it explains itself, and a straight leg drawn in one line is not read whole as a
+    // thigh with its foot for a shin. Tolerance: mean N-MPJPE within 6 mm of the plain
+    // drawings'. When written: 115.1 against 115.3 mm; before the parse read feet, 125.8 mm.
+    let (plain, footed) = plain_and_with(
+        DrawOptions {
+            feet: true,
+            ..Default::default()
+        },
+        2,
+    );
+    eprintln!("N-MPJPE {footed:.1} mm with feet, {plain:.1} mm without");
+    assert!(
+        footed <= plain + 6.0,
+        "with feet {footed:.1} mm, without {plain:.1} mm"
     );
 }
