@@ -47,6 +47,10 @@ const FOOT_MAX: f64 = 0.15;
 const SHORT_SHIN: f64 = 0.35;
 /// Cost of reading a line as a foot at a leg's end.
 const FOOT: f64 = 0.5;
+/// How far apart (share of the extent) a line and its retrace may be drawn.
+const RETRACE_OFF: f64 = 0.01;
+/// Cost of a line left over as a retrace of a line in use (instead of [`UNEXPLAINED`]).
+const RETRACE: f64 = 1.0;
 /// Cost of reading a short tail dropped from a stroke's end as a lower limb.
 const TAIL: f64 = 0.5;
 /// How far (share of the extent) the midpoint of the arms' or legs' start points lies off the
@@ -212,7 +216,7 @@ fn side_of(
 
 /// Limb chains of `parts` (an arm's or a leg's, left and right) that could hang from `root` (the
 /// neck for arms, the pelvis for legs), cheapest first, at most [`CHAINS_KEPT`]. A labelled line
-/// takes only its own part, on its own side.
+/// takes only its own part, on its own side; `retraces` are each line's retraces ([`retraced`]).
 #[allow(clippy::too_many_arguments)]
 fn chains(
     segs: &[LineSegment],
@@ -225,6 +229,7 @@ fn chains(
     hints: &[Vec<Vector2<f64>>],
     tails: &[LineSegment],
     parts: &[(Part, Part); 2],
+    retraces: &[u64],
 ) -> Vec<Chain> {
     let mut out: Vec<Chain> = Vec::new();
     for (i, u) in segs.iter().enumerate() {
@@ -277,7 +282,8 @@ fn chains(
                 });
             }
             for (j, v) in segs.iter().enumerate() {
-                if j == i || taken[j] || v.length() < min_len {
+                // (A line drawn again over the upper limb is no lower limb folded back on it.)
+                if j == i || taken[j] || v.length() < min_len || retraces[i] & (1 << j) != 0 {
                     continue;
                 }
                 // The lower line's label, if any, is this chain's lower part on its side.
@@ -395,6 +401,43 @@ fn split_point(
     (best.0, best.1)
 }
 
+/// Whether `t` goes over `s` again (the same line drawn twice): both unlabelled, not meeting end
+/// to end, nearly parallel ([`crate::segments::COLLINEAR_DEG`]), `t`'s ends within `off` of
+/// `s`'s line, and the stretch they share along it at least 70 % of the shorter and half the
+/// longer.
+fn retraced(s: &LineSegment, t: &LineSegment, off: f64) -> bool {
+    if s.part.is_some() || t.part.is_some() || s.length() <= 0.0 || t.length() <= 0.0 {
+        return false;
+    }
+    // Lines that meet end to end are a joint (a limb folded back along its parent), not a
+    // retrace, which is drawn a little apart all along.
+    let meet = 0.25 * off;
+    if [s.a, s.b]
+        .iter()
+        .any(|p| (p - t.a).norm() < meet || (p - t.b).norm() < meet)
+    {
+        return false;
+    }
+    let (ds, dt) = (s.direction(), t.direction());
+    if ds.dot(&dt).abs() < crate::segments::COLLINEAR_DEG.to_radians().cos() {
+        return false;
+    }
+    let across = |p: &Vector2<f64>| {
+        let q = p - s.a;
+        (q.x * ds.y - q.y * ds.x).abs()
+    };
+    if across(&t.a) > off || across(&t.b) > off {
+        return false;
+    }
+    let along = |p: &Vector2<f64>| (p - s.a).dot(&ds);
+    let (t0, t1) = {
+        let (a, b) = (along(&t.a), along(&t.b));
+        (a.min(b), b.max(a))
+    };
+    let shared = (t1.min(s.length()) - t0.max(0.0)).max(0.0);
+    shared >= 0.7 * s.length().min(t.length()) && shared >= 0.5 * s.length().max(t.length())
+}
+
 /// The drawn line that best reads as a girdle through `joint` (a shoulder line through the neck,
 /// a hip line through the pelvis): unlabelled, not `skip`, passing within 1.5 σ_J of the joint
 /// between its first and last fifth (a line that ends at the joint is a limb from it), across
@@ -504,6 +547,19 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
             .map(|s| s.length() > 0.05 * ext)
             .collect::<Vec<_>>(),
     );
+    // Each line's retraces: the lines that go over it again (drawn twice, a little apart).
+    let retraces: Vec<u64> = segs
+        .iter()
+        .map(|s| {
+            mask(
+                &segs
+                    .iter()
+                    .map(|t| !std::ptr::eq(s, t) && retraced(s, t, RETRACE_OFF * ext))
+                    .collect::<Vec<_>>(),
+            )
+        })
+        .collect();
+    let any_retrace = retraces.iter().any(|&m| m != 0);
     // A labelled line is trusted: every reading explains it as its part.
     let labelled_lines = mask(&segs.iter().map(|s| s.part.is_some()).collect::<Vec<_>>());
     let torso_labelled = segs.iter().any(|s| s.part == Some(Part::Torso));
@@ -619,6 +675,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                     hints,
                     &drawing.tails,
                     &ARM_PARTS,
+                    &retraces,
                 );
                 let leg_chains = chains(
                     segs,
@@ -631,6 +688,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                     hints,
                     &drawing.tails,
                     &LEG_PARTS,
+                    &retraces,
                 );
                 let base = head_cost + upright + girdle_cost;
                 let taken_mask = mask(&taken);
@@ -650,6 +708,17 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                             continue;
                         }
                         let unexplained = long_lines & !used;
+                        // A line left over that goes over a line in use again is its retrace.
+                        let retraced_lines = if any_retrace {
+                            (0..segs.len())
+                                .filter(|&k| unexplained & (1 << k) != 0 && retraces[k] & used != 0)
+                                .count()
+                        } else {
+                            0
+                        };
+                        let unexplained_cost = UNEXPLAINED
+                            * (unexplained.count_ones() as usize - retraced_lines) as f64
+                            + RETRACE * retraced_lines as f64;
                         let across = |chains: &[Chain], root: Vector2<f64>| {
                             let [a, b] = chains else { return None };
                             let axis = (neck - pelvis).try_normalize(1e-9)?;
@@ -686,12 +755,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                                     .sum()
                             })
                             .sum();
-                        let cost = base
-                            + arm_cost
-                            + leg_cost
-                            + asymmetry
-                            + hung
-                            + UNEXPLAINED * unexplained.count_ones() as f64;
+                        let cost = base + arm_cost + leg_cost + asymmetry + hung + unexplained_cost;
                         if out.len() >= max * 4 && out.last().is_some_and(|w| w.cost <= cost) {
                             continue;
                         }
@@ -1061,6 +1125,41 @@ mod tests {
             (bent.upper.1 - kn_l).norm() < 1.0
                 && bent.lower.is_some_and(|l| (l.1 - an_l).norm() < 1.0)
         );
+    }
+
+    /// The front-view figure above with its left upper arm gone over again 2 px off and its
+    /// forearm short (pointing at the camera): the second line is left over as a retrace, not
+    /// read as the forearm folded back along the upper arm.
+    #[test]
+    fn a_line_drawn_twice_is_a_retrace_not_a_folded_limb() {
+        let (pelvis, neck, head) = (v(400.0, 300.0), v(400.0, 180.0), v(412.0, 152.0));
+        let (sh_l, el_l, wr_l) = (v(430.0, 190.0), v(470.0, 250.0), v(476.0, 258.0));
+        let (sh_r, el_r, wr_r) = (v(370.0, 190.0), v(340.0, 255.0), v(345.0, 320.0));
+        let (hip_l, kn_l, an_l) = (v(415.0, 305.0), v(430.0, 390.0), v(435.0, 470.0));
+        let (hip_r, kn_r, an_r) = (v(385.0, 305.0), v(360.0, 385.0), v(330.0, 460.0));
+        let again = v(1.5, -1.5);
+        let d = drawing(&[
+            (head, neck),
+            (pelvis, neck),
+            (sh_l, el_l),
+            (el_l + again, sh_l + again),
+            (el_l, wr_l),
+            (sh_r, el_r),
+            (el_r, wr_r),
+            (hip_l, kn_l),
+            (kn_l, an_l),
+            (hip_r, kn_r),
+            (kn_r, an_r),
+        ]);
+        let best = &parse(&d, &lengths(), 3)[0];
+        assert_eq!(best.unexplained, 1, "{best:?}");
+        let arm = best
+            .arms
+            .iter()
+            .find(|c| (c.upper.1 - el_l).norm() < 3.0)
+            .expect("the left arm");
+        let forearm = arm.lower.expect("a forearm");
+        assert!((forearm.1 - wr_l).norm() < 1.0, "{arm:?}");
     }
 
     /// A torso drawn on into its head (two strokes that continue one line, merged into one with

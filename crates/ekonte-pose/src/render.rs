@@ -6,8 +6,8 @@
 //! the pelvis and draws the head as a circle beyond the head joint (centre 0.1 m further along
 //! neck → head, radius 0.1 m). Options add end-point noise (σ as a share of the figure's image
 //! height), wobbly polylines instead of two-point strokes, arms and legs drawn in one stroke each,
-//! labels, missing parts, a ground line under the feet, feet, shoulder and hip lines, and a head
-//! circle on an adult figure. Stroke order and direction are shuffled.
+//! labels, missing parts, a ground line under the feet, feet, shoulder and hip lines, a head
+//! circle on an adult figure, and strokes gone over twice. Stroke order and direction are shuffled.
 
 use crate::camera::Camera;
 use crate::sketch::{Sketch, SketchError, Stroke};
@@ -44,6 +44,9 @@ pub struct DrawOptions {
     /// A shoulder line and a hip line across the body, unlabelled (no part of the ten-part
     /// body; the limbs start at their ends).
     pub girdles: bool,
+    /// Three strokes (every other one in body order, from the first) drawn twice, the second
+    /// time 0.7 % of the figure's height off, as a sketcher goes over a line again.
+    pub retrace: bool,
 }
 
 fn gauss(rng: &mut ChaCha8Rng) -> f64 {
@@ -182,6 +185,19 @@ pub fn draw(
             ],
             part: None,
         });
+    }
+    if opts.retrace {
+        let off = Vector2::new(0.006 * height, -0.004 * height);
+        let again: Vec<Stroke> = out
+            .iter()
+            .step_by(2)
+            .take(3)
+            .map(|s| Stroke {
+                points: s.points.iter().map(|p| p + off).collect(),
+                part: s.part,
+            })
+            .collect();
+        out.extend(again);
     }
     out.shuffle(rng);
     Sketch::new(camera.width, camera.height, camera_fov_deg(camera), out)

@@ -1030,7 +1030,7 @@ fn an_unlabelled_ground_line_beside_a_labelled_figure_is_left_out() {
     );
 }
 
-/// Mean N-MPJPE (mm) of 16 held-out poses at 16 yaws drawn unlabelled, plainly and with `extra`
+/// Mean N-MPJPE (mm) of 16 held-out poses at 16 yaws drawn unlabelled, plainly and as `extra`
 /// (the same strokes plus `added` more).
 fn plain_and_with(extra: DrawOptions, added: usize) -> (f64, f64) {
     let cam = camera();
@@ -1096,5 +1096,27 @@ fn feet_drawn_at_the_ankles_do_not_confuse_the_reading() {
     assert!(
         footed <= plain + 6.0,
         "with feet {footed:.1} mm, without {plain:.1} mm"
+    );
+}
+
+#[test]
+fn strokes_gone_over_twice_do_not_confuse_the_reading() {
+    // Known answer: as above, with three strokes drawn a second time a little apart (a sketcher
+    // going over a line again). A retrace is left over as one, not read as another part (nor as
+    // a lower limb folded back along its upper one). Tolerance: mean N-MPJPE within 10 mm of the
+    // plain drawings' (looser than the other extra-line tests': a few drawings still read worse
+    // with the retraces, not fixed). When written: 123.5 against 115.3 mm; before the parse
+    // knew retraces, 145.0 mm.
+    let (plain, retraced) = plain_and_with(
+        DrawOptions {
+            retrace: true,
+            ..Default::default()
+        },
+        3,
+    );
+    eprintln!("N-MPJPE {retraced:.1} mm with retraced strokes, {plain:.1} mm without");
+    assert!(
+        retraced <= plain + 10.0,
+        "with retraced strokes {retraced:.1} mm, without {plain:.1} mm"
     );
 }
