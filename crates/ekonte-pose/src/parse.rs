@@ -39,6 +39,8 @@ const MISSING_LOWER: f64 = 4.0;
 const STRAIGHT_LIMB: f64 = 1.0;
 /// Cost of a head that is not drawn.
 const MISSING_HEAD: f64 = 5.0;
+/// The largest circle read as a hand, as a share of the torso line's length.
+const HAND_RADIUS: f64 = 0.12;
 /// The longest line read as a foot, as a share of the figure's extent (a foot is 0.15 m of a body
 /// ~1.6 m tall).
 const FOOT_MAX: f64 = 0.15;
@@ -586,18 +588,13 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
             // Figures are drawn upright more often than not.
             let upright = 2.0 * ((neck.y - pelvis.y) / torso_len).max(0.0);
             // Head options: the circle nearest the neck, the short lines starting at it, none.
-            // A drawn circle is the head unless a better reading explains it: any other head
-            // leaves it unexplained.
-            let circle_left = if drawing.circles.is_empty() {
-                0.0
-            } else {
-                UNEXPLAINED
-            };
+            // A drawn circle is the head or a hand unless a better reading explains it: any
+            // other circle is left unexplained (counted with the limbs, below).
             let mut heads: Vec<(Option<Head>, Option<usize>, f64)> = Vec::new();
             if let Some(h) = head_in_line {
-                heads.push((Some(Head::Line(h)), None, STRAIGHT_LIMB + circle_left));
+                heads.push((Some(Head::Line(h)), None, STRAIGHT_LIMB));
             } else {
-                heads.push((None, None, MISSING_HEAD + circle_left));
+                heads.push((None, None, MISSING_HEAD));
             }
             let circle = drawing.circles.iter().min_by(|a, b| {
                 ((a.centre - neck).norm() - a.radius)
@@ -627,8 +624,15 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                     (h.b, h.a)
                 };
                 let long = (h.length() / torso_len - 0.7).max(0.0) * 10.0;
-                let cost = gap_cost(&p, &neck, sigma) + long * long + circle_left;
-                if cost < 16.0 {
+                let cost = gap_cost(&p, &neck, sigma) + long * long;
+                // (With a circle drawn, a head line leaves it to be a hand or unexplained: only
+                // the nearer lines are tried.)
+                let circle_left = if drawing.circles.is_empty() {
+                    0.0
+                } else {
+                    UNEXPLAINED
+                };
+                if cost + circle_left < 16.0 {
                     lines.push((Some(Head::Line((p, q))), Some(hi), cost));
                 }
             }
@@ -755,7 +759,32 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                                     .sum()
                             })
                             .sum();
-                        let cost = base + arm_cost + leg_cost + asymmetry + hung + unexplained_cost;
+                        // A small circle round an arm's end is its hand (a head's radius is about
+                        // a fifth of the torso, a hand's under half that); one that is neither
+                        // the head nor a hand is left unexplained.
+                        let head_circle = match head {
+                            Some(Head::Circle(c)) => Some(c),
+                            _ => None,
+                        };
+                        let circles_left = drawing
+                            .circles
+                            .iter()
+                            .filter(|c| {
+                                Some(**c) != head_circle
+                                    && !(c.radius <= HAND_RADIUS * torso_len
+                                        && arms.iter().any(|a| {
+                                            let wrist = a.lower.map_or(a.upper.1, |l| l.1);
+                                            (wrist - c.centre).norm() <= c.radius + sigma
+                                        }))
+                            })
+                            .count();
+                        let cost = base
+                            + arm_cost
+                            + leg_cost
+                            + asymmetry
+                            + hung
+                            + unexplained_cost
+                            + UNEXPLAINED * circles_left as f64;
                         if out.len() >= max * 4 && out.last().is_some_and(|w| w.cost <= cost) {
                             continue;
                         }
@@ -1160,6 +1189,64 @@ mod tests {
             .expect("the left arm");
         let forearm = arm.lower.expect("a forearm");
         assert!((forearm.1 - wr_l).norm() < 1.0, "{arm:?}");
+    }
+
+    /// The front-view figure above, its left hand raised beside its head and drawn as a small
+    /// circle round the wrist, the right hand too: the head stays the drawn head line, and each
+    /// circle is the hand at its arm's end.
+    #[test]
+    fn hands_drawn_as_circles_are_hands_not_the_head() {
+        let (pelvis, neck, head) = (v(400.0, 300.0), v(400.0, 180.0), v(404.0, 150.0));
+        let (sh_l, el_l, wr_l) = (v(430.0, 190.0), v(455.0, 160.0), v(420.0, 160.0));
+        let (sh_r, el_r, wr_r) = (v(370.0, 190.0), v(340.0, 255.0), v(345.0, 320.0));
+        let (hip_l, kn_l, an_l) = (v(415.0, 305.0), v(430.0, 390.0), v(435.0, 470.0));
+        let (hip_r, kn_r, an_r) = (v(385.0, 305.0), v(360.0, 385.0), v(330.0, 460.0));
+        let ring = |c: Vector2<f64>| Stroke {
+            points: (0..=20)
+                .map(|i| {
+                    let t = i as f64 / 20.0 * std::f64::consts::TAU;
+                    c + v(t.cos(), t.sin()) * 8.0
+                })
+                .collect(),
+            part: None,
+        };
+        let mut strokes: Vec<Stroke> = [
+            (head, neck),
+            (pelvis, neck),
+            (sh_l, el_l),
+            (el_l, wr_l),
+            (sh_r, el_r),
+            (el_r, wr_r),
+            (hip_l, kn_l),
+            (kn_l, an_l),
+            (hip_r, kn_r),
+            (kn_r, an_r),
+        ]
+        .into_iter()
+        .map(|(a, b)| Stroke {
+            points: vec![a, b],
+            part: None,
+        })
+        .collect();
+        strokes.extend([ring(wr_l), ring(wr_r)]);
+        let d = segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"));
+        assert_eq!(d.circles.len(), 2, "{:?}", d.circles);
+        let best = &parse(&d, &lengths(), 3)[0];
+        let Some(Head::Line((a, b))) = best.head else {
+            panic!("the head line is the head: {best:?}")
+        };
+        assert!(
+            (a - neck).norm() < 1.0 && (b - head).norm() < 1.0,
+            "{best:?}"
+        );
+        for wrist in [wr_l, wr_r] {
+            assert!(
+                best.arms
+                    .iter()
+                    .any(|c| c.lower.is_some_and(|l| (l.1 - wrist).norm() < 1.0)),
+                "{best:?}"
+            );
+        }
     }
 
     /// A torso drawn on into its head (two strokes that continue one line, merged into one with

@@ -6,8 +6,8 @@
 //! the pelvis and draws the head as a circle beyond the head joint (centre 0.1 m further along
 //! neck → head, radius 0.1 m). Options add end-point noise (σ as a share of the figure's image
 //! height), wobbly polylines instead of two-point strokes, arms and legs drawn in one stroke each,
-//! labels, missing parts, a ground line under the feet, feet, shoulder and hip lines, a head
-//! circle on an adult figure, and strokes gone over twice. Stroke order and direction are shuffled.
+//! labels, missing parts, a ground line under the feet, feet, shoulder and hip lines, hands as
+//! circles, a head circle on an adult figure, and strokes gone over twice. Stroke order and direction are shuffled.
 
 use crate::camera::Camera;
 use crate::sketch::{Sketch, SketchError, Stroke};
@@ -44,6 +44,8 @@ pub struct DrawOptions {
     /// A shoulder line and a hip line across the body, unlabelled (no part of the ten-part
     /// body; the limbs start at their ends).
     pub girdles: bool,
+    /// A small circle (0.04 m) round each wrist for a hand, unlabelled.
+    pub hands: bool,
     /// Three strokes (every other one in body order, from the first) drawn twice, the second
     /// time 0.7 % of the figure's height off, as a sketcher goes over a line again.
     pub retrace: bool,
@@ -145,6 +147,20 @@ pub fn draw(
     if opts.girdles {
         strokes.push((vec![img(Joint::ShoulderL), img(Joint::ShoulderR)], None));
         strokes.push((vec![img(Joint::HipL), img(Joint::HipR)], None));
+    }
+    if opts.hands {
+        for w in [Joint::WristL, Joint::WristR] {
+            let p = joints.get(w);
+            let r = camera.focal_px * 0.04 / (-p.z).max(0.1);
+            let centre = camera.project(&p);
+            let circle: Vec<Vector2<f64>> = (0..=20)
+                .map(|i| {
+                    let t = i as f64 / 20.0 * std::f64::consts::TAU;
+                    centre + Vector2::new(t.cos(), t.sin()) * r
+                })
+                .collect();
+            strokes.push((circle, None));
+        }
     }
     // Noise on every vertex except on circles (a circle's wobble is drawn separately).
     let mut out = Vec::new();

@@ -1120,3 +1120,23 @@ fn strokes_gone_over_twice_do_not_confuse_the_reading() {
         "with retraced strokes {retraced:.1} mm, without {plain:.1} mm"
     );
 }
+
+#[test]
+fn hands_drawn_as_circles_do_not_confuse_the_reading() {
+    // Known answer: as above, with a small circle round each wrist for a hand. A hand is no part
+    // of the body and not the head: it explains itself at the end of its arm. Tolerance: mean
+    // N-MPJPE within 6 mm of the plain drawings'. When written: 117.6 against 115.3 mm;
+    // before the parse knew hands, 121.8 mm.
+    let (plain, handed) = plain_and_with(
+        DrawOptions {
+            hands: true,
+            ..Default::default()
+        },
+        2,
+    );
+    eprintln!("N-MPJPE {handed:.1} mm with hands, {plain:.1} mm without");
+    assert!(
+        handed <= plain + 6.0,
+        "with hands {handed:.1} mm, without {plain:.1} mm"
+    );
+}
