@@ -878,6 +878,37 @@ mod tests {
         segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"))
     }
 
+    /// A front-view figure's drawn joints, in `Joint::ALL`'s order (pelvis, neck, head, then the
+    /// left arm, the right arm, the left leg and the right leg, each from its root).
+    fn front_view() -> [Vector2<f64>; JOINT_COUNT] {
+        [
+            v(400.0, 300.0),
+            v(400.0, 180.0),
+            v(412.0, 152.0),
+            v(430.0, 190.0),
+            v(470.0, 250.0),
+            v(520.0, 230.0),
+            v(370.0, 190.0),
+            v(340.0, 255.0),
+            v(345.0, 320.0),
+            v(415.0, 305.0),
+            v(430.0, 390.0),
+            v(435.0, 470.0),
+            v(385.0, 305.0),
+            v(360.0, 385.0),
+            v(330.0, 460.0),
+        ]
+    }
+
+    #[test]
+    fn the_front_view_fixture_is_in_joint_order() {
+        let f = front_view();
+        assert_eq!(Joint::ALL[0], Joint::Pelvis);
+        assert_eq!(Joint::ALL[5], Joint::WristL);
+        assert_eq!(Joint::ALL[14], Joint::AnkleR);
+        assert!(f[Joint::Head.index()].y < f[Joint::Neck.index()].y);
+    }
+
     fn same(s: &LineSegment, a: Vector2<f64>, b: Vector2<f64>) -> bool {
         (s.a - a).norm() < 1.0 && (s.b - b).norm() < 1.0
     }
@@ -886,11 +917,8 @@ mod tests {
     /// end first, and the two left/right namings of each pair are the figure's two sides.
     #[test]
     fn a_shuffled_unlabelled_stick_figure_is_parsed_into_its_parts() {
-        let (pelvis, neck, head) = (v(400.0, 300.0), v(400.0, 180.0), v(412.0, 152.0));
-        let (sh_l, el_l, wr_l) = (v(430.0, 190.0), v(470.0, 250.0), v(520.0, 230.0));
-        let (sh_r, el_r, wr_r) = (v(370.0, 190.0), v(340.0, 255.0), v(345.0, 320.0));
-        let (hip_l, kn_l, an_l) = (v(415.0, 305.0), v(430.0, 390.0), v(435.0, 470.0));
-        let (hip_r, kn_r, an_r) = (v(385.0, 305.0), v(360.0, 385.0), v(330.0, 460.0));
+        let [pelvis, neck, head, sh_l, el_l, wr_l, sh_r, el_r, wr_r, hip_l, kn_l, an_l, hip_r, kn_r, an_r] =
+            front_view();
         let d = drawing(&[
             (kn_r, an_r),
             (head, neck),
@@ -1063,11 +1091,11 @@ mod tests {
     /// their ends, as without them.
     #[test]
     fn shoulder_and_hip_lines_are_read_as_girdles_the_limbs_hang_from() {
-        let (pelvis, neck, head) = (v(400.0, 300.0), v(400.0, 180.0), v(412.0, 152.0));
-        let (sh_l, el_l, wr_l) = (v(430.0, 182.0), v(470.0, 250.0), v(520.0, 230.0));
-        let (sh_r, el_r, wr_r) = (v(370.0, 178.0), v(340.0, 255.0), v(345.0, 320.0));
-        let (hip_l, kn_l, an_l) = (v(418.0, 301.0), v(430.0, 390.0), v(435.0, 470.0));
-        let (hip_r, kn_r, an_r) = (v(382.0, 299.0), v(360.0, 385.0), v(330.0, 460.0));
+        // The shoulders and hips moved so that the lines between them pass the neck and pelvis.
+        let [pelvis, neck, head, _, el_l, wr_l, _, el_r, wr_r, _, kn_l, an_l, _, kn_r, an_r] =
+            front_view();
+        let (sh_l, sh_r) = (v(430.0, 182.0), v(370.0, 178.0));
+        let (hip_l, hip_r) = (v(418.0, 301.0), v(382.0, 299.0));
         let d = drawing(&[
             (kn_r, an_r),
             (head, neck),
@@ -1118,11 +1146,9 @@ mod tests {
     /// and shin, not read whole as a thigh with its foot for a shin.
     #[test]
     fn feet_drawn_at_the_ankles_are_not_read_as_shins() {
-        let (pelvis, neck, head) = (v(400.0, 300.0), v(400.0, 180.0), v(412.0, 152.0));
-        let (sh_l, el_l, wr_l) = (v(430.0, 190.0), v(470.0, 250.0), v(520.0, 230.0));
-        let (sh_r, el_r, wr_r) = (v(370.0, 190.0), v(340.0, 255.0), v(345.0, 320.0));
-        let (hip_l, kn_l, an_l) = (v(415.0, 305.0), v(430.0, 390.0), v(435.0, 470.0));
-        let (hip_r, an_r) = (v(385.0, 305.0), v(375.0, 470.0));
+        let [pelvis, neck, head, sh_l, el_l, wr_l, sh_r, el_r, wr_r, hip_l, kn_l, an_l, hip_r, _, _] =
+            front_view();
+        let an_r = v(375.0, 470.0);
         let d = drawing(&[
             (head, neck),
             (pelvis, neck),
@@ -1161,11 +1187,9 @@ mod tests {
     /// read as the forearm folded back along the upper arm.
     #[test]
     fn a_line_drawn_twice_is_a_retrace_not_a_folded_limb() {
-        let (pelvis, neck, head) = (v(400.0, 300.0), v(400.0, 180.0), v(412.0, 152.0));
-        let (sh_l, el_l, wr_l) = (v(430.0, 190.0), v(470.0, 250.0), v(476.0, 258.0));
-        let (sh_r, el_r, wr_r) = (v(370.0, 190.0), v(340.0, 255.0), v(345.0, 320.0));
-        let (hip_l, kn_l, an_l) = (v(415.0, 305.0), v(430.0, 390.0), v(435.0, 470.0));
-        let (hip_r, kn_r, an_r) = (v(385.0, 305.0), v(360.0, 385.0), v(330.0, 460.0));
+        let [pelvis, neck, head, sh_l, el_l, _, sh_r, el_r, wr_r, hip_l, kn_l, an_l, hip_r, kn_r, an_r] =
+            front_view();
+        let wr_l = v(476.0, 258.0);
         let again = v(1.5, -1.5);
         let d = drawing(&[
             (head, neck),
@@ -1196,11 +1220,9 @@ mod tests {
     /// circle is the hand at its arm's end.
     #[test]
     fn hands_drawn_as_circles_are_hands_not_the_head() {
-        let (pelvis, neck, head) = (v(400.0, 300.0), v(400.0, 180.0), v(404.0, 150.0));
-        let (sh_l, el_l, wr_l) = (v(430.0, 190.0), v(455.0, 160.0), v(420.0, 160.0));
-        let (sh_r, el_r, wr_r) = (v(370.0, 190.0), v(340.0, 255.0), v(345.0, 320.0));
-        let (hip_l, kn_l, an_l) = (v(415.0, 305.0), v(430.0, 390.0), v(435.0, 470.0));
-        let (hip_r, kn_r, an_r) = (v(385.0, 305.0), v(360.0, 385.0), v(330.0, 460.0));
+        let [pelvis, neck, _, sh_l, _, _, sh_r, el_r, wr_r, hip_l, kn_l, an_l, hip_r, kn_r, an_r] =
+            front_view();
+        let (head, el_l, wr_l) = (v(404.0, 150.0), v(455.0, 160.0), v(420.0, 160.0));
         let ring = |c: Vector2<f64>| Stroke {
             points: (0..=20)
                 .map(|i| {
@@ -1423,11 +1445,8 @@ mod tests {
     /// right keep the labels (the legs are still free either way).
     #[test]
     fn labelled_lines_of_a_partly_labelled_figure_keep_their_parts_and_sides() {
-        let (pelvis, neck, head) = (v(400.0, 300.0), v(400.0, 180.0), v(412.0, 152.0));
-        let (sh_l, el_l, wr_l) = (v(430.0, 190.0), v(470.0, 250.0), v(520.0, 230.0));
-        let (sh_r, el_r, wr_r) = (v(370.0, 190.0), v(340.0, 255.0), v(345.0, 320.0));
-        let (hip_l, kn_l, an_l) = (v(415.0, 305.0), v(430.0, 390.0), v(435.0, 470.0));
-        let (hip_r, kn_r, an_r) = (v(385.0, 305.0), v(360.0, 385.0), v(330.0, 460.0));
+        let [pelvis, neck, head, sh_l, el_l, wr_l, sh_r, el_r, wr_r, hip_l, kn_l, an_l, hip_r, kn_r, an_r] =
+            front_view();
         let d = drawing_labelled(&[
             (kn_r, an_r, None),
             (head, neck, None),

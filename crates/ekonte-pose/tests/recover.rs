@@ -1058,6 +1058,17 @@ fn plain_and_with(extra: DrawOptions, added: usize) -> (f64, f64) {
     (mean(&plain), mean(&with))
 }
 
+/// Asserts that the drawings of [`plain_and_with`] with `extra` (`added` strokes of `what`) read
+/// within `tolerance` mm of the plain ones, mean N-MPJPE.
+fn reads_within(extra: DrawOptions, added: usize, what: &str, tolerance: f64) {
+    let (plain, with) = plain_and_with(extra, added);
+    eprintln!("N-MPJPE {with:.1} mm with {what}, {plain:.1} mm without");
+    assert!(
+        with <= plain + tolerance,
+        "with {what} {with:.1} mm, without {plain:.1} mm"
+    );
+}
+
 #[test]
 fn shoulder_and_hip_lines_drawn_across_the_body_do_not_confuse_the_reading() {
     // Known answer: held-out poses drawn unlabelled, then the same with a shoulder line and a hip
@@ -1065,17 +1076,14 @@ fn shoulder_and_hip_lines_drawn_across_the_body_do_not_confuse_the_reading() {
     // their own; the limbs hang from their ends. Tolerance: mean N-MPJPE within 6 mm of the
     // plain drawings'. When written: 119.6 against 115.3 mm (these generated poses reach far
     // from the library's); before the parse read such lines, 135.7 mm.
-    let (plain, lined) = plain_and_with(
+    reads_within(
         DrawOptions {
             girdles: true,
             ..Default::default()
         },
         2,
-    );
-    eprintln!("N-MPJPE {lined:.1} mm with shoulder and hip lines, {plain:.1} mm without");
-    assert!(
-        lined <= plain + 6.0,
-        "with the lines {lined:.1} mm, without {plain:.1} mm"
+        "shoulder and hip lines",
+        6.0,
     );
 }
 
@@ -1085,17 +1093,14 @@ fn feet_drawn_at_the_ankles_do_not_confuse_the_reading() {
     // body: it explains itself, and a straight leg drawn in one line is not read whole as a
     // thigh with its foot for a shin. Tolerance: mean N-MPJPE within 6 mm of the plain
     // drawings'. When written: 115.1 against 115.3 mm; before the parse read feet, 125.8 mm.
-    let (plain, footed) = plain_and_with(
+    reads_within(
         DrawOptions {
             feet: true,
             ..Default::default()
         },
         2,
-    );
-    eprintln!("N-MPJPE {footed:.1} mm with feet, {plain:.1} mm without");
-    assert!(
-        footed <= plain + 6.0,
-        "with feet {footed:.1} mm, without {plain:.1} mm"
+        "feet",
+        6.0,
     );
 }
 
@@ -1107,17 +1112,14 @@ fn strokes_gone_over_twice_do_not_confuse_the_reading() {
     // plain drawings' (looser than the other extra-line tests': a few drawings still read worse
     // with the retraces, not fixed). When written: 123.5 against 115.3 mm; before the parse
     // knew retraces, 145.0 mm.
-    let (plain, retraced) = plain_and_with(
+    reads_within(
         DrawOptions {
             retrace: true,
             ..Default::default()
         },
         3,
-    );
-    eprintln!("N-MPJPE {retraced:.1} mm with retraced strokes, {plain:.1} mm without");
-    assert!(
-        retraced <= plain + 10.0,
-        "with retraced strokes {retraced:.1} mm, without {plain:.1} mm"
+        "retraced strokes",
+        10.0,
     );
 }
 
@@ -1127,16 +1129,13 @@ fn hands_drawn_as_circles_do_not_confuse_the_reading() {
     // of the body and not the head: it explains itself at the end of its arm. Tolerance: mean
     // N-MPJPE within 6 mm of the plain drawings'. When written: 117.6 against 115.3 mm;
     // before the parse knew hands, 121.8 mm.
-    let (plain, handed) = plain_and_with(
+    reads_within(
         DrawOptions {
             hands: true,
             ..Default::default()
         },
         2,
-    );
-    eprintln!("N-MPJPE {handed:.1} mm with hands, {plain:.1} mm without");
-    assert!(
-        handed <= plain + 6.0,
-        "with hands {handed:.1} mm, without {plain:.1} mm"
+        "hands",
+        6.0,
     );
 }
