@@ -7,8 +7,8 @@
 //! Run: `cargo bench -p ekonte-pose --bench estimate` (EKONTE_BENCH_DRAWINGS sets drawings per fold;
 //! EKONTE_BENCH_VARIANTS, e.g. `noisy,unlabelled`, runs only those variants, on the same drawings,
 //! and names the diagnostic ones, `noisy-labelled`, `one-stroke`, `partly-labelled`,
-//! `head-circle`, `feet`, `girdles`, `hands`, `retrace`, `ground` and `labelled-ground`, which
-//! run only when named;
+//! `head-circle`, `feet`, `girdles`, `girdles-halved`, `hands`, `retrace`, `ground` and
+//! `labelled-ground`, which run only when named;
 //! EKONTE_BENCH_SEED, default 42, seeds the cameras and the drawing noise).
 
 use ekonte_motion::{Joint, JointPositions};
@@ -259,8 +259,9 @@ fn variants() -> Vec<Variant> {
             diagnostic: true,
         },
         // Stick figures as people also draw them, each beside `unlabelled`: with a circle for a
-        // head, with feet, with shoulder and hip lines, with circles for hands, with three strokes
-        // gone over twice, standing on a ground line.
+        // head, with feet, with shoulder and hip lines (one stroke each, or two out from the
+        // middle), with circles for hands, with three strokes gone over twice, standing on a
+        // ground line.
         Variant {
             name: "head-circle",
             opts: DrawOptions {
@@ -281,6 +282,15 @@ fn variants() -> Vec<Variant> {
             name: "girdles",
             opts: DrawOptions {
                 girdles: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+        },
+        Variant {
+            name: "girdles-halved",
+            opts: DrawOptions {
+                girdles: true,
+                girdles_halved: true,
                 ..Default::default()
             },
             diagnostic: true,

@@ -440,12 +440,23 @@ fn retraced(s: &LineSegment, t: &LineSegment, off: f64) -> bool {
     shared >= 0.7 * s.length().min(t.length()) && shared >= 0.5 * s.length().max(t.length())
 }
 
-/// The drawn line that best reads as a girdle through `joint` (a shoulder line through the neck,
-/// a hip line through the pelvis): unlabelled, not `skip`, passing within 1.5 σ_J of the joint
-/// between its first and last fifth (a line that ends at the joint is a limb from it), across
-/// the spine `axis` (unit; at least 55° to it: the shoulders and hips are level across an
-/// upright body at any turn), and no longer than `max_len`. With its cost, the squared miss in
-/// σ_J.
+/// A shoulder or hip line as drawn: one line, or two drawn out from the joint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Girdle {
+    items: [Option<usize>; 2],
+    /// Its two outer ends, where the limbs start.
+    ends: (Vector2<f64>, Vector2<f64>),
+    /// The squared miss of the joint, in σ_J.
+    cost: f64,
+}
+
+/// The drawn girdle through `joint` (a shoulder line through the neck, a hip line through the
+/// pelvis) that misses it least, if any: unlabelled lines, not `skip`, across the spine `axis`
+/// (unit; at least 55° to it: the shoulders and hips are level across an upright body at any
+/// turn), no longer than `max_len` in all. Either one line that passes within 1.5 σ_J of the
+/// joint between its first and last fifth (a line that ends at the joint is a limb from it), or
+/// two that each start within 1.5 σ_J of it and go out opposite ways (within
+/// [`crate::segments::COLLINEAR_DEG`]), as a T is drawn.
 fn girdle(
     segs: &[LineSegment],
     skip: usize,
@@ -453,21 +464,56 @@ fn girdle(
     axis: &Vector2<f64>,
     (min_len, max_len): (f64, f64),
     sigma: f64,
-) -> Option<(usize, f64)> {
+) -> Option<Girdle> {
     let across = 55f64.to_radians().cos();
-    segs.iter()
+    let usable = |i: usize, g: &LineSegment| {
+        i != skip
+            && g.part.is_none()
+            && g.length() >= min_len
+            && g.direction().dot(axis).abs() <= across
+    };
+    let whole = segs
+        .iter()
         .enumerate()
-        .filter(|&(i, g)| {
-            i != skip && g.part.is_none() && (min_len..=max_len).contains(&g.length())
-        })
+        .filter(|&(i, g)| usable(i, g) && g.length() <= max_len)
         .filter_map(|(i, g)| {
             let d = g.b - g.a;
             let t = (joint - g.a).dot(&d) / d.norm_squared();
             let miss = g.distance_to(joint) / sigma;
-            let level = g.direction().dot(axis).abs() <= across;
-            ((0.2..=0.8).contains(&t) && miss <= 1.5 && level).then_some((i, miss * miss))
+            ((0.2..=0.8).contains(&t) && miss <= 1.5).then_some(Girdle {
+                items: [Some(i), None],
+                ends: (g.a, g.b),
+                cost: miss * miss,
+            })
+        });
+    // Halves: each line from its end nearer the joint, outward.
+    let halves: Vec<(usize, Vector2<f64>, Vector2<f64>, f64)> = segs
+        .iter()
+        .enumerate()
+        .filter(|&(i, g)| usable(i, g))
+        .filter_map(|(i, g)| {
+            let (near, far) = if (g.a - joint).norm() <= (g.b - joint).norm() {
+                (g.a, g.b)
+            } else {
+                (g.b, g.a)
+            };
+            let miss = (near - joint).norm() / sigma;
+            (miss <= 1.5).then_some((i, near, far, miss))
         })
-        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .collect();
+    let opposite = -crate::segments::COLLINEAR_DEG.to_radians().cos();
+    let split = halves.iter().enumerate().flat_map(|(k, a)| {
+        halves[k + 1..].iter().filter_map(move |b| {
+            let (da, db) = ((a.2 - a.1).normalize(), (b.2 - b.1).normalize());
+            let long = (a.2 - a.1).norm() + (b.2 - b.1).norm();
+            (da.dot(&db) <= opposite && long <= max_len).then_some(Girdle {
+                items: [Some(a.0), Some(b.0)],
+                ends: (a.2, b.2),
+                cost: a.3.powi(2).max(b.3.powi(2)),
+            })
+        })
+    });
+    whole.chain(split).min_by(|a, b| a.cost.total_cmp(&b.cost))
 }
 
 /// Line `i`'s own joint hints ([`Drawing::joint_hints`]): a hint is a joint of the line it was
@@ -646,7 +692,13 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
             let mut girdles = vec![(None, None)];
             for s in [None, shoulder_line] {
                 for h in [None, hip_line] {
-                    if (s.is_some() || h.is_some()) && s.map(|g| g.0) != h.map(|g| g.0) {
+                    let shared = s.zip(h).is_some_and(|(s, h)| {
+                        s.items
+                            .iter()
+                            .flatten()
+                            .any(|i| h.items.contains(&Some(*i)))
+                    });
+                    if (s.is_some() || h.is_some()) && !shared {
                         girdles.push((s, h));
                     }
                 }
@@ -655,8 +707,12 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                 .into_iter()
                 .flat_map(|h| girdles.iter().map(move |&g| (h, g)))
             {
-                let girdle_items = [shoulders, hips].map(|g| g.map(|(i, _)| i));
-                if head_item.is_some() && girdle_items.contains(&head_item) {
+                let girdle_items: Vec<usize> = [shoulders, hips]
+                    .iter()
+                    .flatten()
+                    .flat_map(|g| g.items.into_iter().flatten())
+                    .collect();
+                if head_item.is_some_and(|h| girdle_items.contains(&h)) {
                     continue;
                 }
                 taken.iter_mut().for_each(|x| *x = false);
@@ -664,10 +720,10 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                 if let Some(h) = head_item {
                     taken[h] = true;
                 }
-                for g in girdle_items.into_iter().flatten() {
+                for &g in &girdle_items {
                     taken[g] = true;
                 }
-                let girdle_cost: f64 = [shoulders, hips].iter().flatten().map(|g| g.1).sum();
+                let girdle_cost: f64 = [shoulders, hips].iter().flatten().map(|g| g.cost).sum();
                 let arm_chains = chains(
                     segs,
                     &taken,
@@ -745,8 +801,8 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                         // hangs from is a limb or a stray line, not a shoulder or hip line.
                         let hung: f64 = [(shoulders, arms), (hips, legs)]
                             .iter()
-                            .filter_map(|(g, chains)| Some((segs[g.as_ref()?.0], chains)))
-                            .map(|(g, chains)| {
+                            .filter_map(|(g, chains)| Some((g.as_ref()?.ends, chains)))
+                            .map(|((a, b), chains)| {
                                 if chains.is_empty() {
                                     return MISSING_LOWER;
                                 }
@@ -754,7 +810,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                                     .iter()
                                     .map(|c| {
                                         let s = c.upper.0;
-                                        gap_cost(&s, &g.a, sigma).min(gap_cost(&s, &g.b, sigma))
+                                        gap_cost(&s, &a, sigma).min(gap_cost(&s, &b, sigma))
                                     })
                                     .sum()
                             })
@@ -793,7 +849,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                         if let Some(h) = head_item {
                             key.push((h, 1));
                         }
-                        key.extend(girdle_items.iter().flatten().map(|&g| (g, 5)));
+                        key.extend(girdle_items.iter().map(|&g| (g, 5)));
                         for c in arms {
                             key.extend(uses(c).map(|i| (i, 2)));
                         }
@@ -1138,6 +1194,42 @@ mod tests {
         let named = best.labelled(false, false);
         for (a, b) in [(sh_l, el_l), (el_l, wr_l), (hip_l, kn_l), (kn_l, an_l)] {
             assert!(named.iter().any(|s| same(s, a, b)), "{named:?}");
+        }
+    }
+
+    /// The same girdles, each drawn as two strokes out from the neck and the pelvis (a T): the
+    /// halves are one girdle each, not arms from the neck and legs from the pelvis.
+    #[test]
+    fn girdles_drawn_out_from_the_middle_are_girdles() {
+        let [pelvis, neck, head, _, el_l, wr_l, _, el_r, wr_r, _, kn_l, an_l, _, kn_r, an_r] =
+            front_view();
+        let (sh_l, sh_r) = (v(430.0, 182.0), v(370.0, 178.0));
+        let (hip_l, hip_r) = (v(418.0, 301.0), v(382.0, 299.0));
+        let d = drawing(&[
+            (head, neck),
+            (pelvis, neck),
+            ((sh_l + sh_r) / 2.0, sh_l),
+            ((sh_l + sh_r) / 2.0, sh_r),
+            ((hip_l + hip_r) / 2.0, hip_l),
+            ((hip_l + hip_r) / 2.0, hip_r),
+            (sh_l, el_l),
+            (el_l, wr_l),
+            (sh_r, el_r),
+            (el_r, wr_r),
+            (hip_l, kn_l),
+            (kn_l, an_l),
+            (hip_r, kn_r),
+            (kn_r, an_r),
+        ]);
+        let best = &parse(&d, &lengths(), 3)[0];
+        assert_eq!(best.unexplained, 0, "{best:?}");
+        for (chains, starts) in [(&best.arms, [sh_l, sh_r]), (&best.legs, [hip_l, hip_r])] {
+            for s in starts {
+                assert!(
+                    chains.iter().any(|c| (c.upper.0 - s).norm() < 1.0),
+                    "{best:?}"
+                );
+            }
         }
     }
 

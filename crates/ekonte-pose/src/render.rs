@@ -44,6 +44,8 @@ pub struct DrawOptions {
     /// A shoulder line and a hip line across the body, unlabelled (no part of the ten-part
     /// body; the limbs start at their ends).
     pub girdles: bool,
+    /// With `girdles`, each line drawn as two strokes out from its middle (a T at the neck).
+    pub girdles_halved: bool,
     /// A small circle (0.04 m) round each wrist for a hand, unlabelled.
     pub hands: bool,
     /// Three strokes (every other one in body order, from the first) drawn twice, the second
@@ -145,8 +147,18 @@ pub fn draw(
         }
     }
     if opts.girdles {
-        strokes.push((vec![img(Joint::ShoulderL), img(Joint::ShoulderR)], None));
-        strokes.push((vec![img(Joint::HipL), img(Joint::HipR)], None));
+        for (a, b) in [
+            (Joint::ShoulderL, Joint::ShoulderR),
+            (Joint::HipL, Joint::HipR),
+        ] {
+            if opts.girdles_halved {
+                let mid = (img(a) + img(b)) / 2.0;
+                strokes.push((vec![mid, img(a)], None));
+                strokes.push((vec![mid, img(b)], None));
+            } else {
+                strokes.push((vec![img(a), img(b)], None));
+            }
+        }
     }
     if opts.hands {
         for w in [Joint::WristL, Joint::WristR] {

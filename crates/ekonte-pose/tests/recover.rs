@@ -1139,3 +1139,23 @@ fn hands_drawn_as_circles_do_not_confuse_the_reading() {
         6.0,
     );
 }
+
+#[test]
+fn shoulder_and_hip_lines_drawn_out_from_the_middle_do_not_confuse_the_reading() {
+    // Known answer: as above, with the shoulder and hip lines each drawn as two strokes out from
+    // the neck and the pelvis (a T). The halves are one girdle, not two arms and two legs from
+    // the neck and pelvis. Tolerance: mean N-MPJPE within 20 mm of the plain drawings', far
+    // looser than the one-line girdles' 6: on these generated poses the halves still cost much
+    // (not fixed; on the bench's capture they cost 10–20 mm where they cost 60–80 before). When
+    // written: 134.1 against 115.3 mm; before the parse read halved girdles, 141.8 mm.
+    reads_within(
+        DrawOptions {
+            girdles: true,
+            girdles_halved: true,
+            ..Default::default()
+        },
+        4,
+        "shoulder and hip lines drawn out from the middle",
+        20.0,
+    );
+}
