@@ -956,6 +956,21 @@ mod tests {
         ]
     }
 
+    /// [`front_view`] with its shoulders and hips moved so that the lines between them pass the
+    /// neck and the pelvis.
+    fn girdled_view() -> [Vector2<f64>; JOINT_COUNT] {
+        let mut f = front_view();
+        for (j, p) in [
+            (Joint::ShoulderL, v(430.0, 182.0)),
+            (Joint::ShoulderR, v(370.0, 178.0)),
+            (Joint::HipL, v(418.0, 301.0)),
+            (Joint::HipR, v(382.0, 299.0)),
+        ] {
+            f[j.index()] = p;
+        }
+        f
+    }
+
     #[test]
     fn the_front_view_fixture_is_in_joint_order() {
         let f = front_view();
@@ -1147,11 +1162,8 @@ mod tests {
     /// their ends, as without them.
     #[test]
     fn shoulder_and_hip_lines_are_read_as_girdles_the_limbs_hang_from() {
-        // The shoulders and hips moved so that the lines between them pass the neck and pelvis.
-        let [pelvis, neck, head, _, el_l, wr_l, _, el_r, wr_r, _, kn_l, an_l, _, kn_r, an_r] =
-            front_view();
-        let (sh_l, sh_r) = (v(430.0, 182.0), v(370.0, 178.0));
-        let (hip_l, hip_r) = (v(418.0, 301.0), v(382.0, 299.0));
+        let [pelvis, neck, head, sh_l, el_l, wr_l, sh_r, el_r, wr_r, hip_l, kn_l, an_l, hip_r, kn_r, an_r] =
+            girdled_view();
         let d = drawing(&[
             (kn_r, an_r),
             (head, neck),
@@ -1201,10 +1213,8 @@ mod tests {
     /// halves are one girdle each, not arms from the neck and legs from the pelvis.
     #[test]
     fn girdles_drawn_out_from_the_middle_are_girdles() {
-        let [pelvis, neck, head, _, el_l, wr_l, _, el_r, wr_r, _, kn_l, an_l, _, kn_r, an_r] =
-            front_view();
-        let (sh_l, sh_r) = (v(430.0, 182.0), v(370.0, 178.0));
-        let (hip_l, hip_r) = (v(418.0, 301.0), v(382.0, 299.0));
+        let [pelvis, neck, head, sh_l, el_l, wr_l, sh_r, el_r, wr_r, hip_l, kn_l, an_l, hip_r, kn_r, an_r] =
+            girdled_view();
         let d = drawing(&[
             (head, neck),
             (pelvis, neck),
