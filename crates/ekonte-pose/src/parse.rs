@@ -113,6 +113,15 @@ pub struct Parse {
     key: Vec<(usize, u8)>,
 }
 
+/// The line's ends, the one nearer `to` first.
+fn nearer_first(s: &LineSegment, to: &Vector2<f64>) -> Seg {
+    if (s.a - to).norm() <= (s.b - to).norm() {
+        (s.a, s.b)
+    } else {
+        (s.b, s.a)
+    }
+}
+
 fn gap_cost(p: &Vector2<f64>, q: &Vector2<f64>, sigma: f64) -> f64 {
     ((p - q).norm() / sigma).powi(2)
 }
@@ -294,11 +303,7 @@ fn chains(
                     (Some(a), Ok(Some(b))) if a != b => continue,
                     (a, Ok(b)) => a.or(b),
                 };
-                let (p, q) = if (v.a - e).norm() <= (v.b - e).norm() {
-                    (v.a, v.b)
-                } else {
-                    (v.b, v.a)
-                };
+                let (p, q) = nearer_first(v, &e);
                 let link = gap_cost(&p, &e, sigma);
                 if link > 16.0 {
                     continue;
@@ -340,11 +345,7 @@ fn chains(
                         && (min_len..=FOOT_MAX * extent).contains(&f.length())
                 })
                 .filter_map(|(k, f)| {
-                    let (near, far) = if (f.a - ankle).norm() <= (f.b - ankle).norm() {
-                        (f.a, f.b)
-                    } else {
-                        (f.b, f.a)
-                    };
+                    let (near, far) = nearer_first(f, &ankle);
                     let free = segs.iter().enumerate().all(|(o, g)| {
                         o == k || ((g.a - far).norm() > sigma && (g.b - far).norm() > sigma)
                     });
@@ -371,9 +372,8 @@ fn chains(
 
 /// Where a straight line (s, e) holding two parts is split: at a drawn joint hint of that line in
 /// its middle or within a tenth of its length of the bone ratio (nearest the bone ratio), else at
-/// the bone ratio; with the cost of reading it so (a
-/// hint says a joint was drawn there, so it costs less). `hints` are the line's own
-/// ([`hints_of`]).
+/// the bone ratio; with the cost of reading it so (a hint says a joint was drawn there, so it
+/// costs less). `hints` are the line's own ([`hints_of`]).
 fn split_point(
     s: &Vector2<f64>,
     e: &Vector2<f64>,
@@ -492,11 +492,7 @@ fn girdle(
         .enumerate()
         .filter(|&(i, g)| usable(i, g))
         .filter_map(|(i, g)| {
-            let (near, far) = if (g.a - joint).norm() <= (g.b - joint).norm() {
-                (g.a, g.b)
-            } else {
-                (g.b, g.a)
-            };
+            let (near, far) = nearer_first(g, joint);
             let miss = (near - joint).norm() / sigma;
             (miss <= 1.5).then_some((i, near, far, miss))
         })
@@ -598,26 +594,27 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
     // Each line's retraces: the lines that go over it again (drawn twice, a little apart).
     let retraces: Vec<u64> = segs
         .iter()
-        .map(|s| {
-            mask(
-                &segs
-                    .iter()
-                    .map(|t| !std::ptr::eq(s, t) && retraced(s, t, RETRACE_OFF * ext))
-                    .collect::<Vec<_>>(),
-            )
+        .enumerate()
+        .map(|(i, s)| {
+            let again: Vec<bool> = segs
+                .iter()
+                .enumerate()
+                .map(|(j, t)| j != i && retraced(s, t, RETRACE_OFF * ext))
+                .collect();
+            mask(&again)
         })
         .collect();
     let any_retrace = retraces.iter().any(|&m| m != 0);
     // A labelled line is trusted: every reading explains it as its part.
     let labelled_lines = mask(&segs.iter().map(|s| s.part.is_some()).collect::<Vec<_>>());
-    let torso_labelled = segs.iter().any(|s| s.part == Some(Part::Torso));
-    let head_labelled = segs.iter().any(|s| s.part == Some(Part::Head));
+    // A line may be read as the torso (head) when labelled so, or unlabelled while no line is.
+    let labelled_as = |part: Part| segs.iter().any(|s| s.part == Some(part));
+    let (torso_labelled, head_labelled) = (labelled_as(Part::Torso), labelled_as(Part::Head));
+    let may_be =
+        |s: &LineSegment, part: Part, labelled: bool| s.part.map_or(!labelled, |p| p == part);
     for (ti, t) in segs.iter().enumerate() {
         // A labelled torso is the torso; no other labelled line is.
-        if t.length() < 0.08 * ext || t.part.is_some() != torso_labelled {
-            continue;
-        }
-        if t.part.is_some_and(|p| p != Part::Torso) {
+        if t.length() < 0.08 * ext || !may_be(t, Part::Torso, torso_labelled) {
             continue;
         }
         // Either way round; and the torso line may run on into the head (drawn in one line, or
@@ -656,28 +653,24 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                 heads.push((Some(Head::Circle(*c)), None, (ring / (1.5 * sigma)).powi(2)));
             }
             let mut lines: Vec<(Option<Head>, Option<usize>, f64)> = Vec::new();
+            // (With a circle drawn, a head line leaves it to be a hand or unexplained: only the
+            // nearer lines are tried.)
+            let circle_left = if drawing.circles.is_empty() {
+                0.0
+            } else {
+                UNEXPLAINED
+            };
             for (hi, h) in segs.iter().enumerate() {
                 if hi == ti || h.length() < min_len || head_in_line.is_some() {
                     continue;
                 }
                 // A labelled head is the head; no other labelled line is.
-                if h.part.is_some() != head_labelled || h.part.is_some_and(|p| p != Part::Head) {
+                if !may_be(h, Part::Head, head_labelled) {
                     continue;
                 }
-                let (p, q) = if (h.a - neck).norm() <= (h.b - neck).norm() {
-                    (h.a, h.b)
-                } else {
-                    (h.b, h.a)
-                };
+                let (p, q) = nearer_first(h, &neck);
                 let long = (h.length() / torso_len - 0.7).max(0.0) * 10.0;
                 let cost = gap_cost(&p, &neck, sigma) + long * long;
-                // (With a circle drawn, a head line leaves it to be a hand or unexplained: only
-                // the nearer lines are tried.)
-                let circle_left = if drawing.circles.is_empty() {
-                    0.0
-                } else {
-                    UNEXPLAINED
-                };
                 if cost + circle_left < 16.0 {
                     lines.push((Some(Head::Line((p, q))), Some(hi), cost));
                 }
@@ -1326,12 +1319,7 @@ mod tests {
             front_view();
         let (head, el_l, wr_l) = (v(404.0, 150.0), v(455.0, 160.0), v(420.0, 160.0));
         let ring = |c: Vector2<f64>| Stroke {
-            points: (0..=20)
-                .map(|i| {
-                    let t = i as f64 / 20.0 * std::f64::consts::TAU;
-                    c + v(t.cos(), t.sin()) * 8.0
-                })
-                .collect(),
+            points: crate::render::circle_points(c, 8.0, 20, 0.0),
             part: None,
         };
         let mut strokes: Vec<Stroke> = [

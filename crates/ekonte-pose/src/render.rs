@@ -7,7 +7,8 @@
 //! neck → head, radius 0.1 m). Options add end-point noise (σ as a share of the figure's image
 //! height), wobbly polylines instead of two-point strokes, arms and legs drawn in one stroke each,
 //! labels, missing parts, a ground line under the feet, feet, shoulder and hip lines, hands as
-//! circles, a head circle on an adult figure, and strokes gone over twice. Stroke order and direction are shuffled.
+//! circles, a head circle on an adult figure, and strokes gone over twice. Stroke order and
+//! direction are shuffled.
 
 use crate::camera::Camera;
 use crate::sketch::{Sketch, SketchError, Stroke};
@@ -121,13 +122,7 @@ pub fn draw(
             let centre = camera.project(&centre3);
             let r = camera.focal_px * 0.1 / (-centre3.z).max(0.1);
             let phase: f64 = rng.gen_range(0.0..std::f64::consts::TAU);
-            let circle: Vec<Vector2<f64>> = (0..=28)
-                .map(|i| {
-                    let t = phase + i as f64 / 28.0 * std::f64::consts::TAU;
-                    centre + Vector2::new(t.cos(), t.sin()) * r
-                })
-                .collect();
-            strokes.push((circle, label));
+            strokes.push((circle_points(centre, r, 28, phase), label));
             continue;
         }
         let (_, distal) = p.joints();
@@ -164,14 +159,7 @@ pub fn draw(
         for w in [Joint::WristL, Joint::WristR] {
             let p = joints.get(w);
             let r = camera.focal_px * 0.04 / (-p.z).max(0.1);
-            let centre = camera.project(&p);
-            let circle: Vec<Vector2<f64>> = (0..=20)
-                .map(|i| {
-                    let t = i as f64 / 20.0 * std::f64::consts::TAU;
-                    centre + Vector2::new(t.cos(), t.sin()) * r
-                })
-                .collect();
-            strokes.push((circle, None));
+            strokes.push((circle_points(camera.project(&p), r, 20, 0.0), None));
         }
     }
     // Noise on every vertex except on circles (a circle's wobble is drawn separately).
@@ -229,6 +217,21 @@ pub fn draw(
     }
     out.shuffle(rng);
     Sketch::new(camera.width, camera.height, camera_fov_deg(camera), out)
+}
+
+/// A closed polyline of `n` pieces round `centre` at radius `r`, starting at angle `phase`.
+pub(crate) fn circle_points(
+    centre: Vector2<f64>,
+    r: f64,
+    n: usize,
+    phase: f64,
+) -> Vec<Vector2<f64>> {
+    (0..=n)
+        .map(|i| {
+            let t = phase + i as f64 / n as f64 * std::f64::consts::TAU;
+            centre + Vector2::new(t.cos(), t.sin()) * r
+        })
+        .collect()
 }
 
 /// The vertical field of view a camera was built with.
