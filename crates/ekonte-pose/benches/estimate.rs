@@ -9,7 +9,8 @@
 //! and names the diagnostic ones, `noisy-labelled`, `one-stroke`, `partly-labelled`,
 //! `head-circle`, `feet`, `girdles`, `girdles-halved`, `hands`, `retrace`, `ground` and
 //! `labelled-ground`, which run only when named;
-//! EKONTE_BENCH_SEED, default 42, seeds the cameras and the drawing noise).
+//! EKONTE_BENCH_SEED, default 42, seeds the cameras and the drawing noise; each drawing has its
+//! own stream, so every variant sees each pose from the same camera).
 
 use ekonte_motion::{Joint, JointPositions};
 use ekonte_pose::estimate::{near_far, LIMBS};
@@ -424,10 +425,16 @@ fn main() {
         }
         let mut ours = Acc::default();
         let mut base = Acc::default();
-        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut case_no = 0;
         for (prior, held_out) in &folds {
             let est = Estimator::new(prior.clone());
             for pose in held_out {
+                // Each drawing has its own random stream, its camera drawn first: every variant
+                // sees each pose from the same camera, whatever its drawing consumes, so the
+                // variants' rows differ by how the figure is drawn, not by where it is seen from.
+                let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                rng.set_stream(case_no);
+                case_no += 1;
                 let case = place(pose, &mut rng);
                 let Ok(sketch) = draw(&case.camera, &case.truth, &v.opts, &mut rng) else {
                     ours.failures += 1;
