@@ -769,9 +769,12 @@ impl Estimator {
             // The best naming's mirror (left and right swapped throughout: the figure seen from
             // the other side) always goes on, so both facings are read.
             let mirror = named.first().map(|b| (b.3, (!b.4 .0, !b.4 .1)));
-            let mut kept: Vec<_> = Vec::new();
+            // Two parses may name the same lines the same way (a hip line read as a girdle or
+            // left over): such a set is refined once.
+            let mut kept: Vec<(f64, Vec<Item>, f64)> = Vec::new();
             for (k, n) in named.into_iter().enumerate() {
-                if k < self.config.parse_sets || Some((n.3, n.4)) == mirror {
+                let wanted = k < self.config.parse_sets || Some((n.3, n.4)) == mirror;
+                if wanted && !kept.iter().any(|o| same_items(&o.1, &n.1)) {
                     kept.push((n.0, n.1, n.2));
                 }
             }
@@ -2392,6 +2395,21 @@ fn labelled_noise(set: &[Item], extent: f64) -> f64 {
     (gaps.iter().sum::<f64>() / gaps.len() as f64 / 4.0).sqrt() / extent
 }
 
+/// Whether two readings of a drawing's items are the same: each line of one is in the other with
+/// the same part and ends (to half a pixel), each circle too.
+fn same_items(a: &[Item], b: &[Item]) -> bool {
+    let same = |x: &Item, y: &Item| match (x, y) {
+        (Item::Line(p), Item::Line(q)) => {
+            p.part == q.part && (p.a - q.a).norm() < 0.5 && (p.b - q.b).norm() < 0.5
+        }
+        (Item::Circle(p), Item::Circle(q)) => p == q,
+        _ => false,
+    };
+    a.len() == b.len()
+        && a.iter().all(|x| b.iter().any(|y| same(x, y)))
+        && b.iter().all(|y| a.iter().any(|x| same(x, y)))
+}
+
 /// The weighted mean of `poses` (root-relative, each with its weight), placed at `like`'s pelvis
 /// with `like`'s bone lengths: each bone, parents first, along the mean's direction from its
 /// parent joint.
@@ -2648,6 +2666,33 @@ mod tests {
     fn placed(p: &JointPositions, yaw: f64) -> JointPositions {
         let t = Vector3::new(0.0, 0.0, -5.0);
         JointPositions(prior::turned(p, yaw).0.map(|x| x + t))
+    }
+
+    #[test]
+    fn two_readings_are_the_same_only_with_the_same_parts_on_the_same_lines() {
+        let line = |ax: f64, bx: f64, part: Part| {
+            Item::Line(LineSegment {
+                a: Vector2::new(ax, 0.0),
+                b: Vector2::new(bx, 10.0),
+                part: Some(part),
+            })
+        };
+        let a = [line(0.0, 5.0, Part::Torso), line(5.0, 9.0, Part::Head)];
+        // The same lines in another order, one a fifth of a pixel off.
+        let b = [line(5.2, 9.0, Part::Head), line(0.0, 5.0, Part::Torso)];
+        assert!(same_items(&a, &b));
+        // A line named as another part; a line moved by two pixels; a line fewer.
+        assert!(!same_items(
+            &a,
+            &[line(0.0, 5.0, Part::Torso), line(5.0, 9.0, Part::UpperArmL)]
+        ));
+        assert!(!same_items(
+            &a,
+            &[line(0.0, 5.0, Part::Torso), line(7.0, 9.0, Part::Head)]
+        ));
+        assert!(!same_items(&a, &a[..1]));
+        // The same count, one line twice: not the same.
+        assert!(!same_items(&a, &[a[0], a[0]]));
     }
 
     #[test]
