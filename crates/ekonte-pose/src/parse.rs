@@ -242,7 +242,7 @@ fn chains(
     parts: &[(Part, Part); 2],
     retraces: &[u64],
 ) -> Vec<Chain> {
-    let mut out: Vec<Chain> = Vec::new();
+    let mut out: Vec<Chain> = Vec::with_capacity(CHAINS_KEPT + 1);
     for (i, u) in segs.iter().enumerate() {
         if taken[i] || u.length() < min_len {
             continue;
@@ -257,25 +257,31 @@ fn chains(
                 continue;
             }
             // Upper alone, or a straight limb drawn in one line.
-            out.push(Chain {
-                upper: (s, e),
-                lower: None,
-                items: [Some(i), None, None],
-                cost: start + MISSING_LOWER,
-                link: None,
-                side,
-            });
+            keep_cheapest(
+                &mut out,
+                Chain {
+                    upper: (s, e),
+                    lower: None,
+                    items: [Some(i), None, None],
+                    cost: start + MISSING_LOWER,
+                    link: None,
+                    side,
+                },
+            );
             // A labelled line is one part: it is split only when unlabelled.
             if u.part.is_none() {
                 let (split, cost) = split_point(&s, &e, ratio, hints_of(hints, i));
-                out.push(Chain {
-                    upper: (s, split),
-                    lower: Some((split, e)),
-                    items: [Some(i), Some(i), None],
-                    cost: start + cost,
-                    link: None,
-                    side,
-                });
+                keep_cheapest(
+                    &mut out,
+                    Chain {
+                        upper: (s, split),
+                        lower: Some((split, e)),
+                        items: [Some(i), Some(i), None],
+                        cost: start + cost,
+                        link: None,
+                        side,
+                    },
+                );
             }
             // A tail of the same stroke (a lower limb seen nearly end-on) may be the lower limb.
             for (k, t) in tails.iter().enumerate() {
@@ -283,14 +289,17 @@ fn chains(
                 if link > 1.0 || taken[segs.len() + k] {
                     continue;
                 }
-                out.push(Chain {
-                    upper: (s, e),
-                    lower: Some((t.a, t.b)),
-                    items: [Some(i), Some(segs.len() + k), None],
-                    cost: start + link + TAIL,
-                    link: None,
-                    side,
-                });
+                keep_cheapest(
+                    &mut out,
+                    Chain {
+                        upper: (s, e),
+                        lower: Some((t.a, t.b)),
+                        items: [Some(i), Some(segs.len() + k), None],
+                        cost: start + link + TAIL,
+                        link: None,
+                        side,
+                    },
+                );
             }
             for (j, v) in segs.iter().enumerate() {
                 // (A line drawn again over the upper limb is no lower limb folded back on it.)
@@ -315,19 +324,20 @@ fn chains(
                 } else {
                     0.0
                 };
-                out.push(Chain {
-                    upper: (s, e),
-                    lower: Some((p, q)),
-                    items: [Some(i), Some(j), None],
-                    cost: start + link + stub,
-                    link: Some((p - e).norm_squared()),
-                    side,
-                });
+                keep_cheapest(
+                    &mut out,
+                    Chain {
+                        upper: (s, e),
+                        lower: Some((p, q)),
+                        items: [Some(i), Some(j), None],
+                        cost: start + link + stub,
+                        link: Some((p - e).norm_squared()),
+                        side,
+                    },
+                );
             }
         }
     }
-    out.sort_by(|a, b| a.cost.total_cmp(&b.cost));
-    out.truncate(CHAINS_KEPT);
     // A leg may end in a drawn foot: a short line from its ankle that ends in the air, not above
     // the ankle. It then explains itself (read beside the same leg without it; a foot is no part
     // of the body).
@@ -368,6 +378,16 @@ fn chains(
         out.sort_by(|a, b| a.cost.total_cmp(&b.cost));
     }
     out
+}
+
+/// Puts `c` into `out`, the [`CHAINS_KEPT`] cheapest chains so far in cost order (a chain costing
+/// the same as one kept goes after it, as a stable sort would put it).
+fn keep_cheapest(out: &mut Vec<Chain>, c: Chain) {
+    let at = out.partition_point(|o| o.cost.total_cmp(&c.cost).is_le());
+    if at < CHAINS_KEPT {
+        out.insert(at, c);
+        out.truncate(CHAINS_KEPT);
+    }
 }
 
 /// Where a straight line (s, e) holding two parts is split: at a drawn joint hint of that line in
@@ -753,6 +773,16 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                         break;
                     }
                     for (legs, leg_cost, leg_mask) in &leg_pairs {
+                        // The pairs come cheapest first, and every cost added below is ≥ 0: once
+                        // the list is full and this pair's own cost reaches its dearest reading,
+                        // no later pair gets in.
+                        if full
+                            && out
+                                .last()
+                                .is_some_and(|w| w.cost <= base + arm_cost + leg_cost)
+                        {
+                            break;
+                        }
                         if leg_mask & arm_mask != 0 {
                             continue;
                         }
@@ -762,13 +792,17 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                         }
                         let unexplained = long_lines & !used;
                         // A line left over that goes over a line in use again is its retrace.
-                        let retraced_lines = if any_retrace {
-                            (0..segs.len())
-                                .filter(|&k| unexplained & (1 << k) != 0 && retraces[k] & used != 0)
-                                .count()
-                        } else {
-                            0
-                        };
+                        let mut retraced_lines = 0;
+                        if any_retrace {
+                            let mut left = unexplained;
+                            while left != 0 {
+                                let k = left.trailing_zeros() as usize;
+                                left &= left - 1;
+                                if retraces[k] & used != 0 {
+                                    retraced_lines += 1;
+                                }
+                            }
+                        }
                         let unexplained_cost = UNEXPLAINED
                             * (unexplained.count_ones() as usize - retraced_lines) as f64
                             + RETRACE * retraced_lines as f64;
