@@ -998,6 +998,18 @@ mod tests {
         f
     }
 
+    /// A figure's ten parts as two-point lines, each from its proximal joint (`f` in
+    /// `Joint::ALL`'s order, as [`front_view`]).
+    fn part_lines(f: &[Vector2<f64>; JOINT_COUNT]) -> Vec<Seg> {
+        Part::ALL
+            .iter()
+            .map(|p| {
+                let (a, b) = p.joints();
+                (f[a.index()], f[b.index()])
+            })
+            .collect()
+    }
+
     #[test]
     fn the_front_view_fixture_is_in_joint_order() {
         let f = front_view();
@@ -1240,24 +1252,16 @@ mod tests {
     /// halves are one girdle each, not arms from the neck and legs from the pelvis.
     #[test]
     fn girdles_drawn_out_from_the_middle_are_girdles() {
-        let [pelvis, neck, head, sh_l, el_l, wr_l, sh_r, el_r, wr_r, hip_l, kn_l, an_l, hip_r, kn_r, an_r] =
-            girdled_view();
-        let d = drawing(&[
-            (head, neck),
-            (pelvis, neck),
+        let f = girdled_view();
+        let [_, _, _, sh_l, _, _, sh_r, _, _, hip_l, _, _, hip_r, _, _] = f;
+        let mut lines = part_lines(&f);
+        lines.extend([
             ((sh_l + sh_r) / 2.0, sh_l),
             ((sh_l + sh_r) / 2.0, sh_r),
             ((hip_l + hip_r) / 2.0, hip_l),
             ((hip_l + hip_r) / 2.0, hip_r),
-            (sh_l, el_l),
-            (el_l, wr_l),
-            (sh_r, el_r),
-            (el_r, wr_r),
-            (hip_l, kn_l),
-            (kn_l, an_l),
-            (hip_r, kn_r),
-            (kn_r, an_r),
         ]);
+        let d = drawing(&lines);
         let best = &parse(&d, &lengths(), 3)[0];
         assert_eq!(best.unexplained, 0, "{best:?}");
         for (chains, starts) in [(&best.arms, [sh_l, sh_r]), (&best.legs, [hip_l, hip_r])] {
@@ -1316,23 +1320,13 @@ mod tests {
     /// read as the forearm folded back along the upper arm.
     #[test]
     fn a_line_drawn_twice_is_a_retrace_not_a_folded_limb() {
-        let [pelvis, neck, head, sh_l, el_l, _, sh_r, el_r, wr_r, hip_l, kn_l, an_l, hip_r, kn_r, an_r] =
-            front_view();
-        let wr_l = v(476.0, 258.0);
+        let mut f = front_view();
+        f[Joint::WristL.index()] = v(476.0, 258.0);
+        let [_, _, _, sh_l, el_l, wr_l, ..] = f;
         let again = v(1.5, -1.5);
-        let d = drawing(&[
-            (head, neck),
-            (pelvis, neck),
-            (sh_l, el_l),
-            (el_l + again, sh_l + again),
-            (el_l, wr_l),
-            (sh_r, el_r),
-            (el_r, wr_r),
-            (hip_l, kn_l),
-            (kn_l, an_l),
-            (hip_r, kn_r),
-            (kn_r, an_r),
-        ]);
+        let mut lines = part_lines(&f);
+        lines.push((el_l + again, sh_l + again));
+        let d = drawing(&lines);
         let best = &parse(&d, &lengths(), 3)[0];
         assert_eq!(best.unexplained, 1, "{best:?}");
         let arm = best
@@ -1349,31 +1343,26 @@ mod tests {
     /// circle is the hand at its arm's end.
     #[test]
     fn hands_drawn_as_circles_are_hands_not_the_head() {
-        let [pelvis, neck, _, sh_l, _, _, sh_r, el_r, wr_r, hip_l, kn_l, an_l, hip_r, kn_r, an_r] =
-            front_view();
-        let (head, el_l, wr_l) = (v(404.0, 150.0), v(455.0, 160.0), v(420.0, 160.0));
+        let mut f = front_view();
+        for (j, p) in [
+            (Joint::Head, v(404.0, 150.0)),
+            (Joint::ElbowL, v(455.0, 160.0)),
+            (Joint::WristL, v(420.0, 160.0)),
+        ] {
+            f[j.index()] = p;
+        }
+        let [_, neck, head, _, _, wr_l, _, _, wr_r, ..] = f;
         let ring = |c: Vector2<f64>| Stroke {
             points: crate::render::circle_points(c, 8.0, 20, 0.0),
             part: None,
         };
-        let mut strokes: Vec<Stroke> = [
-            (head, neck),
-            (pelvis, neck),
-            (sh_l, el_l),
-            (el_l, wr_l),
-            (sh_r, el_r),
-            (el_r, wr_r),
-            (hip_l, kn_l),
-            (kn_l, an_l),
-            (hip_r, kn_r),
-            (kn_r, an_r),
-        ]
-        .into_iter()
-        .map(|(a, b)| Stroke {
-            points: vec![a, b],
-            part: None,
-        })
-        .collect();
+        let mut strokes: Vec<Stroke> = part_lines(&f)
+            .into_iter()
+            .map(|(a, b)| Stroke {
+                points: vec![a, b],
+                part: None,
+            })
+            .collect();
         strokes.extend([ring(wr_l), ring(wr_r)]);
         let d = segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"));
         assert_eq!(d.circles.len(), 2, "{:?}", d.circles);
