@@ -246,11 +246,11 @@ pub struct EstimatorConfig {
     /// Best readings of a clean unlabelled drawing read again with only their legs, or only
     /// their arms, named the other way round (each pair's left/right is its own doubt).
     pub pair_swaps: usize,
-    /// Spread (share of the extent) of a clean drawing's joints in the facing test of
-    /// [`crate::facing`]: on an unlabelled drawing whose estimated noise is at most `noise_floor`,
-    /// every returned reading pays the squared shortfall by which the best reading's limbs, hung
-    /// from its torso fitted to the drawing, miss their drawn joints when it faces that reading's
-    /// way, over σ² (the drawing's noise adds in quadrature); 0: off.
+    /// Spread (share of the extent) of a clean drawing's joints in the reach test of
+    /// [`crate::facing`]: on a drawing whose estimated noise is at most `noise_floor`, every
+    /// reading pays the squared shortfall by which its own limbs, hung from its torso fitted to
+    /// the drawing, miss the joints it reads there, over σ² (the drawing's noise adds in
+    /// quadrature; `Estimator::reach_cost`); 0: off.
     pub reach_sigma: f64,
     /// Library starts of a clean labelled drawing looked up from its drawn torso alone (pelvis,
     /// neck, head, shoulders, hips) at a yaw none of the whole-figure starts has, their limb
@@ -319,7 +319,7 @@ impl Default for EstimatorConfig {
             blend_temperature: 2.0,
             blend_pool: 40,
             pair_swaps: 1,
-            reach_sigma: 0.003,
+            reach_sigma: 0.007,
             torso_starts: 1,
         }
     }
@@ -1068,7 +1068,7 @@ impl Estimator {
         }
         readings.extend(flips);
         for r in readings.iter_mut() {
-            r.cost += self.final_fit(extent, r);
+            r.cost += self.final_fit(extent, r) + self.reach_cost(&cam, extent, r);
         }
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         // The readings the best one may be blended with on a noisy drawing (step 7).
@@ -1114,9 +1114,6 @@ impl Estimator {
             if kept.iter().all(|k| distinct_readings(&k.joints, &r.joints)) {
                 kept.push(r);
             }
-        }
-        if mirrorable {
-            self.facing_by_reach(&cam, extent, &mut kept);
         }
         // The ranking is done on the body's rigid torso: each returned reading of a clean drawing
         // now takes its drawn neck and shoulders (the person drawn shrugs, and their shoulders
@@ -1229,53 +1226,24 @@ impl Estimator {
         }
     }
 
-    /// The facing test of [`crate::facing`] on a clean unlabelled drawing's returned readings
-    /// (best first, its mirror alternative second, when that faces the other way): the best
-    /// reading's body, as read and mirrored (the drawing named the other way round), is hung from
-    /// its drawn shoulders and hips at the depths of its torso fitted to the drawn pelvis,
-    /// shoulders and hips, and the squared pixels by which
-    /// its limbs then fall short of their drawn joints, over σ² ([`EstimatorConfig::reach_sigma`]
-    /// of the extent, the drawing's noise in quadrature), are added to the cost of every reading
-    /// facing that way. The first alternative becomes the best reading when it is then the
-    /// cheaper one; the others stay in cost order. Under weak perspective both shortfalls are
-    /// equal and nothing changes. Skipped when the shoulders or hips are not drawn (a child's
-    /// drawing starts the limbs at the neck and pelvis).
-    fn facing_by_reach(&self, cam: &Camera, extent: f64, kept: &mut [Reading]) {
+    /// What a clean drawing's reading adds to its cost for its limbs' reach under perspective
+    /// ([`crate::facing::shortfall`]): its own body, its torso fitted rigidly to the drawn pelvis,
+    /// shoulders and hips, hung from its drawn shoulders and hips at that torso's depths, pays the
+    /// squared pixels by which its limbs fall short of the joints it reads in the drawing, over σ²
+    /// ([`EstimatorConfig::reach_sigma`] of the extent, the drawing's noise in quadrature). The
+    /// reading facing the wrong way, or with the wrong leg of a pair toward the camera, hangs a
+    /// limb drawn at nearly its full length from the farther shoulder or hip, where it is drawn
+    /// smaller, and pays; under weak perspective every reading reaches alike. 0 on a noisy drawing
+    /// (a few pixels of noise say more than perspective does), when the test is off, or when the
+    /// shoulders or hips are not drawn (a child's drawing starts the limbs at the neck and pelvis).
+    fn reach_cost(&self, cam: &Camera, extent: f64, r: &Reading) -> f64 {
         let s = self.config.reach_sigma;
-        if s <= 0.0 || kept.len() < 2 {
-            return;
+        if s <= 0.0 || r.noise > self.config.noise_floor {
+            return 0.0;
         }
-        let (best, other) = (&kept[0], &kept[1]);
-        if best.noise > self.config.noise_floor {
-            return;
-        }
-        let yaw = prior::facing_yaw(&best.joints);
-        let same_facing = |j: &JointPositions| {
-            let d = (prior::facing_yaw(j) - yaw).rem_euclid(std::f64::consts::TAU);
-            !(std::f64::consts::FRAC_PI_2..=3.0 * std::f64::consts::FRAC_PI_2).contains(&d)
-        };
-        if same_facing(&other.joints) {
-            return;
-        }
-        let Some((this_way, other_way)) =
-            crate::facing::evidence(cam, &best.joints, &drawn_joints(best, extent))
-        else {
-            return;
-        };
-        let sigma2 = (s * s + best.noise * best.noise) * extent * extent;
-        for r in kept.iter_mut() {
-            r.cost += if same_facing(&r.joints) {
-                this_way
-            } else {
-                other_way
-            } / sigma2;
-        }
-        if kept[1].cost < kept[0].cost {
-            kept.swap(0, 1);
-        }
-        if kept.len() > 2 {
-            kept[2..].sort_by(|a, b| a.cost.total_cmp(&b.cost));
-        }
+        let sigma2 = (s * s + r.noise * r.noise) * extent * extent;
+        crate::facing::shortfall(cam, &r.joints, &drawn_joints(r, extent))
+            .map_or(0.0, |e| e / sigma2)
     }
 
     /// What a clean drawing's reading adds to its cost when its fit is counted at

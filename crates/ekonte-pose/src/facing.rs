@@ -9,8 +9,11 @@
 //! bone: read facing the other way, that shoulder is the far one, and the bone falls short of its
 //! drawn end.
 //!
-//! For a body B (a reading, camera space) and its drawn joints q, the test computes for B as read
-//! and for its mirror M(B) with the drawing named the other way round:
+//! The same holds within a pair: seen from the side, the leg toward the camera hangs from the
+//! nearer hip, and a reading with the other leg toward the camera hangs it from the farther one.
+//!
+//! For a body B (a reading, camera space) and the joints q it reads in the drawing, the test
+//! computes:
 //!
 //! 1. the rigid torso (pelvis, shoulders and hips, in the body's own shape) fitted to the drawn
 //!    torso joints by Levenberg–Marquardt over its rotation about its centroid and its translation,
@@ -26,11 +29,9 @@
 //! 3. the shortfall S = Σ (e · f / z_P)² in squared pixels (f the focal length, z_P the depth of
 //!    the limb's shoulder or hip).
 //!
-//! Both readings use the same torso shape and bone lengths (the mirror's are the body's, mirrored),
-//! so what differs is only which shoulders and hips sit nearer the camera: under weak perspective
-//! the two shortfalls are equal. The estimator adds S / σ² to the cost of every reading that faces
-//! the body's way and S′ / σ² (the mirror's) to those facing the other way
-//! ([`crate::EstimatorConfig::reach_sigma`]).
+//! Under weak perspective a body and its mirror fall short alike. The estimator adds S / σ² to
+//! the cost of every reading of a clean drawing, each with its own body, torso and naming of the
+//! drawn joints ([`crate::EstimatorConfig::reach_sigma`]).
 
 use crate::camera::Camera;
 use ekonte_motion::{Joint, JointPositions, JOINT_COUNT};
@@ -129,7 +130,9 @@ pub fn fit_torso(
             r0 = r1;
             e0 = e1;
             lambda *= 0.3;
-            if gain < 1e-14 {
+            // Converged: another step would move the fit by less than a billionth of its error
+            // (or of a pixel²). Quadratic near the minimum, so this costs a step or two.
+            if gain < 1e-9 * (1.0 + e0) {
                 break;
             }
         } else {
@@ -197,16 +200,6 @@ pub fn mirrored(j: &JointPositions) -> JointPositions {
     out
 }
 
-/// The [`shortfall`] of the body as read and of its [`mirrored`] body with the drawing named the
-/// other way round: (as read, mirrored), squared pixels.
-pub fn evidence(cam: &Camera, body: &JointPositions, drawn: &Drawn) -> Option<(f64, f64)> {
-    let swapped: Drawn = std::array::from_fn(|i| drawn[Joint::ALL[i].mirror().index()]);
-    Some((
-        shortfall(cam, body, drawn)?,
-        shortfall(cam, &mirrored(body), &swapped)?,
-    ))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -227,6 +220,16 @@ mod tests {
 
     fn camera() -> Camera {
         Camera::new(800.0, 600.0, 40.0)
+    }
+
+    /// The shortfall of the body as read and of its mirror with the drawing named the other way
+    /// round.
+    fn evidence(cam: &Camera, body: &JointPositions, drawn: &Drawn) -> Option<(f64, f64)> {
+        let swapped: Drawn = std::array::from_fn(|i| drawn[Joint::ALL[i].mirror().index()]);
+        Some((
+            shortfall(cam, body, drawn)?,
+            shortfall(cam, &mirrored(body), &swapped)?,
+        ))
     }
 
     #[test]
@@ -278,6 +281,46 @@ mod tests {
         assert!(
             m_other < 1e-6 && m_own > 5.0,
             "from the mirror: {m_own} px² its way, {m_other} px² the figure's way"
+        );
+    }
+
+    #[test]
+    fn seen_from_the_side_the_leg_toward_the_camera_reaches_only_from_the_nearer_hip() {
+        // Known answer: the flat body striding (its left leg 30° forward, its right 30° back, both
+        // straight), seen from its left side 4 m away: each leg lies in a plane facing the
+        // camera, drawn at its full length, the left one from the hip 0.2 m nearer (3.9 against
+        // 4.1 m). Read as drawn, every limb reaches. Read with the legs named the other way round
+        // (the drawn left leg's knee and ankle taken for the right leg's), the right hip, the
+        // farther one, must reach a leg drawn at the nearer hip's scale, 4.1 / 3.9 = 5 % larger:
+        // the 0.45 m thigh falls short by about 2.3 cm, some 4.5 px at f ≈ 824 px (about 18 px²
+        // in all with the shin); the near hip reaches the far leg's smaller drawing. Over 10 px²
+        // where reading as drawn gives none.
+        let cam = camera();
+        let mut body = flat_body();
+        for (hip, knee, ankle, swing) in [
+            (Joint::HipL, Joint::KneeL, Joint::AnkleL, 0.52f64),
+            (Joint::HipR, Joint::KneeR, Joint::AnkleR, -0.52),
+        ] {
+            let h = body.get(hip);
+            let dir = Vector3::new(0.0, -swing.cos(), swing.sin());
+            body.set(knee, h + dir * 0.45);
+            body.set(ankle, h + dir * 0.88);
+        }
+        // Turned so that its left (+X) faces the camera (+Z toward the camera after the turn).
+        let truth = placed(&body, -std::f64::consts::FRAC_PI_2, 4.0);
+        let drawn = drawing(&cam, &truth);
+        let own = shortfall(&cam, &truth, &drawn).expect("drawn torso");
+        assert!(
+            own < 1e-6,
+            "read as drawn, the legs fall short by {own} px²"
+        );
+        let mut swapped = drawn;
+        swapped.swap(Joint::KneeL.index(), Joint::KneeR.index());
+        swapped.swap(Joint::AnkleL.index(), Joint::AnkleR.index());
+        let other = shortfall(&cam, &truth, &swapped).expect("drawn torso");
+        assert!(
+            other > 10.0,
+            "the legs named the other way fall short by only {other} px²"
         );
     }
 

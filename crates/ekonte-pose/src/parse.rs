@@ -543,6 +543,129 @@ fn uses(c: &Chain) -> impl Iterator<Item = usize> + '_ {
     c.items.iter().flatten().copied()
 }
 
+/// Squared gaps (px²) of a reading's junctions between separately drawn lines: each limb's
+/// upper and lower line, and a head line drawn apart from the torso and the neck
+/// ([`Parse::junction_gaps`]).
+fn junction_gaps(
+    neck: Vector2<f64>,
+    head: Option<Seg>,
+    arms: &[Chain],
+    legs: &[Chain],
+) -> Vec<f64> {
+    let mut gaps: Vec<f64> = arms
+        .iter()
+        .chain(legs)
+        .filter_map(|c| c.link)
+        // Pieces of one stroke meet exactly: no evidence either way.
+        .filter(|&g| g > 1e-6)
+        .collect();
+    if let Some((a, _)) = head {
+        let g = (a - neck).norm_squared();
+        if g > 1e-6 {
+            gaps.push(g);
+        }
+    }
+    gaps
+}
+
+/// The head's line when it is drawn apart from the torso's (its own item).
+fn separate_head(head: Option<Head>, head_item: Option<usize>) -> Option<Seg> {
+    match (head, head_item) {
+        (Some(Head::Line(h)), Some(_)) => Some(h),
+        _ => None,
+    }
+}
+
+/// Squared offsets (px²) across the torso line of the arms' mean start from the neck and of the
+/// legs' from the pelvis, less what perspective allows ([`Parse::symmetry_gaps`]).
+fn symmetry_gaps(torso: Seg, arms: &[Chain], legs: &[Chain], ext: f64) -> Vec<f64> {
+    let (pelvis, neck) = torso;
+    let Some(axis) = (neck - pelvis).try_normalize(1e-9) else {
+        return Vec::new();
+    };
+    // Perspective and the neck's own turn move the midpoint a little on a clean drawing too: that
+    // much is not noise.
+    let allowance = (SYMMETRY_SLACK * ext).powi(2);
+    let across = |chains: &[Chain], root: Vector2<f64>| {
+        let [a, b] = chains else { return None };
+        let off = (a.upper.0 + b.upper.0) / 2.0 - root;
+        Some(((off.x * axis.y - off.y * axis.x).powi(2) - allowance).max(0.0))
+    };
+    [across(arms, neck), across(legs, pelvis)]
+        .into_iter()
+        .flatten()
+        .collect()
+}
+
+/// A line drawn twice is drawn a little apart by the going over: of the line and its retraces
+/// (`retraces`, by line), the reading takes whichever meets its neighbours best. The torso is the
+/// one its arms and legs start most symmetrically about and its head line starts nearest; each
+/// limb's upper and lower lines the two that meet most closely; the head line the one that starts
+/// nearest the neck. Its junction and symmetry gaps are then those of the lines taken (the going
+/// over says nothing of the drawing's noise). Its cost stays as it was parsed.
+fn meet_over_retraces(
+    p: &mut Parse,
+    segs: &[LineSegment],
+    retraces: &[u64],
+    torso_item: usize,
+    head_item: Option<usize>,
+    ext: f64,
+) {
+    // The line as read and each of its retraces, oriented the same way.
+    let versions = |seg: Seg, line: Option<usize>| {
+        let mut out = vec![seg];
+        let mut left = line.and_then(|i| retraces.get(i)).copied().unwrap_or(0);
+        while left != 0 {
+            let j = left.trailing_zeros() as usize;
+            left &= left - 1;
+            out.push(nearer_first(&segs[j], &seg.0));
+        }
+        out
+    };
+    let best_of = |options: Vec<Seg>, cost: &dyn Fn(&Seg) -> f64| {
+        // The first (as read) wins ties.
+        options
+            .into_iter()
+            .map(|s| (cost(&s), s))
+            .reduce(|a, b| if b.0 < a.0 { b } else { a })
+            .map(|(_, s)| s)
+    };
+    let head_line = separate_head(p.head, head_item);
+    let torso_cost = |t: &Seg| {
+        symmetry_gaps(*t, &p.arms, &p.legs, ext).iter().sum::<f64>()
+            + head_line.map_or(0.0, |h| (h.0 - t.1).norm_squared())
+    };
+    if let Some(t) = best_of(versions(p.torso, Some(torso_item)), &torso_cost) {
+        p.torso = t;
+    }
+    let neck = p.torso.1;
+    if let Some(h) = head_line {
+        if let Some(h) = best_of(versions(h, head_item), &|s: &Seg| {
+            (s.0 - neck).norm_squared()
+        }) {
+            p.head = Some(Head::Line(h));
+        }
+    }
+    for c in p.arms.iter_mut().chain(p.legs.iter_mut()) {
+        let (Some(lower), Some(_)) = (c.lower, c.link) else {
+            continue;
+        };
+        let lowers = versions(lower, c.items[1]);
+        let mut best = (f64::INFINITY, c.upper, lower);
+        for u in versions(c.upper, c.items[0]) {
+            for l in &lowers {
+                let g = (l.0 - u.1).norm_squared();
+                if g < best.0 {
+                    best = (g, u, *l);
+                }
+            }
+        }
+        (c.upper, c.lower, c.link) = (best.1, Some(best.2), Some(best.0));
+    }
+    p.junction_gaps = junction_gaps(neck, separate_head(p.head, head_item), &p.arms, &p.legs);
+    p.symmetry_gaps = symmetry_gaps(p.torso, &p.arms, &p.legs, ext);
+}
+
 /// Choices of at most two disjoint chains from `chains` that avoid the items in `avoid` (a bit
 /// mask): (chains, cost, items used), cheapest first, a missing chain costing [`MISSING_LIMB`].
 fn pairs(chains: &[Chain], avoid: u64) -> Vec<(Vec<Chain>, f64, u64)> {
@@ -806,19 +929,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                         let unexplained_cost = UNEXPLAINED
                             * (unexplained.count_ones() as usize - retraced_lines) as f64
                             + RETRACE * retraced_lines as f64;
-                        let across = |chains: &[Chain], root: Vector2<f64>| {
-                            let [a, b] = chains else { return None };
-                            let axis = (neck - pelvis).try_normalize(1e-9)?;
-                            let off = (a.upper.0 + b.upper.0) / 2.0 - root;
-                            // Perspective and the neck's own turn move the midpoint a little
-                            // on a clean drawing too: that much is not noise.
-                            let allowance = (SYMMETRY_SLACK * ext).powi(2);
-                            Some(((off.x * axis.y - off.y * axis.x).powi(2) - allowance).max(0.0))
-                        };
-                        let symmetry_gaps: Vec<f64> = [across(arms, neck), across(legs, pelvis)]
-                            .into_iter()
-                            .flatten()
-                            .collect();
+                        let symmetry_gaps = symmetry_gaps((pelvis, neck), arms, legs, ext);
                         // Shoulders and hips sit symmetrically about the spine: a limb read from
                         // its far end (a hand at the chin read as a shoulder) is off it.
                         let asymmetry: f64 = symmetry_gaps.iter().sum::<f64>()
@@ -884,21 +995,13 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                             key.extend(uses(c).map(|i| (i, 3)));
                         }
                         key.sort_unstable();
-                        let mut junction_gaps: Vec<f64> = arms
-                            .iter()
-                            .chain(legs)
-                            .filter_map(|c| c.link)
-                            // Pieces of one stroke meet exactly: no evidence either way.
-                            .filter(|&g| g > 1e-6)
-                            .collect();
-                        if let (Some(_), Some(Head::Line((a, _)))) = (head_item, head) {
-                            let g = (a - neck).norm_squared();
-                            if g > 1e-6 {
-                                junction_gaps.push(g);
-                            }
-                        }
-                        let p = Parse {
-                            junction_gaps,
+                        let mut p = Parse {
+                            junction_gaps: junction_gaps(
+                                neck,
+                                separate_head(head, head_item),
+                                arms,
+                                legs,
+                            ),
                             symmetry_gaps,
                             torso: (pelvis, neck),
                             head,
@@ -908,6 +1011,9 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                             cost,
                             key,
                         };
+                        if any_retrace {
+                            meet_over_retraces(&mut p, segs, &retraces, ti, head_item, ext);
+                        }
                         if let Some(same) = out.iter_mut().find(|o| o.key == p.key) {
                             if p.cost < same.cost {
                                 *same = p;
@@ -1336,6 +1442,58 @@ mod tests {
             .expect("the left arm");
         let forearm = arm.lower.expect("a forearm");
         assert!((forearm.1 - wr_l).norm() < 1.0, "{arm:?}");
+    }
+
+    /// The front-view figure above with its torso, left thigh and right forearm each gone over
+    /// again 2.5 px off, and its left upper arm 2.5 px nearer the neck (where an arm's start is
+    /// cheaper), the retraces drawn first: in each of the three best readings, whichever of a
+    /// line and its retrace the parse took, the reading has the lines that meet (each within half
+    /// a pixel of the figure's), and the going over is no evidence of noise (the drawing is
+    /// exact: no gaps). Taken as parsed, a reading among them has the left thigh's retrace, 2.5 px
+    /// off its shin.
+    #[test]
+    fn of_a_line_and_its_retrace_the_reading_takes_the_one_that_meets() {
+        let f = front_view();
+        let again = v(2.0, -1.5);
+        let mut drawn: Vec<Seg> = [Part::Torso, Part::ThighL, Part::ForearmR]
+            .iter()
+            .map(|p| {
+                let (a, b) = p.joints();
+                (f[a.index()] + again, f[b.index()] + again)
+            })
+            .collect();
+        let [_, neck, _, sh_l, el_l, ..] = f;
+        let toward = (neck - sh_l).normalize() * 2.5;
+        drawn.push((sh_l + toward, el_l + toward));
+        drawn.extend(part_lines(&f));
+        let d = drawing(&drawn);
+        let parses = parse(&d, &lengths(), 3);
+        assert_eq!(parses.len(), 3);
+        let near = |s: &Seg, a: Joint, b: Joint| {
+            (s.0 - f[a.index()]).norm() < 0.5 && (s.1 - f[b.index()]).norm() < 0.5
+        };
+        let has = |chains: &[Chain], (a, b, c): (Joint, Joint, Joint)| {
+            chains
+                .iter()
+                .any(|ch| near(&ch.upper, a, b) && ch.lower.is_some_and(|l| near(&l, b, c)))
+        };
+        for p in &parses {
+            assert_eq!(p.unexplained, 4, "{p:?}");
+            assert!(near(&p.torso, Joint::Pelvis, Joint::Neck), "{:?}", p.torso);
+            assert!(
+                has(&p.legs, (Joint::HipL, Joint::KneeL, Joint::AnkleL)),
+                "{:?}",
+                p.legs
+            );
+            for arm in [
+                (Joint::ShoulderL, Joint::ElbowL, Joint::WristL),
+                (Joint::ShoulderR, Joint::ElbowR, Joint::WristR),
+            ] {
+                assert!(has(&p.arms, arm), "{:?}", p.arms);
+            }
+            assert!(p.junction_gaps.is_empty(), "{:?}", p.junction_gaps);
+            assert_eq!(p.noise_share(d.extent_px), 0.0);
+        }
     }
 
     /// The front-view figure above, its left hand raised beside its head and drawn as a small
