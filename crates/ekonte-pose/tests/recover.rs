@@ -1123,9 +1123,10 @@ fn strokes_gone_over_twice_do_not_confuse_the_reading() {
     // a lower limb folded back along its upper one), and of a line and its retrace the reading
     // takes the one that meets its neighbours: the figure is then read as if drawn once. So in
     // at least 12 of the 16 drawings the estimate is the plain drawing's own (every joint within
-    // 1 mm), and with the facing settled (the better of the best reading and its first
-    // alternative, the other facing) the mean N-MPJPE is within 6 mm of the plain drawings'.
-    // When written: 13 of 16 the same; 75.1 against 78.9 mm with the facing settled. (The best
+    // 2 cm, where a reading the other way is tens of centimetres off), and with the facing
+    // settled (the better of the best reading and its first alternative, the other facing) the
+    // mean N-MPJPE is within 6 mm of the plain drawings'. When written: 13 of 16 the same (11 to
+    // 0.1 mm, one to 0.5 mm, one to 1.0 cm); 75.1 against 78.9 mm with the facing settled. (The best
     // readings' own means, 123.3 against 109.5 mm, differ by one drawing's facing: a forearm
     // folded back along its upper arm, misread with and without the retraces, faces the wrong
     // way with them, 338 against 121 mm; its other facing reads 76 mm. Before a retrace could
@@ -1142,7 +1143,7 @@ fn strokes_gone_over_twice_do_not_confuse_the_reading() {
         .filter(|(_, e, m)| {
             Joint::ALL
                 .iter()
-                .all(|&j| (e.joints.get(j) - m.joints.get(j)).norm() < 1e-3)
+                .all(|&j| (e.joints.get(j) - m.joints.get(j)).norm() < 0.02)
         })
         .count();
     let settled = |e: &Estimate, truth: &JointPositions| {
