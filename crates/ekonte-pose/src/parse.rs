@@ -543,6 +543,17 @@ fn uses(c: &Chain) -> impl Iterator<Item = usize> + '_ {
     c.items.iter().flatten().copied()
 }
 
+/// The indices of the bits set in `mask`, lowest first.
+fn bits(mut mask: u64) -> impl Iterator<Item = usize> {
+    std::iter::from_fn(move || {
+        (mask != 0).then(|| {
+            let k = mask.trailing_zeros() as usize;
+            mask &= mask - 1;
+            k
+        })
+    })
+}
+
 /// Squared gaps (px²) of a reading's junctions between separately drawn lines: each limb's
 /// upper and lower line, and a head line drawn apart from the torso and the neck
 /// ([`Parse::junction_gaps`]).
@@ -613,14 +624,10 @@ fn meet_over_retraces(
 ) {
     // The line as read and each of its retraces, oriented the same way.
     let versions = |seg: Seg, line: Option<usize>| {
-        let mut out = vec![seg];
-        let mut left = line.and_then(|i| retraces.get(i)).copied().unwrap_or(0);
-        while left != 0 {
-            let j = left.trailing_zeros() as usize;
-            left &= left - 1;
-            out.push(nearer_first(&segs[j], &seg.0));
-        }
-        out
+        let again = line.and_then(|i| retraces.get(i)).copied().unwrap_or(0);
+        std::iter::once(seg)
+            .chain(bits(again).map(|j| nearer_first(&segs[j], &seg.0)))
+            .collect::<Vec<_>>()
     };
     let best_of = |options: Vec<Seg>, cost: &dyn Fn(&Seg) -> f64| {
         // The first (as read) wins ties.
@@ -915,17 +922,13 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                         }
                         let unexplained = long_lines & !used;
                         // A line left over that goes over a line in use again is its retrace.
-                        let mut retraced_lines = 0;
-                        if any_retrace {
-                            let mut left = unexplained;
-                            while left != 0 {
-                                let k = left.trailing_zeros() as usize;
-                                left &= left - 1;
-                                if retraces[k] & used != 0 {
-                                    retraced_lines += 1;
-                                }
-                            }
-                        }
+                        let retraced_lines = if any_retrace {
+                            bits(unexplained)
+                                .filter(|&k| retraces[k] & used != 0)
+                                .count()
+                        } else {
+                            0
+                        };
                         let unexplained_cost = UNEXPLAINED
                             * (unexplained.count_ones() as usize - retraced_lines) as f64
                             + RETRACE * retraced_lines as f64;
@@ -1011,15 +1014,17 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                             cost,
                             key,
                         };
+                        let same = out.iter().position(|o| o.key == p.key);
+                        if same.is_some_and(|i| out[i].cost <= p.cost) {
+                            continue;
+                        }
+                        // (Only for a reading that goes in: it moves no cost.)
                         if any_retrace {
                             meet_over_retraces(&mut p, segs, &retraces, ti, head_item, ext);
                         }
-                        if let Some(same) = out.iter_mut().find(|o| o.key == p.key) {
-                            if p.cost < same.cost {
-                                *same = p;
-                            }
-                        } else {
-                            out.push(p);
+                        match same {
+                            Some(i) => out[i] = p,
+                            None => out.push(p),
                         }
                         out.sort_by(|a, b| a.cost.total_cmp(&b.cost));
                         out.truncate(max * 4);

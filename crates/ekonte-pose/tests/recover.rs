@@ -1125,12 +1125,13 @@ fn strokes_gone_over_twice_do_not_confuse_the_reading() {
     // at least 12 of the 16 drawings the estimate is the plain drawing's own (every joint within
     // 2 cm, where a reading the other way is tens of centimetres off), and with the facing
     // settled (the better of the best reading and its first alternative, the other facing) the
-    // mean N-MPJPE is within 6 mm of the plain drawings'. When written: 13 of 16 the same (11 to
-    // 0.1 mm, one to 0.5 mm, one to 1.0 cm); 75.1 against 78.9 mm with the facing settled. (The best
-    // readings' own means, 123.3 against 109.5 mm, differ by one drawing's facing: a forearm
-    // folded back along its upper arm, misread with and without the retraces, faces the wrong
-    // way with them, 338 against 121 mm; its other facing reads 76 mm. Before a retrace could
-    // stand in for its line, the retraced drawings read as noisy ones: 123.5 against 115.3 mm.)
+    // mean N-MPJPE is within 6 mm of the plain drawings'. When written: 13 of 16 the same (11
+    // to 0.1 mm, one to 0.5 mm, one to 1.0 cm); 75.1 against 78.9 mm with the facing settled.
+    // (The best readings' own means, 123.3 against 109.5 mm, differ by one drawing's facing: a
+    // forearm folded back along its upper arm, misread with and without the retraces, faces the
+    // wrong way with them, 338 against 121 mm; its other facing reads 76 mm. Before a retrace
+    // could stand in for its line, the retraced drawings read as noisy ones: 123.5 against
+    // 115.3 mm.)
     let read = read_plain_and_with(
         DrawOptions {
             retrace: true,
