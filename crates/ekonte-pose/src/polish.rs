@@ -152,6 +152,16 @@ fn pose_with(start: &JointPositions, th: &DVector<f64>, rots: &Rotations) -> Joi
     j
 }
 
+/// One drawn joint's image error over σ for the pose `j`.
+fn image_error(
+    cam: &Camera,
+    j: &JointPositions,
+    (joint, q): &(Joint, Vector2<f64>),
+    sp: &Spreads,
+) -> Vector2<f64> {
+    (cam.project(&j.get(*joint)) - q) / sp.pixel
+}
+
 /// The drawn joints' image errors over σ, r(θ), for the pose `j` = X(θ).
 fn residuals(
     cam: &Camera,
@@ -160,8 +170,8 @@ fn residuals(
     sp: &Spreads,
 ) -> DVector<f64> {
     let mut r = DVector::zeros(2 * targets.len());
-    for (i, (joint, q)) in targets.iter().enumerate() {
-        let e = (cam.project(&j.get(*joint)) - q) / sp.pixel;
+    for (i, target) in targets.iter().enumerate() {
+        let e = image_error(cam, j, target, sp);
         r[2 * i] = e.x;
         r[2 * i + 1] = e.y;
     }
@@ -222,11 +232,15 @@ pub fn polish(
     let mut jac = DMatrix::<f64>::zeros(r.len(), n);
     for _ in 0..sp.iterations {
         for (i, &k) in free.iter().enumerate() {
-            let mut t2 = th.clone();
-            t2[k] += step;
-            let moved = pose_with(start, &t2, &rotations_after(&rots, &t2, k));
-            let r2 = residuals(cam, &moved, targets, sp);
-            jac.set_column(i, &((r2 - &r) / step));
+            let was = th[k];
+            th[k] += step;
+            let moved = pose_with(start, &th, &rotations_after(&rots, &th, k));
+            th[k] = was;
+            for (row, target) in targets.iter().enumerate() {
+                let e = image_error(cam, &moved, target, sp);
+                jac[(2 * row, i)] = (e.x - r[2 * row]) / step;
+                jac[(2 * row + 1, i)] = (e.y - r[2 * row + 1]) / step;
+            }
         }
         // Normal equations of the image rows plus the prior's (diagonal) rows.
         let mut a = jac.transpose() * &jac;

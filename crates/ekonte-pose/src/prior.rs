@@ -256,6 +256,24 @@ pub struct PosePrior {
     library_axes: [[f64; 3 * JOINT_COUNT]; LIBRARY_AXES],
     library_coords: Vec<[f64; LIBRARY_AXES]>,
     library_order: Vec<usize>,
+    /// Each indexed pose's sums over all its joints of x, y, z, x², xz, z² and y²: the moments
+    /// [`PosePrior::nearest_by_joints_among`] needs, less the joints a drawing lacks.
+    pose_moments: Vec<Moments>,
+}
+
+/// A pose's sums of x, y, z, x², xz, z² and y² over some of its joints.
+type Moments = [f64; 7];
+
+/// The [`Moments`] of one joint position, counted `times` times (negative to take it out).
+fn moments_of(p: &Vector3<f64>, times: f64) -> Moments {
+    let (x, y, z) = (p.x, p.y, p.z);
+    [x, y, z, x * x, x * z, z * z, y * y].map(|m| m * times)
+}
+
+fn add_moments(a: &mut Moments, b: &Moments) {
+    for (x, y) in a.iter_mut().zip(b) {
+        *x += y;
+    }
 }
 
 /// Principal axes of the library whose coordinates bound a pose's distance to each library pose.
@@ -488,8 +506,19 @@ impl PosePrior {
                 });
             }
         }
+        let pose_moments = poses
+            .iter()
+            .map(|p| {
+                let mut m = [0.0; 7];
+                for x in &p.0 {
+                    add_moments(&mut m, &moments_of(x, 1.0));
+                }
+                m
+            })
+            .collect();
         Ok(PosePrior {
             bone_lengths,
+            pose_moments,
             poses,
             views,
             arm_chains,
@@ -617,31 +646,53 @@ impl PosePrior {
         // pose's raw sums only).
         let centred: Vec<(usize, Vector2<f64>)> =
             observed.iter().map(|(j, q)| (j.index(), q - qc)).collect();
+        // How many times each joint is observed, less once: a pose's moments over the observed
+        // joints are its moments over all of them with these taken out (or added, for a joint
+        // observed twice).
+        let mut times = [-1.0; JOINT_COUNT];
+        for &(j, _) in &centred {
+            times[j] += 1.0;
+        }
+        let odd: Vec<(usize, f64)> = (0..JOINT_COUNT)
+            .filter(|&j| times[j] != 0.0)
+            .map(|j| (j, times[j]))
+            .collect();
         for (pi, pose) in self.poses.iter().enumerate().take(poses) {
             // Turned by a yaw, a joint's image is (x c + z s, y). The best scale and the residual
             // need only these sums over the observed joints (centred), so each yaw costs O(1).
-            let (mut mx, mut my, mut mz) = (0.0, 0.0, 0.0);
-            let (mut sxx, mut sxz, mut szz, mut syy, mut sxq, mut szq, mut syq) =
-                (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+            let mut m = self.pose_moments[pi];
+            for &(j, t) in &odd {
+                add_moments(&mut m, &moments_of(&pose.0[j], t));
+            }
+            let [mx, my, mz, mut sxx, mut sxz, mut szz, mut syy] = m;
+            let (mut sxq, mut szq, mut syq) = (0.0, 0.0, 0.0);
             for &(j, qd) in &centred {
                 let p = pose.0[j];
-                let (x, y, z) = (p.x, p.y, p.z);
-                mx += x;
-                my += y;
-                mz += z;
-                sxx += x * x;
-                sxz += x * z;
-                szz += z * z;
-                syy += y * y;
-                sxq += x * qd.x;
-                szq += z * qd.x;
-                syq += y * qd.y;
+                sxq += p.x * qd.x;
+                szq += p.z * qd.x;
+                syq += p.y * qd.y;
             }
             let (mx, my, mz) = (mx / n, my / n, mz / n);
             sxx -= n * mx * mx;
             sxz -= n * mx * mz;
             szz -= n * mz * mz;
             syy -= n * my * my;
+            // No turn can fit better than this bound (pq at most |(sxq, szq)| + syq, pp at least
+            // the least eigenvalue of the turned xz moments plus syy): a pose whose bound cannot
+            // beat the k-th best is passed over without trying its turns.
+            if out.len() == k {
+                let reach = (sxq * sxq + szq * szq).sqrt() + syq;
+                let half = 0.5 * (sxx - szz);
+                let least = 0.5 * (sxx + szz) - (half * half + sxz * sxz).sqrt() + syy;
+                if reach <= 0.0
+                    || (least > 1e-12
+                        && out
+                            .last()
+                            .is_some_and(|w| qq - reach * reach / least >= w.4))
+                {
+                    continue;
+                }
+            }
             for (yi, &(c, s)) in trig.iter().enumerate() {
                 let pp = c * c * sxx + 2.0 * c * s * sxz + s * s * szz + syy;
                 let pq = c * sxq + s * szq + syq;
@@ -1325,6 +1376,97 @@ mod tests {
                     "pose {k}, hint {hint:?}: {d} vs {want}"
                 );
                 assert_eq!(i, wi, "pose {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_bounded_joint_look_up_finds_what_trying_every_turn_finds() {
+        use rand::{Rng, SeedableRng};
+        let prior = PosePrior::from_joint_positions(&synthetic::poses(800, 5)).expect("prior");
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(21);
+        // Every pose at every turn, its residual from its own projected points (centred, the best
+        // positive scale): the look-up's answer with nothing passed over.
+        let brute = |observed: &[(Joint, Vector2<f64>)], yaws: &[f64], k: usize| {
+            let n = observed.len() as f64;
+            let qc = observed.iter().map(|(_, q)| q).sum::<Vector2<f64>>() / n;
+            let mut all: Vec<(usize, f64, f64)> = Vec::new();
+            for (pi, pose) in prior.poses.iter().enumerate() {
+                for &yaw in yaws {
+                    let (c, s) = (yaw.cos(), yaw.sin());
+                    let pts: Vec<Vector2<f64>> = observed
+                        .iter()
+                        .map(|(j, _)| {
+                            let p = pose.get(*j);
+                            Vector2::new(p.x * c + p.z * s, p.y)
+                        })
+                        .collect();
+                    let pc = pts.iter().sum::<Vector2<f64>>() / n;
+                    let (mut pp, mut pq, mut qq) = (0.0, 0.0, 0.0);
+                    for (p, (_, q)) in pts.iter().zip(observed) {
+                        pp += (p - pc).norm_squared();
+                        pq += (p - pc).dot(&(q - qc));
+                        qq += (q - qc).norm_squared();
+                    }
+                    if pp > 1e-12 && pq > 0.0 {
+                        all.push((pi, yaw, (qq - pq * pq / pp).max(0.0)));
+                    }
+                }
+            }
+            all.sort_by(|a, b| a.2.total_cmp(&b.2));
+            all.truncate(k);
+            all
+        };
+        for (t, truth) in synthetic::poses(30, 17).iter().enumerate() {
+            // Some drawings lack the legs or an arm; the observed joints are a turned held-out
+            // pose, scaled into pixels, with a little noise.
+            let yaw = rng.gen_range(0.0..std::f64::consts::TAU);
+            let p = turned(truth, yaw);
+            let drop = t % 3;
+            let observed: Vec<(Joint, Vector2<f64>)> = Joint::ALL
+                .iter()
+                .filter(|j| match drop {
+                    1 => !matches!(
+                        j,
+                        Joint::KneeL | Joint::AnkleL | Joint::KneeR | Joint::AnkleR
+                    ),
+                    2 => !matches!(j, Joint::ElbowR | Joint::WristR),
+                    _ => true,
+                })
+                .map(|&j| {
+                    let x = p.get(j);
+                    let noise = Vector2::new(rng.gen_range(-2.0..2.0), rng.gen_range(-2.0..2.0));
+                    (
+                        j,
+                        Vector2::new(x.x, x.y) * 250.0 + Vector2::new(400.0, 300.0) + noise,
+                    )
+                })
+                .collect();
+            for (centre, spread, steps, k) in [
+                (0.0, std::f64::consts::PI, 24, 3),
+                (0.0, std::f64::consts::PI, 16, 1),
+                (yaw + 0.2, 0.7, 7, 5),
+            ] {
+                let full = spread >= std::f64::consts::PI;
+                let yaws: Vec<f64> = (0..steps)
+                    .map(|i| {
+                        if full {
+                            centre + std::f64::consts::TAU * i as f64 / steps as f64
+                        } else {
+                            centre - spread + 2.0 * spread * i as f64 / (steps - 1) as f64
+                        }
+                    })
+                    .collect();
+                let want = brute(&observed, &yaws, k);
+                let got = prior.nearest_by_joints(&observed, centre, spread, steps, k);
+                assert_eq!(got.len(), want.len(), "drawing {t}");
+                for (g, w) in got.iter().zip(&want) {
+                    assert_eq!((g.0, g.1), (w.0, w.1), "drawing {t}, k {k}");
+                    assert!(
+                        (g.4 - w.2).abs() <= 1e-6 * (1.0 + w.2),
+                        "drawing {t}: {g:?} {w:?}"
+                    );
+                }
             }
         }
     }
