@@ -11,7 +11,7 @@
 //! −h(aᵢ) + H aᵢ), with posterior Σ′ = (I − K H) Σ.
 
 use ekonte_motion::{Joint, JointPositions};
-use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, SMatrix, SVector, Vector3};
 
 /// One point-to-plane measurement: `joint` should lie in the plane through the camera centre with
 /// unit normal `normal`, with error variance `var` (m²).
@@ -92,35 +92,58 @@ pub fn update_part(
     prior_cov: &DMatrix<f64>,
     iterations: usize,
 ) -> Option<Update> {
-    let dim = prior_cov.nrows();
-    if rows.is_empty() || (dim != 3 && dim != 6) {
+    match (prior_cov.nrows(), prior_cov.ncols()) {
+        (3, 3) => update::<3>(joints, moving, pivot, rows, prior_cov, iterations),
+        (6, 6) => update::<6>(joints, moving, pivot, rows, prior_cov, iterations),
+        _ => None,
+    }
+}
+
+/// [`update_part`] for a part of `D` parameters. The gain K = ΣHᵀ(HΣHᵀ + B)⁻¹ is taken in its
+/// equal form Σ(MΣ + I)⁻¹HᵀB⁻¹ with M = HᵀB⁻¹H (B is diagonal): a D×D inverse, whatever the
+/// number of rows, and MΣ + I is invertible for any covariance Σ.
+fn update<const D: usize>(
+    joints: &mut JointPositions,
+    moving: &[Joint],
+    pivot: Vector3<f64>,
+    rows: &[Row],
+    prior_cov: &DMatrix<f64>,
+    iterations: usize,
+) -> Option<Update> {
+    if rows.is_empty() {
         return None;
     }
     let start = *joints;
-    let b = DMatrix::from_diagonal(&DVector::from_iterator(
-        rows.len(),
-        rows.iter().map(|r| r.var.max(1e-12)),
-    ));
-    let mut a = DVector::<f64>::zeros(dim);
-    let mut last_kh = DMatrix::<f64>::zeros(dim, dim);
-    for _ in 0..iterations.max(1) {
-        let rot = Vector3::new(a[0], a[1], a[2]);
-        let t = if dim == 6 {
+    let p = SMatrix::<f64, D, D>::from_fn(|r, c| prior_cov[(r, c)]);
+    let translation = |a: &SVector<f64, D>| {
+        if D == 6 {
             Vector3::new(a[3], a[4], a[5])
         } else {
             Vector3::zeros()
-        };
+        }
+    };
+    let mut a = SVector::<f64, D>::zeros();
+    let mut last_kh = SMatrix::<f64, D, D>::zeros();
+    for _ in 0..iterations.max(1) {
+        let rot = Vector3::new(a[0], a[1], a[2]);
+        let t = translation(&a);
         let current = apply(&start, moving, &pivot, &rot, &t);
-        let (h, jac) = linearise(&current, moving, &(pivot + t), dim, rows);
-        let s = &jac * prior_cov * jac.transpose() + &b;
-        let s_inv = s.try_inverse()?;
-        let k = prior_cov * jac.transpose() * s_inv;
-        let next = &k * (-h + &jac * &a);
-        last_kh = &k * &jac;
+        let (h, jac) = linearise(&current, moving, &(pivot + t), D, rows);
+        let mut m = SMatrix::<f64, D, D>::zeros();
+        let mut v = SVector::<f64, D>::zeros();
+        for (i, row) in rows.iter().enumerate() {
+            let hi = SVector::<f64, D>::from_fn(|k, _| jac[(i, k)]);
+            let w = 1.0 / row.var.max(1e-12);
+            m += hi * hi.transpose() * w;
+            v += hi * ((hi.dot(&a) - h[i]) * w);
+        }
+        let pg = p * (m * p + SMatrix::<f64, D, D>::identity()).try_inverse()?;
+        let next = pg * v;
+        last_kh = pg * m;
         if !next.iter().all(|v| v.is_finite()) {
             return None;
         }
-        let step = (&next - &a).norm();
+        let step = (next - a).norm();
         a = next;
         if step < 1e-7 {
             break;
@@ -131,15 +154,11 @@ pub fn update_part(
     if rot.norm() > 1.6 {
         rot *= 1.6 / rot.norm();
     }
-    let t = if dim == 6 {
-        Vector3::new(a[3], a[4], a[5])
-    } else {
-        Vector3::zeros()
-    };
+    let t = translation(&a);
     *joints = apply(&start, moving, &pivot, &rot, &t);
-    let cov = (DMatrix::identity(dim, dim) - last_kh) * prior_cov;
+    let cov = (SMatrix::<f64, D, D>::identity() - last_kh) * p;
     Some(Update {
-        cov,
+        cov: DMatrix::from_fn(D, D, |r, c| cov[(r, c)]),
         rotation: rot,
         translation: t,
     })
@@ -213,6 +232,70 @@ mod tests {
                 "{k}: {fd} vs {}",
                 jac[(0, k)]
             );
+        }
+    }
+
+    #[test]
+    fn one_update_is_the_kalman_update_with_the_gain_from_the_innovation_covariance() {
+        // Known answer, the textbook form: K = ΣHᵀ(HΣHᵀ + B)⁻¹, a = K(−h + H·0), Σ′ = (I − KH)Σ,
+        // from a correlated covariance, a row on a joint outside the group among them.
+        let mut j = JointPositions::zeros();
+        let pivot = Vector3::new(0.1, -0.2, -4.0);
+        j.set(Joint::Neck, pivot + Vector3::new(0.05, 0.5, 0.1));
+        j.set(Joint::Head, pivot + Vector3::new(-0.1, 0.7, 0.0));
+        j.set(Joint::WristL, pivot + Vector3::new(0.6, 0.2, 0.3));
+        let moving = [Joint::Neck, Joint::Head];
+        let rows: Vec<Row> = [
+            (Joint::Neck, Vector3::new(0.3, -0.4, 0.5), 0.5),
+            (Joint::Neck, Vector3::new(0.9, 0.1, 0.1), 1.0),
+            (Joint::Head, Vector3::new(-0.2, 0.8, 0.3), 0.5),
+            (Joint::WristL, Vector3::new(0.1, 0.2, 0.9), 0.5),
+        ]
+        .into_iter()
+        .map(|(joint, n, var)| Row {
+            joint,
+            normal: n.normalize(),
+            var,
+        })
+        .collect();
+        for dim in [3, 6] {
+            let l = DMatrix::from_fn(dim, dim, |r, c| {
+                if r >= c {
+                    0.2 + 0.1 * r as f64 - 0.05 * c as f64
+                } else {
+                    0.0
+                }
+            });
+            let cov = &l * l.transpose();
+            let (h, jac) = linearise(&j, &moving, &pivot, dim, &rows);
+            let b = DMatrix::from_diagonal(&DVector::from_iterator(
+                rows.len(),
+                rows.iter().map(|r| r.var),
+            ));
+            let s = &jac * &cov * jac.transpose() + b;
+            let k = &cov * jac.transpose() * s.try_inverse().expect("invertible");
+            let want = &k * (-&h);
+            // A step the filter takes whole (it caps a turn at 1.6 rad).
+            assert!(want.rows(0, 3).norm() < 1.0, "{want}");
+            let want_cov = (DMatrix::identity(dim, dim) - &k * &jac) * &cov;
+            let mut moved = j;
+            let up = update_part(&mut moved, &moving, pivot, &rows, &cov, 1).expect("update");
+            let got = if dim == 6 {
+                DVector::from_iterator(6, up.rotation.iter().chain(up.translation.iter()).copied())
+            } else {
+                DVector::from_iterator(3, up.rotation.iter().copied())
+            };
+            assert!(
+                (&got - &want).norm() < 1e-9 * (1.0 + want.norm()),
+                "{dim}: {got} {want}"
+            );
+            assert!(
+                (&up.cov - &want_cov).norm() < 1e-9,
+                "{dim}: {} {want_cov}",
+                up.cov
+            );
+            // The wrist is not in the group: it stays where it was.
+            assert_eq!(moved.get(Joint::WristL), j.get(Joint::WristL));
         }
     }
 }
