@@ -44,8 +44,9 @@
 //!    their drawn joints at once ([`crate::polish`], Levenberg–Marquardt over the root shift and
 //!    every part's rotation with a Gaussian prior on the change, bones kept at their lengths):
 //!    the filter fixed the torso before any limb was read. Polished and unpolished readings both
-//!    stay; the ranking decides. On a clean unlabelled drawing the best reading is also read with
-//!    only its legs, or only its arms, named the other way round ([`EstimatorConfig::pair_swaps`]:
+//!    stay; the ranking decides. On a clean unlabelled drawing the best three readings are also
+//!    read with only their legs, or only their arms, named the other way round
+//!    ([`EstimatorConfig::pair_swaps`]:
 //!    from the pose with that pair's two limbs exchanged, each hung from the other's hip or
 //!    shoulder, refined, its chains settled and polished): which of two limbs is the left one is
 //!    each pair's own doubt — from the side, which leg or arm is the nearer — while the body's
@@ -279,7 +280,7 @@ impl Default for EstimatorConfig {
             refined_readings: 4,
             depth_searched: 1,
             correspondences: 3,
-            per_reading: 3,
+            per_reading: 4,
             yaw_spread: 0.7,
             yaw_steps: 24,
             parses: 3,
@@ -318,7 +319,7 @@ impl Default for EstimatorConfig {
             reshape_iterations: 3,
             blend_temperature: 2.0,
             blend_pool: 40,
-            pair_swaps: 1,
+            pair_swaps: 3,
             reach_sigma: 0.007,
             torso_starts: 1,
         }

@@ -445,8 +445,11 @@ fn a_clean_front_or_back_view_is_ranked_by_how_closely_each_facing_redraws_it() 
     // tighter scale read 4 better by over 50 mm and 1 worse (pose 72 at 2.9: 42.9 → 125.5 mm).
     let cam = camera();
     let poses = synthetic::poses(200, 5);
+    // The loose ranking at the look-up's breadth when this was written (three library starts a
+    // reading; with four, pose 25 is read facing right either way).
     let loose = estimator_with(EstimatorConfig {
         final_fit_sigma: 0.0,
+        per_reading: 3,
         ..Default::default()
     });
     let facing_off = |a: &JointPositions, b: &JointPositions| {
@@ -649,13 +652,14 @@ fn a_torso_turned_away_from_every_library_pose_is_read_from_its_drawn_shoulders_
         mpjpe(&e.joints, &truth)
     };
     let open = read(ekonte_pose::EstimatorConfig::default());
-    // The filter alone (no second refinement, no polish, no start from the torso alone) with the
-    // torso held tight.
+    // The filter alone (no second refinement, no polish, no start from the torso alone, three
+    // library starts as when this was written) with the torso held tight.
     let filter_only = ekonte_pose::EstimatorConfig {
         necker: 0,
         recentre: 0,
         polished: 0,
         torso_starts: 0,
+        per_reading: 3,
         ..Default::default()
     };
     let open_filter = read(filter_only.clone());
@@ -788,9 +792,12 @@ fn a_pose_the_library_lacks_is_read_from_a_start_found_by_its_drawn_torso() {
         let truth = JointPositions(novel.0.map(|p| turn * p + Vector3::new(0.1, 0.0, -4.5)));
         let mut rng = ChaCha8Rng::seed_from_u64(31);
         let sketch = draw(&camera(), &truth, &opts, &mut rng).expect("drawable");
+        // Without the torso's own start, the look-up's three whole-figure starts (its breadth
+        // when this was written; with four, one of them turns the torso right at 300°).
         let read = |torso_starts: usize| {
             let config = EstimatorConfig {
                 torso_starts,
+                per_reading: if torso_starts == 0 { 3 } else { 4 },
                 ..Default::default()
             };
             let e = Estimator::with_config(prior.clone(), config)
