@@ -307,7 +307,7 @@ impl Default for EstimatorConfig {
             soft_min_noise: 0.01,
             implausible: 30.0,
             necker: 1,
-            recentre: 2,
+            recentre: 3,
             polished: 3,
             polish_floor: 0.004,
             polish_length: 0.0,
