@@ -93,8 +93,14 @@ pub fn update_part(
     iterations: usize,
 ) -> Option<Update> {
     match (prior_cov.nrows(), prior_cov.ncols()) {
-        (3, 3) => update::<3>(joints, moving, pivot, rows, prior_cov, iterations),
-        (6, 6) => update::<6>(joints, moving, pivot, rows, prior_cov, iterations),
+        (3, 3) => {
+            let p = SMatrix::<f64, 3, 3>::from_fn(|r, c| prior_cov[(r, c)]);
+            update(joints, moving, pivot, rows, &p, iterations)
+        }
+        (6, 6) => {
+            let p = SMatrix::<f64, 6, 6>::from_fn(|r, c| prior_cov[(r, c)]);
+            update(joints, moving, pivot, rows, &p, iterations)
+        }
         _ => None,
     }
 }
@@ -107,14 +113,13 @@ fn update<const D: usize>(
     moving: &[Joint],
     pivot: Vector3<f64>,
     rows: &[Row],
-    prior_cov: &DMatrix<f64>,
+    p: &SMatrix<f64, D, D>,
     iterations: usize,
 ) -> Option<Update> {
     if rows.is_empty() {
         return None;
     }
     let start = *joints;
-    let p = SMatrix::<f64, D, D>::from_fn(|r, c| prior_cov[(r, c)]);
     let translation = |a: &SVector<f64, D>| {
         if D == 6 {
             Vector3::new(a[3], a[4], a[5])
