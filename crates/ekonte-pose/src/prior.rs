@@ -276,6 +276,24 @@ fn add_moments(a: &mut Moments, b: &Moments) {
     }
 }
 
+/// The turns [`PosePrior::nearest_by_joints_among`] tries: `steps` of them evenly over
+/// `yaw` ± `spread`, or around the whole circle, none twice, when the spread is a half turn or
+/// more.
+fn look_up_yaws(yaw: f64, spread: f64, steps: usize) -> Vec<f64> {
+    let full = spread >= std::f64::consts::PI;
+    (0..steps.max(1))
+        .map(|i| {
+            if full {
+                yaw + std::f64::consts::TAU * i as f64 / steps.max(1) as f64
+            } else if steps <= 1 {
+                yaw
+            } else {
+                yaw - spread + 2.0 * spread * i as f64 / (steps - 1) as f64
+            }
+        })
+        .collect()
+}
+
 /// Principal axes of the library whose coordinates bound a pose's distance to each library pose.
 const LIBRARY_AXES: usize = 8;
 
@@ -623,23 +641,11 @@ impl PosePrior {
         let n = observed.len() as f64;
         let qc = observed.iter().map(|(_, q)| q).sum::<Vector2<f64>>() / n;
         let qq: f64 = observed.iter().map(|(_, q)| (q - qc).norm_squared()).sum();
-        // A spread of a half turn or more covers the whole circle: steps around it, none twice.
-        let full = spread >= std::f64::consts::PI;
-        let yaws: Vec<f64> = (0..steps.max(1))
-            .map(|i| {
-                if full {
-                    yaw + std::f64::consts::TAU * i as f64 / steps.max(1) as f64
-                } else if steps <= 1 {
-                    yaw
-                } else {
-                    yaw - spread + 2.0 * spread * i as f64 / (steps - 1) as f64
-                }
-            })
-            .collect();
-        let trig: Vec<(f64, f64)> = yaws.iter().map(|y| (y.cos(), y.sin())).collect();
         if k == 0 {
             return Vec::new();
         }
+        let yaws = look_up_yaws(yaw, spread, steps);
+        let trig: Vec<(f64, f64)> = yaws.iter().map(|y| (y.cos(), y.sin())).collect();
         // The k best so far, best first (k is small: a sorted insert beats collecting them all).
         let mut out: Vec<(usize, f64, f64, Vector2<f64>, f64)> = Vec::with_capacity(k + 1);
         // The observed points centred once (their sum is 0, so the cross terms below need the
@@ -1447,16 +1453,7 @@ mod tests {
                 (0.0, std::f64::consts::PI, 16, 1),
                 (yaw + 0.2, 0.7, 7, 5),
             ] {
-                let full = spread >= std::f64::consts::PI;
-                let yaws: Vec<f64> = (0..steps)
-                    .map(|i| {
-                        if full {
-                            centre + std::f64::consts::TAU * i as f64 / steps as f64
-                        } else {
-                            centre - spread + 2.0 * spread * i as f64 / (steps - 1) as f64
-                        }
-                    })
-                    .collect();
+                let yaws = look_up_yaws(centre, spread, steps);
                 let want = brute(&observed, &yaws, k);
                 let got = prior.nearest_by_joints(&observed, centre, spread, steps, k);
                 assert_eq!(got.len(), want.len(), "drawing {t}");
