@@ -12,11 +12,11 @@
 //! EKONTE_BENCH_SEED, default 42, seeds the cameras and the drawing noise; each drawing has its
 //! own stream, so every variant sees each pose from the same camera).
 
-use ekonte_motion::{Joint, JointPositions};
+use ekonte_motion::{Joint, JointPositions, Part, JOINT_COUNT};
 use ekonte_pose::estimate::{near_far, LIMBS};
-use ekonte_pose::metrics::{mpjpe, n_mpjpe, pa_mpjpe};
+use ekonte_pose::metrics::{bayes_error, mpjpe, n_mpjpe, pa_mpjpe};
 use ekonte_pose::render::{draw, DrawOptions};
-use ekonte_pose::{prior, synthetic, Camera, Estimator, PosePrior};
+use ekonte_pose::{facing, prior, synthetic, Camera, Estimator, PosePrior};
 use nalgebra::{Rotation3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -83,6 +83,9 @@ struct Acc {
     /// N-MPJPE of the truth's own front/back mirror (what a perfect reader scores when it picks
     /// the other facing).
     mirror_floor: Vec<f64>,
+    /// On an unlabelled noisy drawing, [`mirror_doubt`]: how often the best reader that knows the
+    /// pose up to its mirror takes one for the other, and what that adds to its N-MPJPE, mm.
+    mirror_doubt: Vec<(f64, f64)>,
 }
 
 impl Acc {
@@ -147,13 +150,25 @@ impl Acc {
     fn diagnostics(&self, name: &str) {
         let n = self.mpjpe.len().max(1) as f64;
         let floor = self.mirror_floor.iter().sum::<f64>() / n;
+        let (doubt, doubt_floor) = if self.mirror_doubt.is_empty() {
+            ("—".to_string(), "—".to_string())
+        } else {
+            let m = self.mirror_doubt.len() as f64;
+            let (p, mm) = self
+                .mirror_doubt
+                .iter()
+                .fold((0.0, 0.0), |(p, mm), (q, e)| (p + q, mm + e));
+            (format!("{:.0} %", p / m * 100.0), format!("{:.1}", mm / m))
+        };
         println!(
-            "| {:<26} | {:>6.0} % | {:>6.0} % | {:>8.1} | {:>8.1} |",
+            "| {:<26} | {:>6.0} % | {:>6.0} % | {:>8.1} | {:>8.1} | {:>8} | {:>8} |",
             name,
             self.image_right as f64 / n * 100.0,
             self.facing_right as f64 / n * 100.0,
             floor,
             floor / 2.0,
+            doubt,
+            doubt_floor,
         );
     }
 
@@ -184,6 +199,51 @@ impl Acc {
             self.failures,
         );
     }
+}
+
+/// How many drawn points each joint's image has in a drawing made with `opts`: every stroke's
+/// ends, and a limb drawn in one stroke its bend too (a head circle, feet, shoulder and hip lines
+/// and hands are not counted: no variant with noise draws them).
+fn drawn_points(opts: &DrawOptions) -> [usize; JOINT_COUNT] {
+    let mut counts = [0; JOINT_COUNT];
+    let drawn = |p: Part| !opts.omit.contains(&p);
+    let start = |p: Part| match p {
+        Part::UpperArmL | Part::UpperArmR if opts.child => Joint::Neck,
+        Part::ThighL | Part::ThighR if opts.child => Joint::Pelvis,
+        _ => p.joints().0,
+    };
+    for p in Part::ALL {
+        if !drawn(p) || (p == Part::Head && (opts.child || opts.head_circle)) {
+            continue;
+        }
+        // A forearm or shin drawn on in one stroke with its upper part starts at that stroke's
+        // bend, already counted.
+        let lower_of_one_stroke =
+            opts.limbs_one_stroke && p.parent().is_some_and(|up| up != Part::Torso && drawn(up));
+        if !lower_of_one_stroke {
+            counts[start(p).index()] += 1;
+        }
+        counts[p.joints().1.index()] += 1;
+    }
+    counts
+}
+
+/// How often the best reader that knows the pose up to its mirror takes one for the other on a
+/// drawing with noise σ (pixels) and these drawn points, and what that adds to its N-MPJPE (mm):
+/// the truth's mirror redrawn as closely as its bones allow ([`facing::redrawn_mirror`]) misses
+/// the truth's image by S px², so the two readings lie √S / σ noise σ apart and the best choice
+/// between them, neither preferred beforehand, errs at [`bayes_error`]; whatever it answers,
+/// its expected error is then at least that rate times the two readings' distance (the triangle
+/// inequality, with the two alignments' scales taken alike). `None` when nothing is drawn.
+fn mirror_doubt(
+    camera: &Camera,
+    truth: &JointPositions,
+    sigma_px: f64,
+    counts: &[usize; JOINT_COUNT],
+) -> Option<(f64, f64)> {
+    let (mirror, miss) = facing::redrawn_mirror(camera, truth, counts)?;
+    let p = bayes_error(miss.sqrt() / sigma_px);
+    Some((p, p * n_mpjpe(&mirror, truth).0 * 1000.0))
 }
 
 struct Variant {
@@ -440,6 +500,16 @@ fn main() {
                     ours.failures += 1;
                     continue;
                 };
+                if v.opts.noise > 0.0 && !v.opts.labelled {
+                    let height = ekonte_pose::render::figure_height_px(&case.camera, &case.truth);
+                    let sigma = v.opts.noise * height.max(1.0);
+                    ours.mirror_doubt.extend(mirror_doubt(
+                        &case.camera,
+                        &case.truth,
+                        sigma,
+                        &drawn_points(&v.opts),
+                    ));
+                }
                 let t = Instant::now();
                 let c = thread_cpu_ns();
                 match est.estimate(&sketch) {
@@ -479,14 +549,14 @@ fn main() {
     }
     println!();
     println!(
-        "| {:<26} | {:>8} | {:>8} | {:>8} | {:>8} |",
-        "variant (ours)", "image ok", "facing", "mirror", "mirror/2"
+        "| {:<26} | {:>8} | {:>8} | {:>8} | {:>8} | {:>8} | {:>8} |",
+        "variant (ours)", "image ok", "facing", "mirror", "mirror/2", "doubt", "floor"
     );
-    println!("|{}|", ["-"; 5].map(|_| "---").join("|"));
+    println!("|{}|", ["-"; 7].map(|_| "---").join("|"));
     for (name, acc) in &diag {
         acc.diagnostics(name);
     }
     println!("total {:.1} s", t0.elapsed().as_secs_f64());
     println!("mm; MPJPE root-aligned; N-MPJPE with the best single scale (mean scale in `scale`); N-MPJPE² = better of the best reading and its other-facing alternative; PA = Procrustes; best3PA = best PA of the top three readings; best3≤30 = share of drawings with best3PA ≤ 30 mm; near/far = share of limbs (|Δz| ≥ 0.2 length in truth) whose distal end is on the right side; ms per figure, wall clock (ours: all readings; baseline: the lookup); cpu ms = the estimating thread's CPU time (the wall clock also counts whatever else runs on a shared machine)");
-    println!("diagnostics: image ok = share of drawings whose best reading redraws the truth (every joint within 4 % of the figure's height plus 3 noise σ, as labelled or left/right swapped); facing = share whose best reading faces within 90° of the truth; mirror = N-MPJPE of the truth's own front/back mirror (draws the same), so a perfect reader that cannot tell the facing scores about mirror/2");
+    println!("diagnostics: image ok = share of drawings whose best reading redraws the truth (every joint within 4 % of the figure's height plus 3 noise σ, as labelled or left/right swapped); facing = share whose best reading faces within 90° of the truth; mirror = N-MPJPE of the truth's own front/back mirror (draws the same), so a perfect reader that cannot tell the facing scores about mirror/2; doubt (unlabelled drawings with noise) = how often the best reader that knows the pose up to its mirror, neither preferred beforehand, takes one for the other: the truth's mirror redrawn as closely as its bones allow misses the truth's image by S px², and at noise σ the two are √S/σ apart; floor = what that alone adds to such a reader's N-MPJPE, whatever it answers (the doubt times the two readings' N-MPJPE apart)");
 }

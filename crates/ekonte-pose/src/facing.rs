@@ -188,6 +188,53 @@ pub fn shortfall(cam: &Camera, body: &JointPositions, drawn: &Drawn) -> Option<f
     total.is_finite().then_some(total)
 }
 
+/// The body's mirror redrawn as closely as its bones allow, and what it still misses the body's
+/// image by: the reading a drawing of the body cannot tell from it except by perspective. The
+/// body is reflected in the plane through its pelvis perpendicular to the pelvis's viewing ray,
+/// left and right swapped (so each joint starts on its mirror joint's image, not only under
+/// orthographic projection as in [`mirrored`]), and then polished ([`crate::polish`]) onto those
+/// images with its bones at their lengths and every part, its turn and its place free. `counts`
+/// says how many drawn points each joint's image has (a joint two strokes end at is drawn
+/// twice; 0: not drawn); the miss is the squared pixels summed over them. `None` when nothing is
+/// drawn or the solve fails.
+pub fn redrawn_mirror(
+    cam: &Camera,
+    body: &JointPositions,
+    counts: &[usize; JOINT_COUNT],
+) -> Option<(JointPositions, f64)> {
+    let c = body.get(Joint::Pelvis);
+    let d = c.try_normalize(1e-9)?;
+    let mut start = JointPositions::zeros();
+    for k in Joint::ALL {
+        let q = body.get(k.mirror()) - c;
+        start.set(k, c + q - d * (2.0 * q.dot(&d)));
+    }
+    let targets: Vec<(Joint, Vector2<f64>)> = Joint::ALL
+        .iter()
+        .flat_map(|&k| {
+            std::iter::repeat_n((k, cam.project(&body.get(k.mirror()))), counts[k.index()])
+        })
+        .collect();
+    // Free within any reach: the spreads only keep the solve well posed.
+    let free = crate::polish::Spreads {
+        pixel: 1.0,
+        torso: 10.0,
+        limb: 10.0,
+        length: 0.0,
+        neck: 0.0,
+        shoulders: [0.0, 0.0],
+        lateral: 10.0,
+        depth: 10.0,
+        iterations: 60,
+    };
+    let mirror = crate::polish::polish(cam, &start, &targets, &free)?;
+    let miss = targets
+        .iter()
+        .map(|(k, q)| (cam.project(&mirror.get(*k)) - q).norm_squared())
+        .sum();
+    Some((mirror, miss))
+}
+
 /// The body's mirror seen from the other side: depths reflected about the pelvis, left and right
 /// swapped (it draws as the body does under orthographic projection).
 pub fn mirrored(j: &JointPositions) -> JointPositions {
@@ -322,6 +369,63 @@ mod tests {
             other > 10.0,
             "the legs named the other way fall short by only {other} px²"
         );
+    }
+
+    #[test]
+    fn a_turned_figure_s_mirror_redraws_it_to_within_its_perspective_and_no_closer() {
+        // Known answer: the figure turned 30°, limbs at full length in its frontal plane, 4 m
+        // from a 40° pinhole. Its mirror faces the other way and starts on the mirror joints'
+        // images only as nearly as the reflection in the pelvis's ray plane allows; polished, it
+        // misses them by a fifth of what it started at (24 px² against 218), and still by over
+        // 10 px²: its limbs hang from the farther shoulders and hips and cannot reach full-length
+        // drawings (as in the reach test above). Seen from 400 m through a lens 100 times longer
+        // (the same image size) it misses by a thousandth of that. A joint drawn twice counts twice; nothing drawn, nothing to fit.
+        let near = camera();
+        let truth = placed(&flat_body(), 0.52, 4.0);
+        let once = [1; JOINT_COUNT];
+        let (mirror, miss) = redrawn_mirror(&near, &truth, &once).expect("drawn");
+        // Turned θ from the camera, the mirror is turned π − θ: 2.1 rad apart, either way round.
+        let turned = (crate::prior::facing_yaw(&mirror) - crate::prior::facing_yaw(&truth))
+            .rem_euclid(std::f64::consts::TAU);
+        let apart = turned.min(std::f64::consts::TAU - turned);
+        assert!(
+            (apart - (std::f64::consts::PI - 2.0 * 0.52)).abs() < 0.2,
+            "the mirror faces {turned} rad from the figure"
+        );
+        for k in Joint::ALL {
+            let bone =
+                |j: &JointPositions| k.parent().map_or(0.0, |p| (j.get(k) - j.get(p)).norm());
+            assert!((bone(&mirror) - bone(&truth)).abs() < 1e-9, "{k}'s bone");
+        }
+        let c = truth.get(Joint::Pelvis);
+        let d = c.normalize();
+        let reflected_miss: f64 = Joint::ALL
+            .iter()
+            .map(|&k| {
+                let q = truth.get(k.mirror()) - c;
+                let start = c + q - d * (2.0 * q.dot(&d));
+                (near.project(&start) - near.project(&truth.get(k.mirror()))).norm_squared()
+            })
+            .sum();
+        assert!(
+            miss > 10.0 && miss < reflected_miss / 5.0,
+            "polished {miss} px², reflected {reflected_miss} px²"
+        );
+        let mut twice = once;
+        twice[Joint::Neck.index()] = 2;
+        let (_, miss_twice) = redrawn_mirror(&near, &truth, &twice).expect("drawn");
+        assert!(miss_twice >= miss - 1e-9, "{miss_twice} against {miss}");
+        let far = Camera {
+            focal_px: near.focal_px * 100.0,
+            ..near
+        };
+        let distant = placed(&flat_body(), 0.52, 400.0);
+        let (_, miss_far) = redrawn_mirror(&far, &distant, &once).expect("drawn");
+        assert!(
+            miss_far < miss / 1000.0,
+            "from 400 m the mirror misses by {miss_far} px², from 4 m by {miss}"
+        );
+        assert!(redrawn_mirror(&near, &truth, &[0; JOINT_COUNT]).is_none());
     }
 
     #[test]

@@ -4,6 +4,9 @@
 //! 2018): the root-aligned prediction scaled by the single factor s = ⟨p, g⟩ / ⟨p, p⟩ that best fits
 //! the ground truth. PA-MPJPE: after Procrustes alignment (rotation, scale and translation; Umeyama
 //! 1991, reflection excluded).
+//!
+//! [`bayes_error`]: how often even the best reader takes one of two equally likely readings for
+//! the other, from a drawing whose noise blurs their images together.
 
 use ekonte_motion::{JointPositions, JOINT_COUNT};
 use nalgebra::{Matrix3, Vector3};
@@ -55,6 +58,16 @@ pub fn pa_mpjpe(pred: &JointPositions, truth: &JointPositions) -> f64 {
     aligned.mean_distance(truth)
 }
 
+/// The error rate of the best choice between two equally likely readings whose drawn points lie
+/// `separation` noise σ apart (the Euclidean distance of all their points' images over the
+/// drawing's σ per coordinate, the noise Gaussian and independent): Φ(−separation / 2). The
+/// likelihood ratio of the two is a Gaussian in the separation's direction, and the best
+/// reader's threshold sits halfway (the Bayes error of two equal-covariance Gaussians; Duda,
+/// Hart & Stork, *Pattern Classification*, 2nd ed., §2.8.3).
+pub fn bayes_error(separation: f64) -> f64 {
+    0.5 * libm::erfc(separation.max(0.0) / (2.0 * std::f64::consts::SQRT_2))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -82,5 +95,16 @@ mod tests {
         let truth = off;
         off.0[4].x += 0.15;
         assert!((mpjpe(&off, &truth) - 0.01).abs() < 1e-12);
+    }
+
+    #[test]
+    fn two_readings_drawn_alike_are_a_coin_toss_and_two_sigma_apart_are_confused_one_time_in_six() {
+        assert!((bayes_error(0.0) - 0.5).abs() < 1e-12);
+        // Φ(−1) and Φ(−2), from the normal table.
+        assert!((bayes_error(2.0) - 0.158_655_25).abs() < 1e-7);
+        assert!((bayes_error(4.0) - 0.022_750_13).abs() < 1e-7);
+        assert!(bayes_error(20.0) < 1e-20);
+        let rates: Vec<f64> = (0..20).map(|k| bayes_error(k as f64 * 0.5)).collect();
+        assert!(rates.windows(2).all(|w| w[1] < w[0]));
     }
 }
