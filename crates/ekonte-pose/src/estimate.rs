@@ -60,8 +60,11 @@
 //!    first alternative is the reading nearest that mirror: from the front the figure facing the
 //!    other way, from the side the other limb of each pair toward the camera. The others are other
 //!    hypotheses and single-limb flips (a limb toward or away from the camera, [`flip_limb`]) of
-//!    the best ones, kept only when they are a genuinely different reading. On a clean drawing the
-//!    facing is then also tested by perspective ([`crate::facing`]): the best reading's body,
+//!    the best ones, kept only when they are a genuinely different reading; once the facing test
+//!    below has ranked them, the best reading of a clean drawing is also read with two or more
+//!    limb parts flipped at once, the cheapest such combinations of its chains' near/far readings
+//!    by the library's chains and the joint limits ([`EstimatorConfig::chain_combinations`]).
+//!    On a clean drawing the facing is also tested by perspective ([`crate::facing`]): the best reading's body,
 //!    facing its way and the other, is hung from its drawn shoulders and hips at the depths of its
 //!    torso fitted to them,
 //!    and each facing's readings pay the squared shortfall of its limbs to their drawn joints (a
@@ -260,6 +263,10 @@ pub struct EstimatorConfig {
     /// then turns the torso wrong. 0: off. Not on unlabelled drawings: there each of the parse's
     /// readings would take one (about 0.6 cpu ms a figure) for 0.1–1.3 mm on the bench.
     pub torso_starts: usize,
+    /// The best reading's limb chains read again together: the cheapest combinations of each
+    /// chain's near/far readings that change two or more parts, by what the library's chains
+    /// and the joint limits say of each chain (`Estimator::chain_combinations`); 0: off.
+    pub chain_combinations: usize,
 }
 
 impl Default for EstimatorConfig {
@@ -322,6 +329,7 @@ impl Default for EstimatorConfig {
             pair_swaps: 3,
             reach_sigma: 0.007,
             torso_starts: 1,
+            chain_combinations: 8,
         }
     }
 }
@@ -501,6 +509,14 @@ pub const LIMBS: [Part; 8] = [
     Part::ShinL,
     Part::ThighR,
     Part::ShinR,
+];
+
+/// Each limb chain's upper and lower part, in [`prior::CHAINS`]'s order.
+const CHAIN_PARTS: [(Part, Part); 4] = [
+    (Part::UpperArmL, Part::ForearmL),
+    (Part::UpperArmR, Part::ForearmR),
+    (Part::ThighL, Part::ShinL),
+    (Part::ThighR, Part::ShinR),
 ];
 
 /// The other end of a limb along the same viewing ray: the limb's distal joint moves to the second
@@ -1072,6 +1088,16 @@ impl Estimator {
             r.cost += self.final_fit(extent, r) + self.reach_cost(&cam, extent, r);
         }
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+        // On a clean drawing, the best reading's chains read again two or more parts at once (a
+        // noisy drawing's best reading becomes a mean of the readings near it, step 7).
+        if let Some(best) = readings.first().filter(|r| !set_sigmas[r.set].noisy) {
+            let mut combos = self.chain_combinations(&cam, extent, best);
+            for r in combos.iter_mut() {
+                r.cost += self.final_fit(extent, r) + self.reach_cost(&cam, extent, r);
+            }
+            readings.extend(combos);
+            readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+        }
         // The readings the best one may be blended with on a noisy drawing (step 7).
         let pool: Vec<(JointPositions, f64)> = readings
             .iter()
@@ -1920,13 +1946,7 @@ impl Estimator {
     /// intersections of each distal joint's ray with its bone's sphere, [`flip_limb`]) whose
     /// configuration is nearest the library's chains; the image stays the same. Re-scores it.
     fn settle_chains(&self, cam: &Camera, extent: f64, r: &mut Reading) {
-        let chains = [
-            (Part::UpperArmL, Part::ForearmL),
-            (Part::UpperArmR, Part::ForearmR),
-            (Part::ThighL, Part::ShinL),
-            (Part::ThighR, Part::ShinR),
-        ];
-        for (c, (upper, lower)) in chains.into_iter().enumerate() {
+        for (c, (upper, lower)) in CHAIN_PARTS.into_iter().enumerate() {
             let drawn = |p: Part| r.matched[part_index(p)].is_some();
             let total = |k: ChainCost| k.0 + k.1;
             let mut best = (
@@ -1956,6 +1976,57 @@ impl Estimator {
                 prior::chain_point(&r.joints, c).zip(best.0.filter(|&b| total(b).is_finite()));
         }
         self.score(cam, extent, r);
+    }
+
+    /// The next likeliest near/far readings of `r`'s limb chains taken together. Each chain has
+    /// four readings (its upper and its lower part each toward or away from the camera, both
+    /// drawn where they were, [`flip_limb`]); each costs what the library's chains say of it
+    /// ([`Estimator::chain_cost`]) plus its joint limits, and those costs add over the chains.
+    /// Of the combinations that change two or more parts (one part's flip is already among the
+    /// alternatives) the `chain_combinations` cheapest are scored whole. The single flips ask
+    /// which one limb is the other way; these ask it of two at once, as an arm and a leg drawn
+    /// foreshortened both may be.
+    fn chain_combinations(&self, cam: &Camera, extent: f64, r: &Reading) -> Vec<Reading> {
+        let k = self.config.chain_combinations;
+        if k == 0 {
+            return Vec::new();
+        }
+        let base_limits = joint_limit_penalty(&r.joints);
+        let drawn = |p: Part| r.matched[part_index(p)].is_some();
+        // Which of a chain's parts a reading flips: bit 0 the upper part, bit 1 the lower.
+        let flipped = |j: &JointPositions, (upper, lower): (Part, Part), o: usize| {
+            let mut j = *j;
+            if o & 1 != 0 {
+                j = flip_limb(&j, upper);
+            }
+            if o & 2 != 0 {
+                j = flip_limb(&j, lower);
+            }
+            j
+        };
+        let mut costs = [[None::<f64>; 4]; 4];
+        for (c, chain) in CHAIN_PARTS.into_iter().enumerate() {
+            for (o, cost) in costs[c].iter_mut().enumerate() {
+                if (o & 1 != 0 && !drawn(chain.0)) || (o & 2 != 0 && !drawn(chain.1)) {
+                    continue;
+                }
+                let j = flipped(&r.joints, chain, o);
+                *cost = self
+                    .chain_cost(&j, c)
+                    .map(|(near, dens)| near + dens + joint_limit_penalty(&j) - base_limits);
+            }
+        }
+        cheapest_combinations(&costs, k)
+            .into_iter()
+            .map(|o| {
+                let mut f = r.clone();
+                for (c, chain) in CHAIN_PARTS.into_iter().enumerate() {
+                    f.joints = flipped(&f.joints, chain, o[c]);
+                }
+                self.score(cam, extent, &mut f);
+                f
+            })
+            .collect()
     }
 
     /// The filter's weights for a drawing whose end points are off by `noise` (σ per coordinate,
@@ -2568,6 +2639,22 @@ fn joint_limit_penalty(j: &JointPositions) -> f64 {
     pen
 }
 
+/// The `k` cheapest ways of reading the four limb chains together that flip two or more parts,
+/// cheapest first: `costs[c][o]` is chain c's cost read with flips `o` (bit 0 its upper part,
+/// bit 1 its lower; `None`: not to be had), and a combination costs the sum of its chains'.
+fn cheapest_combinations(costs: &[[Option<f64>; 4]; 4], k: usize) -> Vec<[usize; 4]> {
+    let mut combos: Vec<(f64, [usize; 4])> = (0..256usize)
+        .map(|code| std::array::from_fn(|c| (code >> (2 * c)) & 3))
+        .filter(|o: &[usize; 4]| o.iter().map(|x| x.count_ones()).sum::<u32>() >= 2)
+        .filter_map(|o| {
+            let total: f64 = (0..4).map(|c| costs[c][o[c]]).sum::<Option<f64>>()?;
+            total.is_finite().then_some((total, o))
+        })
+        .collect();
+    combos.sort_by(|a, b| a.0.total_cmp(&b.0));
+    combos.into_iter().take(k).map(|(_, o)| o).collect()
+}
+
 /// Two readings differ when some limb points toward the camera in one and away in the other, or
 /// when their joints are far apart on average.
 pub fn distinct_readings(a: &JointPositions, b: &JointPositions) -> bool {
@@ -2635,6 +2722,43 @@ mod tests {
     fn placed(p: &JointPositions, yaw: f64) -> JointPositions {
         let t = Vector3::new(0.0, 0.0, -5.0);
         JointPositions(prior::turned(p, yaw).0.map(|x| x + t))
+    }
+
+    #[test]
+    fn the_cheapest_combinations_of_chain_readings_flip_two_parts_or_more_cheapest_first() {
+        // Known answer, by hand: each chain's reading as it is costs 0; flipping the left arm's
+        // forearm (o = 2) costs 1, both its parts (3) 2.5; the right leg's thigh (1) 0.5, its
+        // shin (2) 4; everything else 10, and the right arm's upper-arm flip cannot be had.
+        let mut costs = [[Some(10.0); 4]; 4];
+        for c in &mut costs {
+            c[0] = Some(0.0);
+        }
+        costs[0][2] = Some(1.0);
+        costs[0][3] = Some(2.5);
+        costs[3][1] = Some(0.5);
+        costs[3][2] = Some(4.0);
+        costs[1][1] = None;
+        let got = cheapest_combinations(&costs, 4);
+        // Two parts or more: the forearm with the thigh (1.5), both arm parts (2.5), both arm
+        // parts with the thigh (3.0; three parts), the forearm with the shin (5.0). A single
+        // flip (the thigh alone, 0.5) is not among them.
+        assert_eq!(
+            got,
+            vec![[2, 0, 0, 1], [3, 0, 0, 0], [3, 0, 0, 1], [2, 0, 0, 2]]
+        );
+        // Asked for all, every combination of two or more flips is there but those with the
+        // right arm's upper part alone flipped (o = 1 for chain 1), cheapest first.
+        let all = cheapest_combinations(&costs, 1000);
+        let expect = (0..256usize)
+            .filter(|code| {
+                let o: [usize; 4] = std::array::from_fn(|c| (code >> (2 * c)) & 3);
+                o.iter().map(|x| x.count_ones()).sum::<u32>() >= 2 && o[1] != 1
+            })
+            .count();
+        assert_eq!(all.len(), expect);
+        assert!(all.iter().all(|o| o[1] != 1));
+        let total = |o: &[usize; 4]| (0..4).map(|c| costs[c][o[c]].unwrap()).sum::<f64>();
+        assert!(all.windows(2).all(|w| total(&w[0]) <= total(&w[1])));
     }
 
     #[test]

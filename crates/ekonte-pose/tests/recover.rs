@@ -832,11 +832,19 @@ fn shrugged_shoulders_are_read_where_they_are_drawn() {
     // drawn neck and shoulders, the returned readings redraw the shoulders closer and are nearer
     // the truth than without the reshaping (`polish_shoulder: 0`). When written: the shoulders
     // 0.6 against 3.3 px off (median), N-MPJPE 69.6 against 77.7 mm (mean; a few poses are read
-    // far off either way, and some readings show no shoulder to reshape on).
+    // far off either way, and some readings show no shoulder to reshape on). Both read without
+    // the chain combinations added since (`chain_combinations: 0`), as written: with them the
+    // near ties among those far-off poses fall otherwise, 71.4 against 75.3 mm, the shoulders
+    // 0.6 against 3.2 px.
     let cam = camera();
     let poses = synthetic::poses(40, 5);
+    let reshaped = estimator_with(EstimatorConfig {
+        chain_combinations: 0,
+        ..Default::default()
+    });
     let rigid = estimator_with(EstimatorConfig {
         polish_shoulder: 0.0,
+        chain_combinations: 0,
         ..Default::default()
     });
     let opts = DrawOptions {
@@ -862,7 +870,7 @@ fn shrugged_shoulders_are_read_where_they_are_drawn() {
         let truth = in_view(&canon, 0.4 + 1.1 * k as f64, 4.5);
         let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
         let sketch = draw(&cam, &truth, &opts, &mut rng).expect("drawable");
-        let e = estimator().estimate(&sketch).expect("estimate").joints;
+        let e = reshaped.estimate(&sketch).expect("estimate").joints;
         let r = rigid.estimate(&sketch).expect("estimate").joints;
         let off = |p: &JointPositions| {
             mean(
