@@ -64,11 +64,11 @@
 //!    below has ranked them, the best reading of a clean drawing is also read with two or more
 //!    limb parts flipped at once, the cheapest such combinations of its chains' near/far readings
 //!    by the library's chains and the joint limits ([`EstimatorConfig::chain_combinations`]).
-//!    On a clean drawing the facing is also tested by perspective ([`crate::facing`]): the best reading's body,
-//!    facing its way and the other, is hung from its drawn shoulders and hips at the depths of its
-//!    torso fitted to them,
-//!    and each facing's readings pay the squared shortfall of its limbs to their drawn joints (a
-//!    limb drawn at full length from the near shoulder cannot reach as far from the far one).
+//!    On a clean drawing the facing is also tested by perspective ([`crate::facing`]): the best
+//!    reading's body, facing its way and the other, is hung from its drawn shoulders and hips at
+//!    the depths of its torso fitted to them, and each facing's readings pay the squared
+//!    shortfall of its limbs to their drawn joints (a limb drawn at full length from the near
+//!    shoulder cannot reach as far from the far one).
 //!    Everything so far reads the figure on the body's rigid torso. Once ranked, each returned
 //!    reading of a clean drawing that shows a shoulder is polished once more with its neck and
 //!    drawn shoulders free to move off that torso (a person shrugs; σ = 2 cm,
