@@ -64,8 +64,8 @@
 //!    below has ranked them, the best reading of a clean drawing is also read with two or more
 //!    limb parts flipped at once, the cheapest such combinations of its chains' near/far readings
 //!    by the library's chains and the joint limits ([`EstimatorConfig::chain_combinations`]).
-//!    On a clean drawing the facing is also tested by perspective ([`crate::facing`]): the best
-//!    reading's body, facing its way and the other, is hung from its drawn shoulders and hips at
+//!    On a drawing at most a little noisy ([`EstimatorConfig::perspective_max_noise`]) the facing
+//!    is also tested by perspective ([`crate::facing`]): the best reading's body, facing its way and the other, is hung from its drawn shoulders and hips at
 //!    the depths of its torso fitted to them, and each facing's readings pay the squared
 //!    shortfall of its limbs to their drawn joints (a limb drawn at full length from the near
 //!    shoulder cannot reach as far from the far one).
@@ -251,11 +251,17 @@ pub struct EstimatorConfig {
     /// their arms, named the other way round (each pair's left/right is its own doubt).
     pub pair_swaps: usize,
     /// Spread (share of the extent) of a clean drawing's joints in the reach test of
-    /// [`crate::facing`]: on a drawing whose estimated noise is at most `noise_floor`, every
-    /// reading pays the squared shortfall by which its own limbs, hung from its torso fitted to
+    /// [`crate::facing`]: on a drawing whose estimated noise is at most `perspective_max_noise`,
+    /// every reading pays the squared shortfall by which its own limbs, hung from its torso fitted to
     /// the drawing, miss the joints it reads there, over σ² (the drawing's noise adds in
     /// quadrature; `Estimator::reach_cost`); 0: off.
     pub reach_sigma: f64,
+    /// The estimated noise (share of the extent) up to which a drawing's readings are ranked on
+    /// what perspective tells them apart by: they pay the reach test (`reach_sigma`) and take
+    /// the final fit scale (`final_fit_sigma`). Above `noise_floor`, for a few pixels' gaps at
+    /// the junctions (12 % of the bench's clean unlabelled drawings), the filter already weighs
+    /// the drawing as a little noisy; its perspective still says more than that noise.
+    pub perspective_max_noise: f64,
     /// Library starts of a clean labelled drawing looked up from its drawn torso alone (pelvis,
     /// neck, head, shoulders, hips) at a yaw none of the whole-figure starts has, their limb
     /// chains settled as soon as the filter has read them (`Estimator::torso_starts`): a pose
@@ -328,6 +334,7 @@ impl Default for EstimatorConfig {
             blend_pool: 40,
             pair_swaps: 3,
             reach_sigma: 0.007,
+            perspective_max_noise: 0.01,
             torso_starts: 1,
             chain_combinations: 8,
         }
@@ -1260,12 +1267,13 @@ impl Estimator {
     /// ([`EstimatorConfig::reach_sigma`] of the extent, the drawing's noise in quadrature). The
     /// reading facing the wrong way, or with the wrong leg of a pair toward the camera, hangs a
     /// limb drawn at nearly its full length from the farther shoulder or hip, where it is drawn
-    /// smaller, and pays; under weak perspective every reading reaches alike. 0 on a noisy drawing
-    /// (a few pixels of noise say more than perspective does), when the test is off, or when the
-    /// shoulders or hips are not drawn (a child's drawing starts the limbs at the neck and pelvis).
+    /// smaller, and pays; under weak perspective every reading reaches alike. 0 on a drawing
+    /// noisier than [`EstimatorConfig::perspective_max_noise`] (there the noise says more than
+    /// perspective does), when the test is off, or when the shoulders or hips are not drawn (a
+    /// child's drawing starts the limbs at the neck and pelvis).
     fn reach_cost(&self, cam: &Camera, extent: f64, r: &Reading) -> f64 {
         let s = self.config.reach_sigma;
-        if s <= 0.0 || r.noise > self.config.noise_floor {
+        if s <= 0.0 || r.noise > self.config.perspective_max_noise {
             return 0.0;
         }
         let sigma2 = (s * s + r.noise * r.noise) * extent * extent;
@@ -1274,11 +1282,11 @@ impl Estimator {
     }
 
     /// What a clean drawing's reading adds to its cost when its fit is counted at
-    /// [`EstimatorConfig::final_fit_sigma`] instead of `fit_sigma` (0 on a noisy drawing, or when
-    /// that scale is off or not tighter).
+    /// [`EstimatorConfig::final_fit_sigma`] instead of `fit_sigma` (0 on a drawing noisier than
+    /// [`EstimatorConfig::perspective_max_noise`], or when that scale is off or not tighter).
     fn final_fit(&self, extent: f64, r: &Reading) -> f64 {
         let f = self.config.final_fit_sigma;
-        if f <= 0.0 || r.noise > self.config.noise_floor || !r.reproj_px.is_finite() {
+        if f <= 0.0 || r.noise > self.config.perspective_max_noise || !r.reproj_px.is_finite() {
             return 0.0;
         }
         let fit = |clean: f64| (r.reproj_px / (clean * extent * r.fit_scale)).powi(2);
