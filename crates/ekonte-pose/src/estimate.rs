@@ -70,9 +70,10 @@
 //!    shortfall of its limbs to their drawn joints (a limb drawn at full length from the near
 //!    shoulder cannot reach as far from the far one).
 //!    Everything so far reads the figure on the body's rigid torso. Once ranked, each returned
-//!    reading of a clean drawing that shows a shoulder is polished once more with its neck and
-//!    drawn shoulders free to move off that torso (a person shrugs; σ = 2 cm,
-//!    [`EstimatorConfig::polish_shoulder`]), its limbs refitted from there; its rank stays.
+//!    reading of a drawing at most a little noisy ([`EstimatorConfig::reshape_max_noise`]) that
+//!    shows a shoulder is polished once more with its neck and drawn shoulders free to move off
+//!    that torso (a person shrugs; σ = 2 cm, [`EstimatorConfig::polish_shoulder`]), its limbs
+//!    refitted from there; its rank stays.
 //! 7. On a noisy drawing a drawn length off by the noise would read as foreshortening: each
 //!    returned reading's drawn limb chains become their posterior mean over the library's chain
 //!    configurations, each weighted by its share of the library's frames times the Gaussian
@@ -240,8 +241,13 @@ pub struct EstimatorConfig {
     pub polish_limb: f64,
     pub polish_max_noise: f64,
     pub polish_iterations: usize,
-    /// Steps of the final polish that reshapes the returned readings (they start polished).
+    /// Steps of the final polish that reshapes the returned readings (they start polished), and
+    /// the estimated noise (share of the extent) up to which a drawing's shoulders are trusted
+    /// for it: half [`EstimatorConfig::perspective_max_noise`], for at 1 % the drawn shoulders'
+    /// noise is the size of the shrug the reshaping reads (on the bench, unlabelled 0.5 mm
+    /// better on each of five seeds than at the noise floor; at 1 %, noisy 1.8 mm worse).
     pub reshape_iterations: usize,
+    pub reshape_max_noise: f64,
     /// On a noisy drawing (estimated noise at least `soft_min_noise`) the best reading becomes
     /// the mean of the best `blend_pool` readings that face its way, each weighted by
     /// exp(−Δcost / 2T) at this temperature T (`Estimator::blend_best`; 0: off).
@@ -330,6 +336,7 @@ impl Default for EstimatorConfig {
             polish_max_noise: 0.01,
             polish_iterations: 6,
             reshape_iterations: 3,
+            reshape_max_noise: 0.005,
             blend_temperature: 2.0,
             blend_pool: 40,
             pair_swaps: 3,
@@ -1827,8 +1834,8 @@ impl Estimator {
         let drawn = |j: Joint| reshape && targets.iter().any(|(t, _)| *t == j);
         let shoulder_drawn = drawn(Joint::ShoulderL) || drawn(Joint::ShoulderR);
         let neck_free = drawn(Joint::Neck) && shoulder_drawn;
-        let clean = r.noise <= self.config.noise_floor;
-        if reshape && !(clean && shoulder_drawn && self.config.polish_shoulder > 0.0) {
+        let trusted = r.noise <= self.config.reshape_max_noise;
+        if reshape && !(trusted && shoulder_drawn && self.config.polish_shoulder > 0.0) {
             return None;
         }
         let sp = polish::Spreads {
