@@ -525,6 +525,19 @@ pub const LIMBS: [Part; 8] = [
     Part::ShinR,
 ];
 
+/// A limb chain read with flips `o` ([`flip_limb`]): bit 0 flips its upper part, bit 1 its lower
+/// (the upper first, so the lower keeps its own near/far sense unless its bit is set).
+fn flip_chain(j: &JointPositions, (upper, lower): (Part, Part), o: usize) -> JointPositions {
+    let mut j = *j;
+    if o & 1 != 0 {
+        j = flip_limb(&j, upper);
+    }
+    if o & 2 != 0 {
+        j = flip_limb(&j, lower);
+    }
+    j
+}
+
 /// Each limb chain's upper and lower part, in [`prior::CHAINS`]'s order.
 const CHAIN_PARTS: [(Part, Part); 4] = [
     (Part::UpperArmL, Part::ForearmL),
@@ -831,7 +844,7 @@ impl Estimator {
             let hint = Some(self.prior.views[vi].pose);
             // A stick figure seen from the front and its mirror seen from the back draw alike:
             // try both readings.
-            for start in [placed, reflected(&placed)] {
+            for start in [placed, crate::facing::mirrored(&placed)] {
                 coarse.push(self.filter_pass(&cam, &items, extent, &start, true, &clean, hint));
             }
         }
@@ -1069,7 +1082,7 @@ impl Estimator {
                 &cam,
                 &set,
                 extent,
-                &reflected(&best.joints),
+                &crate::facing::mirrored(&best.joints),
                 false,
                 &sig,
                 None,
@@ -1089,7 +1102,7 @@ impl Estimator {
             // refit may drift from it to another reading, and this one doubt should always be
             // offered.
             let mut raw = best.clone();
-            raw.joints = reflected(&best.joints);
+            raw.joints = crate::facing::mirrored(&best.joints);
             for p in Part::ALL {
                 raw.matched[part_index(mirror_part(p))] = best.matched[part_index(p)];
             }
@@ -1124,7 +1137,7 @@ impl Estimator {
         // cannot settle) — the refined reading nearest it. From the front, that is the figure
         // facing the other way; from the side, the other limb of each pair toward the camera.
         if let Some(first) = readings.first() {
-            let mirror = reflected(&first.joints).root_relative();
+            let mirror = crate::facing::mirrored(&first.joints).root_relative();
             if let Some(other) = readings
                 .iter()
                 .skip(1)
@@ -1968,17 +1981,11 @@ impl Estimator {
                 self.chain_cost_memo(&mut r.chain_memo[c], &r.joints, c),
                 r.joints,
             );
-            for (fu, fl) in [(true, false), (false, true), (true, true)] {
-                if (fu && !drawn(upper)) || (fl && !drawn(lower)) {
+            for o in 1..4 {
+                if (o & 1 != 0 && !drawn(upper)) || (o & 2 != 0 && !drawn(lower)) {
                     continue;
                 }
-                let mut j = r.joints;
-                if fu {
-                    j = flip_limb(&j, upper);
-                }
-                if fl {
-                    j = flip_limb(&j, lower);
-                }
+                let j = flip_chain(&r.joints, (upper, lower), o);
                 if let Some(d) = self.chain_cost(&j, c) {
                     if best.0.is_none_or(|b| total(d) < total(b)) {
                         best = (Some(d), j);
@@ -2008,24 +2015,13 @@ impl Estimator {
         }
         let base_limits = joint_limit_penalty(&r.joints);
         let drawn = |p: Part| r.matched[part_index(p)].is_some();
-        // Which of a chain's parts a reading flips: bit 0 the upper part, bit 1 the lower.
-        let flipped = |j: &JointPositions, (upper, lower): (Part, Part), o: usize| {
-            let mut j = *j;
-            if o & 1 != 0 {
-                j = flip_limb(&j, upper);
-            }
-            if o & 2 != 0 {
-                j = flip_limb(&j, lower);
-            }
-            j
-        };
         let mut costs = [[None::<f64>; 4]; 4];
         for (c, chain) in CHAIN_PARTS.into_iter().enumerate() {
             for (o, cost) in costs[c].iter_mut().enumerate() {
                 if (o & 1 != 0 && !drawn(chain.0)) || (o & 2 != 0 && !drawn(chain.1)) {
                     continue;
                 }
-                let j = flipped(&r.joints, chain, o);
+                let j = flip_chain(&r.joints, chain, o);
                 *cost = self
                     .chain_cost(&j, c)
                     .map(|(near, dens)| near + dens + joint_limit_penalty(&j) - base_limits);
@@ -2036,7 +2032,7 @@ impl Estimator {
             .map(|o| {
                 let mut f = r.clone();
                 for (c, chain) in CHAIN_PARTS.into_iter().enumerate() {
-                    f.joints = flipped(&f.joints, chain, o[c]);
+                    f.joints = flip_chain(&f.joints, chain, o[c]);
                 }
                 self.score(cam, extent, &mut f);
                 f
@@ -2565,18 +2561,6 @@ fn swap_sides(items: &[Item]) -> Vec<Item> {
             c => *c,
         })
         .collect()
-}
-
-/// The reading that draws the same under orthographic projection: depths reflected about the
-/// pelvis and left and right swapped (the mirror pose seen from behind).
-fn reflected(j: &JointPositions) -> JointPositions {
-    let z0 = j.get(Joint::Pelvis).z;
-    let mut out = JointPositions::zeros();
-    for k in Joint::ALL {
-        let p = j.get(k.mirror());
-        out.set(k, Vector3::new(p.x, p.y, 2.0 * z0 - p.z));
-    }
-    out
 }
 
 /// The whole body turned about the pelvis so that its torso frame (spine and lateral axis) is

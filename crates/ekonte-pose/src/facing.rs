@@ -202,13 +202,7 @@ pub fn redrawn_mirror(
     body: &JointPositions,
     counts: &[usize; JOINT_COUNT],
 ) -> Option<(JointPositions, f64)> {
-    let c = body.get(Joint::Pelvis);
-    let d = c.try_normalize(1e-9)?;
-    let mut start = JointPositions::zeros();
-    for k in Joint::ALL {
-        let q = body.get(k.mirror()) - c;
-        start.set(k, c + q - d * (2.0 * q.dot(&d)));
-    }
+    let start = ray_reflected(body)?;
     let targets: Vec<(Joint, Vector2<f64>)> = Joint::ALL
         .iter()
         .flat_map(|&k| {
@@ -233,6 +227,20 @@ pub fn redrawn_mirror(
         .map(|(k, q)| (cam.project(&mirror.get(*k)) - q).norm_squared())
         .sum();
     Some((mirror, miss))
+}
+
+/// The body reflected in the plane through its pelvis perpendicular to the pelvis's viewing ray,
+/// left and right swapped: each joint lands near its mirror joint's image under perspective too
+/// (`None` for a pelvis at the camera).
+pub fn ray_reflected(body: &JointPositions) -> Option<JointPositions> {
+    let c = body.get(Joint::Pelvis);
+    let d = c.try_normalize(1e-9)?;
+    let mut out = JointPositions::zeros();
+    for k in Joint::ALL {
+        let q = body.get(k.mirror()) - c;
+        out.set(k, c + q - d * (2.0 * q.dot(&d)));
+    }
+    Some(out)
 }
 
 /// The body's mirror seen from the other side: depths reflected about the pelvis, left and right
@@ -379,7 +387,8 @@ mod tests {
         // misses them by a fifth of what it started at (24 px² against 218), and still by over
         // 10 px²: its limbs hang from the farther shoulders and hips and cannot reach full-length
         // drawings (as in the reach test above). Seen from 400 m through a lens 100 times longer
-        // (the same image size) it misses by a thousandth of that. A joint drawn twice counts twice; nothing drawn, nothing to fit.
+        // (the same image size) it misses by a thousandth of that. A joint drawn twice counts
+        // twice; nothing drawn, nothing to fit.
         let near = camera();
         let truth = placed(&flat_body(), 0.52, 4.0);
         let once = [1; JOINT_COUNT];
@@ -397,14 +406,11 @@ mod tests {
                 |j: &JointPositions| k.parent().map_or(0.0, |p| (j.get(k) - j.get(p)).norm());
             assert!((bone(&mirror) - bone(&truth)).abs() < 1e-9, "{k}'s bone");
         }
-        let c = truth.get(Joint::Pelvis);
-        let d = c.normalize();
+        let start = ray_reflected(&truth).expect("pelvis off the camera");
         let reflected_miss: f64 = Joint::ALL
             .iter()
             .map(|&k| {
-                let q = truth.get(k.mirror()) - c;
-                let start = c + q - d * (2.0 * q.dot(&d));
-                (near.project(&start) - near.project(&truth.get(k.mirror()))).norm_squared()
+                (near.project(&start.get(k)) - near.project(&truth.get(k.mirror()))).norm_squared()
             })
             .sum();
         assert!(
