@@ -60,10 +60,8 @@
 //!    first alternative is the reading nearest that mirror: from the front the figure facing the
 //!    other way, from the side the other limb of each pair toward the camera. The others are other
 //!    hypotheses and single-limb flips (a limb toward or away from the camera, [`flip_limb`]) of
-//!    the best ones, kept only when they are a genuinely different reading; once the facing test
-//!    below has ranked them, the best reading of a clean drawing is also read with two or more
-//!    limb parts flipped at once, the cheapest such combinations of its chains' near/far readings
-//!    by the library's chains and the joint limits ([`EstimatorConfig::chain_combinations`]).
+//!    the best ones, kept only when they are a genuinely different reading (a limb pointing the
+//!    other way in depth by 3° or more, [`distinct_readings`]).
 //!    On a drawing at most a little noisy ([`EstimatorConfig::perspective_max_noise`]) the facing
 //!    is also tested by perspective ([`crate::facing`]): the best reading's body, facing its way and the other, is hung from its drawn shoulders and hips at
 //!    the depths of its torso fitted to them, and each facing's readings pay the squared
@@ -73,7 +71,13 @@
 //!    reading of a drawing at most a little noisy ([`EstimatorConfig::reshape_max_noise`]) that
 //!    shows a shoulder is polished once more with its neck and drawn shoulders free to move off
 //!    that torso (a person shrugs; σ = 2 cm, [`EstimatorConfig::polish_shoulder`]), its limbs
-//!    refitted from there; its rank stays.
+//!    refitted from there. Then the best reading and its first alternative, in their final
+//!    shape, are read with one limb part or more flipped toward or away from the camera: the
+//!    cheapest such combinations of their chains' near/far readings by the library's chains and
+//!    the joint limits ([`EstimatorConfig::alternative_flips`], [`EstimatorConfig::mirror_flips`])
+//!    are scored whole beside the kept readings. A flip of the best that costs less becomes the
+//!    best; the mirror stays the first alternative, and the others are the cheapest distinct
+//!    readings of the rest.
 //! 7. On a noisy drawing a drawn length off by the noise would read as foreshortening: each
 //!    returned reading's drawn limb chains become their posterior mean over the library's chain
 //!    configurations, each weighted by its share of the library's frames times the Gaussian
@@ -104,6 +108,11 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 pub const CHI2_GATE: f64 = 9.21;
 /// Mean joint distance (m) past which the best reading's mirror counts as another reading.
 const MIRROR_DISTINCT: f64 = 0.03;
+/// Share of a limb's length in depth past which two readings that point it opposite ways are
+/// different readings ([`distinct_readings`]): 3°. A limb drawn nearly flat still ends 5–10 cm
+/// nearer or farther, enough to be the reading within 30 mm PA-MPJPE or not (on the bench, a
+/// fifth of the length kept too many of those out of the alternatives).
+const DISTINCT_DEPTH: f64 = 0.05;
 
 /// χ² gate for a rank-1 innovation at 99 %.
 pub const CHI2_GATE_1: f64 = 6.63;
@@ -275,10 +284,13 @@ pub struct EstimatorConfig {
     /// then turns the torso wrong. 0: off. Not on unlabelled drawings: there each of the parse's
     /// readings would take one (about 0.6 cpu ms a figure) for 0.1–1.3 mm on the bench.
     pub torso_starts: usize,
-    /// The best reading's limb chains read again together: the cheapest combinations of each
-    /// chain's near/far readings that change two or more parts, by what the library's chains
-    /// and the joint limits say of each chain (`Estimator::chain_combinations`); 0: off.
-    pub chain_combinations: usize,
+    /// Once the returned readings of a drawing under `perspective_max_noise` have taken their
+    /// final shape, the best one's `alternative_flips` and its first alternative's (its
+    /// mirror's) `mirror_flips` cheapest near/far readings of their limb chains (one part
+    /// flipped or more, `Estimator::chain_combinations`) are scored whole, and the alternatives
+    /// after the mirror are the cheapest distinct readings of those and the kept ones; 0: off.
+    pub alternative_flips: usize,
+    pub mirror_flips: usize,
 }
 
 impl Default for EstimatorConfig {
@@ -343,7 +355,8 @@ impl Default for EstimatorConfig {
             reach_sigma: 0.007,
             perspective_max_noise: 0.01,
             torso_starts: 1,
-            chain_combinations: 8,
+            alternative_flips: 10,
+            mirror_flips: 4,
         }
     }
 }
@@ -1115,16 +1128,6 @@ impl Estimator {
             r.cost += self.final_fit(extent, r) + self.reach_cost(&cam, extent, r);
         }
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
-        // On a clean drawing, the best reading's chains read again two or more parts at once (a
-        // noisy drawing's best reading becomes a mean of the readings near it, step 7).
-        if let Some(best) = readings.first().filter(|r| !set_sigmas[r.set].noisy) {
-            let mut combos = self.chain_combinations(&cam, extent, best);
-            for r in combos.iter_mut() {
-                r.cost += self.final_fit(extent, r) + self.reach_cost(&cam, extent, r);
-            }
-            readings.extend(combos);
-            readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
-        }
         // The readings the best one may be blended with on a noisy drawing (step 7).
         let pool: Vec<(JointPositions, f64)> = readings
             .iter()
@@ -1188,9 +1191,30 @@ impl Estimator {
                 self.soft_chains(&cam, extent, r, either_side);
             }
         }
+        self.flipped_alternatives(&cam, extent, &mut kept, mirrorable);
         if let Some(best) = kept.first_mut() {
             self.blend_best(&cam, extent, best, &pool);
         }
+        // Reshaped, softened or blended, two readings may have come to read alike: the later
+        // goes (but the mirror, offered whenever it is not the best reading itself).
+        let mut distinct: Vec<Reading> = Vec::with_capacity(kept.len());
+        for (k, r) in kept.into_iter().enumerate() {
+            let mirror_of = |b: &Reading| {
+                mirrorable
+                    && k == 1
+                    && b.joints
+                        .root_relative()
+                        .mean_distance(&r.joints.root_relative())
+                        > MIRROR_DISTINCT
+            };
+            if distinct
+                .iter()
+                .all(|o| mirror_of(o) || distinct_readings(&o.joints, &r.joints))
+            {
+                distinct.push(r);
+            }
+        }
+        let kept = distinct;
         let best = kept
             .first()
             .cloned()
@@ -2004,40 +2028,129 @@ impl Estimator {
     /// four readings (its upper and its lower part each toward or away from the camera, both
     /// drawn where they were, [`flip_limb`]); each costs what the library's chains say of it
     /// ([`Estimator::chain_cost`]) plus its joint limits, and those costs add over the chains.
-    /// Of the combinations that change two or more parts (one part's flip is already among the
-    /// alternatives) the `chain_combinations` cheapest are scored whole. The single flips ask
-    /// which one limb is the other way; these ask it of two at once, as an arm and a leg drawn
-    /// foreshortened both may be.
-    fn chain_combinations(&self, cam: &Camera, extent: f64, r: &Reading) -> Vec<Reading> {
-        let k = self.config.chain_combinations;
+    /// Of the combinations that change `min_parts` parts or more, the `k` cheapest are scored
+    /// whole. They ask which limbs are the other way, one or several at once, as an arm and a
+    /// leg drawn foreshortened both may be.
+    fn chain_combinations(
+        &self,
+        cam: &Camera,
+        extent: f64,
+        r: &Reading,
+        k: usize,
+        min_parts: u32,
+    ) -> Vec<Reading> {
         if k == 0 {
             return Vec::new();
         }
         let base_limits = joint_limit_penalty(&r.joints);
         let drawn = |p: Part| r.matched[part_index(p)].is_some();
         let mut costs = [[None::<f64>; 4]; 4];
+        // Each chain's flipped configurations and their costs, for the combinations' memos.
+        let mut memos = [[None::<(prior::ChainPoint, ChainCost)>; 4]; 4];
         for (c, chain) in CHAIN_PARTS.into_iter().enumerate() {
-            for (o, cost) in costs[c].iter_mut().enumerate() {
+            for o in 0..4 {
                 if (o & 1 != 0 && !drawn(chain.0)) || (o & 2 != 0 && !drawn(chain.1)) {
                     continue;
                 }
                 let j = flip_chain(&r.joints, chain, o);
-                *cost = self
-                    .chain_cost(&j, c)
-                    .map(|(near, dens)| near + dens + joint_limit_penalty(&j) - base_limits);
+                let cost = self.chain_cost(&j, c);
+                memos[c][o] = prior::chain_point(&j, c).zip(cost);
+                costs[c][o] =
+                    cost.map(|(near, dens)| near + dens + joint_limit_penalty(&j) - base_limits);
             }
         }
-        cheapest_combinations(&costs, k)
+        cheapest_combinations(&costs, k, min_parts)
             .into_iter()
             .map(|o| {
                 let mut f = r.clone();
                 for (c, chain) in CHAIN_PARTS.into_iter().enumerate() {
                     f.joints = flip_chain(&f.joints, chain, o[c]);
+                    // Flipping one chain leaves the others' configurations as they were.
+                    f.chain_memo[c] = memos[c][o[c]];
                 }
                 self.score(cam, extent, &mut f);
                 f
             })
             .collect()
+    }
+
+    /// The alternatives once the returned readings have taken their final shape: the best
+    /// reading's `alternative_flips` and its first alternative's (its mirror's) `mirror_flips`
+    /// cheapest near/far readings of their limb chains ([`Estimator::chain_combinations`], one part
+    /// flipped or more: a drawing says nothing of which way a limb points but for perspective,
+    /// the library and the joint limits) join the kept alternatives, all scored as the final
+    /// ranking scores, and the cheapest distinct ones are kept. A flip of the best reading that
+    /// costs less than it becomes the best. The mirror, the one doubt the drawing cannot
+    /// settle, stays the first alternative whatever it costs.
+    fn flipped_alternatives(
+        &self,
+        cam: &Camera,
+        extent: f64,
+        kept: &mut Vec<Reading>,
+        mirrorable: bool,
+    ) {
+        let k = self.config.alternative_flips;
+        if k == 0
+            || kept
+                .first()
+                .is_none_or(|b| b.noise >= self.config.perspective_max_noise)
+        {
+            return;
+        }
+        let rescored = |mut r: Reading| {
+            self.score(cam, extent, &mut r);
+            r.cost += self.final_fit(extent, &r) + self.reach_cost(cam, extent, &r);
+            r
+        };
+        // The best reading and its mirror each take their own cheapest flip when it costs less
+        // than they do (once in their final shape, a flip may read the drawing better); the
+        // rest join the pool. On a drawing that could be its mirror the mirror stays the first
+        // alternative, the one doubt the drawing cannot settle, and the facing stays as the
+        // readings were ranked; on one whose labels say which side is which, the first
+        // alternative is only the reading nearest the mirror, and it takes its place by cost.
+        let mut pool: Vec<Reading> = Vec::new();
+        let rest: Vec<Reading> = kept.drain(1..).map(rescored).collect();
+        let sides: Vec<Reading> = kept.drain(..).chain(rest.first().cloned()).collect();
+        for (i, (side, k)) in sides
+            .into_iter()
+            .zip([k, self.config.mirror_flips])
+            .enumerate()
+        {
+            let side = if i == 0 { rescored(side) } else { side };
+            let mut flips: Vec<Reading> = self
+                .chain_combinations(cam, extent, &side, k, 1)
+                .into_iter()
+                .map(|mut f| {
+                    f.cost += self.final_fit(extent, &f) + self.reach_cost(cam, extent, &f);
+                    f
+                })
+                .collect();
+            flips.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+            let side = match flips.first() {
+                Some(f) if f.cost < side.cost => {
+                    let f = flips.remove(0);
+                    flips.push(side);
+                    f
+                }
+                _ => side,
+            };
+            if i == 0 || mirrorable {
+                kept.push(side);
+            } else {
+                pool.push(side);
+            }
+            pool.extend(flips);
+        }
+        pool.extend(rest.into_iter().skip(1));
+        pool.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+        for r in pool {
+            if kept.len() > self.config.max_alternatives {
+                break;
+            }
+            if kept.iter().all(|o| distinct_readings(&o.joints, &r.joints)) {
+                kept.push(r);
+            }
+        }
     }
 
     /// The filter's weights for a drawing whose end points are off by `noise` (σ per coordinate,
@@ -2638,13 +2751,17 @@ fn joint_limit_penalty(j: &JointPositions) -> f64 {
     pen
 }
 
-/// The `k` cheapest ways of reading the four limb chains together that flip two or more parts,
-/// cheapest first: `costs[c][o]` is chain c's cost read with flips `o` (bit 0 its upper part,
+/// The `k` cheapest ways of reading the four limb chains together that flip `min_parts` parts or
+/// more, cheapest first: `costs[c][o]` is chain c's cost read with flips `o` (bit 0 its upper part,
 /// bit 1 its lower; `None`: not to be had), and a combination costs the sum of its chains'.
-fn cheapest_combinations(costs: &[[Option<f64>; 4]; 4], k: usize) -> Vec<[usize; 4]> {
+fn cheapest_combinations(
+    costs: &[[Option<f64>; 4]; 4],
+    k: usize,
+    min_parts: u32,
+) -> Vec<[usize; 4]> {
     let mut combos: Vec<(f64, [usize; 4])> = (0..256usize)
         .map(|code| std::array::from_fn(|c| (code >> (2 * c)) & 3))
-        .filter(|o: &[usize; 4]| o.iter().map(|x| x.count_ones()).sum::<u32>() >= 2)
+        .filter(|o: &[usize; 4]| o.iter().map(|x| x.count_ones()).sum::<u32>() >= min_parts)
         .filter_map(|o| {
             let total: f64 = (0..4).map(|c| costs[c][o[c]]).sum::<Option<f64>>()?;
             total.is_finite().then_some((total, o))
@@ -2663,8 +2780,8 @@ pub fn distinct_readings(a: &JointPositions, b: &JointPositions) -> bool {
         return true;
     }
     LIMBS.iter().any(|&limb| {
-        let sa = near_far(a, limb);
-        let sb = near_far(b, limb);
+        let sa = side(a, limb, DISTINCT_DEPTH);
+        let sb = side(b, limb, DISTINCT_DEPTH);
         sa != 0 && sb != 0 && sa != sb
     })
 }
@@ -2697,12 +2814,18 @@ fn reprojection_px(cam: &Camera, r: &Reading) -> (f64, f64, usize) {
 }
 
 /// +1 when the limb's distal end is nearer the camera than its proximal end, −1 when farther, 0
-/// when the limb is nearly parallel to the image plane.
+/// when the limb is nearly parallel to the image plane (within a fifth of its length in depth).
 pub fn near_far(j: &JointPositions, limb: Part) -> i8 {
+    side(j, limb, 0.2)
+}
+
+/// [`near_far`] with the limb counted as parallel to the image plane only within `share` of its
+/// length in depth.
+fn side(j: &JointPositions, limb: Part, share: f64) -> i8 {
     let (p, d) = limb.joints();
     let v = j.get(d) - j.get(p);
     let len = v.norm();
-    if len < 1e-9 || v.z.abs() < 0.2 * len {
+    if len < 1e-9 || v.z.abs() < share * len {
         return 0;
     }
     if v.z > 0.0 {
@@ -2724,7 +2847,7 @@ mod tests {
     }
 
     #[test]
-    fn the_cheapest_combinations_of_chain_readings_flip_two_parts_or_more_cheapest_first() {
+    fn the_cheapest_combinations_of_chain_readings_flip_as_many_parts_as_asked_cheapest_first() {
         // Known answer, by hand: each chain's reading as it is costs 0; flipping the left arm's
         // forearm (o = 2) costs 1, both its parts (3) 2.5; the right leg's thigh (1) 0.5, its
         // shin (2) 4; everything else 10, and the right arm's upper-arm flip cannot be had.
@@ -2737,7 +2860,7 @@ mod tests {
         costs[3][1] = Some(0.5);
         costs[3][2] = Some(4.0);
         costs[1][1] = None;
-        let got = cheapest_combinations(&costs, 4);
+        let got = cheapest_combinations(&costs, 4, 2);
         // Two parts or more: the forearm with the thigh (1.5), both arm parts (2.5), both arm
         // parts with the thigh (3.0; three parts), the forearm with the shin (5.0). A single
         // flip (the thigh alone, 0.5) is not among them.
@@ -2747,7 +2870,7 @@ mod tests {
         );
         // Asked for all, every combination of two or more flips is there but those with the
         // right arm's upper part alone flipped (o = 1 for chain 1), cheapest first.
-        let all = cheapest_combinations(&costs, 1000);
+        let all = cheapest_combinations(&costs, 1000, 2);
         let expect = (0..256usize)
             .filter(|code| {
                 let o: [usize; 4] = std::array::from_fn(|c| (code >> (2 * c)) & 3);
@@ -2758,6 +2881,11 @@ mod tests {
         assert!(all.iter().all(|o| o[1] != 1));
         let total = |o: &[usize; 4]| (0..4).map(|c| costs[c][o[c]].unwrap()).sum::<f64>();
         assert!(all.windows(2).all(|w| total(&w[0]) <= total(&w[1])));
+        // One part or more: the thigh alone (0.5), the forearm alone (1.0), then both (1.5).
+        assert_eq!(
+            cheapest_combinations(&costs, 3, 1),
+            vec![[0, 0, 0, 1], [2, 0, 0, 0], [2, 0, 0, 1]]
+        );
     }
 
     #[test]

@@ -2,7 +2,7 @@
 //! partial and child-style drawings; flips; garbage never panics.
 
 use ekonte_motion::{Joint, JointPositions, Part};
-use ekonte_pose::estimate::{flip_limb, near_far};
+use ekonte_pose::estimate::{distinct_readings, flip_limb, near_far};
 use ekonte_pose::metrics::{mpjpe, n_mpjpe, pa_mpjpe};
 use ekonte_pose::render::{draw, DrawOptions};
 use ekonte_pose::{
@@ -832,19 +832,14 @@ fn shrugged_shoulders_are_read_where_they_are_drawn() {
     // drawn neck and shoulders, the returned readings redraw the shoulders closer and are nearer
     // the truth than without the reshaping (`polish_shoulder: 0`). When written: the shoulders
     // 0.6 against 3.3 px off (median), N-MPJPE 69.6 against 77.7 mm (mean; a few poses are read
-    // far off either way, and some readings show no shoulder to reshape on). Both read without
-    // the chain combinations added since (`chain_combinations: 0`), as written: with them the
-    // near ties among those far-off poses fall otherwise, 71.4 against 75.3 mm, the shoulders
-    // 0.6 against 3.2 px.
+    // far off either way, and some readings show no shoulder to reshape on). With the best
+    // reading's flips taken after the reshaping (session 19): 0.6 against 3.2 px, 68.7 against
+    // 74.1 mm.
     let cam = camera();
     let poses = synthetic::poses(40, 5);
-    let reshaped = estimator_with(EstimatorConfig {
-        chain_combinations: 0,
-        ..Default::default()
-    });
+    let reshaped = estimator();
     let rigid = estimator_with(EstimatorConfig {
         polish_shoulder: 0.0,
-        chain_combinations: 0,
         ..Default::default()
     });
     let opts = DrawOptions {
@@ -1228,4 +1223,74 @@ fn shoulder_and_hip_lines_drawn_out_from_the_middle_do_not_confuse_the_reading()
         "shoulder and hip lines drawn out from the middle",
         20.0,
     );
+}
+
+#[test]
+fn the_best_reading_s_flips_in_their_final_shape_redraw_its_drawing_and_widen_the_alternatives() {
+    // Known answer: exact unlabelled drawings of 60 held-out poses at 60 yaws. The returned
+    // readings take their final shape (drawn neck and shoulders) after the ranking; then the best
+    // reading's and its mirror's cheapest near/far readings of their limb chains are scored
+    // whole beside the kept alternatives (`alternative_flips`, `mirror_flips`), and the cheapest
+    // of the best's takes its place if it costs less. A flip moves a limb's end along its own
+    // viewing ray, so the best reading redraws the drawing as closely with them as without (to
+    // within half a pixel: a joint below a flipped one stays on its ray only where its bone
+    // reaches it; 58 of the 60 exactly, when written); every returned reading is still a
+    // different reading from every other; and more drawings have a reading within 30 mm
+    // PA-MPJPE among the top three. When written: 38 against 35 of 60, the best readings' mean
+    // N-MPJPE 84.1 against 84.3 mm (a library of random poses says little of which way a limb
+    // likely points: the bench on real capture is where the best reading's accuracy is
+    // measured).
+    let cam = camera();
+    let poses = synthetic::poses(120, 8);
+    let with = estimator();
+    let without = estimator_with(EstimatorConfig {
+        alternative_flips: 0,
+        ..Default::default()
+    });
+    let opts = DrawOptions {
+        labelled: false,
+        ..Default::default()
+    };
+    let (mut within, mut within_before, mut err, mut err_before) = (0, 0, vec![], vec![]);
+    for (k, i) in (0..120).step_by(2).enumerate() {
+        let truth = in_view(&prior::canonical(&poses[i]), 0.3 + 0.9 * k as f64, 4.5);
+        let mut rng = ChaCha8Rng::seed_from_u64(100 + i as u64);
+        let sketch = draw(&cam, &truth, &opts, &mut rng).expect("drawable");
+        let top3 = |e: &ekonte_pose::Estimate| {
+            std::iter::once(&e.joints)
+                .chain(e.alternatives.iter().take(2).map(|a| &a.joints))
+                .map(|j| pa_mpjpe(j, &truth))
+                .fold(f64::INFINITY, f64::min)
+                <= 0.030
+        };
+        let e = with.estimate(&sketch).expect("estimate");
+        let b = without.estimate(&sketch).expect("estimate");
+        assert!(
+            (e.reprojection_error_px - b.reprojection_error_px).abs() < 0.5,
+            "pose {i}: {} px against {} px",
+            e.reprojection_error_px,
+            b.reprojection_error_px
+        );
+        within += top3(&e) as usize;
+        within_before += top3(&b) as usize;
+        err.push(n_mpjpe(&e.joints, &truth).0 * 1000.0);
+        err_before.push(n_mpjpe(&b.joints, &truth).0 * 1000.0);
+        let all: Vec<&JointPositions> = std::iter::once(&e.joints)
+            .chain(e.alternatives.iter().map(|a| &a.joints))
+            .collect();
+        for (x, a) in all.iter().enumerate() {
+            for b in &all[x + 1..] {
+                assert!(
+                    distinct_readings(a, b),
+                    "pose {i}: reading {x} and a later one alike"
+                );
+            }
+        }
+    }
+    eprintln!(
+        "{within} against {within_before} of 60 within 30 mm; N-MPJPE {:.1} against {:.1} mm",
+        mean(&err),
+        mean(&err_before)
+    );
+    assert!(within > within_before, "{within} against {within_before}");
 }
