@@ -1234,7 +1234,7 @@ fn the_best_reading_s_flips_in_their_final_shape_redraw_its_drawing_and_widen_th
     // of the best's takes its place if it costs less. A flip moves a limb's end along its own
     // viewing ray, so the best reading redraws the drawing as closely with them as without (to
     // within half a pixel: a joint below a flipped one stays on its ray only where its bone
-    // reaches it; 58 of the 60 exactly, when written); every returned reading is still a
+    // reaches it; 59 of the 60 exactly, when written); every returned reading is still a
     // different reading from every other; and more drawings have a reading within 30 mm
     // PA-MPJPE among the top three. When written: 38 against 35 of 60, the best readings' mean
     // N-MPJPE 84.1 against 84.3 mm (a library of random poses says little of which way a limb
@@ -1247,10 +1247,7 @@ fn the_best_reading_s_flips_in_their_final_shape_redraw_its_drawing_and_widen_th
         alternative_flips: 0,
         ..Default::default()
     });
-    let opts = DrawOptions {
-        labelled: false,
-        ..Default::default()
-    };
+    let opts = DrawOptions::default();
     let (mut within, mut within_before, mut err, mut err_before) = (0, 0, vec![], vec![]);
     for (k, i) in (0..120).step_by(2).enumerate() {
         let truth = in_view(&prior::canonical(&poses[i]), 0.3 + 0.9 * k as f64, 4.5);
