@@ -1125,7 +1125,7 @@ impl Estimator {
         }
         readings.extend(flips);
         for r in readings.iter_mut() {
-            r.cost += self.final_fit(extent, r) + self.reach_cost(&cam, extent, r);
+            r.cost += self.final_terms(&cam, extent, r);
         }
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         // The readings the best one may be blended with on a noisy drawing (step 7).
@@ -1144,16 +1144,7 @@ impl Estimator {
             if let Some(other) = readings
                 .iter()
                 .skip(1)
-                // The mirror is offered whenever it is not the same reading (a figure seen from
-                // the side is nearly its own mirror, yet which leg is nearer still differs).
-                .filter(|r| {
-                    distinct_readings(&first.joints, &r.joints)
-                        || first
-                            .joints
-                            .root_relative()
-                            .mean_distance(&r.joints.root_relative())
-                            > MIRROR_DISTINCT
-                })
+                .filter(|r| offered_as_mirror(&first.joints, &r.joints))
                 .min_by(|a, b| {
                     let da = a.joints.root_relative().mean_distance(&mirror) + 0.01 * a.cost;
                     let db = b.joints.root_relative().mean_distance(&mirror) + 0.01 * b.cost;
@@ -1199,18 +1190,14 @@ impl Estimator {
         // goes (but the mirror, offered whenever it is not the best reading itself).
         let mut distinct: Vec<Reading> = Vec::with_capacity(kept.len());
         for (k, r) in kept.into_iter().enumerate() {
-            let mirror_of = |b: &Reading| {
-                mirrorable
-                    && k == 1
-                    && b.joints
-                        .root_relative()
-                        .mean_distance(&r.joints.root_relative())
-                        > MIRROR_DISTINCT
+            let differs = |o: &Reading| {
+                if mirrorable && k == 1 {
+                    offered_as_mirror(&o.joints, &r.joints)
+                } else {
+                    distinct_readings(&o.joints, &r.joints)
+                }
             };
-            if distinct
-                .iter()
-                .all(|o| mirror_of(o) || distinct_readings(&o.joints, &r.joints))
-            {
+            if distinct.iter().all(differs) {
                 distinct.push(r);
             }
         }
@@ -1323,6 +1310,12 @@ impl Estimator {
         let sigma2 = (s * s + r.noise * r.noise) * extent * extent;
         crate::facing::shortfall(cam, &r.joints, &drawn_joints(r, extent))
             .map_or(0.0, |e| e / sigma2)
+    }
+
+    /// What the final ranking adds to a reading's cost once every reading has been refined:
+    /// [`Estimator::final_fit`] and [`Estimator::reach_cost`].
+    fn final_terms(&self, cam: &Camera, extent: f64, r: &Reading) -> f64 {
+        self.final_fit(extent, r) + self.reach_cost(cam, extent, r)
     }
 
     /// What a clean drawing's reading adds to its cost when its fit is counted at
@@ -2099,7 +2092,7 @@ impl Estimator {
         }
         let rescored = |mut r: Reading| {
             self.score(cam, extent, &mut r);
-            r.cost += self.final_fit(extent, &r) + self.reach_cost(cam, extent, &r);
+            r.cost += self.final_terms(cam, extent, &r);
             r
         };
         // The best reading and its mirror each take their own cheapest flip when it costs less
@@ -2109,19 +2102,22 @@ impl Estimator {
         // readings were ranked; on one whose labels say which side is which, the first
         // alternative is only the reading nearest the mirror, and it takes its place by cost.
         let mut pool: Vec<Reading> = Vec::new();
-        let rest: Vec<Reading> = kept.drain(1..).map(rescored).collect();
-        let sides: Vec<Reading> = kept.drain(..).chain(rest.first().cloned()).collect();
-        for (i, (side, k)) in sides
+        let mut rest = kept
+            .drain(1..)
+            .map(rescored)
+            .collect::<Vec<_>>()
+            .into_iter();
+        let best = kept.pop().map(rescored);
+        let sides = best
+            .map(|b| (b, k))
             .into_iter()
-            .zip([k, self.config.mirror_flips])
-            .enumerate()
-        {
-            let side = if i == 0 { rescored(side) } else { side };
+            .chain(rest.next().map(|m| (m, self.config.mirror_flips)));
+        for (i, (side, k)) in sides.enumerate() {
             let mut flips: Vec<Reading> = self
                 .chain_combinations(cam, extent, &side, k, 1)
                 .into_iter()
                 .map(|mut f| {
-                    f.cost += self.final_fit(extent, &f) + self.reach_cost(cam, extent, &f);
+                    f.cost += self.final_terms(cam, extent, &f);
                     f
                 })
                 .collect();
@@ -2141,7 +2137,7 @@ impl Estimator {
             }
             pool.extend(flips);
         }
-        pool.extend(rest.into_iter().skip(1));
+        pool.extend(rest);
         pool.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         for r in pool {
             if kept.len() > self.config.max_alternatives {
@@ -2769,6 +2765,14 @@ fn cheapest_combinations(
         .collect();
     combos.sort_by(|a, b| a.0.total_cmp(&b.0));
     combos.into_iter().take(k).map(|(_, o)| o).collect()
+}
+
+/// The first alternative is offered as the best reading's mirror whenever it is not the same
+/// reading: a figure seen from the side is nearly its own mirror, yet which leg is nearer still
+/// differs ([`MIRROR_DISTINCT`]).
+fn offered_as_mirror(best: &JointPositions, r: &JointPositions) -> bool {
+    distinct_readings(best, r)
+        || best.root_relative().mean_distance(&r.root_relative()) > MIRROR_DISTINCT
 }
 
 /// Two readings differ when some limb points toward the camera in one and away in the other, or

@@ -837,7 +837,6 @@ fn shrugged_shoulders_are_read_where_they_are_drawn() {
     // 74.1 mm.
     let cam = camera();
     let poses = synthetic::poses(40, 5);
-    let reshaped = estimator();
     let rigid = estimator_with(EstimatorConfig {
         polish_shoulder: 0.0,
         ..Default::default()
@@ -865,7 +864,7 @@ fn shrugged_shoulders_are_read_where_they_are_drawn() {
         let truth = in_view(&canon, 0.4 + 1.1 * k as f64, 4.5);
         let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
         let sketch = draw(&cam, &truth, &opts, &mut rng).expect("drawable");
-        let e = reshaped.estimate(&sketch).expect("estimate").joints;
+        let e = estimator().estimate(&sketch).expect("estimate").joints;
         let r = rigid.estimate(&sketch).expect("estimate").joints;
         let off = |p: &JointPositions| {
             mean(
