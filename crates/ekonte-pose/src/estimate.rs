@@ -66,7 +66,11 @@
 //!    is also tested by perspective ([`crate::facing`]): the best reading's body, facing its way and the other, is hung from its drawn shoulders and hips at
 //!    the depths of its torso fitted to them, and each facing's readings pay the squared
 //!    shortfall of its limbs to their drawn joints (a limb drawn at full length from the near
-//!    shoulder cannot reach as far from the far one).
+//!    shoulder cannot reach as far from the far one). On a clean drawing
+//!    ([`EstimatorConfig::leg_pair_max_noise`]) the final ranking also weighs the two legs
+//!    together: −2 ln of the library's kernel density of both legs' configurations at once
+//!    ([`PosePrior::leg_pair_density`]), which tells a stride (one leg forward, the other back)
+//!    from both legs forward where each leg alone reads alike.
 //!    Everything so far reads the figure on the body's rigid torso. Once ranked, each returned
 //!    reading of a drawing at most a little noisy ([`EstimatorConfig::reshape_max_noise`]) that
 //!    shows a shoulder is polished once more with its neck and drawn shoulders free to move off
@@ -193,6 +197,14 @@ pub struct EstimatorConfig {
     /// and the kernel width, in [`prior::chain_point`]'s units (`Estimator::chain_cost`).
     pub chain_density: f64,
     pub chain_bandwidth: f64,
+    /// Weight of the legs' joint configuration's density under the library's in the final
+    /// ranking (0: off), the kernel width in [`prior::leg_pair_point`]'s units, and the estimated
+    /// noise (share of the extent) up to which a drawing's readings pay it
+    /// (`Estimator::leg_pair_cost`; above it, on the bench's noisy drawings, it made their
+    /// blended readings 0.8 mm worse on the five seeds' mean).
+    pub leg_pair_density: f64,
+    pub leg_pair_bandwidth: f64,
+    pub leg_pair_max_noise: f64,
     /// Settle the best readings' limb chains by the library's chains, and how many readings.
     pub settle: bool,
     pub settled: usize,
@@ -319,6 +331,9 @@ impl Default for EstimatorConfig {
             chain_scale: 0.25,
             chain_density: 0.25,
             chain_bandwidth: 0.2,
+            leg_pair_density: 0.5,
+            leg_pair_bandwidth: 0.5,
+            leg_pair_max_noise: 0.005,
             settle: true,
             settled: 5,
             library_weight: 3.0,
@@ -496,6 +511,8 @@ struct Reading {
     /// Each limb chain's configuration and ranking cost when last scored: a chain whose
     /// configuration has not changed (a flip of another limb) is not looked up again.
     chain_memo: [Option<(prior::ChainPoint, ChainCost)>; 4],
+    /// The same for both legs together and their density term ([`Estimator::leg_pair_cost`]).
+    leg_pair_memo: Option<(prior::LegPairPoint, f64)>,
 }
 
 /// Pose estimation from sketches against one prior. Cheap to share between threads.
@@ -1063,10 +1080,12 @@ impl Estimator {
                     }
                 }
                 if let Some(t) = top {
-                    let t = match self.polish_reading(&cam, extent, &t, false) {
+                    let mut t = match self.polish_reading(&cam, extent, &t, false) {
                         Some(p) if p.cost < t.cost && self.config.polished > 0 => p,
                         _ => t,
                     };
+                    // Ranked as the readings are below: with the final ranking's own terms.
+                    t.cost += self.final_terms(&cam, extent, &mut t);
                     probed.push(Probe::of(&t));
                 }
             }
@@ -1313,9 +1332,9 @@ impl Estimator {
     }
 
     /// What the final ranking adds to a reading's cost once every reading has been refined:
-    /// [`Estimator::final_fit`] and [`Estimator::reach_cost`].
-    fn final_terms(&self, cam: &Camera, extent: f64, r: &Reading) -> f64 {
-        self.final_fit(extent, r) + self.reach_cost(cam, extent, r)
+    /// [`Estimator::final_fit`], [`Estimator::reach_cost`] and [`Estimator::leg_pair_cost`].
+    fn final_terms(&self, cam: &Camera, extent: f64, r: &mut Reading) -> f64 {
+        self.final_fit(extent, r) + self.reach_cost(cam, extent, r) + self.leg_pair_cost(r)
     }
 
     /// What a clean drawing's reading adds to its cost when its fit is counted at
@@ -1817,6 +1836,7 @@ impl Estimator {
             implausibility: 0.0,
             nearest: hint,
             chain_memo: [None; 4],
+            leg_pair_memo: None,
         };
         self.score(cam, extent, &mut r);
         r
@@ -2092,7 +2112,7 @@ impl Estimator {
         }
         let rescored = |mut r: Reading| {
             self.score(cam, extent, &mut r);
-            r.cost += self.final_terms(cam, extent, &r);
+            r.cost += self.final_terms(cam, extent, &mut r);
             r
         };
         // The best reading and its mirror each take their own cheapest flip when it costs less
@@ -2117,7 +2137,7 @@ impl Estimator {
                 .chain_combinations(cam, extent, &side, k, 1)
                 .into_iter()
                 .map(|mut f| {
-                    f.cost += self.final_terms(cam, extent, &f);
+                    f.cost += self.final_terms(cam, extent, &mut f);
                     f
                 })
                 .collect();
@@ -2213,6 +2233,36 @@ impl Estimator {
         }
         let cost = self.chain_cost(j, c);
         *memo = cost.map(|k| (q, k));
+        cost
+    }
+
+    /// What a clean drawing's reading adds to its cost for its legs together: weighted by
+    /// `leg_pair_density`, −2 ln ρ of the library's legs' kernel density there
+    /// ([`PosePrior::leg_pair_density`], bandwidth `leg_pair_bandwidth`), through the reading's
+    /// memo. Each leg read toward or away from the camera draws alike, and the chains' own
+    /// densities weigh each leg alone; the two together tell a stride from both legs forward.
+    /// 0 when off, on a drawing noisier than [`EstimatorConfig::leg_pair_max_noise`], or for a
+    /// degenerate leg. Only in the final ranking: in every score, the filter's raw readings
+    /// and their namings too, it made unlabelled drawings read 9 mm worse on the bench.
+    fn leg_pair_cost(&self, r: &mut Reading) -> f64 {
+        let w = self.config.leg_pair_density;
+        if w <= 0.0 || r.noise > self.config.leg_pair_max_noise {
+            return 0.0;
+        }
+        let Some(q) = prior::leg_pair_point(&r.joints, false) else {
+            r.leg_pair_memo = None;
+            return 0.0;
+        };
+        if let Some((was, cost)) = r.leg_pair_memo {
+            if was == q {
+                return cost;
+            }
+        }
+        let cost = self
+            .prior
+            .leg_pair_density(&r.joints, self.config.leg_pair_bandwidth)
+            .map_or(0.0, |rho| -2.0 * w * rho.max(1e-12).ln());
+        r.leg_pair_memo = Some((q, cost));
         cost
     }
 

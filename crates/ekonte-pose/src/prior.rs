@@ -38,6 +38,8 @@ pub const MAX_LIBRARY_POSES: usize = 2000;
 pub const MAX_CHAIN_POINTS: usize = 3000;
 /// At most this many centres per kind carry the chains' density ([`PosePrior::chain_density`]).
 pub const MAX_DENSITY_POINTS: usize = 400;
+/// At most this many centres carry the legs' joint density ([`PosePrior::leg_pair_density`]).
+pub const MAX_LEG_PAIR_POINTS: usize = 400;
 
 /// The limb chains: (root, middle, end joint, side), left first; a right chain is mirrored onto the
 /// left (x negated in its torso frame) so both sides share one set.
@@ -98,14 +100,28 @@ fn principal_chain_axis(pts: &[ChainPoint]) -> ChainPoint {
     axis.map(|x| x as f32)
 }
 
-fn chain_sq(a: &ChainPoint, b: &ChainPoint) -> f32 {
+fn chain_sq<const D: usize>(a: &[f32; D], b: &[f32; D]) -> f32 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
+}
+
+/// The configuration of both legs together: the left leg's [`ChainPoint`] then the right's.
+pub type LegPairPoint = [f32; 12];
+
+/// The configuration of a pose's two legs together; `swapped` reads the right leg first (the
+/// pose's mirror's legs). `None` when either leg is degenerate.
+pub fn leg_pair_point(p: &JointPositions, swapped: bool) -> Option<LegPairPoint> {
+    let (a, b) = if swapped { (3, 2) } else { (2, 3) };
+    let (x, y) = (chain_point(p, a)?, chain_point(p, b)?);
+    let mut v = [0f32; 12];
+    v[..6].copy_from_slice(&x);
+    v[6..].copy_from_slice(&y);
+    Some(v)
 }
 
 /// Greedy farthest-point subset of chain configurations, with how many of `all` each one is the
 /// nearest kept configuration of (its share of the library's frames: the density the subset
 /// stands for).
-fn farthest_chains(all: &[ChainPoint], max: usize) -> (Vec<ChainPoint>, Vec<f32>) {
+fn farthest_chains<const D: usize>(all: &[[f32; D]], max: usize) -> (Vec<[f32; D]>, Vec<f32>) {
     if all.len() <= max {
         return (all.to_vec(), vec![1.0; all.len()]);
     }
@@ -134,6 +150,14 @@ fn farthest_chains(all: &[ChainPoint], max: usize) -> (Vec<ChainPoint>, Vec<f32>
         counts[o] += 1.0;
     }
     (chosen, counts)
+}
+
+/// The centres of the legs' joint density ([`PosePrior::leg_pair_density`]) a coordinate at a
+/// time, with their shares of the library's frames (summing to 1).
+#[derive(Clone, Debug, Default)]
+pub struct LegPairCentres {
+    pub coords: [Vec<f32>; 12],
+    pub shares: Vec<f32>,
 }
 
 /// Why a prior could not be built.
@@ -250,6 +274,9 @@ pub struct PosePrior {
     /// chains (each set sums to 1): the centres of [`PosePrior::chain_density`].
     pub arm_density: Vec<(ChainPoint, f32)>,
     pub leg_density: Vec<(ChainPoint, f32)>,
+    /// The same for both legs' configurations together (each frame counted as drawn and
+    /// mirrored): the centres of [`PosePrior::leg_pair_density`].
+    pub leg_pairs: LegPairCentres,
     /// The library's principal axes ([`LIBRARY_AXES`] of them, unit vectors over the 45 joint
     /// coordinates), each library pose's coordinates along them, and the library's order by the
     /// first: the bounds of [`PosePrior::nearest_in_library`]'s pruned scan.
@@ -496,6 +523,19 @@ impl PosePrior {
         };
         let (arm_chains, arm_chain_weights, arm_density, arm_chain_keys) = chains_of([0, 1]);
         let (leg_chains, leg_chain_weights, leg_density, leg_chain_keys) = chains_of([2, 3]);
+        let leg_pairs = {
+            let pts: Vec<LegPairPoint> = all
+                .iter()
+                .flat_map(|p| [false, true].map(|swapped| leg_pair_point(p, swapped)))
+                .flatten()
+                .collect();
+            let (centres, shares) = farthest_chains(&pts, MAX_LEG_PAIR_POINTS);
+            let total = shares.iter().sum::<f32>().max(1.0);
+            LegPairCentres {
+                coords: std::array::from_fn(|i| centres.iter().map(|c| c[i]).collect()),
+                shares: shares.iter().map(|w| w / total).collect(),
+            }
+        };
         // Greedy farthest-point picks come in order: the first indexed poses of the larger
         // likelihood set are the index itself.
         let library = farthest_point_subset(&all, MAX_LIBRARY_POSES.max(MAX_INDEXED_POSES));
@@ -547,6 +587,7 @@ impl PosePrior {
             leg_chain_weights,
             arm_density,
             leg_density,
+            leg_pairs,
             library,
             library_axes,
             library_coords,
@@ -780,6 +821,50 @@ impl PosePrior {
             }
         }
         Some(f64::from(sum) * set.len() as f64)
+    }
+
+    /// The kernel density of the library's configurations of both legs together at a pose's, as
+    /// [`PosePrior::chain_density`] is of one chain's, over the centres of
+    /// [`PosePrior::leg_pairs`]. The chains' own densities take each leg alone; this says how
+    /// often the library holds the two so together: a walker's or a runner's legs apart, one
+    /// forward and one back, seldom both forward or both back. `None` when a leg is degenerate.
+    pub fn leg_pair_density(&self, p: &JointPositions, h: f64) -> Option<f64> {
+        let q = leg_pair_point(p, false)?;
+        let set = &self.leg_pairs;
+        let n = set.shares.len();
+        let inv = (1.0 / (2.0 * h * h)) as f32;
+        // The squared distances to every centre a coordinate at a time (the columns' loops run
+        // four or eight centres to an instruction), then the kernel within 3h.
+        let mut d = [0f32; MAX_LEG_PAIR_POINTS];
+        let d = &mut d[..n];
+        for (col, qi) in set.coords.iter().zip(q) {
+            for (di, ci) in d.iter_mut().zip(col) {
+                *di += (ci - qi) * (ci - qi);
+            }
+        }
+        let kernel = |di: f32, w: f32| {
+            let x = di * inv;
+            if x < 4.5 {
+                w * exp_neg(x)
+            } else {
+                0.0
+            }
+        };
+        // Eight running sums, so the additions need not wait on each other.
+        let mut lanes = [0f32; 8];
+        let (dc, wc) = (d.chunks_exact(8), set.shares.chunks_exact(8));
+        let (dr, wr) = (dc.remainder(), wc.remainder());
+        for (dk, wk) in dc.zip(wc) {
+            for l in 0..8 {
+                lanes[l] += kernel(dk[l], wk[l]);
+            }
+        }
+        let sum = lanes.iter().sum::<f32>()
+            + dr.iter()
+                .zip(wr)
+                .map(|(&di, &w)| kernel(di, w))
+                .sum::<f32>();
+        Some(f64::from(sum) * n as f64)
     }
 
     /// The library chain configuration that, hung from chain `c`'s root joint of `p` in `p`'s
@@ -1085,6 +1170,19 @@ fn farthest_point_subset(all: &[JointPositions], max: usize) -> Vec<JointPositio
         }
     }
     chosen
+}
+
+/// e^(−x) for 0 ≤ x ≤ 4.5 (a kernel's weight within its cut), to a relative 10⁻⁴: (e^(−x/8))⁸,
+/// the eighth by its Taylor polynomial. Multiplications alone, so the callers' loops run in
+/// vector instructions.
+fn exp_neg(x: f32) -> f32 {
+    let y = x * 0.125;
+    let p = 1.0
+        - y * (1.0
+            - y / 2.0 * (1.0 - y / 3.0 * (1.0 - y / 4.0 * (1.0 - y / 5.0 * (1.0 - y / 6.0)))));
+    let p2 = p * p;
+    let p4 = p2 * p2;
+    p4 * p4
 }
 
 #[cfg(test)]
@@ -1569,5 +1667,89 @@ mod tests {
             PosePrior::from_joint_positions(&[JointPositions::zeros()]).unwrap_err(),
             PriorError::BadPose(0)
         );
+    }
+
+    #[test]
+    fn the_legs_together_are_read_under_the_library_s_strides_not_each_leg_alone() {
+        // Known answer: a library of one stride (the left thigh swung forward by 30°, the right
+        // back by 30°, shins along them) holds, with its mirror, two leg-pair configurations of
+        // share ½ each, 4 apart (squared: each leg's two directions each move by 2 sin 30° = 1
+        // along z), beyond the 3h cut at h = 0.5. At the stride the density is m·Σ wᵢ kᵢ = 2·½ =
+        // 1, and at its mirror the same. Both thighs forward matches each centre in one leg and
+        // misses by about 2 (squared) in the other: 2·(½ e⁻⁴ + ½ e⁻⁴) = 2 e⁻⁴. Each leg alone is as
+        // common in both readings, and that is what the chains' own densities see.
+        let rest = Skeleton::standard().rest_positions();
+        let swung = |p: &JointPositions, hip: Joint, knee: Joint, ankle: Joint, deg: f64| {
+            let mut q = *p;
+            let h = q.get(hip);
+            let turn = Rotation3::from_axis_angle(&Vector3::x_axis(), -deg.to_radians());
+            for j in [knee, ankle] {
+                q.set(j, h + turn * (p.get(j) - h));
+            }
+            q
+        };
+        let left =
+            |p: &JointPositions, deg| swung(p, Joint::HipL, Joint::KneeL, Joint::AnkleL, deg);
+        let right =
+            |p: &JointPositions, deg| swung(p, Joint::HipR, Joint::KneeR, Joint::AnkleR, deg);
+        let stride = right(&left(&rest, 30.0), -30.0);
+        assert!(stride.get(Joint::KneeL).z > 0.1 && stride.get(Joint::KneeR).z < -0.1);
+        let mirror = right(&left(&rest, -30.0), 30.0);
+        let forward = right(&left(&rest, 30.0), 30.0);
+        let prior = PosePrior::from_joint_positions(&[stride]).expect("prior");
+        assert_eq!(prior.leg_pairs.shares, vec![0.5, 0.5]);
+        let h = 0.5;
+        let rho = |p: &JointPositions| prior.leg_pair_density(p, h).expect("legs");
+        let near = |a: f64, b: f64| (a - b).abs() < 2e-4 * b.max(1e-3);
+        assert!(near(rho(&stride), 1.0), "{}", rho(&stride));
+        assert!(near(rho(&mirror), 1.0), "{}", rho(&mirror));
+        let point = |p: &JointPositions, swapped| leg_pair_point(p, swapped).expect("legs");
+        let kernel = |d: f32| {
+            let d = f64::from(d);
+            if d < 9.0 * h * h {
+                (-d / (2.0 * h * h)).exp()
+            } else {
+                0.0
+            }
+        };
+        let apart = chain_sq(&point(&stride, false), &point(&stride, true));
+        assert!(f64::from(apart) > 9.0 * h * h, "{apart}");
+        let (d1, d2) = (
+            chain_sq(&point(&forward, false), &point(&stride, false)),
+            chain_sq(&point(&forward, false), &point(&stride, true)),
+        );
+        assert!(
+            (d1 - 2.0).abs() < 0.1 && (d2 - 2.0).abs() < 0.1,
+            "{d1}, {d2}"
+        );
+        let both = 2.0 * (0.5 * kernel(d1) + 0.5 * kernel(d2));
+        assert!(near(rho(&forward), both), "{} vs {both}", rho(&forward));
+        assert!(rho(&forward) < 0.05);
+        // Each leg alone: the same density in the stride and with both legs forward.
+        for c in [2, 3] {
+            let (a, b) = (
+                prior.chain_density(&stride, c, 0.2).expect("a leg"),
+                prior.chain_density(&forward, c, 0.2).expect("a leg"),
+            );
+            assert!(
+                (a - 1.0).abs() < 1e-5 && (b - 1.0).abs() < 1e-5,
+                "leg {c}: {a}, {b}"
+            );
+        }
+        // Far from every stride (both legs kicked up to the front) there is nothing.
+        let kicked = right(&left(&rest, 90.0), 90.0);
+        assert_eq!(prior.leg_pair_density(&kicked, h), Some(0.0));
+    }
+
+    #[test]
+    fn the_kernel_s_exponential_is_good_to_a_ten_thousandth_within_its_cut() {
+        for i in 0..=4500 {
+            let x = i as f32 / 1000.0;
+            let (got, want) = (f64::from(exp_neg(x)), (-f64::from(x)).exp());
+            assert!(
+                (got - want).abs() <= 1e-4 * want,
+                "x = {x}: {got} vs {want}"
+            );
+        }
     }
 }

@@ -446,10 +446,13 @@ fn a_clean_front_or_back_view_is_ranked_by_how_closely_each_facing_redraws_it() 
     let cam = camera();
     let poses = synthetic::poses(200, 5);
     // The loose ranking at the look-up's breadth when this was written (three library starts a
-    // reading; with four, pose 25 is read facing right either way).
+    // reading; with four, pose 25 is read facing right either way) and without the legs' joint
+    // density in the final ranking (with it, the loose ranking reads pose 27 the right way
+    // round too).
     let loose = estimator_with(EstimatorConfig {
         final_fit_sigma: 0.0,
         per_reading: 3,
+        leg_pair_density: 0.0,
         ..Default::default()
     });
     let facing_off = |a: &JointPositions, b: &JointPositions| {
@@ -1289,4 +1292,138 @@ fn the_best_reading_s_flips_in_their_final_shape_redraw_its_drawing_and_widen_th
         mean(&err_before)
     );
     assert!(within > within_before, "{within} against {within_before}");
+}
+
+/// A walking stride at phase `phase` (canonical frame, the standard body): the legs swing
+/// `swing` radians forward and back in opposition, straight (a bent knee seen from the front
+/// would say which way its leg points), the arms swinging against them with the elbows bent
+/// forward.
+fn stride(phase: f64, swing: f64) -> JointPositions {
+    let sk = ekonte_motion::Skeleton::standard();
+    let mut p = sk.rest_positions();
+    let len = |j: Joint| sk.bone_length(j);
+    // A direction in the sagittal plane `a` radians forward of straight down.
+    let down = |a: f64| Vector3::new(0.0, -a.cos(), a.sin());
+    let s = swing * phase.sin();
+    for (hip, knee, ankle, a) in [
+        (Joint::HipL, Joint::KneeL, Joint::AnkleL, s),
+        (Joint::HipR, Joint::KneeR, Joint::AnkleR, -s),
+    ] {
+        let k = p.get(hip) + down(a) * len(knee);
+        p.set(knee, k);
+        p.set(ankle, k + down(a) * len(ankle));
+    }
+    for (sh, el, wr, a) in [
+        (Joint::ShoulderL, Joint::ElbowL, Joint::WristL, -0.7 * s),
+        (Joint::ShoulderR, Joint::ElbowR, Joint::WristR, 0.7 * s),
+    ] {
+        let e = p.get(sh) + down(a) * len(el);
+        p.set(el, e);
+        p.set(wr, e + down(a + 0.5) * len(wr));
+    }
+    p
+}
+
+/// A knee lift: the left thigh (at phases with a positive sine, the right at the others) swung
+/// forward as [`stride`] swings it, the other leg straight down.
+fn lift(phase: f64, swing: f64) -> JointPositions {
+    let mut p = stride(phase, swing);
+    let rest = ekonte_motion::Skeleton::standard().rest_positions();
+    let (knee, ankle) = if phase.sin() > 0.0 {
+        (Joint::KneeR, Joint::AnkleR)
+    } else {
+        (Joint::KneeL, Joint::AnkleL)
+    };
+    p.set(knee, rest.get(knee));
+    p.set(ankle, rest.get(ankle));
+    p
+}
+
+#[test]
+fn a_stride_seen_from_the_front_costs_less_than_both_legs_on_one_side() {
+    // Known answer: from the front, a stride's back leg drawn short could as well point toward
+    // the camera: both legs forward draws the same. A library of walking strides and knee lifts
+    // holds each leg forward often, but never both at once. Probed, the stride and its
+    // both-forward reading are refined alike whatever the legs' weight, so each one's cost with
+    // the legs' term and without differ by exactly that term, −2w ln ρ of the legs' joint
+    // density there, and the term is the smaller for the stride.
+    let frames: Vec<JointPositions> = (0..240)
+        .map(|i| stride(std::f64::consts::TAU * i as f64 / 240.0, 0.45))
+        .chain((0..240).map(|i| lift(std::f64::consts::TAU * i as f64 / 240.0, 0.45)))
+        .collect();
+    let prior = PosePrior::from_joint_positions(&frames).expect("prior");
+    let defaults = EstimatorConfig::default();
+    let (w, h) = (defaults.leg_pair_density, defaults.leg_pair_bandwidth);
+    let estimator = |legs: f64| {
+        Estimator::with_config(
+            prior.clone(),
+            EstimatorConfig {
+                leg_pair_density: legs,
+                ..Default::default()
+            },
+        )
+    };
+    let (with, without) = (estimator(w), estimator(0.0));
+    let cam = camera();
+    for (i, (phase, yaw)) in [(1.3, 0.1), (4.5, -0.15), (1.6, 3.0), (4.9, 3.3)]
+        .into_iter()
+        .enumerate()
+    {
+        let truth = in_view(&stride(phase, 0.45), yaw, 4.5);
+        let (fwd, back) = if truth.get(Joint::KneeL).z > truth.get(Joint::KneeR).z {
+            (Part::ThighL, Part::ThighR)
+        } else {
+            (Part::ThighR, Part::ThighL)
+        };
+        assert!(
+            near_far(&truth, fwd) > 0 && near_far(&truth, back) < 0,
+            "case {i}"
+        );
+        let shin = if back == Part::ThighL {
+            Part::ShinL
+        } else {
+            Part::ShinR
+        };
+        let both = flip_limb(&flip_limb(&truth, back), shin);
+        assert!(
+            near_far(&both, back) > 0 && near_far(&both, shin) > 0,
+            "case {i}: both legs forward"
+        );
+        let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
+        let sketch = draw(&cam, &truth, &DrawOptions::default(), &mut rng).expect("drawable");
+        let probe = |est: &Estimator| {
+            let (_, p) = est
+                .estimate_probed(&sketch, &[truth, both])
+                .expect("estimate");
+            (p[1].clone(), p[2].clone())
+        };
+        let ((s_on, b_on), (s_off, b_off)) = (probe(&with), probe(&without));
+        let term = |j: &JointPositions| {
+            -2.0 * w * prior.leg_pair_density(j, h).expect("legs").max(1e-12).ln()
+        };
+        for (on, off) in [(&s_on, &s_off), (&b_on, &b_off)] {
+            assert!(
+                on.joints.mean_distance(&off.joints) < 1e-9,
+                "case {i}: refined alike"
+            );
+            let want = term(&on.joints);
+            assert!(
+                (on.cost - off.cost - want).abs() < 1e-6 * want.abs().max(1.0),
+                "case {i}: {} − {} against {want}",
+                on.cost,
+                off.cost
+            );
+        }
+        eprintln!(
+            "case {i}: stride {:.2} / {:.2}, both forward {:.2} / {:.2} (with / without the legs' term)",
+            s_on.cost, s_off.cost, b_on.cost, b_off.cost
+        );
+        // The legs together prefer the stride.
+        assert!(
+            s_on.cost - s_off.cost < b_on.cost - b_off.cost,
+            "case {i}: the legs' term {} against {}",
+            s_on.cost - s_off.cost,
+            b_on.cost - b_off.cost
+        );
+    }
 }
