@@ -152,12 +152,77 @@ fn farthest_chains<const D: usize>(all: &[[f32; D]], max: usize) -> (Vec<[f32; D
     (chosen, counts)
 }
 
-/// The centres of the legs' joint density ([`PosePrior::leg_pair_density`]) a coordinate at a
-/// time, with their shares of the library's frames (summing to 1).
-#[derive(Clone, Debug, Default)]
-pub struct LegPairCentres {
-    pub coords: [Vec<f32>; 12],
+/// The centres of a kernel density over `D`-number configurations, a coordinate at a time,
+/// with each centre's share of the library's frames (summing to 1): a greedy farthest-point
+/// subset of the configurations, each standing for those it is the nearest kept one of.
+#[derive(Clone, Debug)]
+pub struct Centres<const D: usize> {
+    pub coords: [Vec<f32>; D],
     pub shares: Vec<f32>,
+}
+
+impl<const D: usize> Centres<D> {
+    /// At most `max` centres of `points`.
+    fn of(points: &[[f32; D]], max: usize) -> Self {
+        let (centres, counts) = farthest_chains(points, max);
+        let total = counts.iter().sum::<f32>().max(1.0);
+        Centres {
+            coords: std::array::from_fn(|i| centres.iter().map(|c| c[i]).collect()),
+            shares: counts.iter().map(|w| w / total).collect(),
+        }
+    }
+
+    /// How many centres.
+    pub fn len(&self) -> usize {
+        self.shares.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.shares.is_empty()
+    }
+
+    /// The density at `q` relative to the library spread evenly over the centres: ρ(q) =
+    /// m Σᵢ wᵢ exp(−|q − qᵢ|² / 2h²) over the m centres qᵢ with their shares wᵢ (a Parzen
+    /// window, Parzen 1962), centres beyond 3h left out. The squared distances are taken a
+    /// coordinate at a time, a block of centres at once, and the kernel by [`exp_neg`]: the
+    /// loops run several centres to a vector instruction.
+    pub fn density(&self, q: &[f32; D], h: f64) -> f64 {
+        const BLOCK: usize = 64;
+        let inv = (1.0 / (2.0 * h * h)) as f32;
+        let kernel = |di: f32, w: f32| {
+            let x = di * inv;
+            if x < 4.5 {
+                w * exp_neg(x)
+            } else {
+                0.0
+            }
+        };
+        // Eight running sums, so the additions need not wait on each other.
+        let mut lanes = [0f32; 8];
+        let mut d = [0f32; BLOCK];
+        let n = self.len();
+        for start in (0..n).step_by(BLOCK) {
+            let end = (start + BLOCK).min(n);
+            let d = &mut d[..end - start];
+            d.fill(0.0);
+            for (col, qi) in self.coords.iter().zip(q) {
+                for (di, ci) in d.iter_mut().zip(&col[start..end]) {
+                    *di += (ci - qi) * (ci - qi);
+                }
+            }
+            let (dc, wc) = (d.chunks_exact(8), self.shares[start..end].chunks_exact(8));
+            let (dr, wr) = (dc.remainder(), wc.remainder());
+            for (dk, wk) in dc.zip(wc) {
+                for l in 0..8 {
+                    lanes[l] += kernel(dk[l], wk[l]);
+                }
+            }
+            for (l, (&di, &w)) in dr.iter().zip(wr).enumerate() {
+                lanes[l] += kernel(di, w);
+            }
+        }
+        f64::from(lanes.iter().sum::<f32>()) * n as f64
+    }
 }
 
 /// Why a prior could not be built.
@@ -272,11 +337,11 @@ pub struct PosePrior {
     pub leg_chain_weights: Vec<f32>,
     /// Fewer, farther-apart arm and leg chain configurations with their shares of the library's
     /// chains (each set sums to 1): the centres of [`PosePrior::chain_density`].
-    pub arm_density: Vec<(ChainPoint, f32)>,
-    pub leg_density: Vec<(ChainPoint, f32)>,
+    pub arm_density: Centres<6>,
+    pub leg_density: Centres<6>,
     /// The same for both legs' configurations together (each frame counted as drawn and
     /// mirrored): the centres of [`PosePrior::leg_pair_density`].
-    pub leg_pairs: LegPairCentres,
+    pub leg_pairs: Centres<12>,
     /// The library's principal axes ([`LIBRARY_AXES`] of them, unit vectors over the 45 joint
     /// coordinates), each library pose's coordinates along them, and the library's order by the
     /// first: the bounds of [`PosePrior::nearest_in_library`]'s pruned scan.
@@ -501,12 +566,7 @@ impl PosePrior {
                 .flat_map(|p| cs.map(|c| chain_point(p, c)))
                 .flatten()
                 .collect();
-            let (centres, shares) = farthest_chains(&pts, MAX_DENSITY_POINTS);
-            let total = shares.iter().sum::<f32>().max(1.0);
-            let density: Vec<(ChainPoint, f32)> = centres
-                .into_iter()
-                .zip(shares.iter().map(|w| w / total))
-                .collect();
+            let density = Centres::of(&pts, MAX_DENSITY_POINTS);
             let (kept, counts) = farthest_chains(&pts, MAX_CHAIN_POINTS);
             // Sorted along their principal axis, for the bounded scan of `chain_distance`.
             let axis = principal_chain_axis(&kept);
@@ -529,12 +589,7 @@ impl PosePrior {
                 .flat_map(|p| [false, true].map(|swapped| leg_pair_point(p, swapped)))
                 .flatten()
                 .collect();
-            let (centres, shares) = farthest_chains(&pts, MAX_LEG_PAIR_POINTS);
-            let total = shares.iter().sum::<f32>().max(1.0);
-            LegPairCentres {
-                coords: std::array::from_fn(|i| centres.iter().map(|c| c[i]).collect()),
-                shares: shares.iter().map(|w| w / total).collect(),
-            }
+            Centres::of(&pts, MAX_LEG_PAIR_POINTS)
         };
         // Greedy farthest-point picks come in order: the first indexed poses of the larger
         // likelihood set are the index itself.
@@ -799,11 +854,9 @@ impl PosePrior {
         best.is_finite().then(|| f64::from(best).sqrt())
     }
 
-    /// The kernel density of the library's limb chains at chain `c` of a pose, relative to the
-    /// library spread evenly over its density centres: ρ(q) = m Σᵢ wᵢ exp(−|q − qᵢ|² / 2h²) over
-    /// the m centres qᵢ of [`PosePrior::arm_density`] or [`PosePrior::leg_density`] with their
-    /// shares wᵢ of the library's frames (a Parzen window, Parzen 1962), centres beyond 3h left
-    /// out. `None` when the chain is degenerate.
+    /// The kernel density of the library's limb chains at chain `c` of a pose
+    /// ([`Centres::density`] over [`PosePrior::arm_density`] or [`PosePrior::leg_density`]).
+    /// `None` when the chain is degenerate.
     pub fn chain_density(&self, p: &JointPositions, c: usize, h: f64) -> Option<f64> {
         let q = chain_point(p, c)?;
         let set = if c < 2 {
@@ -811,60 +864,16 @@ impl PosePrior {
         } else {
             &self.leg_density
         };
-        let inv = (1.0 / (2.0 * h * h)) as f32;
-        let cut = (9.0 * h * h) as f32;
-        let mut sum = 0f32;
-        for (x, w) in set {
-            let d = chain_sq(x, &q);
-            if d < cut {
-                sum += w * (-d * inv).exp();
-            }
-        }
-        Some(f64::from(sum) * set.len() as f64)
+        Some(set.density(&q, h))
     }
 
-    /// The kernel density of the library's configurations of both legs together at a pose's, as
-    /// [`PosePrior::chain_density`] is of one chain's, over the centres of
-    /// [`PosePrior::leg_pairs`]. The chains' own densities take each leg alone; this says how
-    /// often the library holds the two so together: a walker's or a runner's legs apart, one
-    /// forward and one back, seldom both forward or both back. `None` when a leg is degenerate.
+    /// The kernel density of the library's configurations of both legs together at a pose's
+    /// ([`Centres::density`] over [`PosePrior::leg_pairs`]). The chains' own densities take each
+    /// leg alone; this says how often the library holds the two so together: a walker's or a
+    /// runner's legs apart, one forward and one back, seldom both forward or both back. `None`
+    /// when a leg is degenerate.
     pub fn leg_pair_density(&self, p: &JointPositions, h: f64) -> Option<f64> {
-        let q = leg_pair_point(p, false)?;
-        let set = &self.leg_pairs;
-        let n = set.shares.len();
-        let inv = (1.0 / (2.0 * h * h)) as f32;
-        // The squared distances to every centre a coordinate at a time (the columns' loops run
-        // four or eight centres to an instruction), then the kernel within 3h.
-        let mut d = [0f32; MAX_LEG_PAIR_POINTS];
-        let d = &mut d[..n];
-        for (col, qi) in set.coords.iter().zip(q) {
-            for (di, ci) in d.iter_mut().zip(col) {
-                *di += (ci - qi) * (ci - qi);
-            }
-        }
-        let kernel = |di: f32, w: f32| {
-            let x = di * inv;
-            if x < 4.5 {
-                w * exp_neg(x)
-            } else {
-                0.0
-            }
-        };
-        // Eight running sums, so the additions need not wait on each other.
-        let mut lanes = [0f32; 8];
-        let (dc, wc) = (d.chunks_exact(8), set.shares.chunks_exact(8));
-        let (dr, wr) = (dc.remainder(), wc.remainder());
-        for (dk, wk) in dc.zip(wc) {
-            for l in 0..8 {
-                lanes[l] += kernel(dk[l], wk[l]);
-            }
-        }
-        let sum = lanes.iter().sum::<f32>()
-            + dr.iter()
-                .zip(wr)
-                .map(|(&di, &w)| kernel(di, w))
-                .sum::<f32>();
-        Some(f64::from(sum) * n as f64)
+        Some(self.leg_pairs.density(&leg_pair_point(p, false)?, h))
     }
 
     /// The library chain configuration that, hung from chain `c`'s root joint of `p` in `p`'s
@@ -1575,7 +1584,7 @@ mod tests {
         let rest = Skeleton::standard().rest_positions();
         let prior = PosePrior::from_joint_positions(&[rest]).expect("prior");
         assert_eq!(prior.arm_density.len(), 2);
-        let total: f32 = prior.leg_density.iter().map(|(_, w)| w).sum();
+        let total: f32 = prior.leg_density.shares.iter().sum();
         assert!((total - 1.0).abs() < 1e-6);
         let h = 0.2;
         for c in 0..4 {
