@@ -184,7 +184,7 @@ impl<const D: usize> Centres<D> {
     /// The density at `q` relative to the library spread evenly over the centres: ρ(q) =
     /// m Σᵢ wᵢ exp(−|q − qᵢ|² / 2h²) over the m centres qᵢ with their shares wᵢ (a Parzen
     /// window, Parzen 1962), centres beyond 3h left out. The squared distances are taken a
-    /// coordinate at a time, a block of centres at once, and the kernel by [`exp_neg`]: the
+    /// coordinate at a time, a block of centres at once, and the kernel by `exp_neg`: the
     /// loops run several centres to a vector instruction.
     pub fn density(&self, q: &[f32; D], h: f64) -> f64 {
         const BLOCK: usize = 64;
