@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{expect, spawn_apps, Client};
+use common::{expect, hero_and_storyboard, spawn_apps, Client};
 use ekonte_motion::{Joint, Pose, Skeleton};
 use ekonte_worker::{Pool, WorkerConfig};
 use nalgebra::{UnitQuaternion, Vector3};
@@ -47,20 +47,7 @@ async fn a_storyboard_becomes_motion() {
             .post("/api/v1/projects", json!({"name": "P", "fps": 30}))
             .await
             .field("id");
-        let cid = ann
-            .post(
-                &format!("/api/v1/projects/{pid}/characters"),
-                json!({"name": "Hero", "color": "#ff0000"}),
-            )
-            .await
-            .field("id");
-        let sid = ann
-            .post(
-                &format!("/api/v1/projects/{pid}/storyboards"),
-                json!({"title": "S"}),
-            )
-            .await
-            .field("id");
+        let (cid, sid) = hero_and_storyboard(&ann, &pid).await;
         let p1 = ann
             .post(
                 &format!("/api/v1/storyboards/{sid}/panels"),
@@ -315,20 +302,7 @@ async fn variations_are_built_sampled_and_used_by_timeline_clips() {
         expect(&sample(3, 5.0).await, 422, b);
 
         // A storyboard with two posed panels; the bar on the second names the variation.
-        let cid = ann
-            .post(
-                &format!("/api/v1/projects/{pid}/characters"),
-                json!({"name": "Hero", "color": "#ff0000"}),
-            )
-            .await
-            .field("id");
-        let sid = ann
-            .post(
-                &format!("/api/v1/projects/{pid}/storyboards"),
-                json!({"title": "S"}),
-            )
-            .await
-            .field("id");
+        let (cid, sid) = hero_and_storyboard(&ann, &pid).await;
         let mut panels = Vec::new();
         for (arm, duration) in [(0.2, 30), (1.0, 60)] {
             let panel = ann

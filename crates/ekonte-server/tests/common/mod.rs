@@ -316,6 +316,16 @@ pub async fn board(ann: &Client) -> (String, String, String, String) {
         .post("/api/v1/projects", json!({"name": "P"}))
         .await
         .field("id");
+    let (cid, sid) = hero_and_storyboard(ann, &pid).await;
+    let panel = ann
+        .post(&format!("/api/v1/storyboards/{sid}/panels"), json!({}))
+        .await
+        .field("id");
+    (pid, cid, sid, panel)
+}
+
+/// A character "Hero" and a storyboard "S" in project `pid`; returns (character, storyboard).
+pub async fn hero_and_storyboard(ann: &Client, pid: &str) -> (String, String) {
     let cid = ann
         .post(
             &format!("/api/v1/projects/{pid}/characters"),
@@ -330,9 +340,5 @@ pub async fn board(ann: &Client) -> (String, String, String, String) {
         )
         .await
         .field("id");
-    let panel = ann
-        .post(&format!("/api/v1/storyboards/{sid}/panels"), json!({}))
-        .await
-        .field("id");
-    (pid, cid, sid, panel)
+    (cid, sid)
 }
