@@ -2258,10 +2258,12 @@ impl Estimator {
                 return cost;
             }
         }
-        let cost = self
+        // The memo's key is the density's query ([`PosePrior::leg_pair_density`] at `q`).
+        let rho = self
             .prior
-            .leg_pair_density(&r.joints, self.config.leg_pair_bandwidth)
-            .map_or(0.0, |rho| -2.0 * w * rho.max(1e-12).ln());
+            .leg_pairs
+            .density(&q, self.config.leg_pair_bandwidth);
+        let cost = -2.0 * w * rho.max(1e-12).ln();
         r.leg_pair_memo = Some((q, cost));
         cost
     }
