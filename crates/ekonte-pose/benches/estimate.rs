@@ -119,9 +119,15 @@ impl Acc {
         self.mpjpe.push(mpjpe(pred, truth) * 1000.0);
         let (n, s) = n_mpjpe(pred, truth);
         self.nmpjpe.push(n * 1000.0);
-        // The first alternative is the reading facing the other way (front/back of a stick
-        // figure cannot be told apart); this is the error once that one doubt is settled.
-        let m = alts.first().map_or(n, |a| n_mpjpe(a, truth).0.min(n));
+        // The alternative nearest the best reading's mirror is the reading facing the other way
+        // (front/back of a stick figure cannot be told apart); this is the error once that one
+        // doubt is settled.
+        let mirror = facing::mirrored(pred).root_relative();
+        let to_mirror = |a: &&JointPositions| a.root_relative().mean_distance(&mirror);
+        let m = alts
+            .iter()
+            .min_by(|a, b| to_mirror(a).total_cmp(&to_mirror(b)))
+            .map_or(n, |a| n_mpjpe(a, truth).0.min(n));
         self.nmpjpe_mirror.push(m * 1000.0);
         self.scale.push(s);
         let pa = pa_mpjpe(pred, truth) * 1000.0;

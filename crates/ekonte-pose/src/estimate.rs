@@ -57,8 +57,9 @@
 //!    how often the library holds a limb so, not only whether it ever did), joint limits (knees
 //!    do not bend forwards, hanging arms not backwards), and parts left unexplained. For an unlabelled drawing the best reading's mirror seen from the other
 //!    side (depths reflected, left and right swapped — it draws alike) is refined too, and the
-//!    first alternative is the reading nearest that mirror: from the front the figure facing the
-//!    other way, from the side the other limb of each pair toward the camera. The others are other
+//!    reading nearest that mirror is always kept as an alternative: from the front the figure
+//!    facing the other way, from the side the other limb of each pair toward the camera. The
+//!    alternatives are ranked by their cost, the mirror among them. The others are other
 //!    hypotheses and single-limb flips (a limb toward or away from the camera, [`flip_limb`]) of
 //!    the best ones, kept only when they are a genuinely different reading (a limb pointing the
 //!    other way in depth by 3° or more, [`distinct_readings`]).
@@ -80,8 +81,8 @@
 //!    cheapest such combinations of their chains' near/far readings by the library's chains and
 //!    the joint limits ([`EstimatorConfig::alternative_flips`], [`EstimatorConfig::mirror_flips`])
 //!    are scored whole beside the kept readings. A flip of the best that costs less becomes the
-//!    best; the mirror stays the first alternative, and the others are the cheapest distinct
-//!    readings of the rest.
+//!    best; the mirror stays among the alternatives, the others are the cheapest distinct
+//!    readings of the rest, and all are returned in the order of their cost.
 //! 7. On a noisy drawing a drawn length off by the noise would read as foreshortening: each
 //!    returned reading's drawn limb chains become their posterior mean over the library's chain
 //!    configurations, each weighted by its share of the library's frames times the Gaussian
@@ -92,7 +93,7 @@
 //!    its own lengths, [`blend`]): under squared error the Bayes estimate is the posterior mean,
 //!    and at 2 % noise many readings — a limb toward or away from the camera, a pair named the
 //!    other way, another library start — draw the drawing about as well. The readings facing the
-//!    other way stay out (the mirror is the first alternative): on a figure and its mirror a
+//!    other way stay out (the mirror is an alternative of its own): on a figure and its mirror a
 //!    mean is right for neither, and the facing is decided, not averaged. A reading no library
 //!    pose comes near (its prior cost above [`EstimatorConfig::implausible`]), one with most
 //!    parts missing, no torso, or a large reprojection error is flagged `low_confidence`.
@@ -300,7 +301,7 @@ pub struct EstimatorConfig {
     /// final shape, the best one's `alternative_flips` and its first alternative's (its
     /// mirror's) `mirror_flips` cheapest near/far readings of their limb chains (one part
     /// flipped or more, `Estimator::chain_combinations`) are scored whole, and the alternatives
-    /// after the mirror are the cheapest distinct readings of those and the kept ones; 0: off.
+    /// beside the mirror are the cheapest distinct readings of those and the kept ones; 0: off.
     pub alternative_flips: usize,
     pub mirror_flips: usize,
 }
@@ -1154,9 +1155,9 @@ impl Estimator {
             .map(|r| (r.joints, r.cost))
             .collect();
         let mut kept: Vec<Reading> = Vec::new();
-        // The first alternative is the best reading's mirror seen from the other side (depths
+        // One alternative is always the best reading's mirror seen from the other side (depths
         // reflected, left and right swapped: it draws alike, so this is the one doubt the drawing
-        // cannot settle) — the refined reading nearest it. From the front, that is the figure
+        // cannot settle) — the refined reading nearest it, kept second until the end. From the front, that is the figure
         // facing the other way; from the side, the other limb of each pair toward the camera.
         if let Some(first) = readings.first() {
             let mirror = crate::facing::mirrored(&first.joints).root_relative();
@@ -1220,7 +1221,13 @@ impl Estimator {
                 distinct.push(r);
             }
         }
-        let kept = distinct;
+        // The alternatives are ranked by what they cost, the mirror among them: it was kept
+        // whatever it costs (the one doubt the drawing cannot settle), but where the drawing
+        // settles it well, a cheaper flip of a limb is the likelier second reading.
+        let mut kept = distinct;
+        if kept.len() > 2 {
+            kept[1..].sort_by(|a, b| a.cost.total_cmp(&b.cost));
+        }
         let best = kept
             .first()
             .cloned()
@@ -1275,8 +1282,8 @@ impl Estimator {
     /// negative log-posterior up to its loose fit scale; T > 1 widens it), the best reading itself
     /// weighted 1; the mean is taken root-relative and put back at the best reading's pelvis with
     /// its bone lengths ([`blend`]). Re-scores it. Readings facing the other way (more than 90°
-    /// off) are left out: the mirror is the first alternative, and half a figure facing each way
-    /// is neither reading.
+    /// off) are left out: the mirror is an alternative of its own, and half a figure facing each
+    /// way is neither reading.
     fn blend_best(
         &self,
         cam: &Camera,
@@ -2094,7 +2101,8 @@ impl Estimator {
     /// the library and the joint limits) join the kept alternatives, all scored as the final
     /// ranking scores, and the cheapest distinct ones are kept. A flip of the best reading that
     /// costs less than it becomes the best. The mirror, the one doubt the drawing cannot
-    /// settle, stays the first alternative whatever it costs.
+    /// settle, stays an alternative whatever it costs (kept second here; the estimate ranks the
+    /// alternatives by cost at the end).
     fn flipped_alternatives(
         &self,
         cam: &Camera,
@@ -2819,7 +2827,7 @@ fn cheapest_combinations(
     combos.into_iter().take(k).map(|(_, o)| o).collect()
 }
 
-/// The first alternative is offered as the best reading's mirror whenever it is not the same
+/// The mirror alternative is offered as the best reading's mirror whenever it is not the same
 /// reading: a figure seen from the side is nearly its own mirror, yet which leg is nearer still
 /// differs ([`MIRROR_DISTINCT`]).
 fn offered_as_mirror(best: &JointPositions, r: &JointPositions) -> bool {

@@ -298,9 +298,10 @@ fn unlabelled_figures_are_parsed_into_their_parts_and_the_mirror_reading_is_kept
     // known camera. Parts assigned: some returned reading redraws every joint of the truth, with
     // the truth's own labels (its left is the drawing's left), within 3 % of the figure's height,
     // in at least 7 of 8 cases. Mirror kept: a stick figure and its mirror seen from behind
-    // (depths reflected, left and right swapped) draw alike, so the first alternative is less
-    // than half as far from the best reading's mirror as the best reading is (mean joint
-    // distance), every time the best reading is not nearly its own mirror.
+    // (depths reflected, left and right swapped) draw alike, so some alternative is less than
+    // half as far from the best reading's mirror as the best reading is (mean joint distance),
+    // every time the best reading is not nearly its own mirror; the alternatives are ranked by
+    // their scores, the mirror among them.
     let est = estimator();
     let cam = camera();
     let mut rng = ChaCha8Rng::seed_from_u64(11);
@@ -318,15 +319,24 @@ fn unlabelled_figures_are_parsed_into_their_parts_and_the_mirror_reading_is_kept
         if redraws(&e.joints) || e.alternatives.iter().any(|a| redraws(&a.joints)) {
             assigned += 1;
         }
-        let first = e.alternatives.first().expect("an alternative");
         let mirror = ekonte_pose::facing::mirrored(&e.joints).root_relative();
         let to_mirror = |j: &JointPositions| j.root_relative().mean_distance(&mirror);
+        let nearest = e
+            .alternatives
+            .iter()
+            .map(|a| to_mirror(&a.joints))
+            .fold(f64::INFINITY, f64::min);
         // (A figure seen from the side that is nearly its own mirror has no mirror doubt.)
         assert!(
-            to_mirror(&first.joints) < 0.5 * to_mirror(&e.joints) || to_mirror(&e.joints) < 0.1,
-            "case {i}: first alternative {:.3} m from the mirror, best {:.3} m",
-            to_mirror(&first.joints),
+            nearest < 0.5 * to_mirror(&e.joints) || to_mirror(&e.joints) < 0.1,
+            "case {i}: nearest alternative {nearest:.3} m from the mirror, best {:.3} m",
             to_mirror(&e.joints)
+        );
+        // The alternatives are ranked: each scores no more than the one before it.
+        assert!(
+            e.alternatives.windows(2).all(|w| w[0].score >= w[1].score),
+            "case {i}: alternatives out of order: {:?}",
+            e.alternatives.iter().map(|a| a.score).collect::<Vec<_>>()
         );
     }
     assert!(assigned >= 7, "{assigned} of 8 drawings read part for part");
@@ -489,8 +499,9 @@ fn a_side_view_figure_with_bent_knees_is_read_facing_the_way_its_knees_point() {
     // Known answer: from the side, a bent knee and elbow show which way the figure faces (knees
     // bend forward); read unlabelled, facing left, facing right and a little turned, the best
     // reading faces within 30° of the truth, the top three hold a reading within 50 mm PA-MPJPE of
-    // the truth, and one within 60 mm of its mirror (the other leg toward the camera, which from
-    // the side faces the same way).
+    // the truth, and the readings returned one within 60 mm of its mirror (the other leg toward
+    // the camera, which from the side faces the same way; ranked by its cost, it need not be
+    // among the top three).
     let est = estimator();
     let cam = camera();
     let canon = stepping_figure();
@@ -517,8 +528,8 @@ fn a_side_view_figure_with_bent_knees_is_read_facing_the_way_its_knees_point() {
             .map(|j| pa_mpjpe(j, &truth))
             .fold(f64::INFINITY, f64::min);
         let mirror = ekonte_pose::facing::mirrored(&truth);
-        let to_mirror = top3
-            .iter()
+        let to_mirror = std::iter::once(&e.joints)
+            .chain(e.alternatives.iter().map(|a| &a.joints))
             .map(|j| pa_mpjpe(j, &mirror))
             .fold(f64::INFINITY, f64::min);
         eprintln!(
@@ -539,7 +550,7 @@ fn a_side_view_figure_with_bent_knees_is_read_facing_the_way_its_knees_point() {
         );
         assert!(
             to_mirror < 0.060,
-            "yaw {yaw}: no top-three reading near the mirror ({:.1} mm)",
+            "yaw {yaw}: no reading near the mirror ({:.1} mm)",
             to_mirror * 1000.0
         );
     }
