@@ -102,14 +102,9 @@ fn rotations(th: &DVector<f64>) -> Rotations {
     std::array::from_fn(|i| rotation(th, 3 + 3 * i))
 }
 
-/// θ's rotations after its parameter `k` changed: only the rotation it belongs to is rebuilt.
-fn rotations_after(base: &Rotations, th: &DVector<f64>, k: usize) -> Rotations {
-    let mut out = *base;
-    if (3..LENGTHS).contains(&k) {
-        let i = (k - 3) / 3;
-        out[i] = rotation(th, 3 + 3 * i);
-    }
-    out
+/// Which of θ's rotations its parameter `k` belongs to, if any.
+fn rotation_of(k: usize) -> Option<usize> {
+    (3..LENGTHS).contains(&k).then(|| (k - 3) / 3)
 }
 
 /// The forward kinematics X(θ) from `start`.
@@ -234,7 +229,13 @@ pub fn polish(
         for (i, &k) in free.iter().enumerate() {
             let was = th[k];
             th[k] += step;
-            let moved = pose_with(start, &th, &rotations_after(&rots, &th, k));
+            // Only the rotation the parameter belongs to is rebuilt, then put back.
+            let turned = rotation_of(k)
+                .map(|o| (o, std::mem::replace(&mut rots[o], rotation(&th, 3 + 3 * o))));
+            let moved = pose_with(start, &th, &rots);
+            if let Some((o, r)) = turned {
+                rots[o] = r;
+            }
             th[k] = was;
             for (row, target) in targets.iter().enumerate() {
                 let e = image_error(cam, &moved, target, sp);

@@ -10,13 +10,14 @@
 //! drawing's own distance field finds the poses whose projection best fits it, over yaw and scale,
 //! without knowing which stroke is which part (the "rough pose from stored examples" of JP4812063).
 //! A larger farthest-point subset, which begins with the indexed one, scores a pose's likelihood:
-//! the joint distance to its nearest library pose, found by an exact pruned scan (the projection
-//! search of Friedman, Baskett & Shustek 1975, on the library's principal axes): the library is
-//! sorted along the first axis and a pose is skipped once its coordinates along the first few
-//! already put it farther than the best so far, as (u·a − u·b)² ≤ |a − b|² for a unit u. Limb
-//! chains are scored part-wise: every frame's upper and lower bone directions of each arm and leg
-//! in its torso frame (the right side mirrored onto the left) form a second, farthest-point-thinned
-//! set, and a chain's likelihood is its distance to the nearest of them ([`PosePrior::chain_distance`]) and their density there: a
+//! the joint distance to its nearest library pose, found by an exact pruned search (the projection
+//! bound of Friedman, Baskett & Shustek 1975, on the library's principal axes): the poses'
+//! coordinates along the first few axes are held in a k-d tree ([`KdTree`]), and a branch or a
+//! pose is skipped once those coordinates already put it farther than the best so far, as
+//! (u·a − u·b)² ≤ |a − b|² for a unit u. Limb chains are scored part-wise: every frame's upper
+//! and lower bone directions of each arm and leg in its torso frame (the right side mirrored onto
+//! the left) form a second, farthest-point-thinned set, and a chain's likelihood is its distance to
+//! the nearest of them (found in its own k-d tree, [`PosePrior::chain_distance`]) and their density there: a
 //! Parzen window (Parzen 1962) over a coarser farthest-point set of [`MAX_DENSITY_POINTS`] centres,
 //! each weighted by the share of the library's chains nearest it ([`PosePrior::chain_density`]).
 
@@ -85,19 +86,152 @@ pub fn chain_point(p: &JointPositions, c: usize) -> Option<ChainPoint> {
     ])
 }
 
-fn chain_dot(a: &ChainPoint, b: &ChainPoint) -> f32 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+/// An exact nearest-neighbour index over points of `D` numbers: a k-d tree (Bentley 1975;
+/// Friedman, Bentley & Finkel 1977), each node split at the median of its widest number, its
+/// leaves holding at most [`KdTree::LEAF`] points, kept as the points' indices leaf by leaf.
+#[derive(Clone, Debug)]
+pub struct KdTree<T, const D: usize> {
+    ids: Vec<u32>,
+    nodes: Vec<TreeNode<T>>,
 }
 
-/// The unit axis along which chain configurations spread most ([`leading_axes`]; the
-/// configurations' first number's axis when they do not spread).
-fn principal_chain_axis(pts: &[ChainPoint]) -> ChainPoint {
-    let wide: Vec<[f64; 6]> = pts.iter().map(|p| p.map(f64::from)).collect();
-    let [axis] = leading_axes::<6, 1>(&wide);
-    if axis.iter().all(|&x| x == 0.0) {
-        return [1.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+/// A number a [`KdTree`] can split on: `f32` or `f64` (`Default` is 0).
+pub trait Coord:
+    Copy
+    + PartialOrd
+    + Default
+    + std::ops::Sub<Output = Self>
+    + std::ops::Mul<Output = Self>
+    + std::iter::Sum
+{
+}
+
+impl Coord for f32 {}
+impl Coord for f64 {}
+
+#[derive(Clone, Copy, Debug)]
+enum TreeNode<T> {
+    /// `ids[start..end]`.
+    Leaf { start: u32, end: u32 },
+    /// Points whose number `dim` is below `at` go to `below`, the rest to `above`.
+    Split {
+        dim: u8,
+        at: T,
+        below: u32,
+        above: u32,
+    },
+}
+
+impl<T: Coord, const D: usize> KdTree<T, D> {
+    pub const LEAF: usize = 8;
+
+    fn of(points: &[[T; D]]) -> Self {
+        let mut tree = KdTree {
+            ids: (0..points.len() as u32).collect(),
+            nodes: Vec::new(),
+        };
+        if !points.is_empty() {
+            let mut ids = std::mem::take(&mut tree.ids);
+            tree.build(points, &mut ids, 0);
+            tree.ids = ids;
+        }
+        tree
     }
-    axis.map(|x| x as f32)
+
+    /// Adds the subtree over `ids` (which start at `offset` in the stored order); its node's
+    /// index.
+    fn build(&mut self, points: &[[T; D]], ids: &mut [u32], offset: usize) -> u32 {
+        let at = self.nodes.len() as u32;
+        if ids.len() <= Self::LEAF {
+            self.nodes.push(TreeNode::Leaf {
+                start: offset as u32,
+                end: (offset + ids.len()) as u32,
+            });
+            return at;
+        }
+        let order = |a: &T, b: &T| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal);
+        let spread = |d: usize| {
+            let first = points[ids[0] as usize][d];
+            let (lo, hi) = ids
+                .iter()
+                .map(|&i| points[i as usize][d])
+                .fold((first, first), |(lo, hi), x| {
+                    (if x < lo { x } else { lo }, if x > hi { x } else { hi })
+                });
+            hi - lo
+        };
+        let dim = (0..D)
+            .max_by(|&a, &b| order(&spread(a), &spread(b)))
+            .unwrap_or(0);
+        let mid = ids.len() / 2;
+        ids.select_nth_unstable_by(mid, |&a, &b| {
+            order(&points[a as usize][dim], &points[b as usize][dim])
+        });
+        let split = points[ids[mid] as usize][dim];
+        // A placeholder, filled once both halves are built.
+        self.nodes.push(TreeNode::Leaf { start: 0, end: 0 });
+        let (lo, hi) = ids.split_at_mut(mid);
+        let below = self.build(points, lo, offset);
+        let above = self.build(points, hi, offset + mid);
+        self.nodes[at as usize] = TreeNode::Split {
+            dim: dim as u8,
+            at: split,
+            below,
+            above,
+        };
+        at
+    }
+
+    /// Visits, nearest side first, every point of every leaf that may hold one within `best`
+    /// (a squared distance, which `visit` lowers as it finds nearer points) of `q`: whatever the
+    /// points' distance, so long as it is no less than the squared distance along these `D`
+    /// numbers, the nearest is among those visited.
+    fn search(&self, q: &[T; D], best: &mut T, mut visit: impl FnMut(usize, &mut T)) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        // (node, its squared distance from `q` as far as the splits above it tell, and how far
+        // `q` is from it along each number). A node pops one entry and pushes two, so the stack
+        // holds at most the tree's depth plus one (the median split keeps that under 64 for any
+        // number of points). The distance adds the offsets along every number split on the way
+        // down (Arya & Mount 1993), not only the last.
+        let mut stack = [(0u32, T::default(), [T::default(); D]); 64];
+        let mut len = 1;
+        while len > 0 {
+            len -= 1;
+            let (n, bound, offs) = stack[len];
+            if bound >= *best {
+                continue;
+            }
+            match self.nodes[n as usize] {
+                TreeNode::Leaf { start, end } => {
+                    for &i in &self.ids[start as usize..end as usize] {
+                        visit(i as usize, best);
+                    }
+                }
+                TreeNode::Split {
+                    dim,
+                    at,
+                    below,
+                    above,
+                } => {
+                    let d = dim as usize;
+                    let off = q[d] - at;
+                    let (near, far) = if off < T::default() {
+                        (below, above)
+                    } else {
+                        (above, below)
+                    };
+                    let mut far_offs = offs;
+                    far_offs[d] = off * off;
+                    // The far side first on the stack: the near one is searched first.
+                    stack[len] = (far, far_offs.into_iter().sum(), far_offs);
+                    stack[len + 1] = (near, bound, offs);
+                    len += 2;
+                }
+            }
+        }
+    }
 }
 
 fn chain_sq<const D: usize>(a: &[f32; D], b: &[f32; D]) -> f32 {
@@ -323,14 +457,12 @@ pub struct PosePrior {
     /// The poses a reading's likelihood is scored against ([`PosePrior::distance_to_library`]):
     /// a larger farthest-point subset than the index, which it starts with.
     pub library: Vec<JointPositions>,
-    /// Arm and leg chain configurations of the library's frames ([`chain_point`]), both sides,
-    /// sorted along their principal axis.
+    /// Arm and leg chain configurations of the library's frames ([`chain_point`]), both sides.
     pub arm_chains: Vec<ChainPoint>,
     pub leg_chains: Vec<ChainPoint>,
-    /// That axis (a unit vector) and each configuration's coordinate along it, in order: the
-    /// bounds of [`PosePrior::chain_distance`]'s scan.
-    arm_chain_keys: (ChainPoint, Vec<f32>),
-    leg_chain_keys: (ChainPoint, Vec<f32>),
+    /// The same configurations in a k-d tree, for [`PosePrior::chain_distance`].
+    arm_chain_tree: KdTree<f32, 6>,
+    leg_chain_tree: KdTree<f32, 6>,
     /// Each kept chain configuration's share of the library's chains (the frames it is the
     /// nearest kept configuration of; each set sums to 1): the density the thinned set stands for.
     pub arm_chain_weights: Vec<f32>,
@@ -343,11 +475,11 @@ pub struct PosePrior {
     /// mirrored): the centres of [`PosePrior::leg_pair_density`].
     pub leg_pairs: Centres<12>,
     /// The library's principal axes ([`LIBRARY_AXES`] of them, unit vectors over the 45 joint
-    /// coordinates), each library pose's coordinates along them, and the library's order by the
-    /// first: the bounds of [`PosePrior::nearest_in_library`]'s pruned scan.
+    /// coordinates), each library pose's coordinates along them, and those coordinates in a k-d
+    /// tree: the bounds of [`PosePrior::nearest_in_library`]'s pruned search.
     library_axes: [[f64; 3 * JOINT_COUNT]; LIBRARY_AXES],
     library_coords: Vec<[f64; LIBRARY_AXES]>,
-    library_order: Vec<usize>,
+    library_tree: KdTree<f64, LIBRARY_AXES>,
     /// Each indexed pose's sums over all its joints of x, y, z, x², xz, z² and y²: the moments
     /// [`PosePrior::nearest_by_joints_among`] needs, less the joints a drawing lacks.
     pose_moments: Vec<Moments>,
@@ -568,21 +700,17 @@ impl PosePrior {
                 .collect();
             let density = Centres::of(&pts, MAX_DENSITY_POINTS);
             let (kept, counts) = farthest_chains(&pts, MAX_CHAIN_POINTS);
-            // Sorted along their principal axis, for the bounded scan of `chain_distance`.
-            let axis = principal_chain_axis(&kept);
-            let keys: Vec<f32> = kept.iter().map(|x| chain_dot(&axis, x)).collect();
-            let mut order: Vec<usize> = (0..kept.len()).collect();
-            order.sort_by(|&a, &b| keys[a].total_cmp(&keys[b]));
             let total = counts.iter().sum::<f32>().max(1.0);
+            let tree = KdTree::of(&kept);
             (
-                order.iter().map(|&i| kept[i]).collect::<Vec<_>>(),
-                order.iter().map(|&i| counts[i] / total).collect::<Vec<_>>(),
+                kept,
+                counts.iter().map(|w| w / total).collect::<Vec<_>>(),
                 density,
-                (axis, order.iter().map(|&i| keys[i]).collect::<Vec<_>>()),
+                tree,
             )
         };
-        let (arm_chains, arm_chain_weights, arm_density, arm_chain_keys) = chains_of([0, 1]);
-        let (leg_chains, leg_chain_weights, leg_density, leg_chain_keys) = chains_of([2, 3]);
+        let (arm_chains, arm_chain_weights, arm_density, arm_chain_tree) = chains_of([0, 1]);
+        let (leg_chains, leg_chain_weights, leg_density, leg_chain_tree) = chains_of([2, 3]);
         let leg_pairs = {
             let pts: Vec<LegPairPoint> = all
                 .iter()
@@ -600,8 +728,7 @@ impl PosePrior {
             .iter()
             .map(|p| library_axes.map(|a| along(&a, p)))
             .collect();
-        let mut library_order: Vec<usize> = (0..library.len()).collect();
-        library_order.sort_by(|&a, &b| library_coords[a][0].total_cmp(&library_coords[b][0]));
+        let library_tree = KdTree::of(&library_coords);
         let mut views = Vec::with_capacity(poses.len() * YAW_STEPS);
         for (pi, p) in poses.iter().enumerate() {
             for k in 0..YAW_STEPS {
@@ -636,8 +763,8 @@ impl PosePrior {
             views,
             arm_chains,
             leg_chains,
-            arm_chain_keys,
-            leg_chain_keys,
+            arm_chain_tree,
+            leg_chain_tree,
             arm_chain_weights,
             leg_chain_weights,
             arm_density,
@@ -646,7 +773,7 @@ impl PosePrior {
             library,
             library_axes,
             library_coords,
-            library_order,
+            library_tree,
         })
     }
 
@@ -821,36 +948,20 @@ impl PosePrior {
     /// degenerate.
     pub fn chain_distance(&self, p: &JointPositions, c: usize) -> Option<f64> {
         let q = chain_point(p, c)?;
-        let (set, (axis, keys)) = if c < 2 {
-            (&self.arm_chains, &self.arm_chain_keys)
+        let (set, tree) = if c < 2 {
+            (&self.arm_chains, &self.arm_chain_tree)
         } else {
-            (&self.leg_chains, &self.leg_chain_keys)
+            (&self.leg_chains, &self.leg_chain_tree)
         };
-        // The set is sorted along a unit axis: scan outward from where the query falls and stop
-        // each way once the distance along the axis alone is farther off than the best so far
-        // (exact: it is never more than the whole distance).
-        let key = chain_dot(axis, &q);
-        let start = keys.partition_point(|k| *k < key);
         let mut best = f32::INFINITY;
-        let visit = |x: &ChainPoint, best: &mut f32| {
+        tree.search(&q, &mut best, |i, best| {
+            let x = &set[i];
             let up = (x[0] - q[0]).powi(2) + (x[1] - q[1]).powi(2) + (x[2] - q[2]).powi(2);
             if up < *best {
                 let d = up + (x[3] - q[3]).powi(2) + (x[4] - q[4]).powi(2) + (x[5] - q[5]).powi(2);
                 *best = best.min(d);
             }
-        };
-        for (x, k) in set[start..].iter().zip(&keys[start..]) {
-            if (k - key).powi(2) >= best {
-                break;
-            }
-            visit(x, &mut best);
-        }
-        for (x, k) in set[..start].iter().zip(&keys[..start]).rev() {
-            if (k - key).powi(2) >= best {
-                break;
-            }
-            visit(x, &mut best);
-        }
+        });
         best.is_finite().then(|| f64::from(best).sqrt())
     }
 
@@ -1022,22 +1133,13 @@ impl PosePrior {
         if let Some(h) = hint.filter(|&h| h < self.library.len()) {
             visit(h, &mut best);
         }
-        // Outward from the query along the first axis, each way until that coordinate alone is
-        // farther off than the best so far: exact, the same answer as scanning every pose.
-        let order = &self.library_order;
-        let start = order.partition_point(|&i| self.library_coords[i][0] < qc[0]);
-        for &i in &order[start..] {
-            if (self.library_coords[i][0] - qc[0]).powi(2) >= best.0 {
-                break;
-            }
+        // The poses whose coordinates along the axes alone may be nearer than the best so far:
+        // exact, the same answer as scanning every pose.
+        let mut bound = best.0;
+        self.library_tree.search(&qc, &mut bound, |i, bound| {
             visit(i, &mut best);
-        }
-        for &i in order[..start].iter().rev() {
-            if (self.library_coords[i][0] - qc[0]).powi(2) >= best.0 {
-                break;
-            }
-            visit(i, &mut best);
-        }
+            *bound = best.0;
+        });
         if best.1 == usize::MAX {
             best.1 = 0;
         }
@@ -1389,31 +1491,32 @@ mod tests {
     }
 
     #[test]
-    fn the_pruned_chain_scan_finds_what_scanning_every_chain_finds() {
+    fn the_chain_tree_finds_what_scanning_every_chain_finds() {
         // 6000 frames: more chain configurations than the prior keeps.
         let prior = PosePrior::from_joint_positions(&synthetic::poses(6000, 4)).expect("prior");
-        for (set, (axis, keys)) in [
-            (&prior.arm_chains, &prior.arm_chain_keys),
-            (&prior.leg_chains, &prior.leg_chain_keys),
+        for (set, tree) in [
+            (&prior.arm_chains, &prior.arm_chain_tree),
+            (&prior.leg_chains, &prior.leg_chain_tree),
         ] {
             assert_eq!(set.len(), MAX_CHAIN_POINTS);
-            let norm = chain_dot(axis, axis).sqrt();
-            assert!((norm - 1.0).abs() < 1e-4, "axis length {norm}");
-            assert!(keys.windows(2).all(|w| w[0] <= w[1]), "keys out of order");
-            // The axis is the widest spread: wider than along any one of the six numbers.
-            let spread = |f: &dyn Fn(&ChainPoint) -> f32| {
-                let v: Vec<f32> = set.iter().map(f).collect();
-                let m = v.iter().sum::<f32>() / v.len() as f32;
-                v.iter().map(|x| (x - m).powi(2)).sum::<f32>() / v.len() as f32
-            };
-            let along = spread(&|x| chain_dot(axis, x));
-            for i in 0..6 {
-                assert!(
-                    along >= spread(&|x| x[i]) * 0.999,
-                    "number {i} spreads wider"
-                );
+            // Every configuration is in the tree once, each leaf within its size.
+            let mut seen = vec![0; set.len()];
+            for n in &tree.nodes {
+                if let TreeNode::Leaf { start, end } = *n {
+                    assert!(end - start <= KdTree::<f32, 6>::LEAF as u32);
+                    for &i in &tree.ids[start as usize..end as usize] {
+                        seen[i as usize] += 1;
+                    }
+                }
             }
+            assert!(
+                seen.iter().all(|&k| k == 1),
+                "a configuration missing or twice"
+            );
         }
+        // An empty tree visits nothing.
+        let mut best = f32::INFINITY;
+        KdTree::<f32, 6>::of(&[]).search(&[0.0; 6], &mut best, |_, _| panic!("visited"));
         // Held-out poses (another seed): the same nearest chain as a scan of every one.
         for p in &synthetic::poses(80, 12) {
             for c in 0..4 {
