@@ -2030,7 +2030,7 @@ impl Estimator {
                     continue;
                 }
                 let j = flip_chain(&r.joints, (upper, lower), o);
-                if let Some(d) = self.chain_cost(&j, c) {
+                if let Some(d) = prior::chain_point(&j, c).and_then(|q| self.chain_cost(&q, c)) {
                     if best.0.is_none_or(|b| total(d) < total(b)) {
                         best = (Some(d), j);
                     }
@@ -2073,8 +2073,9 @@ impl Estimator {
                     continue;
                 }
                 let j = flip_chain(&r.joints, chain, o);
-                let cost = self.chain_cost(&j, c);
-                memos[c][o] = prior::chain_point(&j, c).zip(cost);
+                let q = prior::chain_point(&j, c);
+                let cost = q.and_then(|q| self.chain_cost(&q, c));
+                memos[c][o] = q.zip(cost);
                 costs[c][o] =
                     cost.map(|(near, dens)| near + dens + joint_limit_penalty(&j) - base_limits);
             }
@@ -2203,22 +2204,23 @@ impl Estimator {
         }
     }
 
-    /// Ranking cost of limb chain `c` of a pose under the library's chains: its distance d to the
-    /// nearest configuration, (d / `chain_scale`)² (part of a reading's implausibility), and,
-    /// weighted by `chain_density`, −2 ln ρ of the chains' kernel density there
+    /// Ranking cost of a pose's limb chain `c`, read once as its configuration `q`
+    /// ([`prior::chain_point`]), under the library's chains: its distance d to the nearest
+    /// configuration, (d / `chain_scale`)² (part of a reading's implausibility), and, weighted by
+    /// `chain_density`, −2 ln ρ of the chains' kernel density there
     /// ([`PosePrior::chain_density`], bandwidth `chain_bandwidth`). The nearest distance says
     /// whether the library ever held the limb so; the density says how often — a forearm
     /// pointing back beside the body is in the library, yet far less common than in front of it,
     /// and that is much of what tells a reading from its mirror.
-    fn chain_cost(&self, j: &JointPositions, c: usize) -> Option<ChainCost> {
-        let d = self.prior.chain_distance(j, c)?;
+    fn chain_cost(&self, q: &prior::ChainPoint, c: usize) -> Option<ChainCost> {
+        let d = self.prior.chain_distance_at(q, c)?;
         let near = (d / self.config.chain_scale).powi(2);
         if self.config.chain_density <= 0.0 {
             return Some((near, 0.0));
         }
         let rho = self
             .prior
-            .chain_density(j, c, self.config.chain_bandwidth)?;
+            .chain_density_at(q, c, self.config.chain_bandwidth);
         Some((near, -2.0 * self.config.chain_density * rho.max(1e-12).ln()))
     }
 
@@ -2239,7 +2241,7 @@ impl Estimator {
                 return Some(cost);
             }
         }
-        let cost = self.chain_cost(j, c);
+        let cost = self.chain_cost(&q, c);
         *memo = cost.map(|k| (q, k));
         cost
     }

@@ -947,14 +947,19 @@ impl PosePrior {
     /// which holds across performers and styles where whole poses do not. `None` when the chain is
     /// degenerate.
     pub fn chain_distance(&self, p: &JointPositions, c: usize) -> Option<f64> {
-        let q = chain_point(p, c)?;
+        self.chain_distance_at(&chain_point(p, c)?, c)
+    }
+
+    /// [`PosePrior::chain_distance`] of the configuration `q` of chain `c` (`None` with no
+    /// configuration to compare it with).
+    pub fn chain_distance_at(&self, q: &ChainPoint, c: usize) -> Option<f64> {
         let (set, tree) = if c < 2 {
             (&self.arm_chains, &self.arm_chain_tree)
         } else {
             (&self.leg_chains, &self.leg_chain_tree)
         };
         let mut best = f32::INFINITY;
-        tree.search(&q, &mut best, |i, best| {
+        tree.search(q, &mut best, |i, best| {
             let x = &set[i];
             let up = (x[0] - q[0]).powi(2) + (x[1] - q[1]).powi(2) + (x[2] - q[2]).powi(2);
             if up < *best {
@@ -969,13 +974,17 @@ impl PosePrior {
     /// ([`Centres::density`] over [`PosePrior::arm_density`] or [`PosePrior::leg_density`]).
     /// `None` when the chain is degenerate.
     pub fn chain_density(&self, p: &JointPositions, c: usize, h: f64) -> Option<f64> {
-        let q = chain_point(p, c)?;
+        Some(self.chain_density_at(&chain_point(p, c)?, c, h))
+    }
+
+    /// [`PosePrior::chain_density`] at the configuration `q` of chain `c`.
+    pub fn chain_density_at(&self, q: &ChainPoint, c: usize, h: f64) -> f64 {
         let set = if c < 2 {
             &self.arm_density
         } else {
             &self.leg_density
         };
-        Some(set.density(&q, h))
+        set.density(q, h)
     }
 
     /// The kernel density of the library's configurations of both legs together at a pose's
