@@ -62,7 +62,8 @@
 //!    alternatives are ranked by their cost, the mirror among them. The others are other
 //!    hypotheses and single-limb flips (a limb toward or away from the camera, [`flip_limb`]) of
 //!    the best ones, kept only when they are a genuinely different reading (a limb pointing the
-//!    other way in depth by 3° or more, [`distinct_readings`]).
+//!    other way in depth by 3° or more, and the joints 1.2 cm apart on average,
+//!    [`distinct_readings`]).
 //!    On a drawing at most a little noisy ([`EstimatorConfig::perspective_max_noise`]) the facing
 //!    is also tested by perspective ([`crate::facing`]): the best reading's body, facing its way and the other, is hung from its drawn shoulders and hips at
 //!    the depths of its torso fitted to them, and each facing's readings pay the squared
@@ -118,6 +119,12 @@ const MIRROR_DISTINCT: f64 = 0.03;
 /// nearer or farther, enough to be the reading within 30 mm PA-MPJPE or not (on the bench, a
 /// fifth of the length kept too many of those out of the alternatives).
 const DISTINCT_DEPTH: f64 = 0.05;
+/// Mean joint distance (m, root-relative) within which two readings are one, whichever way
+/// their limbs point ([`distinct_readings`]): a limb flipped that moves the joints 1.2 cm on
+/// average (one wrist by under 18 cm) is the same reading shown twice, and the alternative's
+/// place goes to one that differs more (on the bench's five seeds, the best of three within 30 mm
+/// 89.1 → 89.9 % of labelled drawings, 82.3 → 83.0 % of unlabelled ones).
+const DISTINCT_MIN: f64 = 0.012;
 
 /// χ² gate for a rank-1 innovation at 99 %.
 pub const CHI2_GATE_1: f64 = 6.63;
@@ -2837,13 +2844,18 @@ fn offered_as_mirror(best: &JointPositions, r: &JointPositions) -> bool {
         || best.root_relative().mean_distance(&r.root_relative()) > MIRROR_DISTINCT
 }
 
-/// Two readings differ when some limb points toward the camera in one and away in the other, or
-/// when their joints are far apart on average.
+/// Two readings differ when their joints are far apart on average, or when some limb points
+/// toward the camera in one and away in the other and their joints are more than
+/// [`DISTINCT_MIN`] apart on average.
 pub fn distinct_readings(a: &JointPositions, b: &JointPositions) -> bool {
     let ra = a.root_relative();
     let rb = b.root_relative();
-    if ra.mean_distance(&rb) > 0.12 {
+    let md = ra.mean_distance(&rb);
+    if md > 0.12 {
         return true;
+    }
+    if md <= DISTINCT_MIN {
+        return false;
     }
     LIMBS.iter().any(|&limb| {
         let sa = side(a, limb, DISTINCT_DEPTH);
@@ -2979,6 +2991,42 @@ mod tests {
         assert!(!same_items(&a, &a[..1]));
         // The same count, one line twice: not the same.
         assert!(!same_items(&a, &[a[0], a[0]]));
+    }
+
+    #[test]
+    fn a_limb_flipped_in_depth_is_another_reading_only_when_it_moves_the_joints_enough() {
+        // Known answer: the left forearm turned by a toward the camera, and by a away. Flipping
+        // it moves only the wrist, by 2 sin a times the forearm's length, so the joints move
+        // that over 15 on average: another reading once that passes 1.2 cm (and the forearm
+        // points 3° or more out of the image), the same one shown twice below it.
+        let body = placed(&flat_body(), 0.0);
+        let (elbow, wrist) = (body.get(Joint::ElbowL), body.get(Joint::WristL));
+        let len = (wrist - elbow).norm();
+        let turned = |a: f64| {
+            let mut j = body;
+            j.set(
+                Joint::WristL,
+                elbow + Vector3::new(0.0, -a.cos(), a.sin()) * len,
+            );
+            j
+        };
+        let mean_moved = |a: f64| 2.0 * a.sin() * len / JOINT_COUNT as f64;
+        // Just past the limit and just short of it, by the angle that moves the joints so.
+        let at = |d: f64| (d * JOINT_COUNT as f64 / (2.0 * len)).asin();
+        let (past, short) = (at(DISTINCT_MIN * 1.05), at(DISTINCT_MIN * 0.95));
+        assert!(mean_moved(past) > DISTINCT_MIN && mean_moved(short) < DISTINCT_MIN);
+        assert!(past.sin() > DISTINCT_DEPTH && short.sin() > DISTINCT_DEPTH);
+        assert!(distinct_readings(&turned(past), &turned(-past)));
+        assert!(!distinct_readings(&turned(short), &turned(-short)));
+        // A reading is never another reading of itself; 12 cm apart on average (the head moved
+        // 1.9 m), two always are, whichever way their limbs point.
+        assert!(!distinct_readings(&body, &body));
+        let mut moved = body;
+        moved.set(
+            Joint::Head,
+            body.get(Joint::Head) + Vector3::new(1.9, 0.0, 0.0),
+        );
+        assert!(distinct_readings(&body, &moved));
     }
 
     #[test]
