@@ -2845,8 +2845,8 @@ fn offered_as_mirror(best: &JointPositions, r: &JointPositions) -> bool {
 }
 
 /// Two readings differ when their joints are far apart on average, or when some limb points
-/// toward the camera in one and away in the other and their joints are more than
-/// [`DISTINCT_MIN`] apart on average.
+/// toward the camera in one and away in the other and their joints are more than 1.2 cm apart on
+/// average (`DISTINCT_MIN`).
 pub fn distinct_readings(a: &JointPositions, b: &JointPositions) -> bool {
     let ra = a.root_relative();
     let rb = b.root_relative();
