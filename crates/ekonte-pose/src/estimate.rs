@@ -2993,23 +2993,35 @@ mod tests {
         assert!(!same_items(&a, &[a[0], a[0]]));
     }
 
+    /// The flat body facing the camera, hanging its arms, and a turn of its left forearm by `a`
+    /// toward the camera (away for a < 0) about the elbow.
+    fn forearm_turned() -> (JointPositions, impl Fn(f64) -> JointPositions) {
+        let body = placed(&flat_body(), 0.0);
+        let turned = move |a: f64| {
+            let elbow = body.get(Joint::ElbowL);
+            let mut j = body;
+            j.set(
+                Joint::WristL,
+                elbow + Vector3::new(0.0, -a.cos(), a.sin()) * forearm(&body),
+            );
+            j
+        };
+        (body, turned)
+    }
+
+    /// The left forearm's length.
+    fn forearm(j: &JointPositions) -> f64 {
+        (j.get(Joint::WristL) - j.get(Joint::ElbowL)).norm()
+    }
+
     #[test]
     fn a_limb_flipped_in_depth_is_another_reading_only_when_it_moves_the_joints_enough() {
         // Known answer: the left forearm turned by a toward the camera, and by a away. Flipping
         // it moves only the wrist, by 2 sin a times the forearm's length, so the joints move
         // that over 15 on average: another reading once that passes 1.2 cm (and the forearm
         // points 3° or more out of the image), the same one shown twice below it.
-        let body = placed(&flat_body(), 0.0);
-        let (elbow, wrist) = (body.get(Joint::ElbowL), body.get(Joint::WristL));
-        let len = (wrist - elbow).norm();
-        let turned = |a: f64| {
-            let mut j = body;
-            j.set(
-                Joint::WristL,
-                elbow + Vector3::new(0.0, -a.cos(), a.sin()) * len,
-            );
-            j
-        };
+        let (body, turned) = forearm_turned();
+        let len = forearm(&body);
         let mean_moved = |a: f64| 2.0 * a.sin() * len / JOINT_COUNT as f64;
         // Just past the limit and just short of it, by the angle that moves the joints so.
         let at = |d: f64| (d * JOINT_COUNT as f64 / (2.0 * len)).asin();
@@ -3034,17 +3046,8 @@ mod tests {
         // Known answer: the left forearm turned 0.5 rad toward the camera in one reading and
         // 0.5 rad away in the other, weighted alike: the mean direction is straight down, at the
         // forearm's length; the rest of the body is where both readings put it.
-        let body = placed(&flat_body(), 0.0);
-        let (elbow, wrist) = (body.get(Joint::ElbowL), body.get(Joint::WristL));
-        let len = (wrist - elbow).norm();
-        let turned = |a: f64| {
-            let mut j = body;
-            j.set(
-                Joint::WristL,
-                elbow + Vector3::new(0.0, -a.cos(), a.sin()) * len,
-            );
-            j
-        };
+        let (body, turned) = forearm_turned();
+        let (elbow, len) = (body.get(Joint::ElbowL), forearm(&body));
         let (toward, away) = (turned(0.5), turned(-0.5));
         let mean = blend(&toward, &[(toward, 1.0), (away, 1.0)]);
         let want = elbow + Vector3::new(0.0, -len, 0.0);
