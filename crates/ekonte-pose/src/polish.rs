@@ -107,6 +107,25 @@ fn rotation_of(k: usize) -> Option<usize> {
     (3..LENGTHS).contains(&k).then(|| (k - 3) / 3)
 }
 
+/// The joints θ's parameter `k` can move, as bits of [`Joint::index`]: a limb part's rotation
+/// and its bone's length factor move the joints hanging from it, a shift the joints it carries,
+/// the translation and the torso's rotation every joint.
+fn moved_by(k: usize) -> u32 {
+    let bits = |joints: &[Joint]| joints.iter().fold(0u32, |b, j| b | 1 << j.index());
+    let part = |p: Part| bits(crate::estimate::moving_joints(p));
+    match k {
+        k if k < 6 => (1 << Joint::ALL.len()) - 1,
+        k if k < LENGTHS => part(LIMB_PARTS[(k - 6) / 3]),
+        k if k < SHIFTS => LIMB_PARTS
+            .iter()
+            .filter(|&&p| length_group(p) == Some(k - LENGTHS))
+            .fold(0, |b, &p| b | part(p)),
+        k if k < SHIFTS + 3 => bits(ABOVE_NECK),
+        k if k < SHIFTS + 6 => bits(&ARM_L),
+        _ => bits(&ARM_R),
+    }
+}
+
 /// The forward kinematics X(θ) from `start`.
 #[cfg(test)]
 fn pose(start: &JointPositions, th: &DVector<f64>) -> JointPositions {
@@ -225,6 +244,8 @@ pub fn polish(
     let mut lambda = 1e-3;
     let step = 1e-6;
     let mut jac = DMatrix::<f64>::zeros(r.len(), n);
+    // A drawn joint a parameter cannot move has a zero derivative: its rows stay 0.
+    let moves: Vec<u32> = free.iter().map(|&k| moved_by(k)).collect();
     for _ in 0..sp.iterations {
         for (i, &k) in free.iter().enumerate() {
             let was = th[k];
@@ -238,6 +259,9 @@ pub fn polish(
             }
             th[k] = was;
             for (row, target) in targets.iter().enumerate() {
+                if moves[i] & (1 << target.0.index()) == 0 {
+                    continue;
+                }
                 let e = image_error(cam, &moved, target, sp);
                 jac[(2 * row, i)] = (e.x - r[2 * row]) / step;
                 jac[(2 * row + 1, i)] = (e.y - r[2 * row + 1]) / step;
@@ -290,6 +314,28 @@ pub fn polish(
 mod tests {
     use super::*;
     use crate::synthetic;
+
+    #[test]
+    fn a_parameter_moves_only_the_joints_it_is_said_to_move() {
+        // Known answer: from a pose turned and stretched a little everywhere, each parameter
+        // nudged on its own; every joint that moves is among the joints `moved_by` names (the
+        // Jacobian's rows left at 0 are truly 0), and a forearm's turn moves its wrist alone.
+        let start = crate::synthetic::poses(1, 5)[0];
+        let th = DVector::from_fn(DIM, |k, _| 0.01 * ((k * 7 % 11) as f64 - 5.0));
+        let base = pose(&start, &th);
+        for k in 0..DIM {
+            let mut t = th.clone();
+            t[k] += 1e-3;
+            let moved = pose(&start, &t);
+            for j in Joint::ALL {
+                if (moved.get(j) - base.get(j)).norm() > 1e-12 {
+                    assert!(moved_by(k) & (1 << j.index()) != 0, "parameter {k} moves {j:?}");
+                }
+            }
+        }
+        let forearm = LIMB_PARTS.iter().position(|&p| p == Part::ForearmL).unwrap();
+        assert_eq!(moved_by(6 + 3 * forearm), 1 << Joint::WristL.index());
+    }
 
     #[test]
     fn the_necks_shift_carries_the_neck_head_and_arms() {
