@@ -329,11 +329,17 @@ mod tests {
             let moved = pose(&start, &t);
             for j in Joint::ALL {
                 if (moved.get(j) - base.get(j)).norm() > 1e-12 {
-                    assert!(moved_by(k) & (1 << j.index()) != 0, "parameter {k} moves {j:?}");
+                    assert!(
+                        moved_by(k) & (1 << j.index()) != 0,
+                        "parameter {k} moves {j:?}"
+                    );
                 }
             }
         }
-        let forearm = LIMB_PARTS.iter().position(|&p| p == Part::ForearmL).unwrap();
+        let forearm = LIMB_PARTS
+            .iter()
+            .position(|&p| p == Part::ForearmL)
+            .unwrap();
         assert_eq!(moved_by(6 + 3 * forearm), 1 << Joint::WristL.index());
     }
 
