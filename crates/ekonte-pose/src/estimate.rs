@@ -1164,8 +1164,9 @@ impl Estimator {
         let mut kept: Vec<Reading> = Vec::new();
         // One alternative is always the best reading's mirror seen from the other side (depths
         // reflected, left and right swapped: it draws alike, so this is the one doubt the drawing
-        // cannot settle) — the refined reading nearest it, kept second until the end. From the front, that is the figure
-        // facing the other way; from the side, the other limb of each pair toward the camera.
+        // cannot settle) — the refined reading nearest it, kept second until the end. From the
+        // front, that is the figure facing the other way; from the side, the other limb of each
+        // pair toward the camera.
         if let Some(first) = readings.first() {
             let mirror = crate::facing::mirrored(&first.joints).root_relative();
             if let Some(other) = readings
@@ -2239,18 +2240,7 @@ impl Estimator {
         j: &JointPositions,
         c: usize,
     ) -> Option<ChainCost> {
-        let Some(q) = prior::chain_point(j, c) else {
-            *memo = None;
-            return None;
-        };
-        if let Some((was, cost)) = *memo {
-            if was == q {
-                return Some(cost);
-            }
-        }
-        let cost = self.chain_cost(&q, c);
-        *memo = cost.map(|k| (q, k));
-        cost
+        memoised(memo, prior::chain_point(j, c), |q| self.chain_cost(q, c))
     }
 
     /// What a clean drawing's reading adds to its cost for its legs together: weighted by
@@ -2266,23 +2256,16 @@ impl Estimator {
         if w <= 0.0 || r.noise > self.config.leg_pair_max_noise {
             return 0.0;
         }
-        let Some(q) = prior::leg_pair_point(&r.joints, false) else {
-            r.leg_pair_memo = None;
-            return 0.0;
-        };
-        if let Some((was, cost)) = r.leg_pair_memo {
-            if was == q {
-                return cost;
-            }
-        }
         // The memo's key is the density's query ([`PosePrior::leg_pair_density`] at `q`).
-        let rho = self
-            .prior
-            .leg_pairs
-            .density(&q, self.config.leg_pair_bandwidth);
-        let cost = -2.0 * w * rho.max(1e-12).ln();
-        r.leg_pair_memo = Some((q, cost));
-        cost
+        let key = prior::leg_pair_point(&r.joints, false);
+        memoised(&mut r.leg_pair_memo, key, |q| {
+            let rho = self
+                .prior
+                .leg_pairs
+                .density(q, self.config.leg_pair_bandwidth);
+            Some(-2.0 * w * rho.max(1e-12).ln())
+        })
+        .unwrap_or(0.0)
     }
 
     /// Reprojection error and ranking cost of a reading.
@@ -2318,6 +2301,27 @@ impl Estimator {
             r.cost = f64::MAX;
         }
     }
+}
+
+/// The value at `key` through a one-entry memo: `compute` runs only when the key differs from
+/// the remembered one; no key (a degenerate configuration) forgets the memo.
+fn memoised<K: Copy + PartialEq, V: Copy>(
+    memo: &mut Option<(K, V)>,
+    key: Option<K>,
+    compute: impl FnOnce(&K) -> Option<V>,
+) -> Option<V> {
+    let Some(k) = key else {
+        *memo = None;
+        return None;
+    };
+    if let Some((was, v)) = *memo {
+        if was == k {
+            return Some(v);
+        }
+    }
+    let v = compute(&k);
+    *memo = v.map(|v| (k, v));
+    v
 }
 
 /// Turns a part (its `moving` joints, about `prox`) so that `distal` lies on `ray` at the bone's

@@ -126,15 +126,15 @@ impl<T: Coord, const D: usize> KdTree<T, D> {
     pub const LEAF: usize = 8;
 
     fn of(points: &[[T; D]]) -> Self {
+        let mut ids: Vec<u32> = (0..points.len() as u32).collect();
         let mut tree = KdTree {
-            ids: (0..points.len() as u32).collect(),
+            ids: Vec::new(),
             nodes: Vec::new(),
         };
         if !points.is_empty() {
-            let mut ids = std::mem::take(&mut tree.ids);
             tree.build(points, &mut ids, 0);
-            tree.ids = ids;
         }
+        tree.ids = ids;
         tree
     }
 
