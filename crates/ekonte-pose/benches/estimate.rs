@@ -86,6 +86,46 @@ struct Acc {
     /// On an unlabelled noisy drawing, [`mirror_doubt`]: how often the best reader that knows the
     /// pose up to its mirror takes one for the other, and what that adds to its N-MPJPE, mm.
     mirror_doubt: Vec<(f64, f64)>,
+    /// The drawings whose top three readings all miss 30 mm PA, by why ([`Miss`]).
+    misses: [usize; 3],
+}
+
+/// Why a drawing's top three readings all miss the truth by more than 30 mm PA-MPJPE: the truth
+/// is probed ([`Estimator::estimate_probed`]: refined against the drawing as the best reading
+/// reads it, and ranked with the same terms) and either
+/// - `Refit`: it does not stay within 30 mm of itself (the drawing as read, its parts or their
+///   fit, cannot hold the truth: a misread drawing, or one the model reads elsewhere),
+/// - `Missed`: it stays and costs less than the third returned reading (or fewer than three
+///   were returned): the search never found it, or
+/// - `Outranked`: it stays but costs more than the top three: the ranking prefers others.
+#[derive(Clone, Copy, Debug)]
+enum Miss {
+    Refit = 0,
+    Missed = 1,
+    Outranked = 2,
+}
+
+fn classify_miss(
+    est: &Estimator,
+    sketch: &ekonte_pose::Sketch,
+    e: &ekonte_pose::Estimate,
+    truth: &JointPositions,
+) -> Option<Miss> {
+    let (_, probes) = est.estimate_probed(sketch, &[*truth]).ok()?;
+    let (best, probe) = (probes.first()?, probes.get(1)?);
+    if pa_mpjpe(&probe.joints, truth) * 1000.0 > 30.0 {
+        return Some(Miss::Refit);
+    }
+    // Scores are exp(−Δcost / 2), normalised: the third reading's cost over the best's.
+    let third = e
+        .alternatives
+        .get(1)
+        .map_or(f64::INFINITY, |a| -2.0 * (a.score / e.score).ln());
+    Some(if probe.cost - best.cost < third {
+        Miss::Missed
+    } else {
+        Miss::Outranked
+    })
 }
 
 impl Acc {
@@ -155,6 +195,7 @@ impl Acc {
 
     fn diagnostics(&self, name: &str) {
         let n = self.mpjpe.len().max(1) as f64;
+        let share = |k: usize| format!("{:.1} %", k as f64 / n * 100.0);
         let floor = self.mirror_floor.iter().sum::<f64>() / n;
         let (doubt, doubt_floor) = if self.mirror_doubt.is_empty() {
             ("—".to_string(), "—".to_string())
@@ -167,7 +208,7 @@ impl Acc {
             (format!("{:.0} %", p / m * 100.0), format!("{:.1}", mm / m))
         };
         println!(
-            "| {:<26} | {:>6.0} % | {:>6.0} % | {:>8.1} | {:>8.1} | {:>8} | {:>8} |",
+            "| {:<26} | {:>6.0} % | {:>6.0} % | {:>8.1} | {:>8.1} | {:>8} | {:>8} | {:>8} | {:>8} | {:>8} | {:>9} |",
             name,
             self.image_right as f64 / n * 100.0,
             self.facing_right as f64 / n * 100.0,
@@ -175,6 +216,10 @@ impl Acc {
             floor / 2.0,
             doubt,
             doubt_floor,
+            share(self.misses.iter().sum()),
+            share(self.misses[Miss::Refit as usize]),
+            share(self.misses[Miss::Missed as usize]),
+            share(self.misses[Miss::Outranked as usize]),
         );
     }
 
@@ -531,6 +576,11 @@ fn main() {
                             v.opts.noise,
                             ms,
                         );
+                        if ours.best3.last().is_some_and(|&b| b > 30.0) {
+                            if let Some(m) = classify_miss(&est, &sketch, &e, &case.truth) {
+                                ours.misses[m as usize] += 1;
+                            }
+                        }
                     }
                     Err(_) => ours.failures += 1,
                 }
@@ -555,14 +605,14 @@ fn main() {
     }
     println!();
     println!(
-        "| {:<26} | {:>8} | {:>8} | {:>8} | {:>8} | {:>8} | {:>8} |",
-        "variant (ours)", "image ok", "facing", "mirror", "mirror/2", "doubt", "floor"
+        "| {:<26} | {:>8} | {:>8} | {:>8} | {:>8} | {:>8} | {:>8} | {:>8} | {:>8} | {:>8} | {:>9} |",
+        "variant (ours)", "image ok", "facing", "mirror", "mirror/2", "doubt", "floor", "miss", "refit", "missed", "outranked"
     );
-    println!("|{}|", ["-"; 7].map(|_| "---").join("|"));
+    println!("|{}|", ["-"; 11].map(|_| "---").join("|"));
     for (name, acc) in &diag {
         acc.diagnostics(name);
     }
     println!("total {:.1} s", t0.elapsed().as_secs_f64());
     println!("mm; MPJPE root-aligned; N-MPJPE with the best single scale (mean scale in `scale`); N-MPJPE² = better of the best reading and its other-facing alternative; PA = Procrustes; best3PA = best PA of the top three readings; best3≤30 = share of drawings with best3PA ≤ 30 mm; near/far = share of limbs (|Δz| ≥ 0.2 length in truth) whose distal end is on the right side; ms per figure, wall clock (ours: all readings; baseline: the lookup); cpu ms = the estimating thread's CPU time (the wall clock also counts whatever else runs on a shared machine)");
-    println!("diagnostics: image ok = share of drawings whose best reading redraws the truth (every joint within 4 % of the figure's height plus 3 noise σ, as labelled or left/right swapped); facing = share whose best reading faces within 90° of the truth; mirror = N-MPJPE of the truth's own front/back mirror (draws the same), so a perfect reader that cannot tell the facing scores about mirror/2; doubt (unlabelled drawings with noise) = how often the best reader that knows the pose up to its mirror, neither preferred beforehand, takes one for the other: the truth's mirror redrawn as closely as its bones allow misses the truth's image by S px², and at noise σ the two are √S/σ apart; floor = what that alone adds to such a reader's N-MPJPE, whatever it answers (the doubt times the two readings' N-MPJPE apart)");
+    println!("diagnostics: image ok = share of drawings whose best reading redraws the truth (every joint within 4 % of the figure's height plus 3 noise σ, as labelled or left/right swapped); facing = share whose best reading faces within 90° of the truth; mirror = N-MPJPE of the truth's own front/back mirror (draws the same), so a perfect reader that cannot tell the facing scores about mirror/2; doubt (unlabelled drawings with noise) = how often the best reader that knows the pose up to its mirror, neither preferred beforehand, takes one for the other: the truth's mirror redrawn as closely as its bones allow misses the truth's image by S px², and at noise σ the two are √S/σ apart; floor = what that alone adds to such a reader's N-MPJPE, whatever it answers (the doubt times the two readings' N-MPJPE apart); miss = share of drawings whose top three readings all miss 30 mm PA, by why: the truth probed (refined against the drawing as the best reading reads it, ranked with the same terms) ends over 30 mm PA from itself (refit: the drawing as read cannot hold it), or stays within 30 mm and costs less than the third returned reading (missed: the search never found it) or more (outranked: the ranking prefers others)");
 }
