@@ -10,7 +10,8 @@
 //! `head-circle`, `feet`, `girdles`, `girdles-halved`, `hands`, `retrace`, `ground` and
 //! `labelled-ground`, which run only when named;
 //! EKONTE_BENCH_SEED, default 42, seeds the cameras and the drawing noise; each drawing has its
-//! own stream, so every variant sees each pose from the same camera).
+//! own stream, so every variant sees each pose from the same camera; EKONTE_BENCH_NO_MISSES=1
+//! skips probing the drawings whose top three miss, for a profile of the estimates alone).
 
 use ekonte_motion::{Joint, JointPositions, Part, JOINT_COUNT};
 use ekonte_pose::estimate::{near_far, LIMBS};
@@ -525,6 +526,8 @@ fn main() {
         "variant / method", "n", "MPJPE", "N-MPJPE", "N-MPJPE²", "scale", "PA", "best3PA", "best3≤30", "near/far", "ms", "cpu ms", "fail"
     );
     println!("|{}|", ["-"; 13].map(|_| "---").join("|"));
+    // The misses' probes run the estimator again: a profile of the estimates leaves them out.
+    let diagnose_misses = std::env::var_os("EKONTE_BENCH_NO_MISSES").is_none();
     let only: Option<Vec<String>> = std::env::var("EKONTE_BENCH_VARIANTS")
         .ok()
         .map(|v| v.split(',').map(|s| s.trim().to_string()).collect());
@@ -576,7 +579,7 @@ fn main() {
                             v.opts.noise,
                             ms,
                         );
-                        if ours.best3.last().is_some_and(|&b| b > 30.0) {
+                        if diagnose_misses && ours.best3.last().is_some_and(|&b| b > 30.0) {
                             if let Some(m) = classify_miss(&est, &sketch, &e, &case.truth) {
                                 ours.misses[m as usize] += 1;
                             }

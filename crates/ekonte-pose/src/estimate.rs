@@ -107,7 +107,7 @@ use crate::prior::{self, PosePrior, Seg2};
 use crate::segments::{self, Drawing, HeadCircle, LineSegment};
 use crate::sketch::{Sketch, SketchError};
 use ekonte_motion::{Joint, JointPositions, Part, JOINT_COUNT, PART_COUNT};
-use nalgebra::{DMatrix, Matrix2, Matrix3, Vector2, Vector3};
+use nalgebra::{DMatrix, Matrix2, Matrix3, Rotation3, Unit, Vector2, Vector3};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 /// χ² gate for a rank-2 innovation at 99 %.
@@ -254,6 +254,13 @@ pub struct EstimatorConfig {
     /// pose it started from).
     pub necker: usize,
     pub recentre: usize,
+    /// Of the refined readings of a clean drawing that shows fewer than two of its shoulders and
+    /// hips (a child's figure: arms from the neck, legs from the pelvis), how many are refined
+    /// again from their pose turned each way about its spine by `spine_turn` radians
+    /// ([`turned_about_spine`]). Only the limbs then say how the torso is turned, and the filter
+    /// holds it near the turn it started from.
+    pub spine_turns: usize,
+    pub spine_turn: f64,
     /// Readings (after the chains are settled) polished on their drawn joints
     /// ([`crate::polish`]), and that step's settings: the drawn joints' spread floor (share of
     /// the extent, the drawing's own noise adds in quadrature), the bone-length factors' spread
@@ -362,6 +369,8 @@ impl Default for EstimatorConfig {
             implausible: 30.0,
             necker: 1,
             recentre: 3,
+            spine_turns: 8,
+            spine_turn: 0.21,
             polished: 3,
             polish_floor: 0.004,
             polish_length: 0.0,
@@ -983,6 +992,11 @@ impl Estimator {
             }
             if k < self.config.recentre {
                 starts.push(r.joints);
+            }
+            if k < self.config.spine_turns && drawn_roots(r, extent) < 2 {
+                for turn in [-self.config.spine_turn, self.config.spine_turn] {
+                    starts.push(turned_about_spine(&r.joints, turn));
+                }
             }
             for start in starts {
                 extra.push(refine_from(r, &start));
@@ -2426,6 +2440,16 @@ fn labelled_items(r: &Reading, items: &[Item]) -> Vec<Item> {
     out
 }
 
+/// How many of a reading's shoulders and hips are drawn ([`drawn_joints`]): none on a child's
+/// figure, whose arms start at the neck and legs at the pelvis.
+fn drawn_roots(r: &Reading, extent: f64) -> usize {
+    let drawn = drawn_joints(r, extent);
+    [Joint::ShoulderL, Joint::ShoulderR, Joint::HipL, Joint::HipR]
+        .iter()
+        .filter(|j| drawn[j.index()].is_some())
+        .count()
+}
+
 /// The drawn image points of a reading's joints, from its matched lines: the torso's two ends (its
 /// pelvis end when drawn), each limb line's distal end, and each upper arm's or thigh's start when
 /// it is drawn from a shoulder or hip (more than 1 % of the extent from the drawn neck or pelvis;
@@ -2771,6 +2795,17 @@ pub fn necker_torso(j: &JointPositions) -> JointPositions {
     let from = Matrix3::from_columns(&[x, y, z]);
     let to = Matrix3::from_columns(&[x2, y2, z2]);
     let rot = to * from.transpose();
+    JointPositions(j.0.map(|q| p + rot * (q - p)))
+}
+
+/// The pose turned by `angle` (radians, right-handed) about its spine, the line from its pelvis
+/// to its neck: both stay where they are, and so does the drawn torso line.
+pub fn turned_about_spine(j: &JointPositions, angle: f64) -> JointPositions {
+    let p = j.get(Joint::Pelvis);
+    let Some(axis) = Unit::try_new(j.get(Joint::Neck) - p, 1e-9) else {
+        return *j;
+    };
+    let rot = Rotation3::from_axis_angle(&axis, angle);
     JointPositions(j.0.map(|q| p + rot * (q - p)))
 }
 
@@ -3156,6 +3191,40 @@ mod tests {
         assert_eq!(parts(&swap_pair(&items, true)), want(true));
         assert_eq!(parts(&swap_pair(&items, false)), want(false));
         assert_ne!(want(true), want(false));
+    }
+
+    #[test]
+    fn a_pose_turned_about_its_spine_keeps_its_spine_and_shape_and_turns_by_the_angle() {
+        // An upright figure's spine is vertical: turned about it, it is the figure turned about
+        // the vertical through its pelvis.
+        let body = flat_body();
+        let out = turned_about_spine(&placed(&body, 0.3), 0.2);
+        assert!(out.mean_distance(&placed(&body, 0.5)) < 1e-9);
+        // Leaning, its pelvis and neck stay, every joint keeps its distance from both, the
+        // shoulder line turns by the angle about the spine, and the opposite turn undoes it.
+        let lean = Rotation3::from_axis_angle(&Vector3::z_axis(), 0.5);
+        let leaning = JointPositions(placed(&body, 0.3).0.map(|x| lean * x));
+        let out = turned_about_spine(&leaning, 0.2);
+        for k in [Joint::Pelvis, Joint::Neck] {
+            assert!((out.get(k) - leaning.get(k)).norm() < 1e-9, "{k:?}");
+        }
+        for j in Joint::ALL {
+            for k in [Joint::Pelvis, Joint::Neck] {
+                let (a, b) = (
+                    (out.get(j) - out.get(k)).norm(),
+                    (leaning.get(j) - leaning.get(k)).norm(),
+                );
+                assert!((a - b).abs() < 1e-9, "{j:?} from {k:?}: {a} vs {b}");
+            }
+        }
+        let spine = (leaning.get(Joint::Neck) - leaning.get(Joint::Pelvis)).normalize();
+        let across = |p: &JointPositions| {
+            let v = p.get(Joint::ShoulderL) - p.get(Joint::ShoulderR);
+            (v - spine * v.dot(&spine)).normalize()
+        };
+        let angle = across(&leaning).dot(&across(&out)).clamp(-1.0, 1.0).acos();
+        assert!((angle - 0.2).abs() < 1e-9, "{angle}");
+        assert!(turned_about_spine(&out, -0.2).mean_distance(&leaning) < 1e-9);
     }
 
     #[test]

@@ -621,19 +621,10 @@ fn drawings_that_are_not_a_figure_are_flagged_low_confidence() {
     assert!(!est.estimate(&sketch).expect("estimate").low_confidence);
 }
 
-#[test]
-fn a_torso_turned_away_from_every_library_pose_is_read_from_its_drawn_shoulders_and_hips() {
-    // Known answer: the library holds one pose, upright; the drawing is that pose leaning 20°
-    // sideways in the image plane and turned 40° (between the joint look-up's 15° yaw steps),
-    // labelled. Its shoulders and hips are drawn, so the torso's turn is read from them rather
-    // than held near the upright start: root-aligned MPJPE under 15 mm (2.1 mm when written; the
-    // filter alone, 9.6 mm).
-    // With the torso held to its start's turn as tightly as when no shoulder or hip is drawn, the
-    // filter alone errs more (21.8 mm when written); refining its answer again and polishing it
-    // on the drawn joints ([`ekonte_pose::polish`]) recovers most of that.
-    let sk = ekonte_motion::Skeleton::standard();
-    let mut rest = sk.rest_positions();
-    // Arms down a little so the pose is not flat.
+/// The standard skeleton's rest pose with its arms down a little and forward, so that the pose is
+/// not flat.
+fn arms_down_forward() -> JointPositions {
+    let mut rest = ekonte_motion::Skeleton::standard().rest_positions();
     for (sh, el, wr) in [
         (Joint::ShoulderL, Joint::ElbowL, Joint::WristL),
         (Joint::ShoulderR, Joint::ElbowR, Joint::WristR),
@@ -646,13 +637,33 @@ fn a_torso_turned_away_from_every_library_pose_is_read_from_its_drawn_shoulders_
         rest.set(el, s + dir * l1);
         rest.set(wr, s + dir * (l1 + l2));
     }
-    let prior = PosePrior::from_joint_positions(&[rest]).expect("prior");
-    let lean = Rotation3::from_axis_angle(&Vector3::z_axis(), 20f64.to_radians());
-    let turn = Rotation3::from_axis_angle(&Vector3::y_axis(), (30f64 + 10.0).to_radians());
-    let truth = JointPositions(
-        rest.0
+    rest
+}
+
+/// `pose` turned `turn_deg` about the vertical, leant `lean_deg` sideways in the image plane and
+/// put 4.5 m in front of the camera.
+fn leaning_and_turned(pose: &JointPositions, lean_deg: f64, turn_deg: f64) -> JointPositions {
+    let lean = Rotation3::from_axis_angle(&Vector3::z_axis(), lean_deg.to_radians());
+    let turn = Rotation3::from_axis_angle(&Vector3::y_axis(), turn_deg.to_radians());
+    JointPositions(
+        pose.0
             .map(|p| lean * turn * p + Vector3::new(0.1, 0.0, -4.5)),
-    );
+    )
+}
+
+#[test]
+fn a_torso_turned_away_from_every_library_pose_is_read_from_its_drawn_shoulders_and_hips() {
+    // Known answer: the library holds one pose, upright; the drawing is that pose leaning 20°
+    // sideways in the image plane and turned 40° (between the joint look-up's 15° yaw steps),
+    // labelled. Its shoulders and hips are drawn, so the torso's turn is read from them rather
+    // than held near the upright start: root-aligned MPJPE under 15 mm (2.1 mm when written; the
+    // filter alone, 9.6 mm).
+    // With the torso held to its start's turn as tightly as when no shoulder or hip is drawn, the
+    // filter alone errs more (21.8 mm when written); refining its answer again and polishing it
+    // on the drawn joints ([`ekonte_pose::polish`]) recovers most of that.
+    let rest = arms_down_forward();
+    let prior = PosePrior::from_joint_positions(&[rest]).expect("prior");
+    let truth = leaning_and_turned(&rest, 20.0, 30.0 + 10.0);
     let opts = DrawOptions {
         labelled: true,
         ..Default::default()
@@ -1437,4 +1448,45 @@ fn a_stride_seen_from_the_front_costs_less_than_both_legs_on_one_side() {
             b_on.cost - b_off.cost
         );
     }
+}
+
+#[test]
+fn a_child_s_figure_is_read_again_from_its_readings_turned_about_the_spine() {
+    // Known answer: the library holds one pose; the drawing is that pose leaning 10° sideways in
+    // the image plane and turned 25°, drawn as a child draws it: arms from the neck, legs from the
+    // pelvis, no shoulder or hip drawn. Only the limbs say how such a torso is turned, and the
+    // filter holds it near the turn it started from; the best readings refined again from their
+    // pose turned each way about the spine find the drawn turn. Root-aligned MPJPE under 10 mm
+    // (6.3 mm when written), and at least 5 mm better than without the turns (16.5 mm).
+    let rest = arms_down_forward();
+    let prior = PosePrior::from_joint_positions(&[rest]).expect("prior");
+    let truth = leaning_and_turned(&rest, 10.0, 25.0);
+    let opts = DrawOptions {
+        labelled: true,
+        child: true,
+        ..Default::default()
+    };
+    let sketch =
+        draw(&camera(), &truth, &opts, &mut ChaCha8Rng::seed_from_u64(31)).expect("drawable");
+    let read = |config: EstimatorConfig| {
+        let e = Estimator::with_config(prior.clone(), config)
+            .estimate(&sketch)
+            .expect("estimate");
+        mpjpe(&e.joints, &truth)
+    };
+    let turned = read(EstimatorConfig::default());
+    let held = read(EstimatorConfig {
+        spine_turns: 0,
+        ..Default::default()
+    });
+    eprintln!(
+        "turned {:.1} mm, without the turns {:.1} mm",
+        turned * 1000.0,
+        held * 1000.0
+    );
+    assert!(turned < 0.010, "{:.1} mm", turned * 1000.0);
+    assert!(
+        held > turned + 0.005,
+        "without the turns {held} vs {turned}"
+    );
 }
