@@ -257,10 +257,14 @@ pub struct EstimatorConfig {
     /// Of the refined readings of a clean drawing that shows fewer than two of its shoulders and
     /// hips (a child's figure: arms from the neck, legs from the pelvis), how many are refined
     /// again from their pose turned each way about its spine by `spine_turn` radians
-    /// ([`turned_about_spine`]). Only the limbs then say how the torso is turned, and the filter
-    /// holds it near the turn it started from.
+    /// ([`turned_about_spine`]), and how many of those again from their pose tilted each way
+    /// toward the camera by `spine_tilt` radians ([`tilted_in_depth`]). Only the limbs then say
+    /// how the torso is turned, and a single line how far it leans in depth; the filter holds
+    /// it near where it started.
     pub spine_turns: usize,
     pub spine_turn: f64,
+    pub spine_tilts: usize,
+    pub spine_tilt: f64,
     /// Readings (after the chains are settled) polished on their drawn joints
     /// ([`crate::polish`]), and that step's settings: the drawn joints' spread floor (share of
     /// the extent, the drawing's own noise adds in quadrature), the bone-length factors' spread
@@ -371,6 +375,8 @@ impl Default for EstimatorConfig {
             recentre: 3,
             spine_turns: 8,
             spine_turn: 0.21,
+            spine_tilts: 4,
+            spine_tilt: 0.35,
             polished: 3,
             polish_floor: 0.004,
             polish_length: 0.0,
@@ -996,6 +1002,11 @@ impl Estimator {
             if k < self.config.spine_turns && drawn_roots(r, extent) < 2 {
                 for turn in [-self.config.spine_turn, self.config.spine_turn] {
                     starts.push(turned_about_spine(&r.joints, turn));
+                }
+                if k < self.config.spine_tilts {
+                    for tilt in [-self.config.spine_tilt, self.config.spine_tilt] {
+                        starts.push(tilted_in_depth(&r.joints, tilt));
+                    }
                 }
             }
             for start in starts {
@@ -2809,6 +2820,18 @@ pub fn turned_about_spine(j: &JointPositions, angle: f64) -> JointPositions {
     JointPositions(j.0.map(|q| p + rot * (q - p)))
 }
 
+/// The pose tilted by `angle` (radians, right-handed) about the axis through its pelvis across
+/// both its spine and the pelvis's viewing ray (the camera at the origin): the neck swings toward
+/// or away from the camera, its image staying on the drawn torso line's direction.
+pub fn tilted_in_depth(j: &JointPositions, angle: f64) -> JointPositions {
+    let p = j.get(Joint::Pelvis);
+    let Some(axis) = Unit::try_new((j.get(Joint::Neck) - p).cross(&p), 1e-9) else {
+        return *j;
+    };
+    let rot = Rotation3::from_axis_angle(&axis, angle);
+    JointPositions(j.0.map(|q| p + rot * (q - p)))
+}
+
 /// The part a drawn line may run on into (a straight limb, or the head line going on from the
 /// torso).
 fn child_of(part: Part) -> Option<Part> {
@@ -3225,6 +3248,36 @@ mod tests {
         let angle = across(&leaning).dot(&across(&out)).clamp(-1.0, 1.0).acos();
         assert!((angle - 0.2).abs() < 1e-9, "{angle}");
         assert!(turned_about_spine(&out, -0.2).mean_distance(&leaning) < 1e-9);
+    }
+
+    #[test]
+    fn a_pose_tilted_in_depth_keeps_its_pelvis_and_shape_and_its_neck_on_the_drawn_torso_line() {
+        let cam = Camera::new(800.0, 600.0, 40.0);
+        let lean = Rotation3::from_axis_angle(&Vector3::z_axis(), 0.4);
+        let body = JointPositions(placed(&flat_body(), 0.3).0.map(|x| lean * x));
+        let body = JointPositions(body.0.map(|x| x + Vector3::new(0.6, -0.2, 0.0)));
+        let out = tilted_in_depth(&body, 0.3);
+        assert!((out.get(Joint::Pelvis) - body.get(Joint::Pelvis)).norm() < 1e-12);
+        for a in Joint::ALL {
+            for b in Joint::ALL {
+                let (x, y) = (
+                    (out.get(a) - out.get(b)).norm(),
+                    (body.get(a) - body.get(b)).norm(),
+                );
+                assert!((x - y).abs() < 1e-9, "{a:?}–{b:?}: {x} vs {y}");
+            }
+        }
+        // The spine turns by the angle, and the neck's image moves along the torso's drawn line.
+        let spine = |p: &JointPositions| (p.get(Joint::Neck) - p.get(Joint::Pelvis)).normalize();
+        let angle = spine(&body).dot(&spine(&out)).clamp(-1.0, 1.0).acos();
+        assert!((angle - 0.3).abs() < 1e-9, "{angle}");
+        let pelvis = cam.project(&body.get(Joint::Pelvis));
+        let along = |p: &JointPositions| (cam.project(&p.get(Joint::Neck)) - pelvis).normalize();
+        assert!(along(&body).perp(&along(&out)).abs() < 1e-9);
+        assert!(along(&body).dot(&along(&out)) > 0.0);
+        // The neck moves in depth, and the opposite tilt undoes it.
+        assert!((out.get(Joint::Neck).z - body.get(Joint::Neck).z).abs() > 0.05);
+        assert!(tilted_in_depth(&out, -0.3).mean_distance(&body) < 1e-9);
     }
 
     #[test]

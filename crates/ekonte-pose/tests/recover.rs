@@ -1451,42 +1451,69 @@ fn a_stride_seen_from_the_front_costs_less_than_both_legs_on_one_side() {
 }
 
 #[test]
-fn a_child_s_figure_is_read_again_from_its_readings_turned_about_the_spine() {
-    // Known answer: the library holds one pose; the drawing is that pose leaning 10° sideways in
-    // the image plane and turned 25°, drawn as a child draws it: arms from the neck, legs from the
-    // pelvis, no shoulder or hip drawn. Only the limbs say how such a torso is turned, and the
-    // filter holds it near the turn it started from; the best readings refined again from their
-    // pose turned each way about the spine find the drawn turn. Root-aligned MPJPE under 10 mm
-    // (6.3 mm when written), and at least 5 mm better than without the turns (16.5 mm).
+fn a_child_s_figure_is_read_again_from_its_readings_turned_about_the_spine_and_tilted_in_depth() {
+    // A child's figure draws no shoulder or hip: only its limbs say how its torso is turned,
+    // and its one torso line says little of how far it leans toward or away from the camera;
+    // the filter holds the torso near where the library pose it started from has it. Known
+    // answers: the library holds one pose, and the drawing (arms from the neck, legs from the
+    // pelvis) is that pose
+    // - leaning 10° sideways in the image plane and turned 25°: root-aligned MPJPE under 10 mm
+    //   (6.3 mm when written) with the best readings refined again from their pose turned each
+    //   way about the spine, at least 5 mm better than without (16.5 mm);
+    // - leaning 25° toward the camera: under 5 mm (3.6 mm) with them also tilted each way in
+    //   depth, at least 2.5 mm better than without the tilts (7.2 mm).
     let rest = arms_down_forward();
     let prior = PosePrior::from_joint_positions(&[rest]).expect("prior");
-    let truth = leaning_and_turned(&rest, 10.0, 25.0);
     let opts = DrawOptions {
         labelled: true,
         child: true,
         ..Default::default()
     };
-    let sketch =
-        draw(&camera(), &truth, &opts, &mut ChaCha8Rng::seed_from_u64(31)).expect("drawable");
-    let read = |config: EstimatorConfig| {
+    let read = |truth: &JointPositions, config: EstimatorConfig| {
+        let sketch =
+            draw(&camera(), truth, &opts, &mut ChaCha8Rng::seed_from_u64(31)).expect("drawable");
         let e = Estimator::with_config(prior.clone(), config)
             .estimate(&sketch)
             .expect("estimate");
-        mpjpe(&e.joints, &truth)
+        mpjpe(&e.joints, truth)
     };
-    let turned = read(EstimatorConfig::default());
-    let held = read(EstimatorConfig {
-        spine_turns: 0,
-        ..Default::default()
-    });
-    eprintln!(
-        "turned {:.1} mm, without the turns {:.1} mm",
-        turned * 1000.0,
-        held * 1000.0
+    let turned = leaning_and_turned(&rest, 10.0, 25.0);
+    let with = read(&turned, EstimatorConfig::default());
+    let without = read(
+        &turned,
+        EstimatorConfig {
+            spine_turns: 0,
+            ..Default::default()
+        },
     );
-    assert!(turned < 0.010, "{:.1} mm", turned * 1000.0);
+    eprintln!(
+        "turned: {:.1} mm, without the turns {:.1} mm",
+        with * 1000.0,
+        without * 1000.0
+    );
+    assert!(with < 0.010, "{:.1} mm", with * 1000.0);
     assert!(
-        held > turned + 0.005,
-        "without the turns {held} vs {turned}"
+        without > with + 0.005,
+        "without the turns {without} vs {with}"
+    );
+    let toward = Rotation3::from_axis_angle(&Vector3::x_axis(), 25f64.to_radians());
+    let tilted = leaning_and_turned(&JointPositions(rest.0.map(|p| toward * p)), 0.0, 0.0);
+    let with = read(&tilted, EstimatorConfig::default());
+    let without = read(
+        &tilted,
+        EstimatorConfig {
+            spine_tilts: 0,
+            ..Default::default()
+        },
+    );
+    eprintln!(
+        "tilted: {:.1} mm, without the tilts {:.1} mm",
+        with * 1000.0,
+        without * 1000.0
+    );
+    assert!(with < 0.005, "{:.1} mm", with * 1000.0);
+    assert!(
+        without > with + 0.0025,
+        "without the tilts {without} vs {with}"
     );
 }
