@@ -1475,45 +1475,35 @@ fn a_child_s_figure_is_read_again_from_its_readings_turned_about_the_spine_and_t
         let e = Estimator::with_config(prior.clone(), config)
             .estimate(&sketch)
             .expect("estimate");
-        mpjpe(&e.joints, truth)
+        mpjpe(&e.joints, truth) * 1000.0
     };
-    let turned = leaning_and_turned(&rest, 10.0, 25.0);
-    let with = read(&turned, EstimatorConfig::default());
-    let without = read(
-        &turned,
+    // A pose read as configured and with one step off (mm).
+    let with_and_without = |truth: &JointPositions, off: EstimatorConfig, step: &str| {
+        let (with, without) = (read(truth, EstimatorConfig::default()), read(truth, off));
+        eprintln!("with the {step}: {with:.1} mm, without them {without:.1} mm");
+        assert!(
+            without > with,
+            "the {step}: {with} mm, without them {without}"
+        );
+        (with, without)
+    };
+    let (with, without) = with_and_without(
+        &leaning_and_turned(&rest, 10.0, 25.0),
         EstimatorConfig {
             spine_turns: 0,
             ..Default::default()
         },
+        "turns",
     );
-    eprintln!(
-        "turned: {:.1} mm, without the turns {:.1} mm",
-        with * 1000.0,
-        without * 1000.0
-    );
-    assert!(with < 0.010, "{:.1} mm", with * 1000.0);
-    assert!(
-        without > with + 0.005,
-        "without the turns {without} vs {with}"
-    );
+    assert!(with < 10.0 && without > with + 5.0, "{with} / {without} mm");
     let toward = Rotation3::from_axis_angle(&Vector3::x_axis(), 25f64.to_radians());
-    let tilted = leaning_and_turned(&JointPositions(rest.0.map(|p| toward * p)), 0.0, 0.0);
-    let with = read(&tilted, EstimatorConfig::default());
-    let without = read(
-        &tilted,
+    let (with, without) = with_and_without(
+        &leaning_and_turned(&JointPositions(rest.0.map(|p| toward * p)), 0.0, 0.0),
         EstimatorConfig {
             spine_tilts: 0,
             ..Default::default()
         },
+        "tilts",
     );
-    eprintln!(
-        "tilted: {:.1} mm, without the tilts {:.1} mm",
-        with * 1000.0,
-        without * 1000.0
-    );
-    assert!(with < 0.005, "{:.1} mm", with * 1000.0);
-    assert!(
-        without > with + 0.0025,
-        "without the tilts {without} vs {with}"
-    );
+    assert!(with < 5.0 && without > with + 2.5, "{with} / {without} mm");
 }
