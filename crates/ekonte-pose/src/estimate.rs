@@ -2812,12 +2812,8 @@ pub fn necker_torso(j: &JointPositions) -> JointPositions {
 /// The pose turned by `angle` (radians, right-handed) about its spine, the line from its pelvis
 /// to its neck: both stay where they are, and so does the drawn torso line.
 pub fn turned_about_spine(j: &JointPositions, angle: f64) -> JointPositions {
-    let p = j.get(Joint::Pelvis);
-    let Some(axis) = Unit::try_new(j.get(Joint::Neck) - p, 1e-9) else {
-        return *j;
-    };
-    let rot = Rotation3::from_axis_angle(&axis, angle);
-    JointPositions(j.0.map(|q| p + rot * (q - p)))
+    let spine = j.get(Joint::Neck) - j.get(Joint::Pelvis);
+    rotated_about_pelvis(j, spine, angle)
 }
 
 /// The pose tilted by `angle` (radians, right-handed) about the axis through its pelvis across
@@ -2825,9 +2821,16 @@ pub fn turned_about_spine(j: &JointPositions, angle: f64) -> JointPositions {
 /// or away from the camera, its image staying on the drawn torso line's direction.
 pub fn tilted_in_depth(j: &JointPositions, angle: f64) -> JointPositions {
     let p = j.get(Joint::Pelvis);
-    let Some(axis) = Unit::try_new((j.get(Joint::Neck) - p).cross(&p), 1e-9) else {
+    rotated_about_pelvis(j, (j.get(Joint::Neck) - p).cross(&p), angle)
+}
+
+/// The pose rotated by `angle` (radians, right-handed) about `axis` through its pelvis; as it was
+/// when the axis is degenerate.
+fn rotated_about_pelvis(j: &JointPositions, axis: Vector3<f64>, angle: f64) -> JointPositions {
+    let Some(axis) = Unit::try_new(axis, 1e-9) else {
         return *j;
     };
+    let p = j.get(Joint::Pelvis);
     let rot = Rotation3::from_axis_angle(&axis, angle);
     JointPositions(j.0.map(|q| p + rot * (q - p)))
 }
