@@ -2805,8 +2805,7 @@ pub fn necker_torso(j: &JointPositions) -> JointPositions {
     let z2 = x2.cross(&y2);
     let from = Matrix3::from_columns(&[x, y, z]);
     let to = Matrix3::from_columns(&[x2, y2, z2]);
-    let rot = to * from.transpose();
-    JointPositions(j.0.map(|q| p + rot * (q - p)))
+    about_pelvis(j, &(to * from.transpose()))
 }
 
 /// The pose turned by `angle` (radians, right-handed) about its spine, the line from its pelvis
@@ -2827,11 +2826,15 @@ pub fn tilted_in_depth(j: &JointPositions, angle: f64) -> JointPositions {
 /// The pose rotated by `angle` (radians, right-handed) about `axis` through its pelvis; as it was
 /// when the axis is degenerate.
 fn rotated_about_pelvis(j: &JointPositions, axis: Vector3<f64>, angle: f64) -> JointPositions {
-    let Some(axis) = Unit::try_new(axis, 1e-9) else {
-        return *j;
-    };
+    match Unit::try_new(axis, 1e-9) {
+        Some(axis) => about_pelvis(j, Rotation3::from_axis_angle(&axis, angle).matrix()),
+        None => *j,
+    }
+}
+
+/// The pose with `rot` applied about its pelvis.
+fn about_pelvis(j: &JointPositions, rot: &Matrix3<f64>) -> JointPositions {
     let p = j.get(Joint::Pelvis);
-    let rot = Rotation3::from_axis_angle(&axis, angle);
     JointPositions(j.0.map(|q| p + rot * (q - p)))
 }
 
