@@ -448,6 +448,8 @@ pub struct Estimate {
     /// The drawing was read poorly (large error, most parts missing, or no torso).
     #[serde(default)]
     pub low_confidence: bool,
+    /// The best reading's share of belief among the returned readings: at least every
+    /// alternative's.
     #[serde(default)]
     pub score: f64,
 }
@@ -1266,10 +1268,13 @@ impl Estimator {
             .cloned()
             .ok_or_else(|| SketchError::Unreadable("no hypothesis survived".into()))?;
         probed.insert(0, Probe::of(&best));
+        // The best reading's facing was settled by the ranking before the readings took their
+        // final shape (it reads the truth's more often than an alternative that costs less once
+        // shaped); such an alternative scores as the best one does, never more.
         let min_cost = best.cost;
         let weights: Vec<f64> = kept
             .iter()
-            .map(|r| (-(r.cost - min_cost) / 2.0).exp())
+            .map(|r| (-(r.cost - min_cost).max(0.0) / 2.0).exp())
             .collect();
         let total: f64 = weights.iter().sum();
         let inferred: Vec<Part> = Part::ALL

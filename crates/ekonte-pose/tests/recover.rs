@@ -293,6 +293,50 @@ proptest! {
 }
 
 #[test]
+fn the_best_reading_scores_at_least_as_high_as_every_alternative() {
+    // Known answer: the first reading is the one believed likeliest, so no alternative's share
+    // of belief exceeds its own, and the shares sum to 1. Poses the prior has not seen, drawn
+    // labelled, unlabelled and with 2 % noise from twelve directions: on some of these an
+    // alternative costs less than the best reading once both take their final shape (the best
+    // one's facing was settled before), and it must not score above it.
+    let est = estimator();
+    let cam = camera();
+    let mut rng = ChaCha8Rng::seed_from_u64(29);
+    let poses = synthetic::poses(12, 77);
+    let variants = [
+        DrawOptions {
+            labelled: true,
+            ..Default::default()
+        },
+        DrawOptions::default(),
+        DrawOptions {
+            noise: 0.02,
+            polyline: true,
+            limbs_one_stroke: true,
+            ..Default::default()
+        },
+    ];
+    for (v, opts) in variants.iter().enumerate() {
+        for (i, pose) in poses.iter().enumerate() {
+            let truth = in_view(pose, 0.52 * i as f64 + 0.2, 4.0 + 0.1 * i as f64);
+            let sketch = draw(&cam, &truth, opts, &mut rng).expect("drawable");
+            let e = est.estimate(&sketch).expect("estimate");
+            let total: f64 = e.score + e.alternatives.iter().map(|a| a.score).sum::<f64>();
+            assert!(
+                (total - 1.0).abs() < 1e-9,
+                "variant {v}, pose {i}: shares sum to {total}"
+            );
+            assert!(
+                e.alternatives.iter().all(|a| a.score <= e.score + 1e-12),
+                "variant {v}, pose {i}: best {:.3}, alternatives {:?}",
+                e.score,
+                e.alternatives.iter().map(|a| a.score).collect::<Vec<_>>()
+            );
+        }
+    }
+}
+
+#[test]
 fn unlabelled_figures_are_parsed_into_their_parts_and_the_mirror_reading_is_kept() {
     // Known answer: library poses drawn unlabelled (shuffled strokes, either direction) through a
     // known camera. Parts assigned: some returned reading redraws every joint of the truth, with
