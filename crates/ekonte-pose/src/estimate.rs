@@ -184,6 +184,9 @@ pub struct EstimatorConfig {
     pub final_fit_sigma: f64,
     /// Alternatives returned at most.
     pub max_alternatives: usize,
+    /// Returned readings facing the same way and within this PA-MPJPE (metres) of a cheaper
+    /// one read alike, and the dearer goes while three remain (`alike_out`): 0.02.
+    pub alike_pa: f64,
     /// Coarse readings whose drawn joints are looked up again in the library.
     pub refined_readings: usize,
     /// Distinct correspondences (which line is which part) of the coarse readings re-read.
@@ -339,6 +342,7 @@ impl Default for EstimatorConfig {
             noisy_fit: 2.5,
             final_fit_sigma: 0.004,
             max_alternatives: 5,
+            alike_pa: 0.02,
             refined_readings: 4,
             depth_searched: 1,
             correspondences: 3,
@@ -1262,6 +1266,12 @@ impl Estimator {
         let mut kept = distinct;
         if kept.len() > 2 {
             kept[1..].sort_by(|a, b| a.cost.total_cmp(&b.cost));
+        }
+        // Of those, one within 2 cm PA of a cheaper one (a forearm turned a little, a shoulder
+        // shrugged) is the same reading to whoever picks among the first three: it goes while
+        // three remain, and a genuinely different one moves up.
+        if self.config.alike_pa > 0.0 {
+            kept = alike_out(kept, self.config.alike_pa, |r| &r.joints, |r| r.cost);
         }
         let best = kept
             .first()
@@ -2909,6 +2919,47 @@ fn cheapest_combinations(
     combos.into_iter().take(k).map(|(_, o)| o).collect()
 }
 
+/// The returned readings (best first, the rest by cost) without those that read alike: a reading
+/// within `within` (metres, PA-MPJPE: joints apart once the two are aligned by a similarity) of a
+/// cheaper one kept, and facing the same way as the best, goes; while fewer than three readings
+/// (or all there are) remain, the cheapest that went come back. Two such readings are one
+/// reading to an animator choosing among three; a reading facing the other way is the doubt the
+/// drawing cannot settle and always stays.
+fn alike_out<T>(
+    kept: Vec<T>,
+    within: f64,
+    joints: impl Fn(&T) -> &JointPositions,
+    cost: impl Fn(&T) -> f64,
+) -> Vec<T> {
+    let wanted = kept.len().min(3);
+    let yaw = kept.first().map(|b| prior::facing_yaw(joints(b)));
+    let facing_other = |r: &T| {
+        yaw.is_some_and(|y| {
+            let d = (prior::facing_yaw(joints(r)) - y).rem_euclid(std::f64::consts::TAU);
+            (std::f64::consts::FRAC_PI_2..=3.0 * std::f64::consts::FRAC_PI_2).contains(&d)
+        })
+    };
+    let mut out: Vec<T> = Vec::with_capacity(kept.len());
+    let mut gone: Vec<T> = Vec::new();
+    for r in kept {
+        let alike = !facing_other(&r)
+            && out
+                .iter()
+                .any(|o| crate::metrics::pa_mpjpe(joints(o), joints(&r)) <= within);
+        if alike {
+            gone.push(r);
+        } else {
+            out.push(r);
+        }
+    }
+    if out.len() < wanted {
+        let need = wanted - out.len();
+        out.extend(gone.into_iter().take(need));
+        out[1..].sort_by(|a, b| cost(a).total_cmp(&cost(b)));
+    }
+    out
+}
+
 /// The mirror alternative is offered as the best reading's mirror whenever it is not the same
 /// reading: a figure seen from the side is nearly its own mirror, yet which leg is nearer still
 /// differs ([`MIRROR_DISTINCT`]).
@@ -3225,6 +3276,64 @@ mod tests {
         assert_eq!(parts(&swap_pair(&items, true)), want(true));
         assert_eq!(parts(&swap_pair(&items, false)), want(false));
         assert_ne!(want(true), want(false));
+    }
+
+    #[test]
+    fn a_reading_within_two_centimetres_of_a_cheaper_one_goes_while_three_remain() {
+        // Known answer, by construction: the best reading (cost 0); a copy of it with the left
+        // forearm turned 10° (its wrist moves 4 cm: about 1 cm PA over the 15 joints; cost 1);
+        // the best turned and moved (PA 0, cost 2: the same reading elsewhere); the left forearm
+        // turned 90° (cost 3) and the right one (cost 4), each several cm PA from the others; and
+        // the best reading's mirror, which faces the other way (cost 5) and stays whatever its
+        // distance.
+        let body = placed(&flat_body(), 0.3);
+        let forearm = |p: &JointPositions, wrist: Joint, angle: f64| {
+            let elbow = match wrist {
+                Joint::WristL => Joint::ElbowL,
+                _ => Joint::ElbowR,
+            };
+            let r = Rotation3::from_axis_angle(&Vector3::x_axis(), angle);
+            let mut out = *p;
+            out.set(wrist, p.get(elbow) + r * (p.get(wrist) - p.get(elbow)));
+            out
+        };
+        let nudged = forearm(&body, Joint::WristL, 0.17);
+        assert!(crate::metrics::pa_mpjpe(&body, &nudged) < 0.02);
+        let elsewhere = JointPositions(
+            placed(&flat_body(), 0.8)
+                .0
+                .map(|x| x * 1.05 + Vector3::new(0.3, 0.0, 0.0)),
+        );
+        let left = forearm(&body, Joint::WristL, 1.57);
+        let right = forearm(&body, Joint::WristR, 1.57);
+        let mirror = crate::facing::mirrored(&body);
+        let readings = vec![
+            (body, 0.0),
+            (nudged, 1.0),
+            (elsewhere, 2.0),
+            (left, 3.0),
+            (right, 4.0),
+            (mirror, 5.0),
+        ];
+        let kept = |rs: &[(JointPositions, f64)], within: f64| -> Vec<f64> {
+            alike_out(rs.to_vec(), within, |r| &r.0, |r| r.1)
+                .iter()
+                .map(|r| r.1)
+                .collect()
+        };
+        assert_eq!(kept(&readings, 0.02), vec![0.0, 3.0, 4.0, 5.0]);
+        // Nothing reads alike at 0: all stay, in order.
+        assert_eq!(kept(&readings, 0.0), vec![0.0, 1.0, 2.0, 3.0, 4.0, 5.0]);
+        // With only the alike ones beside the best, the cheapest of them come back to make three.
+        assert_eq!(kept(&readings[..3], 0.02), vec![0.0, 1.0, 2.0]);
+        assert_eq!(kept(&readings[..4], 0.02), vec![0.0, 1.0, 3.0]);
+        // The mirror stays beside one alike reading and takes its place among the first three.
+        let mut two = readings[..2].to_vec();
+        two.push(readings[5]);
+        assert_eq!(kept(&two, 0.02), vec![0.0, 1.0, 5.0]);
+        let mut four = readings[..3].to_vec();
+        four.push(readings[5]);
+        assert_eq!(kept(&four, 0.02), vec![0.0, 1.0, 5.0]);
     }
 
     #[test]

@@ -292,17 +292,12 @@ proptest! {
     }
 }
 
-#[test]
-fn the_best_reading_scores_at_least_as_high_as_every_alternative() {
-    // Known answer: the first reading is the one believed likeliest, so no alternative's share
-    // of belief exceeds its own, and the shares sum to 1. Poses the prior has not seen, drawn
-    // labelled, unlabelled and with 2 % noise from twelve directions: on some of these an
-    // alternative costs less than the best reading once both take their final shape (the best
-    // one's facing was settled before), and it must not score above it.
-    let est = estimator();
+/// Forty poses the prior has not seen, drawn labelled, unlabelled and with 2 % noise from as many
+/// directions, each read by `est`.
+fn unseen_drawings_read(est: &Estimator) -> Vec<(String, Estimate)> {
     let cam = camera();
     let mut rng = ChaCha8Rng::seed_from_u64(29);
-    let poses = synthetic::poses(12, 77);
+    let poses = synthetic::poses(40, 77);
     let variants = [
         DrawOptions {
             labelled: true,
@@ -316,24 +311,78 @@ fn the_best_reading_scores_at_least_as_high_as_every_alternative() {
             ..Default::default()
         },
     ];
+    let mut out = Vec::new();
     for (v, opts) in variants.iter().enumerate() {
         for (i, pose) in poses.iter().enumerate() {
             let truth = in_view(pose, 0.52 * i as f64 + 0.2, 4.0 + 0.1 * i as f64);
             let sketch = draw(&cam, &truth, opts, &mut rng).expect("drawable");
             let e = est.estimate(&sketch).expect("estimate");
-            let total: f64 = e.score + e.alternatives.iter().map(|a| a.score).sum::<f64>();
-            assert!(
-                (total - 1.0).abs() < 1e-9,
-                "variant {v}, pose {i}: shares sum to {total}"
-            );
-            assert!(
-                e.alternatives.iter().all(|a| a.score <= e.score + 1e-12),
-                "variant {v}, pose {i}: best {:.3}, alternatives {:?}",
-                e.score,
-                e.alternatives.iter().map(|a| a.score).collect::<Vec<_>>()
-            );
+            out.push((format!("variant {v}, pose {i}"), e));
         }
     }
+    out
+}
+
+#[test]
+fn the_best_reading_scores_at_least_as_high_as_every_alternative() {
+    // Known answer: the first reading is the one believed likeliest, so no alternative's share
+    // of belief exceeds its own, and the shares sum to 1. On some of these drawings an
+    // alternative costs less than the best reading once both take their final shape (the best
+    // one's facing was settled before), and it must not score above it.
+    for (case, e) in unseen_drawings_read(estimator()) {
+        let total: f64 = e.score + e.alternatives.iter().map(|a| a.score).sum::<f64>();
+        assert!((total - 1.0).abs() < 1e-9, "{case}: shares sum to {total}");
+        assert!(
+            e.alternatives.iter().all(|a| a.score <= e.score + 1e-12),
+            "{case}: best {:.3}, alternatives {:?}",
+            e.score,
+            e.alternatives.iter().map(|a| a.score).collect::<Vec<_>>()
+        );
+    }
+}
+
+#[test]
+fn the_first_three_readings_differ_by_more_than_two_centimetres_while_others_remain() {
+    // Known answer: of the first three readings, one facing the way the best one does within
+    // 2 cm PA-MPJPE of one before it is the same reading to whoever picks among them; it is
+    // returned there only when nothing else was left (exactly three readings returned). Without
+    // the step (`alike_pa` 0) such pairs come with more readings behind them.
+    let alike_pairs = |est: &Estimator, with_step: bool| {
+        let mut pairs = 0;
+        for (case, e) in unseen_drawings_read(est) {
+            let readings: Vec<JointPositions> = std::iter::once(e.joints)
+                .chain(e.alternatives.iter().map(|a| a.joints))
+                .collect();
+            let yaw = prior::facing_yaw(&e.joints);
+            let same_facing = |j: &JointPositions| {
+                let d = (prior::facing_yaw(j) - yaw).rem_euclid(std::f64::consts::TAU);
+                !(std::f64::consts::FRAC_PI_2..=3.0 * std::f64::consts::FRAC_PI_2).contains(&d)
+            };
+            for j in 1..readings.len().min(3) {
+                for i in 0..j {
+                    if same_facing(&readings[j]) && pa_mpjpe(&readings[i], &readings[j]) <= 0.02 {
+                        pairs += 1;
+                        if with_step {
+                            assert_eq!(readings.len(), 3, "{case}: readings {i} and {j} alike");
+                        }
+                    }
+                }
+            }
+        }
+        pairs
+    };
+    let without = alike_pairs(
+        &estimator_with(EstimatorConfig {
+            alike_pa: 0.0,
+            ..Default::default()
+        }),
+        false,
+    );
+    assert!(
+        without > 0,
+        "no alike readings among the first three even without the step"
+    );
+    alike_pairs(estimator(), true);
 }
 
 #[test]
