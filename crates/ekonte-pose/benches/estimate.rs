@@ -21,7 +21,6 @@ use ekonte_pose::{facing, prior, synthetic, Camera, Estimator, PosePrior};
 use nalgebra::{Rotation3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use std::f64::consts::{FRAC_PI_2, TAU};
 use std::time::Instant;
 
 /// CPU time this thread has run, ns (Linux: /proc/thread-self/schedstat), `None` elsewhere.
@@ -151,8 +150,7 @@ impl Acc {
         if redraws(false) || redraws(true) {
             self.image_right += 1;
         }
-        let dy = (prior::facing_yaw(pred) - prior::facing_yaw(truth)).rem_euclid(TAU);
-        if !(FRAC_PI_2..=TAU - FRAC_PI_2).contains(&dy) {
+        if facing::faces_alike(pred, truth) {
             self.facing_right += 1;
         }
         self.mirror_floor

@@ -1343,11 +1343,7 @@ impl Estimator {
         if t <= 0.0 || best.noise < self.config.soft_min_noise {
             return;
         }
-        let yaw = prior::facing_yaw(&best.joints);
-        let same_facing = |j: &JointPositions| {
-            let d = (prior::facing_yaw(j) - yaw).rem_euclid(std::f64::consts::TAU);
-            !(std::f64::consts::FRAC_PI_2..=3.0 * std::f64::consts::FRAC_PI_2).contains(&d)
-        };
+        let same_facing = |j: &JointPositions| crate::facing::faces_alike(j, &best.joints);
         let mut group: Vec<(JointPositions, f64)> = vec![(best.joints, 1.0)];
         // The pool's first reading is the best one before its chains were made soft.
         for (j, c) in pool.iter().skip(1) {
@@ -2932,17 +2928,12 @@ fn alike_out<T>(
     cost: impl Fn(&T) -> f64,
 ) -> Vec<T> {
     let wanted = kept.len().min(3);
-    let yaw = kept.first().map(|b| prior::facing_yaw(joints(b)));
-    let facing_other = |r: &T| {
-        yaw.is_some_and(|y| {
-            let d = (prior::facing_yaw(joints(r)) - y).rem_euclid(std::f64::consts::TAU);
-            (std::f64::consts::FRAC_PI_2..=3.0 * std::f64::consts::FRAC_PI_2).contains(&d)
-        })
-    };
     let mut out: Vec<T> = Vec::with_capacity(kept.len());
     let mut gone: Vec<T> = Vec::new();
     for r in kept {
-        let alike = !facing_other(&r)
+        let alike = out
+            .first()
+            .is_some_and(|b| crate::facing::faces_alike(joints(b), joints(&r)))
             && out
                 .iter()
                 .any(|o| crate::metrics::pa_mpjpe(joints(o), joints(&r)) <= within);

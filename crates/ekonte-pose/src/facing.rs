@@ -255,6 +255,14 @@ pub fn mirrored(j: &JointPositions) -> JointPositions {
     out
 }
 
+/// Whether two readings face within 90° of each other (their facing yaws about the vertical,
+/// [`crate::prior::facing_yaw`]): a reading and its mirror seen from behind do not.
+pub fn faces_alike(a: &JointPositions, b: &JointPositions) -> bool {
+    let d = (crate::prior::facing_yaw(a) - crate::prior::facing_yaw(b))
+        .rem_euclid(std::f64::consts::TAU);
+    !(std::f64::consts::FRAC_PI_2..=3.0 * std::f64::consts::FRAC_PI_2).contains(&d)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

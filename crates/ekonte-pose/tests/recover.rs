@@ -353,11 +353,7 @@ fn the_first_three_readings_differ_by_more_than_two_centimetres_while_others_rem
             let readings: Vec<JointPositions> = std::iter::once(e.joints)
                 .chain(e.alternatives.iter().map(|a| a.joints))
                 .collect();
-            let yaw = prior::facing_yaw(&e.joints);
-            let same_facing = |j: &JointPositions| {
-                let d = (prior::facing_yaw(j) - yaw).rem_euclid(std::f64::consts::TAU);
-                !(std::f64::consts::FRAC_PI_2..=3.0 * std::f64::consts::FRAC_PI_2).contains(&d)
-            };
+            let same_facing = |j: &JointPositions| ekonte_pose::facing::faces_alike(j, &e.joints);
             for j in 1..readings.len().min(3) {
                 for i in 0..j {
                     if same_facing(&readings[j]) && pa_mpjpe(&readings[i], &readings[j]) <= 0.02 {
@@ -850,11 +846,10 @@ fn a_noisy_drawings_best_reading_is_blended_with_its_same_facing_readings() {
             );
             assert!((la - lb).abs() < 1e-9, "case {i}, {k:?}: {la} vs {lb}");
         }
-        let turn = (prior::facing_yaw(&a.joints) - prior::facing_yaw(&b.joints))
-            .rem_euclid(std::f64::consts::TAU);
         assert!(
-            !(std::f64::consts::FRAC_PI_2..=3.0 * std::f64::consts::FRAC_PI_2).contains(&turn),
-            "case {i}: turned {turn} rad"
+            ekonte_pose::facing::faces_alike(&a.joints, &b.joints),
+            "case {i}: turned {} rad",
+            prior::facing_yaw(&a.joints) - prior::facing_yaw(&b.joints)
         );
     }
     assert!(moved >= 4, "the blend moved {moved} of 6 noisy readings");
