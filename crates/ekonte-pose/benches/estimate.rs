@@ -116,7 +116,8 @@ fn classify_miss(
     if pa_mpjpe(&probe.joints, truth) * 1000.0 > 30.0 {
         return Some(Miss::Refit);
     }
-    // Scores are exp(−Δcost / 2), normalised: the third reading's cost over the best's.
+    // Scores are exp(−Δcost / 2), normalised, Δcost taken as at least 0: the third reading's
+    // cost over the best's (0 when it costs less).
     let third = e
         .alternatives
         .get(1)

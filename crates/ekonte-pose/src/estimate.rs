@@ -3279,10 +3279,7 @@ mod tests {
         // distance.
         let body = placed(&flat_body(), 0.3);
         let forearm = |p: &JointPositions, wrist: Joint, angle: f64| {
-            let elbow = match wrist {
-                Joint::WristL => Joint::ElbowL,
-                _ => Joint::ElbowR,
-            };
+            let elbow = wrist.parent().expect("a wrist hangs from its elbow");
             let r = Rotation3::from_axis_angle(&Vector3::x_axis(), angle);
             let mut out = *p;
             out.set(wrist, p.get(elbow) + r * (p.get(wrist) - p.get(elbow)));

@@ -292,6 +292,12 @@ proptest! {
     }
 }
 
+/// [`unseen_drawings_read`] by the shared estimator, read once for the tests that ask.
+fn unseen_drawings_read_by_default() -> &'static [(String, Estimate)] {
+    static READ: OnceLock<Vec<(String, Estimate)>> = OnceLock::new();
+    READ.get_or_init(|| unseen_drawings_read(estimator()))
+}
+
 /// Forty poses the prior has not seen, drawn labelled, unlabelled and with 2 % noise from as many
 /// directions, each read by `est`.
 fn unseen_drawings_read(est: &Estimator) -> Vec<(String, Estimate)> {
@@ -329,7 +335,7 @@ fn the_best_reading_scores_at_least_as_high_as_every_alternative() {
     // of belief exceeds its own, and the shares sum to 1. On some of these drawings an
     // alternative costs less than the best reading once both take their final shape (the best
     // one's facing was settled before), and it must not score above it.
-    for (case, e) in unseen_drawings_read(estimator()) {
+    for (case, e) in unseen_drawings_read_by_default() {
         let total: f64 = e.score + e.alternatives.iter().map(|a| a.score).sum::<f64>();
         assert!((total - 1.0).abs() < 1e-9, "{case}: shares sum to {total}");
         assert!(
@@ -347,9 +353,9 @@ fn the_first_three_readings_differ_by_more_than_two_centimetres_while_others_rem
     // 2 cm PA-MPJPE of one before it is the same reading to whoever picks among them; it is
     // returned there only when nothing else was left (exactly three readings returned). Without
     // the step (`alike_pa` 0) such pairs come with more readings behind them.
-    let alike_pairs = |est: &Estimator, with_step: bool| {
+    let alike_pairs = |read: &[(String, Estimate)], with_step: bool| {
         let mut pairs = 0;
-        for (case, e) in unseen_drawings_read(est) {
+        for (case, e) in read {
             let readings: Vec<JointPositions> = std::iter::once(e.joints)
                 .chain(e.alternatives.iter().map(|a| a.joints))
                 .collect();
@@ -368,17 +374,17 @@ fn the_first_three_readings_differ_by_more_than_two_centimetres_while_others_rem
         pairs
     };
     let without = alike_pairs(
-        &estimator_with(EstimatorConfig {
+        &unseen_drawings_read(&estimator_with(EstimatorConfig {
             alike_pa: 0.0,
             ..Default::default()
-        }),
+        })),
         false,
     );
     assert!(
         without > 0,
         "no alike readings among the first three even without the step"
     );
-    alike_pairs(estimator(), true);
+    alike_pairs(unseen_drawings_read_by_default(), true);
 }
 
 #[test]
