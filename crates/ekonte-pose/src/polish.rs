@@ -36,7 +36,9 @@
 //! are ranked, for the same reason it holds the lengths: ranked with them free, a reading's
 //! mirror redraws the drawing as well as the reading does. A parameter whose spread is 0 is held:
 //! the solve runs over the free parameters only, and a forward difference rebuilds only the
-//! rotation its parameter belongs to.
+//! rotation its parameter belongs to and, for a limb's parameter, runs the kinematics only from
+//! that limb's stage on, through the stages that move its joints (the same numbers, to the bit,
+//! at the joints it moves).
 
 use crate::camera::Camera;
 use ekonte_motion::{Joint, JointPositions, Part};
@@ -102,6 +104,9 @@ fn rotations(th: &DVector<f64>) -> Rotations {
     std::array::from_fn(|i| rotation(th, 3 + 3 * i))
 }
 
+/// The pose before each limb stage of [`pose_with`].
+type Stages = [JointPositions; LIMB_PARTS.len()];
+
 /// Which of θ's rotations its parameter `k` belongs to, if any.
 fn rotation_of(k: usize) -> Option<usize> {
     (3..LENGTHS).contains(&k).then(|| (k - 3) / 3)
@@ -134,6 +139,16 @@ fn pose(start: &JointPositions, th: &DVector<f64>) -> JointPositions {
 
 /// The forward kinematics X(θ) from `start`, with θ's rotations built.
 fn pose_with(start: &JointPositions, th: &DVector<f64>, rots: &Rotations) -> JointPositions {
+    let mut j = torso_stage(start, th, rots);
+    for i in 0..LIMB_PARTS.len() {
+        limb_stage(&mut j, i, th, rots);
+    }
+    j
+}
+
+/// [`pose_with`]'s first stage: the torso's turn about the pelvis and the translation of every
+/// joint, then the neck's and shoulders' shifts.
+fn torso_stage(start: &JointPositions, th: &DVector<f64>, rots: &Rotations) -> JointPositions {
     let mut j = *start;
     let pelvis = start.get(Joint::Pelvis);
     let t = Vector3::new(th[0], th[1], th[2]);
@@ -148,19 +163,73 @@ fn pose_with(start: &JointPositions, th: &DVector<f64>, rots: &Rotations) -> Joi
             j.set(m, j.get(m) + d);
         }
     }
-    for (i, &p) in LIMB_PARTS.iter().enumerate() {
-        let (prox, distal) = p.joints();
-        let moving = crate::estimate::moving_joints(p);
-        if let Some(g) = length_group(p) {
-            let stretch = (j.get(distal) - j.get(prox)) * th[LENGTHS + g];
-            for &m in moving {
-                j.set(m, j.get(m) + stretch);
-            }
-        }
-        let r = &rots[1 + i];
-        let pivot = j.get(prox);
+    j
+}
+
+/// [`pose_with`]'s stage for the limb part `LIMB_PARTS[i]`: its bone stretched by its group's
+/// factor, then turned about its proximal joint, carrying the joints that hang from it.
+fn limb_stage(j: &mut JointPositions, i: usize, th: &DVector<f64>, rots: &Rotations) {
+    let p = LIMB_PARTS[i];
+    let (prox, distal) = p.joints();
+    let moving = crate::estimate::moving_joints(p);
+    if let Some(g) = length_group(p) {
+        let stretch = (j.get(distal) - j.get(prox)) * th[LENGTHS + g];
         for &m in moving {
-            j.set(m, pivot + r * (j.get(m) - pivot));
+            j.set(m, j.get(m) + stretch);
+        }
+    }
+    let r = &rots[1 + i];
+    let pivot = j.get(prox);
+    for &m in moving {
+        j.set(m, pivot + r * (j.get(m) - pivot));
+    }
+}
+
+/// The first limb stage that reads θ's parameter `k` (a limb part's rotation or a length
+/// factor), if it is one.
+fn first_stage(k: usize) -> Option<usize> {
+    match k {
+        k if (6..LENGTHS).contains(&k) => Some((k - 6) / 3),
+        k if (LENGTHS..SHIFTS).contains(&k) => LIMB_PARTS
+            .iter()
+            .position(|&p| length_group(p) == Some(k - LENGTHS)),
+        _ => None,
+    }
+}
+
+/// The poses [`pose_with`] has built before each limb stage: the stages before a limb
+/// parameter's first one do not read it, so its forward difference starts from there.
+fn staged(start: &JointPositions, th: &DVector<f64>, rots: &Rotations) -> Stages {
+    let mut stages = [torso_stage(start, th, rots); LIMB_PARTS.len()];
+    for i in 1..LIMB_PARTS.len() {
+        stages[i] = stages[i - 1];
+        limb_stage(&mut stages[i], i - 1, th, rots);
+    }
+    stages
+}
+
+/// [`pose_with`] with θ's parameter `k` changed (`th` and `rots` already hold the change), right
+/// at the joints `k` moves ([`moved_by`]), from the unchanged θ's `stages`: a limb parameter's
+/// stages run from its first one, skipping those that move none of its joints (the joints they
+/// move and the pivots of those it runs are the unchanged θ's).
+fn pose_changed(
+    start: &JointPositions,
+    th: &DVector<f64>,
+    rots: &Rotations,
+    stages: &Stages,
+    k: usize,
+) -> JointPositions {
+    let Some(first) = first_stage(k) else {
+        return pose_with(start, th, rots);
+    };
+    let moved = moved_by(k);
+    let mut j = stages[first];
+    for (i, &part) in LIMB_PARTS.iter().enumerate().skip(first) {
+        let touches = crate::estimate::moving_joints(part)
+            .iter()
+            .any(|m| moved & (1 << m.index()) != 0);
+        if touches {
+            limb_stage(&mut j, i, th, rots);
         }
     }
     j
@@ -247,13 +316,14 @@ pub fn polish(
     // A drawn joint a parameter cannot move has a zero derivative: its rows stay 0.
     let moves: Vec<u32> = free.iter().map(|&k| moved_by(k)).collect();
     for _ in 0..sp.iterations {
+        let stages = staged(start, &th, &rots);
         for (i, &k) in free.iter().enumerate() {
             let was = th[k];
             th[k] += step;
             // Only the rotation the parameter belongs to is rebuilt, then put back.
             let turned = rotation_of(k)
                 .map(|o| (o, std::mem::replace(&mut rots[o], rotation(&th, 3 + 3 * o))));
-            let moved = pose_with(start, &th, &rots);
+            let moved = pose_changed(start, &th, &rots, &stages, k);
             if let Some((o, r)) = turned {
                 rots[o] = r;
             }
@@ -341,6 +411,40 @@ mod tests {
             .position(|&p| p == Part::ForearmL)
             .unwrap();
         assert_eq!(moved_by(6 + 3 * forearm), 1 << Joint::WristL.index());
+    }
+
+    #[test]
+    fn a_changed_parameter_s_pose_from_the_stages_is_the_whole_pose_s_at_the_joints_it_moves() {
+        // Known answer: the forward kinematics run in full. From a pose turned, stretched and
+        // shifted a little everywhere, each parameter changed on its own: the pose built from
+        // the unchanged θ's stages holds exactly (to the bit) the whole pose's joints wherever
+        // the parameter moves one, and a forearm's starts at its own stage, not the torso's.
+        let start = crate::synthetic::poses(1, 11)[0];
+        let th = DVector::from_fn(DIM, |k, _| 0.02 * ((k * 5 % 13) as f64 - 6.0));
+        let rots = rotations(&th);
+        let stages = staged(&start, &th, &rots);
+        assert_eq!(
+            pose_changed(&start, &th, &rots, &stages, 0).0,
+            pose_with(&start, &th, &rots).0
+        );
+        for k in 0..DIM {
+            let mut t = th.clone();
+            t[k] += 1e-3;
+            let turned = rotations(&t);
+            let whole = pose_with(&start, &t, &turned);
+            let from_stages = pose_changed(&start, &t, &turned, &stages, k);
+            let mut moved = 0;
+            for j in Joint::ALL {
+                if moved_by(k) & (1 << j.index()) != 0 {
+                    assert_eq!(from_stages.get(j), whole.get(j), "parameter {k}, {j:?}");
+                    moved += 1;
+                }
+            }
+            assert!(moved > 0, "parameter {k} moves nothing");
+        }
+        let forearm = LIMB_PARTS.iter().position(|&p| p == Part::ForearmL);
+        assert_eq!(first_stage(6 + 3 * forearm.unwrap()), forearm);
+        assert_eq!(first_stage(0), None);
     }
 
     #[test]
