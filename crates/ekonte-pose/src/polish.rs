@@ -20,7 +20,9 @@
 //! whole body about the pelvis and shifts it; each part's bone is stretched by its group's factor
 //! and then turned about its (moved) proximal joint, carrying the joints that hang from it. The
 //! Jacobian is taken by forward differences; each step solves (JᵀJ + λ diag(JᵀJ)) δ = −Jᵀr and λ
-//! shrinks on a step that lowers E, grows on one that does not.
+//! shrinks on a step that lowers E, grows on one that does not. Two limb chains' parameters move
+//! no joint in common, so that system is block arrowhead and is solved chain by chain through the
+//! Schur complement on the parameters they share (`Blocks`).
 //!
 //! The estimator holds the bone lengths (σ_s = 0, [`crate::EstimatorConfig::polish_length`]): on
 //! the bench, free length factors let a reading's mirror redraw the drawing as well as the
@@ -279,6 +281,167 @@ fn precisions(sp: &Spreads) -> DVector<f64> {
     })
 }
 
+/// The free parameters as they split the normal matrix: those whose joints lie in more than one
+/// limb chain (the translation, the torso's turn, the neck's shift, a length factor: `shared`)
+/// and each chain's own (the head's turn; an arm's two parts and its shoulder's shift; a leg's
+/// two parts). Two chains' parameters move no drawn joint in common, so the normal matrix's
+/// entries between them are 0 and it is block arrowhead: each chain's block couples only to the
+/// shared parameters.
+struct Blocks {
+    shared: Vec<usize>,
+    chains: Vec<Vec<usize>>,
+}
+
+impl Blocks {
+    /// From each free parameter's joints ([`moved_by`], as bits).
+    fn of(moves: &[u32]) -> Blocks {
+        use Joint::*;
+        let bits = |joints: &[Joint]| joints.iter().fold(0u32, |b, j| b | 1 << j.index());
+        let chains = [
+            bits(&[Head]),
+            bits(&ARM_L),
+            bits(&ARM_R),
+            bits(&[KneeL, AnkleL]),
+            bits(&[KneeR, AnkleR]),
+        ];
+        let mut blocks = Blocks {
+            shared: Vec::new(),
+            chains: vec![Vec::new(); chains.len()],
+        };
+        for (i, &m) in moves.iter().enumerate() {
+            match chains.iter().position(|&c| m & !c == 0) {
+                Some(c) => blocks.chains[c].push(i),
+                None => blocks.shared.push(i),
+            }
+        }
+        blocks.chains.retain(|c| !c.is_empty());
+        blocks
+    }
+
+    /// Solves `m` x = `b` for the symmetric positive-definite, block-arrowhead `m` by the Schur
+    /// complement on the shared parameters (Golub & Van Loan, *Matrix Computations*, 4th ed.,
+    /// §§3.2.11, 4.2): each chain's block D_c = L Lᵀ factored on its own, W = L⁻¹ B_c and
+    /// z = L⁻¹ b_c, then S = A − Σ WᵀW solved for the shared parameters and each chain's from
+    /// L⁻ᵀ (z − W x_shared); `None` when `m` is not positive-definite (a D_c or S is not). The
+    /// same answer as factoring `m` whole, in a few hundred multiplications instead of n³ / 6,
+    /// on the stack.
+    fn solve(&self, m: &DMatrix<f64>, b: &DVector<f64>) -> Option<DVector<f64>> {
+        let shared = &self.shared;
+        let g = shared.len();
+        let mut s = [[0.0; MAX_SHARED]; MAX_SHARED];
+        let mut rhs = [0.0; MAX_SHARED];
+        for (i, &p) in shared.iter().enumerate() {
+            rhs[i] = b[p];
+            for (j, &q) in shared.iter().enumerate() {
+                s[i][j] = m[(p, q)];
+            }
+        }
+        // Per chain: its factor L, W (a row per shared parameter) and z.
+        type Solved = (
+            [[f64; MAX_CHAIN]; MAX_CHAIN],
+            [[f64; MAX_CHAIN]; MAX_SHARED],
+            [f64; MAX_CHAIN],
+        );
+        let mut solved: Vec<Solved> = Vec::with_capacity(self.chains.len());
+        for c in &self.chains {
+            let n = c.len();
+            let mut l = [[0.0; MAX_CHAIN]; MAX_CHAIN];
+            for (i, &p) in c.iter().enumerate() {
+                for (j, &q) in c.iter().enumerate().take(i + 1) {
+                    l[i][j] = m[(p, q)];
+                }
+            }
+            if !factor(&mut l, n) {
+                return None;
+            }
+            let mut w = [[0.0; MAX_CHAIN]; MAX_SHARED];
+            for (row, &q) in w.iter_mut().zip(shared) {
+                for (v, &p) in row.iter_mut().zip(c) {
+                    *v = m[(p, q)];
+                }
+                forward(&l, n, row);
+            }
+            let mut z = [0.0; MAX_CHAIN];
+            for (v, &p) in z.iter_mut().zip(c) {
+                *v = b[p];
+            }
+            forward(&l, n, &mut z);
+            for i in 0..g {
+                rhs[i] -= dot(&w[i][..n], &z[..n]);
+                for j in 0..=i {
+                    s[i][j] -= dot(&w[i][..n], &w[j][..n]);
+                }
+            }
+            solved.push((l, w, z));
+        }
+        if !factor(&mut s, g) {
+            return None;
+        }
+        forward(&s, g, &mut rhs);
+        backward(&s, g, &mut rhs);
+        let mut out = DVector::zeros(b.len());
+        for (k, &i) in shared.iter().enumerate() {
+            out[i] = rhs[k];
+        }
+        for (c, (l, w, mut z)) in self.chains.iter().zip(solved) {
+            let n = c.len();
+            for (row, x) in w.iter().zip(&rhs[..g]) {
+                for (v, wv) in z[..n].iter_mut().zip(&row[..n]) {
+                    *v -= wv * x;
+                }
+            }
+            backward(&l, n, &mut z);
+            for (k, &i) in c.iter().enumerate() {
+                out[i] = z[k];
+            }
+        }
+        out.iter().all(|v| v.is_finite()).then_some(out)
+    }
+}
+
+/// Most parameters a chain holds ([`Blocks`]: an arm's two parts and its shoulder's shift) and
+/// most the chains share (the translation, the torso's turn, the four length factors and the
+/// neck's shift).
+const MAX_CHAIN: usize = 9;
+const MAX_SHARED: usize = 13;
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// The Cholesky factor L of the symmetric matrix in the lower triangle of `a`'s first `n` rows
+/// and columns, in place there; `false` when it is not positive-definite.
+fn factor<const N: usize>(a: &mut [[f64; N]; N], n: usize) -> bool {
+    for j in 0..n {
+        let d = a[j][j] - dot(&a[j][..j], &a[j][..j]);
+        if d.is_nan() || d <= 0.0 {
+            return false;
+        }
+        let d = d.sqrt();
+        a[j][j] = d;
+        for i in j + 1..n {
+            let (above, below) = a.split_at_mut(i);
+            below[0][j] = (below[0][j] - dot(&below[0][..j], &above[j][..j])) / d;
+        }
+    }
+    true
+}
+
+/// v ← L⁻¹ v for the factor in `l`'s first `n` rows ([`factor`]).
+fn forward<const N: usize>(l: &[[f64; N]; N], n: usize, v: &mut [f64]) {
+    for i in 0..n {
+        v[i] = (v[i] - dot(&l[i][..i], &v[..i])) / l[i][i];
+    }
+}
+
+/// v ← L⁻ᵀ v for the factor in `l`'s first `n` rows ([`factor`]).
+fn backward<const N: usize>(l: &[[f64; N]; N], n: usize, v: &mut [f64]) {
+    for i in (0..n).rev() {
+        let t: f64 = (i + 1..n).map(|k| l[k][i] * v[k]).sum();
+        v[i] = (v[i] - t) / l[i][i];
+    }
+}
+
 /// The reading that minimises E(θ) from `start` (see the module's doc), or `None` when there is
 /// nothing to fit or the solve fails. A parameter whose spread is 0 is held at 0: the solve runs
 /// over the free ones only.
@@ -315,6 +478,7 @@ pub fn polish(
     let mut jac = DMatrix::<f64>::zeros(r.len(), n);
     // A drawn joint a parameter cannot move has a zero derivative: its rows stay 0.
     let moves: Vec<u32> = free.iter().map(|&k| moved_by(k)).collect();
+    let blocks = Blocks::of(&moves);
     for _ in 0..sp.iterations {
         let stages = staged(start, &th, &rots);
         for (i, &k) in free.iter().enumerate() {
@@ -350,11 +514,11 @@ pub fn polish(
             for i in 0..n {
                 damped[(i, i)] += lambda * a[(i, i)];
             }
-            let Some(chol) = damped.cholesky() else {
+            let Some(delta) = blocks.solve(&damped, &(-&g)) else {
                 lambda *= 4.0;
                 continue;
             };
-            let x2 = &x + chol.solve(&(-&g));
+            let x2 = &x + delta;
             let t2 = full(&x2);
             let rots2 = rotations(&t2);
             let r2 = residuals(cam, &pose_with(start, &t2, &rots2), targets, sp);
@@ -445,6 +609,59 @@ mod tests {
         let forearm = LIMB_PARTS.iter().position(|&p| p == Part::ForearmL);
         assert_eq!(first_stage(6 + 3 * forearm.unwrap()), forearm);
         assert_eq!(first_stage(0), None);
+    }
+
+    #[test]
+    fn the_block_solve_gives_the_whole_factor_s_answer_and_fails_where_it_fails() {
+        // Known answer: nalgebra's Cholesky of the whole matrix. Every parameter free, every
+        // joint drawn, a Jacobian with made-up entries wherever a parameter moves the joint (0
+        // elsewhere, as the polish's): the normal matrix is 0 between two chains' parameters,
+        // and the block solve matches the whole factor's to 1e-9.
+        let moves: Vec<u32> = (0..DIM).map(moved_by).collect();
+        let blocks = Blocks::of(&moves);
+        let sizes: Vec<usize> = blocks.chains.iter().map(Vec::len).collect();
+        assert_eq!(
+            sizes,
+            [3, 9, 9, 6, 6],
+            "head, arms with their shoulders' shifts, legs"
+        );
+        assert_eq!(blocks.shared.len(), 13, "translation, torso, lengths, neck");
+        let rows = 2 * Joint::ALL.len();
+        let jac = DMatrix::from_fn(rows, DIM, |r, k| {
+            let moved = moves[k] & (1 << Joint::ALL[r / 2].index()) != 0;
+            if moved {
+                ((r * 37 + k * 11) % 17) as f64 / 5.0 - 1.6
+            } else {
+                0.0
+            }
+        });
+        let mut m = jac.transpose() * &jac;
+        for i in 0..DIM {
+            m[(i, i)] += 0.5 + (i % 3) as f64;
+        }
+        for (a, ca) in blocks.chains.iter().enumerate() {
+            for cb in &blocks.chains[a + 1..] {
+                for (&i, &j) in ca.iter().flat_map(|i| cb.iter().map(move |j| (i, j))) {
+                    assert_eq!(m[(i, j)], 0.0, "chains couple at {i}, {j}");
+                }
+            }
+        }
+        let b = DVector::from_fn(DIM, |i, _| (i as f64 * 0.7).sin());
+        let whole = m.clone().cholesky().expect("positive-definite").solve(&b);
+        let split = blocks.solve(&m, &b).expect("positive-definite");
+        let off = (&whole - &split).amax();
+        assert!(off < 1e-9 * whole.amax(), "{off}");
+        // Not positive-definite in one chain's block, or only in the shared one: no answer.
+        let forearm = 6 + 3 * LIMB_PARTS
+            .iter()
+            .position(|&p| p == Part::ForearmL)
+            .unwrap();
+        for k in [forearm, 0] {
+            let mut bad = m.clone();
+            bad[(k, k)] = -1.0;
+            assert!(bad.clone().cholesky().is_none());
+            assert!(blocks.solve(&bad, &b).is_none(), "parameter {k}");
+        }
     }
 
     #[test]
