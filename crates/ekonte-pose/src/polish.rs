@@ -323,8 +323,8 @@ impl Blocks {
     /// §§3.2.11, 4.2): each chain's block D_c = L Lᵀ factored on its own, W = L⁻¹ B_c and
     /// z = L⁻¹ b_c, then S = A − Σ WᵀW solved for the shared parameters and each chain's from
     /// L⁻ᵀ (z − W x_shared); `None` when `m` is not positive-definite (a D_c or S is not). The
-    /// same answer as factoring `m` whole, in a few hundred multiplications instead of n³ / 6,
-    /// on the stack.
+    /// same answer as factoring `m` whole, in about a quarter of its multiplications (for the
+    /// polish's 33 free parameters) and in small fixed arrays.
     fn solve(&self, m: &DMatrix<f64>, b: &DVector<f64>) -> Option<DVector<f64>> {
         let shared = &self.shared;
         let g = shared.len();
