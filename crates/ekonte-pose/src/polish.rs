@@ -114,11 +114,15 @@ fn rotation_of(k: usize) -> Option<usize> {
     (3..LENGTHS).contains(&k).then(|| (k - 3) / 3)
 }
 
+/// Joints as bits of [`Joint::index`].
+fn bits(joints: &[Joint]) -> u32 {
+    joints.iter().fold(0u32, |b, j| b | 1 << j.index())
+}
+
 /// The joints θ's parameter `k` can move, as bits of [`Joint::index`]: a limb part's rotation
 /// and its bone's length factor move the joints hanging from it, a shift the joints it carries,
 /// the translation and the torso's rotation every joint.
 fn moved_by(k: usize) -> u32 {
-    let bits = |joints: &[Joint]| joints.iter().fold(0u32, |b, j| b | 1 << j.index());
     let part = |p: Part| bits(crate::estimate::moving_joints(p));
     match k {
         k if k < 6 => (1 << Joint::ALL.len()) - 1,
@@ -227,10 +231,7 @@ fn pose_changed(
     let moved = moved_by(k);
     let mut j = stages[first];
     for (i, &part) in LIMB_PARTS.iter().enumerate().skip(first) {
-        let touches = crate::estimate::moving_joints(part)
-            .iter()
-            .any(|m| moved & (1 << m.index()) != 0);
-        if touches {
+        if bits(crate::estimate::moving_joints(part)) & moved != 0 {
             limb_stage(&mut j, i, th, rots);
         }
     }
@@ -296,7 +297,6 @@ impl Blocks {
     /// From each free parameter's joints ([`moved_by`], as bits).
     fn of(moves: &[u32]) -> Blocks {
         use Joint::*;
-        let bits = |joints: &[Joint]| joints.iter().fold(0u32, |b, j| b | 1 << j.index());
         let chains = [
             bits(&[Head]),
             bits(&ARM_L),
