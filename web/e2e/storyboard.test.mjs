@@ -291,7 +291,8 @@ test("a lost connection shows, reconnects and keeps the edits made meanwhile", {
   // "live" shows when the socket opens, before its snapshot is drawn: the count waits for the
   // grid (the storyboard has the first test's panels, all drawn at once from the snapshot).
   await page.waitForSelector(".grid .card");
-  const count = (await cardIds(page)).length;
+  const before = await cardIds(page);
+  const count = before.length;
   // Cards stay the same elements while nothing they show changes (a card replaced under the
   // pointer would swallow a click): mark them, and look for the marks after the reconnect.
   await page.$$eval(".grid .card, .grid .add-panel", (els) => els.forEach((e) => ((/** @type {HTMLElement} */ (e)).dataset.mark = "kept")));
@@ -323,5 +324,18 @@ test("a lost connection shows, reconnects and keeps the edits made meanwhile", {
   assert.equal(turned.value.camera.fov_y_deg, 40);
   await page.waitForTimeout(300);
   await page.screenshot({ path: join(shots, "08-tablet-editor.png") });
+  // A scribble on the panel added offline reads as no figure, and the editor says why.
+  const added = (await cardIds(page)).find((id) => !before.includes(id));
+  await page.click("text=← Board");
+  await page.click(`.card[data-panel-id="${added}"] .thumb-wrap`);
+  await waitFor(async () => (await page.$eval(".editor", (e) => /** @type {HTMLElement} */ (e).dataset.panelId)) === added, "the added panel's editor");
+  const zigzags = Array.from({ length: 16 }, (_, row) => Array.from({ length: 26 }, (_, i) => [300 + 20 * i, 15 + 30 * row + (i % 2 ? 25 : 0)]));
+  await drawStrokes(page, zigzags);
+  const unread = await waitFor(async () => {
+    const text = await page.$eval("[data-testid=estimate-error]", (e) => e.textContent ?? "");
+    return /was not read: the strokes read as \d+ straight lines/.test(text) ? text : null;
+  }, "why the scribble was not read", 10000);
+  console.log(`the scribble: ${unread.value}`);
+  await page.screenshot({ path: join(shots, "09-tablet-scribble-not-read.png") });
   assert.deepEqual(errors.filter((e) => !e.includes("ERR_INTERNET_DISCONNECTED") && !e.includes("WebSocket")), []);
 });

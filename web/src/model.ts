@@ -183,6 +183,8 @@ export interface OutboxMail {
 export interface Job {
   id: string;
   kind: string;
+  /** What the job is about: a pose estimate's panel and character. */
+  payload?: { panel_id?: string; character_id?: string };
   state: string;
   progress: number;
   progress_message: string;

@@ -688,7 +688,7 @@ impl Estimator {
     /// The baseline: the single nearest library view, placed in camera space, no refinement.
     pub fn nearest_pose(&self, sketch: &Sketch) -> Result<JointPositions, SketchError> {
         let cam = sketch.camera();
-        let drawing = segments::extract(sketch);
+        let drawing = segments::extract(sketch)?;
         let (centre, radius, field) = Self::describe(&drawing)?;
         let best = self.prior.nearest_views(&field, 1);
         let (vi, _) = best
@@ -809,7 +809,7 @@ impl Estimator {
     ) -> Result<(Estimate, Vec<Probe>), SketchError> {
         let mut probed = Vec::new();
         let cam = sketch.camera();
-        let drawing = segments::extract(sketch);
+        let drawing = segments::extract(sketch)?;
         let (centre, radius, field) = Self::describe(&drawing)?;
         let mut items: Vec<Item> = drawing.segments.iter().copied().map(Item::Line).collect();
         items.extend(drawing.circles.iter().copied().map(Item::Circle));

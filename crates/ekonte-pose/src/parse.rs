@@ -1069,7 +1069,7 @@ mod tests {
                 part,
             })
             .collect();
-        segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"))
+        segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid")).expect("lines")
     }
 
     /// A front-view figure's drawn joints, in `Joint::ALL`'s order (pelvis, neck, head, then the
@@ -1223,7 +1223,8 @@ mod tests {
             points: circle,
             part: None,
         });
-        let d = segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"));
+        let d = segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"))
+            .expect("lines");
         let parses = parse(&d, &lengths(), 5);
         let best = &parses[0];
         assert!(matches!(best.head, Some(Head::Circle(_))));
@@ -1272,7 +1273,8 @@ mod tests {
         .into_iter()
         .map(|points| Stroke { points, part: None })
         .collect();
-        let d = segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"));
+        let d = segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"))
+            .expect("lines");
         let ext = d.extent_px;
         let off = segments::point_segment_distance(&kn_l, &hip_l, &an_l) / ext;
         assert!(
@@ -1527,7 +1529,8 @@ mod tests {
             })
             .collect();
         strokes.extend([ring(wr_l), ring(wr_r)]);
-        let d = segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"));
+        let d = segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"))
+            .expect("lines");
         assert_eq!(d.circles.len(), 2, "{:?}", d.circles);
         let best = &parse(&d, &lengths(), 3)[0];
         let Some(Head::Line((a, b))) = best.head else {
@@ -1564,7 +1567,8 @@ mod tests {
         .into_iter()
         .map(|points| Stroke { points, part: None })
         .collect();
-        let d = segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"));
+        let d = segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"))
+            .expect("lines");
         assert!(
             d.segments
                 .iter()
@@ -1620,7 +1624,8 @@ mod tests {
             points: circle,
             part: None,
         });
-        let d = segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"));
+        let d = segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"))
+            .expect("lines");
         let best = &parse(&d, &l, 3)[0];
         assert!(matches!(best.head, Some(Head::Circle(_))), "{best:?}");
         assert!((best.torso.0 - pelvis).norm() < 1.0, "{best:?}");

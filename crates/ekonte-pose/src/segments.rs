@@ -9,7 +9,7 @@
 //! stroke that carries a `part` label is trusted: it becomes exactly one segment (or circle) of that
 //! part, whatever its shape. Drawing order and direction do not matter.
 
-use crate::sketch::Sketch;
+use crate::sketch::{Sketch, SketchError, MAX_LINES};
 use ekonte_motion::Part;
 use nalgebra::Vector2;
 
@@ -355,8 +355,9 @@ fn merge_continuations(
     }
 }
 
-/// Reads the sketch's strokes as straight segments and head circles.
-pub fn extract(sketch: &Sketch) -> Drawing {
+/// Reads the sketch's strokes as straight segments and head circles; more than [`MAX_LINES`] of
+/// them, before merging, is not a stick figure ([`SketchError::TooManyLines`]).
+pub fn extract(sketch: &Sketch) -> Result<Drawing, SketchError> {
     let extent = sketch.extent_px().max(1.0);
     let eps = (0.03 * extent).max(1.5);
     let mut segments = Vec::new();
@@ -392,6 +393,10 @@ pub fn extract(sketch: &Sketch) -> Drawing {
                 .map(|(a, b)| LineSegment { a, b, part: None }),
         );
     }
+    let count = segments.len() + circles.len() + labelled.len();
+    if count > MAX_LINES {
+        return Err(SketchError::TooManyLines { count });
+    }
     merge_continuations(&mut segments, &mut hints, extent);
     for (part, pts) in labelled {
         if pts.len() < 2 {
@@ -413,13 +418,13 @@ pub fn extract(sketch: &Sketch) -> Drawing {
             hints.push(Vec::new());
         }
     }
-    Drawing {
+    Ok(Drawing {
         segments,
         circles,
         extent_px: extent,
         joint_hints: hints,
         tails,
-    }
+    })
 }
 
 /// The point of a stroke's straight piece (a, b) that stands farthest off its chord, when it
@@ -496,6 +501,11 @@ mod tests {
         out
     }
 
+    /// The lines of a sketch that reads.
+    fn read(s: &Sketch) -> Drawing {
+        extract(s).expect("a stick figure's lines")
+    }
+
     fn near(p: Vector2<f64>, q: Vector2<f64>, tol: f64) -> bool {
         (p - q).norm() < tol
     }
@@ -523,7 +533,7 @@ mod tests {
     fn an_arm_drawn_as_one_bent_stroke_is_two_segments() {
         // shoulder → elbow → wrist, wobbly, drawn in one go, plus a torso so the figure is big enough.
         let (sh, el, wr) = (v(300.0, 200.0), v(380.0, 260.0), v(460.0, 200.0));
-        let d = extract(&sketch(vec![
+        let d = read(&sketch(vec![
             dense(&[sh, el, wr], 3.0, 1.5),
             dense(&[v(300.0, 150.0), v(300.0, 400.0)], 3.0, 0.0),
         ]));
@@ -531,7 +541,7 @@ mod tests {
         assert!(has_segment(&d, sh, el, 8.0), "{:?}", d.segments);
         assert!(has_segment(&d, el, wr, 8.0), "{:?}", d.segments);
         // Drawn backwards, the same pieces come out.
-        let d2 = extract(&sketch(vec![
+        let d2 = read(&sketch(vec![
             dense(&[wr, el, sh], 3.0, 1.5),
             dense(&[v(300.0, 400.0), v(300.0, 150.0)], 3.0, 0.0),
         ]));
@@ -540,7 +550,7 @@ mod tests {
 
     #[test]
     fn a_line_drawn_in_two_strokes_is_merged_and_a_hook_is_dropped() {
-        let d = extract(&sketch(vec![
+        let d = read(&sketch(vec![
             dense(&[v(100.0, 100.0), v(100.0, 240.0)], 4.0, 0.5),
             // continues the line after a small gap, drawn the other way, with a flick at its end
             dense(
@@ -568,7 +578,7 @@ mod tests {
                 )
             })
             .collect();
-        let d = extract(&sketch(vec![
+        let d = read(&sketch(vec![
             circle,
             dense(&[v(400.0, 130.0), v(400.0, 330.0)], 4.0, 0.0),
         ]));
@@ -600,7 +610,7 @@ mod tests {
             ],
         )
         .expect("valid");
-        let d = extract(&s);
+        let d = read(&s);
         let labelled: Vec<_> = d.segments.iter().filter(|s| s.part.is_some()).collect();
         assert_eq!(labelled.len(), 1);
         assert_eq!(labelled[0].part, Some(Part::UpperArmL));
@@ -610,7 +620,7 @@ mod tests {
     #[test]
     fn joints_inside_straight_lines_are_kept_as_hints_and_end_hooks_as_tails() {
         // A straight arm drawn as two strokes meeting at the elbow: one line, the elbow a hint.
-        let d = extract(&sketch(vec![
+        let d = read(&sketch(vec![
             vec![v(100.0, 100.0), v(180.0, 100.0)],
             vec![v(180.0, 100.0), v(300.0, 102.0)],
             vec![v(100.0, 150.0), v(100.0, 400.0)],
@@ -635,7 +645,7 @@ mod tests {
                 -150.0 * 8f64.to_radians().sin(),
             );
         let flick = end + v(0.0, 16.0);
-        let d = extract(&sketch(vec![
+        let d = read(&sketch(vec![
             dense(&[tip, bend, end, flick], 3.0, 0.0),
             vec![v(100.0, 50.0), v(100.0, 400.0)],
         ]));
@@ -656,11 +666,43 @@ mod tests {
 
     #[test]
     fn crossing_lines_are_not_merged() {
-        let d = extract(&sketch(vec![
+        let d = read(&sketch(vec![
             vec![v(100.0, 100.0), v(300.0, 300.0)],
             vec![v(100.0, 300.0), v(300.0, 100.0)],
             vec![v(100.0, 310.0), v(300.0, 330.0)],
         ]));
         assert_eq!(d.segments.len(), 3);
+    }
+
+    #[test]
+    fn a_scribble_of_more_lines_than_a_figure_has_is_refused_before_the_merge() {
+        // Zigzags of 20 pieces each: 12 read (240 pieces), 13 are refused with their count.
+        let zigzag = |row: usize| -> Vec<Vector2<f64>> {
+            let y = 20.0 + 45.0 * row as f64;
+            (0..21)
+                .map(|i| {
+                    v(
+                        20.0 + 30.0 * i as f64,
+                        y + if i % 2 == 0 { 0.0 } else { 40.0 },
+                    )
+                })
+                .collect()
+        };
+        let rows = |n: usize| sketch((0..n).map(zigzag).collect());
+        let d = read(&rows(12));
+        assert_eq!(
+            d.segments.len(),
+            12 * 20,
+            "every zigzag piece is its own line"
+        );
+        match extract(&rows(13)) {
+            Err(SketchError::TooManyLines { count }) => assert_eq!(count, 13 * 20),
+            other => panic!("13 zigzags read as {other:?}"),
+        }
+        let message = SketchError::TooManyLines { count: 260 }.to_string();
+        assert!(
+            message.contains("260") && message.contains("256"),
+            "{message}"
+        );
     }
 }

@@ -16,6 +16,11 @@ use serde::{Deserialize, Serialize};
 pub const MAX_POINTS: usize = 100_000;
 /// At most this many strokes in one figure.
 pub const MAX_STROKES: usize = 500;
+/// At most this many straight pieces and circles read from one figure's strokes, before pieces
+/// that continue one line are merged (the merge compares every pair). A stick figure drawn in
+/// wobbly polylines reads as a dozen or two; random scribbles of the largest accepted sketch read
+/// as 100,000, and merging those took minutes.
+pub const MAX_LINES: usize = 256;
 /// The smallest figure (largest side of the strokes' bounding box, pixels) that can be read.
 pub const MIN_FIGURE_PX: f64 = 16.0;
 /// The largest image side accepted, pixels.
@@ -50,6 +55,8 @@ pub enum SketchError {
     UnknownPart { stroke: usize, name: String },
     #[error("the figure is {extent_px:.1} px across; at least {MIN_FIGURE_PX} px is needed to read it (a single dot or a scribble is not a figure)")]
     TooSmall { extent_px: f64 },
+    #[error("the strokes read as {count} straight lines and circles; at most {MAX_LINES} are read (a stick figure is a few dozen: shading, hatching or a scribble cannot be read, so draw each body part as one line)")]
+    TooManyLines { count: usize },
     #[error("no body could be read from the strokes: {0}")]
     Unreadable(String),
 }

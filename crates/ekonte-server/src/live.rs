@@ -353,7 +353,7 @@ async fn push_jobs(
                 }
                 jobs_at_since.push(key);
                 let msg = json!({"type": "job", "job": {
-                    "id": job.id, "kind": job.kind, "state": job.state, "progress": job.progress,
+                    "id": job.id, "kind": job.kind, "payload": job.payload, "state": job.state, "progress": job.progress,
                     "progress_message": job.progress_message, "error": job.error, "result": job.result,
                 }});
                 let _ = room.tx.send(Pushed::other(&msg));

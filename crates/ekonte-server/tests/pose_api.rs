@@ -84,6 +84,31 @@ async fn sketches_become_poses() {
             )
             .await;
         expect(&r, 422, b);
+        // A scribble: 300 zigzag pieces, more lines than a figure has, refused at once.
+        let scribble: Vec<Value> = (0..12)
+            .map(|row| {
+                let y = 40.0 + 55.0 * row as f64;
+                let points: Vec<[f64; 2]> = (0..26)
+                    .map(|i| {
+                        [
+                            40.0 + 40.0 * i as f64,
+                            y + if i % 2 == 0 { 0.0 } else { 50.0 },
+                        ]
+                    })
+                    .collect();
+                json!({ "points": points })
+            })
+            .collect();
+        let r = ann
+            .post(
+                "/api/v1/pose/estimate",
+                json!({"width": 1280, "height": 720, "strokes": scribble}),
+            )
+            .await;
+        expect(&r, 422, b);
+        assert_eq!(r.body["error"]["details"]["field"], "strokes", "{b}");
+        let message = r.body["error"]["message"].as_str().unwrap_or_default();
+        assert!(message.contains("300 straight lines"), "{b}: {message}");
         expect(
             &Client::anonymous(&app)
                 .post("/api/v1/pose/estimate", json!({}))

@@ -59,6 +59,8 @@ export class PanelEditor {
   private awaiting = false;
   private awaitTimer: number | undefined;
   private spinner: HTMLElement;
+  private unreadNote: HTMLElement;
+  private unread = new Map<string, string>();
   private layersBox: HTMLElement;
   private altsBox: HTMLElement;
   private flipBox: HTMLElement;
@@ -89,6 +91,7 @@ export class PanelEditor {
     this.gl = h("canvas", { class: "pose-overlay", "data-testid": "pose-view", "aria-hidden": "true" });
     this.orbit = h("canvas", { class: "orbit", "data-testid": "orbit-view", width: 360, height: 270, title: "Drag to orbit, scroll to zoom" });
     this.spinner = h("span", { class: "estimating idle", "data-testid": "estimating" }, h("span", { class: "spin" }), "Estimating pose…");
+    this.unreadNote = h("span", { class: "unread", role: "status", "data-testid": "estimate-error" });
     this.info = h("span", { class: "muted pose-info", "data-testid": "pose-info" });
     this.layersBox = h("ul", { class: "layers", "aria-label": "Layers" });
     this.altsBox = h("div", { class: "alternatives", "data-testid": "alternatives" });
@@ -142,6 +145,7 @@ export class PanelEditor {
         ...(ctx.canEdit ? [this.toolButtons.pen, this.toolButtons.eraser, this.toolButtons.label, this.undoButton, this.redoButton, labelSelect] : [h("span", { class: "muted" }, "View only")]),
         h("label", { class: "check" }, overlayToggle, "3D over drawing"),
         this.spinner,
+        this.unreadNote,
         h("div", { class: "spacer" }),
         this.info,
         h("button", { title: "Messages about this panel (M)", onclick: () => document.body.classList.toggle("drawer-open") }, "Messages"),
@@ -195,6 +199,16 @@ export class PanelEditor {
     else {
       this.estimating.delete(job.id);
       if (!this.estimating.size) this.awaiting = false;
+    }
+    // Why this panel's figure was not read (a scribble, a figure too small), until an estimate of
+    // it succeeds. An estimate whose strokes changed before it ran is skipped and says nothing.
+    const skipped = (job.result as { skipped?: string } | null)?.skipped;
+    const character = job.payload?.character_id ?? "";
+    if (job.payload?.panel_id === this.panelId && (job.state === "failed" || (job.state === "succeeded" && !skipped))) {
+      const who = this.ctx.characters.find((c) => c.id === character)?.name;
+      if (job.state === "failed") this.unread.set(character, `${who ? `${who}'s figure` : "The figure"} was not read: ${job.error ?? "the estimate failed"}`);
+      else this.unread.delete(character);
+      this.unreadNote.textContent = this.unreadNote.title = [...this.unread.values()].join(" · ");
     }
     this.updateSpinner();
   };
