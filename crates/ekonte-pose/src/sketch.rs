@@ -49,6 +49,14 @@ pub enum SketchError {
     ShortPoint { stroke: usize, point: usize },
     #[error("stroke {stroke}, point {point}: coordinates must be finite numbers")]
     NonFinite { stroke: usize, point: usize },
+    #[error("stroke {stroke}, point {point}: ({x}, {y}) lies farther out than {limit} px, ten times the image's larger side (a point may lie a little outside the image, not arbitrarily far)")]
+    OutOfImage {
+        stroke: usize,
+        point: usize,
+        x: f64,
+        y: f64,
+        limit: f64,
+    },
     #[error("the sketch has {count} points; at most {MAX_POINTS} are accepted")]
     TooManyPoints { count: usize },
     #[error("stroke {stroke}: unknown part `{name}` (expected one of torso, head, upper_arm_l, forearm_l, upper_arm_r, forearm_r, thigh_l, shin_l, thigh_r, shin_r)")]
@@ -199,10 +207,19 @@ impl Sketch {
                 return Err(SketchError::EmptyStroke { stroke: si });
             }
             for (pi, p) in s.points.iter().enumerate() {
-                if !(p.x.is_finite() && p.y.is_finite()) || p.x.abs() > limit || p.y.abs() > limit {
+                if !(p.x.is_finite() && p.y.is_finite()) {
                     return Err(SketchError::NonFinite {
                         stroke: si,
                         point: pi,
+                    });
+                }
+                if p.x.abs() > limit || p.y.abs() > limit {
+                    return Err(SketchError::OutOfImage {
+                        stroke: si,
+                        point: pi,
+                        x: p.x,
+                        y: p.y,
+                        limit,
                     });
                 }
             }
@@ -336,6 +353,27 @@ mod tests {
                 stroke: 0,
                 point: 1
             })
+        );
+        let far = Sketch::new(
+            800.0,
+            600.0,
+            40.0,
+            vec![stroke(vec![(5.0, 5.0), (100.0, 1e9)])],
+        );
+        assert_eq!(
+            far,
+            Err(SketchError::OutOfImage {
+                stroke: 0,
+                point: 1,
+                x: 100.0,
+                y: 1e9,
+                limit: 8000.0
+            })
+        );
+        let message = far.unwrap_err().to_string();
+        assert!(
+            message.contains("(100, 1000000000)") && message.contains("8000 px"),
+            "{message}"
         );
         let huge = Sketch::new(
             800.0,

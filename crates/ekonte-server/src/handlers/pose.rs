@@ -26,7 +26,9 @@ fn sketch_field(err: &SketchError) -> String {
         SketchError::ImageSize { .. } => "width".into(),
         SketchError::FieldOfView(_) => "camera.fov_y_deg".into(),
         SketchError::EmptyStroke { stroke } => format!("strokes[{stroke}].points"),
-        SketchError::ShortPoint { stroke, point } | SketchError::NonFinite { stroke, point } => {
+        SketchError::ShortPoint { stroke, point }
+        | SketchError::NonFinite { stroke, point }
+        | SketchError::OutOfImage { stroke, point, .. } => {
             format!("strokes[{stroke}].points[{point}]")
         }
         SketchError::UnknownPart { stroke, .. } => format!("strokes[{stroke}].part"),
