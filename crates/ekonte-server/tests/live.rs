@@ -489,6 +489,46 @@ async fn stroke_adds_and_removes_commute() {
             .await;
         assert_eq!(stroke_ids(&fig.body), vec!["k1"], "{b}: {}", fig.body);
         assert_eq!(fig.body["strokes"].as_array().unwrap().len(), 2, "{b}");
+
+        // A figure holds what one sketch may: a stroke added past 500 strokes, or past 100,000
+        // points, is refused and the figure stays as it was.
+        let many: Vec<Value> = (0..500)
+            .map(|i| json!({"id": format!("m{i}"), "points": [[i, 1], [i, 2]]}))
+            .collect();
+        send_op(
+            &mut a,
+            "full",
+            json!({"kind": "figure.strokes", "panel_id": panel, "character_id": cid, "strokes": many}),
+        )
+        .await;
+        until(&mut a, "ack").await;
+        send_op(&mut a, "one-more", add("m500", 700.0)).await;
+        let (rej, _) = until(&mut a, "reject").await;
+        assert_eq!(rej["op_id"], "one-more", "{b}: {rej}");
+        let reason = rej["reason"].as_str().unwrap_or_default();
+        assert!(reason.contains("already has 500 strokes"), "{b}: {rej}");
+        let long = |id: &str, n: usize| {
+            let points: Vec<[f64; 2]> = (0..n).map(|i| [i as f64 * 0.01, 5.0]).collect();
+            json!({"kind": "figure.stroke_add", "panel_id": panel, "character_id": cid,
+                   "stroke": {"id": id, "points": points}})
+        };
+        send_op(
+            &mut a,
+            "empty",
+            json!({"kind": "figure.strokes", "panel_id": panel, "character_id": cid, "strokes": []}),
+        )
+        .await;
+        until(&mut a, "ack").await;
+        send_op(&mut a, "long-1", long("p1", 60_000)).await;
+        until(&mut a, "ack").await;
+        send_op(&mut a, "long-2", long("p2", 40_001)).await;
+        let (rej, _) = until(&mut a, "reject").await;
+        let reason = rej["reason"].as_str().unwrap_or_default();
+        assert!(reason.contains("would hold 100001 points"), "{b}: {rej}");
+        let fig = ann
+            .get(&format!("/api/v1/panels/{panel}/figures/{cid}"))
+            .await;
+        assert_eq!(stroke_ids(&fig.body), vec!["p1"], "{b}: {}", fig.body);
     }
 }
 

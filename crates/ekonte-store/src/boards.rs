@@ -686,7 +686,8 @@ impl Store {
     }
 
     /// Adds one stroke (a sketch JSON stroke carrying a client-chosen string `id`) to a figure,
-    /// creating the figure if needed. Stroke edits commute: an id already present, or removed
+    /// creating the figure if needed; refused, changing nothing, when the figure would hold more
+    /// strokes or points than one sketch may. Stroke edits commute: an id already present, or removed
     /// before (a tombstone, see [`Store::remove_stroke`]), changes nothing. The revision is raised
     /// and logged either way, so the operation is acknowledged like any other. Returns the figure
     /// as it now is (none when it does not exist) and whether the strokes changed.
@@ -722,6 +723,25 @@ impl Store {
             .any(|s| s.get("id").and_then(|v| v.as_str()) == Some(stroke_id.as_str()));
         let changed = removed.is_none() && !present;
         if changed {
+            // A figure holds what one sketch may (a figure of more could never be estimated).
+            use ekonte_pose::sketch::{MAX_POINTS, MAX_STROKES};
+            if strokes.len() >= MAX_STROKES {
+                return Err(StoreError::Invalid(format!(
+                    "the figure already has {} strokes, the most one figure holds: erase some before drawing more",
+                    strokes.len()
+                )));
+            }
+            let points = |s: &serde_json::Value| {
+                s.get("points")
+                    .and_then(|p| p.as_array())
+                    .map_or(0, |p| p.len())
+            };
+            let total = strokes.iter().map(points).sum::<usize>() + points(stroke);
+            if total > MAX_POINTS {
+                return Err(StoreError::Invalid(format!(
+                    "the figure would hold {total} points, more than the {MAX_POINTS} one figure holds: erase some strokes before drawing more"
+                )));
+            }
             strokes.push(stroke.clone());
             upsert_strokes(&mut tx, panel_id, character_id, &strokes, &at).await?;
         }
