@@ -13,6 +13,7 @@
 //! own stream, so every variant sees each pose from the same camera; EKONTE_BENCH_NO_MISSES=1
 //! skips probing the drawings whose top three miss, for a profile of the estimates alone).
 
+use cpu_time::ThreadTime;
 use ekonte_motion::{Joint, JointPositions, Part, JOINT_COUNT};
 use ekonte_pose::estimate::{near_far, LIMBS};
 use ekonte_pose::metrics::{bayes_error, mpjpe, n_mpjpe, pa_mpjpe};
@@ -23,20 +24,16 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
 
-/// CPU time this thread has run, ns (Linux: /proc/thread-self/schedstat), `None` elsewhere.
-fn thread_cpu_ns() -> Option<u64> {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()?
-        .split_whitespace()
-        .next()?
-        .parse()
-        .ok()
+/// This thread's CPU clock now (`CLOCK_THREAD_CPUTIME_ID`, to the nanosecond; the per-thread
+/// `/proc/thread-self/schedstat` it replaced counts a running thread's time only at scheduler
+/// ticks, 4 ms on this machine, so a figure's time read 0, 4 or 8 ms), `None` where there is none.
+fn thread_cpu() -> Option<ThreadTime> {
+    ThreadTime::try_now().ok()
 }
 
-/// CPU milliseconds since a [`thread_cpu_ns`] reading.
-fn cpu_ms_since(start: Option<u64>) -> Option<f64> {
-    let (a, b) = (start?, thread_cpu_ns()?);
-    Some(b.saturating_sub(a) as f64 / 1e6)
+/// CPU milliseconds since a [`thread_cpu`] reading.
+fn cpu_ms_since(start: Option<ThreadTime>) -> Option<f64> {
+    Some(start?.try_elapsed().ok()?.as_secs_f64() * 1000.0)
 }
 
 struct Case {
@@ -58,6 +55,16 @@ fn place(canonical: &JointPositions, rng: &mut ChaCha8Rng) -> Case {
     );
     let truth = JointPositions(canonical.0.map(|p| r * p + t));
     Case { truth, camera }
+}
+
+/// The `q` quantile of `v` (the nearest rank; NaN when empty).
+fn percentile(v: &[f64], q: f64) -> f64 {
+    let mut sorted = v.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    match sorted.len() {
+        0 => f64::NAN,
+        n => sorted[((q * n as f64).ceil() as usize).clamp(1, n) - 1],
+    }
 }
 
 #[derive(Default)]
@@ -234,7 +241,7 @@ impl Acc {
         let within = self.best3.iter().filter(|&&e| e <= 30.0).count() as f64
             / self.best3.len().max(1) as f64;
         println!(
-            "| {:<26} | {:>4} | {:>6.1} | {:>7.1} | {:>8.1} | {:>5.2} | {:>6.1} | {:>7.1} | {:>6.1} % | {:>6.0} % | {:>5.2} | {:>6.2} | {:>4} |",
+            "| {:<26} | {:>4} | {:>6.1} | {:>7.1} | {:>8.1} | {:>5.2} | {:>6.1} | {:>7.1} | {:>6.1} % | {:>6.0} % | {:>5.2} | {:>6.2} | {:>7.2} | {:>4} |",
             name,
             self.mpjpe.len(),
             mean(&self.mpjpe),
@@ -247,6 +254,7 @@ impl Acc {
             self.limbs_right as f64 / self.limbs_total.max(1) as f64 * 100.0,
             mean(&self.ms),
             mean(&self.cpu_ms),
+            percentile(&self.cpu_ms, 0.95),
             self.failures,
         );
     }
@@ -521,10 +529,10 @@ fn main() {
         t0.elapsed().as_secs_f64()
     );
     println!(
-        "| {:<26} | {:>4} | {:>6} | {:>7} | {:>8} | {:>5} | {:>6} | {:>7} | {:>8} | {:>8} | {:>5} | {:>6} | {:>4} |",
-        "variant / method", "n", "MPJPE", "N-MPJPE", "N-MPJPE²", "scale", "PA", "best3PA", "best3≤30", "near/far", "ms", "cpu ms", "fail"
+        "| {:<26} | {:>4} | {:>6} | {:>7} | {:>8} | {:>5} | {:>6} | {:>7} | {:>8} | {:>8} | {:>5} | {:>6} | {:>7} | {:>4} |",
+        "variant / method", "n", "MPJPE", "N-MPJPE", "N-MPJPE²", "scale", "PA", "best3PA", "best3≤30", "near/far", "ms", "cpu ms", "cpu p95", "fail"
     );
-    println!("|{}|", ["-"; 13].map(|_| "---").join("|"));
+    println!("|{}|", ["-"; 14].map(|_| "---").join("|"));
     // The misses' probes run the estimator again: a profile of the estimates leaves them out.
     let diagnose_misses = std::env::var_os("EKONTE_BENCH_NO_MISSES").is_none();
     let only: Option<Vec<String>> = std::env::var("EKONTE_BENCH_VARIANTS")
@@ -564,7 +572,7 @@ fn main() {
                     ));
                 }
                 let t = Instant::now();
-                let c = thread_cpu_ns();
+                let c = thread_cpu();
                 match est.estimate(&sketch) {
                     Ok(e) => {
                         let ms = (t.elapsed().as_secs_f64() * 1000.0, cpu_ms_since(c));
@@ -587,7 +595,7 @@ fn main() {
                     Err(_) => ours.failures += 1,
                 }
                 let t = Instant::now();
-                let c = thread_cpu_ns();
+                let c = thread_cpu();
                 match est.nearest_pose(&sketch) {
                     Ok(p) => base.add(
                         &p,
@@ -615,6 +623,6 @@ fn main() {
         acc.diagnostics(name);
     }
     println!("total {:.1} s", t0.elapsed().as_secs_f64());
-    println!("mm; MPJPE root-aligned; N-MPJPE with the best single scale (mean scale in `scale`); N-MPJPE² = better of the best reading and its other-facing alternative; PA = Procrustes; best3PA = best PA of the top three readings; best3≤30 = share of drawings with best3PA ≤ 30 mm; near/far = share of limbs (|Δz| ≥ 0.2 length in truth) whose distal end is on the right side; ms per figure, wall clock (ours: all readings; baseline: the lookup); cpu ms = the estimating thread's CPU time (the wall clock also counts whatever else runs on a shared machine)");
+    println!("mm; MPJPE root-aligned; N-MPJPE with the best single scale (mean scale in `scale`); N-MPJPE² = better of the best reading and its other-facing alternative; PA = Procrustes; best3PA = best PA of the top three readings; best3≤30 = share of drawings with best3PA ≤ 30 mm; near/far = share of limbs (|Δz| ≥ 0.2 length in truth) whose distal end is on the right side; ms per figure, wall clock (ours: all readings; baseline: the lookup); cpu ms = the estimating thread's CPU time (the wall clock also counts whatever else runs on a shared machine); cpu p95 = the 95th percentile of it over the figures");
     println!("diagnostics: image ok = share of drawings whose best reading redraws the truth (every joint within 4 % of the figure's height plus 3 noise σ, as labelled or left/right swapped); facing = share whose best reading faces within 90° of the truth; mirror = N-MPJPE of the truth's own front/back mirror (draws the same), so a perfect reader that cannot tell the facing scores about mirror/2; doubt (unlabelled drawings with noise) = how often the best reader that knows the pose up to its mirror, neither preferred beforehand, takes one for the other: the truth's mirror redrawn as closely as its bones allow misses the truth's image by S px², and at noise σ the two are √S/σ apart; floor = what that alone adds to such a reader's N-MPJPE, whatever it answers (the doubt times the two readings' N-MPJPE apart); miss = share of drawings whose top three readings all miss 30 mm PA, by why: the truth probed (refined against the drawing as the best reading reads it, ranked with the same terms) ends over 30 mm PA from itself (refit: the drawing as read cannot hold it), or stays within 30 mm and costs less than the third returned reading (missed: the search never found it) or more (outranked: the ranking prefers others)");
 }
