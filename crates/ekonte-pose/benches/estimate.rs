@@ -10,7 +10,9 @@
 //! `head-circle`, `feet`, `girdles`, `girdles-halved`, `hands`, `retrace`, `ground` and
 //! `labelled-ground`, which run only when named;
 //! EKONTE_BENCH_SEED, default 42, seeds the cameras and the drawing noise; each drawing has its
-//! own stream, so every variant sees each pose from the same camera; EKONTE_BENCH_NO_MISSES=1
+//! own stream, so every variant sees each pose from the same camera; EKONTE_BENCH_PHASE, default
+//! 0, picks which frame of every 30 the held-out poses are (every seed draws the same poses:
+//! another phase draws others); EKONTE_BENCH_NO_MISSES=1
 //! skips probing the drawings whose top three miss, for a profile of the estimates alone).
 
 use cpu_time::ThreadTime;
@@ -455,8 +457,9 @@ fn variants() -> Vec<Variant> {
 /// (description, list of (prior, held-out canonical poses)) folds.
 ///
 /// Real capture: the Bandai Namco clips of one style are held out per fold (every 30th frame of
-/// them drawn); the prior holds every other style plus the CMU clips, every 4th frame.
-fn folds(per_fold: usize) -> (String, Vec<(PosePrior, Vec<JointPositions>)>) {
+/// them drawn, from frame `phase` of each clip); the prior holds every other style plus the CMU
+/// clips, every 4th frame.
+fn folds(per_fold: usize, phase: usize) -> (String, Vec<(PosePrior, Vec<JointPositions>)>) {
     if let Some(dir) = ekonte_motion::testdata::motion_dir() {
         let files = ekonte_motion::testdata::list_bvh(&dir);
         let mut clips = Vec::new();
@@ -478,6 +481,7 @@ fn folds(per_fold: usize) -> (String, Vec<(PosePrior, Vec<JointPositions>)>) {
                     .flat_map(|c| {
                         c.poses
                             .iter()
+                            .skip(phase)
                             .step_by(30)
                             .map(|p| prior::canonical(&c.skeleton.forward(p)))
                     })
@@ -493,7 +497,7 @@ fn folds(per_fold: usize) -> (String, Vec<(PosePrior, Vec<JointPositions>)>) {
         if !folds.is_empty() {
             return (
                 format!(
-                    "shared capture, {} clips; leave-one-style-out over Bandai styles {:?} (prior: other styles + CMU, every 4th frame; test: every 30th frame)",
+                    "shared capture, {} clips; leave-one-style-out over Bandai styles {:?} (prior: other styles + CMU, every 4th frame; test: every 30th frame from frame {phase})",
                     clips.len(),
                     styles
                 ),
@@ -521,8 +525,14 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(42);
+    // Which frame of every 30 the held-out poses are (0–29): the figures were tuned on frame 0's
+    // poses, and another phase draws poses none of that tuning saw.
+    let phase: usize = std::env::var("EKONTE_BENCH_PHASE")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .map_or(0, |p: usize| p % 30);
     let t0 = Instant::now();
-    let (source, folds) = folds(drawings);
+    let (source, folds) = folds(drawings, phase);
     println!(
         "data: {source}; {} fold(s), prior built in {:.1} s; camera and noise seed {seed}",
         folds.len(),

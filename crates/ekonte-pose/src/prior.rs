@@ -483,6 +483,9 @@ pub struct PosePrior {
     /// Each indexed pose's sums over all its joints of x, y, z, x², xz, z² and y²: the moments
     /// [`PosePrior::nearest_by_joints_among`] needs, less the joints a drawing lacks.
     pose_moments: Vec<Moments>,
+    /// The indexed poses' coordinates a joint and an axis at a time (`[3 j + axis][pose]`), so the
+    /// look-up's sums over the drawn joints run over many poses at once.
+    pose_columns: Vec<Vec<f64>>,
 }
 
 /// A pose's sums of x, y, z, x², xz, z² and y² over some of its joints.
@@ -756,9 +759,13 @@ impl PosePrior {
                 m
             })
             .collect();
+        let pose_columns = (0..3 * JOINT_COUNT)
+            .map(|c| poses.iter().map(|p| p.0[c / 3][c % 3]).collect())
+            .collect();
         Ok(PosePrior {
             bone_lengths,
             pose_moments,
+            pose_columns,
             poses,
             views,
             arm_chains,
@@ -886,21 +893,30 @@ impl PosePrior {
             .filter(|&j| times[j] != 0.0)
             .map(|j| (j, times[j]))
             .collect();
+        // Turned by a yaw, a joint's image is (x c + z s, y). The best scale and the residual
+        // need only sums over the observed joints (centred), so each yaw costs O(1). The sums
+        // with the drawing, every pose's at once (each pose's added in the drawn joints' order).
+        let count = self.poses.len().min(poses);
+        let (mut sxqs, mut szqs, mut syqs) = (vec![0.0; count], vec![0.0; count], vec![0.0; count]);
+        for &(j, qd) in &centred {
+            let column = |axis: usize| &self.pose_columns[3 * j + axis][..count];
+            for (sum, x) in sxqs.iter_mut().zip(column(0)) {
+                *sum += x * qd.x;
+            }
+            for (sum, z) in szqs.iter_mut().zip(column(2)) {
+                *sum += z * qd.x;
+            }
+            for (sum, y) in syqs.iter_mut().zip(column(1)) {
+                *sum += y * qd.y;
+            }
+        }
         for (pi, pose) in self.poses.iter().enumerate().take(poses) {
-            // Turned by a yaw, a joint's image is (x c + z s, y). The best scale and the residual
-            // need only these sums over the observed joints (centred), so each yaw costs O(1).
             let mut m = self.pose_moments[pi];
             for &(j, t) in &odd {
                 add_moments(&mut m, &moments_of(&pose.0[j], t));
             }
             let [mx, my, mz, mut sxx, mut sxz, mut szz, mut syy] = m;
-            let (mut sxq, mut szq, mut syq) = (0.0, 0.0, 0.0);
-            for &(j, qd) in &centred {
-                let p = pose.0[j];
-                sxq += p.x * qd.x;
-                szq += p.z * qd.x;
-                syq += p.y * qd.y;
-            }
+            let (sxq, szq, syq) = (sxqs[pi], szqs[pi], syqs[pi]);
             let (mx, my, mz) = (mx / n, my / n, mz / n);
             sxx -= n * mx * mx;
             sxz -= n * mx * mz;
