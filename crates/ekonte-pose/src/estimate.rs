@@ -325,6 +325,12 @@ pub struct EstimatorConfig {
     /// beside the mirror are the cheapest distinct readings of those and the kept ones; 0: off.
     pub alternative_flips: usize,
     pub mirror_flips: usize,
+    /// On a drawing that could be its mirror (no labelled limb), the best reading is the cheaper
+    /// of itself and its mirror once both took their final shape, not the one ranked first
+    /// before: on the bench's held-out poses of three frame phases the tuning never saw, the
+    /// cheaper faced the truth's way about twice as often (session 25). Off, the facing stays as
+    /// the readings were ranked.
+    pub final_facing: bool,
 }
 
 impl Default for EstimatorConfig {
@@ -398,6 +404,7 @@ impl Default for EstimatorConfig {
             perspective_max_noise: 0.01,
             torso_starts: 1,
             alternative_flips: 10,
+            final_facing: true,
             mirror_flips: 4,
         }
     }
@@ -1278,9 +1285,9 @@ impl Estimator {
             .cloned()
             .ok_or_else(|| SketchError::Unreadable("no hypothesis survived".into()))?;
         probed.insert(0, Probe::of(&best));
-        // The best reading's facing was settled by the ranking before the readings took their
-        // final shape (it reads the truth's more often than an alternative that costs less once
-        // shaped); such an alternative scores as the best one does, never more.
+        // The best reading is the cheaper of itself and its mirror once both took their final
+        // shape; a flip that costs less still (an alternative beside the mirror) scores as the
+        // best one does, never more.
         let min_cost = best.cost;
         let weights: Vec<f64> = kept
             .iter()
@@ -2170,10 +2177,10 @@ impl Estimator {
         };
         // The best reading and its mirror each take their own cheapest flip when it costs less
         // than they do (once in their final shape, a flip may read the drawing better); the
-        // rest join the pool. On a drawing that could be its mirror the mirror stays the first
-        // alternative, the one doubt the drawing cannot settle, and the facing stays as the
-        // readings were ranked; on one whose labels say which side is which, the first
-        // alternative is only the reading nearest the mirror, and it takes its place by cost.
+        // rest join the pool. On a drawing that could be its mirror the two stay first, the one
+        // doubt the drawing cannot settle, and the cheaper of them in its final shape is the
+        // best reading; on one whose labels say which side is which, the first alternative is
+        // only the reading nearest the mirror, and it takes its place by cost.
         let mut pool: Vec<Reading> = Vec::new();
         let mut rest = kept
             .drain(1..)
@@ -2209,6 +2216,13 @@ impl Estimator {
                 pool.push(side);
             }
             pool.extend(flips);
+        }
+        // The facing by the final cost: on the bench's held-out poses of three frame phases the
+        // tuning never saw, the mirror that costs less once shaped faces the truth's way about
+        // twice as often as the reading ranked first before (session 25).
+        if self.config.final_facing && mirrorable && kept.len() == 2 && kept[1].cost < kept[0].cost
+        {
+            kept.swap(0, 1);
         }
         pool.extend(rest);
         pool.sort_by(|a, b| a.cost.total_cmp(&b.cost));
