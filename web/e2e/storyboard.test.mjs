@@ -336,6 +336,8 @@ test("a lost connection shows, reconnects and keeps the edits made meanwhile", {
     return /was not read: the strokes read as \d+ straight lines/.test(text) ? text : null;
   }, "why the scribble was not read", 10000);
   console.log(`the scribble: ${unread.value}`);
+  const layer = await page.$eval(".layers li.active", (e) => e.textContent ?? "");
+  assert.ok(layer.includes("not read"), `the layer says its figure was not read: ${layer}`);
   await page.screenshot({ path: join(shots, "09-tablet-scribble-not-read.png") });
   assert.deepEqual(errors.filter((e) => !e.includes("ERR_INTERNET_DISCONNECTED") && !e.includes("WebSocket")), []);
 });

@@ -209,6 +209,8 @@ export class PanelEditor {
       if (job.state === "failed") this.unread.set(character, `${who ? `${who}'s figure` : "The figure"} was not read: ${job.error ?? "the estimate failed"}`);
       else this.unread.delete(character);
       this.unreadNote.textContent = this.unreadNote.title = [...this.unread.values()].join(" · ");
+      // A figure whose latest strokes were not read keeps its last pose: its layer says so.
+      this.renderLayers();
     }
     this.updateSpinner();
   };
@@ -569,7 +571,7 @@ export class PanelEditor {
         h("li", { class: c.id === this.layer ? "active" : "", "data-character": c.id },
           h("button", { class: "layer", onclick: () => ((this.layer = c.id), this.refresh()), title: `Draw ${c.name} (${i + 1})` },
             h("span", { class: "swatch", style: { background: c.color } }), c.name,
-            h("span", { class: "muted" }, ` ${n} stroke${n === 1 ? "" : "s"}${f?.pose ? " · posed" : ""}`))),
+            h("span", { class: "muted" }, ` ${n} stroke${n === 1 ? "" : "s"}${this.unread.has(c.id) ? " · not read" : f?.pose ? " · posed" : ""}`))),
       );
     });
   }
