@@ -339,5 +339,25 @@ test("a lost connection shows, reconnects and keeps the edits made meanwhile", {
   const layer = await page.$eval(".layers li.active", (e) => e.textContent ?? "");
   assert.ok(layer.includes("not read"), `the layer says its figure was not read: ${layer}`);
   await page.screenshot({ path: join(shots, "09-tablet-scribble-not-read.png") });
+  // A stroke the server refuses goes from the canvas at once, with a toast saying why: the figure
+  // is filled to its 500 strokes through the REST API, and one more is drawn in the editor.
+  const character = await page.$eval(".layers li.active", (e) => /** @type {HTMLElement} */ (e).dataset.character);
+  const put = await page.evaluate(async ([panel, who]) => {
+    const csrf = document.cookie.split("; ").find((c) => c.startsWith("ekonte_csrf="))?.slice("ekonte_csrf=".length) ?? "";
+    const strokes = Array.from({ length: 500 }, (_, i) => ({ points: [[100 + (i % 50) * 20, 100 + Math.floor(i / 50) * 40], [110 + (i % 50) * 20, 120 + Math.floor(i / 50) * 40]] }));
+    const r = await fetch(`/api/v1/panels/${panel}/figures/${who}`, { method: "PUT", headers: { "content-type": "application/json", "x-csrf-token": csrf }, body: JSON.stringify({ strokes }) });
+    return r.status;
+  }, [added, character]);
+  assert.equal(put, 200, "500 strokes put on the figure");
+  const strokeCount = () => page.$eval("[data-testid=sketch]", (e) => Number(/** @type {HTMLElement} */ (e).dataset.strokes));
+  await waitFor(async () => (await strokeCount()) === 500, "the 500 strokes on the canvas", 5000);
+  await drawStrokes(page, [[[640, 650], [700, 700]]]);
+  const refusal = await waitFor(async () => {
+    const texts = await page.$$eval(".toast.error", (els) => els.map((e) => e.textContent ?? ""));
+    return texts.find((t) => t.startsWith("Not saved:") && t.includes("500")) ?? null;
+  }, "the toast saying why the stroke was not saved", 5000);
+  console.log(`the refused stroke: ${refusal.value}`);
+  await waitFor(async () => (await strokeCount()) === 500, "the refused stroke gone from the canvas", 3000);
+  assert.ok((await page.$eval(".layers li.active", (e) => e.textContent ?? "")).includes("500 strokes"), "the layer counts the saved strokes");
   assert.deepEqual(errors.filter((e) => !e.includes("ERR_INTERNET_DISCONNECTED") && !e.includes("WebSocket")), []);
 });

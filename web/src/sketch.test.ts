@@ -1,5 +1,5 @@
 import { describe, expect, it } from "vitest";
-import { applyEdit, hits, History, project, segmentDistance, simplify } from "./sketch";
+import { applyEdit, hits, History, PendingEdits, project, segmentDistance, simplify } from "./sketch";
 import type { Point, Stroke } from "./model";
 
 describe("simplify (Ramer–Douglas–Peucker)", () => {
@@ -69,6 +69,69 @@ describe("History", () => {
   it("applies edits by stroke id without duplicating", () => {
     expect(applyEdit([a], { layer: "L", added: [b, a], removed: [] }).map((s) => s.id)).toEqual(["a", "b"]);
     expect(applyEdit([a, b], { layer: "L", added: [], removed: [a] }).map((s) => s.id)).toEqual(["b"]);
+  });
+});
+
+describe("PendingEdits", () => {
+  const a: Stroke = { id: "a", points: [[0, 0], [10, 0]] };
+  const b: Stroke = { id: "b", points: [[0, 5], [10, 5]] };
+  const c: Stroke = { id: "c", points: [[0, 9], [10, 9]] };
+  const ids = (s: Stroke[]) => s.map((x) => x.id);
+
+  it("shows a drawn stroke at once and lets it go once the server's state holds it", () => {
+    const p = new PendingEdits();
+    p.begin({ layer: "L", added: [b], removed: [] });
+    expect(ids(p.view("L", [a], 3))).toEqual(["a", "b"]);
+    expect(ids(p.view("M", [a], 3))).toEqual(["a"]);
+    p.added("L", "b", 4);
+    // Saved at revision 4; the state is still at 3, then reaches 4 without it (another change won).
+    expect(ids(p.view("L", [a], 3))).toEqual(["a", "b"]);
+    expect(ids(p.view("L", [a], 4))).toEqual(["a"]);
+  });
+
+  it("takes a refused stroke off the canvas and brings back a stroke whose erase was refused", () => {
+    const p = new PendingEdits();
+    p.begin({ layer: "L", added: [c], removed: [a] });
+    expect(ids(p.view("L", [a, b], 3))).toEqual(["b", "c"]);
+    p.added("L", "c", null);
+    expect(ids(p.view("L", [a, b], 3))).toEqual(["b"]);
+    p.removed("L", "a", null);
+    expect(ids(p.view("L", [a, b], 3))).toEqual(["a", "b"]);
+  });
+
+  it("hides a stroke rubbed out before the gesture ends, and keeps it hidden once the erase is saved", () => {
+    const p = new PendingEdits();
+    p.erase("L", "a");
+    expect(ids(p.view("L", [a, b], 3))).toEqual(["b"]);
+    p.begin({ layer: "L", added: [], removed: [a] });
+    p.removed("L", "a", 5);
+    expect(ids(p.view("L", [a, b], 4))).toEqual(["b"]);
+    expect(ids(p.view("L", [b], 5))).toEqual(["b"]);
+  });
+
+  it("does not show a stroke twice when the server's state already holds it", () => {
+    const p = new PendingEdits();
+    p.begin({ layer: "L", added: [b], removed: [] });
+    expect(ids(p.view("L", [a, b], 3))).toEqual(["a", "b"]);
+  });
+});
+
+describe("History.forget", () => {
+  const a: Stroke = { id: "a", points: [[0, 0], [10, 0]] };
+  const b: Stroke = { id: "b", points: [[0, 5], [10, 5]] };
+
+  it("drops a refused edit so undo takes back the edit before it", () => {
+    const h = new History(() => "fresh");
+    const first = { layer: "L", added: [a], removed: [] };
+    const refused = { layer: "L", added: [b], removed: [] };
+    h.record(first);
+    h.record(refused);
+    h.forget(refused);
+    expect(h.undo()?.removed).toEqual([a]);
+    expect(h.canUndo).toBe(false);
+    // An edit that is not recorded changes nothing.
+    h.forget(first);
+    expect(h.canRedo).toBe(true);
   });
 });
 

@@ -103,12 +103,84 @@ export class History {
     return forward;
   }
 
+  /**
+   * Forgets a recorded edit that never took effect (the server refused it), so undo does not try
+   * to take back what was not saved. Only the edit itself, by identity; later edits stay.
+   */
+  forget(edit: Edit): void {
+    const i = this.done.lastIndexOf(edit);
+    if (i >= 0) this.done.splice(i, 1);
+  }
+
   get canUndo(): boolean {
     return this.done.length > 0;
   }
 
   get canRedo(): boolean {
     return this.undone.length > 0;
+  }
+}
+
+/**
+ * This user's edits the server has not confirmed yet, laid over the server's strokes: a stroke
+ * drawn shows at once and an erased one goes at once, each until the server's state reaches the
+ * revision it was saved at. An edit the server refuses (a figure at its limit, a panel deleted by
+ * someone else) is dropped at once, so the canvas shows what was saved: the refused stroke goes,
+ * a refused erase brings its stroke back.
+ */
+export class PendingEdits {
+  /** Per layer: strokes added, with the revision they were saved at once known. */
+  private adds = new Map<string, Map<string, { stroke: Stroke; revision?: number }>>();
+  /** Per layer: ids of strokes removed, with the revision the removal was saved at once known. */
+  private removes = new Map<string, Map<string, number | undefined>>();
+
+  private layer<V>(m: Map<string, Map<string, V>>, layer: string): Map<string, V> {
+    let l = m.get(layer);
+    if (!l) m.set(layer, (l = new Map()));
+    return l;
+  }
+
+  /** An edit sent (or about to be): its strokes show as added and removed until it is answered. */
+  begin(edit: Edit): void {
+    for (const s of edit.added) if (s.id) this.layer(this.adds, edit.layer).set(s.id, { stroke: s });
+    for (const s of edit.removed) if (s.id) this.erase(edit.layer, s.id);
+  }
+
+  /** A stroke rubbed out while the eraser is still down: it goes at once. */
+  erase(layer: string, id: string): void {
+    this.layer(this.removes, layer).set(id, undefined);
+  }
+
+  /** The server's answer to adding stroke `id`: the revision it was saved at, or null if refused. */
+  added(layer: string, id: string, revision: number | null): void {
+    const adds = this.layer(this.adds, layer);
+    const p = adds.get(id);
+    if (!p) return;
+    if (revision === null) adds.delete(id);
+    else p.revision = revision;
+  }
+
+  /** The server's answer to removing stroke `id`: the revision it was saved at, or null if refused. */
+  removed(layer: string, id: string, revision: number | null): void {
+    const removes = this.layer(this.removes, layer);
+    if (!removes.has(id)) return;
+    if (revision === null) removes.delete(id);
+    else removes.set(id, revision);
+  }
+
+  /**
+   * A layer's strokes as this user sees them: `base` (the server's, at `revision`) with the edits
+   * not yet in it. Edits the server's state already holds are let go.
+   */
+  view(layer: string, base: Stroke[], revision: number): Stroke[] {
+    const adds = this.adds.get(layer);
+    const removes = this.removes.get(layer);
+    if (adds) for (const [id, p] of adds) if (p.revision !== undefined && p.revision <= revision) adds.delete(id);
+    if (removes) for (const [id, r] of removes) if (r !== undefined && r <= revision) removes.delete(id);
+    const have = new Set(base.map((s) => s.id));
+    const out = base.filter((s) => !s.id || !removes?.has(s.id));
+    if (adds) for (const [id, p] of adds) if (!have.has(id) && !removes?.has(id)) out.push(p.stroke);
+    return out;
   }
 }
 

@@ -8,7 +8,7 @@ import { OrbitControls } from "three/examples/jsm/controls/OrbitControls.js";
 import { api, describe } from "../api";
 import { h, clear, toast, isTyping } from "../dom";
 import { CANVAS_HEIGHT, CANVAS_WIDTH, PARTS, type Character, type Job, type Panel, type Point, type Stroke } from "../model";
-import { drawStrokes, hits, History, simplify, strokeId, type Edit } from "../sketch";
+import { drawStrokes, hits, History, PendingEdits, simplify, strokeId, type Edit } from "../sketch";
 import { centroid, quatToYawPitch, yawPitchToQuat } from "../kinematics";
 import { JointedFigure, figureScene, renderer } from "../figure3d";
 import type { BoardContext } from "./board";
@@ -27,11 +27,6 @@ const FLIPS: [string, string][] = [
 
 type Tool = "pen" | "eraser" | "label";
 
-interface PendingAdd {
-  stroke: Stroke;
-  revision?: number;
-}
-
 export class PanelEditor {
   readonly element: HTMLElement;
   private sketch: HTMLCanvasElement;
@@ -41,8 +36,8 @@ export class PanelEditor {
   private layer: string | null = null;
   private label = "";
   private history = new History();
-  private pendingAdds = new Map<string, Map<string, PendingAdd>>();
-  private pendingRemoves = new Map<string, Map<string, number | undefined>>();
+  /** Edits sent and not yet in the server's state (shown at once; dropped if refused). */
+  private pending = new PendingEdits();
   private drawing: { points: Point[]; pointerId: number } | null = null;
   private erasing: { removed: Stroke[]; pointerId: number } | null = null;
   private scene = figureScene();
@@ -283,40 +278,44 @@ export class PanelEditor {
 
   /** A layer's strokes as this user sees them: the server's plus edits not yet confirmed. */
   private strokes(layer: string): Stroke[] {
-    const rev = this.ctx.state.revision;
-    const adds = this.pendingAdds.get(layer);
-    const removes = this.pendingRemoves.get(layer);
-    if (adds) for (const [id, p] of adds) if (p.revision !== undefined && p.revision <= rev) adds.delete(id);
-    if (removes) for (const [id, r] of removes) if (r !== undefined && r <= rev) removes.delete(id);
-    const base = this.ctx.state.strokesOf(this.panelId, layer);
-    const have = new Set(base.map((s) => s.id));
-    const out = base.filter((s) => !s.id || !removes?.has(s.id));
-    if (adds) for (const [id, p] of adds) if (!have.has(id) && !removes?.has(id)) out.push(p.stroke);
-    return out;
+    return this.pending.view(layer, this.ctx.state.strokesOf(this.panelId, layer), this.ctx.state.revision);
   }
 
+  /**
+   * Sends an edit, shown at once. Whatever the server refuses (it says why in a toast) is taken
+   * off the canvas again, and a refused edit the user made is dropped from the undo history.
+   */
   private async commit(edit: Edit) {
     const layer = edit.layer;
-    const adds = this.pendingAdds.get(layer) ?? new Map<string, PendingAdd>();
-    const removes = this.pendingRemoves.get(layer) ?? new Map<string, number | undefined>();
-    this.pendingAdds.set(layer, adds);
-    this.pendingRemoves.set(layer, removes);
-    for (const s of edit.added) adds.set(s.id as string, { stroke: s });
-    for (const s of edit.removed) if (s.id) removes.set(s.id, undefined);
+    this.pending.begin(edit);
     this.awaiting = true;
     window.clearTimeout(this.awaitTimer);
     this.awaitTimer = window.setTimeout(() => ((this.awaiting = false), this.updateSpinner()), 15000);
     this.updateSpinner();
     this.redraw();
     const base = { panel_id: this.panelId, character_id: layer };
+    let refused = false;
+    let saved = false;
     for (const s of edit.added) {
       const rev = await this.ctx.send({ kind: "figure.stroke_add", ...base, stroke: s });
-      if (rev !== null) adds.set(s.id as string, { stroke: s, revision: rev });
+      this.pending.added(layer, s.id as string, rev);
+      refused ||= rev === null;
+      saved ||= rev !== null;
     }
     for (const s of edit.removed) {
       if (!s.id) continue;
       const rev = await this.ctx.send({ kind: "figure.stroke_remove", ...base, stroke_id: s.id });
-      if (rev !== null) removes.set(s.id, rev);
+      this.pending.removed(layer, s.id, rev);
+      refused ||= rev === null;
+      saved ||= rev !== null;
+    }
+    if (refused) {
+      this.history.forget(edit);
+      // An edit refused whole changed nothing, so no estimate of it is coming.
+      if (!saved && !this.estimating.size) this.awaiting = false;
+      this.updateSpinner();
+      this.updateButtons();
+      this.redraw();
     }
   }
 
@@ -385,9 +384,7 @@ export class PanelEditor {
       if (!s.id || this.erasing.removed.includes(s)) continue;
       if (hits(s, [p[0], p[1]], r)) {
         this.erasing.removed.push(s);
-        const removes = this.pendingRemoves.get(this.layer) ?? new Map();
-        removes.set(s.id, undefined);
-        this.pendingRemoves.set(this.layer, removes);
+        this.pending.erase(this.layer, s.id);
       }
     }
     this.redraw();
