@@ -34,7 +34,7 @@ const GRID_HALF: f64 = 2.4;
 pub const MAX_INDEXED_POSES: usize = 800;
 
 /// At most this many library poses score a reading's likelihood.
-pub const MAX_LIBRARY_POSES: usize = 2000;
+pub const MAX_LIBRARY_POSES: usize = 4000;
 /// At most this many limb-chain configurations are kept per kind (arms, legs).
 pub const MAX_CHAIN_POINTS: usize = 3000;
 /// At most this many centres per kind carry the chains' density ([`PosePrior::chain_density`]).
@@ -478,8 +478,12 @@ pub struct PosePrior {
     /// coordinates), each library pose's coordinates along them, and those coordinates in a k-d
     /// tree: the bounds of [`PosePrior::nearest_in_library`]'s pruned search.
     library_axes: [[f64; 3 * JOINT_COUNT]; LIBRARY_AXES],
-    library_coords: Vec<[f64; LIBRARY_AXES]>,
-    library_tree: KdTree<f64, LIBRARY_AXES>,
+    library_coords: Vec<[f32; LIBRARY_AXES]>,
+    library_tree: KdTree<f32, LIBRARY_AXES>,
+    /// The library poses as that search reads them: single precision, joint by joint in
+    /// [`LIBRARY_ORDER`] (half the memory of the poses themselves, which a search touches all
+    /// over: at 4,000 poses they would not stay in a core's cache).
+    library_points: Vec<[f32; 3 * JOINT_COUNT]>,
     /// Each indexed pose's sums over all its joints of x, y, z, x², xz, z² and y²: the moments
     /// [`PosePrior::nearest_by_joints_among`] needs, less the joints a drawing lacks.
     pose_moments: Vec<Moments>,
@@ -727,11 +731,12 @@ impl PosePrior {
         let library = farthest_point_subset(&all, MAX_LIBRARY_POSES.max(MAX_INDEXED_POSES));
         let poses: Vec<JointPositions> = library.iter().take(MAX_INDEXED_POSES).copied().collect();
         let library_axes = principal_axes(&library);
-        let library_coords: Vec<[f64; LIBRARY_AXES]> = library
+        let library_coords: Vec<[f32; LIBRARY_AXES]> = library
             .iter()
-            .map(|p| library_axes.map(|a| along(&a, p)))
+            .map(|p| library_axes.map(|a| along(&a, p) as f32))
             .collect();
         let library_tree = KdTree::of(&library_coords);
+        let library_points = library.iter().map(search_point).collect();
         let mut views = Vec::with_capacity(poses.len() * YAW_STEPS);
         for (pi, p) in poses.iter().enumerate() {
             for k in 0..YAW_STEPS {
@@ -781,6 +786,7 @@ impl PosePrior {
             library_axes,
             library_coords,
             library_tree,
+            library_points,
         })
     }
 
@@ -1132,23 +1138,26 @@ impl PosePrior {
     /// library index, say the nearest pose of a reading this one was made from) is scored first,
     /// so the early exits start tight. The answer does not depend on the hint.
     pub fn nearest_in_library(&self, p: &JointPositions, hint: Option<usize>) -> (f64, usize) {
-        // Extremities first: they differ most, so the early exit comes sooner.
-        const ORDER: [usize; JOINT_COUNT] = [5, 8, 11, 14, 4, 7, 10, 13, 2, 1, 3, 6, 9, 12, 0];
         let c = canonical(p);
-        let qc = self.library_axes.map(|a| along(&a, &c));
-        let mut best = (f64::INFINITY, usize::MAX);
-        let visit = |i: usize, best: &mut (f64, usize)| {
+        let qc = self.library_axes.map(|a| along(&a, &c) as f32);
+        let qp = search_point(&c);
+        let mut best = (f32::INFINITY, usize::MAX);
+        let visit = |i: usize, best: &mut (f32, usize)| {
             // The coordinates along the principal axes bound the distance from below.
             let k = &self.library_coords[i];
-            let bound: f64 = (0..LIBRARY_AXES).map(|a| (k[a] - qc[a]).powi(2)).sum();
+            let bound: f32 = (0..LIBRARY_AXES)
+                .map(|a| (k[a] - qc[a]) * (k[a] - qc[a]))
+                .sum();
             if bound >= best.0 {
                 return;
             }
-            // Stop summing once this pose cannot beat the best so far.
-            let q = &self.library[i];
+            // Stop summing once this pose cannot beat the best so far (a joint at a time).
+            let q = &self.library_points[i];
             let mut sum = 0.0;
-            for &j in &ORDER {
-                sum += (c.0[j] - q.0[j]).norm_squared();
+            for (a, b) in qp.chunks_exact(3).zip(q.chunks_exact(3)) {
+                sum += (a[0] - b[0]) * (a[0] - b[0])
+                    + (a[1] - b[1]) * (a[1] - b[1])
+                    + (a[2] - b[2]) * (a[2] - b[2]);
                 if sum >= best.0 {
                     return;
                 }
@@ -1168,8 +1177,22 @@ impl PosePrior {
         if best.1 == usize::MAX {
             best.1 = 0;
         }
-        ((best.0 / JOINT_COUNT as f64).sqrt(), best.1)
+        ((best.0 as f64 / JOINT_COUNT as f64).sqrt(), best.1)
     }
+}
+
+/// The order [`PosePrior::nearest_in_library`] sums a pose's joints in: extremities first, as
+/// they differ most, so its early exit comes sooner.
+const LIBRARY_ORDER: [usize; JOINT_COUNT] = [5, 8, 11, 14, 4, 7, 10, 13, 2, 1, 3, 6, 9, 12, 0];
+
+/// A pose's joint coordinates in [`LIBRARY_ORDER`], single precision.
+fn search_point(p: &JointPositions) -> [f32; 3 * JOINT_COUNT] {
+    let mut out = [0f32; 3 * JOINT_COUNT];
+    for (k, &j) in LIBRARY_ORDER.iter().enumerate() {
+        let v = p.0[j];
+        out[3 * k..3 * k + 3].copy_from_slice(&[v.x as f32, v.y as f32, v.z as f32]);
+    }
+    out
 }
 
 /// The median of `v` (empty: 0).
@@ -1564,8 +1587,8 @@ mod tests {
 
     #[test]
     fn the_pruned_library_scan_finds_what_scanning_every_pose_finds() {
-        // 2500 frames: more than the library keeps, so it is a farthest-point subset.
-        let frames = synthetic::poses(2500, 3);
+        // More frames than the library keeps, so it is a farthest-point subset.
+        let frames = synthetic::poses(MAX_LIBRARY_POSES + 500, 3);
         let prior = PosePrior::from_joint_positions(&frames).expect("prior");
         assert_eq!(prior.library.len(), MAX_LIBRARY_POSES);
         // The axes are unit and orthogonal, the first the widest spread of the library.
@@ -1579,7 +1602,7 @@ mod tests {
             }
         }
         let spread = |a: usize| {
-            let k: Vec<f64> = prior.library_coords.iter().map(|c| c[a]).collect();
+            let k: Vec<f64> = prior.library_coords.iter().map(|c| c[a] as f64).collect();
             let m = k.iter().sum::<f64>() / k.len() as f64;
             k.iter().map(|x| (x - m).powi(2)).sum::<f64>() / k.len() as f64
         };
@@ -1612,8 +1635,9 @@ mod tests {
             let want = (want / JOINT_COUNT as f64).sqrt();
             for hint in [None, Some(k), Some(wi)] {
                 let (d, i) = prior.nearest_in_library(&moved, hint);
+                // The search sums in single precision.
                 assert!(
-                    (d - want).abs() < 1e-12,
+                    (d - want).abs() < 1e-6,
                     "pose {k}, hint {hint:?}: {d} vs {want}"
                 );
                 assert_eq!(i, wi, "pose {k}");
