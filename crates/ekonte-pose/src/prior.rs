@@ -187,6 +187,12 @@ impl<T: Coord, const D: usize> KdTree<T, D> {
     /// points' distance, so long as it is no less than the squared distance along these `D`
     /// numbers, the nearest is among those visited.
     fn search(&self, q: &[T; D], best: &mut T, mut visit: impl FnMut(usize, &mut T)) {
+        self.search_slots(q, best, |slot, best| visit(self.ids[slot] as usize, best));
+    }
+
+    /// [`KdTree::search`] by slot: each point's place in the tree's leaf order, in which every
+    /// leaf's points are consecutive (data kept in that order is read from memory in runs).
+    fn search_slots(&self, q: &[T; D], best: &mut T, mut visit: impl FnMut(usize, &mut T)) {
         if self.nodes.is_empty() {
             return;
         }
@@ -205,8 +211,8 @@ impl<T: Coord, const D: usize> KdTree<T, D> {
             }
             match self.nodes[n as usize] {
                 TreeNode::Leaf { start, end } => {
-                    for &i in &self.ids[start as usize..end as usize] {
-                        visit(i as usize, best);
+                    for slot in start as usize..end as usize {
+                        visit(slot, best);
                     }
                 }
                 TreeNode::Split {
@@ -475,15 +481,19 @@ pub struct PosePrior {
     /// mirrored): the centres of [`PosePrior::leg_pair_density`].
     pub leg_pairs: Centres<12>,
     /// The library's principal axes ([`LIBRARY_AXES`] of them, unit vectors over the 45 joint
-    /// coordinates), each library pose's coordinates along them, and those coordinates in a k-d
-    /// tree: the bounds of [`PosePrior::nearest_in_library`]'s pruned search.
+    /// coordinates), each library pose's coordinates along them (in the tree's leaf order), and
+    /// those coordinates in a k-d tree: the bounds of [`PosePrior::nearest_in_library`]'s pruned
+    /// search.
     library_axes: [[f64; 3 * JOINT_COUNT]; LIBRARY_AXES],
     library_coords: Vec<[f32; LIBRARY_AXES]>,
     library_tree: KdTree<f32, LIBRARY_AXES>,
     /// The library poses as that search reads them: single precision, joint by joint in
-    /// [`LIBRARY_ORDER`] (half the memory of the poses themselves, which a search touches all
-    /// over: at 4,000 poses they would not stay in a core's cache).
+    /// [`LIBRARY_ORDER`], in the tree's leaf order (as `library_coords`), so that a leaf's poses
+    /// are read from memory in one run (half the memory of the poses themselves; a search
+    /// visits about a third of them, and the index's views keep evicting them from the cache).
     library_points: Vec<[f32; 3 * JOINT_COUNT]>,
+    /// Each library pose's slot in that order.
+    library_slots: Vec<u32>,
     /// Each indexed pose's sums over all its joints of x, y, z, x², xz, z² and y²: the moments
     /// [`PosePrior::nearest_by_joints_among`] needs, less the joints a drawing lacks.
     pose_moments: Vec<Moments>,
@@ -731,12 +741,26 @@ impl PosePrior {
         let library = farthest_point_subset(&all, MAX_LIBRARY_POSES.max(MAX_INDEXED_POSES));
         let poses: Vec<JointPositions> = library.iter().take(MAX_INDEXED_POSES).copied().collect();
         let library_axes = principal_axes(&library);
-        let library_coords: Vec<[f32; LIBRARY_AXES]> = library
+        let coords: Vec<[f32; LIBRARY_AXES]> = library
             .iter()
             .map(|p| library_axes.map(|a| along(&a, p) as f32))
             .collect();
-        let library_tree = KdTree::of(&library_coords);
-        let library_points = library.iter().map(search_point).collect();
+        let library_tree = KdTree::of(&coords);
+        // Kept in the tree's leaf order.
+        let library_coords = library_tree
+            .ids
+            .iter()
+            .map(|&i| coords[i as usize])
+            .collect();
+        let library_points = library_tree
+            .ids
+            .iter()
+            .map(|&i| search_point(&library[i as usize]))
+            .collect();
+        let mut library_slots = vec![0u32; library.len()];
+        for (slot, &i) in library_tree.ids.iter().enumerate() {
+            library_slots[i as usize] = slot as u32;
+        }
         let mut views = Vec::with_capacity(poses.len() * YAW_STEPS);
         for (pi, p) in poses.iter().enumerate() {
             for k in 0..YAW_STEPS {
@@ -787,6 +811,7 @@ impl PosePrior {
             library_coords,
             library_tree,
             library_points,
+            library_slots,
         })
     }
 
@@ -1164,20 +1189,19 @@ impl PosePrior {
             }
             *best = (sum, i);
         };
-        if let Some(h) = hint.filter(|&h| h < self.library.len()) {
-            visit(h, &mut best);
+        if let Some(&slot) = hint.and_then(|h| self.library_slots.get(h)) {
+            visit(slot as usize, &mut best);
         }
         // The poses whose coordinates along the axes alone may be nearer than the best so far:
         // exact, the same answer as scanning every pose.
         let mut bound = best.0;
-        self.library_tree.search(&qc, &mut bound, |i, bound| {
-            visit(i, &mut best);
-            *bound = best.0;
-        });
-        if best.1 == usize::MAX {
-            best.1 = 0;
-        }
-        ((best.0 as f64 / JOINT_COUNT as f64).sqrt(), best.1)
+        self.library_tree
+            .search_slots(&qc, &mut bound, |slot, bound| {
+                visit(slot, &mut best);
+                *bound = best.0;
+            });
+        let index = self.library_tree.ids.get(best.1).map_or(0, |&i| i as usize);
+        ((best.0 as f64 / JOINT_COUNT as f64).sqrt(), index)
     }
 }
 
