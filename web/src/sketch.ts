@@ -153,17 +153,17 @@ export class PendingEdits {
 
   /** The server's answer to adding stroke `id`: the revision it was saved at, or null if refused. */
   added(layer: string, id: string, revision: number | null): void {
-    const adds = this.layer(this.adds, layer);
-    const p = adds.get(id);
-    if (!p) return;
+    const adds = this.adds.get(layer);
+    const p = adds?.get(id);
+    if (!adds || !p) return;
     if (revision === null) adds.delete(id);
     else p.revision = revision;
   }
 
   /** The server's answer to removing stroke `id`: the revision it was saved at, or null if refused. */
   removed(layer: string, id: string, revision: number | null): void {
-    const removes = this.layer(this.removes, layer);
-    if (!removes.has(id)) return;
+    const removes = this.removes.get(layer);
+    if (!removes?.has(id)) return;
     if (revision === null) removes.delete(id);
     else removes.set(id, revision);
   }

@@ -490,7 +490,7 @@ pub struct PosePrior {
     /// The library poses as that search reads them: single precision, joint by joint in
     /// [`LIBRARY_ORDER`], in the tree's leaf order (as `library_coords`), so that a leaf's poses
     /// are read from memory in one run (half the memory of the poses themselves; a search
-    /// visits about a third of them, and the index's views keep evicting them from the cache).
+    /// visits about a third of them, between look-ups that scan the index's views).
     library_points: Vec<[f32; 3 * JOINT_COUNT]>,
     /// Each library pose's slot in that order.
     library_slots: Vec<u32>,
