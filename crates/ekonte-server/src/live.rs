@@ -1486,11 +1486,12 @@ struct LiveStroke {
     stroke: ekonte_pose::sketch::StrokeJson,
 }
 
-/// Whether a figure's stored strokes make a readable sketch (then an estimate is started).
+/// Whether a figure's stored strokes make a readable sketch (then an estimate is started; the
+/// store has already emptied the pose of strokes that do not).
 fn readable(strokes: &Value) -> bool {
-    let strokes: Vec<ekonte_pose::sketch::StrokeJson> =
-        serde_json::from_value(strokes.clone()).unwrap_or_default();
-    !strokes.is_empty() && crate::handlers::pose::check_strokes(&strokes).unwrap_or(false)
+    strokes
+        .as_array()
+        .is_some_and(|s| ekonte_store::boards::strokes_readable(s))
 }
 
 /// The row an operation targets must be in this storyboard.

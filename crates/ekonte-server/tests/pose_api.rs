@@ -256,6 +256,33 @@ async fn sketches_become_poses() {
             before.len() + 1,
             "{b}: the same lens queues nothing"
         );
+
+        // Strokes that cannot be read hold no pose: a scribble is estimated and fails, and the
+        // pose read from the figure before goes (the thumbnail and the animatic would show it);
+        // a dot starts no estimate and empties the pose at once.
+        let r = ann.put(&fig, json!({"strokes": scribble})).await;
+        expect(&r, 200, b);
+        assert!(r.body["pose"].is_object(), "{b}: kept while estimating");
+        let failed = ann.wait_job(&r.field("estimate_job_id")).await;
+        assert_eq!(failed["state"], "failed", "{b}: {failed}");
+        let f = ann.get(&fig).await;
+        assert!(f.body["pose"].is_null(), "{b}: {}", f.body["pose"]);
+        assert_eq!(f.body["alternatives"], json!([]), "{b}");
+        let r = ann
+            .put(&fig, json!({"strokes": strokes(&figure(0.9))}))
+            .await;
+        let done = ann.wait_job(&r.field("estimate_job_id")).await;
+        assert_eq!(done["state"], "succeeded", "{b}: {done}");
+        assert!(
+            ann.get(&fig).await.body["pose"]["joints"].is_object(),
+            "{b}"
+        );
+        let r = ann
+            .put(&fig, json!({"strokes": [{"points": [[3, 3]]}]}))
+            .await;
+        expect(&r, 200, b);
+        assert!(r.body["estimate_job_id"].is_null(), "{b}");
+        assert!(r.body["pose"].is_null(), "{b}: {}", r.body["pose"]);
         pool.shutdown(Duration::from_secs(5)).await;
     }
 }

@@ -82,6 +82,28 @@ const CLIP_COLUMNS: &str = "id, panel_id, character_id, start_frame, end_frame, 
 pub const CANVAS_WIDTH: f64 = 1280.0;
 pub const CANVAS_HEIGHT: f64 = 720.0;
 
+/// Whether a figure's strokes make a sketch the estimator can read in the panel's drawing space
+/// (some stroke, not a dot or a figure too small, nothing unreadable): only then is an estimate
+/// started, and a figure whose strokes are not holds no pose.
+pub fn strokes_readable(strokes: &[serde_json::Value]) -> bool {
+    use ekonte_pose::sketch::StrokeJson;
+    let parsed: std::result::Result<Vec<StrokeJson>, _> = strokes
+        .iter()
+        .map(|s| serde_json::from_value(s.clone()))
+        .collect();
+    let Ok(strokes) = parsed else {
+        return false;
+    };
+    !strokes.is_empty()
+        && ekonte_pose::Sketch::validate(ekonte_pose::SketchJson {
+            width: CANVAS_WIDTH,
+            height: CANVAS_HEIGHT,
+            camera: None,
+            strokes,
+        })
+        .is_ok()
+}
+
 /// A short fingerprint of a figure's strokes, to tell whether they changed since a job started.
 pub fn strokes_fingerprint(strokes: &serde_json::Value) -> String {
     crate::hash_token(&to_json(strokes))[..16].to_string()
@@ -661,20 +683,14 @@ impl Store {
                 "character {character_id} is not in this project"
             )));
         }
+        let Some(strokes) = strokes.as_array() else {
+            return Err(StoreError::Invalid(
+                "strokes must be a list of strokes".into(),
+            ));
+        };
         let at = now();
         let mut tx = self.begin_write().await?;
-        sqlx::query(
-            "INSERT INTO figures (id, panel_id, character_id, strokes, alternatives, chosen, created_at, updated_at) \
-             VALUES ($1, $2, $3, $4, '[]', 0, $5, $5) \
-             ON CONFLICT (panel_id, character_id) DO UPDATE SET strokes = excluded.strokes, updated_at = excluded.updated_at",
-        )
-        .bind(new_id())
-        .bind(panel_id)
-        .bind(character_id)
-        .bind(to_json(strokes))
-        .bind(&at)
-        .execute(&mut *tx)
-        .await?;
+        upsert_strokes(&mut tx, panel_id, character_id, strokes, &at).await?;
         self.bump(
             &mut tx,
             &p.storyboard_id,
@@ -864,6 +880,36 @@ impl Store {
         pose: &serde_json::Value,
         alternatives: &serde_json::Value,
     ) -> Result<bool> {
+        self.estimate_if_current(
+            panel_id,
+            character_id,
+            fingerprint,
+            Some((pose, alternatives)),
+        )
+        .await
+    }
+
+    /// Empties a figure's estimate (no pose, no alternatives) if its strokes are still those of
+    /// `fingerprint`, whose estimate failed: the pose read from earlier strokes no longer stands
+    /// for the drawing. False (changing nothing) when they changed meanwhile.
+    pub async fn clear_figure_pose_if_current(
+        &self,
+        panel_id: &str,
+        character_id: &str,
+        fingerprint: &str,
+    ) -> Result<bool> {
+        self.estimate_if_current(panel_id, character_id, fingerprint, None)
+            .await
+    }
+
+    /// Writes an estimate, or empties it (`None`), if the figure's strokes have `fingerprint`.
+    async fn estimate_if_current(
+        &self,
+        panel_id: &str,
+        character_id: &str,
+        fingerprint: &str,
+        estimate: Option<(&serde_json::Value, &serde_json::Value)>,
+    ) -> Result<bool> {
         let mut tx = self.begin_write().await?;
         let strokes: Option<String> = sqlx::query_scalar(
             "SELECT strokes FROM figures WHERE panel_id = $1 AND character_id = $2",
@@ -879,8 +925,18 @@ impl Store {
         if strokes_fingerprint(&current) != fingerprint {
             return Ok(false);
         }
-        self.write_estimate(&mut tx, panel_id, character_id, pose, alternatives)
-            .await?;
+        match estimate {
+            Some((pose, alternatives)) => {
+                self.write_estimate(&mut tx, panel_id, character_id, pose, alternatives)
+                    .await?;
+            }
+            None => {
+                let sb = panel_storyboard(&mut tx, panel_id).await?;
+                drop_estimate(&mut tx, panel_id, character_id).await?;
+                self.bump(&mut tx, &sb, Event::figure(panel_id, character_id))
+                    .await?;
+            }
+        }
         tx.commit().await?;
         Ok(true)
     }
@@ -1167,6 +1223,24 @@ async fn upsert_strokes(
     .bind(character_id)
     .bind(to_json(&strokes))
     .bind(at)
+    .execute(&mut **tx)
+    .await?;
+    // A pose read from strokes that are no longer there would stand for a drawing nobody sees (in
+    // the board's thumbnail, in the animatic): strokes that cannot be read hold none.
+    if !strokes_readable(strokes) {
+        drop_estimate(tx, panel_id, character_id).await?;
+    }
+    Ok(())
+}
+
+/// Empties a figure's estimate: no pose, no alternatives.
+async fn drop_estimate(tx: &mut Tx, panel_id: &str, character_id: &str) -> Result<()> {
+    sqlx::query(
+        "UPDATE figures SET pose = NULL, alternatives = '[]', chosen = 0, updated_at = $1 WHERE panel_id = $2 AND character_id = $3",
+    )
+    .bind(now())
+    .bind(panel_id)
+    .bind(character_id)
     .execute(&mut **tx)
     .await?;
     Ok(())

@@ -132,7 +132,8 @@ pub struct Figure {
     /// Strokes as in the sketch JSON: `[{"points": [[x, y, …], …], "part"?: "forearm_l"}, …]`.
     #[schema(value_type = Vec<Object>)]
     pub strokes: serde_json::Value,
-    /// The estimated pose (the chosen alternative), once estimated.
+    /// The estimated pose (the chosen alternative), once estimated; none while the strokes cannot
+    /// be read or their estimate failed.
     #[schema(value_type = Option<Object>)]
     pub pose: Option<serde_json::Value>,
     #[schema(value_type = Vec<Object>)]

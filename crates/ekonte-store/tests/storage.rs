@@ -477,3 +477,125 @@ async fn figures_and_timeline_clips() {
         );
     }
 }
+
+#[tokio::test]
+async fn a_figure_whose_strokes_cannot_be_read_holds_no_pose() {
+    use ekonte_store::boards::strokes_fingerprint;
+    use serde_json::json;
+    for (backend, store) in fresh_stores().await {
+        let ann = user(&store, "ann@example.com").await;
+        let p = store
+            .create_project(&ann, &name("P"), Fps::try_from(24).unwrap())
+            .await
+            .unwrap();
+        let hero = store
+            .create_character(
+                &p.id,
+                &name("Hero"),
+                &Color::try_from("#ff0000").unwrap(),
+                &Proportions::default(),
+            )
+            .await
+            .unwrap();
+        let sb = store
+            .create_storyboard(&p.id, &Title::try_from("S").unwrap())
+            .await
+            .unwrap();
+        let panel = store
+            .create_panel(&sb.id, &Placement::default(), &PanelFields::default())
+            .await
+            .unwrap();
+        let torso = json!({"id": "t", "points": [[640.0, 200.0], [640.0, 400.0]]});
+        let leg = json!({"id": "l", "points": [[640.0, 400.0], [600.0, 560.0]]});
+        let dot = json!({"id": "d", "points": [[20.0, 20.0]]});
+        let pose = json!({"joints": {"pelvis": [0.0, 0.0, -3.0]}, "score": 1.0});
+        let alts = json!([pose.clone()]);
+        let posed = |what: &str, f: &ekonte_store::models::Figure, expect: bool| {
+            assert_eq!(
+                (
+                    f.pose.is_some(),
+                    f.alternatives.as_array().map_or(0, |a| a.len())
+                ),
+                (expect, usize::from(expect)),
+                "{backend}: {what}"
+            );
+        };
+
+        // Replaced by a dot: the pose of the figure that was there goes with it.
+        let f = store
+            .put_figure(&panel.id, &hero.id, &json!([torso, leg]))
+            .await
+            .unwrap();
+        store
+            .set_figure_pose(&panel.id, &hero.id, &pose, &alts)
+            .await
+            .unwrap();
+        let f2 = store
+            .put_figure(&panel.id, &hero.id, &json!([torso, leg, dot]))
+            .await
+            .unwrap();
+        posed(
+            "readable strokes with a dot added keep their pose",
+            &f2,
+            true,
+        );
+        let f3 = store
+            .put_figure(&panel.id, &hero.id, &json!([dot]))
+            .await
+            .unwrap();
+        posed("a dot holds no pose", &f3, false);
+        assert_eq!(f3.id, f.id, "{backend}: the figure stays");
+
+        // Erased stroke by stroke: the pose stays while the strokes can be read.
+        store
+            .put_figure(&panel.id, &hero.id, &json!([torso, leg]))
+            .await
+            .unwrap();
+        store
+            .set_figure_pose(&panel.id, &hero.id, &pose, &alts)
+            .await
+            .unwrap();
+        let (f4, changed) = store.add_stroke(&panel.id, &hero.id, &dot).await.unwrap();
+        assert!(changed);
+        posed("a stroke added", &f4.unwrap(), true);
+        for id in ["l", "t"] {
+            let (f5, changed) = store.remove_stroke(&panel.id, &hero.id, id).await.unwrap();
+            assert!(changed);
+            posed(&format!("stroke {id} erased"), &f5.unwrap(), id == "l");
+        }
+
+        // An estimate that failed empties the pose, unless the strokes changed since it started.
+        let strokes = json!([torso, leg]);
+        store
+            .put_figure(&panel.id, &hero.id, &strokes)
+            .await
+            .unwrap();
+        store
+            .set_figure_pose(&panel.id, &hero.id, &pose, &alts)
+            .await
+            .unwrap();
+        let stale = strokes_fingerprint(&json!([torso]));
+        assert!(!store
+            .clear_figure_pose_if_current(&panel.id, &hero.id, &stale)
+            .await
+            .unwrap());
+        let f6 = store.figure(&panel.id, &hero.id).await.unwrap();
+        posed("a stale failure changes nothing", &f6, true);
+        let revision = store.storyboard(&sb.id).await.unwrap().revision;
+        assert!(store
+            .clear_figure_pose_if_current(&panel.id, &hero.id, &strokes_fingerprint(&strokes))
+            .await
+            .unwrap());
+        let f7 = store.figure(&panel.id, &hero.id).await.unwrap();
+        posed(
+            "a failure of the current strokes empties the pose",
+            &f7,
+            false,
+        );
+        assert_eq!(f7.strokes, strokes, "{backend}: the strokes stay");
+        assert!(
+            store.storyboard(&sb.id).await.unwrap().revision > revision,
+            "{backend}: the change is a revision others hear of"
+        );
+    }
+}

@@ -171,8 +171,18 @@ impl JobHandler for PoseEstimate {
                 kit.estimator.estimate(&sketch)
             })
             .await
-            .map_err(|e| JobError::Retry(format!("estimation stopped: {e}")))?
-            .map_err(|e| JobError::Permanent(e.to_string()))?;
+            .map_err(|e| JobError::Retry(format!("estimation stopped: {e}")))?;
+            let estimate = match estimate {
+                Ok(estimate) => estimate,
+                Err(e) => {
+                    // The drawing as it now is cannot be read: the pose read from earlier strokes
+                    // no longer stands for it (in the thumbnail, in the animatic).
+                    ctx.store
+                        .clear_figure_pose_if_current(&p.panel_id, &p.character_id, &p.fingerprint)
+                        .await?;
+                    return Err(JobError::Permanent(e.to_string()));
+                }
+            };
             let pose =
                 serde_json::to_value(&estimate).map_err(|e| JobError::Permanent(e.to_string()))?;
             // The alternatives a person picks from: the best reading first, then the others.

@@ -204,7 +204,8 @@ export class PanelEditor {
       if (job.state === "failed") this.unread.set(character, `${who ? `${who}'s figure` : "The figure"} was not read: ${job.error ?? "the estimate failed"}`);
       else this.unread.delete(character);
       this.unreadNote.textContent = this.unreadNote.title = [...this.unread.values()].join(" · ");
-      // A figure whose latest strokes were not read keeps its last pose: its layer says so.
+      // A figure whose latest strokes were not read holds no pose (the server drops it): its layer
+      // says why.
       this.renderLayers();
     }
     this.updateSpinner();

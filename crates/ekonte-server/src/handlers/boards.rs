@@ -363,7 +363,8 @@ pub async fn get_figure(
 }
 
 /// Set a character's strokes on a panel; a `pose.estimate` job then stores the figure's pose
-/// and its alternatives.
+/// and its alternatives. Strokes that cannot be read (none, a dot, a figure too small) start no
+/// job and empty the pose, as does an estimate that fails.
 #[utoipa::path(put, path = "/panels/{panel_id}/figures/{character_id}", tag = "figures", params(("panel_id" = String, Path), ("character_id" = String, Path)), request_body = FigureRequest, responses((status = 200, body = FigureWrite), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody), (status = 422, body = ErrorBody)))]
 pub async fn put_figure(
     State(state): State<AppState>,

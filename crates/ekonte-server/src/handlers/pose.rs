@@ -87,9 +87,11 @@ pub async fn reestimate_after_lens_change(
         return Ok(());
     }
     for figure in state.store.list_figures(panel_id).await? {
-        let strokes: Vec<StrokeJson> =
-            serde_json::from_value(figure.strokes.clone()).unwrap_or_default();
-        if !strokes.is_empty() && check_strokes(&strokes).unwrap_or(false) {
+        let readable = figure
+            .strokes
+            .as_array()
+            .is_some_and(|s| ekonte_store::boards::strokes_readable(s));
+        if readable {
             enqueue_estimate(state, caller, &figure).await?;
         }
     }
