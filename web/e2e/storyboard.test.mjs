@@ -324,11 +324,15 @@ test("a lost connection shows, reconnects and keeps the edits made meanwhile", {
   assert.equal(turned.value.camera.fov_y_deg, 40);
   await page.waitForTimeout(300);
   await page.screenshot({ path: join(shots, "08-tablet-editor.png") });
-  // A scribble on the panel added offline reads as no figure, and the editor says why.
+  // A scribble over a figure on the panel added offline reads as no figure: the editor says why,
+  // and the pose read from the figure before goes from the view over the drawing.
   const added = (await cardIds(page)).find((id) => !before.includes(id));
   await page.click("text=← Board");
   await page.click(`.card[data-panel-id="${added}"] .thumb-wrap`);
   await waitFor(async () => (await page.$eval(".editor", (e) => /** @type {HTMLElement} */ (e).dataset.panelId)) === added, "the added panel's editor");
+  await drawStrokes(page, stickFigure());
+  const posedView = () => page.$eval("[data-testid=pose-view]", (e) => /** @type {HTMLElement} */ (e).dataset.posed);
+  await waitFor(async () => (await posedView()) === "1", "the figure's pose before the scribble", 10000);
   const zigzags = Array.from({ length: 16 }, (_, row) => Array.from({ length: 26 }, (_, i) => [300 + 20 * i, 15 + 30 * row + (i % 2 ? 25 : 0)]));
   await drawStrokes(page, zigzags);
   const unread = await waitFor(async () => {
@@ -338,6 +342,7 @@ test("a lost connection shows, reconnects and keeps the edits made meanwhile", {
   console.log(`the scribble: ${unread.value}`);
   const layer = await page.$eval(".layers li.active", (e) => e.textContent ?? "");
   assert.ok(layer.includes("not read"), `the layer says its figure was not read: ${layer}`);
+  await waitFor(async () => (await posedView()) === "0", "the pose of the figure before the scribble gone", 5000);
   await page.screenshot({ path: join(shots, "09-tablet-scribble-not-read.png") });
   // A stroke the server refuses goes from the canvas at once, with a toast saying why: the figure
   // is filled to its 500 strokes through the REST API, and one more is drawn in the editor.
