@@ -1169,10 +1169,7 @@ impl PosePrior {
         let mut best = (f32::INFINITY, usize::MAX);
         let visit = |i: usize, best: &mut (f32, usize)| {
             // The coordinates along the principal axes bound the distance from below.
-            let k = &self.library_coords[i];
-            let bound: f32 = (0..LIBRARY_AXES)
-                .map(|a| (k[a] - qc[a]) * (k[a] - qc[a]))
-                .sum();
+            let bound = lead_distance(&self.library_coords[i], &qc);
             if bound >= best.0 {
                 return;
             }
@@ -1217,6 +1214,14 @@ fn search_point(p: &JointPositions) -> [f32; 3 * JOINT_COUNT] {
         out[3 * k..3 * k + 3].copy_from_slice(&[v.x as f32, v.y as f32, v.z as f32]);
     }
     out
+}
+
+/// The squared distance along the principal axes, summed pairwise (so that the squares are
+/// taken in vector instructions; a sum in order would not let them be).
+fn lead_distance(k: &[f32; LIBRARY_AXES], q: &[f32; LIBRARY_AXES]) -> f32 {
+    const _: () = assert!(LIBRARY_AXES == 8);
+    let d: [f32; LIBRARY_AXES] = std::array::from_fn(|a| (k[a] - q[a]) * (k[a] - q[a]));
+    ((d[0] + d[4]) + (d[1] + d[5])) + ((d[2] + d[6]) + (d[3] + d[7]))
 }
 
 /// The median of `v` (empty: 0).
