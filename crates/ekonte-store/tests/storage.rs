@@ -376,31 +376,43 @@ async fn panels_keep_their_order_and_revisions_rise() {
     }
 }
 
+/// A project of one character (Hero) and a storyboard of one panel, by a new user.
+async fn a_panel_and_a_character(
+    store: &Store,
+) -> (
+    ekonte_store::models::Character,
+    ekonte_store::models::Storyboard,
+    ekonte_store::models::Panel,
+) {
+    let ann = user(store, "ann@example.com").await;
+    let p = store
+        .create_project(&ann, &name("P"), Fps::try_from(24).unwrap())
+        .await
+        .unwrap();
+    let hero = store
+        .create_character(
+            &p.id,
+            &name("Hero"),
+            &Color::try_from("#ff0000").unwrap(),
+            &Proportions::default(),
+        )
+        .await
+        .unwrap();
+    let sb = store
+        .create_storyboard(&p.id, &Title::try_from("S").unwrap())
+        .await
+        .unwrap();
+    let panel = store
+        .create_panel(&sb.id, &Placement::default(), &PanelFields::default())
+        .await
+        .unwrap();
+    (hero, sb, panel)
+}
+
 #[tokio::test]
 async fn figures_and_timeline_clips() {
     for (backend, store) in fresh_stores().await {
-        let ann = user(&store, "ann@example.com").await;
-        let p = store
-            .create_project(&ann, &name("P"), Fps::try_from(24).unwrap())
-            .await
-            .unwrap();
-        let hero = store
-            .create_character(
-                &p.id,
-                &name("Hero"),
-                &Color::try_from("#ff0000").unwrap(),
-                &Proportions::default(),
-            )
-            .await
-            .unwrap();
-        let sb = store
-            .create_storyboard(&p.id, &Title::try_from("S").unwrap())
-            .await
-            .unwrap();
-        let panel = store
-            .create_panel(&sb.id, &Placement::default(), &PanelFields::default())
-            .await
-            .unwrap();
+        let (hero, _, panel) = a_panel_and_a_character(&store).await;
         let strokes = serde_json::json!([{"points": [[10.0, 10.0], [20.0, 40.0]]}]);
         let f = store
             .put_figure(&panel.id, &hero.id, &strokes)
@@ -478,38 +490,30 @@ async fn figures_and_timeline_clips() {
     }
 }
 
+/// A figure of `strokes` on the panel for the character, given a pose as if estimated.
+async fn drawn_and_posed(
+    store: &Store,
+    panel: &str,
+    character: &str,
+    strokes: &serde_json::Value,
+) -> ekonte_store::models::Figure {
+    let pose = serde_json::json!({"joints": {"pelvis": [0.0, 0.0, -3.0]}, "score": 1.0});
+    store.put_figure(panel, character, strokes).await.unwrap();
+    store
+        .set_figure_pose(panel, character, &pose, &serde_json::json!([pose.clone()]))
+        .await
+        .unwrap()
+}
+
 #[tokio::test]
 async fn a_figure_whose_strokes_cannot_be_read_holds_no_pose() {
     use ekonte_store::boards::strokes_fingerprint;
     use serde_json::json;
     for (backend, store) in fresh_stores().await {
-        let ann = user(&store, "ann@example.com").await;
-        let p = store
-            .create_project(&ann, &name("P"), Fps::try_from(24).unwrap())
-            .await
-            .unwrap();
-        let hero = store
-            .create_character(
-                &p.id,
-                &name("Hero"),
-                &Color::try_from("#ff0000").unwrap(),
-                &Proportions::default(),
-            )
-            .await
-            .unwrap();
-        let sb = store
-            .create_storyboard(&p.id, &Title::try_from("S").unwrap())
-            .await
-            .unwrap();
-        let panel = store
-            .create_panel(&sb.id, &Placement::default(), &PanelFields::default())
-            .await
-            .unwrap();
+        let (hero, sb, panel) = a_panel_and_a_character(&store).await;
         let torso = json!({"id": "t", "points": [[640.0, 200.0], [640.0, 400.0]]});
         let leg = json!({"id": "l", "points": [[640.0, 400.0], [600.0, 560.0]]});
         let dot = json!({"id": "d", "points": [[20.0, 20.0]]});
-        let pose = json!({"joints": {"pelvis": [0.0, 0.0, -3.0]}, "score": 1.0});
-        let alts = json!([pose.clone()]);
         let posed = |what: &str, f: &ekonte_store::models::Figure, expect: bool| {
             assert_eq!(
                 (
@@ -522,14 +526,7 @@ async fn a_figure_whose_strokes_cannot_be_read_holds_no_pose() {
         };
 
         // Replaced by a dot: the pose of the figure that was there goes with it.
-        let f = store
-            .put_figure(&panel.id, &hero.id, &json!([torso, leg]))
-            .await
-            .unwrap();
-        store
-            .set_figure_pose(&panel.id, &hero.id, &pose, &alts)
-            .await
-            .unwrap();
+        let f = drawn_and_posed(&store, &panel.id, &hero.id, &json!([torso, leg])).await;
         let f2 = store
             .put_figure(&panel.id, &hero.id, &json!([torso, leg, dot]))
             .await
@@ -547,14 +544,7 @@ async fn a_figure_whose_strokes_cannot_be_read_holds_no_pose() {
         assert_eq!(f3.id, f.id, "{backend}: the figure stays");
 
         // Erased stroke by stroke: the pose stays while the strokes can be read.
-        store
-            .put_figure(&panel.id, &hero.id, &json!([torso, leg]))
-            .await
-            .unwrap();
-        store
-            .set_figure_pose(&panel.id, &hero.id, &pose, &alts)
-            .await
-            .unwrap();
+        drawn_and_posed(&store, &panel.id, &hero.id, &json!([torso, leg])).await;
         let (f4, changed) = store.add_stroke(&panel.id, &hero.id, &dot).await.unwrap();
         assert!(changed);
         posed("a stroke added", &f4.unwrap(), true);
@@ -566,14 +556,7 @@ async fn a_figure_whose_strokes_cannot_be_read_holds_no_pose() {
 
         // An estimate that failed empties the pose, unless the strokes changed since it started.
         let strokes = json!([torso, leg]);
-        store
-            .put_figure(&panel.id, &hero.id, &strokes)
-            .await
-            .unwrap();
-        store
-            .set_figure_pose(&panel.id, &hero.id, &pose, &alts)
-            .await
-            .unwrap();
+        drawn_and_posed(&store, &panel.id, &hero.id, &strokes).await;
         let stale = strokes_fingerprint(&json!([torso]));
         assert!(!store
             .clear_figure_pose_if_current(&panel.id, &hero.id, &stale)
