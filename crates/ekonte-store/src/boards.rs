@@ -82,26 +82,30 @@ const CLIP_COLUMNS: &str = "id, panel_id, character_id, start_frame, end_frame, 
 pub const CANVAS_WIDTH: f64 = 1280.0;
 pub const CANVAS_HEIGHT: f64 = 720.0;
 
+/// A figure's strokes as a sketch in the panel's drawing space, seen through `camera` (none: the
+/// default lens).
+pub fn panel_sketch(
+    strokes: Vec<ekonte_pose::sketch::StrokeJson>,
+    camera: Option<ekonte_pose::sketch::CameraJson>,
+) -> ekonte_pose::SketchJson {
+    ekonte_pose::SketchJson {
+        width: CANVAS_WIDTH,
+        height: CANVAS_HEIGHT,
+        camera,
+        strokes,
+    }
+}
+
 /// Whether a figure's strokes make a sketch the estimator can read in the panel's drawing space
 /// (some stroke, not a dot or a figure too small, nothing unreadable): only then is an estimate
 /// started, and a figure whose strokes are not holds no pose.
 pub fn strokes_readable(strokes: &[serde_json::Value]) -> bool {
-    use ekonte_pose::sketch::StrokeJson;
-    let parsed: std::result::Result<Vec<StrokeJson>, _> = strokes
+    use serde::Deserialize;
+    let parsed: std::result::Result<Vec<_>, _> = strokes
         .iter()
-        .map(|s| serde_json::from_value(s.clone()))
+        .map(ekonte_pose::sketch::StrokeJson::deserialize)
         .collect();
-    let Ok(strokes) = parsed else {
-        return false;
-    };
-    !strokes.is_empty()
-        && ekonte_pose::Sketch::validate(ekonte_pose::SketchJson {
-            width: CANVAS_WIDTH,
-            height: CANVAS_HEIGHT,
-            camera: None,
-            strokes,
-        })
-        .is_ok()
+    parsed.is_ok_and(|strokes| ekonte_pose::Sketch::validate(panel_sketch(strokes, None)).is_ok())
 }
 
 /// A short fingerprint of a figure's strokes, to tell whether they changed since a job started.

@@ -143,7 +143,7 @@ impl JobHandler for PoseEstimate {
     fn run(&self, ctx: JobContext) -> BoxFuture<'static, Result<serde_json::Value, JobError>> {
         let libraries = self.libraries.clone();
         Box::pin(async move {
-            use ekonte_store::boards::{strokes_fingerprint, CANVAS_HEIGHT, CANVAS_WIDTH};
+            use ekonte_store::boards::{panel_sketch, strokes_fingerprint};
             let p: PosePayload = serde_json::from_value(ctx.job.payload.clone())
                 .map_err(|e| JobError::Permanent(format!("bad pose.estimate payload: {e}")))?;
             let figure = ctx.store.figure(&p.panel_id, &p.character_id).await?;
@@ -157,14 +157,12 @@ impl JobHandler for PoseEstimate {
             let kit = libraries.for_project(&ctx.store, &panel.project_id).await?;
             let strokes = serde_json::from_value(figure.strokes.clone())
                 .map_err(|e| JobError::Permanent(format!("stored strokes are unreadable: {e}")))?;
-            let raw = ekonte_pose::SketchJson {
-                width: CANVAS_WIDTH,
-                height: CANVAS_HEIGHT,
-                camera: Some(ekonte_pose::sketch::CameraJson {
+            let raw = panel_sketch(
+                strokes,
+                Some(ekonte_pose::sketch::CameraJson {
                     fov_y_deg: panel.camera.fov_y_deg,
                 }),
-                strokes,
-            };
+            );
             ctx.progress(0.3, "estimating");
             let estimate = tokio::task::spawn_blocking(move || {
                 let sketch = ekonte_pose::Sketch::validate(raw)?;

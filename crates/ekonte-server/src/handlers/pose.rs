@@ -12,7 +12,7 @@ use axum::Json;
 use ekonte_motion::Part;
 use ekonte_pose::sketch::StrokeJson;
 use ekonte_pose::{Sketch, SketchError, SketchJson};
-use ekonte_store::boards::{strokes_fingerprint, Owned, CANVAS_HEIGHT, CANVAS_WIDTH};
+use ekonte_store::boards::{panel_sketch, strokes_fingerprint, Owned};
 use ekonte_store::jobs::{Job, NewJob};
 use ekonte_store::models::Figure;
 use ekonte_store::motion::BUILTIN;
@@ -40,13 +40,7 @@ fn sketch_field(err: &SketchError) -> String {
 /// not (yet) a readable figure — none, a dot, a scribble — are stored all the same; the result
 /// says whether estimation is worth starting.
 pub fn check_strokes(strokes: &[StrokeJson]) -> ApiResult<bool> {
-    let raw = SketchJson {
-        width: CANVAS_WIDTH,
-        height: CANVAS_HEIGHT,
-        camera: None,
-        strokes: strokes.to_vec(),
-    };
-    match Sketch::validate(raw) {
+    match Sketch::validate(panel_sketch(strokes.to_vec(), None)) {
         Ok(_) => Ok(true),
         Err(SketchError::NoStrokes | SketchError::TooSmall { .. } | SketchError::Unreadable(_)) => {
             Ok(false)
