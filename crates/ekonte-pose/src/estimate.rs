@@ -57,8 +57,11 @@
 //!    how often the library holds a limb so, not only whether it ever did), joint limits (knees
 //!    do not bend forwards, hanging arms not backwards), and parts left unexplained. For an unlabelled drawing the best reading's mirror seen from the other
 //!    side (depths reflected, left and right swapped — it draws alike) is refined too, and the
-//!    reading nearest that mirror is always kept as an alternative: from the front the figure
-//!    facing the other way, from the side the other limb of each pair toward the camera. The
+//!    reading nearest that mirror (counting its cost) is always kept as an alternative: from the
+//!    front the figure facing the other way, from the side the other limb of each pair toward
+//!    the camera. Where the drawing all but settles the doubt, that reading may be a cheap one
+//!    no nearer the mirror than to the best, and the nearest reading that is nearer the mirror
+//!    is offered as well, last. The
 //!    alternatives are ranked by their cost, the mirror among them. The others are other
 //!    hypotheses and single-limb flips (a limb toward or away from the camera, [`flip_limb`]) of
 //!    the best ones, kept only when they are a genuinely different reading (a limb pointing the
@@ -1205,20 +1208,32 @@ impl Estimator {
         // cannot settle) — the refined reading nearest it, kept second until the end. From the
         // front, that is the figure facing the other way; from the side, the other limb of each
         // pair toward the camera.
+        let mut toward_mirror: Option<Reading> = None;
         if let Some(first) = readings.first() {
             let mirror = crate::facing::mirrored(&first.joints).root_relative();
-            if let Some(other) = readings
-                .iter()
-                .skip(1)
-                .filter(|r| offered_as_mirror(&first.joints, &r.joints))
-                .min_by(|a, b| {
-                    let da = a.joints.root_relative().mean_distance(&mirror) + 0.01 * a.cost;
-                    let db = b.joints.root_relative().mean_distance(&mirror) + 0.01 * b.cost;
-                    da.total_cmp(&db)
-                })
-            {
+            let nearest = |a: &&Reading, b: &&Reading| {
+                let da = a.joints.root_relative().mean_distance(&mirror) + 0.01 * a.cost;
+                let db = b.joints.root_relative().mean_distance(&mirror) + 0.01 * b.cost;
+                da.total_cmp(&db)
+            };
+            let offered = || {
+                readings
+                    .iter()
+                    .skip(1)
+                    .filter(|r| offered_as_mirror(&first.joints, &r.joints))
+            };
+            if let Some(other) = offered().min_by(nearest) {
                 kept.push(first.clone());
                 kept.push(other.clone());
+            }
+            // The reading kept second is the nearest the mirror counting its cost (a unit of
+            // cost weighs as a centimetre), and where the drawing all but settles the doubt that
+            // is a cheap reading no nearer the mirror than to the best. The nearest of those
+            // nearer the mirror than to the best is then offered as well, last: the mirror
+            // reading stays on offer, however unlikely.
+            let toward = |r: &Reading| toward_mirror_of(&first.joints, &r.joints);
+            if mirrorable && !kept.get(1).is_some_and(toward) {
+                toward_mirror = offered().filter(|r| toward(r)).min_by(nearest).cloned();
             }
         }
         for r in readings {
@@ -1271,6 +1286,19 @@ impl Estimator {
         // whatever it costs (the one doubt the drawing cannot settle), but where the drawing
         // settles it well, a cheaper flip of a limb is the likelier second reading.
         let mut kept = distinct;
+        // The mirror reading put aside above joins them in its final shape, unless the best
+        // reading changed so that it is no nearer the new best's mirror, or another alternative
+        // is.
+        if let (Some(mut m), Some(best)) = (toward_mirror, kept.first()) {
+            let toward = |r: &Reading| toward_mirror_of(&best.joints, &r.joints);
+            if !kept[1..].iter().any(toward) && toward(&m) {
+                if let Some(p) = self.polish_reading(&cam, extent, &m, true) {
+                    m.joints = p.joints;
+                    m.reproj_px = p.reproj_px;
+                }
+                kept.push(m);
+            }
+        }
         if kept.len() > 2 {
             kept[1..].sort_by(|a, b| a.cost.total_cmp(&b.cost));
         }
@@ -2971,6 +2999,15 @@ fn alike_out<T>(
 fn offered_as_mirror(best: &JointPositions, r: &JointPositions) -> bool {
     distinct_readings(best, r)
         || best.root_relative().mean_distance(&r.root_relative()) > MIRROR_DISTINCT
+}
+
+/// Whether reading `r` lies nearer the mirror of `best` (seen from the other side, left and
+/// right swapped) than `best` itself, root-relative mean joint distance: a reading of the other
+/// facing, not another of the best's own.
+fn toward_mirror_of(best: &JointPositions, r: &JointPositions) -> bool {
+    let j = r.root_relative();
+    j.mean_distance(&crate::facing::mirrored(best).root_relative())
+        < j.mean_distance(&best.root_relative())
 }
 
 /// Two readings differ when their joints are far apart on average, or when some limb points

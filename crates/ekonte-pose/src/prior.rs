@@ -30,8 +30,11 @@ pub const YAW_STEPS: usize = 12;
 pub const GRID: usize = 12;
 /// The grid spans ±this many RMS radii about the drawing's centroid.
 const GRID_HALF: f64 = 2.4;
-/// At most this many library poses are indexed.
-pub const MAX_INDEXED_POSES: usize = 800;
+/// At most this many library poses are indexed: the starts are looked up among them. 1,200
+/// (800 until session 28): over the bench's 20 runs labelled N-MPJPE 25.57 → 25.12 mm,
+/// unlabelled 44.39 → 43.91 (every phase under 45), noisy 129.40 → 125.81, for about 2 % more
+/// instructions; 1,600 read a little better still at about 5 % more.
+pub const MAX_INDEXED_POSES: usize = 1200;
 
 /// At most this many library poses score a reading's likelihood.
 pub const MAX_LIBRARY_POSES: usize = 4000;
