@@ -325,7 +325,18 @@ impl Blocks {
     /// L⁻ᵀ (z − W x_shared); `None` when `m` is not positive-definite (a D_c or S is not). The
     /// same answer as factoring `m` whole, in about a quarter of its multiplications (for the
     /// polish's 33 free parameters) and in small fixed arrays.
-    fn solve(&self, m: &DMatrix<f64>, b: &DVector<f64>) -> Option<DVector<f64>> {
+    ///
+    /// `m`'s diagonal is read damped, m_ii + `lambda` m_ii (Levenberg–Marquardt's), so the
+    /// undamped matrix is never copied.
+    fn solve(&self, m: &DMatrix<f64>, lambda: f64, b: &DVector<f64>) -> Option<DVector<f64>> {
+        let at = |p: usize, q: usize| {
+            let v = m[(p, q)];
+            if p == q {
+                v + lambda * v
+            } else {
+                v
+            }
+        };
         let shared = &self.shared;
         let g = shared.len();
         let mut s = [[0.0; MAX_SHARED]; MAX_SHARED];
@@ -333,46 +344,39 @@ impl Blocks {
         for (i, &p) in shared.iter().enumerate() {
             rhs[i] = b[p];
             for (j, &q) in shared.iter().enumerate() {
-                s[i][j] = m[(p, q)];
+                s[i][j] = at(p, q);
             }
         }
-        // Per chain: its factor L, W (a row per shared parameter) and z.
-        type Solved = (
-            [[f64; MAX_CHAIN]; MAX_CHAIN],
-            [[f64; MAX_CHAIN]; MAX_SHARED],
-            [f64; MAX_CHAIN],
-        );
-        let mut solved: Vec<Solved> = Vec::with_capacity(self.chains.len());
-        for c in &self.chains {
+        // Per chain, in place: its factor L, W (a row per shared parameter) and z.
+        let mut ls = [[[0.0; MAX_CHAIN]; MAX_CHAIN]; MAX_CHAINS];
+        let mut ws = [[[0.0; MAX_CHAIN]; MAX_SHARED]; MAX_CHAINS];
+        let mut zs = [[0.0; MAX_CHAIN]; MAX_CHAINS];
+        for (((c, l), w), z) in self.chains.iter().zip(&mut ls).zip(&mut ws).zip(&mut zs) {
             let n = c.len();
-            let mut l = [[0.0; MAX_CHAIN]; MAX_CHAIN];
             for (i, &p) in c.iter().enumerate() {
                 for (j, &q) in c.iter().enumerate().take(i + 1) {
-                    l[i][j] = m[(p, q)];
+                    l[i][j] = at(p, q);
                 }
             }
-            if !factor(&mut l, n) {
+            if !factor(l, n) {
                 return None;
             }
-            let mut w = [[0.0; MAX_CHAIN]; MAX_SHARED];
             for (row, &q) in w.iter_mut().zip(shared) {
                 for (v, &p) in row.iter_mut().zip(c) {
-                    *v = m[(p, q)];
+                    *v = at(p, q);
                 }
-                forward(&l, n, row);
+                forward(l, n, row);
             }
-            let mut z = [0.0; MAX_CHAIN];
             for (v, &p) in z.iter_mut().zip(c) {
                 *v = b[p];
             }
-            forward(&l, n, &mut z);
+            forward(l, n, z);
             for i in 0..g {
                 rhs[i] -= dot(&w[i][..n], &z[..n]);
                 for j in 0..=i {
                     s[i][j] -= dot(&w[i][..n], &w[j][..n]);
                 }
             }
-            solved.push((l, w, z));
         }
         if !factor(&mut s, g) {
             return None;
@@ -383,14 +387,14 @@ impl Blocks {
         for (k, &i) in shared.iter().enumerate() {
             out[i] = rhs[k];
         }
-        for (c, (l, w, mut z)) in self.chains.iter().zip(solved) {
+        for (((c, l), w), z) in self.chains.iter().zip(&ls).zip(&ws).zip(&mut zs) {
             let n = c.len();
             for (row, x) in w.iter().zip(&rhs[..g]) {
                 for (v, wv) in z[..n].iter_mut().zip(&row[..n]) {
                     *v -= wv * x;
                 }
             }
-            backward(&l, n, &mut z);
+            backward(l, n, z);
             for (k, &i) in c.iter().enumerate() {
                 out[i] = z[k];
             }
@@ -404,6 +408,8 @@ impl Blocks {
 /// neck's shift).
 const MAX_CHAIN: usize = 9;
 const MAX_SHARED: usize = 13;
+/// Most chains ([`Blocks::of`]: the head, two arms, two lower legs).
+const MAX_CHAINS: usize = 5;
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
@@ -509,12 +515,9 @@ pub fn polish(
             g[i] += prec[i] * x[i];
         }
         let mut improved = false;
+        let downhill = -g;
         for _ in 0..4 {
-            let mut damped = a.clone();
-            for i in 0..n {
-                damped[(i, i)] += lambda * a[(i, i)];
-            }
-            let Some(delta) = blocks.solve(&damped, &(-&g)) else {
+            let Some(delta) = blocks.solve(&a, lambda, &downhill) else {
                 lambda *= 4.0;
                 continue;
             };
@@ -616,7 +619,8 @@ mod tests {
         // Known answer: nalgebra's Cholesky of the whole matrix. Every parameter free, every
         // joint drawn, a Jacobian with made-up entries wherever a parameter moves the joint (0
         // elsewhere, as the polish's): the normal matrix is 0 between two chains' parameters,
-        // and the block solve matches the whole factor's to 1e-9.
+        // and the block solve matches the whole factor's to 1e-9, undamped and with its
+        // diagonal damped.
         let moves: Vec<u32> = (0..DIM).map(moved_by).collect();
         let blocks = Blocks::of(&moves);
         let sizes: Vec<usize> = blocks.chains.iter().map(Vec::len).collect();
@@ -648,9 +652,19 @@ mod tests {
         }
         let b = DVector::from_fn(DIM, |i, _| (i as f64 * 0.7).sin());
         let whole = m.clone().cholesky().expect("positive-definite").solve(&b);
-        let split = blocks.solve(&m, &b).expect("positive-definite");
+        let split = blocks.solve(&m, 0.0, &b).expect("positive-definite");
         let off = (&whole - &split).amax();
         assert!(off < 1e-9 * whole.amax(), "{off}");
+        // Damped: the diagonal read as m_ii (1 + λ), as if the damped matrix were factored.
+        let mut damped = m.clone();
+        for i in 0..DIM {
+            damped[(i, i)] *= 1.7;
+        }
+        let whole = damped.cholesky().expect("positive-definite").solve(&b);
+        let split = blocks.solve(&m, 0.7, &b).expect("positive-definite");
+        let off = (&whole - &split).amax();
+        assert!(off < 1e-9 * whole.amax(), "damped: {off}");
+        assert!((&whole - blocks.solve(&m, 0.0, &b).unwrap()).amax() > 1e-3);
         // Not positive-definite in one chain's block, or only in the shared one: no answer.
         let forearm = 6 + 3 * LIMB_PARTS
             .iter()
@@ -660,7 +674,7 @@ mod tests {
             let mut bad = m.clone();
             bad[(k, k)] = -1.0;
             assert!(bad.clone().cholesky().is_none());
-            assert!(blocks.solve(&bad, &b).is_none(), "parameter {k}");
+            assert!(blocks.solve(&bad, 0.0, &b).is_none(), "parameter {k}");
         }
     }
 
