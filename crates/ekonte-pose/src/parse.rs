@@ -590,9 +590,17 @@ fn separate_head(head: Option<Head>, head_item: Option<usize>) -> Option<Seg> {
 /// Squared offsets (px²) across the torso line of the arms' mean start from the neck and of the
 /// legs' from the pelvis, less what perspective allows ([`Parse::symmetry_gaps`]).
 fn symmetry_gaps(torso: Seg, arms: &[Chain], legs: &[Chain], ext: f64) -> Vec<f64> {
+    symmetry_gap_pair(torso, arms, legs, ext)
+        .into_iter()
+        .flatten()
+        .collect()
+}
+
+/// [`symmetry_gaps`] in place: the arms' gap and the legs', where there are two to compare.
+fn symmetry_gap_pair(torso: Seg, arms: &[Chain], legs: &[Chain], ext: f64) -> [Option<f64>; 2] {
     let (pelvis, neck) = torso;
     let Some(axis) = (neck - pelvis).try_normalize(1e-9) else {
-        return Vec::new();
+        return [None, None];
     };
     // Perspective and the neck's own turn move the midpoint a little on a clean drawing too: that
     // much is not noise.
@@ -603,9 +611,6 @@ fn symmetry_gaps(torso: Seg, arms: &[Chain], legs: &[Chain], ext: f64) -> Vec<f6
         Some(((off.x * axis.y - off.y * axis.x).powi(2) - allowance).max(0.0))
     };
     [across(arms, neck), across(legs, pelvis)]
-        .into_iter()
-        .flatten()
-        .collect()
 }
 
 /// A line drawn twice is drawn a little apart by the going over: of the line and its retraces
@@ -673,22 +678,53 @@ fn meet_over_retraces(
     p.symmetry_gaps = symmetry_gaps(p.torso, &p.arms, &p.legs, ext);
 }
 
+/// At most two limb chains, one of [`pairs`]' choices, held in place (the parse weighs
+/// thousands of them a drawing).
+#[derive(Clone, Copy)]
+struct Pair {
+    chains: [Chain; 2],
+    len: usize,
+}
+
+impl Pair {
+    fn of(chains: &[Chain]) -> Pair {
+        let none = Chain {
+            upper: (Vector2::zeros(), Vector2::zeros()),
+            lower: None,
+            items: [None; 3],
+            cost: 0.0,
+            link: None,
+            side: None,
+        };
+        let mut pair = Pair {
+            chains: [none; 2],
+            len: chains.len(),
+        };
+        pair.chains[..chains.len()].copy_from_slice(chains);
+        pair
+    }
+
+    fn chains(&self) -> &[Chain] {
+        &self.chains[..self.len]
+    }
+}
+
 /// Choices of at most two disjoint chains from `chains` that avoid the items in `avoid` (a bit
 /// mask): (chains, cost, items used), cheapest first, a missing chain costing [`MISSING_LIMB`].
-fn pairs(chains: &[Chain], avoid: u64) -> Vec<(Vec<Chain>, f64, u64)> {
+fn pairs(chains: &[Chain], avoid: u64) -> Vec<(Pair, f64, u64)> {
     let cm = |c: &Chain| uses(c).fold(0u64, |m, i| m | 1 << i);
-    let mut out = vec![(Vec::new(), 2.0 * MISSING_LIMB, 0)];
+    let mut out = vec![(Pair::of(&[]), 2.0 * MISSING_LIMB, 0)];
     for (i, a) in chains.iter().enumerate() {
         let ma = cm(a);
         if ma & avoid != 0 {
             continue;
         }
-        out.push((vec![*a], a.cost + MISSING_LIMB, ma));
+        out.push((Pair::of(&[*a]), a.cost + MISSING_LIMB, ma));
         for b in &chains[i + 1..] {
             let mb = cm(b);
             let same_side = a.side.is_some() && a.side == b.side;
             if mb & (avoid | ma) == 0 && !same_side {
-                out.push((vec![*a, *b], a.cost + b.cost, ma | mb));
+                out.push((Pair::of(&[*a, *b]), a.cost + b.cost, ma | mb));
             }
         }
     }
@@ -898,11 +934,13 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                 let arm_pairs = pairs(&arm_chains, 0);
                 let leg_pairs = pairs(&leg_chains, 0);
                 for (arms, arm_cost, arm_mask) in &arm_pairs {
+                    let arms = arms.chains();
                     let full = out.len() >= max * 4;
                     if full && out.last().is_some_and(|w| w.cost <= base + arm_cost) {
                         break;
                     }
                     for (legs, leg_cost, leg_mask) in &leg_pairs {
+                        let legs = legs.chains();
                         // The pairs come cheapest first, and every cost added below is ≥ 0: once
                         // the list is full and this pair's own cost reaches its dearest reading,
                         // no later pair gets in.
@@ -932,10 +970,10 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                         let unexplained_cost = UNEXPLAINED
                             * (unexplained.count_ones() as usize - retraced_lines) as f64
                             + RETRACE * retraced_lines as f64;
-                        let symmetry_gaps = symmetry_gaps((pelvis, neck), arms, legs, ext);
+                        let symmetry = symmetry_gap_pair((pelvis, neck), arms, legs, ext);
                         // Shoulders and hips sit symmetrically about the spine: a limb read from
                         // its far end (a hand at the chin read as a shoulder) is off it.
-                        let asymmetry: f64 = symmetry_gaps.iter().sum::<f64>()
+                        let asymmetry: f64 = symmetry.iter().flatten().sum::<f64>()
                             / (1.5 * sigma * sigma)
                             * SYMMETRY_WEIGHT;
                         // A girdle's limbs start at its ends: a line read as one that no limb
@@ -1005,11 +1043,11 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                                 arms,
                                 legs,
                             ),
-                            symmetry_gaps,
+                            symmetry_gaps: symmetry.into_iter().flatten().collect(),
                             torso: (pelvis, neck),
                             head,
-                            arms: arms.clone(),
-                            legs: legs.clone(),
+                            arms: arms.to_vec(),
+                            legs: legs.to_vec(),
                             unexplained: unexplained.count_ones() as usize,
                             cost,
                             key,
