@@ -291,7 +291,17 @@ fn precisions(sp: &Spreads) -> DVector<f64> {
 struct Blocks {
     shared: Vec<usize>,
     chains: Vec<Vec<usize>>,
+    /// Each chain's factor L, W (a row per shared parameter) and z, written over by every solve
+    /// (which reads only what it wrote: a chain's first rows and columns).
+    scratch: Vec<Solved>,
 }
+
+/// A chain's factor L, W and z ([`Blocks::solve`]).
+type Solved = (
+    [[f64; MAX_CHAIN]; MAX_CHAIN],
+    [[f64; MAX_CHAIN]; MAX_SHARED],
+    [f64; MAX_CHAIN],
+);
 
 impl Blocks {
     /// From each free parameter's joints ([`moved_by`], as bits).
@@ -307,6 +317,7 @@ impl Blocks {
         let mut blocks = Blocks {
             shared: Vec::new(),
             chains: vec![Vec::new(); chains.len()],
+            scratch: Vec::new(),
         };
         for (i, &m) in moves.iter().enumerate() {
             match chains.iter().position(|&c| m & !c == 0) {
@@ -315,6 +326,14 @@ impl Blocks {
             }
         }
         blocks.chains.retain(|c| !c.is_empty());
+        blocks.scratch = vec![
+            (
+                [[0.0; MAX_CHAIN]; MAX_CHAIN],
+                [[0.0; MAX_CHAIN]; MAX_SHARED],
+                [0.0; MAX_CHAIN]
+            );
+            blocks.chains.len()
+        ];
         blocks
     }
 
@@ -328,7 +347,7 @@ impl Blocks {
     ///
     /// `m`'s diagonal is read damped, m_ii + `lambda` m_ii (Levenberg–Marquardt's), so the
     /// undamped matrix is never copied.
-    fn solve(&self, m: &DMatrix<f64>, lambda: f64, b: &DVector<f64>) -> Option<DVector<f64>> {
+    fn solve(&mut self, m: &DMatrix<f64>, lambda: f64, b: &DVector<f64>) -> Option<DVector<f64>> {
         let at = |p: usize, q: usize| {
             let v = m[(p, q)];
             if p == q {
@@ -347,11 +366,7 @@ impl Blocks {
                 s[i][j] = at(p, q);
             }
         }
-        // Per chain, in place: its factor L, W (a row per shared parameter) and z.
-        let mut ls = [[[0.0; MAX_CHAIN]; MAX_CHAIN]; MAX_CHAINS];
-        let mut ws = [[[0.0; MAX_CHAIN]; MAX_SHARED]; MAX_CHAINS];
-        let mut zs = [[0.0; MAX_CHAIN]; MAX_CHAINS];
-        for (((c, l), w), z) in self.chains.iter().zip(&mut ls).zip(&mut ws).zip(&mut zs) {
+        for (c, (l, w, z)) in self.chains.iter().zip(&mut self.scratch) {
             let n = c.len();
             for (i, &p) in c.iter().enumerate() {
                 for (j, &q) in c.iter().enumerate().take(i + 1) {
@@ -387,7 +402,7 @@ impl Blocks {
         for (k, &i) in shared.iter().enumerate() {
             out[i] = rhs[k];
         }
-        for (((c, l), w), z) in self.chains.iter().zip(&ls).zip(&ws).zip(&mut zs) {
+        for (c, (l, w, z)) in self.chains.iter().zip(&mut self.scratch) {
             let n = c.len();
             for (row, x) in w.iter().zip(&rhs[..g]) {
                 for (v, wv) in z[..n].iter_mut().zip(&row[..n]) {
@@ -408,8 +423,6 @@ impl Blocks {
 /// neck's shift).
 const MAX_CHAIN: usize = 9;
 const MAX_SHARED: usize = 13;
-/// Most chains ([`Blocks::of`]: the head, two arms, two lower legs).
-const MAX_CHAINS: usize = 5;
 
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
@@ -484,7 +497,7 @@ pub fn polish(
     let mut jac = DMatrix::<f64>::zeros(r.len(), n);
     // A drawn joint a parameter cannot move has a zero derivative: its rows stay 0.
     let moves: Vec<u32> = free.iter().map(|&k| moved_by(k)).collect();
-    let blocks = Blocks::of(&moves);
+    let mut blocks = Blocks::of(&moves);
     for _ in 0..sp.iterations {
         let stages = staged(start, &th, &rots);
         for (i, &k) in free.iter().enumerate() {
@@ -622,7 +635,7 @@ mod tests {
         // and the block solve matches the whole factor's to 1e-9, undamped and with its
         // diagonal damped.
         let moves: Vec<u32> = (0..DIM).map(moved_by).collect();
-        let blocks = Blocks::of(&moves);
+        let mut blocks = Blocks::of(&moves);
         let sizes: Vec<usize> = blocks.chains.iter().map(Vec::len).collect();
         assert_eq!(
             sizes,
