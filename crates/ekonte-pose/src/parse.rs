@@ -728,8 +728,10 @@ fn pairs(chains: &[Chain], avoid: u64) -> Vec<(Pair, f64, u64)> {
             }
         }
     }
-    out.sort_by(|a, b| a.1.total_cmp(&b.1));
-    out
+    // Sorted by their places (a pair is a few hundred bytes, and there are hundreds of them).
+    let mut order: Vec<usize> = (0..out.len()).collect();
+    order.sort_by(|&a, &b| out[a].1.total_cmp(&out[b].1));
+    order.into_iter().map(|i| out[i]).collect()
 }
 
 fn mask(flags: &[bool]) -> u64 {
