@@ -196,7 +196,10 @@ pub struct EstimatorConfig {
     pub correspondences: usize,
     /// Best readings tried nearer and farther along the viewing rays.
     pub depth_searched: usize,
-    /// Library poses refined per looked-up reading.
+    /// Library poses refined per looked-up reading: 5 (4 until session 28; with 1,200 indexed
+    /// poses to start from, over the bench's 20 runs unlabelled N-MPJPE 43.91 → 43.46 mm, noisy
+    /// 125.81 → 124.69, child-style 71.15 → 70.02, each better in 15, labelled 25.12 → 25.15;
+    /// 4 % more instructions. 6 read unlabelled 43.99).
     pub per_reading: usize,
     /// Yaw range (± radians) and steps of the joint look-up around a reading's yaw.
     pub yaw_spread: f64,
@@ -355,7 +358,7 @@ impl Default for EstimatorConfig {
             refined_readings: 4,
             depth_searched: 1,
             correspondences: 3,
-            per_reading: 4,
+            per_reading: 5,
             yaw_spread: 0.7,
             yaw_steps: 24,
             parses: 3,
