@@ -55,18 +55,18 @@
 //!    joint distance to the nearest library pose; each chain's distance to the nearest of the
 //!    library's chains and −2 ln of their kernel density there, [`PosePrior::chain_density`] —
 //!    how often the library holds a limb so, not only whether it ever did), joint limits (knees
-//!    do not bend forwards, hanging arms not backwards), and parts left unexplained. For an unlabelled drawing the best reading's mirror seen from the other
-//!    side (depths reflected, left and right swapped — it draws alike) is refined too, and the
-//!    reading nearest that mirror (counting its cost) is always kept as an alternative: from the
-//!    front the figure facing the other way, from the side the other limb of each pair toward
-//!    the camera. Where the drawing all but settles the doubt, that reading may be a cheap one
-//!    no nearer the mirror than to the best, and the nearest reading that is nearer the mirror
-//!    is offered as well, last. The
-//!    alternatives are ranked by their cost, the mirror among them. The others are other
-//!    hypotheses and single-limb flips (a limb toward or away from the camera, [`flip_limb`]) of
-//!    the best ones, kept only when they are a genuinely different reading (a limb pointing the
-//!    other way in depth by 3° or more, and the joints 1.2 cm apart on average,
-//!    [`distinct_readings`]).
+//!    do not bend forwards, hanging arms not backwards), and parts left unexplained. For an
+//!    unlabelled drawing the best reading's mirror seen from the other side (depths reflected,
+//!    left and right swapped — it draws alike) is refined too, and the reading nearest that
+//!    mirror (counting its cost) is always kept as an alternative: from the front the figure
+//!    facing the other way, from the side the other limb of each pair toward the camera. Where
+//!    the drawing all but settles the doubt, that reading may be a cheap one no nearer the
+//!    mirror than to the best, and the nearest reading that is nearer the mirror is offered as
+//!    well, last. The alternatives are ranked by their cost, the mirror among them. The others
+//!    are other hypotheses and single-limb flips (a limb toward or away from the camera,
+//!    [`flip_limb`]) of the best ones, kept only when they are a genuinely different reading (a
+//!    limb pointing the other way in depth by 3° or more, and the joints 1.2 cm apart on
+//!    average, [`distinct_readings`]).
 //!    On a drawing at most a little noisy ([`EstimatorConfig::perspective_max_noise`]) the facing
 //!    is also tested by perspective ([`crate::facing`]): the best reading's body, facing its way and the other, is hung from its drawn shoulders and hips at
 //!    the depths of its torso fitted to them, and each facing's readings pay the squared
