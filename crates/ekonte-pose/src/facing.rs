@@ -18,7 +18,8 @@
 //! 1. the rigid torso (pelvis, shoulders and hips, in the body's own shape) fitted to the drawn
 //!    torso joints by Levenberg–Marquardt over its rotation about its centroid and its translation,
 //!    minimising Σ‖π(R(sₖ − c) + c + t) − qₖ‖² (π the pinhole projection; Nocedal & Wright,
-//!    *Numerical Optimization*, 2nd ed., §10.3);
+//!    *Numerical Optimization*, 2nd ed., §10.3), each step a turn applied after the current one,
+//!    with the pinhole's derivatives in closed form;
 //! 2. each shoulder or hip P is put on its drawn point's ray at the fitted torso's depth for it
 //!    (the drawn point is exact where the torso's shape, a library pose's, is not; the facing acts
 //!    through which of them is nearer); from P the drawn elbow or knee is reached along its
@@ -72,38 +73,28 @@ pub fn fit_torso(
         .map(|j| drawn[j.index()])
         .collect::<Option<_>>()?;
     let c = shape.iter().sum::<Vector3<f64>>() / shape.len() as f64;
-    let moved = |th: &Vector6<f64>| {
-        let r = Rotation3::new(Vector3::new(th[0], th[1], th[2]));
-        let t = Vector3::new(th[3], th[4], th[5]);
-        shape.map(|s| c + r * (s - c) + t)
-    };
-    let residual = |th: &Vector6<f64>| {
-        let p = moved(th);
-        let mut out = [0.0; 10];
+    let arms = shape.map(|s| s - c);
+    // The torso turned by `r` about its centroid and shifted by `t`: its joints, each one's
+    // arm from the centroid as turned, and the residuals of their images.
+    let placed = |r: &Rotation3<f64>, t: &Vector3<f64>| {
+        let a = arms.map(|s| r * s);
+        let p = a.map(|a| c + a + t);
+        let mut res = [0.0; 10];
         for k in 0..5 {
             let d = cam.project(&p[k]) - q[k];
-            out[2 * k] = d.x;
-            out[2 * k + 1] = d.y;
+            res[2 * k] = d.x;
+            res[2 * k + 1] = d.y;
         }
-        out
+        (a, p, res)
     };
     let energy = |r: &[f64; 10]| r.iter().map(|x| x * x).sum::<f64>();
-    let mut th = Vector6::zeros();
-    let mut r0 = residual(&th);
+    let mut rot = Rotation3::identity();
+    let mut t = Vector3::zeros();
+    let (mut a0, mut p0, mut r0) = placed(&rot, &t);
     let mut e0 = energy(&r0);
     let mut lambda = 1e-3;
     for _ in 0..60 {
-        // Forward differences: radians for the rotation, metres for the translation.
-        let mut jac = [[0.0; 6]; 10];
-        for i in 0..6 {
-            let h = if i < 3 { 1e-7 } else { 1e-6 };
-            let mut t2 = th;
-            t2[i] += h;
-            let r1 = residual(&t2);
-            for k in 0..10 {
-                jac[k][i] = (r1[k] - r0[k]) / h;
-            }
-        }
+        let jac = torso_jacobian(cam, &p0, &a0);
         let mut jtj = Matrix6::<f64>::zeros();
         let mut g = Vector6::<f64>::zeros();
         for k in 0..10 {
@@ -121,14 +112,13 @@ pub fn fit_torso(
         let Some(step) = damped.lu().solve(&(-g)) else {
             break;
         };
-        let t2 = th + step;
-        let r1 = residual(&t2);
+        let rot2 = Rotation3::new(Vector3::new(step[0], step[1], step[2])) * rot;
+        let t2 = t + Vector3::new(step[3], step[4], step[5]);
+        let (a1, p1, r1) = placed(&rot2, &t2);
         let e1 = energy(&r1);
         if e1 < e0 {
             let gain = e0 - e1;
-            th = t2;
-            r0 = r1;
-            e0 = e1;
+            (rot, t, a0, p0, r0, e0) = (rot2, t2, a1, p1, r1, e1);
             lambda *= 0.3;
             // Converged: another step would move the fit by less than a billionth of its error
             // (or of a pixel²). Quadratic near the minimum, so this costs a step or two.
@@ -142,10 +132,32 @@ pub fn fit_torso(
             }
         }
     }
-    let p = moved(&th);
-    p.iter()
+    p0.iter()
         .all(|x| x.iter().all(|v| v.is_finite()))
-        .then(|| (p, (e0 / 5.0).sqrt()))
+        .then(|| (p0, (e0 / 5.0).sqrt()))
+}
+
+/// The Jacobian of the torso's image residuals (u, v per joint, [`TORSO`] order) in a turn ω
+/// applied after the current one and in a shift, at joints `p` whose arms from the centroid are
+/// `a`: p = c + exp(ω) a + t, so ∂p/∂ω = −[a]×, and the pinhole's u = f x / d, v = −f y / d at
+/// depth d = −z by the chain rule. A joint at or behind the camera has rows of 0.
+fn torso_jacobian(cam: &Camera, p: &[Vector3<f64>; 5], a: &[Vector3<f64>; 5]) -> [[f64; 6]; 10] {
+    let mut jac = [[0.0; 6]; 10];
+    for k in 0..5 {
+        let d = -p[k].z;
+        if d <= 1e-6 {
+            continue;
+        }
+        let f = cam.focal_px / d;
+        let du = Vector3::new(f, 0.0, f * p[k].x / d);
+        let dv = Vector3::new(0.0, -f, -f * p[k].y / d);
+        for (row, dp) in [(2 * k, du), (2 * k + 1, dv)] {
+            // ∂/∂ω of dp · (ω × a) = (a × dp) · ω.
+            let w = a[k].cross(&dp);
+            jac[row] = [w.x, w.y, w.z, dp.x, dp.y, dp.z];
+        }
+    }
+    jac
 }
 
 /// The squared pixels by which the body's limbs, hung from its fitted torso at its bone lengths,
@@ -293,6 +305,44 @@ mod tests {
             shortfall(cam, body, drawn)?,
             shortfall(cam, &mirrored(body), &swapped)?,
         ))
+    }
+
+    #[test]
+    fn the_torso_fit_s_jacobian_is_its_residuals_finite_differences() {
+        // Known answer: central differences of the projected joints under a small turn after
+        // the current one and a small shift, at a torso turned and placed off the axis.
+        let cam = camera();
+        let body = placed(&flat_body(), 0.6, 4.0);
+        let p = TORSO.map(|j| body.get(j));
+        let c = p.iter().sum::<Vector3<f64>>() / 5.0;
+        let a = p.map(|x| x - c);
+        let jac = torso_jacobian(&cam, &p, &a);
+        let h = 1e-6;
+        for i in 0..6 {
+            let image = |sign: f64| {
+                let mut w = Vector3::zeros();
+                let mut t = Vector3::zeros();
+                if i < 3 {
+                    w[i] = sign * h;
+                } else {
+                    t[i - 3] = sign * h;
+                }
+                let r = Rotation3::new(w);
+                a.map(|a| cam.project(&(c + r * a + t)))
+            };
+            let (plus, minus) = (image(1.0), image(-1.0));
+            for k in 0..5 {
+                let d = (plus[k] - minus[k]) / (2.0 * h);
+                for (row, want) in [(2 * k, d.x), (2 * k + 1, d.y)] {
+                    let got = jac[row][i];
+                    assert!(
+                        (got - want).abs() < 1e-4 * (1.0 + want.abs()),
+                        "row {row}, parameter {i}: {got} against {want}"
+                    );
+                }
+            }
+        }
+        assert!(jac.iter().flatten().any(|v| v.abs() > 1.0));
     }
 
     #[test]
