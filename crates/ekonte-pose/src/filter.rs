@@ -65,21 +65,38 @@ pub fn linearise(
     let mut h = DVector::zeros(rows.len());
     let mut jac = DMatrix::zeros(rows.len(), dim);
     for (i, row) in rows.iter().enumerate() {
-        let x = joints.get(row.joint);
-        h[i] = x.dot(&row.normal);
-        if moving.contains(&row.joint) {
-            let dr = (x - pivot).cross(&row.normal);
-            for k in 0..3 {
-                jac[(i, k)] = dr[k];
-            }
-            if dim == 6 {
-                for k in 0..3 {
-                    jac[(i, 3 + k)] = row.normal[k];
-                }
-            }
+        // The rotation's three columns, then the translation's when `dim` is 6.
+        let (hi, ji) = linearise_row::<6>(joints, moving, pivot, row);
+        h[i] = hi;
+        for k in 0..dim.min(6) {
+            jac[(i, k)] = ji[k];
         }
     }
     (h, jac)
+}
+
+/// One row of [`linearise`]: its point-to-plane error and its Jacobian row for a group of `D`
+/// parameters (rotation, then translation when `D` is 6), 0 for a joint outside the group.
+fn linearise_row<const D: usize>(
+    joints: &JointPositions,
+    moving: &[Joint],
+    pivot: &Vector3<f64>,
+    row: &Row,
+) -> (f64, SVector<f64, D>) {
+    let x = joints.get(row.joint);
+    let mut ji = SVector::<f64, D>::zeros();
+    if moving.contains(&row.joint) {
+        let dr = (x - pivot).cross(&row.normal);
+        for k in 0..3 {
+            ji[k] = dr[k];
+        }
+        if D == 6 {
+            for k in 0..3 {
+                ji[3 + k] = row.normal[k];
+            }
+        }
+    }
+    (x.dot(&row.normal), ji)
 }
 
 /// The iterated EKF update of one part. `prior_cov` is 3×3 (rotation only) or 6×6 (rotation and
@@ -133,14 +150,13 @@ fn update<const D: usize>(
         let rot = Vector3::new(a[0], a[1], a[2]);
         let t = translation(&a);
         let current = apply(&start, moving, &pivot, &rot, &t);
-        let (h, jac) = linearise(&current, moving, &(pivot + t), D, rows);
         let mut m = SMatrix::<f64, D, D>::zeros();
         let mut v = SVector::<f64, D>::zeros();
-        for (i, row) in rows.iter().enumerate() {
-            let hi = SVector::<f64, D>::from_fn(|k, _| jac[(i, k)]);
+        for row in rows {
+            let (h, hi) = linearise_row::<D>(&current, moving, &(pivot + t), row);
             let w = 1.0 / row.var.max(1e-12);
             m += hi * hi.transpose() * w;
-            v += hi * ((hi.dot(&a) - h[i]) * w);
+            v += hi * ((hi.dot(&a) - h) * w);
         }
         let pg = p * (m * p + SMatrix::<f64, D, D>::identity()).try_inverse()?;
         let next = pg * v;
