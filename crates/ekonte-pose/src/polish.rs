@@ -461,38 +461,6 @@ fn backward<const N: usize>(l: &[[f64; N]; N], n: usize, v: &mut [f64]) {
     }
 }
 
-/// Jᵀ J into `a` and Jᵀ r into `g`, summed over each row's own columns only (`columns`, one list
-/// per drawn joint, whose two rows they are): the same matrix as the dense products, in the
-/// multiplications of its entries other than 0 (a joint is moved by the translation, the torso
-/// and its own chain, about 12 of the 33 parameters, so most of Jᵀ J is 0: [`Blocks`]).
-fn normal_equations(
-    jac: &DMatrix<f64>,
-    r: &DVector<f64>,
-    columns: &[Vec<usize>],
-    a: &mut DMatrix<f64>,
-    g: &mut DVector<f64>,
-) {
-    a.fill(0.0);
-    g.fill(0.0);
-    for (t, cols) in columns.iter().enumerate() {
-        for row in [2 * t, 2 * t + 1] {
-            let e = r[row];
-            for (k, &p) in cols.iter().enumerate() {
-                let jp = jac[(row, p)];
-                g[p] += jp * e;
-                for &q in &cols[..=k] {
-                    a[(p, q)] += jp * jac[(row, q)];
-                }
-            }
-        }
-    }
-    for p in 0..a.nrows() {
-        for q in 0..p {
-            a[(q, p)] = a[(p, q)];
-        }
-    }
-}
-
 /// The reading that minimises E(θ) from `start` (see the module's doc), or `None` when there is
 /// nothing to fit or the solve fails. A parameter whose spread is 0 is held at 0: the solve runs
 /// over the free ones only.
@@ -530,17 +498,6 @@ pub fn polish(
     // A drawn joint a parameter cannot move has a zero derivative: its rows stay 0.
     let moves: Vec<u32> = free.iter().map(|&k| moved_by(k)).collect();
     let mut blocks = Blocks::of(&moves);
-    // Each drawn joint's parameters: the only columns its two rows have other than 0.
-    let columns: Vec<Vec<usize>> = targets
-        .iter()
-        .map(|t| {
-            (0..n)
-                .filter(|&i| moves[i] & (1 << t.0.index()) != 0)
-                .collect()
-        })
-        .collect();
-    let mut a = DMatrix::<f64>::zeros(n, n);
-    let mut g = DVector::<f64>::zeros(n);
     for _ in 0..sp.iterations {
         let stages = staged(start, &th, &rots);
         for (i, &k) in free.iter().enumerate() {
@@ -564,13 +521,14 @@ pub fn polish(
             }
         }
         // Normal equations of the image rows plus the prior's (diagonal) rows.
-        normal_equations(&jac, &r, &columns, &mut a, &mut g);
+        let mut a = jac.transpose() * &jac;
+        let mut g = jac.transpose() * &r;
         for i in 0..n {
             a[(i, i)] += prec[i];
             g[i] += prec[i] * x[i];
         }
         let mut improved = false;
-        let downhill = -&g;
+        let downhill = -g;
         for _ in 0..4 {
             let Some(delta) = blocks.solve(&a, lambda, &downhill) else {
                 lambda *= 4.0;
@@ -731,56 +689,6 @@ mod tests {
             assert!(bad.clone().cholesky().is_none());
             assert!(blocks.solve(&bad, 0.0, &b).is_none(), "parameter {k}");
         }
-    }
-
-    #[test]
-    fn the_normal_equations_over_each_joint_s_own_columns_are_the_dense_products() {
-        // Known answer: Jᵀ J and Jᵀ r by nalgebra's dense products. Every parameter free, the
-        // drawn joints with one drawn twice (a joint two strokes end at) and one not drawn,
-        // made-up entries wherever a parameter moves the joint and 0 elsewhere (as the
-        // polish's): the products over each joint's own columns match to 1e-12, both
-        // triangles, and write over what the matrices held before.
-        use Joint::*;
-        let moves: Vec<u32> = (0..DIM).map(moved_by).collect();
-        let joints = [
-            Pelvis, Neck, Neck, Head, ShoulderL, ElbowL, WristL, ShoulderR, WristR, HipL, KneeL,
-            AnkleL, HipR, KneeR, AnkleR,
-        ];
-        let rows = 2 * joints.len();
-        let jac = DMatrix::from_fn(rows, DIM, |r, k| {
-            let moved = moves[k] & (1 << joints[r / 2].index()) != 0;
-            if moved {
-                ((r * 37 + k * 11) % 17) as f64 / 5.0 - 1.6
-            } else {
-                0.0
-            }
-        });
-        let r = DVector::from_fn(rows, |i, _| (i as f64 * 1.3).cos());
-        let columns: Vec<Vec<usize>> = joints
-            .iter()
-            .map(|j| {
-                (0..DIM)
-                    .filter(|&i| moves[i] & (1 << j.index()) != 0)
-                    .collect()
-            })
-            .collect();
-        assert!(columns.iter().all(|c| c.len() < DIM / 2), "{columns:?}");
-        let mut a = DMatrix::from_element(DIM, DIM, 7.0);
-        let mut g = DVector::from_element(DIM, 7.0);
-        normal_equations(&jac, &r, &columns, &mut a, &mut g);
-        let want_a = jac.transpose() * &jac;
-        let want_g = jac.transpose() * &r;
-        assert!(
-            (&a - &want_a).amax() < 1e-12 * want_a.amax(),
-            "{}",
-            (&a - &want_a).amax()
-        );
-        assert!(
-            (&g - &want_g).amax() < 1e-12 * want_g.amax(),
-            "{}",
-            (&g - &want_g).amax()
-        );
-        assert!(want_a.iter().filter(|v| **v != 0.0).count() < DIM * DIM / 2);
     }
 
     #[test]
