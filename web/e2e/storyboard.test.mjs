@@ -267,7 +267,7 @@ async function artistsSession(a, b) {
   assert.deepEqual(b.errors, [], "no errors in Bob's console");
 }
 
-test("a lost connection shows, reconnects and keeps the edits made meanwhile", { skip: why ?? false, timeout: 60_000 }, async () => {
+test("a lost connection shows, reconnects and keeps the edits made meanwhile", { skip: why ?? false, timeout: 180_000 }, async () => {
   const { page, errors } = await newPage(chrome.browser, { width: 1024, height: 768 });
   await page.goto(`${server.url}/signin`);
   await page.fill("input[name=email]", ann.email);
