@@ -110,7 +110,7 @@ use crate::prior::{self, PosePrior, Seg2};
 use crate::segments::{self, Drawing, HeadCircle, LineSegment};
 use crate::sketch::{Sketch, SketchError};
 use ekonte_motion::{Joint, JointPositions, Part, JOINT_COUNT, PART_COUNT};
-use nalgebra::{DMatrix, Matrix2, Matrix3, Rotation3, SMatrix, Unit, Vector2, Vector3};
+use nalgebra::{DMatrix, Matrix2, Matrix3, Rotation3, Unit, Vector2, Vector3};
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 /// χ² gate for a rank-2 innovation at 99 %.
@@ -1879,24 +1879,9 @@ impl Estimator {
                 continue;
             };
             // Carry each moved joint's position covariance to the parts that hang from it.
-            // A joint at v from the pivot moves by ω × v + t: J = [−[v]× | I] (no I without the
-            // translation).
             let pivot_now = joints.get(prox);
-            let turn_and_shift =
-                (up.cov.nrows() == 6).then(|| SMatrix::<f64, 6, 6>::from_fn(|r, c| up.cov[(r, c)]));
-            let turn = Matrix3::from_fn(|r, c| up.cov[(r, c)]);
             for &j in moving {
-                let v = joints.get(j) - pivot_now;
-                let jr = -filter::skew(&v);
-                let p3 = match &turn_and_shift {
-                    Some(cov) => {
-                        let mut jac = SMatrix::<f64, 3, 6>::zeros();
-                        jac.fixed_view_mut::<3, 3>(0, 0).copy_from(&jr);
-                        jac.fixed_view_mut::<3, 3>(0, 3).fill_with_identity();
-                        jac * cov * jac.transpose()
-                    }
-                    None => jr * turn * jr.transpose(),
-                };
+                let p3 = up.position_cov(&(joints.get(j) - pivot_now));
                 carried[j.index()] = if part == Part::Torso {
                     p3
                 } else {

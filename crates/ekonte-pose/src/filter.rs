@@ -32,6 +32,24 @@ pub struct Update {
     pub translation: Vector3<f64>,
 }
 
+impl Update {
+    /// The position covariance of a moved joint at `v` from the pivot: it moves by ω × v (+ t),
+    /// so J = [−[v]× | I] (no I without the translation) and the covariance is J Σ Jᵀ.
+    pub fn position_cov(&self, v: &Vector3<f64>) -> Matrix3<f64> {
+        let jr = -skew(v);
+        if self.cov.nrows() == 6 {
+            let cov = SMatrix::<f64, 6, 6>::from_fn(|r, c| self.cov[(r, c)]);
+            let mut jac = SMatrix::<f64, 3, 6>::zeros();
+            jac.fixed_view_mut::<3, 3>(0, 0).copy_from(&jr);
+            jac.fixed_view_mut::<3, 3>(0, 3).fill_with_identity();
+            jac * cov * jac.transpose()
+        } else {
+            let turn = Matrix3::from_fn(|r, c| self.cov[(r, c)]);
+            jr * turn * jr.transpose()
+        }
+    }
+}
+
 /// The skew matrix \[v\]× with \[v\]× w = v × w.
 pub fn skew(v: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)

@@ -1292,10 +1292,10 @@ fn strokes_gone_over_twice_do_not_confuse_the_reading() {
     // takes the one that meets its neighbours: the figure is then read as if drawn once. So in
     // at least 12 of the drawings (15 since session 28) the estimate is the plain drawing's own
     // (every joint within 2 cm, where a reading the other way is tens of centimetres off), and
-    // with the facing
-    // settled (the better of the best reading and its first alternative, the other facing) the
-    // mean N-MPJPE is within 6 mm of the plain drawings'. When written: 13 of 16 the same (11
-    // to 0.1 mm, one to 0.5 mm, one to 1.0 cm); 75.1 against 78.9 mm with the facing settled.
+    // with the facing settled (the better of the best reading and its first alternative, the
+    // other facing) the mean N-MPJPE is within 6 mm of the plain drawings'. When written: 13 of
+    // 16 the same (11 to 0.1 mm, one to 0.5 mm, one to 1.0 cm); 75.1 against 78.9 mm with the
+    // facing settled.
     // (The best readings' own means, 123.3 against 109.5 mm, differ by one drawing's facing: a
     // forearm folded back along its upper arm, misread with and without the retraces, faces the
     // wrong way with them, 338 against 121 mm; its other facing reads 76 mm. Before a retrace
@@ -1410,10 +1410,10 @@ fn the_best_reading_s_flips_in_their_final_shape_redraw_its_drawing_and_widen_th
     // reaches it; 59 of the 60 exactly, when written); every returned reading is still a
     // different reading from every other (but one alternative over 3 cm from the best, the
     // best's mirror, which is offered whenever it is not the best itself); and more drawings
-    // have a reading within 30 mm PA-MPJPE among the top three. When written: 38 against 35 of 60, the best readings' mean
-    // N-MPJPE 84.1 against 84.3 mm (a library of random poses says little of which way a limb
-    // likely points: the bench on real capture is where the best reading's accuracy is
-    // measured).
+    // have a reading within 30 mm PA-MPJPE among the top three. When written: 38 against 35 of
+    // 60, the best readings' mean N-MPJPE 84.1 against 84.3 mm (a library of random poses says
+    // little of which way a limb likely points: the bench on real capture is where the best
+    // reading's accuracy is measured).
     let cam = camera();
     let poses = synthetic::poses(120, 8);
     let with = estimator();
