@@ -34,7 +34,7 @@ pub struct Update {
 
 impl Update {
     /// The position covariance of a moved joint at `v` from the pivot: it moves by ω × v (+ t),
-    /// so J = [−[v]× | I] (no I without the translation) and the covariance is J Σ Jᵀ.
+    /// so J = \[−\[v\]× | I\] (no I without the translation) and the covariance is J Σ Jᵀ.
     pub fn position_cov(&self, v: &Vector3<f64>) -> Matrix3<f64> {
         let jr = -skew(v);
         if self.cov.nrows() == 6 {
