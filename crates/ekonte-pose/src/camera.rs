@@ -46,6 +46,23 @@ impl Camera {
         )
     }
 
+    /// The gradients of [`Camera::project`]'s u and v in the camera-space point: the pinhole's
+    /// u = c_x + f x / d and v = c_y − f y / d at depth d = −z, so ∇u = (f/d, 0, f x/d²) and
+    /// ∇v = (0, −f/d, −f y/d²). Where `project` pushes a point to just in front of the camera,
+    /// its depth is held there and moves nothing.
+    pub fn project_gradients(&self, p: &Vector3<f64>) -> [Vector3<f64>; 2] {
+        let d = -p.z;
+        if d < 1e-6 {
+            let f = self.focal_px / 1e-6;
+            return [Vector3::new(f, 0.0, 0.0), Vector3::new(0.0, -f, 0.0)];
+        }
+        let f = self.focal_px / d;
+        [
+            Vector3::new(f, 0.0, f * p.x / d),
+            Vector3::new(0.0, -f, -f * p.y / d),
+        ]
+    }
+
     /// The unit ray from the camera centre through an image point.
     pub fn ray(&self, q: &Vector2<f64>) -> Vector3<f64> {
         Vector3::new(
@@ -105,6 +122,33 @@ mod tests {
         let x = cam.back_project(&q, 3.5);
         assert!((cam.project(&x) - q).norm() < 1e-9);
         assert!((cam.ray(&q) - x.normalize()).norm() < 1e-12);
+    }
+
+    #[test]
+    fn the_projection_s_gradients_are_its_central_differences() {
+        // Known answer: central differences of `project` itself, at points off the axis, near
+        // and far; behind the camera the depth is held, so only x and y move the image.
+        let cam = Camera::new(800.0, 600.0, 40.0);
+        let h = 1e-6;
+        for p in [
+            Vector3::new(0.4, -0.7, -3.0),
+            Vector3::new(-1.2, 0.9, -7.5),
+            Vector3::new(0.3, 0.2, 0.5),
+        ] {
+            let g = cam.project_gradients(&p);
+            for axis in 0..3 {
+                let mut e = Vector3::zeros();
+                e[axis] = h;
+                let d = (cam.project(&(p + e)) - cam.project(&(p - e))) / (2.0 * h);
+                for (row, want) in [(0, d.x), (1, d.y)] {
+                    let got = g[row][axis];
+                    assert!(
+                        (got - want).abs() <= 1e-6 * want.abs().max(1.0),
+                        "{p:?}, row {row}, axis {axis}: {got} against {want}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

@@ -139,8 +139,9 @@ pub fn fit_torso(
 
 /// The Jacobian of the torso's image residuals (u, v per joint, [`TORSO`] order) in a turn ω
 /// applied after the current one and in a shift, at joints `p` whose arms from the centroid are
-/// `a`: p = c + exp(ω) a + t, so ∂p/∂ω = −[a]×, and the pinhole's u = f x / d, v = −f y / d at
-/// depth d = −z by the chain rule. A joint at or behind the camera has rows of 0.
+/// `a`: p = c + exp(ω) a + t, so ∂p/∂ω = −[a]×, and the pinhole's gradients
+/// ([`Camera::project_gradients`]) by the chain rule. A joint at or behind the camera has rows
+/// of 0.
 fn torso_jacobian(cam: &Camera, p: &[Vector3<f64>; 5], a: &[Vector3<f64>; 5]) -> [[f64; 6]; 10] {
     let mut jac = [[0.0; 6]; 10];
     for k in 0..5 {
@@ -148,9 +149,7 @@ fn torso_jacobian(cam: &Camera, p: &[Vector3<f64>; 5], a: &[Vector3<f64>; 5]) ->
         if d <= 1e-6 {
             continue;
         }
-        let f = cam.focal_px / d;
-        let du = Vector3::new(f, 0.0, f * p[k].x / d);
-        let dv = Vector3::new(0.0, -f, -f * p[k].y / d);
+        let [du, dv] = cam.project_gradients(&p[k]);
         for (row, dp) in [(2 * k, du), (2 * k + 1, dv)] {
             // ∂/∂ω of dp · (ω × a) = (a × dp) · ω.
             let w = a[k].cross(&dp);

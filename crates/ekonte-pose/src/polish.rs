@@ -19,10 +19,12 @@
 //! its own spreads), with the forward kinematics X(θ) applied parents first: the torso turns the
 //! whole body about the pelvis and shifts it; each part's bone is stretched by its group's factor
 //! and then turned about its (moved) proximal joint, carrying the joints that hang from it. The
-//! Jacobian is taken by forward differences; each step solves (JᵀJ + λ diag(JᵀJ)) δ = −Jᵀr and λ
-//! shrinks on a step that lowers E, grows on one that does not. Two limb chains' parameters move
-//! no joint in common, so that system is block arrowhead and is solved chain by chain through the
-//! Schur complement on the parameters they share (`Blocks`).
+//! Jacobian is the chain rule through those stages (`tangent`, with SO(3)'s left Jacobian for
+//! each rotation vector) and the pinhole's gradients; each step solves
+//! (JᵀJ + λ diag(JᵀJ)) δ = −Jᵀr and λ shrinks on a step that lowers E, grows on one that does
+//! not. Two limb chains' parameters move no joint in common, so that system is block arrowhead
+//! and is solved chain by chain through the Schur complement on the parameters they share
+//! (`Blocks`).
 //!
 //! The estimator holds the bone lengths (σ_s = 0, [`crate::EstimatorConfig::polish_length`]): on
 //! the bench, free length factors let a reading's mirror redraw the drawing as well as the
@@ -37,14 +39,12 @@
 //! shoulder's carries its arm. The estimator frees them (σ = 2 cm each) only once the readings
 //! are ranked, for the same reason it holds the lengths: ranked with them free, a reading's
 //! mirror redraws the drawing as well as the reading does. A parameter whose spread is 0 is held:
-//! the solve runs over the free parameters only, and a forward difference rebuilds only the
-//! rotation its parameter belongs to and, for a limb's parameter, runs the kinematics only from
-//! that limb's stage on, through the stages that move its joints (the same numbers, to the bit,
-//! at the joints it moves).
+//! the solve runs over the free parameters only, and a limb parameter's derivatives are carried
+//! only from that limb's stage on, through the stages that move its joints.
 
 use crate::camera::Camera;
-use ekonte_motion::{Joint, JointPositions, Part};
-use nalgebra::{DMatrix, DVector, Rotation3, Vector2, Vector3};
+use ekonte_motion::{Joint, JointPositions, Part, JOINT_COUNT};
+use nalgebra::{DMatrix, DVector, Matrix3, Rotation3, Vector2, Vector3};
 
 /// Spreads of the prior on the change from the reading, and the drawn joints' noise.
 #[derive(Clone, Copy, Debug)]
@@ -98,8 +98,37 @@ fn length_group(p: Part) -> Option<usize> {
 /// The torso's and each limb part's rotation in θ.
 type Rotations = [Rotation3<f64>; 1 + LIMB_PARTS.len()];
 
+/// θ's rotation vector at `o`.
+fn turn(th: &DVector<f64>, o: usize) -> Vector3<f64> {
+    Vector3::new(th[o], th[o + 1], th[o + 2])
+}
+
 fn rotation(th: &DVector<f64>, o: usize) -> Rotation3<f64> {
-    Rotation3::new(Vector3::new(th[o], th[o + 1], th[o + 2]))
+    Rotation3::new(turn(th, o))
+}
+
+/// The left Jacobian of SO(3) at the rotation vector ω (Barfoot, *State Estimation for
+/// Robotics*, 2017, §7.1.3): exp(ω + δ) ≈ exp(J_l(ω) δ) exp(ω), so
+/// ∂(exp(ω) v)/∂ω = −[exp(ω) v]× J_l(ω), with
+/// J_l = I + (1 − cos θ)/θ² [ω]× + (θ − sin θ)/θ³ [ω]×² at θ = |ω| (its series near 0, where
+/// the closed form cancels).
+fn left_jacobian(w: &Vector3<f64>) -> Matrix3<f64> {
+    let t2 = w.norm_squared();
+    let (a, b) = if t2 < 1e-6 {
+        (0.5 - t2 / 24.0, 1.0 / 6.0 - t2 / 120.0)
+    } else {
+        let t = t2.sqrt();
+        ((1.0 - t.cos()) / t2, (t - t.sin()) / (t2 * t))
+    };
+    let k = w.cross_matrix();
+    Matrix3::identity() + k * a + k * k * b
+}
+
+/// The left Jacobians of θ's rotations, as [`Rotations`].
+type Jacobians = [Matrix3<f64>; 1 + LIMB_PARTS.len()];
+
+fn left_jacobians(th: &DVector<f64>) -> Jacobians {
+    std::array::from_fn(|i| left_jacobian(&turn(th, 3 + 3 * i)))
 }
 
 fn rotations(th: &DVector<f64>) -> Rotations {
@@ -108,11 +137,6 @@ fn rotations(th: &DVector<f64>) -> Rotations {
 
 /// The pose before each limb stage of [`pose_with`].
 type Stages = [JointPositions; LIMB_PARTS.len()];
-
-/// Which of θ's rotations its parameter `k` belongs to, if any.
-fn rotation_of(k: usize) -> Option<usize> {
-    (3..LENGTHS).contains(&k).then(|| (k - 3) / 3)
-}
 
 /// Joints as bits of [`Joint::index`].
 fn bits(joints: &[Joint]) -> u32 {
@@ -204,7 +228,7 @@ fn first_stage(k: usize) -> Option<usize> {
 }
 
 /// The poses [`pose_with`] has built before each limb stage: the stages before a limb
-/// parameter's first one do not read it, so its forward difference starts from there.
+/// parameter's first one do not read it, so its derivative starts from there.
 fn staged(start: &JointPositions, th: &DVector<f64>, rots: &Rotations) -> Stages {
     let mut stages = [torso_stage(start, th, rots); LIMB_PARTS.len()];
     for i in 1..LIMB_PARTS.len() {
@@ -214,28 +238,83 @@ fn staged(start: &JointPositions, th: &DVector<f64>, rots: &Rotations) -> Stages
     stages
 }
 
-/// [`pose_with`] with θ's parameter `k` changed (`th` and `rots` already hold the change), right
-/// at the joints `k` moves ([`moved_by`]), from the unchanged θ's `stages`: a limb parameter's
-/// stages run from its first one, skipping those that move none of its joints (the joints they
-/// move and the pivots of those it runs are the unchanged θ's).
-fn pose_changed(
+/// ∂X(θ)/∂θ_k, each joint's derivative in θ's parameter `k` (0 at the joints `k` does not move),
+/// by the chain rule through [`pose_with`]'s stages, given the unchanged θ's rotations, their left
+/// Jacobians, the poses before each limb stage and the pose they end at.
+///
+/// The torso's stage starts it: a unit along its axis for the translation, (J_l e) × R(s − p)
+/// for a component of the torso's turn (s the start's joint, p its pelvis, e the component's
+/// axis), a unit along its axis for a shift at the joints it carries. A limb's stage, y = x +
+/// σ (x_d − x_p) and x′ = x_p + R (y − x_p) at each joint it moves (x_p its proximal joint, x_d
+/// its distal), carries the derivatives as dx′ = dx_p + R (dy − dx_p), with
+/// dy = dx + σ (dx_d − dx_p) + [k is σ] (x_d − x_p), and adds (J_l e) × (x′ − x_p) for a
+/// component of its own turn. A stage that moves none of `k`'s joints changes none of their
+/// derivatives and is skipped.
+fn tangent(
     start: &JointPositions,
     th: &DVector<f64>,
-    rots: &Rotations,
+    (rots, jls): (&Rotations, &Jacobians),
     stages: &Stages,
+    end: &JointPositions,
     k: usize,
-) -> JointPositions {
-    let Some(first) = first_stage(k) else {
-        return pose_with(start, th, rots);
-    };
+) -> [Vector3<f64>; JOINT_COUNT] {
+    let mut d = [Vector3::zeros(); JOINT_COUNT];
+    let unit = |axis: usize| Vector3::ith(axis, 1.0);
+    match k {
+        k if k < 3 => d = [unit(k); JOINT_COUNT],
+        k if k < 6 => {
+            let axis = jls[0].column(k - 3).into_owned();
+            let pelvis = start.get(Joint::Pelvis);
+            for j in Joint::ALL {
+                d[j.index()] = axis.cross(&(rots[0] * (start.get(j) - pelvis)));
+            }
+        }
+        k if k >= SHIFTS => {
+            let carried: &[Joint] = match (k - SHIFTS) / 3 {
+                0 => ABOVE_NECK,
+                1 => &ARM_L,
+                _ => &ARM_R,
+            };
+            for &j in carried {
+                d[j.index()] = unit((k - SHIFTS) % 3);
+            }
+        }
+        _ => {}
+    }
     let moved = moved_by(k);
-    let mut j = stages[first];
-    for (i, &part) in LIMB_PARTS.iter().enumerate().skip(first) {
-        if bits(crate::estimate::moving_joints(part)) & moved != 0 {
-            limb_stage(&mut j, i, th, rots);
+    for (i, &part) in LIMB_PARTS
+        .iter()
+        .enumerate()
+        .skip(first_stage(k).unwrap_or(0))
+    {
+        let moving = crate::estimate::moving_joints(part);
+        if bits(moving) & moved == 0 {
+            continue;
+        }
+        let (prox, distal) = part.joints();
+        let (dp, dd) = (d[prox.index()], d[distal.index()]);
+        let before = &stages[i];
+        let after = stages.get(i + 1).unwrap_or(end);
+        let group = length_group(part);
+        let own_turn = (6 + 3 * i..9 + 3 * i)
+            .contains(&k)
+            .then(|| jls[1 + i].column(k - 6 - 3 * i));
+        for &m in moving {
+            let mut dy = d[m.index()];
+            if let Some(g) = group {
+                dy += (dd - dp) * th[LENGTHS + g];
+                if k == LENGTHS + g {
+                    dy += before.get(distal) - before.get(prox);
+                }
+            }
+            let mut out = dp + rots[1 + i] * (dy - dp);
+            if let Some(axis) = &own_turn {
+                out += axis.cross(&(after.get(m) - after.get(prox)));
+            }
+            d[m.index()] = out;
         }
     }
-    j
+    d
 }
 
 /// One drawn joint's image error over σ for the pose `j`.
@@ -490,34 +569,30 @@ pub fn polish(
     let mut x = DVector::<f64>::zeros(n);
     let mut th = full(&x);
     let mut rots = rotations(&th);
-    let mut r = residuals(cam, &pose_with(start, &th, &rots), targets, sp);
+    let mut now = pose_with(start, &th, &rots);
+    let mut r = residuals(cam, &now, targets, sp);
     let mut e = energy(&r, &x);
     let mut lambda = 1e-3;
-    let step = 1e-6;
     let mut jac = DMatrix::<f64>::zeros(r.len(), n);
     // A drawn joint a parameter cannot move has a zero derivative: its rows stay 0.
     let moves: Vec<u32> = free.iter().map(|&k| moved_by(k)).collect();
     let mut blocks = Blocks::of(&moves);
     for _ in 0..sp.iterations {
         let stages = staged(start, &th, &rots);
+        let jls = left_jacobians(&th);
+        let gradients: Vec<[Vector3<f64>; 2]> = targets
+            .iter()
+            .map(|(j, _)| cam.project_gradients(&now.get(*j)).map(|g| g / sp.pixel))
+            .collect();
         for (i, &k) in free.iter().enumerate() {
-            let was = th[k];
-            th[k] += step;
-            // Only the rotation the parameter belongs to is rebuilt, then put back.
-            let turned = rotation_of(k)
-                .map(|o| (o, std::mem::replace(&mut rots[o], rotation(&th, 3 + 3 * o))));
-            let moved = pose_changed(start, &th, &rots, &stages, k);
-            if let Some((o, r)) = turned {
-                rots[o] = r;
-            }
-            th[k] = was;
-            for (row, target) in targets.iter().enumerate() {
-                if moves[i] & (1 << target.0.index()) == 0 {
+            let d = tangent(start, &th, (&rots, &jls), &stages, &now, k);
+            for (row, ((joint, _), [gu, gv])) in targets.iter().zip(&gradients).enumerate() {
+                if moves[i] & (1 << joint.index()) == 0 {
                     continue;
                 }
-                let e = image_error(cam, &moved, target, sp);
-                jac[(2 * row, i)] = (e.x - r[2 * row]) / step;
-                jac[(2 * row + 1, i)] = (e.y - r[2 * row + 1]) / step;
+                let dj = &d[joint.index()];
+                jac[(2 * row, i)] = gu.dot(dj);
+                jac[(2 * row + 1, i)] = gv.dot(dj);
             }
         }
         // Normal equations of the image rows plus the prior's (diagonal) rows.
@@ -537,13 +612,15 @@ pub fn polish(
             let x2 = &x + delta;
             let t2 = full(&x2);
             let rots2 = rotations(&t2);
-            let r2 = residuals(cam, &pose_with(start, &t2, &rots2), targets, sp);
+            let pose2 = pose_with(start, &t2, &rots2);
+            let r2 = residuals(cam, &pose2, targets, sp);
             let e2 = energy(&r2, &x2);
             if e2.is_finite() && e2 < e {
                 let gain = e - e2;
                 x = x2;
                 th = t2;
                 rots = rots2;
+                now = pose2;
                 r = r2;
                 e = e2;
                 lambda = (lambda / 3.0).max(1e-9);
@@ -556,8 +633,7 @@ pub fn polish(
             break;
         }
     }
-    let out = pose_with(start, &th, &rots);
-    out.is_finite().then_some(out)
+    now.is_finite().then_some(now)
 }
 
 #[cfg(test)]
@@ -594,29 +670,35 @@ mod tests {
     }
 
     #[test]
-    fn a_changed_parameter_s_pose_from_the_stages_is_the_whole_pose_s_at_the_joints_it_moves() {
-        // Known answer: the forward kinematics run in full. From a pose turned, stretched and
-        // shifted a little everywhere, each parameter changed on its own: the pose built from
-        // the unchanged θ's stages holds exactly (to the bit) the whole pose's joints wherever
-        // the parameter moves one, and a forearm's starts at its own stage, not the torso's.
+    fn each_parameter_s_derivative_is_the_kinematics_central_difference() {
+        // Known answer: central differences of the forward kinematics run in full. From a pose
+        // turned (up to 0.12 rad a rotation, where the left Jacobian is far from I), stretched
+        // and shifted everywhere, each parameter's derivative at every joint matches them to
+        // 1e-7 m a unit, and is exactly 0 at the joints it does not move.
         let start = crate::synthetic::poses(1, 11)[0];
         let th = DVector::from_fn(DIM, |k, _| 0.02 * ((k * 5 % 13) as f64 - 6.0));
         let rots = rotations(&th);
+        let jls = left_jacobians(&th);
         let stages = staged(&start, &th, &rots);
-        assert_eq!(
-            pose_changed(&start, &th, &rots, &stages, 0).0,
-            pose_with(&start, &th, &rots).0
-        );
+        let end = pose_with(&start, &th, &rots);
+        let h = 1e-6;
         for k in 0..DIM {
-            let mut t = th.clone();
-            t[k] += 1e-3;
-            let turned = rotations(&t);
-            let whole = pose_with(&start, &t, &turned);
-            let from_stages = pose_changed(&start, &t, &turned, &stages, k);
+            let d = tangent(&start, &th, (&rots, &jls), &stages, &end, k);
+            let (mut up, mut down) = (th.clone(), th.clone());
+            up[k] += h;
+            down[k] -= h;
+            let (up, down) = (pose(&start, &up), pose(&start, &down));
             let mut moved = 0;
             for j in Joint::ALL {
-                if moved_by(k) & (1 << j.index()) != 0 {
-                    assert_eq!(from_stages.get(j), whole.get(j), "parameter {k}, {j:?}");
+                let want = (up.get(j) - down.get(j)) / (2.0 * h);
+                let got = d[j.index()];
+                assert!(
+                    (got - want).norm() < 1e-7,
+                    "parameter {k}, {j:?}: {got:?} against {want:?}"
+                );
+                if moved_by(k) & (1 << j.index()) == 0 {
+                    assert_eq!(got, Vector3::zeros(), "parameter {k} moves {j:?}");
+                } else if got.norm() > 1e-3 {
                     moved += 1;
                 }
             }
@@ -625,6 +707,27 @@ mod tests {
         let forearm = LIMB_PARTS.iter().position(|&p| p == Part::ForearmL);
         assert_eq!(first_stage(6 + 3 * forearm.unwrap()), forearm);
         assert_eq!(first_stage(0), None);
+    }
+
+    #[test]
+    fn the_left_jacobian_is_the_rotation_s_derivative_near_and_far_from_0() {
+        // Known answer: ∂(exp(ω) v)/∂ω by central differences, at a turn of 1e-5 rad (the
+        // series), 0.8 rad and 2.5 rad.
+        let v = Vector3::new(0.3, -0.5, 0.7);
+        for w in [
+            Vector3::new(1e-5, -2e-6, 4e-6),
+            Vector3::new(0.5, -0.2, 0.6),
+            Vector3::new(-1.4, 1.9, 0.6),
+        ] {
+            let got = -(Rotation3::new(w) * v).cross_matrix() * left_jacobian(&w);
+            let h = 1e-6;
+            for axis in 0..3 {
+                let e = Vector3::ith(axis, h);
+                let want = (Rotation3::new(w + e) * v - Rotation3::new(w - e) * v) / (2.0 * h);
+                let off = (got.column(axis) - want).norm();
+                assert!(off < 1e-8, "{w:?}, axis {axis}: {off}");
+            }
+        }
     }
 
     #[test]
