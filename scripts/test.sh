@@ -22,5 +22,9 @@ cargo test --workspace "$@"
 
 echo "== web client: type check, unit tests, build, browser tests"
 (cd web && npm test && npm run build)
-cargo build -p ekonte
+# The server the browser tests start: the binary the Rust tests above built for their own end-to-end
+# tests, with their features (a plain `cargo build` resolves the dependencies' features without the
+# dev-dependencies and compiles some 40 crates again, three minutes on a slow host). This is a no-op
+# after a full run and builds what a narrowed one (`scripts/test.sh -p ekonte-pose`) left out.
+cargo test --workspace --no-run -q
 (cd web && EKONTE_BIN="$PWD/../target/debug/ekonte" npm run e2e)
