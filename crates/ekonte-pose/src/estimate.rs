@@ -1671,8 +1671,16 @@ impl Estimator {
         sig: &Sigmas,
         hint: Option<usize>,
     ) -> Reading {
-        let mut items = items.to_vec();
-        let mut used = vec![false; items.len()];
+        // A line split below adds its rest as an item: at most twice a part (once in each round)
+        // and once more for the torso's run-on below the pelvis.
+        let room = items.len() + 2 * PART_COUNT + 1;
+        let mut items = {
+            let mut own = Vec::with_capacity(room);
+            own.extend_from_slice(items);
+            own
+        };
+        let mut used = Vec::with_capacity(room);
+        used.resize(items.len(), false);
         let mut joints = *start;
         let mut carried = [Matrix3::<f64>::zeros(); JOINT_COUNT];
         let mut matched: [Option<Obs>; PART_COUNT] = [None; PART_COUNT];

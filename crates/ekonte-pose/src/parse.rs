@@ -712,26 +712,39 @@ impl Pair {
 /// Choices of at most two disjoint chains from `chains` that avoid the items in `avoid` (a bit
 /// mask): (chains, cost, items used), cheapest first, a missing chain costing [`MISSING_LIMB`].
 fn pairs(chains: &[Chain], avoid: u64) -> Vec<(Pair, f64, u64)> {
-    let cm = |c: &Chain| uses(c).fold(0u64, |m, i| m | 1 << i);
-    let mut out = vec![(Pair::of(&[]), 2.0 * MISSING_LIMB, 0)];
+    let masks: Vec<u64> = chains
+        .iter()
+        .map(|c| uses(c).fold(0u64, |m, i| m | 1 << i))
+        .collect();
+    // The choices as indices first (a pair is a few hundred bytes, and there are hundreds of
+    // them): sorted by cost, then built once each, in order.
+    let mut picks: Vec<([Option<usize>; 2], f64, u64)> = vec![([None; 2], 2.0 * MISSING_LIMB, 0)];
     for (i, a) in chains.iter().enumerate() {
-        let ma = cm(a);
+        let ma = masks[i];
         if ma & avoid != 0 {
             continue;
         }
-        out.push((Pair::of(&[*a]), a.cost + MISSING_LIMB, ma));
-        for b in &chains[i + 1..] {
-            let mb = cm(b);
+        picks.push(([Some(i), None], a.cost + MISSING_LIMB, ma));
+        for (j, b) in chains.iter().enumerate().skip(i + 1) {
+            let mb = masks[j];
             let same_side = a.side.is_some() && a.side == b.side;
             if mb & (avoid | ma) == 0 && !same_side {
-                out.push((Pair::of(&[*a, *b]), a.cost + b.cost, ma | mb));
+                picks.push(([Some(i), Some(j)], a.cost + b.cost, ma | mb));
             }
         }
     }
-    // Sorted by their places (a pair is a few hundred bytes, and there are hundreds of them).
-    let mut order: Vec<usize> = (0..out.len()).collect();
-    order.sort_by(|&a, &b| out[a].1.total_cmp(&out[b].1));
-    order.into_iter().map(|i| out[i]).collect()
+    picks.sort_by(|a, b| a.1.total_cmp(&b.1));
+    picks
+        .into_iter()
+        .map(|(ij, cost, used)| {
+            let pair = match ij {
+                [Some(i), Some(j)] => Pair::of(&[chains[i], chains[j]]),
+                [Some(i), None] => Pair::of(&[chains[i]]),
+                _ => Pair::of(&[]),
+            };
+            (pair, cost, used)
+        })
+        .collect()
 }
 
 fn mask(flags: &[bool]) -> u64 {

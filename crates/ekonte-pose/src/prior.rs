@@ -931,9 +931,14 @@ impl PosePrior {
         // need only sums over the observed joints (centred), so each yaw costs O(1). The sums
         // with the drawing, every pose's at once (each pose's added in the drawn joints' order).
         let count = self.poses.len().min(poses);
-        let (mut sxqs, mut szqs, mut syqs) = (vec![0.0; count], vec![0.0; count], vec![0.0; count]);
-        for &(j, qd) in &centred {
-            let column = |axis: usize| &self.pose_columns[3 * j + axis][..count];
+        let column = |j: usize, axis: usize| &self.pose_columns[3 * j + axis][..count];
+        // Started at the first drawn joint's terms (observed holds at least three).
+        let (j0, q0) = centred[0];
+        let first = |axis: usize, q: f64| column(j0, axis).iter().map(|x| x * q).collect();
+        let (mut sxqs, mut szqs, mut syqs): (Vec<f64>, Vec<f64>, Vec<f64>) =
+            (first(0, q0.x), first(2, q0.x), first(1, q0.y));
+        for &(j, qd) in &centred[1..] {
+            let column = |axis: usize| column(j, axis);
             for (sum, x) in sxqs.iter_mut().zip(column(0)) {
                 *sum += x * qd.x;
             }
