@@ -240,7 +240,8 @@ fn staged(start: &JointPositions, th: &DVector<f64>, rots: &Rotations) -> Stages
 
 /// ∂X(θ)/∂θ_k, each joint's derivative in θ's parameter `k` (0 at the joints `k` does not move),
 /// by the chain rule through [`pose_with`]'s stages, given the unchanged θ's rotations, their left
-/// Jacobians, the poses before each limb stage and the pose they end at.
+/// Jacobians, the poses before each limb stage, the pose they end at, and the joints `k` moves
+/// ([`moved_by`], which the polish holds for each free parameter).
 ///
 /// The torso's stage starts it: a unit along its axis for the translation, (J_l e) × R(s − p)
 /// for a component of the torso's turn (s the start's joint, p its pelvis, e the component's
@@ -256,7 +257,7 @@ fn tangent(
     (rots, jls): (&Rotations, &Jacobians),
     stages: &Stages,
     end: &JointPositions,
-    k: usize,
+    (k, moved): (usize, u32),
 ) -> [Vector3<f64>; JOINT_COUNT] {
     let mut d = [Vector3::zeros(); JOINT_COUNT];
     let unit = |axis: usize| Vector3::ith(axis, 1.0);
@@ -281,7 +282,6 @@ fn tangent(
         }
         _ => {}
     }
-    let moved = moved_by(k);
     for (i, &part) in LIMB_PARTS
         .iter()
         .enumerate()
@@ -585,7 +585,7 @@ pub fn polish(
             .map(|(j, _)| cam.project_gradients(&now.get(*j)).map(|g| g / sp.pixel))
             .collect();
         for (i, &k) in free.iter().enumerate() {
-            let d = tangent(start, &th, (&rots, &jls), &stages, &now, k);
+            let d = tangent(start, &th, (&rots, &jls), &stages, &now, (k, moves[i]));
             for (row, ((joint, _), [gu, gv])) in targets.iter().zip(&gradients).enumerate() {
                 if moves[i] & (1 << joint.index()) == 0 {
                     continue;
@@ -683,7 +683,7 @@ mod tests {
         let end = pose_with(&start, &th, &rots);
         let h = 1e-6;
         for k in 0..DIM {
-            let d = tangent(&start, &th, (&rots, &jls), &stages, &end, k);
+            let d = tangent(&start, &th, (&rots, &jls), &stages, &end, (k, moved_by(k)));
             let (mut up, mut down) = (th.clone(), th.clone());
             up[k] += h;
             down[k] -= h;

@@ -938,14 +938,13 @@ impl PosePrior {
         let (mut sxqs, mut szqs, mut syqs): (Vec<f64>, Vec<f64>, Vec<f64>) =
             (first(0, q0.x), first(2, q0.x), first(1, q0.y));
         for &(j, qd) in &centred[1..] {
-            let column = |axis: usize| column(j, axis);
-            for (sum, x) in sxqs.iter_mut().zip(column(0)) {
+            for (sum, x) in sxqs.iter_mut().zip(column(j, 0)) {
                 *sum += x * qd.x;
             }
-            for (sum, z) in szqs.iter_mut().zip(column(2)) {
+            for (sum, z) in szqs.iter_mut().zip(column(j, 2)) {
                 *sum += z * qd.x;
             }
-            for (sum, y) in syqs.iter_mut().zip(column(1)) {
+            for (sum, y) in syqs.iter_mut().zip(column(j, 1)) {
                 *sum += y * qd.y;
             }
         }
