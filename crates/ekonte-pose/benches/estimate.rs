@@ -15,7 +15,7 @@
 //! another phase draws others); EKONTE_BENCH_NO_MISSES=1
 //! skips probing the drawings whose top three miss, for a profile of the estimates alone).
 
-use cpu_time::ThreadTime;
+use cpu_time::ProcessTime;
 use ekonte_motion::{Joint, JointPositions, Part, JOINT_COUNT};
 use ekonte_pose::estimate::{near_far, LIMBS};
 use ekonte_pose::metrics::{bayes_error, mpjpe, n_mpjpe, pa_mpjpe};
@@ -26,15 +26,17 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::time::Instant;
 
-/// This thread's CPU clock now (`CLOCK_THREAD_CPUTIME_ID`, to the nanosecond; the per-thread
-/// `/proc/thread-self/schedstat` it replaced counts a running thread's time only at scheduler
-/// ticks, 4 ms on this machine, so a figure's time read 0, 4 or 8 ms), `None` where there is none.
-fn thread_cpu() -> Option<ThreadTime> {
-    ThreadTime::try_now().ok()
+/// The process's CPU clock now (`CLOCK_PROCESS_CPUTIME_ID`, to the nanosecond: every thread's
+/// time, so an estimate's readings refined on the worker threads count as well as the calling
+/// thread's own; the per-thread `/proc/thread-self/schedstat` read before session 31 counted a
+/// running thread's time only at scheduler ticks, 4 ms on this machine), `None` where there is
+/// none.
+fn process_cpu() -> Option<ProcessTime> {
+    ProcessTime::try_now().ok()
 }
 
-/// CPU milliseconds since a [`thread_cpu`] reading.
-fn cpu_ms_since(start: Option<ThreadTime>) -> Option<f64> {
+/// CPU milliseconds since a [`process_cpu`] reading.
+fn cpu_ms_since(start: Option<ProcessTime>) -> Option<f64> {
     Some(start?.try_elapsed().ok()?.as_secs_f64() * 1000.0)
 }
 
@@ -534,9 +536,10 @@ fn main() {
     let t0 = Instant::now();
     let (source, folds) = folds(drawings, phase);
     println!(
-        "data: {source}; {} fold(s), prior built in {:.1} s; camera and noise seed {seed}",
+        "data: {source}; {} fold(s), prior built in {:.1} s; camera and noise seed {seed}; {} thread(s) estimating (RAYON_NUM_THREADS)",
         folds.len(),
-        t0.elapsed().as_secs_f64()
+        t0.elapsed().as_secs_f64(),
+        rayon::current_num_threads()
     );
     println!(
         "| {:<26} | {:>4} | {:>6} | {:>7} | {:>8} | {:>5} | {:>6} | {:>7} | {:>8} | {:>8} | {:>5} | {:>6} | {:>7} | {:>4} |",
@@ -582,7 +585,7 @@ fn main() {
                     ));
                 }
                 let t = Instant::now();
-                let c = thread_cpu();
+                let c = process_cpu();
                 match est.estimate(&sketch) {
                     Ok(e) => {
                         let ms = (t.elapsed().as_secs_f64() * 1000.0, cpu_ms_since(c));
@@ -605,7 +608,7 @@ fn main() {
                     Err(_) => ours.failures += 1,
                 }
                 let t = Instant::now();
-                let c = thread_cpu();
+                let c = process_cpu();
                 match est.nearest_pose(&sketch) {
                     Ok(p) => base.add(
                         &p,
@@ -633,6 +636,6 @@ fn main() {
         acc.diagnostics(name);
     }
     println!("total {:.1} s", t0.elapsed().as_secs_f64());
-    println!("mm; MPJPE root-aligned; N-MPJPE with the best single scale (mean scale in `scale`); N-MPJPE² = better of the best reading and its other-facing alternative; PA = Procrustes; best3PA = best PA of the top three readings; best3≤30 = share of drawings with best3PA ≤ 30 mm; near/far = share of limbs (|Δz| ≥ 0.2 length in truth) whose distal end is on the right side; ms per figure, wall clock (ours: all readings; baseline: the lookup); cpu ms = the estimating thread's CPU time (the wall clock also counts whatever else runs on a shared machine); cpu p95 = the 95th percentile of it over the figures");
+    println!("mm; MPJPE root-aligned; N-MPJPE with the best single scale (mean scale in `scale`); N-MPJPE² = better of the best reading and its other-facing alternative; PA = Procrustes; best3PA = best PA of the top three readings; best3≤30 = share of drawings with best3PA ≤ 30 mm; near/far = share of limbs (|Δz| ≥ 0.2 length in truth) whose distal end is on the right side; ms per figure, wall clock (ours: all readings, refined on the threads above; baseline: the lookup, on one); cpu ms = the process's CPU time over the figure, every thread's (the wall clock also counts whatever else runs on a shared machine); cpu p95 = the 95th percentile of it over the figures");
     println!("diagnostics: image ok = share of drawings whose best reading redraws the truth (every joint within 4 % of the figure's height plus 3 noise σ, as labelled or left/right swapped); facing = share whose best reading faces within 90° of the truth; mirror = N-MPJPE of the truth's own front/back mirror (draws the same), so a perfect reader that cannot tell the facing scores about mirror/2; doubt (unlabelled drawings with noise) = how often the best reader that knows the pose up to its mirror, neither preferred beforehand, takes one for the other: the truth's mirror redrawn as closely as its bones allow misses the truth's image by S px², and at noise σ the two are √S/σ apart; floor = what that alone adds to such a reader's N-MPJPE, whatever it answers (the doubt times the two readings' N-MPJPE apart); miss = share of drawings whose top three readings all miss 30 mm PA, by why: the truth probed (refined against the drawing as the best reading reads it, ranked with the same terms) ends over 30 mm PA from itself (refit: the drawing as read cannot hold it), or stays within 30 mm and costs less than the third returned reading (missed: the search never found it) or more (outranked: the ranking prefers others)");
 }

@@ -111,6 +111,7 @@ use crate::segments::{self, Drawing, HeadCircle, LineSegment};
 use crate::sketch::{Sketch, SketchError};
 use ekonte_motion::{Joint, JointPositions, Part, JOINT_COUNT, PART_COUNT};
 use nalgebra::{DMatrix, Matrix2, Matrix3, Rotation3, Unit, Vector2, Vector3};
+use rayon::prelude::*;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 /// χ² gate for a rank-2 innovation at 99 %.
@@ -846,12 +847,16 @@ impl Estimator {
         if any_unlabelled {
             // (cost, set, noise, parse, naming)
             type Named = (f64, Vec<Item>, f64, usize, (bool, bool));
-            let mut named: Vec<Named> = Vec::new();
             let parses = parse::parse(&drawing, &self.prior.bone_lengths, self.config.parses);
-            for (pi, p) in parses.iter().enumerate() {
-                for naming in [(false, false), (true, true), (true, false), (false, true)] {
+            let namings = [(false, false), (true, true), (true, false), (false, true)];
+            // Each parse named each way is looked up on its own, in parallel, in this order.
+            let mut named: Vec<Named> = parses
+                .par_iter()
+                .enumerate()
+                .flat_map_iter(|(pi, p)| namings.into_iter().map(move |naming| (pi, p, naming)))
+                .filter_map(|(pi, p, naming)| {
                     if !p.keeps_labels(naming.0, naming.1) {
-                        continue;
+                        return None;
                     }
                     let mut set: Vec<Item> = p
                         .labelled(naming.0, naming.1)
@@ -862,7 +867,7 @@ impl Estimator {
                         set.push(Item::Circle(c));
                     }
                     let observed = observed_joints(&set, extent);
-                    let Some(&(_, _, _, _, resid)) = self
+                    let &(_, _, _, _, resid) = self
                         .prior
                         .nearest_by_joints_among(
                             &observed,
@@ -872,15 +877,12 @@ impl Estimator {
                             1,
                             self.config.naming_poses,
                         )
-                        .first()
-                    else {
-                        continue;
-                    };
+                        .first()?;
                     let sigma = self.config.naming_sigma * extent;
                     let cost = p.cost + resid / (sigma * sigma);
-                    named.push((cost, set, p.noise_share(extent), pi, naming));
-                }
-            }
+                    Some((cost, set, p.noise_share(extent), pi, naming))
+                })
+                .collect();
             named.sort_by(|a, b| a.0.total_cmp(&b.0));
             // The best naming's mirror (left and right swapped throughout: the figure seen from
             // the other side) always goes on, so both facings are read.
@@ -910,16 +912,17 @@ impl Estimator {
         } else {
             Vec::new()
         };
-        let mut coarse: Vec<Reading> = Vec::new();
-        for &(vi, _) in &views {
-            let placed = self.place(&cam, vi, &centre, radius);
-            let hint = Some(self.prior.views[vi].pose);
-            // A stick figure seen from the front and its mirror seen from the back draw alike:
-            // try both readings.
-            for start in [placed, crate::facing::mirrored(&placed)] {
-                coarse.push(self.filter_pass(&cam, &items, extent, &start, true, &clean, hint));
-            }
-        }
+        let mut coarse: Vec<Reading> = views
+            .par_iter()
+            .flat_map_iter(|&(vi, _)| {
+                let placed = self.place(&cam, vi, &centre, radius);
+                let hint = Some(self.prior.views[vi].pose);
+                // A stick figure seen from the front and its mirror seen from the back draw
+                // alike: try both readings.
+                [placed, crate::facing::mirrored(&placed)]
+                    .map(|start| self.filter_pass(&cam, &items, extent, &start, true, &clean, hint))
+            })
+            .collect();
         coarse.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         // With the parts found, the drawing is read again as a labelled one: once with the parts
         // as found and, when nothing was labelled, once with left and right swapped (the mirror
@@ -957,40 +960,55 @@ impl Estimator {
             set_costs.push(c * self.config.parse_weight);
             set_sigmas.push(self.sigmas(noise));
         }
-        for (si, set) in sets.iter().enumerate().skip(1).chain(
+        let labelled: Vec<(usize, &Vec<Item>)> = sets
+            .iter()
+            .enumerate()
+            .skip(1)
             // A fully labelled drawing is its own labelled reading.
-            (sets.len() == 1).then_some((0, &sets[0])),
-        ) {
-            let observed = observed_joints(set, extent);
-            let mut found = self.prior.nearest_by_joints(
-                &observed,
-                0.0,
-                std::f64::consts::PI,
-                self.config.yaw_steps,
-                self.config.per_reading,
-            );
-            // A pose the library lacks (a kick, a punch) draws its limbs unlike any library
-            // pose, and the whole-figure look-up may then turn the torso wrong: the drawn torso
-            // alone proposes its own yaw, whose reading has its limb chains settled at once (its
-            // limbs start as the library pose's, read again from the drawing by the filter).
-            let whole_figure = found.len();
-            if !set_sigmas[si].noisy && !any_unlabelled {
-                found.extend(self.torso_starts(&observed, &found));
-            }
-            for (k, (pi, yaw, scale, shift, _)) in found.into_iter().enumerate() {
-                let start = self.place_fit(&cam, pi, yaw, scale, &shift);
-                // The indexed poses are the library's first ones: the start is its own hint.
-                let mut r =
-                    self.filter_pass(&cam, set, extent, &start, false, &set_sigmas[si], Some(pi));
-                r.set = si;
-                r.set_cost = set_costs[si];
-                r.cost += r.set_cost;
-                if k >= whole_figure && self.config.settle {
-                    self.settle_chains(&cam, extent, &mut r);
+            .chain((sets.len() == 1).then_some((0, &sets[0])))
+            .collect();
+        let per_set: Vec<Vec<Reading>> = labelled
+            .into_par_iter()
+            .map(|(si, set)| {
+                let observed = observed_joints(set, extent);
+                let mut found = self.prior.nearest_by_joints(
+                    &observed,
+                    0.0,
+                    std::f64::consts::PI,
+                    self.config.yaw_steps,
+                    self.config.per_reading,
+                );
+                // A pose the library lacks (a kick, a punch) draws its limbs unlike any
+                // library pose, and the whole-figure look-up may then turn the torso wrong: the
+                // drawn torso alone proposes its own yaw, whose reading has its limb chains
+                // settled at once (its limbs start as the library pose's, read again from the
+                // drawing by the filter).
+                let whole_figure = found.len();
+                if !set_sigmas[si].noisy && !any_unlabelled {
+                    found.extend(self.torso_starts(&observed, &found));
                 }
-                readings.push(r);
-            }
-        }
+                found
+                    .into_par_iter()
+                    .enumerate()
+                    .map(|(k, (pi, yaw, scale, shift, _))| {
+                        let start = self.place_fit(&cam, pi, yaw, scale, &shift);
+                        // The indexed poses are the library's first ones: the start is its own
+                        // hint.
+                        let sig = &set_sigmas[si];
+                        let mut r =
+                            self.filter_pass(&cam, set, extent, &start, false, sig, Some(pi));
+                        r.set = si;
+                        r.set_cost = set_costs[si];
+                        r.cost += r.set_cost;
+                        if k >= whole_figure && self.config.settle {
+                            self.settle_chains(&cam, extent, &mut r);
+                        }
+                        r
+                    })
+                    .collect()
+            })
+            .collect();
+        readings.extend(per_set.into_iter().flatten());
         readings.extend(coarse.into_iter().take(self.config.refined_readings));
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         // The filter's answer leans toward the library pose it started from (the prior's mean):
@@ -1006,37 +1024,39 @@ impl Estimator {
             again.cost += again.set_cost;
             again
         };
-        let mut extra = Vec::new();
+        let mut starts: Vec<(&Reading, JointPositions)> = Vec::new();
         for (k, r) in readings.iter().enumerate() {
             if set_sigmas[r.set].noisy {
                 continue;
             }
-            let mut starts = Vec::new();
+            let mut from = Vec::new();
             if k < self.config.necker {
-                starts.push(necker_torso(&r.joints));
+                from.push(necker_torso(&r.joints));
             }
             if k < self.config.recentre {
-                starts.push(r.joints);
+                from.push(r.joints);
             }
             if k < self.config.spine_turns && drawn_roots(r, extent) < 2 {
                 for turn in [-self.config.spine_turn, self.config.spine_turn] {
-                    starts.push(turned_about_spine(&r.joints, turn));
+                    from.push(turned_about_spine(&r.joints, turn));
                 }
                 if k < self.config.spine_tilts {
                     for tilt in [-self.config.spine_tilt, self.config.spine_tilt] {
-                        starts.push(tilted_in_depth(&r.joints, tilt));
+                        from.push(tilted_in_depth(&r.joints, tilt));
                     }
                 }
             }
-            for start in starts {
-                extra.push(refine_from(r, &start));
-            }
+            starts.extend(from.into_iter().map(|start| (r, start)));
         }
+        let extra: Vec<Reading> = starts
+            .into_par_iter()
+            .map(|(r, start)| refine_from(r, &start))
+            .collect();
         readings.extend(extra);
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         // Depth is weakly seen (bone lengths differ between people): the best readings are tried
         // nearer and farther along the viewing rays, which keeps the drawing's image.
-        let mut rescaled = Vec::new();
+        let mut starts: Vec<(&Reading, JointPositions)> = Vec::new();
         for r in readings.iter().take(self.config.depth_searched) {
             // A noisy drawing's depth is no better seen than within the coarser steps (on the
             // bench two steps read as well as four, and two filter passes fewer pay for step 7's
@@ -1048,42 +1068,43 @@ impl Estimator {
             };
             for &s in scales {
                 let shift = r.joints.get(Joint::Pelvis) * (s - 1.0);
-                let start = JointPositions(r.joints.0.map(|p| p + shift));
-                rescaled.push(refine_from(r, &start));
+                starts.push((r, JointPositions(r.joints.0.map(|p| p + shift))));
             }
         }
+        let rescaled: Vec<Reading> = starts
+            .into_par_iter()
+            .map(|(r, start)| refine_from(r, &start))
+            .collect();
         readings.extend(rescaled);
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         // A noisy drawing's limb lengths say little about depth: the best readings are also
         // refined from their limb chains taken whole from the library (the configurations that
         // draw nearest the drawn joints), trusting the drawing only as far as its noise allows.
-        let mut whole = Vec::new();
-        for r in readings.iter().take(self.config.depth_searched) {
-            if !set_sigmas[r.set].noisy {
-                continue;
-            }
-            let start = self.library_chains(&cam, r);
-            whole.push(refine_from(r, &start));
-        }
+        let whole: Vec<Reading> = readings
+            .par_iter()
+            .take(self.config.depth_searched)
+            .filter(|r| set_sigmas[r.set].noisy)
+            .map(|r| refine_from(r, &self.library_chains(&cam, r)))
+            .collect();
         readings.extend(whole);
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         // Each limb chain of the best readings takes the near/far reading (of its upper and
         // lower part) that the library's chains find likeliest.
         if self.config.settle {
-            for r in readings.iter_mut().take(self.config.settled) {
-                self.settle_chains(&cam, extent, r);
-            }
+            readings
+                .par_iter_mut()
+                .take(self.config.settled)
+                .for_each(|r| self.settle_chains(&cam, extent, r));
             readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         }
         // The best readings are polished on their drawn joints, all parts at once (the filter
         // fixed the torso before any limb was read); the polished reading stands beside the
         // original and the cost decides.
-        let mut polished = Vec::new();
-        for r in readings.iter().take(self.config.polished) {
-            if let Some(p) = self.polish_reading(&cam, extent, r, false) {
-                polished.push(p);
-            }
-        }
+        let polished: Vec<Reading> = readings
+            .par_iter()
+            .take(self.config.polished)
+            .filter_map(|r| self.polish_reading(&cam, extent, r, false))
+            .collect();
         readings.extend(polished);
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         // Which arm of the two (or which leg) is the left one is each pair's own doubt — from the
@@ -1091,15 +1112,16 @@ impl Estimator {
         // The best clean readings of an unlabelled drawing are read again with only their legs,
         // or only their arms, named the other way round, from the pose with those two limbs
         // exchanged, and their chains settled and polished as the best readings' were.
-        let mut swapped = Vec::new();
-        for r in readings.iter().take(self.config.pair_swaps) {
-            if !any_unlabelled || set_sigmas[r.set].noisy {
-                continue;
-            }
-            for legs in [true, false] {
-                if (legs && legs_sided) || (!legs && arms_sided) {
-                    continue;
-                }
+        let pairs: Vec<(&Reading, bool)> = readings
+            .iter()
+            .take(self.config.pair_swaps)
+            .filter(|r| any_unlabelled && !set_sigmas[r.set].noisy)
+            .flat_map(|r| [(r, true), (r, false)])
+            .filter(|&(_, legs)| !((legs && legs_sided) || (!legs && arms_sided)))
+            .collect();
+        let swapped: Vec<Vec<Reading>> = pairs
+            .into_par_iter()
+            .map(|(r, legs)| {
                 let set = swap_pair(&sets[r.set], legs);
                 let sig = set_sigmas[r.set];
                 let start = swapped_pair(&r.joints, legs);
@@ -1110,13 +1132,15 @@ impl Estimator {
                 if self.config.settle {
                     self.settle_chains(&cam, extent, &mut s);
                 }
+                let mut out: Vec<Reading> = Vec::with_capacity(2);
                 if self.config.polished > 0 {
-                    swapped.extend(self.polish_reading(&cam, extent, &s, false));
+                    out.extend(self.polish_reading(&cam, extent, &s, false));
                 }
-                swapped.push(s);
-            }
-        }
-        readings.extend(swapped);
+                out.push(s);
+                out
+            })
+            .collect();
+        readings.extend(swapped.into_iter().flatten());
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         if let Some(best) = readings.first() {
             for p in probes {
@@ -1143,48 +1167,42 @@ impl Estimator {
             }
         }
         // Single-limb flips of the best reading.
-        let mut flips = Vec::new();
-        for r in readings.iter().take(1) {
-            for limb in LIMBS {
-                if r.matched[part_index(limb)].is_none() {
-                    continue;
-                }
-                let joints = flip_limb(&r.joints, limb);
-                let mut f = r.clone();
-                f.joints = joints;
-                self.score(&cam, extent, &mut f);
-                flips.push(f);
-            }
-        }
+        let limb_flips = |r: &Reading| -> Vec<Reading> {
+            LIMBS
+                .par_iter()
+                .filter(|&&limb| r.matched[part_index(limb)].is_some())
+                .map(|&limb| {
+                    let mut f = r.clone();
+                    f.joints = flip_limb(&r.joints, limb);
+                    self.score(&cam, extent, &mut f);
+                    f
+                })
+                .collect()
+        };
         // The best reading's mirror seen from the other side, refined against the drawing named
         // the other way round (under perspective it draws only nearly alike). A drawing with a
         // labelled limb says which side is which: no mirror.
-        if let Some(best) = readings.first().filter(|_| mirrorable) {
+        let refit_mirror = |best: &Reading| -> Vec<Reading> {
             let set = swap_sides(&sets[best.set]);
             let sig = set_sigmas[best.set];
-            let mut m = self.filter_pass(
-                &cam,
-                &set,
-                extent,
-                &crate::facing::mirrored(&best.joints),
-                false,
-                &sig,
-                None,
-            );
+            let mirrored = crate::facing::mirrored(&best.joints);
+            let mut m = self.filter_pass(&cam, &set, extent, &mirrored, false, &sig, None);
             m.set = best.set;
             m.set_cost = best.set_cost;
             m.cost += m.set_cost;
             // The best reading was polished on its drawn joints: so is its mirror, or the
             // polish alone would decide the facing.
+            let mut out = Vec::with_capacity(3);
             if self.config.polished > 0 {
-                if let Some(p) = self.polish_reading(&cam, extent, &m, false) {
-                    flips.push(p);
-                }
+                out.extend(self.polish_reading(&cam, extent, &m, false));
             }
-            flips.push(m);
-            // The mirror itself as well, each part matched to its mirror part's line: the filter's
-            // refit may drift from it to another reading, and this one doubt should always be
-            // offered.
+            out.push(m);
+            out
+        };
+        // The mirror itself as well, each part matched to its mirror part's line: the filter's
+        // refit may drift from it to another reading, and this one doubt should always be
+        // offered.
+        let raw_mirror = |best: &Reading| -> Reading {
             let mut raw = best.clone();
             raw.joints = crate::facing::mirrored(&best.joints);
             for p in Part::ALL {
@@ -1192,12 +1210,25 @@ impl Estimator {
             }
             raw.nearest = None;
             self.score(&cam, extent, &mut raw);
-            flips.push(raw);
-        }
+            raw
+        };
+        let flips: Vec<Reading> = match readings.first() {
+            Some(best) if mirrorable => {
+                let (mut flips, (mut refit, raw)) = rayon::join(
+                    || limb_flips(best),
+                    || rayon::join(|| refit_mirror(best), || raw_mirror(best)),
+                );
+                refit.push(raw);
+                flips.extend(refit);
+                flips
+            }
+            Some(best) => limb_flips(best),
+            None => Vec::new(),
+        };
         readings.extend(flips);
-        for r in readings.iter_mut() {
-            r.cost += self.final_terms(&cam, extent, r);
-        }
+        readings
+            .par_iter_mut()
+            .for_each(|r| r.cost += self.final_terms(&cam, extent, r));
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         // The readings the best one may be blended with on a noisy drawing (step 7).
         let pool: Vec<(JointPositions, f64)> = readings
@@ -1251,12 +1282,12 @@ impl Estimator {
         // now takes its drawn neck and shoulders (the person drawn shrugs, and their shoulders
         // are not the library's), its limbs polished again from there. Its cost stays the one it
         // was ranked by.
-        for r in kept.iter_mut() {
+        kept.par_iter_mut().for_each(|r| {
             if let Some(p) = self.polish_reading(&cam, extent, r, true) {
                 r.joints = p.joints;
                 r.reproj_px = p.reproj_px;
             }
-        }
+        });
         if self.config.soft_chains > 0 {
             for (k, r) in kept.iter_mut().enumerate().take(self.config.soft_readings) {
                 if r.noise < self.config.soft_min_noise {
@@ -2159,7 +2190,7 @@ impl Estimator {
             }
         }
         cheapest_combinations(&costs, k, min_parts)
-            .into_iter()
+            .into_par_iter()
             .map(|o| {
                 let mut f = r.clone();
                 for (c, chain) in CHAIN_PARTS.into_iter().enumerate() {
@@ -2209,34 +2240,40 @@ impl Estimator {
         // best reading; on one whose labels say which side is which, the first alternative is
         // only the reading nearest the mirror, and it takes its place by cost.
         let mut pool: Vec<Reading> = Vec::new();
-        let mut rest = kept
-            .drain(1..)
+        let mut rest = std::mem::take(kept)
+            .into_par_iter()
             .map(rescored)
             .collect::<Vec<_>>()
             .into_iter();
-        let best = kept.pop().map(rescored);
-        let sides = best
+        let sides: Vec<(Reading, usize)> = rest
+            .next()
             .map(|b| (b, k))
             .into_iter()
-            .chain(rest.next().map(|m| (m, self.config.mirror_flips)));
-        for (i, (side, k)) in sides.enumerate() {
-            let mut flips: Vec<Reading> = self
-                .chain_combinations(cam, extent, &side, k, 1)
-                .into_iter()
-                .map(|mut f| {
-                    f.cost += self.final_terms(cam, extent, &mut f);
-                    f
-                })
-                .collect();
-            flips.sort_by(|a, b| a.cost.total_cmp(&b.cost));
-            let side = match flips.first() {
-                Some(f) if f.cost < side.cost => {
-                    let f = flips.remove(0);
-                    flips.push(side);
-                    f
+            .chain(rest.next().map(|m| (m, self.config.mirror_flips)))
+            .collect();
+        let shaped: Vec<(Reading, Vec<Reading>)> = sides
+            .into_par_iter()
+            .map(|(side, k)| {
+                let mut flips: Vec<Reading> = self
+                    .chain_combinations(cam, extent, &side, k, 1)
+                    .into_par_iter()
+                    .map(|mut f| {
+                        f.cost += self.final_terms(cam, extent, &mut f);
+                        f
+                    })
+                    .collect();
+                flips.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+                match flips.first() {
+                    Some(f) if f.cost < side.cost => {
+                        let f = flips.remove(0);
+                        flips.push(side);
+                        (f, flips)
+                    }
+                    _ => (side, flips),
                 }
-                _ => side,
-            };
+            })
+            .collect();
+        for (i, (side, flips)) in shaped.into_iter().enumerate() {
             if i == 0 || mirrorable {
                 kept.push(side);
             } else {

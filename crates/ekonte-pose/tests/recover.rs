@@ -1663,3 +1663,50 @@ fn a_child_s_figure_is_read_again_from_its_readings_turned_about_the_spine_and_t
     );
     assert!(with < 5.0 && without > with + 2.5, "{with} / {without} mm");
 }
+
+#[test]
+fn a_drawing_reads_the_same_on_one_thread_as_on_several() {
+    // The readings are refined in parallel (rayon), each collected in its place: the estimate
+    // must not depend on how many threads there are or which finishes first. Exact: the whole
+    // estimate, every reading's joints and score, serialised to the last digit.
+    let est = estimator();
+    let on = |threads: usize, sketch: &Sketch| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool");
+        let e = pool.install(|| est.estimate(sketch)).expect("estimate");
+        serde_json::to_string(&e).expect("json")
+    };
+    let variants = [
+        DrawOptions {
+            labelled: true,
+            ..Default::default()
+        },
+        DrawOptions::default(),
+        DrawOptions {
+            noise: 0.02,
+            polyline: true,
+            limbs_one_stroke: true,
+            ..Default::default()
+        },
+        DrawOptions {
+            child: true,
+            ..Default::default()
+        },
+    ];
+    let mut rng = ChaCha8Rng::seed_from_u64(31);
+    for (i, opts) in variants.iter().enumerate() {
+        let truth = in_view(&est.prior().poses[40 + 9 * i], 0.9 * i as f64 + 0.3, 4.5);
+        let sketch = draw(&camera(), &truth, opts, &mut rng).expect("drawable");
+        let one = on(1, &sketch);
+        assert!(one.contains("\"alternatives\""), "{one}");
+        for threads in [2, 3] {
+            assert_eq!(
+                one,
+                on(threads, &sketch),
+                "variant {i} on {threads} threads"
+            );
+        }
+    }
+}
