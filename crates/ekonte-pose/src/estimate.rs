@@ -1289,13 +1289,14 @@ impl Estimator {
             }
         });
         if self.config.soft_chains > 0 {
-            for (k, r) in kept.iter_mut().enumerate().take(self.config.soft_readings) {
-                if r.noise < self.config.soft_min_noise {
-                    continue;
-                }
-                let either_side = k == 0 && self.config.soft_chains == 2;
-                self.soft_chains(&cam, extent, r, either_side);
-            }
+            kept.par_iter_mut()
+                .enumerate()
+                .take(self.config.soft_readings)
+                .filter(|(_, r)| r.noise >= self.config.soft_min_noise)
+                .for_each(|(k, r)| {
+                    let either_side = k == 0 && self.config.soft_chains == 2;
+                    self.soft_chains(&cam, extent, r, either_side);
+                });
         }
         self.flipped_alternatives(&cam, extent, &mut kept, mirrorable);
         if let Some(best) = kept.first_mut() {
@@ -2051,25 +2052,27 @@ impl Estimator {
             (Part::ThighL, Part::ShinL),
             (Part::ThighR, Part::ShinR),
         ];
+        // Each chain is looked up on its own (in parallel), from the reading's own joints.
+        let found: Vec<_> = chains
+            .into_par_iter()
+            .enumerate()
+            .filter_map(|(c, (upper, lower))| {
+                let u = r.matched[part_index(upper)]?;
+                let l = r.matched[part_index(lower)];
+                let best = self.prior.best_library_chain(&r.joints, c, |m, e| {
+                    let mut k = (cam.project(m) - u.dist).norm_squared();
+                    if let Some(l) = l {
+                        k += (cam.project(e) - l.dist).norm_squared();
+                    }
+                    k
+                });
+                Some((upper.joints().1, lower.joints().1, best?))
+            })
+            .collect();
         let mut out = r.joints;
-        for (c, (upper, lower)) in chains.into_iter().enumerate() {
-            let Some(u) = r.matched[part_index(upper)] else {
-                continue;
-            };
-            let l = r.matched[part_index(lower)];
-            let best = self.prior.best_library_chain(&r.joints, c, |m, e| {
-                let mut k = (cam.project(m) - u.dist).norm_squared();
-                if let Some(l) = l {
-                    k += (cam.project(e) - l.dist).norm_squared();
-                }
-                k
-            });
-            if let Some((m, e)) = best {
-                let (_, mid) = upper.joints();
-                let (_, end) = lower.joints();
-                out.set(mid, m);
-                out.set(end, e);
-            }
+        for (mid, end, (m, e)) in found {
+            out.set(mid, m);
+            out.set(end, e);
         }
         out
     }
@@ -2089,35 +2092,39 @@ impl Estimator {
         ];
         let sigma = extent * (r.noise.powi(2) + self.config.soft_floor.powi(2)).sqrt();
         let inv = 1.0 / (2.0 * sigma * sigma).max(1e-12);
+        // Each chain's posterior is taken on its own (in parallel), given the reading's own joints.
+        let found: Vec<_> = chains
+            .into_par_iter()
+            .enumerate()
+            .filter_map(|(c, (upper, lower))| {
+                let u = r.matched[part_index(upper)]?;
+                let l = r.matched[part_index(lower)];
+                let (root, mid) = upper.joints();
+                let (_, end) = lower.joints();
+                let side_u = near_far(&r.joints, upper);
+                let side_l = near_far(&r.joints, lower);
+                let root_p = r.joints.get(root);
+                let same_side = |v: Vector3<f64>, side: i8| {
+                    side == 0 || (v.z > 0.0) == (side > 0) || v.z.abs() < 0.2 * v.norm()
+                };
+                let post = self.prior.chain_posterior(
+                    &r.joints,
+                    c,
+                    |m| (cam.project(m) - u.dist).norm_squared() * inv,
+                    |e| l.map_or(0.0, |l| (cam.project(e) - l.dist).norm_squared() * inv),
+                    |m, e| {
+                        either_side
+                            || (same_side(m - root_p, side_u)
+                                && (l.is_none() || same_side(e - m, side_l)))
+                    },
+                );
+                Some((mid, end, post?))
+            })
+            .collect();
         let mut out = r.joints;
-        for (c, (upper, lower)) in chains.into_iter().enumerate() {
-            let Some(u) = r.matched[part_index(upper)] else {
-                continue;
-            };
-            let l = r.matched[part_index(lower)];
-            let (root, mid) = upper.joints();
-            let (_, end) = lower.joints();
-            let side_u = near_far(&r.joints, upper);
-            let side_l = near_far(&r.joints, lower);
-            let root_p = r.joints.get(root);
-            let same_side = |v: Vector3<f64>, side: i8| {
-                side == 0 || (v.z > 0.0) == (side > 0) || v.z.abs() < 0.2 * v.norm()
-            };
-            let post = self.prior.chain_posterior(
-                &r.joints,
-                c,
-                |m| (cam.project(m) - u.dist).norm_squared() * inv,
-                |e| l.map_or(0.0, |l| (cam.project(e) - l.dist).norm_squared() * inv),
-                |m, e| {
-                    either_side
-                        || (same_side(m - root_p, side_u)
-                            && (l.is_none() || same_side(e - m, side_l)))
-                },
-            );
-            if let Some((m, e)) = post {
-                out.set(mid, m);
-                out.set(end, e);
-            }
+        for (mid, end, (m, e)) in found {
+            out.set(mid, m);
+            out.set(end, e);
         }
         r.joints = out;
         self.score(cam, extent, r);
