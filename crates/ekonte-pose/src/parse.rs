@@ -20,6 +20,9 @@
 use crate::segments::{Drawing, HeadCircle, LineSegment};
 use ekonte_motion::{Joint, Part, JOINT_COUNT};
 use nalgebra::Vector2;
+use rayon::prelude::*;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Mutex, PoisonError};
 
 /// Junction tolerance σ_J, as a share of the figure's extent (endpoints of lines that meet at a
 /// joint are this far apart, one standard deviation; a noisy drawing's ends are ~2–3 % apart).
@@ -747,6 +750,51 @@ fn pairs(chains: &[Chain], avoid: u64) -> Vec<(Pair, f64, u64)> {
         .collect()
 }
 
+/// The costs of the cheapest readings kept so far by the parse's searches together, at most
+/// `cap` of them: once there are `cap`, a reading dearer than all of them cannot be among the
+/// `cap` cheapest. The bound only falls, so a search that reads it late prunes less, never
+/// wrongly.
+struct Cheapest {
+    cap: usize,
+    costs: Mutex<Vec<f64>>,
+    /// The dearest of the `cap` costs (∞ until there are `cap`), as the bits of an f64.
+    bound: AtomicU64,
+}
+
+impl Cheapest {
+    fn new(cap: usize) -> Self {
+        Cheapest {
+            cap,
+            costs: Mutex::new(Vec::with_capacity(cap + 1)),
+            bound: AtomicU64::new(f64::INFINITY.to_bits()),
+        }
+    }
+
+    /// Whether no reading at `cost` or more can be among the cheapest.
+    fn excludes(&self, cost: f64) -> bool {
+        cost > f64::from_bits(self.bound.load(Ordering::Relaxed))
+    }
+
+    /// A reading kept at `cost`, in place of the one of its own key at `old` when there was one.
+    /// (Should `old` have left the list and another reading cost the same, that one goes: the
+    /// bound then stands higher than it might, which prunes less and is never wrong.)
+    fn keep(&self, cost: f64, old: Option<f64>) {
+        let mut costs = self.costs.lock().unwrap_or_else(PoisonError::into_inner);
+        if let Some(i) = old.and_then(|o| costs.iter().position(|&c| c == o)) {
+            costs.remove(i);
+        }
+        let at = costs.partition_point(|&c| c <= cost);
+        costs.insert(at, cost);
+        costs.truncate(self.cap);
+        let bound = if costs.len() >= self.cap {
+            costs[self.cap - 1]
+        } else {
+            f64::INFINITY
+        };
+        self.bound.store(bound.to_bits(), Ordering::Relaxed);
+    }
+}
+
 fn mask(flags: &[bool]) -> u64 {
     flags
         .iter()
@@ -784,8 +832,6 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
     let arm_ratio = ratio(Joint::ElbowL, Joint::WristL);
     let leg_ratio = ratio(Joint::KneeL, Joint::AnkleL);
     let hints = &drawing.joint_hints;
-    let mut out: Vec<Parse> = Vec::new();
-    let mut taken = vec![false; segs.len() + drawing.tails.len()];
     let long_lines = mask(
         &segs
             .iter()
@@ -813,10 +859,19 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
     let (torso_labelled, head_labelled) = (labelled_as(Part::Torso), labelled_as(Part::Head));
     let may_be =
         |s: &LineSegment, part: Part, labelled: bool| s.part.map_or(!labelled, |p| p == part);
-    for (ti, t) in segs.iter().enumerate() {
+    // Each line read as the torso is searched on its own, in parallel. Two readings with
+    // different torso lines never share a key (the torso line is in it as the torso), so each
+    // search keeps its own cheapest readings, and the cheapest of all are among them. Each also
+    // prunes against the cheapest kept by all of them so far ([`Cheapest`]): a reading dearer
+    // than those cannot be among the cheapest, whichever search finds it, so the result is the
+    // one a single search over every torso line gives, however the searches interleave.
+    let cheapest = Cheapest::new(max);
+    let per_torso = |(ti, t): (usize, &LineSegment)| -> Vec<Parse> {
+        let mut out: Vec<Parse> = Vec::new();
+        let mut taken = vec![false; segs.len() + drawing.tails.len()];
         // A labelled torso is the torso; no other labelled line is.
         if t.length() < 0.08 * ext || !may_be(t, Part::Torso, torso_labelled) {
-            continue;
+            return out;
         }
         // Either way round; and the torso line may run on into the head (drawn in one line, or
         // merged with it when they continue each other): split at the bone ratio.
@@ -950,8 +1005,12 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                 let leg_pairs = pairs(&leg_chains, 0);
                 for (arms, arm_cost, arm_mask) in &arm_pairs {
                     let arms = arms.chains();
-                    let full = out.len() >= max * 4;
-                    if full && out.last().is_some_and(|w| w.cost <= base + arm_cost) {
+                    let full = out.len() >= max;
+                    let dearer = |out: &[Parse], cost: f64| {
+                        (full && out.last().is_some_and(|w| w.cost <= cost))
+                            || cheapest.excludes(cost)
+                    };
+                    if dearer(&out, base + arm_cost) {
                         break;
                     }
                     for (legs, leg_cost, leg_mask) in &leg_pairs {
@@ -959,11 +1018,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                         // The pairs come cheapest first, and every cost added below is ≥ 0: once
                         // the list is full and this pair's own cost reaches its dearest reading,
                         // no later pair gets in.
-                        if full
-                            && out
-                                .last()
-                                .is_some_and(|w| w.cost <= base + arm_cost + leg_cost)
-                        {
+                        if dearer(&out, base + arm_cost + leg_cost) {
                             break;
                         }
                         if leg_mask & arm_mask != 0 {
@@ -1035,7 +1090,9 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                             + hung
                             + unexplained_cost
                             + UNEXPLAINED * circles_left as f64;
-                        if out.len() >= max * 4 && out.last().is_some_and(|w| w.cost <= cost) {
+                        if (out.len() >= max && out.last().is_some_and(|w| w.cost <= cost))
+                            || cheapest.excludes(cost)
+                        {
                             continue;
                         }
                         let mut key: Vec<(usize, u8)> =
@@ -1075,17 +1132,27 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                         if any_retrace {
                             meet_over_retraces(&mut p, segs, &retraces, ti, head_item, ext);
                         }
+                        cheapest.keep(p.cost, same.map(|i| out[i].cost));
                         match same {
                             Some(i) => out[i] = p,
                             None => out.push(p),
                         }
                         out.sort_by(|a, b| a.cost.total_cmp(&b.cost));
-                        out.truncate(max * 4);
+                        out.truncate(max);
                     }
                 }
             }
         }
-    }
+        out
+    };
+    // In the order of the torso lines, then stably by cost: ties go as one search over the
+    // lines in order would have kept them.
+    let mut out: Vec<Parse> = segs
+        .par_iter()
+        .enumerate()
+        .flat_map_iter(per_torso)
+        .collect();
+    out.sort_by(|a, b| a.cost.total_cmp(&b.cost));
     out.truncate(max);
     out
 }
@@ -1857,5 +1924,43 @@ mod tests {
             tails: vec![],
         };
         assert!(parse(&empty, &lengths(), 4).is_empty());
+    }
+
+    /// The torso lines are searched in parallel, each pruned against the cheapest readings all
+    /// the searches have kept so far: the cheapest few must be those of a search that keeps
+    /// many more (and so prunes far less), and the same on one thread as on several.
+    #[test]
+    fn the_cheapest_readings_are_those_of_a_wider_search_on_any_number_of_threads() {
+        let f = girdled_view();
+        let mut lines = part_lines(&f);
+        lines.push((f[Joint::ShoulderL.index()], f[Joint::ShoulderR.index()]));
+        lines.push((f[Joint::HipL.index()], f[Joint::HipR.index()]));
+        // A ground line and a stray stroke: more lines that could be a torso.
+        lines.push((v(300.0, 480.0), v(520.0, 480.0)));
+        lines.push((v(560.0, 140.0), v(600.0, 260.0)));
+        let d = drawing(&lines);
+        let on = |threads: usize, max: usize| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("pool")
+                .install(|| parse(&d, &lengths(), max))
+        };
+        let few = on(1, 12);
+        assert_eq!(few.len(), 12);
+        assert!(few.windows(2).all(|w| w[0].cost <= w[1].cost));
+        // The wider search reads other lines as the torso too (so several searches ran).
+        let wide = on(1, 60);
+        let (a, b) = wide[0].torso;
+        let same_line = |t: &Seg| {
+            let near = |p: Vector2<f64>, q: Vector2<f64>| (p - q).norm() < 1.0;
+            (near(t.0, a) && near(t.1, b)) || (near(t.0, b) && near(t.1, a))
+        };
+        assert!(wide.iter().any(|p| !same_line(&p.torso)), "{wide:?}");
+        assert_eq!(few, wide[..12]);
+        for threads in [2, 3] {
+            assert_eq!(few, on(threads, 12), "{threads} threads");
+            assert_eq!(few, on(threads, 60)[..12], "{threads} threads, wider");
+        }
     }
 }
