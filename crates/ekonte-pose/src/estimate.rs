@@ -2046,35 +2046,15 @@ impl Estimator {
     /// middle and end joints project nearest the drawn ones (in its torso frame, with its bone
     /// lengths).
     fn library_chains(&self, cam: &Camera, r: &Reading) -> JointPositions {
-        let chains = [
-            (Part::UpperArmL, Part::ForearmL),
-            (Part::UpperArmR, Part::ForearmR),
-            (Part::ThighL, Part::ShinL),
-            (Part::ThighR, Part::ShinR),
-        ];
-        // Each chain is looked up on its own (in parallel), from the reading's own joints.
-        let found: Vec<_> = chains
-            .into_par_iter()
-            .enumerate()
-            .filter_map(|(c, (upper, lower))| {
-                let u = r.matched[part_index(upper)]?;
-                let l = r.matched[part_index(lower)];
-                let best = self.prior.best_library_chain(&r.joints, c, |m, e| {
-                    let mut k = (cam.project(m) - u.dist).norm_squared();
-                    if let Some(l) = l {
-                        k += (cam.project(e) - l.dist).norm_squared();
-                    }
-                    k
-                });
-                Some((upper.joints().1, lower.joints().1, best?))
+        replace_chains(r, |c, _, u, l| {
+            self.prior.best_library_chain(&r.joints, c, |m, e| {
+                let mut k = (cam.project(m) - u.dist).norm_squared();
+                if let Some(l) = l {
+                    k += (cam.project(e) - l.dist).norm_squared();
+                }
+                k
             })
-            .collect();
-        let mut out = r.joints;
-        for (mid, end, (m, e)) in found {
-            out.set(mid, m);
-            out.set(end, e);
-        }
-        out
+        })
     }
 
     /// Replaces each drawn limb chain of a reading by its posterior mean over the library's
@@ -2084,49 +2064,28 @@ impl Estimator {
     /// on the reading's own near/far side count (an alternative stays the reading it is).
     /// Re-scores it.
     fn soft_chains(&self, cam: &Camera, extent: f64, r: &mut Reading, either_side: bool) {
-        let chains = [
-            (Part::UpperArmL, Part::ForearmL),
-            (Part::UpperArmR, Part::ForearmR),
-            (Part::ThighL, Part::ShinL),
-            (Part::ThighR, Part::ShinR),
-        ];
         let sigma = extent * (r.noise.powi(2) + self.config.soft_floor.powi(2)).sqrt();
         let inv = 1.0 / (2.0 * sigma * sigma).max(1e-12);
-        // Each chain's posterior is taken on its own (in parallel), given the reading's own joints.
-        let found: Vec<_> = chains
-            .into_par_iter()
-            .enumerate()
-            .filter_map(|(c, (upper, lower))| {
-                let u = r.matched[part_index(upper)]?;
-                let l = r.matched[part_index(lower)];
-                let (root, mid) = upper.joints();
-                let (_, end) = lower.joints();
-                let side_u = near_far(&r.joints, upper);
-                let side_l = near_far(&r.joints, lower);
-                let root_p = r.joints.get(root);
-                let same_side = |v: Vector3<f64>, side: i8| {
-                    side == 0 || (v.z > 0.0) == (side > 0) || v.z.abs() < 0.2 * v.norm()
-                };
-                let post = self.prior.chain_posterior(
-                    &r.joints,
-                    c,
-                    |m| (cam.project(m) - u.dist).norm_squared() * inv,
-                    |e| l.map_or(0.0, |l| (cam.project(e) - l.dist).norm_squared() * inv),
-                    |m, e| {
-                        either_side
-                            || (same_side(m - root_p, side_u)
-                                && (l.is_none() || same_side(e - m, side_l)))
-                    },
-                );
-                Some((mid, end, post?))
-            })
-            .collect();
-        let mut out = r.joints;
-        for (mid, end, (m, e)) in found {
-            out.set(mid, m);
-            out.set(end, e);
-        }
-        r.joints = out;
+        let joints = replace_chains(r, |c, (upper, lower), u, l| {
+            let root_p = r.joints.get(upper.joints().0);
+            let side_u = near_far(&r.joints, upper);
+            let side_l = near_far(&r.joints, lower);
+            let same_side = |v: Vector3<f64>, side: i8| {
+                side == 0 || (v.z > 0.0) == (side > 0) || v.z.abs() < 0.2 * v.norm()
+            };
+            self.prior.chain_posterior(
+                &r.joints,
+                c,
+                |m| (cam.project(m) - u.dist).norm_squared() * inv,
+                |e| l.map_or(0.0, |l| (cam.project(e) - l.dist).norm_squared() * inv),
+                |m, e| {
+                    either_side
+                        || (same_side(m - root_p, side_u)
+                            && (l.is_none() || same_side(e - m, side_l)))
+                },
+            )
+        });
+        r.joints = joints;
         self.score(cam, extent, r);
     }
 
@@ -2443,6 +2402,35 @@ fn memoised<K: Copy + PartialEq, V: Copy>(
     let v = compute(&k);
     *memo = v.map(|v| (k, v));
     v
+}
+
+/// `r`'s joints with each drawn limb chain's middle and end joints put where `chain` says
+/// (given the chain's index, its upper and lower part, and their matched lines, the lower one's
+/// when drawn); a chain it says nothing for, or whose upper part is not drawn, stays. Each chain
+/// is worked out on its own, in parallel, from `r`'s own joints.
+fn replace_chains<F>(r: &Reading, chain: F) -> JointPositions
+where
+    F: Fn(usize, (Part, Part), Obs, Option<Obs>) -> Option<(Vector3<f64>, Vector3<f64>)> + Sync,
+{
+    let found: Vec<_> = CHAIN_PARTS
+        .into_par_iter()
+        .enumerate()
+        .filter_map(|(c, (upper, lower))| {
+            let u = r.matched[part_index(upper)]?;
+            let l = r.matched[part_index(lower)];
+            Some((
+                upper.joints().1,
+                lower.joints().1,
+                chain(c, (upper, lower), u, l)?,
+            ))
+        })
+        .collect();
+    let mut out = r.joints;
+    for (mid, end, (m, e)) in found {
+        out.set(mid, m);
+        out.set(end, e);
+    }
+    out
 }
 
 /// Turns a part (its `moving` joints, about `prox`) so that `distal` lies on `ray` at the bone's

@@ -298,13 +298,10 @@ fn unseen_drawings_read_by_default() -> &'static [(String, Estimate)] {
     READ.get_or_init(|| unseen_drawings_read(estimator()))
 }
 
-/// Forty poses the prior has not seen, drawn labelled, unlabelled and with 2 % noise from as many
-/// directions, each read by `est`.
-fn unseen_drawings_read(est: &Estimator) -> Vec<(String, Estimate)> {
-    let cam = camera();
-    let mut rng = ChaCha8Rng::seed_from_u64(29);
-    let poses = synthetic::poses(40, 77);
-    let variants = [
+/// The bench's labelled, unlabelled and noisy drawings (2 % end-point noise, polylines, limbs in
+/// one stroke each).
+fn drawing_variants() -> [DrawOptions; 3] {
+    [
         DrawOptions {
             labelled: true,
             ..Default::default()
@@ -316,7 +313,16 @@ fn unseen_drawings_read(est: &Estimator) -> Vec<(String, Estimate)> {
             limbs_one_stroke: true,
             ..Default::default()
         },
-    ];
+    ]
+}
+
+/// Forty poses the prior has not seen, drawn labelled, unlabelled and with 2 % noise from as many
+/// directions, each read by `est`.
+fn unseen_drawings_read(est: &Estimator) -> Vec<(String, Estimate)> {
+    let cam = camera();
+    let mut rng = ChaCha8Rng::seed_from_u64(29);
+    let poses = synthetic::poses(40, 77);
+    let variants = drawing_variants();
     let mut out = Vec::new();
     for (v, opts) in variants.iter().enumerate() {
         for (i, pose) in poses.iter().enumerate() {
@@ -1678,23 +1684,11 @@ fn a_drawing_reads_the_same_on_one_thread_as_on_several() {
         let e = pool.install(|| est.estimate(sketch)).expect("estimate");
         serde_json::to_string(&e).expect("json")
     };
-    let variants = [
-        DrawOptions {
-            labelled: true,
-            ..Default::default()
-        },
-        DrawOptions::default(),
-        DrawOptions {
-            noise: 0.02,
-            polyline: true,
-            limbs_one_stroke: true,
-            ..Default::default()
-        },
-        DrawOptions {
-            child: true,
-            ..Default::default()
-        },
-    ];
+    let child = DrawOptions {
+        child: true,
+        ..Default::default()
+    };
+    let variants: Vec<DrawOptions> = drawing_variants().into_iter().chain([child]).collect();
     let mut rng = ChaCha8Rng::seed_from_u64(31);
     for (i, opts) in variants.iter().enumerate() {
         let truth = in_view(&est.prior().poses[40 + 9 * i], 0.9 * i as f64 + 0.3, 4.5);
