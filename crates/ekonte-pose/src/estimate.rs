@@ -50,7 +50,9 @@
 //!    from the pose with that pair's two limbs exchanged, each hung from the other's hip or
 //!    shoulder, refined, its chains settled and polished): which of two limbs is the left one is
 //!    each pair's own doubt — from the side, which leg or arm is the nearer — while the body's
-//!    mirror (step 6) swaps both pairs at once.
+//!    mirror (step 6) swaps both pairs at once. A child's figure (fewer than two of its shoulders
+//!    and hips drawn), whose torso's turn only its limbs show, has its best six readings
+//!    polished and read with a pair swapped ([`EstimatorConfig::child_search`]).
 //! 6. Ranking: fit to the drawing (joint reprojection error), likelihood under the library (mean
 //!    joint distance to the nearest library pose; each chain's distance to the nearest of the
 //!    library's chains and −2 ln of their kernel density there, [`PosePrior::chain_density`] —
@@ -306,6 +308,11 @@ pub struct EstimatorConfig {
     /// Best readings of a clean unlabelled drawing read again with only their legs, or only
     /// their arms, named the other way round (each pair's left/right is its own doubt).
     pub pair_swaps: usize,
+    /// On a child's figure (its best reading shows fewer than two of its shoulders and hips:
+    /// only the limbs say how the torso is turned), at least this many best readings are
+    /// polished and read again with a pair named the other way round, in place of `polished`
+    /// and `pair_swaps`.
+    pub child_search: usize,
     /// Spread (share of the extent) of a clean drawing's joints in the reach test of
     /// [`crate::facing`]: on a drawing whose estimated noise is at most `perspective_max_noise`,
     /// every reading pays the squared shortfall by which its own limbs, hung from its torso fitted to
@@ -407,6 +414,7 @@ impl Default for EstimatorConfig {
             blend_temperature: 2.0,
             blend_pool: 40,
             pair_swaps: 3,
+            child_search: 6,
             reach_sigma: 0.007,
             perspective_max_noise: 0.01,
             torso_starts: 1,
@@ -1100,9 +1108,19 @@ impl Estimator {
         // The best readings are polished on their drawn joints, all parts at once (the filter
         // fixed the torso before any limb was read); the polished reading stands beside the
         // original and the cost decides.
+        // A child's figure says how its torso is turned only through its limbs: more of its best
+        // readings are polished, and read with a pair swapped.
+        let child = readings.first().is_some_and(|r| drawn_roots(r, extent) < 2);
+        let wider = |n: usize| {
+            if child && n > 0 {
+                n.max(self.config.child_search)
+            } else {
+                n
+            }
+        };
         let polished: Vec<Reading> = readings
             .par_iter()
-            .take(self.config.polished)
+            .take(wider(self.config.polished))
             .filter_map(|r| self.polish_reading(&cam, extent, r, false))
             .collect();
         readings.extend(polished);
@@ -1114,7 +1132,7 @@ impl Estimator {
         // exchanged, and their chains settled and polished as the best readings' were.
         let pairs: Vec<(&Reading, bool)> = readings
             .iter()
-            .take(self.config.pair_swaps)
+            .take(wider(self.config.pair_swaps))
             .filter(|r| any_unlabelled && !set_sigmas[r.set].noisy)
             .flat_map(|r| [(r, true), (r, false)])
             .filter(|&(_, legs)| !((legs && legs_sided) || (!legs && arms_sided)))

@@ -1704,3 +1704,48 @@ fn a_drawing_reads_the_same_on_one_thread_as_on_several() {
         }
     }
 }
+
+#[test]
+fn a_child_s_figure_has_more_of_its_best_readings_polished_and_read_with_a_pair_swapped() {
+    // Known answer: a child's figure says how its torso is turned only through its limbs, and
+    // these two unlabelled child-style drawings of held-out poses are read right only when more
+    // of their best readings are polished and read again with a pair named the other way round
+    // (`child_search`; 0 leaves it to `polished` and `pair_swaps`, 3 each). Without it, the top
+    // three of the first all miss 30 mm PA-MPJPE (56.0 mm when written; 24.5 with it), and the
+    // best reading of the second is 177 mm off (57.1 with it). (Over 120 such drawings the wider
+    // search is mixed on this synthetic prior; on the bench's capture it reads child-style
+    // drawings better in most runs.)
+    let est = estimator();
+    let narrow = estimator_with(EstimatorConfig {
+        child_search: 0,
+        ..Default::default()
+    });
+    let cam = camera();
+    let poses = synthetic::poses(200, 5);
+    let opts = DrawOptions {
+        child: true,
+        ..Default::default()
+    };
+    let read = |est: &Estimator, i: usize| {
+        let truth = in_view(&prior::canonical(&poses[i]), 0.61 * i as f64 + 0.3, 4.5);
+        let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
+        let sketch = draw(&cam, &truth, &opts, &mut rng).expect("drawable");
+        let e = est.estimate(&sketch).expect("estimate");
+        let readings = std::iter::once(&e.joints).chain(e.alternatives.iter().map(|a| &a.joints));
+        let best3 = readings
+            .take(3)
+            .map(|j| pa_mpjpe(j, &truth))
+            .fold(f64::INFINITY, f64::min);
+        (best3 * 1000.0, pa_mpjpe(&e.joints, &truth) * 1000.0)
+    };
+    let ((wide3, _), (narrow3, _)) = (read(est, 69), read(&narrow, 69));
+    assert!(
+        narrow3 > 30.0 && wide3 < 30.0,
+        "{narrow3:.1} → {wide3:.1} mm"
+    );
+    let ((_, wide1), (_, narrow1)) = (read(est, 58), read(&narrow, 58));
+    assert!(
+        narrow1 > 100.0 && wide1 < 70.0,
+        "{narrow1:.1} → {wide1:.1} mm"
+    );
+}
