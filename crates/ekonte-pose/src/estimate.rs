@@ -1135,7 +1135,7 @@ impl Estimator {
             .take(wider(self.config.pair_swaps))
             .filter(|r| any_unlabelled && !set_sigmas[r.set].noisy)
             .flat_map(|r| [(r, true), (r, false)])
-            .filter(|&(_, legs)| !((legs && legs_sided) || (!legs && arms_sided)))
+            .filter(|&(_, legs)| !if legs { legs_sided } else { arms_sided })
             .collect();
         let swapped: Vec<Vec<Reading>> = pairs
             .into_par_iter()

@@ -869,6 +869,12 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
     let per_torso = |(ti, t): (usize, &LineSegment)| -> Vec<Parse> {
         let mut out: Vec<Parse> = Vec::new();
         let mut taken = vec![false; segs.len() + drawing.tails.len()];
+        // No reading at `cost` or more gets in: this search's list is full and its dearest costs
+        // no more, or all the searches together keep enough cheaper ones.
+        let dearer = |out: &[Parse], cost: f64| {
+            (out.len() >= max && out.last().is_some_and(|w| w.cost <= cost))
+                || cheapest.excludes(cost)
+        };
         // A labelled torso is the torso; no other labelled line is.
         if t.length() < 0.08 * ext || !may_be(t, Part::Torso, torso_labelled) {
             return out;
@@ -1005,11 +1011,6 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                 let leg_pairs = pairs(&leg_chains, 0);
                 for (arms, arm_cost, arm_mask) in &arm_pairs {
                     let arms = arms.chains();
-                    let full = out.len() >= max;
-                    let dearer = |out: &[Parse], cost: f64| {
-                        (full && out.last().is_some_and(|w| w.cost <= cost))
-                            || cheapest.excludes(cost)
-                    };
                     if dearer(&out, base + arm_cost) {
                         break;
                     }
@@ -1090,9 +1091,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                             + hung
                             + unexplained_cost
                             + UNEXPLAINED * circles_left as f64;
-                        if (out.len() >= max && out.last().is_some_and(|w| w.cost <= cost))
-                            || cheapest.excludes(cost)
-                        {
+                        if dearer(&out, cost) {
                             continue;
                         }
                         let mut key: Vec<(usize, u8)> =
