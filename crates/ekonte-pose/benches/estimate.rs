@@ -24,6 +24,7 @@ use ekonte_pose::{facing, prior, synthetic, Camera, Estimator, PosePrior};
 use nalgebra::{Rotation3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 use std::time::Instant;
 
 /// The process's CPU clock now (`CLOCK_PROCESS_CPUTIME_ID`, to the nanosecond: every thread's
@@ -464,11 +465,16 @@ fn variants() -> Vec<Variant> {
 fn folds(per_fold: usize, phase: usize) -> (String, Vec<(PosePrior, Vec<JointPositions>)>) {
     if let Some(dir) = ekonte_motion::testdata::motion_dir() {
         let files = ekonte_motion::testdata::list_bvh(&dir);
+        // Read in parallel, kept in the files' order.
+        let read: Vec<_> = files
+            .par_iter()
+            .map(|f| ekonte_motion::retarget::read_bvh_file(f).map_err(|e| (f, e)))
+            .collect();
         let mut clips = Vec::new();
-        for f in &files {
-            match ekonte_motion::retarget::read_bvh_file(f) {
+        for r in read {
+            match r {
                 Ok((clip, _)) => clips.push(clip),
-                Err(e) => eprintln!("skipping {}: {e}", f.display()),
+                Err((f, e)) => eprintln!("skipping {}: {e}", f.display()),
             }
         }
         let styles = ["normal", "happy", "old", "childish", "giant", "tired"];

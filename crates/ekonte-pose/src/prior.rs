@@ -23,6 +23,7 @@
 
 use ekonte_motion::{Joint, JointPositions, JOINT_COUNT};
 use nalgebra::{Rotation3, Vector2, Vector3};
+use rayon::prelude::*;
 
 /// Yaws at which every indexed pose is projected.
 pub const YAW_STEPS: usize = 12;
@@ -268,31 +269,98 @@ fn farthest_chains<const D: usize>(all: &[[f32; D]], max: usize) -> (Vec<[f32; D
     if all.len() <= max {
         return (all.to_vec(), vec![1.0; all.len()]);
     }
-    let mut chosen = vec![all[0]];
-    let mut dist: Vec<f32> = all.iter().map(|p| chain_sq(p, &all[0])).collect();
-    let mut owner = vec![0usize; all.len()];
-    while chosen.len() < max {
-        let (best, _) =
-            dist.iter().enumerate().fold(
-                (0, -1.0f32),
-                |acc, (i, &d)| if d > acc.1 { (i, d) } else { acc },
-            );
-        let pick = all[best];
-        let k = chosen.len();
-        chosen.push(pick);
-        for ((d, o), p) in dist.iter_mut().zip(owner.iter_mut()).zip(all) {
-            let e = chain_sq(p, &pick);
-            if e < *d {
-                *d = e;
-                *o = k;
-            }
-        }
-    }
-    let mut counts = vec![0f32; chosen.len()];
-    for o in owner {
+    // The root of the single-precision square, in double precision: the same order as the
+    // square's (each distinct square keeps a distinct root), and a metric.
+    let (picks, owners) = farthest_first(all, max, |a, b| f64::from(chain_sq(a, b)).sqrt());
+    let mut counts = vec![0f32; picks.len()];
+    for o in owners {
         counts[o] += 1.0;
     }
-    (chosen, counts)
+    (picks.iter().map(|&i| all[i]).collect(), counts)
+}
+
+/// Greedy farthest-point sampling (Gonzalez 1985) of `all` under the metric `dist`, from its first
+/// element: the first `max` picks' indices (each the element farthest from those picked before
+/// it, the first of equals, so an element picked twice means nothing farther was left), and for
+/// every element the pick nearest it (the first of equals), by its place among the picks.
+///
+/// The elements are kept in groups, one a pick, each the elements that pick is nearest, with the
+/// farthest of them. A new pick is measured only against the groups it can take elements from,
+/// in parallel: by the triangle inequality it takes nothing from a group whose pick is at least
+/// twice the group's farthest distance from it, and every pick is at least the new pick's own
+/// distance from it. Within a group it is measured only against the elements more than half its
+/// distance from their pick. The margin on "twice" is far above rounding, so the answer is the
+/// plain loop's to the last bit.
+fn farthest_first<T: Sync>(
+    all: &[T],
+    max: usize,
+    dist: impl Fn(&T, &T) -> f64 + Sync,
+) -> (Vec<usize>, Vec<usize>) {
+    const MARGIN: f64 = 2.0 * (1.0 + 1e-4);
+    let Some(first) = all.first() else {
+        return (Vec::new(), Vec::new());
+    };
+    // The farther of two (distance, index) pairs, the earlier of equals: the plain loop's choice.
+    let farther = |a: (f64, usize), b: (f64, usize)| {
+        if b.0 > a.0 || (b.0 == a.0 && b.1 < a.1) {
+            b
+        } else {
+            a
+        }
+    };
+    let farthest_of = |group: &[usize], near: &[f64]| {
+        group.iter().map(|&i| (near[i], i)).fold((-1.0, 0), farther)
+    };
+    let mut near: Vec<f64> = all.par_iter().map(|p| dist(p, first)).collect();
+    let mut owners = vec![0usize; all.len()];
+    let mut picks = vec![0usize];
+    let mut groups: Vec<Vec<usize>> = vec![(0..all.len()).collect()];
+    let mut farthest: Vec<(f64, usize)> = vec![farthest_of(&groups[0], &near)];
+    while picks.len() < max {
+        let (reach, b) = farthest.iter().copied().fold((-1.0, 0), farther);
+        let pick = &all[b];
+        let near_now = &near;
+        let taken: Vec<Vec<(usize, f64)>> = groups
+            .par_iter_mut()
+            .zip(farthest.par_iter_mut())
+            .zip(picks.par_iter())
+            .map(|((group, far), &c)| {
+                if MARGIN * far.0 <= reach {
+                    return Vec::new();
+                }
+                let apart = dist(&all[c], pick);
+                if MARGIN * far.0 <= apart {
+                    return Vec::new();
+                }
+                let mut out = Vec::new();
+                group.retain(|&i| {
+                    if apart < MARGIN * near_now[i] {
+                        let e = dist(&all[i], pick);
+                        if e < near_now[i] {
+                            out.push((i, e));
+                            return false;
+                        }
+                    }
+                    true
+                });
+                if !out.is_empty() {
+                    *far = farthest_of(group, near_now);
+                }
+                out
+            })
+            .collect();
+        let k = picks.len();
+        picks.push(b);
+        let mut group = Vec::new();
+        for (i, e) in taken.into_iter().flatten() {
+            near[i] = e;
+            owners[i] = k;
+            group.push(i);
+        }
+        farthest.push(farthest_of(&group, &near));
+        groups.push(group);
+    }
+    (picks, owners)
 }
 
 /// The centres of a kernel density over `D`-number configurations, a coordinate at a time,
@@ -689,7 +757,7 @@ impl PosePrior {
         // are a third wider than the Bandai Namco performer's) would otherwise read a drawing on
         // whichever body its nearest start came from.
         let body = TypicalBody::of(frames);
-        let frames: Vec<JointPositions> = frames.iter().map(|f| body.pose(f)).collect();
+        let frames: Vec<JointPositions> = frames.par_iter().map(|f| body.pose(f)).collect();
         let frames = &frames[..];
         let mut bone_lengths = [0.0; JOINT_COUNT];
         for j in Joint::ALL.into_iter().skip(1) {
@@ -711,12 +779,11 @@ impl PosePrior {
         }
         // Thin long captures first, then keep a spread-out subset.
         let stride = frames.len().div_ceil(20_000).max(1);
-        let all: Vec<JointPositions> = frames.iter().step_by(stride).map(canonical).collect();
+        let all: Vec<JointPositions> = frames.par_iter().step_by(stride).map(canonical).collect();
         let chains_of = |cs: [usize; 2]| {
             let pts: Vec<ChainPoint> = all
-                .iter()
-                .flat_map(|p| cs.map(|c| chain_point(p, c)))
-                .flatten()
+                .par_iter()
+                .flat_map_iter(|p| cs.map(|c| chain_point(p, c)).into_iter().flatten())
                 .collect();
             let density = Centres::of(&pts, MAX_DENSITY_POINTS);
             let (kept, counts) = farthest_chains(&pts, MAX_CHAIN_POINTS);
@@ -729,19 +796,32 @@ impl PosePrior {
                 tree,
             )
         };
-        let (arm_chains, arm_chain_weights, arm_density, arm_chain_tree) = chains_of([0, 1]);
-        let (leg_chains, leg_chain_weights, leg_density, leg_chain_tree) = chains_of([2, 3]);
-        let leg_pairs = {
+        let leg_pairs = || {
             let pts: Vec<LegPairPoint> = all
-                .iter()
-                .flat_map(|p| [false, true].map(|swapped| leg_pair_point(p, swapped)))
-                .flatten()
+                .par_iter()
+                .flat_map_iter(|p| {
+                    [false, true]
+                        .map(|swapped| leg_pair_point(p, swapped))
+                        .into_iter()
+                        .flatten()
+                })
                 .collect();
             Centres::of(&pts, MAX_LEG_PAIR_POINTS)
         };
         // Greedy farthest-point picks come in order: the first indexed poses of the larger
         // likelihood set are the index itself.
-        let library = farthest_point_subset(&all, MAX_LIBRARY_POSES.max(MAX_INDEXED_POSES));
+        let library = || farthest_point_subset(&all, MAX_LIBRARY_POSES.max(MAX_INDEXED_POSES));
+        // The four subsets are independent: each is worked out beside the others.
+        let (
+            (
+                (arm_chains, arm_chain_weights, arm_density, arm_chain_tree),
+                (leg_chains, leg_chain_weights, leg_density, leg_chain_tree),
+            ),
+            (leg_pairs, library),
+        ) = rayon::join(
+            || rayon::join(|| chains_of([0, 1]), || chains_of([2, 3])),
+            || rayon::join(leg_pairs, library),
+        );
         let poses: Vec<JointPositions> = library.iter().take(MAX_INDEXED_POSES).copied().collect();
         let library_axes = principal_axes(&library);
         let coords: Vec<[f32; LIBRARY_AXES]> = library
@@ -764,23 +844,25 @@ impl PosePrior {
         for (slot, &i) in library_tree.ids.iter().enumerate() {
             library_slots[i as usize] = slot as u32;
         }
-        let mut views = Vec::with_capacity(poses.len() * YAW_STEPS);
-        for (pi, p) in poses.iter().enumerate() {
-            for k in 0..YAW_STEPS {
-                let yaw = k as f64 * std::f64::consts::TAU / YAW_STEPS as f64;
-                let segs = view_segments(&turned(p, yaw));
-                let Some((centre, radius)) = centroid_and_radius(&segs) else {
-                    continue;
-                };
-                views.push(View {
-                    pose: pi,
-                    yaw,
-                    centre,
-                    radius,
-                    field: distance_field(&segs, &centre, radius),
-                });
-            }
-        }
+        // Each indexed pose's views, worked out in parallel and kept in the poses' order.
+        let views: Vec<View> = poses
+            .par_iter()
+            .enumerate()
+            .flat_map_iter(|(pi, p)| {
+                (0..YAW_STEPS).filter_map(move |k| {
+                    let yaw = k as f64 * std::f64::consts::TAU / YAW_STEPS as f64;
+                    let segs = view_segments(&turned(p, yaw));
+                    let (centre, radius) = centroid_and_radius(&segs)?;
+                    Some(View {
+                        pose: pi,
+                        yaw,
+                        centre,
+                        radius,
+                        field: distance_field(&segs, &centre, radius),
+                    })
+                })
+            })
+            .collect();
         let pose_moments = poses
             .iter()
             .map(|p| {
@@ -1350,21 +1432,8 @@ fn farthest_point_subset(all: &[JointPositions], max: usize) -> Vec<JointPositio
     if all.len() <= max {
         return all.to_vec();
     }
-    let mut chosen = vec![all[0]];
-    let mut dist: Vec<f64> = all.iter().map(|p| p.mean_distance(&all[0])).collect();
-    while chosen.len() < max {
-        let (best, _) =
-            dist.iter().enumerate().fold(
-                (0, -1.0),
-                |acc, (i, &d)| if d > acc.1 { (i, d) } else { acc },
-            );
-        let pick = all[best];
-        chosen.push(pick);
-        for (d, p) in dist.iter_mut().zip(all) {
-            *d = d.min(p.mean_distance(&pick));
-        }
-    }
-    chosen
+    let (picks, _) = farthest_first(all, max, JointPositions::mean_distance);
+    picks.iter().map(|&i| all[i]).collect()
 }
 
 /// e^(−x) for 0 ≤ x ≤ 4.5 (a kernel's weight within its cut), to a relative 10⁻⁴: (e^(−x/8))⁸,
@@ -1800,6 +1869,89 @@ mod tests {
         up.set(Joint::ElbowL, sh + Vector3::new(0.0, 0.3, 0.0));
         up.set(Joint::WristL, sh + Vector3::new(0.0, 0.55, 0.0));
         assert_eq!(prior.chain_density(&up, 0, h), Some(0.0));
+    }
+
+    /// The plain greedy loop the parallel, pruned sampler stands for: each pick the first
+    /// element farthest from the picks before it, each element owned by the first nearest pick.
+    fn plain_farthest_first<T>(
+        all: &[T],
+        max: usize,
+        dist: impl Fn(&T, &T) -> f64,
+    ) -> (Vec<usize>, Vec<usize>) {
+        let mut picks = vec![0];
+        let mut near: Vec<f64> = all.iter().map(|p| dist(p, &all[0])).collect();
+        let mut owners = vec![0; all.len()];
+        while picks.len() < max {
+            let (best, _) =
+                near.iter().enumerate().fold(
+                    (0, -1.0),
+                    |acc, (i, &d)| if d > acc.1 { (i, d) } else { acc },
+                );
+            let k = picks.len();
+            picks.push(best);
+            for ((d, o), p) in near.iter_mut().zip(owners.iter_mut()).zip(all) {
+                let e = dist(p, &all[best]);
+                if e < *d {
+                    *d = e;
+                    *o = k;
+                }
+            }
+        }
+        (picks, owners)
+    }
+
+    #[test]
+    fn the_pruned_farthest_point_sampler_picks_as_the_plain_loop_on_any_number_of_threads() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        // Clustered chains with exact repeats (ties in distance and in ownership), fewer distinct
+        // points than picks in one case (the sampler then picks an element twice).
+        let centres: Vec<ChainPoint> = (0..12)
+            .map(|_| std::array::from_fn(|_| rng.gen_range(-1.0..1.0)))
+            .collect();
+        let chains: Vec<ChainPoint> = (0..3000)
+            .map(|i| {
+                let c = centres[i % centres.len()];
+                if i % 7 == 0 {
+                    c
+                } else {
+                    c.map(|x| x + rng.gen_range(-0.05f32..0.05))
+                }
+            })
+            .collect();
+        let few: Vec<ChainPoint> = chains.iter().step_by(50).take(40).copied().collect();
+        let few: Vec<ChainPoint> = few.iter().chain(&few).copied().collect();
+        let poses = synthetic::poses(600, 5);
+        let chain_dist = |a: &ChainPoint, b: &ChainPoint| f64::from(chain_sq(a, b)).sqrt();
+        for threads in [1, 2, 3] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .expect("a pool");
+            pool.install(|| {
+                for max in [1, 5, 200, 900] {
+                    assert_eq!(
+                        farthest_first(&chains, max, chain_dist),
+                        plain_farthest_first(&chains, max, chain_dist),
+                        "chains, {max} picks, {threads} threads"
+                    );
+                }
+                let (picks, owners) = farthest_first(&few, 60, chain_dist);
+                assert_eq!(
+                    (picks.clone(), owners),
+                    plain_farthest_first(&few, 60, chain_dist)
+                );
+                assert!(
+                    picks.len() == 60 && picks[40..].iter().all(|&i| i == 0),
+                    "{picks:?}"
+                );
+                assert_eq!(
+                    farthest_first(&poses, 150, JointPositions::mean_distance),
+                    plain_farthest_first(&poses, 150, JointPositions::mean_distance),
+                    "poses, {threads} threads"
+                );
+            });
+        }
     }
 
     #[test]
