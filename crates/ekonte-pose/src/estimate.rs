@@ -272,7 +272,9 @@ pub struct EstimatorConfig {
     /// ([`turned_about_spine`]), and how many of those again from their pose tilted each way
     /// toward the camera by `spine_tilt` radians ([`tilted_in_depth`]). Only the limbs then say
     /// how the torso is turned, and a single line how far it leans in depth; the filter holds
-    /// it near where it started.
+    /// it near where it started. 14 and 6 (6 and 2 until session 32: over the bench's 20 runs
+    /// child-style 69.26 → 68.20 mm, 15 runs better, for about a tenth more time a child's
+    /// figure; every other variant's rows the same; 20 and 8 read 68.09).
     pub spine_turns: usize,
     pub spine_turn: f64,
     pub spine_tilts: usize,
@@ -397,9 +399,9 @@ impl Default for EstimatorConfig {
             implausible: 30.0,
             necker: 1,
             recentre: 3,
-            spine_turns: 6,
+            spine_turns: 14,
             spine_turn: 0.21,
-            spine_tilts: 2,
+            spine_tilts: 6,
             spine_tilt: 0.35,
             polished: 3,
             polish_floor: 0.004,

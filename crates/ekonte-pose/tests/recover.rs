@@ -1705,6 +1705,25 @@ fn a_drawing_reads_the_same_on_one_thread_as_on_several() {
     }
 }
 
+/// Drawing `i` of `poses` child-style (unlabelled), turned 0.61 i + 0.3 rad, read by `est`: the
+/// best of its top three readings' PA-MPJPE and its best reading's, in mm.
+fn read_child_drawing(est: &Estimator, poses: &[JointPositions], i: usize) -> (f64, f64) {
+    let truth = in_view(&prior::canonical(&poses[i]), 0.61 * i as f64 + 0.3, 4.5);
+    let opts = DrawOptions {
+        child: true,
+        ..Default::default()
+    };
+    let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
+    let sketch = draw(&camera(), &truth, &opts, &mut rng).expect("drawable");
+    let e = est.estimate(&sketch).expect("estimate");
+    let readings = std::iter::once(&e.joints).chain(e.alternatives.iter().map(|a| &a.joints));
+    let best3 = readings
+        .take(3)
+        .map(|j| pa_mpjpe(j, &truth))
+        .fold(f64::INFINITY, f64::min);
+    (best3 * 1000.0, pa_mpjpe(&e.joints, &truth) * 1000.0)
+}
+
 #[test]
 fn a_child_s_figure_has_more_of_its_best_readings_polished_and_read_with_a_pair_swapped() {
     // Known answer: a child's figure says how its torso is turned only through its limbs, and
@@ -1720,24 +1739,8 @@ fn a_child_s_figure_has_more_of_its_best_readings_polished_and_read_with_a_pair_
         child_search: 0,
         ..Default::default()
     });
-    let cam = camera();
     let poses = synthetic::poses(200, 5);
-    let opts = DrawOptions {
-        child: true,
-        ..Default::default()
-    };
-    let read = |est: &Estimator, i: usize| {
-        let truth = in_view(&prior::canonical(&poses[i]), 0.61 * i as f64 + 0.3, 4.5);
-        let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
-        let sketch = draw(&cam, &truth, &opts, &mut rng).expect("drawable");
-        let e = est.estimate(&sketch).expect("estimate");
-        let readings = std::iter::once(&e.joints).chain(e.alternatives.iter().map(|a| &a.joints));
-        let best3 = readings
-            .take(3)
-            .map(|j| pa_mpjpe(j, &truth))
-            .fold(f64::INFINITY, f64::min);
-        (best3 * 1000.0, pa_mpjpe(&e.joints, &truth) * 1000.0)
-    };
+    let read = |est: &Estimator, i: usize| read_child_drawing(est, &poses, i);
     let ((wide3, _), (narrow3, _)) = (read(est, 69), read(&narrow, 69));
     assert!(
         narrow3 > 30.0 && wide3 < 30.0,
@@ -1747,5 +1750,33 @@ fn a_child_s_figure_has_more_of_its_best_readings_polished_and_read_with_a_pair_
     assert!(
         narrow1 > 100.0 && wide1 < 70.0,
         "{narrow1:.1} → {wide1:.1} mm"
+    );
+}
+
+#[test]
+fn a_child_s_figure_is_read_again_from_more_of_its_readings_turned_about_the_spine() {
+    // Known answer: only a child's figure's limbs say how its torso is turned, and these two
+    // unlabelled child-style drawings of held-out poses are read right only when more of their
+    // refined readings are read again from their pose turned each way about the spine (14, of
+    // which 6 also tilted in depth; 6 and 2 before session 32). Without it, the top three of the
+    // first all miss 30 mm PA-MPJPE (177.6 mm when written; 23.7 with it), and the best reading of
+    // the second is 222 mm off (24.6 with it). Over the 200 such drawings these are taken from,
+    // the best reading's mean PA-MPJPE goes 91.5 → 89.4 mm on this synthetic prior, three top
+    // threes cross 30 mm the right way and one the wrong way; on the bench's capture child-style
+    // reads better in 15 of its 20 runs.
+    let est = estimator();
+    let fewer = estimator_with(EstimatorConfig {
+        spine_turns: 6,
+        spine_tilts: 2,
+        ..Default::default()
+    });
+    let poses = synthetic::poses(200, 5);
+    let read = |est: &Estimator, i: usize| read_child_drawing(est, &poses, i);
+    let ((more3, _), (fewer3, _)) = (read(est, 63), read(&fewer, 63));
+    assert!(fewer3 > 30.0 && more3 < 30.0, "{fewer3:.1} → {more3:.1} mm");
+    let ((_, more1), (_, fewer1)) = (read(est, 20), read(&fewer, 20));
+    assert!(
+        fewer1 > 100.0 && more1 < 30.0,
+        "{fewer1:.1} → {more1:.1} mm"
     );
 }
