@@ -248,6 +248,12 @@ fn chain_sq<const D: usize>(a: &[f32; D], b: &[f32; D]) -> f32 {
     a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum()
 }
 
+/// The root of [`chain_sq`], in double precision: a metric, ordering pairs exactly as the
+/// single-precision square does (each distinct square keeps a distinct root).
+fn chain_distance<const D: usize>(a: &[f32; D], b: &[f32; D]) -> f64 {
+    f64::from(chain_sq(a, b)).sqrt()
+}
+
 /// The configuration of both legs together: the left leg's [`ChainPoint`] then the right's.
 pub type LegPairPoint = [f32; 12];
 
@@ -269,9 +275,7 @@ fn farthest_chains<const D: usize>(all: &[[f32; D]], max: usize) -> (Vec<[f32; D
     if all.len() <= max {
         return (all.to_vec(), vec![1.0; all.len()]);
     }
-    // The root of the single-precision square, in double precision: the same order as the
-    // square's (each distinct square keeps a distinct root), and a metric.
-    let (picks, owners) = farthest_first(all, max, |a, b| f64::from(chain_sq(a, b)).sqrt());
+    let (picks, owners) = farthest_first(all, max, chain_distance);
     let mut counts = vec![0f32; picks.len()];
     for o in owners {
         counts[o] += 1.0;
@@ -312,14 +316,12 @@ fn farthest_first<T: Sync>(
         group.iter().map(|&i| (near[i], i)).fold((-1.0, 0), farther)
     };
     let mut near: Vec<f64> = all.par_iter().map(|p| dist(p, first)).collect();
-    let mut owners = vec![0usize; all.len()];
     let mut picks = vec![0usize];
     let mut groups: Vec<Vec<usize>> = vec![(0..all.len()).collect()];
     let mut farthest: Vec<(f64, usize)> = vec![farthest_of(&groups[0], &near)];
     while picks.len() < max {
         let (reach, b) = farthest.iter().copied().fold((-1.0, 0), farther);
         let pick = &all[b];
-        let near_now = &near;
         let taken: Vec<Vec<(usize, f64)>> = groups
             .par_iter_mut()
             .zip(farthest.par_iter_mut())
@@ -334,9 +336,9 @@ fn farthest_first<T: Sync>(
                 }
                 let mut out = Vec::new();
                 group.retain(|&i| {
-                    if apart < MARGIN * near_now[i] {
+                    if apart < MARGIN * near[i] {
                         let e = dist(&all[i], pick);
-                        if e < near_now[i] {
+                        if e < near[i] {
                             out.push((i, e));
                             return false;
                         }
@@ -344,21 +346,26 @@ fn farthest_first<T: Sync>(
                     true
                 });
                 if !out.is_empty() {
-                    *far = farthest_of(group, near_now);
+                    *far = farthest_of(group, &near);
                 }
                 out
             })
             .collect();
-        let k = picks.len();
         picks.push(b);
         let mut group = Vec::new();
         for (i, e) in taken.into_iter().flatten() {
             near[i] = e;
-            owners[i] = k;
             group.push(i);
         }
         farthest.push(farthest_of(&group, &near));
         groups.push(group);
+    }
+    // Each element's owner is the pick whose group holds it.
+    let mut owners = vec![0usize; all.len()];
+    for (k, group) in groups.iter().enumerate() {
+        for &i in group {
+            owners[i] = k;
+        }
     }
     (picks, owners)
 }
@@ -1922,7 +1929,6 @@ mod tests {
         let few: Vec<ChainPoint> = chains.iter().step_by(50).take(40).copied().collect();
         let few: Vec<ChainPoint> = few.iter().chain(&few).copied().collect();
         let poses = synthetic::poses(600, 5);
-        let chain_dist = |a: &ChainPoint, b: &ChainPoint| f64::from(chain_sq(a, b)).sqrt();
         for threads in [1, 2, 3] {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
@@ -1931,15 +1937,15 @@ mod tests {
             pool.install(|| {
                 for max in [1, 5, 200, 900] {
                     assert_eq!(
-                        farthest_first(&chains, max, chain_dist),
-                        plain_farthest_first(&chains, max, chain_dist),
+                        farthest_first(&chains, max, chain_distance),
+                        plain_farthest_first(&chains, max, chain_distance),
                         "chains, {max} picks, {threads} threads"
                     );
                 }
-                let (picks, owners) = farthest_first(&few, 60, chain_dist);
+                let (picks, owners) = farthest_first(&few, 60, chain_distance);
                 assert_eq!(
                     (picks.clone(), owners),
-                    plain_farthest_first(&few, 60, chain_dist)
+                    plain_farthest_first(&few, 60, chain_distance)
                 );
                 assert!(
                     picks.len() == 60 && picks[40..].iter().all(|&i| i == 0),
