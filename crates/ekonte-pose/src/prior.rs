@@ -527,7 +527,64 @@ pub struct View {
     /// Centroid and RMS radius of the view's descriptor segments, metres (x right, y up).
     pub centre: Vector2<f64>,
     pub radius: f64,
-    pub field: [f32; GRID * GRID],
+}
+
+/// Views at once in a [`ViewFields`] block: one vector instruction's worth of single-precision
+/// lanes, or two.
+const VIEW_LANES: usize = 8;
+
+/// The views' distance fields ([`distance_field`]) in blocks of [`VIEW_LANES`] views, a cell at
+/// a time: `blocks[b][cell][lane]` is view `VIEW_LANES · b + lane`'s. [`PosePrior::nearest_views`]
+/// then sums every view of a block in its own lane, so the lanes' additions need not wait on each
+/// other, and each view's sum is still taken cell by cell in order (the same number to the bit as
+/// summing it alone). Lanes past the last view hold zeros.
+#[derive(Clone, Debug, Default)]
+pub struct ViewFields {
+    blocks: Vec<[[f32; VIEW_LANES]; GRID * GRID]>,
+    len: usize,
+}
+
+impl ViewFields {
+    fn of(fields: &[[f32; GRID * GRID]]) -> Self {
+        let blocks = fields
+            .chunks(VIEW_LANES)
+            .map(|chunk| {
+                let mut block = [[0f32; VIEW_LANES]; GRID * GRID];
+                for (lane, field) in chunk.iter().enumerate() {
+                    for (cell, &x) in block.iter_mut().zip(field) {
+                        cell[lane] = x;
+                    }
+                }
+                block
+            })
+            .collect();
+        ViewFields {
+            blocks,
+            len: fields.len(),
+        }
+    }
+
+    /// View `i`'s distance field.
+    pub fn field(&self, i: usize) -> [f32; GRID * GRID] {
+        let block = &self.blocks[i / VIEW_LANES];
+        std::array::from_fn(|cell| block[cell][i % VIEW_LANES])
+    }
+
+    /// Every view's squared distance from `field`, in the views' order.
+    fn squared_distances(&self, field: &[f32; GRID * GRID]) -> Vec<f32> {
+        let mut out = Vec::with_capacity(self.blocks.len() * VIEW_LANES);
+        for block in &self.blocks {
+            let mut sums = [0f32; VIEW_LANES];
+            for (cell, &q) in block.iter().zip(field) {
+                for (sum, &x) in sums.iter_mut().zip(cell) {
+                    *sum += (x - q) * (x - q);
+                }
+            }
+            out.extend_from_slice(&sums);
+        }
+        out.truncate(self.len);
+        out
+    }
 }
 
 /// Library poses as bone directions on one body, with a retrieval index.
@@ -538,6 +595,8 @@ pub struct PosePrior {
     /// Indexed poses, canonical frame (pelvis at 0, facing +Z), with their own bone lengths.
     pub poses: Vec<JointPositions>,
     pub views: Vec<View>,
+    /// The views' distance fields, in the views' order.
+    pub view_fields: ViewFields,
     /// The poses a reading's likelihood is scored against ([`PosePrior::distance_to_library`]):
     /// a larger farthest-point subset than the index, which it starts with.
     pub library: Vec<JointPositions>,
@@ -852,7 +911,7 @@ impl PosePrior {
             library_slots[i as usize] = slot as u32;
         }
         // Each indexed pose's views, worked out in parallel and kept in the poses' order.
-        let views: Vec<View> = poses
+        let (views, fields): (Vec<View>, Vec<_>) = poses
             .par_iter()
             .enumerate()
             .flat_map_iter(|(pi, p)| {
@@ -860,16 +919,20 @@ impl PosePrior {
                     let yaw = k as f64 * std::f64::consts::TAU / YAW_STEPS as f64;
                     let segs = view_segments(&turned(p, yaw));
                     let (centre, radius) = centroid_and_radius(&segs)?;
-                    Some(View {
-                        pose: pi,
-                        yaw,
-                        centre,
-                        radius,
-                        field: distance_field(&segs, &centre, radius),
-                    })
+                    let field = distance_field(&segs, &centre, radius);
+                    Some((
+                        View {
+                            pose: pi,
+                            yaw,
+                            centre,
+                            radius,
+                        },
+                        field,
+                    ))
                 })
             })
-            .collect();
+            .unzip();
+        let view_fields = ViewFields::of(&fields);
         let pose_moments = poses
             .iter()
             .map(|p| {
@@ -889,6 +952,7 @@ impl PosePrior {
             pose_columns,
             poses,
             views,
+            view_fields,
             arm_chains,
             leg_chains,
             arm_chain_tree,
@@ -940,18 +1004,10 @@ impl PosePrior {
     /// The views whose descriptor is nearest a drawing's, best first.
     pub fn nearest_views(&self, field: &[f32; GRID * GRID], k: usize) -> Vec<(usize, f32)> {
         let mut scored: Vec<(usize, f32)> = self
-            .views
-            .iter()
+            .view_fields
+            .squared_distances(field)
+            .into_iter()
             .enumerate()
-            .map(|(i, v)| {
-                let d: f32 = v
-                    .field
-                    .iter()
-                    .zip(field.iter())
-                    .map(|(a, b)| (a - b) * (a - b))
-                    .sum();
-                (i, d)
-            })
             .collect();
         let k = k.min(scored.len());
         if k == 0 {
@@ -1503,6 +1559,43 @@ mod tests {
             *x += Vector3::new(1.0, 2.0, -3.0);
         }
         assert!(prior.distance_to_library(&moved) < 1e-9);
+    }
+
+    #[test]
+    fn the_views_are_scored_as_summing_each_view_s_field_alone() {
+        use rand::{Rng, SeedableRng};
+        let poses = synthetic::poses(301, 7);
+        let prior = PosePrior::from_joint_positions(&poses).expect("prior");
+        // An odd number of poses' 12 views: not a whole number of blocks, so the last block has
+        // empty lanes.
+        assert_ne!(prior.views.len() % VIEW_LANES, 0);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let query: [f32; GRID * GRID] = std::array::from_fn(|_| rng.gen_range(0.0f32..1.5));
+        let plain: Vec<f32> = prior
+            .views
+            .iter()
+            .enumerate()
+            .map(|(i, v)| {
+                // The view's field drawn again, as the prior drew it, and summed in order.
+                let segs = view_segments(&turned(&prior.poses[v.pose], v.yaw));
+                let field = distance_field(&segs, &v.centre, v.radius);
+                assert_eq!(field, prior.view_fields.field(i));
+                field
+                    .iter()
+                    .zip(&query)
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum()
+            })
+            .collect();
+        let blocked = prior.view_fields.squared_distances(&query);
+        assert_eq!(blocked.len(), plain.len());
+        for (i, (a, b)) in blocked.iter().zip(&plain).enumerate() {
+            assert_eq!(a.to_bits(), b.to_bits(), "view {i}: {a} against {b}");
+        }
+        let mut order: Vec<usize> = (0..plain.len()).collect();
+        order.sort_by(|&a, &b| plain[a].total_cmp(&plain[b]));
+        let best = prior.nearest_views(&query, 5);
+        assert_eq!(best.iter().map(|b| b.0).collect::<Vec<_>>(), order[..5]);
     }
 
     #[test]
