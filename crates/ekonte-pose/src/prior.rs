@@ -533,7 +533,7 @@ pub struct View {
 /// lanes, or two.
 const VIEW_LANES: usize = 8;
 
-/// The views' distance fields ([`distance_field`]) in blocks of [`VIEW_LANES`] views, a cell at
+/// The views' distance fields ([`distance_field`]) in blocks of `VIEW_LANES` (8) views, a cell at
 /// a time: `blocks[b][cell][lane]` is view `VIEW_LANES · b + lane`'s. [`PosePrior::nearest_views`]
 /// then sums every view of a block in its own lane, so the lanes' additions need not wait on each
 /// other, and each view's sum is still taken cell by cell in order (the same number to the bit as
