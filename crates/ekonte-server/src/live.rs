@@ -1486,12 +1486,22 @@ struct LiveStroke {
     stroke: ekonte_pose::sketch::StrokeJson,
 }
 
-/// Whether a figure's stored strokes make a readable sketch (then an estimate is started; the
-/// store has already emptied the pose of strokes that do not).
-fn readable(strokes: &Value) -> bool {
-    strokes
-        .as_array()
-        .is_some_and(|s| ekonte_store::boards::strokes_readable(s))
+/// The change to push for a stroke edit, after starting an estimate when the strokes changed and
+/// can be read (the store has already emptied the pose of strokes that cannot, and said which).
+async fn stroke_edited(
+    state: &AppState,
+    caller: &Caller,
+    event: Event,
+    edit: ekonte_store::boards::StrokeEdit,
+) -> ApiResult<Option<(Event, Value)>> {
+    let change = match &edit.figure {
+        Some(f) => row(event, f),
+        None => Some((event, Value::Null)),
+    };
+    if let (Some(figure), true) = (&edit.figure, edit.changed && edit.readable) {
+        crate::handlers::pose::enqueue_estimate(state, caller, figure).await?;
+    }
+    Ok(change)
 }
 
 /// The row an operation targets must be in this storyboard.
@@ -1642,18 +1652,8 @@ async fn apply(
             // The stroke alone must be well formed (points, part); readability is the figure's.
             crate::handlers::pose::check_strokes(std::slice::from_ref(&stroke.stroke))?;
             let value = serde_json::to_value(&stroke).map_err(|e| ApiError::Internal(e.into()))?;
-            let (figure, changed) = store.add_stroke(&panel_id, &character_id, &value).await?;
-            let event = Event::figure(&panel_id, &character_id);
-            let change = match &figure {
-                Some(f) => row(event, f),
-                None => Some((event, Value::Null)),
-            };
-            if let (Some(figure), true) = (figure, changed) {
-                if readable(&figure.strokes) {
-                    crate::handlers::pose::enqueue_estimate(state, caller, &figure).await?;
-                }
-            }
-            change
+            let edit = store.add_stroke(&panel_id, &character_id, &value).await?;
+            stroke_edited(state, caller, Event::figure(&panel_id, &character_id), edit).await?
         }
         Op::StrokeRemove {
             panel_id,
@@ -1661,20 +1661,10 @@ async fn apply(
             stroke_id,
         } => {
             in_storyboard(&store, room, &panel_id).await?;
-            let (figure, changed) = store
+            let edit = store
                 .remove_stroke(&panel_id, &character_id, &stroke_id)
                 .await?;
-            let event = Event::figure(&panel_id, &character_id);
-            let change = match &figure {
-                Some(f) => row(event, f),
-                None => Some((event, Value::Null)),
-            };
-            if let (Some(figure), true) = (figure, changed) {
-                if readable(&figure.strokes) {
-                    crate::handlers::pose::enqueue_estimate(state, caller, &figure).await?;
-                }
-            }
-            change
+            stroke_edited(state, caller, Event::figure(&panel_id, &character_id), edit).await?
         }
         Op::Choose {
             panel_id,

@@ -366,6 +366,87 @@ async fn job_progress_is_pushed() {
     }
 }
 
+/// A stroke edit starts an estimate when it leaves the figure's strokes changed and readable,
+/// and only then: not for a dot, not for erasing it, not for an add that changes nothing.
+#[tokio::test]
+async fn a_stroke_edit_starts_an_estimate_only_when_the_figure_reads() {
+    for app in spawn_apps().await {
+        let b = app.backend;
+        let ann = Client::register(&app, "ann@example.com", "Ann").await;
+        let (pid, cid, sid, panel) = board(&ann).await;
+        let mut ws = connect(&app, &ann, &sid, None).await;
+        until(&mut ws, "snapshot").await;
+        let estimates = || async {
+            let page = ann
+                .get(&format!("/api/v1/projects/{pid}/jobs?kind=pose.estimate"))
+                .await;
+            expect(&page, 200, b);
+            page.body["items"].as_array().map_or(0, |a| a.len())
+        };
+        let mut op = 0;
+        let mut edit = |kind: &str, body: Value| {
+            op += 1;
+            let mut o = json!({"kind": kind, "panel_id": panel, "character_id": cid});
+            for (k, v) in body.as_object().unwrap() {
+                o[k] = v.clone();
+            }
+            (format!("e-{op}"), o)
+        };
+        // A dot, then its removal: the strokes change but never read.
+        for (id, o) in [
+            edit(
+                "figure.stroke_add",
+                json!({"stroke": {"id": "dot", "points": [[640, 300], [640, 300]]}}),
+            ),
+            edit("figure.stroke_remove", json!({"stroke_id": "dot"})),
+        ] {
+            send_op(&mut ws, &id, o).await;
+            ack_and_change(&mut ws, &id).await;
+        }
+        assert_eq!(estimates().await, 0, "{b}: a dot is not a figure");
+        // A standing stick figure, a stroke at a time: it reads once enough of it is drawn.
+        let lines = [
+            [[640, 400], [640, 250]],
+            [[640, 250], [640, 210]],
+            [[640, 255], [600, 330]],
+            [[600, 330], [590, 400]],
+            [[640, 255], [680, 330]],
+            [[680, 330], [690, 400]],
+            [[640, 400], [620, 480]],
+            [[620, 480], [615, 560]],
+            [[640, 400], [660, 480]],
+            [[660, 480], [665, 560]],
+        ];
+        for (k, l) in lines.iter().enumerate() {
+            let (id, o) = edit(
+                "figure.stroke_add",
+                json!({"stroke": {"id": format!("s{k}"), "points": l}}),
+            );
+            send_op(&mut ws, &id, o).await;
+            ack_and_change(&mut ws, &id).await;
+        }
+        let drawn = estimates().await;
+        assert!(drawn >= 1, "{b}: the figure reads, so an estimate started");
+        // The same stroke again changes nothing: no estimate.
+        let (id, o) = edit(
+            "figure.stroke_add",
+            json!({"stroke": {"id": "s0", "points": lines[0]}}),
+        );
+        send_op(&mut ws, &id, o).await;
+        until(&mut ws, "ack").await;
+        assert_eq!(estimates().await, drawn, "{b}: nothing changed");
+        // Erasing a leg leaves a figure that reads: one more.
+        let (id, o) = edit("figure.stroke_remove", json!({"stroke_id": "s9"}));
+        send_op(&mut ws, &id, o).await;
+        ack_and_change(&mut ws, &id).await;
+        assert_eq!(
+            estimates().await,
+            drawn + 1,
+            "{b}: the strokes changed and still read"
+        );
+    }
+}
+
 fn stroke_ids(figure: &Value) -> Vec<String> {
     figure["strokes"]
         .as_array()

@@ -96,6 +96,17 @@ pub fn panel_sketch(
     }
 }
 
+/// What a stroke edit ([`Store::add_stroke`], [`Store::remove_stroke`]) did: the figure as it now
+/// is (none when it does not exist), whether its strokes changed, and whether the changed strokes
+/// can be read ([`strokes_readable`]; false when they did not change), so that the caller starts
+/// an estimate without reading them again.
+#[derive(Debug)]
+pub struct StrokeEdit {
+    pub figure: Option<Figure>,
+    pub changed: bool,
+    pub readable: bool,
+}
+
 /// Whether a figure's strokes make a sketch the estimator can read in the panel's drawing space
 /// (some stroke, not a dot or a figure too small, nothing unreadable): only then is an estimate
 /// started, and a figure whose strokes are not holds no pose.
@@ -710,13 +721,14 @@ impl Store {
     /// strokes or points than one sketch may. Stroke edits commute: an id already present, or removed
     /// before (a tombstone, see [`Store::remove_stroke`]), changes nothing. The revision is raised
     /// and logged either way, so the operation is acknowledged like any other. Returns the figure
-    /// as it now is (none when it does not exist) and whether the strokes changed.
+    /// as it now is (none when it does not exist), whether the strokes changed, and if so whether
+    /// they can now be read.
     pub async fn add_stroke(
         &self,
         panel_id: &str,
         character_id: &str,
         stroke: &serde_json::Value,
-    ) -> Result<(Option<Figure>, bool)> {
+    ) -> Result<StrokeEdit> {
         let stroke_id = stroke_id_of(stroke)?;
         let p = self.figure_target(panel_id, character_id).await?;
         let at = now();
@@ -742,6 +754,7 @@ impl Store {
             .iter()
             .any(|s| s.get("id").and_then(|v| v.as_str()) == Some(stroke_id.as_str()));
         let changed = removed.is_none() && !present;
+        let mut readable = false;
         if changed {
             // A figure holds what one sketch may (a figure of more could never be estimated).
             use ekonte_pose::sketch::{MAX_POINTS, MAX_STROKES};
@@ -763,22 +776,26 @@ impl Store {
                 )));
             }
             strokes.push(stroke.clone());
-            upsert_strokes(&mut tx, panel_id, character_id, &strokes, &at).await?;
+            readable = upsert_strokes(&mut tx, panel_id, character_id, &strokes, &at).await?;
         }
         tx.commit().await?;
-        Ok((self.figure_if_any(panel_id, character_id).await?, changed))
+        Ok(StrokeEdit {
+            figure: self.figure_if_any(panel_id, character_id).await?,
+            changed,
+            readable,
+        })
     }
 
     /// Removes the stroke `stroke_id` from a figure and remembers the removal (a tombstone), so
     /// that an add of the same id arriving later stays removed. Removing an unknown id changes no
-    /// strokes (but leaves the tombstone). Returns the figure as it now is and whether its strokes
-    /// changed.
+    /// strokes (but leaves the tombstone). Returns the figure as it now is, whether its strokes
+    /// changed, and if so whether they can now be read.
     pub async fn remove_stroke(
         &self,
         panel_id: &str,
         character_id: &str,
         stroke_id: &str,
-    ) -> Result<(Option<Figure>, bool)> {
+    ) -> Result<StrokeEdit> {
         check_stroke_id(stroke_id)?;
         let p = self.figure_target(panel_id, character_id).await?;
         let at = now();
@@ -806,11 +823,17 @@ impl Store {
             .cloned()
             .collect();
         let changed = kept.len() != strokes.len();
-        if changed {
-            upsert_strokes(&mut tx, panel_id, character_id, &kept, &at).await?;
-        }
+        let readable = if changed {
+            upsert_strokes(&mut tx, panel_id, character_id, &kept, &at).await?
+        } else {
+            false
+        };
         tx.commit().await?;
-        Ok((self.figure_if_any(panel_id, character_id).await?, changed))
+        Ok(StrokeEdit {
+            figure: self.figure_if_any(panel_id, character_id).await?,
+            changed,
+            readable,
+        })
     }
 
     /// The panel a figure edit targets, after checking the character is in its project.
@@ -1210,13 +1233,15 @@ async fn current_strokes(
     })
 }
 
+/// Writes a figure's strokes (creating the figure if needed) and says whether they can be read
+/// ([`strokes_readable`]); strokes that cannot hold no pose.
 async fn upsert_strokes(
     tx: &mut crate::WriteTx,
     panel_id: &str,
     character_id: &str,
     strokes: &[serde_json::Value],
     at: &str,
-) -> Result<()> {
+) -> Result<bool> {
     sqlx::query(
         "INSERT INTO figures (id, panel_id, character_id, strokes, alternatives, chosen, created_at, updated_at) \
          VALUES ($1, $2, $3, $4, '[]', 0, $5, $5) \
@@ -1231,10 +1256,11 @@ async fn upsert_strokes(
     .await?;
     // A pose read from strokes that are no longer there would stand for a drawing nobody sees (in
     // the board's thumbnail, in the animatic): strokes that cannot be read hold none.
-    if !strokes_readable(strokes) {
+    let readable = strokes_readable(strokes);
+    if !readable {
         drop_estimate(tx, panel_id, character_id).await?;
     }
-    Ok(())
+    Ok(readable)
 }
 
 /// Empties a figure's estimate: no pose, no alternatives.

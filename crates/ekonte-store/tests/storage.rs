@@ -545,13 +545,22 @@ async fn a_figure_whose_strokes_cannot_be_read_holds_no_pose() {
 
         // Erased stroke by stroke: the pose stays while the strokes can be read.
         drawn_and_posed(&store, &panel.id, &hero.id, &json!([torso, leg])).await;
-        let (f4, changed) = store.add_stroke(&panel.id, &hero.id, &dot).await.unwrap();
-        assert!(changed);
-        posed("a stroke added", &f4.unwrap(), true);
+        let added = store.add_stroke(&panel.id, &hero.id, &dot).await.unwrap();
+        assert!(added.changed && added.readable, "{backend}: {added:?}");
+        posed("a stroke added", &added.figure.unwrap(), true);
+        // The same id again changes nothing, so there is nothing new to read.
+        let again = store.add_stroke(&panel.id, &hero.id, &dot).await.unwrap();
+        assert!(!again.changed && !again.readable, "{backend}: {again:?}");
         for id in ["l", "t"] {
-            let (f5, changed) = store.remove_stroke(&panel.id, &hero.id, id).await.unwrap();
-            assert!(changed);
-            posed(&format!("stroke {id} erased"), &f5.unwrap(), id == "l");
+            let erased = store.remove_stroke(&panel.id, &hero.id, id).await.unwrap();
+            assert!(erased.changed, "{backend}: stroke {id}");
+            // The torso and the dot still read; the dot alone does not.
+            assert_eq!(erased.readable, id == "l", "{backend}: stroke {id}");
+            posed(
+                &format!("stroke {id} erased"),
+                &erased.figure.unwrap(),
+                id == "l",
+            );
         }
 
         // An estimate that failed empties the pose, unless the strokes changed since it started.
