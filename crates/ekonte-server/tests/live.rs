@@ -328,6 +328,20 @@ async fn concurrent_editors_converge() {
     }
 }
 
+/// A standing stick figure: torso, head, arms and legs as straight two-point strokes.
+const STANDING: [[[i64; 2]; 2]; 10] = [
+    [[640, 400], [640, 250]],
+    [[640, 250], [640, 210]],
+    [[640, 255], [600, 330]],
+    [[600, 330], [590, 400]],
+    [[640, 255], [680, 330]],
+    [[680, 330], [690, 400]],
+    [[640, 400], [620, 480]],
+    [[620, 480], [615, 560]],
+    [[640, 400], [660, 480]],
+    [[660, 480], [665, 560]],
+];
+
 /// Jobs about the storyboard (here the estimate its new strokes start) report on its channel.
 #[tokio::test]
 async fn job_progress_is_pushed() {
@@ -337,14 +351,7 @@ async fn job_progress_is_pushed() {
         let (_, cid, sid, panel) = board(&ann).await;
         let mut ws = connect(&app, &ann, &sid, None).await;
         until(&mut ws, "snapshot").await;
-        // A standing stick figure: torso, head, arms and legs as straight strokes.
-        let strokes = json!([
-            {"points": [[640, 400], [640, 250]]}, {"points": [[640, 250], [640, 210]]},
-            {"points": [[640, 255], [600, 330]]}, {"points": [[600, 330], [590, 400]]},
-            {"points": [[640, 255], [680, 330]]}, {"points": [[680, 330], [690, 400]]},
-            {"points": [[640, 400], [620, 480]]}, {"points": [[620, 480], [615, 560]]},
-            {"points": [[640, 400], [660, 480]]}, {"points": [[660, 480], [665, 560]]}
-        ]);
+        let strokes: Vec<Value> = STANDING.iter().map(|l| json!({"points": l})).collect();
         send_op(&mut ws, "s-1", json!({"kind": "figure.strokes", "panel_id": panel, "character_id": cid, "strokes": strokes})).await;
         let (job, _) = until(&mut ws, "job").await;
         assert_eq!(job["job"]["kind"], "pose.estimate", "{b}: {job}");
@@ -405,19 +412,7 @@ async fn a_stroke_edit_starts_an_estimate_only_when_the_figure_reads() {
         }
         assert_eq!(estimates().await, 0, "{b}: a dot is not a figure");
         // A standing stick figure, a stroke at a time: it reads once enough of it is drawn.
-        let lines = [
-            [[640, 400], [640, 250]],
-            [[640, 250], [640, 210]],
-            [[640, 255], [600, 330]],
-            [[600, 330], [590, 400]],
-            [[640, 255], [680, 330]],
-            [[680, 330], [690, 400]],
-            [[640, 400], [620, 480]],
-            [[620, 480], [615, 560]],
-            [[640, 400], [660, 480]],
-            [[660, 480], [665, 560]],
-        ];
-        for (k, l) in lines.iter().enumerate() {
+        for (k, l) in STANDING.iter().enumerate() {
             let (id, o) = edit(
                 "figure.stroke_add",
                 json!({"stroke": {"id": format!("s{k}"), "points": l}}),
@@ -430,7 +425,7 @@ async fn a_stroke_edit_starts_an_estimate_only_when_the_figure_reads() {
         // The same stroke again changes nothing: no estimate.
         let (id, o) = edit(
             "figure.stroke_add",
-            json!({"stroke": {"id": "s0", "points": lines[0]}}),
+            json!({"stroke": {"id": "s0", "points": STANDING[0]}}),
         );
         send_op(&mut ws, &id, o).await;
         until(&mut ws, "ack").await;
