@@ -1343,7 +1343,7 @@ impl Estimator {
         let mut kept = distinct;
         // The mirror reading put aside above joins them in its final shape, unless the best
         // reading changed so that it is no nearer the new best's mirror, or another alternative
-        // is.
+        // is, or one already reads as it does (then the mirror is on offer through that one).
         if let (Some(mut m), Some(best)) = (toward_mirror, kept.first()) {
             let toward = |r: &Reading| toward_mirror_of(&best.joints, &r.joints);
             if !kept[1..].iter().any(toward) && toward(&m) {
@@ -1351,7 +1351,12 @@ impl Estimator {
                     m.joints = p.joints;
                     m.reproj_px = p.reproj_px;
                 }
-                kept.push(m);
+                if kept[1..]
+                    .iter()
+                    .all(|k| distinct_readings(&k.joints, &m.joints))
+                {
+                    kept.push(m);
+                }
             }
         }
         if kept.len() > 2 {

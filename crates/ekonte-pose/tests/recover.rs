@@ -394,6 +394,55 @@ fn the_first_three_readings_differ_by_more_than_two_centimetres_while_others_rem
 }
 
 #[test]
+fn no_two_alternatives_are_the_same_reading() {
+    // Known answer: exact drawings of 200 poses the prior has not seen, each unlabelled,
+    // child-style and with its limbs in one stroke each, at 200 yaws. Every alternative is a
+    // genuinely different reading from every other (`distinct_readings`; the best reading's
+    // mirror may lie nearer the best, and is offered whenever it is not the best itself). The
+    // reading nearest the best's mirror, put aside while the others took their final shape,
+    // joins them only when none of them already reads as it does: when written, without that
+    // check, four pairs of alike alternatives in three of the 600 drawings (an unlabelled and a
+    // one-stroke drawing of pose 176, a child's figure of pose 165).
+    let cam = camera();
+    let poses = synthetic::poses(200, 8);
+    let mut drawings = 0;
+    for (i, pose) in poses.iter().enumerate() {
+        let truth = in_view(&prior::canonical(pose), 0.3 + 0.9 * i as f64, 4.5);
+        for (name, opts) in [
+            ("unlabelled", DrawOptions::default()),
+            (
+                "child-style",
+                DrawOptions {
+                    child: true,
+                    ..Default::default()
+                },
+            ),
+            (
+                "one-stroke",
+                DrawOptions {
+                    limbs_one_stroke: true,
+                    ..Default::default()
+                },
+            ),
+        ] {
+            let mut rng = ChaCha8Rng::seed_from_u64(100 + i as u64);
+            let sketch = draw(&cam, &truth, &opts, &mut rng).expect("drawable");
+            let e = estimator().estimate(&sketch).expect("estimate");
+            drawings += 1;
+            for (x, a) in e.alternatives.iter().enumerate() {
+                for (y, b) in e.alternatives.iter().enumerate().skip(x + 1) {
+                    assert!(
+                        distinct_readings(&a.joints, &b.joints),
+                        "pose {i}, {name}: alternatives {x} and {y} alike"
+                    );
+                }
+            }
+        }
+    }
+    assert_eq!(drawings, 600);
+}
+
+#[test]
 fn unlabelled_figures_are_parsed_into_their_parts_and_the_mirror_reading_is_kept() {
     // Known answer: library poses drawn unlabelled (shuffled strokes, either direction) through a
     // known camera. Parts assigned: some returned reading redraws every joint of the truth, with
@@ -1417,9 +1466,9 @@ fn the_best_reading_s_flips_in_their_final_shape_redraw_its_drawing_and_widen_th
     // different reading from every other (but one alternative over 3 cm from the best, the
     // best's mirror, which is offered whenever it is not the best itself); and more drawings
     // have a reading within 30 mm PA-MPJPE among the top three. When written: 38 against 35 of
-    // 60, the best readings' mean N-MPJPE 84.1 against 84.3 mm (a library of random poses says
-    // little of which way a limb likely points: the bench on real capture is where the best
-    // reading's accuracy is measured).
+    // 60, the best readings' mean N-MPJPE 84.1 against 84.3 mm; in session 34, 33 against 32 and
+    // 99.7 against 107.1 mm (a library of random poses says little of which way a limb likely
+    // points: the bench on real capture is where the best reading's accuracy is measured).
     let cam = camera();
     let poses = synthetic::poses(120, 8);
     let with = estimator();
