@@ -85,10 +85,12 @@
 //!    refitted from there. Then the best reading and its first alternative, in their final
 //!    shape, are read with one limb part or more flipped toward or away from the camera: the
 //!    cheapest such combinations of their chains' near/far readings by the library's chains and
-//!    the joint limits ([`EstimatorConfig::alternative_flips`], [`EstimatorConfig::mirror_flips`])
-//!    are scored whole beside the kept readings. A flip of the best that costs less becomes the
-//!    best; the mirror stays among the alternatives, the others are the cheapest distinct
-//!    readings of the rest, and all are returned in the order of their cost.
+//!    the joint limits ([`EstimatorConfig::alternative_flips`], [`EstimatorConfig::mirror_flips`]),
+//!    half of them flipping only arms and the rest only legs where there are so many
+//!    (`arm_and_leg_combinations`), are scored whole beside the kept readings. A flip of the
+//!    best that costs less becomes the best; the mirror stays among the alternatives, the others
+//!    are the cheapest distinct readings of the rest, and all are returned in the order of their
+//!    cost.
 //! 7. On a noisy drawing a drawn length off by the noise would read as foreshortening: each
 //!    returned reading's drawn limb chains become their posterior mean over the library's chain
 //!    configurations, each weighted by its share of the library's frames times the Gaussian
@@ -337,8 +339,10 @@ pub struct EstimatorConfig {
     /// Once the returned readings of a drawing under `perspective_max_noise` have taken their
     /// final shape, the best one's `alternative_flips` and its first alternative's (its
     /// mirror's) `mirror_flips` cheapest near/far readings of their limb chains (one part
-    /// flipped or more, `Estimator::chain_combinations`) are scored whole, and the alternatives
-    /// beside the mirror are the cheapest distinct readings of those and the kept ones; 0: off.
+    /// flipped or more, `Estimator::chain_combinations`; half of them flipping only arms, then
+    /// only legs, since session 34: `arm_and_leg_combinations`) are scored whole, and the
+    /// alternatives beside the mirror are the cheapest distinct readings of those and the kept
+    /// ones; 0: off.
     pub alternative_flips: usize,
     pub mirror_flips: usize,
     /// On a drawing that could be its mirror (no labelled limb), the best reading is the cheaper
@@ -2180,7 +2184,7 @@ impl Estimator {
                     cost.map(|(near, dens)| near + dens + joint_limit_penalty(&j) - base_limits);
             }
         }
-        cheapest_combinations(&costs, k, min_parts)
+        arm_and_leg_combinations(&costs, k, min_parts)
             .into_par_iter()
             .map(|o| {
                 let mut f = r.clone();
@@ -2993,6 +2997,35 @@ fn joint_limit_penalty(j: &JointPositions) -> f64 {
     pen
 }
 
+/// `k` ways of reading the four limb chains together that flip `min_parts` parts or more, chosen
+/// from [`cheapest_combinations`] (in its order): the cheapest half of `k` of those that flip only
+/// arms, then the cheapest of those that flip only legs up to `k`, then the cheapest of the rest.
+/// The chains' flips are costed apart, by the library's chains and the joint limits; where it is
+/// all but indifferent to which way one pair points (legs drawn nearly the same either way, every
+/// reading of them within a few tenths of the others), the `k` cheapest overall would all be that
+/// pair's, and the other pair's — both forearms toward the camera, say — would never be scored.
+fn arm_and_leg_combinations(
+    costs: &[[Option<f64>; 4]; 4],
+    k: usize,
+    min_parts: u32,
+) -> Vec<[usize; 4]> {
+    let all = cheapest_combinations(costs, usize::MAX, min_parts);
+    let arms_only = |o: &[usize; 4]| o[2] == 0 && o[3] == 0;
+    let legs_only = |o: &[usize; 4]| o[0] == 0 && o[1] == 0;
+    let mut chosen: Vec<[usize; 4]> = all.iter().copied().filter(arms_only).take(k / 2).collect();
+    let legs = k - chosen.len();
+    chosen.extend(all.iter().copied().filter(legs_only).take(legs));
+    for o in all {
+        if chosen.len() >= k {
+            break;
+        }
+        if !chosen.contains(&o) {
+            chosen.push(o);
+        }
+    }
+    chosen
+}
+
 /// The `k` cheapest ways of reading the four limb chains together that flip `min_parts` parts or
 /// more, cheapest first: `costs[c][o]` is chain c's cost read with flips `o` (bit 0 its upper part,
 /// bit 1 its lower; `None`: not to be had), and a combination costs the sum of its chains'.
@@ -3186,6 +3219,57 @@ mod tests {
             cheapest_combinations(&costs, 3, 1),
             vec![[0, 0, 0, 1], [2, 0, 0, 0], [2, 0, 0, 1]]
         );
+    }
+
+    #[test]
+    fn the_flips_scored_are_the_cheapest_of_the_arms_and_of_the_legs_apart() {
+        // Known answer, by hand: every leg reading costs within 0.3 of the legs as they are
+        // (0.1 a part flipped, 0.05 both), the left forearm flipped 1.0, the right 1.2, either
+        // upper arm 5. The 4 cheapest overall flip only legs; chosen apart, they are the two
+        // cheapest arm flips (a forearm alone, 1.0 and 1.2) and the two cheapest leg flips.
+        let mut costs = [[Some(0.0), Some(5.0), Some(1.0), Some(6.0)]; 4];
+        costs[1][2] = Some(1.2);
+        costs[2] = [Some(0.0), Some(0.1), Some(0.1), Some(0.05)];
+        costs[3] = [Some(0.0), Some(0.1), Some(0.1), Some(0.05)];
+        let cheapest = cheapest_combinations(&costs, 4, 1);
+        assert!(
+            cheapest.iter().all(|o| o[0] == 0 && o[1] == 0),
+            "{cheapest:?}"
+        );
+        assert_eq!(
+            arm_and_leg_combinations(&costs, 4, 1),
+            vec![[2, 0, 0, 0], [0, 2, 0, 0], [0, 0, 3, 0], [0, 0, 0, 3]]
+        );
+        // Both forearms together (2.2) come in once half of 6 is the arms'.
+        assert_eq!(arm_and_leg_combinations(&costs, 6, 1)[2], [2, 2, 0, 0]);
+        // With no arm drawn (no arm flip to be had), all k are the legs', cheapest first, as
+        // the cheapest overall; with fewer arm and leg flips than asked, the rest fill in (here
+        // none: every combination is the legs' alone).
+        for c in &mut costs[..2] {
+            *c = [Some(0.0), None, None, None];
+        }
+        assert_eq!(
+            arm_and_leg_combinations(&costs, 4, 1),
+            cheapest_combinations(&costs, 4, 1)
+        );
+        assert_eq!(arm_and_leg_combinations(&costs, 100, 1).len(), 15);
+        // Fewer leg readings than half: after the arms' half and the one leg flip, the rest
+        // fill in cheapest first (the arms' others and those flipping both).
+        let mut costs = [[Some(0.0), Some(5.0), Some(1.0), Some(6.0)]; 4];
+        costs[2] = [Some(0.0), Some(0.1), None, None];
+        costs[3] = [Some(0.0), None, None, None];
+        let got = arm_and_leg_combinations(&costs, 18, 1);
+        let legs_only = got.iter().filter(|o| o[0] == 0 && o[1] == 0).count();
+        assert_eq!((got.len(), legs_only), (18, 1));
+        assert_eq!(
+            &got[..9],
+            &cheapest_combinations(&costs, 100, 1)
+                .into_iter()
+                .filter(|o| o[2] == 0 && o[3] == 0)
+                .take(9)
+                .collect::<Vec<_>>()[..]
+        );
+        assert_eq!(got[9], [0, 0, 1, 0]);
     }
 
     #[test]

@@ -1467,7 +1467,8 @@ fn the_best_reading_s_flips_in_their_final_shape_redraw_its_drawing_and_widen_th
     // best's mirror, which is offered whenever it is not the best itself); and more drawings
     // have a reading within 30 mm PA-MPJPE among the top three. When written: 38 against 35 of
     // 60, the best readings' mean N-MPJPE 84.1 against 84.3 mm; in session 34, 33 against 32 and
-    // 99.7 against 107.1 mm (a library of random poses says little of which way a limb likely
+    // 99.7 against 107.1 mm, then 35 against 32 and 98.5 mm once the arms' flips and the legs'
+    // were chosen apart (a library of random poses says little of which way a limb likely
     // points: the bench on real capture is where the best reading's accuracy is measured).
     let cam = camera();
     let poses = synthetic::poses(120, 8);
