@@ -703,9 +703,10 @@ impl Store {
                 "strokes must be a list of strokes".into(),
             ));
         };
+        let stored = StoredStrokes::of(strokes);
         let at = now();
         let mut tx = self.begin_write().await?;
-        upsert_strokes(&mut tx, panel_id, character_id, strokes, &at).await?;
+        upsert_strokes(&mut tx, panel_id, character_id, &stored, &at).await?;
         self.bump(
             &mut tx,
             &p.storyboard_id,
@@ -776,7 +777,8 @@ impl Store {
                 )));
             }
             strokes.push(stroke.clone());
-            readable = upsert_strokes(&mut tx, panel_id, character_id, &strokes, &at).await?;
+            let stored = StoredStrokes::of(&strokes);
+            readable = upsert_strokes(&mut tx, panel_id, character_id, &stored, &at).await?;
         }
         tx.commit().await?;
         Ok(StrokeEdit {
@@ -824,7 +826,8 @@ impl Store {
             .collect();
         let changed = kept.len() != strokes.len();
         let readable = if changed {
-            upsert_strokes(&mut tx, panel_id, character_id, &kept, &at).await?
+            let stored = StoredStrokes::of(&kept);
+            upsert_strokes(&mut tx, panel_id, character_id, &stored, &at).await?
         } else {
             false
         };
@@ -1235,11 +1238,30 @@ async fn current_strokes(
 
 /// Writes a figure's strokes (creating the figure if needed) and says whether they can be read
 /// ([`strokes_readable`]); strokes that cannot hold no pose.
+/// A figure's strokes ready to store: their JSON, and whether they can be read
+/// ([`strokes_readable`]). Both take time on a large figure (some 12 ms each at 100,000 points,
+/// the most a figure holds), so a write that replaces the strokes works them out before it opens
+/// its transaction; a stroke edit, whose strokes are the row's as its transaction reads them,
+/// works them out inside.
+struct StoredStrokes {
+    json: String,
+    readable: bool,
+}
+
+impl StoredStrokes {
+    fn of(strokes: &[serde_json::Value]) -> StoredStrokes {
+        StoredStrokes {
+            json: to_json(&strokes),
+            readable: strokes_readable(strokes),
+        }
+    }
+}
+
 async fn upsert_strokes(
     tx: &mut crate::WriteTx,
     panel_id: &str,
     character_id: &str,
-    strokes: &[serde_json::Value],
+    strokes: &StoredStrokes,
     at: &str,
 ) -> Result<bool> {
     sqlx::query(
@@ -1250,17 +1272,16 @@ async fn upsert_strokes(
     .bind(new_id())
     .bind(panel_id)
     .bind(character_id)
-    .bind(to_json(&strokes))
+    .bind(&strokes.json)
     .bind(at)
     .execute(&mut **tx)
     .await?;
     // A pose read from strokes that are no longer there would stand for a drawing nobody sees (in
     // the board's thumbnail, in the animatic): strokes that cannot be read hold none.
-    let readable = strokes_readable(strokes);
-    if !readable {
+    if !strokes.readable {
         drop_estimate(tx, panel_id, character_id).await?;
     }
-    Ok(readable)
+    Ok(strokes.readable)
 }
 
 /// Empties a figure's estimate: no pose, no alternatives.
