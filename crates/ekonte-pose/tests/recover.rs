@@ -1293,6 +1293,18 @@ fn plain_and_with(extra: DrawOptions, added: usize) -> (f64, f64) {
     (mean(&plain), mean(&with))
 }
 
+/// N-MPJPE (mm) of an estimate with its facing settled: the better of its best reading and its
+/// first alternative, the other facing. A front view's facing can be a near tie that any added
+/// stroke tips either way; this asks how the figure itself is read.
+fn facing_settled(e: &Estimate, truth: &JointPositions) -> f64 {
+    let best = n_mpjpe(&e.joints, truth).0;
+    let other = e
+        .alternatives
+        .first()
+        .map_or(best, |a| n_mpjpe(&a.joints, truth).0);
+    best.min(other) * 1000.0
+}
+
 /// Asserts that the drawings of [`plain_and_with`] with `extra` (`added` strokes of `what`) read
 /// within `tolerance` mm of the plain ones, mean N-MPJPE.
 fn reads_within(extra: DrawOptions, added: usize, what: &str, tolerance: f64) {
@@ -1373,24 +1385,16 @@ fn strokes_gone_over_twice_do_not_confuse_the_reading() {
                 .all(|&j| (e.joints.get(j) - m.joints.get(j)).norm() < 0.02)
         })
         .count();
-    let settled = |e: &Estimate, truth: &JointPositions| {
-        let best = n_mpjpe(&e.joints, truth).0;
-        let other = e
-            .alternatives
-            .first()
-            .map_or(best, |a| n_mpjpe(&a.joints, truth).0);
-        best.min(other) * 1000.0
-    };
     let plain = mean(
         &read
             .iter()
-            .map(|(t, e, _)| settled(e, t))
+            .map(|(t, e, _)| facing_settled(e, t))
             .collect::<Vec<_>>(),
     );
     let with = mean(
         &read
             .iter()
-            .map(|(t, _, m)| settled(m, t))
+            .map(|(t, _, m)| facing_settled(m, t))
             .collect::<Vec<_>>(),
     );
     eprintln!(
@@ -1411,25 +1415,55 @@ fn strokes_gone_over_twice_do_not_confuse_the_reading() {
 #[test]
 fn hands_drawn_as_circles_do_not_confuse_the_reading() {
     // Known answer: as above, with a small circle round each wrist for a hand. A hand is no part
-    // of the body and not the head: it explains itself at the end of its arm. Tolerance: mean
-    // N-MPJPE within 8 mm of the plain drawings'. When written: 117.6 against 115.3 mm;
-    // before the parse knew hands, 121.8 mm. 6 mm until session 25: since the facing is the
-    // cheaper of a reading and its mirror once both took their final shape, one hands drawing
-    // of the 16 (its plain drawing 49.7 mm either way) faces the other way, 49.8 → 135.8 mm, and
-    // the mean reads 97.1 against 89.5 — a front view's near tie, 5.4 mm of a 16-drawing mean,
-    // not a hand read as a part: on the bench's capture, six runs of three phases, the hands
-    // variant reads 43.7 mm with the change and 46.0 without (unlabelled 45.3 and 47.3).
-    // Session 28, with 1,200 indexed poses and the drawing whose plain reading is flagged
-    // low-confidence left out: 91.0 against 86.0 mm, that near tie 48.8 → 120.2 mm (with the
-    // unread drawing, 126 → 202 mm, the mean 98.0 against 88.5).
-    reads_within(
+    // of the body and not the head: it explains itself at the end of its arm, and the figure is
+    // read as if drawn without hands. So in at least 13 of the 15 drawings the estimate is the
+    // plain drawing's own (every joint within 2 cm), and with the facing settled (the better of
+    // the best reading and its first alternative, the other facing) the mean N-MPJPE is within
+    // 4 mm of the plain drawings'. Session 35: 14 of 15 the same; 58.5 against 57.8 mm. With the
+    // parse's hands taken out (every circle left unexplained), 12 of 15.
+    // Until session 35 the test asked for the best readings' own means within 8 mm, and the
+    // margin was one front view's near tie: from session 25 on, the one drawing of the 16 that
+    // read differently (its plain reading 48.8 mm) faced the other way with hands, 120.2 mm,
+    // and the means read 91.0 against 86.0 (when written, 117.6 against 115.3; before the parse
+    // knew hands, 121.8). A tie between a figure and its mirror says nothing of the hands, and
+    // any stroke added could tip it; and with the hands taken out that test passed all the same
+    // (85.7 against 81.5 mm).
+    let read = read_plain_and_with(
         DrawOptions {
             hands: true,
             ..Default::default()
         },
         2,
-        "hands",
-        8.0,
+    );
+    let same = read
+        .iter()
+        .filter(|(_, e, m)| {
+            Joint::ALL
+                .iter()
+                .all(|&j| (e.joints.get(j) - m.joints.get(j)).norm() < 0.02)
+        })
+        .count();
+    let settled = |pick: fn(&(JointPositions, Estimate, Estimate)) -> &Estimate| {
+        mean(
+            &read
+                .iter()
+                .map(|r| facing_settled(pick(r), &r.0))
+                .collect::<Vec<_>>(),
+        )
+    };
+    let (plain, with) = (settled(|r| &r.1), settled(|r| &r.2));
+    eprintln!(
+        "{same} of {} read as drawn without hands; facing settled {with:.1} mm with hands, {plain:.1} mm without",
+        read.len()
+    );
+    assert!(
+        same >= 13,
+        "only {same} of {} drawings with hands read as drawn without",
+        read.len()
+    );
+    assert!(
+        with <= plain + 4.0,
+        "facing settled, with hands {with:.1} mm, without {plain:.1} mm"
     );
 }
 
