@@ -827,7 +827,9 @@ impl Estimator {
 
     /// [`Estimator::estimate`], and how a given pose would have ranked: each probe (camera space,
     /// say the true pose of a test drawing) refined by the filter against the best reading's
-    /// correspondence, named either way round, the cheaper kept. The first [`Probe`] is the
+    /// correspondence, named either way round (and, unlabelled, with only its legs or only its
+    /// arms the other way round), the naming whose refit ends nearest the probe in shape
+    /// (PA-MPJPE) kept. The first [`Probe`] is the
     /// returned best reading's own. For diagnosis: a probe cheaper than the
     /// best reading is a search failure, a dearer one a failure of the ranking.
     pub fn estimate_probed(
@@ -1170,12 +1172,29 @@ impl Estimator {
             for p in probes {
                 let sig = set_sigmas[best.set];
                 let mut top: Option<Reading> = None;
-                for set in [sets[best.set].clone(), swap_sides(&sets[best.set])] {
+                // Named as the best reading is, the other way round, and on an unlabelled
+                // drawing with only its legs or only its arms the other way round (which of two
+                // limbs is the left one is each pair's own doubt, read by `pair_swaps` above).
+                let mut namings = vec![sets[best.set].clone(), swap_sides(&sets[best.set])];
+                if any_unlabelled {
+                    namings.extend(
+                        [(true, legs_sided), (false, arms_sided)]
+                            .into_iter()
+                            .filter(|&(_, sided)| !sided)
+                            .map(|(legs, _)| swap_pair(&sets[best.set], legs)),
+                    );
+                }
+                // The probe is read under the naming that holds it best: the refit nearest it
+                // in shape (PA-MPJPE).
+                let mut nearest = f64::INFINITY;
+                for set in namings {
                     let mut r = self.filter_pass(&cam, &set, extent, p, false, &sig, None);
                     r.set = best.set;
                     r.set_cost = best.set_cost;
                     r.cost += r.set_cost;
-                    if top.as_ref().is_none_or(|t| r.cost < t.cost) {
+                    let d = crate::metrics::pa_mpjpe(&r.joints, p);
+                    if d < nearest {
+                        nearest = d;
                         top = Some(r);
                     }
                 }

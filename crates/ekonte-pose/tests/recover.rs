@@ -1864,3 +1864,102 @@ fn a_child_s_figure_is_read_again_from_more_of_its_readings_turned_about_the_spi
         "{fewer1:.1} → {more1:.1} mm"
     );
 }
+
+/// The point on the ray from the camera (the origin) through `through` at distance `len` from
+/// `from`, the one nearer `through` itself; none when the ray passes farther than `len` from it.
+fn on_ray_at(through: Vector3<f64>, from: Vector3<f64>, len: f64) -> Option<Vector3<f64>> {
+    let ray = through.normalize();
+    let along = ray.dot(&from);
+    let off = (from - ray * along).norm_squared();
+    let half = (len * len - off).sqrt();
+    if !half.is_finite() {
+        return None;
+    }
+    let t = [along - half, along + half]
+        .into_iter()
+        .filter(|t| *t > 0.1)
+        .min_by(|a, b| {
+            (a - through.norm())
+                .abs()
+                .total_cmp(&(b - through.norm()).abs())
+        })?;
+    Some(ray * t)
+}
+
+#[test]
+fn a_pose_whose_legs_are_named_the_other_way_round_is_probed_as_itself() {
+    // Known answer: a library pose drawn unlabelled, and a probe that draws the same lines with
+    // its legs named the other way round: each leg hung from its own hip onto the other leg's
+    // drawn knee and ankle, at its own bone lengths. Which drawn leg is the left one is the
+    // legs' own doubt, so a probe is refined against the best reading's naming either way
+    // round and, on an unlabelled drawing, with only its legs or only its arms the other way
+    // round, and read under the naming whose refit ends nearest it: that probe ends within 3 cm
+    // of itself (mean joint distance; five of the six cases here to the millimetre, one 1.9 cm).
+    // Named the first two ways alone (before session 35), the filter pulled its legs onto the
+    // other lines: 9.6 cm off itself in the first case.
+    let est = estimator();
+    let cam = camera();
+    let mut probed = 0;
+    // Poses whose thighs are foreshortened enough for each leg to reach the other's knee: the
+    // first six of sixty tried.
+    for i in 0..60 {
+        if probed == 6 {
+            break;
+        }
+        // Seen from the side, where the hips draw close together and either leg can reach the
+        // other's drawn knee and ankle.
+        let side = if i % 2 == 0 { 1.0 } else { -1.0 };
+        let yaw = side * (std::f64::consts::FRAC_PI_2 + 0.05 * (i / 2) as f64);
+        let truth = in_view(&est.prior().poses[i * 19 + 5], yaw, 4.2);
+        let mut crossed = truth;
+        let mut reachable = true;
+        for (hip, knee, ankle, other_knee, other_ankle) in [
+            (
+                Joint::HipL,
+                Joint::KneeL,
+                Joint::AnkleL,
+                Joint::KneeR,
+                Joint::AnkleR,
+            ),
+            (
+                Joint::HipR,
+                Joint::KneeR,
+                Joint::AnkleR,
+                Joint::KneeL,
+                Joint::AnkleL,
+            ),
+        ] {
+            let thigh = (truth.get(knee) - truth.get(hip)).norm();
+            let shin = (truth.get(ankle) - truth.get(knee)).norm();
+            let k = on_ray_at(truth.get(other_knee), truth.get(hip), thigh);
+            let a = k.and_then(|k| on_ray_at(truth.get(other_ankle), k, shin));
+            match (k, a) {
+                (Some(k), Some(a)) => {
+                    crossed.set(knee, k);
+                    crossed.set(ankle, a);
+                }
+                _ => reachable = false,
+            }
+        }
+        // Only where the legs' naming makes a difference: a knee or an ankle of the crossed
+        // pose 10 cm or more from the truth's.
+        let moved = [Joint::KneeL, Joint::AnkleL, Joint::KneeR, Joint::AnkleR]
+            .map(|j| (crossed.get(j) - truth.get(j)).norm())
+            .into_iter()
+            .fold(0.0, f64::max);
+        if !reachable || moved < 0.1 {
+            continue;
+        }
+        let mut rng = ChaCha8Rng::seed_from_u64(i as u64);
+        let sketch = draw(&cam, &truth, &DrawOptions::default(), &mut rng).expect("drawable");
+        let (_, probes) = est.estimate_probed(&sketch, &[crossed]).expect("estimate");
+        let off = probes[1].joints.mean_distance(&crossed);
+        eprintln!(
+            "case {i}: the crossed probe ends {:.1} cm off itself",
+            off * 100.0
+        );
+        assert!(off < 0.03, "case {i}: {:.1} cm", off * 100.0);
+        probed += 1;
+    }
+    assert!(probed >= 3, "only {probed} cases cross");
+}
