@@ -1204,7 +1204,11 @@ fn an_unlabelled_ground_line_beside_a_labelled_figure_is_left_out() {
     // their feet (a storyboard's usual extra stroke). The line explains no part: the figure reads
     // as without it. Tolerance: mean N-MPJPE within 3 mm of the plain drawings'. When written:
     // 41.5 against 41.8 mm. Before a drawing with labels went through the parse, the one
-    // unlabelled line sent it to the library-view search instead: 123.4 mm.
+    // unlabelled line sent it to the library-view search instead: 123.4 mm. That no longer
+    // happens on either route (session 35: 44.9 against 43.2 mm; sent to the library-view
+    // search, the same means, four of the 12 drawings read otherwise, some better, some worse):
+    // every labelled line is its own part's before the filter looks at any other, so the line
+    // is left over either way.
     let cam = camera();
     let poses = synthetic::poses(24, 9);
     let opts = DrawOptions {
@@ -1284,15 +1288,6 @@ fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len() as f64
 }
 
-/// Mean N-MPJPE (mm) of [`read_plain_and_with`]'s plain drawings and of those drawn as `extra`.
-fn plain_and_with(extra: DrawOptions, added: usize) -> (f64, f64) {
-    let read = read_plain_and_with(extra, added);
-    let n = |e: &Estimate, truth: &JointPositions| n_mpjpe(&e.joints, truth).0 * 1000.0;
-    let plain: Vec<f64> = read.iter().map(|(t, e, _)| n(e, t)).collect();
-    let with: Vec<f64> = read.iter().map(|(t, _, m)| n(m, t)).collect();
-    (mean(&plain), mean(&with))
-}
-
 /// N-MPJPE (mm) of an estimate with its facing settled: the better of its best reading and its
 /// first alternative, the other facing. A front view's facing can be a near tie that any added
 /// stroke tips either way; this asks how the figure itself is read.
@@ -1305,136 +1300,22 @@ fn facing_settled(e: &Estimate, truth: &JointPositions) -> f64 {
     best.min(other) * 1000.0
 }
 
-/// Asserts that the drawings of [`plain_and_with`] with `extra` (`added` strokes of `what`) read
-/// within `tolerance` mm of the plain ones, mean N-MPJPE.
-fn reads_within(extra: DrawOptions, added: usize, what: &str, tolerance: f64) {
-    let (plain, with) = plain_and_with(extra, added);
-    eprintln!("N-MPJPE {with:.1} mm with {what}, {plain:.1} mm without");
-    assert!(
-        with <= plain + tolerance,
-        "with {what} {with:.1} mm, without {plain:.1} mm"
-    );
-}
-
-#[test]
-fn shoulder_and_hip_lines_drawn_across_the_body_do_not_confuse_the_reading() {
-    // Known answer: held-out poses drawn unlabelled, then the same with a shoulder line and a hip
-    // line across the body (as many people draw a stick figure). The lines carry no part of
-    // their own; the limbs hang from their ends. Tolerance: mean N-MPJPE within 6 mm of the
-    // plain drawings'. When written: 119.6 against 115.3 mm (these generated poses reach far
-    // from the library's); before the parse read such lines, 135.7 mm.
-    reads_within(
-        DrawOptions {
-            girdles: true,
-            ..Default::default()
-        },
-        2,
-        "shoulder and hip lines",
-        6.0,
-    );
-}
-
-#[test]
-fn feet_drawn_at_the_ankles_do_not_confuse_the_reading() {
-    // Known answer: as above, with a foot drawn forward from each ankle. A foot is no part of the
-    // body: it explains itself, and a straight leg drawn in one line is not read whole as a
-    // thigh with its foot for a shin. Tolerance: mean N-MPJPE within 6 mm of the plain
-    // drawings'. When written: 115.1 against 115.3 mm; before the parse read feet, 125.8 mm.
-    reads_within(
-        DrawOptions {
-            feet: true,
-            ..Default::default()
-        },
-        2,
-        "feet",
-        6.0,
-    );
-}
-
-#[test]
-fn strokes_gone_over_twice_do_not_confuse_the_reading() {
-    // Known answer: as above, with three strokes drawn a second time a little apart (a sketcher
-    // going over a line again). A retrace is left over as one, not read as another part (nor as
-    // a lower limb folded back along its upper one), and of a line and its retrace the reading
-    // takes the one that meets its neighbours: the figure is then read as if drawn once. So in
-    // at least 12 of the drawings (15 since session 28) the estimate is the plain drawing's own
-    // (every joint within 2 cm, where a reading the other way is tens of centimetres off), and
-    // with the facing settled (the better of the best reading and its first alternative, the
-    // other facing) the mean N-MPJPE is within 6 mm of the plain drawings'. When written: 13 of
-    // 16 the same (11 to 0.1 mm, one to 0.5 mm, one to 1.0 cm); 75.1 against 78.9 mm with the
-    // facing settled.
-    // (The best readings' own means, 123.3 against 109.5 mm, differ by one drawing's facing: a
-    // forearm folded back along its upper arm, misread with and without the retraces, faces the
-    // wrong way with them, 338 against 121 mm; its other facing reads 76 mm. Before a retrace
-    // could stand in for its line, the retraced drawings read as noisy ones: 123.5 against
-    // 115.3 mm.) Session 28, with 1,200 indexed poses and the one drawing whose plain reading is
-    // flagged low-confidence left out: 13 of 15 the same; 58.8 against 59.6 mm settled (with
-    // that drawing, 72.3 against 63.7: it reads 126 mm plainly, 275 with retraces).
-    let read = read_plain_and_with(
-        DrawOptions {
-            retrace: true,
-            ..Default::default()
-        },
-        3,
-    );
-    let same = read
-        .iter()
-        .filter(|(_, e, m)| {
-            Joint::ALL
-                .iter()
-                .all(|&j| (e.joints.get(j) - m.joints.get(j)).norm() < 0.02)
-        })
-        .count();
-    let plain = mean(
-        &read
-            .iter()
-            .map(|(t, e, _)| facing_settled(e, t))
-            .collect::<Vec<_>>(),
-    );
-    let with = mean(
-        &read
-            .iter()
-            .map(|(t, _, m)| facing_settled(m, t))
-            .collect::<Vec<_>>(),
-    );
-    eprintln!(
-        "{same} of {} read as drawn once; facing settled {with:.1} mm with retraces, {plain:.1} mm without",
-        read.len()
-    );
-    assert!(
-        same >= 12,
-        "only {same} of {} retraced drawings read as drawn once",
-        read.len()
-    );
-    assert!(
-        with <= plain + 6.0,
-        "facing settled, with retraced strokes {with:.1} mm, without {plain:.1} mm"
-    );
-}
-
-#[test]
-fn hands_drawn_as_circles_do_not_confuse_the_reading() {
-    // Known answer: as above, with a small circle round each wrist for a hand. A hand is no part
-    // of the body and not the head: it explains itself at the end of its arm, and the figure is
-    // read as if drawn without hands. So in at least 13 of the 15 drawings the estimate is the
-    // plain drawing's own (every joint within 2 cm), and with the facing settled (the better of
-    // the best reading and its first alternative, the other facing) the mean N-MPJPE is within
-    // 4 mm of the plain drawings'. Session 35: 14 of 15 the same; 58.5 against 57.8 mm. With the
-    // parse's hands taken out (every circle left unexplained), 12 of 15.
-    // Until session 35 the test asked for the best readings' own means within 8 mm, and the
-    // margin was one front view's near tie: from session 25 on, the one drawing of the 16 that
-    // read differently (its plain reading 48.8 mm) faced the other way with hands, 120.2 mm,
-    // and the means read 91.0 against 86.0 (when written, 117.6 against 115.3; before the parse
-    // knew hands, 121.8). A tie between a figure and its mirror says nothing of the hands, and
-    // any stroke added could tip it; and with the hands taken out that test passed all the same
-    // (85.7 against 81.5 mm).
-    let read = read_plain_and_with(
-        DrawOptions {
-            hands: true,
-            ..Default::default()
-        },
-        2,
-    );
+/// Asserts that the drawings of [`read_plain_and_with`] with `extra` (`added` strokes of
+/// `what`) read as the plain ones: in at least `min_same` of them the estimate is the plain
+/// drawing's own (every joint within 2 cm, where a reading the other way is tens of centimetres
+/// off), and with the facing settled ([`facing_settled`]) the mean N-MPJPE is within `tolerance`
+/// mm of the plain drawings'. Both, not the best readings' own means: a front view's facing can
+/// be a near tie that any added stroke tips either way, and a mean moves little when one
+/// drawing in six is misread while the rest read alike (session 35: with the parse's hands or
+/// shoulder and hip lines taken out, the best readings' means stayed within their tolerances).
+fn reads_as_drawn_without(
+    extra: DrawOptions,
+    added: usize,
+    what: &str,
+    min_same: usize,
+    tolerance: f64,
+) {
+    let read = read_plain_and_with(extra, added);
     let same = read
         .iter()
         .filter(|(_, e, m)| {
@@ -1453,17 +1334,120 @@ fn hands_drawn_as_circles_do_not_confuse_the_reading() {
     };
     let (plain, with) = (settled(|r| &r.1), settled(|r| &r.2));
     eprintln!(
-        "{same} of {} read as drawn without hands; facing settled {with:.1} mm with hands, {plain:.1} mm without",
+        "{same} of {} read as drawn without {what}; facing settled {with:.1} mm with them, {plain:.1} mm without",
         read.len()
     );
     assert!(
-        same >= 13,
-        "only {same} of {} drawings with hands read as drawn without",
+        same >= min_same,
+        "only {same} of {} drawings with {what} read as drawn without",
         read.len()
     );
     assert!(
-        with <= plain + 4.0,
-        "facing settled, with hands {with:.1} mm, without {plain:.1} mm"
+        with <= plain + tolerance,
+        "facing settled, with {what} {with:.1} mm, without {plain:.1} mm"
+    );
+}
+
+#[test]
+fn shoulder_and_hip_lines_drawn_across_the_body_do_not_confuse_the_reading() {
+    // Known answer: held-out poses drawn unlabelled, then the same with a shoulder line and a hip
+    // line across the body (as many people draw a stick figure). The lines carry no part of
+    // their own; the limbs hang from their ends. At least 10 of the 15 read as drawn without
+    // them, and with the facing settled the mean N-MPJPE is within 12 mm of the plain drawings'
+    // ([`reads_as_drawn_without`]). Session 35: 11 of 15; 66.5 against 57.8 mm (the lines still
+    // cost something). With the parse's girdles taken out (no line read as one), 8 of 15 and
+    // 76.5 mm. Until session 35 the test asked for the best readings' means within 6 mm, which
+    // that passed (86.9 against 81.5; when written, 119.6 against 115.3, and before the parse
+    // read such lines, 135.7).
+    reads_as_drawn_without(
+        DrawOptions {
+            girdles: true,
+            ..Default::default()
+        },
+        2,
+        "shoulder and hip lines",
+        10,
+        12.0,
+    );
+}
+
+#[test]
+fn feet_drawn_at_the_ankles_do_not_confuse_the_reading() {
+    // Known answer: as above, with a foot drawn forward from each ankle. A foot is no part of the
+    // body: it explains itself, and a straight leg drawn in one line is not read whole as a
+    // thigh with its foot for a shin. At least 12 of the 15 read as drawn without feet, and with
+    // the facing settled the mean N-MPJPE is within 4 mm of the plain drawings'. Session 35:
+    // 13 of 15; 57.2 against 57.8 mm. This asks that feet do not confuse the reading, not that
+    // the parse names them: with its feet taken out (a foot left unexplained), these drawings
+    // read alike (14 of 15, 58.0 mm), and the parse's own test
+    // (`feet_drawn_at_the_ankles_are_not_read_as_shins`) is what fails. When written, the best
+    // readings' means: 115.1 against 115.3 mm; before the parse read feet, 125.8.
+    reads_as_drawn_without(
+        DrawOptions {
+            feet: true,
+            ..Default::default()
+        },
+        2,
+        "feet",
+        12,
+        4.0,
+    );
+}
+
+#[test]
+fn strokes_gone_over_twice_do_not_confuse_the_reading() {
+    // Known answer: as above, with three strokes drawn a second time a little apart (a sketcher
+    // going over a line again). A retrace is left over as one, not read as another part (nor as
+    // a lower limb folded back along its upper one), and of a line and its retrace the reading
+    // takes the one that meets its neighbours: the figure is then read as if drawn once. So in
+    // at least 12 of the drawings the estimate is the plain drawing's own, and with the facing
+    // settled the mean N-MPJPE is within 6 mm of the plain drawings'. Session 35: 13 of 15; 57.4
+    // against 57.8 mm. With the parse's retraces taken out (no line read as one), 2 of 15 and
+    // 74.5 mm. When written: 13 of 16 the same (11 to 0.1 mm, one to 0.5 mm, one to 1.0 cm);
+    // 75.1 against 78.9 mm with the facing settled.
+    // (The best readings' own means, 123.3 against 109.5 mm, differ by one drawing's facing: a
+    // forearm folded back along its upper arm, misread with and without the retraces, faces the
+    // wrong way with them, 338 against 121 mm; its other facing reads 76 mm. Before a retrace
+    // could stand in for its line, the retraced drawings read as noisy ones: 123.5 against
+    // 115.3 mm.) Session 28, with 1,200 indexed poses and the one drawing whose plain reading is
+    // flagged low-confidence left out: 13 of 15 the same; 58.8 against 59.6 mm settled (with
+    // that drawing, 72.3 against 63.7: it reads 126 mm plainly, 275 with retraces).
+    reads_as_drawn_without(
+        DrawOptions {
+            retrace: true,
+            ..Default::default()
+        },
+        3,
+        "retraced strokes",
+        12,
+        6.0,
+    );
+}
+
+#[test]
+fn hands_drawn_as_circles_do_not_confuse_the_reading() {
+    // Known answer: as above, with a small circle round each wrist for a hand. A hand is no part
+    // of the body and not the head: it explains itself at the end of its arm, and the figure is
+    // read as if drawn without hands. At least 13 of the 15 read as drawn without them, and with
+    // the facing settled the mean N-MPJPE is within 4 mm of the plain drawings'. Session 35: 14
+    // of 15; 58.5 against 57.8 mm. With the parse's hands taken out (every circle left
+    // unexplained), 12 of 15.
+    // Until session 35 the test asked for the best readings' own means within 8 mm, and the
+    // margin was one front view's near tie: from session 25 on, the one drawing of the 16 that
+    // read differently (its plain reading 48.8 mm) faced the other way with hands, 120.2 mm,
+    // and the means read 91.0 against 86.0 (when written, 117.6 against 115.3; before the parse
+    // knew hands, 121.8). A tie between a figure and its mirror says nothing of the hands, and
+    // any stroke added could tip it; and with the hands taken out that test passed all the same
+    // (85.7 against 81.5 mm).
+    reads_as_drawn_without(
+        DrawOptions {
+            hands: true,
+            ..Default::default()
+        },
+        2,
+        "hands",
+        13,
+        4.0,
     );
 }
 
@@ -1471,11 +1455,14 @@ fn hands_drawn_as_circles_do_not_confuse_the_reading() {
 fn shoulder_and_hip_lines_drawn_out_from_the_middle_do_not_confuse_the_reading() {
     // Known answer: as above, with the shoulder and hip lines each drawn as two strokes out from
     // the neck and the pelvis (a T). The halves are one girdle, not two arms and two legs from
-    // the neck and pelvis. Tolerance: mean N-MPJPE within 20 mm of the plain drawings', far
-    // looser than the one-line girdles' 6: on these generated poses the halves still cost much
-    // (not fixed; on the bench's capture they cost 10–20 mm where they cost 60–80 before). When
-    // written: 134.1 against 115.3 mm; before the parse read halved girdles, 141.8 mm.
-    reads_within(
+    // the neck and pelvis. At least 8 of the 15 read as drawn without them, and with the facing
+    // settled the mean N-MPJPE is within 20 mm of the plain drawings', looser than the one-line
+    // girdles': on these generated poses the halves still cost more (not fixed; on the bench's
+    // capture they cost 10–20 mm where they cost 60–80 before). Session 35: 10 of 15; 66.4
+    // against 57.8 mm. With the parse's halved girdles taken out (no two strokes read as one
+    // girdle), 6 of 15 and 120.3 mm. When written, the best readings' means: 134.1 against
+    // 115.3 mm; before the parse read halved girdles, 141.8.
+    reads_as_drawn_without(
         DrawOptions {
             girdles: true,
             girdles_halved: true,
@@ -1483,6 +1470,7 @@ fn shoulder_and_hip_lines_drawn_out_from_the_middle_do_not_confuse_the_reading()
         },
         4,
         "shoulder and hip lines drawn out from the middle",
+        8,
         20.0,
     );
 }
