@@ -6,7 +6,10 @@
 //!    which line is which part, each named left/right four ways, are scored by how well the
 //!    library draws them (the residual of [`PosePrior::nearest_by_joints_among`] over every yaw);
 //!    the best few, and always the best one's mirror naming, are read as labelled drawings (step
-//!    4). A fully labelled drawing is its own reading once its lines are oriented. Only a drawing
+//!    4). A fully labelled drawing is its own reading once its lines are oriented; one whose
+//!    limbs are labelled, with lines that are not (a ground line, a prop), is also read on its
+//!    labelled parts alone, each other line left over at an unexplained line's cost. Only a
+//!    drawing
 //!    that does neither (partly labelled, or not parseable) takes hypotheses from the library
 //!    views whose normalised projection best fits it, over yaw and scale
 //!    ([`PosePrior::nearest_views`]), each placed in camera space from the drawing's size and
@@ -133,6 +136,11 @@ const DISTINCT_DEPTH: f64 = 0.05;
 /// place goes to one that differs more (on the bench's five seeds, the best of three within 30 mm
 /// 89.1 → 89.9 % of labelled drawings, 82.3 → 83.0 % of unlabelled ones).
 const DISTINCT_MIN: f64 = 0.012;
+
+/// Ranking cost of a part no drawn line explains, and of a drawn line (over 5 % of the figure's
+/// extent) or circle that explains no part.
+const MISSING_PART_COST: f64 = 1.5;
+const UNUSED_ITEM_COST: f64 = 1.5;
 
 /// χ² gate for a rank-1 innovation at 99 %.
 pub const CHI2_GATE_1: f64 = 6.63;
@@ -975,6 +983,25 @@ impl Estimator {
             sets.push(set);
             set_costs.push(c * self.config.parse_weight);
             set_sigmas.push(self.sigmas(noise));
+        }
+        // A drawing whose limbs are labelled, with lines that are not (a ground line, a prop),
+        // is also read on its labelled parts alone, each line left over at an unexplained
+        // line's cost: the joint graph explains every line it can, and a line under a figure
+        // drawn without legs passes for its legs (the labelled upper body then read at the wrong
+        // depth to fit them). Not when only the torso or head is labelled: there the other lines
+        // are the limbs (the bench's partly-labelled drawings read 43.5 → 48.0 mm with them
+        // left over on offer).
+        if any_unlabelled && (arms_sided || legs_sided) {
+            if let Some(set) = oriented_labels(&items) {
+                let left_over = items
+                    .iter()
+                    .filter(|it| matches!(it, Item::Line(s) if s.part.is_none() && s.length() > 0.05 * extent))
+                    .count();
+                let noise = labelled_noise(&set, extent);
+                sets.push(set);
+                set_costs.push(UNUSED_ITEM_COST * left_over as f64);
+                set_sigmas.push(self.sigmas(noise));
+            }
         }
         let labelled: Vec<(usize, &Vec<Item>)> = sets
             .iter()
@@ -2423,8 +2450,8 @@ impl Estimator {
             + fit
             + r.implausibility
             + density
-            + 1.5 * missing
-            + 1.5 * r.unused_items as f64;
+            + MISSING_PART_COST * missing
+            + UNUSED_ITEM_COST * r.unused_items as f64;
         if !r.cost.is_finite() {
             r.cost = f64::MAX;
         }

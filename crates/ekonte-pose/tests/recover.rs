@@ -1249,6 +1249,65 @@ fn an_unlabelled_ground_line_beside_a_labelled_figure_is_left_out() {
     );
 }
 
+#[test]
+fn a_ground_line_under_a_figure_drawn_without_legs_is_not_read_as_its_legs() {
+    // Known answer: the 12 poses above drawn labelled without their legs (an upper body, as a
+    // storyboard panel often shows), then with an unlabelled ground line under their feet. The
+    // legs are not drawn: in every drawing they are inferred (no line read as them), and the
+    // upper body reads as without the line (every upper-body joint within 10 cm of the plain
+    // drawing's reading, and within 3 cm in at least 10 of the 12). Session 35: all 12 infer
+    // their legs; the upper bodies 0.1–6.9 cm apart, 11 of 12 within 3 cm. Before the labelled
+    // parts were also read alone, the joint graph read a line 7 px under the pelvis as both
+    // legs (one crouching pose), and the labelled upper body was read 1.9 m nearer to fit
+    // them: 218 cm apart, 11.7 px off its drawing.
+    let cam = camera();
+    let poses = synthetic::poses(24, 9);
+    let opts = DrawOptions {
+        labelled: true,
+        omit: vec![Part::ThighL, Part::ThighR, Part::ShinL, Part::ShinR],
+        ..Default::default()
+    };
+    let upper = [
+        Joint::Pelvis,
+        Joint::Neck,
+        Joint::Head,
+        Joint::ShoulderL,
+        Joint::ShoulderR,
+        Joint::ElbowL,
+        Joint::ElbowR,
+        Joint::WristL,
+        Joint::WristR,
+    ];
+    let mut close = 0;
+    for (k, i) in (0..24).step_by(2).enumerate() {
+        let truth = in_view(&prior::canonical(&poses[i]), 0.2 + 1.3 * k as f64, 4.5);
+        let seeded = || ChaCha8Rng::seed_from_u64(200 + i as u64);
+        let sketch = draw(&cam, &truth, &opts, &mut seeded()).expect("drawable");
+        let with_ground = DrawOptions {
+            ground: true,
+            ..opts.clone()
+        };
+        let with_ground = draw(&cam, &truth, &with_ground, &mut seeded()).expect("drawable");
+        assert_eq!(with_ground.strokes.len(), sketch.strokes.len() + 1);
+        let e = estimator().estimate(&sketch).expect("estimate");
+        let g = estimator().estimate(&with_ground).expect("estimate");
+        for leg in [Part::ThighL, Part::ThighR, Part::ShinL, Part::ShinR] {
+            assert!(
+                g.inferred.contains(&leg),
+                "case {k}: {leg:?} read from the line"
+            );
+        }
+        let apart = upper
+            .iter()
+            .map(|&j| (e.joints.get(j) - g.joints.get(j)).norm())
+            .fold(0.0, f64::max);
+        eprintln!("case {k}: the upper bodies {:.1} cm apart", apart * 100.0);
+        assert!(apart < 0.10, "case {k}: {:.1} cm", apart * 100.0);
+        close += usize::from(apart < 0.03);
+    }
+    assert!(close >= 10, "only {close} of 12 within 3 cm");
+}
+
 /// 16 held-out poses at 16 yaws drawn unlabelled, plainly and as `extra` (the same strokes plus
 /// `added` more): each pose's truth with the estimates of both drawings, for the drawings whose
 /// plain reading is not flagged low-confidence. (A drawing the estimator does not read plainly,
