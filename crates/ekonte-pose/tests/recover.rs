@@ -1308,6 +1308,53 @@ fn a_ground_line_under_a_figure_drawn_without_legs_is_not_read_as_its_legs() {
     assert!(close >= 10, "only {close} of 12 within 3 cm");
 }
 
+#[test]
+fn a_labelled_figure_with_one_arm_left_unlabelled_reads_as_the_labelled_one() {
+    // Known answer: 40 library poses drawn labelled, then the same strokes with the right arm's
+    // two labels taken off (an artist who named every part but one). The unlabelled lines are
+    // still that arm: each drawing reads within 20 mm N-MPJPE of the fully labelled one.
+    // Session 35: the worst 5.5 mm worse (a pose the labelled drawing reads 93 mm), the mean
+    // 3.9 mm against the labelled 3.7. Before a drawing with labelled limbs was also read on its
+    // labelled parts alone, one drawing whose joint graph took the arm's lines wrong read 50.5
+    // mm (labelled, 1.0; now 1.8, its right arm inferred from the library).
+    let cam = camera();
+    let est = estimator();
+    let opts = DrawOptions {
+        labelled: true,
+        ..Default::default()
+    };
+    let (mut labelled, mut partly) = (vec![], vec![]);
+    for i in 0..40 {
+        let truth = in_view(&est.prior().poses[i * 23 + 3], 0.37 * i as f64, 4.3);
+        let full = draw(
+            &cam,
+            &truth,
+            &opts,
+            &mut ChaCha8Rng::seed_from_u64(i as u64),
+        )
+        .expect("drawable");
+        let mut sketch = full.clone();
+        for st in &mut sketch.strokes {
+            if matches!(st.part, Some(Part::UpperArmR | Part::ForearmR)) {
+                st.part = None;
+            }
+        }
+        let n = |s: &ekonte_pose::Sketch| {
+            n_mpjpe(&est.estimate(s).expect("estimate").joints, &truth).0 * 1000.0
+        };
+        let (l, p) = (n(&full), n(&sketch));
+        eprintln!("case {i}: {p:.1} mm with the arm unlabelled, {l:.1} labelled");
+        assert!(p <= l + 20.0, "case {i}: {p:.1} mm against {l:.1}");
+        labelled.push(l);
+        partly.push(p);
+    }
+    eprintln!(
+        "mean {:.1} mm with the arm unlabelled, {:.1} labelled",
+        mean(&partly),
+        mean(&labelled)
+    );
+}
+
 /// 16 held-out poses at 16 yaws drawn unlabelled, plainly and as `extra` (the same strokes plus
 /// `added` more): each pose's truth with the estimates of both drawings, for the drawings whose
 /// plain reading is not flagged low-confidence. (A drawing the estimator does not read plainly,
