@@ -1198,6 +1198,31 @@ fn a_limb_drawn_with_a_label_is_read_on_the_side_it_says() {
     }
 }
 
+/// 12 generated poses at 12 yaws drawn as `opts`, and the same strokes with an unlabelled
+/// ground line under their feet: each pose's truth with the estimates of both drawings.
+fn read_with_and_without_ground(opts: &DrawOptions) -> Vec<(JointPositions, Estimate, Estimate)> {
+    let cam = camera();
+    let poses = synthetic::poses(24, 9);
+    (0..24)
+        .step_by(2)
+        .enumerate()
+        .map(|(k, i)| {
+            let truth = in_view(&prior::canonical(&poses[i]), 0.2 + 1.3 * k as f64, 4.5);
+            let seeded = || ChaCha8Rng::seed_from_u64(200 + i as u64);
+            let sketch = draw(&cam, &truth, opts, &mut seeded()).expect("drawable");
+            let with_ground = DrawOptions {
+                ground: true,
+                ..opts.clone()
+            };
+            let with_ground = draw(&cam, &truth, &with_ground, &mut seeded()).expect("drawable");
+            assert_eq!(with_ground.strokes.len(), sketch.strokes.len() + 1);
+            let e = estimator().estimate(&sketch).expect("estimate");
+            let g = estimator().estimate(&with_ground).expect("estimate");
+            (truth, e, g)
+        })
+        .collect()
+}
+
 #[test]
 fn an_unlabelled_ground_line_beside_a_labelled_figure_is_left_out() {
     // Known answer: 12 held-out poses drawn labelled, then with an unlabelled ground line under
@@ -1209,33 +1234,13 @@ fn an_unlabelled_ground_line_beside_a_labelled_figure_is_left_out() {
     // search, the same means, four of the 12 drawings read otherwise, some better, some worse):
     // every labelled line is its own part's before the filter looks at any other, so the line
     // is left over either way.
-    let cam = camera();
-    let poses = synthetic::poses(24, 9);
-    let opts = DrawOptions {
+    let read = read_with_and_without_ground(&DrawOptions {
         labelled: true,
         ..Default::default()
-    };
-    let (mut plain, mut ground) = (vec![], vec![]);
-    for (k, i) in (0..24).step_by(2).enumerate() {
-        let truth = in_view(&prior::canonical(&poses[i]), 0.2 + 1.3 * k as f64, 4.5);
-        let mut rng = ChaCha8Rng::seed_from_u64(200 + i as u64);
-        let sketch = draw(&cam, &truth, &opts, &mut rng).expect("drawable");
-        let with_ground = draw(
-            &cam,
-            &truth,
-            &DrawOptions {
-                ground: true,
-                ..opts.clone()
-            },
-            &mut ChaCha8Rng::seed_from_u64(200 + i as u64),
-        )
-        .expect("drawable");
-        assert_eq!(with_ground.strokes.len(), sketch.strokes.len() + 1);
-        let e = estimator().estimate(&sketch).expect("estimate");
-        let g = estimator().estimate(&with_ground).expect("estimate");
-        plain.push(n_mpjpe(&e.joints, &truth).0 * 1000.0);
-        ground.push(n_mpjpe(&g.joints, &truth).0 * 1000.0);
-    }
+    });
+    let n = |e: &Estimate, truth: &JointPositions| n_mpjpe(&e.joints, truth).0 * 1000.0;
+    let plain: Vec<f64> = read.iter().map(|(t, e, _)| n(e, t)).collect();
+    let ground: Vec<f64> = read.iter().map(|(t, _, g)| n(g, t)).collect();
     eprintln!(
         "N-MPJPE {:.1} mm with the ground line, {:.1} mm without",
         mean(&ground),
@@ -1260,13 +1265,11 @@ fn a_ground_line_under_a_figure_drawn_without_legs_is_not_read_as_its_legs() {
     // parts were also read alone, the joint graph read a line 7 px under the pelvis as both
     // legs (one crouching pose), and the labelled upper body was read 1.9 m nearer to fit
     // them: 218 cm apart, 11.7 px off its drawing.
-    let cam = camera();
-    let poses = synthetic::poses(24, 9);
-    let opts = DrawOptions {
+    let read = read_with_and_without_ground(&DrawOptions {
         labelled: true,
         omit: vec![Part::ThighL, Part::ThighR, Part::ShinL, Part::ShinR],
         ..Default::default()
-    };
+    });
     let upper = [
         Joint::Pelvis,
         Joint::Neck,
@@ -1279,18 +1282,7 @@ fn a_ground_line_under_a_figure_drawn_without_legs_is_not_read_as_its_legs() {
         Joint::WristR,
     ];
     let mut close = 0;
-    for (k, i) in (0..24).step_by(2).enumerate() {
-        let truth = in_view(&prior::canonical(&poses[i]), 0.2 + 1.3 * k as f64, 4.5);
-        let seeded = || ChaCha8Rng::seed_from_u64(200 + i as u64);
-        let sketch = draw(&cam, &truth, &opts, &mut seeded()).expect("drawable");
-        let with_ground = DrawOptions {
-            ground: true,
-            ..opts.clone()
-        };
-        let with_ground = draw(&cam, &truth, &with_ground, &mut seeded()).expect("drawable");
-        assert_eq!(with_ground.strokes.len(), sketch.strokes.len() + 1);
-        let e = estimator().estimate(&sketch).expect("estimate");
-        let g = estimator().estimate(&with_ground).expect("estimate");
+    for (k, (_, e, g)) in read.iter().enumerate() {
         for leg in [Part::ThighL, Part::ThighR, Part::ShinL, Part::ShinR] {
             assert!(
                 g.inferred.contains(&leg),
