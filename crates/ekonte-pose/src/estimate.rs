@@ -7,11 +7,10 @@
 //!    library draws them (the residual of [`PosePrior::nearest_by_joints_among`] over every yaw);
 //!    the best few, and always the best one's mirror naming, are read as labelled drawings (step
 //!    4). A fully labelled drawing is its own reading once its lines are oriented; one whose
-//!    limbs are labelled, with lines that are not (a ground line, a prop), is also read on its
-//!    labelled parts alone, each other line left over at an unexplained line's cost. Only a
-//!    drawing
-//!    that does neither (partly labelled, or not parseable) takes hypotheses from the library
-//!    views whose normalised projection best fits it, over yaw and scale
+//!    limbs are labelled, with a line or two that are not (a ground line, a prop), is also read
+//!    on its labelled parts alone, those lines left over at an unexplained line's cost. Only a
+//!    drawing that does neither (partly labelled, or not parseable) takes hypotheses from the
+//!    library views whose normalised projection best fits it, over yaw and scale
 //!    ([`PosePrior::nearest_views`]), each placed in camera space from the drawing's size and
 //!    position, and finds its parts by the filter's correspondence (step 3).
 //! 3. Each hypothesis is refined part by part — torso, head, upper arms and thighs, forearms and
@@ -984,22 +983,25 @@ impl Estimator {
             set_costs.push(c * self.config.parse_weight);
             set_sigmas.push(self.sigmas(noise));
         }
-        // A drawing whose limbs are labelled, with lines that are not (a ground line, a prop),
-        // is also read on its labelled parts alone, each line left over at an unexplained
-        // line's cost: the joint graph explains every line it can, and a line under a figure
-        // drawn without legs passes for its legs (the labelled upper body then read at the wrong
-        // depth to fit them). Not when only the torso or head is labelled: there the other lines
-        // are the limbs (the bench's partly-labelled drawings read 43.5 → 48.0 mm with them
-        // left over on offer).
-        if any_unlabelled && (arms_sided || legs_sided) {
+        // A drawing whose limbs are labelled, with a line or two that are not (a ground line, a
+        // prop), is also read on its labelled parts alone, those lines left over at an
+        // unexplained line's cost: the joint graph explains every line it can, and a line under
+        // a figure drawn without legs passes for its legs (the labelled upper body then read at
+        // the wrong depth to fit them). Not when only the torso or head is labelled, nor with
+        // more lines unlabelled: those are the figure's own limbs (the bench's partly-labelled
+        // drawings read 43.5 → 48.0 mm with them left over on offer; of 40 generated poses
+        // drawn with their legs' four lines unlabelled, one read 96.5 → 132.9 mm).
+        let unlabelled_lines = items
+            .iter()
+            .filter(
+                |it| matches!(it, Item::Line(s) if s.part.is_none() && s.length() > 0.05 * extent),
+            )
+            .count();
+        if any_unlabelled && (arms_sided || legs_sided) && unlabelled_lines <= 2 {
             if let Some(set) = oriented_labels(&items) {
-                let left_over = items
-                    .iter()
-                    .filter(|it| matches!(it, Item::Line(s) if s.part.is_none() && s.length() > 0.05 * extent))
-                    .count();
                 let noise = labelled_noise(&set, extent);
                 sets.push(set);
-                set_costs.push(UNUSED_ITEM_COST * left_over as f64);
+                set_costs.push(UNUSED_ITEM_COST * unlabelled_lines as f64);
                 set_sigmas.push(self.sigmas(noise));
             }
         }
