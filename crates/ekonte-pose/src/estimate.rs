@@ -836,9 +836,9 @@ impl Estimator {
     /// say the true pose of a test drawing) refined by the filter against the best reading's
     /// correspondence, named either way round (and, unlabelled, with only its legs or only its
     /// arms the other way round), the naming whose refit ends nearest the probe in shape
-    /// (PA-MPJPE) kept. The first [`Probe`] is the
-    /// returned best reading's own. For diagnosis: a probe cheaper than the
-    /// best reading is a search failure, a dearer one a failure of the ranking.
+    /// (PA-MPJPE) kept. The first [`Probe`] is the returned best reading's own. For diagnosis: a
+    /// probe cheaper than the best reading is a search failure, a dearer one a failure of the
+    /// ranking.
     pub fn estimate_probed(
         &self,
         sketch: &Sketch,

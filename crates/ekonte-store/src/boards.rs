@@ -1236,8 +1236,6 @@ async fn current_strokes(
     })
 }
 
-/// Writes a figure's strokes (creating the figure if needed) and says whether they can be read
-/// ([`strokes_readable`]); strokes that cannot hold no pose.
 /// A figure's strokes ready to store: their JSON, and whether they can be read
 /// ([`strokes_readable`]). Both take time on a large figure (some 12 ms each at 100,000 points,
 /// the most a figure holds), so a write that replaces the strokes works them out before it opens
@@ -1257,6 +1255,8 @@ impl StoredStrokes {
     }
 }
 
+/// Writes a figure's strokes (creating the figure if needed) and says whether they can be read
+/// ([`strokes_readable`]); strokes that cannot hold no pose.
 async fn upsert_strokes(
     tx: &mut crate::WriteTx,
     panel_id: &str,
