@@ -21,7 +21,7 @@ use ekonte_pose::estimate::{near_far, LIMBS};
 use ekonte_pose::metrics::{bayes_error, mpjpe, n_mpjpe, pa_mpjpe};
 use ekonte_pose::render::{draw, DrawOptions};
 use ekonte_pose::{facing, prior, synthetic, Camera, Estimator, PosePrior};
-use nalgebra::{Rotation3, Vector3};
+use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -44,13 +44,19 @@ fn cpu_ms_since(start: Option<ProcessTime>) -> Option<f64> {
 struct Case {
     truth: JointPositions,
     camera: Camera,
+    /// The camera's turn about its X axis, radians (positive: it looks down on the figure).
+    pitch: f64,
 }
 
 /// A canonical pose seen by a camera: random yaw, slight pitch, 3.5–6 m away.
-fn place(canonical: &JointPositions, rng: &mut ChaCha8Rng) -> Case {
+fn place(canonical: &JointPositions, rng: &mut ChaCha8Rng, steep: bool) -> Case {
     let camera = Camera::new(800.0, 600.0, 40.0);
     let yaw = rng.gen_range(0.0..std::f64::consts::TAU);
-    let pitch = rng.gen_range(-0.17..0.26);
+    let pitch = if steep {
+        rng.gen_range(-0.5..0.5)
+    } else {
+        rng.gen_range(-0.17..0.26)
+    };
     let r = Rotation3::from_axis_angle(&Vector3::x_axis(), pitch)
         * Rotation3::from_axis_angle(&Vector3::y_axis(), yaw);
     let t = Vector3::new(
@@ -59,7 +65,11 @@ fn place(canonical: &JointPositions, rng: &mut ChaCha8Rng) -> Case {
         -rng.gen_range(3.5..6.0),
     );
     let truth = JointPositions(canonical.0.map(|p| r * p + t));
-    Case { truth, camera }
+    Case {
+        truth,
+        camera,
+        pitch,
+    }
 }
 
 /// The `q` quantile of `v` (the nearest rank; NaN when empty).
@@ -312,12 +322,18 @@ fn mirror_doubt(
     Some((p, p * n_mpjpe(&mirror, truth).0 * 1000.0))
 }
 
+#[derive(Default)]
 struct Variant {
     name: &'static str,
     opts: DrawOptions,
     /// A diagnostic variant, not one the issue names: run only when EKONTE_BENCH_VARIANTS names
     /// it.
     diagnostic: bool,
+    /// Cameras turned up to 29° up or down (the bench's own: 10° up to 15° down).
+    steep: bool,
+    /// The sketch says how its camera is turned (`camera.orientation`, as a panel's camera does);
+    /// otherwise the estimator takes it as level.
+    told: bool,
 }
 
 fn variants() -> Vec<Variant> {
@@ -329,11 +345,13 @@ fn variants() -> Vec<Variant> {
                 ..Default::default()
             },
             diagnostic: false,
+            ..Default::default()
         },
         Variant {
             name: "unlabelled",
             opts: DrawOptions::default(),
             diagnostic: false,
+            ..Default::default()
         },
         Variant {
             name: "noisy",
@@ -344,6 +362,7 @@ fn variants() -> Vec<Variant> {
                 ..Default::default()
             },
             diagnostic: false,
+            ..Default::default()
         },
         Variant {
             name: "child-style",
@@ -352,6 +371,7 @@ fn variants() -> Vec<Variant> {
                 ..Default::default()
             },
             diagnostic: false,
+            ..Default::default()
         },
         // The noisy variant's ingredients apart: its 2 % noise on labelled two-point strokes
         // (what is left once the facing and the naming are given), and its limbs drawn in one
@@ -364,6 +384,7 @@ fn variants() -> Vec<Variant> {
                 ..Default::default()
             },
             diagnostic: true,
+            ..Default::default()
         },
         Variant {
             name: "one-stroke",
@@ -372,6 +393,7 @@ fn variants() -> Vec<Variant> {
                 ..Default::default()
             },
             diagnostic: true,
+            ..Default::default()
         },
         // What the client's Label tool gives when only some strokes are named: the torso and the
         // head labelled, each limb in one unlabelled stroke (a one-stroke limb is two parts, so
@@ -384,6 +406,7 @@ fn variants() -> Vec<Variant> {
                 ..Default::default()
             },
             diagnostic: true,
+            ..Default::default()
         },
         // Stick figures as people also draw them, each beside `unlabelled`: with a circle for a
         // head, with feet, with shoulder and hip lines (one stroke each, or two out from the
@@ -396,6 +419,7 @@ fn variants() -> Vec<Variant> {
                 ..Default::default()
             },
             diagnostic: true,
+            ..Default::default()
         },
         Variant {
             name: "feet",
@@ -404,6 +428,7 @@ fn variants() -> Vec<Variant> {
                 ..Default::default()
             },
             diagnostic: true,
+            ..Default::default()
         },
         Variant {
             name: "girdles",
@@ -412,6 +437,7 @@ fn variants() -> Vec<Variant> {
                 ..Default::default()
             },
             diagnostic: true,
+            ..Default::default()
         },
         Variant {
             name: "girdles-halved",
@@ -421,6 +447,7 @@ fn variants() -> Vec<Variant> {
                 ..Default::default()
             },
             diagnostic: true,
+            ..Default::default()
         },
         Variant {
             name: "hands",
@@ -429,6 +456,7 @@ fn variants() -> Vec<Variant> {
                 ..Default::default()
             },
             diagnostic: true,
+            ..Default::default()
         },
         Variant {
             name: "retrace",
@@ -437,6 +465,7 @@ fn variants() -> Vec<Variant> {
                 ..Default::default()
             },
             diagnostic: true,
+            ..Default::default()
         },
         Variant {
             name: "ground",
@@ -445,6 +474,101 @@ fn variants() -> Vec<Variant> {
                 ..Default::default()
             },
             diagnostic: true,
+            ..Default::default()
+        },
+        // The camera's tilt (its look up or down), which a level reading cannot tell from a
+        // figure leaning toward or away from it: given, with the bench's own cameras and with
+        // steeper ones, and not given with the steeper ones, beside the issue's variants.
+        Variant {
+            name: "labelled-told",
+            opts: DrawOptions {
+                labelled: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+            told: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "unlabelled-told",
+            diagnostic: true,
+            told: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "noisy-told",
+            opts: DrawOptions {
+                noise: 0.02,
+                polyline: true,
+                limbs_one_stroke: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+            told: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "child-style-told",
+            opts: DrawOptions {
+                child: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+            told: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "labelled-steep",
+            opts: DrawOptions {
+                labelled: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+            steep: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "labelled-steep-told",
+            opts: DrawOptions {
+                labelled: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+            steep: true,
+            told: true,
+        },
+        Variant {
+            name: "unlabelled-steep",
+            diagnostic: true,
+            steep: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "unlabelled-steep-told",
+            diagnostic: true,
+            steep: true,
+            told: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "child-style-steep",
+            opts: DrawOptions {
+                child: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+            steep: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "child-style-steep-told",
+            opts: DrawOptions {
+                child: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+            steep: true,
+            told: true,
         },
         // A labelled figure with an unlabelled ground line under its feet, beside `labelled`.
         Variant {
@@ -455,6 +579,7 @@ fn variants() -> Vec<Variant> {
                 ..Default::default()
             },
             diagnostic: true,
+            ..Default::default()
         },
     ]
 }
@@ -577,11 +702,19 @@ fn main() {
                 let mut rng = ChaCha8Rng::seed_from_u64(seed);
                 rng.set_stream(case_no);
                 case_no += 1;
-                let case = place(pose, &mut rng);
-                let Ok(sketch) = draw(&case.camera, &case.truth, &v.opts, &mut rng) else {
+                let case = place(pose, &mut rng, v.steep);
+                let Ok(mut sketch) = draw(&case.camera, &case.truth, &v.opts, &mut rng) else {
                     ours.failures += 1;
                     continue;
                 };
+                if v.told {
+                    // Camera space into the world (the camera's turn about the vertical does not
+                    // matter to the reading).
+                    let q = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -case.pitch);
+                    sketch = sketch
+                        .with_orientation([q.i, q.j, q.k, q.w])
+                        .expect("a unit quaternion");
+                }
                 if v.opts.noise > 0.0 && !v.opts.labelled {
                     let height = ekonte_pose::render::figure_height_px(&case.camera, &case.truth);
                     let sigma = v.opts.noise * height.max(1.0);

@@ -1,15 +1,18 @@
 //! The sketch contract (ARCHITECTURE.md, "JSON shapes"): one figure's free-hand strokes on a panel,
 //! and its validation.
 //!
-//! `{"width": W, "height": H, "camera": {"fov_y_deg": 40}, "strokes": [{"points": [[x, y, …], …],
-//! "part": "forearm_l"?}, …]}` — a point may carry more numbers after x and y (pressure, time); they
-//! are ignored. Validation turns the raw JSON into a [`Sketch`] whose every number is finite and whose
+//! `{"width": W, "height": H, "camera": {"fov_y_deg": 40, "orientation": [x, y, z, w]?},
+//! "strokes": [{"points": [[x, y, …], …], "part": "forearm_l"?}, …]}` — a point may carry more
+//! numbers after x and y (pressure, time); they are ignored. The camera's `orientation`, when
+//! given, is a panel camera's (a unit quaternion turning camera space into the world, Y up): it
+//! says which way is up in the drawing, and a camera looking down on a figure or up at it is read
+//! as such. Without it the camera is taken as level. Validation turns the raw JSON into a [`Sketch`] whose every number is finite and whose
 //! size is bounded, or into a [`SketchError`] that says what was wrong; estimation never sees
 //! unvalidated input.
 
 use crate::camera::{Camera, DEFAULT_FOV_Y_DEG};
 use ekonte_motion::Part;
-use nalgebra::Vector2;
+use nalgebra::{Quaternion, Rotation3, UnitQuaternion, Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// At most this many points over all strokes of one figure (a hand-drawn figure has hundreds).
@@ -39,6 +42,10 @@ pub enum SketchError {
     ImageSize { width: f64, height: f64 },
     #[error("camera.fov_y_deg must be between 1 and 170 degrees, got {0}")]
     FieldOfView(f64),
+    #[error(
+        "camera.orientation must be a unit quaternion [x, y, z, w] of finite numbers, got {0:?}"
+    )]
+    Orientation([f64; 4]),
     #[error("the sketch has no strokes")]
     NoStrokes,
     #[error("the sketch has {count} strokes; at most {MAX_STROKES} are accepted")]
@@ -99,6 +106,11 @@ pub struct SketchJson {
 pub struct CameraJson {
     #[serde(default = "default_fov")]
     pub fov_y_deg: f64,
+    /// How the camera is turned in the world: a unit quaternion `[x, y, z, w]` taking camera space
+    /// into world space (Y up), as a panel's camera has it. Only which way is up matters to the
+    /// reading; without it the camera is level.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub orientation: Option<[f64; 4]>,
 }
 
 fn default_fov() -> f64 {
@@ -130,7 +142,14 @@ pub struct Sketch {
     pub height: f64,
     pub fov_y_deg: f64,
     pub strokes: Vec<Stroke>,
+    /// The camera's orientation in the world (camera space into world space, Y up), unit;
+    /// `None`: a level camera.
+    pub orientation: Option<UnitQuaternion<f64>>,
 }
+
+/// The largest turn [`Sketch::levelled`] gives a camera: a camera looking down on a figure from
+/// overhead, turned level, would see it at the edge of its view (its rays 90° off the axis).
+pub const MAX_LEVELLING_DEG: f64 = 60.0;
 
 impl Sketch {
     /// Parses and validates the contract's JSON. JSON errors carry the line and column.
@@ -141,7 +160,10 @@ impl Sketch {
 
     /// Validates a sketch that arrived as JSON (for instance through a REST body).
     pub fn validate(raw: SketchJson) -> Result<Sketch, SketchError> {
-        let fov = raw.camera.map_or(DEFAULT_FOV_Y_DEG, |c| c.fov_y_deg);
+        let fov = raw
+            .camera
+            .as_ref()
+            .map_or(DEFAULT_FOV_Y_DEG, |c| c.fov_y_deg);
         if raw.strokes.len() > MAX_STROKES {
             return Err(SketchError::TooManyStrokes {
                 count: raw.strokes.len(),
@@ -171,7 +193,72 @@ impl Sketch {
             }
             strokes.push(Stroke { points, part });
         }
-        Sketch::new(raw.width, raw.height, fov, strokes)
+        let sketch = Sketch::new(raw.width, raw.height, fov, strokes)?;
+        match raw.camera.and_then(|c| c.orientation) {
+            Some(q) => sketch.with_orientation(q),
+            None => Ok(sketch),
+        }
+    }
+
+    /// The sketch drawn by a camera turned as the unit quaternion `[x, y, z, w]` says (camera
+    /// space into world space, Y up): which way is up in the drawing.
+    pub fn with_orientation(mut self, q: [f64; 4]) -> Result<Sketch, SketchError> {
+        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !q.iter().all(|v| v.is_finite()) || (norm - 1.0).abs() > 1e-3 {
+            return Err(SketchError::Orientation(q));
+        }
+        let [x, y, z, w] = q;
+        self.orientation = Some(UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)));
+        Ok(self)
+    }
+
+    /// The world's up direction in camera space: +Y for a level camera.
+    pub fn up(&self) -> Vector3<f64> {
+        self.orientation
+            .map_or(Vector3::y(), |q| q.inverse_transform_vector(&Vector3::y()))
+    }
+}
+
+/// The world's up direction (+Y) in the space of a camera turned as the quaternion `[x, y, z, w]`
+/// says (camera space into world space; normalised here).
+pub fn camera_up(orientation: [f64; 4]) -> Vector3<f64> {
+    let [x, y, z, w] = orientation;
+    UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z))
+        .inverse_transform_vector(&Vector3::y())
+}
+
+impl Sketch {
+    /// The sketch as a level camera at the same place would draw it, and the turn `L` from this
+    /// camera's space into that one's (a point p here is L p there): the least turn that brings
+    /// the world's up onto the camera's +Y, at most [`MAX_LEVELLING_DEG`]. A camera turned about
+    /// its centre sees the same rays, so each drawn point moves as its ray turns (exact for a
+    /// pinhole), and a pose read in the level camera's space is this one's once turned back by
+    /// L⁻¹. `None` when the camera is level (within 0.1°) or some drawn point's ray would turn to
+    /// within 3° of the level camera's image plane.
+    pub fn levelled(&self) -> Option<(Sketch, Rotation3<f64>)> {
+        let up = self.up();
+        let angle = up.angle(&Vector3::y());
+        if angle < 0.1f64.to_radians() {
+            return None;
+        }
+        let axis =
+            nalgebra::Unit::try_new(up.cross(&Vector3::y()), 1e-12).unwrap_or(Vector3::x_axis());
+        let turn = Rotation3::from_axis_angle(&axis, angle.min(MAX_LEVELLING_DEG.to_radians()));
+        let cam = self.camera();
+        let mut strokes = self.strokes.clone();
+        for p in strokes.iter_mut().flat_map(|s| s.points.iter_mut()) {
+            let ray = turn * cam.ray(p);
+            if ray.z > -3f64.to_radians().sin() {
+                return None;
+            }
+            *p = cam.project(&ray);
+        }
+        let level = Sketch {
+            strokes,
+            orientation: None,
+            ..self.clone()
+        };
+        Some((level, turn))
     }
 
     /// Builds a sketch from strokes in memory, with the same checks as [`Sketch::validate`].
@@ -229,6 +316,7 @@ impl Sketch {
             height,
             fov_y_deg,
             strokes,
+            orientation: None,
         };
         let extent = sketch.extent_px();
         if extent < MIN_FIGURE_PX {
@@ -269,6 +357,7 @@ impl Sketch {
             height: self.height,
             camera: Some(CameraJson {
                 fov_y_deg: self.fov_y_deg,
+                orientation: self.orientation.map(|q| [q.i, q.j, q.k, q.w]),
             }),
             strokes: self
                 .strokes
@@ -406,5 +495,113 @@ mod tests {
                 point: 1
             })
         ));
+    }
+
+    #[test]
+    fn a_camera_orientation_is_read_checked_and_written_back() {
+        let turned = ok_json().replace(
+            r#""fov_y_deg": 40}"#,
+            r#""fov_y_deg": 40, "orientation": [-0.2588190451, 0, 0, 0.9659258263]}"#,
+        );
+        let s = Sketch::from_json_str(&turned).expect("valid");
+        // 30° down (the camera's −Z turned toward the ground): in the camera's space the world's
+        // up leans toward its back, +Z.
+        let up = s.up();
+        assert!(
+            (up.angle(&Vector3::y()) - 30f64.to_radians()).abs() < 1e-6,
+            "{up}"
+        );
+        assert!(up.z > 0.4, "{up}");
+        let back = Sketch::validate(s.to_json()).expect("round trip");
+        assert_eq!(back, s);
+        for bad in ["[0, 0, 0, 2]", "[0, 0, 0, 0]"] {
+            let text = ok_json().replace(
+                r#""fov_y_deg": 40}"#,
+                &format!(r#""fov_y_deg": 40, "orientation": {bad}}}"#),
+            );
+            let err = Sketch::from_json_str(&text).unwrap_err();
+            assert!(matches!(err, SketchError::Orientation(_)), "{bad}: {err}");
+            assert!(err.to_string().contains("unit quaternion"), "{err}");
+        }
+        assert!(matches!(
+            Sketch::from_json_str(&ok_json())
+                .unwrap()
+                .with_orientation([f64::NAN, 0.0, 0.0, 1.0]),
+            Err(SketchError::Orientation(_))
+        ));
+    }
+
+    /// The sketch of world points seen by a camera at the origin turned as `q` (camera space
+    /// into the world).
+    fn drawn_through(q: &UnitQuaternion<f64>, world: &[Vector3<f64>]) -> Sketch {
+        let cam = Camera::new(800.0, 600.0, 40.0);
+        let points = world
+            .iter()
+            .map(|w| cam.project(&q.inverse_transform_vector(w)))
+            .collect();
+        let sketch = Sketch::new(800.0, 600.0, 40.0, vec![Stroke { points, part: None }]);
+        let [x, y, z, w] = [q.i, q.j, q.k, q.w];
+        sketch.unwrap().with_orientation([x, y, z, w]).unwrap()
+    }
+
+    #[test]
+    fn a_levelled_sketch_is_what_a_level_camera_at_the_same_place_draws() {
+        let cam = Camera::new(800.0, 600.0, 40.0);
+        // A figure's worth of points 4–5 m ahead and below the camera's height.
+        let world: Vec<Vector3<f64>> = (0..8)
+            .map(|i| {
+                Vector3::new(
+                    0.3 * (i % 3) as f64 - 0.3,
+                    -0.2 * i as f64,
+                    -4.0 - 0.1 * i as f64,
+                )
+            })
+            .collect();
+        let level_cam = |w: &Vector3<f64>| cam.project(w);
+        // Looking down 25°, up 15°, rolled 10°, and down 25° while turned 40° about the vertical
+        // (the turn about the vertical does not matter: the level camera turns with it).
+        let yaw = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), 0.7);
+        let cases = [
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -25f64.to_radians()),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 15f64.to_radians()),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 10f64.to_radians()),
+            yaw * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -25f64.to_radians()),
+        ];
+        for (k, q) in cases.iter().enumerate() {
+            let sketch = drawn_through(q, &world);
+            let (level, turn) = sketch.levelled().expect("a turned camera is levelled");
+            assert!(level.orientation.is_none());
+            // The turn brings the world's up onto the level camera's +Y.
+            assert!(
+                (turn * sketch.up() - Vector3::y()).norm() < 1e-9,
+                "case {k}"
+            );
+            // Each point lands where a level camera, turned about the vertical as this one is,
+            // draws its world point.
+            let heading =
+                UnitQuaternion::from_axis_angle(&Vector3::y_axis(), if k == 3 { 0.7 } else { 0.0 });
+            for (p, w) in level.strokes[0].points.iter().zip(&world) {
+                let want = level_cam(&heading.inverse_transform_vector(w));
+                assert!((p - want).norm() < 1e-6, "case {k}: {p} against {want}");
+            }
+        }
+        // A level camera, or one within 0.1° of level, is left as it is.
+        let flat = drawn_through(&UnitQuaternion::identity(), &world);
+        assert!(flat.levelled().is_none());
+        let nearly = drawn_through(
+            &UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.001),
+            &world,
+        );
+        assert!(nearly.levelled().is_none());
+        // Looking straight down, the camera is turned at most 60°.
+        let overhead = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), -80f64.to_radians());
+        let below: Vec<Vector3<f64>> = world
+            .iter()
+            .map(|w| Vector3::new(w.x, w.z, -w.y - 0.5))
+            .collect();
+        let (_, turn) = drawn_through(&overhead, &below)
+            .levelled()
+            .expect("levelled");
+        assert!((turn.angle() - MAX_LEVELLING_DEG.to_radians()).abs() < 1e-9);
     }
 }

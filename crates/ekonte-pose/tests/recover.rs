@@ -2049,3 +2049,110 @@ fn a_pose_whose_legs_are_named_the_other_way_round_is_probed_as_itself() {
     }
     assert!(probed >= 3, "only {probed} cases cross");
 }
+
+#[test]
+fn a_camera_looking_down_or_up_at_the_figure_reads_better_once_the_sketch_says_so() {
+    // Held-out capture (the Bandai clips of one style; the prior holds every other clip), labelled,
+    // seen by cameras turned 25° down and 20° up. The estimator's library look-ups turn the
+    // library's poses about the vertical of a level camera only, so a view from above or below is
+    // one they do not hold. Told the camera's orientation, the estimator reads the drawing as a
+    // level camera at the same place would have drawn it and turns the reading back.
+    // Tolerance (16 poses each way, 32 drawings): N-MPJPE told at most 85 % of level (measured
+    // 27.6 → 20.2 mm; at 10° the two read alike, 20.0 and 21.9); the readings told stand as the
+    // truth does, the spine's tilt from the world's vertical within 3° of the truth's on average
+    // (turned back the wrong way they would be 40° off); each within 3 px of its drawing (RMS).
+    let Some(dir) = ekonte_motion::testdata::motion_dir() else {
+        return;
+    };
+    let read = |keep: &dyn Fn(&str) -> bool| -> Vec<ekonte_motion::Clip> {
+        ekonte_motion::testdata::list_bvh(&dir)
+            .into_iter()
+            .filter(|f| keep(&f.to_string_lossy()))
+            .map(|f| {
+                ekonte_motion::retarget::read_bvh_file(&f)
+                    .expect("a clip loads")
+                    .0
+            })
+            .collect()
+    };
+    let prior = PosePrior::from_clips(&read(&|f| !f.contains("_tired_")), 4).expect("prior");
+    let est = Estimator::new(prior);
+    let held_out: Vec<JointPositions> = read(&|f| f.contains("_tired_"))
+        .iter()
+        .flat_map(|c| {
+            c.poses
+                .iter()
+                .step_by(40)
+                .map(|p| prior::canonical(&c.skeleton.forward(p)))
+                .collect::<Vec<_>>()
+        })
+        .step_by(3)
+        .take(16)
+        .collect();
+    assert_eq!(held_out.len(), 16);
+    let mut rng = ChaCha8Rng::seed_from_u64(32);
+    let opts = DrawOptions {
+        labelled: true,
+        ..Default::default()
+    };
+    let (mut err_level, mut err_told, mut off_told) = (0.0, 0.0, 0.0);
+    let n = 2.0 * held_out.len() as f64;
+    for tilt_deg in [25.0, -20.0] {
+        // World into camera space (a camera at the origin, its −Z turned down by the tilt).
+        let to_camera = Rotation3::from_axis_angle(&Vector3::x_axis(), f64::to_radians(tilt_deg));
+        let q = nalgebra::UnitQuaternion::from_rotation_matrix(&to_camera.inverse());
+        let spine_tilt = |j: &JointPositions| {
+            let spine =
+                to_camera.inverse_transform_vector(&(j.get(Joint::Neck) - j.get(Joint::Pelvis)));
+            spine.angle(&Vector3::y()).to_degrees()
+        };
+        for (i, world) in held_out.iter().enumerate() {
+            let yaw = Rotation3::from_axis_angle(&Vector3::y_axis(), 0.9 * i as f64);
+            let truth = JointPositions(
+                world
+                    .0
+                    .map(|x| to_camera * (yaw * x) + Vector3::new(0.1, 0.0, -4.5)),
+            );
+            let sketch = draw(&camera(), &truth, &opts, &mut rng).expect("drawable");
+            let told_sketch = sketch
+                .clone()
+                .with_orientation([q.i, q.j, q.k, q.w])
+                .expect("a unit quaternion");
+            let level = est.estimate(&sketch).expect("estimate");
+            let told = est.estimate(&told_sketch).expect("estimate");
+            let (lt, tt, t) = (
+                spine_tilt(&level.joints),
+                spine_tilt(&told.joints),
+                spine_tilt(&truth),
+            );
+            let (el, et) = (
+                n_mpjpe(&level.joints, &truth).0,
+                n_mpjpe(&told.joints, &truth).0,
+            );
+            eprintln!(
+                "tilt {tilt_deg}°, pose {i}: spine {t:.1}° (level {lt:.1}°, told {tt:.1}°), N-MPJPE level {:.1}, told {:.1} mm, told {:.2} px",
+                el * 1000.0,
+                et * 1000.0,
+                told.reprojection_error_px
+            );
+            assert!(
+                told.reprojection_error_px <= 3.0,
+                "pose {i}: {} px",
+                told.reprojection_error_px
+            );
+            off_told += (tt - t).abs() / n;
+            err_level += el / n;
+            err_told += et / n;
+        }
+    }
+    eprintln!(
+        "N-MPJPE {:.1} mm level, {:.1} told; the spine told off by {off_told:.1}°",
+        err_level * 1000.0,
+        err_told * 1000.0
+    );
+    assert!(
+        err_told <= 0.85 * err_level,
+        "N-MPJPE {err_level} level, {err_told} told"
+    );
+    assert!(off_told <= 3.0, "the spine told off by {off_told:.1}°");
+}

@@ -1290,7 +1290,7 @@ async fn apply_panel_updates(
 }
 
 /// Updates one panel for its operations (`origins`; none: logged with `store`'s own) and, when
-/// its camera is set, re-estimates its figures for the new lens (as `caller`).
+/// its camera is set, re-estimates its figures for the new camera (as `caller`).
 async fn update_one_panel(
     state: &AppState,
     store: &Store,
@@ -1299,18 +1299,14 @@ async fn update_one_panel(
     fields: &PanelFields,
     origins: Vec<Origin>,
 ) -> ApiResult<(ekonte_store::models::Panel, Vec<i64>)> {
-    let fov_before = match fields.camera {
-        Some(_) => Some(store.panel(id).await?.camera.fov_y_deg),
+    let camera_before = match fields.camera {
+        Some(_) => Some(store.panel(id).await?.camera),
         None => None,
     };
     let (p, revisions) = store.update_panel_for(id, fields, origins).await?;
-    if let Some(before) = fov_before {
-        crate::handlers::pose::reestimate_after_lens_change(
-            state,
-            caller,
-            id,
-            before,
-            p.camera.fov_y_deg,
+    if let Some(before) = camera_before {
+        crate::handlers::pose::reestimate_after_camera_change(
+            state, caller, id, &before, &p.camera,
         )
         .await?;
     }

@@ -60,6 +60,33 @@ async fn sketches_become_poses() {
         );
         assert!(r.body["alternatives"].is_array());
 
+        // The camera's orientation says which way is up: looking 20° down on the same drawing,
+        // the reading is another, and still in the camera's own space (in front of it).
+        let down = json!([
+            -(10f64.to_radians().sin()),
+            0.0,
+            0.0,
+            10f64.to_radians().cos()
+        ]);
+        let tilted = json!({"width": 1280, "height": 720, "camera": {"fov_y_deg": 40, "orientation": down}, "strokes": strokes(&figure(0.6))});
+        let t = ann.post("/api/v1/pose/estimate", tilted).await;
+        expect(&t, 200, b);
+        assert_ne!(t.body["joints"], r.body["joints"], "{b}");
+        assert!(t.body["joints"]["pelvis"][2].as_f64().unwrap() < 0.0, "{b}");
+        let err = t.body["reprojection_error_px"].as_f64().unwrap();
+        assert!(err.is_finite() && err < 25.0, "{b}: {err}");
+        let r = ann
+            .post(
+                "/api/v1/pose/estimate",
+                json!({"width": 1280, "height": 720, "camera": {"orientation": [0, 0, 0, 2]}, "strokes": strokes(&figure(0.6))}),
+            )
+            .await;
+        expect(&r, 422, b);
+        assert_eq!(
+            r.body["error"]["details"]["field"], "camera.orientation",
+            "{b}"
+        );
+
         // Bad sketches: a clear 422 naming the field.
         let r = ann
             .post(
@@ -255,6 +282,41 @@ async fn sketches_become_poses() {
             estimates(&ann.get(&jobs_url).await.body).len(),
             before.len() + 1,
             "{b}: the same lens queues nothing"
+        );
+        // Moved, or turned about the world's vertical, the camera reads the drawing alike:
+        // nothing is queued. Turned to look down, it reads it another way: one estimate, and a
+        // new pose.
+        let (s, c) = (0.4f64.sin(), 0.4f64.cos());
+        let turned = json!({"camera": {"position": [1.0, 1.5, 3.0], "orientation": [0.0, s, 0.0, c], "fov_y_deg": 70.0}});
+        expect(
+            &ann.patch(&format!("/api/v1/panels/{panel}"), turned).await,
+            200,
+            b,
+        );
+        assert_eq!(
+            estimates(&ann.get(&jobs_url).await.body).len(),
+            before.len() + 1,
+            "{b}: a camera moved and turned about the vertical queues nothing"
+        );
+        let pose_before = ann.get(&fig).await.body["pose"]["joints"].clone();
+        let (s, c) = (10f64.to_radians().sin(), 10f64.to_radians().cos());
+        let down = json!({"camera": {"position": [0.0, 2.5, 4.0], "orientation": [-s, 0.0, 0.0, c], "fov_y_deg": 70.0}});
+        expect(
+            &ann.patch(&format!("/api/v1/panels/{panel}"), down).await,
+            200,
+            b,
+        );
+        let tilted: Vec<String> = estimates(&ann.get(&jobs_url).await.body)
+            .into_iter()
+            .filter(|id| !before.contains(id) && !after.contains(id))
+            .collect();
+        assert_eq!(tilted.len(), 1, "{b}: a camera looking down reads again");
+        assert_eq!(ann.wait_job(&tilted[0]).await["state"], "succeeded");
+        let pose_after = ann.get(&fig).await.body["pose"]["joints"].clone();
+        assert!(pose_after.is_object(), "{b}");
+        assert_ne!(
+            pose_after, pose_before,
+            "{b}: read from above, another pose"
         );
 
         // Strokes that cannot be read hold no pose: a scribble is estimated and fails, and the

@@ -161,6 +161,9 @@ impl JobHandler for PoseEstimate {
                 strokes,
                 Some(ekonte_pose::sketch::CameraJson {
                     fov_y_deg: panel.camera.fov_y_deg,
+                    // Which way is up in the drawing: a camera looking down on the figure reads
+                    // it standing, not leaning toward the lens.
+                    orientation: Some(panel.camera.orientation),
                 }),
             );
             ctx.progress(0.3, "estimating");

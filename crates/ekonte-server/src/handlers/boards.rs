@@ -216,7 +216,7 @@ pub async fn update_panel(
     ApiJson(req): ApiJson<PanelUpdate>,
 ) -> ApiResult<Json<Panel>> {
     panel_access(&state, &caller, &id, Need::Write).await?;
-    let fov_before = state.store.panel(&id).await?.camera.fov_y_deg;
+    let camera_before = state.store.panel(&id).await?.camera;
     let fields = PanelFields {
         duration_frames: req.duration_frames,
         dialogue: req.dialogue,
@@ -225,12 +225,12 @@ pub async fn update_panel(
         camera: req.camera,
     };
     let panel = state.store.update_panel(&id, &fields).await?;
-    crate::handlers::pose::reestimate_after_lens_change(
+    crate::handlers::pose::reestimate_after_camera_change(
         &state,
         &caller,
         &id,
-        fov_before,
-        panel.camera.fov_y_deg,
+        &camera_before,
+        &panel.camera,
     )
     .await?;
     Ok(Json(panel))

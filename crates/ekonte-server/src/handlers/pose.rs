@@ -25,6 +25,7 @@ fn sketch_field(err: &SketchError) -> String {
         SketchError::Json { .. } => "body".into(),
         SketchError::ImageSize { .. } => "width".into(),
         SketchError::FieldOfView(_) => "camera.fov_y_deg".into(),
+        SketchError::Orientation(_) => "camera.orientation".into(),
         SketchError::EmptyStroke { stroke } => format!("strokes[{stroke}].points"),
         SketchError::ShortPoint { stroke, point }
         | SketchError::NonFinite { stroke, point }
@@ -68,16 +69,18 @@ pub async fn enqueue_estimate(
     Ok(state.enqueue(job).await?)
 }
 
-/// After a panel's lens changed, its figures' poses were read through the old one: estimate every
-/// readable figure on the panel again. Nothing happens when the field of view is the same.
-pub async fn reestimate_after_lens_change(
+/// After a panel's camera changed, its figures' poses were read through the old one: estimate
+/// every readable figure on the panel again. A figure is read through the camera's field of view
+/// and which way is up in its view (`Sketch::levelled`); nothing happens when both are the same
+/// (the camera only moved, or turned about the world's vertical).
+pub async fn reestimate_after_camera_change(
     state: &AppState,
     caller: &Caller,
     panel_id: &str,
-    fov_before: f64,
-    fov_now: f64,
+    before: &ekonte_store::domain::Camera,
+    now: &ekonte_store::domain::Camera,
 ) -> ApiResult<()> {
-    if (fov_before - fov_now).abs() < 1e-9 {
+    if reads_alike(before, now) {
         return Ok(());
     }
     for figure in state.store.list_figures(panel_id).await? {
@@ -90,6 +93,13 @@ pub async fn reestimate_after_lens_change(
         }
     }
     Ok(())
+}
+
+/// Whether two cameras read a drawing alike: the same field of view, and the world's up the same
+/// way in their views.
+fn reads_alike(a: &ekonte_store::domain::Camera, b: &ekonte_store::domain::Camera) -> bool {
+    let up = |c: &ekonte_store::domain::Camera| ekonte_pose::sketch::camera_up(c.orientation);
+    (a.fov_y_deg - b.fov_y_deg).abs() < 1e-9 && (up(a) - up(b)).norm() < 1e-9
 }
 
 #[derive(Deserialize, IntoParams)]
