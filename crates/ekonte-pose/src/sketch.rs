@@ -215,19 +215,9 @@ impl Sketch {
     /// The world's up direction in camera space: +Y for a level camera.
     pub fn up(&self) -> Vector3<f64> {
         self.orientation
-            .map_or(Vector3::y(), |q| q.inverse_transform_vector(&Vector3::y()))
+            .map_or(Vector3::y(), |q| camera_up([q.i, q.j, q.k, q.w]))
     }
-}
 
-/// The world's up direction (+Y) in the space of a camera turned as the quaternion `[x, y, z, w]`
-/// says (camera space into world space; normalised here).
-pub fn camera_up(orientation: [f64; 4]) -> Vector3<f64> {
-    let [x, y, z, w] = orientation;
-    UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z))
-        .inverse_transform_vector(&Vector3::y())
-}
-
-impl Sketch {
     /// The sketch as a level camera at the same place would draw it, and the turn `L` from this
     /// camera's space into that one's (a point p here is L p there): the least turn that brings
     /// the world's up onto the camera's +Y, at most [`MAX_LEVELLING_DEG`]. A camera turned about
@@ -370,6 +360,14 @@ impl Sketch {
                 .collect(),
         }
     }
+}
+
+/// The world's up direction (+Y) in the space of a camera turned as the quaternion `[x, y, z, w]`
+/// says (camera space into world space; normalised here).
+pub fn camera_up(orientation: [f64; 4]) -> Vector3<f64> {
+    let [x, y, z, w] = orientation;
+    UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z))
+        .inverse_transform_vector(&Vector3::y())
 }
 
 #[cfg(test)]
