@@ -476,9 +476,9 @@ fn variants() -> Vec<Variant> {
             diagnostic: true,
             ..Default::default()
         },
-        // The camera's tilt (its look up or down), which a level reading cannot tell from a
-        // figure leaning toward or away from it: given, with the bench's own cameras and with
-        // steeper ones, and not given with the steeper ones, beside the variants.
+        // The camera's tilt (its look up or down), whose view the estimator's level look-ups do
+        // not hold: given, with the bench's own cameras and with steeper ones, and not given
+        // with the steeper ones, beside the variants.
         Variant {
             name: "labelled-told",
             opts: DrawOptions {

@@ -207,15 +207,14 @@ impl Sketch {
         if !q.iter().all(|v| v.is_finite()) || (norm - 1.0).abs() > 1e-3 {
             return Err(SketchError::Orientation(q));
         }
-        let [x, y, z, w] = q;
-        self.orientation = Some(UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)));
+        self.orientation = Some(unit_quaternion(q));
         Ok(self)
     }
 
     /// The world's up direction in camera space: +Y for a level camera.
     pub fn up(&self) -> Vector3<f64> {
         self.orientation
-            .map_or(Vector3::y(), |q| camera_up([q.i, q.j, q.k, q.w]))
+            .map_or(Vector3::y(), |q| q.inverse_transform_vector(&Vector3::y()))
     }
 
     /// The sketch as a level camera at the same place would draw it, and the turn `L` from this
@@ -365,9 +364,12 @@ impl Sketch {
 /// The world's up direction (+Y) in the space of a camera turned as the quaternion `[x, y, z, w]`
 /// says (camera space into world space; normalised here).
 pub fn camera_up(orientation: [f64; 4]) -> Vector3<f64> {
-    let [x, y, z, w] = orientation;
+    unit_quaternion(orientation).inverse_transform_vector(&Vector3::y())
+}
+
+/// The quaternion `[x, y, z, w]` (the JSON's order), normalised.
+fn unit_quaternion([x, y, z, w]: [f64; 4]) -> UnitQuaternion<f64> {
     UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z))
-        .inverse_transform_vector(&Vector3::y())
 }
 
 #[cfg(test)]

@@ -161,8 +161,8 @@ impl JobHandler for PoseEstimate {
                 strokes,
                 Some(ekonte_pose::sketch::CameraJson {
                     fov_y_deg: panel.camera.fov_y_deg,
-                    // Which way is up in the drawing: a camera looking down on the figure reads
-                    // it standing, not leaning toward the lens.
+                    // Which way is up in the drawing: a camera looking down on the figure or up
+                    // at it is read as such (`Sketch::levelled`).
                     orientation: Some(panel.camera.orientation),
                 }),
             );
