@@ -78,3 +78,32 @@ async fn builtin_library_is_stored_segmented_and_cached() {
         assert_eq!(own.library.clips.len(), lib.clips.len() + 1, "{backend}");
     }
 }
+
+/// A library's build runs on its own threads, its parallel work too: none of it waits in the
+/// queue of rayon's pool, where the pose estimator's readings are refined.
+#[test]
+fn a_library_builds_on_threads_of_its_own() {
+    use ekonte_store::motion::{on_build_pool, BUILD_THREAD};
+    use rayon::prelude::*;
+    let name = || std::thread::current().name().unwrap_or("").to_string();
+    let (outer, inner) = on_build_pool(|| {
+        let inner: Vec<String> = (0..64).into_par_iter().map(|_| name()).collect();
+        (name(), inner)
+    });
+    assert!(
+        outer.starts_with(BUILD_THREAD),
+        "the build ran on {outer:?}"
+    );
+    for n in inner {
+        assert!(
+            n.starts_with(BUILD_THREAD),
+            "its parallel work ran on {n:?}"
+        );
+    }
+    // Called from the pool's own threads it runs there at once (a build inside a build).
+    let nested = on_build_pool(|| on_build_pool(name));
+    assert!(nested.starts_with(BUILD_THREAD), "{nested:?}");
+    // Outside it, rayon's work runs on rayon's own pool.
+    let global: Vec<String> = (0..8).into_par_iter().map(|_| name()).collect();
+    assert!(global.iter().all(|n| !n.starts_with(BUILD_THREAD)));
+}
