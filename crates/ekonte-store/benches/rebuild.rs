@@ -6,7 +6,6 @@
 //! `cargo bench -p ekonte-store --bench rebuild` (EKONTE_BENCH_SECS, default 5, sets how long each
 //! row estimates for).
 
-use ekonte_motion::library::Library;
 use ekonte_pose::render::{draw, DrawOptions};
 use ekonte_pose::{prior, Camera, Sketch};
 use ekonte_store::motion::{on_build_pool, MotionKit, BUILTIN_SEED};
@@ -25,9 +24,7 @@ enum Building {
 }
 
 fn build(clips: Vec<ekonte_motion::Clip>) -> MotionKit {
-    let library =
-        Library::from_clips(clips, Default::default(), &Default::default()).expect("library");
-    MotionKit::build(library).expect("kit")
+    MotionKit::of_clips(clips).expect("kit")
 }
 
 /// Unlabelled drawings of one pose from each of the first clips, 4 m in front of the camera.
