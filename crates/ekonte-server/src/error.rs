@@ -143,6 +143,9 @@ impl From<StoreError> for ApiError {
             StoreError::NotFound(what) => ApiError::NotFound(what.to_string()),
             StoreError::Conflict(m) => ApiError::Conflict(m),
             StoreError::Invalid(m) => ApiError::Unprocessable(m),
+            StoreError::Strokes(e) => {
+                ApiError::invalid(crate::handlers::pose::sketch_field(&e), e.to_string())
+            }
             other => ApiError::Internal(other.into()),
         }
     }

@@ -1626,10 +1626,9 @@ async fn apply(
             strokes,
         } => {
             in_storyboard(&store, room, &panel_id).await?;
-            let plain: Vec<_> = strokes.iter().map(|s| s.stroke.clone()).collect();
-            let readable = crate::handlers::pose::check_strokes(&plain)?;
             let value = serde_json::to_value(&strokes).map_err(|e| ApiError::Internal(e.into()))?;
-            let figure = store.put_figure(&panel_id, &character_id, &value).await?;
+            let ekonte_store::boards::FigurePut { figure, readable } =
+                store.put_figure(&panel_id, &character_id, &value).await?;
             let change = row(Event::figure(&panel_id, &character_id), &figure);
             if readable {
                 crate::handlers::pose::enqueue_estimate(state, caller, &figure).await?;

@@ -107,6 +107,14 @@ pub struct StrokeEdit {
     pub readable: bool,
 }
 
+/// What [`Store::put_figure`] wrote: the figure, and whether its strokes can be read
+/// ([`strokes_readable`]), so that the caller starts an estimate without reading them again.
+#[derive(Debug)]
+pub struct FigurePut {
+    pub figure: Figure,
+    pub readable: bool,
+}
+
 /// Whether a figure's strokes make a sketch the estimator can read in the panel's drawing space
 /// (some stroke, not a dot or a figure too small, nothing unreadable): only then is an estimate
 /// started, and a figure whose strokes are not holds no pose.
@@ -683,14 +691,16 @@ impl Store {
 
     // --- figures ---
 
-    /// Sets a character's strokes on a panel, creating the figure if needed. The estimated pose is
-    /// kept until a new estimate replaces it.
+    /// Sets a character's strokes on a panel, creating the figure if needed, and says whether they
+    /// can be read. The estimated pose is kept until a new estimate replaces it; strokes that
+    /// cannot be read hold none. Malformed strokes are refused and change nothing
+    /// ([`StoreError::Strokes`] names the stroke and point).
     pub async fn put_figure(
         &self,
         panel_id: &str,
         character_id: &str,
         strokes: &serde_json::Value,
-    ) -> Result<Figure> {
+    ) -> Result<FigurePut> {
         let p = self.panel(panel_id).await?;
         let c_project = self.project_of(Owned::Character(character_id)).await;
         if c_project.ok().as_deref() != Some(p.project_id.as_str()) {
@@ -703,10 +713,10 @@ impl Store {
                 "strokes must be a list of strokes".into(),
             ));
         };
-        let stored = StoredStrokes::of(strokes);
+        let stored = StoredStrokes::checked(strokes)?;
         let at = now();
         let mut tx = self.begin_write().await?;
-        upsert_strokes(&mut tx, panel_id, character_id, &stored, &at).await?;
+        let readable = upsert_strokes(&mut tx, panel_id, character_id, &stored, &at).await?;
         self.bump(
             &mut tx,
             &p.storyboard_id,
@@ -714,7 +724,10 @@ impl Store {
         )
         .await?;
         tx.commit().await?;
-        self.figure(panel_id, character_id).await
+        Ok(FigurePut {
+            figure: self.figure(panel_id, character_id).await?,
+            readable,
+        })
     }
 
     /// Adds one stroke (a sketch JSON stroke carrying a client-chosen string `id`) to a figure,
@@ -1252,6 +1265,34 @@ impl StoredStrokes {
             json: to_json(&strokes),
             readable: strokes_readable(strokes),
         }
+    }
+
+    /// The strokes of a write that replaces a figure's, refused when one is malformed (not a
+    /// stroke, a point that is not two finite numbers inside the image, an unknown part).
+    /// Strokes that are well formed but not a readable figure (none, a dot, a figure too small)
+    /// are stored all the same, and hold no pose.
+    fn checked(strokes: &[serde_json::Value]) -> Result<StoredStrokes> {
+        use ekonte_pose::SketchError;
+        use serde::Deserialize;
+        let parsed = strokes
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                ekonte_pose::sketch::StrokeJson::deserialize(s)
+                    .map_err(|e| StoreError::Invalid(format!("strokes[{i}]: {e}")))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let readable = match ekonte_pose::Sketch::validate(panel_sketch(parsed, None)) {
+            Ok(_) => true,
+            Err(
+                SketchError::NoStrokes | SketchError::TooSmall { .. } | SketchError::Unreadable(_),
+            ) => false,
+            Err(e) => return Err(StoreError::Strokes(e)),
+        };
+        Ok(StoredStrokes {
+            json: to_json(&strokes),
+            readable,
+        })
     }
 }
 

@@ -14,6 +14,10 @@ pub enum StoreError {
     /// The write is well-formed but not allowed by the data's rules (e.g. removing the last owner).
     #[error("{0}")]
     Invalid(String),
+    /// A figure's strokes are malformed (a point that is not two finite numbers inside the image,
+    /// an unknown part): the sketch's own error, which names the stroke and point.
+    #[error("{0}")]
+    Strokes(ekonte_pose::SketchError),
     #[error("database error: {0}")]
     Database(#[from] sqlx::Error),
     #[error("migration failed: {0}")]

@@ -414,17 +414,24 @@ async fn figures_and_timeline_clips() {
     for (backend, store) in fresh_stores().await {
         let (hero, _, panel) = a_panel_and_a_character(&store).await;
         let strokes = serde_json::json!([{"points": [[10.0, 10.0], [20.0, 40.0]]}]);
-        let f = store
+        let put = store
             .put_figure(&panel.id, &hero.id, &strokes)
             .await
             .unwrap();
+        assert!(put.readable, "{backend}: one line reads (as a torso)");
+        let f = put.figure;
         assert_eq!(f.strokes, strokes);
         assert!(f.pose.is_none());
         let strokes2 = serde_json::json!([{"points": [[1.0, 1.0], [2.0, 2.0]], "part": "torso"}]);
-        let f2 = store
+        let put2 = store
             .put_figure(&panel.id, &hero.id, &strokes2)
             .await
             .unwrap();
+        assert!(
+            !put2.readable,
+            "{backend}: a figure 1.4 px tall is too small to read"
+        );
+        let f2 = put2.figure;
         assert_eq!(
             (f2.id.as_str(), &f2.strokes),
             (f.id.as_str(), &strokes2),
@@ -531,15 +538,44 @@ async fn a_figure_whose_strokes_cannot_be_read_holds_no_pose() {
             .put_figure(&panel.id, &hero.id, &json!([torso, leg, dot]))
             .await
             .unwrap();
+        assert!(f2.readable, "{backend}: a dot beside a figure");
         posed(
             "readable strokes with a dot added keep their pose",
-            &f2,
+            &f2.figure,
             true,
         );
+
+        // Malformed strokes are refused, naming the stroke and point, and change nothing.
+        for (bad, says) in [
+            (
+                json!([torso, {"points": [[640.0, 400.0], [1e9, 560.0]]}]),
+                "stroke 1",
+            ),
+            (
+                json!([torso, {"points": [[640.0, 400.0]], "part": "tail"}]),
+                "tail",
+            ),
+            (json!([torso, {"points": "none"}]), "strokes[1]"),
+        ] {
+            let err = store
+                .put_figure(&panel.id, &hero.id, &bad)
+                .await
+                .unwrap_err();
+            assert!(err.to_string().contains(says), "{backend}: {err}");
+            let kept = store.figure(&panel.id, &hero.id).await.unwrap();
+            assert_eq!(
+                (&kept.strokes, kept.pose.is_some()),
+                (&json!([torso, leg, dot]), true),
+                "{backend}: {err}"
+            );
+        }
+
         let f3 = store
             .put_figure(&panel.id, &hero.id, &json!([dot]))
             .await
             .unwrap();
+        assert!(!f3.readable, "{backend}: a dot alone");
+        let f3 = f3.figure;
         posed("a dot holds no pose", &f3, false);
         assert_eq!(f3.id, f.id, "{backend}: the figure stays");
 

@@ -373,9 +373,11 @@ pub async fn put_figure(
     ApiJson(req): ApiJson<FigureRequest>,
 ) -> ApiResult<Json<FigureWrite>> {
     panel_access(&state, &caller, &id, Need::Write).await?;
-    let readable = crate::handlers::pose::check_strokes(&req.strokes)?;
     let strokes = serde_json::to_value(&req.strokes).map_err(|e| ApiError::Internal(e.into()))?;
-    let figure = state.store.put_figure(&id, &character, &strokes).await?;
+    // The store checks the strokes (a malformed one is refused with its stroke and point named)
+    // and says whether they can be read.
+    let ekonte_store::boards::FigurePut { figure, readable } =
+        state.store.put_figure(&id, &character, &strokes).await?;
     let estimate_job_id = if readable {
         Some(
             crate::handlers::pose::enqueue_estimate(&state, &caller, &figure)

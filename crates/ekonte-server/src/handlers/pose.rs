@@ -20,7 +20,7 @@ use serde::Deserialize;
 use utoipa::{IntoParams, ToSchema};
 
 /// The request field a sketch error is about.
-fn sketch_field(err: &SketchError) -> String {
+pub(crate) fn sketch_field(err: &SketchError) -> String {
     match err {
         SketchError::Json { .. } => "body".into(),
         SketchError::ImageSize { .. } => "width".into(),
