@@ -37,12 +37,13 @@ fn append(acc: &mut Vec<Pose>, next: &[Pose]) {
     }
 }
 
-/// CPU time this thread has run, from Linux's `/proc/thread-self/schedstat` (nanoseconds); `None`
-/// elsewhere. On a shared machine wall time includes waiting for a core; this does not.
+/// CPU time this thread has run (`CLOCK_THREAD_CPUTIME_ID`, through the `cpu-time` crate), in
+/// seconds; `None` where the platform cannot say. On a shared machine wall time includes waiting
+/// for a core; this does not. The segmentation runs on this one thread.
 fn thread_cpu_s() -> Option<f64> {
-    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    let ns: f64 = text.split_whitespace().next()?.parse().ok()?;
-    Some(ns * 1e-9)
+    cpu_time::ThreadTime::try_now()
+        .ok()
+        .map(|t| t.as_duration().as_secs_f64())
 }
 
 fn main() {
