@@ -143,11 +143,16 @@ impl From<StoreError> for ApiError {
             StoreError::NotFound(what) => ApiError::NotFound(what.to_string()),
             StoreError::Conflict(m) => ApiError::Conflict(m),
             StoreError::Invalid(m) => ApiError::Unprocessable(m),
-            StoreError::Strokes(e) => {
-                ApiError::invalid(crate::handlers::pose::sketch_field(&e), e.to_string())
-            }
+            StoreError::Strokes(e) => e.into(),
             other => ApiError::Internal(other.into()),
         }
+    }
+}
+
+/// A sketch's error is a 422 on the request field it is about.
+impl From<ekonte_pose::SketchError> for ApiError {
+    fn from(err: ekonte_pose::SketchError) -> Self {
+        ApiError::invalid(crate::handlers::pose::sketch_field(&err), err.to_string())
     }
 }
 

@@ -124,7 +124,24 @@ pub fn strokes_readable(strokes: &[serde_json::Value]) -> bool {
         .iter()
         .map(ekonte_pose::sketch::StrokeJson::deserialize)
         .collect();
-    parsed.is_ok_and(|strokes| ekonte_pose::Sketch::validate(panel_sketch(strokes, None)).is_ok())
+    parsed.is_ok_and(|strokes| matches!(readability(strokes), Ok(true)))
+}
+
+/// A figure's strokes checked with the estimator's own rules: an error when one is malformed (a
+/// point that is not two finite numbers inside the image, an unknown part), else whether they
+/// can be read ([`strokes_readable`]). Strokes that are well formed but not (yet) a readable
+/// figure — none, a dot, a figure too small — may be stored all the same, and hold no pose.
+pub fn readability(
+    strokes: Vec<ekonte_pose::sketch::StrokeJson>,
+) -> std::result::Result<bool, ekonte_pose::SketchError> {
+    use ekonte_pose::SketchError;
+    match ekonte_pose::Sketch::validate(panel_sketch(strokes, None)) {
+        Ok(_) => Ok(true),
+        Err(SketchError::NoStrokes | SketchError::TooSmall { .. } | SketchError::Unreadable(_)) => {
+            Ok(false)
+        }
+        Err(e) => Err(e),
+    }
 }
 
 /// A short fingerprint of a figure's strokes, to tell whether they changed since a job started.
@@ -1272,7 +1289,6 @@ impl StoredStrokes {
     /// Strokes that are well formed but not a readable figure (none, a dot, a figure too small)
     /// are stored all the same, and hold no pose.
     fn checked(strokes: &[serde_json::Value]) -> Result<StoredStrokes> {
-        use ekonte_pose::SketchError;
         use serde::Deserialize;
         let parsed = strokes
             .iter()
@@ -1282,13 +1298,7 @@ impl StoredStrokes {
                     .map_err(|e| StoreError::Invalid(format!("strokes[{i}]: {e}")))
             })
             .collect::<Result<Vec<_>>>()?;
-        let readable = match ekonte_pose::Sketch::validate(panel_sketch(parsed, None)) {
-            Ok(_) => true,
-            Err(
-                SketchError::NoStrokes | SketchError::TooSmall { .. } | SketchError::Unreadable(_),
-            ) => false,
-            Err(e) => return Err(StoreError::Strokes(e)),
-        };
+        let readable = readability(parsed).map_err(StoreError::Strokes)?;
         Ok(StoredStrokes {
             json: to_json(&strokes),
             readable,

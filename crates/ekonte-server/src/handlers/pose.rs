@@ -12,7 +12,7 @@ use axum::Json;
 use ekonte_motion::Part;
 use ekonte_pose::sketch::StrokeJson;
 use ekonte_pose::{Sketch, SketchError, SketchJson};
-use ekonte_store::boards::{panel_sketch, strokes_fingerprint, Owned};
+use ekonte_store::boards::{strokes_fingerprint, Owned};
 use ekonte_store::jobs::{Job, NewJob};
 use ekonte_store::models::Figure;
 use ekonte_store::motion::BUILTIN;
@@ -37,17 +37,11 @@ pub(crate) fn sketch_field(err: &SketchError) -> String {
     }
 }
 
-/// Checks a figure's strokes with the estimator's own rules. Strokes that are well-formed but
-/// not (yet) a readable figure — none, a dot, a scribble — are stored all the same; the result
-/// says whether estimation is worth starting.
+/// Checks a figure's strokes with the estimator's own rules ([`ekonte_store::boards::readability`]):
+/// a 422 naming the stroke and point when one is malformed, else whether estimation is worth
+/// starting.
 pub fn check_strokes(strokes: &[StrokeJson]) -> ApiResult<bool> {
-    match Sketch::validate(panel_sketch(strokes.to_vec(), None)) {
-        Ok(_) => Ok(true),
-        Err(SketchError::NoStrokes | SketchError::TooSmall { .. } | SketchError::Unreadable(_)) => {
-            Ok(false)
-        }
-        Err(e) => Err(ApiError::invalid(sketch_field(&e), e.to_string())),
-    }
+    Ok(ekonte_store::boards::readability(strokes.to_vec())?)
 }
 
 /// Starts the estimation of a figure from its current strokes.
@@ -126,12 +120,10 @@ pub async fn estimate(
         }
         None => state.libraries.get(&state.store, BUILTIN).await?,
     };
-    let sketch =
-        Sketch::validate(raw).map_err(|e| ApiError::invalid(sketch_field(&e), e.to_string()))?;
+    let sketch = Sketch::validate(raw)?;
     let estimate = tokio::task::spawn_blocking(move || kit.estimator.estimate(&sketch))
         .await
-        .map_err(|e| ApiError::Internal(e.into()))?
-        .map_err(|e| ApiError::invalid(sketch_field(&e), e.to_string()))?;
+        .map_err(|e| ApiError::Internal(e.into()))??;
     Ok(Json(
         serde_json::to_value(estimate).map_err(|e| ApiError::Internal(e.into()))?,
     ))
