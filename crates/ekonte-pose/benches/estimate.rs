@@ -102,6 +102,10 @@ struct Acc {
     image_right: usize,
     /// Drawings whose best reading faces within 90° of the truth's facing.
     facing_right: usize,
+    /// Of the drawings whose truth faces the camera (its own left within 90° of the image's
+    /// +X) and of those whose truth faces away: (read facing the wrong way, all).
+    wrong_front: (usize, usize),
+    wrong_back: (usize, usize),
     /// N-MPJPE of the truth's own front/back mirror (what a perfect reader scores when it picks
     /// the other facing).
     mirror_floor: Vec<f64>,
@@ -175,9 +179,15 @@ impl Acc {
         if redraws(false) || redraws(true) {
             self.image_right += 1;
         }
-        if facing::faces_alike(pred, truth) {
-            self.facing_right += 1;
-        }
+        let right = facing::faces_alike(pred, truth);
+        self.facing_right += right as usize;
+        let toward = if prior::facing_yaw(truth).cos() > 0.0 {
+            &mut self.wrong_front
+        } else {
+            &mut self.wrong_back
+        };
+        toward.0 += !right as usize;
+        toward.1 += 1;
         self.mirror_floor
             .push(n_mpjpe(&ekonte_pose::facing::mirrored(truth), truth).0 * 1000.0);
         self.mpjpe.push(mpjpe(pred, truth) * 1000.0);
@@ -231,11 +241,14 @@ impl Acc {
                 .fold((0.0, 0.0), |(p, mm), (q, e)| (p + q, mm + e));
             (format!("{:.0} %", p / m * 100.0), format!("{:.1}", mm / m))
         };
+        let wrong = |(w, all): (usize, usize)| format!("{w} / {all}");
         println!(
-            "| {:<26} | {:>6.0} % | {:>6.0} % | {:>8.1} | {:>8.1} | {:>8} | {:>8} | {:>8} | {:>8} | {:>8} | {:>9} |",
+            "| {:<26} | {:>6.0} % | {:>6.0} % | {:>11} | {:>10} | {:>8.1} | {:>8.1} | {:>8} | {:>8} | {:>8} | {:>8} | {:>8} | {:>9} |",
             name,
             self.image_right as f64 / n * 100.0,
             self.facing_right as f64 / n * 100.0,
+            wrong(self.wrong_front),
+            wrong(self.wrong_back),
             floor,
             floor / 2.0,
             doubt,
@@ -769,14 +782,14 @@ fn main() {
     }
     println!();
     println!(
-        "| {:<26} | {:>8} | {:>8} | {:>8} | {:>8} | {:>8} | {:>8} | {:>8} | {:>8} | {:>8} | {:>9} |",
-        "variant (ours)", "image ok", "facing", "mirror", "mirror/2", "doubt", "floor", "miss", "refit", "missed", "outranked"
+        "| {:<26} | {:>8} | {:>8} | {:>11} | {:>10} | {:>8} | {:>8} | {:>8} | {:>8} | {:>8} | {:>8} | {:>8} | {:>9} |",
+        "variant (ours)", "image ok", "facing", "wrong front", "wrong back", "mirror", "mirror/2", "doubt", "floor", "miss", "refit", "missed", "outranked"
     );
-    println!("|{}|", ["-"; 11].map(|_| "---").join("|"));
+    println!("|{}|", ["-"; 13].map(|_| "---").join("|"));
     for (name, acc) in &diag {
         acc.diagnostics(name);
     }
     println!("total {:.1} s", t0.elapsed().as_secs_f64());
     println!("mm; MPJPE root-aligned; N-MPJPE with the best single scale (mean scale in `scale`); N-MPJPE² = better of the best reading and its other-facing alternative; PA = Procrustes; best3PA = best PA of the top three readings; best3≤30 = share of drawings with best3PA ≤ 30 mm; near/far = share of limbs (|Δz| ≥ 0.2 length in truth) whose distal end is on the right side; ms per figure, wall clock (ours: all readings, refined on the threads above; baseline: the lookup, on one); cpu ms = the process's CPU time over the figure, every thread's (the wall clock also counts whatever else runs on a shared machine); cpu p95 = the 95th percentile of it over the figures");
-    println!("diagnostics: image ok = share of drawings whose best reading redraws the truth (every joint within 4 % of the figure's height plus 3 noise σ, as labelled or left/right swapped); facing = share whose best reading faces within 90° of the truth; mirror = N-MPJPE of the truth's own front/back mirror (draws the same), so a perfect reader that cannot tell the facing scores about mirror/2; doubt (unlabelled drawings with noise) = how often the best reader that knows the pose up to its mirror, neither preferred beforehand, takes one for the other: the truth's mirror redrawn as closely as its bones allow misses the truth's image by S px², and at noise σ the two are √S/σ apart; floor = what that alone adds to such a reader's N-MPJPE, whatever it answers (the doubt times the two readings' N-MPJPE apart); miss = share of drawings whose top three readings all miss 30 mm PA, by why: the truth probed (refined against the drawing as the best reading reads it, named as the truth is drawn — that naming, the other way round or, unlabelled, with only the legs or the arms the other way round — and ranked with the same terms) ends over 30 mm PA from itself (refit: the drawing as read cannot hold it), or stays within 30 mm and costs less than the third returned reading (missed: the search never found it) or more (outranked: the ranking prefers others)");
+    println!("diagnostics: image ok = share of drawings whose best reading redraws the truth (every joint within 4 % of the figure's height plus 3 noise σ, as labelled or left/right swapped); facing = share whose best reading faces within 90° of the truth; wrong front / wrong back = of the drawings whose truth faces the camera / faces away, how many are read facing the wrong way; mirror = N-MPJPE of the truth's own front/back mirror (draws the same), so a perfect reader that cannot tell the facing scores about mirror/2; doubt (unlabelled drawings with noise) = how often the best reader that knows the pose up to its mirror, neither preferred beforehand, takes one for the other: the truth's mirror redrawn as closely as its bones allow misses the truth's image by S px², and at noise σ the two are √S/σ apart; floor = what that alone adds to such a reader's N-MPJPE, whatever it answers (the doubt times the two readings' N-MPJPE apart); miss = share of drawings whose top three readings all miss 30 mm PA, by why: the truth probed (refined against the drawing as the best reading reads it, named as the truth is drawn — that naming, the other way round or, unlabelled, with only the legs or the arms the other way round — and ranked with the same terms) ends over 30 mm PA from itself (refit: the drawing as read cannot hold it), or stays within 30 mm and costs less than the third returned reading (missed: the search never found it) or more (outranked: the ranking prefers others)");
 }

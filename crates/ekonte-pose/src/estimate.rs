@@ -84,7 +84,12 @@
 //!    ([`EstimatorConfig::leg_pair_max_noise`]) the final ranking also weighs the two legs
 //!    together: −2 ln of the library's kernel density of both legs' configurations at once
 //!    ([`PosePrior::leg_pair_density`]), which tells a stride (one leg forward, the other back)
-//!    from both legs forward where each leg alone reads alike.
+//!    from both legs forward where each leg alone reads alike. And every reading of such a
+//!    drawing pays ln(z² + c²) for each drawn limb bone, z the cosine between the bone and its
+//!    viewing ray ([`crate::facing::foreshortening`]): the prior weighs directions, the drawing
+//!    shows their images, and a bone along its ray spreads its directions' image wider. Of a
+//!    pose and its mirror, the one with its limbs nearer the camera must hold them more along
+//!    their rays to draw alike, and pays for it.
 //!    Everything so far reads the figure on the body's rigid torso. Once ranked, each returned
 //!    reading of a drawing at most a little noisy ([`EstimatorConfig::reshape_max_noise`]) that
 //!    shows a shoulder is polished once more with its neck and drawn shoulders free to move off
@@ -335,6 +340,15 @@ pub struct EstimatorConfig {
     /// the drawing, miss the joints it reads there, over σ² (the drawing's noise adds in
     /// quadrature; `Estimator::reach_cost`); 0: off.
     pub reach_sigma: f64,
+    /// Weight of the foreshortening term of the final ranking ([`crate::facing::foreshortening`]):
+    /// on a drawing whose estimated noise is at most `perspective_max_noise`, every reading pays
+    /// this times Σ ln(z² + c²) over its drawn limb bones, z the cosine between a bone and its
+    /// viewing ray, c `foreshortening_floor` (`Estimator::foreshortening_cost`). The prior's
+    /// terms weigh a limb's directions per unit of solid angle, and the drawing shows them
+    /// through their images, which a bone along its ray spreads wider; 1 is that change of
+    /// measure as it is. 0: off.
+    pub foreshortening_weight: f64,
+    pub foreshortening_floor: f64,
     /// The estimated noise (share of the extent) up to which a drawing's readings are ranked on
     /// what perspective tells them apart by: they pay the reach test (`reach_sigma`) and take
     /// the final fit scale (`final_fit_sigma`). Above `noise_floor`, for a few pixels' gaps at
@@ -434,6 +448,8 @@ impl Default for EstimatorConfig {
             pair_swaps: 3,
             child_search: 6,
             reach_sigma: 0.007,
+            foreshortening_weight: 1.0,
+            foreshortening_floor: 0.6,
             perspective_max_noise: 0.01,
             torso_starts: 1,
             alternative_flips: 10,
@@ -1571,10 +1587,31 @@ impl Estimator {
             .map_or(0.0, |e| e / sigma2)
     }
 
+    /// What a clean drawing's reading adds to its cost for its drawn limbs' directions seen
+    /// along their rays: [`EstimatorConfig::foreshortening_weight`] times
+    /// [`crate::facing::foreshortening`] over the limb parts it matched to the drawing. 0 on a
+    /// drawing noisier than [`EstimatorConfig::perspective_max_noise`] (there it made the noisy
+    /// variant's best of three worse: 11.7 → 6.9 % at the bench's seed 42), or when off.
+    fn foreshortening_cost(&self, r: &Reading) -> f64 {
+        let w = self.config.foreshortening_weight;
+        if w <= 0.0 || r.noise > self.config.perspective_max_noise {
+            return 0.0;
+        }
+        let drawn: Vec<Part> = LIMBS
+            .into_iter()
+            .filter(|&p| r.matched[part_index(p)].is_some())
+            .collect();
+        w * crate::facing::foreshortening(&r.joints, &drawn, self.config.foreshortening_floor)
+    }
+
     /// What the final ranking adds to a reading's cost once every reading has been refined:
-    /// [`Estimator::final_fit`], [`Estimator::reach_cost`] and [`Estimator::leg_pair_cost`].
+    /// [`Estimator::final_fit`], [`Estimator::reach_cost`], [`Estimator::leg_pair_cost`] and
+    /// [`Estimator::foreshortening_cost`].
     fn final_terms(&self, cam: &Camera, extent: f64, r: &mut Reading) -> f64 {
-        self.final_fit(extent, r) + self.reach_cost(cam, extent, r) + self.leg_pair_cost(r)
+        self.final_fit(extent, r)
+            + self.reach_cost(cam, extent, r)
+            + self.leg_pair_cost(r)
+            + self.foreshortening_cost(r)
     }
 
     /// What a clean drawing's reading adds to its cost when its fit is counted at

@@ -35,7 +35,7 @@
 //! drawn joints ([`crate::EstimatorConfig::reach_sigma`]).
 
 use crate::camera::Camera;
-use ekonte_motion::{Joint, JointPositions, JOINT_COUNT};
+use ekonte_motion::{Joint, JointPositions, Part, JOINT_COUNT};
 use nalgebra::{Matrix6, Rotation3, Vector2, Vector3, Vector6};
 
 /// The rigid torso's joints fitted to the drawing: the pelvis, shoulders and hips. (The neck is
@@ -274,6 +274,39 @@ pub fn faces_alike(a: &JointPositions, b: &JointPositions) -> bool {
     !(std::f64::consts::FRAC_PI_2..=3.0 * std::f64::consts::FRAC_PI_2).contains(&d)
 }
 
+/// What a reading pays for the drawing its limbs' directions explain: Σ ln(z² + c²) over the
+/// drawn bones `parts` (each part's proximal to distal joint), z the cosine between the bone and
+/// the viewing ray through its middle, c the `floor`.
+///
+/// The prior's terms weigh a bone by its direction, per unit of solid angle (the library's
+/// chains and poses). A drawing shows the direction only through the image of the bone's far
+/// end, and seen along the ray the directions of a bone are a hemisphere over its disc: a
+/// patch dΩ of directions draws a patch |z| dΩ of the disc. So a direction's density becomes
+/// the drawing's by dividing by |z|, and −2 ln of that adds ln z² to a reading's cost. A bone
+/// drawn nearly along the ray draws a patch as wide as its turn and pays most (ln(1 + c²)); one
+/// drawn at nearly its full length lies at the disc's rim, where the drawing is the less
+/// sensitive to its depth, and pays least. There the drawing's own precision, not the ideal
+/// projection, says how well the depth is known, hence the floor: ln c², not −∞.
+///
+/// A limb flipped toward or away from the camera keeps its |z| (to within perspective), so the
+/// term does not choose between flips. It does choose between a pose and its mirror seen from
+/// the other side ([`redrawn_mirror`]): of the two, the one whose limbs are nearer the camera is
+/// drawn larger, and draws alike only by holding those limbs more along their rays.
+pub fn foreshortening(body: &JointPositions, parts: &[Part], floor: f64) -> f64 {
+    let c2 = floor * floor;
+    parts
+        .iter()
+        .filter_map(|part| {
+            let (a, b) = part.joints();
+            let (pa, pb) = (body.get(a), body.get(b));
+            let bone = (pb - pa).try_normalize(1e-9)?;
+            let ray = (pa + pb).try_normalize(1e-9)?;
+            let z = bone.dot(&ray);
+            Some((z * z + c2).ln())
+        })
+        .sum()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -489,6 +522,102 @@ mod tests {
             "from 400 m the mirror misses by {miss_far} px², from 4 m by {miss}"
         );
         assert!(redrawn_mirror(&near, &truth, &[0; JOINT_COUNT]).is_none());
+    }
+
+    /// The eight limb parts.
+    const LIMBS: [Part; 8] = [
+        Part::UpperArmL,
+        Part::ForearmL,
+        Part::UpperArmR,
+        Part::ForearmR,
+        Part::ThighL,
+        Part::ShinL,
+        Part::ThighR,
+        Part::ShinR,
+    ];
+
+    /// A body reaching forward (+Z, the way it faces) with both arms, its knees bent forward.
+    fn reaching_body() -> JointPositions {
+        let mut j = flat_body();
+        for side in [1.0, -1.0] {
+            let [s, e, w, h, k, a] = if side > 0.0 {
+                use Joint::*;
+                [ShoulderL, ElbowL, WristL, HipL, KneeL, AnkleL]
+            } else {
+                use Joint::*;
+                [ShoulderR, ElbowR, WristR, HipR, KneeR, AnkleR]
+            };
+            let elbow = j.get(s) + Vector3::new(0.05 * side, -0.1, 0.25);
+            j.set(e, elbow);
+            j.set(w, elbow + Vector3::new(0.02 * side, 0.0, 0.25));
+            let knee = j.get(h) + Vector3::new(0.02 * side, -0.38, 0.2);
+            j.set(k, knee);
+            j.set(a, knee + Vector3::new(0.0, -0.43, -0.05));
+        }
+        j
+    }
+
+    #[test]
+    fn a_bone_along_its_ray_pays_the_most_and_one_across_it_the_least() {
+        // Known answer: a forearm 25 cm long, 4 m down the optical axis, pays ln(1 + c²) along
+        // the axis (z = 1) and ln(z² + c²) across it, z the cosine to the ray through its middle
+        // (0.125 m off the axis at 4 m: z = 0.125 / √(0.125² + 4²)); with no bone drawn nothing.
+        let mut along = JointPositions::zeros();
+        along.set(Joint::ElbowL, Vector3::new(0.0, 0.0, -4.0));
+        along.set(Joint::WristL, Vector3::new(0.0, 0.0, -4.25));
+        let mut across = along;
+        across.set(Joint::WristL, Vector3::new(0.25, 0.0, -4.0));
+        let c: f64 = 0.6;
+        let forearm = [Part::ForearmL];
+        let z = 0.125 / (0.125f64.powi(2) + 16.0).sqrt();
+        assert!((foreshortening(&along, &forearm, c) - (1.0 + c * c).ln()).abs() < 1e-12);
+        assert!((foreshortening(&across, &forearm, c) - (z * z + c * c).ln()).abs() < 1e-12);
+        assert_eq!(foreshortening(&along, &[], c), 0.0);
+        // Turned the other way in depth it pays the same.
+        let mut back = along;
+        back.set(Joint::WristL, Vector3::new(0.0, 0.0, -3.75));
+        assert!((foreshortening(&back, &forearm, c) - (1.0 + c * c).ln()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_back_view_s_mirror_holds_its_limbs_along_the_rays_and_a_front_view_s_across_them() {
+        // Known answer: a figure reaching forward with its knees bent, 4 m from a 40° pinhole.
+        // Seen from behind, its limbs reach away from the camera; its mirror (`redrawn_mirror`)
+        // faces the camera with those limbs nearer, drawn larger, and draws alike only with them
+        // turned more along their rays: it pays more foreshortening than the figure. Seen from
+        // the front it is the other way round. From 400 m through a lens 100 times longer (the
+        // same image) both draw alike as they are, and what they pay differs by under a
+        // fiftieth of the difference at 4 m (when written: 1.10 at 4 m, 0.012 at 400 m).
+        let cam = camera();
+        let body = reaching_body();
+        let c = 0.6;
+        let paid = |cam: &Camera, truth: &JointPositions| {
+            let (mirror, _) = redrawn_mirror(cam, truth, &[1; JOINT_COUNT]).expect("drawn");
+            (
+                foreshortening(truth, &LIMBS, c),
+                foreshortening(&mirror, &LIMBS, c),
+            )
+        };
+        let (back, back_mirror) = paid(&cam, &placed(&body, std::f64::consts::PI, 4.0));
+        let (front, front_mirror) = paid(&cam, &placed(&body, 0.0, 4.0));
+        eprintln!("back {back:.3}, its mirror {back_mirror:.3}; front {front:.3}, its mirror {front_mirror:.3}");
+        assert!(
+            back_mirror > back + 0.1,
+            "back {back}, its mirror {back_mirror}"
+        );
+        assert!(
+            front_mirror < front - 0.1,
+            "front {front}, its mirror {front_mirror}"
+        );
+        let far = Camera {
+            focal_px: cam.focal_px * 100.0,
+            ..cam
+        };
+        let (distant, distant_mirror) = paid(&far, &placed(&body, std::f64::consts::PI, 400.0));
+        assert!(
+            (distant - distant_mirror).abs() < (back_mirror - back) / 50.0,
+            "from 400 m: {distant} against its mirror's {distant_mirror}"
+        );
     }
 
     #[test]
