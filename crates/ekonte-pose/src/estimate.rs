@@ -1597,11 +1597,10 @@ impl Estimator {
         if w <= 0.0 || r.noise > self.config.perspective_max_noise {
             return 0.0;
         }
-        let drawn: Vec<Part> = LIMBS
+        let drawn = LIMBS
             .into_iter()
-            .filter(|&p| r.matched[part_index(p)].is_some())
-            .collect();
-        w * crate::facing::foreshortening(&r.joints, &drawn, self.config.foreshortening_floor)
+            .filter(|&p| r.matched[part_index(p)].is_some());
+        w * crate::facing::foreshortening(&r.joints, drawn, self.config.foreshortening_floor)
     }
 
     /// What the final ranking adds to a reading's cost once every reading has been refined:

@@ -292,10 +292,14 @@ pub fn faces_alike(a: &JointPositions, b: &JointPositions) -> bool {
 /// term does not choose between flips. It does choose between a pose and its mirror seen from
 /// the other side ([`redrawn_mirror`]): of the two, the one whose limbs are nearer the camera is
 /// drawn larger, and draws alike only by holding those limbs more along their rays.
-pub fn foreshortening(body: &JointPositions, parts: &[Part], floor: f64) -> f64 {
+pub fn foreshortening(
+    body: &JointPositions,
+    parts: impl IntoIterator<Item = Part>,
+    floor: f64,
+) -> f64 {
     let c2 = floor * floor;
     parts
-        .iter()
+        .into_iter()
         .filter_map(|part| {
             let (a, b) = part.joints();
             let (pa, pb) = (body.get(a), body.get(b));
@@ -311,6 +315,7 @@ pub fn foreshortening(body: &JointPositions, parts: &[Part], floor: f64) -> f64 
 mod tests {
     use super::*;
 
+    use crate::estimate::LIMBS;
     use crate::synthetic::flat_body;
 
     /// The body turned by `yaw` about the vertical and placed `depth` metres in front of the
@@ -524,18 +529,6 @@ mod tests {
         assert!(redrawn_mirror(&near, &truth, &[0; JOINT_COUNT]).is_none());
     }
 
-    /// The eight limb parts.
-    const LIMBS: [Part; 8] = [
-        Part::UpperArmL,
-        Part::ForearmL,
-        Part::UpperArmR,
-        Part::ForearmR,
-        Part::ThighL,
-        Part::ShinL,
-        Part::ThighR,
-        Part::ShinR,
-    ];
-
     /// A body reaching forward (+Z, the way it faces) with both arms, its knees bent forward.
     fn reaching_body() -> JointPositions {
         let mut j = flat_body();
@@ -570,13 +563,13 @@ mod tests {
         let c: f64 = 0.6;
         let forearm = [Part::ForearmL];
         let z = 0.125 / (0.125f64.powi(2) + 16.0).sqrt();
-        assert!((foreshortening(&along, &forearm, c) - (1.0 + c * c).ln()).abs() < 1e-12);
-        assert!((foreshortening(&across, &forearm, c) - (z * z + c * c).ln()).abs() < 1e-12);
-        assert_eq!(foreshortening(&along, &[], c), 0.0);
+        assert!((foreshortening(&along, forearm, c) - (1.0 + c * c).ln()).abs() < 1e-12);
+        assert!((foreshortening(&across, forearm, c) - (z * z + c * c).ln()).abs() < 1e-12);
+        assert_eq!(foreshortening(&along, [], c), 0.0);
         // Turned the other way in depth it pays the same.
         let mut back = along;
         back.set(Joint::WristL, Vector3::new(0.0, 0.0, -3.75));
-        assert!((foreshortening(&back, &forearm, c) - (1.0 + c * c).ln()).abs() < 1e-12);
+        assert!((foreshortening(&back, forearm, c) - (1.0 + c * c).ln()).abs() < 1e-12);
     }
 
     #[test]
@@ -594,8 +587,8 @@ mod tests {
         let paid = |cam: &Camera, truth: &JointPositions| {
             let (mirror, _) = redrawn_mirror(cam, truth, &[1; JOINT_COUNT]).expect("drawn");
             (
-                foreshortening(truth, &LIMBS, c),
-                foreshortening(&mirror, &LIMBS, c),
+                foreshortening(truth, LIMBS, c),
+                foreshortening(&mirror, LIMBS, c),
             )
         };
         let (back, back_mirror) = paid(&cam, &placed(&body, std::f64::consts::PI, 4.0));
