@@ -100,10 +100,9 @@ struct Acc {
     /// Drawings whose best reading redraws the truth's image (every joint within 4 % of the
     /// figure's height plus three noise σ, as labelled or with left and right swapped).
     image_right: usize,
-    /// Drawings whose best reading faces within 90° of the truth's facing.
-    facing_right: usize,
     /// Of the drawings whose truth faces the camera (its own left within 90° of the image's
-    /// +X) and of those whose truth faces away: (read facing the wrong way, all).
+    /// +X) and of those whose truth faces away: (read facing the wrong way, all). The rest face
+    /// within 90° of the truth (the `facing` column).
     wrong_front: (usize, usize),
     wrong_back: (usize, usize),
     /// N-MPJPE of the truth's own front/back mirror (what a perfect reader scores when it picks
@@ -180,7 +179,6 @@ impl Acc {
             self.image_right += 1;
         }
         let right = facing::faces_alike(pred, truth);
-        self.facing_right += right as usize;
         let toward = if prior::facing_yaw(truth).cos() > 0.0 {
             &mut self.wrong_front
         } else {
@@ -242,11 +240,13 @@ impl Acc {
             (format!("{:.0} %", p / m * 100.0), format!("{:.1}", mm / m))
         };
         let wrong = |(w, all): (usize, usize)| format!("{w} / {all}");
+        let (front, back) = (self.wrong_front, self.wrong_back);
+        let facing_right = front.1 - front.0 + back.1 - back.0;
         println!(
             "| {:<26} | {:>6.0} % | {:>6.0} % | {:>11} | {:>10} | {:>8.1} | {:>8.1} | {:>8} | {:>8} | {:>8} | {:>8} | {:>8} | {:>9} |",
             name,
             self.image_right as f64 / n * 100.0,
-            self.facing_right as f64 / n * 100.0,
+            facing_right as f64 / n * 100.0,
             wrong(self.wrong_front),
             wrong(self.wrong_back),
             floor,
