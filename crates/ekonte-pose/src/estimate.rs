@@ -11,13 +11,17 @@
 //!    which line is which part, each named left/right four ways, are scored by how well the
 //!    library draws them (the residual of [`PosePrior::nearest_by_joints_among`] over every yaw);
 //!    the best few, and always the best one's mirror naming, are read as labelled drawings (step
-//!    4). A fully labelled drawing is its own reading once its lines are oriented; one whose
-//!    limbs are labelled, with a line or two that are not (a ground line, a prop), is also read
-//!    on its labelled parts alone, those lines left over at an unexplained line's cost. Only a
-//!    drawing that does neither (partly labelled, or not parseable) takes hypotheses from the
-//!    library views whose normalised projection best fits it, over yaw and scale
-//!    ([`PosePrior::nearest_views`]), each placed in camera space from the drawing's size and
-//!    position, and finds its parts by the filter's correspondence (step 3).
+//!    4). Every tolerance and spread is a share of the drawing's extent; when the best reading
+//!    leaves a line unexplained (a ground line wider than the figure) and the lines it uses span
+//!    less, the drawing is parsed again and read at their extent
+//!    ([`Parse::extent`](crate::parse::Parse::extent)). A fully labelled drawing is its own
+//!    reading once its lines are oriented; one whose limbs are labelled, with a line or two that
+//!    are not (a ground line, a prop), is also read on its labelled parts alone, those lines
+//!    left over at an unexplained line's cost. Only a drawing that does neither (partly
+//!    labelled, or not parseable) takes hypotheses from the library views whose normalised
+//!    projection best fits it, over yaw and scale ([`PosePrior::nearest_views`]), each placed
+//!    in camera space from the drawing's size and position, and finds its parts by the filter's
+//!    correspondence (step 3).
 //! 3. Each hypothesis is refined part by part — torso, head, upper arms and thighs, forearms and
 //!    shins, children attached to their parent's end — by the EKF of [`crate::filter`]. The drawn
 //!    segment of a part is found by the overlap test on the image line ((c − q₁′)·(c − q₂′) < 0) and χ²
@@ -377,6 +381,14 @@ pub struct EstimatorConfig {
     /// cheaper faced the truth's way about twice as often (session 25). Off, the facing stays as
     /// the readings were ranked.
     pub final_facing: bool,
+    /// A drawing whose best joint-graph reading leaves a line unexplained and uses lines
+    /// spanning less than this share of the drawing's extent is parsed again and read at the
+    /// extent of the lines it uses ([`Parse::extent`](crate::parse::Parse::extent)); 0: always
+    /// at the drawing's. 0.99: a ground line 3 % of the figure's height under its feet widens
+    /// the extent by 3 %. The bench's `ground` variant (seed 42 phase 0, seed 7 phase 15) read
+    /// 41.3 and 45.5 mm N-MPJPE at the drawing's extent, 41.3 and 44.6 at 0.95, and 38.7 and
+    /// 43.3 at 0.99, as without the line (39.7 and 43.4).
+    pub figure_extent_share: f64,
 }
 
 impl Default for EstimatorConfig {
@@ -455,6 +467,7 @@ impl Default for EstimatorConfig {
             alternative_flips: 10,
             final_facing: true,
             mirror_flips: 4,
+            figure_extent_share: 0.99,
         }
     }
 }
@@ -852,6 +865,26 @@ impl Estimator {
             .collect()
     }
 
+    /// The joint-graph readings of a drawing with unlabelled lines ([`parse::parse`]), at the
+    /// figure's own extent: every tolerance and spread is a share of the drawing's extent, and a
+    /// line the best reading leaves unexplained (a ground line under the feet, a prop) is no part
+    /// of the figure. When the lines the best reading uses span less than
+    /// [`EstimatorConfig::figure_extent_share`] of the drawing, the drawing takes their extent
+    /// and is parsed again at it.
+    fn parse_figure(&self, drawing: &mut Drawing) -> Vec<parse::Parse> {
+        let lengths = &self.prior.bone_lengths;
+        let parses = parse::parse(drawing, lengths, self.config.parses);
+        let own = match parses.first() {
+            Some(best) if best.unexplained > 0 => best.extent(drawing),
+            _ => return parses,
+        };
+        if own <= 0.0 || own >= self.config.figure_extent_share * drawing.extent_px {
+            return parses;
+        }
+        drawing.extent_px = own;
+        parse::parse(drawing, lengths, self.config.parses)
+    }
+
     /// Estimates the figure's 3D pose with ranked alternatives.
     pub fn estimate(&self, sketch: &Sketch) -> Result<Estimate, SketchError> {
         Ok(self.estimate_probed(sketch, &[])?.0)
@@ -904,16 +937,21 @@ impl Estimator {
         }
         let mut probed = Vec::new();
         let cam = sketch.camera();
-        let drawing = segments::extract(sketch)?;
+        let mut drawing = segments::extract(sketch)?;
         let (centre, radius, field) = Self::describe(&drawing)?;
         let mut items: Vec<Item> = drawing.segments.iter().copied().map(Item::Line).collect();
         items.extend(drawing.circles.iter().copied().map(Item::Circle));
-        let extent = drawing.extent_px;
         // The joint-graph readings of an unlabelled drawing, each named left/right four ways,
         // scored by how well the library can draw them; the best few are read as labelled.
         let any_unlabelled = items
             .iter()
             .any(|it| matches!(it, Item::Line(s) if s.part.is_none()));
+        let parses = if any_unlabelled {
+            self.parse_figure(&mut drawing)
+        } else {
+            Vec::new()
+        };
+        let extent = drawing.extent_px;
         // A limb drawn with a label says which side its pair's limbs are on: that pair is not
         // read the other way round, nor the figure from its other side.
         let sided = |legs: bool| {
@@ -928,7 +966,6 @@ impl Estimator {
         if any_unlabelled {
             // (cost, set, noise, parse, naming)
             type Named = (f64, Vec<Item>, f64, usize, (bool, bool));
-            let parses = parse::parse(&drawing, &self.prior.bone_lengths, self.config.parses);
             let namings = [(false, false), (true, true), (true, false), (false, true)];
             // Each parse named each way is looked up on its own, in parallel, in this order.
             let mut named: Vec<Named> = parses

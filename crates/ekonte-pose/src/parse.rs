@@ -153,6 +153,39 @@ impl Parse {
         (sum / samples as f64).sqrt() / extent
     }
 
+    /// The larger side of the bounding box of the lines it reads as parts (and its head circle),
+    /// pixels: the figure's own extent, without the lines it leaves unexplained (a ground line,
+    /// a prop). Every line it uses is in its key, by index into `drawing`'s segments and then
+    /// its tails.
+    pub fn extent(&self, drawing: &Drawing) -> f64 {
+        let mut lo = Vector2::repeat(f64::INFINITY);
+        let mut hi = Vector2::repeat(f64::NEG_INFINITY);
+        let mut take = |p: Vector2<f64>| {
+            lo = lo.inf(&p);
+            hi = hi.sup(&p);
+        };
+        let n = drawing.segments.len();
+        for &(i, _) in &self.key {
+            let line = if i < n {
+                drawing.segments.get(i)
+            } else {
+                drawing.tails.get(i - n)
+            };
+            if let Some(l) = line {
+                take(l.a);
+                take(l.b);
+            }
+        }
+        if let Some(Head::Circle(c)) = self.head {
+            take(c.centre - Vector2::repeat(c.radius));
+            take(c.centre + Vector2::repeat(c.radius));
+        }
+        if lo.x > hi.x {
+            return 0.0;
+        }
+        (hi - lo).max()
+    }
+
     /// Whether naming the arms and legs as [`Parse::labelled`] would (`swap_arms` / `swap_legs`)
     /// keeps every labelled line's side: a limb drawn with a label is on the side it says.
     pub fn keeps_labels(&self, swap_arms: bool, swap_legs: bool) -> bool {
@@ -1247,6 +1280,26 @@ mod tests {
         assert_eq!(Joint::ALL[5], Joint::WristL);
         assert_eq!(Joint::ALL[14], Joint::AnkleR);
         assert!(f[Joint::Head.index()].y < f[Joint::Neck.index()].y);
+    }
+
+    /// The figure's extent is that of the lines read as its parts: a ground line under its feet,
+    /// wider than the figure, is left unexplained and out of it.
+    #[test]
+    fn a_ground_line_is_no_part_of_the_figure_s_extent() {
+        let f = front_view();
+        let mut lines = part_lines(&f);
+        let plain = drawing(&lines);
+        // The figure spans x 330–520 and y 152–470: 318 px tall.
+        assert!((plain.extent_px - 318.0).abs() < 1e-9);
+        let best = &parse(&plain, &lengths(), 5)[0];
+        assert_eq!(best.unexplained, 0);
+        assert!((best.extent(&plain) - 318.0).abs() < 1e-9);
+        lines.push((v(250.0, 490.0), v(600.0, 490.0)));
+        let ground = drawing(&lines);
+        assert!((ground.extent_px - 350.0).abs() < 1e-9);
+        let best = &parse(&ground, &lengths(), 5)[0];
+        assert_eq!(best.unexplained, 1);
+        assert!((best.extent(&ground) - 318.0).abs() < 1e-9);
     }
 
     fn same(s: &LineSegment, a: Vector2<f64>, b: Vector2<f64>) -> bool {

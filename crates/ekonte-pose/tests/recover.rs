@@ -1233,11 +1233,13 @@ fn an_unlabelled_ground_line_beside_a_labelled_figure_is_left_out() {
     // happens on either route (session 35: 44.9 against 43.2 mm; sent to the library-view
     // search, the same means, four of the 12 drawings read otherwise, some better, some worse):
     // every labelled line is its own part's before the filter looks at any other, so the line
-    // is left over either way. Since session 39's foreshortening term: 42.8 against 39.2 mm
-    // (both better; the tolerance was 3 mm until then). The gap is two drawings: the tenth
-    // (83.7 mm, 96.6 with the line, as before the term) and the fourth, which the term reads
-    // 64.9 → 41.5 mm plain but not with the line (70.8 either way): the line is wider than the
-    // figure and widens the drawing's extent, 230 → 274 px, which every spread is a share of.
+    // is left over either way. Tolerance: within 2 mm. Session 39: 42.8 against 39.2 mm (the
+    // tolerance was 4 mm then). The line is wider than the figure and widened the drawing's
+    // extent (the fourth drawing's 230 → 274 px, the others' by 3 %), which every spread is a
+    // share of; since session 40 the figure is read at the extent of the lines its joint graph
+    // uses: 40.4 against 39.2 mm, nine of the 12 drawings read exactly as without the line. The
+    // gap is the tenth drawing's (83.7 mm, 97.8 with the line): a fully labelled drawing is its
+    // own reading, and with the line it also goes through the joint graph.
     let read = read_with_and_without_ground(&DrawOptions {
         labelled: true,
         ..Default::default()
@@ -1251,7 +1253,7 @@ fn an_unlabelled_ground_line_beside_a_labelled_figure_is_left_out() {
         mean(&plain)
     );
     assert!(
-        mean(&ground) <= mean(&plain) + 4.0,
+        mean(&ground) <= mean(&plain) + 2.0,
         "with the ground line {:.1} mm, without {:.1} mm",
         mean(&ground),
         mean(&plain)
@@ -1263,9 +1265,11 @@ fn a_ground_line_under_a_figure_drawn_without_legs_is_not_read_as_its_legs() {
     // Known answer: the 12 poses above drawn labelled without their legs (an upper body, as a
     // storyboard panel often shows), then with an unlabelled ground line under their feet. The
     // legs are not drawn: in every drawing they are inferred (no line read as them), and the
-    // upper body reads as without the line (every upper-body joint within 10 cm of the plain
-    // drawing's reading, and within 3 cm in at least 10 of the 12). Session 35: all 12 infer
-    // their legs; the upper bodies 0.1–6.9 cm apart, 11 of 12 within 3 cm. Before the labelled
+    // upper body reads as without the line (every upper-body joint within 2 cm of the plain
+    // drawing's reading). Session 35: all 12 infer their legs; the upper bodies 0.1–6.9 cm
+    // apart, 11 of 12 within 3 cm (the test asked for 10 within 3 cm and all within 10). Since
+    // session 40, with the figure read at the extent of the lines it uses, not the line's:
+    // 0.0–1.1 cm apart, ten of the 12 under a millimetre. Before the labelled
     // parts were also read alone, the joint graph read a line 7 px under the pelvis as both
     // legs (one crouching pose), and the labelled upper body was read 1.9 m nearer to fit
     // them: 218 cm apart, 11.7 px off its drawing.
@@ -1285,7 +1289,6 @@ fn a_ground_line_under_a_figure_drawn_without_legs_is_not_read_as_its_legs() {
         Joint::WristL,
         Joint::WristR,
     ];
-    let mut close = 0;
     for (k, (_, e, g)) in read.iter().enumerate() {
         for leg in [Part::ThighL, Part::ThighR, Part::ShinL, Part::ShinR] {
             assert!(
@@ -1298,10 +1301,8 @@ fn a_ground_line_under_a_figure_drawn_without_legs_is_not_read_as_its_legs() {
             .map(|&j| (e.joints.get(j) - g.joints.get(j)).norm())
             .fold(0.0, f64::max);
         eprintln!("case {k}: the upper bodies {:.1} cm apart", apart * 100.0);
-        assert!(apart < 0.10, "case {k}: {:.1} cm", apart * 100.0);
-        close += usize::from(apart < 0.03);
+        assert!(apart < 0.02, "case {k}: {:.1} cm", apart * 100.0);
     }
-    assert!(close >= 10, "only {close} of 12 within 3 cm");
 }
 
 #[test]
@@ -2162,4 +2163,23 @@ fn a_camera_looking_down_or_up_at_the_figure_reads_better_once_the_sketch_says_s
         "N-MPJPE {err_level} level, {err_told} told"
     );
     assert!(off_told <= 3.0, "the spine told off by {off_told:.1}°");
+}
+
+#[test]
+fn an_unlabelled_figure_reads_alike_with_a_ground_line_and_without() {
+    // Known answer: the 12 poses above drawn unlabelled, with and without a ground line under
+    // their feet. The joint graph leaves the line unexplained, and the figure is read at the
+    // extent of the lines it uses, which is the plain drawing's: every drawing reads as without
+    // the line, within 0.05 mm N-MPJPE. Before session 40 the line widened every spread by the
+    // 3 % it adds to the drawing's height (the fourth drawing's by 19 %): seven of the 12 read
+    // 0.1–0.8 mm otherwise.
+    let read = read_with_and_without_ground(&DrawOptions::default());
+    let n = |e: &Estimate, truth: &JointPositions| n_mpjpe(&e.joints, truth).0 * 1000.0;
+    for (k, (truth, plain, ground)) in read.iter().enumerate() {
+        let (a, b) = (n(plain, truth), n(ground, truth));
+        assert!(
+            (a - b).abs() < 0.05,
+            "case {k}: {b:.2} mm with the ground line, {a:.2} mm without"
+        );
+    }
 }
