@@ -13,7 +13,10 @@
 //! own stream, so every variant sees each pose from the same camera; EKONTE_BENCH_PHASE, default
 //! 0, picks which frame of every 30 the held-out poses are (every seed draws the same poses:
 //! another phase draws others); EKONTE_BENCH_NO_MISSES=1
-//! skips probing the drawings whose top three miss, for a profile of the estimates alone).
+//! skips probing the drawings whose top three miss, for a profile of the estimates alone;
+//! EKONTE_BENCH_HELD_OUT=cmu leaves one CMU take out instead, a fold a take, at most
+//! EKONTE_BENCH_DRAWINGS poses from each, drawn on the subject's own body, and
+//! `cmu-library-body` the same poses on the library's typical body).
 
 use cpu_time::ProcessTime;
 use ekonte_motion::{Joint, JointPositions, Part, JOINT_COUNT};
@@ -617,29 +620,90 @@ fn folds(per_fold: usize, phase: usize) -> (String, Vec<(PosePrior, Vec<JointPos
                 Err((f, e)) => eprintln!("skipping {}: {e}", f.display()),
             }
         }
+        // Every 30th frame from frame `phase` of each clip `is_test` picks, as canonical poses.
+        let drawn = |is_test: &dyn Fn(&ekonte_motion::Clip) -> bool| -> Vec<JointPositions> {
+            clips
+                .iter()
+                .filter(|c| is_test(c))
+                .flat_map(|c| {
+                    c.poses
+                        .iter()
+                        .skip(phase)
+                        .step_by(30)
+                        .map(|p| prior::canonical(&c.skeleton.forward(p)))
+                })
+                .collect()
+        };
+        // At most `n` of them, spread evenly.
+        let spread = |test: Vec<JointPositions>, n: usize| -> Vec<JointPositions> {
+            let step = (test.len() / n.max(1)).max(1);
+            test.into_iter().step_by(step).take(n).collect()
+        };
+        let held_out = std::env::var("EKONTE_BENCH_HELD_OUT").unwrap_or_default();
+        if held_out == "cmu" || held_out == "cmu-library-body" {
+            // Leave one CMU take out (the clips without a style: subject 02's ten and subject
+            // 05's dance, captured at 120 fps), the prior every other clip: subject 02's other
+            // takes hold that performer's poses, subject 05 has no other take. The estimator
+            // reads every drawing on the library's one typical body (mostly the Bandai Namco
+            // performer's); `cmu-library-body` draws each held-out pose on that body (its bone
+            // directions and torso twist kept, `TypicalBody::pose`), `cmu` on the CMU subject's
+            // own: what the body drawn, not the pose, costs.
+            let takes: Vec<&str> = clips
+                .iter()
+                .filter(|c| c.label.style.is_none())
+                .map(|c| c.name.as_str())
+                .collect();
+            let folds: Vec<_> = takes
+                .iter()
+                .filter_map(|take| {
+                    let is_test = |c: &ekonte_motion::Clip| c.name == *take;
+                    let train: Vec<_> = clips.iter().filter(|c| !is_test(c)).cloned().collect();
+                    let prior = PosePrior::from_clips(&train, 4).ok()?;
+                    let test = spread(drawn(&is_test), per_fold);
+                    // The frames the prior was built from, as `PosePrior::from_clips` takes them,
+                    // and their typical body.
+                    let frames: Vec<JointPositions> = train
+                        .iter()
+                        .flat_map(|c| c.poses.iter().step_by(4).map(|p| c.skeleton.forward(p)))
+                        .collect();
+                    let body = prior::TypicalBody::of(&frames);
+                    let on_body: Vec<JointPositions> = test
+                        .iter()
+                        .map(|p| prior::canonical(&body.pose(p)))
+                        .collect();
+                    let apart: Vec<f64> = test
+                        .iter()
+                        .zip(&on_body)
+                        .map(|(a, b)| n_mpjpe(b, a).0 * 1000.0)
+                        .collect();
+                    let test = if held_out == "cmu" { test } else { on_body };
+                    Some(((prior, test), apart))
+                })
+                .collect();
+            let (folds, apart): (Vec<_>, Vec<Vec<f64>>) = folds.into_iter().unzip();
+            let apart: Vec<f64> = apart.concat();
+            let floor = apart.iter().sum::<f64>() / apart.len().max(1) as f64;
+            if !folds.is_empty() {
+                return (
+                    format!(
+                        "shared capture, {} clips; leave-one-take-out over the {} CMU takes (prior: every other clip, every 4th frame; test: every 30th frame from frame {phase}, at most {per_fold} a take, drawn on {}; each pose on the library's typical body is {floor:.1} mm N-MPJPE from itself on the subject's)",
+                        clips.len(),
+                        takes.len(),
+                        if held_out == "cmu" { "the subject's own body" } else { "the library's typical body" }
+                    ),
+                    folds,
+                );
+            }
+        }
         let styles = ["normal", "happy", "old", "childish", "giant", "tired"];
         let folds: Vec<_> = styles
             .iter()
             .filter_map(|style| {
                 let is_test = |c: &ekonte_motion::Clip| c.label.style.as_deref() == Some(*style);
                 let train: Vec<_> = clips.iter().filter(|c| !is_test(c)).cloned().collect();
-                let test: Vec<JointPositions> = clips
-                    .iter()
-                    .filter(|c| is_test(c))
-                    .flat_map(|c| {
-                        c.poses
-                            .iter()
-                            .skip(phase)
-                            .step_by(30)
-                            .map(|p| prior::canonical(&c.skeleton.forward(p)))
-                    })
-                    .collect();
+                let test = drawn(&is_test);
                 let prior = PosePrior::from_clips(&train, 4).ok()?;
-                let step = (test.len() / per_fold.max(1)).max(1);
-                Some((
-                    prior,
-                    test.into_iter().step_by(step).take(per_fold).collect(),
-                ))
+                Some((prior, spread(test, per_fold)))
             })
             .collect();
         if !folds.is_empty() {
