@@ -660,13 +660,8 @@ fn folds(per_fold: usize, phase: usize) -> (String, Vec<(PosePrior, Vec<JointPos
                     let train: Vec<_> = clips.iter().filter(|c| !is_test(c)).cloned().collect();
                     let prior = PosePrior::from_clips(&train, 4).ok()?;
                     let test = spread(drawn(&is_test), per_fold);
-                    // The frames the prior was built from, as `PosePrior::from_clips` takes them,
-                    // and their typical body.
-                    let frames: Vec<JointPositions> = train
-                        .iter()
-                        .flat_map(|c| c.poses.iter().step_by(4).map(|p| c.skeleton.forward(p)))
-                        .collect();
-                    let body = prior::TypicalBody::of(&frames);
+                    // The typical body of the frames the prior was built from.
+                    let body = prior::TypicalBody::of(&prior::clip_frames(&train, 4));
                     let on_body: Vec<JointPositions> = test
                         .iter()
                         .map(|p| prior::canonical(&body.pose(p)))

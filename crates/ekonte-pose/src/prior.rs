@@ -976,16 +976,7 @@ impl PosePrior {
         clips: &[ekonte_motion::Clip],
         stride: usize,
     ) -> Result<PosePrior, PriorError> {
-        let frames: Vec<JointPositions> = clips
-            .iter()
-            .flat_map(|c| {
-                c.poses
-                    .iter()
-                    .step_by(stride.max(1))
-                    .map(|p| c.skeleton.forward(p))
-            })
-            .collect();
-        PosePrior::from_joint_positions(&frames)
+        PosePrior::from_joint_positions(&clip_frames(clips, stride))
     }
 
     /// Builds the prior from a motion library (every other frame of its clips) — what the server
@@ -1488,6 +1479,20 @@ impl TypicalBody {
         }
         out
     }
+}
+
+/// Every `stride`-th frame of each clip, its joints placed by its own skeleton: the frames
+/// [`PosePrior::from_clips`] builds a prior from (and its [`TypicalBody`] is of).
+pub fn clip_frames(clips: &[ekonte_motion::Clip], stride: usize) -> Vec<JointPositions> {
+    clips
+        .iter()
+        .flat_map(|c| {
+            c.poses
+                .iter()
+                .step_by(stride.max(1))
+                .map(|p| c.skeleton.forward(p))
+        })
+        .collect()
 }
 
 /// Greedy farthest-point sampling by mean joint distance, starting from the first pose.
