@@ -870,7 +870,9 @@ impl Estimator {
     /// line the best reading leaves unexplained (a ground line under the feet, a prop) is no part
     /// of the figure. When the lines the best reading uses span less than
     /// [`EstimatorConfig::figure_extent_share`] of the drawing, the drawing takes their extent
-    /// and is parsed again at it.
+    /// and is parsed again at it; not when they span less than a sketch may
+    /// ([`crate::sketch::MIN_FIGURE_PX`]: a dot beside a long line is no figure to read at its
+    /// own size), nor when nothing reads at their extent.
     fn parse_figure(&self, drawing: &mut Drawing) -> Vec<parse::Parse> {
         let lengths = &self.prior.bone_lengths;
         let parses = parse::parse(drawing, lengths, self.config.parses);
@@ -878,11 +880,18 @@ impl Estimator {
             Some(best) if best.unexplained > 0 => best.extent(drawing),
             _ => return parses,
         };
-        if own <= 0.0 || own >= self.config.figure_extent_share * drawing.extent_px {
+        if own < crate::sketch::MIN_FIGURE_PX
+            || own >= self.config.figure_extent_share * drawing.extent_px
+        {
             return parses;
         }
-        drawing.extent_px = own;
-        parse::parse(drawing, lengths, self.config.parses)
+        let whole = std::mem::replace(&mut drawing.extent_px, own);
+        let again = parse::parse(drawing, lengths, self.config.parses);
+        if again.is_empty() {
+            drawing.extent_px = whole;
+            return parses;
+        }
+        again
     }
 
     /// Estimates the figure's 3D pose with ranked alternatives.
