@@ -158,31 +158,21 @@ impl Parse {
     /// a prop). Every line it uses is in its key, by index into `drawing`'s segments and then
     /// its tails.
     pub fn extent(&self, drawing: &Drawing) -> f64 {
-        let mut lo = Vector2::repeat(f64::INFINITY);
-        let mut hi = Vector2::repeat(f64::NEG_INFINITY);
-        let mut take = |p: Vector2<f64>| {
-            lo = lo.inf(&p);
-            hi = hi.sup(&p);
-        };
         let n = drawing.segments.len();
-        for &(i, _) in &self.key {
-            let line = if i < n {
+        let lines = self.key.iter().filter_map(|&(i, _)| {
+            if i < n {
                 drawing.segments.get(i)
             } else {
                 drawing.tails.get(i - n)
-            };
-            if let Some(l) = line {
-                take(l.a);
-                take(l.b);
             }
+        });
+        let head = match self.head {
+            Some(Head::Circle(c)) => Some([c.centre, Vector2::repeat(c.radius)]),
+            _ => None,
         }
-        if let Some(Head::Circle(c)) = self.head {
-            take(c.centre - Vector2::repeat(c.radius));
-            take(c.centre + Vector2::repeat(c.radius));
-        }
-        if lo.x > hi.x {
-            return 0.0;
-        }
+        .into_iter()
+        .flat_map(|[c, r]| [c - r, c + r]);
+        let (lo, hi) = crate::sketch::bounds_of(lines.flat_map(|l| [l.a, l.b]).chain(head));
         (hi - lo).max()
     }
 

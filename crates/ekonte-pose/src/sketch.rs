@@ -151,6 +151,20 @@ pub struct Sketch {
 /// overhead, turned level, would see it at the edge of its view (its rays 90° off the axis).
 pub const MAX_LEVELLING_DEG: f64 = 60.0;
 
+/// Bounding box (min, max) of some points; both at the origin when there are none.
+pub fn bounds_of(points: impl IntoIterator<Item = Vector2<f64>>) -> (Vector2<f64>, Vector2<f64>) {
+    let mut lo = Vector2::repeat(f64::INFINITY);
+    let mut hi = Vector2::repeat(f64::NEG_INFINITY);
+    for p in points {
+        lo = lo.inf(&p);
+        hi = hi.sup(&p);
+    }
+    if lo.x > hi.x {
+        return (Vector2::zeros(), Vector2::zeros());
+    }
+    (lo, hi)
+}
+
 impl Sketch {
     /// Parses and validates the contract's JSON. JSON errors carry the line and column.
     pub fn from_json_str(text: &str) -> Result<Sketch, SketchError> {
@@ -327,16 +341,7 @@ impl Sketch {
 
     /// Bounding box (min, max) of all points.
     pub fn bounds(&self) -> (Vector2<f64>, Vector2<f64>) {
-        let mut lo = Vector2::repeat(f64::INFINITY);
-        let mut hi = Vector2::repeat(f64::NEG_INFINITY);
-        for p in self.strokes.iter().flat_map(|s| s.points.iter()) {
-            lo = lo.inf(p);
-            hi = hi.sup(p);
-        }
-        if lo.x > hi.x {
-            return (Vector2::zeros(), Vector2::zeros());
-        }
-        (lo, hi)
+        bounds_of(self.strokes.iter().flat_map(|s| s.points.iter().copied()))
     }
 
     /// The contract's JSON form.
