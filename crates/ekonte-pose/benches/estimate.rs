@@ -7,8 +7,11 @@
 //! Run: `cargo bench -p ekonte-pose --bench estimate` (EKONTE_BENCH_DRAWINGS sets drawings per fold;
 //! EKONTE_BENCH_VARIANTS, e.g. `noisy,unlabelled`, runs only those variants, on the same drawings,
 //! and names the diagnostic ones, `noisy-labelled`, `one-stroke`, `partly-labelled`,
-//! `head-circle`, `feet`, `girdles`, `girdles-halved`, `hands`, `retrace`, `ground` and
-//! `labelled-ground`, which run only when named;
+//! `head-circle`, `feet`, `girdles`, `girdles-halved`, `hands`, `retrace`, `ground`,
+//! `labelled-ground`, `labelled-other-body` and `unlabelled-other-body` (drawn on bodies not the
+//! library's), the same with `-told` (the estimator told the body drawn) and `-read` (the
+//! estimator reading the body too), and `labelled-read`
+//! and `unlabelled-read` (the drawings, the body read), which run only when named;
 //! EKONTE_BENCH_SEED, default 42, seeds the cameras and the drawing noise; each drawing has its
 //! own stream, so every variant sees each pose from the same camera; EKONTE_BENCH_PHASE, default
 //! 0, picks which frame of every 30 the held-out poses are (every seed draws the same poses:
@@ -20,7 +23,7 @@
 
 use cpu_time::ProcessTime;
 use ekonte_motion::{Joint, JointPositions, Part, JOINT_COUNT};
-use ekonte_pose::estimate::{near_far, LIMBS};
+use ekonte_pose::estimate::{near_far, EstimatorConfig, LIMBS, READ_BODY_STEPS};
 use ekonte_pose::metrics::{bayes_error, mpjpe, n_mpjpe, pa_mpjpe};
 use ekonte_pose::render::{draw, DrawOptions};
 use ekonte_pose::{facing, prior, synthetic, Camera, Estimator, PosePrior};
@@ -350,6 +353,25 @@ struct Variant {
     /// The sketch says how its camera is turned (`camera.orientation`, as a panel's camera does);
     /// otherwise the estimator takes it as level.
     told: bool,
+    /// Each held-out pose is drawn on a body of its own: the library's typical body with every
+    /// [`prior::BODY_SHAPE`] measure scaled by exp(0.06 z), z standard normal (a person, or an
+    /// artist's figure, whose proportions are not the library's).
+    other_body: bool,
+    /// The estimator is told the body drawn ([`Estimator::on_body`]): what reading it could give.
+    told_body: bool,
+    /// The estimator reads the body from the drawing ([`EstimatorConfig::body_steps`] =
+    /// [`READ_BODY_STEPS`]).
+    read_body: bool,
+}
+
+/// Spread (of the log) of each measure of a [`Variant::other_body`] body.
+const OTHER_BODY_SPREAD: f64 = 0.06;
+
+/// A standard normal number (Box–Muller).
+fn standard_normal(rng: &mut ChaCha8Rng) -> f64 {
+    let u: f64 = rng.gen_range(f64::MIN_POSITIVE..1.0);
+    let v: f64 = rng.gen_range(0.0..1.0);
+    (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
 }
 
 fn variants() -> Vec<Variant> {
@@ -552,6 +574,7 @@ fn variants() -> Vec<Variant> {
             diagnostic: true,
             steep: true,
             told: true,
+            ..Default::default()
         },
         Variant {
             name: "unlabelled-steep",
@@ -585,6 +608,7 @@ fn variants() -> Vec<Variant> {
             diagnostic: true,
             steep: true,
             told: true,
+            ..Default::default()
         },
         // A labelled figure with an unlabelled ground line under its feet, beside `labelled`.
         Variant {
@@ -595,6 +619,80 @@ fn variants() -> Vec<Variant> {
                 ..Default::default()
             },
             diagnostic: true,
+            ..Default::default()
+        },
+        // The held-out poses drawn on bodies not the library's, read on its typical body and
+        // on the body read from the drawing; and the drawings read that way too.
+        Variant {
+            name: "labelled-other-body",
+            opts: DrawOptions {
+                labelled: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+            other_body: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "labelled-other-body-read",
+            opts: DrawOptions {
+                labelled: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+            other_body: true,
+            read_body: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "labelled-other-body-told",
+            opts: DrawOptions {
+                labelled: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+            other_body: true,
+            told_body: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "unlabelled-other-body",
+            opts: DrawOptions::default(),
+            diagnostic: true,
+            other_body: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "unlabelled-other-body-told",
+            opts: DrawOptions::default(),
+            diagnostic: true,
+            other_body: true,
+            told_body: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "unlabelled-other-body-read",
+            opts: DrawOptions::default(),
+            diagnostic: true,
+            other_body: true,
+            read_body: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "labelled-read",
+            opts: DrawOptions {
+                labelled: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+            read_body: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "unlabelled-read",
+            opts: DrawOptions::default(),
+            diagnostic: true,
+            read_body: true,
             ..Default::default()
         },
     ]
@@ -765,15 +863,52 @@ fn main() {
         let mut ours = Acc::default();
         let mut base = Acc::default();
         let mut case_no = 0;
+        let mut body_floor = Vec::new();
+        // EKONTE_BENCH_BODY_STEPS=0.06,0.03 sets the `-read` variants' search steps.
+        let body_steps: Vec<f64> = std::env::var("EKONTE_BENCH_BODY_STEPS")
+            .ok()
+            .map(|v| v.split(',').filter_map(|x| x.trim().parse().ok()).collect())
+            .unwrap_or_else(|| READ_BODY_STEPS.to_vec());
         for (prior, held_out) in &folds {
             let est = Estimator::new(prior.clone());
+            let est = if v.read_body {
+                est.configured(EstimatorConfig {
+                    body_steps: body_steps.clone(),
+                    body_spread: std::env::var("EKONTE_BENCH_BODY_SPREAD")
+                        .ok()
+                        .and_then(|v| v.parse().ok())
+                        .unwrap_or(EstimatorConfig::default().body_spread),
+                    ..EstimatorConfig::default()
+                })
+            } else {
+                est
+            };
             for pose in held_out {
                 // Each drawing has its own random stream, its camera drawn first: every variant
                 // sees each pose from the same camera, whatever its drawing consumes, so the
                 // variants' rows differ by how the figure is drawn, not by where it is seen from.
                 let mut rng = ChaCha8Rng::seed_from_u64(seed);
                 rng.set_stream(case_no);
+                // A drawing's other body has a stream of its own, the same in every variant.
+                let mut body_rng = ChaCha8Rng::seed_from_u64(seed);
+                body_rng.set_stream(case_no + (1 << 40));
                 case_no += 1;
+                let mut told = None;
+                let drawn_pose = if v.other_body {
+                    let factors = [(); prior::BODY_SHAPE.len()]
+                        .map(|_| (OTHER_BODY_SPREAD * standard_normal(&mut body_rng)).exp());
+                    let body = prior.body.reshaped(&factors);
+                    let q = prior::canonical(&body.pose(pose));
+                    if v.told_body {
+                        told = Some(est.on_body(body));
+                    }
+                    let typical = prior::canonical(&prior.body.pose(pose));
+                    body_floor.push(n_mpjpe(&typical, &q).0 * 1000.0);
+                    q
+                } else {
+                    *pose
+                };
+                let pose = &drawn_pose;
                 let case = place(pose, &mut rng, v.steep);
                 let Ok(mut sketch) = draw(&case.camera, &case.truth, &v.opts, &mut rng) else {
                     ours.failures += 1;
@@ -797,9 +932,10 @@ fn main() {
                         &drawn_points(&v.opts),
                     ));
                 }
+                let reader = told.as_ref().unwrap_or(&est);
                 let t = Instant::now();
                 let c = process_cpu();
-                match est.estimate(&sketch) {
+                match reader.estimate(&sketch) {
                     Ok(e) => {
                         let ms = (t.elapsed().as_secs_f64() * 1000.0, cpu_ms_since(c));
                         let alts: Vec<JointPositions> =
@@ -812,7 +948,11 @@ fn main() {
                             v.opts.noise,
                             ms,
                         );
-                        if diagnose_misses && ours.best3.last().is_some_and(|&b| b > 30.0) {
+                        if diagnose_misses
+                            && !v.read_body
+                            && !v.told_body
+                            && ours.best3.last().is_some_and(|&b| b > 30.0)
+                        {
                             if let Some(m) = classify_miss(&est, &sketch, &e, &case.truth) {
                                 ours.misses[m as usize] += 1;
                             }
@@ -837,6 +977,13 @@ fn main() {
         }
         ours.row(&format!("{} / ours", v.name));
         base.row(&format!("{} / nearest pose", v.name));
+        if !body_floor.is_empty() {
+            println!(
+                "({}: each pose on the library's typical body is {:.1} mm N-MPJPE from itself on the body drawn)",
+                v.name,
+                body_floor.iter().sum::<f64>() / body_floor.len() as f64
+            );
+        }
         diag.push((v.name, ours));
     }
     println!();

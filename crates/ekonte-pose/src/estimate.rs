@@ -121,6 +121,12 @@
 //!    mean is right for neither, and the facing is decided, not averaged. A reading no library
 //!    pose comes near (its prior cost above [`EstimatorConfig::implausible`]), one with most
 //!    parts missing, no torso, or a large reprojection error is flagged `low_confidence`.
+//! 8. All of the above reads the drawing on the library's typical body ([`PosePrior::body`]),
+//!    or on the body an [`Estimator::on_body`] is told. With [`EstimatorConfig::body_steps`]
+//!    [`Estimator::estimate`] also reads the body: the whole estimate is made on the typical
+//!    body reshaped ([`prior::TypicalBody::reshaped`]), one measure at a time scaled up or down,
+//!    and the cheapest body's estimate, its ranking cost plus a prior on the factors, is
+//!    returned ([`Estimator::estimate_reading_body`]).
 
 use crate::camera::Camera;
 use crate::filter::{self, Row};
@@ -389,7 +395,30 @@ pub struct EstimatorConfig {
     /// 41.3 and 45.5 mm N-MPJPE at the drawing's extent, 41.3 and 44.6 at 0.95, and 38.7 and
     /// 43.3 at 0.99, as without the line (39.7 and 43.4).
     pub figure_extent_share: f64,
+    /// Read the body drawn, not only the pose: every reading is made on the library's typical
+    /// body ([`PosePrior::body`]) reshaped ([`prior::TypicalBody::reshaped`]) by factors on the
+    /// [`prior::BODY_SHAPE`] measures, found by a coordinate search that scales one measure at a
+    /// time by 1 ± each step in turn, keeping a change when the drawing's whole estimate (its
+    /// best reading's ranking cost) plus the factors' prior, Σ (ln f / `body_spread`)², costs
+    /// less. Empty (the default): the drawing is read on the typical body. Each step costs
+    /// 2 × 8 whole estimates, so `[0.06, 0.03]` reads a drawing 33 times. A drawing of another
+    /// body read on the library's own goes wrong out of all proportion, for a bone drawn a few
+    /// per cent shorter than the body's reads as one turned 20° in depth: on the bench's
+    /// `other-body` variants (the held-out poses on bodies whose every measure is the typical
+    /// body's times exp(0.06 z), z standard normal) labelled drawings read 57.2 mm N-MPJPE on
+    /// the typical body, 20.3 told the body drawn ([`Estimator::on_body`]) and 39.2 with
+    /// `[0.06, 0.03]`, and the same pose on the two bodies is 16.9 mm apart (seed 42, phase 0).
+    /// On the drawings, of the library's own body, it reads 23.5 → 26.2.
+    pub body_steps: Vec<f64>,
+    /// The spread of the log of each factor under the search's prior: at 0.1 the other bodies
+    /// read closer (32.3 mm against 39.0, ten drawings a fold) and the library's own further
+    /// (29.2 against 26.2).
+    pub body_spread: f64,
 }
+
+/// [`EstimatorConfig::body_steps`] as the CLI's `--read-body` and the bench's `read body` rows
+/// take it.
+pub const READ_BODY_STEPS: [f64; 2] = [0.06, 0.03];
 
 impl Default for EstimatorConfig {
     fn default() -> Self {
@@ -468,6 +497,8 @@ impl Default for EstimatorConfig {
             final_facing: true,
             mirror_flips: 4,
             figure_extent_share: 0.99,
+            body_steps: Vec::new(),
+            body_spread: 0.06,
         }
     }
 }
@@ -616,8 +647,11 @@ struct Reading {
 /// Pose estimation from sketches against one prior. Cheap to share between threads.
 #[derive(Clone, Debug)]
 pub struct Estimator {
-    prior: PosePrior,
+    prior: std::sync::Arc<PosePrior>,
     config: EstimatorConfig,
+    /// The body the library's poses are put on before they are refined against a drawing:
+    /// `None`, the library's own ([`PosePrior::body`]).
+    body: Option<prior::TypicalBody>,
 }
 
 fn part_index(p: Part) -> usize {
@@ -740,14 +774,86 @@ fn overlap(c: &Vector2<f64>, q1: &Vector2<f64>, q2: &Vector2<f64>) -> bool {
 
 impl Estimator {
     pub fn new(prior: PosePrior) -> Self {
-        Estimator {
-            prior,
-            config: EstimatorConfig::default(),
-        }
+        Estimator::with_config(prior, EstimatorConfig::default())
     }
 
     pub fn with_config(prior: PosePrior, config: EstimatorConfig) -> Self {
-        Estimator { prior, config }
+        Estimator {
+            prior: std::sync::Arc::new(prior),
+            config,
+            body: None,
+        }
+    }
+
+    pub fn config(&self) -> &EstimatorConfig {
+        &self.config
+    }
+
+    /// The same estimator (sharing its prior) with another configuration.
+    pub fn configured(&self, config: EstimatorConfig) -> Estimator {
+        Estimator {
+            prior: self.prior.clone(),
+            config,
+            body: self.body.clone(),
+        }
+    }
+
+    /// The same estimator (sharing its prior) reading every drawing on `body`: the library's
+    /// poses are put on it ([`prior::TypicalBody::pose`]) before they are refined, so the
+    /// readings have its bones and torso; a reading's likelihood is still scored on the
+    /// library's own body. No body search of its own ([`EstimatorConfig::body_steps`]).
+    pub fn on_body(&self, body: prior::TypicalBody) -> Estimator {
+        Estimator {
+            prior: self.prior.clone(),
+            config: EstimatorConfig {
+                body_steps: Vec::new(),
+                ..self.config.clone()
+            },
+            body: Some(body),
+        }
+    }
+
+    /// A library pose on the body the drawings are read on.
+    fn on_drawn_body(&self, p: JointPositions) -> JointPositions {
+        match &self.body {
+            Some(b) => b.pose(&p),
+            None => p,
+        }
+    }
+
+    /// [`EstimatorConfig::body_steps`]: the drawing read on the body, of the typical one
+    /// reshaped, whose estimate plus the factors' prior costs least; that estimate, and the
+    /// factors. The first step's first trial is the typical body itself.
+    pub fn estimate_reading_body(
+        &self,
+        sketch: &Sketch,
+    ) -> Result<(Estimate, [f64; prior::BODY_SHAPE.len()]), SketchError> {
+        let spread = self.config.body_spread.max(1e-6);
+        let read = |f: &[f64; prior::BODY_SHAPE.len()]| {
+            let (e, probed) = self
+                .on_body(self.prior.body.reshaped(f))
+                .estimate_probed(sketch, &[])?;
+            let shape: f64 = f.iter().map(|x| (x.ln() / spread).powi(2)).sum();
+            let cost = probed.first().map_or(f64::INFINITY, |p| p.cost) + shape;
+            Ok::<_, SketchError>((cost, e))
+        };
+        let mut factors = [1.0; prior::BODY_SHAPE.len()];
+        let (mut cost, mut best) = read(&factors)?;
+        for &step in &self.config.body_steps {
+            for k in 0..factors.len() {
+                for m in [1.0 - step, 1.0 + step] {
+                    let mut trial = factors;
+                    trial[k] *= m;
+                    // The drawing read once already; a trial cannot fail where it did not.
+                    if let Ok((c, e)) = read(&trial) {
+                        if c < cost {
+                            (cost, best, factors) = (c, e, trial);
+                        }
+                    }
+                }
+            }
+        }
+        Ok((best, factors))
     }
 
     pub fn prior(&self) -> &PosePrior {
@@ -803,7 +909,7 @@ impl Estimator {
         radius_px: f64,
     ) -> JointPositions {
         let v = &self.prior.views[view];
-        let pose = prior::turned(&self.prior.poses[v.pose], v.yaw);
+        let pose = self.on_drawn_body(prior::turned(&self.prior.poses[v.pose], v.yaw));
         let depth = (cam.focal_px * v.radius / radius_px.max(1e-6)).clamp(0.3, 1e4);
         let img = Vector2::new(centre_up.x, -centre_up.y);
         let target = cam.back_project(&img, depth);
@@ -821,7 +927,7 @@ impl Estimator {
         scale: f64,
         shift: &Vector2<f64>,
     ) -> JointPositions {
-        let p = prior::turned(&self.prior.poses[pose], yaw);
+        let p = self.on_drawn_body(prior::turned(&self.prior.poses[pose], yaw));
         let depth = (cam.focal_px / scale.max(1e-6)).clamp(0.3, 1e4);
         let t = Vector3::new(
             (shift.x - cam.cx) / scale,
@@ -894,8 +1000,12 @@ impl Estimator {
         again
     }
 
-    /// Estimates the figure's 3D pose with ranked alternatives.
+    /// Estimates the figure's 3D pose with ranked alternatives; with
+    /// [`EstimatorConfig::body_steps`], on the body it reads from the drawing.
     pub fn estimate(&self, sketch: &Sketch) -> Result<Estimate, SketchError> {
+        if !self.config.body_steps.is_empty() && self.body.is_none() {
+            return Ok(self.estimate_reading_body(sketch)?.0);
+        }
         Ok(self.estimate_probed(sketch, &[])?.0)
     }
 
@@ -905,7 +1015,8 @@ impl Estimator {
     /// arms the other way round), the naming whose refit ends nearest the probe in shape
     /// (PA-MPJPE) kept. The first [`Probe`] is the returned best reading's own. For diagnosis: a
     /// probe cheaper than the best reading is a search failure, a dearer one a failure of the
-    /// ranking.
+    /// ranking. On the estimator's own body only: the search of [`EstimatorConfig::body_steps`]
+    /// is [`Estimator::estimate`]'s.
     pub fn estimate_probed(
         &self,
         sketch: &Sketch,
@@ -2559,7 +2670,13 @@ impl Estimator {
         } else {
             100.0
         };
-        let (lib, nearest) = self.prior.nearest_in_library(&r.joints, r.nearest);
+        // The library's poses are on its own body: a reading on another is put on it first.
+        let (lib, nearest) = match &self.body {
+            Some(_) => self
+                .prior
+                .nearest_in_library(&self.prior.body.pose(&r.joints), r.nearest),
+            None => self.prior.nearest_in_library(&r.joints, r.nearest),
+        };
         r.nearest = Some(nearest);
         let lib = lib / self.config.library_scale;
         let (mut chains, mut density) = (0.0, 0.0);

@@ -590,6 +590,8 @@ impl ViewFields {
 /// Library poses as bone directions on one body, with a retrieval index.
 #[derive(Clone, Debug)]
 pub struct PosePrior {
+    /// The one body every library pose is put on ([`TypicalBody::of`] the frames).
+    pub body: TypicalBody,
     /// Length of the bone from each joint's parent (0 for the pelvis), metres.
     pub bone_lengths: [f64; JOINT_COUNT],
     /// Indexed poses, canonical frame (pelvis at 0, facing +Z), with their own bone lengths.
@@ -947,6 +949,7 @@ impl PosePrior {
             .map(|c| poses.iter().map(|p| p.0[c / 3][c % 3]).collect())
             .collect();
         Ok(PosePrior {
+            body,
             bone_lengths,
             pose_moments,
             pose_columns,
@@ -1449,6 +1452,30 @@ impl TypicalBody {
         }
     }
 
+    /// This body in another shape: each [`BODY_SHAPE`] measure scaled by its factor (1 keeps
+    /// it). A bone pair's two sides scale alike.
+    pub fn reshaped(&self, factors: &[f64; BODY_SHAPE.len()]) -> TypicalBody {
+        let mut out = self.clone();
+        for (measure, f) in BODY_SHAPE.iter().zip(factors) {
+            match *measure {
+                BodyMeasure::Bone(j) => {
+                    out.lengths[j.index()] *= f;
+                    if j.mirror() != j {
+                        out.lengths[j.mirror().index()] *= f;
+                    }
+                }
+                BodyMeasure::ShoulderWidth => out.shoulder.x *= f,
+                BodyMeasure::HipWidth => out.hip.x *= f,
+            }
+        }
+        out
+    }
+
+    /// The length of the bone from `j`'s parent to `j` (0 for the pelvis), metres.
+    pub fn length(&self, j: Joint) -> f64 {
+        self.lengths[j.index()]
+    }
+
     /// `p` on this body: the pelvis, the torso's two frames (so its twist) and the head's and
     /// every limb's direction kept; the neck, shoulders and hips placed as this body's, every bone
     /// at this body's length. A pose without a torso frame (neck on the pelvis, shoulders or hips
@@ -1480,6 +1507,31 @@ impl TypicalBody {
         out
     }
 }
+
+/// A measure of a body that [`TypicalBody::reshaped`] scales.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BodyMeasure {
+    /// The bone from this joint's parent (and its mirror's, which is the same bone pair).
+    Bone(Joint),
+    /// How far each shoulder sits out from the neck.
+    ShoulderWidth,
+    /// How far each hip sits out from the pelvis.
+    HipWidth,
+}
+
+/// The measures a body is read by ([`crate::estimate::EstimatorConfig::body_steps`]): the
+/// torso (pelvis → neck), the head, the upper arms, forearms, thighs and shins, and the widths of
+/// the shoulders and the hips.
+pub const BODY_SHAPE: [BodyMeasure; 8] = [
+    BodyMeasure::Bone(Joint::Neck),
+    BodyMeasure::Bone(Joint::Head),
+    BodyMeasure::Bone(Joint::ElbowL),
+    BodyMeasure::Bone(Joint::WristL),
+    BodyMeasure::Bone(Joint::KneeL),
+    BodyMeasure::Bone(Joint::AnkleL),
+    BodyMeasure::ShoulderWidth,
+    BodyMeasure::HipWidth,
+];
 
 /// Every `stride`-th frame of each clip, its joints placed by its own skeleton: the frames
 /// [`PosePrior::from_clips`] builds a prior from (and its [`TypicalBody`] is of).
@@ -1658,6 +1710,48 @@ mod tests {
         let r = Rotation3::from_axis_angle(&Vector3::y_axis(), rng.gen_range(0.0..6.3))
             * Rotation3::from_axis_angle(&Vector3::x_axis(), rng.gen_range(-0.5..0.5));
         JointPositions(p.0.map(|x| r * x))
+    }
+
+    #[test]
+    fn a_reshaped_body_scales_each_measure_and_both_sides_alike() {
+        // Known answer: the standard body with its forearms 10 % longer and its hips 20 %
+        // narrower; a pose put on it keeps every bone's direction.
+        use rand::SeedableRng;
+        let rest = Skeleton::standard().rest_positions();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let frames: Vec<JointPositions> = (0..50).map(|_| posed(&rest, &mut rng)).collect();
+        let body = TypicalBody::of(&frames);
+        assert_eq!(body.reshaped(&[1.0; BODY_SHAPE.len()]), body);
+        let mut factors = [1.0; BODY_SHAPE.len()];
+        factors[3] = 1.1;
+        factors[7] = 0.8;
+        let other = body.reshaped(&factors);
+        for j in Joint::ALL {
+            let want = body.length(j)
+                * if matches!(j, Joint::WristL | Joint::WristR) {
+                    1.1
+                } else {
+                    1.0
+                };
+            assert!((other.length(j) - want).abs() < 1e-12, "{j:?}");
+        }
+        let p = other.pose(&frames[0]);
+        let q = body.pose(&frames[0]);
+        let hips = |p: &JointPositions| (p.get(Joint::HipL) - p.get(Joint::HipR)).norm();
+        let shoulders =
+            |p: &JointPositions| (p.get(Joint::ShoulderL) - p.get(Joint::ShoulderR)).norm();
+        assert!(
+            (hips(&p) / hips(&q) - 0.8).abs() < 0.05,
+            "{} {}",
+            hips(&p),
+            hips(&q)
+        );
+        assert!((shoulders(&p) - shoulders(&q)).abs() < 1e-12);
+        for j in [Joint::WristL, Joint::WristR] {
+            let bone = |p: &JointPositions| p.get(j) - p.get(j.parent().expect("a bone"));
+            assert!((bone(&p).norm() / bone(&q).norm() - 1.1).abs() < 1e-9);
+            assert!(bone(&p).angle(&bone(&q)) < 1e-6);
+        }
     }
 
     #[test]

@@ -2183,3 +2183,118 @@ fn an_unlabelled_figure_reads_alike_with_a_ground_line_and_without() {
         );
     }
 }
+
+/// A body not the library's: its torso 8 % shorter, its forearms 12 % longer, its shins 10 %
+/// shorter and its shoulders 15 % wider than the typical body's ([`prior::BODY_SHAPE`]'s order).
+const OTHER_BODY: [f64; prior::BODY_SHAPE.len()] = [0.92, 1.0, 1.0, 1.12, 1.0, 0.9, 1.15, 1.0];
+
+/// Known answer: 12 held-out generated poses drawn (labelled) on the typical body reshaped by
+/// `factors`. Each with its N-MPJPE (mm) read on the typical body, and read by `read` (mm, and
+/// the body's factors when the estimate reports them).
+fn body_readings(
+    factors: &[f64; prior::BODY_SHAPE.len()],
+    read: impl Fn(&Sketch) -> (Estimate, Option<[f64; prior::BODY_SHAPE.len()]>),
+) -> (Vec<(f64, f64)>, Vec<[f64; prior::BODY_SHAPE.len()]>) {
+    let est = estimator();
+    let body = est.prior().body.reshaped(factors);
+    let poses = synthetic::poses(24, 21);
+    let opts = DrawOptions {
+        labelled: true,
+        ..Default::default()
+    };
+    let mut errors = Vec::new();
+    let mut bodies = Vec::new();
+    for (k, i) in (0..24).step_by(2).enumerate() {
+        let truth = in_view(
+            &prior::canonical(&body.pose(&poses[i])),
+            0.4 + 0.8 * k as f64,
+            4.5,
+        );
+        let sketch = draw(
+            &camera(),
+            &truth,
+            &opts,
+            &mut ChaCha8Rng::seed_from_u64(900 + i as u64),
+        )
+        .expect("drawable");
+        let plain = est.estimate(&sketch).expect("estimate");
+        let (other, found) = read(&sketch);
+        errors.push((
+            n_mpjpe(&plain.joints, &truth).0 * 1000.0,
+            n_mpjpe(&other.joints, &truth).0 * 1000.0,
+        ));
+        bodies.extend(found);
+    }
+    (errors, bodies)
+}
+
+/// An estimator that reads the body too, at the CLI's steps.
+fn reading_bodies() -> Estimator {
+    estimator().configured(EstimatorConfig {
+        body_steps: ekonte_pose::estimate::READ_BODY_STEPS.to_vec(),
+        ..EstimatorConfig::default()
+    })
+}
+
+#[test]
+fn a_figure_of_another_body_reads_closer_on_the_body_drawn() {
+    // The estimator told the body drawn: its readings have that body's bones, and their depths
+    // are not bent to make the typical body's bones draw the drawn lengths.
+    let est = estimator();
+    let told = est.on_body(est.prior().body.reshaped(&OTHER_BODY));
+    let (errors, _) = body_readings(&OTHER_BODY, |s| (told.estimate(s).expect("estimate"), None));
+    let plain = mean(&errors.iter().map(|e| e.0).collect::<Vec<_>>());
+    let on_body = mean(&errors.iter().map(|e| e.1).collect::<Vec<_>>());
+    eprintln!("other body: typical {plain:.1} mm, drawn {on_body:.1} mm, {errors:.1?}");
+    // Read: 88.9 → 26.8 mm, 10 of the 12 drawings closer.
+    assert!(on_body < 0.6 * plain, "{on_body:.1} vs {plain:.1}");
+    assert!(
+        errors.iter().filter(|e| e.1 < e.0).count() >= 9,
+        "{errors:.1?}"
+    );
+}
+
+#[test]
+fn the_body_read_from_a_drawing_of_another_body_brings_its_reading_closer() {
+    // The same drawings, the body searched ([`EstimatorConfig::body_steps`]) from the typical
+    // one: nearer the truth than the typical body's readings, and the body found longer in the
+    // forearm and shorter in the torso, as drawn, more often than not.
+    let est = reading_bodies();
+    let (errors, bodies) = body_readings(&OTHER_BODY, |s| {
+        let (e, f) = est.estimate_reading_body(s).expect("estimate");
+        (e, Some(f))
+    });
+    let plain = mean(&errors.iter().map(|e| e.0).collect::<Vec<_>>());
+    let read = mean(&errors.iter().map(|e| e.1).collect::<Vec<_>>());
+    eprintln!("other body: typical {plain:.1} mm, read {read:.1} mm, {errors:.1?}");
+    for f in &bodies {
+        eprintln!("  body read {f:.2?}");
+    }
+    // Read: 88.9 → 71.9 mm; forearms read longer in 8 of 12, the torso shorter in 9 (the
+    // shins shorter in only 4, the shoulders never wider: see the README's "A body read").
+    assert!(read < 0.85 * plain, "{read:.1} vs {plain:.1}");
+    let longer_forearms = bodies.iter().filter(|f| f[3] > 1.0).count();
+    let shorter_torso = bodies.iter().filter(|f| f[0] < 1.0).count();
+    assert!(longer_forearms > bodies.len() / 2, "{bodies:.2?}");
+    assert!(shorter_torso > bodies.len() / 2, "{bodies:.2?}");
+}
+
+#[test]
+fn a_drawing_of_the_library_s_own_body_reads_about_as_well_with_its_body_read() {
+    // The drawings are of the typical body: reading the body too moves few of their
+    // readings far (the factors' prior holds it near 1 where the drawing does not say
+    // otherwise).
+    let est = reading_bodies();
+    let (errors, bodies) = body_readings(&[1.0; prior::BODY_SHAPE.len()], |s| {
+        let (e, f) = est.estimate_reading_body(s).expect("estimate");
+        (e, Some(f))
+    });
+    let plain = mean(&errors.iter().map(|e| e.0).collect::<Vec<_>>());
+    let read = mean(&errors.iter().map(|e| e.1).collect::<Vec<_>>());
+    eprintln!("own body: typical {plain:.1} mm, read {read:.1} mm, {errors:.1?}");
+    for f in &bodies {
+        eprintln!("  body read {f:.2?}");
+    }
+    // Read: 39.3 → 33.9 mm (this prior's poses are random, its readings far from the bench's).
+    assert!(read < plain + 5.0, "{read:.1} vs {plain:.1}");
+}

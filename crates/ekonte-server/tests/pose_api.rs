@@ -60,6 +60,27 @@ async fn sketches_become_poses() {
         );
         assert!(r.body["alternatives"].is_array());
 
+        // The body read from the drawing too: another reading of the same strokes, still a whole
+        // pose in front of the camera; a flag that is not a boolean is a 400 naming it.
+        let sketch = json!({"width": 1280, "height": 720, "camera": {"fov_y_deg": 40}, "strokes": strokes(&figure(0.6))});
+        let read = ann
+            .post("/api/v1/pose/estimate?read_body=true", sketch.clone())
+            .await;
+        expect(&read, 200, b);
+        assert_eq!(read.body["joints"].as_object().unwrap().len(), 15, "{b}");
+        assert!(
+            read.body["joints"]["pelvis"][2].as_f64().unwrap() < 0.0,
+            "{b}"
+        );
+        let err = read.body["reprojection_error_px"].as_f64().unwrap();
+        assert!(err.is_finite() && err < 25.0, "{b}: {err}");
+        let bad = ann
+            .post("/api/v1/pose/estimate?read_body=maybe", sketch)
+            .await;
+        expect(&bad, 400, b);
+        let message = bad.body["error"]["message"].as_str().unwrap_or_default();
+        assert!(message.contains("read_body"), "{b}: {message}");
+
         // The camera's orientation says which way is up: looking 20° down on the same drawing,
         // the reading is another, and still in the camera's own space (in front of it).
         let down = json!([

@@ -2,7 +2,8 @@
 
 use anyhow::Context;
 use clap::Subcommand;
-use ekonte_pose::{Estimator, PosePrior, Sketch};
+use ekonte_pose::estimate::READ_BODY_STEPS;
+use ekonte_pose::{Estimator, EstimatorConfig, PosePrior, Sketch};
 use std::path::{Path, PathBuf};
 
 #[derive(Subcommand)]
@@ -16,6 +17,11 @@ pub enum PoseCommand {
         /// BVH files or folders to build the prior library from, or `builtin` (the default).
         #[arg(long, num_args = 1..)]
         library: Vec<String>,
+        /// Read the figure's body (its bones' lengths, its shoulders' and hips' widths) from the
+        /// drawing as well as its pose, instead of reading it on the library's typical body:
+        /// far closer for a figure drawn with other proportions, about 30 times slower.
+        #[arg(long)]
+        read_body: bool,
     },
 }
 
@@ -25,18 +31,27 @@ pub fn run(cmd: PoseCommand) -> anyhow::Result<()> {
             sketch,
             json,
             library,
-        } => estimate(&sketch, json, &library),
+            read_body,
+        } => estimate(&sketch, json, &library, read_body),
     }
 }
 
-fn estimate(path: &Path, json: bool, library: &[String]) -> anyhow::Result<()> {
+fn estimate(path: &Path, json: bool, library: &[String], read_body: bool) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("{}: cannot read the sketch", path.display()))?;
     // SketchError's JSON variant carries the line and column; prefix the file.
     let sketch =
         Sketch::from_json_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let prior = load_prior(library)?;
-    let estimator = Estimator::new(prior);
+    let config = EstimatorConfig {
+        body_steps: if read_body {
+            READ_BODY_STEPS.to_vec()
+        } else {
+            Vec::new()
+        },
+        ..EstimatorConfig::default()
+    };
+    let estimator = Estimator::with_config(prior, config);
     let estimate = estimator
         .estimate(&sketch)
         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;

@@ -388,3 +388,71 @@ async fn two_servers_push_each_others_edits() {
         );
     }
 }
+
+#[test]
+fn the_command_line_estimates_a_pose_on_the_typical_body_or_on_the_body_drawn() {
+    // A labelled stick figure, facing the camera, with long forearms and short shins.
+    let line = |part: &str, a: [f64; 2], b: [f64; 2]| json!({"points": [a, b], "part": part});
+    let sketch = json!({
+        "width": 800, "height": 600, "camera": {"fov_y_deg": 40},
+        "strokes": [
+            line("torso", [400.0, 330.0], [400.0, 200.0]),
+            line("head", [400.0, 200.0], [400.0, 170.0]),
+            line("upper_arm_l", [425.0, 205.0], [440.0, 270.0]),
+            line("forearm_l", [440.0, 270.0], [450.0, 350.0]),
+            line("upper_arm_r", [375.0, 205.0], [360.0, 270.0]),
+            line("forearm_r", [360.0, 270.0], [350.0, 350.0]),
+            line("thigh_l", [412.0, 335.0], [418.0, 430.0]),
+            line("shin_l", [418.0, 430.0], [420.0, 500.0]),
+            line("thigh_r", [388.0, 335.0], [382.0, 430.0]),
+            line("shin_r", [382.0, 430.0], [380.0, 500.0]),
+        ]
+    });
+    let tmp = tempfile::tempdir().unwrap();
+    let path = tmp.path().join("figure.json");
+    std::fs::write(&path, sketch.to_string()).unwrap();
+    let run = |extra: &[&str]| {
+        let mut args = vec!["pose", "estimate", path.to_str().unwrap(), "--json"];
+        args.extend(extra);
+        let out = ekonte(&args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let pose: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let joints = pose["joints"].as_object().expect("joints by name").clone();
+        assert_eq!(joints.len(), 15, "{pose}");
+        let at = |name: &str| -> [f64; 3] {
+            let v = joints[name].as_array().expect("a point");
+            [0, 1, 2].map(|i| v[i].as_f64().unwrap())
+        };
+        let length = |a: &str, b: &str| {
+            let (p, q) = (at(a), at(b));
+            ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
+        };
+        // The forearm over the shin: the typical body's, or the drawing's.
+        length("elbow_l", "wrist_l") / length("knee_l", "ankle_l")
+    };
+    let typical = run(&[]);
+    let read = run(&["--read-body"]);
+    assert!(
+        read > typical * 1.03,
+        "forearm/shin {typical:.3} → {read:.3}"
+    );
+    let out = ekonte(&[
+        "pose",
+        "estimate",
+        "/nonexistent/figure.json",
+        "--read-body",
+    ])
+    .stderr(Stdio::piped())
+    .output()
+    .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/figure.json"));
+}

@@ -101,6 +101,10 @@ fn reads_alike(a: &ekonte_store::domain::Camera, b: &ekonte_store::domain::Camer
 pub struct EstimateQuery {
     /// Use this project's motion library as the prior (default: the built-in library).
     project_id: Option<String>,
+    /// Read the figure's body (its bones' lengths, its shoulders' and hips' widths) from the
+    /// drawing as well as its pose, instead of reading it on the library's typical body: far
+    /// closer for a figure drawn with other proportions, about 30 times slower (default: false).
+    read_body: Option<bool>,
 }
 
 /// Estimate the 3D pose of a stick figure: the contract's sketch JSON in, its pose JSON out
@@ -121,9 +125,21 @@ pub async fn estimate(
         None => state.libraries.get(&state.store, BUILTIN).await?,
     };
     let sketch = Sketch::validate(raw)?;
-    let estimate = tokio::task::spawn_blocking(move || kit.estimator.estimate(&sketch))
-        .await
-        .map_err(|e| ApiError::Internal(e.into()))??;
+    let read_body = q.read_body.unwrap_or(false);
+    let estimate = tokio::task::spawn_blocking(move || {
+        if read_body {
+            kit.estimator
+                .configured(ekonte_pose::EstimatorConfig {
+                    body_steps: ekonte_pose::estimate::READ_BODY_STEPS.to_vec(),
+                    ..kit.estimator.config().clone()
+                })
+                .estimate(&sketch)
+        } else {
+            kit.estimator.estimate(&sketch)
+        }
+    })
+    .await
+    .map_err(|e| ApiError::Internal(e.into()))??;
     Ok(Json(
         serde_json::to_value(estimate).map_err(|e| ApiError::Internal(e.into()))?,
     ))
