@@ -10,7 +10,9 @@
 //! `head-circle`, `feet`, `girdles`, `girdles-halved`, `hands`, `retrace`, `ground`,
 //! `labelled-ground`, `labelled-other-body` and `unlabelled-other-body` (drawn on bodies not the
 //! library's), the same with `-told` (the estimator told the body drawn) and `-read` (the
-//! estimator reading the body too), and `labelled-read`
+//! estimator reading the body too), `labelled-character` and `unlabelled-character` (six
+//! drawings in turn on one other body) with `-told` and `-read` (the body read from all six),
+//! and `labelled-read`
 //! and `unlabelled-read` (the drawings, the body read), which run only when named;
 //! EKONTE_BENCH_SEED, default 42, seeds the cameras and the drawing noise; each drawing has its
 //! own stream, so every variant sees each pose from the same camera; EKONTE_BENCH_PHASE, default
@@ -359,10 +361,17 @@ struct Variant {
     other_body: bool,
     /// The estimator is told the body drawn ([`Estimator::on_body`]): what reading it could give.
     told_body: bool,
+    /// Each [`CHARACTER_DRAWINGS`] held-out poses in turn are one character's, drawn on one
+    /// other body; with `read_body` that body is read from all of them
+    /// ([`Estimator::read_body_of`]) before each is read on it, its time shared among them.
+    character: bool,
     /// The estimator reads the body from the drawing ([`EstimatorConfig::body_steps`] =
     /// [`READ_BODY_STEPS`]).
     read_body: bool,
 }
+
+/// How many drawings a [`Variant::character`] character has.
+const CHARACTER_DRAWINGS: usize = 6;
 
 /// Spread (of the log) of each measure of a [`Variant::other_body`] body.
 const OTHER_BODY_SPREAD: f64 = 0.06;
@@ -679,6 +688,67 @@ fn variants() -> Vec<Variant> {
             ..Default::default()
         },
         Variant {
+            name: "labelled-character",
+            opts: DrawOptions {
+                labelled: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+            other_body: true,
+            character: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "labelled-character-told",
+            opts: DrawOptions {
+                labelled: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+            other_body: true,
+            character: true,
+            told_body: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "labelled-character-read",
+            opts: DrawOptions {
+                labelled: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+            other_body: true,
+            character: true,
+            read_body: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "unlabelled-character",
+            opts: DrawOptions::default(),
+            diagnostic: true,
+            other_body: true,
+            character: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "unlabelled-character-told",
+            opts: DrawOptions::default(),
+            diagnostic: true,
+            other_body: true,
+            character: true,
+            told_body: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "unlabelled-character-read",
+            opts: DrawOptions::default(),
+            diagnostic: true,
+            other_body: true,
+            character: true,
+            read_body: true,
+            ..Default::default()
+        },
+        Variant {
             name: "labelled-read",
             opts: DrawOptions {
                 labelled: true,
@@ -871,7 +941,8 @@ fn main() {
             .unwrap_or_else(|| READ_BODY_STEPS.to_vec());
         for (prior, held_out) in &folds {
             let est = Estimator::new(prior.clone());
-            let est = if v.read_body {
+            let searching = v.read_body;
+            let est = if searching {
                 est.configured(EstimatorConfig {
                     body_steps: body_steps.clone(),
                     body_spread: std::env::var("EKONTE_BENCH_BODY_SPREAD")
@@ -883,15 +954,27 @@ fn main() {
             } else {
                 est
             };
-            for pose in held_out {
+            // A character's reader (on the body read from its drawings) and the time that took
+            // a drawing.
+            let mut character: Option<(Estimator, f64, Option<f64>)> = None;
+            for (i, pose) in held_out.iter().enumerate() {
                 // Each drawing has its own random stream, its camera drawn first: every variant
                 // sees each pose from the same camera, whatever its drawing consumes, so the
                 // variants' rows differ by how the figure is drawn, not by where it is seen from.
-                let mut rng = ChaCha8Rng::seed_from_u64(seed);
-                rng.set_stream(case_no);
-                // A drawing's other body has a stream of its own, the same in every variant.
-                let mut body_rng = ChaCha8Rng::seed_from_u64(seed);
-                body_rng.set_stream(case_no + (1 << 40));
+                let stream = |case: u64| {
+                    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+                    rng.set_stream(case);
+                    rng
+                };
+                let mut rng = stream(case_no);
+                // A drawing's other body has a stream of its own, the same in every variant; a
+                // character's drawings share their first one's.
+                let first = if v.character {
+                    case_no - (i % CHARACTER_DRAWINGS) as u64
+                } else {
+                    case_no
+                };
+                let mut body_rng = stream(first + (1 << 40));
                 case_no += 1;
                 let mut told = None;
                 let drawn_pose = if v.other_body {
@@ -900,7 +983,28 @@ fn main() {
                     let body = prior.body.reshaped(&factors);
                     let q = prior::canonical(&body.pose(pose));
                     if v.told_body {
-                        told = Some(est.on_body(body));
+                        told = Some(est.on_body(body.clone()));
+                    }
+                    if v.character && v.read_body && i % CHARACTER_DRAWINGS == 0 {
+                        // The character's drawings, as the loop below draws each of them.
+                        let sketches: Vec<_> = (i..(i + CHARACTER_DRAWINGS).min(held_out.len()))
+                            .filter_map(|j| {
+                                let mut rng = stream(case_no - 1 + (j - i) as u64);
+                                let q = prior::canonical(&body.pose(&held_out[j]));
+                                let case = place(&q, &mut rng, v.steep);
+                                draw(&case.camera, &case.truth, &v.opts, &mut rng).ok()
+                            })
+                            .collect();
+                        let (t, c) = (Instant::now(), process_cpu());
+                        let read = est
+                            .read_body_of(&sketches)
+                            .unwrap_or([1.0; prior::BODY_SHAPE.len()]);
+                        let n = sketches.len().max(1) as f64;
+                        character = Some((
+                            est.on_body(prior.body.reshaped(&read)),
+                            t.elapsed().as_secs_f64() * 1000.0 / n,
+                            cpu_ms_since(c).map(|ms| ms / n),
+                        ));
                     }
                     let typical = prior::canonical(&prior.body.pose(pose));
                     body_floor.push(n_mpjpe(&typical, &q).0 * 1000.0);
@@ -932,12 +1036,19 @@ fn main() {
                         &drawn_points(&v.opts),
                     ));
                 }
-                let reader = told.as_ref().unwrap_or(&est);
+                let reader = told
+                    .as_ref()
+                    .or(character.as_ref().map(|c| &c.0))
+                    .unwrap_or(&est);
                 let t = Instant::now();
                 let c = process_cpu();
                 match reader.estimate(&sketch) {
                     Ok(e) => {
-                        let ms = (t.elapsed().as_secs_f64() * 1000.0, cpu_ms_since(c));
+                        let mut ms = (t.elapsed().as_secs_f64() * 1000.0, cpu_ms_since(c));
+                        if let Some((_, wall, cpu)) = &character {
+                            ms.0 += wall;
+                            ms.1 = ms.1.zip(*cpu).map(|(a, b)| a + b);
+                        }
                         let alts: Vec<JointPositions> =
                             e.alternatives.iter().map(|a| a.joints).collect();
                         ours.add(

@@ -416,7 +416,10 @@ pub struct EstimatorConfig {
     pub body_spread: f64,
 }
 
-/// [`EstimatorConfig::body_steps`] as the CLI's `--read-body` and the bench's `read body` rows
+/// A body's factors on the [`prior::BODY_SHAPE`] measures ([`prior::TypicalBody::reshaped`]).
+pub type BodyFactors = [f64; prior::BODY_SHAPE.len()];
+
+/// [`EstimatorConfig::body_steps`] as the CLI's `--read-body` and the bench's `-read` variants
 /// take it.
 pub const READ_BODY_STEPS: [f64; 2] = [0.06, 0.03];
 
@@ -827,33 +830,78 @@ impl Estimator {
     pub fn estimate_reading_body(
         &self,
         sketch: &Sketch,
-    ) -> Result<(Estimate, [f64; prior::BODY_SHAPE.len()]), SketchError> {
-        let spread = self.config.body_spread.max(1e-6);
-        let read = |f: &[f64; prior::BODY_SHAPE.len()]| {
+    ) -> Result<(Estimate, BodyFactors), SketchError> {
+        let (factors, estimate) = self.cheapest_body(|f| {
             let (e, probed) = self
                 .on_body(self.prior.body.reshaped(f))
                 .estimate_probed(sketch, &[])?;
+            Ok((probed.first().map_or(f64::INFINITY, |p| p.cost), e))
+        })?;
+        Ok((estimate, factors))
+    }
+
+    /// The one body several drawings of a figure draw (a character on a storyboard's panels):
+    /// the search of [`Estimator::estimate_reading_body`] with each body scored by the sum of
+    /// its readings' costs over the drawings, at this estimator's
+    /// [`EstimatorConfig::body_steps`] (none: the typical body). A drawing that cannot be read
+    /// says nothing of the body; none that can is the first one's error. Read each drawing on it
+    /// with [`Estimator::on_body`].
+    pub fn read_body_of(&self, sketches: &[Sketch]) -> Result<BodyFactors, SketchError> {
+        let readable: Vec<&Sketch> = sketches
+            .iter()
+            .filter(|s| self.estimate_probed(s, &[]).is_ok())
+            .collect();
+        if readable.is_empty() {
+            let Some(first) = sketches.first() else {
+                return Ok([1.0; prior::BODY_SHAPE.len()]);
+            };
+            self.estimate_probed(first, &[])?;
+        }
+        let (factors, ()) = self.cheapest_body(|f| {
+            let on = self.on_body(self.prior.body.reshaped(f));
+            let costs: Vec<f64> = readable
+                .par_iter()
+                .map(|s| {
+                    on.estimate_probed(s, &[])
+                        .ok()
+                        .and_then(|(_, probed)| probed.first().map(|p| p.cost))
+                        .unwrap_or(f64::INFINITY)
+                })
+                .collect();
+            Ok((costs.iter().sum(), ()))
+        })?;
+        Ok(factors)
+    }
+
+    /// The coordinate search of [`EstimatorConfig::body_steps`]: `read` scores a body's factors
+    /// (the prior Σ (ln f / `body_spread`)² is added here) and gives what that reading made;
+    /// the cheapest factors and their reading. A trial that fails is passed over.
+    fn cheapest_body<T>(
+        &self,
+        read: impl Fn(&BodyFactors) -> Result<(f64, T), SketchError>,
+    ) -> Result<(BodyFactors, T), SketchError> {
+        let spread = self.config.body_spread.max(1e-6);
+        let scored = |f: &BodyFactors| {
+            let (cost, made) = read(f)?;
             let shape: f64 = f.iter().map(|x| (x.ln() / spread).powi(2)).sum();
-            let cost = probed.first().map_or(f64::INFINITY, |p| p.cost) + shape;
-            Ok::<_, SketchError>((cost, e))
+            Ok::<_, SketchError>((cost + shape, made))
         };
         let mut factors = [1.0; prior::BODY_SHAPE.len()];
-        let (mut cost, mut best) = read(&factors)?;
+        let (mut cost, mut best) = scored(&factors)?;
         for &step in &self.config.body_steps {
             for k in 0..factors.len() {
                 for m in [1.0 - step, 1.0 + step] {
                     let mut trial = factors;
                     trial[k] *= m;
-                    // The drawing read once already; a trial cannot fail where it did not.
-                    if let Ok((c, e)) = read(&trial) {
+                    if let Ok((c, made)) = scored(&trial) {
                         if c < cost {
-                            (cost, best, factors) = (c, e, trial);
+                            (cost, best, factors) = (c, made, trial);
                         }
                     }
                 }
             }
         }
-        Ok((best, factors))
+        Ok((factors, best))
     }
 
     pub fn prior(&self) -> &PosePrior {

@@ -1519,6 +1519,49 @@ pub enum BodyMeasure {
     HipWidth,
 }
 
+impl BodyMeasure {
+    /// The measure's name in the API and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            BodyMeasure::Bone(Joint::Neck) => "torso",
+            BodyMeasure::Bone(Joint::Head) => "head",
+            BodyMeasure::Bone(Joint::ElbowL | Joint::ElbowR) => "upper_arm",
+            BodyMeasure::Bone(Joint::WristL | Joint::WristR) => "forearm",
+            BodyMeasure::Bone(Joint::KneeL | Joint::KneeR) => "thigh",
+            BodyMeasure::Bone(Joint::AnkleL | Joint::AnkleR) => "shin",
+            BodyMeasure::Bone(_) => "bone",
+            BodyMeasure::ShoulderWidth => "shoulder_width",
+            BodyMeasure::HipWidth => "hip_width",
+        }
+    }
+}
+
+/// The factors a body is given by, one per [`BODY_SHAPE`] measure in its order, each finite and
+/// within 0.5–2 (a body half or twice the typical one's in some measure is past what a reading
+/// of it means); otherwise what is wrong, by the measure's name.
+pub fn body_factors(values: &[f64]) -> Result<[f64; BODY_SHAPE.len()], String> {
+    if values.len() != BODY_SHAPE.len() {
+        let names: Vec<&str> = BODY_SHAPE.iter().map(|m| m.name()).collect();
+        return Err(format!(
+            "{} factors given; a body takes {}, one each for {}",
+            values.len(),
+            BODY_SHAPE.len(),
+            names.join(", ")
+        ));
+    }
+    let mut out = [1.0; BODY_SHAPE.len()];
+    for ((o, &v), m) in out.iter_mut().zip(values).zip(BODY_SHAPE) {
+        if !(0.5..=2.0).contains(&v) {
+            return Err(format!(
+                "the {} factor is {v}; each factor must be within 0.5–2",
+                m.name()
+            ));
+        }
+        *o = v;
+    }
+    Ok(out)
+}
+
 /// The measures a body is read by ([`crate::estimate::EstimatorConfig::body_steps`]): the
 /// torso (pelvis → neck), the head, the upper arms, forearms, thighs and shins, and the widths of
 /// the shoulders and the hips.
@@ -1752,6 +1795,21 @@ mod tests {
             assert!((bone(&p).norm() / bone(&q).norm() - 1.1).abs() < 1e-9);
             assert!(bone(&p).angle(&bone(&q)) < 1e-6);
         }
+    }
+
+    #[test]
+    fn body_factors_are_eight_numbers_within_half_and_twice() {
+        let ok = body_factors(&[1.0, 0.9, 1.1, 1.2, 0.8, 1.0, 2.0, 0.5]).expect("a body");
+        assert_eq!(ok[3], 1.2);
+        let short = body_factors(&[1.0, 1.0]).unwrap_err();
+        assert!(
+            short.contains("2 factors given") && short.contains("hip_width"),
+            "{short}"
+        );
+        let far = body_factors(&[1.0, 1.0, 1.0, 2.5, 1.0, 1.0, 1.0, 1.0]).unwrap_err();
+        assert!(far.contains("forearm factor is 2.5"), "{far}");
+        let nan = body_factors(&[f64::NAN, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]).unwrap_err();
+        assert!(nan.contains("torso factor is NaN"), "{nan}");
     }
 
     #[test]

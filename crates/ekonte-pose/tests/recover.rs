@@ -2,7 +2,7 @@
 //! partial and child-style drawings; flips; garbage never panics.
 
 use ekonte_motion::{Joint, JointPositions, Part};
-use ekonte_pose::estimate::{distinct_readings, flip_limb, near_far};
+use ekonte_pose::estimate::{distinct_readings, flip_limb, near_far, BodyFactors};
 use ekonte_pose::metrics::{mpjpe, n_mpjpe, pa_mpjpe};
 use ekonte_pose::render::{draw, DrawOptions};
 use ekonte_pose::{
@@ -2186,38 +2186,48 @@ fn an_unlabelled_figure_reads_alike_with_a_ground_line_and_without() {
 
 /// A body not the library's: its torso 8 % shorter, its forearms 12 % longer, its shins 10 %
 /// shorter and its shoulders 15 % wider than the typical body's ([`prior::BODY_SHAPE`]'s order).
-const OTHER_BODY: [f64; prior::BODY_SHAPE.len()] = [0.92, 1.0, 1.0, 1.12, 1.0, 0.9, 1.15, 1.0];
+const OTHER_BODY: BodyFactors = [0.92, 1.0, 1.0, 1.12, 1.0, 0.9, 1.15, 1.0];
 
 /// Known answer: 12 held-out generated poses drawn (labelled) on the typical body reshaped by
-/// `factors`. Each with its N-MPJPE (mm) read on the typical body, and read by `read` (mm, and
-/// the body's factors when the estimate reports them).
-fn body_readings(
-    factors: &[f64; prior::BODY_SHAPE.len()],
-    read: impl Fn(&Sketch) -> (Estimate, Option<[f64; prior::BODY_SHAPE.len()]>),
-) -> (Vec<(f64, f64)>, Vec<[f64; prior::BODY_SHAPE.len()]>) {
-    let est = estimator();
-    let body = est.prior().body.reshaped(factors);
+/// `factors`, each with its drawing.
+fn drawn_on_body(factors: &BodyFactors) -> Vec<(JointPositions, Sketch)> {
+    let body = estimator().prior().body.reshaped(factors);
     let poses = synthetic::poses(24, 21);
     let opts = DrawOptions {
         labelled: true,
         ..Default::default()
     };
+    (0..24)
+        .step_by(2)
+        .enumerate()
+        .map(|(k, i)| {
+            let truth = in_view(
+                &prior::canonical(&body.pose(&poses[i])),
+                0.4 + 0.8 * k as f64,
+                4.5,
+            );
+            let sketch = draw(
+                &camera(),
+                &truth,
+                &opts,
+                &mut ChaCha8Rng::seed_from_u64(900 + i as u64),
+            )
+            .expect("drawable");
+            (truth, sketch)
+        })
+        .collect()
+}
+
+/// [`drawn_on_body`]'s drawings, each with its N-MPJPE (mm) read on the typical body, and read by
+/// `read` (mm, and the body's factors when the estimate reports them).
+fn body_readings(
+    factors: &BodyFactors,
+    read: impl Fn(&Sketch) -> (Estimate, Option<BodyFactors>),
+) -> (Vec<(f64, f64)>, Vec<BodyFactors>) {
     let mut errors = Vec::new();
     let mut bodies = Vec::new();
-    for (k, i) in (0..24).step_by(2).enumerate() {
-        let truth = in_view(
-            &prior::canonical(&body.pose(&poses[i])),
-            0.4 + 0.8 * k as f64,
-            4.5,
-        );
-        let sketch = draw(
-            &camera(),
-            &truth,
-            &opts,
-            &mut ChaCha8Rng::seed_from_u64(900 + i as u64),
-        )
-        .expect("drawable");
-        let plain = est.estimate(&sketch).expect("estimate");
+    for (truth, sketch) in drawn_on_body(factors) {
+        let plain = estimator().estimate(&sketch).expect("estimate");
         let (other, found) = read(&sketch);
         errors.push((
             n_mpjpe(&plain.joints, &truth).0 * 1000.0,
@@ -2285,7 +2295,7 @@ fn a_drawing_of_the_library_s_own_body_reads_about_as_well_with_its_body_read() 
     // readings far (the factors' prior holds it near 1 where the drawing does not say
     // otherwise).
     let est = reading_bodies();
-    let (errors, bodies) = body_readings(&[1.0; prior::BODY_SHAPE.len()], |s| {
+    let (errors, bodies) = body_readings(&[1.0; 8], |s| {
         let (e, f) = est.estimate_reading_body(s).expect("estimate");
         (e, Some(f))
     });
@@ -2297,4 +2307,44 @@ fn a_drawing_of_the_library_s_own_body_reads_about_as_well_with_its_body_read() 
     }
     // Read: 39.3 → 33.9 mm (this prior's poses are random, its readings far from the bench's).
     assert!(read < plain + 5.0, "{read:.1} vs {plain:.1}");
+}
+
+#[test]
+fn a_character_s_body_read_from_all_its_drawings_reads_them_closer_than_each_alone() {
+    // The 12 drawings of the other body as one character's: the body read from all of them
+    // at once ([`Estimator::read_body_of`]) is nearer the drawn one than any one drawing's
+    // reading finds, and each drawing read on it is nearer the truth.
+    let est = reading_bodies();
+    let drawn = drawn_on_body(&OTHER_BODY);
+    let sketches: Vec<Sketch> = drawn.iter().map(|(_, s)| s.clone()).collect();
+    let read = est.read_body_of(&sketches).expect("a body");
+    let on = est.on_body(est.prior().body.reshaped(&read));
+    let errors: Vec<f64> = drawn
+        .iter()
+        .map(|(truth, s)| n_mpjpe(&on.estimate(s).expect("estimate").joints, truth).0 * 1000.0)
+        .collect();
+    let (alone, _) = body_readings(&OTHER_BODY, |s| {
+        let (e, f) = est.estimate_reading_body(s).expect("estimate");
+        (e, Some(f))
+    });
+    let (character, each) = (
+        mean(&errors),
+        mean(&alone.iter().map(|e| e.1).collect::<Vec<_>>()),
+    );
+    let off = |f: &BodyFactors| -> f64 {
+        f.iter()
+            .zip(&OTHER_BODY)
+            .map(|(a, b)| (a.ln() - b.ln()).powi(2))
+            .sum::<f64>()
+            .sqrt()
+    };
+    eprintln!(
+        "character {character:.1} mm (body {read:.2?}, {:.3} off), each alone {each:.1} mm, typical {:.3} off",
+        off(&read),
+        off(&[1.0; 8])
+    );
+    // Read: 51.0 mm against 71.9 each alone (26.8 told); the body [0.94, 0.97, 1.06, 1.09,
+    // 1.03, 0.91, 1.06, 1.03], 0.118 off the drawn one in log, where the typical body is 0.225.
+    assert!(character < each - 10.0, "{character:.1} vs {each:.1}");
+    assert!(off(&read) < 0.6 * off(&[1.0; 8]), "{read:.2?}");
 }

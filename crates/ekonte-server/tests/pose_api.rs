@@ -75,11 +75,79 @@ async fn sketches_become_poses() {
         let err = read.body["reprojection_error_px"].as_f64().unwrap();
         assert!(err.is_finite() && err < 25.0, "{b}: {err}");
         let bad = ann
-            .post("/api/v1/pose/estimate?read_body=maybe", sketch)
+            .post("/api/v1/pose/estimate?read_body=maybe", sketch.clone())
             .await;
         expect(&bad, 400, b);
         let message = bad.body["error"]["message"].as_str().unwrap_or_default();
         assert!(message.contains("read_body"), "{b}: {message}");
+
+        // A character's body read from two of its drawings, and a drawing read on it.
+        let two = json!({"sketches": [
+            {"width": 1280, "height": 720, "camera": {"fov_y_deg": 40}, "strokes": strokes(&figure(0.6))},
+            {"width": 1280, "height": 720, "camera": {"fov_y_deg": 40}, "strokes": strokes(&figure(0.2))},
+        ]});
+        let body = ann.post("/api/v1/pose/body", two).await;
+        expect(&body, 200, b);
+        assert_eq!(body.body["measures"][3], "forearm", "{b}");
+        let factors: Vec<f64> = body.body["factors"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f.as_f64().unwrap())
+            .collect();
+        assert_eq!(factors.len(), 8, "{b}");
+        assert!(
+            factors.iter().all(|f| (0.8..1.25).contains(f)),
+            "{b}: {factors:?}"
+        );
+        let list = factors
+            .iter()
+            .map(|f| f.to_string())
+            .collect::<Vec<_>>()
+            .join(",");
+        let on = ann
+            .post(
+                &format!("/api/v1/pose/estimate?body={list}"),
+                sketch.clone(),
+            )
+            .await;
+        expect(&on, 200, b);
+        assert_eq!(on.body["joints"].as_object().unwrap().len(), 15, "{b}");
+        for (query, says) in [
+            ("body=1,1", "2 factors given"),
+            ("body=1,1,1,3,1,1,1,1", "forearm factor is 3"),
+            ("body=1,1,1,x,1,1,1,1", "`x` is not a number"),
+            ("body=1,1,1,1,1,1,1,1&read_body=true", "not both"),
+        ] {
+            let r = ann
+                .post(&format!("/api/v1/pose/estimate?{query}"), sketch.clone())
+                .await;
+            expect(&r, 422, b);
+            assert_eq!(r.body["error"]["details"]["field"], "body", "{b}: {query}");
+            let message = r.body["error"]["message"].as_str().unwrap_or_default();
+            assert!(message.contains(says), "{b}: {query}: {message}");
+        }
+        let none = ann.post("/api/v1/pose/body", json!({"sketches": []})).await;
+        expect(&none, 422, b);
+        assert_eq!(none.body["error"]["details"]["field"], "sketches", "{b}");
+        let bad = ann
+            .post(
+                "/api/v1/pose/body",
+                json!({"sketches": [{"width": 1280, "height": 720, "strokes": []}]}),
+            )
+            .await;
+        expect(&bad, 422, b);
+        assert_eq!(
+            bad.body["error"]["details"]["field"], "sketches[0].strokes",
+            "{b}"
+        );
+        expect(
+            &Client::anonymous(&app)
+                .post("/api/v1/pose/body", json!({"sketches": []}))
+                .await,
+            401,
+            b,
+        );
 
         // The camera's orientation says which way is up: looking 20° down on the same drawing,
         // the reading is another, and still in the camera's own space (in front of it).

@@ -20,8 +20,25 @@ pub enum PoseCommand {
         /// Read the figure's body (its bones' lengths, its shoulders' and hips' widths) from the
         /// drawing as well as its pose, instead of reading it on the library's typical body:
         /// far closer for a figure drawn with other proportions, about 30 times slower.
-        #[arg(long)]
+        #[arg(long, conflicts_with = "body")]
         read_body: bool,
+        /// Read the figure on this body: eight comma-separated factors on the typical body's
+        /// measures, as `ekonte pose body` prints them.
+        #[arg(long, value_delimiter = ',', num_args = 1)]
+        body: Option<Vec<f64>>,
+    },
+    /// Read one body from several drawings of a figure (a character's): the factors on the
+    /// typical body's measures (torso, head, upper arm, forearm, thigh, shin, shoulder width,
+    /// hip width) whose readings of all the drawings cost least.
+    Body {
+        #[arg(required = true)]
+        sketches: Vec<PathBuf>,
+        /// Print the measures and factors as JSON.
+        #[arg(long)]
+        json: bool,
+        /// BVH files or folders to build the prior library from, or `builtin` (the default).
+        #[arg(long, num_args = 1..)]
+        library: Vec<String>,
     },
 }
 
@@ -32,26 +49,50 @@ pub fn run(cmd: PoseCommand) -> anyhow::Result<()> {
             json,
             library,
             read_body,
-        } => estimate(&sketch, json, &library, read_body),
+            body,
+        } => estimate(&sketch, json, &library, read_body, body.as_deref()),
+        PoseCommand::Body {
+            sketches,
+            json,
+            library,
+        } => read_body(&sketches, json, &library),
     }
 }
 
-fn estimate(path: &Path, json: bool, library: &[String], read_body: bool) -> anyhow::Result<()> {
+/// A sketch JSON file, its errors prefixed with the file (the JSON's carry the line and column).
+fn read_sketch(path: &Path) -> anyhow::Result<Sketch> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("{}: cannot read the sketch", path.display()))?;
-    // SketchError's JSON variant carries the line and column; prefix the file.
-    let sketch =
-        Sketch::from_json_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    let prior = load_prior(library)?;
+    Sketch::from_json_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+}
+
+/// An estimator on the prior from `--library` that reads bodies at the CLI's steps.
+fn body_reader(library: &[String]) -> anyhow::Result<Estimator> {
     let config = EstimatorConfig {
-        body_steps: if read_body {
-            READ_BODY_STEPS.to_vec()
-        } else {
-            Vec::new()
-        },
+        body_steps: READ_BODY_STEPS.to_vec(),
         ..EstimatorConfig::default()
     };
-    let estimator = Estimator::with_config(prior, config);
+    Ok(Estimator::with_config(load_prior(library)?, config))
+}
+
+fn estimate(
+    path: &Path,
+    json: bool,
+    library: &[String],
+    read_body: bool,
+    body: Option<&[f64]>,
+) -> anyhow::Result<()> {
+    let sketch = read_sketch(path)?;
+    let body = body
+        .map(ekonte_pose::prior::body_factors)
+        .transpose()
+        .map_err(|e| anyhow::anyhow!("--body: {e}"))?;
+    let reader = body_reader(library)?;
+    let estimator = match body {
+        Some(f) => reader.on_body(reader.prior().body.reshaped(&f)),
+        None if read_body => reader,
+        None => reader.configured(EstimatorConfig::default()),
+    };
     let estimate = estimator
         .estimate(&sketch)
         .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
@@ -81,6 +122,37 @@ fn estimate(path: &Path, json: bool, library: &[String], read_body: bool) -> any
             } else {
                 ""
             },
+        );
+    }
+    Ok(())
+}
+
+fn read_body(paths: &[PathBuf], json: bool, library: &[String]) -> anyhow::Result<()> {
+    let sketches = paths
+        .iter()
+        .map(|p| read_sketch(p))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let factors = body_reader(library)?
+        .read_body_of(&sketches)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", paths[0].display()))?;
+    let measures: Vec<&str> = ekonte_pose::prior::BODY_SHAPE
+        .iter()
+        .map(|m| m.name())
+        .collect();
+    if json {
+        let out = serde_json::json!({"measures": measures, "factors": factors});
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        let pairs: Vec<String> = measures
+            .iter()
+            .zip(&factors)
+            .map(|(m, f)| format!("{m} {f:.3}"))
+            .collect();
+        println!(
+            "body read from {} drawing(s): {}\n--body {}",
+            sketches.len(),
+            pairs.join(", "),
+            factors.map(|f| format!("{f}")).join(",")
         );
     }
     Ok(())

@@ -444,6 +444,40 @@ fn the_command_line_estimates_a_pose_on_the_typical_body_or_on_the_body_drawn() 
         read > typical * 1.03,
         "forearm/shin {typical:.3} → {read:.3}"
     );
+    // The same figure twice as a character's drawings: its body read from them, and the figure
+    // read on it, the forearm longer than the typical body's again.
+    let figure = path.to_str().unwrap();
+    let out = ekonte(&["pose", "body", figure, figure, "--json"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let body: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(body["measures"][3], "forearm", "{body}");
+    let factors: Vec<String> = body["factors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|f| f.as_f64().unwrap().to_string())
+        .collect();
+    assert_eq!(factors.len(), 8, "{body}");
+    let on_body = run(&["--body", &factors.join(",")]);
+    assert!(
+        on_body > typical * 1.03,
+        "forearm/shin {typical:.3} → {on_body:.3}"
+    );
+    let out = ekonte(&["pose", "estimate", figure, "--body", "1,2"])
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--body: 2 factors given"), "{err}");
     let out = ekonte(&[
         "pose",
         "estimate",

@@ -105,6 +105,135 @@ pub struct EstimateQuery {
     /// drawing as well as its pose, instead of reading it on the library's typical body: far
     /// closer for a figure drawn with other proportions, about 30 times slower (default: false).
     read_body: Option<bool>,
+    /// Read the figure on this body: eight comma-separated factors on the typical body's
+    /// measures, in the order `POST /pose/body` gives them (a character's body read from all its
+    /// drawings; each within 0.5–2).
+    body: Option<String>,
+}
+
+/// The library a pose request reads with: the project's (which the caller must be able to
+/// read), or the built-in one.
+async fn kit_for(
+    state: &AppState,
+    caller: &Caller,
+    project: Option<&str>,
+) -> ApiResult<std::sync::Arc<ekonte_store::motion::MotionKit>> {
+    Ok(match project {
+        Some(p) => {
+            caller.access(state, p, Need::Read).await?;
+            state.libraries.for_project(&state.store, p).await?
+        }
+        None => state.libraries.get(&state.store, BUILTIN).await?,
+    })
+}
+
+/// The estimator a request reads with: the library's, reading the body drawn, or on a body given.
+fn reader(
+    estimator: &ekonte_pose::Estimator,
+    read_body: bool,
+    body: Option<ekonte_pose::estimate::BodyFactors>,
+) -> ekonte_pose::Estimator {
+    match body {
+        Some(f) => estimator.on_body(estimator.prior().body.reshaped(&f)),
+        None if read_body => estimator.configured(ekonte_pose::EstimatorConfig {
+            body_steps: ekonte_pose::estimate::READ_BODY_STEPS.to_vec(),
+            ..estimator.config().clone()
+        }),
+        None => estimator.clone(),
+    }
+}
+
+/// A `body` query parameter's factors: a 422 naming it when they are not a body's.
+fn body_param(body: Option<&str>) -> ApiResult<Option<ekonte_pose::estimate::BodyFactors>> {
+    let Some(text) = body else {
+        return Ok(None);
+    };
+    let invalid = |message: String| ApiError::Invalid {
+        field: "body".into(),
+        message,
+    };
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|v| {
+            v.trim()
+                .parse::<f64>()
+                .map_err(|_| invalid(format!("`{}` is not a number", v.trim())))
+        })
+        .collect::<ApiResult<_>>()?;
+    ekonte_pose::prior::body_factors(&values)
+        .map(Some)
+        .map_err(invalid)
+}
+
+#[derive(Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub struct BodyQuery {
+    /// Use this project's motion library as the prior (default: the built-in library).
+    project_id: Option<String>,
+}
+
+/// The most drawings `POST /pose/body` reads a body from: each is read 33 times.
+pub const MAX_BODY_SKETCHES: usize = 32;
+
+#[derive(Deserialize, ToSchema)]
+pub struct BodyRequest {
+    /// A character's drawings (sketch JSON each), at most 32.
+    #[schema(value_type = Vec<Object>)]
+    sketches: Vec<SketchJson>,
+}
+
+#[derive(serde::Serialize, ToSchema)]
+pub struct BodyResponse {
+    /// The typical body's measures, in order.
+    measures: Vec<&'static str>,
+    /// The factor on each measure: the body the drawings draw (1: the typical body's).
+    factors: Vec<f64>,
+}
+
+/// Read one body from several drawings of a figure (a character's drawings on its panels): the
+/// typical body's measures scaled to the body whose readings of all the drawings cost least.
+/// Pass its factors as `body` to `POST /pose/estimate` to read each drawing on it.
+#[utoipa::path(post, path = "/pose/body", tag = "pose", params(BodyQuery), request_body = BodyRequest,
+    responses((status = 200, body = BodyResponse), (status = 401, body = ErrorBody), (status = 422, body = ErrorBody)))]
+pub async fn read_body(
+    State(state): State<AppState>,
+    caller: Caller,
+    ApiQuery(q): ApiQuery<BodyQuery>,
+    ApiJson(req): ApiJson<BodyRequest>,
+) -> ApiResult<Json<BodyResponse>> {
+    let kit = kit_for(&state, &caller, q.project_id.as_deref()).await?;
+    if req.sketches.is_empty() || req.sketches.len() > MAX_BODY_SKETCHES {
+        return Err(ApiError::Invalid {
+            field: "sketches".into(),
+            message: format!(
+                "{} drawings given; a body is read from 1 to {MAX_BODY_SKETCHES}",
+                req.sketches.len()
+            ),
+        });
+    }
+    let sketches = req
+        .sketches
+        .into_iter()
+        .enumerate()
+        .map(|(i, raw)| {
+            Sketch::validate(raw).map_err(|e| ApiError::Invalid {
+                field: format!("sketches[{i}].{}", sketch_field(&e)),
+                message: e.to_string(),
+            })
+        })
+        .collect::<ApiResult<Vec<_>>>()?;
+    let factors = tokio::task::spawn_blocking(move || {
+        reader(&kit.estimator, true, None).read_body_of(&sketches)
+    })
+    .await
+    .map_err(|e| ApiError::Internal(e.into()))??;
+    Ok(Json(BodyResponse {
+        measures: ekonte_pose::prior::BODY_SHAPE
+            .iter()
+            .map(|m| m.name())
+            .collect(),
+        factors: factors.to_vec(),
+    }))
 }
 
 /// Estimate the 3D pose of a stick figure: the contract's sketch JSON in, its pose JSON out
@@ -117,26 +246,18 @@ pub async fn estimate(
     ApiQuery(q): ApiQuery<EstimateQuery>,
     ApiJson(raw): ApiJson<SketchJson>,
 ) -> ApiResult<Json<serde_json::Value>> {
-    let kit = match &q.project_id {
-        Some(p) => {
-            caller.access(&state, p, Need::Read).await?;
-            state.libraries.for_project(&state.store, p).await?
-        }
-        None => state.libraries.get(&state.store, BUILTIN).await?,
-    };
+    let kit = kit_for(&state, &caller, q.project_id.as_deref()).await?;
     let sketch = Sketch::validate(raw)?;
     let read_body = q.read_body.unwrap_or(false);
+    let body = body_param(q.body.as_deref())?;
+    if read_body && body.is_some() {
+        return Err(ApiError::Invalid {
+            field: "body".into(),
+            message: "give a body or ask for it to be read (`read_body`), not both".into(),
+        });
+    }
     let estimate = tokio::task::spawn_blocking(move || {
-        if read_body {
-            kit.estimator
-                .configured(ekonte_pose::EstimatorConfig {
-                    body_steps: ekonte_pose::estimate::READ_BODY_STEPS.to_vec(),
-                    ..kit.estimator.config().clone()
-                })
-                .estimate(&sketch)
-        } else {
-            kit.estimator.estimate(&sketch)
-        }
+        reader(&kit.estimator, read_body, body).estimate(&sketch)
     })
     .await
     .map_err(|e| ApiError::Internal(e.into()))??;
