@@ -411,10 +411,9 @@ fn the_command_line_estimates_a_pose_on_the_typical_body_or_on_the_body_drawn() 
     let tmp = tempfile::tempdir().unwrap();
     let path = tmp.path().join("figure.json");
     std::fs::write(&path, sketch.to_string()).unwrap();
-    let run = |extra: &[&str]| {
-        let mut args = vec!["pose", "estimate", path.to_str().unwrap(), "--json"];
-        args.extend(extra);
-        let out = ekonte(&args)
+    // The command's JSON output, once it has succeeded.
+    let json_of = |args: &[&str]| -> serde_json::Value {
+        let out = ekonte(args)
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .output()
@@ -424,7 +423,12 @@ fn the_command_line_estimates_a_pose_on_the_typical_body_or_on_the_body_drawn() 
             "{}",
             String::from_utf8_lossy(&out.stderr)
         );
-        let pose: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let run = |extra: &[&str]| {
+        let mut args = vec!["pose", "estimate", path.to_str().unwrap(), "--json"];
+        args.extend(extra);
+        let pose = json_of(&args);
         let joints = pose["joints"].as_object().expect("joints by name").clone();
         assert_eq!(joints.len(), 15, "{pose}");
         let at = |name: &str| -> [f64; 3] {
@@ -447,17 +451,7 @@ fn the_command_line_estimates_a_pose_on_the_typical_body_or_on_the_body_drawn() 
     // The same figure twice as a character's drawings: its body read from them, and the figure
     // read on it, the forearm longer than the typical body's again.
     let figure = path.to_str().unwrap();
-    let out = ekonte(&["pose", "body", figure, figure, "--json"])
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let body: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let body = json_of(&["pose", "body", figure, figure, "--json"]);
     assert_eq!(body["measures"][3], "forearm", "{body}");
     let factors: Vec<String> = body["factors"]
         .as_array()
