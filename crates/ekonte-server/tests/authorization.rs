@@ -31,7 +31,8 @@ const PRINCIPALS: [&str; 7] = [
 /// One row: method, path template, body template, expected status per principal (in PRINCIPALS
 /// order). Templates use {project}, {storyboard}, {panel}, {panel2}, {character}, {clip},
 /// {status}, {wip}, {member}, {outsider_email}, {token}, {job}, {motion_clip}, {motion_clip2},
-/// {variation}, {segment}, {unique}, {message}; the body `multipart` uploads a small BVH file.
+/// {variation}, {segment}, {unique}, {message}; the body `multipart` uploads a small BVH file,
+/// `sketch` sends a stick figure's sketch and `sketches` a body request of one.
 #[rustfmt::skip]
 const TABLE: &[(&str, &str, &str, [u16; 7])] = &[
     ("POST", "/api/v1/auth/register", r#"{"email":"new{unique}@example.com","name":"N","password":"password123"}"#, [201, 201, 201, 201, 201, 201, 201]),
@@ -101,6 +102,7 @@ const TABLE: &[(&str, &str, &str, [u16; 7])] = &[
     ("DELETE", "/api/v1/projects/{project}/motion/variations/{variation}", "", [401, 404, 403, 204, 204, 404, 403]),
     ("GET", "/api/v1/projects/{project}/motion/variations/{variation}/sample", "", [401, 404, 200, 200, 200, 404, 200]),
     ("POST", "/api/v1/pose/estimate?project_id={project}", "sketch", [401, 404, 200, 200, 200, 404, 200]),
+    ("POST", "/api/v1/pose/body?project_id={project}", "sketches", [401, 404, 200, 200, 200, 404, 200]),
     ("POST", "/api/v1/panels/{panel}/figures/{character}/estimate", "{}", [401, 404, 403, 202, 202, 404, 403]),
     ("POST", "/api/v1/panels/{panel}/figures/{character}/flip", r#"{"part":"forearm_l"}"#, [401, 404, 403, 200, 200, 404, 403]),
     ("POST", "/api/v1/storyboards/{storyboard}/motion", "{}", [401, 404, 403, 202, 202, 404, 403]),
@@ -556,8 +558,11 @@ async fn cell(
     let r = if body == "multipart" {
         let bvh = ekonte_motion::retarget::clip_to_bvh(&small_clip(1.0)).to_bvh_string();
         client.send_file(&fill(path, &vars), "swing.bvh", bvh).await
-    } else if body == "sketch" {
-        let sketch = json!({"width": 1280, "height": 720, "strokes": stick_figure()});
+    } else if body == "sketch" || body == "sketches" {
+        let mut sketch = json!({"width": 1280, "height": 720, "strokes": stick_figure()});
+        if body == "sketches" {
+            sketch = json!({ "sketches": [sketch] });
+        }
         client
             .send(method.clone(), &fill(path, &vars), Some(sketch))
             .await
