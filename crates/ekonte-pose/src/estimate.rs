@@ -816,6 +816,24 @@ impl Estimator {
         }
     }
 
+    /// [`Estimator::on_body`] on the typical body reshaped by `factors`; all of them 1, this
+    /// estimator as it is (a character of the typical build reads as any drawing does).
+    pub fn on_factors(&self, factors: &BodyFactors) -> Estimator {
+        if factors.iter().all(|&f| f == 1.0) {
+            return self.clone();
+        }
+        self.on_body(self.prior.body.reshaped(factors))
+    }
+
+    /// The same estimator reading each drawing's body too, at [`READ_BODY_STEPS`]: what
+    /// [`Estimator::read_body_of`] searches with for a character's body.
+    pub fn reading_bodies(&self) -> Estimator {
+        self.configured(EstimatorConfig {
+            body_steps: READ_BODY_STEPS.to_vec(),
+            ..self.config.clone()
+        })
+    }
+
     /// A library pose on the body the drawings are read on.
     fn on_drawn_body(&self, p: JointPositions) -> JointPositions {
         match &self.body {

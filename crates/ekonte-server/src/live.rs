@@ -1744,12 +1744,21 @@ async fn apply(
             proportions,
         } => {
             project_wide = true;
-            if store.character(&id).await?.project_id != project {
+            let before = store.character(&id).await?;
+            if before.project_id != project {
                 return Err(ApiError::not_found("character"));
             }
             let c = store
                 .update_character(&id, name.as_ref(), color.as_ref(), proportions.as_ref())
                 .await?;
+            crate::handlers::pose::reestimate_after_body_change(
+                state,
+                caller,
+                &id,
+                &before.proportions,
+                &c.proportions,
+            )
+            .await?;
             row(Event::character(&id), &c)
         }
     };

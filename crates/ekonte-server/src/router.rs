@@ -98,6 +98,7 @@ fn api() -> OpenApiRouter<AppState> {
         .routes(routes!(motion::sample_variation))
         .routes(routes!(pose::estimate))
         .routes(routes!(pose::read_body))
+        .routes(routes!(pose::read_character_body))
         .routes(routes!(pose::estimate_figure))
         .routes(routes!(pose::flip_limb))
         .routes(routes!(generate::generate_storyboard, generate::get_motion))

@@ -58,6 +58,7 @@ const TABLE: &[(&str, &str, &str, [u16; 7])] = &[
     ("GET", "/api/v1/characters/{character}", "", [401, 404, 200, 200, 200, 404, 200]),
     ("PATCH", "/api/v1/characters/{character}", r#"{"name":"Hero 2"}"#, [401, 404, 403, 200, 200, 404, 403]),
     ("DELETE", "/api/v1/characters/{character}", "", [401, 404, 403, 204, 204, 404, 403]),
+    ("POST", "/api/v1/characters/{character}/read-body", "{}", [401, 404, 403, 202, 202, 404, 403]),
     ("GET", "/api/v1/projects/{project}/statuses", "", [401, 404, 200, 200, 200, 404, 200]),
     ("POST", "/api/v1/projects/{project}/statuses", r##"{"name":"Animation","color":"#ffaa00"}"##, [401, 404, 403, 403, 201, 404, 403]),
     ("PATCH", "/api/v1/statuses/{status}", r##"{"color":"#000000"}"##, [401, 404, 403, 403, 200, 404, 403]),

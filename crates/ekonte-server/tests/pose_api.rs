@@ -6,7 +6,7 @@ mod common;
 use common::{board, expect, spawn_apps, Client};
 use ekonte_motion::{Joint, JointPositions, Part, Pose, Skeleton};
 use ekonte_worker::{Pool, WorkerConfig};
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use serde_json::{json, Value};
 use std::time::Duration;
 
@@ -434,6 +434,211 @@ async fn sketches_become_poses() {
         expect(&r, 200, b);
         assert!(r.body["estimate_job_id"].is_null(), "{b}");
         assert!(r.body["pose"].is_null(), "{b}: {}", r.body["pose"]);
+        pool.shutdown(Duration::from_secs(5)).await;
+    }
+}
+
+/// A build a little off the library's typical body: shorter torso, longer forearms, shorter
+/// shins, wider shoulders (the pose crate's `OTHER_BODY`).
+const OTHER_BODY: [f64; 8] = [0.92, 1.0, 1.0, 1.12, 1.0, 0.9, 1.15, 1.0];
+
+/// Labelled strokes of `joints` (camera space) on the 1280×720 canvas through a 40° lens.
+fn labelled_strokes(joints: &JointPositions) -> Value {
+    let camera = ekonte_pose::Camera::new(1280.0, 720.0, 40.0);
+    let strokes: Vec<Value> = Part::ALL
+        .iter()
+        .map(|p| {
+            let (a, b) = p.joints();
+            let (a, b) = (
+                camera.project(&joints.get(a)),
+                camera.project(&joints.get(b)),
+            );
+            json!({"points": [[a.x, a.y], [b.x, b.y]], "part": p.name()})
+        })
+        .collect();
+    Value::Array(strokes)
+}
+
+/// The ratio of a stored pose's left forearm to its left upper arm.
+fn forearm_ratio(figure: &Value) -> f64 {
+    let j = &figure["pose"]["joints"];
+    let at = |name: &str| Vector3::from_iterator((0..3).map(|i| j[name][i].as_f64().unwrap()));
+    (at("wrist_l") - at("elbow_l")).norm() / (at("elbow_l") - at("shoulder_l")).norm()
+}
+
+#[tokio::test]
+async fn a_characters_figures_are_read_on_its_build_and_its_build_is_read_from_its_drawings() {
+    for app in spawn_apps().await {
+        let b = app.backend;
+        app.libraries.ensure_builtin(&app.store).await.unwrap();
+        let ann = Client::register(&app, "ann@example.com", "Ann").await;
+        let (pid, cid, sid, first) = board(&ann).await;
+        let kit = app.libraries.for_project(&app.store, &pid).await.unwrap();
+        let typical = kit.estimator.prior().body.clone();
+        let drawn = typical.reshaped(&OTHER_BODY);
+        let character = format!("/api/v1/characters/{cid}");
+        assert!(
+            ann.get(&character).await.body["proportions"]["body"].is_null(),
+            "{b}: a new character has the typical build"
+        );
+
+        // Nothing drawn yet: nothing to read a build from.
+        let r = ann.post(&format!("{character}/read-body"), json!({})).await;
+        expect(&r, 422, b);
+        assert!(
+            r.body["error"]["message"]
+                .as_str()
+                .unwrap()
+                .contains("no drawing of Hero"),
+            "{b}: {}",
+            r.body
+        );
+
+        // Six drawings of the character, each a library pose on its own build, turned a new way.
+        let mut panels = vec![first];
+        for _ in 1..6 {
+            panels.push(
+                ann.post(&format!("/api/v1/storyboards/{sid}/panels"), json!({}))
+                    .await
+                    .field("id"),
+            );
+        }
+        let mut jobs = Vec::new();
+        for (k, panel) in panels.iter().enumerate() {
+            let pose = kit.estimator.prior().poses[37 * k + 5];
+            let yaw = Rotation3::from_axis_angle(&Vector3::y_axis(), 0.5 + 0.9 * k as f64);
+            let on_body = drawn.pose(&pose);
+            let joints = JointPositions(on_body.0.map(|x| yaw * x + Vector3::new(0.0, 0.0, -4.5)));
+            let r = ann
+                .put(
+                    &format!("/api/v1/panels/{panel}/figures/{cid}"),
+                    json!({"strokes": labelled_strokes(&joints)}),
+                )
+                .await;
+            expect(&r, 200, b);
+            jobs.push(r.field("estimate_job_id"));
+        }
+        let pool = Pool::start(
+            app.store.clone(),
+            ekonte_worker::kinds::registry(app.libraries.clone()),
+            WorkerConfig {
+                concurrency: 1,
+                lease: Duration::from_secs(30),
+                poll: Duration::from_millis(20),
+                backoff_base: Duration::from_millis(50),
+            },
+        );
+        for job in &jobs {
+            assert_eq!(ann.wait_job(job).await["state"], "succeeded", "{b}");
+        }
+        let figure = |panel: &str| format!("/api/v1/panels/{panel}/figures/{cid}");
+        let typical_ratio = typical.length(Joint::WristL) / typical.length(Joint::ElbowL);
+        for panel in &panels {
+            let ratio = forearm_ratio(&ann.get(&figure(panel)).await.body);
+            assert!(
+                (ratio / typical_ratio - 1.0).abs() < 0.02,
+                "{b}: read on the typical body: forearm/upper arm {ratio:.3} vs {typical_ratio:.3}"
+            );
+        }
+
+        // Read its build: nearer the one drawn than the typical body is, stored on the character,
+        // and every figure read again on it.
+        let r = ann.post(&format!("{character}/read-body"), json!({})).await;
+        expect(&r, 202, b);
+        let done = ann.wait_job(&r.field("id")).await;
+        assert_eq!(done["state"], "succeeded", "{b}: {done}");
+        assert_eq!(done["result"]["drawings"], 6, "{b}: {done}");
+        let names = ekonte_pose::prior::BODY_SHAPE.map(|m| m.name());
+        let read: Vec<f64> = names
+            .iter()
+            .map(|n| done["result"]["body"][n].as_f64().unwrap())
+            .collect();
+        let off = |f: &[f64]| {
+            f.iter()
+                .zip(OTHER_BODY)
+                .map(|(a, o)| (a / o).ln().powi(2))
+                .sum::<f64>()
+                .sqrt()
+        };
+        eprintln!(
+            "{b}: build read {read:.3?}, {:.3} off the drawn one (the typical body {:.3})",
+            off(&read),
+            off(&[1.0; 8])
+        );
+        assert!(
+            off(&read) < 0.75 * off(&[1.0; 8]),
+            "{b}: read {read:.3?}, {:.3} off the drawn build against the typical body's {:.3}",
+            off(&read),
+            off(&[1.0; 8])
+        );
+        assert!(read[3] > read[2], "{b}: forearms read longer: {read:.3?}");
+        let stored = ann.get(&character).await.body;
+        assert_eq!(stored["proportions"]["body"], done["result"]["body"], "{b}");
+        let estimates = done["result"]["estimates"].as_array().unwrap();
+        assert_eq!(estimates.len(), 6, "{b}: {done}");
+        for job in estimates {
+            let job = ann.wait_job(job.as_str().unwrap()).await;
+            assert_eq!(job["state"], "succeeded", "{b}: {job}");
+        }
+        let expected_ratio = typical_ratio * read[3] / read[2];
+        for panel in &panels {
+            let ratio = forearm_ratio(&ann.get(&figure(panel)).await.body);
+            assert!(
+                (ratio / expected_ratio - 1.0).abs() < 0.02,
+                "{b}: read on its build: forearm/upper arm {ratio:.3} vs {expected_ratio:.3}"
+            );
+        }
+
+        // A change of name reads nothing again; a change of build reads every figure again.
+        let jobs_url = format!("/api/v1/projects/{pid}/jobs?limit=200");
+        let estimate_count = |body: &Value| {
+            body["items"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter(|j| j["kind"] == "pose.estimate")
+                .count()
+        };
+        let before = estimate_count(&ann.get(&jobs_url).await.body);
+        expect(
+            &ann.patch(&character, json!({"name": "Heroine"})).await,
+            200,
+            b,
+        );
+        assert_eq!(
+            estimate_count(&ann.get(&jobs_url).await.body),
+            before,
+            "{b}"
+        );
+        let r = ann
+            .patch(
+                &character,
+                json!({"proportions": {"arm_scale": 1.0, "body": {"forearm": 1.3}}}),
+            )
+            .await;
+        expect(&r, 200, b);
+        assert_eq!(r.body["proportions"]["body"]["forearm"], 1.3, "{b}");
+        assert_eq!(r.body["proportions"]["body"]["torso"], 1.0, "{b}");
+        assert_eq!(
+            estimate_count(&ann.get(&jobs_url).await.body),
+            before + 6,
+            "{b}: each figure read on the new build"
+        );
+
+        // A build that is not one is refused, and the character keeps its own.
+        for (bad, says) in [
+            (json!({"body": {"elbow": 1.1}}), "no measure `elbow`"),
+            (json!({"body": {"shin": 3.0}}), "within 0.5–2"),
+        ] {
+            let r = ann.patch(&character, json!({"proportions": bad})).await;
+            expect(&r, 422, b);
+            assert!(r.body.to_string().contains(says), "{b}: {}", r.body);
+        }
+        assert_eq!(
+            ann.get(&character).await.body["proportions"]["body"]["forearm"],
+            1.3,
+            "{b}"
+        );
         pool.shutdown(Duration::from_secs(5)).await;
     }
 }

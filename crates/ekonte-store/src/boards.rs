@@ -96,6 +96,35 @@ pub fn panel_sketch(
     }
 }
 
+/// A figure's drawing as its panel's camera sees it: the strokes, read through the camera's field
+/// of view and with the world's up the way the camera has it (a camera looking down on the figure
+/// or up at it reads it as such: `Sketch::levelled`).
+pub fn figure_sketch(
+    strokes: Vec<ekonte_pose::sketch::StrokeJson>,
+    camera: &Camera,
+) -> ekonte_pose::SketchJson {
+    panel_sketch(
+        strokes,
+        Some(ekonte_pose::sketch::CameraJson {
+            fov_y_deg: camera.fov_y_deg,
+            orientation: Some(camera.orientation),
+        }),
+    )
+}
+
+/// The `pose.estimate` job that reads a figure's current strokes and stores its pose (skipped
+/// when the strokes changed before it ran).
+pub fn pose_estimate_job(figure: &Figure, panel: &Panel) -> crate::jobs::NewJob {
+    let payload = serde_json::json!({
+        "panel_id": figure.panel_id,
+        "character_id": figure.character_id,
+        "fingerprint": strokes_fingerprint(&figure.strokes),
+    });
+    crate::jobs::NewJob::new("pose.estimate", payload)
+        .in_project(&panel.project_id)
+        .about_storyboard(&panel.storyboard_id)
+}
+
 /// What a stroke edit ([`Store::add_stroke`], [`Store::remove_stroke`]) did: the figure as it now
 /// is (none when it does not exist), whether its strokes changed, and whether the changed strokes
 /// can be read ([`strokes_readable`]; false when they did not change), so that the caller starts
@@ -906,6 +935,19 @@ impl Store {
             "SELECT {FIGURE_COLUMNS} FROM figures WHERE panel_id = $1 ORDER BY id"
         ))
         .bind(panel_id)
+        .fetch_all(&mut *self.conn().await?)
+        .await?;
+        rows.iter().map(figure_from_row).collect()
+    }
+
+    /// Every figure of a character, on any panel of its project, the most recently changed
+    /// first.
+    pub async fn list_character_figures(&self, character_id: &str) -> Result<Vec<Figure>> {
+        let rows = sqlx::query(&format!(
+            "SELECT {FIGURE_COLUMNS} FROM figures WHERE character_id = $1 \
+             ORDER BY updated_at DESC, id"
+        ))
+        .bind(character_id)
         .fetch_all(&mut *self.conn().await?)
         .await?;
         rows.iter().map(figure_from_row).collect()

@@ -2,6 +2,8 @@
 //! the program only ever holds valid values, and a bad request is rejected with a message that says
 //! what was wrong (serde reports it under the field's path).
 
+use ekonte_pose::estimate::BodyFactors;
+use ekonte_pose::prior::BODY_SHAPE;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -433,13 +435,19 @@ impl Default for Camera {
 }
 
 /// A character's body proportions: overall height and the share of it taken by arms and legs,
-/// relative to the standard body (1 = standard).
+/// relative to the standard body (1 = standard), and optionally its build as the pose estimator
+/// reads it (`body`, set by reading the character's drawings or by hand).
+///
+/// The figures of a character are read on [`Proportions::body_factors`]: `body` when it is set,
+/// else the library's typical body with its upper arms and forearms scaled by `arm_scale` and its
+/// thighs and shins by `leg_scale`. The object is replaced whole when it is changed.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "ProportionFields")]
 pub struct Proportions {
     pub height_m: f64,
     pub arm_scale: f64,
     pub leg_scale: f64,
+    pub body: Option<Body>,
 }
 
 #[derive(Deserialize)]
@@ -451,6 +459,8 @@ struct ProportionFields {
     arm_scale: f64,
     #[serde(default = "one")]
     leg_scale: f64,
+    #[serde(default)]
+    body: Option<Body>,
 }
 
 fn default_height() -> f64 {
@@ -468,6 +478,7 @@ impl TryFrom<ProportionFields> for Proportions {
             height_m: check_real(f.height_m, 0.3, 3.0).map_err(|e| format!("height_m {e}"))?,
             arm_scale: check_real(f.arm_scale, 0.5, 2.0).map_err(|e| format!("arm_scale {e}"))?,
             leg_scale: check_real(f.leg_scale, 0.5, 2.0).map_err(|e| format!("leg_scale {e}"))?,
+            body: f.body,
         })
     }
 }
@@ -478,7 +489,72 @@ impl Default for Proportions {
             height_m: default_height(),
             arm_scale: 1.0,
             leg_scale: 1.0,
+            body: None,
         }
+    }
+}
+
+impl Proportions {
+    /// The factors on the typical body's measures ([`BODY_SHAPE`]) this character's figures are
+    /// read on: its `body`, or its arm and leg scales on the limbs' bones.
+    pub fn body_factors(&self) -> BodyFactors {
+        if let Some(b) = self.body {
+            return b.0;
+        }
+        let mut f = [1.0; BODY_SHAPE.len()];
+        for (factor, measure) in f.iter_mut().zip(BODY_SHAPE) {
+            match measure.name() {
+                "upper_arm" | "forearm" => *factor = self.arm_scale,
+                "thigh" | "shin" => *factor = self.leg_scale,
+                _ => {}
+            }
+        }
+        f
+    }
+}
+
+/// A build as the pose estimator reads it: a factor on each of the library's typical body's
+/// measures ([`BODY_SHAPE`]: the torso, head, upper arm, forearm, thigh and shin, the shoulders'
+/// and the hips' widths), each within 0.5–2. Written as an object by measure name
+/// (`{"torso": 0.95, "forearm": 1.1, …}`); a measure left out is 1.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Body(pub BodyFactors);
+
+impl Serialize for Body {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut map = s.serialize_map(Some(BODY_SHAPE.len()))?;
+        for (m, f) in BODY_SHAPE.iter().zip(self.0) {
+            map.serialize_entry(m.name(), &f)?;
+        }
+        map.end()
+    }
+}
+
+impl<'de> Deserialize<'de> for Body {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let given = std::collections::BTreeMap::<String, f64>::deserialize(d)?;
+        Body::try_from(&given).map_err(serde::de::Error::custom)
+    }
+}
+
+impl TryFrom<&std::collections::BTreeMap<String, f64>> for Body {
+    type Error = String;
+    fn try_from(given: &std::collections::BTreeMap<String, f64>) -> Result<Self, Self::Error> {
+        let names: Vec<&str> = BODY_SHAPE.iter().map(|m| m.name()).collect();
+        let mut values = [1.0; BODY_SHAPE.len()];
+        for (name, &v) in given {
+            let Some(i) = names.iter().position(|n| n == name) else {
+                return Err(format!(
+                    "body has no measure `{name}`; its measures are {}",
+                    names.join(", ")
+                ));
+            };
+            values[i] = v;
+        }
+        ekonte_pose::prior::body_factors(&values)
+            .map(Body)
+            .map_err(|e| format!("body: {e}"))
     }
 }
 
@@ -519,6 +595,37 @@ mod tests {
         assert!(Fps::try_from(120).is_ok());
         assert!(Speed::try_from(f64::NAN).unwrap_err().contains("finite"));
         assert!(Speed::try_from(0.0).is_err());
+    }
+
+    #[test]
+    fn a_body_is_eight_named_factors_and_the_limb_scales_stand_in_for_it() {
+        let p: Proportions = serde_json::from_str(r#"{"arm_scale":1.1,"leg_scale":0.9}"#).unwrap();
+        assert_eq!(p.body, None);
+        assert_eq!(
+            p.body_factors(),
+            [1.0, 1.0, 1.1, 1.1, 0.9, 0.9, 1.0, 1.0],
+            "the arms' and legs' bones scaled"
+        );
+        let p: Proportions =
+            serde_json::from_str(r#"{"arm_scale":1.1,"body":{"forearm":1.2,"hip_width":0.8}}"#)
+                .unwrap();
+        assert_eq!(
+            p.body_factors(),
+            [1.0, 1.0, 1.0, 1.2, 1.0, 1.0, 1.0, 0.8],
+            "a body given is read as given"
+        );
+        let written = serde_json::to_value(p).unwrap();
+        assert_eq!(written["body"]["forearm"], 1.2);
+        assert_eq!(written["body"]["torso"], 1.0, "every measure written");
+        let back: Proportions = serde_json::from_value(written).unwrap();
+        assert_eq!(back, p);
+        let err = serde_json::from_str::<Proportions>(r#"{"body":{"elbow":1.1}}"#).unwrap_err();
+        assert!(err.to_string().contains("no measure `elbow`"), "{err}");
+        assert!(err.to_string().contains("shoulder_width"), "{err}");
+        let err = serde_json::from_str::<Proportions>(r#"{"body":{"shin":2.5}}"#).unwrap_err();
+        assert!(err.to_string().contains("shin factor is 2.5"), "{err}");
+        let err = serde_json::from_str::<Proportions>(r#"{"body":{"shin":"long"}}"#).unwrap_err();
+        assert!(err.to_string().contains("invalid type"), "{err}");
     }
 
     #[test]

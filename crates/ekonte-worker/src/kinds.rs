@@ -143,7 +143,7 @@ impl JobHandler for PoseEstimate {
     fn run(&self, ctx: JobContext) -> BoxFuture<'static, Result<serde_json::Value, JobError>> {
         let libraries = self.libraries.clone();
         Box::pin(async move {
-            use ekonte_store::boards::{panel_sketch, strokes_fingerprint};
+            use ekonte_store::boards::{figure_sketch, strokes_fingerprint};
             let p: PosePayload = serde_json::from_value(ctx.job.payload.clone())
                 .map_err(|e| JobError::Permanent(format!("bad pose.estimate payload: {e}")))?;
             let figure = ctx.store.figure(&p.panel_id, &p.character_id).await?;
@@ -157,19 +157,18 @@ impl JobHandler for PoseEstimate {
             let kit = libraries.for_project(&ctx.store, &panel.project_id).await?;
             let strokes = serde_json::from_value(figure.strokes.clone())
                 .map_err(|e| JobError::Permanent(format!("stored strokes are unreadable: {e}")))?;
-            let raw = panel_sketch(
-                strokes,
-                Some(ekonte_pose::sketch::CameraJson {
-                    fov_y_deg: panel.camera.fov_y_deg,
-                    // Which way is up in the drawing: a camera looking down on the figure or up
-                    // at it is read as such (`Sketch::levelled`).
-                    orientation: Some(panel.camera.orientation),
-                }),
-            );
+            let raw = figure_sketch(strokes, &panel.camera);
+            // Read on the character's build (its body, or its limbs' scales).
+            let factors = ctx
+                .store
+                .character(&p.character_id)
+                .await?
+                .proportions
+                .body_factors();
             ctx.progress(0.3, "estimating");
             let estimate = tokio::task::spawn_blocking(move || {
                 let sketch = ekonte_pose::Sketch::validate(raw)?;
-                kit.estimator.estimate(&sketch)
+                kit.estimator.on_factors(&factors).estimate(&sketch)
             })
             .await
             .map_err(|e| JobError::Retry(format!("estimation stopped: {e}")))?;
@@ -210,6 +209,103 @@ impl JobHandler for PoseEstimate {
                 "reprojection_error_px": estimate.reprojection_error_px,
                 "alternatives": estimate.alternatives.len(),
                 "low_confidence": estimate.low_confidence,
+            }))
+        })
+    }
+}
+
+/// The most of a character's drawings `character.body` reads its build from (the most recently
+/// changed): each is read some 33 times in the search.
+pub const MAX_BODY_DRAWINGS: usize = 32;
+
+/// `character.body`: a character's build read from its drawings on every panel of its project
+/// (`Estimator::read_body_of`: the one body whose readings of them all cost least), stored as its
+/// `proportions.body`, and each of its readable figures estimated again on it (a `pose.estimate`
+/// job each). Payload: `{"character_id"}`.
+pub struct CharacterBody {
+    pub libraries: LibraryCache,
+}
+
+#[derive(Deserialize)]
+struct CharacterBodyPayload {
+    character_id: String,
+}
+
+impl JobHandler for CharacterBody {
+    fn run(&self, ctx: JobContext) -> BoxFuture<'static, Result<serde_json::Value, JobError>> {
+        let libraries = self.libraries.clone();
+        Box::pin(async move {
+            use ekonte_store::boards::{figure_sketch, pose_estimate_job, strokes_readable};
+            let p: CharacterBodyPayload = serde_json::from_value(ctx.job.payload.clone())
+                .map_err(|e| JobError::Permanent(format!("bad character.body payload: {e}")))?;
+            let character = ctx.store.character(&p.character_id).await?;
+            let figures: Vec<_> = ctx
+                .store
+                .list_character_figures(&p.character_id)
+                .await?
+                .into_iter()
+                .filter(|f| f.strokes.as_array().is_some_and(|s| strokes_readable(s)))
+                .collect();
+            let mut sketches = Vec::new();
+            let mut panels = Vec::new();
+            for f in figures.iter().take(MAX_BODY_DRAWINGS) {
+                let panel = ctx.store.panel(&f.panel_id).await?;
+                let strokes = serde_json::from_value(f.strokes.clone()).map_err(|e| {
+                    JobError::Permanent(format!("stored strokes are unreadable: {e}"))
+                })?;
+                if let Ok(s) = ekonte_pose::Sketch::validate(figure_sketch(strokes, &panel.camera))
+                {
+                    sketches.push(s);
+                }
+                panels.push(panel);
+            }
+            if sketches.is_empty() {
+                return Err(JobError::Permanent(format!(
+                    "no drawing of {} can be read yet: draw the character on a panel first",
+                    character.name
+                )));
+            }
+            ctx.progress(0.1, "loading the motion library");
+            let kit = libraries
+                .for_project(&ctx.store, &character.project_id)
+                .await?;
+            ctx.progress(
+                0.2,
+                format!("reading the build from {} drawings", sketches.len()),
+            );
+            let drawings = sketches.len();
+            let factors = tokio::task::spawn_blocking(move || {
+                kit.estimator.reading_bodies().read_body_of(&sketches)
+            })
+            .await
+            .map_err(|e| JobError::Retry(format!("reading the body stopped: {e}")))?
+            .map_err(|e| JobError::Permanent(e.to_string()))?;
+            // The proportions as they are now (a change since the job started is kept).
+            let now = ctx.store.character(&p.character_id).await?;
+            let proportions = ekonte_store::domain::Proportions {
+                body: Some(ekonte_store::domain::Body(factors)),
+                ..now.proportions
+            };
+            let stored = ctx
+                .store
+                .update_character(&p.character_id, None, None, Some(&proportions))
+                .await?;
+            let mut estimates = Vec::new();
+            if now.proportions.body_factors() != proportions.body_factors() {
+                for f in &figures {
+                    let panel = match panels.iter().find(|panel| panel.id == f.panel_id) {
+                        Some(panel) => panel.clone(),
+                        None => ctx.store.panel(&f.panel_id).await?,
+                    };
+                    let mut job = pose_estimate_job(f, &panel);
+                    job.created_by = ctx.job.created_by.clone();
+                    estimates.push(ctx.store.enqueue(job).await?.id);
+                }
+            }
+            Ok(serde_json::json!({
+                "body": stored.proportions.body,
+                "drawings": drawings,
+                "estimates": estimates,
             }))
         })
     }
@@ -577,6 +673,12 @@ pub fn registry_with_mail(
     r.insert(
         "pose.estimate".into(),
         Arc::new(PoseEstimate {
+            libraries: libraries.clone(),
+        }),
+    );
+    r.insert(
+        "character.body".into(),
+        Arc::new(CharacterBody {
             libraries: libraries.clone(),
         }),
     );

@@ -89,7 +89,7 @@ fn estimate(
         .map_err(|e| anyhow::anyhow!("--body: {e}"))?;
     let reader = body_reader(library)?;
     let estimator = match body {
-        Some(f) => reader.on_body(reader.prior().body.reshaped(&f)),
+        Some(f) => reader.on_factors(&f),
         None if read_body => reader,
         None => reader.configured(EstimatorConfig::default()),
     };

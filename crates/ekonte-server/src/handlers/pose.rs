@@ -12,7 +12,7 @@ use axum::Json;
 use ekonte_motion::Part;
 use ekonte_pose::sketch::StrokeJson;
 use ekonte_pose::{Sketch, SketchError, SketchJson};
-use ekonte_store::boards::{strokes_fingerprint, Owned};
+use ekonte_store::boards::Owned;
 use ekonte_store::jobs::{Job, NewJob};
 use ekonte_store::models::Figure;
 use ekonte_store::motion::BUILTIN;
@@ -51,15 +51,7 @@ pub async fn enqueue_estimate(
     figure: &Figure,
 ) -> ApiResult<Job> {
     let panel = state.store.panel(&figure.panel_id).await?;
-    let payload = serde_json::json!({
-        "panel_id": figure.panel_id,
-        "character_id": figure.character_id,
-        "fingerprint": strokes_fingerprint(&figure.strokes),
-    });
-    let job = NewJob::new("pose.estimate", payload)
-        .in_project(&panel.project_id)
-        .about_storyboard(&panel.storyboard_id)
-        .by(&caller.user_id);
+    let job = ekonte_store::boards::pose_estimate_job(figure, &panel).by(&caller.user_id);
     Ok(state.enqueue(job).await?)
 }
 
@@ -87,6 +79,76 @@ pub async fn reestimate_after_camera_change(
         }
     }
     Ok(())
+}
+
+/// After a character's proportions changed, its figures' poses were read on its old build
+/// ([`ekonte_store::domain::Proportions::body_factors`]): estimate every readable figure of it
+/// again, on every panel. Nothing happens when the build is the same (its height changed, or
+/// nothing did).
+pub async fn reestimate_after_body_change(
+    state: &AppState,
+    caller: &Caller,
+    character_id: &str,
+    before: &ekonte_store::domain::Proportions,
+    now: &ekonte_store::domain::Proportions,
+) -> ApiResult<()> {
+    if before.body_factors() == now.body_factors() {
+        return Ok(());
+    }
+    for figure in state.store.list_character_figures(character_id).await? {
+        let readable = figure
+            .strokes
+            .as_array()
+            .is_some_and(|s| ekonte_store::boards::strokes_readable(s));
+        if readable {
+            enqueue_estimate(state, caller, &figure).await?;
+        }
+    }
+    Ok(())
+}
+
+/// Read a character's build from its drawings on every panel of its project (at most the 32 most
+/// recently changed): a `character.body` job, which stores the body found on the character
+/// (`proportions.body`) and then estimates each of its figures again on it. A 422 when none of
+/// its drawings can be read yet.
+#[utoipa::path(post, path = "/characters/{character_id}/read-body", tag = "characters", params(("character_id" = String, Path)),
+    responses((status = 202, body = Job), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody), (status = 422, body = ErrorBody)))]
+pub async fn read_character_body(
+    State(state): State<AppState>,
+    caller: Caller,
+    Path(character_id): Path<String>,
+) -> ApiResult<(StatusCode, Json<Job>)> {
+    caller
+        .access_to(&state, Owned::Character(&character_id), Need::Write)
+        .await?;
+    let character = state.store.character(&character_id).await?;
+    let readable = state
+        .store
+        .list_character_figures(&character_id)
+        .await?
+        .iter()
+        .filter(|f| {
+            f.strokes
+                .as_array()
+                .is_some_and(|s| ekonte_store::boards::strokes_readable(s))
+        })
+        .count();
+    if readable == 0 {
+        return Err(ApiError::Invalid {
+            field: "character_id".into(),
+            message: format!(
+                "no drawing of {} can be read yet: draw the character on a panel first",
+                character.name
+            ),
+        });
+    }
+    let job = NewJob::new(
+        "character.body",
+        serde_json::json!({"character_id": character_id}),
+    )
+    .in_project(&character.project_id)
+    .by(&caller.user_id);
+    Ok((StatusCode::ACCEPTED, Json(state.enqueue(job).await?)))
 }
 
 /// Whether two cameras read a drawing alike: the same field of view, and the world's up the same
@@ -134,11 +196,8 @@ fn reader(
     body: Option<ekonte_pose::estimate::BodyFactors>,
 ) -> ekonte_pose::Estimator {
     match body {
-        Some(f) => estimator.on_body(estimator.prior().body.reshaped(&f)),
-        None if read_body => estimator.configured(ekonte_pose::EstimatorConfig {
-            body_steps: ekonte_pose::estimate::READ_BODY_STEPS.to_vec(),
-            ..estimator.config().clone()
-        }),
+        Some(f) => estimator.on_factors(&f),
+        None if read_body => estimator.reading_bodies(),
         None => estimator.clone(),
     }
 }

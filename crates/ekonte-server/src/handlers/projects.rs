@@ -298,6 +298,9 @@ pub async fn get_character(
     Ok(Json(state.store.character(&id).await?))
 }
 
+/// Change a character's name, colour or proportions (an object replaced whole: its `height_m`,
+/// `arm_scale`, `leg_scale` and `body`). When its build changes, each of its figures is estimated
+/// again on the new one.
 #[utoipa::path(patch, path = "/characters/{character_id}", tag = "characters", params(("character_id" = String, Path)), request_body = CharacterUpdate, responses((status = 200, body = Character), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody)))]
 pub async fn update_character(
     State(state): State<AppState>,
@@ -308,17 +311,26 @@ pub async fn update_character(
     caller
         .access_to(&state, Owned::Character(&id), Need::Write)
         .await?;
-    Ok(Json(
-        state
-            .store
-            .update_character(
-                &id,
-                req.name.as_ref(),
-                req.color.as_ref(),
-                req.proportions.as_ref(),
-            )
-            .await?,
-    ))
+    let before = state.store.character(&id).await?;
+    let c = state
+        .store
+        .update_character(
+            &id,
+            req.name.as_ref(),
+            req.color.as_ref(),
+            req.proportions.as_ref(),
+        )
+        .await?;
+    // Its figures were read on its old build.
+    crate::handlers::pose::reestimate_after_body_change(
+        &state,
+        &caller,
+        &id,
+        &before.proportions,
+        &c.proportions,
+    )
+    .await?;
+    Ok(Json(c))
 }
 
 #[utoipa::path(delete, path = "/characters/{character_id}", tag = "characters", params(("character_id" = String, Path)), responses((status = 204), (status = 403, body = ErrorBody), (status = 404, body = ErrorBody)))]
