@@ -169,6 +169,8 @@ export function stickFigure(cx = 640, top = 150, scale = 1) {
 /** Draws strokes on the sketch canvas with synthesised pointer (mouse) events. */
 export async function drawStrokes(page, strokes) {
   const canvas = page.locator("[data-testid=sketch]");
+  // The pointer reaches only what is on screen (a stacked editor on a tablet scrolls).
+  await canvas.scrollIntoViewIfNeeded();
   const box = await canvas.boundingBox();
   if (!box) throw new Error("no sketch canvas");
   const at = (p) => [box.x + (p[0] * box.width) / 1280, box.y + (p[1] * box.height) / 720];

@@ -148,6 +148,18 @@ async function artistsSession(a, b) {
     return e && Math.abs(e[2] - beforeFlip[2]) > 0.02 ? e : null;
   }, "the flipped arm", 3000);
   console.log(`flip moved the left elbow's depth from ${beforeFlip[2].toFixed(3)} to ${flipped.value[2].toFixed(3)} m`);
+  // The character's build, read from its drawing: stored on it, said beside the layers, and its
+  // figure read again on it.
+  assert.equal(await pa.textContent("[data-testid=build-text]"), "typical build");
+  const character = await pa.$eval(".layers li.active", (e) => /** @type {HTMLElement} */ (e).dataset.character);
+  const characterNow = () => pa.evaluate(async (c) => (await (await fetch(`/api/v1/characters/${c}`)).json()), character);
+  await pa.click("[data-testid=build] button:has-text('Read from drawings')");
+  const built = await waitFor(async () => (await characterNow()).proportions.body ?? null, "the build read and stored", 15000);
+  console.log(`build read from the drawing: ${JSON.stringify(built.value)}`);
+  await waitFor(async () => (await pa.textContent("[data-testid=build-text]")) !== "typical build", "the build said", 3000);
+  await pa.waitForSelector("[data-testid=build] button:has-text('Typical')");
+  await waitFor(() => pa.$eval("[data-testid=estimating]", (e) => /** @type {HTMLElement} */ (e).dataset.busy === "false"), "the figure read on its build", 10000);
+  assert.ok((await figureNow()).pose?.joints?.pelvis, "the figure read again holds a pose");
   await pa.waitForTimeout(150);
   await pa.screenshot({ path: join(shots, "02-editor-pose.png") });
 

@@ -39,7 +39,41 @@ export interface Character {
   project_id: string;
   name: string;
   color: string;
-  proportions: { height_m: number; arm_scale: number; leg_scale: number };
+  proportions: Proportions;
+}
+
+/** The typical body's measures a character's build is given by, in the server's order. */
+export const BODY_MEASURES = ["torso", "head", "upper_arm", "forearm", "thigh", "shin", "shoulder_width", "hip_width"] as const;
+export type BodyMeasure = (typeof BODY_MEASURES)[number];
+
+/**
+ * A character's proportions. `body`, when set (read from its drawings, or given), is the build its
+ * figures are read on: a factor on each of the typical body's measures; without it the arm and leg
+ * scales stretch the limbs.
+ */
+export interface Proportions {
+  height_m: number;
+  arm_scale: number;
+  leg_scale: number;
+  body?: Record<BodyMeasure, number> | null;
+}
+
+/** A build in a few words: the measures at least 2 % off the typical body's, largest first. */
+export function describeBuild(p: Proportions): string {
+  const pct = (f: number) => `${f > 1 ? "+" : "−"}${Math.round(Math.abs(f - 1) * 100)} %`;
+  if (p.body) {
+    const off = BODY_MEASURES.map((m) => [m, p.body?.[m] ?? 1] as const)
+      .filter(([, f]) => Math.abs(f - 1) >= 0.02)
+      .sort((a, b) => Math.abs(b[1] - 1) - Math.abs(a[1] - 1));
+    if (!off.length) return "typical build (read)";
+    return off.map(([m, f]) => `${m.replace(/_/g, " ")} ${pct(f)}`).join(", ");
+  }
+  const limbs = [
+    ["arms", p.arm_scale],
+    ["legs", p.leg_scale],
+  ] as const;
+  const off = limbs.filter(([, f]) => Math.abs(f - 1) >= 0.02);
+  return off.length ? off.map(([m, f]) => `${m} ${pct(f)}`).join(", ") : "typical build";
 }
 
 export interface Status {

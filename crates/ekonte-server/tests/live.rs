@@ -777,6 +777,30 @@ async fn character_changes_reach_every_storyboard_of_the_project() {
         let listed = ann.get(&format!("/api/v1/projects/{pid}/characters")).await;
         assert_eq!(listed.body["items"].as_array().unwrap().len(), 2, "{b}");
 
+        // The villain drawn on the panel: its figure is read again when its build changes, not
+        // when its colour does.
+        let strokes: Vec<Value> = STANDING.iter().map(|l| json!({"points": l})).collect();
+        let r = ann
+            .put(
+                &format!("/api/v1/panels/{panel}/figures/{villain}"),
+                json!({ "strokes": strokes }),
+            )
+            .await;
+        expect(&r, 200, b);
+        let estimates = || async {
+            let jobs = ann
+                .get(&format!(
+                    "/api/v1/projects/{pid}/jobs?kind=pose.estimate&limit=200"
+                ))
+                .await;
+            jobs.body["items"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter(|j| j["payload"]["character_id"] == villain.as_str())
+                .count()
+        };
+        assert_eq!(estimates().await, 1, "{b}");
         send_op(
             &mut a,
             "c-2",
@@ -787,6 +811,25 @@ async fn character_changes_reach_every_storyboard_of_the_project() {
         let changed = next_where(&mut o, is_character).await;
         assert_eq!(changed["data"]["color"], "#00ff00", "{b}");
         assert_eq!(changed["data"]["name"], "Villain", "{b}: the name is kept");
+        assert_eq!(estimates().await, 1, "{b}: a colour reads nothing again");
+        send_op(
+            &mut a,
+            "c-2b",
+            json!({"kind": "character.update", "id": villain,
+                   "proportions": {"body": {"forearm": 1.2}}}),
+        )
+        .await;
+        until(&mut a, "ack").await;
+        let changed = next_where(&mut o, is_character).await;
+        assert_eq!(
+            changed["data"]["proportions"]["body"]["forearm"], 1.2,
+            "{b}"
+        );
+        assert_eq!(
+            estimates().await,
+            2,
+            "{b}: a new build reads the figure again"
+        );
 
         // A REST change is pushed the same way.
         expect(

@@ -7,7 +7,7 @@ import * as THREE from "three";
 import { OrbitControls } from "three/examples/jsm/controls/OrbitControls.js";
 import { api, describe } from "../api";
 import { h, clear, toast, isTyping } from "../dom";
-import { CANVAS_HEIGHT, CANVAS_WIDTH, PARTS, type Character, type Job, type Panel, type Point, type Stroke } from "../model";
+import { CANVAS_HEIGHT, CANVAS_WIDTH, PARTS, describeBuild, type Character, type Job, type Panel, type Point, type Stroke } from "../model";
 import { drawStrokes, hits, History, PendingEdits, simplify, strokeId, type Edit } from "../sketch";
 import { centroid, quatToYawPitch, yawPitchToQuat } from "../kinematics";
 import { JointedFigure, figureScene, renderer } from "../figure3d";
@@ -57,6 +57,8 @@ export class PanelEditor {
   private unreadNote: HTMLElement;
   private unread = new Map<string, string>();
   private layersBox: HTMLElement;
+  private buildBox: HTMLElement;
+  private readingBuild = false;
   private altsBox: HTMLElement;
   private flipBox: HTMLElement;
   private fields: Record<"dialogue" | "action" | "notes", HTMLTextAreaElement>;
@@ -89,6 +91,7 @@ export class PanelEditor {
     this.unreadNote = h("span", { class: "unread", role: "status", "data-testid": "estimate-error" });
     this.info = h("span", { class: "muted pose-info", "data-testid": "pose-info" });
     this.layersBox = h("ul", { class: "layers", "aria-label": "Layers" });
+    this.buildBox = h("div", { class: "build", "data-testid": "build" });
     this.altsBox = h("div", { class: "alternatives", "data-testid": "alternatives" });
     this.flipBox = h("div", { class: "flips" });
     const area = (name: string) => h("textarea", { name, rows: 2, disabled: !ctx.canEdit, "aria-label": name });
@@ -147,7 +150,8 @@ export class PanelEditor {
       ),
       h("div", { class: "editor-body" },
         h("div", { class: "layers-col" }, h("h3", {}, "Layers"), this.layersBox,
-          ctx.canEdit ? h("button", { class: "link", onclick: () => void this.addCharacter() }, "+ Character") : null),
+          ctx.canEdit ? h("button", { class: "link", onclick: () => void this.addCharacter() }, "+ Character") : null,
+          h("h3", {}, "Build"), this.buildBox),
         h("div", { class: "stage-col" }, h("div", { class: "stage" }, this.sketch, this.gl),
           h("h3", {}, "Timing in this panel"), this.timeline.element),
         h("div", { class: "inspector" },
@@ -572,6 +576,59 @@ export class PanelEditor {
             h("span", { class: "muted" }, ` ${n} stroke${n === 1 ? "" : "s"}${this.unread.has(c.id) ? " · not read" : f?.pose ? " · posed" : ""}`))),
       );
     });
+    this.renderBuild();
+  }
+
+  /** The active character's build, which its figures are read on, and reading it from its drawings. */
+  private renderBuild() {
+    clear(this.buildBox);
+    const c = this.ctx.characters.find((x) => x.id === this.layer);
+    if (!c) return;
+    this.buildBox.append(h("span", { class: "muted", "data-testid": "build-text", title: `${c.name}'s figures are read on this build` }, describeBuild(c.proportions)));
+    if (!this.ctx.canEdit) return;
+    this.buildBox.append(
+      h("button", {
+        class: "small",
+        disabled: this.readingBuild,
+        title: `Read ${c.name}'s build (the lengths of the bones, the widths of the shoulders and hips) from the drawings on every panel; the figures are then read again on it`,
+        onclick: () => void this.readBuild(c),
+      }, this.readingBuild ? "Reading…" : "Read from drawings"),
+    );
+    if (c.proportions.body)
+      this.buildBox.append(
+        h("button", {
+          class: "small",
+          title: `Read ${c.name}'s figures on the library's typical body again`,
+          onclick: () => void api("PATCH", `/characters/${c.id}`, { proportions: { ...c.proportions, body: null } }).then(() => this.ctx.refreshCharacters()).then(() => this.refresh(), (e) => toast(describe(e), "error")),
+        }, "Typical"),
+      );
+  }
+
+  /** Reads a character's build from its drawings (a job) and waits for it. */
+  private async readBuild(c: Character) {
+    this.readingBuild = true;
+    this.renderBuild();
+    try {
+      const job = await api<Job>("POST", `/characters/${c.id}/read-body`);
+      for (let i = 0; ; i++) {
+        const j = await api<Job>("GET", `/jobs/${job.id}`);
+        if (j.state === "succeeded") {
+          await this.ctx.refreshCharacters();
+          const now = this.ctx.characters.find((x) => x.id === c.id);
+          const drawings = (j.result as { drawings?: number } | null)?.drawings ?? 0;
+          toast(`${c.name}'s build, read from ${drawings} drawing${drawings === 1 ? "" : "s"}: ${now ? describeBuild(now.proportions) : "stored"}`);
+          break;
+        }
+        if (j.state === "failed" || j.state === "cancelled") throw new Error(j.error ?? "the build could not be read");
+        if (i > 600) throw new Error("reading the build is taking too long; try again later");
+        await new Promise((r) => setTimeout(r, 250));
+      }
+    } catch (e) {
+      toast(describe(e), "error");
+    } finally {
+      this.readingBuild = false;
+      this.refresh();
+    }
   }
 
   private redraw() {
