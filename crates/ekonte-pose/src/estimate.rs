@@ -559,6 +559,10 @@ pub struct Estimate {
     /// alternative's.
     #[serde(default)]
     pub score: f64,
+    /// The build the drawing was read on, when it was not the library's typical body: read from
+    /// the drawing ([`EstimatorConfig::body_steps`]) or given ([`Estimator::on_factors`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub body: Option<prior::Build>,
 }
 
 fn part_names<S: Serializer>(parts: &[Part], s: S) -> Result<S::Ok, S::Error> {
@@ -655,6 +659,9 @@ pub struct Estimator {
     /// The body the library's poses are put on before they are refined against a drawing:
     /// `None`, the library's own ([`PosePrior::body`]).
     body: Option<prior::TypicalBody>,
+    /// The factors `body` is the typical body reshaped by, when it was given so
+    /// ([`Estimator::on_factors`]): what its estimates say they were read on.
+    build: Option<BodyFactors>,
 }
 
 fn part_index(p: Part) -> usize {
@@ -785,6 +792,7 @@ impl Estimator {
             prior: std::sync::Arc::new(prior),
             config,
             body: None,
+            build: None,
         }
     }
 
@@ -798,6 +806,7 @@ impl Estimator {
             prior: self.prior.clone(),
             config,
             body: self.body.clone(),
+            build: self.build,
         }
     }
 
@@ -813,6 +822,7 @@ impl Estimator {
                 ..self.config.clone()
             },
             body: Some(body),
+            build: None,
         }
     }
 
@@ -822,7 +832,10 @@ impl Estimator {
         if factors.iter().all(|&f| f == 1.0) {
             return self.clone();
         }
-        self.on_body(self.prior.body.reshaped(factors))
+        Estimator {
+            build: Some(*factors),
+            ..self.on_body(self.prior.body.reshaped(factors))
+        }
     }
 
     /// The same estimator reading each drawing's body too, at [`READ_BODY_STEPS`]: what
@@ -855,6 +868,10 @@ impl Estimator {
                 .estimate_probed(sketch, &[])?;
             Ok((probed.first().map_or(f64::INFINITY, |p| p.cost), e))
         })?;
+        let estimate = Estimate {
+            body: Some(prior::Build(factors)),
+            ..estimate
+        };
         Ok((estimate, factors))
     }
 
@@ -1745,6 +1762,7 @@ impl Estimator {
                 inferred,
                 low_confidence,
                 score: weights[0] / total,
+                body: self.build.map(prior::Build),
             },
             probed,
         ))

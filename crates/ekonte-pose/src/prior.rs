@@ -1562,6 +1562,52 @@ pub fn body_factors(values: &[f64]) -> Result<[f64; BODY_SHAPE.len()], String> {
     Ok(out)
 }
 
+/// A build as the pose estimator reads it: a factor on each of the library's typical body's
+/// measures ([`BODY_SHAPE`]: the torso, head, upper arm, forearm, thigh and shin, the shoulders'
+/// and the hips' widths), each within 0.5–2. Written as an object by measure name
+/// (`{"torso": 0.95, "forearm": 1.1, …}`); a measure left out is 1.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Build(pub crate::estimate::BodyFactors);
+
+impl serde::Serialize for Build {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeMap;
+        let mut map = s.serialize_map(Some(BODY_SHAPE.len()))?;
+        for (m, f) in BODY_SHAPE.iter().zip(self.0) {
+            map.serialize_entry(m.name(), &f)?;
+        }
+        map.end()
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for Build {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let given =
+            <std::collections::BTreeMap<String, f64> as serde::Deserialize>::deserialize(d)?;
+        Build::try_from(&given).map_err(serde::de::Error::custom)
+    }
+}
+
+impl TryFrom<&std::collections::BTreeMap<String, f64>> for Build {
+    type Error = String;
+    fn try_from(given: &std::collections::BTreeMap<String, f64>) -> Result<Self, Self::Error> {
+        let names: Vec<&str> = BODY_SHAPE.iter().map(|m| m.name()).collect();
+        let mut values = [1.0; BODY_SHAPE.len()];
+        for (name, &v) in given {
+            let Some(i) = names.iter().position(|n| n == name) else {
+                return Err(format!(
+                    "body has no measure `{name}`; its measures are {}",
+                    names.join(", ")
+                ));
+            };
+            values[i] = v;
+        }
+        body_factors(&values)
+            .map(Build)
+            .map_err(|e| format!("body: {e}"))
+    }
+}
+
 /// The measures a body is read by ([`crate::estimate::EstimatorConfig::body_steps`]): the
 /// torso (pelvis → neck), the head, the upper arms, forearms, thighs and shins, and the widths of
 /// the shoulders and the hips.

@@ -2228,6 +2228,10 @@ fn body_readings(
     let mut bodies = Vec::new();
     for (truth, sketch) in drawn_on_body(factors) {
         let plain = estimator().estimate(&sketch).expect("estimate");
+        assert_eq!(
+            plain.body, None,
+            "read on the typical body, it says no build"
+        );
         let (other, found) = read(&sketch);
         errors.push((
             n_mpjpe(&plain.joints, &truth).0 * 1000.0,
@@ -2251,8 +2255,13 @@ fn a_figure_of_another_body_reads_closer_on_the_body_drawn() {
     // The estimator told the body drawn: its readings have that body's bones, and their depths
     // are not bent to make the typical body's bones draw the drawn lengths.
     let est = estimator();
-    let told = est.on_body(est.prior().body.reshaped(&OTHER_BODY));
-    let (errors, _) = body_readings(&OTHER_BODY, |s| (told.estimate(s).expect("estimate"), None));
+    let told = est.on_factors(&OTHER_BODY);
+    let (errors, _) = body_readings(&OTHER_BODY, |s| {
+        let e = told.estimate(s).expect("estimate");
+        // Each estimate says the build it was read on.
+        assert_eq!(e.body, Some(ekonte_pose::prior::Build(OTHER_BODY)));
+        (e, None)
+    });
     let plain = mean(&errors.iter().map(|e| e.0).collect::<Vec<_>>());
     let on_body = mean(&errors.iter().map(|e| e.1).collect::<Vec<_>>());
     eprintln!("other body: typical {plain:.1} mm, drawn {on_body:.1} mm, {errors:.1?}");
@@ -2272,6 +2281,11 @@ fn the_body_read_from_a_drawing_of_another_body_brings_its_reading_closer() {
     let est = reading_bodies();
     let (errors, bodies) = body_readings(&OTHER_BODY, |s| {
         let (e, f) = est.estimate_reading_body(s).expect("estimate");
+        assert_eq!(
+            e.body,
+            Some(ekonte_pose::prior::Build(f)),
+            "the build read, said"
+        );
         (e, Some(f))
     });
     let plain = mean(&errors.iter().map(|e| e.0).collect::<Vec<_>>());

@@ -74,6 +74,15 @@ async fn sketches_become_poses() {
         );
         let err = read.body["reprojection_error_px"].as_f64().unwrap();
         assert!(err.is_finite() && err < 25.0, "{b}: {err}");
+        // It says the build it read, by measure; a figure read on the typical body says none.
+        assert_eq!(
+            read.body["body"].as_object().map(|m| m.len()),
+            Some(8),
+            "{b}: {}",
+            read.body
+        );
+        assert!(read.body["body"]["forearm"].is_f64(), "{b}");
+        assert!(r.body.get("body").is_none(), "{b}: {}", r.body);
         let bad = ann
             .post("/api/v1/pose/estimate?read_body=maybe", sketch.clone())
             .await;
@@ -113,6 +122,15 @@ async fn sketches_become_poses() {
             .await;
         expect(&on, 200, b);
         assert_eq!(on.body["joints"].as_object().unwrap().len(), 15, "{b}");
+        let given = ann
+            .post(
+                "/api/v1/pose/estimate?body=1,1,1,1.1,1,1,1,1",
+                sketch.clone(),
+            )
+            .await;
+        expect(&given, 200, b);
+        assert_eq!(given.body["body"]["forearm"], 1.1, "{b}: {}", given.body);
+        assert_eq!(given.body["body"]["torso"], 1.0, "{b}");
         for (query, says) in [
             ("body=1,1", "2 factors given"),
             ("body=1,1,1,3,1,1,1,1", "forearm factor is 3"),
@@ -582,7 +600,12 @@ async fn a_characters_figures_are_read_on_its_build_and_its_build_is_read_from_i
         }
         let expected_ratio = typical_ratio * read[3] / read[2];
         for panel in &panels {
-            let ratio = forearm_ratio(&ann.get(&figure(panel)).await.body);
+            let stored = ann.get(&figure(panel)).await.body;
+            assert_eq!(
+                stored["pose"]["body"], done["result"]["body"],
+                "{b}: the pose says the build it was read on"
+            );
+            let ratio = forearm_ratio(&stored);
             assert!(
                 (ratio / expected_ratio - 1.0).abs() < 0.02,
                 "{b}: read on its build: forearm/upper arm {ratio:.3} vs {expected_ratio:.3}"

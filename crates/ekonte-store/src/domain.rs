@@ -3,6 +3,7 @@
 //! what was wrong (serde reports it under the field's path).
 
 use ekonte_pose::estimate::BodyFactors;
+pub use ekonte_pose::prior::Build;
 use ekonte_pose::prior::BODY_SHAPE;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -447,7 +448,7 @@ pub struct Proportions {
     pub height_m: f64,
     pub arm_scale: f64,
     pub leg_scale: f64,
-    pub body: Option<Body>,
+    pub body: Option<Build>,
 }
 
 #[derive(Deserialize)]
@@ -460,7 +461,7 @@ struct ProportionFields {
     #[serde(default = "one")]
     leg_scale: f64,
     #[serde(default)]
-    body: Option<Body>,
+    body: Option<Build>,
 }
 
 fn default_height() -> f64 {
@@ -510,51 +511,6 @@ impl Proportions {
             }
         }
         f
-    }
-}
-
-/// A build as the pose estimator reads it: a factor on each of the library's typical body's
-/// measures ([`BODY_SHAPE`]: the torso, head, upper arm, forearm, thigh and shin, the shoulders'
-/// and the hips' widths), each within 0.5–2. Written as an object by measure name
-/// (`{"torso": 0.95, "forearm": 1.1, …}`); a measure left out is 1.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Body(pub BodyFactors);
-
-impl Serialize for Body {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        use serde::ser::SerializeMap;
-        let mut map = s.serialize_map(Some(BODY_SHAPE.len()))?;
-        for (m, f) in BODY_SHAPE.iter().zip(self.0) {
-            map.serialize_entry(m.name(), &f)?;
-        }
-        map.end()
-    }
-}
-
-impl<'de> Deserialize<'de> for Body {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        let given = std::collections::BTreeMap::<String, f64>::deserialize(d)?;
-        Body::try_from(&given).map_err(serde::de::Error::custom)
-    }
-}
-
-impl TryFrom<&std::collections::BTreeMap<String, f64>> for Body {
-    type Error = String;
-    fn try_from(given: &std::collections::BTreeMap<String, f64>) -> Result<Self, Self::Error> {
-        let names: Vec<&str> = BODY_SHAPE.iter().map(|m| m.name()).collect();
-        let mut values = [1.0; BODY_SHAPE.len()];
-        for (name, &v) in given {
-            let Some(i) = names.iter().position(|n| n == name) else {
-                return Err(format!(
-                    "body has no measure `{name}`; its measures are {}",
-                    names.join(", ")
-                ));
-            };
-            values[i] = v;
-        }
-        ekonte_pose::prior::body_factors(&values)
-            .map(Body)
-            .map_err(|e| format!("body: {e}"))
     }
 }
 

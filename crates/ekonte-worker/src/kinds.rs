@@ -283,7 +283,7 @@ impl JobHandler for CharacterBody {
             // The proportions as they are now (a change since the job started is kept).
             let now = ctx.store.character(&p.character_id).await?;
             let proportions = ekonte_store::domain::Proportions {
-                body: Some(ekonte_store::domain::Body(factors)),
+                body: Some(ekonte_store::domain::Build(factors)),
                 ..now.proportions
             };
             let stored = ctx

@@ -100,10 +100,22 @@ fn estimate(
         println!("{}", serde_json::to_string_pretty(&estimate)?);
     } else {
         println!(
-            "{}: pose estimated, reprojection error {:.1} px, {} alternative(s){}{}",
+            "{}: pose estimated, reprojection error {:.1} px, {} alternative(s){}{}{}",
             path.display(),
             estimate.reprojection_error_px,
             estimate.alternatives.len(),
+            match &estimate.body {
+                Some(b) => format!(
+                    ", read on the build {}",
+                    ekonte_pose::prior::BODY_SHAPE
+                        .iter()
+                        .zip(b.0)
+                        .map(|(m, f)| format!("{} {f:.2}", m.name()))
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+                None => String::new(),
+            },
             if estimate.inferred.is_empty() {
                 String::new()
             } else {

@@ -444,6 +444,17 @@ fn the_command_line_estimates_a_pose_on_the_typical_body_or_on_the_body_drawn() 
     };
     let typical = run(&[]);
     let read = run(&["--read-body"]);
+    // The pose says the build it was read on, when it is not the typical body.
+    let said = json_of(&[
+        "pose",
+        "estimate",
+        path.to_str().unwrap(),
+        "--json",
+        "--read-body",
+    ]);
+    assert!(said["body"]["forearm"].as_f64().unwrap() > 1.0, "{said}");
+    let plain = json_of(&["pose", "estimate", path.to_str().unwrap(), "--json"]);
+    assert!(plain.get("body").is_none(), "{plain}");
     assert!(
         read > typical * 1.03,
         "forearm/shin {typical:.3} → {read:.3}"
