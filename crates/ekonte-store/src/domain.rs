@@ -442,12 +442,23 @@ impl Default for Camera {
 /// The figures of a character are read on [`Proportions::body_factors`]: `body` when it is set,
 /// else the library's typical body with its upper arms and forearms scaled by `arm_scale` and its
 /// thighs and shins by `leg_scale`. The object is replaced whole when it is changed.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(try_from = "ProportionFields")]
 pub struct Proportions {
+    /// Standing height, metres (0.3–3; default 1.75).
+    #[schema(example = 1.75)]
     pub height_m: f64,
+    /// The arms' length against the typical body's (0.5–2; default 1).
+    #[schema(example = 1.0)]
     pub arm_scale: f64,
+    /// The legs' length against the typical body's (0.5–2; default 1).
+    #[schema(example = 1.0)]
     pub leg_scale: f64,
+    /// The build the character's figures are read on: a factor (0.5–2) on each of the typical
+    /// body's measures `torso`, `head`, `upper_arm`, `forearm`, `thigh`, `shin`,
+    /// `shoulder_width`, `hip_width` (one left out is 1); read by
+    /// `POST /characters/{id}/read-body`. None: the typical body with the arm and leg scales.
+    #[schema(value_type = Option<Object>, example = json!({"torso": 0.95, "head": 1.0, "upper_arm": 1.0, "forearm": 1.08, "thigh": 1.0, "shin": 0.97, "shoulder_width": 1.1, "hip_width": 1.0}))]
     pub body: Option<Build>,
 }
 

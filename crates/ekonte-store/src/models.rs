@@ -73,7 +73,6 @@ pub struct Character {
     pub project_id: String,
     pub name: String,
     pub color: String,
-    #[schema(value_type = Object)]
     pub proportions: Proportions,
     pub created_at: String,
     pub updated_at: String,

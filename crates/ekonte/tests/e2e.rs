@@ -77,6 +77,17 @@ async fn the_binary_serves_and_stops_gracefully() {
             .unwrap();
         assert!(openapi["openapi"].as_str().unwrap().starts_with("3."));
         assert!(openapi["paths"]["/api/v1/projects"].is_object());
+        // A character's proportions are documented field by field, its build among them.
+        let proportions = &openapi["components"]["schemas"]["Proportions"]["properties"];
+        assert!(
+            proportions["body"]["description"]
+                .as_str()
+                .is_some_and(|d| d.contains("shoulder_width")),
+            "{proportions}"
+        );
+        assert!(
+            openapi["paths"]["/api/v1/characters/{character_id}/read-body"]["post"].is_object()
+        );
         sigterm(&server);
         let status = server.0.wait().unwrap();
         assert!(status.success(), "{}: exit {status:?}", db.backend);

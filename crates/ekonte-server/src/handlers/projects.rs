@@ -234,7 +234,6 @@ pub struct CharacterRequest {
     /// `#rrggbb`
     #[schema(value_type = String, example = "#e4572e")]
     color: Color,
-    #[schema(value_type = Option<Object>)]
     proportions: Option<Proportions>,
 }
 
@@ -245,7 +244,6 @@ pub struct CharacterUpdate {
     name: Option<Name>,
     #[schema(value_type = Option<String>)]
     color: Option<Color>,
-    #[schema(value_type = Option<Object>)]
     proportions: Option<Proportions>,
 }
 
