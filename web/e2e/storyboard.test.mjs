@@ -160,6 +160,13 @@ async function artistsSession(a, b) {
   await pa.waitForSelector("[data-testid=build] button:has-text('Typical')");
   await waitFor(() => pa.$eval("[data-testid=estimating]", (e) => /** @type {HTMLElement} */ (e).dataset.busy === "false"), "the figure read on its build", 10000);
   assert.ok((await figureNow()).pose?.joints?.pelvis, "the figure read again holds a pose");
+  // By hand: the forearms 110 % of the typical body's.
+  await pa.click("[data-testid=build] button:has-text('Edit')");
+  await pa.fill("[data-testid=build-form] input[name=build-forearm]", "110");
+  await pa.click("[data-testid=build-form] button:has-text('Save')");
+  const edited = await waitFor(async () => ((await characterNow()).proportions.body?.forearm === 1.1 ? (await characterNow()).proportions.body : null), "the build set by hand", 3000);
+  assert.equal(edited.value.torso, built.value.torso, "the other measures kept");
+  await waitFor(async () => (await pa.textContent("[data-testid=build-text]"))?.includes("forearm +10 %"), "the build set by hand said", 3000);
   await pa.waitForTimeout(150);
   await pa.screenshot({ path: join(shots, "02-editor-pose.png") });
 

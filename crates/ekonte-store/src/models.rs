@@ -143,6 +143,16 @@ pub struct Figure {
     pub updated_at: String,
 }
 
+impl Figure {
+    /// Whether its strokes can be read as a figure ([`crate::boards::strokes_readable`]), so
+    /// that an estimate of them is worth starting.
+    pub fn readable(&self) -> bool {
+        self.strokes
+            .as_array()
+            .is_some_and(|s| crate::boards::strokes_readable(s))
+    }
+}
+
 #[derive(Clone, Debug, Serialize, ToSchema)]
 pub struct TimelineClip {
     pub id: String,

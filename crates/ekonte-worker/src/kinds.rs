@@ -235,7 +235,7 @@ impl JobHandler for CharacterBody {
     fn run(&self, ctx: JobContext) -> BoxFuture<'static, Result<serde_json::Value, JobError>> {
         let libraries = self.libraries.clone();
         Box::pin(async move {
-            use ekonte_store::boards::{figure_sketch, pose_estimate_job, strokes_readable};
+            use ekonte_store::boards::{figure_sketch, pose_estimate_job};
             let p: CharacterBodyPayload = serde_json::from_value(ctx.job.payload.clone())
                 .map_err(|e| JobError::Permanent(format!("bad character.body payload: {e}")))?;
             let character = ctx.store.character(&p.character_id).await?;
@@ -244,7 +244,7 @@ impl JobHandler for CharacterBody {
                 .list_character_figures(&p.character_id)
                 .await?
                 .into_iter()
-                .filter(|f| f.strokes.as_array().is_some_and(|s| strokes_readable(s)))
+                .filter(|f| f.readable())
                 .collect();
             let mut sketches = Vec::new();
             let mut panels = Vec::new();

@@ -7,7 +7,7 @@ import * as THREE from "three";
 import { OrbitControls } from "three/examples/jsm/controls/OrbitControls.js";
 import { api, describe } from "../api";
 import { h, clear, toast, isTyping } from "../dom";
-import { CANVAS_HEIGHT, CANVAS_WIDTH, PARTS, describeBuild, type Character, type Job, type Panel, type Point, type Stroke } from "../model";
+import { BODY_MEASURES, CANVAS_HEIGHT, CANVAS_WIDTH, PARTS, describeBuild, type BodyMeasure, type Character, type Job, type Panel, type Point, type Stroke } from "../model";
 import { drawStrokes, hits, History, PendingEdits, simplify, strokeId, type Edit } from "../sketch";
 import { centroid, quatToYawPitch, yawPitchToQuat } from "../kinematics";
 import { JointedFigure, figureScene, renderer } from "../figure3d";
@@ -59,6 +59,9 @@ export class PanelEditor {
   private layersBox: HTMLElement;
   private buildBox: HTMLElement;
   private readingBuild = false;
+  private editingBuild = false;
+  /** The open build form, kept while it is edited (the editor redraws on every change). */
+  private buildFormFor: { id: string; form: HTMLElement } | null = null;
   private altsBox: HTMLElement;
   private flipBox: HTMLElement;
   private fields: Record<"dialogue" | "action" | "notes", HTMLTextAreaElement>;
@@ -594,6 +597,12 @@ export class PanelEditor {
         onclick: () => void this.readBuild(c),
       }, this.readingBuild ? "Reading…" : "Read from drawings"),
     );
+    this.buildBox.append(h("button", { class: "small", "aria-expanded": String(this.editingBuild), title: `Set ${c.name}'s build by hand, each measure as a percentage of the typical body's`, onclick: () => ((this.editingBuild = !this.editingBuild), this.renderBuild()) }, "Edit"));
+    if (!this.editingBuild) this.buildFormFor = null;
+    else {
+      if (this.buildFormFor?.id !== c.id) this.buildFormFor = { id: c.id, form: this.buildForm(c) };
+      this.buildBox.append(this.buildFormFor.form);
+    }
     if (c.proportions.body)
       this.buildBox.append(
         h("button", {
@@ -602,6 +611,28 @@ export class PanelEditor {
           onclick: () => void api("PATCH", `/characters/${c.id}`, { proportions: { ...c.proportions, body: null } }).then(() => this.ctx.refreshCharacters()).then(() => this.refresh(), (e) => toast(describe(e), "error")),
         }, "Typical"),
       );
+  }
+
+  /** The build by hand: each measure as a percentage of the typical body's (50–200). */
+  private buildForm(c: Character): HTMLElement {
+    const now = c.proportions.body;
+    const factors = BODY_MEASURES.map((m) =>
+      now?.[m] ?? (m === "upper_arm" || m === "forearm" ? c.proportions.arm_scale : m === "thigh" || m === "shin" ? c.proportions.leg_scale : 1));
+    const shown = factors.map((f) => String(Math.round(f * 100)));
+    const inputs = BODY_MEASURES.map((m, i) =>
+      [m, h("input", { type: "number", min: "50", max: "200", step: "1", required: true, name: `build-${m}`, "aria-label": `${m.replace(/_/g, " ")} (% of the typical body's)`, value: shown[i] })] as const);
+    const form = h("form", { class: "build-form", "data-testid": "build-form" },
+      ...inputs.map(([m, el]) => h("label", {}, m.replace(/_/g, " "), el)),
+      h("button", { type: "submit", class: "small primary" }, "Save"));
+    form.addEventListener("submit", (ev) => {
+      ev.preventDefault();
+      // A measure left as shown keeps its exact factor (the form rounds to whole percentages).
+      const body = Object.fromEntries(inputs.map(([m, el], i) => [m, el.value === shown[i] ? factors[i] : Number(el.value) / 100])) as Record<BodyMeasure, number>;
+      void api("PATCH", `/characters/${c.id}`, { proportions: { ...c.proportions, body } })
+        .then(() => this.ctx.refreshCharacters())
+        .then(() => ((this.editingBuild = false), this.refresh()), (e) => toast(describe(e), "error"));
+    });
+    return form;
   }
 
   /** Reads a character's build from its drawings (a job) and waits for it. */

@@ -4,7 +4,7 @@
 import { all, api, describe } from "../api";
 import { h, clear, toast } from "../dom";
 import type { App } from "../main";
-import type { Character, Member, Project, Role, Status, Storyboard } from "../model";
+import { describeBuild, type Character, type Member, type Project, type Role, type Status, type Storyboard } from "../model";
 
 function inlineForm(placeholder: string, button: string, onSubmit: (value: string) => Promise<void>, name: string): HTMLFormElement {
   const input = h("input", { name, placeholder, required: true, "aria-label": placeholder });
@@ -112,7 +112,8 @@ export async function projectPage(app: App, main: HTMLElement, id: string): Prom
   const renderCharacters = async () => {
     const items = await all<Character>(`/projects/${id}/characters`);
     clear(characters);
-    for (const c of items) characters.append(h("li", { style: { borderColor: c.color } }, h("span", { class: "swatch", style: { background: c.color } }), c.name));
+    for (const c of items)
+      characters.append(h("li", { style: { borderColor: c.color }, title: `Figures read on: ${describeBuild(c.proportions)}` }, h("span", { class: "swatch", style: { background: c.color } }), c.name));
   };
   const addCharacter = h("form", { class: "inline" },
     h("input", { name: "name", placeholder: "Character name", required: true, "aria-label": "Character name" }),

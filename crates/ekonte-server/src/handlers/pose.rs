@@ -69,14 +69,17 @@ pub async fn reestimate_after_camera_change(
     if reads_alike(before, now) {
         return Ok(());
     }
-    for figure in state.store.list_figures(panel_id).await? {
-        let readable = figure
-            .strokes
-            .as_array()
-            .is_some_and(|s| ekonte_store::boards::strokes_readable(s));
-        if readable {
-            enqueue_estimate(state, caller, &figure).await?;
-        }
+    estimate_readable(state, caller, state.store.list_figures(panel_id).await?).await
+}
+
+/// Starts the estimation of each of `figures` that can be read.
+async fn estimate_readable(
+    state: &AppState,
+    caller: &Caller,
+    figures: Vec<Figure>,
+) -> ApiResult<()> {
+    for figure in figures.iter().filter(|f| f.readable()) {
+        enqueue_estimate(state, caller, figure).await?;
     }
     Ok(())
 }
@@ -95,16 +98,8 @@ pub async fn reestimate_after_body_change(
     if before.body_factors() == now.body_factors() {
         return Ok(());
     }
-    for figure in state.store.list_character_figures(character_id).await? {
-        let readable = figure
-            .strokes
-            .as_array()
-            .is_some_and(|s| ekonte_store::boards::strokes_readable(s));
-        if readable {
-            enqueue_estimate(state, caller, &figure).await?;
-        }
-    }
-    Ok(())
+    let figures = state.store.list_character_figures(character_id).await?;
+    estimate_readable(state, caller, figures).await
 }
 
 /// Read a character's build from its drawings on every panel of its project (at most the 32 most
@@ -127,11 +122,7 @@ pub async fn read_character_body(
         .list_character_figures(&character_id)
         .await?
         .iter()
-        .filter(|f| {
-            f.strokes
-                .as_array()
-                .is_some_and(|s| ekonte_store::boards::strokes_readable(s))
-        })
+        .filter(|f| f.readable())
         .count();
     if readable == 0 {
         return Err(ApiError::Invalid {
