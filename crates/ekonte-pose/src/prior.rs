@@ -1565,7 +1565,8 @@ pub fn body_factors(values: &[f64]) -> Result<[f64; BODY_SHAPE.len()], String> {
 /// A build as the pose estimator reads it: a factor on each of the library's typical body's
 /// measures ([`BODY_SHAPE`]: the torso, head, upper arm, forearm, thigh and shin, the shoulders'
 /// and the hips' widths), each within 0.5–2. Written as an object by measure name
-/// (`{"torso": 0.95, "forearm": 1.1, …}`); a measure left out is 1.
+/// (`{"torso": 0.95, "forearm": 1.1, …}`, to four decimals: a search's products of steps,
+/// 0.94 × 0.97, would otherwise write as 0.9117999999999999); a measure left out is 1.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Build(pub crate::estimate::BodyFactors);
 
@@ -1574,7 +1575,7 @@ impl serde::Serialize for Build {
         use serde::ser::SerializeMap;
         let mut map = s.serialize_map(Some(BODY_SHAPE.len()))?;
         for (m, f) in BODY_SHAPE.iter().zip(self.0) {
-            map.serialize_entry(m.name(), &f)?;
+            map.serialize_entry(m.name(), &((f * 1e4).round() / 1e4))?;
         }
         map.end()
     }
@@ -1596,15 +1597,13 @@ impl TryFrom<&std::collections::BTreeMap<String, f64>> for Build {
         for (name, &v) in given {
             let Some(i) = names.iter().position(|n| n == name) else {
                 return Err(format!(
-                    "body has no measure `{name}`; its measures are {}",
+                    "no measure `{name}`: a body's measures are {}",
                     names.join(", ")
                 ));
             };
             values[i] = v;
         }
-        body_factors(&values)
-            .map(Build)
-            .map_err(|e| format!("body: {e}"))
+        body_factors(&values).map(Build)
     }
 }
 

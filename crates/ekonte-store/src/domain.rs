@@ -586,6 +586,12 @@ mod tests {
         assert_eq!(written["body"]["torso"], 1.0, "every measure written");
         let back: Proportions = serde_json::from_value(written).unwrap();
         assert_eq!(back, p);
+        let searched = Build([0.94 * 0.97, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]);
+        assert_eq!(
+            serde_json::to_value(searched).unwrap()["torso"],
+            0.9118,
+            "written to four decimals"
+        );
         let err = serde_json::from_str::<Proportions>(r#"{"body":{"elbow":1.1}}"#).unwrap_err();
         assert!(err.to_string().contains("no measure `elbow`"), "{err}");
         assert!(err.to_string().contains("shoulder_width"), "{err}");
