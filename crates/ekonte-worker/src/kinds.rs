@@ -269,16 +269,19 @@ impl JobHandler for CharacterBody {
             let kit = libraries
                 .for_project(&ctx.store, &character.project_id)
                 .await?;
+            let drawings = sketches.len();
             ctx.progress(
                 0.2,
-                format!("reading the build from {} drawings", sketches.len()),
+                format!(
+                    "reading the build from {drawings} drawing{}",
+                    if drawings == 1 { "" } else { "s" }
+                ),
             );
-            let drawings = sketches.len();
             let factors = tokio::task::spawn_blocking(move || {
                 kit.estimator.reading_bodies().read_body_of(&sketches)
             })
             .await
-            .map_err(|e| JobError::Retry(format!("reading the body stopped: {e}")))?
+            .map_err(|e| JobError::Retry(format!("reading the build stopped: {e}")))?
             .map_err(|e| JobError::Permanent(e.to_string()))?;
             // The proportions as they are now (a change since the job started is kept).
             let now = ctx.store.character(&p.character_id).await?;
@@ -292,7 +295,10 @@ impl JobHandler for CharacterBody {
                 .await?;
             let mut estimates = Vec::new();
             if now.proportions.body_factors() != proportions.body_factors() {
-                for f in &figures {
+                // The figures as they are now: one whose strokes changed while the build was
+                // read is estimated from its new strokes, on the new build.
+                let figures = ctx.store.list_character_figures(&p.character_id).await?;
+                for f in figures.iter().filter(|f| f.readable()) {
                     let panel = match panels.iter().find(|panel| panel.id == f.panel_id) {
                         Some(panel) => panel.clone(),
                         None => ctx.store.panel(&f.panel_id).await?,
