@@ -12,7 +12,8 @@
 //! library's), the same with `-told` (the estimator told the body drawn) and `-read` (the
 //! estimator reading the body too), `labelled-character` and `unlabelled-character` (six
 //! drawings in turn on one other body) with `-told` and `-read` (the body read from all six),
-//! and `labelled-read`
+//! `labelled-own-character` and `unlabelled-own-character` (the same characters of the library's
+//! own build) with `-told` and `-read`, and `labelled-read`
 //! and `unlabelled-read` (the drawings, the body read), which run only when named;
 //! EKONTE_BENCH_SEED, default 42, seeds the cameras and the drawing noise; each drawing has its
 //! own stream, so every variant sees each pose from the same camera; EKONTE_BENCH_PHASE, default
@@ -368,6 +369,9 @@ struct Variant {
     /// The estimator reads the body from the drawing ([`EstimatorConfig::body_steps`] =
     /// [`READ_BODY_STEPS`]).
     read_body: bool,
+    /// With `other_body`, the body is the typical one itself (every factor 1): what reading the
+    /// body costs a figure, or a character, of the library's own build.
+    own_build: bool,
 }
 
 /// How many drawings a [`Variant::character`] character has.
@@ -722,6 +726,76 @@ fn variants() -> Vec<Variant> {
             read_body: true,
             ..Default::default()
         },
+        // Characters of the library's own build, their build read from their six drawings:
+        // what the reading costs where there is nothing to read (beside `labelled-own-character`,
+        // read on the typical body, which is the build drawn).
+        Variant {
+            name: "labelled-own-character",
+            opts: DrawOptions {
+                labelled: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+            other_body: true,
+            own_build: true,
+            character: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "labelled-own-character-read",
+            opts: DrawOptions {
+                labelled: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+            other_body: true,
+            own_build: true,
+            character: true,
+            read_body: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "labelled-own-character-told",
+            opts: DrawOptions {
+                labelled: true,
+                ..Default::default()
+            },
+            diagnostic: true,
+            other_body: true,
+            own_build: true,
+            character: true,
+            told_body: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "unlabelled-own-character-told",
+            opts: DrawOptions::default(),
+            diagnostic: true,
+            other_body: true,
+            own_build: true,
+            character: true,
+            told_body: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "unlabelled-own-character",
+            opts: DrawOptions::default(),
+            diagnostic: true,
+            other_body: true,
+            own_build: true,
+            character: true,
+            ..Default::default()
+        },
+        Variant {
+            name: "unlabelled-own-character-read",
+            opts: DrawOptions::default(),
+            diagnostic: true,
+            other_body: true,
+            own_build: true,
+            character: true,
+            read_body: true,
+            ..Default::default()
+        },
         Variant {
             name: "unlabelled-character",
             opts: DrawOptions::default(),
@@ -978,8 +1052,14 @@ fn main() {
                 case_no += 1;
                 let mut told = None;
                 let drawn_pose = if v.other_body {
-                    let factors = [(); prior::BODY_SHAPE.len()]
-                        .map(|_| (OTHER_BODY_SPREAD * standard_normal(&mut body_rng)).exp());
+                    let factors = [(); prior::BODY_SHAPE.len()].map(|_| {
+                        let f = (OTHER_BODY_SPREAD * standard_normal(&mut body_rng)).exp();
+                        if v.own_build {
+                            1.0
+                        } else {
+                            f
+                        }
+                    });
                     let body = prior.body.reshaped(&factors);
                     let q = prior::canonical(&body.pose(pose));
                     if v.told_body {
