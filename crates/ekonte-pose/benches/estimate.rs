@@ -387,8 +387,73 @@ fn standard_normal(rng: &mut ChaCha8Rng) -> f64 {
     (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
 }
 
+/// Where a [`BODY_VARIANTS`] variant's poses are drawn ([`Variant::other_body`]): each on a body
+/// of its own, six in turn on one character's, or six in turn on the typical body itself
+/// ([`Variant::own_build`]).
+#[derive(Clone, Copy)]
+enum Drawn {
+    OtherBody,
+    Character,
+    OwnCharacter,
+}
+
+/// How a [`BODY_VARIANTS`] variant's estimator reads: on the typical body, told the body drawn
+/// ([`Variant::told_body`]), or reading it ([`Variant::read_body`]).
+#[derive(Clone, Copy)]
+enum Reading {
+    Typical,
+    Told,
+    Read,
+}
+
+/// The diagnostic variants of clean drawings, labelled or not, of the held-out poses on bodies
+/// not the library's (and characters of its own build, where there is nothing to read).
+const BODY_VARIANTS: [(&str, bool, Drawn, Reading); 18] = {
+    use Drawn::*;
+    use Reading::*;
+    [
+        ("labelled-other-body", true, OtherBody, Typical),
+        ("labelled-other-body-read", true, OtherBody, Read),
+        ("labelled-other-body-told", true, OtherBody, Told),
+        ("unlabelled-other-body", false, OtherBody, Typical),
+        ("unlabelled-other-body-told", false, OtherBody, Told),
+        ("unlabelled-other-body-read", false, OtherBody, Read),
+        ("labelled-character", true, Character, Typical),
+        ("labelled-character-told", true, Character, Told),
+        ("labelled-character-read", true, Character, Read),
+        ("unlabelled-character", false, Character, Typical),
+        ("unlabelled-character-told", false, Character, Told),
+        ("unlabelled-character-read", false, Character, Read),
+        ("labelled-own-character", true, OwnCharacter, Typical),
+        ("labelled-own-character-told", true, OwnCharacter, Told),
+        ("labelled-own-character-read", true, OwnCharacter, Read),
+        ("unlabelled-own-character", false, OwnCharacter, Typical),
+        ("unlabelled-own-character-told", false, OwnCharacter, Told),
+        ("unlabelled-own-character-read", false, OwnCharacter, Read),
+    ]
+};
+
+fn body_variant(
+    &(name, labelled, drawn, reading): &(&'static str, bool, Drawn, Reading),
+) -> Variant {
+    Variant {
+        name,
+        opts: DrawOptions {
+            labelled,
+            ..Default::default()
+        },
+        diagnostic: true,
+        other_body: true,
+        character: !matches!(drawn, Drawn::OtherBody),
+        own_build: matches!(drawn, Drawn::OwnCharacter),
+        told_body: matches!(reading, Reading::Told),
+        read_body: matches!(reading, Reading::Read),
+        ..Default::default()
+    }
+}
+
 fn variants() -> Vec<Variant> {
-    vec![
+    let mut out = vec![
         Variant {
             name: "labelled",
             opts: DrawOptions {
@@ -634,194 +699,10 @@ fn variants() -> Vec<Variant> {
             diagnostic: true,
             ..Default::default()
         },
-        // The held-out poses drawn on bodies not the library's, read on its typical body and
-        // on the body read from the drawing; and the drawings read that way too.
-        Variant {
-            name: "labelled-other-body",
-            opts: DrawOptions {
-                labelled: true,
-                ..Default::default()
-            },
-            diagnostic: true,
-            other_body: true,
-            ..Default::default()
-        },
-        Variant {
-            name: "labelled-other-body-read",
-            opts: DrawOptions {
-                labelled: true,
-                ..Default::default()
-            },
-            diagnostic: true,
-            other_body: true,
-            read_body: true,
-            ..Default::default()
-        },
-        Variant {
-            name: "labelled-other-body-told",
-            opts: DrawOptions {
-                labelled: true,
-                ..Default::default()
-            },
-            diagnostic: true,
-            other_body: true,
-            told_body: true,
-            ..Default::default()
-        },
-        Variant {
-            name: "unlabelled-other-body",
-            opts: DrawOptions::default(),
-            diagnostic: true,
-            other_body: true,
-            ..Default::default()
-        },
-        Variant {
-            name: "unlabelled-other-body-told",
-            opts: DrawOptions::default(),
-            diagnostic: true,
-            other_body: true,
-            told_body: true,
-            ..Default::default()
-        },
-        Variant {
-            name: "unlabelled-other-body-read",
-            opts: DrawOptions::default(),
-            diagnostic: true,
-            other_body: true,
-            read_body: true,
-            ..Default::default()
-        },
-        Variant {
-            name: "labelled-character",
-            opts: DrawOptions {
-                labelled: true,
-                ..Default::default()
-            },
-            diagnostic: true,
-            other_body: true,
-            character: true,
-            ..Default::default()
-        },
-        Variant {
-            name: "labelled-character-told",
-            opts: DrawOptions {
-                labelled: true,
-                ..Default::default()
-            },
-            diagnostic: true,
-            other_body: true,
-            character: true,
-            told_body: true,
-            ..Default::default()
-        },
-        Variant {
-            name: "labelled-character-read",
-            opts: DrawOptions {
-                labelled: true,
-                ..Default::default()
-            },
-            diagnostic: true,
-            other_body: true,
-            character: true,
-            read_body: true,
-            ..Default::default()
-        },
-        // Characters of the library's own build, their build read from their six drawings:
-        // what the reading costs where there is nothing to read (beside `labelled-own-character`,
-        // read on the typical body, which is the build drawn).
-        Variant {
-            name: "labelled-own-character",
-            opts: DrawOptions {
-                labelled: true,
-                ..Default::default()
-            },
-            diagnostic: true,
-            other_body: true,
-            own_build: true,
-            character: true,
-            ..Default::default()
-        },
-        Variant {
-            name: "labelled-own-character-read",
-            opts: DrawOptions {
-                labelled: true,
-                ..Default::default()
-            },
-            diagnostic: true,
-            other_body: true,
-            own_build: true,
-            character: true,
-            read_body: true,
-            ..Default::default()
-        },
-        Variant {
-            name: "labelled-own-character-told",
-            opts: DrawOptions {
-                labelled: true,
-                ..Default::default()
-            },
-            diagnostic: true,
-            other_body: true,
-            own_build: true,
-            character: true,
-            told_body: true,
-            ..Default::default()
-        },
-        Variant {
-            name: "unlabelled-own-character-told",
-            opts: DrawOptions::default(),
-            diagnostic: true,
-            other_body: true,
-            own_build: true,
-            character: true,
-            told_body: true,
-            ..Default::default()
-        },
-        Variant {
-            name: "unlabelled-own-character",
-            opts: DrawOptions::default(),
-            diagnostic: true,
-            other_body: true,
-            own_build: true,
-            character: true,
-            ..Default::default()
-        },
-        Variant {
-            name: "unlabelled-own-character-read",
-            opts: DrawOptions::default(),
-            diagnostic: true,
-            other_body: true,
-            own_build: true,
-            character: true,
-            read_body: true,
-            ..Default::default()
-        },
-        Variant {
-            name: "unlabelled-character",
-            opts: DrawOptions::default(),
-            diagnostic: true,
-            other_body: true,
-            character: true,
-            ..Default::default()
-        },
-        Variant {
-            name: "unlabelled-character-told",
-            opts: DrawOptions::default(),
-            diagnostic: true,
-            other_body: true,
-            character: true,
-            told_body: true,
-            ..Default::default()
-        },
-        Variant {
-            name: "unlabelled-character-read",
-            opts: DrawOptions::default(),
-            diagnostic: true,
-            other_body: true,
-            character: true,
-            read_body: true,
-            ..Default::default()
-        },
+    ];
+    out.extend(BODY_VARIANTS.iter().map(body_variant));
+    out.extend([
+        // The drawings, the body read from each too.
         Variant {
             name: "labelled-read",
             opts: DrawOptions {
@@ -839,7 +720,8 @@ fn variants() -> Vec<Variant> {
             read_body: true,
             ..Default::default()
         },
-    ]
+    ]);
+    out
 }
 
 /// (description, list of (prior, held-out canonical poses)) folds.

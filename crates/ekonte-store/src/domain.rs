@@ -513,15 +513,13 @@ impl Proportions {
         if let Some(b) = self.body {
             return b.0;
         }
-        let mut f = [1.0; BODY_SHAPE.len()];
-        for (factor, measure) in f.iter_mut().zip(BODY_SHAPE) {
-            match measure.name() {
-                "upper_arm" | "forearm" => *factor = self.arm_scale,
-                "thigh" | "shin" => *factor = self.leg_scale,
-                _ => {}
-            }
-        }
-        f
+        use ekonte_motion::Joint::{AnkleL, ElbowL, KneeL, WristL};
+        use ekonte_pose::prior::BodyMeasure::Bone;
+        BODY_SHAPE.map(|measure| match measure {
+            Bone(ElbowL | WristL) => self.arm_scale,
+            Bone(KneeL | AnkleL) => self.leg_scale,
+            _ => 1.0,
+        })
     }
 }
 

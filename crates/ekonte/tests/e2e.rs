@@ -451,20 +451,15 @@ fn the_command_line_estimates_a_pose_on_the_typical_body_or_on_the_body_drawn() 
             ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt()
         };
         // The forearm over the shin: the typical body's, or the drawing's.
-        length("elbow_l", "wrist_l") / length("knee_l", "ankle_l")
+        (
+            length("elbow_l", "wrist_l") / length("knee_l", "ankle_l"),
+            pose,
+        )
     };
-    let typical = run(&[]);
-    let read = run(&["--read-body"]);
+    let (typical, plain) = run(&[]);
+    let (read, said) = run(&["--read-body"]);
     // The pose says the build it was read on, when it is not the typical body.
-    let said = json_of(&[
-        "pose",
-        "estimate",
-        path.to_str().unwrap(),
-        "--json",
-        "--read-body",
-    ]);
     assert!(said["body"]["forearm"].as_f64().unwrap() > 1.0, "{said}");
-    let plain = json_of(&["pose", "estimate", path.to_str().unwrap(), "--json"]);
     assert!(plain.get("body").is_none(), "{plain}");
     assert!(
         read > typical * 1.03,
@@ -482,7 +477,7 @@ fn the_command_line_estimates_a_pose_on_the_typical_body_or_on_the_body_drawn() 
         .map(|f| f.as_f64().unwrap().to_string())
         .collect();
     assert_eq!(factors.len(), 8, "{body}");
-    let on_body = run(&["--body", &factors.join(",")]);
+    let (on_body, _) = run(&["--body", &factors.join(",")]);
     assert!(
         on_body > typical * 1.03,
         "forearm/shin {typical:.3} → {on_body:.3}"

@@ -122,9 +122,8 @@ pub async fn read_character_body(
         .list_character_figures(&character_id)
         .await?
         .iter()
-        .filter(|f| f.readable())
-        .count();
-    if readable == 0 {
+        .any(|f| f.readable());
+    if !readable {
         return Err(ApiError::Invalid {
             field: "character_id".into(),
             message: format!(
