@@ -770,6 +770,33 @@ pub fn flip_limb(joints: &JointPositions, part: Part) -> JointPositions {
     out
 }
 
+/// Of `readings` (a drawing's readings, the best first), the one that stands for `picked`: a
+/// reading someone picked of the same drawing read before (through another camera, or on
+/// another build), perhaps with limbs flipped toward or away from the camera. Each reading is
+/// taken with each limb chain as read, or with its upper part, its lower part or both flipped
+/// ([`flip_limb`]; each such reading draws the drawing alike), and the one whose joints are
+/// nearest `picked`'s about the pelvis ([`crate::metrics::mpjpe`]) wins, the better-ranked
+/// reading on a tie. Its index in `readings` and its joints; none when there are no readings.
+pub fn nearest_reading(
+    picked: &JointPositions,
+    readings: &[JointPositions],
+) -> Option<(usize, JointPositions)> {
+    let off = |j: &JointPositions| crate::metrics::mpjpe(j, picked);
+    readings
+        .iter()
+        .map(|r| {
+            // A chain's flips move only its own joints, so each chain is settled on its own.
+            CHAIN_PARTS.iter().fold(*r, |j, &chain| {
+                (0..4)
+                    .map(|o| flip_chain(&j, chain, o))
+                    .min_by(|a, b| off(a).total_cmp(&off(b)))
+                    .unwrap_or(j)
+            })
+        })
+        .enumerate()
+        .min_by(|(i, a), (k, b)| off(a).total_cmp(&off(b)).then(i.cmp(k)))
+}
+
 fn overlap(c: &Vector2<f64>, q1: &Vector2<f64>, q2: &Vector2<f64>) -> bool {
     // Project c onto the line q1q2; it overlaps when it falls strictly between the ends.
     let d = q2 - q1;
@@ -3697,6 +3724,39 @@ mod tests {
     /// The left forearm's length.
     fn forearm(j: &JointPositions) -> f64 {
         (j.get(Joint::WristL) - j.get(Joint::ElbowL)).norm()
+    }
+
+    #[test]
+    fn the_reading_that_stands_for_one_picked_is_the_nearest_with_its_limbs_flipped_as_picked() {
+        // Known answer: readings of one drawing with the left forearm turned 0.4 rad toward the
+        // camera, and 0.4 away; picked, the second with its left forearm and right shin flipped
+        // and its head 2 cm to the side (read again through another camera, say). The second
+        // reading stands for it, with the same two parts flipped: only the head is off. The
+        // first, its forearm already toward the camera, misses the flipped wrist by the
+        // perspective (the two ends of a ray are not mirror images), so it comes second.
+        let (_, turned) = forearm_turned();
+        let (toward, away) = (turned(0.4), turned(-0.4));
+        let as_picked = flip_limb(&flip_limb(&away, Part::ForearmL), Part::ShinR);
+        let mut picked = as_picked;
+        picked.set(
+            Joint::Head,
+            picked.get(Joint::Head) + Vector3::new(0.02, 0.0, 0.0),
+        );
+        let exact =
+            |j: &JointPositions| (0..JOINT_COUNT).all(|k| (j.0[k] - as_picked.0[k]).norm() < 1e-9);
+        let (i, joints) = nearest_reading(&picked, &[toward, away]).expect("a reading");
+        assert_eq!(i, 1);
+        assert!(exact(&joints), "{joints:?}");
+        // A third reading with the right thigh the other way: it too is flipped back as picked.
+        let third = flip_limb(&away, Part::ThighR);
+        let (i, joints) = nearest_reading(&picked, &[toward, third]).expect("a reading");
+        assert_eq!(i, 1);
+        assert!(exact(&joints), "{joints:?}");
+        // A pose picked as read is its own reading; of two alike, the better ranked; none of
+        // none.
+        assert_eq!(nearest_reading(&away, &[toward, away]), Some((1, away)));
+        assert_eq!(nearest_reading(&away, &[away, away]).map(|r| r.0), Some(0));
+        assert!(nearest_reading(&away, &[]).is_none());
     }
 
     #[test]

@@ -665,3 +665,183 @@ async fn a_characters_figures_are_read_on_its_build_and_its_build_is_read_from_i
         pool.shutdown(Duration::from_secs(5)).await;
     }
 }
+
+/// A stored reading's joints.
+fn joints_of(reading: &Value) -> JointPositions {
+    serde_json::from_value(reading["joints"].clone()).expect("joints")
+}
+
+#[tokio::test]
+async fn a_reading_picked_stays_picked_when_its_drawing_is_read_again() {
+    for app in spawn_apps().await {
+        let b = app.backend;
+        app.libraries.ensure_builtin(&app.store).await.unwrap();
+        let ann = Client::register(&app, "ann@example.com", "Ann").await;
+        let (pid, hero, _, panel) = board(&ann).await;
+        let kid = ann
+            .post(
+                &format!("/api/v1/projects/{pid}/characters"),
+                json!({"name": "Kid", "color": "#00ff00"}),
+            )
+            .await
+            .field("id");
+        let figure_url = |c: &str| format!("/api/v1/panels/{panel}/figures/{c}");
+        let mut jobs = Vec::new();
+        for (c, raise) in [(&hero, 0.6), (&kid, 0.2)] {
+            let r = ann
+                .put(&figure_url(c), json!({"strokes": strokes(&figure(raise))}))
+                .await;
+            expect(&r, 200, b);
+            jobs.push(r.field("estimate_job_id"));
+        }
+        let pool = Pool::start(
+            app.store.clone(),
+            ekonte_worker::kinds::registry(app.libraries.clone()),
+            WorkerConfig {
+                concurrency: 1,
+                lease: Duration::from_secs(30),
+                poll: Duration::from_millis(20),
+                backoff_base: Duration::from_millis(50),
+            },
+        );
+        let jobs_url = format!("/api/v1/projects/{pid}/jobs?limit=200");
+        let estimates = |body: &Value| -> Vec<String> {
+            body["items"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter(|j| j["kind"] == "pose.estimate")
+                .map(|j| j["id"].as_str().unwrap().to_string())
+                .collect()
+        };
+        // Waits for the estimates queued since `before`, `n` of them.
+        let read_again = |before: Vec<String>, n: usize| {
+            let ann = &ann;
+            let jobs_url = &jobs_url;
+            async move {
+                let queued: Vec<String> = estimates(&ann.get(jobs_url).await.body)
+                    .into_iter()
+                    .filter(|id| !before.contains(id))
+                    .collect();
+                assert_eq!(queued.len(), n, "{b}: {queued:?}");
+                for job in &queued {
+                    let done = ann.wait_job(job).await;
+                    assert_eq!(done["state"], "succeeded", "{b}: {done}");
+                }
+            }
+        };
+        for job in &jobs {
+            assert_eq!(ann.wait_job(job).await["state"], "succeeded", "{b}");
+        }
+
+        // Ann picks the hero's reading farthest from the best (an unlabelled drawing always
+        // offers its mirror) and flips its left forearm.
+        let f = ann.get(&figure_url(&hero)).await.body;
+        let alts: Vec<JointPositions> = f["alternatives"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(joints_of)
+            .collect();
+        assert!(alts.len() >= 2, "{b}: {f}");
+        let off = |a: &JointPositions, b: &JointPositions| ekonte_pose::metrics::mpjpe(a, b);
+        let k = (1..alts.len())
+            .max_by(|&i, &j| off(&alts[i], &alts[0]).total_cmp(&off(&alts[j], &alts[0])))
+            .unwrap();
+        let r = ann
+            .post(
+                &format!("{}/choose", figure_url(&hero)),
+                json!({"index": k}),
+            )
+            .await;
+        expect(&r, 200, b);
+        let r = ann
+            .post(
+                &format!("{}/flip", figure_url(&hero)),
+                json!({"part": "forearm_l"}),
+            )
+            .await;
+        expect(&r, 200, b);
+        let picked = joints_of(&r.body["pose"]);
+
+        // A new lens reads both drawings again. The kid's, where nothing was picked, stands at
+        // the best reading; the hero's at the new reading that stands for the one picked, as
+        // near it as any reading is and far nearer than the new best.
+        let kept = |what: &str, picked: JointPositions| {
+            let ann = &ann;
+            let figure_url = &figure_url;
+            let hero = &hero;
+            let kid = &kid;
+            let what = what.to_string();
+            async move {
+                let picked = &picked;
+                let f = ann.get(&figure_url(kid)).await.body;
+                assert_eq!(f["chosen"], 0, "{b}: {what}");
+                assert_eq!(
+                    f["pose"]["joints"], f["alternatives"][0]["joints"],
+                    "{b}: {what}"
+                );
+                let f = ann.get(&figure_url(hero)).await.body;
+                let pose = joints_of(&f["pose"]);
+                let alts: Vec<JointPositions> = f["alternatives"]
+                    .as_array()
+                    .unwrap()
+                    .iter()
+                    .map(joints_of)
+                    .collect();
+                let chosen = f["chosen"].as_u64().unwrap() as usize;
+                let (near, best) = (off(&pose, picked), off(&alts[0], picked));
+                eprintln!(
+                    "{b}: {what}: chosen {chosen} of {}, {:.1} mm from the pick, the best {:.1} mm",
+                    alts.len(),
+                    near * 1000.0,
+                    best * 1000.0
+                );
+                assert!(chosen > 0, "{b}: {what}: the pick is kept, not reset: {f}");
+                assert!(
+                    alts.iter().all(|a| near <= off(a, picked) + 1e-9),
+                    "{b}: {what}"
+                );
+                assert!(near < 0.5 * best, "{b}: {what}: {near} vs {best}");
+                pose
+            }
+        };
+        let before = estimates(&ann.get(&jobs_url).await.body);
+        let camera = json!({"camera": {"position": [0.0, 1.0, 4.0], "orientation": [0.0, 0.0, 0.0, 1.0], "fov_y_deg": 48.0}});
+        expect(
+            &ann.patch(&format!("/api/v1/panels/{panel}"), camera).await,
+            200,
+            b,
+        );
+        read_again(before, 2).await;
+        let picked = kept("a new lens", picked).await;
+
+        // So does a new build of the hero, who alone is read again: the pick as it now stands
+        // stays picked.
+        let before = estimates(&ann.get(&jobs_url).await.body);
+        let r = ann
+            .patch(
+                &format!("/api/v1/characters/{hero}"),
+                json!({"proportions": {"body": {"forearm": 1.1, "thigh": 0.95}}}),
+            )
+            .await;
+        expect(&r, 200, b);
+        read_again(before, 1).await;
+        kept("a new build", picked).await;
+
+        // Drawn anew, the figure is another drawing: its best reading is its pose again.
+        let before = estimates(&ann.get(&jobs_url).await.body);
+        let r = ann
+            .put(
+                &figure_url(&hero),
+                json!({"strokes": strokes(&figure(0.5))}),
+            )
+            .await;
+        expect(&r, 200, b);
+        read_again(before, 1).await;
+        let f = ann.get(&figure_url(&hero)).await.body;
+        assert_eq!(f["chosen"], 0, "{b}: {f}");
+        assert_eq!(f["pose"]["joints"], f["alternatives"][0]["joints"], "{b}");
+        pool.shutdown(Duration::from_secs(5)).await;
+    }
+}

@@ -115,14 +115,84 @@ pub fn figure_sketch(
 /// The `pose.estimate` job that reads a figure's current strokes and stores its pose (skipped
 /// when the strokes changed before it ran).
 pub fn pose_estimate_job(figure: &Figure, panel: &Panel) -> crate::jobs::NewJob {
+    estimate_job(figure, panel, false)
+}
+
+/// The `pose.estimate` job that reads a figure's strokes again after its panel's camera or its
+/// character's build changed: the reading someone picked of it stays picked
+/// ([`Store::set_figure_pose_if_current`] with `keep_choice`).
+pub fn pose_reestimate_job(figure: &Figure, panel: &Panel) -> crate::jobs::NewJob {
+    estimate_job(figure, panel, true)
+}
+
+fn estimate_job(figure: &Figure, panel: &Panel, keep_choice: bool) -> crate::jobs::NewJob {
     let payload = serde_json::json!({
         "panel_id": figure.panel_id,
         "character_id": figure.character_id,
         "fingerprint": strokes_fingerprint(&figure.strokes),
+        "keep_choice": keep_choice,
     });
     crate::jobs::NewJob::new("pose.estimate", payload)
         .in_project(&panel.project_id)
         .about_storyboard(&panel.storyboard_id)
+}
+
+/// The reading someone picked of `figure` as its pose now stands — one of its alternatives
+/// chosen, or a limb flipped — or none when its pose is its best reading as read (or there is
+/// none, or it does not parse).
+pub fn picked_reading(figure: &Figure) -> Option<ekonte_motion::JointPositions> {
+    let picked = reading_joints(figure.pose.as_ref()?)?;
+    let best = figure
+        .alternatives
+        .as_array()
+        .and_then(|a| a.first())
+        .and_then(reading_joints);
+    (figure.chosen != 0 || best != Some(picked)).then_some(picked)
+}
+
+fn reading_joints(reading: &serde_json::Value) -> Option<ekonte_motion::JointPositions> {
+    serde_json::from_value(reading.get("joints")?.clone()).ok()
+}
+
+/// What a new estimate of `figure`'s drawing keeps of the reading picked on it
+/// ([`picked_reading`]): of its `alternatives` (the best first) and the `re_read` ones (the pick
+/// read again, offered last), the one that stands for it, its limbs flipped as picked
+/// ([`ekonte_pose::nearest_reading`]). The pose to store — as [`Store::choose_alternative`] and a
+/// flip store it: the estimate's own pose or the alternative, with the joints as picked — its
+/// index, and the alternatives to store. None when nothing was picked or a reading does not
+/// parse.
+fn carried_choice(
+    figure: &Figure,
+    pose: &serde_json::Value,
+    alternatives: &serde_json::Value,
+    re_read: &[serde_json::Value],
+) -> Option<(serde_json::Value, i64, serde_json::Value)> {
+    let picked = picked_reading(figure)?;
+    let mut alts = alternatives.as_array()?.clone();
+    let offered = alts.len();
+    alts.extend(re_read.iter().cloned());
+    let readings: Vec<ekonte_motion::JointPositions> =
+        alts.iter().filter_map(reading_joints).collect();
+    if readings.len() != alts.len() {
+        return None;
+    }
+    let (k, joints) = ekonte_pose::nearest_reading(&picked, &readings)?;
+    let mut stored = if k == 0 {
+        pose.clone()
+    } else {
+        alts[k].clone()
+    };
+    stored["joints"] = serde_json::to_value(joints).ok()?;
+    // A re-read pick is offered only when it is the one kept.
+    let kept = alts[k].clone();
+    alts.truncate(offered);
+    let chosen = if k < offered {
+        k
+    } else {
+        alts.push(kept);
+        offered
+    };
+    Some((stored, chosen as i64, serde_json::Value::Array(alts)))
 }
 
 /// What a stroke edit ([`Store::add_stroke`], [`Store::remove_stroke`]) did: the figure as it now
@@ -963,7 +1033,7 @@ impl Store {
     ) -> Result<Figure> {
         let mut tx = self.begin_write().await?;
         if !self
-            .write_estimate(&mut tx, panel_id, character_id, pose, alternatives)
+            .write_estimate(&mut tx, panel_id, character_id, pose, alternatives, 0)
             .await?
         {
             return Err(StoreError::NotFound("figure"));
@@ -974,6 +1044,12 @@ impl Store {
 
     /// Stores an estimate only if the figure's strokes are still those it was made from; returns
     /// false (storing nothing) when they changed meanwhile (a newer estimate is on its way).
+    /// With `keep_choice` (the same strokes read again, through another camera or on another
+    /// build), a reading someone picked ([`Store::choose_alternative`], a limb flipped) stays
+    /// picked: of the new readings and those in `keep_choice` (the pick read again, kept as the
+    /// last alternative if it is the one), the one that stands for it
+    /// ([`ekonte_pose::nearest_reading`]) is chosen, its limbs flipped as picked; otherwise, and
+    /// with `None`, the best is.
     pub async fn set_figure_pose_if_current(
         &self,
         panel_id: &str,
@@ -981,12 +1057,13 @@ impl Store {
         fingerprint: &str,
         pose: &serde_json::Value,
         alternatives: &serde_json::Value,
+        keep_choice: Option<&[serde_json::Value]>,
     ) -> Result<bool> {
         self.estimate_if_current(
             panel_id,
             character_id,
             fingerprint,
-            Some((pose, alternatives)),
+            Some((pose, alternatives, keep_choice)),
         )
         .await
     }
@@ -1010,26 +1087,36 @@ impl Store {
         panel_id: &str,
         character_id: &str,
         fingerprint: &str,
-        estimate: Option<(&serde_json::Value, &serde_json::Value)>,
+        estimate: Option<(
+            &serde_json::Value,
+            &serde_json::Value,
+            Option<&[serde_json::Value]>,
+        )>,
     ) -> Result<bool> {
         let mut tx = self.begin_write().await?;
-        let strokes: Option<String> = sqlx::query_scalar(
-            "SELECT strokes FROM figures WHERE panel_id = $1 AND character_id = $2",
-        )
+        let row = sqlx::query(&format!(
+            "SELECT {FIGURE_COLUMNS} FROM figures WHERE panel_id = $1 AND character_id = $2"
+        ))
         .bind(panel_id)
         .bind(character_id)
         .fetch_optional(&mut *tx)
         .await?;
-        let Some(strokes) = strokes else {
+        let Some(row) = row else {
             return Err(StoreError::NotFound("figure"));
         };
-        let current: serde_json::Value = from_json(&strokes)?;
-        if strokes_fingerprint(&current) != fingerprint {
+        let figure = figure_from_row(&row)?;
+        if strokes_fingerprint(&figure.strokes) != fingerprint {
             return Ok(false);
         }
         match estimate {
-            Some((pose, alternatives)) => {
-                self.write_estimate(&mut tx, panel_id, character_id, pose, alternatives)
+            Some((pose, alternatives, keep_choice)) => {
+                let carried = keep_choice
+                    .and_then(|re_read| carried_choice(&figure, pose, alternatives, re_read));
+                let (pose, chosen, alternatives) = match &carried {
+                    Some((pose, chosen, alternatives)) => (pose, *chosen, alternatives),
+                    None => (pose, 0, alternatives),
+                };
+                self.write_estimate(&mut tx, panel_id, character_id, pose, alternatives, chosen)
                     .await?;
             }
             None => {
@@ -1043,8 +1130,8 @@ impl Store {
         Ok(true)
     }
 
-    /// Writes an estimate (pose, alternatives, the first chosen) on a figure in `tx`, logging the
-    /// change; false when there is no such figure.
+    /// Writes an estimate (pose, alternatives, which of them is chosen) on a figure in `tx`,
+    /// logging the change; false when there is no such figure.
     async fn write_estimate(
         &self,
         tx: &mut Tx,
@@ -1052,13 +1139,15 @@ impl Store {
         character_id: &str,
         pose: &serde_json::Value,
         alternatives: &serde_json::Value,
+        chosen: i64,
     ) -> Result<bool> {
         let sb = panel_storyboard(tx, panel_id).await?;
         let done = sqlx::query(
-            "UPDATE figures SET pose = $1, alternatives = $2, chosen = 0, updated_at = $3 WHERE panel_id = $4 AND character_id = $5",
+            "UPDATE figures SET pose = $1, alternatives = $2, chosen = $3, updated_at = $4 WHERE panel_id = $5 AND character_id = $6",
         )
         .bind(to_json(pose))
         .bind(to_json(alternatives))
+        .bind(chosen)
         .bind(now())
         .bind(panel_id)
         .bind(character_id)
@@ -1388,4 +1477,92 @@ async fn drop_estimate(tx: &mut Tx, panel_id: &str, character_id: &str) -> Resul
     .execute(&mut **tx)
     .await?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ekonte_motion::{Joint, JointPositions};
+    use nalgebra::Vector3;
+    use serde_json::json;
+
+    /// A body 4 m in front of the camera, its left wrist `wrist` metres off the elbow's depth.
+    fn body(wrist: f64) -> JointPositions {
+        let mut j = JointPositions(std::array::from_fn(|k| {
+            Vector3::new(0.1 * k as f64, 0.05 * k as f64, -4.0)
+        }));
+        j.set(
+            Joint::WristL,
+            j.get(Joint::ElbowL) + Vector3::new(0.0, -0.2, wrist),
+        );
+        j
+    }
+
+    fn reading(j: &JointPositions, score: f64) -> serde_json::Value {
+        json!({"joints": j, "score": score})
+    }
+
+    fn figure(pose: &serde_json::Value, alternatives: &[serde_json::Value], chosen: i64) -> Figure {
+        Figure {
+            id: "f".into(),
+            panel_id: "p".into(),
+            character_id: "c".into(),
+            strokes: json!([]),
+            pose: Some(pose.clone()),
+            alternatives: serde_json::Value::Array(alternatives.to_vec()),
+            chosen,
+            created_at: String::new(),
+            updated_at: String::new(),
+        }
+    }
+
+    #[test]
+    fn a_pick_carries_over_to_the_new_reading_that_stands_for_it() {
+        // Known answer: readings with the left wrist 10 cm toward the camera, 10 cm away and
+        // 30 cm toward it; read again (through another lens, say), each wrist 1 cm nearer.
+        let (a, b, c) = (body(0.1), body(-0.1), body(0.3));
+        let again = |w: f64| body(w + 0.01);
+        let before = [reading(&a, 0.6), reading(&b, 0.3), reading(&c, 0.1)];
+        let pose = json!({"joints": again(0.1), "score": 0.5, "reprojection_error_px": 1.0});
+        let after = json!([
+            reading(&again(0.1), 0.5),
+            reading(&again(-0.1), 0.4),
+            reading(&again(0.3), 0.1)
+        ]);
+        // The best as read: nothing picked, nothing carried.
+        let best = figure(&before[0], &before, 0);
+        assert!(picked_reading(&best).is_none());
+        assert!(carried_choice(&best, &pose, &after, &[]).is_none());
+        // The second picked: the second again, as the alternative is stored.
+        let second = figure(&before[1], &before, 1);
+        let (stored, chosen, alts) = carried_choice(&second, &pose, &after, &[]).unwrap();
+        assert_eq!(chosen, 1);
+        assert_eq!(stored, after[1]);
+        assert_eq!(alts, after);
+        // The best picked with its wrist flipped to 30 cm toward the camera, read as the third
+        // is: the third, though the best is the one flipped, for the third is as picked.
+        let flipped = figure(&reading(&c, 0.6), &before, 0);
+        assert_eq!(picked_reading(&flipped), Some(c));
+        let (_, chosen, _) = carried_choice(&flipped, &pose, &after, &[]).unwrap();
+        assert_eq!(chosen, 2);
+        // A re-read pick nearer than any new reading is kept, offered last; a farther one is not
+        // offered.
+        let odd = body(-0.5);
+        let picked_odd = figure(&reading(&odd, 0.1), &before, 2);
+        let re_read = [reading(&body(-0.49), 0.05)];
+        let (stored, chosen, alts) = carried_choice(&picked_odd, &pose, &after, &re_read).unwrap();
+        assert_eq!(chosen, 3);
+        assert_eq!(stored, re_read[0]);
+        assert_eq!(alts.as_array().unwrap().len(), 4);
+        assert_eq!(alts[3], re_read[0]);
+        let far = [reading(&body(0.9), 0.05)];
+        let (_, chosen, alts) = carried_choice(&picked_odd, &pose, &after, &far).unwrap();
+        assert!(chosen < 3);
+        assert_eq!(alts, after);
+        // Kept as the best, the stored pose is the estimate's own, with all its fields.
+        let (stored, chosen, _) =
+            carried_choice(&figure(&reading(&a, 0.6), &before, 1), &pose, &after, &[]).unwrap();
+        assert_eq!(chosen, 0);
+        assert_eq!(stored["reprojection_error_px"], 1.0);
+    }
 }

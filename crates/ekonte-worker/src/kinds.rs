@@ -127,7 +127,9 @@ impl JobHandler for MotionImport {
 
 /// `pose.estimate`: a figure's strokes become its 3D pose and ranked alternatives, stored on the
 /// figure — unless its strokes changed since the job was made, when a newer job will do it.
-/// Payload: `{"panel_id", "character_id", "fingerprint"}` (of the strokes to estimate).
+/// Payload: `{"panel_id", "character_id", "fingerprint", "keep_choice"}` (the fingerprint of the
+/// strokes to estimate; `keep_choice` when they are read again after a camera or build change,
+/// so that the reading someone picked stays picked).
 pub struct PoseEstimate {
     pub libraries: LibraryCache,
 }
@@ -137,6 +139,9 @@ struct PosePayload {
     panel_id: String,
     character_id: String,
     fingerprint: String,
+    /// The same strokes read again (another camera, another build): keep what was picked.
+    #[serde(default)]
+    keep_choice: bool,
 }
 
 impl JobHandler for PoseEstimate {
@@ -165,14 +170,23 @@ impl JobHandler for PoseEstimate {
                 .await?
                 .proportions
                 .body_factors();
+            // Read again after a camera or build change, the reading someone picked is read
+            // again too (refined against the drawing as the best reading reads it), so that it
+            // can stay picked where none of the new readings stands for it.
+            let picked = p
+                .keep_choice
+                .then(|| ekonte_store::boards::picked_reading(&figure))
+                .flatten();
             ctx.progress(0.3, "estimating");
             let estimate = tokio::task::spawn_blocking(move || {
                 let sketch = ekonte_pose::Sketch::validate(raw)?;
-                kit.estimator.on_factors(&factors).estimate(&sketch)
+                kit.estimator
+                    .on_factors(&factors)
+                    .estimate_probed(&sketch, picked.as_slice())
             })
             .await
             .map_err(|e| JobError::Retry(format!("estimation stopped: {e}")))?;
-            let estimate = match estimate {
+            let (estimate, probed) = match estimate {
                 Ok(estimate) => estimate,
                 Err(e) => {
                     // The drawing as it now is cannot be read: the pose read from earlier strokes
@@ -194,6 +208,18 @@ impl JobHandler for PoseEstimate {
                     .iter()
                     .map(|a| serde_json::json!({"joints": a.joints, "score": a.score})),
             );
+            // The pick read again, scored by its share beside the readings returned (the best
+            // one's probe is the first).
+            let re_read: Vec<serde_json::Value> = match probed.as_slice() {
+                [best, pick, ..] => {
+                    let weight = (-(pick.cost - best.cost).max(0.0) / 2.0).exp();
+                    let total = 1.0 / estimate.score.max(1e-12);
+                    vec![
+                        serde_json::json!({"joints": pick.joints, "score": weight / (total + weight)}),
+                    ]
+                }
+                _ => Vec::new(),
+            };
             let stored = ctx
                 .store
                 .set_figure_pose_if_current(
@@ -202,6 +228,7 @@ impl JobHandler for PoseEstimate {
                     &p.fingerprint,
                     &pose,
                     &serde_json::Value::Array(alternatives),
+                    p.keep_choice.then_some(re_read.as_slice()),
                 )
                 .await?;
             Ok(serde_json::json!({
@@ -235,7 +262,7 @@ impl JobHandler for CharacterBody {
     fn run(&self, ctx: JobContext) -> BoxFuture<'static, Result<serde_json::Value, JobError>> {
         let libraries = self.libraries.clone();
         Box::pin(async move {
-            use ekonte_store::boards::{figure_sketch, pose_estimate_job};
+            use ekonte_store::boards::{figure_sketch, pose_reestimate_job};
             let p: CharacterBodyPayload = serde_json::from_value(ctx.job.payload.clone())
                 .map_err(|e| JobError::Permanent(format!("bad character.body payload: {e}")))?;
             let character = ctx.store.character(&p.character_id).await?;
@@ -303,7 +330,7 @@ impl JobHandler for CharacterBody {
                         Some(panel) => panel.clone(),
                         None => ctx.store.panel(&f.panel_id).await?,
                     };
-                    let mut job = pose_estimate_job(f, &panel);
+                    let mut job = pose_reestimate_job(f, &panel);
                     job.created_by = ctx.job.created_by.clone();
                     estimates.push(ctx.store.enqueue(job).await?.id);
                 }

@@ -72,14 +72,18 @@ pub async fn reestimate_after_camera_change(
     estimate_readable(state, caller, state.store.list_figures(panel_id).await?).await
 }
 
-/// Starts the estimation of each of `figures` that can be read.
+/// Starts the estimation of each of `figures` that can be read, again, after its camera or build
+/// changed: a reading someone picked stays picked
+/// ([`ekonte_store::boards::pose_reestimate_job`]).
 async fn estimate_readable(
     state: &AppState,
     caller: &Caller,
     figures: Vec<Figure>,
 ) -> ApiResult<()> {
     for figure in figures.iter().filter(|f| f.readable()) {
-        enqueue_estimate(state, caller, figure).await?;
+        let panel = state.store.panel(&figure.panel_id).await?;
+        let job = ekonte_store::boards::pose_reestimate_job(figure, &panel).by(&caller.user_id);
+        state.enqueue(job).await?;
     }
     Ok(())
 }
