@@ -565,6 +565,28 @@ pub struct Estimate {
     pub body: Option<prior::Build>,
 }
 
+impl Estimate {
+    /// The same readings of a figure `s` times the size, at `s` times the depth: scaled about the
+    /// camera's centre, each draws exactly as before. A character's height (`height_m`, not the
+    /// typical body's [`prior::TypicalBody::stature`]) reads so: the drawing cannot tell a child
+    /// near the camera from an adult farther off, the character's height can.
+    pub fn scaled(&self, s: f64) -> Estimate {
+        let scale = |j: &JointPositions| JointPositions(j.0.map(|p| p * s));
+        Estimate {
+            joints: scale(&self.joints),
+            alternatives: self
+                .alternatives
+                .iter()
+                .map(|a| Alternative {
+                    joints: scale(&a.joints),
+                    score: a.score,
+                })
+                .collect(),
+            ..self.clone()
+        }
+    }
+}
+
 fn part_names<S: Serializer>(parts: &[Part], s: S) -> Result<S::Ok, S::Error> {
     s.collect_seq(parts.iter().map(|p| p.name()))
 }
@@ -771,17 +793,20 @@ pub fn flip_limb(joints: &JointPositions, part: Part) -> JointPositions {
 }
 
 /// Of `readings` (a drawing's readings, the best first), the one that stands for `picked`: a
-/// reading someone picked of the same drawing read before (through another camera, or on
-/// another build), perhaps with limbs flipped toward or away from the camera. Each reading is
-/// taken with each limb chain as read, or with its upper part, its lower part or both flipped
-/// ([`flip_limb`]; each such reading draws the drawing alike), and the one whose joints are
-/// nearest `picked`'s about the pelvis ([`crate::metrics::mpjpe`]) wins, the better-ranked
-/// reading on a tie. Its index in `readings` and its joints; none when there are no readings.
+/// reading someone picked of the same drawing read before (through another camera, on another
+/// build or at another height), perhaps with limbs flipped toward or away from the camera. Each
+/// reading is taken with each limb chain as read, or with its upper part, its lower part or both
+/// flipped ([`flip_limb`]; each such reading draws the drawing alike), and the one whose joints
+/// are nearest `picked`'s about the pelvis ([`crate::metrics::mpjpe`]), `picked` at each
+/// reading's size ([`resized`]; a flip keeps a reading's size), wins, the better-ranked reading
+/// on a tie. About the pelvis, for the readings of one drawing are never alike but for their
+/// depth ([`distinct_readings`] compares them so). Its index in `readings` and its joints; none
+/// when there are no readings.
 pub fn nearest_reading(
     picked: &JointPositions,
     readings: &[JointPositions],
 ) -> Option<(usize, JointPositions)> {
-    let off = |j: &JointPositions| crate::metrics::mpjpe(j, picked);
+    let off = |j: &JointPositions| crate::metrics::mpjpe(j, &resized(picked, prior::bone_sum(j)));
     readings
         .iter()
         .map(|r| {
@@ -795,6 +820,16 @@ pub fn nearest_reading(
         })
         .enumerate()
         .min_by(|(i, a), (k, b)| off(a).total_cmp(&off(b)).then(i.cmp(k)))
+}
+
+/// `p` scaled about the camera's centre so that its bones sum to `bones` metres
+/// ([`prior::bone_sum`]): the same drawing, of a figure that size. As it is when it has no size.
+pub fn resized(p: &JointPositions, bones: f64) -> JointPositions {
+    let own = prior::bone_sum(p);
+    if own <= 1e-9 || !bones.is_finite() || bones <= 0.0 {
+        return *p;
+    }
+    JointPositions(p.0.map(|q| q * (bones / own)))
 }
 
 fn overlap(c: &Vector2<f64>, q1: &Vector2<f64>, q2: &Vector2<f64>) -> bool {
@@ -968,6 +1003,36 @@ impl Estimator {
 
     pub fn prior(&self) -> &PosePrior {
         &self.prior
+    }
+
+    /// The body drawings are read on: the one [`Estimator::on_body`] was told, else the library's
+    /// typical body.
+    pub fn body(&self) -> &prior::TypicalBody {
+        self.body.as_ref().unwrap_or(&self.prior.body)
+    }
+
+    /// [`Estimator::estimate_probed`] of a figure `height_m` tall: read on this estimator's body
+    /// and [`Estimate::scaled`] to that height ([`prior::TypicalBody::stature`]); the probes
+    /// (readings of the figure at any size) are read at the body's size ([`resized`]) and
+    /// returned at the figure's.
+    pub fn estimate_at_height(
+        &self,
+        sketch: &Sketch,
+        height_m: f64,
+        probes: &[JointPositions],
+    ) -> Result<(Estimate, Vec<Probe>), SketchError> {
+        let body = self.body();
+        let s = height_m / body.stature();
+        let probes: Vec<JointPositions> =
+            probes.iter().map(|p| resized(p, body.bone_sum())).collect();
+        let (estimate, mut probed) = self.estimate_probed(sketch, &probes)?;
+        if !s.is_finite() || (s - 1.0).abs() < 1e-9 {
+            return Ok((estimate, probed));
+        }
+        for p in &mut probed {
+            p.joints = JointPositions(p.joints.0.map(|q| q * s));
+        }
+        Ok((estimate.scaled(s), probed))
     }
 
     /// The baseline: the single nearest library view, placed in camera space, no refinement.
@@ -3727,6 +3792,54 @@ mod tests {
     }
 
     #[test]
+    fn readings_scaled_about_the_camera_draw_alike_at_their_new_size() {
+        // Known answer: every joint of a reading and of its alternative, scaled by 0.6 about the
+        // camera's centre, projects where it did, and the bones are 0.6 times as long.
+        let body = placed(&flat_body(), 0.3);
+        let other = flip_limb(&turned_forearm(&body, 0.5), Part::ForearmL);
+        let e = Estimate {
+            joints: body,
+            alternatives: vec![Alternative {
+                joints: other,
+                score: 0.2,
+            }],
+            reprojection_error_px: 1.5,
+            inferred: vec![Part::Head],
+            low_confidence: false,
+            score: 0.8,
+            body: None,
+        };
+        let small = e.scaled(0.6);
+        let cam = Camera::new(1280.0, 720.0, 40.0);
+        for (a, b) in [
+            (&body, &small.joints),
+            (&other, &small.alternatives[0].joints),
+        ] {
+            for k in 0..JOINT_COUNT {
+                assert!((cam.project(&a.0[k]) - cam.project(&b.0[k])).norm() < 1e-9);
+            }
+            assert!((prior::bone_sum(b) - 0.6 * prior::bone_sum(a)).abs() < 1e-9);
+            // Resized back, it is the reading as it was.
+            let back = resized(b, prior::bone_sum(a));
+            assert!((0..JOINT_COUNT).all(|k| (back.0[k] - a.0[k]).norm() < 1e-9));
+        }
+        assert_eq!(small.alternatives[0].score, 0.2);
+        assert_eq!((small.score, small.reprojection_error_px), (0.8, 1.5));
+        assert_eq!(small.inferred, vec![Part::Head]);
+    }
+
+    /// `body` with its left forearm turned `a` rad toward the camera from hanging straight down.
+    fn turned_forearm(body: &JointPositions, a: f64) -> JointPositions {
+        let elbow = body.get(Joint::ElbowL);
+        let mut j = *body;
+        j.set(
+            Joint::WristL,
+            elbow + Vector3::new(0.0, -a.cos(), a.sin()) * forearm(body),
+        );
+        j
+    }
+
+    #[test]
     fn the_reading_that_stands_for_one_picked_is_the_nearest_with_its_limbs_flipped_as_picked() {
         // Known answer: readings of one drawing with the left forearm turned 0.4 rad toward the
         // camera, and 0.4 away; picked, the second with its left forearm and right shin flipped
@@ -3752,10 +3865,16 @@ mod tests {
         let (i, joints) = nearest_reading(&picked, &[toward, third]).expect("a reading");
         assert_eq!(i, 1);
         assert!(exact(&joints), "{joints:?}");
-        // A pose picked as read is its own reading; of two alike, the better ranked; none of
-        // none.
+        // A pose picked as read is its own reading; of two alike, the better ranked.
         assert_eq!(nearest_reading(&away, &[toward, away]), Some((1, away)));
         assert_eq!(nearest_reading(&away, &[away, away]).map(|r| r.0), Some(0));
+        // Read again at 0.7 times the height (every reading scaled about the camera's centre):
+        // the picked reading at that size, flipped as picked, exactly.
+        let small = |j: &JointPositions| JointPositions(j.0.map(|q| q * 0.7));
+        let (i, joints) =
+            nearest_reading(&as_picked, &[small(&toward), small(&away)]).expect("a reading");
+        assert_eq!(i, 1);
+        assert!((0..JOINT_COUNT).all(|k| (joints.0[k] - small(&as_picked).0[k]).norm() < 1e-9));
         assert!(nearest_reading(&away, &[]).is_none());
     }
 

@@ -21,7 +21,7 @@
 //! Parzen window (Parzen 1962) over a coarser farthest-point set of [`MAX_DENSITY_POINTS`] centres,
 //! each weighted by the share of the library's chains nearest it ([`PosePrior::chain_density`]).
 
-use ekonte_motion::{Joint, JointPositions, JOINT_COUNT};
+use ekonte_motion::{Joint, JointPositions, Skeleton, JOINT_COUNT};
 use nalgebra::{Rotation3, Vector2, Vector3};
 use rayon::prelude::*;
 
@@ -1393,6 +1393,19 @@ const HANGING: [Joint; 9] = [
     Joint::AnkleR,
 ];
 
+/// How tall [`Skeleton::standard`]'s body stands, metres: a character's `height_m` unless it is
+/// given another ([`TypicalBody::stature`]).
+pub const STATURE_M: f64 = 1.75;
+
+/// The sum of a pose's bone lengths (each joint to its parent), metres: its size, whatever its
+/// stance.
+pub fn bone_sum(p: &JointPositions) -> f64 {
+    Joint::ALL
+        .iter()
+        .filter_map(|&j| Some((p.get(j) - p.get(j.parent()?)).norm()))
+        .sum()
+}
+
 /// The body a library's poses are read on: the median length of each bone (a side's and its
 /// mirror's together) and a rigid torso, the median place of the shoulders (from the neck) and of
 /// the hips (from the pelvis) in the torso's frame (`torso_frame`: the shoulders' frame for the
@@ -1474,6 +1487,37 @@ impl TypicalBody {
     /// The length of the bone from `j`'s parent to `j` (0 for the pelvis), metres.
     pub fn length(&self, j: Joint) -> f64 {
         self.lengths[j.index()]
+    }
+
+    /// How tall this body stands, metres: the span from the ankle up to the head joint, standing
+    /// straight (shin, thigh, the hip's drop below the pelvis, the torso and the head), times
+    /// [`STATURE_M`] over that span on [`Skeleton::standard`] (whose body stands 1.75 m tall,
+    /// the ankle's height and the crown above the head joint counted in proportion).
+    pub fn stature(&self) -> f64 {
+        let span = |shin: f64, thigh: f64, drop: f64, torso: f64, head: f64| {
+            shin + thigh + drop.max(0.0) + torso + head
+        };
+        let sk = Skeleton::standard();
+        let standard = span(
+            sk.bone_length(Joint::AnkleL),
+            sk.bone_length(Joint::KneeL),
+            -sk.offsets[Joint::HipL.index()].y,
+            sk.bone_length(Joint::Neck),
+            sk.bone_length(Joint::Head),
+        );
+        let own = span(
+            self.length(Joint::AnkleL),
+            self.length(Joint::KneeL),
+            -self.hip.y,
+            self.length(Joint::Neck),
+            self.length(Joint::Head),
+        );
+        STATURE_M * own / standard
+    }
+
+    /// The sum of this body's bone lengths, metres (a pose's size, [`bone_sum`]).
+    pub fn bone_sum(&self) -> f64 {
+        self.lengths.iter().sum()
     }
 
     /// `p` on this body: the pelvis, the torso's two frames (so its twist) and the head's and
@@ -1660,6 +1704,29 @@ fn exp_neg(x: f32) -> f32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_standard_body_stands_its_stature_and_longer_shins_stand_taller() {
+        // Known answer: the standard skeleton's body (its rest pose the only frame) stands
+        // STATURE_M; shins 10 % longer add a tenth of the shin (0.42 m) in proportion (1.75 /
+        // 1.53, the span from the ankle to the head joint).
+        let body = TypicalBody::of(&[Skeleton::standard().rest_positions()]);
+        assert!(
+            (body.stature() - STATURE_M).abs() < 1e-9,
+            "{}",
+            body.stature()
+        );
+        let mut longer = [1.0; BODY_SHAPE.len()];
+        longer[5] = 1.1;
+        let taller = body.reshaped(&longer).stature();
+        assert!(
+            (taller - (STATURE_M + 0.042 * STATURE_M / 1.53)).abs() < 1e-9,
+            "{taller}"
+        );
+        // Its bones' sum is its rest pose's.
+        let rest = Skeleton::standard().rest_positions();
+        assert!((body.bone_sum() - bone_sum(&rest)).abs() < 1e-9);
+    }
     use crate::synthetic;
     use ekonte_motion::Skeleton;
 

@@ -845,3 +845,128 @@ async fn a_reading_picked_stays_picked_when_its_drawing_is_read_again() {
         pool.shutdown(Duration::from_secs(5)).await;
     }
 }
+
+#[tokio::test]
+async fn a_character_is_read_at_its_height() {
+    for app in spawn_apps().await {
+        let b = app.backend;
+        app.libraries.ensure_builtin(&app.store).await.unwrap();
+        let ann = Client::register(&app, "ann@example.com", "Ann").await;
+        let (pid, hero, _, panel) = board(&ann).await;
+        let kit = app.libraries.for_project(&app.store, &pid).await.unwrap();
+        let stature = kit.estimator.prior().body.stature();
+        eprintln!("{b}: the built-in library's typical body stands {stature:.3} m");
+        assert!(
+            (stature - 1.75).abs() < 0.02,
+            "{b}: the built-in body is the standard skeleton's: {stature}"
+        );
+        let kid = ann
+            .post(
+                &format!("/api/v1/projects/{pid}/characters"),
+                json!({"name": "Kid", "color": "#00ff00", "proportions": {"height_m": 1.2, "arm_scale": 1.0, "leg_scale": 1.0}}),
+            )
+            .await
+            .field("id");
+        // The same drawing of each: the drawing cannot tell a child near the camera from an
+        // adult farther off; their heights do.
+        let figure_url = |c: &str| format!("/api/v1/panels/{panel}/figures/{c}");
+        let mut jobs = Vec::new();
+        for c in [&hero, &kid] {
+            let r = ann
+                .put(&figure_url(c), json!({"strokes": strokes(&figure(0.6))}))
+                .await;
+            expect(&r, 200, b);
+            jobs.push(r.field("estimate_job_id"));
+        }
+        let pool = Pool::start(
+            app.store.clone(),
+            ekonte_worker::kinds::registry(app.libraries.clone()),
+            WorkerConfig {
+                concurrency: 1,
+                lease: Duration::from_secs(30),
+                poll: Duration::from_millis(20),
+                backoff_base: Duration::from_millis(50),
+            },
+        );
+        for job in &jobs {
+            assert_eq!(ann.wait_job(job).await["state"], "succeeded", "{b}");
+        }
+        let readings = |f: &Value| -> Vec<JointPositions> {
+            f["alternatives"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(joints_of)
+                .collect()
+        };
+        let apart = |a: &JointPositions, k: f64, b: &JointPositions| {
+            (0..15)
+                .map(|j| (a.0[j] * k - b.0[j]).norm())
+                .fold(0.0, f64::max)
+        };
+        let hero_fig = ann.get(&figure_url(&hero)).await.body;
+        let hero_readings = readings(&hero_fig);
+        let kid_fig = ann.get(&figure_url(&kid)).await.body;
+        let kid_readings = readings(&kid_fig);
+        assert_eq!(kid_readings.len(), hero_readings.len(), "{b}");
+        // Every reading of the kid's is the hero's at 1.2 / 1.75 the size and the depth.
+        let s = 1.2 / 1.75;
+        for (h, k) in hero_readings.iter().zip(&kid_readings) {
+            assert!(apart(h, s, k) < 1e-6, "{b}: {}", apart(h, s, k));
+        }
+        let depth = |j: &JointPositions| -j.get(Joint::Pelvis).z;
+        eprintln!(
+            "{b}: the hero stands {:.2} m from the camera, the kid {:.2} m",
+            depth(&hero_readings[0]),
+            depth(&kid_readings[0])
+        );
+        let arm = |j: &JointPositions| (j.get(Joint::WristL) - j.get(Joint::ElbowL)).norm();
+        assert!((arm(&kid_readings[0]) / arm(&hero_readings[0]) - s).abs() < 1e-6);
+
+        // Ann picks the kid's second reading; the kid grows to 1.5 m: read again at that height,
+        // the second reading still picked. The hero is not read again.
+        let r = ann
+            .post(&format!("{}/choose", figure_url(&kid)), json!({"index": 1}))
+            .await;
+        expect(&r, 200, b);
+        let jobs_url = format!("/api/v1/projects/{pid}/jobs?limit=200");
+        let estimates = |body: &Value| -> Vec<String> {
+            body["items"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .filter(|j| j["kind"] == "pose.estimate")
+                .map(|j| j["id"].as_str().unwrap().to_string())
+                .collect()
+        };
+        let before = estimates(&ann.get(&jobs_url).await.body);
+        let r = ann
+            .patch(
+                &format!("/api/v1/characters/{kid}"),
+                json!({"proportions": {"height_m": 1.5, "arm_scale": 1.0, "leg_scale": 1.0}}),
+            )
+            .await;
+        expect(&r, 200, b);
+        let queued: Vec<String> = estimates(&ann.get(&jobs_url).await.body)
+            .into_iter()
+            .filter(|id| !before.contains(id))
+            .collect();
+        assert_eq!(queued.len(), 1, "{b}: the kid alone is read again");
+        assert_eq!(ann.wait_job(&queued[0]).await["state"], "succeeded", "{b}");
+        let kid_fig = ann.get(&figure_url(&kid)).await.body;
+        let pose = joints_of(&kid_fig["pose"]);
+        let s = 1.5 / 1.75;
+        eprintln!(
+            "{b}: at 1.5 m, chosen {} of {}, {:.2e} m off the hero's second reading at that size",
+            kid_fig["chosen"],
+            readings(&kid_fig).len(),
+            apart(&hero_readings[1], s, &pose)
+        );
+        assert!(apart(&hero_readings[1], s, &pose) < 5e-3, "{b}: {kid_fig}");
+        assert!(
+            apart(&hero_readings[0], s, &readings(&kid_fig)[0]) < 1e-6,
+            "{b}"
+        );
+        pool.shutdown(Duration::from_secs(5)).await;
+    }
+}

@@ -142,12 +142,16 @@ fn estimate_job(figure: &Figure, panel: &Panel, keep_choice: bool) -> crate::job
 /// none, or it does not parse).
 pub fn picked_reading(figure: &Figure) -> Option<ekonte_motion::JointPositions> {
     let picked = reading_joints(figure.pose.as_ref()?)?;
-    let best = figure
+    (figure.chosen != 0 || best_reading(figure) != Some(picked)).then_some(picked)
+}
+
+/// The best reading of `figure`'s estimate (its first alternative).
+fn best_reading(figure: &Figure) -> Option<ekonte_motion::JointPositions> {
+    figure
         .alternatives
         .as_array()
         .and_then(|a| a.first())
-        .and_then(reading_joints);
-    (figure.chosen != 0 || best != Some(picked)).then_some(picked)
+        .and_then(reading_joints)
 }
 
 fn reading_joints(reading: &serde_json::Value) -> Option<ekonte_motion::JointPositions> {
@@ -1486,14 +1490,15 @@ mod tests {
     use nalgebra::Vector3;
     use serde_json::json;
 
-    /// A body 4 m in front of the camera, its left wrist `wrist` metres off the elbow's depth.
-    fn body(wrist: f64) -> JointPositions {
+    /// A body 4 m in front of the camera, its left forearm turned `a` radians toward the camera
+    /// from hanging straight down (away for a < 0).
+    fn body(a: f64) -> JointPositions {
         let mut j = JointPositions(std::array::from_fn(|k| {
             Vector3::new(0.1 * k as f64, 0.05 * k as f64, -4.0)
         }));
         j.set(
             Joint::WristL,
-            j.get(Joint::ElbowL) + Vector3::new(0.0, -0.2, wrist),
+            j.get(Joint::ElbowL) + Vector3::new(0.0, -a.cos(), a.sin()) * 0.25,
         );
         j
     }
@@ -1518,16 +1523,16 @@ mod tests {
 
     #[test]
     fn a_pick_carries_over_to_the_new_reading_that_stands_for_it() {
-        // Known answer: readings with the left wrist 10 cm toward the camera, 10 cm away and
-        // 30 cm toward it; read again (through another lens, say), each wrist 1 cm nearer.
-        let (a, b, c) = (body(0.1), body(-0.1), body(0.3));
-        let again = |w: f64| body(w + 0.01);
+        // Known answer: readings with the left forearm turned 0.4 rad toward the camera, 0.4
+        // away and 1.2 toward it; read again (through another lens, say), each 0.02 rad further.
+        let (a, b, c) = (body(0.4), body(-0.4), body(1.2));
+        let again = |t: f64| body(t + 0.02);
         let before = [reading(&a, 0.6), reading(&b, 0.3), reading(&c, 0.1)];
-        let pose = json!({"joints": again(0.1), "score": 0.5, "reprojection_error_px": 1.0});
+        let pose = json!({"joints": again(0.4), "score": 0.5, "reprojection_error_px": 1.0});
         let after = json!([
-            reading(&again(0.1), 0.5),
-            reading(&again(-0.1), 0.4),
-            reading(&again(0.3), 0.1)
+            reading(&again(0.4), 0.5),
+            reading(&again(-0.4), 0.4),
+            reading(&again(1.2), 0.1)
         ]);
         // The best as read: nothing picked, nothing carried.
         let best = figure(&before[0], &before, 0);
@@ -1539,23 +1544,22 @@ mod tests {
         assert_eq!(chosen, 1);
         assert_eq!(stored, after[1]);
         assert_eq!(alts, after);
-        // The best picked with its wrist flipped to 30 cm toward the camera, read as the third
-        // is: the third, though the best is the one flipped, for the third is as picked.
+        // The best picked with its forearm turned as the third reading's: the third, as read.
         let flipped = figure(&reading(&c, 0.6), &before, 0);
         assert_eq!(picked_reading(&flipped), Some(c));
         let (_, chosen, _) = carried_choice(&flipped, &pose, &after, &[]).unwrap();
         assert_eq!(chosen, 2);
         // A re-read pick nearer than any new reading is kept, offered last; a farther one is not
         // offered.
-        let odd = body(-0.5);
+        let odd = body(-1.3);
         let picked_odd = figure(&reading(&odd, 0.1), &before, 2);
-        let re_read = [reading(&body(-0.49), 0.05)];
+        let re_read = [reading(&body(-1.29), 0.05)];
         let (stored, chosen, alts) = carried_choice(&picked_odd, &pose, &after, &re_read).unwrap();
         assert_eq!(chosen, 3);
         assert_eq!(stored, re_read[0]);
         assert_eq!(alts.as_array().unwrap().len(), 4);
         assert_eq!(alts[3], re_read[0]);
-        let far = [reading(&body(0.9), 0.05)];
+        let far = [reading(&body(0.6), 0.05)];
         let (_, chosen, alts) = carried_choice(&picked_odd, &pose, &after, &far).unwrap();
         assert!(chosen < 3);
         assert_eq!(alts, after);

@@ -163,13 +163,9 @@ impl JobHandler for PoseEstimate {
             let strokes = serde_json::from_value(figure.strokes.clone())
                 .map_err(|e| JobError::Permanent(format!("stored strokes are unreadable: {e}")))?;
             let raw = figure_sketch(strokes, &panel.camera);
-            // Read on the character's build (its body, or its limbs' scales).
-            let factors = ctx
-                .store
-                .character(&p.character_id)
-                .await?
-                .proportions
-                .body_factors();
+            // Read on the character's build (its body, or its limbs' scales), at its height.
+            let proportions = ctx.store.character(&p.character_id).await?.proportions;
+            let (factors, height) = (proportions.body_factors(), proportions.height_m);
             // Read again after a camera or build change, the reading someone picked is read
             // again too (refined against the drawing as the best reading reads it), so that it
             // can stay picked where none of the new readings stands for it.
@@ -180,9 +176,11 @@ impl JobHandler for PoseEstimate {
             ctx.progress(0.3, "estimating");
             let estimate = tokio::task::spawn_blocking(move || {
                 let sketch = ekonte_pose::Sketch::validate(raw)?;
-                kit.estimator
-                    .on_factors(&factors)
-                    .estimate_probed(&sketch, picked.as_slice())
+                kit.estimator.on_factors(&factors).estimate_at_height(
+                    &sketch,
+                    height,
+                    picked.as_slice(),
+                )
             })
             .await
             .map_err(|e| JobError::Retry(format!("estimation stopped: {e}")))?;

@@ -154,7 +154,7 @@ export class PanelEditor {
       h("div", { class: "editor-body" },
         h("div", { class: "layers-col" }, h("h3", {}, "Layers"), this.layersBox,
           ctx.canEdit ? h("button", { class: "link", onclick: () => void this.addCharacter() }, "+ Character") : null,
-          h("h3", {}, "Build"), this.buildBox),
+          h("h3", {}, "Height and build"), this.buildBox),
         h("div", { class: "stage-col" }, h("div", { class: "stage" }, this.sketch, this.gl),
           h("h3", {}, "Timing in this panel"), this.timeline.element),
         h("div", { class: "inspector" },
@@ -587,7 +587,10 @@ export class PanelEditor {
     clear(this.buildBox);
     const c = this.ctx.characters.find((x) => x.id === this.layer);
     if (!c) return;
-    this.buildBox.append(h("span", { class: "muted", "data-testid": "build-text", title: `${c.name}'s figures are read on this build` }, describeBuild(c.proportions)));
+    this.buildBox.append(
+      h("span", { class: "muted", "data-testid": "height-text", title: `${c.name}'s figures are read at this height: the drawing says where a figure is on the panel, its height how far from the camera` }, `${c.proportions.height_m.toFixed(2)} m`),
+      h("span", { class: "muted" }, " · "),
+      h("span", { class: "muted", "data-testid": "build-text", title: `${c.name}'s figures are read on this build` }, describeBuild(c.proportions)));
     if (!this.ctx.canEdit) return;
     this.buildBox.append(
       h("button", {
@@ -597,7 +600,7 @@ export class PanelEditor {
         onclick: () => void this.readBuild(c),
       }, this.readingBuild ? "Reading…" : "Read from drawings"),
     );
-    this.buildBox.append(h("button", { class: "small", "aria-expanded": String(this.editingBuild), title: `Set ${c.name}'s build by hand, each measure as a percentage of the typical body's`, onclick: () => ((this.editingBuild = !this.editingBuild), this.renderBuild()) }, "Edit"));
+    this.buildBox.append(h("button", { class: "small", "aria-expanded": String(this.editingBuild), title: `Set ${c.name}'s height, and the build by hand, each measure as a percentage of the typical body's`, onclick: () => ((this.editingBuild = !this.editingBuild), this.renderBuild()) }, "Edit"));
     if (!this.editingBuild) this.buildFormFor = null;
     else {
       if (this.buildFormFor?.id !== c.id) this.buildFormFor = { id: c.id, form: this.buildForm(c) };
@@ -621,14 +624,18 @@ export class PanelEditor {
     const shown = factors.map((f) => String(Math.round(f * 100)));
     const inputs = BODY_MEASURES.map((m, i) =>
       [m, h("input", { type: "number", min: "50", max: "200", step: "1", required: true, name: `build-${m}`, "aria-label": `${m.replace(/_/g, " ")} (% of the typical body's)`, value: shown[i] })] as const);
+    const height = c.proportions.height_m.toFixed(2);
+    const heightInput = h("input", { type: "number", min: "0.3", max: "3", step: "0.01", required: true, name: "height", "aria-label": "height (m)", value: height });
     const form = h("form", { class: "build-form", "data-testid": "build-form" },
+      h("label", {}, "height (m)", heightInput),
       ...inputs.map(([m, el]) => h("label", {}, m.replace(/_/g, " "), el)),
       h("button", { type: "submit", class: "small primary" }, "Save"));
     form.addEventListener("submit", (ev) => {
       ev.preventDefault();
       // A measure left as shown keeps its exact factor (the form rounds to whole percentages).
       const body = Object.fromEntries(inputs.map(([m, el], i) => [m, el.value === shown[i] ? factors[i] : Number(el.value) / 100])) as Record<BodyMeasure, number>;
-      void api("PATCH", `/characters/${c.id}`, { proportions: { ...c.proportions, body } })
+      const height_m = heightInput.value === height ? c.proportions.height_m : Number(heightInput.value);
+      void api("PATCH", `/characters/${c.id}`, { proportions: { ...c.proportions, height_m, body } })
         .then(() => this.ctx.refreshCharacters())
         .then(() => ((this.editingBuild = false), this.refresh()), (e) => toast(describe(e), "error"));
     });

@@ -113,7 +113,7 @@ export async function projectPage(app: App, main: HTMLElement, id: string): Prom
     const items = await all<Character>(`/projects/${id}/characters`);
     clear(characters);
     for (const c of items)
-      characters.append(h("li", { style: { borderColor: c.color }, title: `Figures read on: ${describeBuild(c.proportions)}` }, h("span", { class: "swatch", style: { background: c.color } }), c.name));
+      characters.append(h("li", { style: { borderColor: c.color }, title: `Figures read at ${c.proportions.height_m.toFixed(2)} m, on: ${describeBuild(c.proportions)}` }, h("span", { class: "swatch", style: { background: c.color } }), c.name));
   };
   const addCharacter = h("form", { class: "inline" },
     h("input", { name: "name", placeholder: "Character name", required: true, "aria-label": "Character name" }),

@@ -89,9 +89,8 @@ async fn estimate_readable(
 }
 
 /// After a character's proportions changed, its figures' poses were read on its old build
-/// ([`ekonte_store::domain::Proportions::body_factors`]): estimate every readable figure of it
-/// again, on every panel. Nothing happens when the build is the same (its height changed, or
-/// nothing did).
+/// ([`ekonte_store::domain::Proportions::body_factors`]) or at its old height: estimate every
+/// readable figure of it again, on every panel. Nothing happens when both are the same.
 pub async fn reestimate_after_body_change(
     state: &AppState,
     caller: &Caller,
@@ -99,7 +98,7 @@ pub async fn reestimate_after_body_change(
     before: &ekonte_store::domain::Proportions,
     now: &ekonte_store::domain::Proportions,
 ) -> ApiResult<()> {
-    if before.body_factors() == now.body_factors() {
+    if before.body_factors() == now.body_factors() && before.height_m == now.height_m {
         return Ok(());
     }
     let figures = state.store.list_character_figures(character_id).await?;
