@@ -342,19 +342,7 @@ async fn sketches_become_poses() {
         // A new lens on the panel reads the drawing again: through a wider view the same drawing
         // is a nearer figure. The same lens again queues nothing.
         let jobs_url = format!("/api/v1/projects/{pid}/jobs?limit=200");
-        let estimates = |body: &serde_json::Value| {
-            body["items"]
-                .as_array()
-                .map(|items| {
-                    items
-                        .iter()
-                        .filter(|j| j["kind"] == "pose.estimate")
-                        .map(|j| j["id"].as_str().unwrap_or_default().to_string())
-                        .collect::<Vec<_>>()
-                })
-                .unwrap_or_default()
-        };
-        let before = estimates(&ann.get(&jobs_url).await.body);
+        let before = estimate_ids(&ann.get(&jobs_url).await.body);
         let depth =
             |f: &serde_json::Value| f["pose"]["joints"]["pelvis"][2].as_f64().unwrap_or(0.0);
         let depth_before = depth(&ann.get(&fig).await.body);
@@ -365,7 +353,7 @@ async fn sketches_become_poses() {
             200,
             b,
         );
-        let after: Vec<String> = estimates(&ann.get(&jobs_url).await.body)
+        let after: Vec<String> = estimate_ids(&ann.get(&jobs_url).await.body)
             .into_iter()
             .filter(|id| !before.contains(id))
             .collect();
@@ -386,7 +374,7 @@ async fn sketches_become_poses() {
             b,
         );
         assert_eq!(
-            estimates(&ann.get(&jobs_url).await.body).len(),
+            estimate_ids(&ann.get(&jobs_url).await.body).len(),
             before.len() + 1,
             "{b}: the same lens queues nothing"
         );
@@ -401,7 +389,7 @@ async fn sketches_become_poses() {
             b,
         );
         assert_eq!(
-            estimates(&ann.get(&jobs_url).await.body).len(),
+            estimate_ids(&ann.get(&jobs_url).await.body).len(),
             before.len() + 1,
             "{b}: a camera moved and turned about the vertical queues nothing"
         );
@@ -413,7 +401,7 @@ async fn sketches_become_poses() {
             200,
             b,
         );
-        let tilted: Vec<String> = estimates(&ann.get(&jobs_url).await.body)
+        let tilted: Vec<String> = estimate_ids(&ann.get(&jobs_url).await.body)
             .into_iter()
             .filter(|id| !before.contains(id) && !after.contains(id))
             .collect();
@@ -536,16 +524,7 @@ async fn a_characters_figures_are_read_on_its_build_and_its_build_is_read_from_i
             expect(&r, 200, b);
             jobs.push(r.field("estimate_job_id"));
         }
-        let pool = Pool::start(
-            app.store.clone(),
-            ekonte_worker::kinds::registry(app.libraries.clone()),
-            WorkerConfig {
-                concurrency: 1,
-                lease: Duration::from_secs(30),
-                poll: Duration::from_millis(20),
-                backoff_base: Duration::from_millis(50),
-            },
-        );
+        let pool = worker(&app);
         for job in &jobs {
             assert_eq!(ann.wait_job(job).await["state"], "succeeded", "{b}");
         }
@@ -614,14 +593,7 @@ async fn a_characters_figures_are_read_on_its_build_and_its_build_is_read_from_i
 
         // A change of name reads nothing again; a change of build reads every figure again.
         let jobs_url = format!("/api/v1/projects/{pid}/jobs?limit=200");
-        let estimate_count = |body: &Value| {
-            body["items"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .filter(|j| j["kind"] == "pose.estimate")
-                .count()
-        };
+        let estimate_count = |page: &Value| estimate_ids(page).len();
         let before = estimate_count(&ann.get(&jobs_url).await.body);
         expect(
             &ann.patch(&character, json!({"name": "Heroine"})).await,
@@ -671,6 +643,41 @@ fn joints_of(reading: &Value) -> JointPositions {
     serde_json::from_value(reading["joints"].clone()).expect("joints")
 }
 
+/// A stored figure's readings, the best first.
+fn readings_of(figure: &Value) -> Vec<JointPositions> {
+    figure["alternatives"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(joints_of)
+        .collect()
+}
+
+/// The ids of the `pose.estimate` jobs in a page of a project's jobs.
+fn estimate_ids(page: &Value) -> Vec<String> {
+    page["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|j| j["kind"] == "pose.estimate")
+        .map(|j| j["id"].as_str().unwrap().to_string())
+        .collect()
+}
+
+/// A worker pool on the app's store, one job at a time.
+fn worker(app: &common::TestApp) -> Pool {
+    Pool::start(
+        app.store.clone(),
+        ekonte_worker::kinds::registry(app.libraries.clone()),
+        WorkerConfig {
+            concurrency: 1,
+            lease: Duration::from_secs(30),
+            poll: Duration::from_millis(20),
+            backoff_base: Duration::from_millis(50),
+        },
+    )
+}
+
 #[tokio::test]
 async fn a_reading_picked_stays_picked_when_its_drawing_is_read_again() {
     for app in spawn_apps().await {
@@ -694,32 +701,14 @@ async fn a_reading_picked_stays_picked_when_its_drawing_is_read_again() {
             expect(&r, 200, b);
             jobs.push(r.field("estimate_job_id"));
         }
-        let pool = Pool::start(
-            app.store.clone(),
-            ekonte_worker::kinds::registry(app.libraries.clone()),
-            WorkerConfig {
-                concurrency: 1,
-                lease: Duration::from_secs(30),
-                poll: Duration::from_millis(20),
-                backoff_base: Duration::from_millis(50),
-            },
-        );
+        let pool = worker(&app);
         let jobs_url = format!("/api/v1/projects/{pid}/jobs?limit=200");
-        let estimates = |body: &Value| -> Vec<String> {
-            body["items"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .filter(|j| j["kind"] == "pose.estimate")
-                .map(|j| j["id"].as_str().unwrap().to_string())
-                .collect()
-        };
         // Waits for the estimates queued since `before`, `n` of them.
         let read_again = |before: Vec<String>, n: usize| {
             let ann = &ann;
             let jobs_url = &jobs_url;
             async move {
-                let queued: Vec<String> = estimates(&ann.get(jobs_url).await.body)
+                let queued: Vec<String> = estimate_ids(&ann.get(jobs_url).await.body)
                     .into_iter()
                     .filter(|id| !before.contains(id))
                     .collect();
@@ -737,12 +726,7 @@ async fn a_reading_picked_stays_picked_when_its_drawing_is_read_again() {
         // Ann picks the hero's reading farthest from the best (an unlabelled drawing always
         // offers its mirror) and flips its left forearm.
         let f = ann.get(&figure_url(&hero)).await.body;
-        let alts: Vec<JointPositions> = f["alternatives"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(joints_of)
-            .collect();
+        let alts = readings_of(&f);
         assert!(alts.len() >= 2, "{b}: {f}");
         let off = |a: &JointPositions, b: &JointPositions| ekonte_pose::metrics::mpjpe(a, b);
         let k = (1..alts.len())
@@ -783,12 +767,7 @@ async fn a_reading_picked_stays_picked_when_its_drawing_is_read_again() {
                 );
                 let f = ann.get(&figure_url(hero)).await.body;
                 let pose = joints_of(&f["pose"]);
-                let alts: Vec<JointPositions> = f["alternatives"]
-                    .as_array()
-                    .unwrap()
-                    .iter()
-                    .map(joints_of)
-                    .collect();
+                let alts = readings_of(&f);
                 let chosen = f["chosen"].as_u64().unwrap() as usize;
                 let (near, best) = (off(&pose, picked), off(&alts[0], picked));
                 eprintln!(
@@ -806,7 +785,7 @@ async fn a_reading_picked_stays_picked_when_its_drawing_is_read_again() {
                 pose
             }
         };
-        let before = estimates(&ann.get(&jobs_url).await.body);
+        let before = estimate_ids(&ann.get(&jobs_url).await.body);
         let camera = json!({"camera": {"position": [0.0, 1.0, 4.0], "orientation": [0.0, 0.0, 0.0, 1.0], "fov_y_deg": 48.0}});
         expect(
             &ann.patch(&format!("/api/v1/panels/{panel}"), camera).await,
@@ -818,7 +797,7 @@ async fn a_reading_picked_stays_picked_when_its_drawing_is_read_again() {
 
         // So does a new build of the hero, who alone is read again: the pick as it now stands
         // stays picked.
-        let before = estimates(&ann.get(&jobs_url).await.body);
+        let before = estimate_ids(&ann.get(&jobs_url).await.body);
         let r = ann
             .patch(
                 &format!("/api/v1/characters/{hero}"),
@@ -830,7 +809,7 @@ async fn a_reading_picked_stays_picked_when_its_drawing_is_read_again() {
         kept("a new build", picked).await;
 
         // Drawn anew, the figure is another drawing: its best reading is its pose again.
-        let before = estimates(&ann.get(&jobs_url).await.body);
+        let before = estimate_ids(&ann.get(&jobs_url).await.body);
         let r = ann
             .put(
                 &figure_url(&hero),
@@ -878,36 +857,19 @@ async fn a_character_is_read_at_its_height() {
             expect(&r, 200, b);
             jobs.push(r.field("estimate_job_id"));
         }
-        let pool = Pool::start(
-            app.store.clone(),
-            ekonte_worker::kinds::registry(app.libraries.clone()),
-            WorkerConfig {
-                concurrency: 1,
-                lease: Duration::from_secs(30),
-                poll: Duration::from_millis(20),
-                backoff_base: Duration::from_millis(50),
-            },
-        );
+        let pool = worker(&app);
         for job in &jobs {
             assert_eq!(ann.wait_job(job).await["state"], "succeeded", "{b}");
         }
-        let readings = |f: &Value| -> Vec<JointPositions> {
-            f["alternatives"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(joints_of)
-                .collect()
-        };
         let apart = |a: &JointPositions, k: f64, b: &JointPositions| {
             (0..15)
                 .map(|j| (a.0[j] * k - b.0[j]).norm())
                 .fold(0.0, f64::max)
         };
         let hero_fig = ann.get(&figure_url(&hero)).await.body;
-        let hero_readings = readings(&hero_fig);
+        let hero_readings = readings_of(&hero_fig);
         let kid_fig = ann.get(&figure_url(&kid)).await.body;
-        let kid_readings = readings(&kid_fig);
+        let kid_readings = readings_of(&kid_fig);
         assert_eq!(kid_readings.len(), hero_readings.len(), "{b}");
         // Every reading of the kid's is the hero's at 1.2 / 1.75 the size and the depth.
         let s = 1.2 / 1.75;
@@ -930,16 +892,7 @@ async fn a_character_is_read_at_its_height() {
             .await;
         expect(&r, 200, b);
         let jobs_url = format!("/api/v1/projects/{pid}/jobs?limit=200");
-        let estimates = |body: &Value| -> Vec<String> {
-            body["items"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .filter(|j| j["kind"] == "pose.estimate")
-                .map(|j| j["id"].as_str().unwrap().to_string())
-                .collect()
-        };
-        let before = estimates(&ann.get(&jobs_url).await.body);
+        let before = estimate_ids(&ann.get(&jobs_url).await.body);
         let r = ann
             .patch(
                 &format!("/api/v1/characters/{kid}"),
@@ -947,7 +900,7 @@ async fn a_character_is_read_at_its_height() {
             )
             .await;
         expect(&r, 200, b);
-        let queued: Vec<String> = estimates(&ann.get(&jobs_url).await.body)
+        let queued: Vec<String> = estimate_ids(&ann.get(&jobs_url).await.body)
             .into_iter()
             .filter(|id| !before.contains(id))
             .collect();
@@ -959,12 +912,12 @@ async fn a_character_is_read_at_its_height() {
         eprintln!(
             "{b}: at 1.5 m, chosen {} of {}, {:.2e} m off the hero's second reading at that size",
             kid_fig["chosen"],
-            readings(&kid_fig).len(),
+            readings_of(&kid_fig).len(),
             apart(&hero_readings[1], s, &pose)
         );
         assert!(apart(&hero_readings[1], s, &pose) < 5e-3, "{b}: {kid_fig}");
         assert!(
-            apart(&hero_readings[0], s, &readings(&kid_fig)[0]) < 1e-6,
+            apart(&hero_readings[0], s, &readings_of(&kid_fig)[0]) < 1e-6,
             "{b}"
         );
         pool.shutdown(Duration::from_secs(5)).await;
