@@ -119,7 +119,7 @@ pub fn pose_estimate_job(figure: &Figure, panel: &Panel) -> crate::jobs::NewJob 
 }
 
 /// The `pose.estimate` job that reads a figure's strokes again after its panel's camera or its
-/// character's build changed: the reading someone picked of it stays picked
+/// character's build or height changed: the reading someone picked of it stays picked
 /// ([`Store::set_figure_pose_if_current`] with `keep_choice`).
 pub fn pose_reestimate_job(figure: &Figure, panel: &Panel) -> crate::jobs::NewJob {
     estimate_job(figure, panel, true)

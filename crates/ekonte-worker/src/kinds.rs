@@ -128,7 +128,7 @@ impl JobHandler for MotionImport {
 /// `pose.estimate`: a figure's strokes become its 3D pose and ranked alternatives, stored on the
 /// figure — unless its strokes changed since the job was made, when a newer job will do it.
 /// Payload: `{"panel_id", "character_id", "fingerprint", "keep_choice"}` (the fingerprint of the
-/// strokes to estimate; `keep_choice` when they are read again after a camera or build change,
+/// strokes to estimate; `keep_choice` when they are read again after a camera, build or height change,
 /// so that the reading someone picked stays picked).
 pub struct PoseEstimate {
     pub libraries: LibraryCache,
@@ -139,7 +139,7 @@ struct PosePayload {
     panel_id: String,
     character_id: String,
     fingerprint: String,
-    /// The same strokes read again (another camera, another build): keep what was picked.
+    /// The same strokes read again (another camera, build or height): keep what was picked.
     #[serde(default)]
     keep_choice: bool,
 }
@@ -166,7 +166,7 @@ impl JobHandler for PoseEstimate {
             // Read on the character's build (its body, or its limbs' scales), at its height.
             let proportions = ctx.store.character(&p.character_id).await?.proportions;
             let (factors, height) = (proportions.body_factors(), proportions.height_m);
-            // Read again after a camera or build change, the reading someone picked is read
+            // Read again after a camera, build or height change, the reading someone picked is read
             // again too (refined against the drawing as the best reading reads it), so that it
             // can stay picked where none of the new readings stands for it.
             let picked = p

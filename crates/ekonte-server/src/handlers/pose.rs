@@ -50,9 +50,26 @@ pub async fn enqueue_estimate(
     caller: &Caller,
     figure: &Figure,
 ) -> ApiResult<Job> {
+    enqueue_reading(
+        state,
+        caller,
+        figure,
+        ekonte_store::boards::pose_estimate_job,
+    )
+    .await
+}
+
+/// Queues the `pose.estimate` job `job` makes of a figure on its panel.
+async fn enqueue_reading(
+    state: &AppState,
+    caller: &Caller,
+    figure: &Figure,
+    job: fn(&Figure, &ekonte_store::models::Panel) -> ekonte_store::jobs::NewJob,
+) -> ApiResult<Job> {
     let panel = state.store.panel(&figure.panel_id).await?;
-    let job = ekonte_store::boards::pose_estimate_job(figure, &panel).by(&caller.user_id);
-    Ok(state.enqueue(job).await?)
+    Ok(state
+        .enqueue(job(figure, &panel).by(&caller.user_id))
+        .await?)
 }
 
 /// After a panel's camera changed, its figures' poses were read through the old one: estimate
@@ -72,8 +89,8 @@ pub async fn reestimate_after_camera_change(
     estimate_readable(state, caller, state.store.list_figures(panel_id).await?).await
 }
 
-/// Starts the estimation of each of `figures` that can be read, again, after its camera or build
-/// changed: a reading someone picked stays picked
+/// Starts the estimation of each of `figures` that can be read, again, after its camera, build or
+/// height changed: a reading someone picked stays picked
 /// ([`ekonte_store::boards::pose_reestimate_job`]).
 async fn estimate_readable(
     state: &AppState,
@@ -81,9 +98,13 @@ async fn estimate_readable(
     figures: Vec<Figure>,
 ) -> ApiResult<()> {
     for figure in figures.iter().filter(|f| f.readable()) {
-        let panel = state.store.panel(&figure.panel_id).await?;
-        let job = ekonte_store::boards::pose_reestimate_job(figure, &panel).by(&caller.user_id);
-        state.enqueue(job).await?;
+        enqueue_reading(
+            state,
+            caller,
+            figure,
+            ekonte_store::boards::pose_reestimate_job,
+        )
+        .await?;
     }
     Ok(())
 }
