@@ -1012,8 +1012,9 @@ impl Estimator {
     }
 
     /// [`Estimator::estimate_probed`] of a figure `height_m` tall: read on this estimator's body
-    /// and [`Estimate::scaled`] to that height ([`prior::TypicalBody::stature`]); the probes
-    /// (readings of the figure at any size) are read at the body's size ([`resized`]) and
+    /// (or on the body it reads from the drawing, [`EstimatorConfig::body_steps`]) and
+    /// [`Estimate::scaled`] to that height ([`prior::TypicalBody::stature`]); the probes
+    /// (readings of the figure at any size) are read at that body's size ([`resized`]) and
     /// returned at the figure's.
     pub fn estimate_at_height(
         &self,
@@ -1021,6 +1022,16 @@ impl Estimator {
         height_m: f64,
         probes: &[JointPositions],
     ) -> Result<(Estimate, Vec<Probe>), SketchError> {
+        if !self.config.body_steps.is_empty() && self.body.is_none() {
+            // The body read, the drawing is read on it again (as its search did, so alike) with
+            // the probes, at its stature: one reading more than the search's.
+            let (_, factors) = self.estimate_reading_body(sketch)?;
+            let (estimate, probed) = self
+                .on_body(self.prior.body.reshaped(&factors))
+                .estimate_at_height(sketch, height_m, probes)?;
+            let body = Some(prior::Build(factors));
+            return Ok((Estimate { body, ..estimate }, probed));
+        }
         let body = self.body();
         let s = height_m / body.stature();
         let probes: Vec<JointPositions> =

@@ -1397,6 +1397,26 @@ const HANGING: [Joint; 9] = [
 /// given another ([`TypicalBody::stature`]).
 pub const STATURE_M: f64 = 1.75;
 
+/// The heights a figure may be read at, metres: from a small child's to past a giant's; a
+/// character's `height_m` and a request's `height_m` alike.
+pub const HEIGHT_RANGE_M: std::ops::RangeInclusive<f64> = 0.3..=3.0;
+
+/// `value` when it is a height a figure may be read at ([`HEIGHT_RANGE_M`]); otherwise what is
+/// wrong with it.
+pub fn height_m(value: f64) -> Result<f64, String> {
+    if !value.is_finite() {
+        Err("must be a finite number of metres".into())
+    } else if !HEIGHT_RANGE_M.contains(&value) {
+        Err(format!(
+            "must be between {} and {} m (got {value})",
+            HEIGHT_RANGE_M.start(),
+            HEIGHT_RANGE_M.end()
+        ))
+    } else {
+        Ok(value)
+    }
+}
+
 /// The sum of a pose's bone lengths (each joint to its parent), metres: its size, whatever its
 /// stance.
 pub fn bone_sum(p: &JointPositions) -> f64 {

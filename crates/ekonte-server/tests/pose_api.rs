@@ -131,6 +131,31 @@ async fn sketches_become_poses() {
         expect(&given, 200, b);
         assert_eq!(given.body["body"]["forearm"], 1.1, "{b}: {}", given.body);
         assert_eq!(given.body["body"]["torso"], 1.0, "{b}");
+
+        // At a character's height: the same readings scaled about the camera's centre by 1.2 m
+        // over the built-in typical body's 1.75 m, each joint, best and alternatives alike.
+        let short = ann
+            .post("/api/v1/pose/estimate?height_m=1.2", sketch.clone())
+            .await;
+        expect(&short, 200, b);
+        let (tall, small) = (joints_of(&r.body), joints_of(&short.body));
+        for k in 0..tall.0.len() {
+            let off = (small.0[k] - tall.0[k] * (1.2 / 1.75)).norm();
+            assert!(off < 1e-3, "{b}: joint {k} off by {off} m");
+        }
+        assert_eq!(readings_of(&short.body).len(), readings_of(&r.body).len());
+        for bad in ["height_m=0.1", "height_m=NaN", "height_m=4"] {
+            let r = ann
+                .post(&format!("/api/v1/pose/estimate?{bad}"), sketch.clone())
+                .await;
+            expect(&r, 422, b);
+            assert_eq!(
+                r.body["error"]["details"]["field"], "height_m",
+                "{b}: {bad}"
+            );
+            let message = r.body["error"]["message"].as_str().unwrap_or_default();
+            assert!(message.contains("must be"), "{b}: {bad}: {message}");
+        }
         for (query, says) in [
             ("body=1,1", "2 factors given"),
             ("body=1,1,1,3,1,1,1,1", "forearm factor is 3"),

@@ -487,7 +487,8 @@ impl TryFrom<ProportionFields> for Proportions {
     type Error = String;
     fn try_from(f: ProportionFields) -> Result<Self, Self::Error> {
         Ok(Proportions {
-            height_m: check_real(f.height_m, 0.3, 3.0).map_err(|e| format!("height_m {e}"))?,
+            height_m: ekonte_pose::prior::height_m(f.height_m)
+                .map_err(|e| format!("height_m {e}"))?,
             arm_scale: check_real(f.arm_scale, 0.5, 2.0).map_err(|e| format!("arm_scale {e}"))?,
             leg_scale: check_real(f.leg_scale, 0.5, 2.0).map_err(|e| format!("leg_scale {e}"))?,
             body: f.body,

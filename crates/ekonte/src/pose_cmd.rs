@@ -26,6 +26,11 @@ pub enum PoseCommand {
         /// measures, as `ekonte pose body` prints them.
         #[arg(long, value_delimiter = ',', num_args = 1)]
         body: Option<Vec<f64>>,
+        /// The figure's height in metres (0.3–3), as a character's: the readings are scaled
+        /// about the camera's centre to it (default: the body's own, 1.75 m on the built-in
+        /// library).
+        #[arg(long, value_name = "METRES")]
+        height: Option<f64>,
     },
     /// Read one body from several drawings of a figure (a character's): the factors on the
     /// typical body's measures (torso, head, upper arm, forearm, thigh, shin, shoulder width,
@@ -50,7 +55,8 @@ pub fn run(cmd: PoseCommand) -> anyhow::Result<()> {
             library,
             read_body,
             body,
-        } => estimate(&sketch, json, &library, read_body, body.as_deref()),
+            height,
+        } => estimate(&sketch, json, &library, read_body, body.as_deref(), height),
         PoseCommand::Body {
             sketches,
             json,
@@ -81,7 +87,12 @@ fn estimate(
     library: &[String],
     read_body: bool,
     body: Option<&[f64]>,
+    height: Option<f64>,
 ) -> anyhow::Result<()> {
+    let height = height
+        .map(ekonte_pose::prior::height_m)
+        .transpose()
+        .map_err(|e| anyhow::anyhow!("--height {e}"))?;
     let sketch = read_sketch(path)?;
     let body = body
         .map(ekonte_pose::prior::body_factors)
@@ -93,9 +104,13 @@ fn estimate(
         None if read_body => reader,
         None => reader.configured(EstimatorConfig::default()),
     };
-    let estimate = estimator
-        .estimate(&sketch)
-        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    let estimate = match height {
+        Some(h) => estimator
+            .estimate_at_height(&sketch, h, &[])
+            .map(|(e, _)| e),
+        None => estimator.estimate(&sketch),
+    }
+    .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     if json {
         println!("{}", serde_json::to_string_pretty(&estimate)?);
     } else {

@@ -401,7 +401,7 @@ async fn two_servers_push_each_others_edits() {
 }
 
 #[test]
-fn the_command_line_estimates_a_pose_on_the_typical_body_or_on_the_body_drawn() {
+fn the_command_line_estimates_a_pose_on_the_typical_body_or_on_the_body_drawn_at_a_height() {
     // A labelled stick figure, facing the camera, with long forearms and short shins.
     let line = |part: &str, a: [f64; 2], b: [f64; 2]| json!({"points": [a, b], "part": part});
     let sketch = json!({
@@ -481,6 +481,46 @@ fn the_command_line_estimates_a_pose_on_the_typical_body_or_on_the_body_drawn() 
     assert!(
         on_body > typical * 1.03,
         "forearm/shin {typical:.3} → {on_body:.3}"
+    );
+    // At a height: every joint scaled about the camera's centre by the height over the body's
+    // stature (the built-in typical body's 1.75 m; the read body's own), the build unchanged.
+    let scale_of = |pose: &serde_json::Value, of: &serde_json::Value| -> f64 {
+        let ratios: Vec<f64> = of["joints"]
+            .as_object()
+            .unwrap()
+            .iter()
+            .flat_map(|(name, p)| {
+                let q = &pose["joints"][name];
+                (0..3)
+                    .filter(|&i| p[i].as_f64().unwrap().abs() > 1e-6)
+                    .map(move |i| q[i].as_f64().unwrap() / p[i].as_f64().unwrap())
+            })
+            .collect();
+        let (lo, hi) = ratios
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(l, h), &r| (l.min(r), h.max(r)));
+        assert!(hi - lo < 1e-6, "not one scale: {lo}–{hi}");
+        lo
+    };
+    let (_, short) = run(&["--height", "1.2"]);
+    let s = scale_of(&short, &plain);
+    assert!((s - 1.2 / 1.75).abs() < 1e-3, "scaled {s}");
+    let (_, short_read) = run(&["--read-body", "--height", "1.2"]);
+    assert_eq!(short_read["body"], said["body"]);
+    let s = scale_of(&short_read, &said);
+    // The body read has the drawing's short shins, so stands shorter than 1.75 m: scaled less
+    // far down to stand 1.2 m (1.2 / 1.638 m in this run).
+    assert!(said["body"]["shin"].as_f64().unwrap() < 1.0, "{said}");
+    assert!(s > 1.2 / 1.75 * 1.01 && s < 1.2 / 1.75 * 1.2, "scaled {s}");
+    let out = ekonte(&["pose", "estimate", figure, "--height", "5"])
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--height must be between 0.3 and 3 m (got 5)"),
+        "{err}"
     );
     let out = ekonte(&["pose", "estimate", figure, "--body", "1,2"])
         .stderr(Stdio::piped())

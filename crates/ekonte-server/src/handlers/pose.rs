@@ -185,6 +185,10 @@ pub struct EstimateQuery {
     /// measures, in the order `POST /pose/body` gives them (a character's body read from all its
     /// drawings; each within 0.5–2).
     body: Option<String>,
+    /// The figure's height in metres (0.3–3), as a character's `height_m`: the readings are
+    /// scaled about the camera's centre to it, so the same drawing reads as a child nearer the
+    /// camera or an adult farther off (default: the body's own, 1.75 m on the built-in library).
+    height_m: Option<f64>,
 }
 
 /// The library a pose request reads with: the project's (which the caller must be able to
@@ -329,8 +333,20 @@ pub async fn estimate(
             message: "give a body or ask for it to be read (`read_body`), not both".into(),
         });
     }
+    let height = q
+        .height_m
+        .map(ekonte_pose::prior::height_m)
+        .transpose()
+        .map_err(|message| ApiError::Invalid {
+            field: "height_m".into(),
+            message,
+        })?;
     let estimate = tokio::task::spawn_blocking(move || {
-        reader(&kit.estimator, read_body, body).estimate(&sketch)
+        let reader = reader(&kit.estimator, read_body, body);
+        match height {
+            Some(h) => reader.estimate_at_height(&sketch, h, &[]).map(|(e, _)| e),
+            None => reader.estimate(&sketch),
+        }
     })
     .await
     .map_err(|e| ApiError::Internal(e.into()))??;
