@@ -136,6 +136,10 @@ export type Joints = Record<string, Vec3>;
 export interface Alternative {
   joints: Joints;
   score: number;
+  /** Its own fit to the drawing (absent on readings stored before session 44). */
+  reprojection_error_px?: number;
+  /** Parts it found no line for, taken from the prior. */
+  inferred?: string[];
 }
 
 /** An estimated pose, in the panel camera's space (x right, y up, looking down −z). */
@@ -335,3 +339,20 @@ export const BONES: [JointName, JointName][] = JOINTS.filter((j) => PARENT[j] !=
 
 export const CANVAS_WIDTH = 1280;
 export const CANVAS_HEIGHT = 720;
+
+/** What the panel says of a figure's pose: its confidence, its fit and the parts taken from the prior. */
+export function poseSummary(pose: Pose | null): string {
+  if (!pose) return "";
+  const parts = [];
+  if (pose.low_confidence) parts.push("low confidence");
+  if (typeof pose.reprojection_error_px === "number") parts.push(`reprojection ${pose.reprojection_error_px.toFixed(1)} px`);
+  if (pose.inferred?.length) parts.push(`inferred: ${pose.inferred.join(", ").replace(/_/g, " ")}`);
+  return parts.join(" · ");
+}
+
+/** An alternative's tooltip: its rank, its share of belief, its fit, what it took from the prior. */
+export function readingTitle(alt: Alternative, i: number): string {
+  const fit = typeof alt.reprojection_error_px === "number" ? `, reprojection ${alt.reprojection_error_px.toFixed(1)} px` : "";
+  const inferred = alt.inferred?.length ? `, inferred: ${alt.inferred.join(", ").replace(/_/g, " ")}` : "";
+  return `Reading ${i + 1}: score ${alt.score.toFixed(3)}${fit}${inferred} (seen from the side)`;
+}

@@ -533,6 +533,16 @@ pub struct Alternative {
     pub joints: JointPositions,
     /// Share of belief among the returned readings (best plus alternatives sum to 1).
     pub score: f64,
+    /// RMS distance, pixels, between this reading's projected joints and the drawn ones.
+    #[serde(default)]
+    pub reprojection_error_px: f64,
+    /// Parts this reading found no line for, taken from the prior.
+    #[serde(
+        serialize_with = "part_names",
+        deserialize_with = "parts_from_names",
+        default
+    )]
+    pub inferred: Vec<Part>,
 }
 
 /// The estimator's answer for one figure; serialises as the contract's pose JSON plus `inferred`,
@@ -579,10 +589,21 @@ impl Estimate {
                 .iter()
                 .map(|a| Alternative {
                     joints: scale(&a.joints),
-                    score: a.score,
+                    ..a.clone()
                 })
                 .collect(),
             ..self.clone()
+        }
+    }
+
+    /// The best reading as one of the readings on offer, beside [`Estimate::alternatives`]: what
+    /// a figure lists first to pick from.
+    pub fn best(&self) -> Alternative {
+        Alternative {
+            joints: self.joints,
+            score: self.score,
+            reprojection_error_px: self.reprojection_error_px,
+            inferred: self.inferred.clone(),
         }
     }
 }
@@ -1835,10 +1856,13 @@ impl Estimator {
             .map(|r| (-(r.cost - min_cost).max(0.0) / 2.0).exp())
             .collect();
         let total: f64 = weights.iter().sum();
-        let inferred: Vec<Part> = Part::ALL
-            .into_iter()
-            .filter(|&p| best.matched[part_index(p)].is_none())
-            .collect();
+        let inferred_of = |r: &Reading| -> Vec<Part> {
+            Part::ALL
+                .into_iter()
+                .filter(|&p| r.matched[part_index(p)].is_none())
+                .collect()
+        };
+        let inferred = inferred_of(&best);
         let low_confidence = best.matched[part_index(Part::Torso)].is_none()
             || inferred.len() > 5
             || best.reproj_px > 0.08 * extent
@@ -1859,6 +1883,8 @@ impl Estimator {
                     .map(|(r, w)| Alternative {
                         joints: r.joints,
                         score: w / total,
+                        reprojection_error_px: r.reproj_px,
+                        inferred: inferred_of(r),
                     })
                     .collect(),
                 reprojection_error_px: best.reproj_px,
@@ -3813,6 +3839,8 @@ mod tests {
             alternatives: vec![Alternative {
                 joints: other,
                 score: 0.2,
+                reprojection_error_px: 2.5,
+                inferred: vec![Part::Head],
             }],
             reprojection_error_px: 1.5,
             inferred: vec![Part::Head],
@@ -3835,6 +3863,12 @@ mod tests {
             assert!((0..JOINT_COUNT).all(|k| (back.0[k] - a.0[k]).norm() < 1e-9));
         }
         assert_eq!(small.alternatives[0].score, 0.2);
+        assert_eq!(small.alternatives[0].reprojection_error_px, 2.5);
+        assert_eq!(small.best().joints, small.joints);
+        assert_eq!(
+            (small.best().score, small.best().inferred),
+            (0.8, vec![Part::Head])
+        );
         assert_eq!((small.score, small.reprojection_error_px), (0.8, 1.5));
         assert_eq!(small.inferred, vec![Part::Head]);
     }

@@ -59,6 +59,12 @@ async fn sketches_become_poses() {
             "in front of the camera"
         );
         assert!(r.body["alternatives"].is_array());
+        // Each alternative says its own fit to the drawing and what it took from the prior.
+        for a in r.body["alternatives"].as_array().unwrap() {
+            let e = a["reprojection_error_px"].as_f64().unwrap_or(f64::NAN);
+            assert!(e.is_finite() && e >= 0.0, "{b}: {a}");
+            assert!(a["inferred"].is_array(), "{b}: {a}");
+        }
 
         // The body read from the drawing too: another reading of the same strokes, still a whole
         // pose in front of the camera; a flag that is not a boolean is a 400 naming it.
@@ -764,6 +770,16 @@ async fn a_reading_picked_stays_picked_when_its_drawing_is_read_again() {
             )
             .await;
         expect(&r, 200, b);
+        // The pose picked says its own fit to the drawing, and what the estimate said of it all.
+        let (chosen, offered) = (&r.body["pose"], &f["alternatives"][k]);
+        assert_eq!(chosen["joints"], offered["joints"], "{b}");
+        let error = chosen["reprojection_error_px"].as_f64();
+        assert!(error.is_some_and(|e| e > 0.0 && e < 25.0), "{b}: {chosen}");
+        assert_eq!(error, offered["reprojection_error_px"].as_f64(), "{b}");
+        assert_eq!(chosen["inferred"], offered["inferred"], "{b}");
+        assert!(chosen["inferred"].is_array(), "{b}: {chosen}");
+        assert_eq!(chosen["low_confidence"], f["pose"]["low_confidence"], "{b}");
+        assert!(chosen["low_confidence"].is_boolean(), "{b}: {chosen}");
         let r = ann
             .post(
                 &format!("{}/flip", figure_url(&hero)),
@@ -791,6 +807,9 @@ async fn a_reading_picked_stays_picked_when_its_drawing_is_read_again() {
                     "{b}: {what}"
                 );
                 let f = ann.get(&figure_url(hero)).await.body;
+                let error = f["pose"]["reprojection_error_px"].as_f64();
+                assert!(error.is_some_and(|e| e > 0.0), "{b}: {what}: {}", f["pose"]);
+                assert!(f["pose"]["low_confidence"].is_boolean(), "{b}: {what}");
                 let pose = joints_of(&f["pose"]);
                 let alts = readings_of(&f);
                 let chosen = f["chosen"].as_u64().unwrap() as usize;

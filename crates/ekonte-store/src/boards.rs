@@ -162,7 +162,8 @@ fn reading_joints(reading: &serde_json::Value) -> Option<ekonte_motion::JointPos
 /// ([`picked_reading`]): of its `alternatives` (the best first) and the `re_read` ones (the pick
 /// read again, offered last), the one that stands for it, its limbs flipped as picked
 /// ([`ekonte_pose::nearest_reading`]). The pose to store — as [`Store::choose_alternative`] and a
-/// flip store it: the estimate's own pose or the alternative, with the joints as picked — its
+/// flip store it: the estimate's own pose or the alternative ([`pose_of_reading`]), with the
+/// joints as picked — its
 /// index, and the alternatives to store. None when nothing was picked or a reading does not
 /// parse.
 fn carried_choice(
@@ -184,7 +185,7 @@ fn carried_choice(
     let mut stored = if k == 0 {
         pose.clone()
     } else {
-        alts[k].clone()
+        pose_of_reading(pose, &alts[k])
     };
     stored["joints"] = serde_json::to_value(joints).ok()?;
     // A re-read pick is offered only when it is the one kept.
@@ -197,6 +198,21 @@ fn carried_choice(
         offered
     };
     Some((stored, chosen as i64, serde_json::Value::Array(alts)))
+}
+
+/// A figure's pose as one of its readings: the reading's own fields (its joints, score,
+/// reprojection error and inferred parts) beside those of the estimate it was read in that hold
+/// for every reading (`low_confidence`, `body`).
+fn pose_of_reading(estimate: &serde_json::Value, reading: &serde_json::Value) -> serde_json::Value {
+    let mut pose = reading.clone();
+    if let (Some(p), Some(e)) = (pose.as_object_mut(), estimate.as_object()) {
+        for key in ["low_confidence", "body"] {
+            if let Some(v) = e.get(key) {
+                p.entry(key).or_insert_with(|| v.clone());
+            }
+        }
+    }
+    pose
 }
 
 /// What a stroke edit ([`Store::add_stroke`], [`Store::remove_stroke`]) did: the figure as it now
@@ -1205,7 +1221,10 @@ impl Store {
                 alts.len()
             )));
         };
-        let pose = alt.clone();
+        let pose = match &f.pose {
+            Some(estimate) => pose_of_reading(estimate, alt),
+            None => alt.clone(),
+        };
         let mut tx = self.begin_write().await?;
         let sb = panel_storyboard(&mut tx, panel_id).await?;
         sqlx::query("UPDATE figures SET pose = $1, chosen = $2, updated_at = $3 WHERE id = $4")

@@ -1,6 +1,7 @@
 //! The kinds of job, each a [`JobHandler`].
 
 use crate::{JobContext, JobError, JobHandler, Registry};
+use ekonte_pose::estimate::Alternative;
 use ekonte_store::motion::LibraryCache;
 use futures::future::BoxFuture;
 use serde::Deserialize;
@@ -198,26 +199,29 @@ impl JobHandler for PoseEstimate {
             let pose =
                 serde_json::to_value(&estimate).map_err(|e| JobError::Permanent(e.to_string()))?;
             // The alternatives a person picks from: the best reading first, then the others.
-            let mut alternatives =
-                vec![serde_json::json!({"joints": estimate.joints, "score": estimate.score})];
-            alternatives.extend(
-                estimate
-                    .alternatives
-                    .iter()
-                    .map(|a| serde_json::json!({"joints": a.joints, "score": a.score})),
-            );
+            let alternatives: Vec<Alternative> = std::iter::once(estimate.best())
+                .chain(estimate.alternatives.iter().cloned())
+                .collect();
             // The pick read again, scored by its share beside the readings returned (the best
-            // one's probe is the first).
-            let re_read: Vec<serde_json::Value> = match probed.as_slice() {
+            // one's probe is the first), fitted to the drawing's lines as the best reading is.
+            let re_read: Vec<Alternative> = match probed.as_slice() {
                 [best, pick, ..] => {
                     let weight = (-(pick.cost - best.cost).max(0.0) / 2.0).exp();
                     let total = 1.0 / estimate.score.max(1e-12);
-                    vec![
-                        serde_json::json!({"joints": pick.joints, "score": weight / (total + weight)}),
-                    ]
+                    vec![Alternative {
+                        joints: pick.joints,
+                        score: weight / (total + weight),
+                        reprojection_error_px: pick.reprojection_px,
+                        inferred: estimate.inferred.clone(),
+                    }]
                 }
                 _ => Vec::new(),
             };
+            let json = |v: &[Alternative]| {
+                serde_json::to_value(v).map_err(|e| JobError::Permanent(e.to_string()))
+            };
+            let (alternatives, re_read) = (json(&alternatives)?, json(&re_read)?);
+            let re_read = re_read.as_array().cloned().unwrap_or_default();
             let stored = ctx
                 .store
                 .set_figure_pose_if_current(
@@ -225,7 +229,7 @@ impl JobHandler for PoseEstimate {
                     &p.character_id,
                     &p.fingerprint,
                     &pose,
-                    &serde_json::Value::Array(alternatives),
+                    &alternatives,
                     p.keep_choice.then_some(re_read.as_slice()),
                 )
                 .await?;

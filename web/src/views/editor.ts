@@ -7,7 +7,7 @@ import * as THREE from "three";
 import { OrbitControls } from "three/examples/jsm/controls/OrbitControls.js";
 import { api, describe } from "../api";
 import { h, clear, toast, isTyping } from "../dom";
-import { BODY_MEASURES, CANVAS_HEIGHT, CANVAS_WIDTH, PARTS, describeBuild, type BodyMeasure, type Character, type Job, type Panel, type Point, type Stroke } from "../model";
+import { BODY_MEASURES, CANVAS_HEIGHT, CANVAS_WIDTH, PARTS, describeBuild, poseSummary, readingTitle, type BodyMeasure, type Character, type Job, type Panel, type Point, type Stroke } from "../model";
 import { drawStrokes, hits, History, PendingEdits, simplify, strokeId, type Edit } from "../sketch";
 import { centroid, quatToYawPitch, yawPitchToQuat } from "../kinematics";
 import { JointedFigure, figureScene, renderer } from "../figure3d";
@@ -734,8 +734,7 @@ export class PanelEditor {
         posed++;
         for (const j of ["ankle_l", "ankle_r"]) lowest = Math.min(lowest, joints[j]?.[1] ?? Infinity);
         if (c.id === this.layer || !focus) focus = centroid(joints);
-        if (c.id === this.layer)
-          this.info.textContent = `${fig?.pose?.low_confidence ? "low confidence · " : ""}reprojection ${(fig?.pose?.reprojection_error_px ?? 0).toFixed(1)} px`;
+        if (c.id === this.layer) this.info.textContent = poseSummary(fig?.pose ?? null);
       }
     }
     if (!posed) this.info.textContent = "";
@@ -782,7 +781,7 @@ export class PanelEditor {
     const side = new THREE.PerspectiveCamera(40, 4 / 3, 0.02, 200);
     alts.slice(0, 6).forEach((alt, i) => {
       const canvas = h("canvas", { width: 120, height: 90 });
-      const button = h("button", { class: `alt ${i === fig?.chosen ? "chosen" : ""}`, title: `Reading ${i + 1}: score ${alt.score.toFixed(3)} (seen from the side)`, "data-index": i,
+      const button = h("button", { class: `alt ${i === fig?.chosen ? "chosen" : ""}`, title: readingTitle(alt, i), "data-index": i,
         onclick: () => this.layer && void this.ctx.send({ kind: "figure.choose", panel_id: this.panelId, character_id: this.layer, index: i }), disabled: !this.ctx.canEdit },
         canvas, h("span", {}, i === fig?.chosen ? "chosen" : `#${i + 1}`));
       this.altsBox.append(button);
