@@ -1945,4 +1945,54 @@ pub(crate) mod tests {
             assert!(worst < 1e-3, "between keys the clip is off by {worst} m");
         }
     }
+
+    #[test]
+    fn a_smaller_characters_keys_draw_the_same_motion_at_its_size() {
+        // Known answer: a child's keys are an adult's scaled about the floor's origin (a figure
+        // read at 1.2 m is the 1.75 m reading scaled by 1.2 / 1.75): the library's windows are
+        // retargeted onto the keys' skeleton, so the motion is the adult's scaled alike, every
+        // frame, with the feet cleaned up on the floor and without.
+        let (sk, walk, index) = walk_index();
+        let frames = [40, 60, 85, 115];
+        let adult = keys_from(&sk, &walk, &frames, 30.0);
+        let s = 1.2 / 1.75;
+        let child = Keys::new(
+            30.0,
+            adult
+                .keys()
+                .iter()
+                .map(|k| Key {
+                    frame: k.frame,
+                    joints: JointPositions(k.joints.0.map(|p| p * s)),
+                })
+                .collect(),
+        )
+        .unwrap();
+        for foot_cleanup in [false, true] {
+            let settings = Settings {
+                foot_cleanup,
+                ..Settings::default()
+            };
+            let run = |keys: &Keys| {
+                let request = Request {
+                    keys,
+                    context: &[],
+                    exclude_clips: &[],
+                };
+                generate(&index, &request, &settings).unwrap()
+            };
+            let (big, small) = (run(&adult), run(&child));
+            assert!(small.gaps.iter().all(|g| g.method == Method::Library));
+            let (big, small) = (big.positions(), small.positions());
+            assert_eq!(big.len(), small.len());
+            let mut worst: f64 = 0.0;
+            for (b, c) in big.iter().zip(&small) {
+                worst = worst.max(JointPositions(b.0.map(|p| p * s)).mean_distance(c));
+            }
+            assert!(
+                worst < 1e-3,
+                "cleanup {foot_cleanup}: the child's motion is off the adult's scaled by {worst} m"
+            );
+        }
+    }
 }
