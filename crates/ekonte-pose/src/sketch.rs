@@ -56,7 +56,7 @@ pub enum SketchError {
     ShortPoint { stroke: usize, point: usize },
     #[error("stroke {stroke}, point {point}: coordinates must be finite numbers")]
     NonFinite { stroke: usize, point: usize },
-    #[error("stroke {stroke}, point {point}: ({x}, {y}) lies farther out than {limit} px, ten times the image's larger side (a point may lie a little outside the image, not arbitrarily far)")]
+    #[error("stroke {stroke}, point {point}: ({}, {}) lies farther out than {limit} px, ten times the image's larger side (a point may lie a little outside the image, not arbitrarily far)", coordinate(*x), coordinate(*y))]
     OutOfImage {
         stroke: usize,
         point: usize,
@@ -74,6 +74,16 @@ pub enum SketchError {
     TooManyLines { count: usize },
     #[error("no body could be read from the strokes: {0}")]
     Unreadable(String),
+}
+
+/// A coordinate as an error message gives it: as written, or in exponent form when it is too
+/// large to read digit by digit (4e152, not 153 digits).
+fn coordinate(v: f64) -> String {
+    if v.abs() < 1e12 {
+        v.to_string()
+    } else {
+        format!("{v:e}")
+    }
 }
 
 impl SketchError {
@@ -469,6 +479,10 @@ mod tests {
             message.contains("(100, 1000000000)") && message.contains("8000 px"),
             "{message}"
         );
+        // Too large to read digit by digit, a coordinate is said in exponent form.
+        let far = Sketch::new(800.0, 600.0, 40.0, vec![stroke(vec![(4e152, -3.3e151)])]);
+        let message = far.unwrap_err().to_string();
+        assert!(message.contains("(4e152, -3.3e151)"), "{message}");
         let huge = Sketch::new(
             800.0,
             600.0,
