@@ -1,5 +1,6 @@
 // The estimated pose as a solid jointed figure in three.js: a sphere per joint, a capsule per
 // bone, a head; seen from the panel camera (so it lines up with the drawing) or from an orbit.
+// The parts the estimate took from the prior (not drawn) are drawn faint.
 
 import * as THREE from "three";
 import { BONES, JOINTS, type Joints } from "./model";
@@ -12,9 +13,12 @@ export class JointedFigure {
   private bones: { a: string; b: string; mesh: THREE.Mesh }[] = [];
   private head: THREE.Mesh;
   private material: THREE.MeshStandardMaterial;
+  /** The same colour, faint: for the parts taken from the prior. */
+  private ghost: THREE.MeshStandardMaterial;
 
   constructor(color: string, radius = 0.035) {
     this.material = new THREE.MeshStandardMaterial({ color: new THREE.Color(color), roughness: 0.55, metalness: 0.05 });
+    this.ghost = new THREE.MeshStandardMaterial({ color: new THREE.Color(color), roughness: 0.55, transparent: true, opacity: 0.3, depthWrite: false });
     const jointMat = new THREE.MeshStandardMaterial({ color: 0x333344, roughness: 0.6 });
     const sphere = new THREE.SphereGeometry(radius * 1.25, 16, 12);
     for (const j of JOINTS) {
@@ -36,9 +40,17 @@ export class JointedFigure {
 
   setColor(color: string): void {
     this.material.color.set(color);
+    this.ghost.color.set(color);
   }
 
-  set(joints: Joints | null | undefined): void {
+  /** The bones drawn faint, by the joint each ends at. */
+  faintBones(): string[] {
+    const out = this.bones.filter((b) => b.mesh.material === this.ghost).map((b) => b.b);
+    return this.head.material === this.ghost ? [...out, "head"] : out;
+  }
+
+  /** Poses the figure; the bones in `inferred` (by the joint each ends at) are drawn faint. */
+  set(joints: Joints | null | undefined, inferred: ReadonlySet<string> = new Set()): void {
     if (!joints) {
       this.group.visible = false;
       return;
@@ -54,6 +66,7 @@ export class JointedFigure {
       const pa = joints[bone.a];
       const pb = joints[bone.b];
       if (!pa || !pb) continue;
+      bone.mesh.material = inferred.has(bone.b) ? this.ghost : this.material;
       a.set(pa[0], pa[1], pa[2]);
       b.set(pb[0], pb[1], pb[2]);
       const length = a.distanceTo(b);
@@ -63,6 +76,7 @@ export class JointedFigure {
       // The capsule's cylinder is 1 long; its caps add a radius at each end.
       bone.mesh.scale.set(1, Math.max(0.001, length - 0.02), 1);
     }
+    this.head.material = inferred.has("head") ? this.ghost : this.material;
     const neck = joints["neck"];
     const top = joints["head"];
     if (neck && top) {

@@ -332,6 +332,30 @@ export const PARENT: Record<JointName, JointName | null> = {
   ankle_r: "knee_r",
 };
 
+/** Each drawn part's bone, by the joint it ends at (its bone runs from that joint's parent). */
+export const PART_END: Record<(typeof PARTS)[number], JointName> = {
+  head: "head",
+  torso: "neck",
+  upper_arm_l: "elbow_l",
+  forearm_l: "wrist_l",
+  upper_arm_r: "elbow_r",
+  forearm_r: "wrist_r",
+  thigh_l: "knee_l",
+  shin_l: "ankle_l",
+  thigh_r: "knee_r",
+  shin_r: "ankle_r",
+};
+
+/** The bones (by the joint each ends at) of the parts a pose took from the prior, not the drawing. */
+export function inferredBones(inferred: readonly string[] | undefined): Set<JointName> {
+  const out = new Set<JointName>();
+  for (const part of inferred ?? []) {
+    const end = PART_END[part as (typeof PARTS)[number]];
+    if (end) out.add(end);
+  }
+  return out;
+}
+
 /** The bones drawn for a figure: each joint but the root, to its parent. */
 export const BONES: [JointName, JointName][] = JOINTS.filter((j) => PARENT[j] !== null).map(
   (j) => [PARENT[j] as JointName, j],

@@ -7,7 +7,7 @@ import * as THREE from "three";
 import { OrbitControls } from "three/examples/jsm/controls/OrbitControls.js";
 import { api, describe } from "../api";
 import { h, clear, toast, isTyping } from "../dom";
-import { BODY_MEASURES, CANVAS_HEIGHT, CANVAS_WIDTH, PARTS, describeBuild, poseSummary, readingTitle, type BodyMeasure, type Character, type Job, type Panel, type Point, type Stroke } from "../model";
+import { BODY_MEASURES, CANVAS_HEIGHT, CANVAS_WIDTH, PARTS, describeBuild, inferredBones, poseSummary, readingTitle, type BodyMeasure, type Character, type Job, type Panel, type Point, type Stroke } from "../model";
 import { drawStrokes, hits, History, PendingEdits, simplify, strokeId, type Edit } from "../sketch";
 import { centroid, quatToYawPitch, yawPitchToQuat } from "../kinematics";
 import { JointedFigure, figureScene, renderer } from "../figure3d";
@@ -729,7 +729,7 @@ export class PanelEditor {
     for (const c of this.ctx.characters) {
       const fig = this.ctx.state.figure(this.panelId, c.id);
       const joints = fig?.pose?.joints ?? null;
-      this.figureFor(c).set(joints);
+      this.figureFor(c).set(joints, inferredBones(fig?.pose?.inferred));
       if (joints) {
         posed++;
         for (const j of ["ankle_l", "ankle_r"]) lowest = Math.min(lowest, joints[j]?.[1] ?? Infinity);
@@ -794,7 +794,7 @@ export class PanelEditor {
         const hidden = [...this.figures.values()].map((f) => [f, f.group.visible] as const);
         for (const [f] of hidden) f.group.visible = false;
         this.preview.setColor(color);
-        this.preview.set(alt.joints);
+        this.preview.set(alt.joints, inferredBones(alt.inferred));
         this.orbitRenderer.render(this.scene, side);
         canvas.getContext("2d")?.drawImage(this.orbit, 0, 0, 120, 90);
         this.preview.group.visible = false;
