@@ -843,6 +843,22 @@ pub fn nearest_reading(
         .min_by(|(i, a), (k, b)| off(a).total_cmp(&off(b)).then(i.cmp(k)))
 }
 
+/// The one scale about the camera's centre that takes each of `before`'s first readings to the
+/// reading of `now` in its place, every joint to within a nanometre a metre: a drawing read as it
+/// was, at another size (a character's height changed, nothing else). None when there is no such
+/// scale, or fewer readings before than now, or none now.
+pub fn common_scale(before: &[JointPositions], now: &[JointPositions]) -> Option<f64> {
+    let (first_before, first_now) = (before.first()?, now.first()?);
+    if before.len() < now.len() {
+        return None;
+    }
+    let s = prior::bone_sum(first_now) / prior::bone_sum(first_before);
+    let alike = |a: &JointPositions, b: &JointPositions| {
+        (0..a.0.len()).all(|k| (a.0[k] * s - b.0[k]).norm() <= 1e-9 * (1.0 + b.0[k].norm()))
+    };
+    (s.is_finite() && s > 0.0 && before.iter().zip(now).all(|(a, b)| alike(a, b))).then_some(s)
+}
+
 /// `p` scaled about the camera's centre so that its bones sum to `bones` metres
 /// ([`prior::bone_sum`]): the same drawing, of a figure that size. As it is when it has no size.
 pub fn resized(p: &JointPositions, bones: f64) -> JointPositions {
@@ -3871,6 +3887,27 @@ mod tests {
         );
         assert_eq!((small.score, small.reprojection_error_px), (0.8, 1.5));
         assert_eq!(small.inferred, vec![Part::Head]);
+    }
+
+    #[test]
+    fn readings_read_again_at_another_size_share_one_scale() {
+        // Known answer: a drawing's readings scaled by 0.8 about the camera's centre are the
+        // same readings at 0.8 the size; one joint a millimetre off, or another reading in a
+        // reading's place, is not. The readings before may run on (a pick read again, kept last).
+        let body = placed(&flat_body(), 0.3);
+        let other = flip_limb(&turned_forearm(&body, 0.5), Part::ForearmL);
+        let scaled = |j: &JointPositions, s: f64| JointPositions(j.0.map(|p| p * s));
+        let before = [body, other, turned_forearm(&body, 0.9)];
+        let now = [scaled(&body, 0.8), scaled(&other, 0.8)];
+        let s = common_scale(&before, &now).expect("one scale");
+        assert!((s - 0.8).abs() < 1e-12, "{s}");
+        assert_eq!(common_scale(&before, &before), Some(1.0));
+        let mut off = now;
+        off[1].0[5].x += 1e-3;
+        assert_eq!(common_scale(&before, &off), None);
+        assert_eq!(common_scale(&before, &[now[1], now[0]]), None);
+        assert_eq!(common_scale(&before[..1], &now), None);
+        assert_eq!(common_scale(&before, &[]), None);
     }
 
     /// `body` with its left forearm turned `a` rad toward the camera from hanging straight down.

@@ -19,7 +19,9 @@ pub mod sketch;
 pub mod synthetic;
 
 pub use camera::Camera;
-pub use estimate::{flip_limb, nearest_reading, Alternative, Estimate, Estimator, EstimatorConfig};
+pub use estimate::{
+    common_scale, flip_limb, nearest_reading, Alternative, Estimate, Estimator, EstimatorConfig,
+};
 pub use prior::{PosePrior, PriorError};
 pub use segments::{Drawing, HeadCircle, LineSegment};
 pub use sketch::{Sketch, SketchError, SketchJson, Stroke};

@@ -964,6 +964,68 @@ async fn a_character_is_read_at_its_height() {
             apart(&hero_readings[0], s, &readings_of(&kid_fig)[0]) < 1e-6,
             "{b}"
         );
+
+        // A pick no reading stands for: the kid's reading farthest from its best, its left
+        // forearm flipped, then a new build, so the pick is read again and kept last. A change
+        // of height alone reads the drawing as before at another size, and the pick is then
+        // itself at that size, exactly, not refitted: back at 1.5 m it is where it was.
+        let patch_kid = |proportions: Value| {
+            let ann = &ann;
+            let jobs_url = &jobs_url;
+            let kid = &kid;
+            async move {
+                let before = estimate_ids(&ann.get(jobs_url).await.body);
+                let r = ann
+                    .patch(
+                        &format!("/api/v1/characters/{kid}"),
+                        json!({ "proportions": proportions }),
+                    )
+                    .await;
+                expect(&r, 200, b);
+                let queued: Vec<String> = estimate_ids(&ann.get(jobs_url).await.body)
+                    .into_iter()
+                    .filter(|id| !before.contains(id))
+                    .collect();
+                assert_eq!(queued.len(), 1, "{b}");
+                assert_eq!(ann.wait_job(&queued[0]).await["state"], "succeeded", "{b}");
+                ann.get(&figure_url(kid)).await.body
+            }
+        };
+        let alts = readings_of(&kid_fig);
+        let off = |a: &JointPositions, b: &JointPositions| ekonte_pose::metrics::mpjpe(a, b);
+        let k = (1..alts.len())
+            .max_by(|&i, &j| off(&alts[i], &alts[0]).total_cmp(&off(&alts[j], &alts[0])))
+            .unwrap();
+        let url = figure_url(&kid);
+        expect(
+            &ann.post(&format!("{url}/choose"), json!({"index": k}))
+                .await,
+            200,
+            b,
+        );
+        let r = ann
+            .post(&format!("{url}/flip"), json!({"part": "forearm_l"}))
+            .await;
+        expect(&r, 200, b);
+        let build = json!({"height_m": 1.5, "body": {"forearm": 1.1, "thigh": 0.95}});
+        let f = patch_kid(build).await;
+        let last = readings_of(&f).len() - 1;
+        assert_eq!(f["chosen"], last, "{b}: the pick read again is kept: {f}");
+        let picked = joints_of(&f["pose"]);
+        let f = patch_kid(json!({"height_m": 1.3, "body": {"forearm": 1.1, "thigh": 0.95}})).await;
+        assert_eq!(f["chosen"], last, "{b}: {f}");
+        let shorter = joints_of(&f["pose"]);
+        eprintln!(
+            "{b}: a re-read pick at 1.3 m is {:.1e} m off itself at 1.5 m scaled",
+            apart(&picked, 1.3 / 1.5, &shorter)
+        );
+        assert!(apart(&picked, 1.3 / 1.5, &shorter) < 1e-9, "{b}");
+        assert!(f["pose"]["reprojection_error_px"].as_f64().is_some(), "{b}");
+        let f = patch_kid(json!({"height_m": 1.5, "body": {"forearm": 1.1, "thigh": 0.95}})).await;
+        assert!(
+            apart(&picked, 1.0, &joints_of(&f["pose"])) < 1e-9,
+            "{b}: {f}"
+        );
         pool.shutdown(Duration::from_secs(5)).await;
     }
 }

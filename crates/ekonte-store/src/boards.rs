@@ -145,6 +145,21 @@ pub fn picked_reading(figure: &Figure) -> Option<ekonte_motion::JointPositions> 
     (figure.chosen != 0 || best_reading(figure) != Some(picked)).then_some(picked)
 }
 
+/// The readings stored on `figure`, the best first (with the pick read again last, when it was
+/// kept so); none when one does not parse.
+pub fn stored_readings(figure: &Figure) -> Vec<ekonte_motion::JointPositions> {
+    let alts = figure
+        .alternatives
+        .as_array()
+        .map_or(&[][..], |a| a.as_slice());
+    let readings: Vec<_> = alts.iter().filter_map(reading_joints).collect();
+    if readings.len() == alts.len() {
+        readings
+    } else {
+        Vec::new()
+    }
+}
+
 /// The best reading of `figure`'s estimate (its first alternative).
 fn best_reading(figure: &Figure) -> Option<ekonte_motion::JointPositions> {
     figure

@@ -174,13 +174,14 @@ impl JobHandler for PoseEstimate {
                 .keep_choice
                 .then(|| ekonte_store::boards::picked_reading(&figure))
                 .flatten();
+            let probe = picked;
             ctx.progress(0.3, "estimating");
             let estimate = tokio::task::spawn_blocking(move || {
                 let sketch = ekonte_pose::Sketch::validate(raw)?;
                 kit.estimator.on_factors(&factors).estimate_at_height(
                     &sketch,
                     height,
-                    picked.as_slice(),
+                    probe.as_slice(),
                 )
             })
             .await
@@ -204,8 +205,21 @@ impl JobHandler for PoseEstimate {
                 .collect();
             // The pick read again, scored by its share beside the readings returned (the best
             // one's probe is the first), fitted to the drawing's lines as the best reading is.
-            let re_read: Vec<Alternative> = match probed.as_slice() {
-                [best, pick, ..] => {
+            // Read as before at another size (the character's height alone changed), the pick
+            // is itself at that size, exactly: refitted, it would drift a little each time.
+            let now: Vec<ekonte_motion::JointPositions> =
+                alternatives.iter().map(|a| a.joints).collect();
+            let before = ekonte_store::boards::stored_readings(&figure);
+            let resized_pick = picked
+                .zip(ekonte_pose::common_scale(&before, &now))
+                .and_then(|(pick, s)| {
+                    let mut was: Alternative = serde_json::from_value(figure.pose.clone()?).ok()?;
+                    was.joints = ekonte_motion::JointPositions(pick.0.map(|q| q * s));
+                    Some(was)
+                });
+            let re_read: Vec<Alternative> = match (resized_pick, probed.as_slice()) {
+                (Some(pick), _) => vec![pick],
+                (None, [best, pick, ..]) => {
                     let weight = (-(pick.cost - best.cost).max(0.0) / 2.0).exp();
                     let total = 1.0 / estimate.score.max(1e-12);
                     vec![Alternative {
@@ -215,7 +229,7 @@ impl JobHandler for PoseEstimate {
                         inferred: estimate.inferred.clone(),
                     }]
                 }
-                _ => Vec::new(),
+                (None, _) => Vec::new(),
             };
             let json = |v: &[Alternative]| {
                 serde_json::to_value(v).map_err(|e| JobError::Permanent(e.to_string()))
