@@ -167,9 +167,9 @@ async function artistsSession(a, b) {
   const edited = await waitFor(async () => ((await characterNow()).proportions.body?.forearm === 1.1 ? (await characterNow()).proportions.body : null), "the build set by hand", 3000);
   assert.equal(edited.value.torso, built.value.torso, "the other measures kept");
   await waitFor(async () => (await pa.textContent("[data-testid=build-text]"))?.includes("forearm +10 %"), "the build set by hand said", 3000);
-  // A child of 1.2 m: the same drawing read nearer the camera, at 1.2 / 1.75 of the depth (to 2 %:
-  // the arm flipped above is a pick, which the figure's readings at the new height keep, read
-  // again as the best reading reads the drawing).
+  // A child of 1.2 m: the same drawing read nearer the camera, at 1.2 / 1.75 of the depth, exactly:
+  // the arm flipped above is a pick, which a change of the height alone keeps at the new size
+  // (read again instead, it drifted 0.4 % in depth here before session 44).
   assert.equal(await pa.textContent("[data-testid=height-text]"), "1.75 m");
   // Every estimate the project queued has run.
   const estimatesRun = async () => {
@@ -188,7 +188,7 @@ async function artistsSession(a, b) {
   await waitFor(estimatesRun, "the figure read at the child's height", 10000);
   const childDepth = (await figureNow()).pose.joints.pelvis[2];
   console.log(`the figure's pelvis at ${adultDepth.toFixed(3)} m for 1.75 m, ${childDepth.toFixed(3)} m for 1.2 m`);
-  assert.ok(Math.abs(childDepth / adultDepth / (1.2 / 1.75) - 1) < 0.02, `${childDepth} against ${adultDepth}`);
+  assert.ok(Math.abs(childDepth / adultDepth / (1.2 / 1.75) - 1) < 1e-9, `${childDepth} against ${adultDepth}`);
   await pa.waitForTimeout(150);
   await pa.screenshot({ path: join(shots, "02-editor-pose.png") });
 
