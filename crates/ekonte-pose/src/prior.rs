@@ -992,7 +992,7 @@ impl PosePrior {
 
     /// The built-in prior: ekonte's own generated motions ([`ekonte_motion::builtin`]).
     pub fn builtin() -> Result<PosePrior, PriorError> {
-        PosePrior::from_clips(&ekonte_motion::builtin::clips(1), 1)
+        PosePrior::from_clips(&ekonte_motion::builtin::clips(1), 2)
     }
 
     /// The views whose descriptor is nearest a drawing's, best first.

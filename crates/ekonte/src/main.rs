@@ -2,6 +2,7 @@
 
 use clap::{Parser, Subcommand};
 
+mod db_library;
 mod import_cmd;
 mod motion_cmd;
 mod pose_cmd;

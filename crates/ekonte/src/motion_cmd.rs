@@ -1,5 +1,6 @@
 //! `ekonte motion …`: the motion library from the command line.
 
+use crate::db_library::DbLibrary;
 use anyhow::Context;
 use clap::Subcommand;
 use ekonte_motion::eigenspace::KChoice;
@@ -59,6 +60,8 @@ pub enum MotionCommand {
         /// BVH files or folders to build the library from, or `builtin` (the default).
         #[arg(long, num_args = 1..)]
         library: Vec<PathBuf>,
+        #[command(flatten)]
+        db: DbLibrary,
         #[arg(long, value_enum, default_value_t = InbetweenFormat::Json)]
         format: InbetweenFormat,
     },
@@ -85,8 +88,9 @@ pub fn run(cmd: MotionCommand) -> anyhow::Result<()> {
         MotionCommand::Inbetween {
             keys,
             library,
+            db,
             format,
-        } => inbetween(&keys, &library, format),
+        } => inbetween(&keys, &library, &db, format),
         MotionCommand::Import {
             files,
             database_url,
@@ -206,22 +210,35 @@ fn write_builtin(dir: &Path, seed: u64) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn inbetween(keys: &Path, library: &[PathBuf], format: InbetweenFormat) -> anyhow::Result<()> {
+fn inbetween(
+    keys: &Path,
+    library: &[PathBuf],
+    db: &DbLibrary,
+    format: InbetweenFormat,
+) -> anyhow::Result<()> {
     use ekonte_motion::inbetween::{inbetween_json, OutputFormat};
     use ekonte_motion::library::Library;
     let text = std::fs::read_to_string(keys)
         .with_context(|| format!("{}: cannot read", keys.display()))?;
     let builtin = library.is_empty() || (library.len() == 1 && library[0] == Path::new("builtin"));
-    let lib = if builtin {
-        Library::builtin(1)?
-    } else {
-        Library::from_paths(library, KChoice::default(), &SegmentParams::default())?
+    let kit = db.kit()?;
+    let owned;
+    let lib = match &kit {
+        Some(kit) => &kit.library,
+        None if builtin => {
+            owned = Library::builtin(1)?;
+            &owned
+        }
+        None => {
+            owned = Library::from_paths(library, KChoice::default(), &SegmentParams::default())?;
+            &owned
+        }
     };
     let format = match format {
         InbetweenFormat::Json => OutputFormat::Json,
         InbetweenFormat::Bvh => OutputFormat::Bvh,
     };
-    let out = inbetween_json(&text, &lib, format)
+    let out = inbetween_json(&text, lib, format)
         .map_err(|e| anyhow::anyhow!("{}: {e}", keys.display()))?;
     println!("{out}");
     Ok(())

@@ -1,5 +1,6 @@
 //! `ekonte pose …`: pose estimation from the command line.
 
+use crate::db_library::DbLibrary;
 use anyhow::Context;
 use clap::Subcommand;
 use ekonte_pose::estimate::READ_BODY_STEPS;
@@ -17,6 +18,8 @@ pub enum PoseCommand {
         /// BVH files or folders to build the prior library from, or `builtin` (the default).
         #[arg(long, num_args = 1..)]
         library: Vec<String>,
+        #[command(flatten)]
+        db: DbLibrary,
         /// Read the figure's body (its bones' lengths, its shoulders' and hips' widths) from the
         /// drawing as well as its pose, instead of reading it on the library's typical body:
         /// far closer for a figure drawn with other proportions, about 30 times slower.
@@ -44,6 +47,8 @@ pub enum PoseCommand {
         /// BVH files or folders to build the prior library from, or `builtin` (the default).
         #[arg(long, num_args = 1..)]
         library: Vec<String>,
+        #[command(flatten)]
+        db: DbLibrary,
     },
 }
 
@@ -53,15 +58,24 @@ pub fn run(cmd: PoseCommand) -> anyhow::Result<()> {
             sketch,
             json,
             library,
+            db,
             read_body,
             body,
             height,
-        } => estimate(&sketch, json, &library, read_body, body.as_deref(), height),
+        } => estimate(
+            &sketch,
+            json,
+            &(library, db),
+            read_body,
+            body.as_deref(),
+            height,
+        ),
         PoseCommand::Body {
             sketches,
             json,
             library,
-        } => read_body(&sketches, json, &library),
+            db,
+        } => read_body(&sketches, json, &(library, db)),
     }
 }
 
@@ -72,19 +86,25 @@ fn read_sketch(path: &Path) -> anyhow::Result<Sketch> {
     Sketch::from_json_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
 }
 
-/// An estimator on the prior from `--library` that reads bodies at the CLI's steps.
-fn body_reader(library: &[String]) -> anyhow::Result<Estimator> {
+/// Where the prior comes from: `--library` paths (or the built-in library), or `--db`.
+type Source = (Vec<String>, DbLibrary);
+
+/// An estimator on the prior from `--library` or `--db` that reads bodies at the CLI's steps.
+fn body_reader((library, db): &Source) -> anyhow::Result<Estimator> {
     let config = EstimatorConfig {
         body_steps: READ_BODY_STEPS.to_vec(),
         ..EstimatorConfig::default()
     };
-    Ok(Estimator::with_config(load_prior(library)?, config))
+    Ok(match db.kit()? {
+        Some(kit) => kit.estimator.configured(config),
+        None => Estimator::with_config(load_prior(library)?, config),
+    })
 }
 
 fn estimate(
     path: &Path,
     json: bool,
-    library: &[String],
+    library: &Source,
     read_body: bool,
     body: Option<&[f64]>,
     height: Option<f64>,
@@ -154,7 +174,7 @@ fn estimate(
     Ok(())
 }
 
-fn read_body(paths: &[PathBuf], json: bool, library: &[String]) -> anyhow::Result<()> {
+fn read_body(paths: &[PathBuf], json: bool, library: &Source) -> anyhow::Result<()> {
     let sketches = paths
         .iter()
         .map(|p| read_sketch(p))

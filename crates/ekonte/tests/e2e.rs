@@ -541,3 +541,153 @@ fn the_command_line_estimates_a_pose_on_the_typical_body_or_on_the_body_drawn_at
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/figure.json"));
 }
+
+/// `ekonte pose estimate --db` and `ekonte motion inbetween --db` read with the database's motion
+/// library, as the server's routes and jobs do, on each backend: the built-in library stored on
+/// the database's first use, or a project's.
+#[tokio::test]
+async fn the_command_line_reads_with_a_databases_library() {
+    let line = |a: [f64; 2], b: [f64; 2]| json!({"points": [a, b]});
+    let sketch = json!({
+        "width": 800, "height": 600, "camera": {"fov_y_deg": 40},
+        "strokes": [
+            line([400.0, 330.0], [400.0, 200.0]),
+            line([400.0, 200.0], [400.0, 170.0]),
+            line([425.0, 205.0], [450.0, 265.0]),
+            line([450.0, 265.0], [470.0, 320.0]),
+            line([375.0, 205.0], [360.0, 270.0]),
+            line([360.0, 270.0], [350.0, 340.0]),
+            line([412.0, 335.0], [425.0, 425.0]),
+            line([425.0, 425.0], [430.0, 500.0]),
+            line([388.0, 335.0], [382.0, 430.0]),
+            line([382.0, 430.0], [380.0, 500.0]),
+        ]
+    });
+    let tmp = tempfile::tempdir().unwrap();
+    let figure = tmp.path().join("figure.json");
+    std::fs::write(&figure, sketch.to_string()).unwrap();
+    let figure = figure.to_str().unwrap();
+    let run = |args: &[&str]| {
+        ekonte(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .output()
+            .unwrap()
+    };
+    let json_of = |args: &[&str]| -> serde_json::Value {
+        let out = run(args);
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let joints = |pose: &serde_json::Value| -> Vec<f64> {
+        let j = pose["joints"].as_object().expect("joints");
+        assert_eq!(j.len(), 15, "{pose}");
+        j.values()
+            .flat_map(|p| p.as_array().unwrap().iter().map(|v| v.as_f64().unwrap()))
+            .collect()
+    };
+    let builtin = json_of(&["pose", "estimate", figure, "--json"]);
+    for db in ekonte_store::testing::fresh_databases().await {
+        let b = db.backend;
+        // The built-in library, stored on the database's first use and read back: the same
+        // reading as the command's own built-in library, but for the stored clips' rounding.
+        let stored = json_of(&["pose", "estimate", figure, "--json", "--db", &db.url]);
+        let apart = joints(&builtin)
+            .iter()
+            .zip(joints(&stored))
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(apart < 1e-6, "{b}: {apart} m apart");
+        assert_eq!(
+            stored["alternatives"].as_array().map(Vec::len),
+            builtin["alternatives"].as_array().map(Vec::len),
+            "{b}"
+        );
+        // Stored once: a second run finds it there.
+        let store = Store::connect(&db.url).await.unwrap();
+        let clips = store.builtin_clip_count().await.unwrap();
+        assert!(clips > 0, "{b}");
+        json_of(&["pose", "estimate", figure, "--json", "--db", &db.url]);
+        assert_eq!(store.builtin_clip_count().await.unwrap(), clips, "{b}");
+
+        // A project without clips of its own reads with the site-wide library; one that is not
+        // there is an error that names it.
+        let user = store
+            .create_user(
+                &ekonte_store::domain::Email::try_from("a@example.com".to_string()).unwrap(),
+                &ekonte_store::domain::Name::try_from("A").unwrap(),
+                "h",
+            )
+            .await
+            .unwrap();
+        let p = store
+            .create_project(
+                &user.id,
+                &ekonte_store::domain::Name::try_from("P").unwrap(),
+                ekonte_store::domain::Fps::try_from(24).unwrap(),
+            )
+            .await
+            .unwrap();
+        let own = json_of(&[
+            "pose",
+            "estimate",
+            figure,
+            "--json",
+            "--db",
+            &db.url,
+            "--project",
+            &p.id,
+        ]);
+        assert_eq!(joints(&own), joints(&stored), "{b}");
+        let out = run(&[
+            "pose",
+            "estimate",
+            figure,
+            "--db",
+            &db.url,
+            "--project",
+            "nope",
+        ]);
+        assert!(!out.status.success(), "{b}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("--project nope: no such project"),
+            "{b}: {err}"
+        );
+
+        // In-betweens from the same library: every frame from the first key to the last.
+        let keys = json!({"fps": 30, "keys": [
+            {"frame": 0, "joints": stored["joints"]},
+            {"frame": 20, "joints": stored["alternatives"][0]["joints"]},
+        ]});
+        let keys_path = tmp.path().join(format!("keys-{b}.json"));
+        std::fs::write(&keys_path, keys.to_string()).unwrap();
+        let between = json_of(&[
+            "motion",
+            "inbetween",
+            keys_path.to_str().unwrap(),
+            "--db",
+            &db.url,
+        ]);
+        assert_eq!(between["frames"].as_array().map(Vec::len), Some(21), "{b}");
+    }
+    // A database and library paths at once, or a project without a database: refused.
+    let out = run(&[
+        "pose",
+        "estimate",
+        figure,
+        "--db",
+        "sqlite://x.db",
+        "--library",
+        "builtin",
+    ]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("cannot be used with"));
+    let out = run(&["pose", "estimate", figure, "--project", "p"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--db"));
+}
