@@ -174,14 +174,13 @@ impl JobHandler for PoseEstimate {
                 .keep_choice
                 .then(|| ekonte_store::boards::picked_reading(&figure))
                 .flatten();
-            let probe = picked;
             ctx.progress(0.3, "estimating");
             let estimate = tokio::task::spawn_blocking(move || {
                 let sketch = ekonte_pose::Sketch::validate(raw)?;
                 kit.estimator.on_factors(&factors).estimate_at_height(
                     &sketch,
                     height,
-                    probe.as_slice(),
+                    picked.as_slice(),
                 )
             })
             .await
