@@ -70,11 +70,7 @@ pub fn run(paths: &[PathBuf], database_url: &str, project: Option<&str>) -> anyh
         })?;
         let key = match project {
             Some(p) => {
-                store
-                    .project_of(ekonte_store::boards::Owned::Storyboard(""))
-                    .await
-                    .ok();
-                if store.list_motion_clips(p, 1, None).await.is_err() {
+                if !store.project_exists(p).await? {
                     anyhow::bail!("project {p} not found");
                 }
                 p.to_string()

@@ -274,6 +274,22 @@ async fn the_command_line_imports_motion() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("broken.bvh:30"), "the file and line: {err}");
+    let out = ekonte(&[
+        "motion",
+        "import",
+        walk.to_str().unwrap(),
+        "--db",
+        &db.url,
+        "--project",
+        "nope",
+    ])
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .output()
+    .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("project nope not found"), "{err}");
     let store = Store::connect(&db.url).await.unwrap();
     let user = store
         .create_user(
