@@ -9,9 +9,12 @@ use std::path::{Path, PathBuf};
 
 #[derive(Subcommand)]
 pub enum PoseCommand {
-    /// Estimate the 3D pose of the stick figure in a sketch JSON file.
+    /// Estimate the 3D pose of the stick figure in a sketch JSON file. Given several, the library
+    /// is built once and each is read in turn: one line each, or with --json one JSON object a
+    /// line, `{"sketch": PATH, "pose": POSE}` or `{"sketch": PATH, "error": MESSAGE}`.
     Estimate {
-        sketch: PathBuf,
+        #[arg(required = true)]
+        sketches: Vec<PathBuf>,
         /// Print the contract's pose JSON.
         #[arg(long)]
         json: bool,
@@ -55,7 +58,7 @@ pub enum PoseCommand {
 pub fn run(cmd: PoseCommand) -> anyhow::Result<()> {
     match cmd {
         PoseCommand::Estimate {
-            sketch,
+            sketches,
             json,
             library,
             db,
@@ -63,7 +66,7 @@ pub fn run(cmd: PoseCommand) -> anyhow::Result<()> {
             body,
             height,
         } => estimate(
-            &sketch,
+            &sketches,
             json,
             &(library, db),
             read_body,
@@ -102,7 +105,7 @@ fn body_reader((library, db): &Source) -> anyhow::Result<Estimator> {
 }
 
 fn estimate(
-    path: &Path,
+    paths: &[PathBuf],
     json: bool,
     library: &Source,
     read_body: bool,
@@ -113,65 +116,101 @@ fn estimate(
         .map(ekonte_pose::prior::height_m)
         .transpose()
         .map_err(|e| anyhow::anyhow!("--height {e}"))?;
-    let sketch = read_sketch(path)?;
     let body = body
         .map(ekonte_pose::prior::body_factors)
         .transpose()
         .map_err(|e| anyhow::anyhow!("--body: {e}"))?;
+    // One sketch is read before the library is built, so that a bad file says so at once.
+    let single = match paths {
+        [path] => Some(read_sketch(path)?),
+        _ => None,
+    };
     let reader = body_reader(library)?;
     let estimator = match body {
         Some(f) => reader.on_factors(&f),
         None if read_body => reader,
         None => reader.configured(EstimatorConfig::default()),
     };
-    let estimate = match height {
-        Some(h) => estimator
-            .estimate_at_height(&sketch, h, &[])
-            .map(|(e, _)| e),
-        None => estimator.estimate(&sketch),
+    let read = |path: &Path, sketch: &Sketch| {
+        match height {
+            Some(h) => estimator.estimate_at_height(sketch, h, &[]).map(|(e, _)| e),
+            None => estimator.estimate(sketch),
+        }
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+    };
+    if let (Some(sketch), [path]) = (single, paths) {
+        let estimate = read(path, &sketch)?;
+        if json {
+            println!("{}", serde_json::to_string_pretty(&estimate)?);
+        } else {
+            println!("{}", summary(path, &estimate));
+        }
+        return Ok(());
     }
-    .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-    if json {
-        println!("{}", serde_json::to_string_pretty(&estimate)?);
-    } else {
-        println!(
-            "{}: pose estimated, reprojection error {:.1} px, {} alternative(s){}{}{}",
-            path.display(),
-            estimate.reprojection_error_px,
-            estimate.alternatives.len(),
-            match &estimate.body {
-                Some(b) => format!(
-                    ", read on the build {}",
-                    ekonte_pose::prior::BODY_SHAPE
-                        .iter()
-                        .zip(b.0)
-                        .map(|(m, f)| format!("{} {f:.2}", m.name()))
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                ),
-                None => String::new(),
-            },
-            if estimate.inferred.is_empty() {
-                String::new()
-            } else {
-                format!(
-                    ", inferred from the prior: {}",
-                    estimate
-                        .inferred
-                        .iter()
-                        .map(|p| p.name())
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                )
-            },
-            if estimate.low_confidence {
-                " (low confidence)"
-            } else {
-                ""
-            },
-        );
+    // Several: every one is read and reported, the failures too, and the command fails if any did.
+    let mut failed = 0;
+    for path in paths {
+        match read_sketch(path).and_then(|sketch| read(path, &sketch)) {
+            Ok(estimate) if json => println!(
+                "{}",
+                serde_json::json!({"sketch": path.display().to_string(), "pose": estimate})
+            ),
+            Ok(estimate) => println!("{}", summary(path, &estimate)),
+            Err(e) => {
+                failed += 1;
+                eprintln!("error: {e:#}");
+                if json {
+                    let error = format!("{e:#}");
+                    let sketch = path.display().to_string();
+                    println!("{}", serde_json::json!({"sketch": sketch, "error": error}));
+                }
+            }
+        }
+    }
+    if failed > 0 {
+        anyhow::bail!("{failed} of {} sketches could not be read", paths.len());
     }
     Ok(())
+}
+
+/// What the command says of an estimate without --json.
+fn summary(path: &Path, estimate: &ekonte_pose::Estimate) -> String {
+    format!(
+        "{}: pose estimated, reprojection error {:.1} px, {} alternative(s){}{}{}",
+        path.display(),
+        estimate.reprojection_error_px,
+        estimate.alternatives.len(),
+        match &estimate.body {
+            Some(b) => format!(
+                ", read on the build {}",
+                ekonte_pose::prior::BODY_SHAPE
+                    .iter()
+                    .zip(b.0)
+                    .map(|(m, f)| format!("{} {f:.2}", m.name()))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ),
+            None => String::new(),
+        },
+        if estimate.inferred.is_empty() {
+            String::new()
+        } else {
+            format!(
+                ", inferred from the prior: {}",
+                estimate
+                    .inferred
+                    .iter()
+                    .map(|p| p.name())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        },
+        if estimate.low_confidence {
+            " (low confidence)"
+        } else {
+            ""
+        },
+    )
 }
 
 fn read_body(paths: &[PathBuf], json: bool, library: &Source) -> anyhow::Result<()> {

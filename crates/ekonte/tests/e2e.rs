@@ -528,6 +528,40 @@ fn the_command_line_estimates_a_pose_on_the_typical_body_or_on_the_body_drawn_at
     // far down to stand 1.2 m (1.2 / 1.638 m in this run).
     assert!(said["body"]["shin"].as_f64().unwrap() < 1.0, "{said}");
     assert!(s > 1.2 / 1.75 * 1.01 && s < 1.2 / 1.75 * 1.2, "scaled {s}");
+    // Several sketches in one call: the library built once, one JSON object a line, in order,
+    // each as the sketch read alone; one that cannot be read is reported in its place, and the
+    // command fails.
+    let bad = tmp.path().join("bad.json");
+    std::fs::write(&bad, r#"{"width": 800, "height": 600, "strokes": []}"#).unwrap();
+    let out = ekonte(&[
+        "pose",
+        "estimate",
+        figure,
+        bad.to_str().unwrap(),
+        figure,
+        "--json",
+    ])
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .output()
+    .unwrap();
+    assert!(!out.status.success());
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("one JSON object a line"))
+        .collect();
+    assert_eq!(lines.len(), 3);
+    for k in [0, 2] {
+        assert_eq!(lines[k]["sketch"], figure);
+        assert_eq!(lines[k]["pose"], plain, "as read alone");
+    }
+    let error = lines[1]["error"].as_str().unwrap_or_default();
+    assert!(
+        error.contains("bad.json") && error.contains("no strokes"),
+        "{error}"
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("1 of 3 sketches could not be read"), "{err}");
     let out = ekonte(&["pose", "estimate", figure, "--height", "5"])
         .stderr(Stdio::piped())
         .output()
