@@ -187,7 +187,12 @@ fn torso_end(part: Part) -> Option<Joint> {
 /// Tunable settings of the estimator.
 #[derive(Clone, Debug)]
 pub struct EstimatorConfig {
-    /// Library hypotheses refined per figure.
+    /// Library views nearest the drawing's distance field, each placed and refined (with its
+    /// mirror) as a coarse reading, when neither the joint-graph parse ([`crate::parse`]) of an
+    /// unlabelled drawing nor the labels of a labelled one give a reading of it. That is rare:
+    /// with 20 instead of 12 (or `refined_readings` 6 instead of 4) the bench's unlabelled and
+    /// child-style variants read to the digit as they do (session 44, seeds 42 and 7).
+    /// `correspondences` and `refined_readings` act on these coarse readings too.
     pub hypotheses: usize,
     /// Noise of a drawn line's position, as a share of the figure's extent.
     pub line_sigma: f64,
@@ -222,9 +227,10 @@ pub struct EstimatorConfig {
     /// Returned readings facing the same way and within this PA-MPJPE (metres) of a cheaper
     /// one read alike, and the dearer goes while three remain (`alike_out`): 0.02.
     pub alike_pa: f64,
-    /// Coarse readings whose drawn joints are looked up again in the library.
+    /// Coarse readings ([`EstimatorConfig::hypotheses`]) kept among the readings refined.
     pub refined_readings: usize,
-    /// Distinct correspondences (which line is which part) of the coarse readings re-read.
+    /// Distinct correspondences (which line is which part) of the coarse readings
+    /// ([`EstimatorConfig::hypotheses`]) read again as labelled drawings.
     pub correspondences: usize,
     /// Best readings tried nearer and farther along the viewing rays.
     pub depth_searched: usize,
