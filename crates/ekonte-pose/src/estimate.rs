@@ -1089,6 +1089,19 @@ impl Estimator {
         Ok((estimate.scaled(s), probed))
     }
 
+    /// [`Estimator::estimate`], of a figure `height_m` tall when that is given
+    /// ([`Estimator::estimate_at_height`]).
+    pub fn estimate_at(
+        &self,
+        sketch: &Sketch,
+        height_m: Option<f64>,
+    ) -> Result<Estimate, SketchError> {
+        match height_m {
+            Some(h) => Ok(self.estimate_at_height(sketch, h, &[])?.0),
+            None => self.estimate(sketch),
+        }
+    }
+
     /// The baseline: the single nearest library view, placed in camera space, no refinement.
     pub fn nearest_pose(&self, sketch: &Sketch) -> Result<JointPositions, SketchError> {
         if let Some((level, turn)) = sketch.levelled() {

@@ -4,7 +4,7 @@
 
 use anyhow::Context;
 use clap::Args;
-use ekonte_store::motion::{LibraryCache, MotionKit};
+use ekonte_store::motion::{store_builtin, LibraryCache, MotionKit, BUILTIN};
 use ekonte_store::Store;
 use std::sync::Arc;
 
@@ -32,15 +32,16 @@ impl DbLibrary {
             let store = Store::connect(url).await.with_context(|| {
                 format!("cannot open the database {}", ekonte_store::redact(url))
             })?;
-            let libraries = LibraryCache::default();
-            let builtin = libraries.ensure_builtin(&store).await?;
-            let Some(project) = &self.project else {
-                return Ok(Some(builtin));
+            let key = match &self.project {
+                Some(project) if !store.project_exists(project).await? => {
+                    anyhow::bail!("--project {project}: no such project in the database")
+                }
+                Some(project) => store.library_key(project).await?,
+                None => BUILTIN.to_string(),
             };
-            if !store.project_exists(project).await? {
-                anyhow::bail!("--project {project}: no such project in the database");
-            }
-            Ok(Some(libraries.for_project(&store, project).await?))
+            // Only the library read with is built: a project's own holds the built-in clips too.
+            store_builtin(&store).await?;
+            Ok(Some(LibraryCache::default().get(&store, &key).await?))
         })
     }
 }

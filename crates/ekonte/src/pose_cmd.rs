@@ -132,11 +132,9 @@ fn estimate(
         None => reader.configured(EstimatorConfig::default()),
     };
     let read = |path: &Path, sketch: &Sketch| {
-        match height {
-            Some(h) => estimator.estimate_at_height(sketch, h, &[]).map(|(e, _)| e),
-            None => estimator.estimate(sketch),
-        }
-        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+        estimator
+            .estimate_at(sketch, height)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
     };
     if let (Some(sketch), [path]) = (single, paths) {
         let estimate = read(path, &sketch)?;

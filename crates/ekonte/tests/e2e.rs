@@ -34,6 +34,26 @@ fn sigterm(p: &Proc) {
         .status();
 }
 
+/// `ekonte ARGS…` run to its end, its output captured.
+fn run_cli(args: &[&str]) -> std::process::Output {
+    ekonte(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .output()
+        .unwrap()
+}
+
+/// The JSON `ekonte ARGS…` prints, once it has succeeded.
+fn cli_json(args: &[&str]) -> serde_json::Value {
+    let out = run_cli(args);
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 async fn wait_until<F, Fut>(what: &str, timeout: Duration, mut check: F)
 where
     F: FnMut() -> Fut,
@@ -105,10 +125,7 @@ async fn the_binary_serves_and_stops_gracefully() {
 
 #[tokio::test]
 async fn a_bad_database_url_is_a_clear_error() {
-    let out = ekonte(&["serve", "--db", "mysql://nope"])
-        .stderr(Stdio::piped())
-        .output()
-        .unwrap();
+    let out = run_cli(&["serve", "--db", "mysql://nope"]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("sqlite: or postgres://"), "{err}");
@@ -231,18 +248,14 @@ async fn the_command_line_imports_motion() {
     let db = ekonte_store::testing::fresh_sqlite();
     let walk = dir.join("bandai-namco-1/dataset-1_walk_normal_001.bvh");
     let bow = dir.join("bandai-namco-1/dataset-1_bow_normal_001.bvh");
-    let out = ekonte(&[
+    let out = run_cli(&[
         "motion",
         "import",
         walk.to_str().unwrap(),
         bow.to_str().unwrap(),
         "--db",
         &db.url,
-    ])
-    .stdout(Stdio::piped())
-    .stderr(Stdio::piped())
-    .output()
-    .unwrap();
+    ]);
     assert!(
         out.status.success(),
         "{}",
@@ -259,22 +272,18 @@ async fn the_command_line_imports_motion() {
         text.lines().take(30).collect::<Vec<_>>().join("\n"),
     )
     .unwrap();
-    let out = ekonte(&[
+    let out = run_cli(&[
         "motion",
         "import",
         walk.to_str().unwrap(),
         broken.to_str().unwrap(),
         "--db",
         &db.url,
-    ])
-    .stdout(Stdio::piped())
-    .stderr(Stdio::piped())
-    .output()
-    .unwrap();
+    ]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("broken.bvh:30"), "the file and line: {err}");
-    let out = ekonte(&[
+    let out = run_cli(&[
         "motion",
         "import",
         walk.to_str().unwrap(),
@@ -282,34 +291,15 @@ async fn the_command_line_imports_motion() {
         &db.url,
         "--project",
         "nope",
-    ])
-    .stdout(Stdio::piped())
-    .stderr(Stdio::piped())
-    .output()
-    .unwrap();
+    ]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("project nope not found"), "{err}");
     let store = Store::connect(&db.url).await.unwrap();
-    let user = store
-        .create_user(
-            &ekonte_store::domain::Email::try_from("a@example.com".to_string()).unwrap(),
-            &ekonte_store::domain::Name::try_from("A").unwrap(),
-            "h",
-        )
-        .await
-        .unwrap();
-    let p = store
-        .create_project(
-            &user.id,
-            &ekonte_store::domain::Name::try_from("P").unwrap(),
-            ekonte_store::domain::Fps::try_from(24).unwrap(),
-        )
-        .await
-        .unwrap();
+    let (_, project) = ekonte_store::testing::seed_project(&store).await;
     assert_eq!(
         store
-            .list_motion_clips(&p.id, 50, None)
+            .list_motion_clips(&project, 50, None)
             .await
             .unwrap()
             .items
@@ -438,24 +428,10 @@ fn the_command_line_estimates_a_pose_on_the_typical_body_or_on_the_body_drawn_at
     let tmp = tempfile::tempdir().unwrap();
     let path = tmp.path().join("figure.json");
     std::fs::write(&path, sketch.to_string()).unwrap();
-    // The command's JSON output, once it has succeeded.
-    let json_of = |args: &[&str]| -> serde_json::Value {
-        let out = ekonte(args)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        serde_json::from_slice(&out.stdout).unwrap()
-    };
     let run = |extra: &[&str]| {
         let mut args = vec!["pose", "estimate", path.to_str().unwrap(), "--json"];
         args.extend(extra);
-        let pose = json_of(&args);
+        let pose = cli_json(&args);
         let joints = pose["joints"].as_object().expect("joints by name").clone();
         assert_eq!(joints.len(), 15, "{pose}");
         let at = |name: &str| -> [f64; 3] {
@@ -484,7 +460,7 @@ fn the_command_line_estimates_a_pose_on_the_typical_body_or_on_the_body_drawn_at
     // The same figure twice as a character's drawings: its body read from them, and the figure
     // read on it, the forearm longer than the typical body's again.
     let figure = path.to_str().unwrap();
-    let body = json_of(&["pose", "body", figure, figure, "--json"]);
+    let body = cli_json(&["pose", "body", figure, figure, "--json"]);
     assert_eq!(body["measures"][3], "forearm", "{body}");
     let factors: Vec<String> = body["factors"]
         .as_array()
@@ -533,18 +509,14 @@ fn the_command_line_estimates_a_pose_on_the_typical_body_or_on_the_body_drawn_at
     // command fails.
     let bad = tmp.path().join("bad.json");
     std::fs::write(&bad, r#"{"width": 800, "height": 600, "strokes": []}"#).unwrap();
-    let out = ekonte(&[
+    let out = run_cli(&[
         "pose",
         "estimate",
         figure,
         bad.to_str().unwrap(),
         figure,
         "--json",
-    ])
-    .stdout(Stdio::piped())
-    .stderr(Stdio::piped())
-    .output()
-    .unwrap();
+    ]);
     assert!(!out.status.success());
     let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
         .lines()
@@ -562,32 +534,23 @@ fn the_command_line_estimates_a_pose_on_the_typical_body_or_on_the_body_drawn_at
     );
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("1 of 3 sketches could not be read"), "{err}");
-    let out = ekonte(&["pose", "estimate", figure, "--height", "5"])
-        .stderr(Stdio::piped())
-        .output()
-        .unwrap();
+    let out = run_cli(&["pose", "estimate", figure, "--height", "5"]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(
         err.contains("--height must be between 0.3 and 3 m (got 5)"),
         "{err}"
     );
-    let out = ekonte(&["pose", "estimate", figure, "--body", "1,2"])
-        .stderr(Stdio::piped())
-        .output()
-        .unwrap();
+    let out = run_cli(&["pose", "estimate", figure, "--body", "1,2"]);
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("--body: 2 factors given"), "{err}");
-    let out = ekonte(&[
+    let out = run_cli(&[
         "pose",
         "estimate",
         "/nonexistent/figure.json",
         "--read-body",
-    ])
-    .stderr(Stdio::piped())
-    .output()
-    .unwrap();
+    ]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("/nonexistent/figure.json"));
 }
@@ -617,22 +580,6 @@ async fn the_command_line_reads_with_a_databases_library() {
     let figure = tmp.path().join("figure.json");
     std::fs::write(&figure, sketch.to_string()).unwrap();
     let figure = figure.to_str().unwrap();
-    let run = |args: &[&str]| {
-        ekonte(args)
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .output()
-            .unwrap()
-    };
-    let json_of = |args: &[&str]| -> serde_json::Value {
-        let out = run(args);
-        assert!(
-            out.status.success(),
-            "{args:?}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        serde_json::from_slice(&out.stdout).unwrap()
-    };
     let joints = |pose: &serde_json::Value| -> Vec<f64> {
         let j = pose["joints"].as_object().expect("joints");
         assert_eq!(j.len(), 15, "{pose}");
@@ -640,12 +587,12 @@ async fn the_command_line_reads_with_a_databases_library() {
             .flat_map(|p| p.as_array().unwrap().iter().map(|v| v.as_f64().unwrap()))
             .collect()
     };
-    let builtin = json_of(&["pose", "estimate", figure, "--json"]);
+    let builtin = cli_json(&["pose", "estimate", figure, "--json"]);
     for db in ekonte_store::testing::fresh_databases().await {
         let b = db.backend;
         // The built-in library, stored on the database's first use and read back: the same
         // reading as the command's own built-in library, but for the stored clips' rounding.
-        let stored = json_of(&["pose", "estimate", figure, "--json", "--db", &db.url]);
+        let stored = cli_json(&["pose", "estimate", figure, "--json", "--db", &db.url]);
         let apart = joints(&builtin)
             .iter()
             .zip(joints(&stored))
@@ -661,28 +608,13 @@ async fn the_command_line_reads_with_a_databases_library() {
         let store = Store::connect(&db.url).await.unwrap();
         let clips = store.builtin_clip_count().await.unwrap();
         assert!(clips > 0, "{b}");
-        json_of(&["pose", "estimate", figure, "--json", "--db", &db.url]);
+        cli_json(&["pose", "estimate", figure, "--json", "--db", &db.url]);
         assert_eq!(store.builtin_clip_count().await.unwrap(), clips, "{b}");
 
         // A project without clips of its own reads with the site-wide library; one that is not
         // there is an error that names it.
-        let user = store
-            .create_user(
-                &ekonte_store::domain::Email::try_from("a@example.com".to_string()).unwrap(),
-                &ekonte_store::domain::Name::try_from("A").unwrap(),
-                "h",
-            )
-            .await
-            .unwrap();
-        let p = store
-            .create_project(
-                &user.id,
-                &ekonte_store::domain::Name::try_from("P").unwrap(),
-                ekonte_store::domain::Fps::try_from(24).unwrap(),
-            )
-            .await
-            .unwrap();
-        let own = json_of(&[
+        let (_, project) = ekonte_store::testing::seed_project(&store).await;
+        let own = cli_json(&[
             "pose",
             "estimate",
             figure,
@@ -690,10 +622,10 @@ async fn the_command_line_reads_with_a_databases_library() {
             "--db",
             &db.url,
             "--project",
-            &p.id,
+            &project,
         ]);
         assert_eq!(joints(&own), joints(&stored), "{b}");
-        let out = run(&[
+        let out = run_cli(&[
             "pose",
             "estimate",
             figure,
@@ -716,7 +648,7 @@ async fn the_command_line_reads_with_a_databases_library() {
         ]});
         let keys_path = tmp.path().join(format!("keys-{b}.json"));
         std::fs::write(&keys_path, keys.to_string()).unwrap();
-        let between = json_of(&[
+        let between = cli_json(&[
             "motion",
             "inbetween",
             keys_path.to_str().unwrap(),
@@ -726,7 +658,7 @@ async fn the_command_line_reads_with_a_databases_library() {
         assert_eq!(between["frames"].as_array().map(Vec::len), Some(21), "{b}");
     }
     // A database and library paths at once, or a project without a database: refused.
-    let out = run(&[
+    let out = run_cli(&[
         "pose",
         "estimate",
         figure,
@@ -737,7 +669,7 @@ async fn the_command_line_reads_with_a_databases_library() {
     ]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("cannot be used with"));
-    let out = run(&["pose", "estimate", figure, "--project", "p"]);
+    let out = run_cli(&["pose", "estimate", figure, "--project", "p"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--db"));
 }

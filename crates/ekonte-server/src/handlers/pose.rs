@@ -342,11 +342,7 @@ pub async fn estimate(
             message,
         })?;
     let estimate = tokio::task::spawn_blocking(move || {
-        let reader = reader(&kit.estimator, read_body, body);
-        match height {
-            Some(h) => reader.estimate_at_height(&sketch, h, &[]).map(|(e, _)| e),
-            None => reader.estimate(&sketch),
-        }
+        reader(&kit.estimator, read_body, body).estimate_at(&sketch, height)
     })
     .await
     .map_err(|e| ApiError::Internal(e.into()))??;
