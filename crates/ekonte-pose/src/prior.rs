@@ -497,26 +497,39 @@ pub fn centroid_and_radius(segs: &[Seg2]) -> Option<(Vector2<f64>, f64)> {
 }
 
 /// The distance field of normalised segments on a GRID × GRID lattice.
+///
+/// Every indexed pose's views take one each (14,400 of the built-in prior's), so the lattice is
+/// swept one segment at a time, each cell keeping its least squared distance and taking one
+/// square root at the end: the same number to the bit as
+/// [`crate::segments::point_segment_distance`]'s least over the segments (a square root is
+/// monotonic and correctly rounded), in a loop the compiler runs in vector instructions.
 pub fn distance_field(segs: &[Seg2], centre: &Vector2<f64>, radius: f64) -> [f32; GRID * GRID] {
-    let mut out = [0f32; GRID * GRID];
-    let norm: Vec<Seg2> = segs
-        .iter()
-        .map(|(a, b)| ((a - centre) / radius, (b - centre) / radius))
-        .collect();
+    let cell = |g: usize| -GRID_HALF + (g as f64 + 0.5) * 2.0 * GRID_HALF / GRID as f64;
+    let (mut px, mut py) = ([0f64; GRID * GRID], [0f64; GRID * GRID]);
     for gy in 0..GRID {
         for gx in 0..GRID {
-            let p = Vector2::new(
-                -GRID_HALF + (gx as f64 + 0.5) * 2.0 * GRID_HALF / GRID as f64,
-                -GRID_HALF + (gy as f64 + 0.5) * 2.0 * GRID_HALF / GRID as f64,
-            );
-            let d = norm
-                .iter()
-                .map(|(a, b)| crate::segments::point_segment_distance(&p, a, b))
-                .fold(f64::INFINITY, f64::min);
-            out[gy * GRID + gx] = d.min(1.5) as f32;
+            px[gy * GRID + gx] = cell(gx);
+            py[gy * GRID + gx] = cell(gy);
         }
     }
-    out
+    let mut least = [f64::INFINITY; GRID * GRID];
+    for (a, b) in segs {
+        let (a, b) = ((a - centre) / radius, (b - centre) / radius);
+        let d = b - a;
+        let len2 = d.norm_squared();
+        for ((best, &x), &y) in least.iter_mut().zip(&px).zip(&py) {
+            let (ux, uy) = (x - a.x, y - a.y);
+            let e2 = if len2 <= 0.0 {
+                ux * ux + uy * uy
+            } else {
+                let t = ((ux * d.x + uy * d.y) / len2).clamp(0.0, 1.0);
+                let (ex, ey) = (x - (a.x + d.x * t), y - (a.y + d.y * t));
+                ex * ex + ey * ey
+            };
+            *best = best.min(e2);
+        }
+    }
+    least.map(|e2| e2.sqrt().min(1.5) as f32)
 }
 
 /// One indexed view: a library pose turned by a yaw, projected orthographically.
@@ -1749,6 +1762,65 @@ mod tests {
     }
     use crate::synthetic;
     use ekonte_motion::Skeleton;
+
+    #[test]
+    fn the_distance_field_is_each_cells_distance_to_the_nearest_segment_to_the_bit() {
+        // Known answer: the field swept a segment at a time is, cell by cell, the least of
+        // `point_segment_distance` over the segments (capped at 1.5), exactly; with segments of
+        // every kind: long, short, off the lattice, a point (zero length) and one repeated.
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for case in 0..200 {
+            let mut segs: Vec<Seg2> = (0..1 + case % 15)
+                .map(|_| {
+                    let a = Vector2::new(rng.gen_range(-1.5..1.5), rng.gen_range(-1.5..1.5));
+                    let b = Vector2::new(rng.gen_range(-1.5..1.5), rng.gen_range(-1.5..1.5));
+                    (a, b)
+                })
+                .collect();
+            segs.push((segs[0].1, segs[0].1));
+            segs.push(segs[0]);
+            let centre = Vector2::new(rng.gen_range(-0.2..0.2), rng.gen_range(-0.2..0.2));
+            let radius = rng.gen_range(0.2..1.0);
+            let field = distance_field(&segs, &centre, radius);
+            for gy in 0..GRID {
+                for gx in 0..GRID {
+                    let at =
+                        |g: usize| -GRID_HALF + (g as f64 + 0.5) * 2.0 * GRID_HALF / GRID as f64;
+                    let p = Vector2::new(at(gx), at(gy));
+                    let want = segs
+                        .iter()
+                        .map(|(a, b)| {
+                            let (a, b) = ((a - centre) / radius, (b - centre) / radius);
+                            crate::segments::point_segment_distance(&p, &a, &b)
+                        })
+                        .fold(f64::INFINITY, f64::min)
+                        .min(1.5) as f32;
+                    assert_eq!(
+                        field[gy * GRID + gx].to_bits(),
+                        want.to_bits(),
+                        "case {case}"
+                    );
+                }
+            }
+        }
+        // And a value worked by hand: one segment along the x axis from −1 to 1, centred, radius
+        // 1; the lattice's cell nearest the origin is (±0.2, ±0.2) away from it.
+        let one = [(Vector2::new(-1.0, 0.0), Vector2::new(1.0, 0.0))];
+        let field = distance_field(&one, &Vector2::zeros(), 1.0);
+        let h = GRID / 2;
+        assert!(
+            (field[h * GRID + h] - 0.2).abs() < 1e-6,
+            "{}",
+            field[h * GRID + h]
+        );
+        // A cell beyond the segment's end: (2.2, 0.2) from the origin is (1.2, 0.2) from (1, 0).
+        let beyond = field[h * GRID + GRID - 1];
+        assert!(
+            (beyond - (1.2f32 * 1.2 + 0.04).sqrt()).abs() < 1e-6,
+            "{beyond}"
+        );
+    }
 
     #[test]
     fn canonical_frame_faces_plus_z_with_left_on_plus_x() {
