@@ -2,6 +2,7 @@
 //! allowed silence is closed and leaves the storyboard's presence; one that answers stays. (Its own
 //! test binary: the silence is shortened for the whole process, through its environment.)
 
+#[path = "api/common/mod.rs"]
 mod common;
 
 use common::ws::{connect_as, next_where, until};

@@ -4,10 +4,8 @@
 //! removed member is disconnected; a role lowered to viewer stops edits at once; and several
 //! clients editing at once all end with the server's state.
 
-mod common;
-
-use common::ws::{ack_and_change, connect, connect_as, next, next_where, send_op, until};
-use common::{board, expect, spawn_apps, Client};
+use crate::common::ws::{ack_and_change, connect, connect_as, next, next_where, send_op, until};
+use crate::common::{board, expect, spawn_apps, Client};
 use futures::SinkExt;
 use rand::{Rng, SeedableRng};
 use serde_json::{json, Value};

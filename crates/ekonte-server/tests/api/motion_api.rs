@@ -2,9 +2,7 @@
 //! job, clips and segments are listed, a segment's eigen-curve is served for plotting, a clip
 //! exports as BVH; a broken file fails the whole job with its file and line, storing nothing.
 
-mod common;
-
-use common::{expect, spawn_apps, Client};
+use crate::common::{expect, spawn_apps, Client};
 use ekonte_store::motion::LibraryCache;
 use ekonte_worker::{Pool, WorkerConfig};
 use serde_json::json;

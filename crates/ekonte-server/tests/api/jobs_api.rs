@@ -2,9 +2,7 @@
 //! always fails ends failed after its retries with its error readable; a queued job can be
 //! cancelled and is then never run.
 
-mod common;
-
-use common::{expect, spawn_apps, Client};
+use crate::common::{expect, spawn_apps, Client};
 use ekonte_worker::{Pool, WorkerConfig};
 use serde_json::json;
 use std::time::Duration;

@@ -1,9 +1,7 @@
 //! Pose estimation over REST against the built-in library: a sketch in, a pose out; a figure's
 //! strokes estimated by a job and stored with alternatives; a stale job skipped; a limb flipped.
 
-mod common;
-
-use common::{board, expect, spawn_apps, Client};
+use crate::common::{board, expect, spawn_apps, Client};
 use ekonte_motion::{Joint, JointPositions, Part, Pose, Skeleton};
 use ekonte_worker::{Pool, WorkerConfig};
 use nalgebra::{Rotation3, UnitQuaternion, Vector3};
@@ -696,7 +694,7 @@ fn estimate_ids(page: &Value) -> Vec<String> {
 }
 
 /// A worker pool on the app's store, one job at a time.
-fn worker(app: &common::TestApp) -> Pool {
+fn worker(app: &crate::common::TestApp) -> Pool {
     Pool::start(
         app.store.clone(),
         ekonte_worker::kinds::registry(app.libraries.clone()),

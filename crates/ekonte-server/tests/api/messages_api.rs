@@ -2,9 +2,7 @@
 //! and for mail a real SMTP server (mailin-embedded) in this test process with a real worker pool
 //! sending through lettre.
 
-mod common;
-
-use common::{expect, spawn_app_with, spawn_apps, Client, TestApp};
+use crate::common::{expect, spawn_app_with, spawn_apps, Client, TestApp};
 use ekonte_server::ServeSettings;
 use ekonte_worker::mail::MailConfig;
 use ekonte_worker::{Pool, WorkerConfig};

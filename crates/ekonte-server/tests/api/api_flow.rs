@@ -2,9 +2,7 @@
 //! panels that reorder, roles that hold, tokens that are limited, and bad input that is refused
 //! with a message naming the field, never a 500.
 
-mod common;
-
-use common::{expect, spawn_apps, Auth, Client};
+use crate::common::{expect, spawn_apps, Auth, Client};
 use reqwest::Method;
 use serde_json::json;
 

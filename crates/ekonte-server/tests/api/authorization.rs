@@ -6,9 +6,7 @@
 //! Every cell runs against fresh rows (made through the storage API), so a DELETE in one cell
 //! cannot change the answer of the next.
 
-mod common;
-
-use common::{spawn_apps, Auth, Client, TestApp};
+use crate::common::{spawn_apps, Auth, Client, TestApp};
 use ekonte_store::boards::{ClipFields, PanelFields, Placement};
 use ekonte_store::domain::*;
 use ekonte_store::projects::StatusFlags;
@@ -441,7 +439,7 @@ async fn people(app: &TestApp) -> People {
     }
 }
 
-#[tokio::test]
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_route_checks_who_is_asking() {
     // The table covers exactly the documented routes.
     let doc = serde_json::to_value(ekonte_server::api_doc()).unwrap();
@@ -485,24 +483,10 @@ async fn every_route_checks_who_is_asking() {
         "the authorisation table and the routes differ"
     );
 
-    for app in spawn_apps().await {
-        let people = people(&app).await;
-        // Every cell has rows of its own, so cells run a few at a time.
-        let cells = TABLE.iter().flat_map(|(method, path, body, expected)| {
-            PRINCIPALS
-                .iter()
-                .enumerate()
-                .map(move |(i, who)| (*method, *path, *body, expected[i], *who))
-        });
-        let failures: Vec<String> = futures::stream::iter(cells.enumerate())
-            .map(|(n, (method, path, body, expected, who))| {
-                let (app, people) = (&app, &people);
-                async move { cell(app, people, n + 1, method, path, body, expected, who).await }
-            })
-            .buffer_unordered(6)
-            .filter_map(|failure| async move { failure })
-            .collect()
-            .await;
+    // The backends' tables are checked side by side, each on a thread of its own.
+    let apps = spawn_apps().await;
+    let failures = futures::future::join_all(apps.iter().map(every_cell)).await;
+    for (app, failures) in apps.iter().zip(failures) {
         assert!(
             failures.is_empty(),
             "{}: {} cells differ:\n{}",
@@ -511,6 +495,27 @@ async fn every_route_checks_who_is_asking() {
             failures.join("\n")
         );
     }
+}
+
+/// Every cell of the table on one app: what differs from the table, a line a cell.
+async fn every_cell(app: &TestApp) -> Vec<String> {
+    let people = people(app).await;
+    // Every cell has rows of its own, so cells run a few at a time.
+    let cells = TABLE.iter().flat_map(|(method, path, body, expected)| {
+        PRINCIPALS
+            .iter()
+            .enumerate()
+            .map(move |(i, who)| (*method, *path, *body, expected[i], *who))
+    });
+    futures::stream::iter(cells.enumerate())
+        .map(|(n, (method, path, body, expected, who))| {
+            let people = &people;
+            async move { cell(app, people, n + 1, method, path, body, expected, who).await }
+        })
+        .buffer_unordered(6)
+        .filter_map(|failure| async move { failure })
+        .collect()
+        .await
 }
 
 /// One cell of the table: fresh rows, the request as `who`, and what differs from `expected`.
