@@ -543,11 +543,7 @@ pub struct Alternative {
     #[serde(default)]
     pub reprojection_error_px: f64,
     /// Parts this reading found no line for, taken from the prior.
-    #[serde(
-        serialize_with = "part_names",
-        deserialize_with = "parts_from_names",
-        default
-    )]
+    #[serde(with = "part_names", default)]
     pub inferred: Vec<Part>,
 }
 
@@ -562,11 +558,7 @@ pub struct Estimate {
     /// RMS distance, pixels, between the best reading's projected joints and the drawn ones.
     pub reprojection_error_px: f64,
     /// Parts not found in the drawing, taken from the prior.
-    #[serde(
-        serialize_with = "part_names",
-        deserialize_with = "parts_from_names",
-        default
-    )]
+    #[serde(with = "part_names", default)]
     pub inferred: Vec<Part>,
     /// The drawing was read poorly (large error, most parts missing, or no torso).
     #[serde(default)]
@@ -614,18 +606,23 @@ impl Estimate {
     }
 }
 
-fn part_names<S: Serializer>(parts: &[Part], s: S) -> Result<S::Ok, S::Error> {
-    s.collect_seq(parts.iter().map(|p| p.name()))
-}
+/// Parts as the contract names them (`forearm_l`), for `#[serde(with)]`.
+mod part_names {
+    use super::*;
 
-fn parts_from_names<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Part>, D::Error> {
-    Vec::<String>::deserialize(d)?
-        .iter()
-        .map(|n| {
-            Part::from_name(n)
-                .ok_or_else(|| serde::de::Error::custom(format!("unknown part `{n}`")))
-        })
-        .collect()
+    pub fn serialize<S: Serializer>(parts: &[Part], s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(parts.iter().map(|p| p.name()))
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<Part>, D::Error> {
+        Vec::<String>::deserialize(d)?
+            .iter()
+            .map(|n| {
+                Part::from_name(n)
+                    .ok_or_else(|| serde::de::Error::custom(format!("unknown part `{n}`")))
+            })
+            .collect()
+    }
 }
 
 /// A drawn item a part can be matched to.
