@@ -148,7 +148,6 @@ export class PanelEditor {
         this.spinner,
         this.unreadNote,
         h("div", { class: "spacer" }),
-        this.info,
         h("button", { title: "Messages about this panel (M)", onclick: () => document.body.classList.toggle("drawer-open") }, "Messages"),
       ),
       h("div", { class: "editor-body" },
@@ -158,7 +157,9 @@ export class PanelEditor {
         h("div", { class: "stage-col" }, h("div", { class: "stage" }, this.sketch, this.gl),
           h("h3", {}, "Timing in this panel"), this.timeline.element),
         h("div", { class: "inspector" },
-          h("h3", {}, "3D pose"), this.orbit,
+          // The pose's fit and what it took from the prior, under its view: the toolbar had no room
+          // for it at 1280 px ("reproje…").
+          h("h3", {}, "3D pose"), this.orbit, this.info,
           h("h3", {}, "Alternatives"), this.altsBox,
           h("h3", {}, "Flip toward / away"), this.flipBox,
           h("h3", {}, "Panel"),
@@ -589,7 +590,6 @@ export class PanelEditor {
     if (!c) return;
     this.buildBox.append(
       h("span", { class: "muted", "data-testid": "height-text", title: `${c.name}'s figures are read at this height: the drawing says where a figure is on the panel, its height how far from the camera` }, `${c.proportions.height_m.toFixed(2)} m`),
-      h("span", { class: "muted" }, " · "),
       h("span", { class: "muted", "data-testid": "build-text", title: `${c.name}'s figures are read on this build` }, describeBuild(c.proportions)));
     if (!this.ctx.canEdit) return;
     this.buildBox.append(
