@@ -22,7 +22,9 @@
 //! skips probing the drawings whose top three miss, for a profile of the estimates alone;
 //! EKONTE_BENCH_HELD_OUT=cmu leaves one CMU take out instead, a fold a take, at most
 //! EKONTE_BENCH_DRAWINGS poses from each, drawn on the subject's own body, and
-//! `cmu-library-body` the same poses on the library's typical body).
+//! `cmu-library-body` the same poses on the library's typical body). Data without the Bandai
+//! Namco styles (EKONTE_MOTION_DATA naming another capture) is read as `cmu` reads the CMU takes,
+//! every clip a take (in at most 12 folds), rather than as folds with nothing to draw.
 
 use cpu_time::ProcessTime;
 use ekonte_motion::{Joint, JointPositions, Part, JOINT_COUNT};
@@ -764,7 +766,18 @@ fn folds(per_fold: usize, phase: usize) -> (String, Vec<(PosePrior, Vec<JointPos
             test.into_iter().step_by(step).take(n).collect()
         };
         let held_out = std::env::var("EKONTE_BENCH_HELD_OUT").unwrap_or_default();
-        if held_out == "cmu" || held_out == "cmu-library-body" {
+        let styles = ["normal", "happy", "old", "childish", "giant", "tired"];
+        // Data without the Bandai Namco styles (another capture put in the folder, or the CMU
+        // takes alone) is read take by take, on each take's own body, as `cmu` reads the CMU
+        // takes: the styles' folds would hold no drawing.
+        let styled = clips.iter().any(|c| {
+            c.label
+                .style
+                .as_deref()
+                .is_some_and(|s| styles.contains(&s))
+        });
+        let by_take = held_out == "cmu" || held_out == "cmu-library-body" || !styled;
+        if by_take {
             // Leave one CMU take out (the clips without a style: subject 02's ten and subject
             // 05's dance, captured at 120 fps), the prior every other clip: subject 02's other
             // takes hold that performer's poses, subject 05 has no other take. The estimator
@@ -772,15 +785,29 @@ fn folds(per_fold: usize, phase: usize) -> (String, Vec<(PosePrior, Vec<JointPos
             // performer's); `cmu-library-body` draws each held-out pose on that body (its bone
             // directions and torso twist kept, `TypicalBody::pose`), `cmu` on the CMU subject's
             // own: what the body drawn, not the pose, costs.
+            // The takes are the clips without a style (with the styles: every clip). More takes
+            // than `MAX_TAKE_FOLDS` are held out in that many groups (take k in group k mod the
+            // count), so that a large capture builds a bounded number of priors.
+            const MAX_TAKE_FOLDS: usize = 12;
             let takes: Vec<&str> = clips
                 .iter()
-                .filter(|c| c.label.style.is_none())
+                .filter(|c| !styled || c.label.style.is_none())
                 .map(|c| c.name.as_str())
                 .collect();
-            let folds: Vec<_> = takes
+            let groups: Vec<Vec<&str>> = (0..takes.len().min(MAX_TAKE_FOLDS))
+                .map(|g| {
+                    takes
+                        .iter()
+                        .skip(g)
+                        .step_by(MAX_TAKE_FOLDS)
+                        .copied()
+                        .collect()
+                })
+                .collect();
+            let folds: Vec<_> = groups
                 .iter()
-                .filter_map(|take| {
-                    let is_test = |c: &ekonte_motion::Clip| c.name == *take;
+                .filter_map(|group| {
+                    let is_test = |c: &ekonte_motion::Clip| group.contains(&c.name.as_str());
                     let train: Vec<_> = clips.iter().filter(|c| !is_test(c)).cloned().collect();
                     let prior = PosePrior::from_clips(&train, 4).ok()?;
                     let test = spread(drawn(&is_test), per_fold);
@@ -795,8 +822,12 @@ fn folds(per_fold: usize, phase: usize) -> (String, Vec<(PosePrior, Vec<JointPos
                         .zip(&on_body)
                         .map(|(a, b)| n_mpjpe(b, a).0 * 1000.0)
                         .collect();
-                    let test = if held_out == "cmu" { test } else { on_body };
-                    Some(((prior, test), apart))
+                    let test = if held_out == "cmu-library-body" {
+                        on_body
+                    } else {
+                        test
+                    };
+                    (!test.is_empty()).then_some(((prior, test), apart))
                 })
                 .collect();
             let (folds, apart): (Vec<_>, Vec<Vec<f64>>) = folds.into_iter().unzip();
@@ -805,22 +836,29 @@ fn folds(per_fold: usize, phase: usize) -> (String, Vec<(PosePrior, Vec<JointPos
             if !folds.is_empty() {
                 return (
                     format!(
-                        "shared capture, {} clips; leave-one-take-out over the {} CMU takes (prior: every other clip, every 4th frame; test: every 30th frame from frame {phase}, at most {per_fold} a take, drawn on {}; each pose on the library's typical body is {floor:.1} mm N-MPJPE from itself on the subject's)",
+                        "shared capture, {} clips; {} (prior: every other clip, every 4th frame; test: every 30th frame from frame {phase}, at most {per_fold} a fold, drawn on {}; each pose on the library's typical body is {floor:.1} mm N-MPJPE from itself on the subject's)",
                         clips.len(),
-                        takes.len(),
-                        if held_out == "cmu" { "the subject's own body" } else { "the library's typical body" }
+                        match (styled, groups.len() < takes.len()) {
+                            (true, _) => format!("leave-one-take-out over the {} takes without a Bandai style (the CMU takes)", takes.len()),
+                            (false, false) => format!("leave-one-take-out over the {} takes (no Bandai style in the data)", takes.len()),
+                            (false, true) => format!("the {} takes held out in {} groups, take k in group k mod {} (no Bandai style in the data)", takes.len(), groups.len(), groups.len()),
+                        },
+                        if held_out == "cmu-library-body" { "the library's typical body" } else { "the subject's own body" }
                     ),
                     folds,
                 );
             }
         }
-        let styles = ["normal", "happy", "old", "childish", "giant", "tired"];
+        // A style the data lacks is no fold.
         let folds: Vec<_> = styles
             .iter()
             .filter_map(|style| {
                 let is_test = |c: &ekonte_motion::Clip| c.label.style.as_deref() == Some(*style);
-                let train: Vec<_> = clips.iter().filter(|c| !is_test(c)).cloned().collect();
                 let test = drawn(&is_test);
+                if test.is_empty() {
+                    return None;
+                }
+                let train: Vec<_> = clips.iter().filter(|c| !is_test(c)).cloned().collect();
                 let prior = PosePrior::from_clips(&train, 4).ok()?;
                 Some((prior, spread(test, per_fold)))
             })
