@@ -20,6 +20,8 @@
 //! 0, picks which frame of every 30 the held-out poses are (every seed draws the same poses:
 //! another phase draws others); EKONTE_BENCH_NO_MISSES=1
 //! skips probing the drawings whose top three miss, for a profile of the estimates alone;
+//! EKONTE_BENCH_DUMP=DIR writes each of those drawings there (`NAME.sketch.json`, which
+//! `ekonte pose estimate` reads, and `NAME.truth.json`, the pose drawn and the best reading);
 //! EKONTE_BENCH_HELD_OUT=cmu leaves one CMU take out instead, a fold a take, at most
 //! EKONTE_BENCH_DRAWINGS poses from each, drawn on the subject's own body, and
 //! `cmu-library-body` the same poses on the library's typical body). Data without the Bandai
@@ -726,6 +728,33 @@ fn variants() -> Vec<Variant> {
     out
 }
 
+/// Writes a drawing whose top three miss: `NAME.sketch.json`, the contract's sketch (what
+/// `ekonte pose estimate` reads), and `NAME.truth.json`, the pose drawn and the best reading
+/// (camera space, as the estimate's) with the best of three's PA-MPJPE in mm.
+fn dump_miss(
+    dir: &std::path::Path,
+    name: &str,
+    sketch: &ekonte_pose::Sketch,
+    truth: &JointPositions,
+    e: &ekonte_pose::Estimate,
+    best3_pa_mm: f64,
+) {
+    let write = |file: String, value: serde_json::Value| {
+        let path = dir.join(file);
+        if let Err(err) = std::fs::write(&path, value.to_string()) {
+            eprintln!("{}: {err}", path.display());
+        }
+    };
+    write(
+        format!("{name}.sketch.json"),
+        serde_json::to_value(sketch.to_json()).expect("a sketch serialises"),
+    );
+    write(
+        format!("{name}.truth.json"),
+        serde_json::json!({"truth": truth, "best": e.joints, "best3_pa_mm": best3_pa_mm}),
+    );
+}
+
 /// (description, list of (prior, held-out canonical poses)) folds.
 ///
 /// Real capture: the Bandai Namco clips of one style are held out per fold (every 30th frame of
@@ -915,6 +944,12 @@ fn main() {
     println!("|{}|", ["-"; 14].map(|_| "---").join("|"));
     // The misses' probes run the estimator again: a profile of the estimates leaves them out.
     let diagnose_misses = std::env::var_os("EKONTE_BENCH_NO_MISSES").is_none();
+    // EKONTE_BENCH_DUMP=DIR: each drawing whose top three all miss 30 mm PA, written for a look at
+    // it alone (`dump_miss`).
+    let dump: Option<std::path::PathBuf> = std::env::var_os("EKONTE_BENCH_DUMP").map(Into::into);
+    if let Some(dir) = &dump {
+        std::fs::create_dir_all(dir).expect("EKONTE_BENCH_DUMP: cannot make the folder");
+    }
     let only: Option<Vec<String>> = std::env::var("EKONTE_BENCH_VARIANTS")
         .ok()
         .map(|v| v.split(',').map(|s| s.trim().to_string()).collect());
@@ -1059,6 +1094,18 @@ fn main() {
                             v.opts.noise,
                             ms,
                         );
+                        if let (Some(dir), Some(&b)) = (&dump, ours.best3.last()) {
+                            if b > 30.0 {
+                                dump_miss(
+                                    dir,
+                                    &format!("{}-{}", v.name, case_no - 1),
+                                    &sketch,
+                                    &case.truth,
+                                    &e,
+                                    b,
+                                );
+                            }
+                        }
                         if diagnose_misses
                             && !v.read_body
                             && !v.told_body
