@@ -1094,23 +1094,13 @@ fn main() {
                             v.opts.noise,
                             ms,
                         );
-                        if let (Some(dir), Some(&b)) = (&dump, ours.best3.last()) {
-                            if b > 30.0 {
-                                dump_miss(
-                                    dir,
-                                    &format!("{}-{}", v.name, case_no - 1),
-                                    &sketch,
-                                    &case.truth,
-                                    &e,
-                                    b,
-                                );
-                            }
+                        // The best of the top three, when it misses 30 mm PA.
+                        let missed = ours.best3.last().copied().filter(|&b| b > 30.0);
+                        if let (Some(dir), Some(b)) = (&dump, missed) {
+                            let name = format!("{}-{}", v.name, case_no - 1);
+                            dump_miss(dir, &name, &sketch, &case.truth, &e, b);
                         }
-                        if diagnose_misses
-                            && !v.read_body
-                            && !v.told_body
-                            && ours.best3.last().is_some_and(|&b| b > 30.0)
-                        {
+                        if diagnose_misses && !v.read_body && !v.told_body && missed.is_some() {
                             if let Some(m) = classify_miss(&est, &sketch, &e, &case.truth) {
                                 ours.misses[m as usize] += 1;
                             }

@@ -496,6 +496,11 @@ pub fn centroid_and_radius(segs: &[Seg2]) -> Option<(Vector2<f64>, f64)> {
     (r > 1e-12).then_some((c, r))
 }
 
+/// The centre of the lattice's `g`-th cell along either axis, in normalised units.
+fn lattice(g: usize) -> f64 {
+    -GRID_HALF + (g as f64 + 0.5) * 2.0 * GRID_HALF / GRID as f64
+}
+
 /// The distance field of normalised segments on a GRID × GRID lattice.
 ///
 /// Every indexed pose's views take one each (14,400 of the built-in prior's), so the lattice is
@@ -504,12 +509,11 @@ pub fn centroid_and_radius(segs: &[Seg2]) -> Option<(Vector2<f64>, f64)> {
 /// [`crate::segments::point_segment_distance`]'s least over the segments (a square root is
 /// monotonic and correctly rounded), in a loop the compiler runs in vector instructions.
 pub fn distance_field(segs: &[Seg2], centre: &Vector2<f64>, radius: f64) -> [f32; GRID * GRID] {
-    let cell = |g: usize| -GRID_HALF + (g as f64 + 0.5) * 2.0 * GRID_HALF / GRID as f64;
     let (mut px, mut py) = ([0f64; GRID * GRID], [0f64; GRID * GRID]);
     for gy in 0..GRID {
         for gx in 0..GRID {
-            px[gy * GRID + gx] = cell(gx);
-            py[gy * GRID + gx] = cell(gy);
+            px[gy * GRID + gx] = lattice(gx);
+            py[gy * GRID + gx] = lattice(gy);
         }
     }
     let mut least = [f64::INFINITY; GRID * GRID];
@@ -1785,9 +1789,7 @@ mod tests {
             let field = distance_field(&segs, &centre, radius);
             for gy in 0..GRID {
                 for gx in 0..GRID {
-                    let at =
-                        |g: usize| -GRID_HALF + (g as f64 + 0.5) * 2.0 * GRID_HALF / GRID as f64;
-                    let p = Vector2::new(at(gx), at(gy));
+                    let p = Vector2::new(lattice(gx), lattice(gy));
                     let want = segs
                         .iter()
                         .map(|(a, b)| {

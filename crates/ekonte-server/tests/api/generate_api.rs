@@ -4,7 +4,7 @@
 //! library clips of one action, sampled as BVH, and used by a timeline clip (`motion_ref`
 //! `variation:<id>`, seed, amount) so generation changes between the keys and keeps the keys.
 
-use crate::common::{expect, hero_and_storyboard, spawn_apps, Client};
+use crate::common::{expect, hero_and_storyboard, spawn_apps, Auth, Client};
 use ekonte_motion::{Joint, Pose, Skeleton};
 use ekonte_worker::{Pool, WorkerConfig};
 use nalgebra::{UnitQuaternion, Vector3};
@@ -140,7 +140,7 @@ async fn a_storyboard_becomes_motion() {
 
         let http = reqwest::Client::new();
         let cookie = match &ann.auth {
-            crate::common::Auth::Session { cookie, .. } => cookie.clone(),
+            Auth::Session { cookie, .. } => cookie.clone(),
             _ => unreachable!("ann signed in with a password"),
         };
         let glb = http
