@@ -766,6 +766,47 @@ fn detect_up(pos: &[JointPositions]) -> UnitQuaternion<f64> {
     swing(&axis, &Vector3::y())
 }
 
+/// The source joint at the base of the neck, where the mapped neck sits below the shoulders.
+///
+/// The canonical neck is where the neck leaves the shoulder line, the top of a drawn torso, with
+/// the shoulders hung beside and a little under it. Some skeletons start their neck chain lower,
+/// where the collar bones start: CMU's `Neck` (ASF `lowerneck`) is about 5 cm under its shoulders
+/// and 18 cm under its head, where `Neck1` (`upperneck`) is 4 cm above them, as the Bandai Namco
+/// performer's `Neck` is. So when the mapped neck lies below the shoulders' midpoint along the
+/// torso (pelvis → head, the mean over `raw`, the frames sampled every `step`), the first joint on the way up to the
+/// head that lies level with them or above is taken instead; `None` keeps the mapping.
+fn neck_base(
+    bvh: &Bvh,
+    m: &[usize; JOINT_COUNT],
+    raw: &[JointPositions],
+    step: usize,
+) -> Option<usize> {
+    let (neck, head) = (m[Joint::Neck.index()], m[Joint::Head.index()]);
+    // How far a point lies above the shoulders' midpoint along the torso, over the frames.
+    let (mut p, mut r) = (Vec::new(), Vec::new());
+    let mut above = |joint: usize| -> f64 {
+        let mut sum = 0.0;
+        for (k, jp) in raw.iter().enumerate() {
+            bvh.global_pose(k * step, &mut p, &mut r);
+            let up = (jp.get(Joint::Head) - jp.get(Joint::Pelvis)).normalize();
+            let shoulders = (jp.get(Joint::ShoulderL) + jp.get(Joint::ShoulderR)) * 0.5;
+            sum += (p[joint] - shoulders).dot(&up);
+        }
+        sum / raw.len().max(1) as f64
+    };
+    if above(neck) >= 0.0 {
+        return None;
+    }
+    // The joints strictly between the neck and the head, from the neck up.
+    let mut between = Vec::new();
+    let mut j = bvh.joints[head].parent?;
+    while j != neck {
+        between.push(j);
+        j = bvh.joints[j].parent?;
+    }
+    between.into_iter().rev().find(|&j| above(j) >= 0.0)
+}
+
 fn chain_length(pos: &[JointPositions]) -> f64 {
     use Joint::*;
     let pairs = [(HipL, KneeL), (KneeL, AnkleL), (Pelvis, Neck), (Neck, Head)];
@@ -820,7 +861,13 @@ pub fn detect(bvh: &Bvh) -> Result<Mapping, RetargetError> {
             })
             .collect()
     };
-    let raw = sample_bvh(&joints);
+    let mut raw = sample_bvh(&joints);
+    if family != Family::Canonical {
+        if let Some(neck) = neck_base(bvh, &joints, &raw, step) {
+            joints[Joint::Neck.index()] = neck;
+            raw = sample_bvh(&joints);
+        }
+    }
     let up = detect_up(&raw);
     let units = pick_units(chain_length(&raw));
     let mut swapped_sides = false;
@@ -1921,6 +1968,63 @@ mod family_tests {
             .map(|(a, b)| a.mean_distance(&b))
             .fold(0.0, f64::max);
         assert!(worst < 1e-9, "{worst}");
+    }
+
+    /// A CMU skeleton starts its neck chain where the collar bones start, under the shoulders
+    /// (`Neck`, then `Neck1` above them): the canonical neck is the joint at the base of the
+    /// neck, over the shoulder line. A neck already over the shoulders is kept.
+    #[test]
+    fn the_neck_is_the_joint_over_the_shoulders_where_the_first_neck_joint_is_under_them() {
+        let names: Vec<(&'static str, &'static str)> = vec![
+            ("hips", "Hips"),
+            ("spine1", "Spine"),
+            ("spine2", "Spine1"),
+            ("neck", "Neck"),
+            ("head", "Head"),
+            ("collar_l", "LeftShoulder"),
+            ("shoulder_l", "LeftArm"),
+            ("elbow_l", "LeftForeArm"),
+            ("wrist_l", "LeftHand"),
+            ("collar_r", "RightShoulder"),
+            ("shoulder_r", "RightArm"),
+            ("elbow_r", "RightForeArm"),
+            ("wrist_r", "RightHand"),
+            ("hip_l", "LeftUpLeg"),
+            ("knee_l", "LeftLeg"),
+            ("ankle_l", "LeftFoot"),
+            ("toe_l", "LeftToeBase"),
+            ("hip_r", "RightUpLeg"),
+            ("knee_r", "RightLeg"),
+            ("ankle_r", "RightFoot"),
+            ("toe_r", "RightToeBase"),
+        ];
+        // The shoulders sit 12 cm over the last spine joint; the neck at `neck` cm over it,
+        // `Neck1` 5 cm over the neck, the head 8 cm over `Neck1`.
+        let with_neck_at = |neck: f64| {
+            let mut layout = humanoid(&names);
+            let at = |l: &Layout, n: &str| l.iter().position(|j| j.0 == n).unwrap();
+            let k = at(&layout, "Neck");
+            layout[k].2 = [0.0, neck, 0.0];
+            layout.insert(k + 1, ("Neck1", Some("Neck"), [0.0, 5.0, 0.0], SPINE));
+            let h = at(&layout, "Head");
+            layout[h].1 = Some("Neck1");
+            layout[h].2 = [0.0, 8.0, 0.0];
+            let bvh = build(&layout, 90, 9);
+            let mapping = detect(&bvh).unwrap();
+            let neck = &bvh.joints[mapping.joints[Joint::Neck.index()]].name;
+            let (clip, report) = retarget(&bvh, "synthetic").unwrap();
+            assert!(report.residual_mean_m < 0.02, "{report}");
+            let shoulder = clip.skeleton.offsets[Joint::ShoulderL.index()];
+            (neck.clone(), shoulder.y)
+        };
+        // CMU's layout: the neck 3 cm under the shoulders, `Neck1` 2 cm over them.
+        let (neck, shoulder_y) = with_neck_at(9.0);
+        assert_eq!(neck, "Neck1");
+        assert!((-0.03..-0.01).contains(&shoulder_y), "{shoulder_y}");
+        // The neck 1 cm over the shoulders already: kept.
+        let (neck, shoulder_y) = with_neck_at(13.0);
+        assert_eq!(neck, "Neck");
+        assert!((-0.02..0.0).contains(&shoulder_y), "{shoulder_y}");
     }
 }
 
