@@ -1220,7 +1220,8 @@ impl Estimator {
     /// own size), nor when nothing reads at their extent.
     fn parse_figure(&self, drawing: &mut Drawing) -> Vec<parse::Parse> {
         let lengths = &self.prior.bone_lengths;
-        let parses = parse::parse(drawing, lengths, self.config.parses);
+        let off_spine = self.body().off_spine();
+        let parses = parse::parse(drawing, lengths, off_spine, self.config.parses);
         let own = match parses.first() {
             Some(best) if best.unexplained > 0 => best.extent(drawing),
             _ => return parses,
@@ -1231,7 +1232,7 @@ impl Estimator {
             return parses;
         }
         let whole = std::mem::replace(&mut drawing.extent_px, own);
-        let again = parse::parse(drawing, lengths, self.config.parses);
+        let again = parse::parse(drawing, lengths, off_spine, self.config.parses);
         if again.is_empty() {
             drawing.extent_px = whole;
             return parses;

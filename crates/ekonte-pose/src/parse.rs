@@ -59,7 +59,8 @@ const RETRACE: f64 = 1.0;
 /// Cost of reading a short tail dropped from a stroke's end as a lower limb.
 const TAIL: f64 = 0.5;
 /// How far (share of the extent) the midpoint of the arms' or legs' start points lies off the
-/// spine on a clean drawing (perspective, the neck turned against the chest).
+/// spine on a clean drawing (perspective, the neck turned against the chest), beside the body's
+/// own offset of its shoulders or hips off the spine ([`parse`]'s `off_spine`).
 const SYMMETRY_SLACK: f64 = 0.006;
 /// Weight of the arms' and legs' asymmetry about the spine (squared, in junction tolerances) in a
 /// reading's cost.
@@ -108,8 +109,10 @@ pub struct Parse {
     /// and lower limbs): they measure how carefully the figure was drawn.
     pub junction_gaps: Vec<f64>,
     /// Squared offsets (px²), across the torso line, of the midpoint of the two arms' start
-    /// points from the neck and of the two legs' from the pelvis. On the body the shoulders and
-    /// the hips sit symmetrically about the spine, so these are the drawing's noise alone.
+    /// points from the neck and of the two legs' from the pelvis, past what the body and
+    /// perspective allow. On the body the shoulders and the hips sit symmetrically about the
+    /// spine, forward or back of it by the body's own offset, so these are the drawing's noise
+    /// alone.
     pub symmetry_gaps: Vec<f64>,
     /// Which drawing segments it uses, sorted (two parses using the same lines the same way are
     /// one reading).
@@ -614,29 +617,32 @@ fn separate_head(head: Option<Head>, head_item: Option<usize>) -> Option<Seg> {
 }
 
 /// Squared offsets (px²) across the torso line of the arms' mean start from the neck and of the
-/// legs' from the pelvis, less what perspective allows ([`Parse::symmetry_gaps`]).
-fn symmetry_gaps(torso: Seg, arms: &[Chain], legs: &[Chain], ext: f64) -> Vec<f64> {
-    symmetry_gap_pair(torso, arms, legs, ext)
+/// legs' from the pelvis, less what `allow` allows (px, the arms' and the legs': the body's own
+/// offset off the spine and perspective; [`Parse::symmetry_gaps`]).
+fn symmetry_gaps(torso: Seg, arms: &[Chain], legs: &[Chain], allow: [f64; 2]) -> Vec<f64> {
+    symmetry_gap_pair(torso, arms, legs, allow)
         .into_iter()
         .flatten()
         .collect()
 }
 
 /// [`symmetry_gaps`] in place: the arms' gap and the legs', where there are two to compare.
-fn symmetry_gap_pair(torso: Seg, arms: &[Chain], legs: &[Chain], ext: f64) -> [Option<f64>; 2] {
+fn symmetry_gap_pair(
+    torso: Seg,
+    arms: &[Chain],
+    legs: &[Chain],
+    allow: [f64; 2],
+) -> [Option<f64>; 2] {
     let (pelvis, neck) = torso;
     let Some(axis) = (neck - pelvis).try_normalize(1e-9) else {
         return [None, None];
     };
-    // Perspective and the neck's own turn move the midpoint a little on a clean drawing too: that
-    // much is not noise.
-    let allowance = (SYMMETRY_SLACK * ext).powi(2);
-    let across = |chains: &[Chain], root: Vector2<f64>| {
+    let across = |chains: &[Chain], root: Vector2<f64>, allow: f64| {
         let [a, b] = chains else { return None };
         let off = (a.upper.0 + b.upper.0) / 2.0 - root;
-        Some(((off.x * axis.y - off.y * axis.x).powi(2) - allowance).max(0.0))
+        Some(((off.x * axis.y - off.y * axis.x).powi(2) - allow * allow).max(0.0))
     };
-    [across(arms, neck), across(legs, pelvis)]
+    [across(arms, neck, allow[0]), across(legs, pelvis, allow[1])]
 }
 
 /// A line drawn twice is drawn a little apart by the going over: of the line and its retraces
@@ -651,7 +657,7 @@ fn meet_over_retraces(
     retraces: &[u64],
     torso_item: usize,
     head_item: Option<usize>,
-    ext: f64,
+    allow: [f64; 2],
 ) {
     // The line as read and each of its retraces, oriented the same way.
     let versions = |seg: Seg, line: Option<usize>| {
@@ -670,7 +676,9 @@ fn meet_over_retraces(
     };
     let head_line = separate_head(p.head, head_item);
     let torso_cost = |t: &Seg| {
-        symmetry_gaps(*t, &p.arms, &p.legs, ext).iter().sum::<f64>()
+        symmetry_gaps(*t, &p.arms, &p.legs, allow)
+            .iter()
+            .sum::<f64>()
             + head_line.map_or(0.0, |h| (h.0 - t.1).norm_squared())
     };
     if let Some(t) = best_of(versions(p.torso, Some(torso_item)), &torso_cost) {
@@ -701,7 +709,7 @@ fn meet_over_retraces(
         (c.upper, c.lower, c.link) = (best.1, Some(best.2), Some(best.0));
     }
     p.junction_gaps = junction_gaps(neck, separate_head(p.head, head_item), &p.arms, &p.legs);
-    p.symmetry_gaps = symmetry_gaps(p.torso, &p.arms, &p.legs, ext);
+    p.symmetry_gaps = symmetry_gaps(p.torso, &p.arms, &p.legs, allow);
 }
 
 /// At most two limb chains, one of [`pairs`]' choices, held in place (the parse weighs
@@ -826,11 +834,20 @@ fn mask(flags: &[bool]) -> u64 {
 }
 
 /// The cheapest readings of a drawing with unlabelled lines, at most `max`, cheapest first.
-/// `lengths` are the body's bone lengths (for splitting a straight limb). A labelled line is read
+/// `lengths` are the body's bone lengths (for splitting a straight limb); `off_spine` how far its
+/// shoulders' and its hips' midpoints sit forward or back of its spine, as shares of its stature
+/// ([`crate::prior::TypicalBody::off_spine`]), the drawing's extent standing for the figure's
+/// height: seen from the side, its arms and legs start that much more off the torso's line on a
+/// clean drawing, and that is no noise. A labelled line is read
 /// only as its part (a labelled limb on its side, as [`Parse::keeps_labels`] tells the namings
 /// that keep it there). Empty when every line is labelled (the drawing is its own reading) or
 /// nothing could be a torso.
-pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec<Parse> {
+pub fn parse(
+    drawing: &Drawing,
+    lengths: &[f64; JOINT_COUNT],
+    off_spine: [f64; 2],
+    max: usize,
+) -> Vec<Parse> {
     let segs = &drawing.segments;
     // (At most 64 lines: the search keeps its sets of lines as bit masks; a drawing of more is
     // read by the filter's own correspondence.)
@@ -843,6 +860,8 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
     }
     let ext = drawing.extent_px.max(1.0);
     let sigma = JUNCTION_SD * ext;
+    // How far the arms' and the legs' mean start may lie off the spine on a clean drawing.
+    let allow = off_spine.map(|o| (SYMMETRY_SLACK + o.max(0.0)) * ext);
     let min_len = 0.02 * ext;
     let ratio = |upper: Joint, lower: Joint| {
         let (u, l) = (lengths[upper.index()], lengths[lower.index()]);
@@ -1064,7 +1083,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                         let unexplained_cost = UNEXPLAINED
                             * (unexplained.count_ones() as usize - retraced_lines) as f64
                             + RETRACE * retraced_lines as f64;
-                        let symmetry = symmetry_gap_pair((pelvis, neck), arms, legs, ext);
+                        let symmetry = symmetry_gap_pair((pelvis, neck), arms, legs, allow);
                         // Shoulders and hips sit symmetrically about the spine: a limb read from
                         // its far end (a hand at the chin read as a shoulder) is off it.
                         let asymmetry: f64 = symmetry.iter().flatten().sum::<f64>()
@@ -1152,7 +1171,7 @@ pub fn parse(drawing: &Drawing, lengths: &[f64; JOINT_COUNT], max: usize) -> Vec
                         }
                         // (Only for a reading that goes in: it moves no cost.)
                         if any_retrace {
-                            meet_over_retraces(&mut p, segs, &retraces, ti, head_item, ext);
+                            meet_over_retraces(&mut p, segs, &retraces, ti, head_item, allow);
                         }
                         cheapest.keep(p.cost, same.map(|i| out[i].cost));
                         match same {
@@ -1281,13 +1300,13 @@ mod tests {
         let plain = drawing(&lines);
         // The figure spans x 330–520 and y 152–470: 318 px tall.
         assert!((plain.extent_px - 318.0).abs() < 1e-9);
-        let best = &parse(&plain, &lengths(), 5)[0];
+        let best = &parse(&plain, &lengths(), [0.0; 2], 5)[0];
         assert_eq!(best.unexplained, 0);
         assert!((best.extent(&plain) - 318.0).abs() < 1e-9);
         lines.push((v(250.0, 490.0), v(600.0, 490.0)));
         let ground = drawing(&lines);
         assert!((ground.extent_px - 350.0).abs() < 1e-9);
-        let best = &parse(&ground, &lengths(), 5)[0];
+        let best = &parse(&ground, &lengths(), [0.0; 2], 5)[0];
         assert_eq!(best.unexplained, 1);
         assert!((best.extent(&ground) - 318.0).abs() < 1e-9);
     }
@@ -1315,7 +1334,7 @@ mod tests {
             (kn_r, hip_r),
         ]);
         assert_eq!(d.segments.len(), 10, "{:?}", d.segments);
-        let parses = parse(&d, &lengths(), 5);
+        let parses = parse(&d, &lengths(), [0.0; 2], 5);
         let best = &parses[0];
         assert!((best.torso.0 - pelvis).norm() < 1.0 && (best.torso.1 - neck).norm() < 1.0);
         assert_eq!(best.unexplained, 0);
@@ -1387,7 +1406,7 @@ mod tests {
         });
         let d = segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"))
             .expect("lines");
-        let parses = parse(&d, &lengths(), 5);
+        let parses = parse(&d, &lengths(), [0.0; 2], 5);
         let best = &parses[0];
         assert!(matches!(best.head, Some(Head::Circle(_))));
         assert!((best.torso.1 - neck).norm() < 1.0, "{best:?}");
@@ -1452,7 +1471,7 @@ mod tests {
             "{:?}",
             d.joint_hints
         );
-        let best = &parse(&d, &lengths(), 3)[0];
+        let best = &parse(&d, &lengths(), [0.0; 2], 3)[0];
         let leg_to = |ankle: Vector2<f64>| {
             *best
                 .legs
@@ -1492,7 +1511,7 @@ mod tests {
             (sh_r, el_r),
             (kn_r, hip_r),
         ]);
-        let best = &parse(&d, &lengths(), 3)[0];
+        let best = &parse(&d, &lengths(), [0.0; 2], 3)[0];
         assert_eq!(best.unexplained, 0, "{best:?}");
         assert!(same(
             &LineSegment {
@@ -1537,7 +1556,7 @@ mod tests {
             ((hip_l + hip_r) / 2.0, hip_r),
         ]);
         let d = drawing(&lines);
-        let best = &parse(&d, &lengths(), 3)[0];
+        let best = &parse(&d, &lengths(), [0.0; 2], 3)[0];
         assert_eq!(best.unexplained, 0, "{best:?}");
         for (chains, starts) in [(&best.arms, [sh_l, sh_r]), (&best.legs, [hip_l, hip_r])] {
             for s in starts {
@@ -1570,7 +1589,7 @@ mod tests {
             (an_l, v(462.0, 474.0)),
             (an_r, v(350.0, 476.0)),
         ]);
-        let best = &parse(&d, &lengths(), 3)[0];
+        let best = &parse(&d, &lengths(), [0.0; 2], 3)[0];
         assert_eq!(best.unexplained, 0, "{best:?}");
         let straight = best
             .legs
@@ -1602,7 +1621,7 @@ mod tests {
         let mut lines = part_lines(&f);
         lines.push((el_l + again, sh_l + again));
         let d = drawing(&lines);
-        let best = &parse(&d, &lengths(), 3)[0];
+        let best = &parse(&d, &lengths(), [0.0; 2], 3)[0];
         assert_eq!(best.unexplained, 1, "{best:?}");
         let arm = best
             .arms
@@ -1636,7 +1655,7 @@ mod tests {
         drawn.push((sh_l + toward, el_l + toward));
         drawn.extend(part_lines(&f));
         let d = drawing(&drawn);
-        let parses = parse(&d, &lengths(), 3);
+        let parses = parse(&d, &lengths(), [0.0; 2], 3);
         assert_eq!(parses.len(), 3);
         let near = |s: &Seg, a: Joint, b: Joint| {
             (s.0 - f[a.index()]).norm() < 0.5 && (s.1 - f[b.index()]).norm() < 0.5
@@ -1694,7 +1713,7 @@ mod tests {
         let d = segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"))
             .expect("lines");
         assert_eq!(d.circles.len(), 2, "{:?}", d.circles);
-        let best = &parse(&d, &lengths(), 3)[0];
+        let best = &parse(&d, &lengths(), [0.0; 2], 3)[0];
         let Some(Head::Line((a, b))) = best.head else {
             panic!("the head line is the head: {best:?}")
         };
@@ -1738,7 +1757,7 @@ mod tests {
             "merged into one line: {:?}",
             d.segments
         );
-        let best = &parse(&d, &lengths(), 3)[0];
+        let best = &parse(&d, &lengths(), [0.0; 2], 3)[0];
         assert!((best.torso.0 - pelvis).norm() < 1.0, "{best:?}");
         assert!((best.torso.1 - neck).norm() < 1.0, "{best:?}");
         let Some(Head::Line((a, b))) = best.head else {
@@ -1788,7 +1807,7 @@ mod tests {
         });
         let d = segments::extract(&Sketch::new(800.0, 600.0, 40.0, strokes).expect("valid"))
             .expect("lines");
-        let best = &parse(&d, &l, 3)[0];
+        let best = &parse(&d, &l, [0.0; 2], 3)[0];
         assert!(matches!(best.head, Some(Head::Circle(_))), "{best:?}");
         assert!((best.torso.0 - pelvis).norm() < 1.0, "{best:?}");
         assert!((best.torso.1 - neck).norm() < 1.0, "{best:?}");
@@ -1814,7 +1833,7 @@ mod tests {
             (v(388.0, 305.0), v(370.0, 390.0)),
             (v(370.0, 390.0), v(355.0, 470.0)),
         ]);
-        let best = &parse(&d, &lengths(), 3)[0];
+        let best = &parse(&d, &lengths(), [0.0; 2], 3)[0];
         assert_eq!(best.arms.len(), 2, "{best:?}");
         for c in &best.arms {
             let starts_at_shoulder =
@@ -1840,6 +1859,7 @@ mod tests {
                 (v(300.0, 50.0), v(320.0, 60.0)),
             ]),
             &lengths(),
+            [0.0; 2],
             1,
         )
         .remove(0);
@@ -1860,7 +1880,9 @@ mod tests {
             (v(430.0, 190.0), v(470.0, 250.0)),
             (v(470.0, 250.0), v(520.0, 230.0)),
         ]);
-        assert!(parse(&clean, &lengths(), 1)[0].junction_gaps.is_empty());
+        assert!(parse(&clean, &lengths(), [0.0; 2], 1)[0]
+            .junction_gaps
+            .is_empty());
         // Shoulders sit symmetrically about the spine: arms drawn from (430, 190) and (380, 190)
         // on a vertical torso put their midpoint 5 px across it, less the clean drawing's slack.
         let lines = [
@@ -1872,7 +1894,7 @@ mod tests {
             (v(340.0, 250.0), v(300.0, 230.0)),
         ];
         let d = drawing(&lines);
-        let best = &parse(&d, &lengths(), 1)[0];
+        let best = &parse(&d, &lengths(), [0.0; 2], 1)[0];
         assert_eq!(best.arms.len(), 2, "{best:?}");
         let want = 25.0 - (SYMMETRY_SLACK * d.extent_px).powi(2);
         assert_eq!(best.symmetry_gaps.len(), 1, "{:?}", best.symmetry_gaps);
@@ -1881,6 +1903,53 @@ mod tests {
             "{:?}",
             best.symmetry_gaps
         );
+    }
+
+    /// Seen from the side, the legs of a body whose hips sit in front of its spine start off
+    /// the torso's line by that much on a clean drawing: the parse allows the body's own offset
+    /// (`off_spine`), and reads no noise from it.
+    #[test]
+    fn legs_drawn_from_hips_in_front_of_the_spine_are_no_noise_on_a_body_built_so() {
+        // A side view: a vertical torso, both legs starting 11 px in front of the pelvis.
+        let lines = [
+            (v(400.0, 300.0), v(400.0, 180.0)),
+            (v(400.0, 180.0), v(404.0, 150.0)),
+            (v(402.0, 190.0), v(420.0, 250.0)),
+            (v(420.0, 250.0), v(450.0, 240.0)),
+            (v(398.0, 190.0), v(380.0, 250.0)),
+            (v(380.0, 250.0), v(395.0, 300.0)),
+            (v(410.0, 305.0), v(430.0, 385.0)),
+            (v(430.0, 385.0), v(425.0, 465.0)),
+            (v(412.0, 305.0), v(395.0, 385.0)),
+            (v(395.0, 385.0), v(400.0, 465.0)),
+        ];
+        let d = drawing(&lines);
+        let ext = d.extent_px;
+        assert!((ext - 315.0).abs() < 1e-9, "{ext}");
+        let legs_gap = |off_spine: [f64; 2]| {
+            let best = &parse(&d, &lengths(), off_spine, 1)[0];
+            assert_eq!((best.arms.len(), best.legs.len()), (2, 2), "{best:?}");
+            // The arms start symmetrically about the neck: theirs is none.
+            assert_eq!(best.symmetry_gaps.len(), 2, "{:?}", best.symmetry_gaps);
+            assert_eq!(best.symmetry_gaps[0], 0.0);
+            (best.symmetry_gaps[1], best.noise_share(ext))
+        };
+        // Read on a body with its hips beside its spine: 11² px² less the slack, read as noise.
+        let (gap, noise) = legs_gap([0.0, 0.0]);
+        assert!(
+            (gap - (121.0 - (SYMMETRY_SLACK * ext).powi(2))).abs() < 1e-6,
+            "{gap}"
+        );
+        // √(117.4 / 1.5 / 2) px of noise (the arms' gap a second sample): 2 % of the extent, ten
+        // times the estimator's floor for a clean drawing (`EstimatorConfig::noise_floor`).
+        assert!(noise > 0.015, "{noise}");
+        // On a body whose hips sit 3 % of its height in front (9.5 px here): 11 px less 9.5 and
+        // the slack's 1.9 is nothing.
+        assert_eq!(legs_gap([0.0, 0.03]), (0.0, 0.0));
+        // At 2 %, 6.3 px: 11 − 6.3 − 1.9 = 2.8 px are left.
+        let (gap, _) = legs_gap([0.0, 0.02]);
+        let want = 121.0 - ((SYMMETRY_SLACK + 0.02) * ext).powi(2);
+        assert!((gap - want).abs() < 1e-6, "{gap} {want}");
     }
 
     /// The figure above with its torso and right upper arm labelled and the rest not: the labelled
@@ -1902,7 +1971,7 @@ mod tests {
             (el_r, sh_r, Some(Part::UpperArmR)),
             (kn_r, hip_r, None),
         ]);
-        let parses = parse(&d, &lengths(), 8);
+        let parses = parse(&d, &lengths(), [0.0; 2], 8);
         assert!(!parses.is_empty());
         for p in &parses {
             assert!(same(
@@ -1957,7 +2026,7 @@ mod tests {
             joint_hints: vec![vec![]],
             tails: vec![],
         };
-        assert!(parse(&d, &lengths(), 4).is_empty());
+        assert!(parse(&d, &lengths(), [0.0; 2], 4).is_empty());
         let empty = Drawing {
             segments: vec![],
             circles: vec![],
@@ -1965,7 +2034,7 @@ mod tests {
             joint_hints: vec![],
             tails: vec![],
         };
-        assert!(parse(&empty, &lengths(), 4).is_empty());
+        assert!(parse(&empty, &lengths(), [0.0; 2], 4).is_empty());
     }
 
     /// The torso lines are searched in parallel, each pruned against the cheapest readings all
@@ -1986,7 +2055,7 @@ mod tests {
                 .num_threads(threads)
                 .build()
                 .expect("pool")
-                .install(|| parse(&d, &lengths(), max))
+                .install(|| parse(&d, &lengths(), [0.0; 2], max))
         };
         let few = on(1, 12);
         assert_eq!(few.len(), 12);

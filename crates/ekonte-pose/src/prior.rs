@@ -1552,6 +1552,16 @@ impl TypicalBody {
         STATURE_M * own / standard
     }
 
+    /// How far the midpoint of this body's shoulders (from the neck) and of its hips (from the
+    /// pelvis) sits forward or back of its spine, as shares of its [`TypicalBody::stature`]:
+    /// seen from the side, a drawing's arms and legs start that far off its torso's line. The
+    /// Bandai Namco performer's are about 0.2 % each; a CMU subject's hips sit 4–7 cm in front
+    /// of its root, 2.5–4 %.
+    pub fn off_spine(&self) -> [f64; 2] {
+        let s = self.stature().max(1e-9);
+        [self.shoulder.z.abs() / s, self.hip.z.abs() / s]
+    }
+
     /// The sum of this body's bone lengths, metres (a pose's size, [`bone_sum`]).
     pub fn bone_sum(&self) -> f64 {
         self.lengths.iter().sum()
@@ -1763,6 +1773,25 @@ mod tests {
         // Its bones' sum is its rest pose's.
         let rest = Skeleton::standard().rest_positions();
         assert!((body.bone_sum() - bone_sum(&rest)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_body_s_hips_in_front_of_its_spine_are_off_it_by_their_share_of_its_stature() {
+        // Known answer: the standard skeleton's shoulders and hips sit beside its spine (0 off
+        // it); with both hips 5 cm forward (a CMU skeleton's hips are 4–7 cm in front of its
+        // root), they are 5 cm off it, shoulders still 0, over a stature the hips' move does
+        // not change.
+        let body = TypicalBody::of(&[Skeleton::standard().rest_positions()]);
+        assert_eq!(body.off_spine(), [0.0, 0.0]);
+        let mut sk = Skeleton::standard();
+        for j in [Joint::HipL, Joint::HipR] {
+            sk.offsets[j.index()].z = 0.05;
+        }
+        let forward = TypicalBody::of(&[sk.rest_positions()]);
+        let [shoulders, hips] = forward.off_spine();
+        assert!(shoulders.abs() < 1e-12, "{shoulders}");
+        assert!((hips * forward.stature() - 0.05).abs() < 1e-9, "{hips}");
+        assert!((forward.stature() - STATURE_M).abs() < 1e-9);
     }
     use crate::synthetic;
     use ekonte_motion::Skeleton;
