@@ -1807,12 +1807,10 @@ mod family_tests {
         );
     }
 
-    #[test]
-    fn unknown_prefixes_map_by_keywords() {
-        let pre = |s: &'static str| -> &'static str {
-            Box::leak(format!("Character1_{s}").into_boxed_str())
-        };
-        let names: Vec<(&'static str, &'static str)> = [
+    /// The cgspeed MotionBuilder-friendly names of the CMU skeleton (no `Spine2`, `LeftToeBase`),
+    /// each with `prefix` before it.
+    fn cmu_names(prefix: &str) -> Vec<(&'static str, &'static str)> {
+        [
             ("hips", "Hips"),
             ("spine1", "Spine"),
             ("spine2", "Spine1"),
@@ -1836,8 +1834,16 @@ mod family_tests {
             ("toe_r", "RightToeBase"),
         ]
         .iter()
-        .map(|(k, v)| (*k, pre(v)))
-        .collect();
+        .map(|&(k, v)| {
+            let name: &'static str = Box::leak(format!("{prefix}{v}").into_boxed_str());
+            (k, name)
+        })
+        .collect()
+    }
+
+    #[test]
+    fn unknown_prefixes_map_by_keywords() {
+        let names = cmu_names("Character1_");
         check(Family::Keywords, &names);
         // Blender-style side suffixes.
         check(
@@ -1975,29 +1981,7 @@ mod family_tests {
     /// neck, over the shoulder line. A neck already over the shoulders is kept.
     #[test]
     fn the_neck_is_the_joint_over_the_shoulders_where_the_first_neck_joint_is_under_them() {
-        let names: Vec<(&'static str, &'static str)> = vec![
-            ("hips", "Hips"),
-            ("spine1", "Spine"),
-            ("spine2", "Spine1"),
-            ("neck", "Neck"),
-            ("head", "Head"),
-            ("collar_l", "LeftShoulder"),
-            ("shoulder_l", "LeftArm"),
-            ("elbow_l", "LeftForeArm"),
-            ("wrist_l", "LeftHand"),
-            ("collar_r", "RightShoulder"),
-            ("shoulder_r", "RightArm"),
-            ("elbow_r", "RightForeArm"),
-            ("wrist_r", "RightHand"),
-            ("hip_l", "LeftUpLeg"),
-            ("knee_l", "LeftLeg"),
-            ("ankle_l", "LeftFoot"),
-            ("toe_l", "LeftToeBase"),
-            ("hip_r", "RightUpLeg"),
-            ("knee_r", "RightLeg"),
-            ("ankle_r", "RightFoot"),
-            ("toe_r", "RightToeBase"),
-        ];
+        let names = cmu_names("");
         // The shoulders sit 12 cm over the last spine joint; the neck at `neck` cm over it,
         // `Neck1` 5 cm over the neck, the head 8 cm over `Neck1`.
         let with_neck_at = |neck: f64| {
