@@ -1219,8 +1219,10 @@ impl Estimator {
     /// ([`crate::sketch::MIN_FIGURE_PX`]: a dot beside a long line is no figure to read at its
     /// own size), nor when nothing reads at their extent.
     fn parse_figure(&self, drawing: &mut Drawing) -> Vec<parse::Parse> {
-        let lengths = &self.prior.bone_lengths;
-        let off_spine = self.body().off_spine();
+        // Parsed on the body it is read on: its limbs' proportions split a limb drawn straight.
+        let body = self.body();
+        let lengths = &Joint::ALL.map(|j| body.length(j));
+        let off_spine = body.off_spine();
         let parses = parse::parse(drawing, lengths, off_spine, self.config.parses);
         let own = match parses.first() {
             Some(best) if best.unexplained > 0 => best.extent(drawing),

@@ -609,8 +609,6 @@ impl ViewFields {
 pub struct PosePrior {
     /// The one body every library pose is put on ([`TypicalBody::of`] the frames).
     pub body: TypicalBody,
-    /// Length of the bone from each joint's parent (0 for the pelvis), metres.
-    pub bone_lengths: [f64; JOINT_COUNT],
     /// Indexed poses, canonical frame (pelvis at 0, facing +Z), with their own bone lengths.
     pub poses: Vec<JointPositions>,
     pub views: Vec<View>,
@@ -844,24 +842,6 @@ impl PosePrior {
         let body = TypicalBody::of(frames);
         let frames: Vec<JointPositions> = frames.par_iter().map(|f| body.pose(f)).collect();
         let frames = &frames[..];
-        let mut bone_lengths = [0.0; JOINT_COUNT];
-        for j in Joint::ALL.into_iter().skip(1) {
-            let parent = j.parent().unwrap_or(Joint::Pelvis);
-            bone_lengths[j.index()] = frames
-                .iter()
-                .map(|f| (f.get(j) - f.get(parent)).norm())
-                .sum::<f64>()
-                / frames.len() as f64;
-        }
-        // Symmetric body: average left and right.
-        for j in Joint::ALL {
-            let m = j.mirror();
-            if m != j {
-                let avg = (bone_lengths[j.index()] + bone_lengths[m.index()]) / 2.0;
-                bone_lengths[j.index()] = avg;
-                bone_lengths[m.index()] = avg;
-            }
-        }
         // Thin long captures first, then keep a spread-out subset.
         let stride = frames.len().div_ceil(20_000).max(1);
         let all: Vec<JointPositions> = frames.par_iter().step_by(stride).map(canonical).collect();
@@ -967,7 +947,6 @@ impl PosePrior {
             .collect();
         Ok(PosePrior {
             body,
-            bone_lengths,
             pose_moments,
             pose_columns,
             poses,
