@@ -773,8 +773,9 @@ fn detect_up(pos: &[JointPositions]) -> UnitQuaternion<f64> {
 /// where the collar bones start: CMU's `Neck` (ASF `lowerneck`) is about 5 cm under its shoulders
 /// and 18 cm under its head, where `Neck1` (`upperneck`) is 4 cm above them, as the Bandai Namco
 /// performer's `Neck` is. So when the mapped neck lies below the shoulders' midpoint along the
-/// torso (pelvis → head, the mean over `raw`, the frames sampled every `step`), the first joint on the way up to the
-/// head that lies level with them or above is taken instead; `None` keeps the mapping.
+/// torso (pelvis → head, on the mean over `raw`, the frames sampled every `step`), the first
+/// joint on the way up to the head that lies level with them or above is taken instead; `None`
+/// keeps the mapping.
 fn neck_base(
     bvh: &Bvh,
     m: &[usize; JOINT_COUNT],
@@ -782,29 +783,36 @@ fn neck_base(
     step: usize,
 ) -> Option<usize> {
     let (neck, head) = (m[Joint::Neck.index()], m[Joint::Head.index()]);
-    // How far a point lies above the shoulders' midpoint along the torso, over the frames.
-    let (mut p, mut r) = (Vec::new(), Vec::new());
-    let mut above = |joint: usize| -> f64 {
-        let mut sum = 0.0;
-        for (k, jp) in raw.iter().enumerate() {
-            bvh.global_pose(k * step, &mut p, &mut r);
-            let up = (jp.get(Joint::Head) - jp.get(Joint::Pelvis)).normalize();
-            let shoulders = (jp.get(Joint::ShoulderL) + jp.get(Joint::ShoulderR)) * 0.5;
-            sum += (p[joint] - shoulders).dot(&up);
-        }
-        sum / raw.len().max(1) as f64
-    };
-    if above(neck) >= 0.0 {
-        return None;
-    }
-    // The joints strictly between the neck and the head, from the neck up.
-    let mut between = Vec::new();
+    // The neck and the joints strictly between it and the head, from the neck up.
+    let mut chain = Vec::new();
     let mut j = bvh.joints[head].parent?;
     while j != neck {
-        between.push(j);
+        chain.push(j);
         j = bvh.joints[j].parent?;
     }
-    between.into_iter().rev().find(|&j| above(j) >= 0.0)
+    chain.push(neck);
+    chain.reverse();
+    // How far each lies above the shoulders' midpoint along the torso, summed over the frames
+    // (each frame's pose worked out once).
+    let mut above = vec![0.0; chain.len()];
+    let (mut p, mut r) = (Vec::new(), Vec::new());
+    for (k, jp) in raw.iter().enumerate() {
+        bvh.global_pose(k * step, &mut p, &mut r);
+        let up = (jp.get(Joint::Head) - jp.get(Joint::Pelvis)).normalize();
+        let shoulders = (jp.get(Joint::ShoulderL) + jp.get(Joint::ShoulderR)) * 0.5;
+        for (a, &j) in above.iter_mut().zip(&chain) {
+            *a += (p[j] - shoulders).dot(&up);
+        }
+    }
+    if above[0] >= 0.0 {
+        return None;
+    }
+    chain
+        .iter()
+        .zip(&above)
+        .skip(1)
+        .find(|&(_, &a)| a >= 0.0)
+        .map(|(&j, _)| j)
 }
 
 fn chain_length(pos: &[JointPositions]) -> f64 {
