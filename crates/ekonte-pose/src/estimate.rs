@@ -62,8 +62,10 @@
 //!    shoulder, refined, its chains settled and polished): which of two limbs is the left one is
 //!    each pair's own doubt — from the side, which leg or arm is the nearer — while the body's
 //!    mirror (step 6) swaps both pairs at once. A child's figure (fewer than two of its shoulders
-//!    and hips drawn), whose torso's turn only its limbs show, has its best six readings
-//!    polished and read with a pair swapped ([`EstimatorConfig::child_search`]).
+//!    and hips drawn), whose torso's turn only its limbs show, is also read again from its best
+//!    readings turned about the spine and tilted in depth, has its best forty readings' chains
+//!    settled ([`EstimatorConfig::child_settled`]) and its best six polished and read with a
+//!    pair swapped ([`EstimatorConfig::child_search`]).
 //! 6. Ranking: fit to the drawing (joint reprojection error), likelihood under the library (mean
 //!    joint distance to the nearest library pose; each chain's distance to the nearest of the
 //!    library's chains and −2 ln of their kernel density there, [`PosePrior::chain_density`] —
@@ -263,6 +265,15 @@ pub struct EstimatorConfig {
     /// Settle the best readings' limb chains by the library's chains, and how many readings.
     pub settle: bool,
     pub settled: usize,
+    /// On a child's figure (its best reading shows fewer than two of its shoulders and hips),
+    /// at least this many best readings have their chains settled, in place of `settled`: its
+    /// readings turned about the spine and tilted in depth come from the filter unsettled, and
+    /// ranked so they hide cheaper readings. 40 (session 47; with `spine_turns` 14 → 8 to pay
+    /// for part of it): over the bench's 20 runs child-style 63.74 → 62.85 mm N-MPJPE, 13 runs
+    /// better, best of three within 30 mm 66.91 → 68.17 %, about 15 % more CPU a child's
+    /// figure (51 chain settles a figure, not 17; 12 fewer filter passes); every other
+    /// variant's rows the same.
+    pub child_settled: usize,
     /// Weight of the whole-pose library distance in the ranking cost.
     pub library_weight: f64,
     /// Yaw steps and library poses of the cheap look-up that scores each naming of a reading.
@@ -309,7 +320,9 @@ pub struct EstimatorConfig {
     /// how the torso is turned, and a single line how far it leans in depth; the filter holds
     /// it near where it started. 14 and 6 (6 and 2 until session 32: over the bench's 20 runs
     /// child-style 69.26 → 68.20 mm, 15 runs better, for about a tenth more time a child's
-    /// figure; every other variant's rows the same; 20 and 8 read 68.09).
+    /// figure; every other variant's rows the same; 20 and 8 read 68.09). Since session 47, 8
+    /// and 6: with 40 of a child's readings settled (`child_settled`), 14 turned read 62.50 mm
+    /// against 8's 62.85 over the 20 runs for 12 more filter passes a figure.
     pub spine_turns: usize,
     pub spine_turn: f64,
     pub spine_tilts: usize,
@@ -461,6 +474,7 @@ impl Default for EstimatorConfig {
             leg_pair_max_noise: 0.005,
             settle: true,
             settled: 5,
+            child_settled: 40,
             library_weight: 3.0,
             naming_yaw_steps: 16,
             naming_poses: 400,
@@ -479,7 +493,7 @@ impl Default for EstimatorConfig {
             implausible: 30.0,
             necker: 1,
             recentre: 3,
-            spine_turns: 14,
+            spine_turns: 8,
             spine_turn: 0.21,
             spine_tilts: 6,
             spine_tilt: 0.35,
@@ -1591,11 +1605,18 @@ impl Estimator {
         readings.extend(whole);
         readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         // Each limb chain of the best readings takes the near/far reading (of its upper and
-        // lower part) that the library's chains find likeliest.
+        // lower part) that the library's chains find likeliest: of a child's figure, of more of
+        // them (its readings turned about the spine and tilted above come unsettled, and a
+        // turn's limbs may read likeliest the other way).
         if self.config.settle {
+            let settled = if readings.first().is_some_and(|r| drawn_roots(r, extent) < 2) {
+                self.config.settled.max(self.config.child_settled)
+            } else {
+                self.config.settled
+            };
             readings
                 .par_iter_mut()
-                .take(self.config.settled)
+                .take(settled)
                 .for_each(|r| self.settle_chains(&cam, extent, r));
             readings.sort_by(|a, b| a.cost.total_cmp(&b.cost));
         }

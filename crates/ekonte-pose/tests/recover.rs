@@ -1932,16 +1932,16 @@ fn a_child_s_figure_has_more_of_its_best_readings_polished_and_read_with_a_pair_
 fn a_child_s_figure_is_read_again_from_more_of_its_readings_turned_about_the_spine() {
     // Known answer: only a child's figure's limbs say how its torso is turned, and these two
     // unlabelled child-style drawings of held-out poses are read right only when more of their
-    // refined readings are read again from their pose turned each way about the spine (14, of
-    // which 6 also tilted in depth; 6 and 2 before session 32). Without it, the top three of
-    // pose 63's drawing all miss 30 mm PA-MPJPE (177.6 mm when written, 185.4 since session 39;
-    // 23.7 with it, now 22.5), and its best reading is 233.5 mm off (22.5 with it). Until
-    // session 39 the best reading's test was pose 20's drawing, 222 mm off without the turns
-    // and 24.6 with them; the foreshortening term reads it 38.6 without. Over the 200 such
-    // drawings these are taken from, the best reading's mean PA-MPJPE goes 91.5 → 89.4 mm on
-    // this synthetic prior (86.7 → 85.2 since session 39), three top threes cross 30 mm the
-    // right way and one the wrong way (since session 39, three each way); on the bench's
-    // capture child-style reads better in 15 of its 20 runs.
+    // refined readings are read again from their pose turned each way about the spine (8, of
+    // which 6 also tilted in depth, since session 47; 14 and 6 from session 32; 6 and 2 before).
+    // Without it, the top three of pose 63's drawing all miss 30 mm PA-MPJPE (39.6 mm when
+    // written; 177.6 with session 32's code, when the wider search read it at 23.7; 24.7 with
+    // it now), and pose 181's best reading is 272.8 mm off (25.5 with it). Until session 47 the
+    // best reading's test was pose 63's, 233.5 mm off without the turns: with more of a child's
+    // readings' chains settled (`child_settled`) it reads 39.6 either way. Over the 200 such
+    // drawings these are taken from, the best reading's mean PA-MPJPE goes 82.7 → 79.0 mm on
+    // this synthetic prior, and three top threes cross 30 mm the right way, two the wrong way;
+    // on the bench's capture child-style reads better in 15 of its 20 runs (session 32).
     let est = estimator();
     let fewer = estimator_with(EstimatorConfig {
         spine_turns: 6,
@@ -1952,10 +1952,41 @@ fn a_child_s_figure_is_read_again_from_more_of_its_readings_turned_about_the_spi
     let read = |est: &Estimator, i: usize| read_child_drawing(est, &poses, i);
     let ((more3, _), (fewer3, _)) = (read(est, 63), read(&fewer, 63));
     assert!(fewer3 > 30.0 && more3 < 30.0, "{fewer3:.1} → {more3:.1} mm");
-    let ((_, more1), (_, fewer1)) = (read(est, 63), read(&fewer, 63));
+    let ((_, more1), (_, fewer1)) = (read(est, 181), read(&fewer, 181));
     assert!(
         fewer1 > 100.0 && more1 < 30.0,
         "{fewer1:.1} → {more1:.1} mm"
+    );
+}
+
+#[test]
+fn a_child_s_figure_has_more_of_its_readings_chains_settled() {
+    // Known answer: a child's figure's readings turned about the spine and tilted in depth come
+    // from the filter with each limb chain's near/far reading as the filter left it, and ranked
+    // so, the cheaper reading one of them becomes once its chains take the library's likeliest
+    // near/far reading stays out of sight. With 40 of its best readings settled
+    // (`child_settled`; 0 leaves it to `settled`, 5), the top three of pose 152's drawing come
+    // within 30 mm PA-MPJPE (12.6 mm when written; 174.4 without), and pose 181's best reading
+    // is 25.5 mm off (275.4 without). Over the 200 such drawings these are taken from, the best
+    // reading's mean PA-MPJPE goes 85.2 → 79.0 mm on this synthetic prior, and 16 top threes
+    // cross 30 mm the right way, 4 the wrong way; on the bench's capture child-style reads
+    // 63.74 → 62.85 mm over its 20 runs (with 8 readings turned, not 14), 13 of them better.
+    let est = estimator();
+    let unsettled = estimator_with(EstimatorConfig {
+        child_settled: 0,
+        ..Default::default()
+    });
+    let poses = synthetic::poses(200, 5);
+    let read = |est: &Estimator, i: usize| read_child_drawing(est, &poses, i);
+    let ((settled3, _), (unsettled3, _)) = (read(est, 152), read(&unsettled, 152));
+    assert!(
+        unsettled3 > 30.0 && settled3 < 30.0,
+        "{unsettled3:.1} → {settled3:.1} mm"
+    );
+    let ((_, settled1), (_, unsettled1)) = (read(est, 181), read(&unsettled, 181));
+    assert!(
+        unsettled1 > 100.0 && settled1 < 30.0,
+        "{unsettled1:.1} → {settled1:.1} mm"
     );
 }
 
