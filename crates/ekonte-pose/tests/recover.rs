@@ -1899,6 +1899,31 @@ fn read_child_drawing(est: &Estimator, poses: &[JointPositions], i: usize) -> (f
     (best3 * 1000.0, pa_mpjpe(&e.joints, &truth) * 1000.0)
 }
 
+/// Asserts what a step of a child's figure's search reads, on the child-style drawings of
+/// `synthetic::poses(200, 5)` ([`read_child_drawing`]): with the default estimator, drawing
+/// `top3`'s top three come within 30 mm PA-MPJPE where with the step `off` they all miss it, and
+/// drawing `best`'s best reading is within `best_under` mm where with it off it is over 100 mm off.
+fn a_child_s_drawings_read_right_only_with(
+    off: EstimatorConfig,
+    top3: usize,
+    best: usize,
+    best_under: f64,
+) {
+    let (est, off) = (estimator(), estimator_with(off));
+    let poses = synthetic::poses(200, 5);
+    let read = |est: &Estimator, i: usize| read_child_drawing(est, &poses, i);
+    let ((with3, _), (without3, _)) = (read(est, top3), read(&off, top3));
+    assert!(
+        without3 > 30.0 && with3 < 30.0,
+        "drawing {top3}'s top three: {without3:.1} → {with3:.1} mm"
+    );
+    let ((_, with1), (_, without1)) = (read(est, best), read(&off, best));
+    assert!(
+        without1 > 100.0 && with1 < best_under,
+        "drawing {best}'s best reading: {without1:.1} → {with1:.1} mm"
+    );
+}
+
 #[test]
 fn a_child_s_figure_has_more_of_its_best_readings_polished_and_read_with_a_pair_swapped() {
     // Known answer: a child's figure says how its torso is turned only through its limbs, and
@@ -1909,22 +1934,14 @@ fn a_child_s_figure_has_more_of_its_best_readings_polished_and_read_with_a_pair_
     // best reading of the second is 177 mm off (57.1 with it). (Over 120 such drawings the wider
     // search is mixed on this synthetic prior; on the bench's capture it reads child-style
     // drawings better in most runs.)
-    let est = estimator();
-    let narrow = estimator_with(EstimatorConfig {
-        child_search: 0,
-        ..Default::default()
-    });
-    let poses = synthetic::poses(200, 5);
-    let read = |est: &Estimator, i: usize| read_child_drawing(est, &poses, i);
-    let ((wide3, _), (narrow3, _)) = (read(est, 69), read(&narrow, 69));
-    assert!(
-        narrow3 > 30.0 && wide3 < 30.0,
-        "{narrow3:.1} → {wide3:.1} mm"
-    );
-    let ((_, wide1), (_, narrow1)) = (read(est, 58), read(&narrow, 58));
-    assert!(
-        narrow1 > 100.0 && wide1 < 70.0,
-        "{narrow1:.1} → {wide1:.1} mm"
+    a_child_s_drawings_read_right_only_with(
+        EstimatorConfig {
+            child_search: 0,
+            ..Default::default()
+        },
+        69,
+        58,
+        70.0,
     );
 }
 
@@ -1942,20 +1959,15 @@ fn a_child_s_figure_is_read_again_from_more_of_its_readings_turned_about_the_spi
     // drawings these are taken from, the best reading's mean PA-MPJPE goes 82.7 → 79.0 mm on
     // this synthetic prior, and three top threes cross 30 mm the right way, two the wrong way;
     // on the bench's capture child-style reads better in 15 of its 20 runs (session 32).
-    let est = estimator();
-    let fewer = estimator_with(EstimatorConfig {
-        spine_turns: 6,
-        spine_tilts: 2,
-        ..Default::default()
-    });
-    let poses = synthetic::poses(200, 5);
-    let read = |est: &Estimator, i: usize| read_child_drawing(est, &poses, i);
-    let ((more3, _), (fewer3, _)) = (read(est, 63), read(&fewer, 63));
-    assert!(fewer3 > 30.0 && more3 < 30.0, "{fewer3:.1} → {more3:.1} mm");
-    let ((_, more1), (_, fewer1)) = (read(est, 181), read(&fewer, 181));
-    assert!(
-        fewer1 > 100.0 && more1 < 30.0,
-        "{fewer1:.1} → {more1:.1} mm"
+    a_child_s_drawings_read_right_only_with(
+        EstimatorConfig {
+            spine_turns: 6,
+            spine_tilts: 2,
+            ..Default::default()
+        },
+        63,
+        181,
+        30.0,
     );
 }
 
@@ -1971,22 +1983,14 @@ fn a_child_s_figure_has_more_of_its_readings_chains_settled() {
     // reading's mean PA-MPJPE goes 85.2 → 79.0 mm on this synthetic prior, and 16 top threes
     // cross 30 mm the right way, 4 the wrong way; on the bench's capture child-style reads
     // 63.74 → 62.85 mm over its 20 runs (with 8 readings turned, not 14), 13 of them better.
-    let est = estimator();
-    let unsettled = estimator_with(EstimatorConfig {
-        child_settled: 0,
-        ..Default::default()
-    });
-    let poses = synthetic::poses(200, 5);
-    let read = |est: &Estimator, i: usize| read_child_drawing(est, &poses, i);
-    let ((settled3, _), (unsettled3, _)) = (read(est, 152), read(&unsettled, 152));
-    assert!(
-        unsettled3 > 30.0 && settled3 < 30.0,
-        "{unsettled3:.1} → {settled3:.1} mm"
-    );
-    let ((_, settled1), (_, unsettled1)) = (read(est, 181), read(&unsettled, 181));
-    assert!(
-        unsettled1 > 100.0 && settled1 < 30.0,
-        "{unsettled1:.1} → {settled1:.1} mm"
+    a_child_s_drawings_read_right_only_with(
+        EstimatorConfig {
+            child_settled: 0,
+            ..Default::default()
+        },
+        152,
+        181,
+        30.0,
     );
 }
 
