@@ -63,7 +63,7 @@
 //!    each pair's own doubt — from the side, which leg or arm is the nearer — while the body's
 //!    mirror (step 6) swaps both pairs at once. A child's figure (fewer than two of its shoulders
 //!    and hips drawn), whose torso's turn only its limbs show, is also read again from its best
-//!    readings turned about the spine and tilted in depth, has its best forty readings' chains
+//!    readings turned about the spine (the best two turned wider too) and tilted in depth, has its best forty readings' chains
 //!    settled ([`EstimatorConfig::child_settled`]) and its best six polished and read with a
 //!    pair swapped ([`EstimatorConfig::child_search`]).
 //! 6. Ranking: fit to the drawing (joint reprojection error), likelihood under the library (mean
@@ -325,6 +325,13 @@ pub struct EstimatorConfig {
     /// against 8's 62.85 over the 20 runs for 12 more filter passes a figure.
     pub spine_turns: usize,
     pub spine_turn: f64,
+    /// Of those, how many are also turned each way by `spine_wide_turn` radians: 2 and 0.4
+    /// (session 47, with `child_settled` 40: a child's misses had the torso turned 19–77°
+    /// wrong about the spine; over the 20 runs child-style 62.85 → 62.19 mm, 14 runs better,
+    /// best of three 68.17 → 68.42 %, for 4 more filter passes a child's figure; at 0.5 rad
+    /// 62.35 mm, and 4 readings 62.32 mm and 68.67 % for 8 passes).
+    pub spine_wide_turns: usize,
+    pub spine_wide_turn: f64,
     pub spine_tilts: usize,
     pub spine_tilt: f64,
     /// Readings (after the chains are settled) polished on their drawn joints
@@ -495,6 +502,8 @@ impl Default for EstimatorConfig {
             recentre: 3,
             spine_turns: 8,
             spine_turn: 0.21,
+            spine_wide_turns: 2,
+            spine_wide_turn: 0.4,
             spine_tilts: 6,
             spine_tilt: 0.35,
             polished: 3,
@@ -1555,6 +1564,11 @@ impl Estimator {
             if k < self.config.spine_turns && drawn_roots(r, extent) < 2 {
                 for turn in [-self.config.spine_turn, self.config.spine_turn] {
                     from.push(turned_about_spine(&r.joints, turn));
+                }
+                if k < self.config.spine_wide_turns {
+                    for turn in [-self.config.spine_wide_turn, self.config.spine_wide_turn] {
+                        from.push(turned_about_spine(&r.joints, turn));
+                    }
                 }
                 if k < self.config.spine_tilts {
                     for tilt in [-self.config.spine_tilt, self.config.spine_tilt] {

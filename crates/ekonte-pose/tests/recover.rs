@@ -1994,6 +1994,29 @@ fn a_child_s_figure_has_more_of_its_readings_chains_settled() {
     );
 }
 
+#[test]
+fn a_child_s_best_readings_are_also_turned_wider_about_the_spine() {
+    // Known answer: a child's figure read with its torso turned far from the truth about the
+    // spine is read right only when its two best readings are also turned 0.4 rad each way
+    // (`spine_wide_turns`; the eight turned 0.21 rad do not reach). Without it, pose 139's
+    // drawing reads its top three and its best reading 147.9 mm PA-MPJPE off when written (26.1
+    // with it). Over the 200 such drawings these are taken from, the best reading's mean
+    // PA-MPJPE goes 79.0 → 77.7 mm on this synthetic prior; four top threes cross 30 mm the
+    // right way, three the wrong way; on the bench's capture child-style reads 62.85 → 62.19 mm
+    // over its 20 runs, 14 of them better. (Turned 0.5 rad, the single-pose figure of
+    // `a_child_s_figure_is_read_again_from_its_readings_turned_about_the_spine_and_tilted_in_depth`
+    // read 11.4 mm with its turns, over that test's 10.)
+    a_child_s_drawings_read_right_only_with(
+        EstimatorConfig {
+            spine_wide_turns: 0,
+            ..Default::default()
+        },
+        139,
+        139,
+        30.0,
+    );
+}
+
 /// The point on the ray from the camera (the origin) through `through` at distance `len` from
 /// `from`, the one nearer `through` itself; none when the ray passes farther than `len` from it.
 fn on_ray_at(through: Vector3<f64>, from: Vector3<f64>, len: f64) -> Option<Vector3<f64>> {
