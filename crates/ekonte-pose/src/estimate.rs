@@ -63,9 +63,9 @@
 //!    each pair's own doubt — from the side, which leg or arm is the nearer — while the body's
 //!    mirror (step 6) swaps both pairs at once. A child's figure (fewer than two of its shoulders
 //!    and hips drawn), whose torso's turn only its limbs show, is also read again from its best
-//!    readings turned about the spine (the best two turned wider too) and tilted in depth, has its best forty readings' chains
-//!    settled ([`EstimatorConfig::child_settled`]) and its best six polished and read with a
-//!    pair swapped ([`EstimatorConfig::child_search`]).
+//!    readings turned about the spine (the best two turned wider too) and tilted in depth, has
+//!    its best forty readings' chains settled ([`EstimatorConfig::child_settled`]) and its best
+//!    six polished and read with a pair swapped ([`EstimatorConfig::child_search`]).
 //! 6. Ranking: fit to the drawing (joint reprojection error), likelihood under the library (mean
 //!    joint distance to the nearest library pose; each chain's distance to the nearest of the
 //!    library's chains and −2 ln of their kernel density there, [`PosePrior::chain_density`] —
@@ -1562,13 +1562,11 @@ impl Estimator {
                 from.push(r.joints);
             }
             if k < self.config.spine_turns && drawn_roots(r, extent) < 2 {
-                for turn in [-self.config.spine_turn, self.config.spine_turn] {
-                    from.push(turned_about_spine(&r.joints, turn));
-                }
-                if k < self.config.spine_wide_turns {
-                    for turn in [-self.config.spine_wide_turn, self.config.spine_wide_turn] {
-                        from.push(turned_about_spine(&r.joints, turn));
-                    }
+                let wide = k < self.config.spine_wide_turns;
+                let angles = std::iter::once(self.config.spine_turn)
+                    .chain(wide.then_some(self.config.spine_wide_turn));
+                for angle in angles {
+                    from.extend([-angle, angle].map(|turn| turned_about_spine(&r.joints, turn)));
                 }
                 if k < self.config.spine_tilts {
                     for tilt in [-self.config.spine_tilt, self.config.spine_tilt] {
